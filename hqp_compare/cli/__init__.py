@@ -1,0 +1,48 @@
+"""Command-line interface: ``hqp-compare VERB ...``; one module per verb in this package.
+
+Each verb module defines ``add_parser(subparsers)`` (registering its sub-parser, with
+``set_defaults(func=...)``), and its function takes the parsed arguments and returns an exit code.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+import warnings
+
+#: Verb modules, in the order ``--help`` lists them.
+COMMANDS = ("run", "strategies")
+
+
+class CLIError(Exception):
+    """An error the CLI reports as one line, without a traceback."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="hqp-compare",
+        description="Compare prioritized IK strategies under joint-velocity limits.",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for name in COMMANDS:
+        importlib.import_module(f"{__name__}.{name}").add_parser(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``hqp-compare`` console script."""
+    from ..problem import ProblemError
+    from ..scenario.errors import ScenarioError
+    from ..strategies.registry import StrategyError
+
+    args = build_parser().parse_args(argv)
+    warnings.simplefilter("default")
+    try:
+        return int(args.func(args) or 0)
+    except (CLIError, ScenarioError, StrategyError, ProblemError, FileNotFoundError) as exc:
+        print(f"hqp-compare {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"hqp-compare {args.command}: interrupted; finished results are kept", file=sys.stderr)
+        return 130

@@ -1,0 +1,133 @@
+"""``hqp-compare run``: run a scenario file into a results folder."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shlex
+from pathlib import Path
+
+import pandas as pd
+
+from . import CLIError
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser(
+        "run",
+        help="run a scenario (one case or a random suite) and write tables, report, figures",
+        description="Run every selected strategy on every case of SCENARIO into --out. "
+        "Finished runs are saved at once; rerunning the same command resumes.",
+    )
+    p.add_argument("scenario", type=Path, help="scenario file (TOML), e.g. scenarios/paper.toml")
+    p.add_argument("--out", type=Path, required=True, help="results folder")
+    p.add_argument("--strategies", help="comma-separated labels to run (default: all in the file)")
+    p.add_argument(
+        "--strategy",
+        action="append",
+        default=[],
+        metavar="SPEC",
+        help="add a strategy: a registered name, 'file.py:Class' or 'module:Class', "
+        "optionally followed by key=value parameters, e.g. \"mine.py:Mine gain=2\" (repeatable)",
+    )
+    p.add_argument("--cases", type=int, help="number of cases of a random suite")
+    p.add_argument("--seed", type=int, help="seed of a random suite")
+    p.add_argument("--case", action="append", metavar="ID", help="run only this case (repeatable)")
+    p.add_argument("--jobs", type=int, default=None, help="worker processes (default: all CPUs)")
+    p.add_argument("--rerun", action="store_true", help="recompute runs already saved")
+    traces = p.add_mutually_exclusive_group()
+    traces.add_argument("--traces", dest="traces", action="store_true", default=None,
+                        help="save time histories (default for single-case scenarios)")  # fmt: skip
+    traces.add_argument("--no-traces", dest="traces", action="store_false",
+                        help="do not save time histories")  # fmt: skip
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def parse_strategy_arg(text: str):
+    """``"SPEC k=v k=v"`` to a :class:`StrategySpec` (values parsed as JSON where they can be)."""
+    from ..scenario import StrategySpec
+
+    words = shlex.split(text)
+    if not words:
+        raise CLIError("--strategy needs a name or spec")
+    params: dict[str, object] = {}
+    for word in words[1:]:
+        key, sep, raw = word.partition("=")
+        if not sep or not key:
+            raise CLIError(f"--strategy {text!r}: parameter {word!r} must look like key=value")
+        try:
+            params[key] = json.loads(raw)
+        except json.JSONDecodeError:
+            params[key] = raw
+    return StrategySpec(label=words[0], name=words[0], params=params)
+
+
+def _check_resume(out: Path, summary: dict) -> None:
+    manifest = out / "manifest.json"
+    if not manifest.is_file():
+        return
+    old = json.loads(manifest.read_text()).get("scenario") or {}
+    for key in ("sha256", "seed", "cases"):
+        if old.get(key) != summary.get(key):
+            raise CLIError(
+                f"{out} holds results of another scenario or suite size ({key}: "
+                f"{old.get(key)!r} there, {summary.get(key)!r} now); use another --out "
+                "or delete the folder"
+            )
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..reporting import build_manifest, plot_paper_figures, write_manifest, write_run_report
+    from ..runner import ResultStore, run_scenario
+    from ..runner.store import atomic_write
+    from ..scenario import load_scenario, scenario_summary
+
+    if args.jobs is not None and args.jobs < 1:
+        raise CLIError(f"--jobs must be >= 1, got {args.jobs}")
+    scenario = load_scenario(args.scenario, cases=args.cases, seed=args.seed)
+    for text in args.strategy:
+        spec = parse_strategy_arg(text)
+        if spec.label in {s.label for s in scenario.strategies}:
+            raise CLIError(f"--strategy {spec.label!r} is already in {args.scenario.name}")
+        spec.build()  # fail now, with the registry's message, not in a worker
+        scenario.strategies.append(spec)
+    selected = args.strategies.split(",") if args.strategies else None
+    single = len(scenario.cases) == 1
+    keep_traces = single if args.traces is None else args.traces
+    out: Path = args.out
+    summary = scenario_summary(scenario)
+    _check_resume(out, summary)
+    out.mkdir(parents=True, exist_ok=True)
+    manifest = build_manifest(summary, jobs=args.jobs, traces=keep_traces,
+                              strategies_selected=selected, cases_selected=args.case)  # fmt: skip
+    write_manifest(out, manifest)
+    record = run_scenario(
+        scenario, out, jobs=args.jobs, rerun=args.rerun, strategies=selected,
+        case_ids=args.case, keep_traces=keep_traces, progress=not args.no_progress,
+    )  # fmt: skip
+    store = ResultStore(out)
+    tasks, runs = store.tables()
+    atomic_write(out / "tasks.csv", lambda tmp: tasks.to_csv(tmp, index=False))
+    atomic_write(out / "runs.csv", lambda tmp: runs.to_csv(tmp, index=False))
+    figures: list[str] = []
+    if keep_traces:
+        traces = store.traces()
+        if not traces.empty:
+            atomic_write(out / "traces.parquet", lambda tmp: traces.to_parquet(tmp, index=False))
+            if single:
+                names = [t.name for t in scenario.cases[0].tasks]
+                written = plot_paper_figures(traces, names, out / "figures")
+                figures = [str(p.relative_to(out)) for p in written]
+    write_run_report(out, tasks, runs, manifest, figures)
+    print(
+        f"{record.done} run(s) done, {record.skipped} already saved, {record.failed} failed, "
+        f"in {record.wall_time:.1f} s -> {out}"
+    )
+    if single:
+        view = tasks.pivot(index="strategy", columns="priority", values="convergence_time")
+        view.columns = [f"t_conv task {c} [s]" for c in view.columns]
+        view = view.join(runs.set_index("strategy")[["step_time_median_us", "failed_steps"]])
+        with pd.option_context("display.width", 200):
+            print(view.to_string(float_format=lambda x: f"{x:.4g}"))
+    return 1 if record.failed else 0

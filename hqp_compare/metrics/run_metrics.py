@@ -1,0 +1,103 @@
+"""Per-task and per-run metrics of one :class:`~hqp_compare.simulation.Trace`.
+
+Per task ``k`` (tolerance ``tol_k``):
+
+- ``convergence_time``: earliest ``t_i`` with ``||e_k(t_j)|| <= tol_k`` for every ``j >= i``
+  (NaN and ``converged = False`` if the final error is above ``tol_k``);
+- ``final_error`` = ``||e_k(t_N)||``; ``iae`` = ``sum_i ||e_k(t_i)|| T``;
+- ``rise_steps``: steps with ``||e_k|| > tol_k`` whose continuous-time rate
+  ``d||e_k||/dt`` under the applied command exceeds ``rise_tol * ||v_k||`` (a relative
+  round-off guard), not differences of ``e_k`` between steps;
+- ``inversion_steps``: rise steps of task ``k`` during which some lower-priority task's error
+  falls (rate below ``-rise_tol * ||v_j||``);
+- ``direction_error`` (mean) and ``direction_error_max`` [rad]: angle between ``J_k qdot`` and
+  ``v_k`` over the steps with ``||e_k|| > tol_k`` (steps where either is zero are left out).
+
+Per run: ``max_bound_violation`` = max over steps and joints of the distance of ``qdot`` outside
+``[lower, upper]``; ``saturated_fraction`` = share of steps with a joint at (or beyond) a bound;
+strategy step time median and p99 [us]; ``failed_steps`` (strategy fallbacks).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..simulation.clik import Trace
+
+#: Relative tolerance of the rise test: a rate counts only above ``rise_tol * ||v_k||``.
+RISE_TOL = 1e-6
+#: A joint is at a bound when within ``SATURATION_TOL * (1 + |bound|)`` of it.
+SATURATION_TOL = 1e-9
+
+TASK_COLUMNS = [
+    "case", "strategy", "task", "priority", "converged", "convergence_time", "final_error",
+    "iae", "rise_steps", "inversion_steps", "direction_error", "direction_error_max",
+]  # fmt: skip
+RUN_COLUMNS = [
+    "case", "strategy", "status", "steps", "max_bound_violation", "saturated_fraction",
+    "step_time_median_us", "step_time_p99_us", "failed_steps", "error",
+]  # fmt: skip
+
+
+def convergence_index(error_norm: np.ndarray, tol: float) -> int | None:
+    """First sample index after which ``error_norm <= tol`` holds to the end, or None."""
+    above = np.flatnonzero(error_norm > tol)
+    if above.size == 0:
+        return 0
+    last = int(above[-1])
+    return None if last == error_norm.size - 1 else last + 1
+
+
+def task_metrics(trace: Trace, rise_tol: float = RISE_TOL) -> list[dict[str, object]]:
+    """One row per task of ``trace`` with the columns of :data:`TASK_COLUMNS`."""
+    dt = float(trace.t[1] - trace.t[0]) if trace.t.size > 1 else 0.0
+    active = trace.error_norm[:-1] > trace.tolerances  # (N, p): task not yet within tolerance
+    guard = rise_tol * trace.task_velocity_norm + 1e-12
+    rising = (trace.error_rate > guard) & active
+    falling = trace.error_rate < -guard
+    rows = []
+    p = len(trace.task_names)
+    for k, name in enumerate(trace.task_names):
+        idx = convergence_index(trace.error_norm[:, k], trace.tolerances[k])
+        lower_falls = falling[:, k + 1 :].any(axis=1) if k + 1 < p else np.zeros(len(rising), bool)
+        angles = trace.direction_error[active[:, k], k]
+        angles = angles[np.isfinite(angles)]
+        rows.append(
+            {
+                "case": trace.case_id,
+                "strategy": trace.strategy,
+                "task": name,
+                "priority": k + 1,
+                "converged": idx is not None,
+                "convergence_time": float(trace.t[idx]) if idx is not None else np.nan,
+                "final_error": float(trace.error_norm[-1, k]),
+                "iae": float(trace.error_norm[:-1, k].sum() * dt),
+                "rise_steps": int(rising[:, k].sum()),
+                "inversion_steps": int((rising[:, k] & lower_falls).sum()),
+                "direction_error": float(angles.mean()) if angles.size else np.nan,
+                "direction_error_max": float(angles.max()) if angles.size else np.nan,
+            }
+        )
+    return rows
+
+
+def run_metrics(trace: Trace) -> dict[str, object]:
+    """One row for the run with the columns of :data:`RUN_COLUMNS`."""
+    lo, hi, u = trace.lower, trace.upper, trace.qdot
+    violation = np.maximum(np.maximum(u - hi, lo - u), 0.0)
+    at_bound = (u >= hi - SATURATION_TOL * (1 + np.abs(hi))) | (
+        u <= lo + SATURATION_TOL * (1 + np.abs(lo))
+    )
+    us = trace.step_time * 1e6
+    return {
+        "case": trace.case_id,
+        "strategy": trace.strategy,
+        "status": "ok",
+        "steps": int(u.shape[0]),
+        "max_bound_violation": float(violation.max()) if violation.size else 0.0,
+        "saturated_fraction": float(at_bound.any(axis=1).mean()) if u.size else 0.0,
+        "step_time_median_us": float(np.median(us)) if us.size else np.nan,
+        "step_time_p99_us": float(np.percentile(us, 99)) if us.size else np.nan,
+        "failed_steps": int(trace.failed.sum()),
+        "error": "; ".join(trace.messages),
+    }

@@ -1,0 +1,53 @@
+"""Markdown reports with one-line table titles, so two reports diff cleanly."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pandas as pd
+
+from ..runner.store import atomic_write_text
+
+
+def markdown_table(frame: pd.DataFrame, floatfmt: str = ".4g") -> str:
+    """A DataFrame as a GitHub Markdown table (no index)."""
+    return frame.to_markdown(index=False, floatfmt=floatfmt)
+
+
+def _versions_line(manifest: dict) -> str:
+    v = manifest.get("versions", {})
+    keys = ("hqp_compare", "numpy", "qpsolvers", "daqp", "proxsuite", "osqp", "cvxpy")
+    return ", ".join(f"{k} {v[k]}" for k in keys if v.get(k))
+
+
+def write_run_report(
+    out: Path, tasks: pd.DataFrame, runs: pd.DataFrame, manifest: dict, figures: list[str]
+) -> Path:
+    """Write ``out/report.md``: header (what, versions, date), the two tables, the figures."""
+    scenario = manifest.get("scenario") or {}
+    machine = manifest.get("machine", {})
+    lines = [
+        f"# hqp_compare report: {scenario.get('name', out.name)}",
+        "",
+        f"- scenario: `{scenario.get('file')}` (sha256 {str(scenario.get('sha256'))[:12]}), "
+        f"{scenario.get('cases')} case(s), strategies: "
+        + ", ".join(s["label"] for s in scenario.get("strategies", [])),
+        f"- settings: {scenario.get('settings')}",
+        f"- date: {manifest.get('created')}; machine: {machine.get('cpu')}, "
+        f"{machine.get('cores')} cores",
+        f"- versions: {_versions_line(manifest)}",
+        "",
+        "## Per-task metrics (times in s, errors in task units, angles in rad)",
+        "",
+        markdown_table(tasks),
+        "",
+        "## Per-run metrics (step times of the strategy alone, in microseconds)",
+        "",
+        markdown_table(runs),
+        "",
+    ]
+    if figures:
+        lines += ["## Figures", ""] + [f"![{Path(f).stem}]({f})" for f in figures] + [""]
+    path = out / "report.md"
+    atomic_write_text(path, "\n".join(lines))
+    return path

@@ -1,0 +1,100 @@
+"""Durable per-run results: one JSON file per (case, strategy), written atomically.
+
+Layout of a results folder::
+
+    DIR/runs/<case>/<strategy>.json       metrics of one run (written as soon as it is done)
+    DIR/traces/<case>/<strategy>.parquet  its time history, when traces are kept
+    DIR/tasks.csv, DIR/runs.csv           the tables, rebuilt from runs/ at the end
+    DIR/manifest.json                     versions, machine, scenario and settings
+
+A file is written to a temporary name in the same folder and renamed over the target, so an
+interrupted run never leaves a half-written file; what is finished stays finished.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+
+import pandas as pd
+
+from ..metrics import RUN_COLUMNS, TASK_COLUMNS
+
+
+def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
+    """Call ``write(tmp)`` then rename ``tmp`` over ``path`` (same folder, so atomic)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    try:
+        write(Path(tmp))
+        with open(tmp, "rb") as fh:
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` atomically."""
+    atomic_write(path, lambda tmp: tmp.write_text(text))
+
+
+def safe_name(label: str) -> str:
+    """A file-name-safe form of a case id or strategy label (injective for safe inputs)."""
+    return re.sub(r"[^A-Za-z0-9_.-]", lambda m: f"%{ord(m.group()):02x}", label)
+
+
+class ResultStore:
+    """The results folder of a scenario run."""
+
+    def __init__(self, root: str | Path) -> None:
+        self.root = Path(root)
+
+    def run_path(self, case_id: str, label: str) -> Path:
+        return self.root / "runs" / safe_name(case_id) / f"{safe_name(label)}.json"
+
+    def trace_path(self, case_id: str, label: str) -> Path:
+        return self.root / "traces" / safe_name(case_id) / f"{safe_name(label)}.parquet"
+
+    def is_done(self, case_id: str, label: str) -> bool:
+        return self.run_path(case_id, label).is_file()
+
+    def save(self, record: dict) -> None:
+        """Write one run's record (``case``, ``strategy``, ``run`` row, ``tasks`` rows)."""
+        atomic_write_text(
+            self.run_path(record["case"], record["strategy"]),
+            json.dumps(record, indent=1, sort_keys=True, allow_nan=True),
+        )
+
+    def save_trace(self, case_id: str, label: str, frame: pd.DataFrame) -> None:
+        atomic_write(self.trace_path(case_id, label), lambda tmp: frame.to_parquet(tmp))
+
+    def records(self) -> list[dict]:
+        """All finished run records, sorted by (case, strategy)."""
+        out = [json.loads(p.read_text()) for p in sorted((self.root / "runs").glob("*/*.json"))]
+        return sorted(out, key=lambda r: (r["case"], r["strategy"]))
+
+    def tables(self) -> tuple[pd.DataFrame, pd.DataFrame]:
+        """The per-task and per-run tables, sorted for stable diffs."""
+        records = self.records()
+        tasks = pd.DataFrame(
+            [row for r in records for row in r["tasks"]], columns=TASK_COLUMNS
+        ).sort_values(["case", "strategy", "priority"], ignore_index=True)
+        runs = pd.DataFrame([r["run"] for r in records], columns=RUN_COLUMNS).sort_values(
+            ["case", "strategy"], ignore_index=True
+        )
+        tasks["converged"] = tasks["converged"].astype(bool)
+        return tasks, runs
+
+    def traces(self) -> pd.DataFrame:
+        """All saved traces, concatenated (long over steps, wide over joints and tasks)."""
+        files = sorted((self.root / "traces").glob("*/*.parquet"))
+        if not files:
+            return pd.DataFrame()
+        return pd.concat([pd.read_parquet(f) for f in files], ignore_index=True)

@@ -1,0 +1,5 @@
+"""Errors raised while reading scenario files."""
+
+
+class ScenarioError(ValueError):
+    """A scenario file is malformed; the message names the file and the key."""

@@ -1,0 +1,319 @@
+"""Read and validate scenario files (TOML).
+
+A scenario file holds either one case (sections ``[robot]``, ``[limits]``, ``[[tasks]]``) or a
+random suite (section ``[random]``, see :mod:`.random_suite`), plus the strategies to compare::
+
+    [scenario]            name, description
+    [simulation]          dt [s], horizon [s], tolerance (default task tolerance)
+    [robot]               link_lengths [m], q0 [rad]
+    [limits]              lower, upper [rad/s]: a number or one per joint
+    [[tasks]]             kind, name, link, target, gain, tolerance, target_velocity
+    [[strategies]]        name, label, params = { ... }
+
+Every error names the file and the key, e.g. ``paper.toml: [[tasks]][2].target: ...``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import sys
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..kinematics import TASK_KINDS, PlanarArm, make_task
+from ..simulation.case import Case
+from .errors import ScenarioError
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+
+@dataclass(frozen=True)
+class StrategySpec:
+    """A strategy to run: registry ``name`` (or ad hoc spec), parameters, and a unique label."""
+
+    label: str
+    name: str
+    params: dict[str, object] = field(default_factory=dict)
+
+    def build(self):
+        """Instantiate the strategy."""
+        from ..strategies.registry import get_strategy
+
+        return get_strategy(self.name, **self.params)
+
+
+@dataclass
+class Scenario:
+    """A validated scenario file.
+
+    Attributes
+    ----------
+    cases
+        The cases to run (one for a case file; ``count`` generated ones for a random suite).
+    strategies
+        What to compare on every case.
+    seed
+        Random seed of a suite (None for a case file).
+    """
+
+    name: str
+    description: str
+    path: Path
+    text: str
+    strategies: list[StrategySpec]
+    cases: list[Case]
+    seed: int | None = None
+    settings: dict[str, object] = field(default_factory=dict)
+
+    @property
+    def sha256(self) -> str:
+        """Hash of the file's content (recorded in manifests)."""
+        return hashlib.sha256(self.text.encode()).hexdigest()
+
+
+class Section:
+    """A TOML table being validated; every error names the file and the key path."""
+
+    def __init__(self, file: str, where: str, table: object) -> None:
+        self.file, self.where = file, where
+        if not isinstance(table, Mapping):
+            self.fail(f"must be a table, got {type(table).__name__}")
+        self.table = dict(table)
+
+    def fail(self, message: str, key: str | None = None):
+        where = f"{self.where}.{key}" if key else self.where
+        raise ScenarioError(f"{self.file}: {where}: {message}")
+
+    def only(self, *allowed: str) -> None:
+        unknown = sorted(set(self.table) - set(allowed))
+        if unknown:
+            self.fail(f"unknown key(s) {unknown}; allowed keys: {sorted(allowed)}")
+
+    def has(self, key: str) -> bool:
+        return key in self.table
+
+    def sub(self, key: str, required: bool = True) -> Section | None:
+        if key not in self.table:
+            if required:
+                self.fail(f"missing section [{key}]")
+            return None
+        return Section(self.file, f"[{key}]" if self.where == "" else f"{self.where}.{key}",
+                       self.table[key])  # fmt: skip
+
+    def number(self, key, default=None, *, positive=False, nonneg=False, integer=False):
+        value = self.table.get(key, default)
+        if value is None:
+            self.fail("is required", key)
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            self.fail(f"must be a number, got {value!r}", key)
+        if integer and not float(value).is_integer():
+            self.fail(f"must be an integer, got {value!r}", key)
+        if not math.isfinite(value):
+            self.fail(f"must be finite, got {value!r}", key)
+        if positive and value <= 0:
+            self.fail(f"must be > 0, got {value!r}", key)
+        if nonneg and value < 0:
+            self.fail(f"must be >= 0, got {value!r}", key)
+        return int(value) if integer else float(value)
+
+    def string(self, key, default=None, choices=None) -> str:
+        value = self.table.get(key, default)
+        if not isinstance(value, str) or not value:
+            self.fail(f"must be a non-empty string, got {value!r}", key)
+        if choices is not None and value not in choices:
+            self.fail(f"must be one of {sorted(choices)}, got {value!r}", key)
+        return value
+
+    def vector(self, key, size=None, default=None, *, positive=False, allow_scalar=False):
+        value = self.table.get(key, default)
+        if value is None:
+            self.fail("is required", key)
+        if allow_scalar and isinstance(value, (int, float)) and not isinstance(value, bool):
+            value = [value] * (size or 1)
+        if not isinstance(value, list) or not all(
+            isinstance(x, (int, float)) and not isinstance(x, bool) for x in value
+        ):
+            self.fail(f"must be a list of numbers, got {value!r}", key)
+        arr = np.array(value, dtype=float)
+        if size is not None and arr.size != size:
+            self.fail(f"must have {size} values (one per joint or task dimension), "
+                      f"got {arr.size}", key)  # fmt: skip
+        if arr.size == 0:
+            self.fail("must not be empty", key)
+        if not np.all(np.isfinite(arr)):
+            self.fail(f"must be finite, got {value!r}", key)
+        if positive and np.any(arr <= 0):
+            self.fail(f"must be > 0, got {value!r}", key)
+        return arr
+
+    def tables(self, key, required=True) -> list[Section]:
+        value = self.table.get(key)
+        if value is None:
+            if required:
+                self.fail(f"missing [[{key}]] entries")
+            return []
+        if not isinstance(value, list) or not value:
+            self.fail(f"[[{key}]] must be a non-empty array of tables")
+        return [Section(self.file, f"[[{key}]][{i + 1}]", t) for i, t in enumerate(value)]
+
+
+def parse_strategies(root: Section) -> list[StrategySpec]:
+    """The ``[[strategies]]`` entries, with unique labels and checked names and parameters."""
+    from ..strategies.registry import StrategyError, get_strategy
+
+    specs = []
+    for entry in root.tables("strategies"):
+        entry.only("name", "label", "params")
+        name = entry.string("name")
+        label = entry.string("label", default=name)
+        params = entry.table.get("params", {})
+        if not isinstance(params, Mapping):
+            entry.fail(f"must be a table, got {params!r}", "params")
+        try:
+            get_strategy(name, **params)
+        except (StrategyError, ValueError, TypeError) as exc:
+            entry.fail(str(exc), "name")
+        specs.append(StrategySpec(label=label, name=name, params=dict(params)))
+    labels = [s.label for s in specs]
+    duplicated = sorted({x for x in labels if labels.count(x) > 1})
+    if duplicated:
+        root.fail(f"duplicate strategy labels {duplicated}: give each entry a distinct `label`",
+                  "strategies")  # fmt: skip
+    return specs
+
+
+def parse_tasks(root: Section, arm: PlanarArm, default_tol: float) -> list:
+    """The ``[[tasks]]`` entries, built on ``arm``."""
+    tasks = []
+    names = set()
+    for i, entry in enumerate(root.tables("tasks")):
+        entry.only("kind", "name", "link", "target", "gain", "tolerance", "target_velocity")
+        kind = entry.string("kind", choices=TASK_KINDS)
+        params: dict[str, object] = {}
+        if kind != "posture":
+            link = entry.number("link", default=arm.n, integer=True)
+            if not 1 <= link <= arm.n:
+                entry.fail(f"must be in 1..{arm.n} (the arm has {arm.n} links), got {link}",
+                           "link")  # fmt: skip
+            params["link"] = link
+        elif entry.has("link"):
+            entry.fail("posture tasks act on all joints: remove `link`", "link")
+        dim = {"position": 2, "orientation": 1, "posture": arm.n}[kind]
+        name = entry.string("name", default=f"{kind}{i + 1}")
+        if name in names:
+            entry.fail(f"duplicate task name {name!r}", "name")
+        names.add(name)
+        target = entry.vector("target", size=dim, allow_scalar=dim == 1)
+        rate = entry.vector("target_velocity", size=dim, default=[0.0] * dim, allow_scalar=dim == 1)
+        gain = entry.number("gain", positive=True)
+        tol = entry.number("tolerance", default=default_tol, positive=True)
+        tasks.append(make_task(arm, kind, name=name, target=target, gain=gain, tolerance=tol,
+                               target_velocity=rate, **params))  # fmt: skip
+    return tasks
+
+
+def parse_limits(section: Section, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """``lower``/``upper`` joint-velocity bounds; ``lower < 0 < upper`` is required."""
+    section.only("lower", "upper")
+    lower = section.vector("lower", size=n, allow_scalar=True)
+    upper = section.vector("upper", size=n, allow_scalar=True)
+    if np.any(lower >= 0):
+        section.fail(f"must be negative for every joint (got {lower.tolist()})", "lower")
+    if np.any(upper <= 0):
+        section.fail(f"must be positive for every joint (got {upper.tolist()})", "upper")
+    return lower, upper
+
+
+def load_scenario(path: str | Path, cases: int | None = None, seed: int | None = None) -> Scenario:
+    """Read, validate and expand a scenario file.
+
+    Parameters
+    ----------
+    path
+        The TOML file.
+    cases, seed
+        For a random suite: number of cases and seed, overriding the file's values.
+
+    Raises
+    ------
+    ScenarioError
+        With the file and key of the first problem found.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ScenarioError(f"{path}: no such scenario file")
+    text = path.read_text()
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{path}: not valid TOML: {exc}") from None
+    root = Section(path.name, "", data)
+    is_random = root.has("random")
+    root.only("scenario", "simulation", "strategies",
+              *(("random",) if is_random else ("robot", "limits", "tasks")))  # fmt: skip
+    meta = root.sub("scenario", required=False) or Section(path.name, "[scenario]", {})
+    meta.only("name", "description")
+    sim = root.sub("simulation")
+    sim.only("dt", "horizon", "tolerance")
+    dt = sim.number("dt", positive=True)
+    horizon = sim.number("horizon", positive=True)
+    if horizon < dt:
+        sim.fail(f"must be at least one step (dt={dt}), got {horizon}", "horizon")
+    tol = sim.number("tolerance", default=1e-3, positive=True)
+    strategies = parse_strategies(root)
+    scenario = Scenario(
+        name=meta.string("name", default=path.stem),
+        description=str(meta.table.get("description", "")),
+        path=path,
+        text=text,
+        strategies=strategies,
+        cases=[],
+        settings={"dt": dt, "horizon": horizon, "tolerance": tol},
+    )
+    if is_random:
+        from .random_suite import build_random_cases
+
+        scenario.cases, scenario.seed, extra = build_random_cases(
+            root.sub("random"), dt=dt, horizon=horizon, tolerance=tol, cases=cases, seed=seed
+        )
+        scenario.settings.update(extra)
+        return scenario
+    if cases is not None or seed is not None:
+        raise ScenarioError(f"{path.name}: --cases and --seed apply to random suites only "
+                            "(this file has no [random] section)")  # fmt: skip
+    robot = root.sub("robot")
+    robot.only("link_lengths", "q0")
+    lengths = robot.vector("link_lengths", positive=True)
+    arm = PlanarArm(lengths)
+    q0 = robot.vector("q0", size=arm.n)
+    lower, upper = parse_limits(root.sub("limits"), arm.n)
+    tasks = parse_tasks(root, arm, tol)
+    scenario.cases = [Case(id=scenario.name, arm=arm, q0=q0, tasks=tasks, lower=lower,
+                           upper=upper, dt=dt, horizon=horizon)]  # fmt: skip
+    return scenario
+
+
+def scenario_summary(scenario: Scenario) -> dict[str, object]:
+    """JSON-ready description of a scenario for manifests."""
+    return json.loads(
+        json.dumps(
+            {
+                "name": scenario.name,
+                "file": str(scenario.path),
+                "sha256": scenario.sha256,
+                "seed": scenario.seed,
+                "settings": scenario.settings,
+                "strategies": [vars(s) for s in scenario.strategies],
+                "cases": len(scenario.cases),
+            },
+            default=str,
+        )
+    )

@@ -1,0 +1,50 @@
+"""The Strategy interface: one class per strategy, one instance per run."""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from typing import ClassVar
+
+from ..problem import StepProblem, StepResult
+
+
+class Strategy(ABC):
+    """Maps a :class:`~hqp_compare.StepProblem` to a joint-velocity command.
+
+    Subclasses set the class attributes below, take their parameters as keyword arguments of
+    ``__init__`` (validated there, eagerly), and implement :meth:`solve`. A strategy that keeps
+    state between steps (warm starts, persistent solver objects) resets it in :meth:`reset`,
+    which the simulator calls at the start of every run.
+
+    Attributes
+    ----------
+    name
+        Registry name, e.g. ``"alpha"``.
+    description
+        One line shown by ``hqp-compare strategies``.
+    strict_priority
+        True when a lower-priority task can never change what a higher one achieves (the
+        contract tests then check it).
+    respects_bounds
+        True when every command lies in the joint-velocity box.
+    """
+
+    name: ClassVar[str] = ""
+    description: ClassVar[str] = ""
+    strict_priority: ClassVar[bool] = False
+    respects_bounds: ClassVar[bool] = True
+
+    @abstractmethod
+    def solve(self, problem: StepProblem) -> StepResult:
+        """Joint-velocity command for one step."""
+
+    def reset(self) -> None:
+        """Forget any state kept from previous steps (no-op for stateless strategies)."""
+
+    def params(self) -> dict[str, object]:
+        """Parameters of this instance, recorded in manifests."""
+        return {}
+
+    def __repr__(self) -> str:
+        args = ", ".join(f"{k}={v!r}" for k, v in self.params().items())
+        return f"{type(self).__name__}({args})"

@@ -1,0 +1,20 @@
+"""``clip``: the paper's eq. (6) saturated joint by joint (paper Figs. 3-4)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..problem import StepProblem, StepResult
+from .projection import ProjectionStrategy
+from .registry import register_strategy
+
+
+@register_strategy
+class Clip(ProjectionStrategy):
+    """``qdot = clamp(sum_k qdot_k, lower, upper)`` componentwise."""
+
+    name = "clip"
+    description = "eq. 6 clamped joint by joint: naive saturation, breaks priorities"
+
+    def combine(self, contributions: list[np.ndarray], problem: StepProblem) -> StepResult:
+        return StepResult(qdot=np.clip(np.sum(contributions, axis=0), problem.lower, problem.upper))

@@ -1,0 +1,101 @@
+"""``hqp-compare`` end to end, and the errors promised for bad scenario files."""
+
+import json
+import re
+import subprocess
+import sys
+
+import pandas as pd
+import pytest
+from conftest import PAPER, short_paper
+
+from hqp_compare.cli import main
+
+
+def test_run_writes_every_output(tmp_path, capsys):
+    out = tmp_path / "out"
+    code = main(["run", str(short_paper(tmp_path)), "--out", str(out), "--jobs", "2",
+                 "--no-progress"])  # fmt: skip
+    assert code == 0
+    tasks = pd.read_csv(out / "tasks.csv")
+    runs = pd.read_csv(out / "runs.csv")
+    assert set(runs["strategy"]) == {"unconstrained", "clip", "uniform", "alpha", "hqp"}
+    assert len(tasks) == 15 and {"convergence_time", "rise_steps", "inversion_steps",
+                                 "direction_error"} <= set(tasks.columns)  # fmt: skip
+    assert {"max_bound_violation", "saturated_fraction", "step_time_median_us",
+            "step_time_p99_us", "failed_steps"} <= set(runs.columns)  # fmt: skip
+    traces = pd.read_parquet(out / "traces.parquet")
+    assert len(traces) == 5 * 51 and "qdot_6" in traces and "scale_3" in traces
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["versions"]["qpsolvers"] and manifest["scenario"]["sha256"]
+    assert manifest["machine"]["cores"] >= 1
+    report = (out / "report.md").read_text()
+    assert "## Per-task metrics" in report and "| alpha" in report and "numpy" in report
+    for name in ("errors", "errors_by_task", "joint_velocities", "scales"):
+        assert (out / "figures" / f"{name}.png").stat().st_size > 1000
+    assert "t_conv task 1" in capsys.readouterr().out
+
+
+def test_rerun_resumes_and_select(tmp_path):
+    out = tmp_path / "out"
+    scenario = str(short_paper(tmp_path))
+    main(["run", scenario, "--out", str(out), "--strategies", "alpha", "--jobs", "1",
+          "--no-progress"])  # fmt: skip
+    first = (out / "runs" / "paper" / "alpha.json").stat().st_mtime_ns
+    assert not (out / "runs" / "paper" / "clip.json").exists()
+    main(["run", scenario, "--out", str(out), "--strategies", "alpha,clip", "--jobs", "1",
+          "--no-progress"])  # fmt: skip
+    assert (out / "runs" / "paper" / "alpha.json").stat().st_mtime_ns == first  # not recomputed
+    assert set(pd.read_csv(out / "runs.csv")["strategy"]) == {"alpha", "clip"}
+
+
+def test_strategies_verb_lists_builtins(capsys):
+    assert main(["strategies"]) == 0
+    out = capsys.readouterr().out
+    for name in ("alpha", "clip", "uniform", "unconstrained", "hqp"):
+        assert name in out
+
+
+def test_help_on_every_verb():
+    from hqp_compare.cli import COMMANDS
+
+    for verb in COMMANDS:
+        res = subprocess.run([sys.executable, "-m", "hqp_compare", verb, "--help"],
+                             capture_output=True, text=True)  # fmt: skip
+        assert res.returncode == 0 and "usage: hqp-compare" in res.stdout, verb
+
+
+BAD = [
+    ("horizon = 1.5", "horizon = 1.5\nspeed = 3", r"\[simulation\]: unknown key\(s\) \['speed'\]"),
+    ("target = [3.0, 2.0]", "target = [3.0, 2.0, 1.0]", r"\[\[tasks\]\]\[1\]\.target: must have 2"),
+    ("upper = 10.0", "upper = -10.0", r"\[limits\]\.upper: must be positive"),
+    ("gain = 50.0", "gain = nan", r"\[\[tasks\]\]\[1\]\.gain: must be finite"),
+    ("q0 = [1.5707963267948966, -0.4, -0.4, -0.4, -0.4, -0.4]", "q0 = [0.0, 0.0]",
+     r"\[robot\]\.q0: must have 6 values"),
+    ('name = "hqp"', 'name = "hqp"\nparams = { solver = "nosuch" }', r"QP solver 'nosuch'"),
+    ('name = "alpha"', 'name = "alfa"', r"unknown strategy 'alfa'.*available: .*alpha"),
+    ('kind = "position"\ntarget = [3.0', 'kind = "pose"\ntarget = [3.0',
+     r"\[\[tasks\]\]\[1\]\.kind: must be one of"),
+    ("dt = 0.001", "dt = 0.001 0.1", "not valid TOML"),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize("old, new, message", BAD)
+def test_bad_scenario_files_give_clear_errors(tmp_path, capsys, old, new, message):
+    text = PAPER.read_text()
+    assert old in text
+    bad = tmp_path / "bad.toml"
+    bad.write_text(text.replace(old, new, 1))
+    assert main(["run", str(bad), "--out", str(tmp_path / "o"), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert "bad.toml" in err
+    assert re.search(message, err), err
+    assert "Traceback" not in err
+
+
+def test_missing_file_and_bad_args(tmp_path, capsys):
+    assert main(["run", str(tmp_path / "nope.toml"), "--out", str(tmp_path)]) == 2
+    assert "no such scenario file" in capsys.readouterr().err
+    assert main(["run", str(PAPER), "--out", str(tmp_path), "--jobs", "0"]) == 2
+    assert main(["run", str(PAPER), "--out", str(tmp_path), "--strategies", "nope"]) == 2
+    assert "nope" in capsys.readouterr().err

@@ -1,0 +1,64 @@
+import numpy as np
+
+from hqp_compare.linalg import (
+    damped_pinv,
+    max_feasible_scale,
+    null_projector,
+    null_space_basis,
+    row_space_basis,
+)
+
+
+def test_damped_pinv_is_exact_away_from_singularities(rng):
+    for _ in range(50):
+        J = rng.normal(size=(int(rng.integers(1, 4)), 6))
+        np.testing.assert_allclose(damped_pinv(J), np.linalg.pinv(J), atol=1e-10)
+
+
+def test_damped_pinv_is_damped_least_squares_near_singularity():
+    # J with singular values 1 and 1e-4 (< threshold 1e-2): lambda^2 = (1 - 1e-4) * damping^2
+    U, V = np.eye(2), np.eye(3)[:2]
+    s = np.array([1.0, 1e-4])
+    J = U @ np.diag(s) @ V
+    damping, threshold = 1e-2, 1e-2
+    lam2 = (1 - (1e-4 / threshold) ** 2) * damping**2
+    expected = J.T @ np.linalg.inv(J @ J.T + lam2 * np.eye(2))  # closed form of DLS
+    np.testing.assert_allclose(damped_pinv(J, damping, threshold), expected, atol=1e-12)
+    assert np.abs(damped_pinv(J)).max() < 1.0 / (2 * np.sqrt(lam2)) + 1e-9  # bounded gain
+
+
+def test_rank_deficient_pinv_and_projectors(rng):
+    a = rng.normal(size=5)
+    J = np.vstack((a, 2 * a, np.zeros(5)))  # rank 1
+    P = null_projector(J)
+    np.testing.assert_allclose(P @ P, P, atol=1e-12)
+    np.testing.assert_allclose(J @ P, 0, atol=1e-12)
+    assert np.isclose(np.trace(P), 4)
+    Z = null_space_basis(J)
+    assert Z.shape == (5, 4)
+    np.testing.assert_allclose(Z.T @ Z, np.eye(4), atol=1e-12)
+    assert row_space_basis(J).shape == (1, 5)
+    assert np.all(np.isfinite(damped_pinv(J)))
+
+
+def brute_force_scale(u, lo, hi, grid=200_001):
+    betas = np.linspace(0, 1, grid)[1:]
+    ok = np.all((betas[:, None] * u >= lo - 1e-12) & (betas[:, None] * u <= hi + 1e-12), axis=1)
+    return betas[ok].max() if ok.any() else 0.0
+
+
+def test_max_feasible_scale_matches_brute_force(rng):
+    for _ in range(200):
+        n = 5
+        u = rng.normal(size=n) * rng.choice([0.1, 10, 50])
+        u[rng.random(n) < 0.2] = 0.0
+        lo = -rng.uniform(0.5, 10, n)
+        hi = rng.uniform(0.5, 10, n)
+        assert abs(max_feasible_scale(u, lo, hi) - brute_force_scale(u, lo, hi)) < 1e-5
+
+
+def test_max_feasible_scale_empty_and_boxes_without_zero():
+    assert max_feasible_scale(np.array([1.0, 0.0]), np.array([-1, 0.5]), np.array([1, 1.0])) == 0
+    # box [2, 3] with u = 4: beta in [0.5, 0.75]
+    assert max_feasible_scale(np.array([4.0]), np.array([2.0]), np.array([3.0])) == 0.75
+    assert max_feasible_scale(np.array([1.0]), np.array([2.0]), np.array([3.0])) == 0.0

@@ -1,0 +1,96 @@
+"""The CLIK simulator and the metrics, on cases with closed-form answers."""
+
+import numpy as np
+import pytest
+
+from hqp_compare import StepResult, get_strategy
+from hqp_compare.kinematics import PlanarArm, make_task
+from hqp_compare.metrics import convergence_index, run_metrics, task_metrics
+from hqp_compare.simulation import Case, SimulationError, simulate
+from hqp_compare.strategies.base import Strategy
+
+
+def posture_case(rate=0.0, limit=100.0, steps=200, gain=20.0):
+    arm = PlanarArm([1.0, 1.0, 1.0])
+    task = make_task(arm, "posture", name="post", target=[0.5, -0.2, 0.1], gain=gain,
+                     target_velocity=[rate] * 3)  # fmt: skip
+    return Case(id="posture", arm=arm, q0=np.zeros(3), tasks=[task], lower=-limit * np.ones(3),
+                upper=limit * np.ones(3), dt=1e-3, horizon=steps * 1e-3)  # fmt: skip
+
+
+@pytest.mark.parametrize("rate", [0.0, 0.7])
+def test_euler_clik_posture_error_is_geometric(rate):
+    """J = I: e_{i+1} = e_i + T (rate - (rate + lambda e_i)) = (1 - lambda T) e_i, exactly."""
+    case = posture_case(rate=rate)
+    trace = simulate(case, get_strategy("unconstrained"))
+    e0 = np.linalg.norm(case.tasks[0].error(case.q0, 0.0))
+    expected = e0 * (1 - 20.0 * 1e-3) ** np.arange(case.steps + 1)
+    np.testing.assert_allclose(trace.error_norm[:, 0], expected, rtol=1e-9)
+    # continuous-time rate of ||e||: -lambda ||e|| (feed-forward cancels the target's motion)
+    np.testing.assert_allclose(trace.error_rate[:, 0], -20.0 * expected[:-1], rtol=1e-9)
+    np.testing.assert_allclose(trace.direction_error[:, 0], 0.0, atol=1e-7)
+
+
+def test_convergence_time_and_metrics_closed_form():
+    case = posture_case(steps=600)
+    trace = simulate(case, get_strategy("clip"))
+    e0 = np.linalg.norm([0.5, -0.2, 0.1])
+    k = int(np.ceil(np.log(1e-3 / e0) / np.log(1 - 0.02)))  # first step with e0 (0.98)^k <= tol
+    row = task_metrics(trace)[0]
+    assert row["converged"] and row["convergence_time"] == pytest.approx(k * 1e-3)
+    assert row["rise_steps"] == 0 and row["inversion_steps"] == 0
+    assert row["iae"] == pytest.approx(1e-3 * e0 * (1 - 0.98**600) / 0.02, rel=1e-9)
+    run = run_metrics(trace)
+    assert run["max_bound_violation"] == 0 and run["saturated_fraction"] == 0
+    assert run["failed_steps"] == 0 and run["steps"] == 600
+
+
+def test_saturation_and_bound_violation_metrics():
+    case = posture_case(limit=1.0, steps=50)  # lambda e0 = 10 rad/s > 1: saturated at first
+    clip = run_metrics(simulate(case, get_strategy("clip")))
+    assert clip["saturated_fraction"] == 1.0 and clip["max_bound_violation"] == 0.0
+    free = run_metrics(simulate(case, get_strategy("unconstrained")))
+    assert free["max_bound_violation"] == pytest.approx(20.0 * 0.5 * 0.98**0 - 1.0)
+
+
+def test_convergence_index():
+    assert convergence_index(np.array([3, 2, 0.5, 0.1, 0.05]), 0.2) == 3
+    assert convergence_index(np.array([0.1, 0.3, 0.1]), 0.2) == 2
+    assert convergence_index(np.array([0.1, 0.1]), 0.2) == 0
+    assert convergence_index(np.array([0.1, 0.3]), 0.2) is None
+
+
+class Fixed(Strategy):
+    """Always commands the same joint velocity (a deliberately bad strategy)."""
+
+    name = "fixed"
+
+    def __init__(self, qdot):
+        self.qdot = np.asarray(qdot, dtype=float)
+
+    def solve(self, problem):
+        return StepResult(qdot=self.qdot)
+
+
+def test_rise_and_inversion_counts():
+    arm = PlanarArm([1.0, 1.0])
+    # task 1: angle of link 1 (q1) toward +1; task 2: q1 + q2 toward -1.
+    t1 = make_task(arm, "orientation", name="t1", link=1, target=1.0, gain=1.0)
+    t2 = make_task(arm, "orientation", name="t2", target=-1.0, gain=1.0)
+    case = Case(id="c", arm=arm, q0=np.zeros(2), tasks=[t1, t2], lower=-np.ones(2),
+                upper=np.ones(2), dt=1e-3, horizon=0.01)  # fmt: skip
+    # qdot = [-1, 0] moves q1 away from +1 (task 1 rises) while task 2's error falls
+    rows = task_metrics(simulate(case, Fixed([-1.0, 0.0])))
+    assert rows[0]["rise_steps"] == 10 and rows[0]["inversion_steps"] == 10
+    assert rows[1]["rise_steps"] == 0
+    # qdot = [0, 1]: task 1 untouched (rate 0, not a rise), task 2 rises with no inversion
+    rows = task_metrics(simulate(case, Fixed([0.0, 1.0])))
+    assert rows[0]["rise_steps"] == 0
+    assert rows[1]["rise_steps"] == 10 and rows[1]["inversion_steps"] == 0
+
+
+def test_bad_strategy_output_is_reported():
+    with pytest.raises(SimulationError, match="expected 3 finite values"):
+        simulate(posture_case(), Fixed([np.nan] * 3))
+    with pytest.raises(SimulationError, match="expected 3 finite values"):
+        simulate(posture_case(), Fixed([0.0, 0.0]))
