@@ -19,7 +19,7 @@ class Uniform(ProjectionStrategy):
 
     name = "uniform"
     description = "eq. 6 scaled as a whole into the box: keeps direction, slows every task"
-    strict_priority = True
+    strict_priority = False  # a lower task's demand slows the primary too
 
     def combine(self, contributions: list[np.ndarray], problem: StepProblem) -> StepResult:
         u = np.sum(contributions, axis=0)
