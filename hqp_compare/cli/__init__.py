@@ -12,7 +12,7 @@ import sys
 import warnings
 
 #: Verb modules, in the order ``--help`` lists them.
-COMMANDS = ("run", "strategies")
+COMMANDS = ("run", "strategies", "bench", "report")
 
 
 class CLIError(Exception):

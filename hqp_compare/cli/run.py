@@ -28,7 +28,7 @@ def add_parser(sub) -> None:
         default=[],
         metavar="SPEC",
         help="add a strategy: a registered name, 'file.py:Class' or 'module:Class', "
-        "optionally followed by key=value parameters, e.g. \"mine.py:Mine gain=2\" (repeatable)",
+        'optionally followed by key=value parameters, e.g. "mine.py:Mine gain=2" (repeatable)',
     )
     p.add_argument("--cases", type=int, help="number of cases of a random suite")
     p.add_argument("--seed", type=int, help="seed of a random suite")
@@ -78,21 +78,23 @@ def _check_resume(out: Path, summary: dict) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..reporting import build_manifest, plot_paper_figures, write_manifest, write_run_report
+    from ..reporting import build_manifest, write_manifest
     from ..runner import ResultStore, run_scenario
-    from ..runner.store import atomic_write
     from ..scenario import load_scenario, scenario_summary
+    from .report import write_results
 
     if args.jobs is not None and args.jobs < 1:
         raise CLIError(f"--jobs must be >= 1, got {args.jobs}")
     scenario = load_scenario(args.scenario, cases=args.cases, seed=args.seed)
-    for text in args.strategy:
-        spec = parse_strategy_arg(text)
+    added = [parse_strategy_arg(text) for text in args.strategy]
+    for spec in added:
         if spec.label in {s.label for s in scenario.strategies}:
             raise CLIError(f"--strategy {spec.label!r} is already in {args.scenario.name}")
         spec.build()  # fail now, with the registry's message, not in a worker
         scenario.strategies.append(spec)
     selected = args.strategies.split(",") if args.strategies else None
+    if selected is not None:  # strategies added with --strategy always run
+        selected += [spec.label for spec in added]
     single = len(scenario.cases) == 1
     keep_traces = single if args.traces is None else args.traces
     out: Path = args.out
@@ -102,24 +104,13 @@ def run(args: argparse.Namespace) -> int:
     manifest = build_manifest(summary, jobs=args.jobs, traces=keep_traces,
                               strategies_selected=selected, cases_selected=args.case)  # fmt: skip
     write_manifest(out, manifest)
+    if scenario.seed is not None or not single:  # what each case is, to rerun or study it
+        ResultStore(out).save_cases(scenario.cases)
     record = run_scenario(
         scenario, out, jobs=args.jobs, rerun=args.rerun, strategies=selected,
         case_ids=args.case, keep_traces=keep_traces, progress=not args.no_progress,
     )  # fmt: skip
-    store = ResultStore(out)
-    tasks, runs = store.tables()
-    atomic_write(out / "tasks.csv", lambda tmp: tasks.to_csv(tmp, index=False))
-    atomic_write(out / "runs.csv", lambda tmp: runs.to_csv(tmp, index=False))
-    figures: list[str] = []
-    if keep_traces:
-        traces = store.traces()
-        if not traces.empty:
-            atomic_write(out / "traces.parquet", lambda tmp: traces.to_parquet(tmp, index=False))
-            if single:
-                names = [t.name for t in scenario.cases[0].tasks]
-                written = plot_paper_figures(traces, names, out / "figures")
-                figures = [str(p.relative_to(out)) for p in written]
-    write_run_report(out, tasks, runs, manifest, figures)
+    tasks, runs, agg = write_results(out, manifest, traces=keep_traces)
     print(
         f"{record.done} run(s) done, {record.skipped} already saved, {record.failed} failed, "
         f"in {record.wall_time:.1f} s -> {out}"
@@ -130,4 +121,11 @@ def run(args: argparse.Namespace) -> int:
         view = view.join(runs.set_index("strategy")[["step_time_median_us", "failed_steps"]])
         with pd.option_context("display.width", 200):
             print(view.to_string(float_format=lambda x: f"{x:.4g}"))
+    elif agg is not None:
+        view = agg["levels"].pivot(index="strategy", columns="priority", values="success_rate")
+        view.columns = [f"success task {c}" for c in view.columns]
+        view = view.join(agg["strategies"].set_index("strategy")[["step_time_median_us"]])
+        with pd.option_context("display.width", 200):
+            print(view.to_string(float_format=lambda x: f"{x:.3g}"))
+        print(f"report: {out / 'report.md'}")
     return 1 if record.failed else 0

@@ -4,6 +4,7 @@ Layout of a results folder::
 
     DIR/runs/<case>/<strategy>.json       metrics of one run (written as soon as it is done)
     DIR/traces/<case>/<strategy>.parquet  its time history, when traces are kept
+    DIR/cases.jsonl                       the cases of a multi-case scenario, a Case.spec per line
     DIR/tasks.csv, DIR/runs.csv           the tables, rebuilt from runs/ at the end
     DIR/manifest.json                     versions, machine, scenario and settings
 
@@ -17,7 +18,7 @@ import json
 import os
 import re
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from pathlib import Path
 
 import pandas as pd
@@ -74,6 +75,19 @@ class ResultStore:
 
     def save_trace(self, case_id: str, label: str, frame: pd.DataFrame) -> None:
         atomic_write(self.trace_path(case_id, label), lambda tmp: frame.to_parquet(tmp))
+
+    def save_cases(self, cases: Iterable) -> None:
+        """Write ``cases.jsonl``: the :meth:`~hqp_compare.simulation.Case.spec` of each case."""
+        lines = [json.dumps(case.spec(), sort_keys=True) for case in cases]
+        atomic_write_text(self.root / "cases.jsonl", "\n".join(lines) + "\n")
+
+    def case_params(self) -> dict[str, dict]:
+        """Case id -> the ``params`` it was generated with (empty without ``cases.jsonl``)."""
+        path = self.root / "cases.jsonl"
+        if not path.is_file():
+            return {}
+        specs = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+        return {spec["id"]: spec.get("params", {}) for spec in specs}
 
     def records(self) -> list[dict]:
         """All finished run records, sorted by (case, strategy)."""

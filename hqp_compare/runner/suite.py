@@ -3,17 +3,24 @@
 Each (case, strategy) run is independent and deterministic, so the metric tables do not depend
 on the number of worker processes. A finished run is saved at once (see :mod:`.store`); a rerun
 of the same command skips it. An exception inside a run is recorded as a failed run with its
-message and the suite goes on; a worker process that dies is retried once, alone, and recorded
-as failed if it dies again.
+message and the suite goes on. With ``jobs >= 2`` runs go to a pool of spawned worker processes,
+at most ``2 * jobs`` at a time; if a worker dies (segfault, ``os._exit``, out of memory) the pool
+breaks, the runs it held are retried once, each alone in a fresh worker, and recorded as failed
+if that worker dies too; the rest go on in a new pool. Workers ignore SIGINT: on Ctrl-C the main
+process cancels what is pending, terminates the workers and re-raises ``KeyboardInterrupt``;
+every run saved before stays saved (with ``jobs = 1`` runs happen in this process, where a hard
+crash stops the suite, and rerunning resumes it).
 """
 
 from __future__ import annotations
 
 import multiprocessing
 import os
+import signal
 import time
 import traceback
-from collections.abc import Iterable
+from collections import deque
+from collections.abc import Callable, Iterable
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
@@ -23,6 +30,7 @@ import pandas as pd
 from tqdm import tqdm
 
 from ..metrics import run_metrics, task_metrics
+from ..scenario.errors import ScenarioError
 from ..scenario.loader import Scenario, StrategySpec
 from ..simulation import Case, Trace, simulate
 from .store import ResultStore
@@ -64,13 +72,14 @@ def trace_frame(trace: Trace) -> pd.DataFrame:
 
 def failed_record(case: Case, label: str, message: str) -> dict:
     """The record of a run that could not finish: tasks unconverged, the error kept."""
+    # fmt: off
     tasks = [
         {
             "case": case.id, "strategy": label, "task": task.name, "priority": k + 1,
             "converged": False, "convergence_time": np.nan, "final_error": np.nan,
             "iae": np.nan, "rise_steps": np.nan, "inversion_steps": np.nan,
             "direction_error": np.nan, "direction_error_max": np.nan,
-        }  # fmt: skip
+        }
         for k, task in enumerate(case.tasks)
     ]
     run = {
@@ -78,7 +87,8 @@ def failed_record(case: Case, label: str, message: str) -> dict:
         "max_bound_violation": np.nan, "saturated_fraction": np.nan,
         "step_time_median_us": np.nan, "step_time_p99_us": np.nan, "failed_steps": 0,
         "error": message,
-    }  # fmt: skip
+    }
+    # fmt: on
     return {"case": case.id, "strategy": label, "run": run, "tasks": tasks}
 
 
@@ -87,11 +97,12 @@ def run_one(
 ) -> tuple[dict, pd.DataFrame | None]:
     """Simulate one (case, strategy) pair; never raises for a strategy's fault.
 
-    Returns the record (``run`` row and ``tasks`` rows) and, if asked, the trace table.
+    Returns the record (``run`` row and ``tasks`` rows) and, if asked, the trace table. An
+    exception (or ``SystemExit``) from building or running the strategy gives a failed record.
     """
     try:
         trace = simulate(case, spec.build(), spec.label)
-    except Exception as exc:
+    except (Exception, SystemExit) as exc:
         detail = "".join(traceback.format_exception_only(type(exc), exc)).strip()
         return failed_record(case, spec.label, detail), None
     record = {
@@ -122,7 +133,11 @@ def _select(scenario: Scenario, strategies: Iterable[str] | None, case_ids: Iter
         ids = {c.id for c in cases}
         unknown = [w for w in wanted if w not in ids]
         if unknown:
-            raise ValueError(f"cases {unknown} are not in this suite (ids like {cases[0].id!r})")
+            ids = f"{cases[0].id!r}..{cases[-1].id!r}" if len(cases) > 1 else repr(cases[0].id)
+            raise ScenarioError(
+                f"{scenario.path.name}: cases {unknown} are not in this scenario (it has "
+                f"{len(cases)} case(s): {ids}; a random suite grows with --cases)"
+            )
         cases = [c for c in cases if c.id in wanted]
     return cases, specs
 
@@ -179,28 +194,92 @@ def run_scenario(
     return RunRecord(len(todo), skipped, failed, time.perf_counter() - start)
 
 
-def _run_parallel(todo, jobs, keep_traces, finish) -> None:
-    context = multiprocessing.get_context("spawn")
-    retry = []
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=context) as pool:
-        futures: dict[Future, tuple[Case, StrategySpec]] = {
-            pool.submit(run_one, c, s, keep_traces): (c, s) for c, s in todo
-        }
-        try:
-            while futures:
-                finished, _ = wait(futures, return_when=FIRST_COMPLETED)
-                for fut in finished:
-                    pair = futures.pop(fut)
-                    try:
-                        finish(*fut.result())
-                    except BrokenProcessPool:
-                        retry.append(pair)
-        except BaseException:
-            pool.shutdown(wait=False, cancel_futures=True)
-            raise
-    for case, spec in retry:  # a worker died: rerun each affected pair alone
-        with ProcessPoolExecutor(max_workers=1, mp_context=context) as pool:
-            try:
-                finish(*pool.submit(run_one, case, spec, keep_traces).result())
-            except BrokenProcessPool:
-                finish(failed_record(case, spec.label, "worker process died (crash)"), None)
+Finish = Callable[[dict, "pd.DataFrame | None"], None]
+
+
+def _ignore_sigint() -> None:
+    """Worker initializer: Ctrl-C is the main process's business (no worker tracebacks)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _pool(jobs: int) -> ProcessPoolExecutor:
+    return ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"),
+                               initializer=_ignore_sigint)  # fmt: skip
+
+
+def _abandon(pool: ProcessPoolExecutor) -> None:
+    """Cancel pending work and stop the workers now (they ignore SIGINT)."""
+    terminate = getattr(pool, "terminate_workers", None)  # Python >= 3.14
+    if terminate is not None:
+        terminate()
+        return
+    # before 3.14 there is no public way: take the processes before shutdown forgets them
+    processes = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in processes:
+        process.terminate()
+    for process in processes:  # gone before we return: no run goes on behind the caller's back
+        process.join(timeout=5)
+
+
+def _outcome(fut: Future, case: Case, spec: StrategySpec):
+    """The result of a finished future; None if its worker died (the pool is broken)."""
+    try:
+        return fut.result()
+    except BrokenProcessPool:
+        return None
+    except (Exception, SystemExit) as exc:  # e.g. a result that cannot be unpickled
+        return failed_record(case, spec.label, f"run failed in its worker: "
+                             f"{type(exc).__name__}: {exc}"), None  # fmt: skip
+
+
+def _run_parallel(todo, jobs: int, keep_traces: bool, finish: Finish) -> None:
+    queue = deque(todo)
+    while queue:
+        for case, spec in _run_pool(queue, jobs, keep_traces, finish):
+            _run_alone(case, spec, keep_traces, finish)
+
+
+def _run_pool(queue: deque, jobs: int, keep_traces: bool, finish: Finish) -> list:
+    """Run from ``queue`` until it is empty or the pool breaks; returns the runs it lost."""
+    lost: list[tuple[Case, StrategySpec]] = []
+    pool = _pool(jobs)
+    try:
+        running: dict[Future, tuple[Case, StrategySpec]] = {}
+        while running or (queue and not lost):
+            while queue and not lost and len(running) < 2 * jobs:
+                case, spec = queue.popleft()
+                try:
+                    running[pool.submit(run_one, case, spec, keep_traces)] = (case, spec)
+                except BrokenProcessPool:
+                    lost.append((case, spec))
+            if not running:
+                break
+            finished, _ = wait(running, return_when=FIRST_COMPLETED)
+            for fut in finished:
+                case, spec = running.pop(fut)
+                outcome = _outcome(fut, case, spec)
+                if outcome is None:
+                    lost.append((case, spec))
+                else:
+                    finish(*outcome)
+    except BaseException:
+        _abandon(pool)
+        raise
+    pool.shutdown(wait=True)
+    return lost
+
+
+def _run_alone(case: Case, spec: StrategySpec, keep_traces: bool, finish: Finish) -> None:
+    """Retry a run whose worker died, alone in a fresh worker; failed if it dies again."""
+    pool = _pool(1)
+    try:
+        outcome = _outcome(pool.submit(run_one, case, spec, keep_traces), case, spec)
+    except BaseException:
+        _abandon(pool)
+        raise
+    pool.shutdown(wait=True)
+    if outcome is None:
+        outcome = failed_record(case, spec.label, "worker process died (crash), twice: once "
+                                "in the pool and once alone"), None  # fmt: skip
+    finish(*outcome)

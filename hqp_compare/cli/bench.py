@@ -1,0 +1,75 @@
+"""``hqp-compare bench``: time every strategy's step on the paper case and larger arms."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from . import CLIError
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser(
+        "bench",
+        help="benchmark step times (strategy alone and whole simulated step)",
+        description="Median, p95 and p99 step time of each strategy on the paper case and on "
+        "random arms of n joints (4 tasks), warm-up discarded. Prints the tables; with --out "
+        "also writes bench.csv, growth.csv, bench.md and manifest.json.",
+    )
+    p.add_argument("--strategies", help="comma-separated names (default: all registered "
+                   "but the slow cvxpy oracle)")  # fmt: skip
+    p.add_argument("--sizes", default="6,12,24,48", help="arm sizes (default 6,12,24,48)")
+    p.add_argument("--scenario", type=Path, default=Path("scenarios/paper.toml"),
+                   help="the paper scenario file (default scenarios/paper.toml)")  # fmt: skip
+    p.add_argument("--steps", type=int, default=500, help="timed steps per measurement")
+    p.add_argument("--warmup", type=int, default=50, help="discarded first steps")
+    p.add_argument("--out", type=Path, help="folder for the CSV, Markdown and manifest")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..benchmark import ORACLES, growth_table, run_benchmark, targets_table
+    from ..reporting import build_manifest, markdown_table, write_manifest
+    from ..reporting.manifest import machine, package_versions
+    from ..runner.store import atomic_write, atomic_write_text
+    from ..scenario import load_scenario
+    from ..strategies import available_strategies
+
+    if args.steps < 10 or args.warmup < 0:
+        raise CLIError("--steps must be >= 10 and --warmup >= 0")
+    try:
+        sizes = tuple(int(s) for s in args.sizes.split(",") if s)
+    except ValueError:
+        raise CLIError(f"--sizes must be comma-separated integers, got {args.sizes!r}") from None
+    if any(n < 3 for n in sizes):
+        raise CLIError("--sizes: every arm needs at least 3 joints (4 tasks)")
+    names = (args.strategies.split(",") if args.strategies
+             else [s for s in available_strategies() if s not in ORACLES])  # fmt: skip
+    paper = load_scenario(args.scenario).cases[0]
+
+    def progress(case: str, name: str) -> None:
+        print(f"  timing {name} on {case} ...", file=sys.stderr, flush=True)
+
+    table = run_benchmark(names, paper, sizes, args.steps, args.warmup, progress)
+    growth = growth_table(table)
+    targets = targets_table(table)
+    m, v = machine(), package_versions()
+    header = (f"machine: {m['cpu']}, {m['cores']} cores; python {v['python']}, numpy "
+              f"{v['numpy']}, qpsolvers {v['qpsolvers']}, daqp {v['daqp']}; "
+              f"{args.steps} timed steps after {args.warmup} warm-up")  # fmt: skip
+    sections = [
+        ("Step times [us] (strategy alone, and whole simulated step)", table),
+        ("Growth of the median strategy step from the smallest to the largest arm", growth),
+        ("Targets", targets),
+    ]
+    text = "\n\n".join(f"## {title}\n\n{markdown_table(frame, '.1f')}" for title, frame in sections)
+    print(header + "\n\n" + text)
+    if args.out:
+        args.out.mkdir(parents=True, exist_ok=True)
+        atomic_write(args.out / "bench.csv", lambda tmp: table.to_csv(tmp, index=False))
+        atomic_write(args.out / "growth.csv", lambda tmp: growth.to_csv(tmp, index=False))
+        atomic_write_text(args.out / "bench.md", f"# hqp_compare benchmark\n\n{header}\n\n{text}\n")
+        write_manifest(args.out, build_manifest(None, strategies=names, sizes=sizes,
+                                                steps=args.steps, warmup=args.warmup))  # fmt: skip
+    return 0

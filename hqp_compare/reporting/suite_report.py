@@ -1,0 +1,213 @@
+"""The report of a multi-case suite: aggregate CSVs, figures and ``report.md``.
+
+Files written into the results folder ``out``:
+
+- ``aggregate_levels.csv``, ``aggregate_strategies.csv``, ``aggregate_profiles.csv``,
+  ``aggregate_ratios.csv`` (and ``aggregate_groups.csv`` with case groups): the tables of
+  :func:`~hqp_compare.metrics.aggregate.aggregate`;
+- ``figures/profiles.png``: performance profiles ``rho_s(tau)`` per priority level;
+- ``figures/convergence_time_box.png``: convergence times of converged runs per strategy,
+  one panel per priority level (success rate under each box);
+- ``figures/step_time_box.png``: per-run median step time per strategy (log scale);
+- ``report.md``: header (scenario, seed, versions, machine), then one table per section, each
+  under a one-line title, sorted by priority and strategy, so two reports diff cleanly.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+
+from ..metrics.aggregate import SHIFT, aggregate, performance_profile  # noqa: E402
+from ..runner.store import atomic_write, atomic_write_text  # noqa: E402
+from .figures import _save  # noqa: E402
+from .markdown import _versions_line, markdown_table  # noqa: E402
+
+#: Columns of the two per-level sections of the report.
+SUCCESS_COLUMNS = ["priority", "strategy", "runs", "success_rate", "t_median_s", "t_p90_s",
+                   "sgm_s", "sgm_ratio"]  # fmt: skip
+BEHAVIOUR_COLUMNS = ["priority", "strategy", "rise_rate", "rise_steps_mean", "inversion_rate",
+                     "inversion_steps_mean", "direction_error_mean"]  # fmt: skip
+
+
+def _panels(count: int, title: str, width: float = 4.8, height: float = 3.4):
+    cols = min(count, 2)
+    rows = -(-count // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(width * cols, height * rows), squeeze=False)
+    fig.suptitle(title)
+    for ax in axes.flat[count:]:
+        ax.set_visible(False)
+    return fig, list(axes.flat[:count])
+
+
+def plot_suite_figures(
+    agg: dict[str, pd.DataFrame], tasks: pd.DataFrame, runs: pd.DataFrame, out: Path
+) -> list[Path]:
+    """Write the suite figures into ``out``; returns the files written."""
+    out.mkdir(parents=True, exist_ok=True)
+    strategies = sorted(runs["strategy"].unique())
+    levels = sorted(int(p) for p in tasks["priority"].unique())
+    if not strategies or not levels:
+        return []
+    written = []
+
+    ratios = agg["ratios"]
+    finite = ratios["ratio"][np.isfinite(ratios["ratio"])]
+    tau_max = max(2.0, float(finite.max()) * 1.1) if len(finite) else 2.0
+    grid = np.geomspace(1.0, tau_max, 400)
+    fig, axes = _panels(len(levels), "Performance profiles of convergence time")
+    for ax, level in zip(axes, levels, strict=True):
+        here = ratios[ratios["priority"] == level]
+        for s in strategies:
+            r = here.loc[here["strategy"] == s, "ratio"]
+            if len(r):
+                ax.step(grid, performance_profile(r, grid), where="post", label=s)
+        ax.set_xscale("log")
+        ax.set_ylim(-0.02, 1.02)
+        ax.set_title(f"priority {level} ({here['case'].nunique()} cases)")
+        ax.set_xlabel("tau (time / best time)")
+        ax.set_ylabel("rho_s(tau)")
+        ax.grid(alpha=0.3, which="both")
+    axes[0].legend(fontsize=8)
+    written.append(_save(fig, out / "profiles.png"))
+
+    success = agg["levels"].set_index(["priority", "strategy"])["success_rate"]
+    fig, axes = _panels(len(levels), "Convergence time of converged runs [s]")
+    for ax, level in zip(axes, levels, strict=True):
+        here = tasks[(tasks["priority"] == level) & tasks["converged"].astype(bool)]
+        data = [here.loc[here["strategy"] == s, "convergence_time"].to_numpy() for s in strategies]
+        ax.boxplot([d if d.size else [np.nan] for d in data], showfliers=True)
+        ax.set_xticks(range(1, len(strategies) + 1))
+        ax.set_xticklabels([f"{s}\n{success.get((level, s), np.nan):.0%}" for s in strategies],
+                           fontsize=7)  # fmt: skip
+        ax.set_title(f"priority {level} (success rate under the labels)")
+        ax.set_ylabel("convergence time [s]")
+        ax.grid(alpha=0.3, axis="y")
+    written.append(_save(fig, out / "convergence_time_box.png"))
+
+    fig, ax = plt.subplots(figsize=(max(4.8, 1.0 * len(strategies) + 2), 3.6))
+    data = [runs.loc[runs["strategy"] == s, "step_time_median_us"].dropna().to_numpy()
+            for s in strategies]  # fmt: skip
+    ax.boxplot([d if d.size else [np.nan] for d in data], showfliers=True)
+    ax.set_xticks(range(1, len(strategies) + 1))
+    ax.set_xticklabels(strategies, fontsize=8)
+    ax.set_yscale("log")
+    ax.set_ylabel("median step time of a run [us]")
+    ax.set_title("Strategy step time (the strategy alone)")
+    ax.grid(alpha=0.3, axis="y", which="both")
+    written.append(_save(fig, out / "step_time_box.png"))
+    return written
+
+
+def _escape(text: object) -> str:
+    return str(text).replace("|", "\\|").replace("\n", " ")
+
+
+def write_suite_report(
+    out: Path,
+    tasks: pd.DataFrame,
+    runs: pd.DataFrame,
+    manifest: dict,
+    horizon: float,
+    *,
+    shift: float = SHIFT,
+    groups: Mapping[str, str] | None = None,
+    figures: bool = True,
+) -> dict[str, pd.DataFrame]:
+    """Aggregate a suite's tables and write the CSVs, figures and ``out/report.md``.
+
+    Parameters
+    ----------
+    tasks, runs
+        The per-task and per-run tables of the results folder.
+    manifest
+        Its manifest (for the header).
+    horizon
+        ``H`` [s] charged to unconverged tasks.
+    shift
+        Shift [s] of the shifted geometric mean and of the profile ratios.
+    groups
+        Optional case id -> group label (``reachable`` / ``conflicting``) for a per-group table.
+    figures
+        Also draw the figures.
+
+    Returns
+    -------
+    dict
+        The aggregates (:func:`~hqp_compare.metrics.aggregate.aggregate`).
+    """
+    agg = aggregate(tasks, runs, horizon, shift=shift, groups=groups)
+    for name, frame in agg.items():
+        atomic_write(out / f"aggregate_{name}.csv",
+                     lambda tmp, f=frame: f.to_csv(tmp, index=False))  # fmt: skip
+    written = plot_suite_figures(agg, tasks, runs, out / "figures") if figures else []
+
+    scenario = manifest.get("scenario") or {}
+    settings = dict(scenario.get("settings") or {})
+    generator = settings.pop("random", None)
+    machine = manifest.get("machine", {})
+    n_cases, n_strategies = runs["case"].nunique(), runs["strategy"].nunique()
+    failed = runs[runs["status"] != "ok"].sort_values(["case", "strategy"])
+    lines = [
+        f"# hqp_compare suite report: {scenario.get('name', out.name)}",
+        "",
+        f"- scenario: `{scenario.get('file')}` (sha256 {str(scenario.get('sha256'))[:12]}), "
+        f"seed {scenario.get('seed')}, {scenario.get('cases')} case(s), strategies: "
+        + ", ".join(s["label"] for s in scenario.get("strategies", [])),
+        f"- settings: {json.dumps(settings, sort_keys=True)}",
+        *([f"- generator: {json.dumps(generator, sort_keys=True)}"] if generator else []),
+        f"- date: {manifest.get('created')}; machine: {machine.get('cpu')}, "
+        f"{machine.get('cores')} cores",
+        f"- versions: {_versions_line(manifest)}",
+        f"- runs saved: {len(runs)} of {n_cases} case(s) x {n_strategies} strategies"
+        + (
+            ""
+            if len(runs) == n_cases * n_strategies
+            else " (incomplete: profiles and SGM ratios use the cases every strategy ran)"
+        )
+        + f"; failed runs: {len(failed)}",
+        f"- conventions: unconverged tasks charged at the horizon H = {horizon:g} s in medians, "
+        f"p90 and SGM; SGM and profile shift {shift * 1e3:g} ms; rates = share of runs with "
+        "at least one rise (inversion) step; direction error in rad",
+        "",
+        f"## Success rate and convergence time per priority level [s] (unconverged = {horizon:g}"
+        " s)",
+        "",
+        markdown_table(agg["levels"][SUCCESS_COLUMNS]),
+        "",
+        "## Rises, inversions and direction error per priority level",
+        "",
+        markdown_table(agg["levels"][BEHAVIOUR_COLUMNS]),
+        "",
+        "## Performance profiles rho_s(tau) of convergence time per priority level",
+        "",
+        markdown_table(agg["profiles"]),
+        "",
+    ]
+    if "groups" in agg and not agg["groups"].empty:
+        lines += ["## Success rate and convergence time per priority level and target kind",
+                  "", markdown_table(agg["groups"]), ""]  # fmt: skip
+    lines += [
+        "## Per strategy: failures, bound violation [rad/s], step time of the strategy [us]",
+        "",
+        markdown_table(agg["strategies"]),
+        "",
+        "## Failed runs",
+        "",
+        markdown_table(failed[["case", "strategy", "error"]].assign(error=failed["error"].map(
+            _escape))) if len(failed) else "none",
+        "",
+    ]  # fmt: skip
+    if written:
+        lines += ["## Figures", ""]
+        lines += [f"![{p.stem}]({p.relative_to(out).as_posix()})" for p in written] + [""]
+    atomic_write_text(out / "report.md", "\n".join(lines))
+    return agg

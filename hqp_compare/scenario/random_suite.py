@@ -1,0 +1,363 @@
+"""Seeded random suites: the ``[random]`` section of a scenario file.
+
+A suite of ``count`` cases is fully determined by its seed ``S`` and the section's parameters:
+case ``i`` (id ``r0003`` for ``i = 3``) draws everything from its own generator
+``default_rng(SeedSequence(S, spawn_key=(i,)))``, i.e. the ``i``-th child of ``SeedSequence(S)``.
+It is therefore the same case on every machine, whatever the suite size, the selection
+(``--case``) or the number of worker processes. The section, with its defaults::
+
+    [random]
+    count = 100                 # cases (overridden by --cases)
+    seed = 0                    # integer >= 0 (overridden by --seed)
+
+    [random.robot]
+    links = [5, 12]             # number of links n, uniform over the integers of [min, max]
+    link_length = [0.3, 1.0]    # m, each link uniform in [min, max]
+    q0 = [-3.14159, 3.14159]    # rad, each joint of the initial configuration uniform
+    singular_margin = 0.02      # smallest singular value / reach kept at q0 and the targets
+
+    [random.tasks]
+    pool = ["ee_position", "ee_orientation", "point_position"]
+    levels = [1, 3]             # tasks drawn from the pool (without replacement), above posture
+    shuffle = false             # false: drawn tasks keep the pool's order of priority
+    posture = 1.0               # probability of a joint-posture task at the bottom
+    gain = [10.0, 100.0]        # 1/s, each task log-uniform in [min, max]
+
+    [random.targets]
+    displacement = 1.0          # rad: target configuration q* = q0 + U(-d, d) per joint
+    conflicting = 0.3           # share of cases whose tasks get independent targets
+
+    [random.limits]
+    magnitude = [1.0, 5.0]      # rad/s: |lower_j| and upper_j uniform in [min, max]
+    asymmetric = 0.5            # share of cases whose |lower_j| and upper_j are drawn apart
+
+A range may be written as one number (a fixed value). Task kinds of the pool:
+``ee_position`` (end-effector position, 2-D), ``ee_orientation`` (end-effector angle),
+``point_position`` (end of a link drawn per case in ``2..n-1-c``, ``c`` the number of
+end-effector tasks in the stack, so that the stack keeps full row rank generically);
+``posture`` (``sigma = q``) is always the lowest priority. The tolerance of every task is
+``[simulation].tolerance``.
+
+Targets. In a *reachable* case every task's target is its value at one configuration ``q*``, so
+all tasks are met together there (``e_k(q*) = 0`` for every ``k``). In a *conflicting* case task
+``k`` gets its target from its own configuration ``q*_k = q0 + U(-d, d)``: each task alone is
+reachable, but the lower ones generally cannot all be met with the higher ones (a posture task at
+the bottom never can, up to a null set; two position/orientation tasks on a redundant arm
+sometimes still can). Non-singularity: ``q0`` and every target
+configuration are redrawn until the position Jacobian of every position task and of the end
+effector has ``sigma_min >= singular_margin * sum(l)`` (:meth:`PlanarArm.is_singular`), and so
+has the stacked Jacobian of the tasks above the posture when it has at most ``n`` rows.
+
+Every case records what was drawn in :attr:`Case.params` (index, seed, stack, targets kind,
+target configuration(s), limits kind, redraws) so ``hqp-compare run FILE --case r0003`` reruns it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from ..kinematics import PlanarArm, make_task
+from ..simulation.case import Case
+from .errors import ScenarioError
+from .loader import Section
+
+#: Task kinds a pool may draw from (posture is separate: always at the bottom).
+POOL_KINDS = ("ee_position", "ee_orientation", "point_position")
+#: Attempts at a non-singular configuration before giving up on a case.
+MAX_DRAWS = 1000
+
+
+@dataclass(frozen=True)
+class RandomSettings:
+    """Validated parameters of a ``[random]`` section (ranges as ``(min, max)``)."""
+
+    links: tuple[int, int] = (5, 12)
+    link_length: tuple[float, float] = (0.3, 1.0)
+    q0: tuple[float, float] = (-math.pi, math.pi)
+    singular_margin: float = 0.02
+    pool: tuple[str, ...] = POOL_KINDS
+    levels: tuple[int, int] = (1, 3)
+    shuffle: bool = False
+    posture: float = 1.0
+    gain: tuple[float, float] = (10.0, 100.0)
+    displacement: float = 1.0
+    conflicting: float = 0.3
+    magnitude: tuple[float, float] = (1.0, 5.0)
+    asymmetric: float = 0.5
+
+    def summary(self) -> dict[str, object]:
+        """JSON-ready form (for manifests)."""
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
+
+
+def case_id(index: int) -> str:
+    """Stable id of case ``index`` (0-based): ``r0003``; wider past 9999 (``r12345``)."""
+    return f"r{index:04d}"
+
+
+def case_rng(seed: int, index: int) -> np.random.Generator:
+    """The generator of case ``index``: child ``index`` of ``SeedSequence(seed)``."""
+    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(index,)))
+
+
+# --------------------------------------------------------------------------- validation
+
+
+def _range(section: Section, key: str, default, *, positive=False, integer=False):
+    """A ``[min, max]`` pair (or one number: a fixed value) with ``min <= max``."""
+    arr = section.vector(key, size=2, default=list(default), allow_scalar=True,
+                         positive=positive)  # fmt: skip
+    if integer and not all(float(x).is_integer() for x in arr):
+        section.fail(f"must be integers, got {arr.tolist()}", key)
+    if arr[0] > arr[1]:
+        section.fail(f"needs min <= max, got [{arr[0]:g}, {arr[1]:g}]", key)
+    return (int(arr[0]), int(arr[1])) if integer else (float(arr[0]), float(arr[1]))
+
+
+def _share(section: Section, key: str, default: float) -> float:
+    """A probability in ``[0, 1]``."""
+    value = section.number(key, default=default, nonneg=True)
+    if value > 1:
+        section.fail(f"must be a share in [0, 1], got {value:g}", key)
+    return value
+
+
+def _flag(section: Section, key: str, default: bool) -> bool:
+    value = section.table.get(key, default)
+    if not isinstance(value, bool):
+        section.fail(f"must be true or false, got {value!r}", key)
+    return value
+
+
+def _subsection(section: Section, key: str) -> Section:
+    """``[random.KEY]`` (empty if absent), named as in the file."""
+    return Section(section.file, f"[random.{key}]", section.table.get(key, {}))
+
+
+def parse_random_section(section: Section) -> tuple[RandomSettings, int, int]:
+    """Validate ``[random]``; returns the settings, the file's ``count`` and ``seed``."""
+    d = RandomSettings()
+    section.only("count", "seed", "robot", "tasks", "targets", "limits")
+    count = section.number("count", default=100, integer=True)
+    if count < 1:
+        section.fail(f"must be >= 1, got {count}", "count")
+    seed = section.number("seed", default=0, integer=True, nonneg=True)
+
+    robot = _subsection(section, "robot")
+    robot.only("links", "link_length", "q0", "singular_margin")
+    links = _range(robot, "links", d.links, positive=True, integer=True)
+    link_length = _range(robot, "link_length", d.link_length, positive=True)
+    q0 = _range(robot, "q0", d.q0)
+    margin = robot.number("singular_margin", default=d.singular_margin, positive=True)
+    if margin >= 1:
+        robot.fail(f"must be < 1 (a share of the reach), got {margin:g}", "singular_margin")
+
+    tasks = _subsection(section, "tasks")
+    tasks.only("pool", "levels", "shuffle", "posture", "gain")
+    pool = tasks.table.get("pool", list(d.pool))
+    if not isinstance(pool, list) or not pool or not all(isinstance(k, str) for k in pool):
+        tasks.fail(f"must be a non-empty list of task kinds, got {pool!r}", "pool")
+    unknown = sorted(set(pool) - set(POOL_KINDS))
+    if unknown:
+        tasks.fail(f"unknown task kind(s) {unknown}; choose from {list(POOL_KINDS)} "
+                   "(posture is set by `posture`)", "pool")  # fmt: skip
+    levels = _range(tasks, "levels", d.levels, positive=True, integer=True)
+    if levels[1] > len(pool):
+        tasks.fail(f"max {levels[1]} exceeds the {len(pool)} kind(s) of `pool` (drawn without "
+                   "replacement)", "levels")  # fmt: skip
+    shuffle = _flag(tasks, "shuffle", d.shuffle)
+    posture = _share(tasks, "posture", d.posture)
+    gain = _range(tasks, "gain", d.gain, positive=True)
+    if "point_position" in pool:  # room for a point link 2..n-1-c below c drawn EE tasks
+        ee = min(levels[1] - 1, sum(k in ("ee_position", "ee_orientation") for k in pool))
+        if links[0] < 3 + ee:
+            robot.fail(f"min must be >= {3 + ee} for point_position tasks below {ee} end-effector "
+                       f"task(s), got {links[0]}", "links")  # fmt: skip
+    elif "ee_position" in pool and links[0] < 2:
+        robot.fail(f"min must be >= 2 for an end-effector position task, got {links[0]}", "links")
+
+    targets = _subsection(section, "targets")
+    targets.only("displacement", "conflicting")
+    displacement = targets.number("displacement", default=d.displacement, positive=True)
+    conflicting = _share(targets, "conflicting", d.conflicting)
+
+    limits = _subsection(section, "limits")
+    limits.only("magnitude", "asymmetric")
+    magnitude = _range(limits, "magnitude", d.magnitude, positive=True)
+    asymmetric = _share(limits, "asymmetric", d.asymmetric)
+
+    settings = RandomSettings(
+        links=links, link_length=link_length, q0=q0, singular_margin=margin, pool=tuple(pool),
+        levels=levels, shuffle=shuffle, posture=posture, gain=gain, displacement=displacement,
+        conflicting=conflicting, magnitude=magnitude, asymmetric=asymmetric,
+    )  # fmt: skip
+    return settings, count, seed
+
+
+# --------------------------------------------------------------------------- generation
+
+
+@dataclass(frozen=True)
+class _Slot:
+    """One level of a drawn stack: generator kind and the link it acts on (None: posture)."""
+
+    kind: str
+    link: int | None
+
+    @property
+    def name(self) -> str:
+        if self.kind == "point_position":
+            return f"link{self.link}_position"
+        return self.kind
+
+
+def _position_links(stack: list[_Slot], n: int) -> list[int]:
+    """Links whose position Jacobian must stay non-singular: the end effector and every point."""
+    return sorted({n} | {s.link for s in stack if s.kind in ("ee_position", "point_position")})
+
+
+def _jacobian(arm: PlanarArm, slot: _Slot, q: np.ndarray) -> np.ndarray:
+    if slot.kind == "ee_orientation":
+        J = np.zeros((1, arm.n))
+        J[0, : arm.n] = 1.0
+        return J
+    return arm.point_jacobian(q, slot.link)
+
+
+def _regular(arm: PlanarArm, stack: list[_Slot], q: np.ndarray, margin: float) -> bool:
+    """True when ``q`` is at least ``margin`` (relative to the reach) from every singularity."""
+    if any(arm.is_singular(q, link, tol=margin) for link in _position_links(stack, arm.n)):
+        return False
+    upper = [s for s in stack if s.kind != "posture"]
+    J = np.vstack([_jacobian(arm, s, q) for s in upper])
+    if J.shape[0] > arm.n:
+        return True  # more rows than joints: no full row rank to keep (targets stay consistent)
+    return bool(np.linalg.svd(J, compute_uv=False)[-1] >= margin * arm.link_lengths.sum())
+
+
+def _draw_regular(rng, draw, arm, stack, margin, what: str, cid: str) -> tuple[np.ndarray, int]:
+    """``draw()`` until :func:`_regular`; returns the configuration and the number of redraws."""
+    for attempt in range(MAX_DRAWS):
+        q = draw()
+        if _regular(arm, stack, q, margin):
+            return q, attempt
+    raise ScenarioError(
+        f"case {cid}: no {what} at least singular_margin={margin:g} from singularities in "
+        f"{MAX_DRAWS} draws; lower [random.robot].singular_margin"
+    )
+
+
+def _target(arm: PlanarArm, slot: _Slot, q: np.ndarray) -> np.ndarray:
+    """The value of ``slot``'s task at ``q`` (its error is zero there)."""
+    if slot.kind == "ee_orientation":
+        return np.array([q.sum()])
+    if slot.kind == "posture":
+        return q.copy()
+    return arm.point(q, slot.link)
+
+
+def generate_case(
+    settings: RandomSettings, seed: int, index: int, dt: float, horizon: float, tolerance: float
+) -> Case:
+    """Case ``index`` of the suite of ``seed``: a pure function of its arguments.
+
+    The draws, in this order from :func:`case_rng`: number of links and lengths; the stack
+    (levels, kinds, point links, posture); reachable or conflicting; symmetric or asymmetric
+    limits; ``q0``; target configuration(s); gains; limits.
+    """
+    s = settings
+    cid = case_id(index)
+    rng = case_rng(seed, index)
+    n = int(rng.integers(s.links[0], s.links[1] + 1))
+    arm = PlanarArm(rng.uniform(*s.link_length, size=n))
+    levels = int(rng.integers(s.levels[0], s.levels[1] + 1))
+    picks = rng.choice(len(s.pool), size=levels, replace=False)
+    if not s.shuffle:
+        picks = np.sort(picks)
+    kinds = [s.pool[int(j)] for j in picks]
+    # a point at link n-1 (n-2) is tied to the end effector's pose (position): keep the stack of
+    # generically full row rank by drawing the link in 2..n-1-c, c = end-effector tasks drawn
+    top = n - 1 - sum(k in ("ee_position", "ee_orientation") for k in kinds)
+    stack = [_Slot(k, int(rng.integers(2, top + 1)) if k == "point_position" else n) for k in kinds]
+    if rng.random() < s.posture:
+        stack.append(_Slot("posture", None))
+    conflicting = bool(rng.random() < s.conflicting)
+    asymmetric = bool(rng.random() < s.asymmetric)
+
+    q0, redraws = _draw_regular(rng, lambda: rng.uniform(*s.q0, size=n), arm, stack,
+                                s.singular_margin, "initial configuration", cid)  # fmt: skip
+    d = s.displacement
+    draw_target = lambda: q0 + rng.uniform(-d, d, size=n)  # noqa: E731
+    configs = []
+    for _ in range(len(stack) if conflicting else 1):
+        q_star, extra = _draw_regular(rng, draw_target, arm, stack, s.singular_margin,
+                                      "target configuration", cid)  # fmt: skip
+        configs.append(q_star)
+        redraws += extra
+    gains = np.exp(rng.uniform(np.log(s.gain[0]), np.log(s.gain[1]), size=len(stack)))
+    upper = rng.uniform(*s.magnitude, size=n)
+    lower = -(rng.uniform(*s.magnitude, size=n) if asymmetric else upper)
+
+    names: dict[str, int] = {}
+    tasks = []
+    for k, slot in enumerate(stack):
+        q_star = configs[k if conflicting else 0]
+        names[slot.name] = names.get(slot.name, 0) + 1
+        name = slot.name if names[slot.name] == 1 else f"{slot.name}_{names[slot.name]}"
+        kind = {"ee_orientation": "orientation", "posture": "posture"}.get(slot.kind, "position")
+        extra_params = {} if slot.kind == "posture" else {"link": slot.link}
+        tasks.append(make_task(arm, kind, name=name, target=_target(arm, slot, q_star),
+                               gain=float(gains[k]), tolerance=tolerance,
+                               **extra_params))  # fmt: skip
+    params: dict[str, object] = {
+        "index": index,
+        "seed": seed,
+        "targets": "conflicting" if conflicting else "reachable",
+        "limits": "asymmetric" if asymmetric else "symmetric",
+        "stack": [slot.name for slot in stack],
+        "target_configurations": [q.tolist() for q in configs],
+        "redraws": redraws,
+    }
+    return Case(id=cid, arm=arm, q0=q0, tasks=tasks, lower=lower, upper=upper, dt=dt,
+                horizon=horizon, params=params)  # fmt: skip
+
+
+def build_random_cases(
+    section: Section,
+    dt: float,
+    horizon: float,
+    tolerance: float,
+    cases: int | None = None,
+    seed: int | None = None,
+) -> tuple[list[Case], int, dict[str, object]]:
+    """Validate a ``[random]`` section and generate its cases.
+
+    Parameters
+    ----------
+    section
+        The ``[random]`` table.
+    dt, horizon, tolerance
+        From ``[simulation]``.
+    cases, seed
+        Overrides of the file's ``count`` and ``seed`` (``--cases``, ``--seed``).
+
+    Returns
+    -------
+    cases, seed, extra
+        The cases ``r0000 .. r{count-1}``, the seed used, and the settings for the manifest.
+    """
+    settings, count, file_seed = parse_random_section(section)
+    if cases is not None:
+        if isinstance(cases, bool) or not isinstance(cases, int) or cases < 1:
+            raise ScenarioError(f"{section.file}: --cases must be an integer >= 1, got {cases!r}")
+        count = cases
+    if seed is not None:
+        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+            raise ScenarioError(f"{section.file}: --seed must be an integer >= 0, got {seed!r}")
+    else:
+        seed = file_seed
+    generated = [generate_case(settings, seed, i, dt, horizon, tolerance) for i in range(count)]
+    return generated, seed, {"count": count, "random": settings.summary()}

@@ -1,0 +1,131 @@
+"""Helpers of the suite tests: a small random-suite file and a probe strategy.
+
+The probe is used through the registry's ad hoc spec :data:`PROBE` (``file.py:Class``), so spawned
+workers load it too. It acts like ``clip``, appends the fingerprint ``round(sum(q0), 9)`` of each
+run it starts to a log file (a counter of computed runs, shared by processes), and misbehaves on
+the case whose fingerprint is ``fail_q0_sum``: ``mode="raise"`` raises RuntimeError,
+``"interrupt"`` raises KeyboardInterrupt (as Ctrl-C would), ``"exit"`` kills its process
+(``os._exit``). With ``trigger`` it misbehaves only while that file exists.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from hqp_compare import StepProblem, StepResult, Strategy, get_strategy
+
+PROBE = f"{Path(__file__).resolve()}:Probe"
+
+#: A fast suite: short horizon, small arms, every task kind, both target and limit kinds.
+RANDOM_TOML = """\
+[scenario]
+name = "tiny"
+
+[simulation]
+dt = 0.001
+horizon = {horizon}
+tolerance = 1e-3
+
+[random]
+count = {count}
+seed = {seed}
+
+[random.robot]
+links = [5, 7]
+link_length = [0.3, 1.0]
+singular_margin = 0.02
+
+[random.tasks]
+pool = ["ee_position", "ee_orientation", "point_position"]
+levels = [1, 3]
+gain = [10.0, 100.0]
+
+[random.targets]
+displacement = 0.5
+conflicting = 0.4
+
+[random.limits]
+magnitude = [1.0, 5.0]
+asymmetric = 0.5
+{strategies}"""
+
+
+def strategies_toml(*entries: tuple[str, str, dict]) -> str:
+    """``[[strategies]]`` entries from (name, label, params)."""
+    out = []
+    for name, label, params in entries:
+        out.append(f'\n[[strategies]]\nname = "{name}"\nlabel = "{label}"\n')
+        if params:
+            items = ", ".join(f"{k} = {_toml_value(v)}" for k, v in params.items())
+            out.append(f"params = {{ {items} }}\n")
+    return "".join(out)
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    return repr(v)
+
+
+def write_suite(
+    path: Path,
+    strategies: str | None = None,
+    count: int = 6,
+    seed: int = 7,
+    horizon: float = 0.05,
+) -> Path:
+    """Write the tiny suite (default strategies: clip and alpha) to ``path``."""
+    if strategies is None:
+        strategies = strategies_toml(("clip", "clip", {}), ("alpha", "alpha", {}))
+    path.write_text(RANDOM_TOML.format(horizon=horizon, count=count, seed=seed,
+                                       strategies=strategies))  # fmt: skip
+    return path
+
+
+def fingerprint(q0) -> float:
+    """The probe's key of a case: ``round(sum(q0), 9)``."""
+    return round(float(sum(q0)), 9)
+
+
+def log_lines(path: Path) -> list[str]:
+    return path.read_text().split() if path.exists() else []
+
+
+class Probe(Strategy):
+    """``clip`` that logs every run and misbehaves on one case (see the module docstring)."""
+
+    name = "probe"
+    description = "test probe: clip, logging runs, failing on one case"
+
+    def __init__(
+        self,
+        log: str = "",
+        fail_q0_sum: float | None = None,
+        mode: str = "raise",
+        trigger: str = "",
+    ) -> None:
+        if mode not in ("raise", "interrupt", "exit"):
+            raise ValueError(f"mode must be raise, interrupt or exit, got {mode!r}")
+        self.log, self.fail, self.mode, self.trigger = log, fail_q0_sum, mode, trigger
+        self.inner = get_strategy("clip")
+        self.first = True
+
+    def reset(self) -> None:
+        self.first = True
+
+    def solve(self, problem: StepProblem) -> StepResult:
+        if self.first:
+            self.first = False
+            key = fingerprint(problem.q)
+            if self.log:
+                with open(self.log, "a") as fh:
+                    fh.write(f"{key!r}\n")
+            armed = not self.trigger or Path(self.trigger).exists()
+            if armed and self.fail is not None and abs(key - self.fail) < 1e-9:
+                if self.mode == "raise":
+                    raise RuntimeError("probe failure on purpose")
+                if self.mode == "interrupt":
+                    raise KeyboardInterrupt
+                os._exit(3)
+        return self.inner.solve(problem)

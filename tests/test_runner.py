@@ -1,0 +1,183 @@
+"""The suite runner: same tables whatever --jobs, failures recorded, resumable and loss-free."""
+
+from __future__ import annotations
+
+import json
+
+import pandas as pd
+import pytest
+from suite_helpers import PROBE, fingerprint, log_lines, strategies_toml, write_suite
+
+from hqp_compare.cli import main
+from hqp_compare.runner import ResultStore, run_scenario
+from hqp_compare.scenario import ScenarioError, load_scenario, scenario_summary
+
+TIMING = ["step_time_median_us", "step_time_p99_us"]
+
+
+def _tables(out) -> tuple[pd.DataFrame, pd.DataFrame]:
+    tasks, runs = ResultStore(out).tables()
+    return tasks, runs.drop(columns=TIMING)
+
+
+def _assert_same(a, b) -> None:
+    for x, y in zip(_tables(a), _tables(b), strict=True):
+        pd.testing.assert_frame_equal(x, y)
+
+
+def _mtimes(out) -> dict[str, int]:
+    return {str(p.relative_to(out)): p.stat().st_mtime_ns for p in (out / "runs").glob("*/*.json")}
+
+
+def test_jobs_do_not_change_results_and_reruns_are_identical(tmp_path):
+    path = write_suite(tmp_path / "tiny.toml", count=4, strategies=strategies_toml(
+        ("clip", "clip", {}), ("alpha", "alpha", {}), ("hqp", "hqp", {})))  # fmt: skip
+    scenario = load_scenario(path)
+    one = run_scenario(scenario, tmp_path / "j1", jobs=1, progress=False)
+    two = run_scenario(load_scenario(path), tmp_path / "j2", jobs=2, progress=False)
+    again = run_scenario(load_scenario(path), tmp_path / "j1b", jobs=1, progress=False)
+    assert one.done == two.done == again.done == 12 and one.failed == two.failed == 0
+    _assert_same(tmp_path / "j1", tmp_path / "j2")
+    _assert_same(tmp_path / "j1", tmp_path / "j1b")
+    tasks, runs = _tables(tmp_path / "j1")
+    assert len(runs) == 12 and set(runs["status"]) == {"ok"}
+    assert len(tasks) == 3 * sum(len(c.tasks) for c in scenario.cases)
+
+
+def test_an_exception_is_a_failed_run_and_the_suite_goes_on(tmp_path):
+    scenario = load_scenario(write_suite(tmp_path / "tiny.toml", count=5))
+    bad = fingerprint(scenario.cases[3].q0)
+    path = write_suite(tmp_path / "tiny.toml", count=5, strategies=strategies_toml(
+        ("clip", "clip", {}), (PROBE, "probe", {"fail_q0_sum": bad, "mode": "raise"})))  # fmt: skip
+    record = run_scenario(load_scenario(path), tmp_path / "out", jobs=1, progress=False)
+    assert record.done == 10 and record.failed == 1
+    tasks, runs = _tables(tmp_path / "out")
+    failed = runs[runs["status"] != "ok"]
+    assert failed[["case", "strategy"]].values.tolist() == [["r0003", "probe"]]
+    assert "RuntimeError: probe failure on purpose" in failed["error"].iloc[0]
+    assert "step 0" in failed["error"].iloc[0]
+    rows = tasks[(tasks["case"] == "r0003") & (tasks["strategy"] == "probe")]
+    assert len(rows) == len(scenario.cases[3].tasks) and not rows["converged"].any()
+
+
+def _probe_suite(tmp_path, mode: str, count: int = 6):
+    """The tiny suite with clip and a probe misbehaving on r0003 while ``trigger`` exists."""
+    scenario = load_scenario(write_suite(tmp_path / "tiny.toml", count=count))
+    bad = fingerprint(scenario.cases[3].q0)
+    log, trigger = tmp_path / "probe.log", tmp_path / "trigger"
+    params = {"log": str(log), "fail_q0_sum": bad, "mode": mode, "trigger": str(trigger)}
+    path = write_suite(tmp_path / "tiny.toml", count=count, strategies=strategies_toml(
+        ("clip", "clip", {}), (PROBE, "probe", params)))  # fmt: skip
+    return path, log, trigger
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_interrupted_suite_resumes_to_the_same_tables(tmp_path, jobs):
+    path, log, trigger = _probe_suite(tmp_path, "interrupt")
+    reference = run_scenario(load_scenario(path), tmp_path / "ref", jobs=1, progress=False)
+    assert reference.done == 12 and reference.failed == 0
+    log.unlink()
+
+    trigger.touch()
+    out = tmp_path / "out"
+    with pytest.raises(KeyboardInterrupt):
+        run_scenario(load_scenario(path), out, jobs=jobs, progress=False)
+    saved = _mtimes(out)
+    assert 0 < len(saved) < 12
+    assert "r0003/probe.json" not in saved
+    assert not list(out.rglob("*.tmp"))  # nothing half-written
+    computed_before = len(log_lines(log))
+
+    trigger.unlink()
+    record = run_scenario(load_scenario(path), out, jobs=jobs, progress=False)
+    assert record.skipped == len(saved) and record.done == 12 - len(saved)
+    after = _mtimes(out)
+    assert {k: after[k] for k in saved} == saved  # finished results were not rewritten
+    probes_saved_before = sum(k.endswith("/probe.json") for k in saved)
+    probe_runs_now = len(log_lines(log)) - computed_before
+    assert probe_runs_now == 6 - probes_saved_before  # and not recomputed
+    _assert_same(tmp_path / "ref", out)
+
+
+def test_a_dying_worker_is_a_failed_run(tmp_path):
+    path, log, trigger = _probe_suite(tmp_path, "exit", count=5)
+    trigger.touch()
+    record = run_scenario(load_scenario(path), tmp_path / "out", jobs=2, progress=False)
+    assert record.done == 10 and record.failed == 1
+    tasks, runs = _tables(tmp_path / "out")
+    failed = runs[runs["status"] != "ok"]
+    assert failed[["case", "strategy"]].values.tolist() == [["r0003", "probe"]]
+    assert "worker process died" in failed["error"].iloc[0]
+    bad = fingerprint(load_scenario(path).cases[3].q0)
+    assert log_lines(log).count(repr(bad)) == 2  # once in the pool, once alone
+    # the other runs equal an undisturbed run
+    trigger.unlink()
+    run_scenario(load_scenario(path), tmp_path / "ref", jobs=1, progress=False)
+    ok = runs["status"] == "ok"
+    ref_tasks, ref_runs = _tables(tmp_path / "ref")
+    pd.testing.assert_frame_equal(runs[ok].reset_index(drop=True),
+                                  ref_runs[ok].reset_index(drop=True))  # fmt: skip
+    keep = ~((tasks["case"] == "r0003") & (tasks["strategy"] == "probe"))
+    # (the failed run's NaN rows make the integer columns float)
+    pd.testing.assert_frame_equal(
+        tasks[keep].reset_index(drop=True), ref_tasks[keep].reset_index(drop=True),
+        check_dtype=False,
+    )  # fmt: skip
+
+
+def test_cli_ctrl_c_exits_130_and_keeps_results(tmp_path, capsys):
+    path, log, trigger = _probe_suite(tmp_path, "interrupt")
+    trigger.touch()
+    out = tmp_path / "out"
+    code = main(["run", str(path), "--out", str(out), "--jobs", "1", "--no-progress"])
+    assert code == 130
+    assert "interrupted; finished results are kept" in capsys.readouterr().err
+    assert 0 < len(_mtimes(out)) < 12
+
+
+def test_rerun_one_case_alone_gives_the_same_rows(tmp_path):
+    path = write_suite(tmp_path / "tiny.toml", count=6)
+    assert main(["run", str(path), "--out", str(tmp_path / "all"), "--jobs", "1",
+                 "--no-progress"]) == 0  # fmt: skip
+    assert main(["run", str(path), "--out", str(tmp_path / "one"), "--case", "r0003",
+                 "--jobs", "1", "--no-progress"]) == 0  # fmt: skip
+    all_tasks, all_runs = _tables(tmp_path / "all")
+    one_tasks, one_runs = _tables(tmp_path / "one")
+    assert set(one_runs["case"]) == {"r0003"}
+    pd.testing.assert_frame_equal(
+        all_tasks[all_tasks["case"] == "r0003"].reset_index(drop=True), one_tasks
+    )
+    # the folder records every case of the suite, with its generation parameters
+    params = ResultStore(tmp_path / "one").case_params()
+    assert sorted(params) == [f"r{i:04d}" for i in range(6)]
+    assert params["r0003"]["index"] == 3 and params["r0003"]["seed"] == 7
+
+
+def test_unknown_case_is_a_clear_error(tmp_path, capsys):
+    path = write_suite(tmp_path / "tiny.toml", count=3)
+    with pytest.raises(ScenarioError, match=r"cases \['r0009'\] are not in this scenario"):
+        run_scenario(load_scenario(path), tmp_path / "x", case_ids=["r0009"], progress=False)
+    code = main(["run", str(path), "--out", str(tmp_path / "y"), "--case", "r0009"])
+    assert code == 2 and "'r0009'" in capsys.readouterr().err
+
+
+def test_manifest_records_seed_hash_versions_machine(tmp_path):
+    import hashlib
+
+    path = write_suite(tmp_path / "tiny.toml", count=2)
+    out = tmp_path / "out"
+    assert main(["run", str(path), "--out", str(out), "--seed", "11", "--jobs", "1",
+                 "--no-progress"]) == 0  # fmt: skip
+    manifest = json.loads((out / "manifest.json").read_text())
+    scenario = manifest["scenario"]
+    assert scenario["seed"] == 11 and scenario["cases"] == 2
+    assert scenario["sha256"] == hashlib.sha256(path.read_bytes()).hexdigest()
+    assert scenario["settings"]["random"]["links"] == [5, 7]
+    assert scenario == scenario_summary(load_scenario(path, seed=11))
+    versions = manifest["versions"]
+    assert versions["hqp_compare"] and versions["numpy"] and versions["python"]
+    assert "qpsolvers" in versions and "daqp" in versions
+    assert manifest["machine"]["cpu"] and manifest["machine"]["cores"] >= 1
+    # resuming into a folder of another seed is refused
+    code = main(["run", str(path), "--out", str(out), "--seed", "12", "--no-progress"])
+    assert code == 2
