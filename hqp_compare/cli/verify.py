@@ -1,0 +1,64 @@
+"""``hqp-compare verify``: per-level task residuals of strategies against the hqp-cvxpy oracle."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from . import CLIError
+
+
+def add_parser(sub) -> None:
+    from ..verification import GAP_TOL, KINDS, ORACLE
+
+    p = sub.add_parser(
+        "verify",
+        help="compare per-level task residuals with the hqp-cvxpy oracle on random problems",
+        description="Solve N seeded random step problems (degenerate kinds included) with each "
+        "strategy and with the oracle, and print per strategy and level the lexicographic gap "
+        "||J_k qdot - v_k|| - ||J_k qdot_oracle - v_k|| (max and median), how often the level "
+        "is the first to be worse or better than the oracle's, failed steps and bound "
+        "violations.",
+    )
+    p.add_argument("--problems", type=int, default=100, metavar="N",
+                   help="number of random problems (default 100)")  # fmt: skip
+    p.add_argument("--seed", type=int, default=0, metavar="S", help="seed (default 0)")
+    p.add_argument("--strategies", metavar="A,B",
+                   help="comma-separated strategy names or specs (default: all registered "
+                   "but the oracle)")  # fmt: skip
+    p.add_argument("--oracle", default=ORACLE, help=f"reference strategy (default {ORACLE})")
+    p.add_argument("--kinds", metavar="K,L",
+                   help=f"problem kinds to use (default all: {', '.join(KINDS)})")  # fmt: skip
+    p.add_argument("--tolerance", type=float, default=GAP_TOL,
+                   help=f"relative gap counted as a difference (default {GAP_TOL:g})")  # fmt: skip
+    p.add_argument("--csv", type=Path, help="also write the table to this CSV file")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..reporting import markdown_table
+    from ..verification import KINDS, verify
+
+    if args.problems < 1:
+        raise CLIError(f"--problems must be >= 1, got {args.problems}")
+    if not args.tolerance > 0:
+        raise CLIError(f"--tolerance must be > 0, got {args.tolerance}")
+    names = [s for s in args.strategies.split(",") if s] if args.strategies else None
+    kinds = [k for k in args.kinds.split(",") if k] if args.kinds else list(KINDS)
+    unknown = [k for k in kinds if k not in KINDS]
+    if unknown or not kinds:
+        raise CLIError(f"--kinds: unknown kinds {unknown}; choose from {', '.join(KINDS)}")
+
+    def progress(name: str) -> None:
+        print(f"  verifying {name} ...", file=sys.stderr, flush=True)
+
+    table = verify(names, args.problems, args.seed, args.oracle, kinds, args.tolerance,
+                   progress)  # fmt: skip
+    print(f"lexicographic gaps to {args.oracle} on {args.problems} random problems "
+          f"(seed {args.seed}); gap = residual - oracle residual, per level\n")  # fmt: skip
+    print(markdown_table(table, ".3g"))
+    if args.csv:
+        args.csv.parent.mkdir(parents=True, exist_ok=True)
+        table.to_csv(args.csv, index=False)
+    return 0

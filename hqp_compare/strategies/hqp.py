@@ -1,0 +1,259 @@
+"""``hqp``: the lexicographic hierarchical QP with box limits (cascade of Kanoun et al. 2011).
+
+The exact cascade (``design/strategies.md``, section 5) solves, for k = 1..p,
+
+    minimize    ||J_k x - v_k||^2
+    subject to  J_j x = y_j*  (j < k),    lower <= x <= upper,        y_k* = J_k x_k*
+
+This module solves it in null-space form: level ``k`` searches only the affine set the levels
+above leave free,
+
+    x = x_{k-1} + Z_{k-1} z,        Z_{k-1}: orthonormal basis of null([J_1; ...; J_{k-1}]),
+    minimize_z  ||A_k z - b_k||^2 + eps ||z||^2,   A_k = J_k Z_{k-1},  b_k = v_k - J_k x_{k-1},
+    subject to  lower - x_{k-1} <= Z_{k-1} z <= upper - x_{k-1},
+    x_k = clip(x_{k-1} + Z_{k-1} z*, lower, upper),
+    Z_k = Z_{k-1} W_k,              W_k: orthonormal basis of null(A_k)  (from the SVD of A_k),
+
+which keeps ``J_j x = J_j x_{k-1}`` for every ``j < k`` by construction: no equality constraints
+accumulate round-off, and ``z = 0`` (the optimum of the level above) is always feasible, so no level
+is ever infeasible. As ``||J_k x - v_k||^2`` is strictly convex in ``y = J_k x``, fixing ``y_j*`` is
+the same as keeping level ``j`` optimal. The tiny ``eps ||z||^2`` (``regularization``) makes each
+level strictly convex and, among equally good moves, prefers not moving. A final level
+(``min_norm``) picks the minimum-norm ``x`` among the optima: the same formula with ``J = I``,
+``v = 0``. ``x_0 = clip(0, lower, upper)``.
+
+Robustness and speed:
+
+- joints with ``lower == upper`` are fixed at their value and get no variable (``Z_0`` selects the
+  free joints); the first level keeps the box as a box;
+- ``rank(A_k)`` is decided from its singular values ``s`` with ``s > rank_tol * max(1, s_max)``; a
+  level of rank 0 (zero Jacobian, or a task fully determined by the levels above) is skipped, and
+  once ``Z`` has no column left every remaining level is skipped (no solver call);
+- rows of ``Z`` that are numerically zero (joints the levels above determine) are dropped from
+  a level's constraints (except for daqp, which never activates them);
+- the backend (:mod:`.qp_backends`) returns the unconstrained minimiser when it is feasible, solves
+  one-variable levels in closed form, and otherwise calls the solver -- warm-started from the same
+  level's previous step if ``warm_start`` -- and refines its answer to a KKT-certified optimum
+  (:func:`~.qp_backends.polish`), so every backend meets the exact cascade to ~1e-9;
+- the per-level linear algebra (:func:`level_setup`, :func:`level_update`) and daqp's certificate
+  are compiled by numba when it is installed (``backend``): the same source runs as numpy code
+  otherwise. With the daqp backend this halves the step time (about 90 us on the paper case).
+
+The regularisation moves a level's optimum by about ``eps |z| / s`` in task space along a
+direction of singular value ``s``: below 1e-7 unless a task is within ``1e-2`` of a singularity.
+
+Fallback: if every step of the backend fails at level ``k``, the command keeps the levels solved so
+far (``x_{k-1}``, inside the box) and the step is reported ``failed`` with the solver's messages.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+
+from ..problem import StepProblem, StepResult
+from .qp_backends import (
+    QPStrategy,
+    check_positive,
+    free_joints,
+    interval_minimiser,
+    interval_minimiser_compiled,
+    jit_kernel,
+)
+from .registry import StrategyError, register_strategy
+
+#: Relative singular-value threshold for the rank of a level (see :func:`level_setup`).
+RANK_TOL = 1e-10
+#: Rows of ``Z`` with a norm below this are dropped from a level's constraints.
+ZERO_ROW_TOL = 1e-10
+
+
+def level_label(problem: StepProblem, k: int) -> str:
+    """Human name of level ``k`` of the cascade (a task, or the final minimum-norm level)."""
+    if k >= problem.num_tasks:
+        return "the minimum-norm level"
+    return f"level {k + 1} ({problem.task_name(k)})"
+
+
+@register_strategy
+class HQP(QPStrategy):
+    """Exact lexicographic hierarchical QP with box joint-velocity limits (null-space cascade).
+
+    Parameters
+    ----------
+    solver
+        QP backend: any installed qpsolvers backend (daqp, proxqp, osqp, quadprog, clarabel,
+        piqp, highs, scs); default ``"daqp"``, the fastest here (dual active set, exact
+        multipliers, so its answers are certified without re-solving).
+    solver_options
+        Solver settings merged over :data:`~.qp_backends.DEFAULT_SOLVER_OPTIONS`.
+    warm_start
+        Keep one solver object per level between steps and warm-start it (daqp, proxqp, osqp).
+        False solves every level from scratch; the results agree to the solver tolerance.
+    regularization
+        ``eps`` of the ``eps ||z||^2`` term of every level (default 1e-9).
+    min_norm
+        Add the final level that picks the minimum-norm ``x`` among the optima (default True).
+    rank_tol
+        Relative singular-value threshold deciding the rank of each level (default 1e-10).
+    backend
+        ``"numba"`` or ``"numpy"`` for the per-level linear algebra around the solver calls
+        (:func:`level_setup`, :func:`level_update`; same source, compiled or not); ``None``
+        (default): the module default of :mod:`hqp_compare.compiled`.
+    """
+
+    name = "hqp"
+    description = "exact lexicographic HQP cascade with box limits (any qpsolvers backend)"
+    strict_priority = True
+
+    def __init__(
+        self,
+        solver: str = "daqp",
+        solver_options: Mapping[str, object] | None = None,
+        warm_start: bool = True,
+        regularization: float = 1e-9,
+        min_norm: bool = True,
+        rank_tol: float = RANK_TOL,
+        backend: str | None = None,
+    ) -> None:
+        super().__init__(solver, solver_options, warm_start, regularization, backend)
+        if not isinstance(min_norm, bool):
+            raise StrategyError(f"min_norm must be True or False, got {min_norm!r}")
+        self.min_norm = min_norm
+        self.rank_tol = check_positive("rank_tol", rank_tol)
+
+    def params(self) -> dict[str, object]:
+        return {**super().params(), "min_norm": self.min_norm, "rank_tol": self.rank_tol}
+
+    @staticmethod
+    def _failed(problem: StepProblem, k: int, x: np.ndarray, why: str) -> StepResult:
+        return StepResult(
+            qdot=x,
+            failed=True,
+            message=f"hqp: {why} at {level_label(problem, k)}; the command keeps the levels above",
+        )
+
+    def _eps_eye(self, d: int) -> np.ndarray:
+        """``eps I_d``, cached (read-only)."""
+        cache = self.__dict__.setdefault("_eps_eyes", {})
+        eye = cache.get(d)
+        if eye is None:
+            eye = cache[d] = self.regularization * np.eye(d)
+            eye.flags.writeable = False
+        return eye
+
+    def _eye(self, n: int) -> np.ndarray:
+        """The identity ``I_n``, cached (read-only)."""
+        cache = self.__dict__.setdefault("_eyes", {})
+        eye = cache.get(n)
+        if eye is None:
+            eye = cache[n] = np.eye(n)
+            eye.flags.writeable = False
+        return eye
+
+    def _zeros(self, d: int) -> np.ndarray:
+        """The reference point ``z = 0`` of a level, cached (read-only)."""
+        cache = self.__dict__.setdefault("_zero_vectors", {})
+        zero = cache.get(d)
+        if zero is None:
+            zero = cache[d] = np.zeros(d)
+            zero.flags.writeable = False
+        return zero
+
+    def solve(self, problem: StepProblem) -> StepResult:
+        lo, hi = problem.lower, problem.upper
+        n = problem.n
+        eps, rank_tol = self.regularization, self.rank_tol
+        if self.use_kernels():
+            setup, update, one_variable = _SETUP, _UPDATE, interval_minimiser_compiled
+        else:
+            setup, update, one_variable = level_setup, level_update, interval_minimiser
+        keep_zero_rows = self.qp.tolerates_zero_rows
+        x = np.minimum(np.maximum(0.0, lo), hi)
+        bound_scale = 2.0 * max(float(-lo.min()), float(hi.max()), float(hi.max() - lo.min()))
+        free = free_joints(lo, hi)
+        all_free = bool(free.all())
+        # Z: basis of what the levels above leave free (the identity while ``identity``)
+        Z = np.eye(n) if all_free else np.eye(n)[:, free]
+        identity = all_free
+        box = True  # Z selects joints: the constraints on z are a box
+        levels = list(zip(problem.jacobians, problem.velocities, strict=True))
+        if self.min_norm:
+            levels.append((self._eye(n), self._zeros(n)))  # ||x + Z z||^2: J = I, v = 0
+        last = len(levels) - 1
+        for k, (J, v) in enumerate(levels):
+            d = Z.shape[1]
+            if d == 0:
+                break  # no freedom left: the remaining levels are determined
+            A, P, q, Vt, r, lb, ub = setup(J, v, x, Z, identity, lo, hi, eps, rank_tol)
+            if r == 0:
+                continue  # the level cannot move: zero Jacobian or determined by the levels above
+            if box:
+                C = None
+                rows = None if all_free else free
+            elif keep_zero_rows:
+                C, rows = Z, None
+            else:
+                live = np.einsum("ij,ij->i", Z, Z) > ZERO_ROW_TOL**2
+                rows = None if live.all() else live
+                C = Z if rows is None else Z[rows]
+            if rows is not None:
+                lb, ub = lb[rows], ub[rows]
+            if d == 1:  # closed form, and nothing is left free below
+                c = lb if C is None else np.ascontiguousarray(C[:, 0])
+                z = one_variable(P[0, 0], q[0], c, C is not None, lb, ub)
+                if np.isnan(z):
+                    return self._failed(problem, k, x, "the level's constraints are empty")
+                x, Z = update(x, np.array([z]), Z, identity, Vt, r, lo, hi, False)
+                break
+            answer = self.qp.solve((k, d, box, lb.shape[0]), P, q, C, lb, ub, self._zeros(d),
+                                   bound_scale)  # fmt: skip
+            if answer.z is None:
+                return self._failed(problem, k, x, answer.message)
+            x, Z = update(x, answer.z, Z, identity, Vt, r, lo, hi, k < last)
+            identity = box = False
+        return StepResult(qdot=x)
+
+
+def level_setup(J, v, x, Z, identity, lo, hi, eps, rank_tol):
+    """The QP of one level in ``z`` (``x = x_{k-1} + Z z``), and what the next level needs.
+
+    Returns ``A = J Z``, ``P = A'A + eps I``, ``q = A'(J x - v)``, the right singular vectors
+    ``Vt`` of ``A`` (full, ``(d, d)``), its rank ``r = #{s_i > rank_tol max(1, s_1)}``, and
+    ``lb = lo - x``, ``ub = hi - x``. ``identity`` says ``Z = I`` (``A = J``). Written in the
+    numba-compatible subset of numpy: the same function is the numpy backend and, compiled, the
+    numba one.
+    """
+    A = J.copy() if identity else J @ Z
+    Jx_v = J @ x - v
+    d = A.shape[1]
+    _, s, Vt = np.linalg.svd(A)
+    r = 0
+    if s.shape[0] > 0:
+        threshold = rank_tol * max(1.0, s[0])
+        for i in range(s.shape[0]):
+            if s[i] > threshold:
+                r += 1
+    P = A.T @ A
+    for i in range(d):
+        P[i, i] += eps
+    q = A.T @ Jx_v
+    return A, P, q, Vt, r, lo - x, hi - x
+
+
+def level_update(x, z, Z, identity, Vt, r, lo, hi, next_basis):
+    """``x_k = clip(x + Z z, lo, hi)`` and, if ``next_basis``, ``Z_k = Z Vt[r:]'`` (else ``Z``).
+
+    Numba-compatible, like :func:`level_setup`.
+    """
+    step = z.copy() if identity else Z @ z
+    x_new = np.minimum(np.maximum(x + step, lo), hi)
+    if not next_basis:
+        return x_new, Z
+    W = np.ascontiguousarray(Vt[r:].T)
+    return x_new, (W if identity else Z @ W)
+
+
+_SETUP = jit_kernel(level_setup)
+_UPDATE = jit_kernel(level_update)

@@ -1,0 +1,549 @@
+"""``sns`` and ``sns-optimal``: Saturation in the Null Space (Flacco, De Luca, Khatib, T-RO 2015).
+
+Task ``k`` (highest priority first) is solved in the null space ``P_{k-1}`` of the tasks above,
+starting from their command ``qdot_{k-1}`` (``qdot_0`` is the point of the box closest to zero,
+0 for the usual box). With ``W`` the 0/1 diagonal of free joints and ``qN`` the saturated values
+(relative to ``qdot_{k-1}``)::
+
+    X    = ((I - W) P_{k-1})^+                      (X = I - W for k = 1)
+    Pbar = (I - X) P_{k-1}                          (null space with the saturated joints removed)
+    qtil = qdot_{k-1} + X qN                        (saturated joints exactly at their bounds)
+    qdot(s) = qtil + (J_k Pbar)^# (s v_k - J_k qtil) = s a + b,   a = (J_k Pbar)^# v_k
+
+``qdot(1)`` inside the box ends the task with ``s_k = 1``. Otherwise every free joint ``i`` bounds
+``s`` to an interval (``a_i = 0`` bounds nothing if ``b_i`` is inside the box and makes the state
+infeasible if it is not); the largest feasible ``s`` is the state's scale, the most critical
+violated joint is saturated at the bound it crosses, and the task is re-solved. When a saturation
+would leave ``J_k Pbar`` rank-deficient (or the loop reaches ``2 n`` iterations) the best state seen
+is restored and its scaled solution ``s* a* + b*`` (not ``s*`` times the unscaled one) is the
+task's answer: ``J_k qdot = s_k v_k`` and the saturated joints sit exactly on their bounds. A task
+with no positive scale is skipped (``qdot_k = qdot_{k-1}``, ``P_k = P_{k-1}``, ``s_k = 0``); a
+served one gives ``P_k = P_{k-1} - (J_k P_{k-1})^+ J_k P_{k-1}``.
+
+A task that is rank-deficient in ``P_{k-1}`` (a posture task with ``m_k = n`` at the bottom, or
+more rows than freedoms left) cannot keep its direction, so it is scaled as a whole: its
+least-squares correction ``u = (J_k P_{k-1})^# (v_k - J_k qdot_{k-1})`` (``J_k P_{k-1}`` compressed
+to its rank) is applied as ``qdot_k = qdot_{k-1} + s_k u`` with the largest ``s_k`` in ``[0, 1]``
+inside the box, no saturation loop (``s_k = 0``: skipped).
+
+Implementation notes. Everything is computed in an orthonormal basis ``Z_{k-1}`` of the range of
+``P_{k-1}`` (``P_{k-1} = Z Z^T``), so the projectors are exact (never damped) and
+``(J_k Pbar)^#`` is the pseudo-inverse of the small matrix ``J_k Z_{k-1} V`` (``V`` a basis of
+what the saturations leave free). Damping follows the task, not the saturation states: a task
+whose ``J_k P_{k-1}`` has its smallest singular value below ``threshold`` (a singularity) uses
+:func:`hqp_compare.linalg.damped_pinv` in every state; any other task uses exact
+pseudo-inverses (what ``damped_pinv`` gives away from singularities), also in the saturated
+states, where a nearly singular ``J_k Pbar`` only lowers the scale and damping would bend the
+direction SNS must keep. A saturation leaving ``J_k Pbar`` with a condition number above
+``1 / COND_TOL`` counts as rank-deficient.
+
+``sns-optimal`` (Opt-SNS) then takes the scale found for task ``k`` as fixed and releases, one at a
+time, the saturated joints whose Lagrange multiplier has the wrong sign (a primal active-set
+method on ``min ||qdot_k - qdot_{k-1}||`` subject to ``J_k qdot_k = s_k v_k``, the box, and
+``qdot_k - qdot_{k-1}`` in the range of ``P_{k-1}``), so each task's answer is the minimum-norm
+one at its scale (for task 1: the minimum-norm ``qdot``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.linalg import lapack
+
+from .. import compiled
+from ..linalg import DEFAULT_DAMPING, DEFAULT_THRESHOLD, RANK_TOL, damped_pinv, max_feasible_scale
+from ..problem import StepProblem, StepResult
+from .base import Strategy
+from .registry import register_strategy
+
+#: Smallest singular value of the saturated rows ``Z_S`` of the null-space basis (norm ~1) under
+#: which a joint counts as not movable by the current task (fixed by the tasks above).
+SATURABLE_TOL = 1e-8
+#: A saturation leaving ``J_k Pbar`` with ``s_min <= COND_TOL * s_max`` counts as rank-deficient.
+COND_TOL = 1e-8
+
+_dgesdd = lapack.dgesdd
+
+
+def _svd(A: np.ndarray, full: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``U, s, Vt`` of ``A`` (LAPACK gesdd directly: a few us cheaper than ``np.linalg.svd``)."""
+    U, s, Vt, info = _dgesdd(A, compute_uv=1, full_matrices=int(full))
+    if info != 0:  # gesdd did not converge: the slower, more robust path
+        U, s, Vt = np.linalg.svd(A, full_matrices=full)
+    return U, s, Vt
+
+
+class _State:
+    """One saturation state of a task: ``qdot(s) = s a + b`` with the joints ``sat`` at ``vals``.
+
+    ``qdot(s) = qt + G (s v - J qt)`` with ``qt = qtil`` and ``G = B (J B)^#`` (``B`` an
+    orthonormal basis, shape ``(n, f)``, of the joint velocities the task may still use, or
+    ``None`` for the first task: the free joints' axes). ``qc = a + b = qdot(1)``; ``a`` and ``b``
+    are exactly 0 and ``vals`` on the saturated joints. ``inv`` holds the factors of
+    ``(J B)^#``: ``(U, s, Vt)`` of its SVD (exact inverse) or the damped inverse matrix.
+    """
+
+    __slots__ = ("a", "b", "qc", "sat", "vals", "B", "M", "qt", "r1", "v", "inv")
+
+    def __init__(self, a, b, qc, sat, vals, B, M, qt, r1, v, inv) -> None:
+        self.a = a
+        self.b = b
+        self.qc = qc
+        self.sat = sat
+        self.vals = vals
+        self.B = B
+        self.M = M  # J B (J W for the first task)
+        self.qt = qt
+        self.r1 = r1  # v - J qt
+        self.v = v
+        self.inv = inv
+
+    def raw(self, scale: float) -> np.ndarray:
+        """``qdot(scale)``, shape ``(n,)``, saturated joints exactly at their bounds.
+
+        Evaluated as ``qt + G (scale v - J qt)``, not ``scale a + b``: the residual is formed
+        before the (possibly large) inverse is applied, so no round-off of size ``eps |a|``
+        leaks out of the null space of the tasks above.
+        """
+        if scale == 1.0:
+            return self.qc.copy()
+        y = _apply_inv(self.inv, self.r1 - (1.0 - scale) * self.v)
+        if self.B is not None:
+            y = self.B @ y
+        q = self.qt + y
+        if self.sat:
+            q[self.sat] = self.vals
+        return q
+
+    def trim(self, scale: float, lo: np.ndarray, hi: np.ndarray) -> float:
+        """``scale`` lowered so that :meth:`raw` is in the box up to round-off of ``|qdot|``.
+
+        The interval ends ``(hi_i - b_i) / a_i`` carry a round-off of order ``eps |a|`` (large
+        when ``J_k Pbar`` is ill-conditioned); one correction along the slope ``a`` of the
+        accurately evaluated ``qdot(scale)`` removes it instead of leaving it to the clip.
+        """
+        q, a = self.raw(scale), self.a
+        with np.errstate(divide="ignore", invalid="ignore"):
+            excess = np.where(a > 0.0, (q - hi) / a, np.where(a < 0.0, (q - lo) / a, 0.0))
+        step = float(excess.max())
+        return max(scale - step, 0.0) if step > 0.0 else scale
+
+    def at(self, scale: float, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        """:meth:`raw` for a feasible ``scale``, clipped against round-off (by at most tol)."""
+        q = self.raw(scale)
+        np.maximum(q, lo, out=q)
+        return np.minimum(q, hi, out=q)
+
+
+def _apply_inv(inv: tuple[np.ndarray, ...], R: np.ndarray) -> np.ndarray:
+    """``R @ M^#.T`` (rows of ``R`` mapped through ``M^#``) from the factors in ``inv``."""
+    if len(inv) == 3:
+        U, s, Vt = inv
+        return ((R @ U) / s) @ Vt[: s.size]
+    return R @ inv[0].T
+
+
+class _Level:
+    """Task ``k``, solved from ``q0 = qdot_{k-1}`` in the free space ``Z`` (``None``: all R^n).
+
+    ``JZ = J_k Z`` and ``svd0`` its SVD; ``lo_t``, ``hi_t`` the box widened by the tolerance.
+    """
+
+    __slots__ = (
+        "J", "v", "m", "n", "q0", "Z", "JZ", "svd0", "lo", "hi", "lo_t", "hi_t",
+        "damped", "damping", "threshold",
+    )  # fmt: skip
+
+    def __init__(self, J, v, q0, Z, JZ, svd0, box, damped, damping, threshold) -> None:
+        self.J = J
+        self.v = v
+        self.m, self.n = J.shape
+        self.q0 = q0
+        self.Z = Z
+        self.JZ = JZ
+        self.svd0 = svd0
+        self.lo, self.hi, self.lo_t, self.hi_t = box
+        self.damped = damped  # the task itself is near a singularity: damp every inverse
+        self.damping = damping
+        self.threshold = threshold
+
+    def state(self, sat: list[int], vals: list[float]) -> _State | None:
+        """Solve the task with joints ``sat`` fixed at ``vals``; ``None`` if that is impossible.
+
+        Impossible means: a saturation the task cannot impose (the joint is fixed by the tasks
+        above) or ``J_k Pbar`` rank-deficient (condition number above ``1 / COND_TOL``).
+        """
+        J, m, q0, Z = self.J, self.m, self.q0, self.Z
+        if not sat:
+            return self._solve(sat, vals, q0, Z, self.JZ, self.svd0)
+        ns = len(sat)
+        if Z is None:
+            if self.n - ns < m:
+                return None
+            qt = q0.copy()
+            qt[sat] = vals
+            M = J.copy()
+            M[:, sat] = 0.0  # J W: the saturated joints' columns removed
+            return self._solve(sat, vals, qt, None, M)
+        if Z.shape[1] - ns < m:
+            return None
+        Us, ss, Vts = _svd(Z[sat], full=True)
+        if ss[-1] <= SATURABLE_TOL:
+            return None
+        # qtil = q0 + ((I - W) P)^+ qN: the smallest move in range(P) that saturates
+        qt = q0 + Z @ (Vts[:ns].T @ ((Us.T @ (vals - q0[sat])) / ss))
+        B = Z @ Vts[ns:].T  # orthonormal basis of range(Pbar)
+        return self._solve(sat, vals, qt, B, J @ B)
+
+    def extend(self, st: _State, j: int, value: float) -> _State | None:
+        """:meth:`state` for ``st`` with joint ``j`` saturated at ``value`` too, by updating.
+
+        Below the first task the basis ``B`` of the free space loses the direction of its row
+        ``g = B_j`` through a Householder reflection (``B' = (B H)[:, 1:]`` with ``H g`` along
+        the first axis), and ``qtil`` moves by the smallest step in ``range(B)`` that puts joint
+        ``j`` on ``value``, ``B g (value - qtil_j) / |g|^2``: the same ``Pbar`` and ``qtil`` as
+        from scratch, without the SVD of ``Z_S``.
+        """
+        sat, vals = [*st.sat, j], [*st.vals, value]
+        B = st.B
+        if B is None:
+            return self.state(sat, vals)
+        f = B.shape[1]
+        if f - 1 < self.m:
+            return None
+        g = B[j].copy()
+        g2 = float(g @ g)
+        if g2 <= SATURABLE_TOL**2:
+            return None
+        qt = st.qt + (B @ g) * ((value - st.qt[j]) / g2)
+        g[0] += np.copysign(np.sqrt(g2), g[0])  # u = g - alpha e_1, alpha = -sign(g_1) |g|
+        c = 2.0 / float(g @ g)
+        B = (B - np.outer(B @ g, c * g))[:, 1:]
+        M = (st.M - np.outer(st.M @ g, c * g))[:, 1:]
+        return self._solve(sat, vals, qt, B, M)
+
+    def _solve(
+        self,
+        sat: list[int],
+        vals: list[float],
+        qt: np.ndarray,
+        B: np.ndarray | None,
+        M: np.ndarray,
+        svd: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+    ) -> _State | None:
+        """The state's ``qdot(s) = qt + B M^# (s v - J qt)`` with ``M = J B`` (``J W`` for the
+        first task, ``B = None``); the exact pseudo-inverse from the SVD, unless the task is near
+        a singularity (``damped``): then :func:`~hqp_compare.linalg.damped_pinv`."""
+        m = self.m
+        if svd is None:
+            svd = _svd(M, full=False)
+            if svd[1][m - 1] <= COND_TOL * svd[1][0]:
+                return None
+        U, s, Vt = svd
+        R = np.empty((2, m))  # rows: v and v - J qtil
+        R[0] = self.v
+        np.subtract(self.v, self.J @ qt, out=R[1])
+        if self.damped:
+            inv: tuple = (damped_pinv(M, self.damping, self.threshold),)
+        else:
+            inv = (U, s[:m], Vt)
+        Y = _apply_inv(inv, R)
+        if B is not None:
+            Y = Y @ B.T
+        a = Y[0]
+        qc = qt + Y[1]
+        if sat:
+            a[sat] = 0.0
+            qc[sat] = vals
+        return _State(a, qc - a, qc, sat, vals, B, M, qt, R[1], self.v, inv)
+
+    def violated(self, st: _State) -> np.ndarray:
+        """Mask of the joints outside the box at ``s = 1`` (beyond the tolerance)."""
+        qc = st.qc
+        return (qc > self.hi_t) | (qc < self.lo_t)
+
+    def scale(self, st: _State, viol: np.ndarray) -> tuple[float, int]:
+        """Largest ``s`` in ``[0, 1]`` keeping the joints in the box (-1 if none), and the most
+        critical violated joint (smallest upper end of its interval).
+
+        Per joint ``i``: ``lo_i <= s a_i + b_i <= hi_i`` gives ``s`` between
+        ``(lo_i - b_i)/a_i`` and ``(hi_i - b_i)/a_i``; with ``a_i = 0`` these are
+        ``(-inf, inf)`` when ``b_i`` is in the box (no constraint, saturated joints included) and
+        an empty interval when it is not.
+        """
+        a, b = st.a, st.b
+        with np.errstate(divide="ignore", invalid="ignore"):
+            r_lo = (self.lo_t - b) / a
+            r_hi = (self.hi_t - b) / a
+        up = np.fmax(r_lo, r_hi)  # lo_t < hi_t: the larger end is the upper one for any a_i
+        s_max = min(float(up.min()), 1.0)
+        s_min = float(np.fmin(r_lo, r_hi).max())
+        scale = s_max if (s_max >= 0.0 and s_max >= s_min) else -1.0
+        up[~viol] = np.inf
+        j = int(up.argmin())
+        if not viol[j]:  # every violated joint has an a_i = 0, b_i < lo_i: take the first
+            j = int(viol.argmax())
+        return scale, j
+
+    def saturable(self, st: _State, j: int) -> bool:
+        """Whether the task can still move joint ``j`` (else saturating it cannot hold)."""
+        if st.B is None:
+            return True
+        row = st.B[j]
+        return float(row @ row) > SATURABLE_TOL**2
+
+
+class SNSBase(Strategy):
+    """Shared machinery of ``sns`` and ``sns-optimal``; see the module docstring for the math.
+
+    Parameters
+    ----------
+    damping
+        Maximal damping factor of the damped least-squares inverse (0 disables damping).
+    threshold
+        Smallest singular value of ``J_k P_{k-1}`` below which the task counts as near a
+        singularity: its inverses are then :func:`~hqp_compare.linalg.damped_pinv` (direction
+        kept only approximately); above it they are exact.
+    tolerance
+        Relative feasibility tolerance (> 0): a joint within ``tolerance * max(1, |bounds|)`` of
+        the box counts as inside (round-off); the command is then clipped by at most that much.
+    backend
+        ``"numba"`` (:func:`hqp_compare.compiled.sns_solve`, the same algorithm compiled) or
+        ``"numpy"`` (this module, the reference); ``None`` (default): the module default of
+        :mod:`hqp_compare.compiled`.
+    """
+
+    strict_priority = True
+    #: Opt-SNS refinement of each task's command (:class:`OptimalSNS`).
+    optimal = False
+
+    def __init__(
+        self,
+        damping: float = DEFAULT_DAMPING,
+        threshold: float = DEFAULT_THRESHOLD,
+        tolerance: float = 1e-12,
+        backend: str | None = None,
+    ) -> None:
+        if not (damping >= 0 and np.isfinite(damping)):
+            raise ValueError(f"damping must be a finite number >= 0, got {damping!r}")
+        if not (threshold > 0 and np.isfinite(threshold)):
+            raise ValueError(f"threshold must be a finite number > 0, got {threshold!r}")
+        if not (0 < tolerance < 1e-3):
+            raise ValueError(f"tolerance must be a number in (0, 1e-3), got {tolerance!r}")
+        if backend is not None:
+            compiled.resolve_backend(backend)
+        self.damping = float(damping)
+        self.threshold = float(threshold)
+        self.tolerance = float(tolerance)
+        self.backend = backend
+        self._fpar = np.array([self.damping, self.threshold, self.tolerance])
+
+    def params(self) -> dict[str, object]:
+        params: dict[str, object] = {
+            "damping": self.damping, "threshold": self.threshold, "tolerance": self.tolerance,
+        }  # fmt: skip
+        if self.backend is not None:
+            params["backend"] = self.backend
+        return params
+
+    def solve(self, problem: StepProblem) -> StepResult:
+        if compiled.resolve_backend(self.backend) == "numba":
+            return self._solve_compiled(problem)
+        lo, hi = problem.lower, problem.upper
+        n, p = problem.n, problem.num_tasks
+        tol = self.tolerance * max(1.0, -float(lo.min()), float(hi.max()))
+        box = (lo, hi, lo - tol, hi + tol)
+        qdot = np.minimum(np.maximum(lo, 0.0), hi)  # the point of the box closest to 0
+        scales = np.zeros(p)
+        Z: np.ndarray | None = None  # orthonormal basis of range(P_{k-1}); None means I
+        d = n
+        for k in range(p):
+            J, v = problem.jacobians[k], problem.velocities[k]
+            m = J.shape[0]
+            if m == 0:
+                scales[k] = 1.0
+                continue
+            if d == 0:
+                break  # no freedom left: this task and all below are skipped (scale 0)
+            JZ = J if Z is None else J @ Z
+            need_null = k + 1 < p
+            U, s, Vt = _svd(JZ, full=need_null)
+            sv = s.tolist()
+            cut = RANK_TOL * max(1.0, sv[0]) if sv else 0.0
+            rank = sum(1 for x in sv if x > cut)
+            if rank == 0:
+                continue
+            damped = self.damping > 0.0 and sv[rank - 1] < self.threshold
+            lev = _Level(J, v, qdot, Z, JZ, (U, s, Vt), box, damped, self.damping, self.threshold)
+            if rank < m:
+                scale, new = self._whole(lev, rank)
+            else:
+                scale, new = self._saturate(lev)
+            if scale <= 0.0:
+                continue  # skipped: qdot_k = qdot_{k-1}, P_k = P_{k-1}
+            scales[k], qdot = scale, new
+            if need_null:
+                null = Vt[rank:].T
+                Z = null if Z is None else Z @ null
+                d = Z.shape[1]
+        return StepResult(qdot=qdot, scales=scales)
+
+    def _solve_compiled(self, problem: StepProblem) -> StepResult:
+        starts = problem.row_starts
+        qdot = np.empty(problem.n)
+        scales = np.empty(starts.shape[0] - 1)
+        status = compiled.sns_solve(
+            problem.stacked_jacobian, problem.stacked_velocity, starts, problem.lower,
+            problem.upper, self._fpar, self.optimal, qdot, scales,
+        )  # fmt: skip
+        if status != compiled.OK:
+            raise np.linalg.LinAlgError("SVD did not converge (non-finite Jacobian?)")
+        return StepResult(qdot=qdot, scales=scales)
+
+    def _whole(self, lev: _Level, rank: int) -> tuple[float, np.ndarray]:
+        """Scale the least-squares correction of a rank-deficient task as a whole."""
+        J, q0 = lev.J, lev.q0
+        U, s, Vt = lev.svd0
+        # Row-compress J_k Z to its rank so damping depends on the non-zero singular values only.
+        c = U[:, :rank].T @ (lev.v - J @ q0)
+        s_r = s[:rank]
+        if not lev.damped:
+            y = Vt[:rank].T @ (c / s_r)
+        else:
+            y = damped_pinv(s_r[:, None] * Vt[:rank], self.damping, self.threshold) @ c
+        u = y if lev.Z is None else lev.Z @ y
+        scale = max_feasible_scale(u, np.minimum(lev.lo - q0, 0.0), np.maximum(lev.hi - q0, 0.0))
+        if scale <= 0.0:
+            return 0.0, q0
+        return scale, np.clip(q0 + scale * u, lev.lo, lev.hi)
+
+    def _saturate(self, lev: _Level) -> tuple[float, np.ndarray]:
+        """SNS saturation loop of one full-rank task: ``(s_k, qdot_k)``; ``s_k = 0``: skipped."""
+        lo, hi = lev.lo, lev.hi
+        best: _State | None = None
+        best_scale = -1.0
+        st = lev.state([], [])
+        for _ in range(2 * lev.n):
+            if st is None:
+                break  # rank-deficient or impossible saturation: restore the best state
+            viol = lev.violated(st)
+            if not viol.any():
+                return 1.0, self._refine(lev, st, 1.0)
+            scale, j = lev.scale(st, viol)
+            if scale > best_scale:
+                best, best_scale = st, scale
+            if not lev.saturable(st, j):
+                break
+            value = hi[j] if st.qc[j] > hi[j] else lo[j]
+            st = lev.extend(st, j, float(value))
+        if best is None or best_scale <= 0.0:
+            return 0.0, lev.q0
+        best_scale = best.trim(best_scale, lo, hi)
+        if best_scale <= 0.0:
+            return 0.0, lev.q0
+        return best_scale, self._refine(lev, best, best_scale)
+
+    def _refine(self, lev: _Level, st: _State, scale: float) -> np.ndarray:
+        """Command of task ``k`` from its final state (Opt-SNS improves it here)."""
+        return st.at(scale, lev.lo, lev.hi)
+
+
+@register_strategy
+class SNS(SNSBase):
+    """Saturation in the Null Space: per-task maximal scale ``s_k``, saturating joints greedily.
+
+    ``qdot`` (shape ``(n,)``, rad/s) is always inside the box; ``scales`` (shape ``(p,)``,
+    dimensionless, in ``[0, 1]``) holds ``s_k``, 0 for a skipped task. Every served task of full
+    rank in the null space of the tasks above, and not near a singularity, gets
+    ``J_k qdot = s_k v_k`` (direction kept), and no lower task changes it.
+    """
+
+    name = "sns"
+    description = "Saturation in the Null Space (Flacco et al. 2015): task scaling + saturation"
+
+
+@register_strategy
+class OptimalSNS(SNSBase):
+    """Opt-SNS: ``sns`` followed, per task, by the minimum-norm solution at the scale found.
+
+    At the fixed scale ``s_k`` the task's answer solves
+    ``min ||qdot - qdot_{k-1}||^2`` s.t. ``J_k qdot = s_k v_k``, the box, and
+    ``qdot - qdot_{k-1}`` in the range of ``P_{k-1}`` (KKT: ``Z^T (qdot - qdot_{k-1}) =
+    (J_k Z)^T lambda + Z_S^T mu``; a joint at its upper bound needs ``mu_j <= 0``, at its lower
+    bound ``mu_j >= 0``). Starting from the SNS point, joints with a wrong-sign ``mu_j`` are
+    released one at a time (the worst first) and the step towards the new equality-constrained
+    minimum stops at the first free joint that reaches a bound, which is saturated (primal
+    active set). The scales equal those ``sns`` would give for the same ``qdot_{k-1}``.
+    """
+
+    name = "sns-optimal"
+    description = "Opt-SNS: SNS scales with the minimum-norm command at each scale"
+    optimal = True
+
+    def _refine(self, lev: _Level, st: _State, scale: float) -> np.ndarray:
+        x = st.at(scale, lev.lo, lev.hi)
+        lo, hi = lev.lo, lev.hi
+        sat, vals = list(st.sat), list(st.vals)
+        at_eq = True  # x is the equality-constrained minimum for the working set `sat`
+        for _ in range(4 * lev.n):
+            if not at_eq:
+                new = lev.state(sat, vals)
+                if new is None:
+                    break  # ill-conditioned working set: keep the feasible point we have
+                x_eq = new.raw(scale)  # may leave the box: the step below stops at it
+                d = x_eq - x
+                t, j = _max_step(x, d, sat, lo, hi)
+                if t >= 1.0:
+                    x, at_eq = x_eq, True
+                else:
+                    x += t * d
+                    bound = float(hi[j] if d[j] > 0 else lo[j])
+                    x[j] = bound
+                    sat.append(j)
+                    vals.append(bound)
+                    continue
+            i = self._worst_multiplier(lev, sat, vals, x)
+            if i < 0:
+                break  # KKT holds: minimum norm at this scale
+            del sat[i], vals[i]
+            at_eq = False
+        return np.clip(x, lo, hi, out=x)
+
+    @staticmethod
+    def _worst_multiplier(lev: _Level, sat: list[int], vals: list[float], x: np.ndarray) -> int:
+        """Position in ``sat`` of the saturation with the most wrong-signed multiplier, or -1."""
+        if not sat:
+            return -1
+        delta = x - lev.q0
+        if lev.Z is None:
+            A = np.vstack((lev.J, np.eye(lev.n)[sat]))
+            y = delta
+        else:
+            A = np.vstack((lev.J @ lev.Z, lev.Z[sat]))
+            y = lev.Z.T @ delta
+        w = np.linalg.lstsq(A.T, y, rcond=None)[0]
+        mu = w[lev.m :]
+        tol_mu = 1e-10 * max(1.0, float(np.abs(y).max()))
+        worst, where = tol_mu, -1
+        for i, (j, val) in enumerate(zip(sat, vals, strict=True)):
+            if lev.lo[j] == lev.hi[j]:
+                continue  # a fixed joint is never released
+            wrong = mu[i] if val == lev.hi[j] else -mu[i]
+            if wrong > worst:
+                worst, where = wrong, i
+        return where
+
+
+def _max_step(
+    x: np.ndarray, d: np.ndarray, sat: list[int], lo: np.ndarray, hi: np.ndarray
+) -> tuple[float, int]:
+    """Largest ``t`` (capped at ``inf``) keeping the free joints of ``x + t d`` in the box, and
+    the blocking joint (-1 if none)."""
+    eps = 1e-14 * (1.0 + float(np.abs(d).max()))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(d > eps, (hi - x) / d, np.where(d < -eps, (lo - x) / d, np.inf))
+    t[sat] = np.inf
+    j = int(np.argmin(t))
+    tj = float(t[j])
+    if not np.isfinite(tj):
+        return np.inf, -1
+    return max(tj, 0.0), j

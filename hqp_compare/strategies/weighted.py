@@ -1,0 +1,127 @@
+"""``weighted``: one QP with weighted tasks (how pink and mink do it).
+
+    minimize    sum_k w_k ||J_k x - v_k||^2 + eps ||x||^2,    eps = rho max_i (J'WJ)_ii,
+    subject to  lower <= x <= upper
+
+Soft priorities: every task is traded against the others through the weights, so a lower task can
+pull a higher one away from its best achievable velocity (the primary task "leaks"). With
+``W = diag(w_k I_{m_k})`` and the stacked ``J``, ``v``, the QP is ``P = J'WJ + eps I``,
+``q = -J'Wv``, solved by the same backends as ``hqp`` (:mod:`.qp_backends`): the unconstrained
+minimiser when it is feasible, else the solver (warm-started across steps with ``warm_start``),
+its answer refined to a KKT-certified optimum. The damping ``eps`` is relative (``rho``, the
+``regularization`` parameter): the weights already spread the Hessian's eigenvalues over
+``w_1 / w_p`` (1e4 by default), and an absolute ``eps`` of 1e-9 would push its condition number to
+~1e13, where daqp reports box-only problems "infeasible". The QP is scaled by ``1 / max(diag P)``.
+Joints with ``lower == upper`` are fixed and get no variable.
+
+Fallback: if the backend fails, the command is ``clip(0, lower, upper)`` and the step is reported
+``failed`` with the solver's messages.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+
+from ..problem import StepProblem, StepResult
+from .qp_backends import QPStrategy, check_positive, eliminate_fixed_joints
+from .registry import StrategyError, register_strategy
+
+#: Default weights of the first three tasks; more tasks continue the geometric sequence.
+DEFAULT_WEIGHTS = (1e4, 1e2, 1.0)
+
+
+def task_weights(weights: Sequence[float], p: int) -> np.ndarray:
+    """The ``p`` weights used for ``p`` tasks, shape ``(p,)``.
+
+    The given weights are used in order; if there are fewer than ``p``, the sequence continues
+    geometrically with the ratio of the last two (``1e-2`` if only one is given): the defaults
+    ``(1e4, 1e2, 1)`` become ``1e-2, 1e-4, ...`` for a fourth, fifth task.
+    """
+    w = list(weights[:p])
+    ratio = weights[-1] / weights[-2] if len(weights) >= 2 else 1e-2
+    while len(w) < p:
+        w.append(w[-1] * ratio)
+    return np.asarray(w, dtype=float)
+
+
+@register_strategy
+class Weighted(QPStrategy):
+    """Single weighted QP over all tasks with box limits (soft priorities; the primary leaks).
+
+    Parameters
+    ----------
+    weights
+        Positive weights ``w_k`` of the tasks, highest priority first (default ``1e4, 1e2, 1``,
+        extended geometrically for more tasks, see :func:`task_weights`).
+    solver
+        QP backend, one of the installed qpsolvers backends (default ``"daqp"``).
+    solver_options
+        Solver settings merged over :data:`~.qp_backends.DEFAULT_SOLVER_OPTIONS`.
+    warm_start
+        Reuse the persistent solver object between steps and warm-start it.
+    regularization
+        ``rho``: the damping ``eps ||x||^2`` uses ``eps = rho max_i (J'WJ)_ii`` (default 1e-9).
+    backend
+        ``"numba"`` or ``"numpy"`` for the answer's certificate; ``None``: the module default.
+    """
+
+    name = "weighted"
+    description = "one weighted QP (weights 1e4, 1e2, 1, ...) with box limits: soft priorities"
+    strict_priority = False
+
+    def __init__(
+        self,
+        weights: Sequence[float] = DEFAULT_WEIGHTS,
+        solver: str = "daqp",
+        solver_options: Mapping[str, object] | None = None,
+        warm_start: bool = True,
+        regularization: float = 1e-9,
+        backend: str | None = None,
+    ) -> None:
+        super().__init__(solver, solver_options, warm_start, regularization, backend)
+        try:
+            values = [] if isinstance(weights, str | bytes) else list(weights)
+        except TypeError:
+            values = []
+        if not values:
+            raise StrategyError(
+                f"weights must be a non-empty sequence of positive numbers, got {weights!r}"
+            )
+        self.weights = tuple(check_positive(f"weights[{i}]", w) for i, w in enumerate(values))
+
+    def params(self) -> dict[str, object]:
+        return {"weights": list(self.weights), **super().params()}
+
+    def damping(self, problem: StepProblem) -> float:
+        """The absolute ``eps`` used on ``problem``: ``rho max_i (J'WJ)_ii`` (free joints ``i``)."""
+        free, _, jacobians, _ = eliminate_fixed_joints(problem)
+        if not free.any():
+            return 0.0
+        w = task_weights(self.weights, problem.num_tasks)
+        sw = np.repeat(np.sqrt(w), [J.shape[0] for J in jacobians])
+        Jw = np.vstack(jacobians) * sw[:, None]
+        return self.regularization * float(np.einsum("ij,ij->j", Jw, Jw).max())
+
+    def solve(self, problem: StepProblem) -> StepResult:
+        lo, hi = problem.lower, problem.upper
+        free, x0, jacobians, velocities = eliminate_fixed_joints(problem)
+        if not free.any():
+            return StepResult(qdot=x0)
+        self.use_kernels()
+        w = task_weights(self.weights, problem.num_tasks)
+        sw = np.repeat(np.sqrt(w), [J.shape[0] for J in jacobians])
+        Jw = np.vstack(jacobians) * sw[:, None]
+        d = Jw.shape[1]
+        P = Jw.T @ Jw
+        c = 1.0 / max(float(P.diagonal().max()), 1e-300)
+        P *= c
+        P.flat[:: d + 1] += self.regularization
+        q = -(Jw.T @ (np.concatenate(velocities) * sw)) * c
+        answer = self.qp.solve(("weighted", d), P, q, None, lo[free], hi[free], x0[free])
+        if answer.z is None:
+            return StepResult(qdot=x0, failed=True, message=f"weighted: {answer.message}")
+        x = x0.copy()
+        x[free] = np.minimum(np.maximum(answer.z, lo[free]), hi[free])
+        return StepResult(qdot=x)

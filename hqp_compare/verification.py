@@ -1,0 +1,367 @@
+"""Lexicographic verification of strategies against the ``hqp-cvxpy`` oracle.
+
+For a strategy ``S`` and a step problem, the residual of level ``k`` is
+
+    r_k(S) = ||J_k qdot_S - v_k||_2,
+
+and its *lexicographic gap* to the oracle is ``g_k = r_k(S) - r_k(oracle)``. The exact cascade
+(``hqp``) has ``g_k ~ 0`` on every level; a strategy that sacrifices a higher level for a lower one
+(``weighted``) has ``g_1 > 0`` somewhere and possibly ``g_k < 0`` below; strategies that ignore
+the bounds (``unconstrained``) can have ``g_k < 0`` everywhere. :func:`verify` runs strategies and
+the oracle on seeded random problems (:func:`random_problems`, degenerate kinds included) and
+returns one row per strategy and level with the max and median gap; :func:`residual_table`
+returns the per-problem data behind it. The CLI verb ``hqp-compare verify`` prints the summary.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+
+import numpy as np
+import pandas as pd
+
+from .problem import StepProblem
+from .strategies.base import Strategy
+from .strategies.registry import StrategyError, available_strategies, get_strategy
+
+#: Name of the oracle strategy.
+ORACLE = "hqp-cvxpy"
+
+#: Kinds of random problems, degenerate ones included (see :func:`random_step_problem`).
+KINDS = (
+    "generic",
+    "paper",
+    "rank_deficient",
+    "dependent",
+    "determined",
+    "zero_columns",
+    "zero_task",
+    "saturated",
+    "pinned",
+    "all_pinned",
+    "tiny",
+    "huge",
+    "shifted_box",
+)
+
+
+def planar_arm_problem(q: np.ndarray, bound: float = 10.0) -> StepProblem:
+    """The paper's step problem at configuration ``q`` (6 links of 1 m, tasks of 2, 1, 2 rows).
+
+    Tasks: end-effector position to ``[3, 2]`` (gain 50), orientation ``sum(q)`` to ``pi/6``
+    (gain 200, error wrapped to ``[-pi, pi)``), end of link 2 to ``[1, 1]`` (gain 100); bounds
+    ``+-bound`` [rad/s]. ``v_k = gain_k e_k`` (regulation).
+    """
+    q = np.asarray(q, dtype=float)
+    n = q.shape[0]
+    phi = np.cumsum(q)
+    c, s = np.cos(phi), np.sin(phi)
+
+    def point(link: int) -> tuple[np.ndarray, np.ndarray]:
+        pos = np.array([c[:link].sum(), s[:link].sum()])
+        J = np.zeros((2, n))
+        for i in range(link):
+            J[0, i] = -s[i:link].sum()
+            J[1, i] = c[i:link].sum()
+        return pos, J
+
+    p_ee, J_ee = point(n)
+    p_2, J_2 = point(2)
+    e_orient = (np.pi / 6 - phi[-1] + np.pi) % (2 * np.pi) - np.pi
+    return StepProblem(
+        jacobians=[J_ee, np.ones((1, n)), J_2],
+        velocities=[
+            50.0 * (np.array([3.0, 2.0]) - p_ee),
+            [200.0 * e_orient],
+            100.0 * (np.array([1.0, 1.0]) - p_2),
+        ],
+        lower=np.full(n, -bound),
+        upper=np.full(n, bound),
+        q=q,
+        names=["EE position", "EE orientation", "link-2 position"],
+    )
+
+
+def random_step_problem(rng: np.random.Generator, kind: str = "generic") -> StepProblem:
+    """One random step problem of the given ``kind`` (one of :data:`KINDS`).
+
+    ``generic``: ``n`` in 3..8 joints, 1..4 tasks of 1..3 rows, Gaussian Jacobians, velocities of
+    log-uniform size 1..300, bounds ``-U(0.5, 10) <= qdot <= U(0.5, 10)``: most problems saturate.
+    The other kinds modify it: ``paper`` (the planar arm at a random configuration),
+    ``rank_deficient`` (a task with linearly dependent rows), ``dependent`` (a task whose rows
+    combine higher tasks' rows), ``determined`` (the first tasks already have rank ``n``),
+    ``zero_columns`` (joints no task uses), ``zero_task`` (a task with ``J = 0``), ``saturated``
+    (velocities 1e3..1e4 times larger: every joint saturates), ``pinned`` (some joints with
+    ``lower == upper``), ``all_pinned`` (every joint), ``tiny`` (velocities ~1e-10), ``huge``
+    (~1e6), ``shifted_box`` (boxes that exclude zero).
+    """
+    if kind not in KINDS:
+        raise ValueError(f"unknown problem kind {kind!r}; choose from {', '.join(KINDS)}")
+    if kind == "paper":
+        return planar_arm_problem(rng.uniform(-np.pi, np.pi, 6))
+    n = int(rng.integers(3, 9))
+    p = int(rng.integers(1, 5))
+    rows = [int(rng.integers(1, 4)) for _ in range(p)]
+    J = [rng.normal(size=(m, n)) * 10 ** rng.uniform(-0.5, 0.5) for m in rows]
+    v = [rng.normal(size=m) * 10 ** rng.uniform(0, 2.5) for m in rows]
+    lo = -rng.uniform(0.5, 10, n)
+    hi = rng.uniform(0.5, 10, n)
+    if kind == "rank_deficient":
+        k = int(rng.integers(p))
+        base = rng.normal(size=(1, n))
+        J[k] = rng.normal(size=(rows[k] + 1, 1)) @ base
+        v[k] = rng.normal(size=rows[k] + 1) * 50
+    elif kind == "dependent":
+        if p == 1:
+            J.append(rng.normal(size=(2, 1)) @ J[0][:1])
+            v.append(rng.normal(size=2) * 50)
+        else:
+            k = int(rng.integers(1, p))
+            J[k] = rng.normal(size=(J[k].shape[0], J[0].shape[0])) @ J[0]
+    elif kind == "determined":
+        J.insert(0, rng.normal(size=(n, n)))
+        v.insert(0, rng.normal(size=n) * 20)
+        J.append(rng.normal(size=(2, n)))
+        v.append(rng.normal(size=2) * 20)
+    elif kind == "zero_columns":
+        cols = rng.choice(n, size=int(rng.integers(1, n)), replace=False)
+        for Jk in J:
+            Jk[:, cols] = 0.0
+    elif kind == "zero_task":
+        k = int(rng.integers(len(J)))
+        J[k] = np.zeros_like(J[k])
+    elif kind == "saturated":
+        v = [vk * 10 ** rng.uniform(3, 4) for vk in v]
+    elif kind in ("pinned", "all_pinned"):
+        pinned = np.ones(n, bool) if kind == "all_pinned" else rng.random(n) < 0.4
+        value = rng.uniform(-2, 2, n)
+        lo = np.where(pinned, value, lo)
+        hi = np.where(pinned, value, hi)
+    elif kind == "tiny":
+        v = [rng.normal(size=vk.shape) * 1e-10 for vk in v]
+    elif kind == "huge":
+        v = [rng.normal(size=vk.shape) * 1e6 for vk in v]
+    elif kind == "shifted_box":
+        shift = rng.uniform(-8, 8, n) * (rng.random(n) < 0.5)
+        width = rng.uniform(0.5, 5, n)
+        lo = np.where(shift != 0, shift, lo)
+        hi = np.where(shift != 0, shift + width, hi)
+    return StepProblem(jacobians=J, velocities=v, lower=lo, upper=hi)
+
+
+def random_problems(
+    count: int, seed: int = 0, kinds: Sequence[str] = KINDS
+) -> list[tuple[str, StepProblem]]:
+    """``count`` seeded problems ``(kind, problem)``, the kinds taken in turn."""
+    if count < 1:
+        raise ValueError(f"count must be >= 1, got {count}")
+    rng = np.random.default_rng(seed)
+    return [(kinds[i % len(kinds)], random_step_problem(rng, kinds[i % len(kinds)]))
+            for i in range(count)]  # fmt: skip
+
+
+def task_residuals(problem: StepProblem, qdot: np.ndarray) -> np.ndarray:
+    """``||J_k qdot - v_k||_2`` for every level ``k``, shape ``(p,)``."""
+    return np.array(
+        [
+            np.linalg.norm(J @ qdot - v)
+            for J, v in zip(problem.jacobians, problem.velocities, strict=True)
+        ]
+    )
+
+
+def _bound_violation(problem: StepProblem, qdot: np.ndarray) -> float:
+    return float(max(np.max(problem.lower - qdot), np.max(qdot - problem.upper), 0.0))
+
+
+def residual_table(
+    strategies: dict[str, Strategy],
+    problems: Sequence[tuple[str, StepProblem]],
+    oracle: Strategy,
+    progress: Callable[[str], None] | None = None,
+) -> pd.DataFrame:
+    """Per-problem, per-level residuals of each strategy and of the oracle.
+
+    Every strategy is ``reset()`` once, then solves the problems in order. A strategy that raises
+    on a problem gets ``error`` set (and NaN residuals) for it instead of stopping the run. A level
+    is ``comparable`` when the oracle did not fail and every oracle level above it is exact (the
+    oracle's ``last_certified``, see :class:`~.strategies.hqp_cvxpy.HQPCvxpy`): below a level the
+    oracle solved only to its interior-point tolerance, a tiny slack there can buy a lot lower
+    down, so the gaps say nothing.
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per (strategy, problem, level): ``strategy, problem, kind, level, task,
+        residual, oracle_residual, gap, failed, oracle_failed, comparable, error,
+        bound_violation``.
+    """
+    oracle.reset()
+    reference = []
+    for _, problem in problems:
+        result = oracle.solve(problem)
+        certified = getattr(oracle, "last_certified", None)
+        certified = [True] * problem.num_tasks if certified is None else list(certified)
+        certified = (certified + [False] * problem.num_tasks)[: problem.num_tasks]
+        # level k is comparable when every oracle level above it is exact (certified)
+        above = np.concatenate(([True], np.cumprod(certified[: problem.num_tasks - 1]) > 0))
+        reference.append((task_residuals(problem, result.qdot), result.failed, above))
+    records = []
+    for label, strategy in strategies.items():
+        if progress is not None:
+            progress(label)
+        strategy.reset()
+        for i, ((kind, problem), (r_oracle, oracle_failed, comparable)) in enumerate(
+            zip(problems, reference, strict=True)
+        ):
+            error = ""
+            try:
+                result = strategy.solve(problem)
+                r = task_residuals(problem, result.qdot)
+                failed = bool(result.failed)
+                violation = _bound_violation(problem, np.asarray(result.qdot, dtype=float))
+            except Exception as exc:  # a broken strategy is reported, not fatal
+                error = f"{type(exc).__name__}: {exc}"
+                r = np.full(problem.num_tasks, np.nan)
+                failed, violation = True, np.nan
+            for k in range(problem.num_tasks):
+                records.append({
+                    "strategy": label, "problem": i, "kind": kind, "level": k + 1,
+                    "task": problem.task_name(k), "residual": r[k],
+                    "oracle_residual": r_oracle[k], "gap": r[k] - r_oracle[k],
+                    "failed": failed, "oracle_failed": oracle_failed,
+                    "comparable": bool(comparable[k]) and not oracle_failed, "error": error,
+                    "bound_violation": violation,
+                })  # fmt: skip
+    return pd.DataFrame.from_records(records)
+
+
+#: Relative size ``|gap| / (1 + r_oracle)`` above which two residuals count as different.
+GAP_TOL = 1e-6
+
+
+def lexicographic_verdicts(table: pd.DataFrame, tolerance: float = GAP_TOL) -> pd.DataFrame:
+    """Where each strategy first differs from the oracle on each problem, and in which direction.
+
+    Levels are compared in priority order; the first level with ``|gap| > tolerance (1 + r_k)``
+    decides: ``worse`` (the strategy's residual is larger there) or ``better`` (smaller: the
+    strategy left the box, or the oracle is inexact there); ``equal`` if no comparable level
+    differs. Gaps *below* the first differing level say nothing about priorities (a level that
+    gives up some residual frees the levels below) and are not judged.
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per (strategy, problem): ``strategy, problem, kind, verdict, level`` (the first
+        differing level, 0 for ``equal``).
+    """
+    rows = []
+    for (label, problem), group in table.groupby(["strategy", "problem"], sort=False):
+        group = group.sort_values("level")
+        if group["oracle_failed"].iloc[0] or (group["error"] != "").any():
+            continue
+        verdict, level = "equal", 0
+        for k, gap, r_oracle, comparable in zip(
+            group["level"], group["gap"], group["oracle_residual"], group["comparable"], strict=True
+        ):
+            if not comparable:
+                break
+            if abs(gap) > tolerance * (1.0 + r_oracle):
+                verdict, level = ("worse" if gap > 0 else "better"), int(k)
+                break
+        rows.append({"strategy": label, "problem": problem, "kind": group["kind"].iloc[0],
+                     "verdict": verdict, "level": level})  # fmt: skip
+    return pd.DataFrame.from_records(rows, columns=["strategy", "problem", "kind", "verdict",
+                                                    "level"])  # fmt: skip
+
+
+def summarize_gaps(table: pd.DataFrame, tolerance: float = GAP_TOL) -> pd.DataFrame:
+    """Per strategy and level: max and median lexicographic gap over the problems.
+
+    Only comparable rows (see :func:`residual_table`) where the strategy did not raise enter the
+    gaps; the others are counted in ``not_comparable`` (oracle failed or inexact above) and
+    ``errors``.
+
+    Returns
+    -------
+    pandas.DataFrame
+        ``strategy, level, problems, max_gap, median_gap, first_worse, first_better,
+        failed_steps, errors, not_comparable, max_bound_violation``. ``first_worse`` and
+        ``first_better`` count the problems whose first level differing from the oracle by more
+        than ``tolerance (1 + r_oracle)`` is this level (:func:`lexicographic_verdicts`);
+        ``failed_steps`` counts problems with ``failed``.
+    """
+    verdicts = lexicographic_verdicts(table, tolerance)
+    rows = []
+    for (label, level), group in table.groupby(["strategy", "level"], sort=False):
+        usable = group[group["comparable"] & (group["error"] == "")]
+        mine = verdicts[(verdicts["strategy"] == label) & (verdicts["level"] == level)]
+        rows.append({
+            "strategy": label,
+            "level": int(level),
+            "problems": len(usable),
+            "max_gap": usable["gap"].max() if len(usable) else np.nan,
+            "median_gap": usable["gap"].median() if len(usable) else np.nan,
+            "first_worse": int((mine["verdict"] == "worse").sum()),
+            "first_better": int((mine["verdict"] == "better").sum()),
+            "failed_steps": int(group["failed"].sum()),
+            "errors": int((group["error"] != "").sum()),
+            "not_comparable": int((~group["comparable"]).sum()),
+            "max_bound_violation": group["bound_violation"].max(),
+        })  # fmt: skip
+    return pd.DataFrame.from_records(rows)
+
+
+def verify(
+    strategies: Sequence[str] | None = None,
+    problems: int = 100,
+    seed: int = 0,
+    oracle: str = ORACLE,
+    kinds: Sequence[str] = KINDS,
+    tolerance: float = GAP_TOL,
+    progress: Callable[[str], None] | None = None,
+) -> pd.DataFrame:
+    """Lexicographic gaps of registered strategies to the oracle on seeded random problems.
+
+    Parameters
+    ----------
+    strategies
+        Registry names (or ``file.py:Class`` specs), each built with default parameters; default
+        every registered strategy except the oracle itself.
+    problems
+        Number of random problems (:func:`random_problems`, kinds in turn).
+    seed
+        Seed of the problems.
+    oracle
+        Name of the reference strategy (default ``"hqp-cvxpy"``).
+    kinds
+        Problem kinds to use (default all of :data:`KINDS`).
+    tolerance
+        Relative gap above which a level counts as different (``first_worse``/``first_better``).
+    progress
+        Called with each strategy name before it runs.
+
+    Returns
+    -------
+    pandas.DataFrame
+        :func:`summarize_gaps` of the run: one row per strategy and level.
+
+    Raises
+    ------
+    StrategyError
+        Unknown strategy or oracle name, or bad ``problems``/``kinds``.
+    """
+    if problems < 1:
+        raise StrategyError(f"the number of problems must be >= 1, got {problems}")
+    bad = [k for k in kinds if k not in KINDS]
+    if bad or not kinds:
+        raise StrategyError(f"unknown problem kinds {bad}; choose from {', '.join(KINDS)}")
+    names = list(strategies) if strategies else [s for s in available_strategies() if s != oracle]
+    if not names:
+        raise StrategyError("no strategy to verify")
+    built = {name: get_strategy(name) for name in names}
+    reference = get_strategy(oracle)
+    if not (tolerance > 0):
+        raise StrategyError(f"the gap tolerance must be > 0, got {tolerance}")
+    table = residual_table(built, random_problems(problems, seed, kinds), reference, progress)
+    return summarize_gaps(table, tolerance)
