@@ -14,6 +14,9 @@ velocity projected in the null space of ``J`` never moves the task of ``J`` to f
 from __future__ import annotations
 
 import numpy as np
+from scipy.linalg import lapack
+
+_dgesdd = lapack.dgesdd
 
 #: Default maximal damping factor ``damping`` of the damped least-squares inverse.
 DEFAULT_DAMPING = 1e-2
@@ -23,11 +26,22 @@ DEFAULT_THRESHOLD = 1e-2
 RANK_TOL = 1e-10
 
 
+def svd(A: np.ndarray, full_matrices: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``U, s, Vt`` of ``A`` like ``np.linalg.svd``, through LAPACK's gesdd directly (several
+    microseconds cheaper per call on small matrices); ``np.linalg.svd`` for empty matrices
+    and when gesdd fails (it then raises ``LinAlgError`` on non-finite input)."""
+    if A.size:
+        U, s, Vt, info = _dgesdd(A, compute_uv=1, full_matrices=int(full_matrices))
+        if info == 0:
+            return U, s, Vt
+    return np.linalg.svd(A, full_matrices=full_matrices)
+
+
 def damped_pinv(
     J: np.ndarray, damping: float = DEFAULT_DAMPING, threshold: float = DEFAULT_THRESHOLD
 ) -> np.ndarray:
     """Damped least-squares pseudo-inverse ``J^#`` of an ``(m, n)`` matrix, shape ``(n, m)``."""
-    U, s, Vt = np.linalg.svd(J, full_matrices=False)
+    U, s, Vt = svd(J)
     s_min = s[-1] if s.size else 0.0
     lam2 = (1.0 - (s_min / threshold) ** 2) * damping**2 if s_min < threshold else 0.0
     denom = s**2 + lam2
@@ -41,17 +55,18 @@ def row_space_basis(A: np.ndarray) -> np.ndarray:
     """Orthonormal basis of the row space of ``A`` (shape ``(m, n)``), shape ``(r, n)``."""
     if A.shape[0] == 0:
         return np.zeros((0, A.shape[1]))
-    _, s, Vt = np.linalg.svd(A, full_matrices=False)
+    _, s, Vt = svd(A)
     rank = int(np.count_nonzero(s > RANK_TOL * max(1.0, s[0])))
     return Vt[:rank]
 
 
 def null_space_basis(A: np.ndarray) -> np.ndarray:
-    """Orthonormal basis ``Z`` of the null space of ``A`` (shape ``(m, n)``), shape ``(n, n - r)``."""
+    """Orthonormal basis ``Z`` of the null space of ``A`` (shape ``(m, n)``), shape
+    ``(n, n - r)``."""
     n = A.shape[1]
     if A.shape[0] == 0:
         return np.eye(n)
-    _, s, Vt = np.linalg.svd(A, full_matrices=True)
+    _, s, Vt = svd(A, full_matrices=True)
     rank = int(np.count_nonzero(s > RANK_TOL * max(1.0, s[0])))
     return Vt[rank:].T
 

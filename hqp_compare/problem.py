@@ -7,8 +7,9 @@ and the joint velocity must stay in the box ``lower <= qdot <= upper``.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -154,6 +155,80 @@ class StepProblem:
             object.__setattr__(self, key, value)
         return self
 
+    @classmethod
+    def from_stacked(
+        cls,
+        jacobian: np.ndarray,
+        velocity: np.ndarray,
+        starts: np.ndarray,
+        lower: np.ndarray,
+        upper: np.ndarray,
+        error: np.ndarray | None = None,
+        **context: object,
+    ) -> StepProblem:
+        """Build without validation from the stacked task arrays.
+
+        ``jacobian`` (``M x n``, float, C order), ``velocity`` and ``error`` (``M``) stack the
+        tasks, task ``k`` on rows ``starts[k]:starts[k+1]`` (``starts``: int64, ``p + 1``
+        entries). The per-task ``jacobians``, ``velocities`` and ``errors`` are views of them,
+        made on first access; :attr:`stacked_jacobian`, :attr:`stacked_velocity` and
+        :attr:`row_starts` are these arrays themselves. ``context``: ``q``, ``dt``, ``gains``,
+        ``names``.
+        """
+        self = object.__new__(_StackedStepProblem)
+        d = self.__dict__
+        d.update(_STACKED_DEFAULTS)
+        d.update(context)
+        d.update(stacked_jacobian=jacobian, stacked_velocity=velocity, row_starts=starts,
+                 lower=lower, upper=upper, _stacked_error=error)  # fmt: skip
+        return self
+
+    @staticmethod
+    def stacked_factory(
+        starts: np.ndarray,
+        lower: np.ndarray,
+        upper: np.ndarray,
+        q_columns: slice,
+        error_columns: slice,
+        **context: object,
+    ) -> Callable[[np.ndarray, np.ndarray, np.ndarray], StepProblem]:
+        """``make(jacobian, velocity, row)``: :meth:`from_stacked` for the simulator's hot loop,
+        with what does not change between steps bound once; ``q`` and the stacked errors are
+        ``row[q_columns]`` and ``row[error_columns]``, sliced when first read."""
+        template = {**_STACKED_DEFAULTS, **context, "row_starts": starts, "lower": lower,
+                    "upper": upper, "_q_columns": q_columns,
+                    "_error_columns": error_columns}  # fmt: skip
+        template.pop("q")
+        new = object.__new__
+
+        def make(jacobian: np.ndarray, velocity: np.ndarray, row: np.ndarray) -> StepProblem:
+            self = new(_StackedStepProblem)
+            d = self.__dict__
+            d.update(template)
+            d["stacked_jacobian"] = jacobian
+            d["stacked_velocity"] = velocity
+            d["_row"] = row
+            return self
+
+        return make
+
+    @cached_property
+    def row_starts(self) -> np.ndarray:
+        """Row offsets of the tasks in :attr:`stacked_jacobian`, int64, shape ``(p + 1,)``."""
+        starts = np.zeros(len(self.jacobians) + 1, dtype=np.int64)
+        np.cumsum([J.shape[0] for J in self.jacobians], out=starts[1:])
+        return starts
+
+    @cached_property
+    def stacked_jacobian(self) -> np.ndarray:
+        """All task Jacobians stacked, highest priority first, shape ``(M, n)`` (C order)."""
+        return np.ascontiguousarray(np.vstack(self.jacobians), dtype=float)
+
+    @cached_property
+    def stacked_velocity(self) -> np.ndarray:
+        """All desired task velocities stacked, shape ``(M,)``."""
+        return np.ascontiguousarray(np.concatenate(self.velocities), dtype=float)
+
     @property
     def n(self) -> int:
         """Number of joints."""
@@ -167,6 +242,70 @@ class StepProblem:
     def task_name(self, k: int) -> str:
         """Name of task ``k`` (its index where no names were given)."""
         return self.names[k] if self.names is not None else f"task{k + 1}"
+
+
+_STACKED_DEFAULTS = {"q": None, "dt": None, "gains": None, "names": None}
+
+
+def _blocks(stacked: np.ndarray, starts: np.ndarray) -> tuple[np.ndarray, ...]:
+    bounds = starts.tolist()
+    return tuple(stacked[a:b] for a, b in zip(bounds[:-1], bounds[1:], strict=True))
+
+
+class _StackedStepProblem(StepProblem):
+    """A :class:`StepProblem` made by :meth:`StepProblem.from_stacked`: the per-task sequences
+    are views of the stacked arrays, created when first read (strategies that work on the
+    stacked arrays never pay for them)."""
+
+    @property
+    def jacobians(self) -> tuple[np.ndarray, ...]:
+        d = self.__dict__
+        if "_jacobians" not in d:
+            d["_jacobians"] = _blocks(d["stacked_jacobian"], d["row_starts"])
+        return d["_jacobians"]
+
+    @jacobians.setter
+    def jacobians(self, value) -> None:  # dataclasses.replace() goes through __init__
+        self.__dict__["_jacobians"] = value
+        self.__dict__.pop("stacked_jacobian", None)
+        self.__dict__.pop("row_starts", None)
+
+    @property
+    def velocities(self) -> tuple[np.ndarray, ...]:
+        d = self.__dict__
+        if "_velocities" not in d:
+            d["_velocities"] = _blocks(d["stacked_velocity"], d["row_starts"])
+        return d["_velocities"]
+
+    @velocities.setter
+    def velocities(self, value) -> None:
+        self.__dict__["_velocities"] = value
+        self.__dict__.pop("stacked_velocity", None)
+
+    @property
+    def errors(self) -> tuple[np.ndarray, ...] | None:
+        d = self.__dict__
+        if "_errors" not in d:
+            e = d.get("_stacked_error")
+            if e is None and "_row" in d:
+                e = d["_row"][d["_error_columns"]]
+            d["_errors"] = None if e is None else _blocks(e, d["row_starts"])
+        return d["_errors"]
+
+    @errors.setter
+    def errors(self, value) -> None:
+        self.__dict__["_errors"] = value
+
+    @property
+    def q(self) -> np.ndarray | None:
+        d = self.__dict__
+        if "q" not in d:
+            d["q"] = d["_row"][d["_q_columns"]] if "_row" in d else None
+        return d["q"]
+
+    @q.setter
+    def q(self, value) -> None:
+        self.__dict__["q"] = value
 
 
 @dataclass

@@ -10,6 +10,7 @@ import pytest
 from conftest import PAPER, short_paper
 
 from hqp_compare.cli import main
+from hqp_compare.scenario import load_scenario
 
 
 def test_run_writes_every_output(tmp_path, capsys):
@@ -19,13 +20,15 @@ def test_run_writes_every_output(tmp_path, capsys):
     assert code == 0
     tasks = pd.read_csv(out / "tasks.csv")
     runs = pd.read_csv(out / "runs.csv")
-    assert set(runs["strategy"]) == {"unconstrained", "clip", "uniform", "alpha", "hqp"}
-    assert len(tasks) == 15 and {"convergence_time", "rise_steps", "inversion_steps",
+    labels = [spec.label for spec in load_scenario(PAPER).strategies]
+    assert {"unconstrained", "clip", "uniform", "alpha", "hqp"} <= set(labels)
+    assert sorted(runs["strategy"]) == sorted(labels) and (runs["status"] == "ok").all()
+    assert len(tasks) == 3 * len(labels) and {"convergence_time", "rise_steps", "inversion_steps",
                                  "direction_error"} <= set(tasks.columns)  # fmt: skip
     assert {"max_bound_violation", "saturated_fraction", "step_time_median_us",
             "step_time_p99_us", "failed_steps"} <= set(runs.columns)  # fmt: skip
     traces = pd.read_parquet(out / "traces.parquet")
-    assert len(traces) == 5 * 51 and "qdot_6" in traces and "scale_3" in traces
+    assert len(traces) == len(labels) * 51 and "qdot_6" in traces and "scale_3" in traces
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["versions"]["qpsolvers"] and manifest["scenario"]["sha256"]
     assert manifest["machine"]["cores"] >= 1
@@ -56,13 +59,19 @@ def test_strategies_verb_lists_builtins(capsys):
         assert name in out
 
 
-def test_help_on_every_verb():
+def test_help_on_every_verb(capsys):
     from hqp_compare.cli import COMMANDS
 
     for verb in COMMANDS:
-        res = subprocess.run([sys.executable, "-m", "hqp_compare", verb, "--help"],
-                             capture_output=True, text=True)  # fmt: skip
-        assert res.returncode == 0 and "usage: hqp-compare" in res.stdout, verb
+        with pytest.raises(SystemExit) as exit_info:
+            main([verb, "--help"])
+        assert exit_info.value.code == 0 and "usage: hqp-compare" in capsys.readouterr().out, verb
+
+
+def test_python_dash_m_entry_point():
+    res = subprocess.run([sys.executable, "-m", "hqp_compare", "--help"], capture_output=True,
+                         text=True)  # fmt: skip
+    assert res.returncode == 0 and "usage: hqp-compare" in res.stdout
 
 
 BAD = [

@@ -416,7 +416,10 @@ def test_specs_in_a_scenario_file(site, tmp_path, monkeypatch, capsys):
     assert (run_rows(out)["status"] == "ok").all()
     bad = text.replace("gain = 0.5", "gain = -0.5")
     (tmp_path / "bad.toml").write_text(bad)
-    with pytest.raises(ScenarioError, match=r"\[\[strategies\]\]\[6\]\.name: .*gain must be > 0"):
+    index = len(load_scenario(short_paper(tmp_path)).strategies) + 1  # the first one added
+    with pytest.raises(
+        ScenarioError, match=rf"\[\[strategies\]\]\[{index}\]\.name: .*gain must be > 0"
+    ):
         load_scenario(tmp_path / "bad.toml")
 
 

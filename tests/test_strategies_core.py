@@ -74,10 +74,12 @@ def test_alpha_scales_match_brute_force_and_keep_primary_direction(rng):
             beta = brute_force_omega(qk, lo, hi, tol)
             assert abs(res.scales[k] - beta) <= 2e-5, (k, res.scales[k], beta)
             lo, hi = lo - res.scales[k] * qk, hi - res.scales[k] * qk
-        np.testing.assert_allclose(res.qdot, sum(a * q for a, q in zip(res.scales, contributions,
-                                                                    strict=True)), atol=1e-12)  # fmt: skip
+        combined = sum(a * q for a, q in zip(res.scales, contributions, strict=True))
+        np.testing.assert_allclose(res.qdot, combined, atol=1e-12)
         J1, v1 = p.jacobians[0], p.velocities[0]
-        np.testing.assert_allclose(J1 @ res.qdot, res.scales[0] * v1, atol=1e-9 * (1 + abs(v1).max()))
+        np.testing.assert_allclose(
+            J1 @ res.qdot, res.scales[0] * v1, atol=1e-9 * (1 + abs(v1).max())
+        )
 
 
 def test_alpha_is_unconstrained_when_feasible(rng):

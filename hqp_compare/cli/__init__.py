@@ -12,7 +12,7 @@ import sys
 import warnings
 
 #: Verb modules, in the order ``--help`` lists them.
-COMMANDS = ("run", "strategies", "bench", "report")
+COMMANDS = ("run", "strategies", "bench", "report", "verify")
 
 
 class CLIError(Exception):
@@ -44,5 +44,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"hqp-compare {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print(f"hqp-compare {args.command}: interrupted; finished results are kept", file=sys.stderr)
+        print(
+            f"hqp-compare {args.command}: interrupted; finished results are kept", file=sys.stderr
+        )
         return 130

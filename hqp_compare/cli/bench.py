@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -29,6 +30,7 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from .. import compiled
     from ..benchmark import ORACLES, growth_table, run_benchmark, targets_table
     from ..reporting import build_manifest, markdown_table, write_manifest
     from ..reporting.manifest import machine, package_versions
@@ -51,12 +53,17 @@ def run(args: argparse.Namespace) -> int:
     def progress(case: str, name: str) -> None:
         print(f"  timing {name} on {case} ...", file=sys.stderr, flush=True)
 
+    # the machine's load when the timing starts (shared machines: read the numbers with it)
+    load = "/".join(f"{x:.2f}" for x in os.getloadavg()) if hasattr(os, "getloadavg") else "?"
     table = run_benchmark(names, paper, sizes, args.steps, args.warmup, progress)
     growth = growth_table(table)
     targets = targets_table(table)
     m, v = machine(), package_versions()
-    header = (f"machine: {m['cpu']}, {m['cores']} cores; python {v['python']}, numpy "
-              f"{v['numpy']}, qpsolvers {v['qpsolvers']}, daqp {v['daqp']}; "
+    backend = compiled.get_backend()
+    numba_version = compiled.numba.__version__ if compiled.NUMBA_AVAILABLE else "absent"
+    header = (f"machine: {m['cpu']}, {m['cores']} cores, load average {load} (1/5/15 min) at "
+              f"the start; python {v['python']}, numpy {v['numpy']}, numba {numba_version}, "
+              f"qpsolvers {v['qpsolvers']}, daqp {v['daqp']}; backend {backend}; "
               f"{args.steps} timed steps after {args.warmup} warm-up")  # fmt: skip
     sections = [
         ("Step times [us] (strategy alone, and whole simulated step)", table),
@@ -71,5 +78,6 @@ def run(args: argparse.Namespace) -> int:
         atomic_write(args.out / "growth.csv", lambda tmp: growth.to_csv(tmp, index=False))
         atomic_write_text(args.out / "bench.md", f"# hqp_compare benchmark\n\n{header}\n\n{text}\n")
         write_manifest(args.out, build_manifest(None, strategies=names, sizes=sizes,
-                                                steps=args.steps, warmup=args.warmup))  # fmt: skip
+                                                steps=args.steps, warmup=args.warmup,
+                                                backend=backend, load_average=load))  # fmt: skip
     return 0

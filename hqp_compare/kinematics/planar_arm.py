@@ -27,6 +27,7 @@ class PlanarArm:
         if not np.all(np.isfinite(lengths)) or np.any(lengths <= 0):
             raise ValueError(f"link lengths must be finite and > 0, got {lengths.tolist()}")
         self.link_lengths = lengths
+        self._fk_last: tuple[bytes | None, tuple[np.ndarray, ...]] = (None, ())
 
     @property
     def n(self) -> int:
@@ -37,12 +38,30 @@ class PlanarArm:
         if not 1 <= link <= self.n:
             raise ValueError(f"link must be in 1..{self.n}, got {link}")
 
+    def _fk(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``l_i cos(phi_i)``, ``l_i sin(phi_i)`` and their prefix sums at ``q``.
+
+        The last configuration's values are kept, so that several tasks on the same ``q`` (end
+        effector and an intermediate link, position and Jacobian) share one evaluation; the key
+        is the content of ``q``, never its identity.
+        """
+        q = np.asarray(q, dtype=float)[: self.n]
+        key = q.tobytes()
+        last = self._fk_last  # one (key, value) tuple: consistent even across threads
+        if key == last[0]:
+            return last[1]
+        phi = np.cumsum(q)
+        lc = self.link_lengths[: q.size] * np.cos(phi)
+        ls = self.link_lengths[: q.size] * np.sin(phi)
+        value = (lc, ls, np.cumsum(lc), np.cumsum(ls))
+        self._fk_last = (key, value)
+        return value
+
     def point(self, q: np.ndarray, link: int) -> np.ndarray:
         """Position [m] of the end of link ``link`` (1-based), shape ``(2,)``."""
         self._check_link(link)
-        phi = np.cumsum(q[:link])
-        ell = self.link_lengths[:link]
-        return np.array([ell @ np.cos(phi), ell @ np.sin(phi)])
+        _, _, cx, cy = self._fk(q)
+        return np.array([cx[link - 1], cy[link - 1]])
 
     def point_jacobian(self, q: np.ndarray, link: int) -> np.ndarray:
         """Jacobian of :meth:`point`, shape ``(2, n)``; columns beyond ``link`` are zero.
@@ -50,12 +69,12 @@ class PlanarArm:
         Column ``j <= link``: ``sum_{i=j..link} l_i [-sin(phi_i), cos(phi_i)]``.
         """
         self._check_link(link)
-        phi = np.cumsum(q[:link])
-        ell = self.link_lengths[:link]
+        lc, ls, _, _ = self._fk(q)
         J = np.zeros((2, self.n))
         # reverse cumulative sums give sum_{i >= j}
-        J[0, :link] = -np.cumsum((ell * np.sin(phi))[::-1])[::-1]
-        J[1, :link] = np.cumsum((ell * np.cos(phi))[::-1])[::-1]
+        J[0, :link] = np.cumsum(ls[link - 1 :: -1])[::-1]
+        np.negative(J[0, :link], out=J[0, :link])
+        J[1, :link] = np.cumsum(lc[link - 1 :: -1])[::-1]
         return J
 
     def is_singular(self, q: np.ndarray, link: int | None = None, tol: float = 1e-3) -> bool:

@@ -129,6 +129,7 @@ class Orientation(Task):
         arm._check_link(self.link)
         self._J = np.zeros((1, arm.n))
         self._J[0, : self.link] = 1.0
+        self._J.flags.writeable = False  # constant: returned as is, strategies cache it
         super().__init__(**kwargs)
 
     @property
@@ -139,6 +140,7 @@ class Orientation(Task):
         return np.array([q[: self.link].sum()])
 
     def jacobian(self, q: np.ndarray) -> np.ndarray:
+        """The constant ``[1 .. 1 0 .. 0]``, shape ``(1, n)`` (read-only, the same array)."""
         return self._J
 
     def error(self, q: np.ndarray, t: float) -> np.ndarray:
@@ -157,6 +159,7 @@ class Posture(Task):
     def __init__(self, arm: PlanarArm, **kwargs) -> None:
         self.arm = arm
         self._J = np.eye(arm.n)
+        self._J.flags.writeable = False  # constant: returned as is, strategies cache it
         super().__init__(**kwargs)
 
     @property
@@ -167,12 +170,11 @@ class Posture(Task):
         return q.copy()
 
     def jacobian(self, q: np.ndarray) -> np.ndarray:
+        """The constant identity, shape ``(n, n)`` (read-only, the same array)."""
         return self._J
 
 
-TASK_KINDS: dict[str, type[Task]] = {
-    cls.kind: cls for cls in (PointPosition, Orientation, Posture)
-}
+TASK_KINDS: dict[str, type[Task]] = {cls.kind: cls for cls in (PointPosition, Orientation, Posture)}
 
 
 def make_task(arm: PlanarArm, kind: str, **params) -> Task:

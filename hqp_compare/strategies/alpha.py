@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .. import compiled
 from ..linalg import max_feasible_scale
 from ..problem import StepProblem, StepResult
 from .projection import ProjectionStrategy, clip_fallback, roundoff_slack
@@ -27,16 +28,18 @@ class Alpha(ProjectionStrategy):
     name = "alpha"
     description = "the paper's per-priority scaling alpha_k (eqs. 9-15)"
     strict_priority = True
+    combine_code = compiled.ALPHA
 
     def combine(self, contributions: list[np.ndarray], problem: StepProblem) -> StepResult:
-        # bounds widened by round-off: a joint a higher task left exactly at its bound (lo or hi
-        # ~ +-1e-16) must not block a lower task whose contribution there is round-off too
+        # each level's room widened by round-off: a joint a higher task left exactly at its
+        # bound (lo or hi ~ +-1e-16) must not block a lower task whose contribution there is
+        # round-off too (the same arithmetic in the compiled kernel)
         slack = roundoff_slack(problem)
-        lo, hi = problem.lower - slack, problem.upper + slack
+        lo, hi = problem.lower, problem.upper  # the room the tasks above left
         qdot = np.zeros(problem.n)
         scales = np.zeros(problem.num_tasks)
         for k, qk in enumerate(contributions):
-            a = max_feasible_scale(qk, lo, hi)
+            a = max_feasible_scale(qk, lo - slack, hi + slack)
             scales[k] = a
             qdot += a * qk
             lo = lo - a * qk

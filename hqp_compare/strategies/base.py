@@ -38,7 +38,7 @@ class Strategy(ABC):
     def solve(self, problem: StepProblem) -> StepResult:
         """Joint-velocity command for one step."""
 
-    def reset(self) -> None:
+    def reset(self) -> None:  # noqa: B027  (an optional hook, not abstract)
         """Forget any state kept from previous steps (no-op for stateless strategies)."""
 
     def params(self) -> dict[str, object]:

@@ -5,14 +5,22 @@ successive (Siciliano-Slotine):  qdot_k = (J_k N_{1..k-1})^# (v_k - J_k sum_{j<k
 
 with ``N_{1..k-1}`` the exact projector onto the null space of the stacked ``J_1..J_{k-1}`` and
 ``^#`` the damped pseudo-inverse of :func:`hqp_compare.linalg.damped_pinv`.
+
+Two backends compute the same thing (see :mod:`hqp_compare.compiled`): the numpy reference
+below, and one compiled kernel per step (:func:`hqp_compare.compiled.projection_solve`) that
+also does the strategy's combination. Both reuse the pseudo-inverse of a matrix that did not
+change since the previous step (the constant Jacobians of orientation and posture tasks), which
+gives exactly the result of recomputing it.
 """
 
 from __future__ import annotations
 
 from abc import abstractmethod
+from typing import ClassVar
 
 import numpy as np
 
+from .. import compiled
 from ..linalg import DEFAULT_DAMPING, DEFAULT_THRESHOLD, damped_pinv, null_projector
 from ..problem import StepProblem, StepResult
 from .base import Strategy
@@ -20,6 +28,32 @@ from .base import Strategy
 PROJECTIONS = ("augmented", "successive")
 #: Relative excess over the box that counts as floating-point round-off of a scaling.
 BOX_ROUNDOFF = 1e-12
+#: Message of a step whose box excludes zero (no scaling fits).
+BOX_MESSAGE = "the joint-velocity box excludes zero: no scaling fits, command clipped"
+
+
+class PinvCache:
+    """Damped pseudo-inverses of the matrices seen at the previous step, one slot per task.
+
+    A slot is reused when its matrix is equal, element by element, to the one it was computed
+    from (the result is then exactly the recomputed one).
+    """
+
+    __slots__ = ("slots",)
+
+    def __init__(self) -> None:
+        self.slots: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+    def pinv(self, k: int, A: np.ndarray, damping: float, threshold: float) -> np.ndarray:
+        hit = self.slots.get(k)
+        if hit is not None:
+            A0, P = hit
+            if A0.shape == A.shape and (A.size == 0 or A.flat[0] == A0.flat[0]):
+                if np.array_equal(A0, A):
+                    return P
+        P = damped_pinv(A, damping, threshold)
+        self.slots[k] = (A.copy(), P)
+        return P
 
 
 def task_contributions(
@@ -27,22 +61,59 @@ def task_contributions(
     projection: str = "augmented",
     damping: float = DEFAULT_DAMPING,
     threshold: float = DEFAULT_THRESHOLD,
+    cache: PinvCache | None = None,
+    backend: str | None = None,
 ) -> list[np.ndarray]:
-    """Unscaled per-task joint velocities ``qdot_k``, each shape ``(n,)``, highest priority first."""
+    """Unscaled per-task joint velocities ``qdot_k``, each shape ``(n,)``, highest priority first.
+
+    ``cache`` (optional, numpy backend) keeps the pseudo-inverses between calls (see
+    :class:`PinvCache`). ``backend``: ``"numba"`` or ``"numpy"`` (``None``: the module default
+    of :mod:`hqp_compare.compiled`), the same choice as the strategies', so that a strategy's
+    contributions are exactly those returned here.
+    """
+    if compiled.resolve_backend(backend) == "numba":
+        return _compiled_contributions(problem, projection, damping, threshold)
     n = problem.n
+    jacobians, velocities = problem.jacobians, problem.velocities
+    p = len(jacobians)
     contributions: list[np.ndarray] = []
-    N = np.eye(n)
+    N: np.ndarray | None = None  # None: the identity (no task above)
     total = np.zeros(n)
-    for k, (J, v) in enumerate(zip(problem.jacobians, problem.velocities, strict=True)):
+    for k in range(p):
+        J, v = jacobians[k], velocities[k]
         if projection == "augmented":
-            qk = N @ (damped_pinv(J, damping, threshold) @ v)
+            P = damped_pinv(J, damping, threshold) if cache is None else (
+                cache.pinv(k, J, damping, threshold))  # fmt: skip
+            qk = P @ v
+            if N is not None:
+                qk = N @ qk
         else:
-            qk = damped_pinv(J @ N, damping, threshold) @ (v - J @ total)
+            JN = J if N is None else J @ N
+            P = damped_pinv(JN, damping, threshold) if cache is None else (
+                cache.pinv(k, JN, damping, threshold))  # fmt: skip
+            qk = P @ (v - J @ total)
         contributions.append(qk)
         total = total + qk
-        if k + 1 < problem.num_tasks:
-            N = null_projector(np.vstack(problem.jacobians[: k + 1]))
+        if k + 1 < p:
+            N = null_projector(np.vstack(jacobians[: k + 1]))
     return contributions
+
+
+def _compiled_contributions(
+    problem: StepProblem, projection: str, damping: float, threshold: float
+) -> list[np.ndarray]:
+    J = problem.stacked_jacobian
+    starts = problem.row_starts
+    p = starts.shape[0] - 1
+    state = _KernelState(projection, damping, threshold, None, J.shape, p)
+    qdot, scales = np.empty(J.shape[1]), np.empty(p)
+    status = compiled.projection_solve(
+        J, problem.stacked_velocity, starts, problem.lower, problem.upper,
+        state.ipar, state.fpar, state.cache, state.cG, qdot, scales, state.C,
+    )  # fmt: skip
+    if status == compiled.NO_CONVERGENCE:
+        raise np.linalg.LinAlgError("SVD did not converge (non-finite Jacobian?)")
+    return list(state.C)
 
 
 class ProjectionStrategy(Strategy):
@@ -56,13 +127,22 @@ class ProjectionStrategy(Strategy):
         Maximal damping factor of the damped least-squares inverse.
     threshold
         Smallest singular value below which damping starts.
+    backend
+        ``"numba"`` (compiled kernel) or ``"numpy"`` (reference); ``None`` (default): the
+        module default of :mod:`hqp_compare.compiled`. Both give the same command up to
+        round-off.
     """
+
+    #: Code of :meth:`combine` in :func:`hqp_compare.compiled.projection_solve`; subclasses
+    #: without one get the compiled contributions and their own Python :meth:`combine`.
+    combine_code: ClassVar[int | None] = None
 
     def __init__(
         self,
         projection: str = "augmented",
         damping: float = DEFAULT_DAMPING,
         threshold: float = DEFAULT_THRESHOLD,
+        backend: str | None = None,
     ) -> None:
         if projection not in PROJECTIONS:
             raise ValueError(f"projection must be one of {PROJECTIONS}, got {projection!r}")
@@ -70,26 +150,97 @@ class ProjectionStrategy(Strategy):
             raise ValueError(f"damping must be a finite number >= 0, got {damping!r}")
         if not (threshold > 0 and np.isfinite(threshold)):
             raise ValueError(f"threshold must be a finite number > 0, got {threshold!r}")
+        if backend is not None:
+            compiled.resolve_backend(backend)
         self.projection = projection
         self.damping = float(damping)
         self.threshold = float(threshold)
+        self.backend = backend
+        self.reset()
 
     def params(self) -> dict[str, object]:
-        return {"projection": self.projection, "damping": self.damping, "threshold": self.threshold}
+        params: dict[str, object] = {
+            "projection": self.projection, "damping": self.damping, "threshold": self.threshold,
+        }  # fmt: skip
+        if self.backend is not None:
+            params["backend"] = self.backend
+        return params
+
+    def reset(self) -> None:
+        self._cache = PinvCache()
+        self._kernel_state: _KernelState | None = None
 
     def solve(self, problem: StepProblem) -> StepResult:
-        contributions = task_contributions(problem, self.projection, self.damping, self.threshold)
+        if compiled.resolve_backend(self.backend) == "numba":
+            return self._solve_compiled(problem)
+        contributions = task_contributions(
+            problem, self.projection, self.damping, self.threshold, self._cache, "numpy"
+        )
         return self.combine(contributions, problem)
 
     @abstractmethod
     def combine(self, contributions: list[np.ndarray], problem: StepProblem) -> StepResult:
-        """Turn the contributions ``qdot_k`` into the command."""
+        """Turn the contributions ``qdot_k`` into the command (the numpy reference)."""
+
+    def _solve_compiled(self, problem: StepProblem) -> StepResult:
+        J = problem.stacked_jacobian
+        starts = problem.row_starts
+        state = self._kernel_state
+        if state is None or state.shape != J.shape or state.p != starts.shape[0] - 1:
+            state = self._kernel_state = _KernelState(
+                self.projection, self.damping, self.threshold, self.combine_code, J.shape,
+                starts.shape[0] - 1,
+            )  # fmt: skip
+        n, p = J.shape[1], state.p
+        qdot = np.empty(n)
+        scales = np.empty(p)
+        status = compiled.projection_solve(
+            J, problem.stacked_velocity, starts, problem.lower, problem.upper,
+            state.ipar, state.fpar, state.cache, state.cG, qdot, scales, state.C,
+        )  # fmt: skip
+        if status == compiled.NO_CONVERGENCE:
+            raise np.linalg.LinAlgError("SVD did not converge (non-finite Jacobian?)")
+        code = self.combine_code
+        if code is None:
+            return self.combine(list(state.C.copy()), problem)
+        if status == compiled.BOX_FAILED:
+            return StepResult(qdot=qdot, scales=scales, failed=True, message=BOX_MESSAGE)
+        return StepResult(qdot=qdot, scales=scales if code >= compiled.UNIFORM else None)
+
+
+class _KernelState:
+    """Parameters, cached factors and scratch of :func:`~hqp_compare.compiled.projection_solve`
+    for one strategy instance and one problem shape."""
+
+    __slots__ = ("shape", "p", "ipar", "fpar", "cache", "cG", "C")
+
+    def __init__(
+        self,
+        projection: str,
+        damping: float,
+        threshold: float,
+        code: int | None,
+        shape: tuple[int, int],
+        p: int,
+    ) -> None:
+        M, n = shape
+        self.shape = shape
+        self.p = p
+        proj = compiled.AUGMENTED if projection == "augmented" else compiled.SUCCESSIVE
+        combine = compiled.UNCONSTRAINED if code is None else code
+        # (projection, combine, valid[p], starts[p + 1] of the cached factors)
+        self.ipar = np.zeros(2 + 2 * p + 1, dtype=np.int64)
+        self.ipar[:2] = proj, combine
+        self.fpar = np.array([damping, threshold], dtype=float)
+        self.cache = np.zeros((2 * M, n))
+        self.cG = np.zeros((M, max(M, 1)))
+        self.C = np.zeros((p, n))
 
 
 def roundoff_slack(problem: StepProblem) -> float:
     """Absolute slack [rad/s] by which a scaled command may leave the box through round-off."""
     return BOX_ROUNDOFF * (
-        1.0 + float(np.max(np.abs(np.concatenate((problem.lower, problem.upper)))))
+        1.0 + max(float(np.abs(problem.lower).max()), float(np.abs(problem.upper).max()))
     )
 
 
@@ -98,12 +249,7 @@ def clip_fallback(
 ) -> StepResult:
     """Clip round-off out of a scaled command; a real violation (the box excludes zero, so no
     scaling fits) is clipped too and reported as a failed step."""
-    inside = np.clip(qdot, problem.lower, problem.upper)
-    if float(np.max(np.abs(inside - qdot))) <= 2.0 * roundoff_slack(problem):
+    inside = np.minimum(np.maximum(qdot, problem.lower), problem.upper)
+    if float(np.abs(inside - qdot).max()) <= 2.0 * roundoff_slack(problem):
         return StepResult(qdot=inside, scales=scales)
-    return StepResult(
-        qdot=inside,
-        scales=scales,
-        failed=True,
-        message="the joint-velocity box excludes zero: no scaling fits, command clipped",
-    )
+    return StepResult(qdot=inside, scales=scales, failed=True, message=BOX_MESSAGE)

@@ -1,0 +1,333 @@
+"""The compiled (numba) kernels equal the numpy reference to round-off.
+
+Every accelerated strategy is solved by both backends on a few hundred random step problems,
+planted and LP-style SNS problems, and the degenerate stacks of ``test_sns`` in five boxes
+(zero rows, repeated tasks, rank-deficient and nearly singular tasks, empty tasks, boxes that
+exclude zero); the simulator's fused task evaluation is checked against the tasks' own methods.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+from conftest import PAPER, ROOT, random_problem
+from test_sns import _degenerate_cases, lp_problem, planted_problem
+
+from hqp_compare import StepProblem, compiled, get_strategy, linalg
+from hqp_compare.benchmark import scaling_case
+from hqp_compare.kinematics import PlanarArm, make_task
+from hqp_compare.kinematics.tasks import PointPosition
+from hqp_compare.scenario import load_scenario
+from hqp_compare.simulation import Case, simulate
+from hqp_compare.simulation.clik import _fused_parameters, _Layout
+from hqp_compare.strategies import projection, sns
+from hqp_compare.strategies.projection import task_contributions
+
+pytestmark = pytest.mark.skipif(not compiled.NUMBA_AVAILABLE, reason="numba is not installed")
+
+PROJECTION = ("unconstrained", "clip", "uniform", "alpha")
+BOXES = [(-10.0, 10.0), (0.0, 10.0), (1.0, 2.0), (-10.0, -1.0), (0.0, 0.0)]
+
+
+def degenerate_problems() -> list[tuple[str, StepProblem]]:
+    return [
+        (f"{case} {box}", StepProblem(Js, vs, *box))
+        for case, (Js, vs) in sorted(_degenerate_cases().items())
+        for box in BOXES
+    ]
+
+
+def random_problems(seed: int, count: int = 300) -> list[tuple[str, StepProblem]]:
+    rng = np.random.default_rng(seed)
+    problems = []
+    for i in range(count):
+        p = random_problem(rng, asymmetric=bool(i % 2))
+        if i % 10 == 0:  # a repeated task or a zero row: rank-deficient stacks
+            Js = list(p.jacobians)
+            Js[-1] = Js[0].copy() if i % 20 == 0 else np.vstack((Js[-1][:1], 0 * Js[-1][:1]))
+            vs = [v if J.shape[0] == v.size else np.resize(v, J.shape[0])
+                  for J, v in zip(Js, p.velocities, strict=True)]  # fmt: skip
+            p = StepProblem(Js, vs, p.lower, p.upper)
+        problems.append((f"random {i}", p))
+    return problems
+
+
+def close(a: np.ndarray, b: np.ndarray, rtol: float) -> float:
+    """Largest difference relative to ``max(1, |b|)``."""
+    return float(np.abs(a - b).max() / max(1.0, float(np.abs(b).max()))) if a.size else 0.0
+
+
+def nearly_singular(label: str) -> bool:
+    return label.startswith("nearly singular")
+
+
+def damped(p: StepProblem, projection_kind: str) -> bool:
+    """Whether a level's pseudo-inverse is damped (smallest singular value of ``J_k`` or
+    ``J_k N`` under the threshold): the damping then amplifies round-off (for the successive
+    projection, the ~1e-16 singular values of ``J_k N`` once ``N = 0``) to ~1e-9."""
+    N = np.eye(p.n)
+    for k, J in enumerate(p.jacobians):
+        A = J if projection_kind == "augmented" else J @ N
+        if A.size and np.linalg.svd(A, compute_uv=False)[-1] < linalg.DEFAULT_THRESHOLD:
+            return True
+        N = linalg.null_projector(np.vstack(p.jacobians[: k + 1]))
+    return False
+
+
+def test_constants_match_the_reference():
+    assert compiled.RANK_TOL == linalg.RANK_TOL
+    assert compiled.BOX_ROUNDOFF == projection.BOX_ROUNDOFF
+    assert compiled.SATURABLE_TOL == sns.SATURABLE_TOL
+    assert compiled.COND_TOL == sns.COND_TOL
+
+
+def test_backend_switch_and_parameter():
+    assert compiled.get_backend() in compiled.BACKENDS
+    with compiled.use_backend("numpy"):
+        assert compiled.get_backend() == "numpy"
+        assert compiled.resolve_backend(None) == "numpy"
+        assert compiled.resolve_backend("numba") == "numba"
+    with pytest.raises(ValueError, match="backend must be one of"):
+        compiled.set_backend("fortran")
+    for name in (*PROJECTION, "sns", "sns-optimal"):
+        assert "backend" not in get_strategy(name).params()  # manifests unchanged by default
+        s = get_strategy(name, backend="numpy")
+        assert s.params()["backend"] == "numpy"
+        assert type(s)(**s.params()).params() == s.params()
+        with pytest.raises(Exception, match="backend must be one of"):
+            get_strategy(name, backend="cuda")
+
+
+def test_backend_environment_variable():
+    code = "from hqp_compare import compiled; print(compiled.get_backend())"
+    env = {**os.environ, "HQP_COMPARE_BACKEND": "numpy"}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                         check=True, cwd=ROOT)  # fmt: skip
+    assert out.stdout.strip() == "numpy"
+
+
+def test_jacobi_svd_matches_lapack():
+    rng = np.random.default_rng(3)
+    shapes = [(1, 6), (2, 6), (5, 6), (6, 6), (3, 48), (9, 4), (48, 43), (1, 1), (4, 1)]
+    for shape in shapes:
+        for scale in (1.0, 1e-6, 1e6):
+            A = rng.normal(size=shape) * scale
+            if shape[0] > 2:
+                A[-1] = A[0] - A[1]  # rank-deficient
+            status, W, G, s, order = compiled.svd_rows(A)
+            assert status == compiled.OK
+            k = min(shape)
+            np.testing.assert_allclose(G.T @ W, A, atol=1e-14 * scale * max(shape))
+            ref = np.linalg.svd(A, compute_uv=False)
+            np.testing.assert_allclose(s[order[:k]], ref, rtol=0, atol=1e-14 * scale * 10)
+            np.testing.assert_allclose(G @ G.T, np.eye(G.shape[0]), atol=1e-13)
+    Z = np.linalg.qr(rng.normal(size=(48, 43)))[0]  # orthonormal columns: one sweep
+    status, W, G, s, order = compiled.svd_rows(Z)
+    np.testing.assert_allclose(s, 1.0, atol=1e-14)
+    status = compiled.svd_rows(np.full((2, 3), np.nan))[0]
+    assert status == compiled.NO_CONVERGENCE
+
+
+@pytest.mark.parametrize("projection_kind", ["augmented", "successive"])
+@pytest.mark.parametrize("name", PROJECTION)
+def test_projection_strategies_equal_the_numpy_reference(name, projection_kind):
+    fast = get_strategy(name, projection=projection_kind, backend="numba")
+    ref = get_strategy(name, projection=projection_kind, backend="numpy")
+    worst = 0.0
+    for label, p in random_problems(11) + degenerate_problems():
+        a, b = fast.solve(p), ref.solve(p)
+        loose = damped(p, projection_kind)
+        tol = 1e-7 if loose else 1e-11
+        d = close(a.qdot, b.qdot, tol)
+        assert d <= tol, (label, d, a.qdot, b.qdot)
+        worst = max(worst, d if not loose else 0.0)
+        assert a.failed == b.failed and a.message == b.message, label
+        assert (a.scales is None) == (b.scales is None), label
+        if b.scales is not None:
+            # a contribution that is pure round-off (no freedom left) gets a scale decided by
+            # the sign of that round-off in both backends: compare the others only
+            C = task_contributions(p, projection_kind, backend="numpy")
+            scale = max(1.0, *(float(np.abs(x).max(initial=0.0)) for x in (*p.velocities, *C)))
+            real = np.array([np.abs(c).max(initial=0.0) > 1e-9 * scale for c in C])
+            first_noise = int(np.argmin(real)) if not real.all() else len(real)
+            np.testing.assert_allclose(a.scales[:first_noise], b.scales[:first_noise],
+                                       atol=1e-7 if loose else 1e-9, err_msg=label)  # fmt: skip
+    print(f"\n{name} {projection_kind}: largest relative difference {worst:.1e} (undamped)")
+
+
+@pytest.mark.parametrize("projection_kind", ["augmented", "successive"])
+def test_task_contributions_follow_the_backend(projection_kind):
+    for label, p in random_problems(5, 60):
+        a = task_contributions(p, projection_kind, backend="numba")
+        b = task_contributions(p, projection_kind, backend="numpy")
+        assert len(a) == len(b) == p.num_tasks
+        for x, y in zip(a, b, strict=True):
+            assert close(x, y, 1e-9) <= 1e-9, label
+
+
+def test_cached_pseudo_inverses_are_transparent():
+    """Reusing a strategy (constant posture/orientation Jacobians cached between steps) gives
+    bit for bit the result of a fresh instance, also when the arrays change in place or the
+    task layout changes with the same total size."""
+    rng = np.random.default_rng(8)
+    n = 7
+    for name in PROJECTION:
+        for backend in compiled.BACKENDS:
+            reused = get_strategy(name, backend=backend)
+            J = np.vstack((rng.normal(size=(2, n)), np.ones((1, n)), np.eye(n)))
+            v = rng.normal(size=n + 3) * 20
+            lo, hi = -np.ones(n) * 5, np.ones(n) * 5
+            for step in range(6):
+                starts = np.array([0, 2, 3, n + 3]) if step != 4 else np.array([0, 1, 3, n + 3])
+                p = StepProblem.from_stacked(J, v, starts, lo, hi)
+                a = reused.solve(p)
+                b = get_strategy(name, backend=backend).solve(p)
+                np.testing.assert_array_equal(a.qdot, b.qdot)
+                J[:2] += 0.01 * rng.normal(size=(2, n))  # in place: the cache must notice
+                if step == 2:
+                    J[3:] = 2.0 * np.eye(n)
+
+
+@pytest.mark.parametrize("name", ["sns", "sns-optimal"])
+def test_sns_equals_the_numpy_reference(name):
+    rng = np.random.default_rng(2015)
+    problems = random_problems(17)
+    problems += [(f"planted {i}", planted_problem(rng)[0]) for i in range(150)]
+    problems += [(f"lp {i}", lp_problem(rng)) for i in range(150)]
+    # posture below position tasks (SNS scales it as a whole) and a 2-joint-deficient stack
+    for i in range(40):
+        n = int(rng.integers(4, 12))
+        Js = [rng.normal(size=(2, n)), rng.normal(size=(1, n)), np.eye(n)]
+        vs = [rng.normal(size=2) * 30, rng.normal(size=1) * 30, rng.normal(size=n) * 30]
+        problems.append((f"posture {i}", StepProblem(Js, vs, -10.0, 10.0)))
+    problems += degenerate_problems()
+    fast, ref = get_strategy(name, backend="numba"), get_strategy(name, backend="numpy")
+    worst = 0.0
+    for label, p in problems:
+        a, b = fast.solve(p), ref.solve(p)
+        tol = 1e-7 if nearly_singular(label) else 1e-10
+        d = close(a.qdot, b.qdot, tol)
+        assert d <= tol, (label, d, a.qdot, b.qdot, a.scales, b.scales)
+        np.testing.assert_allclose(a.scales, b.scales, rtol=0, atol=tol, err_msg=label)
+        assert np.all(a.qdot >= p.lower) and np.all(a.qdot <= p.upper), label
+        worst = max(worst, d if not nearly_singular(label) else 0.0)
+    print(f"\n{name}: largest relative difference {worst:.1e} on {len(problems)} problems")
+
+
+@pytest.mark.parametrize("name", [*PROJECTION, "sns", "sns-optimal"])
+def test_non_finite_jacobian_raises_like_numpy(name):
+    J = np.array([[1.0, np.nan, 0.0]])
+    p = StepProblem.from_stacked(J, np.ones(1), np.array([0, 1]), -np.ones(3), np.ones(3))
+    for backend in compiled.BACKENDS:
+        with pytest.raises(np.linalg.LinAlgError):
+            get_strategy(name, backend=backend).solve(p)
+
+
+def test_fused_task_evaluation_equals_task_methods():
+    rng = np.random.default_rng(4)
+    for n in (1, 2, 6, 13, 48):
+        arm = PlanarArm(rng.uniform(0.3, 1.5, n))
+        tasks = [make_task(arm, "position", name="ee", target=[1.0, 2.0], gain=3.0,
+                           target_velocity=[0.5, -0.2]),
+                 make_task(arm, "orientation", name="phi", link=max(1, n // 2), target=3.0,
+                           gain=5.0, target_velocity=0.7),
+                 make_task(arm, "position", name="mid", link=max(1, n // 3), target=[0.1, 0.2],
+                           gain=7.0),
+                 make_task(arm, "posture", name="post", target=rng.normal(size=n),
+                           gain=2.0)]  # fmt: skip
+        case = Case(id="c", arm=arm, q0=rng.uniform(-3, 3, n), tasks=tasks, lower=-np.ones(n),
+                    upper=np.ones(n), dt=1e-3, horizon=0.002)  # fmt: skip
+        starts = np.zeros(len(tasks) + 1, dtype=np.int64)
+        np.cumsum([t.dim for t in tasks], out=starts[1:])
+        lay = _Layout(n, starts)
+        N = 10
+        fpar, ipar = _fused_parameters(case, lay, N)
+        for i in (0, 3, N):
+            q = rng.uniform(-7, 7, n)
+            H = np.zeros((N + 1, lay.width))
+            H[max(i - 1, 0), :n] = q  # with u = 0, q_i = q_{i-1} exactly
+            J = np.zeros((lay.M, n))
+            assert compiled.clik_step(i, H, np.zeros((lay.M, n)), J, np.zeros(n), fpar, ipar)
+            t = i * case.dt
+            for task, a, b in zip(tasks, starts[:-1], starts[1:], strict=True):
+                e = task.error(q, t)
+                np.testing.assert_allclose(H[i, lay.e][a:b], e, rtol=0, atol=1e-12)
+                np.testing.assert_allclose(J[a:b], task.jacobian(q), rtol=0, atol=1e-13)
+                if i < N:
+                    np.testing.assert_allclose(H[i, lay.v][a:b],
+                                               task.target_velocity + task.gain * e,
+                                               rtol=0, atol=1e-11)  # fmt: skip
+        bad = np.full(n, np.nan)
+        assert not compiled.clik_step(1, H, J, J, bad, fpar, ipar)
+
+
+@pytest.mark.parametrize("name", ["unconstrained", "alpha", "sns", "sns-optimal"])
+def test_simulation_backends_agree(name):
+    paper = load_scenario(PAPER).cases[0]
+    for case in (Case(**{**vars(paper), "horizon": 0.4}),
+                 Case(**{**vars(scaling_case(12)), "horizon": 0.2})):  # fmt: skip
+        traces = {}
+        for backend in compiled.BACKENDS:
+            with compiled.use_backend(backend):
+                traces[backend] = simulate(case, get_strategy(name), name)
+        a, b = traces["numba"], traces["numpy"]
+        for field in ("q", "qdot", "error_norm", "error_rate", "task_velocity_norm", "scales"):
+            np.testing.assert_allclose(getattr(a, field), getattr(b, field), rtol=1e-9,
+                                       atol=1e-9, err_msg=field)  # fmt: skip
+        np.testing.assert_allclose(a.direction_error, b.direction_error, atol=1e-6)
+        np.testing.assert_array_equal(a.failed, b.failed)
+
+
+def test_custom_task_uses_the_task_methods():
+    """A task subclass (not a built-in kind) is evaluated through its own methods."""
+
+    class Doubled(PointPosition):
+        def value(self, q):
+            return 2.0 * super().value(q)
+
+        def jacobian(self, q):
+            return 2.0 * super().jacobian(q)
+
+    arm = PlanarArm([1.0, 1.0, 1.0])
+    task = Doubled(arm, name="x2", target=[1.0, 1.0], gain=10.0)
+    case = Case(id="c", arm=arm, q0=np.array([0.3, 0.2, 0.1]), tasks=[task], lower=-np.ones(3),
+                upper=np.ones(3), dt=1e-3, horizon=0.05)  # fmt: skip
+    trace = simulate(case, get_strategy("unconstrained"))
+    e = [np.linalg.norm(task.error(q, 0.0)) for q in trace.q]
+    np.testing.assert_allclose(trace.error_norm[:, 0], e, rtol=1e-12)
+
+
+def _cached(x):
+    return x + 1.0
+
+
+def test_jit_falls_back_without_a_cache_location(monkeypatch):
+    """No writable cache directory: the kernel is compiled without the on-disk cache."""
+    from numba.core import caching
+
+    monkeypatch.setattr(caching.CacheImpl, "_locator_classes", [])
+    fn = compiled._jit(_cached)
+    assert fn(1.0) == 2.0
+    assert fn._cache.__class__.__name__ == "NullCache"
+
+
+@pytest.mark.slow
+def test_cold_process_without_cache_location_works():
+    """A fresh process whose numba finds no writable cache location compiles and runs."""
+    code = textwrap.dedent("""
+        from numba.core import caching
+        caching.CacheImpl._locator_classes = []
+        import numpy as np
+        from hqp_compare import StepProblem, get_strategy
+        p = StepProblem([np.ones((1, 3)), np.eye(3)], [np.ones(1), np.ones(3)], -1, 1)
+        for name in ("alpha", "sns"):
+            print(name, get_strategy(name, backend="numba").solve(p).qdot)
+    """)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, cwd=ROOT, timeout=600)  # fmt: skip
+    assert "alpha" in out.stdout and "sns" in out.stdout
