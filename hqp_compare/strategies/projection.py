@@ -106,13 +106,7 @@ def _compiled_contributions(
     starts = problem.row_starts
     p = starts.shape[0] - 1
     state = _KernelState(projection, damping, threshold, None, J.shape, p)
-    qdot, scales = np.empty(J.shape[1]), np.empty(p)
-    status = compiled.projection_solve(
-        J, problem.stacked_velocity, starts, problem.lower, problem.upper,
-        state.ipar, state.fpar, state.cache, state.cG, qdot, scales, state.C,
-    )  # fmt: skip
-    if status == compiled.NO_CONVERGENCE:
-        raise np.linalg.LinAlgError("SVD did not converge (non-finite Jacobian?)")
+    state.run(problem)
     return list(state.C)
 
 
@@ -191,15 +185,7 @@ class ProjectionStrategy(Strategy):
                 self.projection, self.damping, self.threshold, self.combine_code, J.shape,
                 starts.shape[0] - 1,
             )  # fmt: skip
-        n, p = J.shape[1], state.p
-        qdot = np.empty(n)
-        scales = np.empty(p)
-        status = compiled.projection_solve(
-            J, problem.stacked_velocity, starts, problem.lower, problem.upper,
-            state.ipar, state.fpar, state.cache, state.cG, qdot, scales, state.C,
-        )  # fmt: skip
-        if status == compiled.NO_CONVERGENCE:
-            raise np.linalg.LinAlgError("SVD did not converge (non-finite Jacobian?)")
+        status, qdot, scales = state.run(problem)
         code = self.combine_code
         if code is None:
             return self.combine(list(state.C.copy()), problem)
@@ -235,6 +221,19 @@ class _KernelState:
         self.cache = np.zeros((2 * M, n))
         self.cG = np.zeros((M, max(M, 1)))
         self.C = np.zeros((p, n))
+
+    def run(self, problem: StepProblem) -> tuple[int, np.ndarray, np.ndarray]:
+        """Call the kernel on ``problem``: its status, the command and the scales (the
+        contributions are left in ``self.C``)."""
+        qdot, scales = np.empty(self.shape[1]), np.empty(self.p)
+        status = compiled.projection_solve(
+            problem.stacked_jacobian, problem.stacked_velocity, problem.row_starts,
+            problem.lower, problem.upper, self.ipar, self.fpar, self.cache, self.cG, qdot,
+            scales, self.C,
+        )  # fmt: skip
+        if status == compiled.NO_CONVERGENCE:
+            raise np.linalg.LinAlgError("SVD did not converge (non-finite Jacobian?)")
+        return status, qdot, scales
 
 
 def roundoff_slack(problem: StepProblem) -> float:
