@@ -20,22 +20,33 @@ def _versions_line(manifest: dict) -> str:
     return ", ".join(f"{k} {v[k]}" for k in keys if v.get(k))
 
 
+def header_lines(
+    manifest: dict, out: Path, kind: str, settings_lines: list[str], with_seed: bool = False
+) -> list[str]:
+    """The opening lines of a report: title, scenario, ``settings_lines``, date, versions."""
+    scenario = manifest.get("scenario") or {}
+    machine = manifest.get("machine", {})
+    seed = f"seed {scenario.get('seed')}, " if with_seed else ""
+    return [
+        f"# hqp_compare {kind}: {scenario.get('name', out.name)}",
+        "",
+        f"- scenario: `{scenario.get('file')}` (sha256 {str(scenario.get('sha256'))[:12]}), "
+        f"{seed}{scenario.get('cases')} case(s), strategies: "
+        + ", ".join(s["label"] for s in scenario.get("strategies", [])),
+        *settings_lines,
+        f"- date: {manifest.get('created')}; machine: {machine.get('cpu')}, "
+        f"{machine.get('cores')} cores",
+        f"- versions: {_versions_line(manifest)}",
+    ]
+
+
 def write_run_report(
     out: Path, tasks: pd.DataFrame, runs: pd.DataFrame, manifest: dict, figures: list[str]
 ) -> Path:
     """Write ``out/report.md``: header (what, versions, date), the two tables, the figures."""
     scenario = manifest.get("scenario") or {}
-    machine = manifest.get("machine", {})
     lines = [
-        f"# hqp_compare report: {scenario.get('name', out.name)}",
-        "",
-        f"- scenario: `{scenario.get('file')}` (sha256 {str(scenario.get('sha256'))[:12]}), "
-        f"{scenario.get('cases')} case(s), strategies: "
-        + ", ".join(s["label"] for s in scenario.get("strategies", [])),
-        f"- settings: {scenario.get('settings')}",
-        f"- date: {manifest.get('created')}; machine: {machine.get('cpu')}, "
-        f"{machine.get('cores')} cores",
-        f"- versions: {_versions_line(manifest)}",
+        *header_lines(manifest, out, "report", [f"- settings: {scenario.get('settings')}"]),
         "",
         "## Per-task metrics (times in s, errors in task units, angles in rad)",
         "",

@@ -29,7 +29,7 @@ import pandas as pd  # noqa: E402
 from ..metrics.aggregate import SHIFT, aggregate, performance_profile  # noqa: E402
 from ..runner.store import atomic_write, atomic_write_text  # noqa: E402
 from .figures import _save  # noqa: E402
-from .markdown import _versions_line, markdown_table  # noqa: E402
+from .markdown import header_lines, markdown_table  # noqa: E402
 
 #: Columns of the two per-level sections of the report.
 SUCCESS_COLUMNS = ["priority", "strategy", "runs", "success_rate", "t_median_s", "t_p90_s",
@@ -153,20 +153,14 @@ def write_suite_report(
     scenario = manifest.get("scenario") or {}
     settings = dict(scenario.get("settings") or {})
     generator = settings.pop("random", None)
-    machine = manifest.get("machine", {})
     n_cases, n_strategies = runs["case"].nunique(), runs["strategy"].nunique()
     failed = runs[runs["status"] != "ok"].sort_values(["case", "strategy"])
-    lines = [
-        f"# hqp_compare suite report: {scenario.get('name', out.name)}",
-        "",
-        f"- scenario: `{scenario.get('file')}` (sha256 {str(scenario.get('sha256'))[:12]}), "
-        f"seed {scenario.get('seed')}, {scenario.get('cases')} case(s), strategies: "
-        + ", ".join(s["label"] for s in scenario.get("strategies", [])),
+    settings_lines = [
         f"- settings: {json.dumps(settings, sort_keys=True)}",
         *([f"- generator: {json.dumps(generator, sort_keys=True)}"] if generator else []),
-        f"- date: {manifest.get('created')}; machine: {machine.get('cpu')}, "
-        f"{machine.get('cores')} cores",
-        f"- versions: {_versions_line(manifest)}",
+    ]
+    lines = [
+        *header_lines(manifest, out, "suite report", settings_lines, with_seed=True),
         f"- runs saved: {len(runs)} of {n_cases} case(s) x {n_strategies} strategies"
         + (
             ""
