@@ -1,5 +1,6 @@
 """hqp_compare: compare prioritized inverse-kinematics strategies under joint-velocity limits."""
 
+from .errors import HqpCompareError
 from .problem import ProblemError, StepProblem, StepResult
 from .strategies import (
     Strategy,
@@ -12,6 +13,7 @@ from .strategies import (
 __version__ = "0.1.0"
 
 __all__ = [
+    "HqpCompareError",
     "ProblemError",
     "StepProblem",
     "StepResult",

@@ -49,6 +49,8 @@ from collections.abc import Iterator
 
 import numpy as np
 
+from .errors import BackendError
+
 try:  # numba is optional: without it everything runs on the numpy reference path
     import numba
 
@@ -64,9 +66,9 @@ _default_backend = "numba" if NUMBA_AVAILABLE else "numpy"
 
 def _check_backend(name: str) -> str:
     if name not in BACKENDS:
-        raise ValueError(f"backend must be one of {BACKENDS}, got {name!r}")
+        raise BackendError(f"backend must be one of {BACKENDS}, got {name!r}")
     if name == "numba" and not NUMBA_AVAILABLE:
-        raise ValueError("backend 'numba' needs numba: pip install numba (or use 'numpy')")
+        raise BackendError("backend 'numba' needs numba: pip install numba (or use 'numpy')")
     return name
 
 

@@ -13,9 +13,7 @@ from functools import cached_property
 
 import numpy as np
 
-
-class ProblemError(ValueError):
-    """A step problem is malformed (shapes, non-finite values, inverted bounds)."""
+from .errors import ProblemError
 
 
 def _as_finite(name: str, value: object, ndim: int) -> np.ndarray:

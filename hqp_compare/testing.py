@@ -52,6 +52,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .errors import ContractError, StrategyError, UsageError
 from .problem import StepProblem, StepResult
 from .strategies.base import Strategy
 
@@ -91,10 +92,6 @@ PRIORITY_TOL = 1e-6
 STILL_TOL = 1e-9
 #: At most this many failures are listed per check.
 MAX_LISTED = 5
-
-
-class ContractError(AssertionError):
-    """A strategy broke its contract; the message lists every failed check."""
 
 
 # -- problems --------------------------------------------------------------------------------
@@ -354,11 +351,11 @@ def _subject(strategy: object, params: dict[str, object]) -> _Subject:
         return _Subject(strategy, lambda: get_strategy(strategy, **params))
     if inspect.isclass(strategy):
         if not issubclass(strategy, Strategy):
-            raise TypeError(f"{strategy!r} is not a subclass of hqp_compare.Strategy")
+            raise StrategyError(f"{strategy!r} is not a subclass of hqp_compare.Strategy")
         label = strategy.name or strategy.__qualname__
         return _Subject(label, lambda: strategy(**params))
     if params:
-        raise TypeError(
+        raise StrategyError(
             "parameters are only accepted with a name, spec or class; "
             f"put them in the factory instead (got {sorted(params)})"
         )
@@ -366,7 +363,7 @@ def _subject(strategy: object, params: dict[str, object]) -> _Subject:
         return _Subject(strategy.name or type(strategy).__qualname__, lambda: strategy, True)
     if callable(strategy):
         return _Subject(getattr(strategy, "__name__", repr(strategy)), strategy)
-    raise TypeError(
+    raise StrategyError(
         "strategy must be a registry name or spec, a Strategy subclass, a Strategy instance or "
         f"a callable returning one; got {strategy!r}"
     )
@@ -838,7 +835,7 @@ def contract_cases(names: Iterable[str] | None = None) -> list[ContractCase]:
     wanted = list(names)
     unknown = [n for n in wanted if n not in by_name]
     if unknown:
-        raise ValueError(f"unknown contract checks {unknown}; known: {', '.join(by_name)}")
+        raise UsageError(f"unknown contract checks {unknown}; known: {', '.join(by_name)}")
     return [by_name[n] for n in wanted]
 
 
@@ -941,7 +938,7 @@ def check_strategy(
         If a check fails and ``raise_on_failure`` is true.
     """
     if budget < 0:
-        raise ValueError(f"budget must be >= 0, got {budget}")
+        raise UsageError(f"budget must be >= 0, got {budget}")
     subject = _subject(strategy, params)
     problems = contract_problems(budget, seed)
     report = ContractReport(subject.label, problems=len(problems))

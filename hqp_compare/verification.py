@@ -20,6 +20,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 import pandas as pd
 
+from .errors import ProblemError
 from .problem import StepProblem
 from .strategies.base import Strategy
 from .strategies.registry import StrategyError, available_strategies, get_strategy
@@ -96,7 +97,7 @@ def random_step_problem(rng: np.random.Generator, kind: str = "generic") -> Step
     (~1e6), ``shifted_box`` (boxes that exclude zero).
     """
     if kind not in KINDS:
-        raise ValueError(f"unknown problem kind {kind!r}; choose from {', '.join(KINDS)}")
+        raise ProblemError(f"unknown problem kind {kind!r}; choose from {', '.join(KINDS)}")
     if kind == "paper":
         return planar_arm_problem(rng.uniform(-np.pi, np.pi, 6))
     n = int(rng.integers(3, 9))
@@ -154,7 +155,7 @@ def random_problems(
 ) -> list[tuple[str, StepProblem]]:
     """``count`` seeded problems ``(kind, problem)``, the kinds taken in turn."""
     if count < 1:
-        raise ValueError(f"count must be >= 1, got {count}")
+        raise ProblemError(f"count must be >= 1, got {count}")
     rng = np.random.default_rng(seed)
     return [(kinds[i % len(kinds)], random_step_problem(rng, kinds[i % len(kinds)]))
             for i in range(count)]  # fmt: skip

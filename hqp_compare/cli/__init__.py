@@ -11,12 +11,13 @@ import importlib
 import sys
 import warnings
 
+from ..errors import HqpCompareError, UsageError
+
 #: Verb modules, in the order ``--help`` lists them.
 COMMANDS = ("run", "strategies", "bench", "report", "verify")
 
 
-class CLIError(Exception):
-    """An error the CLI reports as one line, without a traceback."""
+CLIError = UsageError
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -32,15 +33,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``hqp-compare`` console script."""
-    from ..problem import ProblemError
-    from ..scenario.errors import ScenarioError
-    from ..strategies.registry import StrategyError
-
     args = build_parser().parse_args(argv)
     warnings.simplefilter("default")
     try:
         return int(args.func(args) or 0)
-    except (CLIError, ScenarioError, StrategyError, ProblemError, FileNotFoundError) as exc:
+    except (HqpCompareError, FileNotFoundError) as exc:
         print(f"hqp-compare {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -6,6 +6,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from ..errors import RobotError
+
 
 class PlanarArm:
     """Planar n-link arm; joint ``i`` rotates link ``i`` relative to link ``i - 1``.
@@ -23,9 +25,9 @@ class PlanarArm:
     def __init__(self, link_lengths: Sequence[float]) -> None:
         lengths = np.asarray(link_lengths, dtype=float)
         if lengths.ndim != 1 or lengths.size == 0:
-            raise ValueError(f"link_lengths must be a non-empty 1-D list, got {link_lengths!r}")
+            raise RobotError(f"link_lengths must be a non-empty 1-D list, got {link_lengths!r}")
         if not np.all(np.isfinite(lengths)) or np.any(lengths <= 0):
-            raise ValueError(f"link lengths must be finite and > 0, got {lengths.tolist()}")
+            raise RobotError(f"link lengths must be finite and > 0, got {lengths.tolist()}")
         self.link_lengths = lengths
         self._fk_last: tuple[bytes | None, tuple[np.ndarray, ...]] = (None, ())
 
@@ -36,7 +38,7 @@ class PlanarArm:
 
     def _check_link(self, link: int) -> None:
         if not 1 <= link <= self.n:
-            raise ValueError(f"link must be in 1..{self.n}, got {link}")
+            raise RobotError(f"link must be in 1..{self.n}, got {link}")
 
     def _fk(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``l_i cos(phi_i)``, ``l_i sin(phi_i)`` and their prefix sums at ``q``.

@@ -12,6 +12,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from ..errors import RobotError
 from .planar_arm import PlanarArm
 
 
@@ -45,15 +46,15 @@ class Task(ABC):
         self.name = name
         self.target = np.atleast_1d(np.asarray(target, dtype=float))
         if self.target.shape != (self.dim,):
-            raise ValueError(f"task {name!r}: target must have {self.dim} values")
+            raise RobotError(f"task {name!r}: target must have {self.dim} values")
         rate = np.zeros(self.dim) if target_velocity is None else target_velocity
         self.target_velocity = np.atleast_1d(np.asarray(rate, dtype=float))
         if self.target_velocity.shape != (self.dim,):
-            raise ValueError(f"task {name!r}: target_velocity must have {self.dim} values")
+            raise RobotError(f"task {name!r}: target_velocity must have {self.dim} values")
         if not gain > 0:
-            raise ValueError(f"task {name!r}: gain must be > 0, got {gain!r}")
+            raise RobotError(f"task {name!r}: gain must be > 0, got {gain!r}")
         if not tolerance > 0:
-            raise ValueError(f"task {name!r}: tolerance must be > 0, got {tolerance!r}")
+            raise RobotError(f"task {name!r}: tolerance must be > 0, got {tolerance!r}")
         self.gain = float(gain)
         self.tolerance = float(tolerance)
 
@@ -182,5 +183,5 @@ def make_task(arm: PlanarArm, kind: str, **params) -> Task:
     try:
         cls = TASK_KINDS[kind]
     except KeyError:
-        raise ValueError(f"unknown task kind {kind!r}; choose from {sorted(TASK_KINDS)}") from None
+        raise RobotError(f"unknown task kind {kind!r}; choose from {sorted(TASK_KINDS)}") from None
     return cls(arm, **params)

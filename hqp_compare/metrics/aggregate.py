@@ -36,6 +36,8 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 import pandas as pd
 
+from ..errors import ResultsError
+
 #: Shift [s] of the shifted geometric mean and of the performance-profile ratios.
 SHIFT = 0.01
 #: The ``tau`` at which :func:`aggregate` tabulates ``rho_s(tau)``.
@@ -210,9 +212,9 @@ def aggregate(
         and ``groups`` when ``groups`` is given.
     """
     if not horizon > 0:
-        raise ValueError(f"horizon must be > 0, got {horizon!r}")
+        raise ResultsError(f"horizon must be > 0, got {horizon!r}")
     if not shift >= 0:
-        raise ValueError(f"shift must be >= 0, got {shift!r}")
+        raise ResultsError(f"shift must be >= 0, got {shift!r}")
     ratios = profile_ratios(tasks, shift)
     out = {
         "levels": _level_rows(tasks, horizon, shift),

@@ -1,5 +1,5 @@
 """Errors raised while reading scenario files."""
 
+from ..errors import ScenarioError
 
-class ScenarioError(ValueError):
-    """A scenario file is malformed; the message names the file and the key."""
+__all__ = ["ScenarioError"]

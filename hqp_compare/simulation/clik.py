@@ -10,6 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import compiled
+from ..errors import SimulationError
 from ..kinematics.tasks import Orientation, PointPosition, Posture
 from ..problem import StepProblem
 from ..strategies.base import Strategy
@@ -23,10 +24,6 @@ except ImportError:  # pragma: no cover - threadpoolctl is a dependency; stay us
 #: BLAS threads during a run (``None``: leave the BLAS alone). One thread is fastest on the
 #: small matrices of a step, and keeps parallel worker processes from oversubscribing cores.
 BLAS_THREADS: int | None = 1
-
-
-class SimulationError(RuntimeError):
-    """A strategy returned something unusable (wrong shape, NaN) or raised during a run."""
 
 
 @dataclass

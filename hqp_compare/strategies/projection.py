@@ -21,6 +21,7 @@ from typing import ClassVar
 import numpy as np
 
 from .. import compiled
+from ..errors import StrategyError
 from ..linalg import DEFAULT_DAMPING, DEFAULT_THRESHOLD, damped_pinv, null_projector
 from ..problem import StepProblem, StepResult
 from .base import Strategy
@@ -139,11 +140,11 @@ class ProjectionStrategy(Strategy):
         backend: str | None = None,
     ) -> None:
         if projection not in PROJECTIONS:
-            raise ValueError(f"projection must be one of {PROJECTIONS}, got {projection!r}")
+            raise StrategyError(f"projection must be one of {PROJECTIONS}, got {projection!r}")
         if not (damping >= 0 and np.isfinite(damping)):
-            raise ValueError(f"damping must be a finite number >= 0, got {damping!r}")
+            raise StrategyError(f"damping must be a finite number >= 0, got {damping!r}")
         if not (threshold > 0 and np.isfinite(threshold)):
-            raise ValueError(f"threshold must be a finite number > 0, got {threshold!r}")
+            raise StrategyError(f"threshold must be a finite number > 0, got {threshold!r}")
         if backend is not None:
             compiled.resolve_backend(backend)
         self.projection = projection

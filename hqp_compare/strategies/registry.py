@@ -33,6 +33,7 @@ import warnings
 from importlib.metadata import EntryPoint, entry_points
 from pathlib import Path
 
+from ..errors import StrategyError
 from .base import Strategy
 
 ENTRY_POINT_GROUP = "hqp_compare.strategies"
@@ -46,10 +47,6 @@ _PLUGIN_NAMES: set[str] = set()  # names registered from entry points
 _PLUGIN_ERRORS: dict[str, str] = {}  # entry-point name -> error
 _TRIED: set[tuple[str, str]] = set()  # (name, value) of entry points already loaded or failed
 _all_plugins_loaded = False
-
-
-class StrategyError(ValueError):
-    """A strategy name, spec or parameter set is invalid."""
 
 
 class PluginWarning(UserWarning):

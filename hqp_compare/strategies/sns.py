@@ -50,6 +50,7 @@ import numpy as np
 from scipy.linalg import lapack
 
 from .. import compiled
+from ..errors import StrategyError
 from ..linalg import DEFAULT_DAMPING, DEFAULT_THRESHOLD, RANK_TOL, damped_pinv, max_feasible_scale
 from ..problem import StepProblem, StepResult
 from .base import Strategy
@@ -324,11 +325,11 @@ class SNSBase(Strategy):
         backend: str | None = None,
     ) -> None:
         if not (damping >= 0 and np.isfinite(damping)):
-            raise ValueError(f"damping must be a finite number >= 0, got {damping!r}")
+            raise StrategyError(f"damping must be a finite number >= 0, got {damping!r}")
         if not (threshold > 0 and np.isfinite(threshold)):
-            raise ValueError(f"threshold must be a finite number > 0, got {threshold!r}")
+            raise StrategyError(f"threshold must be a finite number > 0, got {threshold!r}")
         if not (0 < tolerance < 1e-3):
-            raise ValueError(f"tolerance must be a number in (0, 1e-3), got {tolerance!r}")
+            raise StrategyError(f"tolerance must be a number in (0, 1e-3), got {tolerance!r}")
         if backend is not None:
             compiled.resolve_backend(backend)
         self.damping = float(damping)

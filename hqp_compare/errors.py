@@ -1,0 +1,50 @@
+"""The exception hierarchy: every error hqp_compare raises derives from :class:`HqpCompareError`.
+
+Catch the root to handle anything the package reports; catch a specific class for one layer.
+The specific classes also derive from the built-in exception their callers historically caught
+(``ValueError`` for bad input, ``RuntimeError`` for a failed run, ``AssertionError`` for a broken
+contract), so ``except ValueError`` keeps working.
+"""
+
+from __future__ import annotations
+
+
+class HqpCompareError(Exception):
+    """Root of every error raised by hqp_compare; its message is one line for the user."""
+
+
+class ProblemError(HqpCompareError, ValueError):
+    """A step problem is malformed (shapes, non-finite values, inverted bounds)."""
+
+
+class StrategyError(HqpCompareError, ValueError, TypeError):
+    """An unknown strategy, a bad strategy parameter (of the wrong value or type) or an unusable
+    plugin."""
+
+
+class BackendError(HqpCompareError, ValueError):
+    """An unknown or unavailable computational backend (``numba``/``numpy``) or QP solver."""
+
+
+class RobotError(HqpCompareError, ValueError):
+    """A robot model or a task on it is malformed (link lengths, frames, targets, gains)."""
+
+
+class ScenarioError(HqpCompareError, ValueError):
+    """A scenario file is malformed; the message names the file and the key."""
+
+
+class SimulationError(HqpCompareError, RuntimeError):
+    """A strategy returned something unusable (wrong shape, NaN) or raised during a run."""
+
+
+class ResultsError(HqpCompareError, ValueError):
+    """A results folder cannot be read or written as asked."""
+
+
+class ContractError(HqpCompareError, AssertionError):
+    """A strategy breaks the contract checked by :mod:`hqp_compare.testing`."""
+
+
+class UsageError(HqpCompareError, ValueError):
+    """A command-line mistake the CLI reports as one line, without a traceback."""
