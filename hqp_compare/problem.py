@@ -3,20 +3,30 @@
 A step problem is the stack of prioritized tasks at one control instant: task ``k``
 (highest priority first) asks for the task velocity ``v_k`` through its Jacobian ``J_k``,
 and the joint velocity must stay in the box ``lower <= qdot <= upper``.
+
+One representation is kept: the stacked Jacobian ``J`` (``M x n``, C order), the stacked
+velocities ``v`` (``M``) and the row starts (task ``k`` owns rows ``starts[k]:starts[k+1]``).
+The per-task sequences :attr:`StepProblem.jacobians` and :attr:`StepProblem.velocities` are
+read-only views of them, made on first access.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
-from functools import cached_property
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
 from .errors import ProblemError
 
+__all__ = ["ProblemError", "StepProblem", "StepResult"]
 
-def _as_finite(name: str, value: object, ndim: int) -> np.ndarray:
+
+def _as_array(name: str, value: object, ndim: int, allow_inf: bool = False) -> np.ndarray:
+    """``value`` as a float array of ``ndim`` dimensions (a scalar is one entry when
+    ``ndim == 1``); NaN is refused, and infinities unless ``allow_inf``."""
+    if value is None:
+        raise ProblemError(f"{name} is missing: give a numeric array")
     try:
         arr = np.array(value, dtype=float)
     except (TypeError, ValueError) as exc:
@@ -25,26 +35,45 @@ def _as_finite(name: str, value: object, ndim: int) -> np.ndarray:
         arr = arr.reshape(1)
     if arr.ndim != ndim:
         raise ProblemError(f"{name} must be {ndim}-D, got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ProblemError(f"{name} contains NaN or infinite values: {arr}")
+    bad = np.isnan(arr) if allow_inf else ~np.isfinite(arr)
+    if np.any(bad):
+        what = "NaN" if allow_inf else "NaN or infinite values"
+        raise ProblemError(f"{name} contains {what}: {arr}")
     return arr
 
 
-@dataclass(frozen=True, eq=False)
+def _bounds(name: str, value: object, n: int) -> np.ndarray:
+    """A bound of shape ``(n,)``: scalars are broadcast, ``+-inf`` means unbounded."""
+    b = _as_array(name, value, 1, allow_inf=True)
+    if b.shape == (1,):
+        b = np.full(n, b[0])
+    if b.shape != (n,):
+        raise ProblemError(f"{name} has shape {b.shape}, expected ({n},) or a scalar")
+    return np.ascontiguousarray(b)
+
+
+def _row_starts(sizes: Sequence[int]) -> np.ndarray:
+    starts = np.zeros(len(sizes) + 1, dtype=np.int64)
+    np.cumsum(sizes, out=starts[1:])
+    return starts
+
+
 class StepProblem:
     """One control step of prioritized inverse kinematics.
 
     Parameters
     ----------
     jacobians
-        Task Jacobians ``J_k``, each of shape ``(m_k, n)``, highest priority first.
+        Task Jacobians ``J_k``, each of shape ``(m_k, n)``, highest priority first; any
+        iterable. ``m_k = 0`` (a task with nothing to ask this step) is allowed.
     velocities
         Desired task velocities ``v_k`` of shape ``(m_k,)`` (task units per second).
     lower, upper
-        Joint-velocity bounds of shape ``(n,)`` [rad/s]; scalars are broadcast.
-        ``lower <= upper`` is required.
+        Joint-velocity bounds of shape ``(n,)`` [rad/s or m/s]; scalars are broadcast;
+        ``-inf``/``+inf`` leave a joint unbounded (a floating base). ``lower <= upper``.
     q
-        Optional joint configuration, shape ``(n,)`` [rad].
+        Optional configuration, shape ``(nq,)`` with ``nq >= n`` (a free-flyer base or a
+        continuous joint has more configuration than velocity coordinates).
     dt
         Optional sampling time [s].
     errors, gains
@@ -52,258 +81,197 @@ class StepProblem:
         strategies that want them (``v_k = lambda_k e_k`` in regulation).
     names
         Optional task names, for messages.
+
+    The stacked arrays are :attr:`stacked_jacobian` (``M x n``), :attr:`stacked_velocity`
+    (``M``) and :attr:`row_starts` (int64, ``p + 1``). Strategies must not modify any array.
     """
 
-    jacobians: Sequence[np.ndarray]
-    velocities: Sequence[np.ndarray]
+    __slots__ = ("stacked_jacobian", "stacked_velocity", "row_starts", "lower", "upper", "q",
+                 "dt", "gains", "names", "_stacked_error", "_views")  # fmt: skip
+
+    stacked_jacobian: np.ndarray
+    stacked_velocity: np.ndarray
+    row_starts: np.ndarray
     lower: np.ndarray
     upper: np.ndarray
-    q: np.ndarray | None = None
-    dt: float | None = None
-    errors: Sequence[np.ndarray] | None = None
-    gains: Sequence[float] | None = None
-    names: Sequence[str] | None = field(default=None)
+    q: np.ndarray | None
+    dt: float | None
+    gains: tuple[float, ...] | None
+    names: tuple[str, ...] | None
 
-    def __post_init__(self) -> None:
-        if len(self.jacobians) == 0:
+    def __init__(
+        self,
+        jacobians: Iterable[object],
+        velocities: Iterable[object],
+        lower: object,
+        upper: object,
+        q: object | None = None,
+        dt: float | None = None,
+        errors: Iterable[object] | None = None,
+        gains: Iterable[float] | None = None,
+        names: Iterable[str] | None = None,
+    ) -> None:
+        jacs = [_as_array(f"jacobians[{k}]", J, 2) for k, J in enumerate(_listed(jacobians))]
+        vel_list = _listed(velocities)
+        if not jacs:
             raise ProblemError("a step problem needs at least one task")
-        if len(self.velocities) != len(self.jacobians):
+        if len(vel_list) != len(jacs):
             raise ProblemError(
-                f"{len(self.jacobians)} Jacobians but {len(self.velocities)} velocities: "
+                f"{len(jacs)} Jacobians but {len(vel_list)} velocities: "
                 "give one desired velocity per task"
             )
-        jacs = tuple(_as_finite(f"jacobians[{k}]", J, 2) for k, J in enumerate(self.jacobians))
         n = jacs[0].shape[1]
         if n == 0:
             raise ProblemError("jacobians[0] has no columns: the robot needs at least one joint")
         vels = []
-        for k, (J, v) in enumerate(zip(jacs, self.velocities, strict=True)):
+        for k, (J, v) in enumerate(zip(jacs, vel_list, strict=True)):
             if J.shape[1] != n:
                 raise ProblemError(
                     f"jacobians[{k}] has {J.shape[1]} columns but jacobians[0] has {n}: "
                     "all tasks must act on the same joints"
                 )
-            v = _as_finite(f"velocities[{k}]", v, 1)
+            v = _as_array(f"velocities[{k}]", v, 1)
             if v.shape != (J.shape[0],):
                 raise ProblemError(
                     f"velocities[{k}] has shape {v.shape} but jacobians[{k}] has "
                     f"{J.shape[0]} rows: expected shape ({J.shape[0]},)"
                 )
             vels.append(v)
-        lower = _as_finite("lower", self.lower, 1)
-        upper = _as_finite("upper", self.upper, 1)
-        lower = np.broadcast_to(lower, (n,)).copy() if lower.shape == (1,) else lower
-        upper = np.broadcast_to(upper, (n,)).copy() if upper.shape == (1,) else upper
-        for name, b in (("lower", lower), ("upper", upper)):
-            if b.shape != (n,):
-                raise ProblemError(f"{name} has shape {b.shape}, expected ({n},) or a scalar")
-        bad = np.flatnonzero(lower > upper)
+        lo, hi = _bounds("lower", lower, n), _bounds("upper", upper, n)
+        bad = np.flatnonzero(lo > hi)
         if bad.size:
             raise ProblemError(
                 f"lower > upper for joints {bad.tolist()} "
-                f"(lower={lower[bad].tolist()}, upper={upper[bad].tolist()}): swap or fix them"
+                f"(lower={lo[bad].tolist()}, upper={hi[bad].tolist()}): swap or fix them"
             )
-        object.__setattr__(self, "jacobians", jacs)
-        object.__setattr__(self, "velocities", tuple(vels))
-        object.__setattr__(self, "lower", lower)
-        object.__setattr__(self, "upper", upper)
-        if self.q is not None:
-            q = _as_finite("q", self.q, 1)
-            if q.shape != (n,):
-                raise ProblemError(f"q has shape {q.shape}, expected ({n},)")
-            object.__setattr__(self, "q", q)
-        if self.dt is not None and not (np.isfinite(self.dt) and self.dt > 0):
-            raise ProblemError(f"dt must be a positive number of seconds, got {self.dt!r}")
-        if self.errors is not None:
-            if len(self.errors) != len(jacs):
-                raise ProblemError(f"{len(self.errors)} errors for {len(jacs)} tasks")
-            errs = tuple(_as_finite(f"errors[{k}]", e, 1) for k, e in enumerate(self.errors))
-            object.__setattr__(self, "errors", errs)
-        if self.gains is not None and len(self.gains) != len(jacs):
-            raise ProblemError(f"{len(self.gains)} gains for {len(jacs)} tasks")
-        if self.names is not None and len(self.names) != len(jacs):
-            raise ProblemError(f"{len(self.names)} names for {len(jacs)} tasks")
+        if np.any(lo == np.inf) or np.any(hi == -np.inf):
+            raise ProblemError("lower = +inf or upper = -inf leaves no admissible velocity")
+        p = len(jacs)
+        err = None
+        if errors is not None:
+            err_list = _listed(errors)
+            if len(err_list) != p:
+                raise ProblemError(f"{len(err_list)} errors for {p} tasks")
+            errs = [_as_array(f"errors[{k}]", e, 1) for k, e in enumerate(err_list)]
+            for k, (e, J) in enumerate(zip(errs, jacs, strict=True)):
+                if e.shape != (J.shape[0],):
+                    raise ProblemError(
+                        f"errors[{k}] has shape {e.shape}, expected ({J.shape[0]},) like "
+                        f"jacobians[{k}]"
+                    )
+            err = np.concatenate(errs)
+        if q is not None:
+            q = _as_array("q", q, 1)
+            if q.size < n:
+                raise ProblemError(
+                    f"q has shape {q.shape}, expected at least ({n},): a configuration has as "
+                    "many coordinates as velocities or more"
+                )
+        if dt is not None:
+            if isinstance(dt, bool) or not isinstance(dt, (int, float, np.floating, np.integer)):
+                raise ProblemError(f"dt must be a positive number of seconds, got {dt!r}")
+            if not (np.isfinite(dt) and dt > 0):
+                raise ProblemError(f"dt must be a positive number of seconds, got {dt!r}")
+            dt = float(dt)
+        gains_t = None if gains is None else tuple(float(g) for g in gains)
+        if gains_t is not None and len(gains_t) != p:
+            raise ProblemError(f"{len(gains_t)} gains for {p} tasks")
+        names_t = None if names is None else tuple(str(s) for s in names)
+        if names_t is not None and len(names_t) != p:
+            raise ProblemError(f"{len(names_t)} names for {p} tasks")
+        self._set(
+            np.ascontiguousarray(np.vstack(jacs)),
+            np.ascontiguousarray(np.concatenate(vels)),
+            _row_starts([J.shape[0] for J in jacs]),
+            lo, hi, q, dt, err, gains_t, names_t,
+        )  # fmt: skip
+
+    def _set(self, J, v, starts, lower, upper, q, dt, error, gains, names) -> None:
+        self.stacked_jacobian = J
+        self.stacked_velocity = v
+        self.row_starts = starts
+        self.lower = lower
+        self.upper = upper
+        self.q = q
+        self.dt = dt
+        self._stacked_error = error
+        self.gains = gains
+        self.names = names
+        self._views = None
 
     @classmethod
-    def unchecked(
-        cls,
-        jacobians: Sequence[np.ndarray],
-        velocities: Sequence[np.ndarray],
-        lower: np.ndarray,
-        upper: np.ndarray,
-        **context: object,
-    ) -> StepProblem:
-        """Build without validation, for callers that construct well-formed float arrays.
-
-        The simulator uses it in its hot loop; everything else should call the constructor.
-        """
-        self = object.__new__(cls)
-        for key, value in (
-            ("jacobians", tuple(jacobians)),
-            ("velocities", tuple(velocities)),
-            ("lower", lower),
-            ("upper", upper),
-            ("q", None),
-            ("dt", None),
-            ("errors", None),
-            ("gains", None),
-            ("names", None),
-            *context.items(),
-        ):
-            object.__setattr__(self, key, value)
-        return self
-
-    @classmethod
-    def from_stacked(
+    def _from_stacked(
         cls,
         jacobian: np.ndarray,
         velocity: np.ndarray,
         starts: np.ndarray,
         lower: np.ndarray,
         upper: np.ndarray,
+        q: np.ndarray | None = None,
+        dt: float | None = None,
         error: np.ndarray | None = None,
-        **context: object,
+        gains: tuple[float, ...] | None = None,
+        names: tuple[str, ...] | None = None,
     ) -> StepProblem:
-        """Build without validation from the stacked task arrays.
-
-        ``jacobian`` (``M x n``, float, C order), ``velocity`` and ``error`` (``M``) stack the
-        tasks, task ``k`` on rows ``starts[k]:starts[k+1]`` (``starts``: int64, ``p + 1``
-        entries). The per-task ``jacobians``, ``velocities`` and ``errors`` are views of them,
-        made on first access; :attr:`stacked_jacobian`, :attr:`stacked_velocity` and
-        :attr:`row_starts` are these arrays themselves. ``context``: ``q``, ``dt``, ``gains``,
-        ``names``.
-        """
-        self = object.__new__(_StackedStepProblem)
-        d = self.__dict__
-        d.update(_STACKED_DEFAULTS)
-        d.update(context)
-        d.update(stacked_jacobian=jacobian, stacked_velocity=velocity, row_starts=starts,
-                 lower=lower, upper=upper, _stacked_error=error)  # fmt: skip
+        """The fast path, without validation: the caller guarantees float64 C-ordered arrays of
+        consistent shapes (the simulator's hot loop and the kernels' tests)."""
+        self = object.__new__(cls)
+        self._set(jacobian, velocity, starts, lower, upper, q, dt, error, gains, names)
         return self
 
-    @staticmethod
-    def stacked_factory(
-        starts: np.ndarray,
-        lower: np.ndarray,
-        upper: np.ndarray,
-        q_columns: slice,
-        error_columns: slice,
-        **context: object,
-    ) -> Callable[[np.ndarray, np.ndarray, np.ndarray], StepProblem]:
-        """``make(jacobian, velocity, row)``: :meth:`from_stacked` for the simulator's hot loop,
-        with what does not change between steps bound once; ``q`` and the stacked errors are
-        ``row[q_columns]`` and ``row[error_columns]``, sliced when first read."""
-        template = {**_STACKED_DEFAULTS, **context, "row_starts": starts, "lower": lower,
-                    "upper": upper, "_q_columns": q_columns,
-                    "_error_columns": error_columns}  # fmt: skip
-        template.pop("q")
-        new = object.__new__
+    def _blocks(self) -> tuple[tuple[np.ndarray, ...], ...]:
+        """``(jacobians, velocities, errors)`` as views of the stacked arrays (cached)."""
+        if self._views is None:
+            b = self.row_starts.tolist()
+            spans = list(zip(b[:-1], b[1:], strict=True))
+            J, v, e = self.stacked_jacobian, self.stacked_velocity, self._stacked_error
+            self._views = (
+                tuple(J[i:j] for i, j in spans),
+                tuple(v[i:j] for i, j in spans),
+                () if e is None else tuple(e[i:j] for i, j in spans),
+            )
+        return self._views
 
-        def make(jacobian: np.ndarray, velocity: np.ndarray, row: np.ndarray) -> StepProblem:
-            self = new(_StackedStepProblem)
-            d = self.__dict__
-            d.update(template)
-            d["stacked_jacobian"] = jacobian
-            d["stacked_velocity"] = velocity
-            d["_row"] = row
-            return self
+    @property
+    def jacobians(self) -> tuple[np.ndarray, ...]:
+        """Task Jacobians ``J_k``, shape ``(m_k, n)`` each (views of the stacked one)."""
+        return self._blocks()[0]
 
-        return make
+    @property
+    def velocities(self) -> tuple[np.ndarray, ...]:
+        """Desired task velocities ``v_k``, shape ``(m_k,)`` each."""
+        return self._blocks()[1]
 
-    @cached_property
-    def row_starts(self) -> np.ndarray:
-        """Row offsets of the tasks in :attr:`stacked_jacobian`, int64, shape ``(p + 1,)``."""
-        starts = np.zeros(len(self.jacobians) + 1, dtype=np.int64)
-        np.cumsum([J.shape[0] for J in self.jacobians], out=starts[1:])
-        return starts
-
-    @cached_property
-    def stacked_jacobian(self) -> np.ndarray:
-        """All task Jacobians stacked, highest priority first, shape ``(M, n)`` (C order)."""
-        return np.ascontiguousarray(np.vstack(self.jacobians), dtype=float)
-
-    @cached_property
-    def stacked_velocity(self) -> np.ndarray:
-        """All desired task velocities stacked, shape ``(M,)``."""
-        return np.ascontiguousarray(np.concatenate(self.velocities), dtype=float)
+    @property
+    def errors(self) -> tuple[np.ndarray, ...] | None:
+        """Task errors ``e_k``, shape ``(m_k,)`` each, or None when not given."""
+        return None if self._stacked_error is None else self._blocks()[2]
 
     @property
     def n(self) -> int:
-        """Number of joints."""
-        return self.jacobians[0].shape[1]
+        """Number of velocity coordinates (columns of every Jacobian)."""
+        return self.stacked_jacobian.shape[1]
 
     @property
     def num_tasks(self) -> int:
         """Number of priority levels."""
-        return len(self.jacobians)
+        return self.row_starts.size - 1
 
     def task_name(self, k: int) -> str:
         """Name of task ``k`` (its index where no names were given)."""
         return self.names[k] if self.names is not None else f"task{k + 1}"
 
-
-_STACKED_DEFAULTS = {"q": None, "dt": None, "gains": None, "names": None}
-
-
-def _blocks(stacked: np.ndarray, starts: np.ndarray) -> tuple[np.ndarray, ...]:
-    bounds = starts.tolist()
-    return tuple(stacked[a:b] for a, b in zip(bounds[:-1], bounds[1:], strict=True))
+    def __repr__(self) -> str:
+        sizes = np.diff(self.row_starts).tolist()
+        return f"StepProblem(n={self.n}, task rows={sizes})"
 
 
-class _StackedStepProblem(StepProblem):
-    """A :class:`StepProblem` made by :meth:`StepProblem.from_stacked`: the per-task sequences
-    are views of the stacked arrays, created when first read (strategies that work on the
-    stacked arrays never pay for them)."""
-
-    @property
-    def jacobians(self) -> tuple[np.ndarray, ...]:
-        d = self.__dict__
-        if "_jacobians" not in d:
-            d["_jacobians"] = _blocks(d["stacked_jacobian"], d["row_starts"])
-        return d["_jacobians"]
-
-    @jacobians.setter
-    def jacobians(self, value) -> None:  # dataclasses.replace() goes through __init__
-        self.__dict__["_jacobians"] = value
-        self.__dict__.pop("stacked_jacobian", None)
-        self.__dict__.pop("row_starts", None)
-
-    @property
-    def velocities(self) -> tuple[np.ndarray, ...]:
-        d = self.__dict__
-        if "_velocities" not in d:
-            d["_velocities"] = _blocks(d["stacked_velocity"], d["row_starts"])
-        return d["_velocities"]
-
-    @velocities.setter
-    def velocities(self, value) -> None:
-        self.__dict__["_velocities"] = value
-        self.__dict__.pop("stacked_velocity", None)
-
-    @property
-    def errors(self) -> tuple[np.ndarray, ...] | None:
-        d = self.__dict__
-        if "_errors" not in d:
-            e = d.get("_stacked_error")
-            if e is None and "_row" in d:
-                e = d["_row"][d["_error_columns"]]
-            d["_errors"] = None if e is None else _blocks(e, d["row_starts"])
-        return d["_errors"]
-
-    @errors.setter
-    def errors(self, value) -> None:
-        self.__dict__["_errors"] = value
-
-    @property
-    def q(self) -> np.ndarray | None:
-        d = self.__dict__
-        if "q" not in d:
-            d["q"] = d["_row"][d["_q_columns"]] if "_row" in d else None
-        return d["q"]
-
-    @q.setter
-    def q(self, value) -> None:
-        self.__dict__["q"] = value
+def _listed(items: object) -> list[object]:
+    """A list of an iterable's items; a numpy array is iterated along its first axis."""
+    try:
+        return list(items)  # type: ignore[call-overload]
+    except TypeError:
+        raise ProblemError(f"expected a sequence of per-task arrays, got {items!r}") from None
 
 
 @dataclass

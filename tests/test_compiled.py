@@ -184,7 +184,7 @@ def test_cached_pseudo_inverses_are_transparent():
             lo, hi = -np.ones(n) * 5, np.ones(n) * 5
             for step in range(6):
                 starts = np.array([0, 2, 3, n + 3]) if step != 4 else np.array([0, 1, 3, n + 3])
-                p = StepProblem.from_stacked(J, v, starts, lo, hi)
+                p = StepProblem._from_stacked(J, v, starts, lo, hi)
                 a = reused.solve(p)
                 b = get_strategy(name, backend=backend).solve(p)
                 np.testing.assert_array_equal(a.qdot, b.qdot)
@@ -222,7 +222,7 @@ def test_sns_equals_the_numpy_reference(name):
 @pytest.mark.parametrize("name", [*PROJECTION, "sns", "sns-optimal"])
 def test_non_finite_jacobian_raises_like_numpy(name):
     J = np.array([[1.0, np.nan, 0.0]])
-    p = StepProblem.from_stacked(J, np.ones(1), np.array([0, 1]), -np.ones(3), np.ones(3))
+    p = StepProblem._from_stacked(J, np.ones(1), np.array([0, 1]), -np.ones(3), np.ones(3))
     for backend in compiled.BACKENDS:
         with pytest.raises(np.linalg.LinAlgError):
             get_strategy(name, backend=backend).solve(p)

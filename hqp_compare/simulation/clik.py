@@ -176,7 +176,8 @@ def simulate(case: Case, strategy: Strategy, label: str | None = None) -> Trace:
     ``v_k = sigma_dot_des,k(t_i) + lambda_k e_k``, time ``strategy.solve`` alone, then
     ``q_{i+1} = q_i + T qdot_i``.
 
-    The problem is a :meth:`StepProblem.from_stacked` one (per-task views made on demand). The
+    The problem is built by the unchecked fast path of :class:`StepProblem` (per-task views made
+    on demand). The
     loop keeps only what the next step needs; the per-step metrics of the trace (error rates,
     task-velocity norms, direction errors) are computed afterwards, vectorised, from the
     recorded errors, velocities and ``J_k qdot``. With the numba backend and built-in tasks the
@@ -207,8 +208,8 @@ def simulate(case: Case, strategy: Strategy, label: str | None = None) -> Trace:
     total_time = np.empty(N)
     failed = np.zeros(N, dtype=bool)
     messages: list[str] = []
-    gains = [task.gain for task in tasks]
-    names = [task.name for task in tasks]
+    gains = tuple(task.gain for task in tasks)
+    names = tuple(task.name for task in tasks)
     fused = _fused_parameters(case, lay, N) if compiled.get_backend() == "numba" else None
     if fused is not None:
         advance, (fpar, ipar) = compiled.clik_step, fused
@@ -216,9 +217,8 @@ def simulate(case: Case, strategy: Strategy, label: str | None = None) -> Trace:
         advance, fpar, ipar = _python_step(case, lay, N), None, None
     lower = np.ascontiguousarray(case.lower, dtype=float)
     upper = np.ascontiguousarray(case.upper, dtype=float)
-    make = StepProblem.stacked_factory(starts, lower, upper, lay.q, lay.e, dt=dt, gains=gains,
-                                       names=names)  # fmt: skip
-    cv = lay.v
+    new_problem = StepProblem._from_stacked
+    cq, cv, ce = lay.q, lay.v, lay.e
     shape = (n,)
     f64 = np.dtype(np.float64)
     solve = strategy.solve
@@ -238,7 +238,8 @@ def simulate(case: Case, strategy: Strategy, label: str | None = None) -> Trace:
             if i == N:
                 break
             row = H[i]
-            problem = make(Jnew, row[cv], row)
+            problem = new_problem(Jnew, row[cv], starts, lower, upper, row[cq], dt, row[ce], gains,
+                                  names)  # fmt: skip
             start = clock()
             try:
                 result = solve(problem)
