@@ -10,8 +10,8 @@ import pytest
 from suite_helpers import write_suite
 
 from hqp_compare.cli import main
-from hqp_compare.metrics import RUN_COLUMNS, TASK_COLUMNS
 from hqp_compare.metrics.aggregate import aggregate, performance_profile, shifted_geometric_mean
+from hqp_compare.schema import RUN_COLUMNS, TASK_COLUMNS
 
 NAN = np.nan
 H = 1.0  # horizon of the handmade suite

@@ -9,8 +9,9 @@ import pytest
 from suite_helpers import PROBE, fingerprint, log_lines, strategies_toml, write_suite
 
 from hqp_compare.cli import main
-from hqp_compare.runner import ResultStore, run_scenario
+from hqp_compare.runner import run_scenario
 from hqp_compare.scenario import ScenarioError, load_scenario, scenario_summary
+from hqp_compare.storage import ResultStore
 
 TIMING = ["step_time_median_us", "step_time_p99_us"]
 

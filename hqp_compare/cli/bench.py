@@ -34,8 +34,8 @@ def run(args: argparse.Namespace) -> int:
     from ..benchmark import ORACLES, growth_table, run_benchmark, targets_table
     from ..reporting import build_manifest, markdown_table, write_manifest
     from ..reporting.manifest import machine, package_versions
-    from ..runner.store import atomic_write, atomic_write_text
     from ..scenario import load_scenario
+    from ..storage import atomic_write, atomic_write_text
     from ..strategies import available_strategies
 
     if args.steps < 10 or args.warmup < 0:

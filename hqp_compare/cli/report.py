@@ -12,6 +12,7 @@ from pathlib import Path
 
 import pandas as pd
 
+from ..schema import RUN_SCHEMA, TASK_SCHEMA, read_table
 from . import CLIError
 
 
@@ -44,16 +45,12 @@ def read_manifest(out: Path) -> dict:
 
 def _tables(out: Path) -> tuple[pd.DataFrame, pd.DataFrame]:
     """The tables from ``out/runs`` or, when that folder was removed, from the CSV files."""
-    from ..runner import ResultStore
+    from ..storage import ResultStore
 
     if (out / "runs").is_dir():
         return ResultStore(out).tables()
     if (out / "tasks.csv").is_file() and (out / "runs.csv").is_file():
-        tasks = pd.read_csv(out / "tasks.csv")
-        runs = pd.read_csv(out / "runs.csv", keep_default_na=False, na_values=[""])
-        tasks["converged"] = tasks["converged"].astype(bool)
-        runs["error"] = runs["error"].fillna("").astype(str)
-        return tasks, runs
+        return read_table(out / "tasks.csv", TASK_SCHEMA), read_table(out / "runs.csv", RUN_SCHEMA)
     raise CLIError(f"{out} holds no results (no runs/ folder nor tasks.csv and runs.csv)")
 
 
@@ -70,8 +67,7 @@ def write_results(
     from ..metrics.aggregate import SHIFT
     from ..reporting import plot_paper_figures, write_run_report
     from ..reporting.suite_report import write_suite_report
-    from ..runner import ResultStore
-    from ..runner.store import atomic_write
+    from ..storage import ResultStore, atomic_write
 
     store = ResultStore(out)
     tasks, runs = _tables(out)

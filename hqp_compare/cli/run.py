@@ -79,8 +79,9 @@ def _check_resume(out: Path, summary: dict) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from ..reporting import build_manifest, write_manifest
-    from ..runner import ResultStore, run_scenario
+    from ..runner import run_scenario
     from ..scenario import load_scenario, scenario_summary
+    from ..storage import ResultStore
     from .report import write_results
 
     if args.jobs is not None and args.jobs < 1:

@@ -1,5 +1,5 @@
-"""Metrics of a run (per task and per run), as defined in the design notes."""
+"""Metrics of a run (per task and per run; definitions in ``docs/metrics.md``) and of a suite."""
 
-from .run_metrics import RUN_COLUMNS, TASK_COLUMNS, convergence_index, run_metrics, task_metrics
+from .run_metrics import convergence_index, run_metrics, task_metrics
 
-__all__ = ["RUN_COLUMNS", "TASK_COLUMNS", "convergence_index", "run_metrics", "task_metrics"]
+__all__ = ["convergence_index", "run_metrics", "task_metrics"]

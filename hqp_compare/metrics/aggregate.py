@@ -193,8 +193,8 @@ def aggregate(
     Parameters
     ----------
     tasks, runs
-        Tables with the columns of :data:`~hqp_compare.metrics.TASK_COLUMNS` and
-        :data:`~hqp_compare.metrics.RUN_COLUMNS`.
+        Tables with the columns of :data:`~hqp_compare.schema.TASK_SCHEMA` and
+        :data:`~hqp_compare.schema.RUN_SCHEMA`.
     horizon
         Simulated time ``H`` [s] charged to unconverged tasks.
     shift

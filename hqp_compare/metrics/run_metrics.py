@@ -29,15 +29,6 @@ RISE_TOL = 1e-6
 #: A joint is at a bound when within ``SATURATION_TOL * (1 + |bound|)`` of it.
 SATURATION_TOL = 1e-9
 
-TASK_COLUMNS = [
-    "case", "strategy", "task", "priority", "converged", "convergence_time", "final_error",
-    "iae", "rise_steps", "inversion_steps", "direction_error", "direction_error_max",
-]  # fmt: skip
-RUN_COLUMNS = [
-    "case", "strategy", "status", "steps", "max_bound_violation", "saturated_fraction",
-    "step_time_median_us", "step_time_p99_us", "failed_steps", "error",
-]  # fmt: skip
-
 
 def convergence_index(error_norm: np.ndarray, tol: float) -> int | None:
     """First sample index after which ``error_norm <= tol`` holds to the end, or None."""
@@ -49,7 +40,7 @@ def convergence_index(error_norm: np.ndarray, tol: float) -> int | None:
 
 
 def task_metrics(trace: Trace, rise_tol: float = RISE_TOL) -> list[dict[str, object]]:
-    """One row per task of ``trace`` with the columns of :data:`TASK_COLUMNS`."""
+    """One row per task of ``trace`` with the columns of :data:`hqp_compare.schema.TASK_SCHEMA`."""
     dt = float(trace.t[1] - trace.t[0]) if trace.t.size > 1 else 0.0
     active = trace.error_norm[:-1] > trace.tolerances  # (N, p): task not yet within tolerance
     guard = rise_tol * trace.task_velocity_norm + 1e-12
@@ -82,7 +73,7 @@ def task_metrics(trace: Trace, rise_tol: float = RISE_TOL) -> list[dict[str, obj
 
 
 def run_metrics(trace: Trace) -> dict[str, object]:
-    """One row for the run with the columns of :data:`RUN_COLUMNS`."""
+    """One row for the run with the columns of :data:`hqp_compare.schema.RUN_SCHEMA`."""
     lo, hi, u = trace.lower, trace.upper, trace.qdot
     violation = np.maximum(np.maximum(u - hi, lo - u), 0.0)
     at_bound = (u >= hi - SATURATION_TOL * (1 + np.abs(hi))) | (

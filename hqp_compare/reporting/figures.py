@@ -10,7 +10,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from ..runner.store import atomic_write  # noqa: E402
+from ..storage import atomic_write  # noqa: E402
 
 
 def _columns(frame: pd.DataFrame, prefix: str) -> list[str]:

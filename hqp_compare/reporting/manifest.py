@@ -11,7 +11,7 @@ import sys
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
-from ..runner.store import atomic_write_text
+from ..storage import atomic_write_text
 
 #: Distributions whose versions are recorded.
 PACKAGES = (

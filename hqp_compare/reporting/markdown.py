@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from ..runner.store import atomic_write_text
+from ..storage import atomic_write_text
 
 
 def markdown_table(frame: pd.DataFrame, floatfmt: str = ".4g") -> str:

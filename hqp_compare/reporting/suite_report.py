@@ -27,7 +27,7 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from ..metrics.aggregate import SHIFT, aggregate, performance_profile  # noqa: E402
-from ..runner.store import atomic_write, atomic_write_text  # noqa: E402
+from ..storage import atomic_write, atomic_write_text  # noqa: E402
 from .figures import _save  # noqa: E402
 from .markdown import header_lines, markdown_table  # noqa: E402
 

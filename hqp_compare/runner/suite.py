@@ -1,8 +1,8 @@
 """Run every selected strategy on every case of a scenario, in parallel, resumably.
 
 Each (case, strategy) run is independent and deterministic, so the metric tables do not depend
-on the number of worker processes. A finished run is saved at once (see :mod:`.store`); a rerun
-of the same command skips it. An exception inside a run is recorded as a failed run with its
+on the number of worker processes. A finished run is saved at once (see
+:mod:`hqp_compare.storage`); a rerun of the same command skips it. An exception inside a run is recorded as a failed run with its
 message and the suite goes on. With ``jobs >= 2`` runs go to a pool of spawned worker processes,
 at most ``2 * jobs`` at a time; if a worker dies (segfault, ``os._exit``, out of memory) the pool
 breaks, the runs it held are retried once, each alone in a fresh worker, and recorded as failed
@@ -32,8 +32,9 @@ from tqdm import tqdm
 from ..metrics import run_metrics, task_metrics
 from ..scenario.errors import ScenarioError
 from ..scenario.loader import Scenario, StrategySpec
+from ..schema import failed_run_row, failed_task_row
 from ..simulation import Case, Trace, simulate
-from .store import ResultStore
+from ..storage import ResultStore
 
 
 @dataclass(frozen=True)
@@ -70,25 +71,10 @@ def trace_frame(trace: Trace) -> pd.DataFrame:
     return pd.DataFrame(cols)
 
 
-def failed_record(case: Case, label: str, message: str) -> dict:
+def failed_record(case: Case, label: str, message: str, steps: int = 0) -> dict:
     """The record of a run that could not finish: tasks unconverged, the error kept."""
-    # fmt: off
-    tasks = [
-        {
-            "case": case.id, "strategy": label, "task": task.name, "priority": k + 1,
-            "converged": False, "convergence_time": np.nan, "final_error": np.nan,
-            "iae": np.nan, "rise_steps": np.nan, "inversion_steps": np.nan,
-            "direction_error": np.nan, "direction_error_max": np.nan,
-        }
-        for k, task in enumerate(case.tasks)
-    ]
-    run = {
-        "case": case.id, "strategy": label, "status": "error", "steps": 0,
-        "max_bound_violation": np.nan, "saturated_fraction": np.nan,
-        "step_time_median_us": np.nan, "step_time_p99_us": np.nan, "failed_steps": 0,
-        "error": message,
-    }
-    # fmt: on
+    tasks = [failed_task_row(case.id, label, task.name, k + 1) for k, task in enumerate(case.tasks)]
+    run = failed_run_row(case.id, label, message, steps)
     return {"case": case.id, "strategy": label, "run": run, "tasks": tasks}
 
 

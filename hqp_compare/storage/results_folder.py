@@ -8,42 +8,21 @@ Layout of a results folder::
     DIR/tasks.csv, DIR/runs.csv           the tables, rebuilt from runs/ at the end
     DIR/manifest.json                     versions, machine, scenario and settings
 
-A file is written to a temporary name in the same folder and renamed over the target, so an
-interrupted run never leaves a half-written file; what is finished stays finished.
+Every file is written atomically (:mod:`.atomic`), so an interrupted run never leaves a
+half-written file; what is finished stays finished.
 """
 
 from __future__ import annotations
 
 import json
-import os
 import re
-import tempfile
-from collections.abc import Callable, Iterable
+from collections.abc import Iterable
 from pathlib import Path
 
 import pandas as pd
 
-from ..metrics import RUN_COLUMNS, TASK_COLUMNS
-
-
-def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
-    """Call ``write(tmp)`` then rename ``tmp`` over ``path`` (same folder, so atomic)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
-        write(Path(tmp))
-        with open(tmp, "rb") as fh:
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
-def atomic_write_text(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` atomically."""
-    atomic_write(path, lambda tmp: tmp.write_text(text))
+from ..schema import RUN_SCHEMA, RUN_SORT, TASK_SCHEMA, TASK_SORT, table
+from .atomic import atomic_write, atomic_write_text
 
 
 def safe_name(label: str) -> str:
@@ -95,15 +74,11 @@ class ResultStore:
         return sorted(out, key=lambda r: (r["case"], r["strategy"]))
 
     def tables(self) -> tuple[pd.DataFrame, pd.DataFrame]:
-        """The per-task and per-run tables, sorted for stable diffs."""
+        """The per-task and per-run tables (:mod:`hqp_compare.schema`), sorted for stable
+        diffs."""
         records = self.records()
-        tasks = pd.DataFrame(
-            [row for r in records for row in r["tasks"]], columns=TASK_COLUMNS
-        ).sort_values(["case", "strategy", "priority"], ignore_index=True)
-        runs = pd.DataFrame([r["run"] for r in records], columns=RUN_COLUMNS).sort_values(
-            ["case", "strategy"], ignore_index=True
-        )
-        tasks["converged"] = tasks["converged"].astype(bool)
+        tasks = table((row for r in records for row in r["tasks"]), TASK_SCHEMA, TASK_SORT)
+        runs = table((r["run"] for r in records), RUN_SCHEMA, RUN_SORT)
         return tasks, runs
 
     def traces(self) -> pd.DataFrame:

@@ -1,0 +1,109 @@
+"""The schema of the result tables: ``tasks.csv`` (one row per run and task) and ``runs.csv``
+(one row per run).
+
+Each column has a name, a pandas dtype and a meaning (definitions in ``docs/metrics.md``). The
+core columns are fixed here; a study may add its own columns (for example one per swept
+parameter), which :func:`table` keeps after the core ones, in the order given. The metrics, the
+runner's records of failed runs and the reports all take their columns from this module.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+
+@dataclass(frozen=True)
+class Column:
+    """One column of a result table: ``name``, pandas ``dtype`` and what it means."""
+
+    name: str
+    dtype: str
+    meaning: str
+
+
+#: Identity of a run: which case, which strategy (its label in the scenario).
+KEY_COLUMNS = (
+    Column("case", "string", "case id within the scenario"),
+    Column("strategy", "string", "strategy label within the scenario"),
+)
+
+TASK_SCHEMA: tuple[Column, ...] = (
+    *KEY_COLUMNS,
+    Column("task", "string", "task name"),
+    Column("priority", "int64", "priority level, 1 = highest"),
+    Column("converged", "bool", "the error stayed within tolerance from some time to the end"),
+    Column("convergence_time", "float64", "earliest time [s] after which ||e|| <= tol"),
+    Column("final_error", "float64", "||e|| at the end (task units)"),
+    Column("iae", "float64", "integral of ||e|| dt (task units x s)"),
+    Column("rise_steps", "Int64", "steps whose continuous-time d||e||/dt > 0 while unmet"),
+    Column("inversion_steps", "Int64", "rise steps during which a lower task's error falls"),
+    Column("direction_error", "float64", "mean angle [rad] between J qdot and v while unmet"),
+    Column("direction_error_max", "float64", "max angle [rad] between J qdot and v while unmet"),
+)
+
+RUN_SCHEMA: tuple[Column, ...] = (
+    *KEY_COLUMNS,
+    Column("status", "string", "'ok', or 'error' for a run that could not finish"),
+    Column("steps", "int64", "control steps simulated"),
+    Column("max_bound_violation", "float64", "max distance of qdot outside the box"),
+    Column("saturated_fraction", "float64", "share of steps with a joint at a bound"),
+    Column("step_time_median_us", "float64", "median wall time of the strategy's step [us]"),
+    Column("step_time_p99_us", "float64", "99th percentile of the strategy's step time [us]"),
+    Column("failed_steps", "int64", "steps solved by the strategy's documented fallback"),
+    Column("error", "string", "failure messages, '; '-separated (empty when none)"),
+)
+
+#: The column names, in table order.
+TASK_COLUMNS: list[str] = [c.name for c in TASK_SCHEMA]
+RUN_COLUMNS: list[str] = [c.name for c in RUN_SCHEMA]
+
+#: Sort keys that make the tables stable under any execution order.
+TASK_SORT = ["case", "strategy", "priority"]
+RUN_SORT = ["case", "strategy"]
+
+
+def failed_task_row(case: str, strategy: str, task: str, priority: int) -> dict[str, object]:
+    """The ``tasks`` row of a run that could not finish: unconverged, every metric missing."""
+    row: dict[str, object] = {c.name: np.nan for c in TASK_SCHEMA}
+    row.update(case=case, strategy=strategy, task=task, priority=priority, converged=False)
+    return row
+
+
+def failed_run_row(case: str, strategy: str, message: str, steps: int = 0) -> dict[str, object]:
+    """The ``runs`` row of a run that could not finish, with its error ``message``."""
+    row: dict[str, object] = {c.name: np.nan for c in RUN_SCHEMA}
+    row.update(case=case, strategy=strategy, status="error", steps=steps, failed_steps=0,
+               error=message)  # fmt: skip
+    return row
+
+
+def table(
+    rows: Iterable[Mapping[str, object]],
+    schema: Sequence[Column],
+    sort: Sequence[str],
+    extra: Sequence[str] = (),
+) -> pd.DataFrame:
+    """A typed table of ``rows``: the core columns of ``schema`` (missing values where a row
+    lacks one), then the ``extra`` columns a study adds, sorted by ``sort``.
+
+    Floats stay ``float64`` (NaN for missing); counts that may be missing are nullable ``Int64``
+    in memory and plain integers in CSV; strings are read back as ``string``.
+    """
+    names = [c.name for c in schema]
+    frame = pd.DataFrame(list(rows), columns=[*names, *extra])
+    frame = frame.sort_values(list(sort), ignore_index=True, kind="stable")
+    return frame.astype({c.name: c.dtype for c in schema})
+
+
+def read_table(path: str, schema: Sequence[Column]) -> pd.DataFrame:
+    """Read a CSV written from a :func:`table`, with the schema's dtypes on its core columns
+    (a missing string, such as an empty ``error``, reads back as the empty string)."""
+    frame = pd.read_csv(path, keep_default_na=True)
+    for c in schema:
+        if c.name in frame and c.dtype == "string":
+            frame[c.name] = frame[c.name].fillna("")
+    return frame.astype({c.name: c.dtype for c in schema if c.name in frame})
