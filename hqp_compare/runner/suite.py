@@ -2,14 +2,14 @@
 
 Each (case, strategy) run is independent and deterministic, so the metric tables do not depend
 on the number of worker processes. A finished run is saved at once (see
-:mod:`hqp_compare.storage`); a rerun of the same command skips it. An exception inside a run
-is recorded as a failed run with its message and the suite goes on. With ``jobs >= 2`` runs go to a pool of spawned worker processes,
-at most ``2 * jobs`` at a time; if a worker dies (segfault, ``os._exit``, out of memory) the pool
-breaks, the runs it held are retried once, each alone in a fresh worker, and recorded as failed
-if that worker dies too; the rest go on in a new pool. Workers ignore SIGINT: on Ctrl-C the main
-process cancels what is pending, terminates the workers and re-raises ``KeyboardInterrupt``;
-every run saved before stays saved (with ``jobs = 1`` runs happen in this process, where a hard
-crash stops the suite, and rerunning resumes it).
+:mod:`hqp_compare.storage`); a rerun of the same command skips it. An exception inside a run is
+recorded as a failed run with its message and the suite goes on. With ``jobs >= 2`` runs go to a
+pool of spawned worker processes, at most ``2 * jobs`` at a time; if a worker dies (segfault,
+``os._exit``, out of memory) the pool breaks, the runs it held are retried once, each alone in a
+fresh worker, and recorded as failed if that worker dies too; the rest go on in a new pool.
+Workers ignore SIGINT: on Ctrl-C the main process cancels what is pending, terminates the
+workers and re-raises ``KeyboardInterrupt``; every run saved before stays saved (with ``jobs =
+1`` runs happen in this process, where a hard crash stops the suite, and rerunning resumes it).
 """
 
 from __future__ import annotations
