@@ -14,9 +14,10 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from .kinematics import PlanarArm, make_task
+from .robots import PlanarArm
 from .simulation import Case, simulate
 from .strategies.registry import get_strategy
+from .tasks import make_task
 
 #: Arm sizes of the scaling study.
 SIZES = (6, 12, 24, 48)
@@ -42,7 +43,7 @@ def scaling_case(n: int, seed: int = 0) -> Case:
         make_task(arm, "posture", name="posture", target=goal, gain=10.0),
     ]
     limit = np.full(n, 10.0)
-    return Case(id=f"n{n}", arm=arm, q0=q0, tasks=tasks, lower=-limit, upper=limit,
+    return Case(id=f"n{n}", robot=arm, q0=q0, tasks=tasks, lower=-limit, upper=limit,
                 dt=1e-3, horizon=1.0)  # fmt: skip
 
 
@@ -54,7 +55,7 @@ def bench_strategy(case: Case, name: str, steps: int, warmup: int) -> dict[str, 
     whole = trace.total_time[warmup:] * 1e6
     row: dict[str, object] = {
         "case": case.id,
-        "n": case.arm.n,
+        "n": case.robot.nv,
         "tasks": len(case.tasks),
         "strategy": name,
     }

@@ -20,13 +20,13 @@ from test_sns import _degenerate_cases, lp_problem, planted_problem
 
 from hqp_compare import StepProblem, compiled, get_strategy, linalg
 from hqp_compare.benchmark import scaling_case
-from hqp_compare.kinematics import PlanarArm, make_task
-from hqp_compare.kinematics.tasks import PointPosition
+from hqp_compare.robots import PlanarArm
 from hqp_compare.scenario import load_scenario
 from hqp_compare.simulation import Case, simulate
 from hqp_compare.simulation.clik import _fused_parameters, _Layout
 from hqp_compare.strategies import projection, sns
 from hqp_compare.strategies.projection import task_contributions
+from hqp_compare.tasks import PointPosition, make_task
 
 pytestmark = pytest.mark.skipif(not compiled.NUMBA_AVAILABLE, reason="numba is not installed")
 
@@ -240,11 +240,11 @@ def test_fused_task_evaluation_equals_task_methods():
                            gain=7.0),
                  make_task(arm, "posture", name="post", target=rng.normal(size=n),
                            gain=2.0)]  # fmt: skip
-        case = Case(id="c", arm=arm, q0=rng.uniform(-3, 3, n), tasks=tasks, lower=-np.ones(n),
+        case = Case(id="c", robot=arm, q0=rng.uniform(-3, 3, n), tasks=tasks, lower=-np.ones(n),
                     upper=np.ones(n), dt=1e-3, horizon=0.002)  # fmt: skip
         starts = np.zeros(len(tasks) + 1, dtype=np.int64)
         np.cumsum([t.dim for t in tasks], out=starts[1:])
-        lay = _Layout(n, starts)
+        lay = _Layout(n, n, starts)
         N = 10
         fpar, ipar = _fused_parameters(case, lay, N)
         for i in (0, 3, N):
@@ -255,9 +255,11 @@ def test_fused_task_evaluation_equals_task_methods():
             assert compiled.clik_step(i, H, np.zeros((lay.M, n)), J, np.zeros(n), fpar, ipar)
             t = i * case.dt
             for task, a, b in zip(tasks, starts[:-1], starts[1:], strict=True):
-                e = task.error(q, t)
+                e = task.error(arm.configuration(q), t)
                 np.testing.assert_allclose(H[i, lay.e][a:b], e, rtol=0, atol=1e-12)
-                np.testing.assert_allclose(J[a:b], task.jacobian(q), rtol=0, atol=1e-13)
+                np.testing.assert_allclose(
+                    J[a:b], task.jacobian(arm.configuration(q)), rtol=0, atol=1e-13
+                )
                 if i < N:
                     np.testing.assert_allclose(H[i, lay.v][a:b],
                                                task.target_velocity + task.gain * e,
@@ -295,10 +297,10 @@ def test_custom_task_uses_the_task_methods():
 
     arm = PlanarArm([1.0, 1.0, 1.0])
     task = Doubled(arm, name="x2", target=[1.0, 1.0], gain=10.0)
-    case = Case(id="c", arm=arm, q0=np.array([0.3, 0.2, 0.1]), tasks=[task], lower=-np.ones(3),
+    case = Case(id="c", robot=arm, q0=np.array([0.3, 0.2, 0.1]), tasks=[task], lower=-np.ones(3),
                 upper=np.ones(3), dt=1e-3, horizon=0.05)  # fmt: skip
     trace = simulate(case, get_strategy("unconstrained"))
-    e = [np.linalg.norm(task.error(q, 0.0)) for q in trace.q]
+    e = [np.linalg.norm(task.error(arm.configuration(q), 0.0)) for q in trace.q]
     np.testing.assert_allclose(trace.error_norm[:, 0], e, rtol=1e-12)
 
 

@@ -1,7 +1,8 @@
 import numpy as np
 import pytest
 
-from hqp_compare.kinematics import PlanarArm, make_task
+from hqp_compare.robots import PlanarArm
+from hqp_compare.tasks import make_task
 
 
 def finite_difference(f, q, h=1e-6):
@@ -21,9 +22,10 @@ def test_task_jacobians_match_finite_differences(rng, n):
     for _ in range(5):
         q = rng.uniform(-np.pi, np.pi, n)
         for task in tasks:
-            J = task.jacobian(q)
+            J = task.jacobian(arm.configuration(q))
             assert J.shape == (task.dim, n)
-            np.testing.assert_allclose(J, finite_difference(task.value, q), atol=1e-7)
+            value = lambda x, task=task: task.value(arm.configuration(x))  # noqa: E731
+            np.testing.assert_allclose(J, finite_difference(value, q), atol=1e-7)
 
 
 def test_forward_kinematics_closed_form():
@@ -42,7 +44,9 @@ def test_singularity_detection():
 def test_orientation_error_is_wrapped():
     arm = PlanarArm([1.0, 1.0])
     task = make_task(arm, "orientation", name="phi", target=np.pi - 0.1, gain=1)
-    np.testing.assert_allclose(task.error(np.array([-np.pi + 0.1, 0.0]), 0.0), [-0.2])
+    np.testing.assert_allclose(
+        task.error(arm.configuration(np.array([-np.pi + 0.1, 0.0])), 0.0), [-0.2]
+    )
 
 
 @pytest.mark.parametrize(

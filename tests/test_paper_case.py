@@ -19,14 +19,14 @@ def runs():
 
 def test_paper_scenario_is_the_papers_case():
     case = load_scenario(PAPER).cases[0]
-    assert case.arm.n == 6 and np.all(case.arm.link_lengths == 1.0)
+    assert case.robot.n == 6 and np.all(case.robot.link_lengths == 1.0)
     assert [t.gain for t in case.tasks] == [50.0, 200.0, 100.0]
     np.testing.assert_allclose(case.tasks[0].target, [3, 2])
     np.testing.assert_allclose(case.tasks[1].target, [np.pi / 6])
     np.testing.assert_allclose(case.tasks[2].target, [1, 1])
     assert case.tasks[2].link == 2 and case.dt == 1e-3
     np.testing.assert_array_equal(case.upper, 10.0)
-    assert not case.arm.is_singular(case.q0)
+    assert not case.robot.is_singular(case.q0)
 
 
 def test_alpha_serves_the_primary_monotonically_and_converges(runs):

@@ -70,10 +70,14 @@ def test_targets_met_at_the_sampled_configuration(suite):
         assert len(configs) == (1 if reachable else len(case.tasks))
         for k, task in enumerate(case.tasks):
             q_star = configs[0 if reachable else k]
-            assert np.linalg.norm(task.error(q_star, 0.0)) < 1e-12, (case.id, task.name)
+            config = case.robot.configuration(q_star)
+            assert np.linalg.norm(task.error(config, 0.0)) < 1e-12, (case.id, task.name)
         if not reachable and case.tasks[-1].kind == "posture":
             # the posture target is another configuration: the stack cannot be met together
-            assert np.linalg.norm(case.tasks[-1].error(configs[0], 0.0)) > 1e-3
+            assert (
+                np.linalg.norm(case.tasks[-1].error(case.robot.configuration(configs[0]), 0.0))
+                > 1e-3
+            )
     assert seen == {"reachable", "conflicting"}
 
 
@@ -88,10 +92,10 @@ def test_stack_kinds_order_and_posture_at_bottom(suite):
         for t in upper:
             if t.kind == "orientation":
                 slots.append("ee_orientation")
-            elif t.link == case.arm.n:
+            elif t.link == case.robot.n:
                 slots.append("ee_position")
             else:
-                assert 2 <= t.link <= case.arm.n - 1
+                assert 2 <= t.link <= case.robot.n - 1
                 slots.append("point_position")
         assert [order[s] for s in slots] == sorted(order[s] for s in slots)  # shuffle = false
         assert all(10.0 <= t.gain <= 100.0 for t in case.tasks)
@@ -113,13 +117,14 @@ def test_limits_bracket_zero_and_both_kinds_occur(suite):
 def test_configurations_are_not_singular(suite):
     margin = 0.02
     for case in suite.cases:
-        arm = case.arm
+        arm = case.robot
         links = {arm.n} | {t.link for t in case.tasks if t.kind == "position"}
         configs = [case.q0] + [np.array(q) for q in case.params["target_configurations"]]
         for q in configs:
             for link in links:
                 assert not arm.is_singular(q, link, tol=margin), (case.id, link)
-            upper = np.vstack([t.jacobian(q) for t in case.tasks if t.kind != "posture"])
+            config = arm.configuration(q)
+            upper = np.vstack([t.jacobian(config) for t in case.tasks if t.kind != "posture"])
             if upper.shape[0] <= arm.n:
                 s_min = np.linalg.svd(upper, compute_uv=False)[-1]
                 assert s_min >= margin * arm.link_lengths.sum(), case.id
@@ -138,7 +143,7 @@ def test_fixed_values_and_shuffle(tmp_path):
     scenario = load_scenario(path)
     orders = set()
     for case in scenario.cases:
-        assert case.arm.n == 6 and len(case.tasks) == 3
+        assert case.robot.n == 6 and len(case.tasks) == 3
         assert all(t.kind != "posture" for t in case.tasks)
         orders.add(tuple(t.kind for t in case.tasks))
     assert len(orders) > 1  # shuffled priorities

@@ -4,17 +4,18 @@ import numpy as np
 import pytest
 
 from hqp_compare import StepResult, get_strategy
-from hqp_compare.kinematics import PlanarArm, make_task
 from hqp_compare.metrics import convergence_index, run_metrics, task_metrics
+from hqp_compare.robots import PlanarArm
 from hqp_compare.simulation import Case, SimulationError, simulate
 from hqp_compare.strategies.base import Strategy
+from hqp_compare.tasks import make_task
 
 
 def posture_case(rate=0.0, limit=100.0, steps=200, gain=20.0):
     arm = PlanarArm([1.0, 1.0, 1.0])
     task = make_task(arm, "posture", name="post", target=[0.5, -0.2, 0.1], gain=gain,
                      target_velocity=[rate] * 3)  # fmt: skip
-    return Case(id="posture", arm=arm, q0=np.zeros(3), tasks=[task], lower=-limit * np.ones(3),
+    return Case(id="posture", robot=arm, q0=np.zeros(3), tasks=[task], lower=-limit * np.ones(3),
                 upper=limit * np.ones(3), dt=1e-3, horizon=steps * 1e-3)  # fmt: skip
 
 
@@ -23,7 +24,7 @@ def test_euler_clik_posture_error_is_geometric(rate):
     """J = I: e_{i+1} = e_i + T (rate - (rate + lambda e_i)) = (1 - lambda T) e_i, exactly."""
     case = posture_case(rate=rate)
     trace = simulate(case, get_strategy("unconstrained"))
-    e0 = np.linalg.norm(case.tasks[0].error(case.q0, 0.0))
+    e0 = np.linalg.norm(case.tasks[0].error(case.robot.configuration(case.q0), 0.0))
     expected = e0 * (1 - 20.0 * 1e-3) ** np.arange(case.steps + 1)
     np.testing.assert_allclose(trace.error_norm[:, 0], expected, rtol=1e-9)
     # continuous-time rate of ||e||: -lambda ||e|| (feed-forward cancels the target's motion)
@@ -77,7 +78,7 @@ def test_rise_and_inversion_counts():
     # task 1: angle of link 1 (q1) toward +1; task 2: q1 + q2 toward -1.
     t1 = make_task(arm, "orientation", name="t1", link=1, target=1.0, gain=1.0)
     t2 = make_task(arm, "orientation", name="t2", target=-1.0, gain=1.0)
-    case = Case(id="c", arm=arm, q0=np.zeros(2), tasks=[t1, t2], lower=-np.ones(2),
+    case = Case(id="c", robot=arm, q0=np.zeros(2), tasks=[t1, t2], lower=-np.ones(2),
                 upper=np.ones(2), dt=1e-3, horizon=0.01)  # fmt: skip
     # qdot = [-1, 0] moves q1 away from +1 (task 1 rises) while task 2's error falls
     rows = task_metrics(simulate(case, Fixed([-1.0, 0.0])))

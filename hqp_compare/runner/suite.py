@@ -60,9 +60,13 @@ def trace_frame(trace: Trace) -> pd.DataFrame:
         "step": np.arange(N + 1),
         "t": trace.t,
     }
-    for j in range(trace.q.shape[1]):
-        cols[f"q_{j + 1}"] = trace.q[:, j]
-        cols[f"qdot_{j + 1}"] = padded(trace.qdot)[:, j]
+    nq, nv = trace.q.shape[1], trace.qdot.shape[1]
+    qdot = padded(trace.qdot)
+    for j in range(max(nq, nv)):  # q_j beside qdot_j; a free-flyer's extra q_j comes last
+        if j < nq:
+            cols[f"q_{j + 1}"] = trace.q[:, j]
+        if j < nv:
+            cols[f"qdot_{j + 1}"] = qdot[:, j]
     for k in range(len(trace.task_names)):
         cols[f"error_{k + 1}"] = trace.error_norm[:, k]
         cols[f"scale_{k + 1}"] = padded(trace.scales)[:, k]

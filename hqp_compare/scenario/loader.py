@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import math
 import sys
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -25,9 +24,12 @@ from pathlib import Path
 
 import numpy as np
 
-from ..kinematics import TASK_KINDS, PlanarArm, make_task
+from ..robots import PlanarArm
 from ..simulation.case import Case
+from ..tasks import TASK_KINDS, make_task
 from .errors import ScenarioError
+from .random_suite import build_random_cases
+from .section import Section
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -79,92 +81,6 @@ class Scenario:
         return hashlib.sha256(self.text.encode()).hexdigest()
 
 
-class Section:
-    """A TOML table being validated; every error names the file and the key path."""
-
-    def __init__(self, file: str, where: str, table: object) -> None:
-        self.file, self.where = file, where
-        if not isinstance(table, Mapping):
-            self.fail(f"must be a table, got {type(table).__name__}")
-        self.table = dict(table)
-
-    def fail(self, message: str, key: str | None = None):
-        where = f"{self.where}.{key}" if key else self.where
-        raise ScenarioError(f"{self.file}: {where}: {message}")
-
-    def only(self, *allowed: str) -> None:
-        unknown = sorted(set(self.table) - set(allowed))
-        if unknown:
-            self.fail(f"unknown key(s) {unknown}; allowed keys: {sorted(allowed)}")
-
-    def has(self, key: str) -> bool:
-        return key in self.table
-
-    def sub(self, key: str, required: bool = True) -> Section | None:
-        if key not in self.table:
-            if required:
-                self.fail(f"missing section [{key}]")
-            return None
-        return Section(self.file, f"[{key}]" if self.where == "" else f"{self.where}.{key}",
-                       self.table[key])  # fmt: skip
-
-    def number(self, key, default=None, *, positive=False, nonneg=False, integer=False):
-        value = self.table.get(key, default)
-        if value is None:
-            self.fail("is required", key)
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            self.fail(f"must be a number, got {value!r}", key)
-        if integer and not float(value).is_integer():
-            self.fail(f"must be an integer, got {value!r}", key)
-        if not math.isfinite(value):
-            self.fail(f"must be finite, got {value!r}", key)
-        if positive and value <= 0:
-            self.fail(f"must be > 0, got {value!r}", key)
-        if nonneg and value < 0:
-            self.fail(f"must be >= 0, got {value!r}", key)
-        return int(value) if integer else float(value)
-
-    def string(self, key, default=None, choices=None) -> str:
-        value = self.table.get(key, default)
-        if not isinstance(value, str) or not value:
-            self.fail(f"must be a non-empty string, got {value!r}", key)
-        if choices is not None and value not in choices:
-            self.fail(f"must be one of {sorted(choices)}, got {value!r}", key)
-        return value
-
-    def vector(self, key, size=None, default=None, *, positive=False, allow_scalar=False):
-        value = self.table.get(key, default)
-        if value is None:
-            self.fail("is required", key)
-        if allow_scalar and isinstance(value, (int, float)) and not isinstance(value, bool):
-            value = [value] * (size or 1)
-        if not isinstance(value, list) or not all(
-            isinstance(x, (int, float)) and not isinstance(x, bool) for x in value
-        ):
-            self.fail(f"must be a list of numbers, got {value!r}", key)
-        arr = np.array(value, dtype=float)
-        if size is not None and arr.size != size:
-            self.fail(f"must have {size} values (one per joint or task dimension), "
-                      f"got {arr.size}", key)  # fmt: skip
-        if arr.size == 0:
-            self.fail("must not be empty", key)
-        if not np.all(np.isfinite(arr)):
-            self.fail(f"must be finite, got {value!r}", key)
-        if positive and np.any(arr <= 0):
-            self.fail(f"must be > 0, got {value!r}", key)
-        return arr
-
-    def tables(self, key, required=True) -> list[Section]:
-        value = self.table.get(key)
-        if value is None:
-            if required:
-                self.fail(f"missing [[{key}]] entries")
-            return []
-        if not isinstance(value, list) or not value:
-            self.fail(f"[[{key}]] must be a non-empty array of tables")
-        return [Section(self.file, f"[[{key}]][{i + 1}]", t) for i, t in enumerate(value)]
-
-
 def parse_strategies(root: Section) -> list[StrategySpec]:
     """The ``[[strategies]]`` entries, with unique labels and checked names and parameters."""
     from ..strategies.registry import StrategyError, get_strategy
@@ -191,7 +107,7 @@ def parse_strategies(root: Section) -> list[StrategySpec]:
 
 
 def parse_tasks(root: Section, arm: PlanarArm, default_tol: float) -> list:
-    """The ``[[tasks]]`` entries, built on ``arm``."""
+    """The ``[[tasks]]`` entries, built on ``arm``; target sizes are read from each task."""
     tasks = []
     names = set()
     for i, entry in enumerate(root.tables("tasks")):
@@ -206,17 +122,18 @@ def parse_tasks(root: Section, arm: PlanarArm, default_tol: float) -> list:
             params["link"] = link
         elif entry.has("link"):
             entry.fail("posture tasks act on all joints: remove `link`", "link")
-        dim = {"position": 2, "orientation": 1, "posture": arm.n}[kind]
         name = entry.string("name", default=f"{kind}{i + 1}")
         if name in names:
             entry.fail(f"duplicate task name {name!r}", "name")
         names.add(name)
-        target = entry.vector("target", size=dim, allow_scalar=dim == 1)
-        rate = entry.vector("target_velocity", size=dim, default=[0.0] * dim, allow_scalar=dim == 1)
         gain = entry.number("gain", positive=True)
         tol = entry.number("tolerance", default=default_tol, positive=True)
-        tasks.append(make_task(arm, kind, name=name, target=target, gain=gain, tolerance=tol,
-                               target_velocity=rate, **params))  # fmt: skip
+        task = make_task(arm, kind, name=name, gain=gain, tolerance=tol, **params)
+        size, dim = task.target_size, task.dim
+        target = entry.vector("target", size=size, allow_scalar=size == 1)
+        rate = entry.vector("target_velocity", size=dim, default=[0.0] * dim, allow_scalar=dim == 1)
+        task.set_target(target, rate)
+        tasks.append(task)
     return tasks
 
 
@@ -279,8 +196,6 @@ def load_scenario(path: str | Path, cases: int | None = None, seed: int | None =
         settings={"dt": dt, "horizon": horizon, "tolerance": tol},
     )
     if is_random:
-        from .random_suite import build_random_cases
-
         scenario.cases, scenario.seed, extra = build_random_cases(
             root.sub("random"), dt=dt, horizon=horizon, tolerance=tol, cases=cases, seed=seed
         )
@@ -296,7 +211,7 @@ def load_scenario(path: str | Path, cases: int | None = None, seed: int | None =
     q0 = robot.vector("q0", size=arm.n)
     lower, upper = parse_limits(root.sub("limits"), arm.n)
     tasks = parse_tasks(root, arm, tol)
-    scenario.cases = [Case(id=scenario.name, arm=arm, q0=q0, tasks=tasks, lower=lower,
+    scenario.cases = [Case(id=scenario.name, robot=arm, q0=q0, tasks=tasks, lower=lower,
                            upper=upper, dt=dt, horizon=horizon)]  # fmt: skip
     return scenario
 

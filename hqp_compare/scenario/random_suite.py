@@ -17,7 +17,7 @@ It is therefore the same case on every machine, whatever the suite size, the sel
     singular_margin = 0.02      # smallest singular value / reach kept at q0 and the targets
 
     [random.tasks]
-    pool = ["ee_position", "ee_orientation", "point_position"]
+    pool = ["position:end", "orientation:end", "position:inner"]
     levels = [1, 3]             # tasks drawn from the pool (without replacement), above posture
     shuffle = false             # false: drawn tasks keep the pool's order of priority
     posture = 1.0               # probability of a joint-posture task at the bottom
@@ -31,10 +31,12 @@ It is therefore the same case on every machine, whatever the suite size, the sel
     magnitude = [1.0, 5.0]      # rad/s: |lower_j| and upper_j uniform in [min, max]
     asymmetric = 0.5            # share of cases whose |lower_j| and upper_j are drawn apart
 
-A range may be written as one number (a fixed value). Task kinds of the pool:
-``ee_position`` (end-effector position, 2-D), ``ee_orientation`` (end-effector angle),
-``point_position`` (end of a link drawn per case in ``2..n-1-c``, ``c`` the number of
-end-effector tasks in the stack, so that the stack keeps full row rank generically);
+A range may be written as one number (a fixed value). A pool entry is a task kind of the
+scenario files' vocabulary (``position``, ``orientation``) on the end effector (``:end``, the
+default) or on the end of a link drawn per case (``:inner``, in ``2..n-1-c``, ``c`` the number
+of end-effector tasks in the stack, so that the stack keeps full row rank generically); the older
+names ``ee_position``, ``ee_orientation`` and ``point_position`` are accepted aliases. Tasks are
+named ``ee_position``, ``ee_orientation``, ``link3_position``, ...;
 ``posture`` (``sigma = q``) is always the lowest priority. The tolerance of every task is
 ``[simulation].tolerance``.
 
@@ -59,13 +61,16 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from ..kinematics import PlanarArm, make_task
+from ..robots import PlanarArm
 from ..simulation.case import Case
+from ..tasks import POOL_ALIASES, TASK_KINDS, Task, make_task
 from .errors import ScenarioError
-from .loader import Section
+from .section import Section
 
-#: Task kinds a pool may draw from (posture is separate: always at the bottom).
-POOL_KINDS = ("ee_position", "ee_orientation", "point_position")
+#: Link choices of a pool entry: the end effector, or a link drawn per case below it.
+LINK_CHOICES = ("end", "inner")
+#: The default pool, as ``kind:link`` entries (posture is separate: always at the bottom).
+DEFAULT_POOL = ("position:end", "orientation:end", "position:inner")
 #: Attempts at a non-singular configuration before giving up on a case.
 MAX_DRAWS = 1000
 
@@ -78,7 +83,7 @@ class RandomSettings:
     link_length: tuple[float, float] = (0.3, 1.0)
     q0: tuple[float, float] = (-math.pi, math.pi)
     singular_margin: float = 0.02
-    pool: tuple[str, ...] = POOL_KINDS
+    pool: tuple[str, ...] = DEFAULT_POOL
     levels: tuple[int, int] = (1, 3)
     shuffle: bool = False
     posture: float = 1.0
@@ -137,6 +142,30 @@ def _subsection(section: Section, key: str) -> Section:
     return Section(section.file, f"[random.{key}]", section.table.get(key, {}))
 
 
+def _pool(section: Section, pool: object) -> tuple[str, ...]:
+    """The pool as ``kind:link`` entries: a task kind of the scenario vocabulary
+    (:data:`~hqp_compare.tasks.TASK_KINDS`, posture aside) with ``:end`` (default) or
+    ``:inner``, or one of the older names of :data:`~hqp_compare.tasks.POOL_ALIASES`."""
+    if not isinstance(pool, list) or not pool or not all(isinstance(k, str) for k in pool):
+        section.fail(f"must be a non-empty list of task kinds, got {pool!r}", "pool")
+    kinds = sorted(set(TASK_KINDS) - {"posture"})
+    entries, unknown = [], []
+    for entry in pool:
+        kind, _, link = (":".join(POOL_ALIASES[entry]) if entry in POOL_ALIASES else entry
+                         ).partition(":")  # fmt: skip
+        link = link or "end"
+        if kind not in kinds or link not in LINK_CHOICES:
+            unknown.append(entry)
+        entries.append(f"{kind}:{link}")
+    if unknown:
+        section.fail(f"unknown task kind(s) {unknown}; choose from {kinds}, each optionally "
+                     f"with ':end' or ':inner' (posture is set by `posture`; the older names "
+                     f"{sorted(POOL_ALIASES)} are accepted)", "pool")  # fmt: skip
+    if len(set(entries)) != len(entries):
+        section.fail(f"lists a kind twice: {pool!r}", "pool")
+    return tuple(entries)
+
+
 def parse_random_section(section: Section) -> tuple[RandomSettings, int, int]:
     """Validate ``[random]``; returns the settings, the file's ``count`` and ``seed``."""
     d = RandomSettings()
@@ -157,13 +186,7 @@ def parse_random_section(section: Section) -> tuple[RandomSettings, int, int]:
 
     tasks = _subsection(section, "tasks")
     tasks.only("pool", "levels", "shuffle", "posture", "gain")
-    pool = tasks.table.get("pool", list(d.pool))
-    if not isinstance(pool, list) or not pool or not all(isinstance(k, str) for k in pool):
-        tasks.fail(f"must be a non-empty list of task kinds, got {pool!r}", "pool")
-    unknown = sorted(set(pool) - set(POOL_KINDS))
-    if unknown:
-        tasks.fail(f"unknown task kind(s) {unknown}; choose from {list(POOL_KINDS)} "
-                   "(posture is set by `posture`)", "pool")  # fmt: skip
+    pool = _pool(tasks, tasks.table.get("pool", list(d.pool)))
     levels = _range(tasks, "levels", d.levels, positive=True, integer=True)
     if levels[1] > len(pool):
         tasks.fail(f"max {levels[1]} exceeds the {len(pool)} kind(s) of `pool` (drawn without "
@@ -171,12 +194,12 @@ def parse_random_section(section: Section) -> tuple[RandomSettings, int, int]:
     shuffle = _flag(tasks, "shuffle", d.shuffle)
     posture = _share(tasks, "posture", d.posture)
     gain = _range(tasks, "gain", d.gain, positive=True)
-    if "point_position" in pool:  # room for a point link 2..n-1-c below c drawn EE tasks
-        ee = min(levels[1] - 1, sum(k in ("ee_position", "ee_orientation") for k in pool))
+    if any(entry.endswith(":inner") for entry in pool):  # room for links 2..n-1-c below c
+        ee = min(levels[1] - 1, sum(entry.endswith(":end") for entry in pool))
         if links[0] < 3 + ee:
-            robot.fail(f"min must be >= {3 + ee} for point_position tasks below {ee} end-effector "
+            robot.fail(f"min must be >= {3 + ee} for inner-link tasks below {ee} end-effector "
                        f"task(s), got {links[0]}", "links")  # fmt: skip
-    elif "ee_position" in pool and links[0] < 2:
+    elif "position:end" in pool and links[0] < 2:
         robot.fail(f"min must be >= 2 for an end-effector position task, got {links[0]}", "links")
 
     targets = _subsection(section, "targets")
@@ -202,61 +225,52 @@ def parse_random_section(section: Section) -> tuple[RandomSettings, int, int]:
 
 @dataclass(frozen=True)
 class _Slot:
-    """One level of a drawn stack: generator kind and the link it acts on (None: posture)."""
+    """One level of a drawn stack: task kind and the link it acts on (None: posture)."""
 
     kind: str
     link: int | None
+    end: bool
 
     @property
     def name(self) -> str:
-        if self.kind == "point_position":
-            return f"link{self.link}_position"
-        return self.kind
+        if self.kind == "posture":
+            return "posture"
+        return f"ee_{self.kind}" if self.end else f"link{self.link}_{self.kind}"
+
+    def task(self, arm: PlanarArm, tolerance: float) -> Task:
+        """The slot's task on ``arm``, without its target yet."""
+        extra = {} if self.link is None else {"link": self.link}
+        return make_task(arm, self.kind, name=self.name, tolerance=tolerance, **extra)
 
 
-def _position_links(stack: list[_Slot], n: int) -> list[int]:
-    """Links whose position Jacobian must stay non-singular: the end effector and every point."""
-    return sorted({n} | {s.link for s in stack if s.kind in ("ee_position", "point_position")})
-
-
-def _jacobian(arm: PlanarArm, slot: _Slot, q: np.ndarray) -> np.ndarray:
-    if slot.kind == "ee_orientation":
-        J = np.zeros((1, arm.n))
-        J[0, : arm.n] = 1.0
-        return J
-    return arm.point_jacobian(q, slot.link)
-
-
-def _regular(arm: PlanarArm, stack: list[_Slot], q: np.ndarray, margin: float) -> bool:
-    """True when ``q`` is at least ``margin`` (relative to the reach) from every singularity."""
-    if any(arm.is_singular(q, link, tol=margin) for link in _position_links(stack, arm.n)):
-        return False
-    upper = [s for s in stack if s.kind != "posture"]
-    J = np.vstack([_jacobian(arm, s, q) for s in upper])
+def _regular(arm: PlanarArm, stack: list[_Slot], tasks: list[Task], q: np.ndarray,
+             margin: float) -> bool:  # fmt: skip
+    """True when ``q`` is at least ``margin`` (relative to the reach) from every singularity:
+    the position Jacobian of the end effector and of every position task, and the stacked
+    Jacobian of the tasks above the posture when it has at most ``n`` rows."""
+    config = arm.configuration(q)
+    reach = arm.link_lengths.sum()
+    links = sorted({arm.n} | {s.link for s in stack if s.kind == "position"})
+    for link in links:
+        if np.linalg.svd(config.point_jacobian(link), compute_uv=False)[-1] < margin * reach:
+            return False
+    J = np.vstack([t.jacobian(config) for s, t in zip(stack, tasks, strict=True)
+                   if s.kind != "posture"])  # fmt: skip
     if J.shape[0] > arm.n:
         return True  # more rows than joints: no full row rank to keep (targets stay consistent)
-    return bool(np.linalg.svd(J, compute_uv=False)[-1] >= margin * arm.link_lengths.sum())
+    return bool(np.linalg.svd(J, compute_uv=False)[-1] >= margin * reach)
 
 
-def _draw_regular(rng, draw, arm, stack, margin, what: str, cid: str) -> tuple[np.ndarray, int]:
+def _draw_regular(draw, arm, stack, tasks, margin, what: str, cid: str) -> tuple[np.ndarray, int]:
     """``draw()`` until :func:`_regular`; returns the configuration and the number of redraws."""
     for attempt in range(MAX_DRAWS):
         q = draw()
-        if _regular(arm, stack, q, margin):
+        if _regular(arm, stack, tasks, q, margin):
             return q, attempt
     raise ScenarioError(
         f"case {cid}: no {what} at least singular_margin={margin:g} from singularities in "
         f"{MAX_DRAWS} draws; lower [random.robot].singular_margin"
     )
-
-
-def _target(arm: PlanarArm, slot: _Slot, q: np.ndarray) -> np.ndarray:
-    """The value of ``slot``'s task at ``q`` (its error is zero there)."""
-    if slot.kind == "ee_orientation":
-        return np.array([q.sum()])
-    if slot.kind == "posture":
-        return q.copy()
-    return arm.point(q, slot.link)
 
 
 def generate_case(
@@ -277,23 +291,25 @@ def generate_case(
     picks = rng.choice(len(s.pool), size=levels, replace=False)
     if not s.shuffle:
         picks = np.sort(picks)
-    kinds = [s.pool[int(j)] for j in picks]
+    entries = [s.pool[int(j)].split(":") for j in picks]
     # a point at link n-1 (n-2) is tied to the end effector's pose (position): keep the stack of
     # generically full row rank by drawing the link in 2..n-1-c, c = end-effector tasks drawn
-    top = n - 1 - sum(k in ("ee_position", "ee_orientation") for k in kinds)
-    stack = [_Slot(k, int(rng.integers(2, top + 1)) if k == "point_position" else n) for k in kinds]
+    top = n - 1 - sum(link == "end" for _, link in entries)
+    stack = [_Slot(kind, n if link == "end" else int(rng.integers(2, top + 1)), link == "end")
+             for kind, link in entries]  # fmt: skip
     if rng.random() < s.posture:
-        stack.append(_Slot("posture", None))
+        stack.append(_Slot("posture", None, False))
     conflicting = bool(rng.random() < s.conflicting)
     asymmetric = bool(rng.random() < s.asymmetric)
+    tasks = [slot.task(arm, tolerance) for slot in stack]
 
-    q0, redraws = _draw_regular(rng, lambda: rng.uniform(*s.q0, size=n), arm, stack,
+    q0, redraws = _draw_regular(lambda: rng.uniform(*s.q0, size=n), arm, stack, tasks,
                                 s.singular_margin, "initial configuration", cid)  # fmt: skip
     d = s.displacement
     draw_target = lambda: q0 + rng.uniform(-d, d, size=n)  # noqa: E731
     configs = []
     for _ in range(len(stack) if conflicting else 1):
-        q_star, extra = _draw_regular(rng, draw_target, arm, stack, s.singular_margin,
+        q_star, extra = _draw_regular(draw_target, arm, stack, tasks, s.singular_margin,
                                       "target configuration", cid)  # fmt: skip
         configs.append(q_star)
         redraws += extra
@@ -302,16 +318,13 @@ def generate_case(
     lower = -(rng.uniform(*s.magnitude, size=n) if asymmetric else upper)
 
     names: dict[str, int] = {}
-    tasks = []
-    for k, slot in enumerate(stack):
+    for k, (slot, task) in enumerate(zip(stack, tasks, strict=True)):
         q_star = configs[k if conflicting else 0]
         names[slot.name] = names.get(slot.name, 0) + 1
-        name = slot.name if names[slot.name] == 1 else f"{slot.name}_{names[slot.name]}"
-        kind = {"ee_orientation": "orientation", "posture": "posture"}.get(slot.kind, "position")
-        extra_params = {} if slot.kind == "posture" else {"link": slot.link}
-        tasks.append(make_task(arm, kind, name=name, target=_target(arm, slot, q_star),
-                               gain=float(gains[k]), tolerance=tolerance,
-                               **extra_params))  # fmt: skip
+        if names[slot.name] > 1:
+            task.name = f"{slot.name}_{names[slot.name]}"
+        task.gain = float(gains[k])
+        task.set_target(task.value(arm.configuration(q_star)), None)
     params: dict[str, object] = {
         "index": index,
         "seed": seed,
@@ -321,7 +334,7 @@ def generate_case(
         "target_configurations": [q.tolist() for q in configs],
         "redraws": redraws,
     }
-    return Case(id=cid, arm=arm, q0=q0, tasks=tasks, lower=lower, upper=upper, dt=dt,
+    return Case(id=cid, robot=arm, q0=q0, tasks=tasks, lower=lower, upper=upper, dt=dt,
                 horizon=horizon, params=params)  # fmt: skip
 
 

@@ -6,7 +6,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..kinematics import PlanarArm, Task
+from ..robots.base import Robot
+from ..tasks.base import Task
 
 
 @dataclass
@@ -17,16 +18,17 @@ class Case:
     ----------
     id
         Unique identifier within a scenario (used in tables and file names).
-    arm
+    robot
         The robot.
     q0
-        Initial configuration [rad], shape ``(n,)``.
+        Initial configuration, shape ``(nq,)``.
     tasks
         Task stack, highest priority first.
     lower, upper
-        Joint-velocity bounds [rad/s], shape ``(n,)``.
+        Joint-velocity bounds [rad/s or m/s], shape ``(nv,)``.
     dt
-        Sampling time ``T`` [s] (explicit Euler ``q += T qdot``).
+        Sampling time ``T`` [s] (explicit Euler on the configuration space,
+        ``q <- q (+) T qdot``).
     horizon
         Simulated time [s]; the run has ``round(horizon / dt)`` steps.
     params
@@ -34,7 +36,7 @@ class Case:
     """
 
     id: str
-    arm: PlanarArm
+    robot: Robot
     q0: np.ndarray
     tasks: list[Task]
     lower: np.ndarray
@@ -52,7 +54,7 @@ class Case:
         """A JSON-ready description of the case."""
         return {
             "id": self.id,
-            "link_lengths": self.arm.link_lengths.tolist(),
+            **self.robot.spec(),
             "q0": self.q0.tolist(),
             "tasks": [t.spec() for t in self.tasks],
             "lower": self.lower.tolist(),

@@ -11,9 +11,11 @@ import numpy as np
 
 from .. import compiled
 from ..errors import SimulationError
-from ..kinematics.tasks import Orientation, PointPosition, Posture
 from ..problem import StepProblem
+from ..robots.planar_arm import PlanarArm
 from ..strategies.base import Strategy
+from ..tasks.planar import Orientation, PointPosition
+from ..tasks.posture import Posture
 from .case import Case
 
 try:
@@ -28,16 +30,16 @@ BLAS_THREADS: int | None = 1
 
 @dataclass
 class Trace:
-    """Time history of one run; ``N`` steps, ``n`` joints, ``p`` tasks.
+    """Time history of one run; ``N`` steps, ``nq``/``nv`` coordinates, ``p`` tasks.
 
     Attributes
     ----------
     t
         Sample times [s], shape ``(N + 1,)``.
     q
-        Configurations [rad], shape ``(N + 1, n)``.
+        Configurations, shape ``(N + 1, nq)`` (the model's configuration order).
     qdot
-        Commands [rad/s] applied over ``[t_i, t_i+1)``, shape ``(N, n)``.
+        Commands [rad/s or m/s] applied over ``[t_i, t_i+1)``, shape ``(N, nv)``.
     error_norm
         ``||e_k(t_i)||``, shape ``(N + 1, p)``.
     error_rate
@@ -97,47 +99,53 @@ def _angles(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 class _Layout:
-    """Columns of the run's history ``H`` (one row per sample ``t_i``): ``q`` (n), ``qdot``
-    (n), stacked errors ``e`` (M), task velocities ``v`` (M) and ``J qdot`` (M)."""
+    """Columns of the run's history ``H`` (one row per sample ``t_i``): ``q`` (nq), ``qdot``
+    (nv), stacked errors ``e`` (M), task velocities ``v`` (M) and ``J qdot`` (M)."""
 
-    def __init__(self, n: int, starts: np.ndarray) -> None:
+    def __init__(self, nq: int, nv: int, starts: np.ndarray) -> None:
         M = int(starts[-1])
-        self.n, self.M, self.starts = n, M, starts
-        self.q = slice(0, n)
-        self.qdot = slice(n, 2 * n)
-        self.e = slice(2 * n, 2 * n + M)
-        self.v = slice(2 * n + M, 2 * n + 2 * M)
-        self.ju = slice(2 * n + 2 * M, 2 * n + 3 * M)
-        self.width = 2 * n + 3 * M
+        self.n, self.M, self.starts = nv, M, starts
+        self.q = slice(0, nq)
+        self.qdot = slice(nq, nq + nv)
+        self.e = slice(nq + nv, nq + nv + M)
+        self.v = slice(nq + nv + M, nq + nv + 2 * M)
+        self.ju = slice(nq + nv + 2 * M, nq + nv + 3 * M)
+        self.width = nq + nv + 3 * M
 
 
 def _fused_parameters(case: Case, layout: _Layout, N: int) -> tuple[np.ndarray, np.ndarray] | None:
-    """``(fpar, ipar)`` of :func:`hqp_compare.compiled.clik_step`, or None when a task is not one
-    of the built-in kinds on the case's arm (then every task is evaluated through its methods)."""
+    """``(fpar, ipar)`` of the compiled planar step (:func:`hqp_compare.compiled.clik_step`), or
+    None when the robot is not a :class:`PlanarArm` or a task is not one of its built-in kinds
+    (then every task is evaluated through its methods)."""
+    robot = case.robot
+    if not isinstance(robot, PlanarArm):
+        return None
     n, p = layout.n, len(case.tasks)
     kinds, links = [], []
     for task in case.tasks:
         kind = {PointPosition: compiled.POSITION, Orientation: compiled.ORIENTATION,
                 Posture: compiled.POSTURE}.get(type(task))  # fmt: skip
-        arm = getattr(task, "arm", None)
-        if kind is None or arm is None or arm.n != n:
+        arm = getattr(task, "arm", getattr(task, "robot", None))
+        if kind is None or not isinstance(arm, PlanarArm) or arm.n != n:
             return None
-        if arm is not case.arm and not np.array_equal(arm.link_lengths, case.arm.link_lengths):
+        if arm is not robot and not np.array_equal(arm.link_lengths, robot.link_lengths):
             return None
         kinds.append(kind)
         links.append(getattr(task, "link", 0))
     target = np.concatenate([t.target for t in case.tasks]) if p else np.zeros(0)
     rate = np.concatenate([t.target_velocity for t in case.tasks]) if p else np.zeros(0)
-    fpar = np.concatenate(([case.dt], case.arm.link_lengths, target, rate,
+    fpar = np.concatenate(([case.dt], robot.link_lengths, target, rate,
                            [t.gain for t in case.tasks])).astype(float)  # fmt: skip
     ipar = np.array([n, p, layout.M, N, *kinds, *links, *layout.starts], dtype=np.int64)
     return fpar, ipar
 
 
 def _python_step(case: Case, layout: _Layout, N: int) -> Callable[..., bool]:
-    """The task evaluation of :func:`hqp_compare.compiled.clik_step` through the tasks' own
-    methods (``Task.error``, ``Task.jacobian``): any task, and the numpy backend."""
-    n, dt = layout.n, case.dt
+    """The task evaluation of :func:`hqp_compare.compiled.clik_step` through the robot and the
+    tasks' own methods: ``q_i = q_{i-1} (+) T u`` by ``robot.integrate``, one
+    :class:`~hqp_compare.robots.Configuration` per step, ``Task.error`` and ``Task.jacobian``
+    on it (any robot and task, and the numpy backend)."""
+    dt, robot = case.dt, case.robot
     cq, cu, ce, cv, cj = layout.q, layout.qdot, layout.e.start, layout.v.start, layout.ju
     blocks = [(task, int(a), int(b)) for task, a, b in
               zip(case.tasks, layout.starts[:-1], layout.starts[1:], strict=True)]  # fmt: skip
@@ -149,14 +157,14 @@ def _python_step(case: Case, layout: _Layout, N: int) -> Callable[..., bool]:
                 return False
             H[i - 1, cu] = u
             H[i - 1, cj] = Jprev @ u
-            H[i, cq] = H[i - 1, cq] + dt * u
-        q = H[i, :n]
+            H[i, cq] = robot.integrate(H[i - 1, cq], u, dt)
+        config = robot.configuration(H[i, cq])
         t = i * dt
         for task, a, b in blocks:
-            e = task.error(q, t)
+            e = task.error(config, t)
             H[i, ce + a : ce + b] = e
             if i < N:
-                Jnew[a:b] = task.jacobian(q)
+                Jnew[a:b] = task.jacobian(config)
                 H[i, cv + a : cv + b] = task.target_velocity + task.gain * e
         return True
 
@@ -174,19 +182,18 @@ def simulate(case: Case, strategy: Strategy, label: str | None = None) -> Trace:
 
     At step ``i`` (time ``t_i = i T``): evaluate every task, build the :class:`StepProblem` with
     ``v_k = sigma_dot_des,k(t_i) + lambda_k e_k``, time ``strategy.solve`` alone, then
-    ``q_{i+1} = q_i + T qdot_i``.
+    ``q_{i+1} = q_i (+) T qdot_i`` (``robot.integrate``).
 
     The problem is built by the unchecked fast path of :class:`StepProblem` (per-task views made
-    on demand). The
-    loop keeps only what the next step needs; the per-step metrics of the trace (error rates,
-    task-velocity norms, direction errors) are computed afterwards, vectorised, from the
-    recorded errors, velocities and ``J_k qdot``. With the numba backend and built-in tasks the
-    task evaluation of step ``i`` and the bookkeeping and Euler update of step ``i - 1`` are one
-    compiled call (:func:`hqp_compare.compiled.clik_step`); other tasks go through their
-    ``error``/``jacobian`` methods. ``total_time`` holds the intervals between consecutive step
-    ends, so each step's integration is counted in the next step's interval. BLAS runs on
-    :data:`BLAS_THREADS` threads (oversubscribed BLAS threads on tiny matrices cost 10-100x
-    when worker processes share the cores).
+    on demand). The loop keeps only what the next step needs; the per-step metrics of the trace
+    (error rates, task-velocity norms, direction errors) are computed afterwards, vectorised,
+    from the recorded errors, velocities and ``J_k qdot``. With the numba backend and built-in
+    tasks the task evaluation of step ``i`` and the bookkeeping and Euler update of step ``i -
+    1`` are one compiled call (:func:`hqp_compare.compiled.clik_step`); other tasks go through
+    their ``error``/``jacobian`` methods. ``total_time`` holds the intervals between consecutive
+    step ends, so each step's integration is counted in the next step's interval. BLAS runs on
+    :data:`BLAS_THREADS` threads (oversubscribed BLAS threads on tiny matrices cost 10-100x when
+    worker processes share the cores).
 
     Raises
     ------
@@ -194,15 +201,16 @@ def simulate(case: Case, strategy: Strategy, label: str | None = None) -> Trace:
         If the strategy raises or returns a command of the wrong shape or with NaN.
     """
     label = label or strategy.name
-    N, n, p = case.steps, case.arm.n, len(case.tasks)
+    robot = case.robot
+    N, n, p = case.steps, robot.nv, len(case.tasks)
     dt = case.dt
     tasks = case.tasks
     starts = np.zeros(p + 1, dtype=np.int64)
     np.cumsum([task.dim for task in tasks], out=starts[1:])
-    lay = _Layout(n, starts)
+    lay = _Layout(robot.nq, n, starts)
     M = lay.M
     H = np.zeros((N + 1, lay.width))
-    H[0, :n] = case.q0
+    H[0, lay.q] = case.q0
     scales = np.full((N, p), np.nan)
     step_time = np.empty(N)
     total_time = np.empty(N)
