@@ -79,10 +79,10 @@ def _check_resume(out: Path, summary: dict) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from ..reporting import build_manifest, write_manifest
+    from ..reporting.folder_report import write_results
     from ..runner import run_scenario
     from ..scenario import load_scenario, scenario_summary
     from ..storage import ResultStore
-    from .report import write_results
 
     if args.jobs is not None and args.jobs < 1:
         raise CLIError(f"--jobs must be >= 1, got {args.jobs}")
