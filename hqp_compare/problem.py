@@ -98,6 +98,8 @@ class StepProblem:
     dt: float | None
     gains: tuple[float, ...] | None
     names: tuple[str, ...] | None
+    _stacked_error: np.ndarray | None
+    _views: tuple[tuple[np.ndarray, ...], tuple[np.ndarray, ...], tuple[np.ndarray, ...]] | None
 
     def __init__(
         self,
@@ -219,7 +221,9 @@ class StepProblem:
         self._set(jacobian, velocity, starts, lower, upper, q, dt, error, gains, names)
         return self
 
-    def _blocks(self) -> tuple[tuple[np.ndarray, ...], ...]:
+    def _blocks(
+        self,
+    ) -> tuple[tuple[np.ndarray, ...], tuple[np.ndarray, ...], tuple[np.ndarray, ...]]:
         """``(jacobians, velocities, errors)`` as views of the stacked arrays (cached)."""
         if self._views is None:
             b = self.row_starts.tolist()

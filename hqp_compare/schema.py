@@ -9,6 +9,7 @@ runner's records of failed runs and the reports all take their columns from this
 
 from __future__ import annotations
 
+import os
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 
@@ -99,7 +100,7 @@ def table(
     return frame.astype({c.name: c.dtype for c in schema})
 
 
-def read_table(path: str, schema: Sequence[Column]) -> pd.DataFrame:
+def read_table(path: str | os.PathLike[str], schema: Sequence[Column]) -> pd.DataFrame:
     """Read a CSV written from a :func:`table`, with the schema's dtypes on its core columns
     (a missing string, such as an empty ``error``, reads back as the empty string)."""
     frame = pd.read_csv(path, keep_default_na=True)

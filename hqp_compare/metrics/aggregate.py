@@ -129,7 +129,7 @@ def profile_ratios(tasks: pd.DataFrame, shift: float = SHIFT) -> pd.DataFrame:
                                                  ignore_index=True)  # fmt: skip
 
 
-def performance_profile(ratios: pd.Series, taus: Sequence[float]) -> np.ndarray:
+def performance_profile(ratios: pd.Series, taus: Sequence[float] | np.ndarray) -> np.ndarray:
     """``rho(tau) = #{r <= tau} / #r`` for each ``tau``."""
     r = np.sort(np.asarray(ratios, dtype=float))
     if r.size == 0:

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Mapping
+from functools import partial
 from pathlib import Path
 
 import matplotlib
@@ -146,8 +147,7 @@ def write_suite_report(
     """
     agg = aggregate(tasks, runs, horizon, shift=shift, groups=groups)
     for name, frame in agg.items():
-        atomic_write(out / f"aggregate_{name}.csv",
-                     lambda tmp, f=frame: f.to_csv(tmp, index=False))  # fmt: skip
+        atomic_write(out / f"aggregate_{name}.csv", partial(frame.to_csv, index=False))
     written = plot_suite_figures(agg, tasks, runs, out / "figures") if figures else []
 
     scenario = manifest.get("scenario") or {}

@@ -2,9 +2,8 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import RobotError
 from .base import Configuration, Robot
@@ -26,7 +25,7 @@ class PlanarArm(Robot):
         Positive link lengths ``l_i`` [m], shape ``(n,)``.
     """
 
-    def __init__(self, link_lengths: Sequence[float]) -> None:
+    def __init__(self, link_lengths: ArrayLike) -> None:
         lengths = np.asarray(link_lengths, dtype=float)
         if lengths.ndim != 1 or lengths.size == 0:
             raise RobotError(f"link_lengths must be a non-empty 1-D list, got {link_lengths!r}")
@@ -89,6 +88,7 @@ class PlanarConfiguration(Configuration):
     ``l_i sin(phi_i)`` and their prefix sums, computed once and shared by every task."""
 
     __slots__ = ("lc", "ls", "cx", "cy")
+    robot: PlanarArm
 
     def __init__(self, arm: PlanarArm, q: np.ndarray) -> None:
         q = np.asarray(q, dtype=float)

@@ -123,10 +123,10 @@ def _select(scenario: Scenario, strategies: Iterable[str] | None, case_ids: Iter
         ids = {c.id for c in cases}
         unknown = [w for w in wanted if w not in ids]
         if unknown:
-            ids = f"{cases[0].id!r}..{cases[-1].id!r}" if len(cases) > 1 else repr(cases[0].id)
+            span = f"{cases[0].id!r}..{cases[-1].id!r}" if len(cases) > 1 else repr(cases[0].id)
             raise ScenarioError(
                 f"{scenario.path.name}: cases {unknown} are not in this scenario (it has "
-                f"{len(cases)} case(s): {ids}; a random suite grows with --cases)"
+                f"{len(cases)} case(s): {span}; a random suite grows with --cases)"
             )
         cases = [c for c in cases if c.id in wanted]
     return cases, specs

@@ -250,7 +250,7 @@ def _regular(arm: PlanarArm, stack: list[_Slot], tasks: list[Task], q: np.ndarra
     Jacobian of the tasks above the posture when it has at most ``n`` rows."""
     config = arm.configuration(q)
     reach = arm.link_lengths.sum()
-    links = sorted({arm.n} | {s.link for s in stack if s.kind == "position"})
+    links = sorted({arm.n} | {s.link for s in stack if s.kind == "position" and s.link})
     for link in links:
         if np.linalg.svd(config.point_jacobian(link), compute_uv=False)[-1] < margin * reach:
             return False

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from typing import Literal, NoReturn, overload
 
 import numpy as np
 
@@ -19,7 +20,7 @@ class Section:
             self.fail(f"must be a table, got {type(table).__name__}")
         self.table = dict(table)
 
-    def fail(self, message: str, key: str | None = None):
+    def fail(self, message: str, key: str | None = None) -> NoReturn:
         where = f"{self.where}.{key}" if key else self.where
         raise ScenarioError(f"{self.file}: {where}: {message}")
 
@@ -30,6 +31,13 @@ class Section:
 
     def has(self, key: str) -> bool:
         return key in self.table
+
+    @overload
+    def sub(self, key: str) -> Section: ...
+    @overload
+    def sub(self, key: str, required: Literal[True]) -> Section: ...
+    @overload
+    def sub(self, key: str, required: bool) -> Section | None: ...
 
     def sub(self, key: str, required: bool = True) -> Section | None:
         if key not in self.table:

@@ -125,7 +125,7 @@ def _fused_parameters(case: Case, layout: _Layout, N: int) -> tuple[np.ndarray, 
     for task in case.tasks:
         kind = {PointPosition: compiled.POSITION, Orientation: compiled.ORIENTATION,
                 Posture: compiled.POSTURE}.get(type(task))  # fmt: skip
-        arm = getattr(task, "arm", getattr(task, "robot", None))
+        arm = task.robot
         if kind is None or not isinstance(arm, PlanarArm) or arm.n != n:
             return None
         if arm is not robot and not np.array_equal(arm.link_lengths, robot.link_lengths):

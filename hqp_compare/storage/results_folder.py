@@ -15,6 +15,7 @@ half-written file; what is finished stays finished.
 from __future__ import annotations
 
 import json
+import os
 import re
 from collections.abc import Iterable
 from pathlib import Path
@@ -33,7 +34,7 @@ def safe_name(label: str) -> str:
 class ResultStore:
     """The results folder of a scenario run."""
 
-    def __init__(self, root: str | Path) -> None:
+    def __init__(self, root: str | os.PathLike[str]) -> None:
         self.root = Path(root)
 
     def run_path(self, case_id: str, label: str) -> Path:

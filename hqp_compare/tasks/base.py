@@ -10,20 +10,24 @@ feeds forward ``sigma_dot_des = target_velocity`` (paper eq. 4): ``v = sigma_dot
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from collections.abc import Sequence
-from typing import ClassVar
+from typing import ClassVar, Generic, TypeVar
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import RobotError
-from ..robots.base import Configuration
+from ..robots.base import Configuration, Robot
+
+ConfigT = TypeVar("ConfigT", bound=Configuration)
 
 
-class Task(ABC):
-    """A task of dimension ``dim``.
+class Task(ABC, Generic[ConfigT]):
+    """A task of dimension ``dim`` on a robot, reading configurations of type ``ConfigT``.
 
     Parameters
     ----------
+    robot
+        The robot the task acts on.
     name
         Label used in tables.
     target
@@ -41,12 +45,14 @@ class Task(ABC):
 
     def __init__(
         self,
+        robot: Robot,
         name: str,
-        target: Sequence[float] | float | None = None,
+        target: ArrayLike | None = None,
         gain: float = 1.0,
         tolerance: float = 1e-3,
-        target_velocity: Sequence[float] | float | None = None,
+        target_velocity: ArrayLike | None = None,
     ) -> None:
+        self.robot = robot
         self.name = name
         if not gain > 0:
             raise RobotError(f"task {name!r}: gain must be > 0, got {gain!r}")
@@ -59,9 +65,7 @@ class Task(ABC):
         if target is not None:
             self.set_target(target, target_velocity)
 
-    def set_target(
-        self, target: Sequence[float] | float, target_velocity: Sequence[float] | float | None
-    ) -> None:
+    def set_target(self, target: ArrayLike, target_velocity: ArrayLike | None) -> None:
         """Set ``sigma_des(0)`` (``target_size`` values) and its rate (``dim`` values, default
         zero); a task built without a target gets it here (e.g. from its value at ``q0``)."""
         value = np.atleast_1d(np.asarray(target, dtype=float))
@@ -86,18 +90,18 @@ class Task(ABC):
         return self.dim
 
     @abstractmethod
-    def value(self, config: Configuration) -> np.ndarray:
+    def value(self, config: ConfigT) -> np.ndarray:
         """``sigma = f(q)``, shape ``(target_size,)``."""
 
     @abstractmethod
-    def jacobian(self, config: Configuration) -> np.ndarray:
+    def jacobian(self, config: ConfigT) -> np.ndarray:
         """``J``, shape ``(m, nv)``."""
 
     def desired(self, t: float) -> np.ndarray:
         """``sigma_des(t)``, shape ``(target_size,)``."""
         return self.target + self.target_velocity * t
 
-    def error(self, config: Configuration, t: float) -> np.ndarray:
+    def error(self, config: ConfigT, t: float) -> np.ndarray:
         """``e = sigma_des(t) - sigma(q)``, shape ``(m,)``."""
         return self.desired(t) - self.value(config)
 

@@ -8,7 +8,7 @@ from ..robots.planar_arm import PlanarArm, PlanarConfiguration
 from .base import Task
 
 
-class PointPosition(Task):
+class PointPosition(Task[PlanarConfiguration]):
     """Planar position [m] of the end of link ``link`` (the end effector when ``link = n``)."""
 
     kind = "position"
@@ -17,7 +17,7 @@ class PointPosition(Task):
         self.arm = arm
         self.link = arm.n if link is None else int(link)
         arm.check_link(self.link)
-        super().__init__(**kwargs)
+        super().__init__(arm, **kwargs)
 
     @property
     def dim(self) -> int:
@@ -33,7 +33,7 @@ class PointPosition(Task):
         return {**super().spec(), "link": self.link}
 
 
-class Orientation(Task):
+class Orientation(Task[PlanarConfiguration]):
     """Absolute angle [rad] of link ``link``: ``q_1 + ... + q_link`` (end effector by default).
 
     The error is wrapped to ``(-pi, pi]``, the shortest rotation to the target.
@@ -48,7 +48,7 @@ class Orientation(Task):
         self._J = np.zeros((1, arm.n))
         self._J[0, : self.link] = 1.0
         self._J.flags.writeable = False  # constant: returned as is, strategies may cache it
-        super().__init__(**kwargs)
+        super().__init__(arm, **kwargs)
 
     @property
     def dim(self) -> int:

@@ -8,7 +8,7 @@ from ..robots.base import Configuration, Robot
 from .base import Task
 
 
-class Posture(Task):
+class Posture(Task[Configuration]):
     """Joint posture: ``e = difference(q, q_des(t))`` (``q_des - q`` on a vector space) and
     ``J = I`` (``nv x nv``); usually the lowest priority. The target is a configuration
     (``nq`` values)."""
@@ -16,10 +16,9 @@ class Posture(Task):
     kind = "posture"
 
     def __init__(self, robot: Robot, **kwargs) -> None:
-        self.robot = robot
         self._J = np.eye(robot.nv)
         self._J.flags.writeable = False  # constant: returned as is, strategies may cache it
-        super().__init__(**kwargs)
+        super().__init__(robot, **kwargs)
 
     @property
     def dim(self) -> int:
