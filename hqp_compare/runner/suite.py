@@ -25,7 +25,6 @@ from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wai
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 
-import numpy as np
 import pandas as pd
 from tqdm import tqdm
 
@@ -33,7 +32,7 @@ from ..metrics import run_metrics, task_metrics
 from ..scenario.errors import ScenarioError
 from ..scenario.loader import Scenario, StrategySpec
 from ..schema import failed_run_row, failed_task_row
-from ..simulation import Case, Trace, simulate
+from ..simulation import Case, simulate
 from ..storage import ResultStore
 
 
@@ -45,34 +44,6 @@ class RunRecord:
     skipped: int
     failed: int
     wall_time: float
-
-
-def trace_frame(trace: Trace) -> pd.DataFrame:
-    """A trace as a table: one row per sample ``t_0..t_N`` (``qdot`` and rates NaN at ``t_N``)."""
-    N = trace.qdot.shape[0]
-
-    def padded(a: np.ndarray) -> np.ndarray:
-        return np.vstack((a, np.full((1, a.shape[1]), np.nan)))
-
-    cols: dict[str, object] = {
-        "case": trace.case_id,
-        "strategy": trace.strategy,
-        "step": np.arange(N + 1),
-        "t": trace.t,
-    }
-    nq, nv = trace.q.shape[1], trace.qdot.shape[1]
-    qdot = padded(trace.qdot)
-    for j in range(max(nq, nv)):  # q_j beside qdot_j; a free-flyer's extra q_j comes last
-        if j < nq:
-            cols[f"q_{j + 1}"] = trace.q[:, j]
-        if j < nv:
-            cols[f"qdot_{j + 1}"] = qdot[:, j]
-    for k in range(len(trace.task_names)):
-        cols[f"error_{k + 1}"] = trace.error_norm[:, k]
-        cols[f"scale_{k + 1}"] = padded(trace.scales)[:, k]
-    cols["step_time_us"] = np.append(trace.step_time * 1e6, np.nan)
-    cols["failed"] = np.append(trace.failed, False)
-    return pd.DataFrame(cols)
 
 
 def failed_record(case: Case, label: str, message: str, steps: int = 0) -> dict:
@@ -101,7 +72,7 @@ def run_one(
         "run": run_metrics(trace),
         "tasks": task_metrics(trace),
     }
-    return record, trace_frame(trace) if keep_trace else None
+    return record, trace.to_frame() if keep_trace else None
 
 
 def _select(scenario: Scenario, strategies: Iterable[str] | None, case_ids: Iterable[str] | None):

@@ -5,7 +5,6 @@ from __future__ import annotations
 import contextlib
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
 
 import numpy as np
 
@@ -17,6 +16,7 @@ from ..strategies.base import Strategy
 from ..tasks.planar import Orientation, PointPosition
 from ..tasks.posture import Posture
 from .case import Case
+from .trace import Trace
 
 try:
     from threadpoolctl import threadpool_limits
@@ -26,60 +26,6 @@ except ImportError:  # pragma: no cover - threadpoolctl is a dependency; stay us
 #: BLAS threads during a run (``None``: leave the BLAS alone). One thread is fastest on the
 #: small matrices of a step, and keeps parallel worker processes from oversubscribing cores.
 BLAS_THREADS: int | None = 1
-
-
-@dataclass
-class Trace:
-    """Time history of one run; ``N`` steps, ``nq``/``nv`` coordinates, ``p`` tasks.
-
-    Attributes
-    ----------
-    t
-        Sample times [s], shape ``(N + 1,)``.
-    q
-        Configurations, shape ``(N + 1, nq)`` (the model's configuration order).
-    qdot
-        Commands [rad/s or m/s] applied over ``[t_i, t_i+1)``, shape ``(N, nv)``.
-    error_norm
-        ``||e_k(t_i)||``, shape ``(N + 1, p)``.
-    error_rate
-        Continuous-time ``d||e_k||/dt = e_k' (sigma_dot_des,k - J_k qdot) / ||e_k||`` under the
-        applied command, shape ``(N, p)`` (0 where ``e_k = 0``).
-    task_velocity_norm
-        ``||v_k||`` requested at each step, shape ``(N, p)``.
-    direction_error
-        Angle [rad] between ``J_k qdot`` and ``v_k``, shape ``(N, p)``; NaN where either is 0.
-    scales
-        Strategy scale factors, shape ``(N, p)``; NaN when the strategy has none.
-    step_time
-        Wall time [s] of ``strategy.solve`` alone, shape ``(N,)``.
-    total_time
-        Wall time [s] of the whole simulated step (task evaluation, problem, strategy,
-        bookkeeping, integration), shape ``(N,)``.
-    failed
-        Steps where the strategy used its fallback, shape ``(N,)``.
-    messages
-        Distinct failure messages.
-    """
-
-    case_id: str
-    strategy: str
-    task_names: list[str]
-    tolerances: np.ndarray
-    lower: np.ndarray
-    upper: np.ndarray
-    t: np.ndarray
-    q: np.ndarray
-    qdot: np.ndarray
-    error_norm: np.ndarray
-    error_rate: np.ndarray
-    task_velocity_norm: np.ndarray
-    direction_error: np.ndarray
-    scales: np.ndarray
-    step_time: np.ndarray
-    total_time: np.ndarray
-    failed: np.ndarray
-    messages: list[str]
 
 
 def _angles(a: np.ndarray, b: np.ndarray) -> np.ndarray:

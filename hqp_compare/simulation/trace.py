@@ -1,0 +1,90 @@
+"""The time history of one run, and its table form (``traces.parquet``)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+
+@dataclass
+class Trace:
+    """Time history of one run; ``N`` steps, ``nq``/``nv`` coordinates, ``p`` tasks.
+
+    Attributes
+    ----------
+    t
+        Sample times [s], shape ``(N + 1,)``.
+    q
+        Configurations, shape ``(N + 1, nq)`` (the model's configuration order).
+    qdot
+        Commands [rad/s or m/s] applied over ``[t_i, t_i+1)``, shape ``(N, nv)``.
+    error_norm
+        ``||e_k(t_i)||``, shape ``(N + 1, p)``.
+    error_rate
+        Continuous-time ``d||e_k||/dt = e_k' (sigma_dot_des,k - J_k qdot) / ||e_k||`` under the
+        applied command, shape ``(N, p)`` (0 where ``e_k = 0``).
+    task_velocity_norm
+        ``||v_k||`` requested at each step, shape ``(N, p)``.
+    direction_error
+        Angle [rad] between ``J_k qdot`` and ``v_k``, shape ``(N, p)``; NaN where either is 0.
+    scales
+        Strategy scale factors, shape ``(N, p)``; NaN when the strategy has none.
+    step_time
+        Wall time [s] of ``strategy.solve`` alone, shape ``(N,)``.
+    total_time
+        Wall time [s] of the whole simulated step (task evaluation, problem, strategy,
+        bookkeeping, integration), shape ``(N,)``.
+    failed
+        Steps where the strategy used its fallback, shape ``(N,)``.
+    messages
+        Distinct failure messages.
+    """
+
+    case_id: str
+    strategy: str
+    task_names: list[str]
+    tolerances: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    t: np.ndarray
+    q: np.ndarray
+    qdot: np.ndarray
+    error_norm: np.ndarray
+    error_rate: np.ndarray
+    task_velocity_norm: np.ndarray
+    direction_error: np.ndarray
+    scales: np.ndarray
+    step_time: np.ndarray
+    total_time: np.ndarray
+    failed: np.ndarray
+    messages: list[str]
+
+    def to_frame(self) -> pd.DataFrame:
+        """The trace as a table: one row per sample ``t_0..t_N`` (``qdot`` and rates NaN at
+        ``t_N``)."""
+        N = self.qdot.shape[0]
+
+        def padded(a: np.ndarray) -> np.ndarray:
+            return np.vstack((a, np.full((1, a.shape[1]), np.nan)))
+
+        cols: dict[str, object] = {
+            "case": self.case_id,
+            "strategy": self.strategy,
+            "step": np.arange(N + 1),
+            "t": self.t,
+        }
+        nq, nv = self.q.shape[1], self.qdot.shape[1]
+        qdot = padded(self.qdot)
+        for j in range(max(nq, nv)):  # q_j beside qdot_j; a free-flyer's extra q_j comes last
+            if j < nq:
+                cols[f"q_{j + 1}"] = self.q[:, j]
+            if j < nv:
+                cols[f"qdot_{j + 1}"] = qdot[:, j]
+        for k in range(len(self.task_names)):
+            cols[f"error_{k + 1}"] = self.error_norm[:, k]
+            cols[f"scale_{k + 1}"] = padded(self.scales)[:, k]
+        cols["step_time_us"] = np.append(self.step_time * 1e6, np.nan)
+        cols["failed"] = np.append(self.failed, False)
+        return pd.DataFrame(cols)
