@@ -95,3 +95,64 @@ def test_bad_strategy_output_is_reported():
         simulate(posture_case(), Fixed([np.nan] * 3))
     with pytest.raises(SimulationError, match="expected 3 finite values"):
         simulate(posture_case(), Fixed([0.0, 0.0]))
+
+
+class Spy(Strategy):
+    """Records the problems it is given and commands a fixed velocity."""
+
+    name = "spy"
+
+    def __init__(self, qdot):
+        self.qdot = np.asarray(qdot, dtype=float)
+        self.problems = []
+
+    def solve(self, problem):
+        self.problems.append(problem)
+        return StepResult(qdot=self.qdot, scales=np.arange(1.0, problem.num_tasks + 1))
+
+
+def test_tasks_of_equal_priority_form_one_level():
+    arm = PlanarArm([1.0, 1.0, 1.0])
+    t1 = make_task(arm, "orientation", name="a", link=1, target=1.0, gain=1.0)
+    t2 = make_task(arm, "orientation", name="b", link=2, target=0.5, gain=2.0)
+    t3 = make_task(arm, "posture", name="post", target=[-1.0, 0.0, 0.0], gain=1.0)
+    case = Case(id="c", robot=arm, q0=np.zeros(3), tasks=[t1, t2, t3], lower=-np.ones(3),
+                upper=np.ones(3), dt=1e-3, horizon=0.003, priorities=[1, 1, 2])  # fmt: skip
+    spy = Spy([-1.0, 0.0, 0.0])
+    trace = simulate(case, spy)
+    problem = spy.problems[0]
+    assert problem.num_tasks == 2 and problem.row_starts.tolist() == [0, 2, 5]
+    np.testing.assert_array_equal(problem.jacobians[0], [[1.0, 0.0, 0.0], [1.0, 1.0, 0.0]])
+    assert problem.names == ("a+b", "post") and problem.gains is None  # gains differ in a level
+    # scales are per level, reported per task; a and b share level 1
+    np.testing.assert_array_equal(trace.scales[0], [1.0, 1.0, 2.0])
+    rows = task_metrics(trace)
+    assert [r["priority"] for r in rows] == [1, 1, 2]
+    # qdot = [-1, 0, 0] raises both level-1 errors while the posture's falls: an inversion for
+    # each level-1 task, and a's rise is not an inversion "against" b (same level)
+    assert rows[0]["inversion_steps"] == 3 and rows[1]["inversion_steps"] == 3
+    with pytest.raises(ValueError, match="priorities"):
+        Case(id="c", robot=arm, q0=np.zeros(3), tasks=[t1, t2, t3], lower=-np.ones(3),
+             upper=np.ones(3), dt=1e-3, horizon=0.003, priorities=[2, 1, 1])  # fmt: skip
+
+
+def test_per_step_box_is_applied_recorded_and_measured():
+    calls = []
+
+    def shrinking(q, lower, upper, dt):
+        calls.append(q.copy())
+        scale = 1.0 / (1 + len(calls))
+        return lower * scale, upper * scale
+
+    case = posture_case(limit=1.0, steps=4)
+    case.step_box = shrinking
+    spy = Spy([0.4, 0.0, 0.0])
+    trace = simulate(case, spy)
+    assert len(calls) == 4
+    np.testing.assert_allclose([p.upper[0] for p in spy.problems], [1 / 2, 1 / 3, 1 / 4, 1 / 5])
+    assert trace.upper.shape == (4, 3)
+    np.testing.assert_allclose(calls[1], [0.4e-3, 0.0, 0.0])  # the box sees each step's q
+    # 0.4 is inside the first two boxes and 0.4 - 1/4, 0.4 - 1/5 outside the last two
+    assert run_metrics(trace)["max_bound_violation"] == pytest.approx(0.2)
+    frame = trace.to_frame()
+    np.testing.assert_allclose(frame["qdot_max_1"].iloc[:4], [1 / 2, 1 / 3, 1 / 4, 1 / 5])

@@ -47,10 +47,11 @@ def task_metrics(trace: Trace, rise_tol: float = RISE_TOL) -> list[dict[str, obj
     rising = (trace.error_rate > guard) & active
     falling = trace.error_rate < -guard
     rows = []
-    p = len(trace.task_names)
+    prio = np.asarray(trace.priorities)
     for k, name in enumerate(trace.task_names):
         idx = convergence_index(trace.error_norm[:, k], trace.tolerances[k])
-        lower_falls = falling[:, k + 1 :].any(axis=1) if k + 1 < p else np.zeros(len(rising), bool)
+        lower = prio > prio[k]
+        lower_falls = falling[:, lower].any(axis=1) if lower.any() else np.zeros(len(rising), bool)
         angles = trace.direction_error[active[:, k], k]
         angles = angles[np.isfinite(angles)]
         rows.append(
@@ -58,7 +59,7 @@ def task_metrics(trace: Trace, rise_tol: float = RISE_TOL) -> list[dict[str, obj
                 "case": trace.case_id,
                 "strategy": trace.strategy,
                 "task": name,
-                "priority": k + 1,
+                "priority": int(prio[k]),
                 "converged": idx is not None,
                 "convergence_time": float(trace.t[idx]) if idx is not None else np.nan,
                 "final_error": float(trace.error_norm[-1, k]),

@@ -2,12 +2,17 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..errors import ScenarioError
 from ..robots.base import Robot
 from ..tasks.base import Task
+
+#: ``(q, lower, upper, dt) -> (lo, hi)``: the velocity box of one step at ``q``.
+StepBox = Callable[[np.ndarray, np.ndarray, np.ndarray, float], tuple[np.ndarray, np.ndarray]]
 
 
 @dataclass
@@ -33,6 +38,12 @@ class Case:
         Simulated time [s]; the run has ``round(horizon / dt)`` steps.
     params
         Parameters that generated the case (recorded so it can be rerun alone).
+    priorities
+        Priority level of each task, non-decreasing (1 = highest); tasks of equal level form one
+        level of the step problem (both feet of a humanoid). Default: one level per task.
+    step_box
+        ``step_box(q, lower, upper, dt) -> (lo, hi)``: the velocity box of the step at ``q``
+        (joint position limits folded into ``[lower, upper]``); None keeps ``[lower, upper]``.
     """
 
     id: str
@@ -44,6 +55,26 @@ class Case:
     dt: float
     horizon: float
     params: dict[str, object] = field(default_factory=dict)
+    priorities: list[int] = field(default_factory=list)
+    step_box: StepBox | None = None
+
+    def __post_init__(self) -> None:
+        if not self.priorities:
+            self.priorities = list(range(1, len(self.tasks) + 1))
+        if len(self.priorities) != len(self.tasks) or any(
+            b < a for a, b in zip(self.priorities, self.priorities[1:], strict=False)
+        ):
+            raise ScenarioError(
+                f"case {self.id!r}: priorities {self.priorities} must give each of the "
+                f"{len(self.tasks)} tasks a level, highest priority (smallest number) first"
+            )
+
+    def levels(self) -> list[list[int]]:
+        """Indices of the tasks of each priority level, highest level first."""
+        levels: dict[int, list[int]] = {}
+        for k, level in enumerate(self.priorities):
+            levels.setdefault(level, []).append(k)
+        return list(levels.values())
 
     @property
     def steps(self) -> int:
@@ -61,5 +92,6 @@ class Case:
             "upper": self.upper.tolist(),
             "dt": self.dt,
             "horizon": self.horizon,
+            **({"priorities": self.priorities} if len(self.levels()) < len(self.tasks) else {}),
             **({"params": self.params} if self.params else {}),
         }

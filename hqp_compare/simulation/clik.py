@@ -154,16 +154,20 @@ def simulate(case: Case, strategy: Strategy, label: str | None = None) -> Trace:
     starts = np.zeros(p + 1, dtype=np.int64)
     np.cumsum([task.dim for task in tasks], out=starts[1:])
     lay = _Layout(robot.nq, n, starts)
+    levels = case.levels()
+    level_of_task = np.repeat(np.arange(len(levels)), [len(ks) for ks in levels])
+    level_starts = starts[[ks[0] for ks in levels] + [p]]
     M = lay.M
     H = np.zeros((N + 1, lay.width))
     H[0, lay.q] = case.q0
-    scales = np.full((N, p), np.nan)
+    scales = np.full((N, len(levels)), np.nan)
     step_time = np.empty(N)
     total_time = np.empty(N)
     failed = np.zeros(N, dtype=bool)
     messages: list[str] = []
-    gains = tuple(task.gain for task in tasks)
-    names = tuple(task.name for task in tasks)
+    names = tuple("+".join(tasks[k].name for k in ks) for ks in levels)
+    level_gains = [{tasks[k].gain for k in ks} for ks in levels]
+    gains = tuple(g.pop() for g in level_gains) if all(len(g) == 1 for g in level_gains) else None
     fused = _fused_parameters(case, lay, N) if compiled.get_backend() == "numba" else None
     if fused is not None:
         advance, (fpar, ipar) = compiled.clik_step, fused
@@ -171,6 +175,8 @@ def simulate(case: Case, strategy: Strategy, label: str | None = None) -> Trace:
         advance, fpar, ipar = _python_step(case, lay, N), None, None
     lower = np.ascontiguousarray(case.lower, dtype=float)
     upper = np.ascontiguousarray(case.upper, dtype=float)
+    step_box = case.step_box
+    boxes = np.empty((2, N, n)) if step_box is not None else None
     new_problem = StepProblem._from_stacked
     cq, cv, ce = lay.q, lay.v, lay.e
     shape = (n,)
@@ -192,8 +198,12 @@ def simulate(case: Case, strategy: Strategy, label: str | None = None) -> Trace:
             if i == N:
                 break
             row = H[i]
-            problem = new_problem(Jnew, row[cv], starts, lower, upper, row[cq], dt, row[ce], gains,
-                                  names)  # fmt: skip
+            lo, hi = lower, upper
+            if boxes is not None:
+                lo, hi = step_box(row[cq], lower, upper, dt)
+                boxes[0, i], boxes[1, i] = lo, hi
+            problem = new_problem(Jnew, row[cv], level_starts, lo, hi, row[cq], dt, row[ce],
+                                  gains, names)  # fmt: skip
             start = clock()
             try:
                 result = solve(problem)
@@ -221,11 +231,14 @@ def simulate(case: Case, strategy: Strategy, label: str | None = None) -> Trace:
             now = clock()
             total_time[i] = now - step_start
             step_start = now
-    return _trace(case, label, lay, H, scales, step_time, total_time, failed, messages)
+    box = (lower, upper) if boxes is None else (boxes[0], boxes[1])
+    return _trace(case, label, lay, H, scales[:, level_of_task], box, step_time, total_time,
+                  failed, messages)  # fmt: skip
 
 
-def _trace(case, label, lay, H, scales, step_time, total_time, failed, messages) -> Trace:
-    """The trace of a run from its history ``H`` (vectorised per-step metrics)."""
+def _trace(case, label, lay, H, scales, box, step_time, total_time, failed, messages) -> Trace:
+    """The trace of a run from its history ``H`` (vectorised per-step metrics); ``scales``
+    per task, ``box`` the constant ``(lower, upper)`` or the per-step ``(N, nv)`` ones."""
     N, p = H.shape[0] - 1, len(case.tasks)
     E, V, JU = H[:, lay.e], H[:N, lay.v], H[:N, lay.ju]
     error_norm = np.empty((N + 1, p))
@@ -247,8 +260,9 @@ def _trace(case, label, lay, H, scales, step_time, total_time, failed, messages)
         strategy=label,
         task_names=[task.name for task in case.tasks],
         tolerances=np.array([task.tolerance for task in case.tasks]),
-        lower=case.lower,
-        upper=case.upper,
+        priorities=list(case.priorities),
+        lower=box[0],
+        upper=box[1],
         t=case.dt * np.arange(N + 1),
         q=H[:, lay.q].copy(),
         qdot=H[:N, lay.qdot].copy(),

@@ -14,6 +14,11 @@ class Trace:
 
     Attributes
     ----------
+    priorities
+        Priority level of each task (1 = highest; tasks of one level share it).
+    lower, upper
+        The joint-velocity box: shape ``(nv,)`` when constant, ``(N, nv)`` when it changes at
+        every step (position limits folded in).
     t
         Sample times [s], shape ``(N + 1,)``.
     q
@@ -30,7 +35,8 @@ class Trace:
     direction_error
         Angle [rad] between ``J_k qdot`` and ``v_k``, shape ``(N, p)``; NaN where either is 0.
     scales
-        Strategy scale factors, shape ``(N, p)``; NaN when the strategy has none.
+        Strategy scale factors of each task's level, shape ``(N, p)``; NaN when the strategy
+        has none.
     step_time
         Wall time [s] of ``strategy.solve`` alone, shape ``(N,)``.
     total_time
@@ -45,6 +51,7 @@ class Trace:
     case_id: str
     strategy: str
     task_names: list[str]
+    priorities: list[int]
     tolerances: np.ndarray
     lower: np.ndarray
     upper: np.ndarray
@@ -85,6 +92,10 @@ class Trace:
         for k in range(len(self.task_names)):
             cols[f"error_{k + 1}"] = self.error_norm[:, k]
             cols[f"scale_{k + 1}"] = padded(self.scales)[:, k]
+        if self.lower.ndim == 2:  # a box that changes at every step
+            for j in range(nv):
+                cols[f"qdot_min_{j + 1}"] = padded(self.lower)[:, j]
+                cols[f"qdot_max_{j + 1}"] = padded(self.upper)[:, j]
         cols["step_time_us"] = np.append(self.step_time * 1e6, np.nan)
         cols["failed"] = np.append(self.failed, False)
         return pd.DataFrame(cols)
