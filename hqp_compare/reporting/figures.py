@@ -4,13 +4,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
+import pandas as pd
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import pandas as pd  # noqa: E402
-
-from ..storage import atomic_write  # noqa: E402
+from ..storage import atomic_write
 
 
 def _columns(frame: pd.DataFrame, prefix: str) -> list[str]:
@@ -21,8 +18,8 @@ def _columns(frame: pd.DataFrame, prefix: str) -> list[str]:
 def _grid(count: int, title: str, ylabel: str):
     cols = min(count, 3)
     rows = -(-count // cols)
-    fig, axes = plt.subplots(rows, cols, figsize=(4.6 * cols, 3.2 * rows), squeeze=False,
-                             sharex=True)  # fmt: skip
+    fig = Figure(figsize=(4.6 * cols, 3.2 * rows))
+    axes = fig.subplots(rows, cols, squeeze=False, sharex=True)
     fig.suptitle(title)
     for ax in axes.flat[count:]:
         ax.set_visible(False)
@@ -96,5 +93,4 @@ def plot_paper_figures(
 def _save(fig, path: Path) -> Path:
     fig.tight_layout()
     atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
-    plt.close(fig)
     return path

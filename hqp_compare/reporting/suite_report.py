@@ -20,17 +20,14 @@ from collections.abc import Mapping
 from functools import partial
 from pathlib import Path
 
-import matplotlib
+import numpy as np
+import pandas as pd
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
-
-from ..metrics.aggregate import SHIFT, aggregate, performance_profile  # noqa: E402
-from ..storage import atomic_write, atomic_write_text  # noqa: E402
-from .figures import _save  # noqa: E402
-from .markdown import header_lines, markdown_table  # noqa: E402
+from ..metrics.aggregate import SHIFT, aggregate, performance_profile
+from ..storage import atomic_write, atomic_write_text
+from .figures import _save
+from .markdown import header_lines, markdown_table
 
 #: Columns of the two per-level sections of the report.
 SUCCESS_COLUMNS = ["priority", "strategy", "runs", "success_rate", "t_median_s", "t_p90_s",
@@ -42,7 +39,8 @@ BEHAVIOUR_COLUMNS = ["priority", "strategy", "rise_rate", "rise_steps_mean", "in
 def _panels(count: int, title: str, width: float = 4.8, height: float = 3.4):
     cols = min(count, 2)
     rows = -(-count // cols)
-    fig, axes = plt.subplots(rows, cols, figsize=(width * cols, height * rows), squeeze=False)
+    fig = Figure(figsize=(width * cols, height * rows))
+    axes = fig.subplots(rows, cols, squeeze=False)
     fig.suptitle(title)
     for ax in axes.flat[count:]:
         ax.set_visible(False)
@@ -94,7 +92,8 @@ def plot_suite_figures(
         ax.grid(alpha=0.3, axis="y")
     written.append(_save(fig, out / "convergence_time_box.png"))
 
-    fig, ax = plt.subplots(figsize=(max(4.8, 1.0 * len(strategies) + 2), 3.6))
+    fig = Figure(figsize=(max(4.8, 1.0 * len(strategies) + 2), 3.6))
+    ax = fig.subplots()
     data = [runs.loc[runs["strategy"] == s, "step_time_median_us"].dropna().to_numpy()
             for s in strategies]  # fmt: skip
     ax.boxplot([d if d.size else [np.nan] for d in data], showfliers=True)
