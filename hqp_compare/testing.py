@@ -46,8 +46,7 @@ problems (degenerate ones are always all used): lower it for slow strategies.
 from __future__ import annotations
 
 import inspect
-from collections.abc import Callable, Iterable, Iterator, Sequence
-from contextlib import contextmanager
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -55,6 +54,7 @@ import numpy as np
 from .errors import ContractError, StrategyError, UsageError
 from .problem import StepProblem, StepResult
 from .strategies.base import Strategy
+from .strategies.registry import isolated_registry
 
 __all__ = [
     "DEFAULT_BUDGET",
@@ -972,19 +972,3 @@ def run_contract(
     """
     names = None if case is None else [case.name if isinstance(case, ContractCase) else case]
     return check_strategy(strategy, budget=budget, seed=seed, checks=names, **params)
-
-
-# -- registry isolation ----------------------------------------------------------------------
-
-
-@contextmanager
-def isolated_registry() -> Iterator[None]:
-    """Restore the strategy registry on exit: classes registered, plugins loaded or failed
-    inside the block are forgotten. For tests that register strategies or fake plugins."""
-    from .strategies import registry
-
-    state = registry._snapshot()
-    try:
-        yield
-    finally:
-        registry._restore(state)

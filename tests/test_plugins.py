@@ -31,11 +31,12 @@ from hqp_compare.strategies.registry import (
     StrategyError,
     available_strategies,
     get_strategy,
+    isolated_registry,
     plugin_errors,
     register_strategy,
     strategy_class,
 )
-from hqp_compare.testing import check_strategy, isolated_registry
+from hqp_compare.testing import check_strategy
 
 if sys.version_info >= (3, 11):
     import tomllib

@@ -17,6 +17,8 @@ A strategy can also be named ad hoc, without packaging, as ``path/to/file.py:Cla
 relative path is relative to the working directory) or ``package.module:ClassName`` (found on
 ``sys.path``, then in the working directory). Such specs are plain strings, so they resolve the
 same way in the spawned worker processes of :mod:`hqp_compare.runner`.
+
+Tests that change the registry do so inside :func:`isolated_registry`, which restores it.
 """
 
 from __future__ import annotations
@@ -30,6 +32,8 @@ import os
 import re
 import sys
 import warnings
+from collections.abc import Iterator
+from contextlib import contextmanager
 from importlib.metadata import EntryPoint, entry_points
 from pathlib import Path
 
@@ -173,24 +177,26 @@ def refresh_plugins() -> None:
     importlib.invalidate_caches()  # also clears importlib.metadata's directory caches
 
 
-def _snapshot() -> tuple:
-    """The registry's whole state (see :func:`hqp_compare.testing.isolated_registry`)."""
-    return (dict(_REGISTRY), set(_PLUGIN_NAMES), dict(_PLUGIN_ERRORS), set(_TRIED),
-            _all_plugins_loaded)  # fmt: skip
-
-
-def _restore(state: tuple) -> None:
+@contextmanager
+def isolated_registry() -> Iterator[None]:
+    """Restore the registry's whole state on exit, for tests that register strategies or fake
+    plugins: classes registered and plugins loaded (or failed) inside the block are forgotten,
+    and plugins forgotten there (:func:`refresh_plugins`) come back."""
     global _all_plugins_loaded
-    registry, names, errors, tried, loaded = state
-    _REGISTRY.clear()
-    _REGISTRY.update(registry)
-    _PLUGIN_NAMES.clear()
-    _PLUGIN_NAMES.update(names)
-    _PLUGIN_ERRORS.clear()
-    _PLUGIN_ERRORS.update(errors)
-    _TRIED.clear()
-    _TRIED.update(tried)
-    _all_plugins_loaded = loaded
+    registry, names, errors = dict(_REGISTRY), set(_PLUGIN_NAMES), dict(_PLUGIN_ERRORS)
+    tried, loaded = set(_TRIED), _all_plugins_loaded
+    try:
+        yield
+    finally:
+        _REGISTRY.clear()
+        _REGISTRY.update(registry)
+        _PLUGIN_NAMES.clear()
+        _PLUGIN_NAMES.update(names)
+        _PLUGIN_ERRORS.clear()
+        _PLUGIN_ERRORS.update(errors)
+        _TRIED.clear()
+        _TRIED.update(tried)
+        _all_plugins_loaded = loaded
 
 
 def plugin_errors() -> dict[str, str]:
