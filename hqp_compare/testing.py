@@ -53,6 +53,12 @@ import numpy as np
 
 from .errors import ContractError, StrategyError, UsageError
 from .problem import StepProblem, StepResult
+from .problem_generators import (
+    degenerate_problems,
+    mixed_problem,
+    random_problems,
+    regulation_problem,
+)
 from .strategies.base import Strategy
 from .strategies.registry import isolated_registry
 
@@ -126,181 +132,22 @@ class ContractProblem:
         return f"problem {self.id!r} (n={self.problem.n}, task rows {dims}{note})"
 
 
-def _make(
-    jacobians: Sequence[np.ndarray],
-    velocities: Sequence[np.ndarray],
-    lower: np.ndarray | float,
-    upper: np.ndarray | float,
-    rng: np.random.Generator,
-) -> StepProblem:
-    """A full problem with context: ``v_k = gain_k e_k`` and a random configuration."""
-    n = np.shape(jacobians[0])[1]
-    gains = [float(g) for g in rng.uniform(1.0, 100.0, size=len(jacobians))]
-    velocities = [np.asarray(v, dtype=float) for v in velocities]
-    return StepProblem(
-        jacobians=[np.asarray(J, dtype=float) for J in jacobians],
-        velocities=velocities,
-        lower=lower,
-        upper=upper,
-        q=rng.uniform(-np.pi, np.pi, size=n),
-        dt=1e-3,
-        errors=[v / g for v, g in zip(velocities, gains, strict=True)],
-        gains=gains,
-        names=[f"task{k + 1}" for k in range(len(jacobians))],
-    )
-
-
-def _random_problem(rng: np.random.Generator) -> tuple[StepProblem, str]:
-    n = int(rng.integers(2, 9))
-    p = int(rng.integers(1, 4))
-    dims = [int(rng.integers(1, min(3, n) + 1)) for _ in range(p)]
-    jacobians = [rng.normal(size=(m, n)) for m in dims]
-    notes = []
-    if p >= 2 and rng.uniform() < 0.25:  # a posture task at the bottom, as in the scenarios
-        jacobians[-1] = np.eye(n)
-        dims[-1] = n
-        notes.append("posture task last")
-    speed = 10.0 ** rng.uniform(-1.0, 2.0)
-    velocities = [speed * rng.normal(size=m) for m in dims]
-    limit = 10.0 ** rng.uniform(-0.5, 1.5)
-    if rng.uniform() < 0.5:
-        lower = -limit * rng.uniform(0.2, 1.0, size=n)
-        upper = limit * rng.uniform(0.2, 1.0, size=n)
-        notes.append("asymmetric box")
-    else:
-        lower, upper = -limit * np.ones(n), limit * np.ones(n)
-    notes.append(f"|v| ~ {speed:.3g}, |bound| ~ {limit:.3g}")
-    return _make(jacobians, velocities, lower, upper, rng), ", ".join(notes)
-
-
-def random_problems(
-    budget: int = DEFAULT_BUDGET, seed: int = DEFAULT_SEED
-) -> list[ContractProblem]:
-    """``budget`` seeded random problems ``random-0 ..``: 2-8 joints, 1-3 tasks of 1-3 rows.
-
-    Task velocities span 0.1-100 and boxes 0.3-30 (half of them asymmetric), so most problems
-    violate the box unconstrained and many stacks have more rows than joints. Problem ``i``
-    depends only on ``(seed, i)``: a smaller budget gives a prefix of the same list.
-    """
-    out = []
-    for i in range(budget):
-        problem, note = _random_problem(np.random.default_rng([seed, i]))
-        out.append(ContractProblem(f"random-{i}", problem, note))
-    return out
-
-
-def degenerate_problems(seed: int = DEFAULT_SEED) -> list[ContractProblem]:
-    """Fixed hard cases; none may raise, and the outputs and bounds checks must hold on all."""
-    rng = np.random.default_rng([seed, 10**6])
-    out: list[ContractProblem] = []
-
-    def add(id: str, note: str, jacobians, velocities, lower=-10.0, upper=10.0) -> None:
-        out.append(ContractProblem(id, _make(jacobians, velocities, lower, upper, rng), note))
-
-    n = 6
-    J1, J2, J3 = rng.normal(size=(2, n)), rng.normal(size=(1, n)), rng.normal(size=(2, n))
-    add("zero-velocity", "every v_k = 0", [J1, J2, J3], [np.zeros(2), np.zeros(1), np.zeros(2)])
-    add("zero-velocity-one-task", "one task, v = 0", [J1], [np.zeros(2)])
-    add(
-        "zero-velocity-posture",
-        "v = 0 with a posture task",
-        [J1, np.eye(n)],
-        [np.zeros(2), np.zeros(n)],
-        lower=-rng.uniform(0.5, 2, n),
-        upper=rng.uniform(0.5, 2, n),
-    )
-    dup = np.vstack((J1[0], J1[0]))
-    add(
-        "rank-deficient-primary",
-        "J_1 has two equal rows, v_1 inconsistent",
-        [dup, J3],
-        [np.array([30.0, -20.0]), 30 * rng.normal(size=2)],
-    )
-    add(
-        "dependent-tasks",
-        "J_2 lies in the row space of J_1 and asks for something else",
-        [J1, np.array([[1.0, -2.0]]) @ J1],
-        [30 * rng.normal(size=2), np.array([50.0])],
-    )
-    add(
-        "zero-jacobian-secondary",
-        "J_2 = 0 with v_2 != 0",
-        [J1, np.zeros((2, n))],
-        [30 * rng.normal(size=2), np.array([5.0, -5.0])],
-    )
-    add(
-        "zero-jacobian-primary",
-        "J_1 = 0 with v_1 != 0",
-        [np.zeros((2, n)), J3],
-        [np.array([5.0, -5.0]), 30 * rng.normal(size=2)],
-    )
-    cols = [J.copy() for J in (J1, J2, J3)]
-    for J in cols:
-        J[:, [1, 4]] = 0.0
-    add(
-        "zero-columns",
-        "joints 1 and 4 move no task",
-        cols,
-        [30 * rng.normal(size=J.shape[0]) for J in cols],
-    )
-    add(
-        "tiny-velocity",
-        "|v| ~ 1e-10",
-        [J1, J2, J3],
-        [1e-10 * rng.normal(size=m) for m in (2, 1, 2)],
-    )
-    add("huge-velocity", "|v| ~ 1e6", [J1, J2, J3], [1e6 * rng.normal(size=m) for m in (2, 1, 2)])
-    add(
-        "huge-velocity-rank-deficient",
-        "|v| ~ 1e6, J_1 with equal rows",
-        [dup, J2],
-        [np.array([1e6, -1e6]), np.array([1e6])],
-    )
-    near = np.vstack((J1[0], J1[0] + 1e-7 * rng.normal(size=n)))
-    add(
-        "near-singular",
-        "rows of J_1 parallel to 1e-7",
-        [near, J3],
-        [30 * rng.normal(size=2), 30 * rng.normal(size=2)],
-    )
-    add(
-        "square-singular",
-        "2 joints, J_1 = [[1, 1], [1, 1]]",
-        [np.ones((2, 2)), np.eye(2)],
-        [np.array([3.0, 1.0]), np.array([1.0, -1.0])],
-        lower=-1.0,
-        upper=1.0,
-    )
-    add(
-        "one-joint",
-        "n = 1, a task 10x faster than the box",
-        [np.array([[2.0]])],
-        [np.array([100.0])],
-        lower=-5.0,
-        upper=5.0,
-    )
-    add(
-        "more-rows-than-joints",
-        "J_1 is 4 x 3",
-        [rng.normal(size=(4, 3)), rng.normal(size=(1, 3))],
-        [30 * rng.normal(size=4), np.array([10.0])],
-    )
-    add(
-        "tight-box",
-        "|bound| = 1e-6",
-        [J1, J2],
-        [30 * rng.normal(size=2), np.array([10.0])],
-        lower=-1e-6,
-        upper=1e-6,
-    )
-    return out
-
-
 def contract_problems(
     budget: int = DEFAULT_BUDGET, seed: int = DEFAULT_SEED
 ) -> list[ContractProblem]:
-    """The random problems followed by the degenerate ones: all the problems the suite solves."""
-    return random_problems(budget, seed) + degenerate_problems(seed)
+    """All the problems the suite solves: ``budget`` random ones, then the degenerate cases.
+
+    Random problem ``random-i`` is :func:`~hqp_compare.problem_generators.mixed_problem` drawn
+    from ``default_rng([seed, i])``: it depends only on ``(seed, i)``, so a smaller budget gives
+    a prefix of the same list. The degenerate cases are
+    :func:`~hqp_compare.problem_generators.degenerate_problems` of ``seed``.
+    """
+    out = []
+    for i in range(budget):
+        problem, note = mixed_problem(np.random.default_rng([seed, i]))
+        out.append(ContractProblem(f"random-{i}", problem, note))
+    out.extend(ContractProblem(c.name, c.problem, c.note) for c in degenerate_problems(seed))
+    return out
 
 
 def _trajectory(problem: StepProblem, steps: int, rng: np.random.Generator) -> list[StepProblem]:
@@ -311,7 +158,7 @@ def _trajectory(problem: StepProblem, steps: int, rng: np.random.Generator) -> l
         shrink = 1.0 - 0.15 * i
         jac = [J + 0.02 * i * d for J, d in zip(problem.jacobians, dJ, strict=True)]
         vel = [shrink * v for v in problem.velocities]
-        out.append(_make(jac, vel, problem.lower, problem.upper, rng))
+        out.append(regulation_problem(jac, vel, problem.lower, problem.upper, rng))
     return out
 
 

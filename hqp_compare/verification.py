@@ -8,9 +8,10 @@ and its *lexicographic gap* to the oracle is ``g_k = r_k(S) - r_k(oracle)``. The
 (``hqp``) has ``g_k ~ 0`` on every level; a strategy that sacrifices a higher level for a lower one
 (``weighted``) has ``g_1 > 0`` somewhere and possibly ``g_k < 0`` below; strategies that ignore
 the bounds (``unconstrained``) can have ``g_k < 0`` everywhere. :func:`verify` runs strategies and
-the oracle on seeded random problems (:func:`random_problems`, degenerate kinds included) and
-returns one row per strategy and level with the max and median gap; :func:`residual_table`
-returns the per-problem data behind it. The CLI verb ``hqp-compare verify`` prints the summary.
+the oracle on seeded random problems (:func:`~.problem_generators.random_problems`, degenerate
+kinds included) and returns one row per strategy and level with the max and median gap;
+:func:`residual_table` returns the per-problem data behind it. The CLI verb ``hqp-compare verify``
+prints the summary.
 """
 
 from __future__ import annotations
@@ -20,145 +21,13 @@ from collections.abc import Callable, Sequence
 import numpy as np
 import pandas as pd
 
-from .errors import ProblemError
 from .problem import StepProblem
+from .problem_generators import KINDS, random_problems
 from .strategies.base import Strategy
 from .strategies.registry import StrategyError, available_strategies, get_strategy
 
 #: Name of the oracle strategy.
 ORACLE = "hqp-cvxpy"
-
-#: Kinds of random problems, degenerate ones included (see :func:`random_step_problem`).
-KINDS = (
-    "generic",
-    "paper",
-    "rank_deficient",
-    "dependent",
-    "determined",
-    "zero_columns",
-    "zero_task",
-    "saturated",
-    "pinned",
-    "all_pinned",
-    "tiny",
-    "huge",
-    "shifted_box",
-)
-
-
-def planar_arm_problem(q: np.ndarray, bound: float = 10.0) -> StepProblem:
-    """The paper's step problem at configuration ``q`` (6 links of 1 m, tasks of 2, 1, 2 rows).
-
-    Tasks: end-effector position to ``[3, 2]`` (gain 50), orientation ``sum(q)`` to ``pi/6``
-    (gain 200, error wrapped to ``[-pi, pi)``), end of link 2 to ``[1, 1]`` (gain 100); bounds
-    ``+-bound`` [rad/s]. ``v_k = gain_k e_k`` (regulation).
-    """
-    q = np.asarray(q, dtype=float)
-    n = q.shape[0]
-    phi = np.cumsum(q)
-    c, s = np.cos(phi), np.sin(phi)
-
-    def point(link: int) -> tuple[np.ndarray, np.ndarray]:
-        pos = np.array([c[:link].sum(), s[:link].sum()])
-        J = np.zeros((2, n))
-        for i in range(link):
-            J[0, i] = -s[i:link].sum()
-            J[1, i] = c[i:link].sum()
-        return pos, J
-
-    p_ee, J_ee = point(n)
-    p_2, J_2 = point(2)
-    e_orient = (np.pi / 6 - phi[-1] + np.pi) % (2 * np.pi) - np.pi
-    return StepProblem(
-        jacobians=[J_ee, np.ones((1, n)), J_2],
-        velocities=[
-            50.0 * (np.array([3.0, 2.0]) - p_ee),
-            [200.0 * e_orient],
-            100.0 * (np.array([1.0, 1.0]) - p_2),
-        ],
-        lower=np.full(n, -bound),
-        upper=np.full(n, bound),
-        q=q,
-        names=["EE position", "EE orientation", "link-2 position"],
-    )
-
-
-def random_step_problem(rng: np.random.Generator, kind: str = "generic") -> StepProblem:
-    """One random step problem of the given ``kind`` (one of :data:`KINDS`).
-
-    ``generic``: ``n`` in 3..8 joints, 1..4 tasks of 1..3 rows, Gaussian Jacobians, velocities of
-    log-uniform size 1..300, bounds ``-U(0.5, 10) <= qdot <= U(0.5, 10)``: most problems saturate.
-    The other kinds modify it: ``paper`` (the planar arm at a random configuration),
-    ``rank_deficient`` (a task with linearly dependent rows), ``dependent`` (a task whose rows
-    combine higher tasks' rows), ``determined`` (the first tasks already have rank ``n``),
-    ``zero_columns`` (joints no task uses), ``zero_task`` (a task with ``J = 0``), ``saturated``
-    (velocities 1e3..1e4 times larger: every joint saturates), ``pinned`` (some joints with
-    ``lower == upper``), ``all_pinned`` (every joint), ``tiny`` (velocities ~1e-10), ``huge``
-    (~1e6), ``shifted_box`` (boxes that exclude zero).
-    """
-    if kind not in KINDS:
-        raise ProblemError(f"unknown problem kind {kind!r}; choose from {', '.join(KINDS)}")
-    if kind == "paper":
-        return planar_arm_problem(rng.uniform(-np.pi, np.pi, 6))
-    n = int(rng.integers(3, 9))
-    p = int(rng.integers(1, 5))
-    rows = [int(rng.integers(1, 4)) for _ in range(p)]
-    J = [rng.normal(size=(m, n)) * 10 ** rng.uniform(-0.5, 0.5) for m in rows]
-    v = [rng.normal(size=m) * 10 ** rng.uniform(0, 2.5) for m in rows]
-    lo = -rng.uniform(0.5, 10, n)
-    hi = rng.uniform(0.5, 10, n)
-    if kind == "rank_deficient":
-        k = int(rng.integers(p))
-        base = rng.normal(size=(1, n))
-        J[k] = rng.normal(size=(rows[k] + 1, 1)) @ base
-        v[k] = rng.normal(size=rows[k] + 1) * 50
-    elif kind == "dependent":
-        if p == 1:
-            J.append(rng.normal(size=(2, 1)) @ J[0][:1])
-            v.append(rng.normal(size=2) * 50)
-        else:
-            k = int(rng.integers(1, p))
-            J[k] = rng.normal(size=(J[k].shape[0], J[0].shape[0])) @ J[0]
-    elif kind == "determined":
-        J.insert(0, rng.normal(size=(n, n)))
-        v.insert(0, rng.normal(size=n) * 20)
-        J.append(rng.normal(size=(2, n)))
-        v.append(rng.normal(size=2) * 20)
-    elif kind == "zero_columns":
-        cols = rng.choice(n, size=int(rng.integers(1, n)), replace=False)
-        for Jk in J:
-            Jk[:, cols] = 0.0
-    elif kind == "zero_task":
-        k = int(rng.integers(len(J)))
-        J[k] = np.zeros_like(J[k])
-    elif kind == "saturated":
-        v = [vk * 10 ** rng.uniform(3, 4) for vk in v]
-    elif kind in ("pinned", "all_pinned"):
-        pinned = np.ones(n, bool) if kind == "all_pinned" else rng.random(n) < 0.4
-        value = rng.uniform(-2, 2, n)
-        lo = np.where(pinned, value, lo)
-        hi = np.where(pinned, value, hi)
-    elif kind == "tiny":
-        v = [rng.normal(size=vk.shape) * 1e-10 for vk in v]
-    elif kind == "huge":
-        v = [rng.normal(size=vk.shape) * 1e6 for vk in v]
-    elif kind == "shifted_box":
-        shift = rng.uniform(-8, 8, n) * (rng.random(n) < 0.5)
-        width = rng.uniform(0.5, 5, n)
-        lo = np.where(shift != 0, shift, lo)
-        hi = np.where(shift != 0, shift + width, hi)
-    return StepProblem(jacobians=J, velocities=v, lower=lo, upper=hi)
-
-
-def random_problems(
-    count: int, seed: int = 0, kinds: Sequence[str] = KINDS
-) -> list[tuple[str, StepProblem]]:
-    """``count`` seeded problems ``(kind, problem)``, the kinds taken in turn."""
-    if count < 1:
-        raise ProblemError(f"count must be >= 1, got {count}")
-    rng = np.random.default_rng(seed)
-    return [(kinds[i % len(kinds)], random_step_problem(rng, kinds[i % len(kinds)]))
-            for i in range(count)]  # fmt: skip
 
 
 def task_residuals(problem: StepProblem, qdot: np.ndarray) -> np.ndarray:
@@ -330,13 +199,14 @@ def verify(
         Registry names (or ``file.py:Class`` specs), each built with default parameters; default
         every registered strategy except the oracle itself.
     problems
-        Number of random problems (:func:`random_problems`, kinds in turn).
+        Number of random problems (:func:`~.problem_generators.random_problems`, kinds in
+        turn).
     seed
         Seed of the problems.
     oracle
         Name of the reference strategy (default ``"hqp-cvxpy"``).
     kinds
-        Problem kinds to use (default all of :data:`KINDS`).
+        Problem kinds to use (default all of :data:`~.problem_generators.KINDS`).
     tolerance
         Relative gap above which a level counts as different (``first_worse``/``first_better``).
     progress

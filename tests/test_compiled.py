@@ -15,13 +15,14 @@ import textwrap
 
 import numpy as np
 import pytest
-from conftest import PAPER, ROOT, random_problem
+from conftest import PAPER, ROOT
 from test_sns import _degenerate_cases, lp_problem, planted_problem
 
 from hqp_compare import StepProblem, compiled, get_strategy, linalg
 from hqp_compare.benchmark import scaling_case
 from hqp_compare.kinematics import PlanarArm, make_task
 from hqp_compare.kinematics.tasks import PointPosition
+from hqp_compare.problem_generators import random_stack as random_problem
 from hqp_compare.scenario import load_scenario
 from hqp_compare.simulation import Case, simulate
 from hqp_compare.simulation.clik import _fused_parameters, _Layout

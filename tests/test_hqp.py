@@ -16,16 +16,11 @@ import pytest
 from conftest import PAPER
 
 from hqp_compare import StepProblem, StrategyError, get_strategy
+from hqp_compare.problem_generators import KINDS, random_problems
 from hqp_compare.strategies import qp_backends
 from hqp_compare.strategies.hqp import HQP
 from hqp_compare.strategies.qp_backends import installed_solvers
-from hqp_compare.verification import (
-    KINDS,
-    lexicographic_verdicts,
-    random_problems,
-    residual_table,
-    task_residuals,
-)
+from hqp_compare.verification import lexicographic_verdicts, residual_table, task_residuals
 
 TOL = 1e-6  # relative to 1 + residual
 PERSISTENT = [s for s in ("daqp", "proxqp", "osqp") if s in installed_solvers()]

@@ -8,14 +8,8 @@ import pytest
 
 from hqp_compare import StrategyError
 from hqp_compare.cli import main
-from hqp_compare.verification import (
-    KINDS,
-    lexicographic_verdicts,
-    random_problems,
-    random_step_problem,
-    summarize_gaps,
-    verify,
-)
+from hqp_compare.problem_generators import KINDS, random_problem, random_problems
+from hqp_compare.verification import lexicographic_verdicts, summarize_gaps, verify
 
 COLUMNS = [
     "strategy", "level", "problems", "max_gap", "median_gap", "first_worse", "first_better",
@@ -42,7 +36,7 @@ def test_random_problems_are_seeded_and_cover_every_kind():
     for (_, p), (_, q) in zip(a, b, strict=True):
         assert all(np.array_equal(x, y) for x, y in zip(p.jacobians, q.jacobians, strict=True))
     with pytest.raises(ValueError, match="unknown problem kind"):
-        random_step_problem(np.random.default_rng(0), "nonsense")
+        random_problem(np.random.default_rng(0), "nonsense")
 
 
 def test_verdicts_stop_at_the_first_differing_level():

@@ -3,9 +3,9 @@
 import cvxpy as cp
 import numpy as np
 import pytest
-from conftest import random_problem
 
 from hqp_compare import StepProblem, get_strategy
+from hqp_compare.problem_generators import random_stack as random_problem
 from hqp_compare.strategies.projection import roundoff_slack, task_contributions
 
 LIMITED = ["clip", "uniform", "alpha", "hqp"]
