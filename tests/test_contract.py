@@ -3,8 +3,12 @@ catches deliberately broken strategies."""
 
 from __future__ import annotations
 
+import subprocess
+import sys
+
 import numpy as np
 import pytest
+from conftest import ROOT
 
 from hqp_compare import StepProblem, StepResult, Strategy
 from hqp_compare.strategies import available_strategies, strategy_class
@@ -229,3 +233,8 @@ def test_contract_problems_are_seeded_and_prefix_stable():
     )
     ids = [p.id for p in a]
     assert len(set(ids)) == len(ids) and "zero-columns" in ids and "huge-velocity" in ids
+
+
+def test_importing_the_kit_does_not_import_pytest():
+    code = "import sys, hqp_compare.testing; assert 'pytest' not in sys.modules"
+    subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT)
