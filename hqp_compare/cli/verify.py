@@ -10,7 +10,8 @@ from . import CLIError
 
 
 def add_parser(sub) -> None:
-    from ..verification import GAP_TOL, KINDS, ORACLE
+    from ..problem_generators import KINDS
+    from ..verification import GAP_TOL, ORACLE
 
     p = sub.add_parser(
         "verify",
@@ -38,7 +39,8 @@ def add_parser(sub) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from ..reporting import markdown_table
-    from ..verification import KINDS, verify
+    from ..problem_generators import KINDS
+    from ..verification import verify
 
     if args.problems < 1:
         raise CLIError(f"--problems must be >= 1, got {args.problems}")
