@@ -38,8 +38,8 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..reporting import markdown_table
     from ..problem_generators import KINDS
+    from ..reporting import markdown_table
     from ..verification import verify
 
     if args.problems < 1:
