@@ -35,7 +35,7 @@ def run(args: argparse.Namespace) -> int:
     from ..reporting import build_manifest, markdown_table, write_manifest
     from ..reporting.manifest import machine, package_versions
     from ..scenario import load_scenario
-    from ..storage import atomic_write, atomic_write_text
+    from ..storage import atomic_write, atomic_write_text, writable_folder
     from ..strategies import available_strategies
 
     if args.steps < 10 or args.warmup < 0:
@@ -49,6 +49,8 @@ def run(args: argparse.Namespace) -> int:
     names = (args.strategies.split(",") if args.strategies
              else [s for s in available_strategies() if s not in ORACLES])  # fmt: skip
     paper = load_scenario(args.scenario).cases[0]
+    if args.out:
+        writable_folder(args.out)  # before the timings, not after
 
     def progress(case: str, name: str) -> None:
         print(f"  timing {name} on {case} ...", file=sys.stderr, flush=True)
@@ -73,7 +75,6 @@ def run(args: argparse.Namespace) -> int:
     text = "\n\n".join(f"## {title}\n\n{markdown_table(frame, '.1f')}" for title, frame in sections)
     print(header + "\n\n" + text)
     if args.out:
-        args.out.mkdir(parents=True, exist_ok=True)
         atomic_write(args.out / "bench.csv", lambda tmp: table.to_csv(tmp, index=False))
         atomic_write(args.out / "growth.csv", lambda tmp: growth.to_csv(tmp, index=False))
         atomic_write_text(args.out / "bench.md", f"# hqp_compare benchmark\n\n{header}\n\n{text}\n")

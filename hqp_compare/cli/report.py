@@ -8,6 +8,7 @@ reproduces its output; on a folder whose run was interrupted it reports what is 
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from . import CLIError
@@ -34,16 +35,24 @@ def add_parser(sub) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from ..reporting.folder_report import read_manifest, write_results
+    from ..storage import FolderLock, writable_folder
 
     out: Path = args.results
+    if out.exists() and not out.is_dir():
+        raise CLIError(f"{out} is not a folder: give a results folder written by 'hqp-compare run'")
     if not out.is_dir():
         raise CLIError(f"{out}: no such results folder")
     if not args.shift_ms >= 0:
         raise CLIError(f"--shift-ms must be >= 0, got {args.shift_ms}")
     manifest = read_manifest(out)
+    writable_folder(out, what="results folder")
     traces = (out / "traces").is_dir()
-    tasks, runs, _ = write_results(
-        out, manifest, traces=traces, shift=args.shift_ms / 1e3, figures=not args.no_figures
-    )
-    print(f"{len(runs)} run(s), {tasks['case'].nunique()} case(s) -> {out / 'report.md'}")
+    with FolderLock(out):
+        report = write_results(
+            out, manifest, traces=traces, shift=args.shift_ms / 1e3, figures=not args.no_figures
+        )
+    for message in report.broken:
+        print(f"hqp-compare report: warning: {message} (left out)", file=sys.stderr)
+    print(f"{len(report.runs)} run(s), {report.tasks['case'].nunique()} case(s) -> "
+          f"{out / 'report.md'}")  # fmt: skip
     return 0

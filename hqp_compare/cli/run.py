@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import shlex
+import sys
 from pathlib import Path
 
 import pandas as pd
@@ -63,26 +64,12 @@ def parse_strategy_arg(text: str):
     return StrategySpec(label=words[0], name=words[0], params=params)
 
 
-def _check_resume(out: Path, summary: dict) -> None:
-    manifest = out / "manifest.json"
-    if not manifest.is_file():
-        return
-    old = json.loads(manifest.read_text()).get("scenario") or {}
-    for key in ("sha256", "seed", "cases"):
-        if old.get(key) != summary.get(key):
-            raise CLIError(
-                f"{out} holds results of another scenario or suite size ({key}: "
-                f"{old.get(key)!r} there, {summary.get(key)!r} now); use another --out "
-                "or delete the folder"
-            )
-
-
 def run(args: argparse.Namespace) -> int:
     from ..reporting import build_manifest, write_manifest
     from ..reporting.folder_report import write_results
     from ..runner import run_scenario
     from ..scenario import load_scenario, scenario_summary
-    from ..storage import ResultStore
+    from ..storage import FolderLock, ResultStore, writable_folder
 
     if args.jobs is not None and args.jobs < 1:
         raise CLIError(f"--jobs must be >= 1, got {args.jobs}")
@@ -98,20 +85,26 @@ def run(args: argparse.Namespace) -> int:
         selected += [spec.label for spec in added]
     single = len(scenario.cases) == 1
     keep_traces = single if args.traces is None else args.traces
-    out: Path = args.out
+    out = writable_folder(args.out)
     summary = scenario_summary(scenario)
-    _check_resume(out, summary)
-    out.mkdir(parents=True, exist_ok=True)
-    manifest = build_manifest(summary, jobs=args.jobs, traces=keep_traces,
-                              strategies_selected=selected, cases_selected=args.case)  # fmt: skip
-    write_manifest(out, manifest)
-    if scenario.seed is not None or not single:  # what each case is, to rerun or study it
-        ResultStore(out).save_cases(scenario.cases)
-    record = run_scenario(
-        scenario, out, jobs=args.jobs, rerun=args.rerun, strategies=selected,
-        case_ids=args.case, keep_traces=keep_traces, progress=not args.no_progress,
-    )  # fmt: skip
-    tasks, runs, agg = write_results(out, manifest, traces=keep_traces)
+    with FolderLock(out):
+        store = ResultStore(out, scenario=scenario.sha256)
+        store.check_resume(summary)
+        store.remove_temporaries()
+        manifest = build_manifest(summary, jobs=args.jobs, traces=keep_traces,
+                                  strategies_selected=selected,
+                                  cases_selected=args.case)  # fmt: skip
+        write_manifest(out, manifest)
+        if scenario.seed is not None or not single:  # what each case is, to rerun or study it
+            store.save_cases(scenario.cases)
+        record = run_scenario(
+            scenario, out, jobs=args.jobs, rerun=args.rerun, strategies=selected,
+            case_ids=args.case, keep_traces=keep_traces, progress=not args.no_progress,
+        )  # fmt: skip
+        report = write_results(out, manifest, traces=keep_traces)
+    tasks, runs, agg = report.tasks, report.runs, report.aggregates
+    for message in report.broken:
+        print(f"hqp-compare run: warning: {message} (left out)", file=sys.stderr)
     print(
         f"{record.done} run(s) done, {record.skipped} already saved, {record.failed} failed, "
         f"in {record.wall_time:.1f} s -> {out}"

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from functools import partial
 from pathlib import Path
 
 from . import CLIError
@@ -40,12 +41,17 @@ def add_parser(sub) -> None:
 def run(args: argparse.Namespace) -> int:
     from ..problem_generators import KINDS
     from ..reporting import markdown_table
+    from ..storage import atomic_write, writable_file
     from ..verification import verify
 
     if args.problems < 1:
         raise CLIError(f"--problems must be >= 1, got {args.problems}")
     if not args.tolerance > 0:
         raise CLIError(f"--tolerance must be > 0, got {args.tolerance}")
+    if args.seed < 0:
+        raise CLIError(f"--seed must be an integer >= 0, got {args.seed}")
+    if args.csv:
+        writable_file(args.csv, "--csv")  # before the solves, not after
     names = [s for s in args.strategies.split(",") if s] if args.strategies else None
     kinds = [k for k in args.kinds.split(",") if k] if args.kinds else list(KINDS)
     unknown = [k for k in kinds if k not in KINDS]
@@ -61,6 +67,5 @@ def run(args: argparse.Namespace) -> int:
           f"(seed {args.seed}); gap = residual - oracle residual, per level\n")  # fmt: skip
     print(markdown_table(table, ".3g"))
     if args.csv:
-        args.csv.parent.mkdir(parents=True, exist_ok=True)
-        table.to_csv(args.csv, index=False)
+        atomic_write(args.csv, partial(table.to_csv, index=False))
     return 0

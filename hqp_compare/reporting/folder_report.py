@@ -4,7 +4,7 @@ aggregates of :mod:`.suite_report`)."""
 
 from __future__ import annotations
 
-import json
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import pandas as pd
@@ -18,41 +18,60 @@ from .markdown import write_run_report
 from .suite_report import write_suite_report
 
 
+@dataclass
+class FolderReport:
+    """What :func:`write_results` wrote: the tables, the suite aggregates (None for a single
+    case) and one message per broken run record left out."""
+
+    tasks: pd.DataFrame
+    runs: pd.DataFrame
+    aggregates: dict[str, pd.DataFrame] | None
+    broken: list[str] = field(default_factory=list)
+
+
 def read_manifest(out: Path) -> dict:
     """``out/manifest.json``; ResultsError if ``out`` is not a results folder."""
-    path = out / "manifest.json"
-    if not path.is_file():
+    manifest = ResultStore(out).manifest()
+    if manifest is None:
         raise ResultsError(f"{out} has no manifest.json: not a folder written by 'hqp-compare run'")
-    return json.loads(path.read_text())
+    return manifest
 
 
-def _tables(out: Path) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """The tables from ``out/runs`` or, when that folder was removed, from the CSV files."""
+def _tables(store: ResultStore) -> tuple[pd.DataFrame, pd.DataFrame, list[str]]:
+    """The tables from the run records or, when ``runs/`` was removed, from the CSV files;
+    and the messages of the broken records left out."""
+    out = store.root
     if (out / "runs").is_dir():
-        return ResultStore(out).tables()
+        records, broken = store.records()
+        return *ResultStore.tables_of(records), broken
     if (out / "tasks.csv").is_file() and (out / "runs.csv").is_file():
-        return read_table(out / "tasks.csv", TASK_SCHEMA), read_table(out / "runs.csv", RUN_SCHEMA)
+        return (
+            read_table(out / "tasks.csv", TASK_SCHEMA),
+            read_table(out / "runs.csv", RUN_SCHEMA),
+            [],
+        )
     raise ResultsError(f"{out} holds no results (no runs/ folder nor tasks.csv and runs.csv)")
 
 
 def write_results(
     out: Path, manifest: dict, *, traces: bool, shift: float | None = None, figures: bool = True
-) -> tuple[pd.DataFrame, pd.DataFrame, dict[str, pd.DataFrame] | None]:
-    """Write the tables and the report of ``out``; returns the tables and the suite aggregates.
+) -> FolderReport:
+    """Write the tables and the report of ``out``; returns what was written.
 
     A single-case folder gets ``report.md`` with both tables and the paper-style figures (when
     traces are saved); a multi-case folder gets the suite report
     (:func:`~hqp_compare.reporting.suite_report.write_suite_report`). With ``traces`` the saved
-    time histories are also gathered into ``traces.parquet``.
+    time histories are also gathered into ``traces.parquet``. Records that do not parse or
+    belong to another scenario are left out and named in :attr:`FolderReport.broken`.
     """
-    store = ResultStore(out)
-    tasks, runs = _tables(out)
+    scenario = manifest.get("scenario") or {}
+    store = ResultStore(out, scenario=scenario.get("sha256"))
+    tasks, runs, broken = _tables(store)
     atomic_write(out / "tasks.csv", lambda tmp: tasks.to_csv(tmp, index=False))
     atomic_write(out / "runs.csv", lambda tmp: runs.to_csv(tmp, index=False))
     frame = store.traces() if traces else pd.DataFrame()
     if not frame.empty:
         atomic_write(out / "traces.parquet", lambda tmp: frame.to_parquet(tmp, index=False))
-    scenario = manifest.get("scenario") or {}
     if scenario.get("cases") == 1:
         written: list[str] = []
         if figures and not frame.empty:
@@ -61,7 +80,7 @@ def write_results(
             paths = plot_paper_figures(frame, names, out / "figures")
             written = [str(p.relative_to(out)) for p in paths]
         write_run_report(out, tasks, runs, manifest, written)
-        return tasks, runs, None
+        return FolderReport(tasks, runs, None, broken)
     horizon = (scenario.get("settings") or {}).get("horizon")
     if not isinstance(horizon, (int, float)) or not horizon > 0:
         raise ResultsError(f"{out}/manifest.json gives no horizon (scenario.settings.horizon)")
@@ -69,4 +88,4 @@ def write_results(
     groups = {cid: p["targets"] for cid, p in store.case_params().items() if "targets" in p}
     agg = write_suite_report(out, tasks, runs, manifest, float(horizon), shift=shift,
                              groups=groups or None, figures=figures)  # fmt: skip
-    return tasks, runs, agg
+    return FolderReport(tasks, runs, agg, broken)

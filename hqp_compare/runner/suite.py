@@ -126,7 +126,7 @@ def run_scenario(
     keep_traces
         Also save every run's time history.
     """
-    store = ResultStore(out)
+    store = ResultStore(out, scenario=scenario.sha256)
     cases, specs = _select(scenario, strategies, case_ids)
     pairs = [(c, s) for c in cases for s in specs]
     todo = [(c, s) for c, s in pairs if rerun or not store.is_done(c.id, s.label)]

@@ -1,0 +1,43 @@
+"""Checks that an output folder or file can be written, before any work is done.
+
+Each failure is one :class:`~hqp_compare.errors.ResultsError` line naming the path, the cause
+(a file in the way, a read-only file system, no permission) and the fix.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+from ..errors import ResultsError
+
+
+def writable_folder(path: Path, what: str = "--out") -> Path:
+    """Create ``path`` (and its parents) if needed and check a file can be written in it."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise ResultsError(f"{what} {path} is a file, not a folder: give a folder path")
+    for parent in path.parents:
+        if parent.exists() and not parent.is_dir():
+            raise ResultsError(f"{what} {path} is under {parent}, which is a file: give a "
+                               "folder path")  # fmt: skip
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(dir=path, prefix=".write-probe.", suffix=".tmp")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise ResultsError(f"{what} {path} cannot be written ({exc.strerror or exc}): choose a "
+                           "writable folder") from None  # fmt: skip
+    return path
+
+
+def writable_file(path: Path, what: str) -> Path:
+    """Check that the file ``path`` can be written (its folder exists or is made, and is
+    writable; ``path`` is not a folder)."""
+    path = Path(path)
+    if path.is_dir():
+        raise ResultsError(f"{what} {path} is a folder: give a file path")
+    writable_folder(path.parent, what=f"{what} {path}: folder")
+    return path
