@@ -35,7 +35,12 @@ class ScenarioError(HqpCompareError, ValueError):
 
 
 class SimulationError(HqpCompareError, RuntimeError):
-    """A strategy returned something unusable (wrong shape, NaN) or raised during a run."""
+    """A strategy returned something unusable (wrong shape, NaN) or raised during a run;
+    ``step`` is the number of steps completed before (None when unknown)."""
+
+    def __init__(self, message: str, step: int | None = None) -> None:
+        super().__init__(message)
+        self.step = step
 
 
 class ResultsError(HqpCompareError, ValueError):

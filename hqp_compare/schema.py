@@ -50,10 +50,12 @@ RUN_SCHEMA: tuple[Column, ...] = (
     *KEY_COLUMNS,
     Column("status", "string", "'ok', or 'error' for a run that could not finish"),
     Column("steps", "int64", "control steps simulated"),
-    Column("max_bound_violation", "float64", "max distance of qdot outside the box"),
+    Column("max_bound_violation", "float64", "max distance of qdot outside each step's box"),
+    Column("contract_violation", "boolean", "the strategy claims respects_bounds and left the box"),
     Column("saturated_fraction", "float64", "share of steps with a joint at a bound"),
     Column("step_time_median_us", "float64", "median wall time of the strategy's step [us]"),
     Column("step_time_p99_us", "float64", "99th percentile of the strategy's step time [us]"),
+    Column("step_time_max_us", "float64", "longest strategy step [us] (a stall shows here)"),
     Column("failed_steps", "int64", "steps solved by the strategy's documented fallback"),
     Column("error", "string", "failure messages, '; '-separated (empty when none)"),
 )
@@ -61,6 +63,9 @@ RUN_SCHEMA: tuple[Column, ...] = (
 #: The column names, in table order.
 TASK_COLUMNS: list[str] = [c.name for c in TASK_SCHEMA]
 RUN_COLUMNS: list[str] = [c.name for c in RUN_SCHEMA]
+
+#: Columns of wall-clock measurements: they differ between two runs of the same scenario.
+TIMING_COLUMNS = [c.name for c in RUN_SCHEMA if c.name.startswith("step_time_")]
 
 #: Sort keys that make the tables stable under any execution order.
 TASK_SORT = ["case", "strategy", "priority"]

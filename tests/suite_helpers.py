@@ -5,12 +5,14 @@ workers load it too. It acts like ``clip``, appends the fingerprint ``round(sum(
 run it starts to a log file (a counter of computed runs, shared by processes), and misbehaves on
 the case whose fingerprint is ``fail_q0_sum``: ``mode="raise"`` raises RuntimeError,
 ``"interrupt"`` raises KeyboardInterrupt (as Ctrl-C would), ``"exit"`` kills its process
-(``os._exit``). With ``trigger`` it misbehaves only while that file exists.
+(``os._exit``), ``"hang"`` sleeps 60 s in its fourth step (a stalled plugin). With ``trigger``
+it misbehaves only while that file exists.
 """
 
 from __future__ import annotations
 
 import os
+import time
 from pathlib import Path
 
 from hqp_compare import StepProblem, StepResult, Strategy, get_strategy
@@ -105,14 +107,18 @@ class Probe(Strategy):
         mode: str = "raise",
         trigger: str = "",
     ) -> None:
-        if mode not in ("raise", "interrupt", "exit"):
-            raise ValueError(f"mode must be raise, interrupt or exit, got {mode!r}")
+        if mode not in ("raise", "interrupt", "exit", "hang"):
+            raise ValueError(f"mode must be raise, interrupt, exit or hang, got {mode!r}")
         self.log, self.fail, self.mode, self.trigger = log, fail_q0_sum, mode, trigger
         self.inner = get_strategy("clip")
         self.first = True
+        self.steps = 0
+        self.armed = False
 
     def reset(self) -> None:
         self.first = True
+        self.steps = 0
+        self.armed = False
 
     def solve(self, problem: StepProblem) -> StepResult:
         if self.first:
@@ -122,10 +128,14 @@ class Probe(Strategy):
                 with open(self.log, "a") as fh:
                     fh.write(f"{key!r}\n")
             armed = not self.trigger or Path(self.trigger).exists()
-            if armed and self.fail is not None and abs(key - self.fail) < 1e-9:
-                if self.mode == "raise":
-                    raise RuntimeError("probe failure on purpose")
-                if self.mode == "interrupt":
-                    raise KeyboardInterrupt
+            self.armed = armed and self.fail is not None and abs(key - self.fail) < 1e-9
+            if self.armed and self.mode == "raise":
+                raise RuntimeError("probe failure on purpose")
+            if self.armed and self.mode == "interrupt":
+                raise KeyboardInterrupt
+            if self.armed and self.mode == "exit":
                 os._exit(3)
+        if self.armed and self.mode == "hang" and self.steps == 3:
+            time.sleep(60)
+        self.steps += 1
         return self.inner.solve(problem)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import time
 
 import pandas as pd
 import pytest
@@ -11,9 +12,10 @@ from suite_helpers import PROBE, fingerprint, log_lines, strategies_toml, write_
 from hqp_compare.cli import main
 from hqp_compare.runner import run_scenario
 from hqp_compare.scenario import ScenarioError, load_scenario, scenario_summary
+from hqp_compare.schema import TIMING_COLUMNS
 from hqp_compare.storage import ResultStore
 
-TIMING = ["step_time_median_us", "step_time_p99_us"]
+TIMING = TIMING_COLUMNS
 
 
 def _tables(out) -> tuple[pd.DataFrame, pd.DataFrame]:
@@ -182,3 +184,42 @@ def test_manifest_records_seed_hash_versions_machine(tmp_path):
     # resuming into a folder of another seed is refused
     code = main(["run", str(path), "--out", str(out), "--seed", "12", "--no-progress"])
     assert code == 2
+
+
+def test_a_stalled_step_is_stopped_recorded_and_the_suite_goes_on(tmp_path):
+    path, log, trigger = _probe_suite(tmp_path, "hang", count=4)
+    trigger.touch()
+    start = time.monotonic()
+    record = run_scenario(load_scenario(path), tmp_path / "out", jobs=1, progress=False,
+                          step_timeout=1.0)  # fmt: skip
+    assert time.monotonic() - start < 40  # not the 60 s the plugin sleeps
+    assert record.done == 8 and record.failed == 1
+    runs = ResultStore(tmp_path / "out").tables()[1]
+    failed = runs[runs["status"] != "ok"]
+    assert failed[["case", "strategy"]].values.tolist() == [["r0003", "probe"]]
+    bad = failed.iloc[0]
+    assert "step 3 exceeded --step-timeout 1 s" in bad["error"]
+    assert bad["steps"] == 3  # the steps it ran before it stalled
+    ok = runs[runs["status"] == "ok"]
+    assert len(ok) == 7 and (ok["step_time_max_us"] < 1e6).all()
+
+
+def test_run_timeout_and_the_longest_step_is_recorded(tmp_path):
+    path, log, trigger = _probe_suite(tmp_path, "hang", count=4)
+    trigger.touch()
+    record = run_scenario(load_scenario(path), tmp_path / "out", jobs=2, progress=False,
+                          run_timeout=2.0)  # fmt: skip
+    assert record.failed == 1
+    runs = ResultStore(tmp_path / "out").tables()[1]
+    bad = runs[runs["status"] != "ok"].iloc[0]
+    assert "exceeded --run-timeout 2 s at step 3" in bad["error"]
+
+
+def test_jobs_1_dying_worker_names_the_run(tmp_path, capsys):
+    path, log, trigger = _probe_suite(tmp_path, "exit", count=4)
+    trigger.touch()
+    code = main(["run", str(path), "--out", str(tmp_path / "out"), "--jobs", "1",
+                 "--no-progress"])  # fmt: skip
+    assert code == 1
+    err = capsys.readouterr().err
+    assert "r0003/probe: worker process died" in err

@@ -12,6 +12,9 @@ import pandas as pd
 
 from . import CLIError
 
+#: Failed runs listed at the end of a run (the rest are in runs.csv).
+MAX_LISTED = 5
+
 
 def add_parser(sub) -> None:
     p = sub.add_parser(
@@ -41,6 +44,18 @@ def add_parser(sub) -> None:
                         help="save time histories (default for single-case scenarios)")  # fmt: skip
     traces.add_argument("--no-traces", dest="traces", action="store_false",
                         help="do not save time histories")  # fmt: skip
+    p.add_argument(
+        "--run-timeout",
+        type=float,
+        metavar="S",
+        help="stop a run after S seconds and record it as failed (default: no limit)",
+    )
+    p.add_argument(
+        "--step-timeout",
+        type=float,
+        metavar="S",
+        help="stop a run whose step takes more than S seconds (default: no limit)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
@@ -73,6 +88,9 @@ def run(args: argparse.Namespace) -> int:
 
     if args.jobs is not None and args.jobs < 1:
         raise CLIError(f"--jobs must be >= 1, got {args.jobs}")
+    for flag, value in (("--run-timeout", args.run_timeout), ("--step-timeout", args.step_timeout)):
+        if value is not None and not value > 0:
+            raise CLIError(f"{flag} must be a positive number of seconds, got {value}")
     scenario = load_scenario(args.scenario, cases=args.cases, seed=args.seed)
     added = [parse_strategy_arg(text) for text in args.strategy]
     for spec in added:
@@ -100,11 +118,24 @@ def run(args: argparse.Namespace) -> int:
         record = run_scenario(
             scenario, out, jobs=args.jobs, rerun=args.rerun, strategies=selected,
             case_ids=args.case, keep_traces=keep_traces, progress=not args.no_progress,
+            run_timeout=args.run_timeout, step_timeout=args.step_timeout,
         )  # fmt: skip
         report = write_results(out, manifest, traces=keep_traces)
     tasks, runs, agg = report.tasks, report.runs, report.aggregates
     for message in report.broken:
         print(f"hqp-compare run: warning: {message} (left out)", file=sys.stderr)
+    failed = runs[runs["status"] != "ok"]
+    for _, row in failed.head(MAX_LISTED).iterrows():
+        print(f"hqp-compare run: failed: {row['case']}/{row['strategy']}: {row['error']}",
+              file=sys.stderr)  # fmt: skip
+    if len(failed) > MAX_LISTED:
+        print(f"hqp-compare run: ... and {len(failed) - MAX_LISTED} more failed runs (runs.csv)",
+              file=sys.stderr)  # fmt: skip
+    flagged = runs[runs["contract_violation"].fillna(False).astype(bool)]
+    for _, row in flagged.head(MAX_LISTED).iterrows():
+        print(f"hqp-compare run: contract violation: {row['strategy']} claims respects_bounds "
+              f"but left the box by {row['max_bound_violation']:.3g} on {row['case']}",
+              file=sys.stderr)  # fmt: skip
     print(
         f"{record.done} run(s) done, {record.skipped} already saved, {record.failed} failed, "
         f"in {record.wall_time:.1f} s -> {out}"

@@ -14,8 +14,10 @@ Per task ``k`` (tolerance ``tol_k``):
   ``v_k`` over the steps with ``||e_k|| > tol_k`` (steps where either is zero are left out).
 
 Per run: ``max_bound_violation`` = max over steps and joints of the distance of ``qdot`` outside
-``[lower, upper]``; ``saturated_fraction`` = share of steps with a joint at (or beyond) a bound;
-strategy step time median and p99 [us]; ``failed_steps`` (strategy fallbacks).
+the step's ``[lower, upper]``; ``contract_violation``: the strategy claims ``respects_bounds``
+and ``max_bound_violation`` exceeds :data:`BOUND_TOL` ``(1 + max |bound|)``;
+``saturated_fraction`` = share of steps with a joint at (or beyond) a bound; strategy step time
+median, p99 and max [us]; ``failed_steps`` (strategy fallbacks).
 """
 
 from __future__ import annotations
@@ -28,6 +30,9 @@ from ..simulation.clik import Trace
 RISE_TOL = 1e-6
 #: A joint is at a bound when within ``SATURATION_TOL * (1 + |bound|)`` of it.
 SATURATION_TOL = 1e-9
+#: A strategy that claims ``respects_bounds`` breaks its contract beyond
+#: ``BOUND_TOL * (1 + max |bound|)`` (the tolerance of the contract kit's bounds check).
+BOUND_TOL = 1e-9
 
 
 def convergence_index(error_norm: np.ndarray, tol: float) -> int | None:
@@ -73,10 +78,15 @@ def task_metrics(trace: Trace, rise_tol: float = RISE_TOL) -> list[dict[str, obj
     return rows
 
 
-def run_metrics(trace: Trace) -> dict[str, object]:
-    """One row for the run with the columns of :data:`hqp_compare.schema.RUN_SCHEMA`."""
+def run_metrics(trace: Trace, respects_bounds: bool = True) -> dict[str, object]:
+    """One row for the run with the columns of :data:`hqp_compare.schema.RUN_SCHEMA`;
+    ``respects_bounds``: the strategy's claim, checked into ``contract_violation``."""
     lo, hi, u = trace.lower, trace.upper, trace.qdot
     violation = np.maximum(np.maximum(u - hi, lo - u), 0.0)
+    finite = np.abs(np.concatenate((np.ravel(lo), np.ravel(hi))))
+    finite = finite[np.isfinite(finite)]
+    worst = float(violation.max()) if violation.size else 0.0
+    broken = respects_bounds and worst > BOUND_TOL * (1.0 + (finite.max() if finite.size else 0.0))
     at_bound = (u >= hi - SATURATION_TOL * (1 + np.abs(hi))) | (
         u <= lo + SATURATION_TOL * (1 + np.abs(lo))
     )
@@ -86,10 +96,12 @@ def run_metrics(trace: Trace) -> dict[str, object]:
         "strategy": trace.strategy,
         "status": "ok",
         "steps": int(u.shape[0]),
-        "max_bound_violation": float(violation.max()) if violation.size else 0.0,
+        "max_bound_violation": worst,
+        "contract_violation": bool(broken),
         "saturated_fraction": float(at_bound.any(axis=1).mean()) if u.size else 0.0,
         "step_time_median_us": float(np.median(us)) if us.size else np.nan,
         "step_time_p99_us": float(np.percentile(us, 99)) if us.size else np.nan,
+        "step_time_max_us": float(us.max()) if us.size else np.nan,
         "failed_steps": int(trace.failed.sum()),
         "error": "; ".join(trace.messages),
     }

@@ -1,39 +1,26 @@
-"""Run every selected strategy on every case of a scenario, in parallel, resumably.
+"""Run every selected strategy on every case of a scenario, resumably.
 
 Each (case, strategy) run is independent and deterministic, so the metric tables do not depend
-on the number of worker processes. A finished run is saved at once (see
-:mod:`hqp_compare.storage`); a rerun of the same command skips it. An exception inside a run is
-recorded as a failed run with its message and the suite goes on. With ``jobs >= 2`` runs go to a
-pool of spawned worker processes, at most ``2 * jobs`` at a time; if a worker dies (segfault,
-``os._exit``, out of memory) the pool breaks, the runs it held are retried once, each alone in a
-fresh worker, and recorded as failed if that worker dies too; the rest go on in a new pool.
-Workers ignore SIGINT: on Ctrl-C the main process cancels what is pending, terminates the
-workers and re-raises ``KeyboardInterrupt``; every run saved before stays saved (with ``jobs =
-1`` runs happen in this process, where a hard crash stops the suite, and rerunning resumes it).
+on the number of worker processes. Runs execute in worker processes (:mod:`.process_pool`, also
+for ``jobs = 1``, so that time limits hold and a crash is contained); a finished run is saved at
+once (:mod:`hqp_compare.storage`) and a rerun of the same command skips it. An exception inside
+a run is recorded as a failed run with its message and the suite goes on.
 """
 
 from __future__ import annotations
 
-import multiprocessing
 import os
-import signal
 import time
-import traceback
-from collections import deque
-from collections.abc import Callable, Iterable
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
-from concurrent.futures.process import BrokenProcessPool
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import pandas as pd
 from tqdm import tqdm
 
-from ..metrics import run_metrics, task_metrics
 from ..scenario.errors import ScenarioError
-from ..scenario.loader import Scenario, StrategySpec
-from ..schema import failed_run_row, failed_task_row
-from ..simulation import Case, simulate
+from ..scenario.loader import Scenario
 from ..storage import ResultStore
+from .process_pool import Limits, run_in_workers
 
 
 @dataclass(frozen=True)
@@ -44,35 +31,6 @@ class RunRecord:
     skipped: int
     failed: int
     wall_time: float
-
-
-def failed_record(case: Case, label: str, message: str, steps: int = 0) -> dict:
-    """The record of a run that could not finish: tasks unconverged, the error kept."""
-    tasks = [failed_task_row(case.id, label, task.name, k + 1) for k, task in enumerate(case.tasks)]
-    run = failed_run_row(case.id, label, message, steps)
-    return {"case": case.id, "strategy": label, "run": run, "tasks": tasks}
-
-
-def run_one(
-    case: Case, spec: StrategySpec, keep_trace: bool = False
-) -> tuple[dict, pd.DataFrame | None]:
-    """Simulate one (case, strategy) pair; never raises for a strategy's fault.
-
-    Returns the record (``run`` row and ``tasks`` rows) and, if asked, the trace table. An
-    exception (or ``SystemExit``) from building or running the strategy gives a failed record.
-    """
-    try:
-        trace = simulate(case, spec.build(), spec.label)
-    except (Exception, SystemExit) as exc:
-        detail = "".join(traceback.format_exception_only(type(exc), exc)).strip()
-        return failed_record(case, spec.label, detail), None
-    record = {
-        "case": case.id,
-        "strategy": spec.label,
-        "run": run_metrics(trace),
-        "tasks": task_metrics(trace),
-    }
-    return record, trace.to_frame() if keep_trace else None
 
 
 def _select(scenario: Scenario, strategies: Iterable[str] | None, case_ids: Iterable[str] | None):
@@ -112,6 +70,8 @@ def run_scenario(
     case_ids: Iterable[str] | None = None,
     keep_traces: bool = False,
     progress: bool = True,
+    run_timeout: float | None = None,
+    step_timeout: float | None = None,
 ) -> RunRecord:
     """Run the selected (case, strategy) pairs of ``scenario`` into the folder ``out``.
 
@@ -125,6 +85,9 @@ def run_scenario(
         Restrict to these strategy labels / case ids.
     keep_traces
         Also save every run's time history.
+    run_timeout, step_timeout
+        Time limits [s] of a run and of one of its steps; a run over them is stopped and
+        recorded as failed (see :mod:`.process_pool`).
     """
     store = ResultStore(out, scenario=scenario.sha256)
     cases, specs = _select(scenario, strategies, case_ids)
@@ -145,102 +108,7 @@ def run_scenario(
         bar.update()
 
     try:
-        if jobs == 1 or len(todo) <= 1:
-            for case, spec in todo:
-                finish(*run_one(case, spec, keep_traces))
-        else:
-            _run_parallel(todo, jobs, keep_traces, finish)
+        run_in_workers(todo, jobs, keep_traces, finish, Limits(run_timeout, step_timeout))
     finally:
         bar.close()
     return RunRecord(len(todo), skipped, failed, time.perf_counter() - start)
-
-
-Finish = Callable[[dict, "pd.DataFrame | None"], None]
-
-
-def _ignore_sigint() -> None:
-    """Worker initializer: Ctrl-C is the main process's business (no worker tracebacks)."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
-def _pool(jobs: int) -> ProcessPoolExecutor:
-    return ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"),
-                               initializer=_ignore_sigint)  # fmt: skip
-
-
-def _abandon(pool: ProcessPoolExecutor) -> None:
-    """Cancel pending work and stop the workers now (they ignore SIGINT)."""
-    terminate = getattr(pool, "terminate_workers", None)  # Python >= 3.14
-    if terminate is not None:
-        terminate()
-        return
-    # before 3.14 there is no public way: take the processes before shutdown forgets them
-    processes = list((getattr(pool, "_processes", None) or {}).values())
-    pool.shutdown(wait=False, cancel_futures=True)
-    for process in processes:
-        process.terminate()
-    for process in processes:  # gone before we return: no run goes on behind the caller's back
-        process.join(timeout=5)
-
-
-def _outcome(fut: Future, case: Case, spec: StrategySpec):
-    """The result of a finished future; None if its worker died (the pool is broken)."""
-    try:
-        return fut.result()
-    except BrokenProcessPool:
-        return None
-    except (Exception, SystemExit) as exc:  # e.g. a result that cannot be unpickled
-        return failed_record(case, spec.label, f"run failed in its worker: "
-                             f"{type(exc).__name__}: {exc}"), None  # fmt: skip
-
-
-def _run_parallel(todo, jobs: int, keep_traces: bool, finish: Finish) -> None:
-    queue = deque(todo)
-    while queue:
-        for case, spec in _run_pool(queue, jobs, keep_traces, finish):
-            _run_alone(case, spec, keep_traces, finish)
-
-
-def _run_pool(queue: deque, jobs: int, keep_traces: bool, finish: Finish) -> list:
-    """Run from ``queue`` until it is empty or the pool breaks; returns the runs it lost."""
-    lost: list[tuple[Case, StrategySpec]] = []
-    pool = _pool(jobs)
-    try:
-        running: dict[Future, tuple[Case, StrategySpec]] = {}
-        while running or (queue and not lost):
-            while queue and not lost and len(running) < 2 * jobs:
-                case, spec = queue.popleft()
-                try:
-                    running[pool.submit(run_one, case, spec, keep_traces)] = (case, spec)
-                except BrokenProcessPool:
-                    lost.append((case, spec))
-            if not running:
-                break
-            finished, _ = wait(running, return_when=FIRST_COMPLETED)
-            for fut in finished:
-                case, spec = running.pop(fut)
-                outcome = _outcome(fut, case, spec)
-                if outcome is None:
-                    lost.append((case, spec))
-                else:
-                    finish(*outcome)
-    except BaseException:
-        _abandon(pool)
-        raise
-    pool.shutdown(wait=True)
-    return lost
-
-
-def _run_alone(case: Case, spec: StrategySpec, keep_traces: bool, finish: Finish) -> None:
-    """Retry a run whose worker died, alone in a fresh worker; failed if it dies again."""
-    pool = _pool(1)
-    try:
-        outcome = _outcome(pool.submit(run_one, case, spec, keep_traces), case, spec)
-    except BaseException:
-        _abandon(pool)
-        raise
-    pool.shutdown(wait=True)
-    if outcome is None:
-        outcome = failed_record(case, spec.label, "worker process died (crash), twice: once "
-                                "in the pool and once alone"), None  # fmt: skip
-    finish(*outcome)

@@ -123,7 +123,12 @@ def _blas_limits() -> contextlib.AbstractContextManager:
     return threadpool_limits(limits=BLAS_THREADS, user_api="blas")
 
 
-def simulate(case: Case, strategy: Strategy, label: str | None = None) -> Trace:
+def simulate(
+    case: Case,
+    strategy: Strategy,
+    label: str | None = None,
+    on_step: Callable[[int], None] | None = None,
+) -> Trace:
     """Run ``strategy`` on ``case`` from ``q0`` for ``case.steps`` steps.
 
     At step ``i`` (time ``t_i = i T``): evaluate every task, build the :class:`StepProblem` with
@@ -140,6 +145,8 @@ def simulate(case: Case, strategy: Strategy, label: str | None = None) -> Trace:
     step ends, so each step's integration is counted in the next step's interval. BLAS runs on
     :data:`BLAS_THREADS` threads (oversubscribed BLAS threads on tiny matrices cost 10-100x when
     worker processes share the cores).
+
+    ``on_step(i)``, when given, is called before each step's solve (a worker's heartbeat).
 
     Raises
     ------
@@ -193,7 +200,8 @@ def simulate(case: Case, strategy: Strategy, label: str | None = None) -> Trace:
             if not advance(i, H, Jprev, Jnew, u, fpar, ipar):
                 raise SimulationError(
                     f"strategy {label!r} returned qdot={u!r} at step {i - 1} of case "
-                    f"{case.id!r}: expected {n} finite values"
+                    f"{case.id!r}: expected {n} finite values",
+                    step=i - 1,
                 )
             if i == N:
                 break
@@ -204,13 +212,16 @@ def simulate(case: Case, strategy: Strategy, label: str | None = None) -> Trace:
                 boxes[0, i], boxes[1, i] = lo, hi
             problem = new_problem(Jnew, row[cv], level_starts, lo, hi, row[cq], dt, row[ce],
                                   gains, names)  # fmt: skip
+            if on_step is not None:
+                on_step(i)
             start = clock()
             try:
                 result = solve(problem)
             except Exception as exc:
                 raise SimulationError(
                     f"strategy {label!r} raised at step {i} (t={i * dt:.4f} s) of case "
-                    f"{case.id!r}: {type(exc).__name__}: {exc}"
+                    f"{case.id!r}: {type(exc).__name__}: {exc}",
+                    step=i,
                 ) from exc
             step_time[i] = clock() - start
             u = result.qdot
@@ -219,7 +230,8 @@ def simulate(case: Case, strategy: Strategy, label: str | None = None) -> Trace:
             if u.shape != shape:
                 raise SimulationError(
                     f"strategy {label!r} returned qdot={u!r} at step {i} of case {case.id!r}: "
-                    f"expected {n} finite values"
+                    f"expected {n} finite values",
+                    step=i,
                 )
             if result.scales is not None:
                 scales[i] = result.scales

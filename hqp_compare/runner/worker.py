@@ -1,0 +1,101 @@
+"""One run, as a worker process executes it: simulate, measure, and never raise for a
+strategy's fault; and the heartbeat through which the parent watches a worker's progress.
+
+A worker of a pool owns one slot of a shared array of doubles: ``[token, run_start,
+step_start, step]`` (``time.monotonic`` seconds, system-wide on one machine). The parent reads
+the slots to find a run that exceeds its time limits, even when the worker is stuck inside
+compiled code or a C solver and cannot answer.
+"""
+
+from __future__ import annotations
+
+import time
+import traceback
+from typing import Any
+
+import pandas as pd
+
+from ..errors import SimulationError
+from ..metrics import run_metrics, task_metrics
+from ..scenario.loader import StrategySpec
+from ..schema import failed_run_row, failed_task_row
+from ..simulation import Case, simulate
+
+#: Doubles per heartbeat slot: run token, run start, step start, step index.
+SLOT = 4
+
+_slots: Any = None  # this worker's shared array (None in the parent or without limits)
+_slot: int = 0
+
+
+def init_worker(slots: Any, counter: Any) -> None:
+    """Pool initializer: claim a heartbeat slot (Ctrl-C is left to the parent)."""
+    import signal
+
+    global _slots, _slot
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    with counter.get_lock():
+        _slot = counter.value
+        counter.value += 1
+    _slots = slots
+
+
+def _beat(token: float, run_start: float) -> Any:
+    """The per-step callback writing this run's heartbeat (None without a slot)."""
+    if _slots is None:
+        return None
+    base = _slot * SLOT
+    slots = _slots
+    clock = time.monotonic
+    slots[base + 1] = run_start
+    slots[base + 2] = run_start
+    slots[base + 3] = 0.0
+    slots[base] = token
+
+    def on_step(i: int) -> None:
+        slots[base + 2] = clock()
+        slots[base + 3] = i
+
+    return on_step
+
+
+def _clear() -> None:
+    if _slots is not None:
+        _slots[_slot * SLOT] = 0.0
+
+
+def failed_record(case: Case, label: str, message: str, steps: int = 0) -> dict:
+    """The record of a run that could not finish: tasks unconverged, the error and the number
+    of steps it ran kept."""
+    tasks = [failed_task_row(case.id, label, task.name, level)
+             for task, level in zip(case.tasks, case.priorities, strict=True)]  # fmt: skip
+    run = failed_run_row(case.id, label, message, steps)
+    return {"case": case.id, "strategy": label, "run": run, "tasks": tasks}
+
+
+def run_one(
+    case: Case, spec: StrategySpec, keep_trace: bool = False, token: float = 0.0
+) -> tuple[dict, pd.DataFrame | None]:
+    """Simulate one (case, strategy) pair; never raises for a strategy's fault.
+
+    Returns the record (``run`` row and ``tasks`` rows) and, if asked, the trace table. An
+    exception (or ``SystemExit``) from building or running the strategy gives a failed record
+    with the steps it ran. ``token`` identifies the run in the heartbeat slot (pool workers).
+    """
+    on_step = _beat(token, time.monotonic())
+    try:
+        strategy = spec.build()
+        trace = simulate(case, strategy, spec.label, on_step=on_step)
+    except (Exception, SystemExit) as exc:
+        detail = "".join(traceback.format_exception_only(type(exc), exc)).strip()
+        steps = exc.step if isinstance(exc, SimulationError) and exc.step is not None else 0
+        return failed_record(case, spec.label, detail, steps), None
+    finally:
+        _clear()
+    record = {
+        "case": case.id,
+        "strategy": spec.label,
+        "run": run_metrics(trace, respects_bounds=strategy.respects_bounds),
+        "tasks": task_metrics(trace),
+    }
+    return record, trace.to_frame() if keep_trace else None
