@@ -238,5 +238,6 @@ def test_bad_overrides(tmp_path):
 def test_impossible_margin_is_reported(tmp_path):
     path = write_suite(tmp_path / "tiny.toml", count=2)
     path.write_text(path.read_text().replace("singular_margin = 0.02", "singular_margin = 0.9"))
+    scenario = load_scenario(path)  # cases are generated when read
     with pytest.raises(ScenarioError, match=r"case r0000: .*singular_margin"):
-        load_scenario(path)
+        scenario.cases[0]

@@ -150,10 +150,37 @@ def test_rerun_one_case_alone_gives_the_same_rows(tmp_path):
     pd.testing.assert_frame_equal(
         all_tasks[all_tasks["case"] == "r0003"].reset_index(drop=True), one_tasks
     )
-    # the folder records every case of the suite, with its generation parameters
+    # each folder records the cases it ran, with their generation parameters
+    assert sorted(ResultStore(tmp_path / "all").case_params()) == [f"r{i:04d}" for i in range(6)]
     params = ResultStore(tmp_path / "one").case_params()
-    assert sorted(params) == [f"r{i:04d}" for i in range(6)]
+    assert sorted(params) == ["r0003"]
     assert params["r0003"]["index"] == 3 and params["r0003"]["seed"] == 7
+
+
+def test_one_case_of_a_huge_suite_is_built_alone(tmp_path):
+    path = write_suite(tmp_path / "tiny.toml", count=6)
+    start = time.monotonic()
+    scenario = load_scenario(path, cases=10**9)
+    assert len(scenario.cases) == 10**9
+    record = run_scenario(scenario, tmp_path / "out", case_ids=["r0003"], progress=False)
+    assert record.done == 2 and time.monotonic() - start < 60
+    assert sorted(ResultStore(tmp_path / "out").case_params()) == ["r0003"]
+
+
+def test_a_case_that_cannot_be_generated_fails_alone(tmp_path):
+    text = write_suite(tmp_path / "tiny.toml", count=4).read_text()
+    # a margin no configuration meets: every case fails to generate, with its reason
+    path = tmp_path / "bad.toml"
+    path.write_text(text.replace("singular_margin = 0.02", "singular_margin = 0.9"))
+    record = run_scenario(load_scenario(path), tmp_path / "out", jobs=1, progress=False)
+    assert record.done == 8 and record.failed == 8
+    tasks, runs = ResultStore(tmp_path / "out").tables()
+    assert runs["error"].str.contains("case not generated: case r0000: no initial").any()
+    specs = [
+        json.loads(line) for line in (tmp_path / "out" / "cases.jsonl").read_text().splitlines()
+    ]
+    assert [s["id"] for s in specs] == ["r0000", "r0001", "r0002", "r0003"]
+    assert all("singular_margin" in s["error"] for s in specs)
 
 
 def test_unknown_case_is_a_clear_error(tmp_path, capsys):

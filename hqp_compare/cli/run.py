@@ -113,8 +113,6 @@ def run(args: argparse.Namespace) -> int:
                                   strategies_selected=selected,
                                   cases_selected=args.case)  # fmt: skip
         write_manifest(out, manifest)
-        if scenario.seed is not None or not single:  # what each case is, to rerun or study it
-            store.save_cases(scenario.cases)
         record = run_scenario(
             scenario, out, jobs=args.jobs, rerun=args.rerun, strategies=selected,
             case_ids=args.case, keep_traces=keep_traces, progress=not args.no_progress,

@@ -17,10 +17,13 @@ from dataclasses import dataclass
 import pandas as pd
 from tqdm import tqdm
 
+from ..errors import StrategyError
 from ..scenario.errors import ScenarioError
-from ..scenario.loader import Scenario
+from ..scenario.loader import Scenario, StrategySpec
+from ..simulation import Case
 from ..storage import ResultStore
 from .process_pool import Limits, run_in_workers
+from .worker import failed_case_record
 
 
 @dataclass(frozen=True)
@@ -33,9 +36,10 @@ class RunRecord:
     wall_time: float
 
 
-def _select(scenario: Scenario, strategies: Iterable[str] | None, case_ids: Iterable[str] | None):
-    from ..strategies.registry import StrategyError
-
+def _select(
+    scenario: Scenario, strategies: Iterable[str] | None, case_ids: Iterable[str] | None
+) -> tuple[list[int], list[StrategySpec]]:
+    """The indices of the selected cases (none is built) and the selected strategies."""
     specs = scenario.strategies
     if strategies is not None:
         wanted = list(strategies)
@@ -47,18 +51,19 @@ def _select(scenario: Scenario, strategies: Iterable[str] | None, case_ids: Iter
             )
         specs = [s for s in specs if s.label in wanted]
     cases = scenario.cases
-    if case_ids is not None:
-        wanted = list(case_ids)
-        ids = {c.id for c in cases}
-        unknown = [w for w in wanted if w not in ids]
-        if unknown:
-            span = f"{cases[0].id!r}..{cases[-1].id!r}" if len(cases) > 1 else repr(cases[0].id)
-            raise ScenarioError(
-                f"{scenario.path.name}: cases {unknown} are not in this scenario (it has "
-                f"{len(cases)} case(s): {span}; a random suite grows with --cases)"
-            )
-        cases = [c for c in cases if c.id in wanted]
-    return cases, specs
+    if case_ids is None:
+        return list(range(len(cases))), specs
+    wanted = list(dict.fromkeys(case_ids))
+    found = {w: cases.index_of(w) for w in wanted}
+    unknown = [w for w, i in found.items() if i is None]
+    if unknown:
+        ids = cases.ids
+        span = f"{ids[0]!r}..{ids[-1]!r}" if len(ids) > 1 else repr(ids[0])
+        raise ScenarioError(
+            f"{scenario.path.name}: cases {unknown} are not in this scenario (it has "
+            f"{len(cases)} case(s): {span}; a random suite grows with --cases)"
+        )
+    return sorted(i for i in found.values() if i is not None), specs
 
 
 def run_scenario(
@@ -72,6 +77,7 @@ def run_scenario(
     progress: bool = True,
     run_timeout: float | None = None,
     step_timeout: float | None = None,
+    keep_cases: bool | None = None,
 ) -> RunRecord:
     """Run the selected (case, strategy) pairs of ``scenario`` into the folder ``out``.
 
@@ -88,16 +94,41 @@ def run_scenario(
     run_timeout, step_timeout
         Time limits [s] of a run and of one of its steps; a run over them is stopped and
         recorded as failed (see :mod:`.process_pool`).
+    keep_cases
+        Record each case run in ``cases.jsonl`` (default: for random suites and multi-case
+        scenarios). Cases are built only when one of their runs is to be done; a case that
+        cannot be generated gives failed runs naming the reason, and the suite goes on.
     """
+    if keep_cases is None:
+        keep_cases = scenario.seed is not None or len(scenario.cases) > 1
     store = ResultStore(out, scenario=scenario.sha256)
-    cases, specs = _select(scenario, strategies, case_ids)
-    pairs = [(c, s) for c in cases for s in specs]
-    todo = [(c, s) for c, s in pairs if rerun or not store.is_done(c.id, s.label)]
-    skipped = len(pairs) - len(todo)
+    indices, specs = _select(scenario, strategies, case_ids)
+    todo: list[tuple[Case, StrategySpec]] = []
+    unbuilt: list[dict] = []  # records of cases that could not be generated
+    built: list[dict] = []  # specs of the cases built now, for cases.jsonl
+    total = 0
+    for i in indices:
+        cid = scenario.cases.ids[i]
+        missing = [s for s in specs if rerun or not store.is_done(cid, s.label)]
+        total += len(specs)
+        if not missing:
+            continue
+        try:
+            case = scenario.cases[i]
+        except ScenarioError as exc:
+            unbuilt += [failed_case_record(cid, s.label, f"case not generated: {exc}")
+                        for s in missing]  # fmt: skip
+            built.append({"id": cid, "error": str(exc)})
+            continue
+        built.append(case.spec())
+        todo += [(case, s) for s in missing]
+    if keep_cases:
+        store.update_cases(built)
+    skipped = total - len(todo) - len(unbuilt)
     jobs = max(1, jobs or os.cpu_count() or 1)
     start = time.perf_counter()
     failed = 0
-    bar = tqdm(total=len(todo), disable=not progress, unit="run", desc=scenario.name)
+    bar = tqdm(total=len(todo) + len(unbuilt), disable=not progress, unit="run", desc=scenario.name)
 
     def finish(record: dict, frame: pd.DataFrame | None) -> None:
         nonlocal failed
@@ -108,7 +139,9 @@ def run_scenario(
         bar.update()
 
     try:
+        for record in unbuilt:
+            finish(record, None)
         run_in_workers(todo, jobs, keep_traces, finish, Limits(run_timeout, step_timeout))
     finally:
         bar.close()
-    return RunRecord(len(todo), skipped, failed, time.perf_counter() - start)
+    return RunRecord(len(todo) + len(unbuilt), skipped, failed, time.perf_counter() - start)

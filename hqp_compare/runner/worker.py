@@ -73,6 +73,12 @@ def failed_record(case: Case, label: str, message: str, steps: int = 0) -> dict:
     return {"case": case.id, "strategy": label, "run": run, "tasks": tasks}
 
 
+def failed_case_record(case_id: str, label: str, message: str) -> dict:
+    """The record of a run whose case could not be built (no tasks to report)."""
+    run = failed_run_row(case_id, label, message)
+    return {"case": case_id, "strategy": label, "run": run, "tasks": []}
+
+
 def run_one(
     case: Case, spec: StrategySpec, keep_trace: bool = False, token: float = 0.0
 ) -> tuple[dict, pd.DataFrame | None]:

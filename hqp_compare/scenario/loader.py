@@ -27,6 +27,7 @@ import numpy as np
 from ..robots import PlanarArm
 from ..simulation.case import Case
 from ..tasks import TASK_KINDS, make_task
+from .case_set import CaseSet
 from .errors import ScenarioError
 from .random_suite import build_random_cases
 from .section import Section
@@ -71,7 +72,7 @@ class Scenario:
     path: Path
     text: str
     strategies: list[StrategySpec]
-    cases: list[Case]
+    cases: CaseSet
     seed: int | None = None
     settings: dict[str, object] = field(default_factory=dict)
 
@@ -149,6 +150,31 @@ def parse_limits(section: Section, n: int) -> tuple[np.ndarray, np.ndarray]:
     return lower, upper
 
 
+#: The most control steps (``horizon / dt``) a run may have: a trace of 10^6 steps of a humanoid
+#: already takes about 1 GB of memory.
+MAX_STEPS = 1_000_000
+
+
+def read_scenario_text(path: Path) -> str:
+    """The text of the scenario file ``path``; one-line errors for what is not a readable
+    non-empty UTF-8 file."""
+    if not path.exists():
+        raise ScenarioError(f"{path}: no such scenario file")
+    if not path.is_file():
+        raise ScenarioError(f"{path}: is not a file: give a scenario file (TOML)")
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(
+            f"{path}: is not UTF-8 text (byte {exc.start}): save it as UTF-8"
+        ) from None
+    except OSError as exc:
+        raise ScenarioError(f"{path}: cannot be read ({exc.strerror or exc})") from None
+    if not text.strip():
+        raise ScenarioError(f"{path}: is empty: a scenario needs [simulation] and [[strategies]]")
+    return text
+
+
 def load_scenario(path: str | Path, cases: int | None = None, seed: int | None = None) -> Scenario:
     """Read, validate and expand a scenario file.
 
@@ -165,9 +191,7 @@ def load_scenario(path: str | Path, cases: int | None = None, seed: int | None =
         With the file and key of the first problem found.
     """
     path = Path(path)
-    if not path.is_file():
-        raise ScenarioError(f"{path}: no such scenario file")
-    text = path.read_text()
+    text = read_scenario_text(path)
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -178,32 +202,38 @@ def load_scenario(path: str | Path, cases: int | None = None, seed: int | None =
               *(("random",) if is_random else ("robot", "limits", "tasks")))  # fmt: skip
     meta = root.sub("scenario", required=False) or Section(path.name, "[scenario]", {})
     meta.only("name", "description")
+    name = meta.string("name", default=path.stem)
     sim = root.sub("simulation")
     sim.only("dt", "horizon", "tolerance")
     dt = sim.number("dt", positive=True)
     horizon = sim.number("horizon", positive=True)
     if horizon < dt:
         sim.fail(f"must be at least one step (dt={dt}), got {horizon}", "horizon")
+    if horizon / dt > MAX_STEPS:
+        sim.fail(f"horizon / dt = {horizon / dt:.3g} steps is above the cap of {MAX_STEPS:,}: "
+                 "shorten the horizon or lengthen dt", "horizon")  # fmt: skip
     tol = sim.number("tolerance", default=1e-3, positive=True)
     strategies = parse_strategies(root)
-    scenario = Scenario(
-        name=meta.string("name", default=path.stem),
-        description=str(meta.table.get("description", "")),
-        path=path,
-        text=text,
-        strategies=strategies,
-        cases=[],
-        settings={"dt": dt, "horizon": horizon, "tolerance": tol},
-    )
+    settings: dict[str, object] = {"dt": dt, "horizon": horizon, "tolerance": tol}
+    suite_seed = None
     if is_random:
-        scenario.cases, scenario.seed, extra = build_random_cases(
+        case_set, suite_seed, extra = build_random_cases(
             root.sub("random"), dt=dt, horizon=horizon, tolerance=tol, cases=cases, seed=seed
         )
-        scenario.settings.update(extra)
-        return scenario
-    if cases is not None or seed is not None:
-        raise ScenarioError(f"{path.name}: --cases and --seed apply to random suites only "
-                            "(this file has no [random] section)")  # fmt: skip
+        settings.update(extra)
+    else:
+        if cases is not None or seed is not None:
+            raise ScenarioError(f"{path.name}: --cases and --seed apply to random suites only "
+                                "(this file has no [random] section)")  # fmt: skip
+        case = parse_case(root, name, dt, horizon, tol)
+        case_set = CaseSet([case.id], lambda i: case)
+    return Scenario(name=name, description=str(meta.table.get("description", "")), path=path,
+                    text=text, strategies=strategies, cases=case_set, seed=suite_seed,
+                    settings=settings)  # fmt: skip
+
+
+def parse_case(root: Section, name: str, dt: float, horizon: float, tol: float) -> Case:
+    """The one case of a case file: ``[robot]``, ``[limits]`` and ``[[tasks]]``."""
     robot = root.sub("robot")
     robot.only("link_lengths", "q0")
     lengths = robot.vector("link_lengths", positive=True)
@@ -211,9 +241,8 @@ def load_scenario(path: str | Path, cases: int | None = None, seed: int | None =
     q0 = robot.vector("q0", size=arm.n)
     lower, upper = parse_limits(root.sub("limits"), arm.n)
     tasks = parse_tasks(root, arm, tol)
-    scenario.cases = [Case(id=scenario.name, robot=arm, q0=q0, tasks=tasks, lower=lower,
-                           upper=upper, dt=dt, horizon=horizon)]  # fmt: skip
-    return scenario
+    return Case(id=name, robot=arm, q0=q0, tasks=tasks, lower=lower, upper=upper, dt=dt,
+                horizon=horizon)  # fmt: skip
 
 
 def scenario_summary(scenario: Scenario) -> dict[str, object]:

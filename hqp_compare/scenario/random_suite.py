@@ -64,6 +64,7 @@ import numpy as np
 from ..robots import PlanarArm
 from ..simulation.case import Case
 from ..tasks import POOL_ALIASES, TASK_KINDS, Task, make_task
+from .case_set import CaseSet, SuiteIds
 from .errors import ScenarioError
 from .section import Section
 
@@ -345,7 +346,7 @@ def build_random_cases(
     tolerance: float,
     cases: int | None = None,
     seed: int | None = None,
-) -> tuple[list[Case], int, dict[str, object]]:
+) -> tuple[CaseSet, int, dict[str, object]]:
     """Validate a ``[random]`` section and generate its cases.
 
     Parameters
@@ -360,7 +361,8 @@ def build_random_cases(
     Returns
     -------
     cases, seed, extra
-        The cases ``r0000 .. r{count-1}``, the seed used, and the settings for the manifest.
+        The cases ``r0000 .. r{count-1}`` (generated when read), the seed used, and the
+        settings for the manifest.
     """
     settings, count, file_seed = parse_random_section(section)
     if cases is not None:
@@ -372,5 +374,6 @@ def build_random_cases(
             raise ScenarioError(f"{section.file}: --seed must be an integer >= 0, got {seed!r}")
     else:
         seed = file_seed
-    generated = [generate_case(settings, seed, i, dt, horizon, tolerance) for i in range(count)]
-    return generated, seed, {"count": count, "random": settings.summary()}
+    ids = SuiteIds(count, case_id)
+    cases = CaseSet(ids, lambda i: generate_case(settings, seed, i, dt, horizon, tolerance))
+    return cases, seed, {"count": count, "random": settings.summary()}

@@ -147,18 +147,31 @@ class ResultStore:
     def save_trace(self, case_id: str, label: str, frame: pd.DataFrame) -> None:
         atomic_write(self.trace_path(case_id, label), lambda tmp: frame.to_parquet(tmp))
 
-    def save_cases(self, cases: Iterable) -> None:
-        """Write ``cases.jsonl``: the :meth:`~hqp_compare.simulation.Case.spec` of each case."""
-        lines = [json.dumps(case.spec(), sort_keys=True) for case in cases]
+    def update_cases(self, specs: Iterable[Mapping[str, object]]) -> None:
+        """Add (or replace, by ``id``) case specs in ``cases.jsonl`` (a
+        :meth:`~hqp_compare.simulation.Case.spec` per line, or ``{id, error}`` for a case that
+        could not be generated), kept sorted by id."""
+        specs = list(specs)
+        if not specs:
+            return
+        known = {spec["id"]: spec for spec in self._case_specs()}
+        known.update({str(spec["id"]): dict(spec) for spec in specs})
+        lines = [json.dumps(known[k], sort_keys=True) for k in sorted(known)]
         atomic_write_text(self.root / "cases.jsonl", "\n".join(lines) + "\n")
+
+    def _case_specs(self) -> list[dict]:
+        path = self.root / "cases.jsonl"
+        if not path.is_file():
+            return []
+        try:
+            return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+        except (OSError, UnicodeDecodeError, ValueError) as exc:
+            raise ResultsError(f"{path} is broken ({type(exc).__name__}): delete it to rebuild "
+                               "it from the cases run") from None  # fmt: skip
 
     def case_params(self) -> dict[str, dict]:
         """Case id -> the ``params`` it was generated with (empty without ``cases.jsonl``)."""
-        path = self.root / "cases.jsonl"
-        if not path.is_file():
-            return {}
-        specs = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
-        return {spec["id"]: spec.get("params", {}) for spec in specs}
+        return {spec["id"]: spec.get("params", {}) for spec in self._case_specs()}
 
     def records(self) -> tuple[list[dict], list[str]]:
         """The finished run records, sorted by (case, strategy), and one message per broken
