@@ -3,20 +3,23 @@
 A task reads the :class:`~hqp_compare.robots.Configuration` of the step (kinematics computed
 once per step) and gives its error ``e = sigma_des(t) (-) sigma(q)`` and its Jacobian ``J``
 (``m x nv``) such that ``d sigma / dt = J v`` along ``q (+) v dt``. A target moves linearly when
-``target_velocity`` is given: ``sigma_des(t) = target + target_velocity t``; the CLIK law then
-feeds forward ``sigma_dot_des = target_velocity`` (paper eq. 4): ``v = sigma_dot_des + gain e``.
+``target_velocity`` is given: ``sigma_des(t) = target + target_velocity t``; a position task may
+instead follow a :mod:`~hqp_compare.tasks.trajectory` (a line or a circle) anchored at its
+target. The CLIK law feeds forward ``sigma_dot_des(t)`` (:meth:`Task.desired_velocity`, paper
+eq. 4): ``v = sigma_dot_des(t) + gain e``.
 """
 
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import ClassVar
 
 import numpy as np
 
 from ..errors import RobotError
 from ..robots.base import Configuration
+from .trajectory import Trajectory, check_trajectory, make_trajectory
 
 
 class Task(ABC):
@@ -35,9 +38,14 @@ class Task(ABC):
         Error norm under which the task counts as met (task units).
     target_velocity
         Constant rate of the target, shape ``(dim,)`` (default zero: regulation).
+    trajectory
+        A line or circle spec (:mod:`~hqp_compare.tasks.trajectory`) for the task's position
+        entries, anchored at the target; only kinds with a :attr:`trajectory_dim` take one.
     """
 
     kind: ClassVar[str] = ""
+    #: Entries of the target that a trajectory moves (the leading ones); None: no trajectory.
+    trajectory_dim: ClassVar[int | None] = None
 
     def __init__(
         self,
@@ -46,6 +54,7 @@ class Task(ABC):
         gain: float = 1.0,
         tolerance: float = 1e-3,
         target_velocity: Sequence[float] | float | None = None,
+        trajectory: Mapping[str, object] | None = None,
     ) -> None:
         self.name = name
         if not gain > 0:
@@ -55,7 +64,15 @@ class Task(ABC):
         self.gain = float(gain)
         self.tolerance = float(tolerance)
         self.target = np.zeros(0)
-        self.target_velocity = np.zeros(0)
+        self._rate = np.zeros(0)
+        #: The trajectory followed by the target (None: ``target + target_velocity t``).
+        self.trajectory: Trajectory | None = None
+        self._trajectory_spec = None if trajectory is None else dict(trajectory)
+        if self._trajectory_spec is not None:
+            dim = self.trajectory_dim
+            if dim is None:
+                raise RobotError(f"task {name!r}: kind {self.kind!r} takes no trajectory")
+            check_trajectory(self._trajectory_spec, dim, f"task {name!r}")
         if target is not None:
             self.set_target(target, target_velocity)
 
@@ -73,7 +90,32 @@ class Task(ABC):
             raise RobotError(f"task {self.name!r}: target_velocity must have {self.dim} values")
         if self.target_size != self.dim and np.any(rate):
             raise RobotError(f"task {self.name!r}: a moving target needs nq = nv")
-        self.target, self.target_velocity = value, rate
+        if self._trajectory_spec is not None and np.any(rate):
+            raise RobotError(
+                f"task {self.name!r}: give a trajectory or a target_velocity, not both"
+            )
+        self.target, self._rate = value, rate
+        if self._trajectory_spec is not None:
+            start = value[: self.trajectory_dim]
+            self.trajectory = make_trajectory(self._trajectory_spec, start, f"task {self.name!r}")
+
+    def set_target_from(self, config: Configuration) -> None:
+        """Give a task built without a target its target from the start configuration: here
+        ``sigma_des = sigma(q0)``; tasks with a relative target (an offset) override this. A
+        task that already has a target keeps it."""
+        if self.target.size == 0:
+            self.set_target(self.value(config), None)
+
+    @property
+    def target_velocity(self) -> np.ndarray:
+        """The constant rate ``sigma_dot_des``, ``(dim,)``; raises for a trajectory whose rate
+        varies (read :meth:`desired_velocity` then)."""
+        if self.trajectory is None:
+            return self._rate
+        if not self.trajectory.constant:
+            raise RobotError(f"task {self.name!r}: its desired velocity varies along its "
+                             "trajectory: read desired_velocity(t)")  # fmt: skip
+        return self.desired_velocity(0.0)
 
     @property
     @abstractmethod
@@ -95,7 +137,18 @@ class Task(ABC):
 
     def desired(self, t: float) -> np.ndarray:
         """``sigma_des(t)``, shape ``(target_size,)``."""
-        return self.target + self.target_velocity * t
+        if self.trajectory is None:
+            if self._rate.shape != self.target.shape:  # nq != nv: such a target never moves
+                return self.target.copy()
+            return self.target + self._rate * t
+        return np.concatenate((self.trajectory.position(t), self.target[self.trajectory.dim :]))
+
+    def desired_velocity(self, t: float) -> np.ndarray:
+        """``sigma_dot_des(t)``, the feed-forward of the CLIK law, shape ``(dim,)``."""
+        if self.trajectory is None:
+            return self._rate
+        rest = self.dim - self.trajectory.dim
+        return np.concatenate((self.trajectory.velocity(t), np.zeros(rest)))
 
     def error(self, config: Configuration, t: float) -> np.ndarray:
         """``e = sigma_des(t) - sigma(q)``, shape ``(m,)``."""
@@ -103,11 +156,15 @@ class Task(ABC):
 
     def spec(self) -> dict[str, object]:
         """Parameters that rebuild this task through :func:`~hqp_compare.tasks.make_task`."""
-        return {
+        out: dict[str, object] = {
             "kind": self.kind,
             "name": self.name,
             "target": self.target.tolist(),
             "gain": self.gain,
             "tolerance": self.tolerance,
-            "target_velocity": self.target_velocity.tolist(),
         }
+        if self.trajectory is None:
+            out["target_velocity"] = self._rate.tolist()
+        else:
+            out["trajectory"] = self.trajectory.spec()
+        return out

@@ -1,6 +1,9 @@
 """The task vocabulary shared by scenario files and the random suites: kind name -> class.
 
-``make_task(robot, kind, **params)`` builds a task of a kind on a robot. The random suites draw
+``make_task(robot, kind, **params)`` builds a task of a kind on a robot: ``position`` and
+``orientation`` on the planar arm; ``frame_position``, ``frame_orientation``, ``frame_pose``,
+``com`` and ``joints`` on a URDF robot (:class:`~hqp_compare.robots.PinocchioRobot`);
+``posture`` on both. The random suites draw
 their stacks from the same kinds; the names their pools used before (``ee_position``,
 ``ee_orientation``, ``point_position``) stay accepted as aliases of a kind and a link choice.
 """
@@ -10,11 +13,26 @@ from __future__ import annotations
 from ..errors import RobotError
 from ..robots.base import Robot
 from .base import Task
+from .com import CenterOfMass
+from .frame import FrameOrientation, FramePose, FramePosition
+from .joints import Joints
 from .planar import Orientation, PointPosition
 from .posture import Posture
 
 #: Task kinds by name.
-TASK_KINDS: dict[str, type[Task]] = {cls.kind: cls for cls in (PointPosition, Orientation, Posture)}
+TASK_KINDS: dict[str, type[Task]] = {
+    cls.kind: cls
+    for cls in (
+        PointPosition,
+        Orientation,
+        Posture,
+        FramePosition,
+        FrameOrientation,
+        FramePose,
+        CenterOfMass,
+        Joints,
+    )  # fmt: skip
+}
 
 #: Old random-pool names: alias -> (kind, link choice); ``"end"`` is the end effector,
 #: ``"inner"`` a link drawn per case.

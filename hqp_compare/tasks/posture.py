@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..errors import RobotError
 from ..robots.base import Configuration, Robot
 from .base import Task
 
@@ -11,19 +12,34 @@ from .base import Task
 class Posture(Task):
     """Joint posture: ``e = difference(q, q_des(t))`` (``q_des - q`` on a vector space) and
     ``J = I`` (``nv x nv``); usually the lowest priority. The target is a configuration
-    (``nq`` values)."""
+    (``nq`` values), or the name of one of the robot's reference configurations
+    (``reference = "half_sitting"``).
+
+    On a robot with a floating base (``robot.base_nv > 0``, e.g. a free-flyer's 6 velocity
+    coordinates) the base is left out unless ``include_base``: then ``e`` and ``J`` keep only
+    the joints' rows (``nv - base_nv``) and the base entries of the target are ignored.
+    """
 
     kind = "posture"
 
-    def __init__(self, robot: Robot, **kwargs) -> None:
+    def __init__(self, robot: Robot, include_base: bool = False, reference: str | None = None,
+                 **kwargs) -> None:  # fmt: skip
         self.robot = robot
-        self._J = np.eye(robot.nv)
+        self._skip = 0 if include_base else int(getattr(robot, "base_nv", 0))
+        self._J = np.eye(robot.nv)[self._skip :]
         self._J.flags.writeable = False  # constant: returned as is, strategies may cache it
+        if reference is not None:
+            if not hasattr(robot, "reference"):
+                raise RobotError(
+                    f"task {kwargs.get('name')!r}: {type(robot).__name__} has no "
+                    "reference configurations: give the target as a configuration"
+                )
+            kwargs["target"] = robot.reference(reference)
         super().__init__(**kwargs)
 
     @property
     def dim(self) -> int:
-        return self.robot.nv
+        return self.robot.nv - self._skip
 
     @property
     def target_size(self) -> int:
@@ -33,8 +49,16 @@ class Posture(Task):
         return config.q.copy()
 
     def jacobian(self, config: Configuration) -> np.ndarray:
-        """The constant identity, shape ``(nv, nv)`` (read-only, the same array)."""
+        """The constant identity (its joint rows without the base), shape ``(dim, nv)``
+        (read-only, the same array)."""
         return self._J
 
     def error(self, config: Configuration, t: float) -> np.ndarray:
-        return self.robot.difference(config.q, self.desired(t))
+        e = self.robot.difference(config.q, self.desired(t))
+        return e[self._skip :] if self._skip else e
+
+    def spec(self) -> dict[str, object]:
+        out = super().spec()
+        if getattr(self.robot, "base_nv", 0):
+            out["include_base"] = not self._skip
+        return out

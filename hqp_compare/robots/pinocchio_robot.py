@@ -1,0 +1,344 @@
+"""A robot backed by a ``pinocchio.Model``: configuration space, limits and frame kinematics.
+
+Conventions
+-----------
+- ``q`` (``nq``) and ``v`` (``nv``) follow pinocchio: a free-flyer root stores
+  ``[x, y, z, qx, qy, qz, qw]`` and moves with ``[v; w]`` expressed in the base frame; a
+  continuous joint stores ``(cos, sin)`` and moves with one angular rate.
+- ``q (+) v dt = pinocchio.integrate(model, q, v dt)``, ``q1 (-) q0 =
+  pinocchio.difference(model, q0, q1)``: exact on the manifold.
+- Spatial quantities are ``[linear; angular]``; frame Jacobians are world-aligned
+  (``LOCAL_WORLD_ALIGNED``): ``J v = [p_dot; w]`` with ``p_dot`` the velocity of the frame
+  origin [m/s] and ``w`` the angular velocity [rad/s], both in world axes.
+
+Importing this module imports pinocchio; :mod:`hqp_compare.robots` imports it lazily.
+"""
+
+from __future__ import annotations
+
+import difflib
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from ..errors import RobotError
+from .base import Configuration, Robot
+
+#: Limits at or beyond this magnitude mean "no limit" (URDF and pinocchio placeholders).
+UNLIMITED = 1e20
+
+#: Names of the velocity coordinates of multi-DoF joints (``joint:suffix``).
+_SUFFIXES = {
+    "JointModelFreeFlyer": ("x", "y", "z", "wx", "wy", "wz"),
+    "JointModelSpherical": ("wx", "wy", "wz"),
+    "JointModelSphericalZYX": ("rz", "ry", "rx"),
+    "JointModelPlanar": ("x", "y", "wz"),
+    "JointModelTranslation": ("x", "y", "z"),
+}
+
+
+@dataclass(frozen=True)
+class Joint:
+    """One joint of the model: ``q[idx_q : idx_q + nq]`` and ``v[idx_v : idx_v + nv]``."""
+
+    name: str
+    kind: str
+    idx_q: int
+    nq: int
+    idx_v: int
+    nv: int
+
+    @property
+    def continuous(self) -> bool:
+        """Unbounded revolute joint stored as ``(cos, sin)``."""
+        return self.kind.startswith("JointModelRUB")
+
+
+def _readonly(a: np.ndarray) -> np.ndarray:
+    a = np.array(a, dtype=float)
+    a.flags.writeable = False
+    return a
+
+
+class PinocchioRobot(Robot):
+    """A :class:`~hqp_compare.robots.Robot` on a ``pinocchio.Model``.
+
+    Parameters
+    ----------
+    model
+        The kinematic model (its ``Data`` is created here and reused by every step).
+    name
+        Label of the robot (e.g. ``"panda"``).
+    spec
+        The dict that rebuilds this robot through
+        :func:`hqp_compare.robots.catalog.robot_from_spec` (``{}`` when built by hand).
+    references
+        Named configurations (shape ``(nq,)``), e.g. the SRDF's; ``default_reference`` names
+        the one :meth:`reference` returns by default (``None``: the neutral configuration).
+    manifest
+        Provenance for :meth:`describe` (URDF hash, package versions).
+
+    Attributes
+    ----------
+    joints
+        The model's joints (universe excluded), in model order.
+    joint_names
+        One name per velocity coordinate, ``(nv,)``: a 1-DoF joint's own name; a multi-DoF
+        joint's name with a suffix, e.g. ``root_joint:x .. root_joint:z`` (base linear velocity
+        [m/s], base axes) and ``root_joint:wx .. root_joint:wz`` (angular, [rad/s]).
+    base_nv
+        Velocity coordinates of a free-flyer root (6), or 0 for a fixed base.
+    velocity_limit
+        ``model.velocityLimit`` [rad/s or m/s], ``(nv,)``; values ``>= 1e20`` become ``inf``.
+    position_lower, position_upper
+        ``model.lower/upperPositionLimit``, ``(nq,)``; ``-inf``/``inf`` where meaningless.
+    position_limited
+        ``(nv,)``: coordinates of joints with ``nq = nv`` (revolute, prismatic) whose limits
+        are finite and below ``1e20`` in magnitude; free-flyer, continuous and spherical joints
+        never are.
+    limited_v_index, limited_q_index
+        Velocity and configuration indices of the limited coordinates (aligned).
+    """
+
+    def __init__(
+        self,
+        model: pin.Model,
+        name: str = "robot",
+        spec: Mapping[str, object] | None = None,
+        references: Mapping[str, np.ndarray] | None = None,
+        default_reference: str | None = None,
+        manifest: Mapping[str, object] | None = None,
+    ) -> None:
+        self.model = model
+        self.data = model.createData()
+        self.name = name
+        self._spec = dict(spec or {})
+        self._manifest = dict(manifest or {})
+        self.nq, self.nv = int(model.nq), int(model.nv)
+        self.joints = tuple(
+            Joint(model.names[j], model.joints[j].shortname(), model.joints[j].idx_q,
+                  model.joints[j].nq, model.joints[j].idx_v, model.joints[j].nv)
+            for j in range(1, model.njoints)
+        )  # fmt: skip
+        self._joint_by_name = {j.name: j for j in self.joints}
+        names: list[str] = []
+        for j in self.joints:
+            if j.nv == 1:
+                names.append(j.name)
+            else:
+                suffixes = _SUFFIXES.get(j.kind, tuple(str(i) for i in range(j.nv)))
+                names.extend(f"{j.name}:{s}" for s in suffixes)
+        self.joint_names = tuple(names)
+        first = self.joints[0] if self.joints else None
+        self.free_flyer = first is not None and first.kind == "JointModelFreeFlyer"
+        self.base_nv = 6 if self.free_flyer else 0
+
+        vel = np.array(model.velocityLimit, dtype=float)
+        vel[np.abs(vel) >= UNLIMITED] = np.inf
+        lower = np.array(model.lowerPositionLimit, dtype=float)
+        upper = np.array(model.upperPositionLimit, dtype=float)
+        limited = np.zeros(self.nv, dtype=bool)
+        meaningful = np.zeros(self.nq, dtype=bool)
+        for j in self.joints:
+            if j.nq != j.nv:  # free flyer, continuous, spherical: a manifold, no box
+                continue
+            qs = slice(j.idx_q, j.idx_q + j.nq)
+            ok = (np.isfinite(lower[qs]) & np.isfinite(upper[qs])
+                  & (np.abs(lower[qs]) < UNLIMITED) & (np.abs(upper[qs]) < UNLIMITED))  # fmt: skip
+            meaningful[qs] = ok
+            limited[j.idx_v : j.idx_v + j.nv] = ok
+        bad = meaningful & (lower > upper)
+        if np.any(bad):
+            k = int(np.flatnonzero(bad)[0])
+            raise RobotError(
+                f"robot {name!r}: position limits of q[{k}] are inverted ({lower[k]} > "
+                f"{upper[k]}): fix the URDF's <limit lower upper>"
+            )
+        lower[~meaningful] = -np.inf
+        upper[~meaningful] = np.inf
+        self.velocity_limit = _readonly(vel)
+        self.position_lower = _readonly(lower)
+        self.position_upper = _readonly(upper)
+        limited.flags.writeable = False
+        self.position_limited = limited
+        self.limited_v_index = np.flatnonzero(limited)
+        self.limited_q_index = np.flatnonzero(meaningful)
+        self.limited_v_index.flags.writeable = False
+        self.limited_q_index.flags.writeable = False
+
+        self.references = {k: _readonly(v) for k, v in (references or {}).items()}
+        for key, value in self.references.items():
+            if value.shape != (self.nq,):
+                raise RobotError(f"robot {name!r}: reference {key!r} must have nq={self.nq} values")
+        if default_reference is not None and default_reference not in self.references:
+            raise RobotError(
+                f"robot {name!r}: no reference configuration {default_reference!r}; known: "
+                f"{sorted(self.references)}"
+            )
+        self.default_reference = default_reference
+        self._frame_names = tuple(f.name for f in model.frames)
+        self._current: PinocchioConfiguration | None = None
+        self.total_mass = float(pin.computeTotalMass(model))
+
+    # -- configuration space -------------------------------------------------------------
+
+    def neutral(self) -> np.ndarray:
+        return pin.neutral(self.model)
+
+    def integrate(self, q: np.ndarray, v: np.ndarray, dt: float) -> np.ndarray:
+        return pin.integrate(self.model, q, v * dt)
+
+    def difference(self, q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
+        return pin.difference(self.model, q0, q1)
+
+    def reference(self, name: str | None = None) -> np.ndarray:
+        """The named reference configuration (``(nq,)``, a copy); ``None``: the default one
+        (the SRDF's reference posture when known, otherwise :meth:`neutral`)."""
+        key = self.default_reference if name is None else name
+        if key is None:
+            return self.neutral()
+        try:
+            return self.references[key].copy()
+        except KeyError:
+            raise RobotError(
+                f"robot {self.name!r}: no reference configuration {key!r}; known: "
+                f"{sorted(self.references) or 'none (no SRDF)'}"
+            ) from None
+
+    def configuration(self, q: np.ndarray) -> PinocchioConfiguration:
+        return PinocchioConfiguration(self, q)
+
+    # -- names ---------------------------------------------------------------------------
+
+    def joint(self, name: str) -> Joint:
+        """The joint called ``name``; raises with the closest names when unknown."""
+        try:
+            return self._joint_by_name[name]
+        except KeyError:
+            raise RobotError(_unknown("joint", name, self.name, self._joint_by_name)) from None
+
+    def frame_id(self, name: str) -> int:
+        """Index of the frame ``name`` in ``model.frames``; raises with close matches."""
+        if not self.model.existFrame(name):
+            raise RobotError(_unknown("frame", name, self.name, self._frame_names))
+        return int(self.model.getFrameId(name))
+
+    @property
+    def frame_names(self) -> tuple[str, ...]:
+        """Every frame of the model (joints, links, fixed joints), in model order."""
+        return self._frame_names
+
+    # -- provenance ----------------------------------------------------------------------
+
+    def spec(self) -> dict[str, object]:
+        return dict(self._spec)
+
+    def describe(self) -> dict[str, object]:
+        """A JSON-ready record for a run manifest: provenance (URDF sha256, package versions),
+        dimensions, joint names and the model's limits (``None`` for ``inf``)."""
+
+        def listed(a: np.ndarray) -> list[float | None]:
+            return [float(x) if np.isfinite(x) else None for x in a]
+
+        return {
+            "name": self.name,
+            **self._manifest,
+            "pinocchio": pin.__version__,
+            "nq": self.nq,
+            "nv": self.nv,
+            "free_flyer": self.free_flyer,
+            "joint_names": list(self.joint_names),
+            "velocity_limit": listed(self.velocity_limit),
+            "position_lower": listed(self.position_lower),
+            "position_upper": listed(self.position_upper),
+            "references": sorted(self.references),
+            "default_reference": self.default_reference,
+        }
+
+    def __repr__(self) -> str:
+        return f"PinocchioRobot({self.name!r}, nq={self.nq}, nv={self.nv})"
+
+
+def _unknown(what: str, name: str, robot: str, known) -> str:
+    close = difflib.get_close_matches(name, list(known), n=5, cutoff=0.5)
+    hint = f"close matches: {close}" if close else f"{len(known)} {what}s, none close"
+    return f"robot {robot!r} has no {what} {name!r}; {hint}"
+
+
+class PinocchioConfiguration(Configuration):
+    """The kinematics of one ``q``: joint Jacobians and frame placements, computed once
+    (``computeJointJacobians`` + ``updateFramePlacements``); frame Jacobians and the centre of
+    mass are computed on first request and cached in this configuration.
+
+    The robot's ``Data`` is shared: building a newer configuration of the same robot
+    overwrites it, so a configuration recomputes its kinematics if it is read again after
+    that (correct, just slower; the simulator reads one configuration per step).
+    """
+
+    __slots__ = ("_model", "_data", "_jac", "_com", "_com_jac")
+
+    def __init__(self, robot: PinocchioRobot, q: np.ndarray) -> None:
+        q = np.asarray(q, dtype=float)
+        if q.shape != (robot.nq,):
+            raise RobotError(f"robot {robot.name!r}: q must have nq={robot.nq} values, got "
+                             f"shape {q.shape}")  # fmt: skip
+        super().__init__(robot, q)
+        self._model, self._data = robot.model, robot.data
+        self._jac: dict[int, np.ndarray] = {}
+        self._com: np.ndarray | None = None
+        self._com_jac: np.ndarray | None = None
+        self._compute()
+
+    def _compute(self) -> None:
+        pin.computeJointJacobians(self._model, self._data, self.q)
+        pin.updateFramePlacements(self._model, self._data)
+        self.robot._current = self
+
+    def _fresh(self) -> pin.Data:
+        if self.robot._current is not self:
+            self._compute()
+        return self._data
+
+    def placement(self, frame_id: int) -> pin.SE3:
+        """The frame's world placement ``oMf`` (``.rotation``, ``.translation``): a view into
+        the robot's shared data, valid until the robot's next configuration is built; copy
+        what you keep (the tasks' fast path)."""
+        return self._fresh().oMf[frame_id]
+
+    def frame_placement(self, frame_id: int) -> tuple[np.ndarray, np.ndarray]:
+        """``(R, p)``: rotation (3, 3) from frame to world axes and origin position [m] (3,)
+        in the world frame (copies)."""
+        M = self.placement(frame_id)
+        return M.rotation.copy(), M.translation.copy()
+
+    def frame_jacobian(self, frame_id: int) -> np.ndarray:
+        """World-aligned frame Jacobian, ``(6, nv)``: rows ``[p_dot; w]`` in world axes
+        (read-only, cached in this configuration)."""
+        J = self._jac.get(frame_id)
+        if J is None:
+            J = pin.getFrameJacobian(self._model, self._fresh(), frame_id,
+                                     pin.LOCAL_WORLD_ALIGNED)  # fmt: skip
+            J.flags.writeable = False
+            self._jac[frame_id] = J
+        return J
+
+    def _centre_of_mass(self) -> None:
+        pin.jacobianCenterOfMass(self._model, self._fresh(), self.q, False)
+        self._com = self._data.com[0].copy()
+        self._com_jac = self._data.Jcom.copy()
+        self._com.flags.writeable = False
+        self._com_jac.flags.writeable = False
+
+    def com(self) -> np.ndarray:
+        """Centre of mass [m] in the world frame, ``(3,)`` (read-only, cached)."""
+        if self._com is None:
+            self._centre_of_mass()
+        return self._com
+
+    def com_jacobian(self) -> np.ndarray:
+        """``d com / dt = J_com v``, ``(3, nv)`` (read-only, cached)."""
+        if self._com_jac is None:
+            self._centre_of_mass()
+        return self._com_jac

@@ -1,0 +1,303 @@
+"""Tasks on a frame of a pinocchio robot: its position, its orientation, or both (its pose).
+
+All in the world frame, world-aligned (never the frame's local axes):
+
+- position [m]: ``sigma = p`` (the frame origin), ``e = p_des(t) - p``, ``J = J_lin`` (the
+  linear rows of the ``LOCAL_WORLD_ALIGNED`` frame Jacobian): ``p_dot = J_lin v``.
+- orientation [rad]: ``sigma = R`` (frame to world; reported as the quaternion ``[x, y, z, w]``),
+  ``e = log3(R_des R^T)`` (the rotation vector taking ``R`` to ``R_des``, in world axes),
+  ``J = J_ang`` (the angular rows): ``R_dot = [w]x R`` with ``w = J_ang v``. ``J`` is the exact
+  derivative of the value along ``q (+) v dt``; the error's own derivative is
+  ``e_dot = -Jlog3(E) E w`` with ``E = R_des R^T``, which differs from ``-w`` only off the axis
+  of ``e``: ``e`` is an eigenvector of ``Jlog3(E) E`` with eigenvalue 1, so
+  ``d|e|/dt = -(e / |e|) . (J v)`` exactly, and ``w = gain e`` turns the frame about the fixed
+  axis of ``e`` with ``|e|`` decaying as ``exp(-gain t)`` (no ``Jlog3`` correction needed).
+- pose: ``e = [p_des - p; log3(R_des R^T)]``, ``J = [J_lin; J_ang]`` (6, ``nv``): position and
+  orientation decoupled (not ``log6``), so their tolerances can differ.
+
+Targets: absolute (``target``, or ``position``/``rpy``/``quaternion``), or relative to the
+frame's pose at the start configuration (``offset`` [m], ``offset_rpy`` [rad], composed in
+``offset_frame``: ``"world"``: ``p_des = p0 + d``, ``R_des = R_off R0``; ``"local"``:
+``p_des = p0 + R0 d``, ``R_des = R0 R_off``), set by :meth:`Task.set_target_from`. ``rpy`` is
+roll-pitch-yaw about the fixed world axes: ``R = Rz(yaw) Ry(pitch) Rx(roll)``. Positions may
+follow a trajectory (line or circle, :mod:`~hqp_compare.tasks.trajectory`).
+
+pinocchio is imported when a task is built (the robot has already imported it).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+
+from ..errors import RobotError
+from .base import Task
+
+_Vector = Sequence[float] | np.ndarray | None
+
+
+def _pinocchio():
+    import pinocchio
+
+    return pinocchio
+
+
+def _robot(robot, kind: str):
+    from ..robots.pinocchio_robot import PinocchioRobot
+
+    if not isinstance(robot, PinocchioRobot):
+        raise RobotError(f"task kind {kind!r} needs a URDF robot (PinocchioRobot), got "
+                         f"{type(robot).__name__}")  # fmt: skip
+    return robot
+
+
+def _vec(value, size: int, what: str, task: str) -> np.ndarray:
+    a = np.atleast_1d(np.asarray(value, dtype=float))
+    if a.shape != (size,) or not np.all(np.isfinite(a)):
+        raise RobotError(f"task {task!r}: {what} must be {size} finite numbers, got {value!r}")
+    return a
+
+
+def _quaternion(rpy: _Vector, quaternion: _Vector, task: str) -> np.ndarray | None:
+    """The target quaternion ``[x, y, z, w]`` from ``rpy`` [rad] or ``quaternion``, or None."""
+    if rpy is not None and quaternion is not None:
+        raise RobotError(f"task {task!r}: give `rpy` or `quaternion`, not both")
+    if rpy is not None:
+        pin = _pinocchio()
+        R = pin.rpy.rpyToMatrix(_vec(rpy, 3, "rpy", task))
+        return np.array(pin.Quaternion(R).coeffs())
+    if quaternion is not None:
+        return _vec(quaternion, 4, "quaternion [x, y, z, w]", task)
+    return None
+
+
+def _normalised(quat: np.ndarray, task: str) -> np.ndarray:
+    norm = float(np.linalg.norm(quat))
+    if not norm > 1e-9:
+        raise RobotError(f"task {task!r}: the target quaternion [x, y, z, w] must be non-zero")
+    return quat / norm
+
+
+class _FrameTask(Task):
+    """Shared parts: the frame, the relative-target offsets and the start anchoring."""
+
+    def __init__(
+        self,
+        robot,
+        frame: str,
+        *,
+        offset: _Vector = None,
+        offset_rpy: _Vector = None,
+        offset_frame: str = "world",
+        **kwargs,
+    ) -> None:
+        name = kwargs.get("name", self.kind)
+        self.robot = _robot(robot, self.kind)
+        self.frame = frame
+        self.frame_id = robot.frame_id(frame)
+        pin = _pinocchio()
+        self._log3 = pin.log3
+        self._Quaternion = pin.Quaternion
+        if offset_frame not in ("world", "local"):
+            raise RobotError(f"task {name!r}: offset_frame must be 'world' or 'local', got "
+                             f"{offset_frame!r}")  # fmt: skip
+        if (offset is not None or offset_rpy is not None) and kwargs.get("target") is not None:
+            raise RobotError(f"task {name!r}: give an absolute target or an offset, not both")
+        self.offset = np.zeros(3) if offset is None else _vec(offset, 3, "offset", name)
+        self.offset_rotation = np.eye(3)
+        if offset_rpy is not None:
+            self.offset_rotation = pin.rpy.rpyToMatrix(_vec(offset_rpy, 3, "offset_rpy", name))
+        self.offset_frame = offset_frame
+        self._R_des = np.eye(3)
+        super().__init__(**kwargs)
+
+    def _anchor(self, config) -> tuple[np.ndarray, np.ndarray]:
+        """``(p_des, R_des)`` from the frame's start pose and the offsets."""
+        R0, p0 = config.frame_placement(self.frame_id)
+        if self.offset_frame == "world":
+            return p0 + self.offset, self.offset_rotation @ R0
+        return p0 + R0 @ self.offset, R0 @ self.offset_rotation
+
+    def _quat(self, R: np.ndarray) -> np.ndarray:
+        return np.array(self._Quaternion(R).coeffs())
+
+    def _relative_spec(self) -> dict[str, object]:
+        """Offsets, for the spec of a task not yet anchored."""
+        if self.target.size:
+            return {}
+        rpy = _pinocchio().rpy.matrixToRpy(self.offset_rotation)
+        return {"offset": self.offset.tolist(), "offset_rpy": rpy.tolist(),
+                "offset_frame": self.offset_frame}  # fmt: skip
+
+    def spec(self) -> dict[str, object]:
+        return {**super().spec(), "frame": self.frame, **self._relative_spec()}
+
+
+class FramePosition(_FrameTask):
+    """World position [m] of a frame's origin: ``e = p_des(t) - p``, ``J = J_lin`` (3, nv)."""
+
+    kind = "frame_position"
+    trajectory_dim = 3
+
+    @property
+    def dim(self) -> int:
+        return 3
+
+    def set_target_from(self, config) -> None:
+        if self.target.size == 0:
+            self.set_target(self._anchor(config)[0], None)
+
+    def value(self, config) -> np.ndarray:
+        return config.placement(self.frame_id).translation.copy()
+
+    def error(self, config, t: float) -> np.ndarray:
+        return self.desired(t) - config.placement(self.frame_id).translation
+
+    def jacobian(self, config) -> np.ndarray:
+        return config.frame_jacobian(self.frame_id)[:3]
+
+
+class FrameOrientation(_FrameTask):
+    """World orientation of a frame: value ``[x, y, z, w]`` (quaternion, 4), ``e = log3(R_des
+    R^T)`` [rad] in world axes, ``J = J_ang`` (3, nv). The target is constant."""
+
+    kind = "frame_orientation"
+
+    def __init__(self, robot, frame: str, *, rpy: _Vector = None, quaternion: _Vector = None,
+                 **kwargs) -> None:  # fmt: skip
+        quat = _quaternion(rpy, quaternion, kwargs.get("name", self.kind))
+        if quat is not None:
+            if kwargs.get("target") is not None:
+                raise RobotError(f"task {kwargs.get('name')!r}: give `target` or `rpy`/"
+                                 "`quaternion`, not both")  # fmt: skip
+            kwargs["target"] = quat
+        super().__init__(robot, frame, **kwargs)
+
+    @property
+    def dim(self) -> int:
+        return 3
+
+    @property
+    def target_size(self) -> int:
+        return 4
+
+    def set_target(self, target, target_velocity) -> None:
+        quat = _normalised(_vec(target, 4, "target quaternion [x, y, z, w]", self.name),
+                           self.name)  # fmt: skip
+        super().set_target(quat, target_velocity)
+        self._R_des = self._Quaternion(quat).matrix()
+
+    def set_target_from(self, config) -> None:
+        if self.target.size == 0:
+            self.set_target(self._quat(self._anchor(config)[1]), None)
+
+    def value(self, config) -> np.ndarray:
+        return self._quat(config.placement(self.frame_id).rotation)
+
+    def error(self, config, t: float) -> np.ndarray:
+        return self._log3(self._R_des @ config.placement(self.frame_id).rotation.T)
+
+    def jacobian(self, config) -> np.ndarray:
+        return config.frame_jacobian(self.frame_id)[3:]
+
+
+class FramePose(_FrameTask):
+    """World pose of a frame: value ``[p; x, y, z, w]`` (7), ``e = [p_des(t) - p; log3(R_des
+    R^T)]`` ([m; rad], 6), ``J = [J_lin; J_ang]`` (6, nv).
+
+    ``tolerance`` is one number for both parts or ``{"position": m, "orientation": rad}``;
+    :attr:`tolerance` is then the smaller one (a 6-D norm below it meets both), and
+    :meth:`error_parts` and :meth:`met` judge the parts separately.
+    """
+
+    kind = "frame_pose"
+    trajectory_dim = 3
+
+    def __init__(
+        self,
+        robot,
+        frame: str,
+        *,
+        position: _Vector = None,
+        rpy: _Vector = None,
+        quaternion: _Vector = None,
+        tolerance: float | Mapping[str, float] = 1e-3,
+        **kwargs,
+    ) -> None:
+        name = kwargs.get("name", self.kind)
+        if isinstance(tolerance, Mapping):
+            extra = sorted(set(tolerance) - {"position", "orientation"})
+            if extra or len(tolerance) != 2:
+                raise RobotError(f"task {name!r}: tolerance must be a number or {{position = m, "
+                                 f"orientation = rad}}, got {dict(tolerance)!r}")  # fmt: skip
+            self.position_tolerance = float(tolerance["position"])
+            self.orientation_tolerance = float(tolerance["orientation"])
+        else:
+            self.position_tolerance = self.orientation_tolerance = float(tolerance)
+        if not (self.position_tolerance > 0 and self.orientation_tolerance > 0):
+            raise RobotError(f"task {name!r}: tolerances must be > 0, got {tolerance!r}")
+        quat = _quaternion(rpy, quaternion, name)
+        if (position is None) != (quat is None):
+            raise RobotError(f"task {name!r}: an absolute pose needs both `position` and "
+                             "`rpy` (or `quaternion`)")  # fmt: skip
+        if position is not None:
+            if kwargs.get("target") is not None:
+                raise RobotError(f"task {name!r}: give `target` or `position` + `rpy`, not both")
+            kwargs["target"] = np.concatenate((_vec(position, 3, "position", name), quat))
+        super().__init__(robot, frame,
+                         tolerance=min(self.position_tolerance, self.orientation_tolerance),
+                         **kwargs)  # fmt: skip
+
+    @property
+    def dim(self) -> int:
+        return 6
+
+    @property
+    def target_size(self) -> int:
+        return 7
+
+    def set_target(self, target, target_velocity) -> None:
+        value = _vec(target, 7, "target [x, y, z, qx, qy, qz, qw]", self.name)
+        value[3:] = _normalised(value[3:], self.name)
+        super().set_target(value, target_velocity)
+        self._R_des = self._Quaternion(value[3:]).matrix()
+
+    def set_target_from(self, config) -> None:
+        if self.target.size == 0:
+            p, R = self._anchor(config)
+            self.set_target(np.concatenate((p, self._quat(R))), None)
+
+    def value(self, config) -> np.ndarray:
+        M = config.placement(self.frame_id)
+        return np.concatenate((M.translation, self._quat(M.rotation)))
+
+    def error(self, config, t: float) -> np.ndarray:
+        M = config.placement(self.frame_id)
+        e = np.empty(6)
+        p_des = self.target[:3] if self.trajectory is None else self.trajectory.position(t)
+        np.subtract(p_des, M.translation, out=e[:3])
+        e[3:] = self._log3(self._R_des @ M.rotation.T)
+        return e
+
+    def jacobian(self, config) -> np.ndarray:
+        return config.frame_jacobian(self.frame_id)
+
+    def error_parts(self, config, t: float) -> tuple[float, float]:
+        """``(|e_position| [m], |e_orientation| [rad])`` at ``t``."""
+        e = self.error(config, t)
+        return float(np.linalg.norm(e[:3])), float(np.linalg.norm(e[3:]))
+
+    def met(self, config, t: float) -> bool:
+        """Both parts within their tolerances."""
+        position, orientation = self.error_parts(config, t)
+        return position <= self.position_tolerance and orientation <= self.orientation_tolerance
+
+    def spec(self) -> dict[str, object]:
+        return {
+            **super().spec(),
+            "tolerance": {
+                "position": self.position_tolerance,
+                "orientation": self.orientation_tolerance,
+            },
+        }
