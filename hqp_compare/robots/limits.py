@@ -1,0 +1,249 @@
+"""One grammar for every robot's limits: the velocity box, and position limits folded into it.
+
+Velocity limits (:func:`velocity_limits`), per velocity coordinate ``j`` [rad/s or m/s]:
+
+1. the model's value ``robot.velocity_limit[j]`` by default;
+2. overrides: ``velocity = v`` (every joint; a floating base keeps its own) or
+   ``velocity = {joint = v, ...}`` (by joint name, which covers all of a multi-DoF joint's
+   coordinates, or by coordinate name such as ``root_joint:x``), each in the joint's own unit;
+3. ``velocity_scale = s > 0`` multiplies every finite limit, last.
+
+Model values are handled explicitly, never silently: ``inf`` (or ``>= 1e20``, e.g. a
+free-flyer's ``1.8e308``) means unlimited (``inf``); ``0`` is an error (a locked joint must be
+locked: ``locked_joints``, or given a limit); values ``>= 1000`` are kept but flagged as
+likely placeholders in the report.
+
+Position limits become a per-step velocity box (:func:`step_box`): on the
+``position_limited`` coordinates,
+``gain (q_min (-) q) / dt <= qdot <= gain (q_max (-) q) / dt``, intersected with the velocity
+box. For these 1-DoF vector-space joints ``(-)`` is the plain difference; continuous joints and
+free-flyer bases have no position limit. One Euler step ``q + dt qdot`` then closes at most the
+fraction ``gain`` of the gap to a limit, so with ``gain <= 1`` no joint crosses a limit.
+
+Default gain 0.5 (:data:`POSITION_GAIN`): the gap halves at most each step, so a solver that
+meets the box only to a tolerance ``eps`` still stays inside while ``eps dt`` is below half the
+gap, and the box narrows smoothly (over a band of ``2 v_max dt``, 4 mm for 2 rad/s at 1 ms)
+rather than dropping from ``v_max`` to 0 in one step, which would make limit-saturation
+strategies chatter; the approach costs nothing measurable in reach at these step sizes.
+
+Outside its limits (``q < q_min`` or ``q > q_max``) a coordinate may only move back toward the
+interval or stay: its bound on the violated side is clipped to 0, so the box always contains 0
+and is never empty.
+"""
+
+from __future__ import annotations
+
+import difflib
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import RobotError
+from .base import Robot
+
+#: Default position-limit gain (see the module doc).
+POSITION_GAIN = 0.5
+#: Model velocity limits at or above this are flagged as placeholders [rad/s or m/s].
+PLACEHOLDER = 1000.0
+#: Magnitudes at or above this mean "unlimited".
+UNLIMITED = 1e20
+
+
+@dataclass(frozen=True)
+class LimitRow:
+    """The limit used for one velocity coordinate and where it came from.
+
+    ``source`` is ``"model"``, ``"override"`` or ``"unlimited"``; ``scale`` the factor applied
+    last (1 when none); ``note`` flags a suspicious model value (``""`` when none).
+    """
+
+    name: str
+    value: float
+    source: str
+    model_value: float
+    scale: float
+    note: str
+
+    @property
+    def origin(self) -> str:
+        """``source``, with ``", scaled xS"`` when scaled."""
+        scaled = self.scale != 1.0 and np.isfinite(self.value)
+        return f"{self.source}, scaled x{self.scale:g}" if scaled else self.source
+
+
+@dataclass(frozen=True)
+class VelocityLimits:
+    """Per-coordinate velocity limits: ``|qdot_j| <= limit[j]`` (``inf``: unlimited)."""
+
+    rows: tuple[LimitRow, ...]
+
+    @property
+    def limit(self) -> np.ndarray:
+        """The limits, ``(nv,)``."""
+        return np.array([row.value for row in self.rows])
+
+    @property
+    def flags(self) -> tuple[str, ...]:
+        """One line per flagged coordinate."""
+        return tuple(f"{row.name}: {row.note}" for row in self.rows if row.note)
+
+    def report(self) -> str:
+        """A plain-text table: coordinate, limit, origin, model value, note."""
+        width = max([len(row.name) for row in self.rows] + [10])
+        lines = [f"{'coordinate':<{width}}  {'limit':>10}  {'model':>10}  origin"]
+        for row in self.rows:
+            note = f"  [{row.note}]" if row.note else ""
+            lines.append(f"{row.name:<{width}}  {row.value:>10.4g}  {row.model_value:>10.4g}  "
+                         f"{row.origin}{note}")  # fmt: skip
+        return "\n".join(lines)
+
+    def to_dict(self) -> list[dict[str, object]]:
+        """JSON-ready rows (``None`` for ``inf``)."""
+
+        def num(x: float) -> float | None:
+            return float(x) if np.isfinite(x) else None
+
+        return [{"name": r.name, "limit": num(r.value), "origin": r.origin,
+                 "model": num(r.model_value), "note": r.note} for r in self.rows]  # fmt: skip
+
+
+def _coordinates(robot: Robot) -> dict[str, list[int]]:
+    """Override keys: each coordinate name, and each multi-DoF joint's name (all its
+    coordinates)."""
+    keys: dict[str, list[int]] = {}
+    for j, name in enumerate(robot.joint_names):
+        keys.setdefault(name, []).append(j)
+        if ":" in name:
+            keys.setdefault(name.split(":", 1)[0], []).append(j)
+    return keys
+
+
+def _positive(value: object, where: str) -> float:
+    try:
+        v = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        raise RobotError(f"{where} must be a number, got {value!r}") from None
+    if v == 0:
+        raise RobotError(f"{where} is 0: lock the joint (locked_joints) instead of a zero limit")
+    if not v > 0:
+        raise RobotError(f"{where} must be > 0 (or inf), got {value!r}")
+    return v
+
+
+def velocity_limits(
+    robot: Robot,
+    velocity: float | Mapping[str, float] | None = None,
+    velocity_scale: float = 1.0,
+) -> VelocityLimits:
+    """Resolve the velocity limits of ``robot`` (see the module doc for the grammar).
+
+    Raises
+    ------
+    RobotError
+        Unknown joint name (with close matches), a non-positive override or scale, or a model
+        limit of 0 on a coordinate left without an override.
+    """
+    model = np.asarray(robot.velocity_limit, dtype=float)
+    value = model.copy()
+    source = ["model"] * robot.nv
+    if velocity is not None:
+        if isinstance(velocity, Mapping):
+            keys = _coordinates(robot)
+            for key, v in velocity.items():
+                if key not in keys:
+                    close = difflib.get_close_matches(str(key), list(keys), n=5, cutoff=0.5)
+                    raise RobotError(f"velocity limit for unknown joint {key!r}; close matches: "
+                                     f"{close or 'none'}")  # fmt: skip
+                for j in keys[key]:
+                    value[j] = _positive(v, f"velocity limit of {key!r}")
+                    source[j] = "override"
+        else:
+            base = int(getattr(robot, "base_nv", 0))
+            value[base:] = _positive(velocity, "velocity limit")
+            source[base:] = ["override"] * (robot.nv - base)
+    scale = _positive(velocity_scale, "velocity_scale")
+    rows = []
+    for j, name in enumerate(robot.joint_names):
+        v, note = value[j], ""
+        if v >= UNLIMITED or np.isinf(v):
+            v, src = np.inf, "unlimited"
+            if source[j] == "model" and ":" not in name:
+                note = "the model gives no velocity limit"
+        elif v <= 0 or not np.isfinite(v):
+            raise RobotError(
+                f"joint {name!r} has velocity limit {v:g} in the model: lock it (locked_joints) "
+                f"or give one (velocity = {{{name} = ...}})"
+            )
+        else:
+            src = source[j]
+            if src == "model" and v >= PLACEHOLDER:
+                note = f"model value {v:g} looks like a placeholder: override it"
+            v = v * scale
+        rows.append(LimitRow(name, float(v), src, float(model[j]), scale, note))
+    return VelocityLimits(tuple(rows))
+
+
+def _limited(robot: Robot) -> tuple[np.ndarray, np.ndarray]:
+    """Aligned ``(v_index, q_index)`` of the position-limited coordinates."""
+    v = getattr(robot, "limited_v_index", None)
+    if v is not None:
+        return v, robot.limited_q_index
+    v = np.flatnonzero(robot.position_limited)
+    if v.size and robot.nq != robot.nv:
+        raise RobotError(f"{type(robot).__name__}: position limits with nq != nv need "
+                         "limited_v_index and limited_q_index")  # fmt: skip
+    return v, v
+
+
+def position_box(
+    robot: Robot, q: np.ndarray, dt: float, gain: float = POSITION_GAIN
+) -> tuple[np.ndarray, np.ndarray]:
+    """Velocity bounds ``(lower, upper)`` [per coordinate unit/s], ``(nv,)``, keeping the next
+    Euler step inside the position limits: ``gain (q_min - q) / dt`` and
+    ``gain (q_max - q) / dt`` on limited coordinates (``-inf``/``inf`` elsewhere), the violated
+    side clipped to 0 when ``q`` is outside (the box always contains 0)."""
+    if not dt > 0:
+        raise RobotError(f"position box: dt must be > 0 s, got {dt!r}")
+    if not 0 < gain <= 1:
+        raise RobotError(f"position-limit gain must be in (0, 1], got {gain!r}")
+    v, i = _limited(robot)
+    lower = np.full(robot.nv, -np.inf)
+    upper = np.full(robot.nv, np.inf)
+    k = gain / dt
+    lower[v] = np.minimum(k * (robot.position_lower[i] - q[i]), 0.0)
+    upper[v] = np.maximum(k * (robot.position_upper[i] - q[i]), 0.0)
+    return lower, upper
+
+
+def step_box(
+    robot: Robot,
+    q: np.ndarray,
+    dt: float,
+    velocity_limit: np.ndarray,
+    gain: float = POSITION_GAIN,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The step's velocity box: ``[-velocity_limit, velocity_limit]`` intersected with
+    :func:`position_box`; ``(lower, upper)``, ``(nv,)``, ``lower <= 0 <= upper``."""
+    lower, upper = position_box(robot, q, dt, gain)
+    np.maximum(lower, -velocity_limit, out=lower)
+    np.minimum(upper, velocity_limit, out=upper)
+    return lower, upper
+
+
+def _gaps(robot: Robot, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    _, i = _limited(robot)
+    return q[i] - robot.position_lower[i], robot.position_upper[i] - q[i]
+
+
+def min_limit_margin(robot: Robot, q: np.ndarray) -> float:
+    """Smallest distance [rad or m] from ``q`` to a position limit over the limited
+    coordinates: positive inside, negative outside, ``inf`` without position limits."""
+    below, above = _gaps(robot, q)
+    return float(min(below.min(), above.min())) if below.size else np.inf
+
+
+def position_limit_violation(robot: Robot, q: np.ndarray) -> float:
+    """How far [rad or m] ``q`` is outside its position limits, the maximum over the limited
+    coordinates; 0 inside."""
+    return max(0.0, -min_limit_margin(robot, q))
