@@ -275,3 +275,42 @@ def test_urdf_kinds_refuse_the_planar_arm():
 
     with pytest.raises(RobotError, match="needs a URDF robot"):
         make_task(PlanarArm([1.0, 1.0]), "frame_position", name="p", frame="tool0")
+
+
+def _errors(tasks, q):
+    """Worker: the tasks' errors at ``q`` in a fresh process (tasks and robot unpickled)."""
+    config = tasks[0].robot.configuration(q)
+    return [task.error(config, 0.1) for task in tasks]
+
+
+def test_tasks_pickle_to_a_spawned_process(robots):
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    robot = robots["talos"]
+    tasks = tasks_on(robot, "left_sole_link", ["arm_left_4_joint"])
+    q0 = robot.reference()
+    for task in tasks:
+        task.set_target_from(robot.configuration(q0))
+    q = robot.integrate(q0, np.full(robot.nv, 0.1), 1.0)
+    here = _errors(tasks, q)
+    context = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=1, mp_context=context) as pool:
+        there = pool.submit(_errors, tasks, q).result()
+    for a, b in zip(here, there, strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_orientation_error_norm_rate_is_exact_for_any_velocity(robots, rng):
+    robot = robots["xarm7"]
+    task = make_task(robot, "frame_orientation", name="o", frame="link_eef", rpy=[2.0, -1.0, 0.5])
+    h = 1e-6
+    for _ in range(5):
+        q = robot.integrate(robot.reference(), rng.uniform(-1, 1, robot.nv), 1.0)
+        v = rng.normal(size=robot.nv)
+        config = robot.configuration(q)
+        e, J = task.error(config, 0.0), task.jacobian(config)
+        norm = [np.linalg.norm(task.error(robot.configuration(robot.integrate(q, v, s)), 0.0))
+                for s in (h, -h)]  # fmt: skip
+        rate = (norm[0] - norm[1]) / (2 * h)
+        assert rate == pytest.approx(-e @ (J @ v) / np.linalg.norm(e), rel=1e-6)

@@ -235,6 +235,15 @@ class PinocchioRobot(Robot):
     def spec(self) -> dict[str, object]:
         return dict(self._spec)
 
+    def __reduce__(self):
+        """Pickled as its spec, rebuilt (once per process) by ``robot_from_spec``."""
+        if not self._spec:
+            raise RobotError(f"robot {self.name!r} was built by hand (no spec): build it with "
+                             "load_robot or load_urdf to send it to another process")  # fmt: skip
+        from .catalog import robot_from_spec
+
+        return robot_from_spec, (self._spec,)
+
     def describe(self) -> dict[str, object]:
         """A JSON-ready record for a run manifest: provenance (URDF sha256, package versions),
         dimensions, joint names and the model's limits (``None`` for ``inf``)."""
@@ -325,7 +334,7 @@ class PinocchioConfiguration(Configuration):
         return J
 
     def _centre_of_mass(self) -> None:
-        pin.jacobianCenterOfMass(self._model, self._fresh(), self.q, False)
+        pin.jacobianCenterOfMass(self._model, self._fresh(), False)  # reuses the joint Jacobians
         self._com = self._data.com[0].copy()
         self._com_jac = self._data.Jcom.copy()
         self._com.flags.writeable = False

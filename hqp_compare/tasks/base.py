@@ -65,6 +65,7 @@ class Task(ABC):
         self.tolerance = float(tolerance)
         self.target = np.zeros(0)
         self._rate = np.zeros(0)
+        self.static = True
         #: The trajectory followed by the target (None: ``target + target_velocity t``).
         self.trajectory: Trajectory | None = None
         self._trajectory_spec = None if trajectory is None else dict(trajectory)
@@ -89,12 +90,17 @@ class Task(ABC):
         if rate.shape != (self.dim,):
             raise RobotError(f"task {self.name!r}: target_velocity must have {self.dim} values")
         if self.target_size != self.dim and np.any(rate):
-            raise RobotError(f"task {self.name!r}: a moving target needs nq = nv")
+            raise RobotError(
+                f"task {self.name!r}: its {self.target_size} target values cannot move at a "
+                f"constant rate of {self.dim} values: give a trajectory, or no target_velocity"
+            )
         if self._trajectory_spec is not None and np.any(rate):
             raise RobotError(
                 f"task {self.name!r}: give a trajectory or a target_velocity, not both"
             )
         self.target, self._rate = value, rate
+        #: The target never moves (``desired(t) = target``): a fast path for the tasks.
+        self.static = self._trajectory_spec is None and not np.any(rate)
         if self._trajectory_spec is not None:
             start = value[: self.trajectory_dim]
             self.trajectory = make_trajectory(self._trajectory_spec, start, f"task {self.name!r}")
@@ -141,14 +147,15 @@ class Task(ABC):
             if self._rate.shape != self.target.shape:  # nq != nv: such a target never moves
                 return self.target.copy()
             return self.target + self._rate * t
-        return np.concatenate((self.trajectory.position(t), self.target[self.trajectory.dim :]))
+        p = self.trajectory.position(t)
+        return p if p.size == self.target.size else np.concatenate((p, self.target[p.size :]))
 
     def desired_velocity(self, t: float) -> np.ndarray:
         """``sigma_dot_des(t)``, the feed-forward of the CLIK law, shape ``(dim,)``."""
         if self.trajectory is None:
             return self._rate
-        rest = self.dim - self.trajectory.dim
-        return np.concatenate((self.trajectory.velocity(t), np.zeros(rest)))
+        v = self.trajectory.velocity(t)
+        return v if v.size == self.dim else np.concatenate((v, np.zeros(self.dim - v.size)))
 
     def error(self, config: Configuration, t: float) -> np.ndarray:
         """``e = sigma_des(t) - sigma(q)``, shape ``(m,)``."""

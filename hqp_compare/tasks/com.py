@@ -60,7 +60,8 @@ class CenterOfMass(Task):
         return config.com()[self._rows].copy()
 
     def error(self, config, t: float) -> np.ndarray:
-        return self.desired(t) - config.com()[self._rows]
+        c_des = self.target if self.static else self.desired(t)
+        return c_des - config.com()[self._rows]
 
     def jacobian(self, config) -> np.ndarray:
         return config.com_jacobian()[self._rows]

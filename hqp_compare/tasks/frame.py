@@ -37,10 +37,17 @@ from .base import Task
 _Vector = Sequence[float] | np.ndarray | None
 
 
-def _pinocchio():
-    import pinocchio
+_pin = None
 
-    return pinocchio
+
+def _pinocchio():
+    """pinocchio, imported on the first task built (kept in a module global: tasks pickle)."""
+    global _pin
+    if _pin is None:
+        import pinocchio
+
+        _pin = pinocchio
+    return _pin
 
 
 def _robot(robot, kind: str):
@@ -85,7 +92,7 @@ class _FrameTask(Task):
     def __init__(
         self,
         robot,
-        frame: str,
+        frame: str | None = None,
         *,
         offset: _Vector = None,
         offset_rpy: _Vector = None,
@@ -94,11 +101,11 @@ class _FrameTask(Task):
     ) -> None:
         name = kwargs.get("name", self.kind)
         self.robot = _robot(robot, self.kind)
+        if not isinstance(frame, str):
+            raise RobotError(f"task {name!r}: give the `frame` name (e.g. an end-effector link)")
         self.frame = frame
         self.frame_id = robot.frame_id(frame)
         pin = _pinocchio()
-        self._log3 = pin.log3
-        self._Quaternion = pin.Quaternion
         if offset_frame not in ("world", "local"):
             raise RobotError(f"task {name!r}: offset_frame must be 'world' or 'local', got "
                              f"{offset_frame!r}")  # fmt: skip
@@ -112,6 +119,10 @@ class _FrameTask(Task):
         self._R_des = np.eye(3)
         super().__init__(**kwargs)
 
+    def __setstate__(self, state: dict) -> None:
+        _pinocchio()  # unpickled in a fresh process: no task was built there yet
+        self.__dict__.update(state)
+
     def _anchor(self, config) -> tuple[np.ndarray, np.ndarray]:
         """``(p_des, R_des)`` from the frame's start pose and the offsets."""
         R0, p0 = config.frame_placement(self.frame_id)
@@ -120,7 +131,7 @@ class _FrameTask(Task):
         return p0 + R0 @ self.offset, R0 @ self.offset_rotation
 
     def _quat(self, R: np.ndarray) -> np.ndarray:
-        return np.array(self._Quaternion(R).coeffs())
+        return np.array(_pin.Quaternion(R).coeffs())
 
     def _relative_spec(self) -> dict[str, object]:
         """Offsets, for the spec of a task not yet anchored."""
@@ -152,7 +163,8 @@ class FramePosition(_FrameTask):
         return config.placement(self.frame_id).translation.copy()
 
     def error(self, config, t: float) -> np.ndarray:
-        return self.desired(t) - config.placement(self.frame_id).translation
+        p_des = self.target if self.static else self.desired(t)
+        return p_des - config.placement(self.frame_id).translation
 
     def jacobian(self, config) -> np.ndarray:
         return config.frame_jacobian(self.frame_id)[:3]
@@ -164,8 +176,8 @@ class FrameOrientation(_FrameTask):
 
     kind = "frame_orientation"
 
-    def __init__(self, robot, frame: str, *, rpy: _Vector = None, quaternion: _Vector = None,
-                 **kwargs) -> None:  # fmt: skip
+    def __init__(self, robot, frame: str | None = None, *, rpy: _Vector = None,
+                 quaternion: _Vector = None, **kwargs) -> None:  # fmt: skip
         quat = _quaternion(rpy, quaternion, kwargs.get("name", self.kind))
         if quat is not None:
             if kwargs.get("target") is not None:
@@ -186,7 +198,7 @@ class FrameOrientation(_FrameTask):
         quat = _normalised(_vec(target, 4, "target quaternion [x, y, z, w]", self.name),
                            self.name)  # fmt: skip
         super().set_target(quat, target_velocity)
-        self._R_des = self._Quaternion(quat).matrix()
+        self._R_des = _pin.Quaternion(quat).matrix()
 
     def set_target_from(self, config) -> None:
         if self.target.size == 0:
@@ -196,7 +208,7 @@ class FrameOrientation(_FrameTask):
         return self._quat(config.placement(self.frame_id).rotation)
 
     def error(self, config, t: float) -> np.ndarray:
-        return self._log3(self._R_des @ config.placement(self.frame_id).rotation.T)
+        return _pin.log3(self._R_des @ config.placement(self.frame_id).rotation.T)
 
     def jacobian(self, config) -> np.ndarray:
         return config.frame_jacobian(self.frame_id)[3:]
@@ -217,7 +229,7 @@ class FramePose(_FrameTask):
     def __init__(
         self,
         robot,
-        frame: str,
+        frame: str | None = None,
         *,
         position: _Vector = None,
         rpy: _Vector = None,
@@ -261,7 +273,7 @@ class FramePose(_FrameTask):
         value = _vec(target, 7, "target [x, y, z, qx, qy, qz, qw]", self.name)
         value[3:] = _normalised(value[3:], self.name)
         super().set_target(value, target_velocity)
-        self._R_des = self._Quaternion(value[3:]).matrix()
+        self._R_des = _pin.Quaternion(value[3:]).matrix()
 
     def set_target_from(self, config) -> None:
         if self.target.size == 0:
@@ -277,7 +289,7 @@ class FramePose(_FrameTask):
         e = np.empty(6)
         p_des = self.target[:3] if self.trajectory is None else self.trajectory.position(t)
         np.subtract(p_des, M.translation, out=e[:3])
-        e[3:] = self._log3(self._R_des @ M.rotation.T)
+        e[3:] = _pin.log3(self._R_des @ M.rotation.T)
         return e
 
     def jacobian(self, config) -> np.ndarray:

@@ -25,8 +25,8 @@ class Joints(Task):
 
     kind = "joints"
 
-    def __init__(self, robot, *, joints: Sequence[str], offset: Sequence[float] | None = None,
-                 **kwargs) -> None:  # fmt: skip
+    def __init__(self, robot, *, joints: Sequence[str] | None = None,
+                 offset: Sequence[float] | None = None, **kwargs) -> None:  # fmt: skip
         name = kwargs.get("name", self.kind)
         self.robot = _robot(robot, self.kind)
         if isinstance(joints, str) or not joints:

@@ -20,6 +20,7 @@ centre of mass) takes no ``normal``: its plane is its own (``u = x``, ``n x u = 
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from collections.abc import Mapping
 
@@ -90,11 +91,13 @@ class Circle(Trajectory):
 
     def position(self, t: float) -> np.ndarray:
         theta = self.phase + self.rate * t
-        return self.centre + self.radius * (np.cos(theta) * self.u + np.sin(theta) * self.w)
+        r = self.radius
+        return self.centre + (r * math.cos(theta)) * self.u + (r * math.sin(theta)) * self.w
 
     def velocity(self, t: float) -> np.ndarray:
         theta = self.phase + self.rate * t
-        return self.radius * self.rate * (np.cos(theta) * self.w - np.sin(theta) * self.u)
+        s = self.radius * self.rate
+        return (s * math.cos(theta)) * self.w - (s * math.sin(theta)) * self.u
 
     def spec(self) -> dict[str, object]:
         out: dict[str, object] = {"type": "circle", "radius": self.radius, "rate": self.rate,
