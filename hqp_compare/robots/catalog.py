@@ -1,16 +1,16 @@
 """Build robots from example-robot-data by name, or from a user URDF, without parsing meshes.
 
 The loader's ``load(name)`` parses every mesh (0.3-2 s a robot); the kinematic model needs
-only the URDF (0.3-7 ms). Here the loader's robot table
+only the URDF (1-15 ms). Here the loader's robot table
 (``example_robot_data.robots_loader.ROBOTS[name]``) gives the URDF and SRDF paths, pinocchio
 builds the model (with a free-flyer root when the table says so) and reads the SRDF's
 reference configurations.
 
 A robot travels to worker processes as its :meth:`~PinocchioRobot.spec`, a small dict::
 
-    {"model": "panda", "locked_joints": [...], "free_flyer": False}
+    {"model": "panda", "locked_joints": [...], "free_flyer": False, "reference": "default"}
     {"urdf": "<robot ...>...</robot>", "sha256": "...", "free_flyer": False,
-     "locked_joints": [], "srdf": "<robot ...>" or None, "name": "arm"}
+     "locked_joints": [], "srdf": "<robot ...>" or None, "reference": None, "name": "arm"}
 
 and :func:`robot_from_spec` rebuilds it, once per process and spec (an LRU cache). A URDF
 spec carries the text, so a worker needs no shared folder; mesh ``package://`` URIs are never
@@ -165,6 +165,9 @@ def _build(
     ``preferred`` (the table's ``ref_posture``) is used only when the SRDF defines it. The
     resolved reference and name are written into ``spec``."""
     label = repr(name) if name else "from URDF"
+    if isinstance(locked_joints, str):
+        raise RobotError(f"robot {label}: locked_joints must be a list of joint names, got "
+                         f"{locked_joints!r}")  # fmt: skip
     model = _parse(urdf_text, free_flyer, label)
     name = name or model.name or "robot"
     references = _references(model, srdf_text)

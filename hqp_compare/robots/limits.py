@@ -34,6 +34,7 @@ and is never empty.
 from __future__ import annotations
 
 import difflib
+import weakref
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -46,7 +47,7 @@ from .base import Robot
 POSITION_GAIN = 0.5
 #: Model velocity limits at or above this are flagged as placeholders [rad/s or m/s].
 PLACEHOLDER = 1000.0
-#: Magnitudes at or above this mean "unlimited".
+#: Magnitudes at or above this mean "unlimited" (URDF and pinocchio placeholders, 1.8e308).
 UNLIMITED = 1e20
 
 
@@ -184,16 +185,36 @@ def velocity_limits(
     return VelocityLimits(tuple(rows))
 
 
-def _limited(robot: Robot) -> tuple[np.ndarray, np.ndarray]:
-    """Aligned ``(v_index, q_index)`` of the position-limited coordinates."""
-    v = getattr(robot, "limited_v_index", None)
-    if v is not None:
-        return v, robot.limited_q_index
-    v = np.flatnonzero(robot.position_limited)
-    if v.size and robot.nq != robot.nv:
-        raise RobotError(f"{type(robot).__name__}: position limits with nq != nv need "
-                         "limited_v_index and limited_q_index")  # fmt: skip
-    return v, v
+_INDEX: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _index(a: np.ndarray) -> slice | np.ndarray:
+    """``a`` as a slice when it is a contiguous range (views instead of copies)."""
+    a = np.asarray(a, dtype=int)
+    if a.size and np.all(np.diff(a) == 1):
+        return slice(int(a[0]), int(a[-1]) + 1)
+    return a
+
+
+def _limited(robot: Robot) -> tuple[slice | np.ndarray, slice | np.ndarray, np.ndarray,
+                                    np.ndarray]:  # fmt: skip
+    """``(v_index, q_index, q_min, q_max)`` of the position-limited coordinates (aligned),
+    cached per robot."""
+    cached = _INDEX.get(robot)
+    if cached is None:
+        v = getattr(robot, "limited_v_index", None)
+        if v is not None:
+            i = robot.limited_q_index
+        else:
+            v = i = np.flatnonzero(robot.position_limited)
+            if v.size and robot.nq != robot.nv:
+                raise RobotError(f"{type(robot).__name__}: position limits with nq != nv need "
+                                 "limited_v_index and limited_q_index")  # fmt: skip
+        lower = np.asarray(robot.position_lower, dtype=float)[i]
+        upper = np.asarray(robot.position_upper, dtype=float)[i]
+        cached = _index(v), _index(i), lower, upper
+        _INDEX[robot] = cached
+    return cached
 
 
 def position_box(
@@ -207,12 +228,17 @@ def position_box(
         raise RobotError(f"position box: dt must be > 0 s, got {dt!r}")
     if not 0 < gain <= 1:
         raise RobotError(f"position-limit gain must be in (0, 1], got {gain!r}")
-    v, i = _limited(robot)
+    v, i, q_min, q_max = _limited(robot)
     lower = np.full(robot.nv, -np.inf)
     upper = np.full(robot.nv, np.inf)
     k = gain / dt
-    lower[v] = np.minimum(k * (robot.position_lower[i] - q[i]), 0.0)
-    upper[v] = np.maximum(k * (robot.position_upper[i] - q[i]), 0.0)
+    qi = q[i]
+    gap = q_min - qi
+    gap *= k
+    lower[v] = np.minimum(gap, 0.0, out=gap)
+    gap = q_max - qi
+    gap *= k
+    upper[v] = np.maximum(gap, 0.0, out=gap)
     return lower, upper
 
 
@@ -232,8 +258,9 @@ def step_box(
 
 
 def _gaps(robot: Robot, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    _, i = _limited(robot)
-    return q[i] - robot.position_lower[i], robot.position_upper[i] - q[i]
+    _, i, q_min, q_max = _limited(robot)
+    qi = np.asarray(q, dtype=float)[i]
+    return qi - q_min, q_max - qi
 
 
 def min_limit_margin(robot: Robot, q: np.ndarray) -> float:

@@ -25,9 +25,7 @@ import pinocchio as pin
 
 from ..errors import RobotError
 from .base import Configuration, Robot
-
-#: Limits at or beyond this magnitude mean "no limit" (URDF and pinocchio placeholders).
-UNLIMITED = 1e20
+from .limits import UNLIMITED
 
 #: Names of the velocity coordinates of multi-DoF joints (``joint:suffix``).
 _SUFFIXES = {
@@ -49,11 +47,6 @@ class Joint:
     nq: int
     idx_v: int
     nv: int
-
-    @property
-    def continuous(self) -> bool:
-        """Unbounded revolute joint stored as ``(cos, sin)``."""
-        return self.kind.startswith("JointModelRUB")
 
 
 def _readonly(a: np.ndarray) -> np.ndarray:
