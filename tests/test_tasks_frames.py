@@ -314,3 +314,22 @@ def test_orientation_error_norm_rate_is_exact_for_any_velocity(robots, rng):
                 for s in (h, -h)]  # fmt: skip
         rate = (norm[0] - norm[1]) / (2 * h)
         assert rate == pytest.approx(-e @ (J @ v) / np.linalg.norm(e), rel=1e-6)
+
+
+def test_an_unanchored_spec_keeps_its_offsets(robots):
+    robot = robots["ur5"]
+    config = robot.configuration(robot.reference())
+    for kind, params in [("frame_position", {"offset": [0, 0.1, 0]}),
+                         ("frame_orientation", {"offset_rpy": [0.2, 0, 0]}),
+                         ("frame_pose", {"offset": [0.1, 0, 0], "offset_rpy": [0, 0, 0.3],
+                                         "offset_frame": "local"}),
+                         ("frame_position", {"trajectory": {"type": "circle", "radius": 0.1,
+                                                            "rate": 1.0}})]:  # fmt: skip
+        task = make_task(robot, kind, name="t", frame="tool0", **params)
+        rebuilt = make_task(robot, **task.spec())
+        task.set_target_from(config)
+        rebuilt.set_target_from(config)
+        np.testing.assert_allclose(rebuilt.target, task.target, atol=1e-12)
+        np.testing.assert_allclose(rebuilt.desired(0.5), task.desired(0.5), atol=1e-12)
+    with pytest.raises(RobotError, match="takes `offset`, not `offset_rpy`"):
+        make_task(robot, "frame_position", name="p", frame="tool0", offset_rpy=[0, 0, 1])

@@ -162,16 +162,16 @@ class Task(ABC):
         return self.desired(t) - self.value(config)
 
     def spec(self) -> dict[str, object]:
-        """Parameters that rebuild this task through :func:`~hqp_compare.tasks.make_task`."""
-        out: dict[str, object] = {
-            "kind": self.kind,
-            "name": self.name,
-            "target": self.target.tolist(),
-            "gain": self.gain,
-            "tolerance": self.tolerance,
-        }
-        if self.trajectory is None:
-            out["target_velocity"] = self._rate.tolist()
-        else:
+        """Parameters that rebuild this task through :func:`~hqp_compare.tasks.make_task` (no
+        ``target`` while it has none)."""
+        out: dict[str, object] = {"kind": self.kind, "name": self.name}
+        if self.target.size:
+            out["target"] = self.target.tolist()
+        out.update(gain=self.gain, tolerance=self.tolerance)
+        if self.trajectory is not None:
             out["trajectory"] = self.trajectory.spec()
+        elif self._trajectory_spec is not None:  # not anchored yet
+            out["trajectory"] = dict(self._trajectory_spec)
+        else:
+            out["target_velocity"] = self._rate.tolist()
         return out

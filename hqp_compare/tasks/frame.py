@@ -89,6 +89,10 @@ def _normalised(quat: np.ndarray, task: str) -> np.ndarray:
 class _FrameTask(Task):
     """Shared parts: the frame, the relative-target offsets and the start anchoring."""
 
+    #: The task has a position part (takes ``offset``) / an orientation part (``offset_rpy``).
+    _positional = True
+    _rotational = True
+
     def __init__(
         self,
         robot,
@@ -109,6 +113,10 @@ class _FrameTask(Task):
         if offset_frame not in ("world", "local"):
             raise RobotError(f"task {name!r}: offset_frame must be 'world' or 'local', got "
                              f"{offset_frame!r}")  # fmt: skip
+        if offset is not None and not self._positional:
+            raise RobotError(f"task {name!r}: an orientation task takes `offset_rpy`, not `offset`")
+        if offset_rpy is not None and not self._rotational:
+            raise RobotError(f"task {name!r}: a position task takes `offset`, not `offset_rpy`")
         if (offset is not None or offset_rpy is not None) and kwargs.get("target") is not None:
             raise RobotError(f"task {name!r}: give an absolute target or an offset, not both")
         self.offset = np.zeros(3) if offset is None else _vec(offset, 3, "offset", name)
@@ -137,9 +145,12 @@ class _FrameTask(Task):
         """Offsets, for the spec of a task not yet anchored."""
         if self.target.size:
             return {}
-        rpy = _pinocchio().rpy.matrixToRpy(self.offset_rotation)
-        return {"offset": self.offset.tolist(), "offset_rpy": rpy.tolist(),
-                "offset_frame": self.offset_frame}  # fmt: skip
+        out: dict[str, object] = {"offset_frame": self.offset_frame}
+        if self._positional:
+            out["offset"] = self.offset.tolist()
+        if self._rotational:
+            out["offset_rpy"] = _pinocchio().rpy.matrixToRpy(self.offset_rotation).tolist()
+        return out
 
     def spec(self) -> dict[str, object]:
         return {**super().spec(), "frame": self.frame, **self._relative_spec()}
@@ -150,6 +161,7 @@ class FramePosition(_FrameTask):
 
     kind = "frame_position"
     trajectory_dim = 3
+    _rotational = False
 
     @property
     def dim(self) -> int:
@@ -175,6 +187,7 @@ class FrameOrientation(_FrameTask):
     R^T)`` [rad] in world axes, ``J = J_ang`` (3, nv). The target is constant."""
 
     kind = "frame_orientation"
+    _positional = False
 
     def __init__(self, robot, frame: str | None = None, *, rpy: _Vector = None,
                  quaternion: _Vector = None, **kwargs) -> None:  # fmt: skip
