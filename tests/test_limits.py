@@ -137,6 +137,22 @@ def test_outside_its_limits_a_joint_may_only_return(robots):
     assert min_limit_margin(robot, q) == pytest.approx(-0.2)
 
 
+@pytest.mark.parametrize("name", ["panda", "kinova", "talos"])
+def test_the_box_is_never_empty_outside_the_limits(robots, rng, name):
+    robot = robots[name]
+    vmax = velocity_limits(robot).limit
+    i = robot.limited_q_index
+    span = robot.position_upper[i] - robot.position_lower[i]
+    for _ in range(50):
+        q = robot.reference()
+        q[i] = robot.position_lower[i] + span * rng.uniform(-1.0, 2.0, i.size)
+        lower, upper = step_box(robot, q, 1e-3, vmax)
+        assert np.all(lower <= 0) and np.all(upper >= 0)
+        assert position_limit_violation(robot, q) == pytest.approx(
+            max(0.0, np.max(np.maximum(robot.position_lower[i] - q[i], q[i] -
+                                       robot.position_upper[i]))))  # fmt: skip
+
+
 def test_margin_and_violation_inside():
     robot = load_urdf(URDF)
     q = np.array([1.4, 1.0, 0.0, 0.03])  # shoulder 0.1 from its upper limit, wrist 0.03 from 0
