@@ -18,6 +18,8 @@ from abc import ABC, abstractmethod
 
 import numpy as np
 
+from ..errors import RobotError
+
 
 class Configuration:
     """The kinematic state of ``robot`` at ``q`` (shape ``(nq,)``), computed once per step."""
@@ -59,6 +61,14 @@ class Robot(ABC):
     @abstractmethod
     def neutral(self) -> np.ndarray:
         """The model's neutral configuration, shape ``(nq,)``."""
+
+    def reference(self, name: str | None = None) -> np.ndarray:
+        """A named reference configuration (``(nq,)``); ``None``: the default one (here the
+        neutral configuration; URDF robots read theirs from the SRDF)."""
+        if name is None:
+            return self.neutral()
+        raise RobotError(f"{type(self).__name__} has no reference configuration {name!r}: give "
+                         "the configuration as numbers")  # fmt: skip
 
     @abstractmethod
     def integrate(self, q: np.ndarray, v: np.ndarray, dt: float) -> np.ndarray:

@@ -185,7 +185,8 @@ def _build(
     if "urdf" in spec:
         spec["name"] = name
     return PinocchioRobot(model, name=name, spec=spec, references=references,
-                          default_reference=reference, manifest=manifest)  # fmt: skip
+                          default_reference=reference, manifest=manifest,
+                          rebuild=robot_from_spec)  # fmt: skip
 
 
 def _manifest(urdf_text: str, source: str, extra: Mapping[str, object]) -> dict[str, object]:

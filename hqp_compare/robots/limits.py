@@ -274,3 +274,30 @@ def position_limit_violation(robot: Robot, q: np.ndarray) -> float:
     """How far [rad or m] ``q`` is outside its position limits, the maximum over the limited
     coordinates; 0 inside."""
     return max(0.0, -min_limit_margin(robot, q))
+
+
+@dataclass(frozen=True)
+class PositionLimitBox:
+    """A case's per-step box: ``[lower, upper]`` intersected with :func:`position_box` at the
+    step's ``q`` (called as ``box(q, lower, upper, dt)``; picklable, for worker processes)."""
+
+    robot: Robot
+    gain: float = POSITION_GAIN
+
+    def __call__(
+        self, q: np.ndarray, lower: np.ndarray, upper: np.ndarray, dt: float
+    ) -> tuple[np.ndarray, np.ndarray]:
+        lo, hi = position_box(self.robot, q, dt, self.gain)
+        np.maximum(lo, lower, out=lo)
+        np.minimum(hi, upper, out=hi)
+        return lo, hi
+
+
+def limit_margins(robot: Robot, Q: np.ndarray) -> np.ndarray:
+    """:func:`min_limit_margin` of every row of ``Q`` (``(N, nq)``), shape ``(N,)``: positive
+    inside the limits, negative outside, ``inf`` without position limits."""
+    _, i, q_min, q_max = _limited(robot)
+    Qi = np.asarray(Q, dtype=float)[:, i]
+    if Qi.shape[1] == 0:
+        return np.full(Qi.shape[0], np.inf)
+    return np.minimum((Qi - q_min).min(axis=1), (q_max - Qi).min(axis=1))

@@ -17,7 +17,7 @@ Importing this module imports pinocchio; :mod:`hqp_compare.robots` imports it la
 from __future__ import annotations
 
 import difflib
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -103,8 +103,10 @@ class PinocchioRobot(Robot):
         references: Mapping[str, np.ndarray] | None = None,
         default_reference: str | None = None,
         manifest: Mapping[str, object] | None = None,
+        rebuild: Callable[[Mapping[str, object]], PinocchioRobot] | None = None,
     ) -> None:
         self.model = model
+        self._rebuild = rebuild
         self.data = model.createData()
         self.name = name
         self._spec = dict(spec or {})
@@ -230,12 +232,10 @@ class PinocchioRobot(Robot):
 
     def __reduce__(self):
         """Pickled as its spec, rebuilt (once per process) by ``robot_from_spec``."""
-        if not self._spec:
+        if not self._spec or self._rebuild is None:
             raise RobotError(f"robot {self.name!r} was built by hand (no spec): build it with "
                              "load_robot or load_urdf to send it to another process")  # fmt: skip
-        from .catalog import robot_from_spec
-
-        return robot_from_spec, (self._spec,)
+        return self._rebuild, (self._spec,)
 
     def describe(self) -> dict[str, object]:
         """A JSON-ready record for a run manifest: provenance (URDF sha256, package versions),

@@ -22,15 +22,14 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import numpy as np
-
-from ..robots import PlanarArm
 from ..simulation.case import Case
-from ..tasks import TASK_KINDS, make_task
 from .case_set import CaseSet
 from .errors import ScenarioError
+from .limits_section import parse_limits
 from .random_suite import build_random_cases
+from .robot_section import parse_robot
 from .section import Section
+from .task_section import parse_tasks
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -105,49 +104,6 @@ def parse_strategies(root: Section) -> list[StrategySpec]:
         root.fail(f"duplicate strategy labels {duplicated}: give each entry a distinct `label`",
                   "strategies")  # fmt: skip
     return specs
-
-
-def parse_tasks(root: Section, arm: PlanarArm, default_tol: float) -> list:
-    """The ``[[tasks]]`` entries, built on ``arm``; target sizes are read from each task."""
-    tasks = []
-    names = set()
-    for i, entry in enumerate(root.tables("tasks")):
-        entry.only("kind", "name", "link", "target", "gain", "tolerance", "target_velocity")
-        kind = entry.string("kind", choices=TASK_KINDS)
-        params: dict[str, object] = {}
-        if kind != "posture":
-            link = entry.number("link", default=arm.n, integer=True)
-            if not 1 <= link <= arm.n:
-                entry.fail(f"must be in 1..{arm.n} (the arm has {arm.n} links), got {link}",
-                           "link")  # fmt: skip
-            params["link"] = link
-        elif entry.has("link"):
-            entry.fail("posture tasks act on all joints: remove `link`", "link")
-        name = entry.string("name", default=f"{kind}{i + 1}")
-        if name in names:
-            entry.fail(f"duplicate task name {name!r}", "name")
-        names.add(name)
-        gain = entry.number("gain", positive=True)
-        tol = entry.number("tolerance", default=default_tol, positive=True)
-        task = make_task(arm, kind, name=name, gain=gain, tolerance=tol, **params)
-        size, dim = task.target_size, task.dim
-        target = entry.vector("target", size=size, allow_scalar=size == 1)
-        rate = entry.vector("target_velocity", size=dim, default=[0.0] * dim, allow_scalar=dim == 1)
-        task.set_target(target, rate)
-        tasks.append(task)
-    return tasks
-
-
-def parse_limits(section: Section, n: int) -> tuple[np.ndarray, np.ndarray]:
-    """``lower``/``upper`` joint-velocity bounds; ``lower < 0 < upper`` is required."""
-    section.only("lower", "upper")
-    lower = section.vector("lower", size=n, allow_scalar=True)
-    upper = section.vector("upper", size=n, allow_scalar=True)
-    if np.any(lower >= 0):
-        section.fail(f"must be negative for every joint (got {lower.tolist()})", "lower")
-    if np.any(upper <= 0):
-        section.fail(f"must be positive for every joint (got {upper.tolist()})", "upper")
-    return lower, upper
 
 
 #: The most control steps (``horizon / dt``) a run may have: a trace of 10^6 steps of a humanoid
@@ -225,24 +181,22 @@ def load_scenario(path: str | Path, cases: int | None = None, seed: int | None =
         if cases is not None or seed is not None:
             raise ScenarioError(f"{path.name}: --cases and --seed apply to random suites only "
                                 "(this file has no [random] section)")  # fmt: skip
-        case = parse_case(root, name, dt, horizon, tol)
+        case = parse_case(root, name, dt, horizon, tol, path.parent)
         case_set = CaseSet([case.id], lambda i: case)
     return Scenario(name=name, description=str(meta.table.get("description", "")), path=path,
                     text=text, strategies=strategies, cases=case_set, seed=suite_seed,
                     settings=settings)  # fmt: skip
 
 
-def parse_case(root: Section, name: str, dt: float, horizon: float, tol: float) -> Case:
+def parse_case(root: Section, name: str, dt: float, horizon: float, tol: float,
+               folder: Path) -> Case:  # fmt: skip
     """The one case of a case file: ``[robot]``, ``[limits]`` and ``[[tasks]]``."""
-    robot = root.sub("robot")
-    robot.only("link_lengths", "q0")
-    lengths = robot.vector("link_lengths", positive=True)
-    arm = PlanarArm(lengths)
-    q0 = robot.vector("q0", size=arm.n)
-    lower, upper = parse_limits(root.sub("limits"), arm.n)
-    tasks = parse_tasks(root, arm, tol)
-    return Case(id=name, robot=arm, q0=q0, tasks=tasks, lower=lower, upper=upper, dt=dt,
-                horizon=horizon)  # fmt: skip
+    robot, q0 = parse_robot(root.sub("robot"), folder)
+    limits = parse_limits(root.sub("limits"), robot)
+    tasks, priorities = parse_tasks(root, robot, q0, tol)
+    return Case(id=name, robot=robot, q0=q0, tasks=tasks, lower=limits.lower, upper=limits.upper,
+                dt=dt, horizon=horizon, priorities=priorities, step_box=limits.step_box,
+                limits=limits.record)  # fmt: skip
 
 
 def scenario_summary(scenario: Scenario) -> dict[str, object]:

@@ -44,6 +44,8 @@ class Case:
     step_box
         ``step_box(q, lower, upper, dt) -> (lo, hi)``: the velocity box of the step at ``q``
         (joint position limits folded into ``[lower, upper]``); None keeps ``[lower, upper]``.
+    limits
+        What the limits are and where each came from (JSON-ready, recorded with the case).
     """
 
     id: str
@@ -57,6 +59,7 @@ class Case:
     params: dict[str, object] = field(default_factory=dict)
     priorities: list[int] = field(default_factory=list)
     step_box: StepBox | None = None
+    limits: dict[str, object] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if not self.priorities:
@@ -93,5 +96,6 @@ class Case:
             "dt": self.dt,
             "horizon": self.horizon,
             **({"priorities": self.priorities} if len(self.levels()) < len(self.tasks) else {}),
+            **({"limits": self.limits} if self.limits else {}),
             **({"params": self.params} if self.params else {}),
         }

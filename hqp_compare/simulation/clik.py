@@ -111,7 +111,7 @@ def _python_step(case: Case, layout: _Layout, N: int) -> Callable[..., bool]:
             H[i, ce + a : ce + b] = e
             if i < N:
                 Jnew[a:b] = task.jacobian(config)
-                H[i, cv + a : cv + b] = task.target_velocity + task.gain * e
+                H[i, cv + a : cv + b] = task.desired_velocity(t) + task.gain * e
         return True
 
     return step

@@ -1,0 +1,168 @@
+"""The ``[[tasks]]`` entries: the task vocabulary of :mod:`hqp_compare.tasks` in TOML.
+
+Every entry has ``kind``, ``name``, ``gain`` [1/s], ``tolerance`` and, optionally,
+``priority`` (tasks of equal priority form one level; without it, one level per task in file
+order). By kind:
+
+- ``position`` / ``orientation`` (planar arm): ``link`` (default the last), ``target``,
+  ``target_velocity``;
+- ``frame_position``: ``frame``, ``target = [x, y, z]`` (world, m) or ``offset = [...]`` from
+  the frame's initial position, ``offset_frame = "world" | "local"``, ``trajectory``;
+- ``frame_orientation``: ``frame``, ``target = { rpy = [...] }`` or ``{ quaternion = [x, y, z,
+  w] }``, or ``offset = { rpy = [...] }``;
+- ``frame_pose``: ``frame``, ``target = { position = [...], rpy = [...] }`` (or
+  ``quaternion``), or ``offset = { position = [...], rpy = [...] }``, ``trajectory``,
+  ``tolerance = number | { position = m, orientation = rad }``;
+- ``com``: ``axes = "xyz" | "xy"``, ``target`` or ``offset``;
+- ``joints``: ``joints = [names]``, ``target`` or ``offset`` (one value per coordinate);
+- ``posture``: ``target`` a configuration (``"neutral"``, a reference name, a list, a table;
+  default the initial configuration ``q0``), ``include_base``.
+
+A task without a target holds its value at ``q0`` (plus its offset). A ``trajectory`` is
+``{ type = "line", velocity = [...] }`` or ``{ type = "circle", radius, rate, normal, phase,
+centre }`` (see :mod:`hqp_compare.tasks.trajectory`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+
+from ..errors import RobotError
+from ..robots import PlanarArm, Robot
+from ..tasks import TASK_KINDS, Task, make_task
+from .robot_section import configuration
+from .section import Section
+
+COMMON = ("kind", "name", "gain", "tolerance", "priority")
+#: Keys of each kind beside :data:`COMMON`.
+KIND_KEYS: dict[str, tuple[str, ...]] = {
+    "position": ("link", "target", "target_velocity"),
+    "orientation": ("link", "target", "target_velocity"),
+    "posture": ("target", "target_velocity", "include_base"),
+    "frame_position": ("frame", "target", "offset", "offset_frame", "trajectory"),
+    "frame_orientation": ("frame", "target", "offset", "offset_frame"),
+    "frame_pose": ("frame", "target", "offset", "offset_frame", "trajectory"),
+    "com": ("axes", "target", "offset", "trajectory"),
+    "joints": ("joints", "target", "offset"),
+}
+PLANAR_KINDS = ("position", "orientation", "posture")
+
+
+def parse_tasks(
+    root: Section, robot: Robot, q0: np.ndarray, default_tol: float
+) -> tuple[list[Task], list[int]]:
+    """The tasks (sorted by priority, stable) and their priority levels."""
+    entries = root.tables("tasks")
+    tasks, levels, names = [], [], set()
+    with_priority = [e.has("priority") for e in entries]
+    if any(with_priority) and not all(with_priority):
+        root.fail("give every task a `priority`, or none (then file order is priority order)",
+                  "tasks")  # fmt: skip
+    planar = isinstance(robot, PlanarArm)
+    config = robot.configuration(q0)
+    for i, entry in enumerate(entries):
+        kinds = PLANAR_KINDS if planar else tuple(k for k in TASK_KINDS if k not in
+                                                  ("position", "orientation"))  # fmt: skip
+        kind = entry.string("kind", choices=kinds)
+        entry.only(*COMMON, *KIND_KEYS[kind])
+        name = entry.string("name", default=f"{kind}{i + 1}")
+        if name in names:
+            entry.fail(f"duplicate task name {name!r}", "name")
+        names.add(name)
+        level = entry.number("priority", default=i + 1, integer=True)
+        if level < 1:
+            entry.fail(f"must be an integer >= 1 (1 = highest), got {level}", "priority")
+        params = _params(entry, kind, robot, q0, default_tol)
+        try:
+            task = make_task(robot, kind, name=name, gain=entry.number("gain", positive=True),
+                             **params)  # fmt: skip
+            if kind in ("position", "orientation"):
+                _planar_target(entry, task)
+            if task.target.size == 0:
+                task.set_target_from(config)
+        except RobotError as exc:
+            entry.fail(str(exc), "target" if "target" in str(exc) else "kind")
+        tasks.append(task)
+        levels.append(level)
+    order = sorted(range(len(tasks)), key=lambda k: levels[k])
+    return [tasks[k] for k in order], [levels[k] for k in order]
+
+
+def _params(entry: Section, kind: str, robot: Robot, q0: np.ndarray, tol: float) -> dict:
+    """The keyword arguments of the task's class, from the entry's kind-specific keys."""
+    t = entry.table
+    params: dict[str, object] = {}
+    tolerance = t.get("tolerance", tol)
+    if kind == "frame_pose" and isinstance(tolerance, Mapping):
+        params["tolerance"] = dict(tolerance)
+    else:
+        params["tolerance"] = entry.number("tolerance", default=tol, positive=True)
+    if kind in ("position", "orientation"):
+        assert isinstance(robot, PlanarArm)
+        link = entry.number("link", default=robot.n, integer=True)
+        if not 1 <= link <= robot.n:
+            entry.fail(f"must be in 1..{robot.n} (the arm has {robot.n} links), got {link}",
+                       "link")  # fmt: skip
+        params["link"] = link
+        return params
+    for key in ("frame", "axes", "offset_frame"):
+        if key in t:
+            params[key] = entry.string(key)
+    if "joints" in t:
+        params["joints"] = t["joints"]
+    if "include_base" in t:
+        if not isinstance(t["include_base"], bool):
+            entry.fail(f"must be true or false, got {t['include_base']!r}", "include_base")
+        params["include_base"] = t["include_base"]
+    if "trajectory" in t:
+        if not isinstance(t["trajectory"], Mapping):
+            entry.fail(f"must be a table, got {t['trajectory']!r}", "trajectory")
+        params["trajectory"] = dict(t["trajectory"])
+    if kind == "posture":
+        target = t.get("target")
+        params["target"] = q0.copy() if target is None else configuration(entry, "target", robot,
+                                                                           target)  # fmt: skip
+        if "target_velocity" in t:
+            params["target_velocity"] = entry.vector("target_velocity", allow_scalar=True,
+                                                     size=robot.nv)  # fmt: skip
+        return params
+    target, offset = t.get("target"), t.get("offset")
+    if kind in ("frame_orientation", "frame_pose"):
+        for key, value in (("target", target), ("offset", offset)):
+            if value is not None and not isinstance(value, Mapping):
+                entry.fail(f"must be a table such as {{ position = [...], rpy = [...] }}, got "
+                           f"{value!r}", key)  # fmt: skip
+        if target is not None:
+            allowed = ("rpy", "quaternion") + (("position",) if kind == "frame_pose" else ())
+            Section(entry.file, f"{entry.where}.target", target).only(*allowed)
+            params.update({k: target[k] for k in allowed if k in target})
+        if offset is not None:
+            allowed = ("rpy",) + (("position",) if kind == "frame_pose" else ())
+            Section(entry.file, f"{entry.where}.offset", offset).only(*allowed)
+            if "position" in offset:
+                params["offset"] = offset["position"]
+            if "rpy" in offset:
+                params["offset_rpy"] = offset["rpy"]
+        return params
+    if kind == "frame_position":
+        if isinstance(target, Mapping):
+            Section(entry.file, f"{entry.where}.target", target).only("position")
+            target = target.get("position")
+        if isinstance(offset, Mapping):
+            Section(entry.file, f"{entry.where}.offset", offset).only("position")
+            offset = offset.get("position")
+    if target is not None:
+        params["target"] = entry.vector("target", default=target)
+    if offset is not None:
+        params["offset"] = entry.vector("offset", default=offset)
+    return params
+
+
+def _planar_target(entry: Section, task: Task) -> None:
+    """A planar task's ``target`` (required) and ``target_velocity`` from the entry."""
+    size, dim = task.target_size, task.dim
+    target = entry.vector("target", size=size, allow_scalar=size == 1)
+    rate = entry.vector("target_velocity", size=dim, default=[0.0] * dim, allow_scalar=dim == 1)
+    task.set_target(target, rate)
