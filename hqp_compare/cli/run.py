@@ -139,8 +139,9 @@ def run(args: argparse.Namespace) -> int:
         f"in {record.wall_time:.1f} s -> {out}"
     )
     if single:
-        view = tasks.pivot(index="strategy", columns="priority", values="convergence_time")
-        view.columns = [f"t_conv task {c} [s]" for c in view.columns]
+        order = list(dict.fromkeys(tasks.sort_values("priority", kind="stable")["task"]))
+        view = tasks.pivot(index="strategy", columns="task", values="convergence_time")[order]
+        view.columns = [f"t_conv task {k + 1} [s]" for k in range(len(order))]
         view = view.join(runs.set_index("strategy")[["step_time_median_us", "failed_steps"]])
         with pd.option_context("display.width", 200):
             print(view.to_string(float_format=lambda x: f"{x:.4g}"))

@@ -26,7 +26,9 @@ fallbacks, summed), ``all_converged`` (share of runs where every task converged)
 (median over runs of the run's median step time) and ``step_time_p99_us`` (median over runs of
 the run's 99th percentile, the tail of a typical run).
 
-Every table is sorted by priority then strategy label, for stable diffs.
+A priority level holding several tasks counts as one task that converges when all of its
+tasks have (:func:`level_table`). Every table is sorted by priority then strategy label, for
+stable diffs.
 """
 
 from __future__ import annotations
@@ -180,6 +182,23 @@ def _group_rows(tasks: pd.DataFrame, horizon: float, groups: Mapping[str, str]) 
     return pd.DataFrame(rows, columns=GROUP_COLUMNS)
 
 
+def level_table(tasks: pd.DataFrame) -> pd.DataFrame:
+    """One row per (case, strategy, priority level): a level whose tasks share a priority (the
+    feet of a humanoid) converged when all of them did, at the latest of their times; rises,
+    inversions are summed and direction errors averaged over its tasks. Levels of one task
+    pass unchanged."""
+    keys = ["case", "strategy", "priority"]
+    if not tasks.duplicated(keys).any():
+        return tasks
+    converged = tasks.groupby(keys, sort=False)["converged"].transform("all")
+    t = tasks.groupby(keys, sort=False)["convergence_time"].transform("max")
+    frame = tasks.assign(converged=converged, convergence_time=t.where(converged))
+    rules = {c: "first" for c in frame.columns if c not in keys}
+    rules.update(task="first", rise_steps="sum", inversion_steps="sum",
+                 direction_error="mean", direction_error_max="max")  # fmt: skip
+    return frame.groupby(keys, as_index=False, sort=True).agg(rules)
+
+
 def aggregate(
     tasks: pd.DataFrame,
     runs: pd.DataFrame,
@@ -215,6 +234,7 @@ def aggregate(
         raise ResultsError(f"horizon must be > 0, got {horizon!r}")
     if not shift >= 0:
         raise ResultsError(f"shift must be >= 0, got {shift!r}")
+    tasks = level_table(tasks)
     ratios = profile_ratios(tasks, shift)
     out = {
         "levels": _level_rows(tasks, horizon, shift),

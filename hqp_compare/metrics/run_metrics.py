@@ -1,6 +1,7 @@
 """Per-task and per-run metrics of one :class:`~hqp_compare.simulation.Trace`.
 
-Per task ``k`` (tolerance ``tol_k``):
+Per task ``k`` (tolerance ``tol_k``; a pose with separate position and orientation tolerances
+is met when both parts are, and reports both final errors):
 
 - ``convergence_time``: earliest ``t_i`` with ``||e_k(t_j)|| <= tol_k`` for every ``j >= i``
   (NaN and ``converged = False`` if the final error is above ``tol_k``);
@@ -16,7 +17,9 @@ Per task ``k`` (tolerance ``tol_k``):
 Per run: ``max_bound_violation`` = max over steps and joints of the distance of ``qdot`` outside
 the step's ``[lower, upper]``; ``contract_violation``: the strategy claims ``respects_bounds``
 and ``max_bound_violation`` exceeds :data:`BOUND_TOL` ``(1 + max |bound|)``;
-``saturated_fraction`` = share of steps with a joint at (or beyond) a bound; strategy step time
+``saturated_fraction`` = share of steps with a joint at (or beyond) a bound;
+``position_limit_violation`` = max over the run of how far ``q`` left its position limits and
+``min_limit_margin`` its smallest distance to them (NaN without position limits); strategy step time
 median, p99 and max [us]; ``failed_steps`` (strategy fallbacks).
 """
 
@@ -37,28 +40,47 @@ BOUND_TOL = 1e-9
 
 def convergence_index(error_norm: np.ndarray, tol: float) -> int | None:
     """First sample index after which ``error_norm <= tol`` holds to the end, or None."""
-    above = np.flatnonzero(error_norm > tol)
-    if above.size == 0:
+    return first_met_for_good(error_norm <= tol)
+
+
+def first_met_for_good(met: np.ndarray) -> int | None:
+    """First sample index after which ``met`` (boolean, ``(N + 1,)``) holds to the end, or
+    None when it does not hold at the end."""
+    unmet = np.flatnonzero(~met)
+    if unmet.size == 0:
         return 0
-    last = int(above[-1])
-    return None if last == error_norm.size - 1 else last + 1
+    last = int(unmet[-1])
+    return None if last == met.size - 1 else last + 1
+
+
+def met_matrix(trace: Trace) -> np.ndarray:
+    """``(N + 1, p)``: task ``k`` within tolerance at ``t_i``: ``||e_k|| <= tol_k``, or, for a
+    task whose error parts have tolerances of their own (a pose), every part within its own."""
+    met = trace.error_norm <= trace.tolerances
+    for k, parts in enumerate(trace.part_norms):
+        if parts:
+            tols = trace.part_tolerances[k]
+            met[:, k] = np.logical_and.reduce([norm <= tols[name] for name, norm in parts.items()])
+    return met
 
 
 def task_metrics(trace: Trace, rise_tol: float = RISE_TOL) -> list[dict[str, object]]:
     """One row per task of ``trace`` with the columns of :data:`hqp_compare.schema.TASK_SCHEMA`."""
     dt = float(trace.t[1] - trace.t[0]) if trace.t.size > 1 else 0.0
-    active = trace.error_norm[:-1] > trace.tolerances  # (N, p): task not yet within tolerance
+    met = met_matrix(trace)
+    active = ~met[:-1]  # (N, p): task not yet within tolerance
     guard = rise_tol * trace.task_velocity_norm + 1e-12
     rising = (trace.error_rate > guard) & active
     falling = trace.error_rate < -guard
     rows = []
     prio = np.asarray(trace.priorities)
     for k, name in enumerate(trace.task_names):
-        idx = convergence_index(trace.error_norm[:, k], trace.tolerances[k])
+        idx = first_met_for_good(met[:, k])
         lower = prio > prio[k]
         lower_falls = falling[:, lower].any(axis=1) if lower.any() else np.zeros(len(rising), bool)
         angles = trace.direction_error[active[:, k], k]
         angles = angles[np.isfinite(angles)]
+        parts = trace.part_norms[k]
         rows.append(
             {
                 "case": trace.case_id,
@@ -68,6 +90,8 @@ def task_metrics(trace: Trace, rise_tol: float = RISE_TOL) -> list[dict[str, obj
                 "converged": idx is not None,
                 "convergence_time": float(trace.t[idx]) if idx is not None else np.nan,
                 "final_error": float(trace.error_norm[-1, k]),
+                "final_position_error": float(parts["position"][-1]) if parts else np.nan,
+                "final_orientation_error": float(parts["orientation"][-1]) if parts else np.nan,
                 "iae": float(trace.error_norm[:-1, k].sum() * dt),
                 "rise_steps": int(rising[:, k].sum()),
                 "inversion_steps": int((rising[:, k] & lower_falls).sum()),
@@ -91,6 +115,7 @@ def run_metrics(trace: Trace, respects_bounds: bool = True) -> dict[str, object]
         u <= lo + SATURATION_TOL * (1 + np.abs(lo))
     )
     us = trace.step_time * 1e6
+    margin = float(trace.limit_margin.min())
     return {
         "case": trace.case_id,
         "strategy": trace.strategy,
@@ -99,6 +124,8 @@ def run_metrics(trace: Trace, respects_bounds: bool = True) -> dict[str, object]
         "max_bound_violation": worst,
         "contract_violation": bool(broken),
         "saturated_fraction": float(at_bound.any(axis=1).mean()) if u.size else 0.0,
+        "position_limit_violation": float(max(0.0, -margin)) if np.isfinite(margin) else 0.0,
+        "min_limit_margin": float(margin) if np.isfinite(margin) else np.nan,
         "step_time_median_us": float(np.median(us)) if us.size else np.nan,
         "step_time_p99_us": float(np.percentile(us, 99)) if us.size else np.nan,
         "step_time_max_us": float(us.max()) if us.size else np.nan,

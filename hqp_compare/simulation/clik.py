@@ -11,6 +11,7 @@ import numpy as np
 from .. import compiled
 from ..errors import SimulationError
 from ..problem import StepProblem
+from ..robots.limits import limit_margins
 from ..robots.planar_arm import PlanarArm
 from ..strategies.base import Strategy
 from ..tasks.planar import Orientation, PointPosition
@@ -257,6 +258,7 @@ def _trace(case, label, lay, H, scales, box, step_time, total_time, failed, mess
     error_rate = np.zeros((N, p))
     vnorm = np.empty((N, p))
     direction = np.empty((N, p))
+    parts: list[dict[str, np.ndarray]] = []
     for k, task in enumerate(case.tasks):
         a, b = int(lay.starts[k]), int(lay.starts[k + 1])
         e, v, ju = E[:, a:b], V[:, a:b], JU[:, a:b]
@@ -264,9 +266,14 @@ def _trace(case, label, lay, H, scales, box, step_time, total_time, failed, mess
         vnorm[:, k] = np.sqrt(np.einsum("ij,ij->i", v, v))
         en = error_norm[:N, k]
         moving = en > 0
-        rate = np.einsum("ij,ij->i", e[:N], task.target_velocity - ju)
+        feed = task.target_velocity if task.trajectory is None else v - task.gain * e[:N]
+        rate = np.einsum("ij,ij->i", e[:N], feed - ju)
         error_rate[moving, k] = rate[moving] / en[moving]
         direction[:, k] = _angles(ju, v)
+        parts.append({name: np.linalg.norm(e[:, rows], axis=1)
+                      for name, (rows, _) in task.parts.items()})  # fmt: skip
+    Q = H[:, lay.q]
+    margin = limit_margins(case.robot, Q) if case.robot.position_limited.any() else None
     return Trace(
         case_id=case.id,
         strategy=label,
@@ -276,13 +283,16 @@ def _trace(case, label, lay, H, scales, box, step_time, total_time, failed, mess
         lower=box[0],
         upper=box[1],
         t=case.dt * np.arange(N + 1),
-        q=H[:, lay.q].copy(),
+        q=Q.copy(),
         qdot=H[:N, lay.qdot].copy(),
         error_norm=error_norm,
         error_rate=error_rate,
         task_velocity_norm=vnorm,
         direction_error=direction,
         scales=scales,
+        part_norms=parts,
+        part_tolerances=[{n: tol for n, (_, tol) in t.parts.items()} for t in case.tasks],
+        limit_margin=np.full(N + 1, np.inf) if margin is None else margin,
         step_time=step_time,
         total_time=total_time,
         failed=failed,

@@ -37,6 +37,12 @@ class Trace:
     scales
         Strategy scale factors of each task's level, shape ``(N, p)``; NaN when the strategy
         has none.
+    part_norms, part_tolerances
+        Per task, the norms (``(N + 1,)``) and tolerances of the parts of its error judged
+        separately (a pose's position and orientation); empty dicts for other tasks.
+    limit_margin
+        Smallest distance of ``q(t_i)`` to a position limit, shape ``(N + 1,)``: negative
+        outside the limits, ``inf`` for a robot without position limits.
     step_time
         Wall time [s] of ``strategy.solve`` alone, shape ``(N,)``.
     total_time
@@ -63,6 +69,9 @@ class Trace:
     task_velocity_norm: np.ndarray
     direction_error: np.ndarray
     scales: np.ndarray
+    part_norms: list[dict[str, np.ndarray]]
+    part_tolerances: list[dict[str, float]]
+    limit_margin: np.ndarray
     step_time: np.ndarray
     total_time: np.ndarray
     failed: np.ndarray

@@ -130,6 +130,12 @@ class Task(ABC, Generic[ConfigT]):
         return self.desired_velocity(0.0)
 
     @property
+    def parts(self) -> dict[str, tuple[slice, float]]:
+        """Parts of the error judged against tolerances of their own, ``name -> (rows of e,
+        tolerance)`` (empty: the whole ``||e||`` against :attr:`tolerance`)."""
+        return {}
+
+    @property
     @abstractmethod
     def dim(self) -> int:
         """Task dimension ``m`` (rows of the Jacobian)."""

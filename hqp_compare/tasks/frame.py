@@ -308,6 +308,12 @@ class FramePose(_FrameTask):
     def jacobian(self, config) -> np.ndarray:
         return config.frame_jacobian(self.frame_id)
 
+    @property
+    def parts(self) -> dict[str, tuple[slice, float]]:
+        """Position [m] and orientation [rad], each against its own tolerance."""
+        return {"position": (slice(0, 3), self.position_tolerance),
+                "orientation": (slice(3, 6), self.orientation_tolerance)}  # fmt: skip
+
     def error_parts(self, config, t: float) -> tuple[float, float]:
         """``(|e_position| [m], |e_orientation| [rad])`` at ``t``."""
         e = self.error(config, t)
