@@ -1,4 +1,4 @@
-"""Small dense linear-algebra helpers shared by the strategies.
+"""Small dense linear-algebra helpers shared by the strategies (the numpy reference path).
 
 Pseudo-inverses are damped near singularities with the variable damping of Nakamura and
 Chiaverini: with ``s_min`` the smallest singular value of ``J`` and ``eps`` a threshold,
@@ -7,7 +7,7 @@ Chiaverini: with ``s_min`` the smallest singular value of ``J`` and ``eps`` a th
     J^# = V diag(s_i / (s_i^2 + lambda^2)) U^T,
 
 so away from singularities ``J^#`` is the exact Moore-Penrose pseudo-inverse.
-Null-space projectors are exact orthogonal projectors (rank decided by ``rank_tol``), so that a
+Null-space projectors are exact orthogonal projectors (rank decided by ``RANK_TOL``), so that a
 velocity projected in the null space of ``J`` never moves the task of ``J`` to first order.
 """
 
@@ -16,14 +16,14 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import lapack
 
+from .kernels.tolerances import RANK_TOL
+
 _dgesdd = lapack.dgesdd
 
 #: Default maximal damping factor ``damping`` of the damped least-squares inverse.
 DEFAULT_DAMPING = 1e-2
 #: Default singular-value threshold ``eps`` below which damping starts.
 DEFAULT_THRESHOLD = 1e-2
-#: Relative tolerance (to ``max(1, s_max)``) under which a singular value counts as zero.
-RANK_TOL = 1e-10
 
 
 def svd(A: np.ndarray, full_matrices: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -16,6 +16,7 @@ import pytest
 from conftest import PAPER
 
 from hqp_compare import StepProblem, StrategyError, get_strategy
+from hqp_compare.kernels.backend import NUMBA_AVAILABLE
 from hqp_compare.strategies import qp_backends
 from hqp_compare.strategies.hqp import HQP
 from hqp_compare.strategies.qp_backends import installed_solvers
@@ -362,9 +363,7 @@ def test_solver_options_reach_the_solver():
 
 
 def test_numba_and_numpy_kernels_agree(problems):
-    from hqp_compare import compiled
-
-    if not compiled.NUMBA_AVAILABLE:
+    if not NUMBA_AVAILABLE:
         pytest.skip("numba is not installed")
     fast, reference = get_strategy("hqp", backend="numba"), get_strategy("hqp", backend="numpy")
     assert fast.params()["backend"] == "numba" and "backend" not in get_strategy("hqp").params()
@@ -375,7 +374,7 @@ def test_numba_and_numpy_kernels_agree(problems):
 
 
 def test_compiled_certificate_equals_the_numpy_one():
-    from hqp_compare.strategies.qp_backends import certify, certify_compiled
+    from hqp_compare.strategies.qp_backends import certify, certify_loop
 
     rng = np.random.default_rng(12)
     for _ in range(300):
@@ -390,7 +389,7 @@ def test_compiled_certificate_equals_the_numpy_one():
         lam = rng.choice([-1.0, 0.0, 1.0], m)
         expected = certify(z, lam, C, lb, ub, slack=1e-12)
         rows = np.zeros((0, 0)) if box else C
-        assert certify_compiled(z, lam, rows, not box, lb, ub, 1e-12) == expected
+        assert certify_loop(z, lam, rows, not box, lb, ub, 1e-12) == expected
 
 
 @pytest.mark.parametrize("backend", ["numpy", "fortran"])

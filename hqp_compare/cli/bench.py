@@ -30,8 +30,8 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from .. import compiled
     from ..benchmark import ORACLES, growth_table, run_benchmark, targets_table
+    from ..kernels import backend as compiled
     from ..reporting import build_manifest, markdown_table, write_manifest
     from ..reporting.manifest import machine, package_versions
     from ..runner.store import atomic_write, atomic_write_text

@@ -9,8 +9,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import compiled
 from ..errors import SimulationError
+from ..kernels import backend, planar_clik
 from ..kinematics.tasks import Orientation, PointPosition, Posture
 from ..problem import StepProblem
 from ..strategies.base import Strategy
@@ -112,13 +112,13 @@ class _Layout:
 
 
 def _fused_parameters(case: Case, layout: _Layout, N: int) -> tuple[np.ndarray, np.ndarray] | None:
-    """``(fpar, ipar)`` of :func:`hqp_compare.compiled.clik_step`, or None when a task is not one
+    """``(fpar, ipar)`` of :func:`.planar_clik.clik_step`, or None when a task is not one
     of the built-in kinds on the case's arm (then every task is evaluated through its methods)."""
     n, p = layout.n, len(case.tasks)
     kinds, links = [], []
     for task in case.tasks:
-        kind = {PointPosition: compiled.POSITION, Orientation: compiled.ORIENTATION,
-                Posture: compiled.POSTURE}.get(type(task))  # fmt: skip
+        kind = {PointPosition: planar_clik.POSITION, Orientation: planar_clik.ORIENTATION,
+                Posture: planar_clik.POSTURE}.get(type(task))  # fmt: skip
         arm = getattr(task, "arm", None)
         if kind is None or arm is None or arm.n != n:
             return None
@@ -135,7 +135,7 @@ def _fused_parameters(case: Case, layout: _Layout, N: int) -> tuple[np.ndarray, 
 
 
 def _python_step(case: Case, layout: _Layout, N: int) -> Callable[..., bool]:
-    """The task evaluation of :func:`hqp_compare.compiled.clik_step` through the tasks' own
+    """The task evaluation of :func:`.planar_clik.clik_step` through the tasks' own
     methods (``Task.error``, ``Task.jacobian``): any task, and the numpy backend."""
     n, dt = layout.n, case.dt
     cq, cu, ce, cv, cj = layout.q, layout.qdot, layout.e.start, layout.v.start, layout.ju
@@ -181,7 +181,7 @@ def simulate(case: Case, strategy: Strategy, label: str | None = None) -> Trace:
     task-velocity norms, direction errors) are computed afterwards, vectorised, from the
     recorded errors, velocities and ``J_k qdot``. With the numba backend and built-in tasks the
     task evaluation of step ``i`` and the bookkeeping and Euler update of step ``i - 1`` are one
-    compiled call (:func:`hqp_compare.compiled.clik_step`); other tasks go through their
+    compiled call (:func:`.planar_clik.clik_step`); other tasks go through their
     ``error``/``jacobian`` methods. ``total_time`` holds the intervals between consecutive step
     ends, so each step's integration is counted in the next step's interval. BLAS runs on
     :data:`BLAS_THREADS` threads (oversubscribed BLAS threads on tiny matrices cost 10-100x
@@ -209,9 +209,9 @@ def simulate(case: Case, strategy: Strategy, label: str | None = None) -> Trace:
     messages: list[str] = []
     gains = [task.gain for task in tasks]
     names = [task.name for task in tasks]
-    fused = _fused_parameters(case, lay, N) if compiled.get_backend() == "numba" else None
+    fused = _fused_parameters(case, lay, N) if backend.get_backend() == "numba" else None
     if fused is not None:
-        advance, (fpar, ipar) = compiled.clik_step, fused
+        advance, (fpar, ipar) = planar_clik.clik_step, fused
     else:
         advance, fpar, ipar = _python_step(case, lay, N), None, None
     lower = np.ascontiguousarray(case.lower, dtype=float)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import compiled
+from ..kernels.projection import ALPHA
 from ..linalg import max_feasible_scale
 from ..problem import StepProblem, StepResult
 from .projection import ProjectionStrategy, clip_fallback, roundoff_slack
@@ -28,7 +28,7 @@ class Alpha(ProjectionStrategy):
     name = "alpha"
     description = "the paper's per-priority scaling alpha_k (eqs. 9-15)"
     strict_priority = True
-    combine_code = compiled.ALPHA
+    combine_code = ALPHA
 
     def combine(self, contributions: list[np.ndarray], problem: StepProblem) -> StepResult:
         # each level's room widened by round-off: a joint a higher task left exactly at its

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import compiled
+from ..kernels.projection import CLIP
 from ..problem import StepProblem, StepResult
 from .projection import ProjectionStrategy
 from .registry import register_strategy
@@ -16,7 +16,7 @@ class Clip(ProjectionStrategy):
 
     name = "clip"
     description = "eq. 6 clamped joint by joint: naive saturation, breaks priorities"
-    combine_code = compiled.CLIP
+    combine_code = CLIP
 
     def combine(self, contributions: list[np.ndarray], problem: StepProblem) -> StepResult:
         return StepResult(qdot=np.clip(np.sum(contributions, axis=0), problem.lower, problem.upper))

@@ -52,19 +52,12 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from ..kernels.backend import jit
+from ..kernels.tolerances import RANK_TOL
 from ..problem import StepProblem, StepResult
-from .qp_backends import (
-    QPStrategy,
-    check_positive,
-    free_joints,
-    interval_minimiser,
-    interval_minimiser_compiled,
-    jit_kernel,
-)
+from .qp_backends import QPStrategy, check_positive, free_joints, interval_minimiser
 from .registry import StrategyError, register_strategy
 
-#: Relative singular-value threshold for the rank of a level (see :func:`level_setup`).
-RANK_TOL = 1e-10
 #: Rows of ``Z`` with a norm below this are dropped from a level's constraints.
 ZERO_ROW_TOL = 1e-10
 
@@ -96,11 +89,12 @@ class HQP(QPStrategy):
     min_norm
         Add the final level that picks the minimum-norm ``x`` among the optima (default True).
     rank_tol
-        Relative singular-value threshold deciding the rank of each level (default 1e-10).
+        Relative singular-value threshold deciding the rank of each level (default
+        :data:`~hqp_compare.kernels.tolerances.RANK_TOL`, 1e-10).
     backend
         ``"numba"`` or ``"numpy"`` for the per-level linear algebra around the solver calls
         (:func:`level_setup`, :func:`level_update`; same source, compiled or not); ``None``
-        (default): the module default of :mod:`hqp_compare.compiled`.
+        (default): the module default of :mod:`hqp_compare.kernels.backend`.
     """
 
     name = "hqp"
@@ -166,9 +160,11 @@ class HQP(QPStrategy):
         n = problem.n
         eps, rank_tol = self.regularization, self.rank_tol
         if self.use_kernels():
-            setup, update, one_variable = _SETUP, _UPDATE, interval_minimiser_compiled
+            setup, update = level_setup.compiled, level_update.compiled
+            one_variable = interval_minimiser.compiled
         else:
-            setup, update, one_variable = level_setup, level_update, interval_minimiser
+            setup, update = level_setup.py_func, level_update.py_func
+            one_variable = interval_minimiser.py_func
         keep_zero_rows = self.qp.tolerates_zero_rows
         x = np.minimum(np.maximum(0.0, lo), hi)
         bound_scale = 2.0 * max(float(-lo.min()), float(hi.max()), float(hi.max() - lo.min()))
@@ -216,14 +212,14 @@ class HQP(QPStrategy):
         return StepResult(qdot=x)
 
 
+@jit
 def level_setup(J, v, x, Z, identity, lo, hi, eps, rank_tol):
     """The QP of one level in ``z`` (``x = x_{k-1} + Z z``), and what the next level needs.
 
     Returns ``A = J Z``, ``P = A'A + eps I``, ``q = A'(J x - v)``, the right singular vectors
     ``Vt`` of ``A`` (full, ``(d, d)``), its rank ``r = #{s_i > rank_tol max(1, s_1)}``, and
-    ``lb = lo - x``, ``ub = hi - x``. ``identity`` says ``Z = I`` (``A = J``). Written in the
-    numba-compatible subset of numpy: the same function is the numpy backend and, compiled, the
-    numba one.
+    ``lb = lo - x``, ``ub = hi - x``. ``identity`` says ``Z = I`` (``A = J``). A kernel: its
+    ``py_func`` is the numpy backend and, compiled, the numba one.
     """
     A = J.copy() if identity else J @ Z
     Jx_v = J @ x - v
@@ -242,6 +238,7 @@ def level_setup(J, v, x, Z, identity, lo, hi, eps, rank_tol):
     return A, P, q, Vt, r, lo - x, hi - x
 
 
+@jit
 def level_update(x, z, Z, identity, Vt, r, lo, hi, next_basis):
     """``x_k = clip(x + Z z, lo, hi)`` and, if ``next_basis``, ``Z_k = Z Vt[r:]'`` (else ``Z``).
 
@@ -253,7 +250,3 @@ def level_update(x, z, Z, identity, Vt, r, lo, hi, next_basis):
         return x_new, Z
     W = np.ascontiguousarray(Vt[r:].T)
     return x_new, (W if identity else Z @ W)
-
-
-_SETUP = jit_kernel(level_setup)
-_UPDATE = jit_kernel(level_update)

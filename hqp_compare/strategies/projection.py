@@ -6,9 +6,9 @@ successive (Siciliano-Slotine):  qdot_k = (J_k N_{1..k-1})^# (v_k - J_k sum_{j<k
 with ``N_{1..k-1}`` the exact projector onto the null space of the stacked ``J_1..J_{k-1}`` and
 ``^#`` the damped pseudo-inverse of :func:`hqp_compare.linalg.damped_pinv`.
 
-Two backends compute the same thing (see :mod:`hqp_compare.compiled`): the numpy reference
-below, and one compiled kernel per step (:func:`hqp_compare.compiled.projection_solve`) that
-also does the strategy's combination. Both reuse the pseudo-inverse of a matrix that did not
+Two backends compute the same thing (see :mod:`hqp_compare.kernels`): the numpy reference
+below, and one compiled kernel per step (:func:`hqp_compare.kernels.projection.projection_solve`)
+that also does the strategy's combination. Both reuse the pseudo-inverse of a matrix that did not
 change since the previous step (the constant Jacobians of orientation and posture tasks), which
 gives exactly the result of recomputing it.
 """
@@ -20,15 +20,16 @@ from typing import ClassVar
 
 import numpy as np
 
-from .. import compiled
 from ..errors import StrategyError
+from ..kernels.backend import resolve_backend
+from ..kernels.projection import AUGMENTED, SUCCESSIVE, UNCONSTRAINED, UNIFORM, projection_solve
+from ..kernels.status import BOX_FAILED, NO_CONVERGENCE
+from ..kernels.tolerances import BOX_ROUNDOFF
 from ..linalg import DEFAULT_DAMPING, DEFAULT_THRESHOLD, damped_pinv, null_projector
 from ..problem import StepProblem, StepResult
 from .base import Strategy
 
 PROJECTIONS = ("augmented", "successive")
-#: Relative excess over the box that counts as floating-point round-off of a scaling.
-BOX_ROUNDOFF = 1e-12
 #: Message of a step whose box excludes zero (no scaling fits).
 BOX_MESSAGE = "the joint-velocity box excludes zero: no scaling fits, command clipped"
 
@@ -69,10 +70,10 @@ def task_contributions(
 
     ``cache`` (optional, numpy backend) keeps the pseudo-inverses between calls (see
     :class:`PinvCache`). ``backend``: ``"numba"`` or ``"numpy"`` (``None``: the module default
-    of :mod:`hqp_compare.compiled`), the same choice as the strategies', so that a strategy's
+    of :mod:`hqp_compare.kernels.backend`), the same choice as the strategies', so that a strategy's
     contributions are exactly those returned here.
     """
-    if compiled.resolve_backend(backend) == "numba":
+    if resolve_backend(backend) == "numba":
         return _compiled_contributions(problem, projection, damping, threshold)
     n = problem.n
     jacobians, velocities = problem.jacobians, problem.velocities
@@ -124,12 +125,12 @@ class ProjectionStrategy(Strategy):
         Smallest singular value below which damping starts.
     backend
         ``"numba"`` (compiled kernel) or ``"numpy"`` (reference); ``None`` (default): the
-        module default of :mod:`hqp_compare.compiled`. Both give the same command up to
+        module default of :mod:`hqp_compare.kernels.backend`. Both give the same command up to
         round-off.
     """
 
-    #: Code of :meth:`combine` in :func:`hqp_compare.compiled.projection_solve`; subclasses
-    #: without one get the compiled contributions and their own Python :meth:`combine`.
+    #: Code of :meth:`combine` in :func:`~hqp_compare.kernels.projection.projection_solve`;
+    #: subclasses without one get the compiled contributions and their own Python :meth:`combine`.
     combine_code: ClassVar[int | None] = None
 
     def __init__(
@@ -146,7 +147,7 @@ class ProjectionStrategy(Strategy):
         if not (threshold > 0 and np.isfinite(threshold)):
             raise StrategyError(f"threshold must be a finite number > 0, got {threshold!r}")
         if backend is not None:
-            compiled.resolve_backend(backend)
+            resolve_backend(backend)
         self.projection = projection
         self.damping = float(damping)
         self.threshold = float(threshold)
@@ -166,7 +167,7 @@ class ProjectionStrategy(Strategy):
         self._kernel_state: _KernelState | None = None
 
     def solve(self, problem: StepProblem) -> StepResult:
-        if compiled.resolve_backend(self.backend) == "numba":
+        if resolve_backend(self.backend) == "numba":
             return self._solve_compiled(problem)
         contributions = task_contributions(
             problem, self.projection, self.damping, self.threshold, self._cache, "numpy"
@@ -190,13 +191,13 @@ class ProjectionStrategy(Strategy):
         code = self.combine_code
         if code is None:
             return self.combine(list(state.C.copy()), problem)
-        if status == compiled.BOX_FAILED:
+        if status == BOX_FAILED:
             return StepResult(qdot=qdot, scales=scales, failed=True, message=BOX_MESSAGE)
-        return StepResult(qdot=qdot, scales=scales if code >= compiled.UNIFORM else None)
+        return StepResult(qdot=qdot, scales=scales if code >= UNIFORM else None)
 
 
 class _KernelState:
-    """Parameters, cached factors and scratch of :func:`~hqp_compare.compiled.projection_solve`
+    """Parameters, cached factors and scratch of :func:`~.kernels.projection.projection_solve`
     for one strategy instance and one problem shape."""
 
     __slots__ = ("shape", "p", "ipar", "fpar", "cache", "cG", "C")
@@ -213,8 +214,8 @@ class _KernelState:
         M, n = shape
         self.shape = shape
         self.p = p
-        proj = compiled.AUGMENTED if projection == "augmented" else compiled.SUCCESSIVE
-        combine = compiled.UNCONSTRAINED if code is None else code
+        proj = AUGMENTED if projection == "augmented" else SUCCESSIVE
+        combine = UNCONSTRAINED if code is None else code
         # (projection, combine, valid[p], starts[p + 1] of the cached factors)
         self.ipar = np.zeros(2 + 2 * p + 1, dtype=np.int64)
         self.ipar[:2] = proj, combine
@@ -227,12 +228,12 @@ class _KernelState:
         """Call the kernel on ``problem``: its status, the command and the scales (the
         contributions are left in ``self.C``)."""
         qdot, scales = np.empty(self.shape[1]), np.empty(self.p)
-        status = compiled.projection_solve(
+        status = projection_solve.compiled(
             problem.stacked_jacobian, problem.stacked_velocity, problem.row_starts,
             problem.lower, problem.upper, self.ipar, self.fpar, self.cache, self.cG, qdot,
             scales, self.C,
         )  # fmt: skip
-        if status == compiled.NO_CONVERGENCE:
+        if status == NO_CONVERGENCE:
             raise np.linalg.LinAlgError("SVD did not converge (non-finite Jacobian?)")
         return status, qdot, scales
 

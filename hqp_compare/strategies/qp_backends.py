@@ -60,6 +60,7 @@ import scipy.sparse as sp
 from scipy.linalg import lapack
 from scipy.optimize import nnls
 
+from ..kernels.backend import jit, resolve_backend
 from ..problem import StepProblem
 from .base import Strategy
 from .registry import StrategyError
@@ -259,26 +260,10 @@ def certify(
     return bool(abs(g).max() <= KKT_TOL * (1.0 + abs(q).max() + abs(lam).max()))
 
 
-def jit_kernel(fn):
-    """``fn`` compiled by numba (nopython, cached on disk) when numba is installed, else ``fn``.
-
-    The kernels of this package are written in the numba-compatible subset of numpy, so the
-    undecorated function *is* the numpy path: both backends run the same source.
-    """
-    from .. import compiled
-
-    if not compiled.NUMBA_AVAILABLE:
-        return fn
-    import numba
-
-    try:
-        return numba.njit(cache=True, nogil=True, error_model="numpy")(fn)
-    except RuntimeError:  # no writable cache location: compile in every process instead
-        return numba.njit(cache=False, nogil=True, error_model="numpy")(fn)
-
-
-def _certify_loop(z, lam, C, has_C, lb, ub, slack):  # pragma: no cover - compiled
-    """:func:`certify` without stationarity, as one loop (compiled by :func:`jit_kernel`)."""
+@jit
+def certify_loop(z, lam, C, has_C, lb, ub, slack):
+    """:func:`certify` without stationarity, as one loop (``has_C=False``: box rows, ``C`` is
+    ``_NO_ROWS``); compiled, it saves the numpy temporaries of a per-level check."""
     Cz = C @ z if has_C else z
     for i in range(lb.shape[0]):
         below = lb[i] - Cz[i]
@@ -292,7 +277,6 @@ def _certify_loop(z, lam, C, has_C, lb, ub, slack):  # pragma: no cover - compil
     return True
 
 
-certify_compiled = jit_kernel(_certify_loop)
 _NO_ROWS = np.zeros((0, 0))
 
 
@@ -527,12 +511,13 @@ def _nnls_certificate(z, P, q, C, at_lo, at_hi) -> int | None:
     return int(idx[int(np.argmin(mu))])
 
 
+@jit
 def interval_minimiser(p, q, c, has_c, lb, ub):
     """``argmin 1/2 p z^2 + q z`` over ``{z : lb_i <= c_i z <= ub_i}`` for one variable ``z``.
 
     Rows with ``|c_i| <= 1e-12`` constrain nothing (they hold when the problem is feasible;
     ``has_c=False`` means ``c = 1``); the answer is ``-q/p`` clamped to the intersection of the
-    intervals, NaN if it is empty beyond rounding. Written for numba (:func:`jit_kernel`).
+    intervals, NaN if it is empty beyond rounding. A kernel: ``.py_func`` is the numpy path.
     """
     z_lo = -np.inf
     z_hi = np.inf
@@ -553,16 +538,13 @@ def interval_minimiser(p, q, c, has_c, lb, ub):
     return min(max(-q / p, z_lo), z_hi)
 
 
-interval_minimiser_compiled = jit_kernel(interval_minimiser)
-
-
 def solve_one_variable(
     p: float, q: float, C: np.ndarray | None, lb: np.ndarray, ub: np.ndarray
 ) -> np.ndarray | None:
     """Exact solution of ``min 1/2 p z^2 + q z  s.t.  lb <= C z <= ub`` for one variable ``z``,
     shape ``(1,)``, or None if the constraints are empty (see :func:`interval_minimiser`)."""
     c = lb if C is None else np.ascontiguousarray(C[:, 0])
-    z = interval_minimiser(p, q, c, C is not None, lb, ub)
+    z = interval_minimiser.py_func(p, q, c, C is not None, lb, ub)
     return None if np.isnan(z) else np.array([z])
 
 
@@ -707,8 +689,8 @@ class QPBackend(ABC):
 
     def _certify(self, z, lam, C, lb, ub) -> bool:
         if self.use_kernels and self._slack is not None:
-            return certify_compiled(z, lam, _NO_ROWS if C is None else C, C is not None, lb, ub,
-                                    self._slack)  # fmt: skip
+            return certify_loop.compiled(z, lam, _NO_ROWS if C is None else C, C is not None, lb,
+                                         ub, self._slack)  # fmt: skip
         return certify(z, lam, C, lb, ub, slack=self._slack)
 
     def _reject(self, z, P, q, C, lb, ub, z_ref) -> str | None:
@@ -1047,7 +1029,7 @@ class QPStrategy(Strategy):
         strictly convex (daqp and quadprog need a positive definite Hessian).
     backend
         ``"numba"`` (compiled helper kernels around the solver calls) or ``"numpy"``; ``None``
-        (default): the module default of :mod:`hqp_compare.compiled`. Same results up to
+        (default): the module default of :mod:`hqp_compare.kernels.backend`. Same results up to
         round-off; the QP solver is the same either way.
     """
 
@@ -1059,13 +1041,11 @@ class QPStrategy(Strategy):
         regularization: float = 1e-9,
         backend: str | None = None,
     ) -> None:
-        from .. import compiled
-
         if not isinstance(warm_start, bool):
             raise StrategyError(f"warm_start must be True or False, got {warm_start!r}")
         if backend is not None:
             try:
-                compiled.resolve_backend(backend)
+                resolve_backend(backend)
             except ValueError as exc:
                 raise StrategyError(str(exc)) from None
         self.backend = backend
@@ -1090,9 +1070,7 @@ class QPStrategy(Strategy):
 
     def use_kernels(self) -> bool:
         """Whether this step runs the numba kernels (resolved now: the default may change)."""
-        from .. import compiled
-
-        self.qp.use_kernels = use = compiled.resolve_backend(self.backend) == "numba"
+        self.qp.use_kernels = use = resolve_backend(self.backend) == "numba"
         return use
 
     def params(self) -> dict[str, object]:

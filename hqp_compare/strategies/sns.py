@@ -47,30 +47,16 @@ one at its scale (for task 1: the minimum-norm ``qdot``).
 from __future__ import annotations
 
 import numpy as np
-from scipy.linalg import lapack
 
-from .. import compiled
 from ..errors import StrategyError
-from ..linalg import DEFAULT_DAMPING, DEFAULT_THRESHOLD, RANK_TOL, damped_pinv, max_feasible_scale
+from ..kernels.backend import resolve_backend
+from ..kernels.sns import sns_solve
+from ..kernels.status import OK
+from ..kernels.tolerances import COND_TOL, MULTIPLIER_TOL, RANK_TOL, SATURABLE_TOL, STEP_TOL
+from ..linalg import DEFAULT_DAMPING, DEFAULT_THRESHOLD, damped_pinv, max_feasible_scale, svd
 from ..problem import StepProblem, StepResult
 from .base import Strategy
 from .registry import register_strategy
-
-#: Smallest singular value of the saturated rows ``Z_S`` of the null-space basis (norm ~1) under
-#: which a joint counts as not movable by the current task (fixed by the tasks above).
-SATURABLE_TOL = 1e-8
-#: A saturation leaving ``J_k Pbar`` with ``s_min <= COND_TOL * s_max`` counts as rank-deficient.
-COND_TOL = 1e-8
-
-_dgesdd = lapack.dgesdd
-
-
-def _svd(A: np.ndarray, full: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``U, s, Vt`` of ``A`` (LAPACK gesdd directly: a few us cheaper than ``np.linalg.svd``)."""
-    U, s, Vt, info = _dgesdd(A, compute_uv=1, full_matrices=int(full))
-    if info != 0:  # gesdd did not converge: the slower, more robust path
-        U, s, Vt = np.linalg.svd(A, full_matrices=full)
-    return U, s, Vt
 
 
 class _State:
@@ -187,7 +173,7 @@ class _Level:
             return self._solve(sat, vals, qt, None, M)
         if Z.shape[1] - ns < m:
             return None
-        Us, ss, Vts = _svd(Z[sat], full=True)
+        Us, ss, Vts = svd(Z[sat], full_matrices=True)
         if ss[-1] <= SATURABLE_TOL:
             return None
         # qtil = q0 + ((I - W) P)^+ qN: the smallest move in range(P) that saturates
@@ -229,17 +215,18 @@ class _Level:
         qt: np.ndarray,
         B: np.ndarray | None,
         M: np.ndarray,
-        svd: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+        usv: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
     ) -> _State | None:
         """The state's ``qdot(s) = qt + B M^# (s v - J qt)`` with ``M = J B`` (``J W`` for the
-        first task, ``B = None``); the exact pseudo-inverse from the SVD, unless the task is near
-        a singularity (``damped``): then :func:`~hqp_compare.linalg.damped_pinv`."""
+        first task, ``B = None``); the exact pseudo-inverse from the SVD ``usv`` of ``M``
+        (computed when not given), unless the task is near a singularity (``damped``): then
+        :func:`~hqp_compare.linalg.damped_pinv`."""
         m = self.m
-        if svd is None:
-            svd = _svd(M, full=False)
-            if svd[1][m - 1] <= COND_TOL * svd[1][0]:
+        if usv is None:
+            usv = svd(M)
+            if usv[1][m - 1] <= COND_TOL * usv[1][0]:
                 return None
-        U, s, Vt = svd
+        U, s, Vt = usv
         R = np.empty((2, m))  # rows: v and v - J qtil
         R[0] = self.v
         np.subtract(self.v, self.J @ qt, out=R[1])
@@ -308,9 +295,9 @@ class SNSBase(Strategy):
         Relative feasibility tolerance (> 0): a joint within ``tolerance * max(1, |bounds|)`` of
         the box counts as inside (round-off); the command is then clipped by at most that much.
     backend
-        ``"numba"`` (:func:`hqp_compare.compiled.sns_solve`, the same algorithm compiled) or
+        ``"numba"`` (:func:`hqp_compare.kernels.sns.sns_solve`, the same algorithm compiled) or
         ``"numpy"`` (this module, the reference); ``None`` (default): the module default of
-        :mod:`hqp_compare.compiled`.
+        :mod:`hqp_compare.kernels.backend`.
     """
 
     strict_priority = True
@@ -331,7 +318,7 @@ class SNSBase(Strategy):
         if not (0 < tolerance < 1e-3):
             raise StrategyError(f"tolerance must be a number in (0, 1e-3), got {tolerance!r}")
         if backend is not None:
-            compiled.resolve_backend(backend)
+            resolve_backend(backend)
         self.damping = float(damping)
         self.threshold = float(threshold)
         self.tolerance = float(tolerance)
@@ -347,7 +334,7 @@ class SNSBase(Strategy):
         return params
 
     def solve(self, problem: StepProblem) -> StepResult:
-        if compiled.resolve_backend(self.backend) == "numba":
+        if resolve_backend(self.backend) == "numba":
             return self._solve_compiled(problem)
         lo, hi = problem.lower, problem.upper
         n, p = problem.n, problem.num_tasks
@@ -367,7 +354,7 @@ class SNSBase(Strategy):
                 break  # no freedom left: this task and all below are skipped (scale 0)
             JZ = J if Z is None else J @ Z
             need_null = k + 1 < p
-            U, s, Vt = _svd(JZ, full=need_null)
+            U, s, Vt = svd(JZ, full_matrices=need_null)
             sv = s.tolist()
             cut = RANK_TOL * max(1.0, sv[0]) if sv else 0.0
             rank = sum(1 for x in sv if x > cut)
@@ -392,11 +379,11 @@ class SNSBase(Strategy):
         starts = problem.row_starts
         qdot = np.empty(problem.n)
         scales = np.empty(starts.shape[0] - 1)
-        status = compiled.sns_solve(
+        status = sns_solve.compiled(
             problem.stacked_jacobian, problem.stacked_velocity, starts, problem.lower,
             problem.upper, self._fpar, self.optimal, qdot, scales,
         )  # fmt: skip
-        if status != compiled.OK:
+        if status != OK:
             raise np.linalg.LinAlgError("SVD did not converge (non-finite Jacobian?)")
         return StepResult(qdot=qdot, scales=scales)
 
@@ -523,7 +510,7 @@ class OptimalSNS(SNSBase):
             y = lev.Z.T @ delta
         w = np.linalg.lstsq(A.T, y, rcond=None)[0]
         mu = w[lev.m :]
-        tol_mu = 1e-10 * max(1.0, float(np.abs(y).max()))
+        tol_mu = MULTIPLIER_TOL * max(1.0, float(np.abs(y).max()))
         worst, where = tol_mu, -1
         for i, (j, val) in enumerate(zip(sat, vals, strict=True)):
             if lev.lo[j] == lev.hi[j]:
@@ -539,7 +526,7 @@ def _max_step(
 ) -> tuple[float, int]:
     """Largest ``t`` (capped at ``inf``) keeping the free joints of ``x + t d`` in the box, and
     the blocking joint (-1 if none)."""
-    eps = 1e-14 * (1.0 + float(np.abs(d).max()))
+    eps = STEP_TOL * (1.0 + float(np.abs(d).max()))
     with np.errstate(divide="ignore", invalid="ignore"):
         t = np.where(d > eps, (hi - x) / d, np.where(d < -eps, (lo - x) / d, np.inf))
     t[sat] = np.inf

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import compiled
+from ..kernels.projection import UNCONSTRAINED
 from ..problem import StepProblem, StepResult
 from .projection import ProjectionStrategy
 from .registry import register_strategy
@@ -18,7 +18,7 @@ class Unconstrained(ProjectionStrategy):
     description = "task-priority IK without limits (paper eq. 6); ignores the bounds"
     strict_priority = True
     respects_bounds = False
-    combine_code = compiled.UNCONSTRAINED
+    combine_code = UNCONSTRAINED
 
     def combine(self, contributions: list[np.ndarray], problem: StepProblem) -> StepResult:
         return StepResult(qdot=np.sum(contributions, axis=0))

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import compiled
+from ..kernels.projection import UNIFORM
 from ..linalg import max_feasible_scale
 from ..problem import StepProblem, StepResult
 from .projection import ProjectionStrategy, clip_fallback
@@ -21,7 +21,7 @@ class Uniform(ProjectionStrategy):
     name = "uniform"
     description = "eq. 6 scaled as a whole into the box: keeps direction, slows every task"
     strict_priority = False  # a lower task's demand slows the primary too
-    combine_code = compiled.UNIFORM
+    combine_code = UNIFORM
 
     def combine(self, contributions: list[np.ndarray], problem: StepProblem) -> StepResult:
         u = np.sum(contributions, axis=0)

@@ -18,17 +18,28 @@ import pytest
 from conftest import PAPER, ROOT, random_problem
 from test_sns import _degenerate_cases, lp_problem, planted_problem
 
-from hqp_compare import StepProblem, compiled, get_strategy, linalg
+from hqp_compare import StepProblem, get_strategy, linalg
 from hqp_compare.benchmark import scaling_case
+from hqp_compare.kernels.backend import (
+    BACKENDS,
+    NUMBA_AVAILABLE,
+    get_backend,
+    jit,
+    resolve_backend,
+    set_backend,
+    use_backend,
+)
+from hqp_compare.kernels.linalg import svd_rows
+from hqp_compare.kernels.planar_clik import clik_step
+from hqp_compare.kernels.status import NO_CONVERGENCE, OK
 from hqp_compare.kinematics import PlanarArm, make_task
 from hqp_compare.kinematics.tasks import PointPosition
 from hqp_compare.scenario import load_scenario
 from hqp_compare.simulation import Case, simulate
 from hqp_compare.simulation.clik import _fused_parameters, _Layout
-from hqp_compare.strategies import projection, sns
 from hqp_compare.strategies.projection import task_contributions
 
-pytestmark = pytest.mark.skipif(not compiled.NUMBA_AVAILABLE, reason="numba is not installed")
+pytestmark = pytest.mark.skipif(not NUMBA_AVAILABLE, reason="numba is not installed")
 
 PROJECTION = ("unconstrained", "clip", "uniform", "alpha")
 BOXES = [(-10.0, 10.0), (0.0, 10.0), (1.0, 2.0), (-10.0, -1.0), (0.0, 0.0)]
@@ -79,21 +90,14 @@ def damped(p: StepProblem, projection_kind: str) -> bool:
     return False
 
 
-def test_constants_match_the_reference():
-    assert compiled.RANK_TOL == linalg.RANK_TOL
-    assert compiled.BOX_ROUNDOFF == projection.BOX_ROUNDOFF
-    assert compiled.SATURABLE_TOL == sns.SATURABLE_TOL
-    assert compiled.COND_TOL == sns.COND_TOL
-
-
 def test_backend_switch_and_parameter():
-    assert compiled.get_backend() in compiled.BACKENDS
-    with compiled.use_backend("numpy"):
-        assert compiled.get_backend() == "numpy"
-        assert compiled.resolve_backend(None) == "numpy"
-        assert compiled.resolve_backend("numba") == "numba"
+    assert get_backend() in BACKENDS
+    with use_backend("numpy"):
+        assert get_backend() == "numpy"
+        assert resolve_backend(None) == "numpy"
+        assert resolve_backend("numba") == "numba"
     with pytest.raises(ValueError, match="backend must be one of"):
-        compiled.set_backend("fortran")
+        set_backend("fortran")
     for name in (*PROJECTION, "sns", "sns-optimal"):
         assert "backend" not in get_strategy(name).params()  # manifests unchanged by default
         s = get_strategy(name, backend="numpy")
@@ -104,7 +108,7 @@ def test_backend_switch_and_parameter():
 
 
 def test_backend_environment_variable():
-    code = "from hqp_compare import compiled; print(compiled.get_backend())"
+    code = "from hqp_compare.kernels import backend; print(backend.get_backend())"
     env = {**os.environ, "HQP_COMPARE_BACKEND": "numpy"}
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
                          check=True, cwd=ROOT)  # fmt: skip
@@ -119,18 +123,18 @@ def test_jacobi_svd_matches_lapack():
             A = rng.normal(size=shape) * scale
             if shape[0] > 2:
                 A[-1] = A[0] - A[1]  # rank-deficient
-            status, W, G, s, order = compiled.svd_rows(A)
-            assert status == compiled.OK
+            status, W, G, s, order = svd_rows(A)
+            assert status == OK
             k = min(shape)
             np.testing.assert_allclose(G.T @ W, A, atol=1e-14 * scale * max(shape))
             ref = np.linalg.svd(A, compute_uv=False)
             np.testing.assert_allclose(s[order[:k]], ref, rtol=0, atol=1e-14 * scale * 10)
             np.testing.assert_allclose(G @ G.T, np.eye(G.shape[0]), atol=1e-13)
     Z = np.linalg.qr(rng.normal(size=(48, 43)))[0]  # orthonormal columns: one sweep
-    status, W, G, s, order = compiled.svd_rows(Z)
+    status, W, G, s, order = svd_rows(Z)
     np.testing.assert_allclose(s, 1.0, atol=1e-14)
-    status = compiled.svd_rows(np.full((2, 3), np.nan))[0]
-    assert status == compiled.NO_CONVERGENCE
+    status = svd_rows(np.full((2, 3), np.nan))[0]
+    assert status == NO_CONVERGENCE
 
 
 @pytest.mark.parametrize("projection_kind", ["augmented", "successive"])
@@ -177,7 +181,7 @@ def test_cached_pseudo_inverses_are_transparent():
     rng = np.random.default_rng(8)
     n = 7
     for name in PROJECTION:
-        for backend in compiled.BACKENDS:
+        for backend in BACKENDS:
             reused = get_strategy(name, backend=backend)
             J = np.vstack((rng.normal(size=(2, n)), np.ones((1, n)), np.eye(n)))
             v = rng.normal(size=n + 3) * 20
@@ -223,7 +227,7 @@ def test_sns_equals_the_numpy_reference(name):
 def test_non_finite_jacobian_raises_like_numpy(name):
     J = np.array([[1.0, np.nan, 0.0]])
     p = StepProblem.from_stacked(J, np.ones(1), np.array([0, 1]), -np.ones(3), np.ones(3))
-    for backend in compiled.BACKENDS:
+    for backend in BACKENDS:
         with pytest.raises(np.linalg.LinAlgError):
             get_strategy(name, backend=backend).solve(p)
 
@@ -252,7 +256,7 @@ def test_fused_task_evaluation_equals_task_methods():
             H = np.zeros((N + 1, lay.width))
             H[max(i - 1, 0), :n] = q  # with u = 0, q_i = q_{i-1} exactly
             J = np.zeros((lay.M, n))
-            assert compiled.clik_step(i, H, np.zeros((lay.M, n)), J, np.zeros(n), fpar, ipar)
+            assert clik_step(i, H, np.zeros((lay.M, n)), J, np.zeros(n), fpar, ipar)
             t = i * case.dt
             for task, a, b in zip(tasks, starts[:-1], starts[1:], strict=True):
                 e = task.error(q, t)
@@ -263,7 +267,7 @@ def test_fused_task_evaluation_equals_task_methods():
                                                task.target_velocity + task.gain * e,
                                                rtol=0, atol=1e-11)  # fmt: skip
         bad = np.full(n, np.nan)
-        assert not compiled.clik_step(1, H, J, J, bad, fpar, ipar)
+        assert not clik_step(1, H, J, J, bad, fpar, ipar)
 
 
 @pytest.mark.parametrize("name", ["unconstrained", "alpha", "sns", "sns-optimal"])
@@ -272,8 +276,8 @@ def test_simulation_backends_agree(name):
     for case in (Case(**{**vars(paper), "horizon": 0.4}),
                  Case(**{**vars(scaling_case(12)), "horizon": 0.2})):  # fmt: skip
         traces = {}
-        for backend in compiled.BACKENDS:
-            with compiled.use_backend(backend):
+        for backend in BACKENDS:
+            with use_backend(backend):
                 traces[backend] = simulate(case, get_strategy(name), name)
         a, b = traces["numba"], traces["numpy"]
         for field in ("q", "qdot", "error_norm", "error_rate", "task_velocity_norm", "scales"):
@@ -311,9 +315,9 @@ def test_jit_falls_back_without_a_cache_location(monkeypatch):
     from numba.core import caching
 
     monkeypatch.setattr(caching.CacheImpl, "_locator_classes", [])
-    fn = compiled._jit(_cached)
+    fn = jit(_cached)
     assert fn(1.0) == 2.0
-    assert fn._cache.__class__.__name__ == "NullCache"
+    assert fn.compiled._cache.__class__.__name__ == "NullCache"
 
 
 @pytest.mark.slow

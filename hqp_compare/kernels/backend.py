@@ -1,0 +1,159 @@
+"""The numba/numpy backend switch and :func:`jit`, the one wrapper of every compiled function.
+
+Which path a strategy runs is chosen by its ``backend`` parameter (``"numba"`` or ``"numpy"``;
+``None``: the module default), and the module default by :func:`set_backend`, the context
+manager :func:`use_backend`, or the environment variable ``HQP_COMPARE_BACKEND`` (read at import,
+so spawned worker processes inherit it); ``"numba"`` when numba is installed, else ``"numpy"``.
+
+Importing this module does not import numba: availability is looked up with
+:func:`importlib.util.find_spec`, and numba is imported the first time a kernel is compiled.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import functools
+import hashlib
+import importlib
+import importlib.util
+import os
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+from ..errors import BackendError
+
+#: Whether numba is installed (without it everything runs on the numpy reference path).
+NUMBA_AVAILABLE = importlib.util.find_spec("numba") is not None
+#: The backend names.
+BACKENDS = ("numba", "numpy")
+#: Environment variable holding the module default backend of new processes.
+BACKEND_ENV_VAR = "HQP_COMPARE_BACKEND"
+
+
+def _check_backend(name: str) -> str:
+    if name not in BACKENDS:
+        raise BackendError(f"backend must be one of {BACKENDS}, got {name!r}")
+    if name == "numba" and not NUMBA_AVAILABLE:
+        raise BackendError("backend 'numba' needs numba: pip install numba (or use 'numpy')")
+    return name
+
+
+def _env_backend() -> str:
+    name = os.environ.get(BACKEND_ENV_VAR, "").strip().lower()
+    if not name:
+        return "numba" if NUMBA_AVAILABLE else "numpy"
+    if name == "numba" and not NUMBA_AVAILABLE:
+        return "numpy"  # asked for but not installed: the reference path still works
+    return _check_backend(name)
+
+
+_default_backend = _env_backend()
+
+
+def get_backend() -> str:
+    """The module-default backend, ``"numba"`` or ``"numpy"``."""
+    return _default_backend
+
+
+def set_backend(name: str) -> None:
+    """Set the module-default backend (``"numba"`` or ``"numpy"``) for this process."""
+    global _default_backend
+    _default_backend = _check_backend(name)
+
+
+@contextlib.contextmanager
+def use_backend(name: str) -> Iterator[None]:
+    """Run a block with another module-default backend, e.g. ``with use_backend("numpy"):``."""
+    global _default_backend
+    previous = _default_backend
+    _default_backend = _check_backend(name)
+    try:
+        yield
+    finally:
+        _default_backend = previous
+
+
+def resolve_backend(name: str | None) -> str:
+    """A strategy's ``backend`` parameter, validated; ``None`` means the module default."""
+    return _default_backend if name is None else _check_backend(name)
+
+
+def __getattr__(name: str) -> Any:
+    """``backend.numba``: the numba module, imported on first access."""
+    if name == "numba" and NUMBA_AVAILABLE:
+        return importlib.import_module("numba")
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+@functools.cache
+def _package_fingerprint() -> str:
+    """SHA-256 of the sources of :mod:`hqp_compare.kernels`."""
+    digest = hashlib.sha256()
+    for path in sorted(Path(__file__).parent.glob("*.py")):
+        digest.update(path.read_bytes())
+    return digest.hexdigest()
+
+
+def _stamp_with_package_sources(dispatcher: Any) -> None:
+    """Key the on-disk cache of ``dispatcher`` on the sources of this package too.
+
+    numba invalidates a cached kernel when its own file changes only, but the cached machine
+    code also holds the kernels it calls and the constants it reads (tolerances, status codes),
+    which live in other files of this package.
+    """
+    cache_file = getattr(getattr(dispatcher, "_cache", None), "_cache_file", None)
+    if cache_file is not None:  # None: not cached (no writable cache location)
+        cache_file._source_stamp = (cache_file._source_stamp, _package_fingerprint())
+
+
+class Kernel:
+    """A function in the numba-compatible subset of numpy, compiled by numba on first use.
+
+    ``kernel(*args)`` runs :attr:`compiled`; :attr:`py_func` is the function itself, i.e. the
+    numpy path of the same source. Kernels call each other by name: numba types a
+    :class:`Kernel` as its compiled dispatcher (``_numba_type_``). The on-disk cache of a kernel
+    is keyed on its own file and on the sources of :mod:`hqp_compare.kernels`: a kernel reads
+    constants and calls kernels from these files only.
+    """
+
+    def __init__(self, fn: Callable[..., Any], internal: bool = False) -> None:
+        functools.update_wrapper(self, fn)
+        #: The undecorated function.
+        self.py_func = fn
+        #: Called from other kernels only: compiled without a Python wrapper (faster).
+        self.internal = internal
+
+    @functools.cached_property
+    def compiled(self) -> Callable[..., Any]:
+        """The numba dispatcher (``cache=True``, numpy's error model), or :attr:`py_func`
+        without numba; call it directly in hot loops to skip this wrapper's call."""
+        if not NUMBA_AVAILABLE:
+            return self.py_func
+        numba = importlib.import_module("numba")
+        options: dict[str, bool | str] = {"nogil": True, "error_model": "numpy"}
+        if self.internal:
+            options.update(no_cpython_wrapper=True, no_cfunc_wrapper=True)
+        try:
+            dispatcher = numba.njit(cache=True, **options)(self.py_func)
+        except RuntimeError:  # no writable cache location: compile in every process instead
+            return numba.njit(cache=False, **options)(self.py_func)
+        _stamp_with_package_sources(dispatcher)
+        return dispatcher
+
+    @property
+    def _numba_type_(self) -> Any:
+        return self.compiled._numba_type_
+
+    def __call__(self, *args: Any) -> Any:
+        return self.compiled(*args)
+
+    def __repr__(self) -> str:
+        return f"<kernel {self.__module__}.{self.__qualname__}>"
+
+
+def jit(fn: Callable[..., Any] | None = None, *, internal: bool = False) -> Any:
+    """Decorator making ``fn`` a :class:`Kernel`: ``@jit`` or ``@jit(internal=True)``."""
+    if fn is None:
+        return functools.partial(Kernel, internal=internal)
+    return Kernel(fn, internal)

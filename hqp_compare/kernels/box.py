@@ -1,0 +1,61 @@
+"""Joint-velocity box helpers of the kernels: the largest feasible scaling, the round-off slack
+of a box and the final clip."""
+
+from __future__ import annotations
+
+import math
+
+from .backend import jit
+from .status import BOX_FAILED, OK
+from .tolerances import BOX_ROUNDOFF
+
+
+@jit
+def max_scale(u, lo, hi):
+    """:func:`hqp_compare.linalg.max_feasible_scale`: largest ``beta`` in ``(0, 1]`` with
+    ``lo <= beta u <= hi``, or 0."""
+    h_min = math.inf
+    l_max = -math.inf
+    found = False
+    for j in range(u.shape[0]):
+        uj = u[j]
+        if uj > 0.0:
+            h = hi[j] / uj
+            lw = lo[j] / uj
+        elif uj < 0.0:
+            h = lo[j] / uj
+            lw = hi[j] / uj
+        else:
+            if lo[j] > 0.0 or hi[j] < 0.0:
+                return 0.0
+            continue
+        found = True
+        h_min = min(h_min, h)
+        l_max = max(l_max, lw)
+    beta_max = min(1.0, h_min) if found else 1.0
+    beta_min = l_max if found else -math.inf
+    if beta_max <= 0.0 or beta_max < beta_min:
+        return 0.0
+    return beta_max
+
+
+@jit(internal=True)
+def roundoff_slack(lower, upper):
+    """:func:`hqp_compare.strategies.projection.roundoff_slack`."""
+    big = 0.0
+    for j in range(lower.shape[0]):
+        big = max(big, abs(lower[j]), abs(upper[j]))
+    return BOX_ROUNDOFF * (1.0 + big)
+
+
+@jit(internal=True)
+def clip_into(qdot, lower, upper, slack):
+    """Clip ``qdot`` into the box in place; ``BOX_FAILED`` if it moved by more than
+    ``2 slack`` (a real violation), else ``OK``."""
+    dev = 0.0
+    for j in range(qdot.shape[0]):
+        x = qdot[j]
+        y = min(max(x, lower[j]), upper[j])
+        dev = max(dev, abs(y - x))
+        qdot[j] = y
+    return OK if dev <= 2.0 * slack else BOX_FAILED

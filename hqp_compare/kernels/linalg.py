@@ -1,0 +1,441 @@
+"""Dense linear algebra of the kernels: one-sided Jacobi SVD, pseudo-inverse factors, null-space
+bases and small matrix products, as plain loops (numba compiles them; no LAPACK call).
+
+SVDs are one-sided (Hestenes) Jacobi rotations of the rows of a matrix: on the small,
+short-and-wide matrices of task-priority IK (a few rows, ``n`` columns) they take a fraction of
+a microsecond per task and converge in one sweep on already orthogonal inputs (a posture task
+restricted to a null space, orthogonalised by columns). Singular values and subspaces agree
+with LAPACK's to round-off (``tests/test_kernels.py``); rank and damping decisions use the
+tolerances of :mod:`.tolerances`, as the numpy reference does.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .backend import jit
+from .status import NO_CONVERGENCE, OK
+from .tolerances import EPS, RANK_TOL
+
+#: Jacobi sweeps before giving up (quadratic convergence: ~3-6 are used).
+MAX_SWEEPS = 60
+
+
+@jit(internal=True)
+def row_dot(W, i, j):
+    """``W_i . W_j`` with four partial sums (the loop is latency-bound otherwise)."""
+    L = W.shape[1]
+    c0 = 0.0
+    c1 = 0.0
+    c2 = 0.0
+    c3 = 0.0
+    t = 0
+    while t + 4 <= L:
+        c0 += W[i, t] * W[j, t]
+        c1 += W[i, t + 1] * W[j, t + 1]
+        c2 += W[i, t + 2] * W[j, t + 2]
+        c3 += W[i, t + 3] * W[j, t + 3]
+        t += 4
+    while t < L:
+        c0 += W[i, t] * W[j, t]
+        t += 1
+    return (c0 + c1) + (c2 + c3)
+
+
+@jit(internal=True)
+def jacobi_rows(W, r, G, g):
+    """Orthogonalise rows ``0..r-1`` of ``W`` in place by one-sided Jacobi plane rotations.
+
+    Each rotation of rows ``i, j`` is applied to rows ``i, j`` of ``G[:, :g]`` too (``g = 0``: no
+    accumulation). With ``G = I`` on entry, ``A = G.T @ W`` on exit for the input ``A``, with the
+    rows of ``W`` mutually orthogonal: ``A = sum_i G_i (x) W_i`` is a singular value
+    decomposition with ``s_i = |W_i|``, ``u_i = G_i``, ``v_i = W_i / s_i``.
+
+    A row whose squared norm falls under ``(eps |A|_F)^2 / 100`` is round-off (a dependent row of
+    a rank-deficient ``A``): it is left alone, not rotated towards orthogonality it cannot reach.
+
+    Returns the number of sweeps, or -1 without convergence (non-finite input).
+    """
+    L = W.shape[1]
+    tol = EPS * max(1.0, math.sqrt(L))
+    norm2 = np.empty(max(r, 1))  # squared row norms, recomputed when a row rotates
+    fro2 = 0.0
+    for i in range(r):
+        norm2[i] = row_dot(W, i, i)
+        fro2 += norm2[i]
+    if not fro2 < math.inf:
+        return -1
+    tiny = 1e-2 * EPS * EPS * fro2
+    for sweep in range(MAX_SWEEPS):
+        rotated = False
+        for i in range(r - 1):
+            for j in range(i + 1, r):
+                a = norm2[i]
+                b = norm2[j]
+                if a <= tiny or b <= tiny:
+                    continue
+                c = row_dot(W, i, j)
+                if c == 0.0 or abs(c) <= tol * math.sqrt(a) * math.sqrt(b):
+                    continue
+                rotated = True
+                zeta = (b - a) / (2.0 * c)
+                if abs(zeta) > 1e150:
+                    tn = 0.5 / zeta
+                else:
+                    tn = math.copysign(1.0, zeta) / (abs(zeta) + math.sqrt(1.0 + zeta * zeta))
+                cs = 1.0 / math.sqrt(1.0 + tn * tn)
+                sn = cs * tn
+                for t in range(L):
+                    wi = W[i, t]
+                    wj = W[j, t]
+                    W[i, t] = cs * wi - sn * wj
+                    W[j, t] = sn * wi + cs * wj
+                for t in range(g):
+                    gi = G[i, t]
+                    gj = G[j, t]
+                    G[i, t] = cs * gi - sn * gj
+                    G[j, t] = sn * gi + cs * gj
+                norm2[i] = row_dot(W, i, i)
+                norm2[j] = row_dot(W, j, j)
+        if not rotated:
+            return sweep + 1
+    return -1
+
+
+@jit(internal=True)
+def row_norms(W, r, s):
+    """``s[i] = |W_i|`` for the first ``r`` rows."""
+    L = W.shape[1]
+    for i in range(r):
+        acc = 0.0
+        for t in range(L):
+            acc += W[i, t] * W[i, t]
+        s[i] = math.sqrt(acc)
+
+
+@jit(internal=True)
+def order_desc(s, r, order):
+    """``order[:r]``: indices of ``s[:r]`` by decreasing value (stable insertion sort)."""
+    for i in range(r):
+        order[i] = i
+    for i in range(1, r):
+        key = order[i]
+        j = i - 1
+        while j >= 0 and s[order[j]] < s[key]:
+            order[j + 1] = order[j]
+            j -= 1
+        order[j + 1] = key
+
+
+@jit
+def svd_rows(A):
+    """Jacobi SVD of ``A`` (``m x f``): ``(status, W, G, s, order)`` with ``A = G.T @ W`` and
+    ``k = min(m, f)`` rows in ``W`` (``k x f``, mutually orthogonal, ``s_i = |W_i|``) and ``G``
+    (``k x m``, orthonormal), ``order`` the rows by decreasing ``s``: ``u_i = G_i``,
+    ``v_i = W_i / s_i``. A tall ``A`` is orthogonalised by columns (rows of ``A.T``), so that
+    an ``A`` with orthonormal columns (a posture task in a null space) needs a single sweep.
+    """
+    m, f = A.shape
+    if m <= f:
+        W = A.copy()
+        G = np.eye(m)
+        s = np.empty(m)
+        order = np.empty(m, dtype=np.int64)
+        status = OK if jacobi_rows(W, m, G, m) >= 0 else NO_CONVERGENCE
+        row_norms(W, m, s)
+        order_desc(s, m, order)
+        return status, W, G, s, order
+    T = np.empty((f, m))  # A.T = H.T @ T, T's rows orthogonal: A = T.T @ H = sum_i t_i h_i^T
+    for i in range(m):
+        for t in range(f):
+            T[t, i] = A[i, t]
+    H = np.eye(f)
+    s = np.empty(f)
+    order = np.empty(f, dtype=np.int64)
+    status = OK if jacobi_rows(T, f, H, f) >= 0 else NO_CONVERGENCE
+    row_norms(T, f, s)
+    order_desc(s, f, order)
+    W = np.empty((f, f))
+    G = np.zeros((f, m))
+    for i in range(f):
+        for t in range(f):
+            W[i, t] = s[i] * H[i, t]
+        if s[i] > 0.0:
+            for t in range(m):
+                G[i, t] = T[i, t] / s[i]
+    return status, W, G, s, order
+
+
+@jit(internal=True)
+def pinv_factors(A, m, damping, threshold, F, G, s, order):
+    """Damped pseudo-inverse of ``A[:m]`` (shape ``(m, n)``) as factors.
+
+    On exit ``A^# x = F[:m].T @ (G[:m, :m] @ x)``: ``G = U^T`` and ``F_i = v_i inv_i`` with
+    ``inv_i = s_i / (s_i^2 + lambda^2)`` and the variable damping ``lambda`` of
+    :func:`hqp_compare.linalg.damped_pinv` (decided on the ``min(m, n)``-th singular value);
+    with ``lambda = 0``, singular values under ``RANK_TOL * max(1, s_max)`` are dropped.
+    Returns the status (``OK`` or ``NO_CONVERGENCE``).
+    """
+    n = A.shape[1]
+    for i in range(m):
+        for t in range(n):
+            F[i, t] = A[i, t]
+        for t in range(m):
+            G[i, t] = 0.0
+        G[i, i] = 1.0
+    if m == 0:
+        return OK
+    if jacobi_rows(F, m, G, m) < 0:
+        return NO_CONVERGENCE
+    row_norms(F, m, s)
+    order_desc(s, m, order)
+    k = min(m, n)
+    s_max = s[order[0]]
+    s_min = s[order[k - 1]]
+    lam2 = (1.0 - (s_min / threshold) ** 2) * damping**2 if s_min < threshold else 0.0
+    cut = RANK_TOL * max(1.0, s_max)
+    for p in range(m):
+        i = order[p]
+        si = s[i]
+        inv = 0.0
+        if p < k:
+            denom = si * si + lam2
+            if denom > 0.0:
+                inv = si / denom
+            if lam2 == 0.0 and si <= cut:
+                inv = 0.0
+        coef = inv / si if inv != 0.0 else 0.0
+        for t in range(n):
+            F[i, t] *= coef
+    return OK
+
+
+@jit(internal=True)
+def factors(W, s, order, k, damped, damping, threshold):
+    """``F`` with ``M^# x = F.T @ (G @ x)`` from the Jacobi SVD of ``M``: the exact inverse of
+    the ``k = min(m, f)`` leading singular values, or (``damped``) the damped least-squares
+    inverse of :func:`hqp_compare.linalg.damped_pinv`."""
+    m, f = W.shape
+    F = np.zeros((m, f))
+    lam2 = 0.0
+    cut = 0.0
+    if damped:
+        s_min = s[order[k - 1]]
+        lam2 = (1.0 - (s_min / threshold) ** 2) * damping**2 if s_min < threshold else 0.0
+        cut = RANK_TOL * max(1.0, s[order[0]])
+    for p in range(k):
+        i = order[p]
+        si = s[i]
+        if damped:
+            denom = si * si + lam2
+            inv = si / denom if denom > 0.0 else 0.0
+            if lam2 == 0.0 and si <= cut:
+                inv = 0.0
+        else:
+            inv = 1.0 / si
+        coef = inv / si if inv != 0.0 else 0.0
+        for t in range(f):
+            F[i, t] = W[i, t] * coef
+    return F
+
+
+@jit(internal=True)
+def apply_factors(F, G, m, x, out, tmp):
+    """``out = F[:m].T @ (G[:m, :m] @ x)`` (``tmp``: work vector of length >= m)."""
+    n = F.shape[1]
+    for i in range(m):
+        acc = 0.0
+        for t in range(m):
+            acc += G[i, t] * x[t]
+        tmp[i] = acc
+    for t in range(n):
+        out[t] = 0.0
+    for i in range(m):
+        c = tmp[i]
+        if c != 0.0:
+            for t in range(n):
+                out[t] += F[i, t] * c
+
+
+@jit(internal=True)
+def apply_inv(F, G, x):
+    """``F.T @ (G @ x)``."""
+    m, f = F.shape
+    y = np.zeros(f)
+    for i in range(m):
+        c = 0.0
+        for t in range(m):
+            c += G[i, t] * x[t]
+        if c != 0.0:
+            for t in range(f):
+                y[t] += F[i, t] * c
+    return y
+
+
+@jit
+def null_basis_update(S, rs, B, s, order):
+    """Re-orthogonalise the stack ``S[:rs]`` and write its row-space basis into ``B``.
+
+    Returns the rank (rows of ``B`` used: ``v_i`` with ``s_i > RANK_TOL * max(1, s_max)``), or
+    -1 without convergence.
+    """
+    n = S.shape[1]
+    if rs == 0:
+        return 0
+    if jacobi_rows(S, rs, S, np.int64(0)) < 0:  # g = 0 (not a literal: one specialisation)
+        return -1
+    row_norms(S, rs, s)
+    s_max = 0.0
+    for i in range(rs):
+        s_max = max(s_max, s[i])
+    cut = RANK_TOL * max(1.0, s_max)
+    order_desc(s, rs, order)
+    rank = np.int64(0)
+    for p in range(rs):
+        i = order[p]
+        if s[i] > cut:
+            inv = 1.0 / s[i]
+            for t in range(n):
+                B[rank, t] = S[i, t] * inv
+            rank += 1
+    return rank
+
+
+@jit(internal=True)
+def project_out(B, rb, x):
+    """``x <- (I - B[:rb].T B[:rb]) x`` in place (orthonormal rows ``B``)."""
+    n = B.shape[1]
+    for i in range(rb):
+        c = 0.0
+        for t in range(n):
+            c += B[i, t] * x[t]
+        if c != 0.0:
+            for t in range(n):
+                x[t] -= B[i, t] * c
+
+
+@jit(internal=True)
+def reflect_complement(Z, V, r):
+    """``Z @ C`` (``n x (d - r)``) with ``C`` an orthonormal basis of the orthogonal complement
+    of the ``r`` orthonormal rows ``V[:r]`` (``d`` columns): the Householder reflections
+    ``H_1..H_r`` of the QR factorisation of ``V[:r].T`` are applied to ``Z``'s columns,
+    ``C = (H_1 .. H_r)[:, r:]``, in ``O(n d r)`` instead of a product with ``C``."""
+    n, d = Z.shape
+    A = np.empty((d, r))
+    for i in range(r):
+        for t in range(d):
+            A[t, i] = V[i, t]
+    beta = np.zeros(r)
+    for j in range(r):
+        nrm = 0.0
+        for t in range(j, d):
+            nrm += A[t, j] * A[t, j]
+        nrm = math.sqrt(nrm)
+        if nrm == 0.0:
+            continue
+        alpha = -math.copysign(nrm, A[j, j])
+        A[j, j] -= alpha  # v_j = x - alpha e_1, kept in A[j:, j]
+        vv = 0.0
+        for t in range(j, d):
+            vv += A[t, j] * A[t, j]
+        beta[j] = 2.0 / vv
+        for c in range(j + 1, r):
+            dot = 0.0
+            for t in range(j, d):
+                dot += A[t, j] * A[t, c]
+            dot *= beta[j]
+            for t in range(j, d):
+                A[t, c] -= dot * A[t, j]
+    X = Z.copy()
+    for j in range(r):  # X <- X H_j = X - beta_j (X v_j) v_j^T
+        if beta[j] == 0.0:
+            continue
+        for i in range(n):
+            dot = 0.0
+            for t in range(j, d):
+                dot += X[i, t] * A[t, j]
+            dot *= beta[j]
+            if dot != 0.0:
+                for t in range(j, d):
+                    X[i, t] -= dot * A[t, j]
+    C = np.empty((n, d - r))
+    for i in range(n):
+        for c in range(d - r):
+            C[i, c] = X[i, r + c]
+    return C
+
+
+@jit(internal=True)
+def matmul(A, B):
+    """``A @ B`` (plain loops: the matrices are small)."""
+    m, k = A.shape
+    f = B.shape[1]
+    C = np.zeros((m, f))
+    for i in range(m):
+        for t in range(k):
+            a = A[i, t]
+            if a != 0.0:
+                for c in range(f):
+                    C[i, c] += a * B[t, c]
+    return C
+
+
+@jit(internal=True)
+def vlin(x, alpha, y):
+    """``x + alpha * y`` (a new array; ``alpha = +-1`` gives exactly ``x +- y``)."""
+    z = np.empty(x.shape[0])
+    for i in range(x.shape[0]):
+        z[i] = x[i] + alpha * y[i]
+    return z
+
+
+@jit(internal=True)
+def matvec(A, x):
+    """``A @ x`` (four partial sums per row: the loop is latency-bound otherwise)."""
+    m, k = A.shape
+    y = np.empty(m)
+    for i in range(m):
+        c0 = 0.0
+        c1 = 0.0
+        c2 = 0.0
+        c3 = 0.0
+        t = 0
+        while t + 4 <= k:
+            c0 += A[i, t] * x[t]
+            c1 += A[i, t + 1] * x[t + 1]
+            c2 += A[i, t + 2] * x[t + 2]
+            c3 += A[i, t + 3] * x[t + 3]
+            t += 4
+        while t < k:
+            c0 += A[i, t] * x[t]
+            t += 1
+        y[i] = (c0 + c1) + (c2 + c3)
+    return y
+
+
+@jit(internal=True)
+def matvec2(A, x, y):
+    """``A @ x`` and ``A @ y`` in one pass over ``A``."""
+    m, k = A.shape
+    ax = np.empty(m)
+    ay = np.empty(m)
+    for i in range(m):
+        c0 = 0.0
+        c1 = 0.0
+        d0 = 0.0
+        d1 = 0.0
+        t = 0
+        while t + 2 <= k:
+            c0 += A[i, t] * x[t]
+            c1 += A[i, t + 1] * x[t + 1]
+            d0 += A[i, t] * y[t]
+            d1 += A[i, t + 1] * y[t + 1]
+            t += 2
+        if t < k:
+            c0 += A[i, t] * x[t]
+            d0 += A[i, t] * y[t]
+        ax[i] = c0 + c1
+        ay[i] = d0 + d1
+    return ax, ay

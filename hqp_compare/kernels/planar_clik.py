@@ -1,0 +1,103 @@
+"""The compiled step of the CLIK simulator on a planar arm: task evaluation (the forward
+kinematics shared by every task) and per-step bookkeeping."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .backend import jit
+
+#: Task kinds (``ipar[4 : 4 + p]``) of :func:`clik_step`.
+POSITION, ORIENTATION, POSTURE = 0, 1, 2
+
+
+@jit
+def clik_step(i, H, Jprev, Jnew, u, fpar, ipar):
+    """Bookkeeping of step ``i - 1`` and task evaluation of step ``i`` of the CLIK simulator.
+
+    ``H`` is the run's history, one row per sample: columns ``q`` (``n``), ``qdot`` (``n``), the
+    stacked errors ``e`` (``M``), the task velocities ``v`` (``M``) and ``J qdot`` (``M``). For
+    ``i > 0``, ``u`` is the command of step ``i - 1``: returns 0 (nothing written) if it is not
+    finite; else stores it, ``J_{i-1} u`` (``Jprev``) and ``q_i = q_{i-1} + T u``. Then evaluates
+    every task at ``q_i``, ``t_i = i T``: ``Jnew``, ``e`` and (``i < N``) ``v = sigma_dot_des +
+    gain e``. Returns 1.
+
+    ``ipar = (n, p, M, N, kinds[p], links[p], starts[p + 1])``; ``fpar = (T, lengths[n],
+    targets[M], target_velocities[M], gains[p])``.
+    """
+    n, p, M, N = ipar[0], ipar[1], ipar[2], ipar[3]
+    kinds = ipar[4 : 4 + p]
+    links = ipar[4 + p : 4 + 2 * p]
+    starts = ipar[4 + 2 * p : 5 + 3 * p]
+    dt = fpar[0]
+    ell = fpar[1 : 1 + n]
+    target = fpar[1 + n : 1 + n + M]
+    rate = fpar[1 + n + M : 1 + n + 2 * M]
+    gains = fpar[1 + n + 2 * M : 1 + n + 2 * M + p]
+    cq, cu, ce, cv, cj = 0, n, 2 * n, 2 * n + M, 2 * n + 2 * M
+    if i > 0:
+        for j in range(n):
+            if not (abs(u[j]) < math.inf):
+                return 0
+        for j in range(n):
+            H[i - 1, cu + j] = u[j]
+            H[i, cq + j] = H[i - 1, cq + j] + dt * u[j]
+        for r in range(M):
+            acc = 0.0
+            for j in range(n):
+                acc += Jprev[r, j] * u[j]
+            H[i - 1, cj + r] = acc
+    t = i * dt
+    lc = np.empty(n)
+    ls = np.empty(n)
+    phi = 0.0
+    for j in range(n):
+        phi += H[i, cq + j]
+        lc[j] = ell[j] * math.cos(phi)
+        ls[j] = ell[j] * math.sin(phi)
+    for k in range(p):
+        a = starts[k]
+        m = starts[k + 1] - a
+        L = links[k]
+        kind = kinds[k]
+        if kind == POSITION:
+            x = 0.0
+            y = 0.0
+            for j in range(L):
+                x += lc[j]
+                y += ls[j]
+            sx = 0.0
+            sy = 0.0
+            for j in range(n - 1, -1, -1):
+                if j < L:
+                    sx += ls[j]
+                    sy += lc[j]
+                    Jnew[a, j] = -sx
+                    Jnew[a + 1, j] = sy
+                else:
+                    Jnew[a, j] = 0.0
+                    Jnew[a + 1, j] = 0.0
+            H[i, ce + a] = (target[a] + rate[a] * t) - x
+            H[i, ce + a + 1] = (target[a + 1] + rate[a + 1] * t) - y
+        elif kind == ORIENTATION:
+            ang = 0.0
+            for j in range(L):
+                ang += H[i, cq + j]
+                Jnew[a, j] = 1.0
+            for j in range(L, n):
+                Jnew[a, j] = 0.0
+            raw = (target[a] + rate[a] * t) - ang
+            H[i, ce + a] = raw - 2 * np.pi * np.rint(raw / (2 * np.pi))
+        else:
+            for r in range(m):
+                for j in range(n):
+                    Jnew[a + r, j] = 0.0
+                Jnew[a + r, r] = 1.0
+                H[i, ce + a + r] = (target[a + r] + rate[a + r] * t) - H[i, cq + r]
+        if i < N:
+            g = gains[k]
+            for r in range(m):
+                H[i, cv + a + r] = rate[a + r] + g * H[i, ce + a + r]
+    return 1

@@ -1,0 +1,10 @@
+"""Status codes returned by the kernels (one numbering for all of them)."""
+
+#: Success.
+OK = 0
+#: A scaled command left the box by more than round-off (the box excludes zero).
+BOX_FAILED = 1
+#: A Jacobi SVD did not converge (non-finite input).
+NO_CONVERGENCE = 2
+#: SNS: a saturation state that cannot hold (rank-deficient or unsaturable).
+REJECTED = 3
