@@ -17,9 +17,10 @@ from conftest import PAPER
 
 from hqp_compare import StepProblem, StrategyError, get_strategy
 from hqp_compare.kernels.backend import NUMBA_AVAILABLE
-from hqp_compare.strategies import qp_backends
+from hqp_compare.qp import backend as qp_backend
+from hqp_compare.qp.certify import certify, certify_loop
+from hqp_compare.qp.solvers import installed_solvers, known_solvers
 from hqp_compare.strategies.hqp import HQP
-from hqp_compare.strategies.qp_backends import installed_solvers
 from hqp_compare.verification import (
     KINDS,
     lexicographic_verdicts,
@@ -307,7 +308,7 @@ def test_solver_failure_falls_back_to_the_levels_above(monkeypatch):
         return run(self, slot, P, q, C, lb, ub, warm)
 
     monkeypatch.setattr(type(strategy.qp), "_run", fail_level_2)
-    monkeypatch.setattr(qp_backends, "polish", lambda *args, **kwargs: None)
+    monkeypatch.setattr(qp_backend, "polish", lambda *args, **kwargs: None)
     result = strategy.solve(problem)
     assert result.failed
     assert "solver exploded" in result.message and "level 2" in result.message
@@ -330,7 +331,7 @@ def test_unknown_solver_lists_the_installed_ones():
 
 
 def test_uninstalled_solver_says_so():
-    missing = [s for s in qp_backends.known_solvers() if s not in installed_solvers()]
+    missing = [s for s in known_solvers() if s not in installed_solvers()]
     if not missing:
         pytest.skip("every qpsolvers backend is installed")
     with pytest.raises(StrategyError, match="not installed"):
@@ -374,8 +375,6 @@ def test_numba_and_numpy_kernels_agree(problems):
 
 
 def test_compiled_certificate_equals_the_numpy_one():
-    from hqp_compare.strategies.qp_backends import certify, certify_loop
-
     rng = np.random.default_rng(12)
     for _ in range(300):
         box = bool(rng.integers(2))

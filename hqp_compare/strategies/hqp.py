@@ -31,10 +31,11 @@ Robustness and speed:
   once ``Z`` has no column left every remaining level is skipped (no solver call);
 - rows of ``Z`` that are numerically zero (joints the levels above determine) are dropped from
   a level's constraints (except for daqp, which never activates them);
-- the backend (:mod:`.qp_backends`) returns the unconstrained minimiser when it is feasible, solves
-  one-variable levels in closed form, and otherwise calls the solver -- warm-started from the same
-  level's previous step if ``warm_start`` -- and refines its answer to a KKT-certified optimum
-  (:func:`~.qp_backends.polish`), so every backend meets the exact cascade to ~1e-9;
+- the QP backend (:mod:`hqp_compare.qp`) returns the unconstrained minimiser when it is feasible,
+  solves one-variable levels in closed form, and otherwise calls the solver -- warm-started from
+  the same level's previous step if ``warm_start`` -- and refines its answer to a KKT-certified
+  optimum (:func:`~hqp_compare.qp.polish.polish`), so every backend meets the exact cascade to
+  ~1e-9;
 - the per-level linear algebra (:func:`level_setup`, :func:`level_update`) and daqp's certificate
   are compiled by numba when it is installed (``backend``): the same source runs as numpy code
   otherwise. With the daqp backend this halves the step time (about 90 us on the paper case).
@@ -55,8 +56,11 @@ import numpy as np
 from ..kernels.backend import jit
 from ..kernels.tolerances import RANK_TOL
 from ..problem import StepProblem, StepResult
-from .qp_backends import QPStrategy, check_positive, free_joints, interval_minimiser
-from .registry import StrategyError, register_strategy
+from ..qp.one_variable import interval_minimiser
+from .fixed_joints import free_joints
+from .parameters import check_flag, check_positive
+from .qp_strategy import QPStrategy
+from .registry import register_strategy
 
 #: Rows of ``Z`` with a norm below this are dropped from a level's constraints.
 ZERO_ROW_TOL = 1e-10
@@ -80,7 +84,7 @@ class HQP(QPStrategy):
         piqp, highs, scs); default ``"daqp"``, the fastest here (dual active set, exact
         multipliers, so its answers are certified without re-solving).
     solver_options
-        Solver settings merged over :data:`~.qp_backends.DEFAULT_SOLVER_OPTIONS`.
+        Solver settings merged over :data:`~hqp_compare.qp.solvers.DEFAULT_SOLVER_OPTIONS`.
     warm_start
         Keep one solver object per level between steps and warm-start it (daqp, proxqp, osqp).
         False solves every level from scratch; the results agree to the solver tolerance.
@@ -112,9 +116,7 @@ class HQP(QPStrategy):
         backend: str | None = None,
     ) -> None:
         super().__init__(solver, solver_options, warm_start, regularization, backend)
-        if not isinstance(min_norm, bool):
-            raise StrategyError(f"min_norm must be True or False, got {min_norm!r}")
-        self.min_norm = min_norm
+        self.min_norm = check_flag("min_norm", min_norm)
         self.rank_tol = check_positive("rank_tol", rank_tol)
 
     def params(self) -> dict[str, object]:

@@ -50,9 +50,11 @@ import cvxpy as cp
 import numpy as np
 
 from ..problem import StepProblem, StepResult
+from ..qp.tolerances import ACTIVE_TOLS
 from .base import Strategy
+from .fixed_joints import free_joints
 from .hqp import level_label
-from .qp_backends import check_positive, free_joints
+from .parameters import check_flag, check_positive
 from .registry import StrategyError, register_strategy
 
 FORMULATIONS = ("band", "residual")
@@ -112,8 +114,6 @@ class _Cascade:
         self.min_norm = cp.Problem(cp.Minimize(cp.norm2(x)), box + every)
 
 
-#: Relative distances to a bound tried, in order, to guess the active set of an answer.
-ACTIVE_TOLS = (1e-9, 1e-7, 1e-5, 1e-3)
 #: Factors on ``tolerance`` tried in turn for the constraints holding the levels above.
 WIDEN = (1.0, 1e2, 1e4)
 
@@ -291,8 +291,7 @@ class HQPCvxpy(Strategy):
             raise StrategyError(
                 f"formulation must be one of {', '.join(FORMULATIONS)}, got {formulation!r}"
             )
-        if not isinstance(min_norm, bool):
-            raise StrategyError(f"min_norm must be True or False, got {min_norm!r}")
+        check_flag("min_norm", min_norm)
         if solver_options is not None and not isinstance(solver_options, Mapping):
             raise StrategyError(f"solver_options must be a mapping, got {solver_options!r}")
         self.solver = solver

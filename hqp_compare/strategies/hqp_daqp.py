@@ -31,15 +31,20 @@ backend) instead, and reported ``failed`` with daqp's exit flag in the message.
 from __future__ import annotations
 
 from collections.abc import Mapping
+from typing import TYPE_CHECKING
 
-import daqp
 import numpy as np
 
 from ..problem import StepProblem, StepResult
+from ..qp.daqp_backend import check_daqp_settings
 from .base import Strategy
+from .fixed_joints import eliminate_fixed_joints
 from .hqp import HQP
-from .qp_backends import check_positive, eliminate_fixed_joints
+from .parameters import as_strategy_error, check_flag, check_positive
 from .registry import StrategyError, register_strategy
+
+if TYPE_CHECKING:
+    import daqp
 
 #: Rows of a Jacobian with a norm below this are dropped (daqp normalises rows).
 ZERO_ROW_TOL = 1e-12
@@ -77,18 +82,12 @@ class HQPDaqp(Strategy):
         solver_options: Mapping[str, object] | None = None,
     ) -> None:
         self.regularization = check_positive("regularization", regularization)
-        if not isinstance(warm_start, bool):
-            raise StrategyError(f"warm_start must be True or False, got {warm_start!r}")
-        self.warm_start = warm_start
+        self.warm_start = check_flag("warm_start", warm_start)
         if solver_options is not None and not isinstance(solver_options, Mapping):
             raise StrategyError(f"solver_options must be a mapping, got {solver_options!r}")
         self._solver_options = dict(solver_options or {})
-        valid = set(daqp.Model().settings)
-        unknown = sorted(set(self._solver_options) - valid)
-        if unknown:
-            raise StrategyError(
-                f"unknown daqp settings {unknown}; valid: {', '.join(sorted(valid))}"
-            )
+        with as_strategy_error():
+            self._daqp = check_daqp_settings(self._solver_options)
         self._models: dict[tuple, daqp.Model] = {}
         self._fallback: HQP | None = None
         #: Warm answers rejected and re-solved cold since the last reset.
@@ -171,7 +170,7 @@ class HQPDaqp(Strategy):
                 H = self.regularization * np.eye(d)
                 sense = np.full(bupper.shape[0], SOFT, dtype=np.intc)
                 sense[:d] = HARD
-                model = daqp.Model()
+                model = self._daqp.Model()
                 model.settings = self._solver_options
                 flag, _ = model.setup(H, np.zeros(d), A, bupper, blower, sense, break_points=breaks)
                 if flag < 0:

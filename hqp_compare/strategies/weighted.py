@@ -6,7 +6,7 @@
 Soft priorities: every task is traded against the others through the weights, so a lower task can
 pull a higher one away from its best achievable velocity (the primary task "leaks"). With
 ``W = diag(w_k I_{m_k})`` and the stacked ``J``, ``v``, the QP is ``P = J'WJ + eps I``,
-``q = -J'Wv``, solved by the same backends as ``hqp`` (:mod:`.qp_backends`): the unconstrained
+``q = -J'Wv``, solved by the same backends as ``hqp`` (:mod:`hqp_compare.qp`): the unconstrained
 minimiser when it is feasible, else the solver (warm-started across steps with ``warm_start``),
 its answer refined to a KKT-certified optimum. The damping ``eps`` is relative (``rho``, the
 ``regularization`` parameter): the weights already spread the Hessian's eigenvalues over
@@ -25,7 +25,9 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 from ..problem import StepProblem, StepResult
-from .qp_backends import QPStrategy, check_positive, eliminate_fixed_joints
+from .fixed_joints import eliminate_fixed_joints
+from .parameters import check_positive
+from .qp_strategy import QPStrategy
 from .registry import StrategyError, register_strategy
 
 #: Default weights of the first three tasks; more tasks continue the geometric sequence.
@@ -58,7 +60,7 @@ class Weighted(QPStrategy):
     solver
         QP backend, one of the installed qpsolvers backends (default ``"daqp"``).
     solver_options
-        Solver settings merged over :data:`~.qp_backends.DEFAULT_SOLVER_OPTIONS`.
+        Solver settings merged over :data:`~hqp_compare.qp.solvers.DEFAULT_SOLVER_OPTIONS`.
     warm_start
         Reuse the persistent solver object between steps and warm-start it.
     regularization

@@ -1,0 +1,106 @@
+"""Acceptance of QP answers: the checks (b)-(d) of :mod:`hqp_compare.qp` and the KKT
+certificate of optimality (numpy, and its compiled loop)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..kernels.backend import jit
+from .tolerances import CERTIFICATE_SLACK, FEASIBILITY_TOL, KKT_TOL, OBJECTIVE_TOL
+
+#: ``C`` argument of :func:`certify_loop` for box constraints (``has_C=False``).
+NO_ROWS = np.zeros((0, 0))
+
+
+def constraint_scale(lb: np.ndarray, ub: np.ndarray) -> np.ndarray:
+    """``1 + max(|lb_i|, |ub_i|)`` per row: the scale of the relative tolerances."""
+    return 1.0 + np.maximum(np.abs(lb), np.abs(ub))
+
+
+def rejection_reason(
+    z: np.ndarray | None,
+    P: np.ndarray,
+    q: np.ndarray,
+    C: np.ndarray | None,
+    lb: np.ndarray,
+    ub: np.ndarray,
+    z_ref: np.ndarray | None,
+    feasibility_tol: float = FEASIBILITY_TOL,
+    objective_tol: float = OBJECTIVE_TOL,
+) -> str | None:
+    """Why ``z`` is not an acceptable answer (checks (b)-(d) of :mod:`hqp_compare.qp`), or None."""
+    d = q.shape[0]
+    if z is None:
+        return "no solution returned"
+    if z.shape != (d,):
+        return f"solution has shape {z.shape}, expected ({d},)"
+    if not np.all(np.isfinite(z)):
+        return "solution is not finite"
+    Cz = z if C is None else C @ z
+    violation = float(np.max(np.maximum(lb - Cz, Cz - ub) / constraint_scale(lb, ub), initial=0.0))
+    if violation > feasibility_tol:
+        return f"solution violates the constraints by {violation:.3g} (relative)"
+    if z_ref is not None:
+        f = 0.5 * z @ P @ z + q @ z
+        f_ref = 0.5 * z_ref @ P @ z_ref + q @ z_ref
+        if f > f_ref + objective_tol * (1.0 + abs(f_ref)):
+            return f"objective {f:.6g} is worse than the reference point's {f_ref:.6g}"
+    return None
+
+
+def certify(
+    z: np.ndarray,
+    lam: np.ndarray,
+    C: np.ndarray | None,
+    lb: np.ndarray,
+    ub: np.ndarray,
+    P: np.ndarray | None = None,
+    q: np.ndarray | None = None,
+    slack: float | None = None,
+) -> bool:
+    """True if ``(z, lam)`` satisfy the KKT conditions of the QP (a certificate of optimality).
+
+    ``lam`` are multipliers in daqp's convention, one per row: ``> 0`` at an active upper bound,
+    ``< 0`` at an active lower bound, ``0`` for an inactive row. With
+    ``s = CERTIFICATE_SLACK (1 + max(-min lb, max ub))`` (``lb <= 0 <= ub`` in the cascade) it
+    checks primal feasibility, every row within ``[lb - s, ub + s]``, and complementarity with
+    dual feasibility: a row with ``lam > 0`` on its *upper* bound to ``s``, one with ``lam < 0``
+    on its *lower* bound. Stationarity,
+    ``||P z + q + C' lam||_inf <= KKT_TOL (1 + ||q||_inf + ||lam||_inf)``, is checked when ``P``
+    and ``q`` are given; callers whose ``z`` is computed from ``lam`` on the working set (daqp:
+    ``z = -P^{-1}(q + C_W' lam_W)``; the KKT solve of :func:`~.polish.polish`) have it by
+    construction -- what daqp's ``primal_tol`` relaxes is feasibility. ``slack`` may be given
+    (the callers that know the scale of the bounds save its computation). NaNs fail every test.
+    """
+    Cz = z if C is None else C @ z
+    below = lb - Cz
+    above = Cz - ub
+    if slack is None:
+        slack = CERTIFICATE_SLACK * (1.0 - lb.min() if -lb.min() > ub.max() else 1.0 + ub.max())
+    if not np.maximum(below, above).max() <= slack:
+        return False
+    on_bound = np.where(lam > 0, above, np.where(lam < 0, below, 0.0))
+    if not on_bound.min() >= -slack:
+        return False
+    if P is None or q is None:
+        return True
+    g = P @ z + q
+    g += lam if C is None else C.T @ lam
+    return bool(abs(g).max() <= KKT_TOL * (1.0 + abs(q).max() + abs(lam).max()))
+
+
+@jit
+def certify_loop(z, lam, C, has_C, lb, ub, slack):
+    """:func:`certify` without stationarity, as one loop (``has_C=False``: box rows, ``C`` is
+    :data:`NO_ROWS`); compiled, it saves the numpy temporaries of a per-level check."""
+    Cz = C @ z if has_C else z
+    for i in range(lb.shape[0]):
+        below = lb[i] - Cz[i]
+        above = Cz[i] - ub[i]
+        if not (below <= slack and above <= slack):  # NaN fails too
+            return False
+        if lam[i] > 0.0 and above < -slack:
+            return False
+        if lam[i] < 0.0 and below < -slack:
+            return False
+    return True

@@ -1,0 +1,51 @@
+"""Every other solver through ``qpsolvers.solve_problem`` (stateless)."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import scipy.sparse as sp
+
+from .backend import QPBackend
+
+
+class QpsolversBackend(QPBackend):
+    """Any other backend through ``qpsolvers.solve_problem`` (stateless; no warm start).
+
+    The two-sided rows become ``G = [C; -C]``, ``h = [ub; -lb]``; a box becomes ``lb``/``ub``.
+    Settings are passed to the solver as keyword arguments (see qpsolvers' documentation of each
+    solver); ``Solution.found`` is checked, and warnings of the wrapped solvers are silenced since
+    their status is checked here.
+    """
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        import qpsolvers
+
+        self._qpsolvers = qpsolvers
+        # active-set solvers with absolute tolerances are more accurate on the raw objective
+        self.normalize_objective = self.solver not in ("quadprog", "highs")
+        self._sparse = (
+            self.solver in qpsolvers.sparse_solvers and self.solver not in qpsolvers.dense_solvers
+        )
+
+    def _run(self, slot, P, q, C, lb, ub, warm):
+        qpsolvers = self._qpsolvers
+        if C is None:
+            problem = qpsolvers.Problem(self._matrix(P), q, lb=lb, ub=ub)
+        else:
+            G = self._matrix(np.vstack((C, -C)))
+            problem = qpsolvers.Problem(self._matrix(P), q, G, np.concatenate((ub, -lb)))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            solution = qpsolvers.solve_problem(problem, solver=self.solver, **self.options)
+        x = None if solution.x is None else np.array(solution.x, dtype=float)
+        if solution.found is False:
+            extra = getattr(solution, "extras", {}) or {}
+            status = extra.get("status", "")
+            return x, f"no solution found{f' (status {status})' if status else ''}", None
+        return x, None, None
+
+    def _matrix(self, M: np.ndarray):
+        return sp.csc_matrix(M) if self._sparse else M
