@@ -45,8 +45,8 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Mapping
+from typing import TYPE_CHECKING
 
-import cvxpy as cp
 import numpy as np
 
 from ..problem import StepProblem, StepResult
@@ -56,6 +56,9 @@ from .fixed_joints import free_joints
 from .hqp import level_label
 from .parameters import check_flag, check_positive
 from .registry import StrategyError, register_strategy
+
+if TYPE_CHECKING:
+    import cvxpy as cp
 
 FORMULATIONS = ("band", "residual")
 
@@ -68,6 +71,7 @@ DEFAULT_CVXPY_OPTIONS: dict[str, dict[str, object]] = {
 
 def conic_solvers() -> list[str]:
     """Installed cvxpy solvers that handle second-order cones (usable by ``hqp-cvxpy``)."""
+    import cvxpy as cp  # slow to import (~1 s): on first use
     from cvxpy.reductions.solvers import defines
 
     installed = set(cp.installed_solvers())
@@ -82,6 +86,8 @@ class _Cascade:
     """The parametrised cvxpy problems of one shape: one per level, plus the min-norm level."""
 
     def __init__(self, n: int, rows: tuple[int, ...], fixed: np.ndarray, formulation: str) -> None:
+        import cvxpy as cp
+
         self.x = x = cp.Variable(n)
         self.lo = cp.Parameter(n)
         self.hi = cp.Parameter(n)
@@ -392,6 +398,8 @@ class HQPCvxpy(Strategy):
         (clipped to the box; recorded as uncertified in ``last_certified``). Anything else is a
         failure, described by the returned string.
         """
+        import cvxpy as cp
+
         fallback, failure = None, ""
         for widen in WIDEN:
             for j in range(k):
