@@ -23,13 +23,15 @@ from hqp_compare.benchmark import scaling_case
 from hqp_compare.kernels.backend import (
     BACKENDS,
     NUMBA_AVAILABLE,
+    _package_fingerprint,
     get_backend,
     jit,
     resolve_backend,
     set_backend,
     use_backend,
 )
-from hqp_compare.kernels.linalg import svd_rows
+from hqp_compare.kernels.box import max_scale
+from hqp_compare.kernels.linalg import LAPACK_MIN_ROWS, null_basis_update, svd_rows
 from hqp_compare.kernels.planar_clik import clik_step
 from hqp_compare.kernels.status import NO_CONVERGENCE, OK
 from hqp_compare.kinematics import PlanarArm, make_task
@@ -135,6 +137,88 @@ def test_jacobi_svd_matches_lapack():
     np.testing.assert_allclose(s, 1.0, atol=1e-14)
     status = svd_rows(np.full((2, 3), np.nan))[0]
     assert status == NO_CONVERGENCE
+
+
+def _sign_free_distance(x: np.ndarray, y: np.ndarray) -> float:
+    """Distance between unit vectors ``x`` and ``+-y`` (about the sine of their angle)."""
+    return float(min(np.linalg.norm(x - y), np.linalg.norm(x + y)))
+
+
+def test_jacobi_svd_subspaces_match_the_library_svd():
+    """Singular values, singular vectors (each to round-off over its gap to the others) and the
+    row and column spaces of the Jacobi SVD equal LAPACK's, on random and rank-deficient
+    matrices of the shapes the strategies use; so does the basis of ``null_basis_update``."""
+    rng = np.random.default_rng(5)
+    shapes = [(1, 6), (2, 6), (3, 6), (6, 6), (2, 48), (5, 48), (6, 48), (12, 12), (48, 48),
+              (48, 43), (9, 4)]  # fmt: skip
+    for shape in shapes:
+        k = min(shape)
+        for deficient in (False, True):
+            for scale in (1.0, 1e-6, 1e6):
+                if deficient and k > 1:
+                    r = k - 1 if k < 4 else k - 2
+                    A = rng.normal(size=(shape[0], r)) @ rng.normal(size=(r, shape[1]))
+                else:
+                    A = rng.normal(size=shape)
+                A *= scale
+                status, W, G, s, order = svd_rows(A)
+                assert status == OK
+                U, sv, Vt = np.linalg.svd(A, full_matrices=False)
+                label = (shape, deficient, scale)
+                np.testing.assert_allclose(s[order[:k]], sv, rtol=0, atol=1e-13 * sv[0],
+                                           err_msg=str(label))  # fmt: skip
+                rank = int(np.count_nonzero(sv > 1e-10 * sv[0]))
+                assert rank == (k if not deficient or k == 1 else r), label
+                top = order[:rank]
+                V, Ul = W[top] / s[top][:, None], G[top]
+                for j in range(rank):
+                    others = np.delete(sv, j)
+                    gap = float(np.abs(others - sv[j]).min()) / sv[0] if others.size else 1.0
+                    assert _sign_free_distance(V[j], Vt[j]) * gap <= 1e-13, (label, j)
+                    assert _sign_free_distance(Ul[j], U[:, j]) * gap <= 1e-13, (label, j)
+                row_space = Vt[:rank].T @ Vt[:rank]
+                np.testing.assert_allclose(V.T @ V, row_space, rtol=0, atol=1e-13)
+                np.testing.assert_allclose(Ul.T @ Ul, U[:, :rank] @ U[:, :rank].T, rtol=0,
+                                           atol=1e-13)  # fmt: skip
+                S, B = A.copy(), np.empty_like(A)
+                work, work_order = np.empty(shape[0]), np.empty(shape[0], dtype=np.int64)
+                assert null_basis_update(S, shape[0], B, work, work_order) == rank, label
+                np.testing.assert_allclose(B[:rank].T @ B[:rank], row_space, rtol=0, atol=1e-13)
+
+
+def test_max_scale_equals_the_reference():
+    rng = np.random.default_rng(9)
+    for _ in range(500):
+        n = int(rng.integers(1, 8))
+        u = rng.normal(size=n) * rng.choice([0.0, 1.0, 1e3], n)
+        lo = -rng.uniform(0, 2, n) + rng.choice([0.0, 0.5], n)  # some boxes exclude zero
+        hi = lo + rng.uniform(0, 3, n)
+        assert max_scale(u, lo, hi) == linalg.max_feasible_scale(u, lo, hi), (u, lo, hi)
+
+
+def _posture_problems() -> list[tuple[str, StepProblem]]:
+    """Posture tasks of ``n >= LAPACK_MIN_ROWS`` rows below position tasks: the large blocks
+    that ``pinv_factors`` hands to LAPACK."""
+    rng = np.random.default_rng(21)
+    problems = []
+    for n in (LAPACK_MIN_ROWS, 12, 24, 48):
+        for i in range(8):
+            Js = [rng.normal(size=(2, n)), np.ones((1, n)), rng.normal(size=(2, n)), np.eye(n)]
+            vs = [rng.normal(size=J.shape[0]) * 30 for J in Js]
+            problems.append((f"posture n={n} {i}", StepProblem(Js, vs, -10.0, 10.0)))
+    return problems
+
+
+@pytest.mark.parametrize("projection_kind", ["augmented", "successive"])
+@pytest.mark.parametrize("name", PROJECTION)
+def test_large_posture_tasks_equal_the_numpy_reference(name, projection_kind):
+    fast = get_strategy(name, projection=projection_kind, backend="numba")
+    ref = get_strategy(name, projection=projection_kind, backend="numpy")
+    for label, p in _posture_problems():
+        a, b = fast.solve(p), ref.solve(p)
+        tol = 1e-7 if damped(p, projection_kind) else 1e-11
+        assert close(a.qdot, b.qdot, tol) <= tol, label
+        assert a.failed == b.failed, label
 
 
 @pytest.mark.parametrize("projection_kind", ["augmented", "successive"])
@@ -318,6 +402,38 @@ def test_jit_falls_back_without_a_cache_location(monkeypatch):
     fn = jit(_cached)
     assert fn(1.0) == 2.0
     assert fn.compiled._cache.__class__.__name__ == "NullCache"
+
+
+def test_kernel_cache_is_keyed_on_the_package_sources():
+    """A cached kernel embeds the kernels it calls and the constants it reads: its cache must
+    go stale when any file of hqp_compare/kernels changes, not only its own."""
+    fn = jit(_cached)
+    stamp = fn.compiled._cache._cache_file._source_stamp
+    assert isinstance(stamp, tuple) and stamp[1] == _package_fingerprint()
+
+
+def test_warm_up_compiles_what_the_strategies_and_the_simulator_call():
+    """After warm_up, a real run compiles nothing more: the synthetic inputs have the argument
+    types of the real calls (checked in a fresh process, where nothing else compiled them)."""
+    code = textwrap.dedent(f"""
+        from hqp_compare.kernels.planar_clik import clik_step
+        from hqp_compare.kernels.projection import projection_solve
+        from hqp_compare.kernels.sns import sns_solve
+        from hqp_compare.kernels.warm_up import warm_up
+        from hqp_compare.scenario import load_scenario
+        from hqp_compare.simulation import Case, simulate
+        from hqp_compare.strategies import get_strategy
+
+        assert set(warm_up()) == {{"projection", "sns", "clik"}}
+        kernels = (projection_solve, sns_solve, clik_step)
+        before = [k.compiled.signatures for k in kernels]
+        paper = load_scenario({str(PAPER)!r}).cases[0]
+        for name in ("alpha", "sns", "sns-optimal"):
+            simulate(Case(**{{**vars(paper), "horizon": 0.01}}), get_strategy(name), name)
+        after = [k.compiled.signatures for k in kernels]
+        assert after == before, (before, after)
+    """)
+    subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT, timeout=600)
 
 
 @pytest.mark.slow
