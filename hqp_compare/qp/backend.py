@@ -181,8 +181,8 @@ class QPBackend(ABC):
         """One solver call: ``(z, status, lam)``.
 
         ``status`` is None on reported success, else the reported status as text; ``lam`` are the
-        multipliers of an active-set solver in daqp's convention (see :func:`certify`; their
-        non-zeros form a linearly independent working set), else None. ``warm=False`` must
+        multipliers of an active-set solver in daqp's convention (see :func:`~.certify.certify`;
+        their non-zeros form a linearly independent working set), else None. ``warm=False`` must
         solve from scratch (and, for persistent backends with warm starts on, store a fresh
         object in the slot); ``warm=True`` reuses the slot's object.
         """

@@ -16,7 +16,7 @@ def _kkt_on_working_set(P, q, C, lb, ub, active: np.ndarray) -> np.ndarray | Non
 
     ``active`` holds +1 (upper bound active), -1 (lower) or 0 per constraint row. Solves
     ``[[P, C_A'], [C_A, 0]] [z; lam_A] = [-q; b_A]`` (stationarity by construction) and checks
-    feasibility, complementarity and the multipliers' signs with :func:`certify`.
+    feasibility, complementarity and the multipliers' signs with :func:`~.certify.certify`.
     """
     d = q.shape[0]
     idx = np.flatnonzero(active)
@@ -48,10 +48,10 @@ def polish(
 ) -> np.ndarray | None:
     """Exact, KKT-certified refinement of an approximate QP solution ``z`` on its active face.
 
-    With a solver's multipliers ``lam`` (daqp's convention, see :func:`certify`; an active-set
-    solver's working set has independent rows), ``z`` is returned as it is if :func:`certify`
-    accepts it, else the KKT system of that working set, plus the rows ``z`` violates, is solved
-    directly and certified.
+    With a solver's multipliers ``lam`` (daqp's convention, see :func:`~.certify.certify`; an
+    active-set solver's working set has independent rows), ``z`` is returned as it is if
+    :func:`~.certify.certify` accepts it, else the KKT system of that working set, plus the rows
+    ``z`` violates, is solved directly and certified.
 
     Otherwise, or if that fails, for each tolerance ``t`` of :data:`ACTIVE_TOLS` the rows ``i``
     with ``C_i z`` within ``t (1 + max(|lb_i|, |ub_i|))`` of ``lb_i`` or ``ub_i`` (or beyond:

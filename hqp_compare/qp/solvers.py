@@ -13,10 +13,10 @@ from .proxqp_backend import ProxqpBackend
 from .qpsolvers_backend import QpsolversBackend
 from .tolerances import FEASIBILITY_TOL, OBJECTIVE_TOL
 
-#: Solver settings. They need not be extreme: :func:`polish` makes every accepted answer exact
-#: once the solver has found the right active set, so the settings only have to be tight enough for
-#: that (and for answers to be feasible to ~1e-7 when no certificate can be given). Loose defaults
-#: such as OSQP's eps 1e-3 without polishing would still leak between levels.
+#: Solver settings. They need not be extreme: :func:`~.polish.polish` makes every accepted answer
+#: exact once the solver has found the right active set, so the settings only have to be tight
+#: enough for that (and for answers to be feasible to ~1e-7 when no certificate can be given).
+#: Loose defaults such as OSQP's eps 1e-3 without polishing would still leak between levels.
 DEFAULT_SOLVER_OPTIONS: dict[str, dict[str, object]] = {
     "daqp": {},
     "proxqp": {"eps_abs": 1e-9, "eps_rel": 0.0, "max_iter": 2_000},

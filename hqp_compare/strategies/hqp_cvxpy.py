@@ -54,7 +54,7 @@ from ..qp.tolerances import ACTIVE_TOLS
 from .base import Strategy
 from .fixed_joints import free_joints
 from .hqp import level_label
-from .parameters import check_flag, check_positive
+from .parameters import check_flag, check_positive, check_settings
 from .registry import StrategyError, register_strategy
 
 if TYPE_CHECKING:
@@ -298,13 +298,11 @@ class HQPCvxpy(Strategy):
                 f"formulation must be one of {', '.join(FORMULATIONS)}, got {formulation!r}"
             )
         check_flag("min_norm", min_norm)
-        if solver_options is not None and not isinstance(solver_options, Mapping):
-            raise StrategyError(f"solver_options must be a mapping, got {solver_options!r}")
+        self._solver_options = check_settings("solver_options", solver_options)
         self.solver = solver
         self.formulation = formulation
         self.tolerance = check_positive("tolerance", tolerance)
         self.min_norm = min_norm
-        self._solver_options = dict(solver_options or {})
         self.options = {**DEFAULT_CVXPY_OPTIONS.get(solver, {}), **self._solver_options}
         self._cache: dict[tuple, _Cascade] = {}
 

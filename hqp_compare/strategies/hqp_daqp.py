@@ -40,8 +40,8 @@ from ..qp.daqp_backend import check_daqp_settings
 from .base import Strategy
 from .fixed_joints import eliminate_fixed_joints
 from .hqp import HQP
-from .parameters import as_strategy_error, check_flag, check_positive
-from .registry import StrategyError, register_strategy
+from .parameters import as_strategy_error, check_flag, check_positive, check_settings
+from .registry import register_strategy
 
 if TYPE_CHECKING:
     import daqp
@@ -83,9 +83,7 @@ class HQPDaqp(Strategy):
     ) -> None:
         self.regularization = check_positive("regularization", regularization)
         self.warm_start = check_flag("warm_start", warm_start)
-        if solver_options is not None and not isinstance(solver_options, Mapping):
-            raise StrategyError(f"solver_options must be a mapping, got {solver_options!r}")
-        self._solver_options = dict(solver_options or {})
+        self._solver_options = check_settings("solver_options", solver_options)
         with as_strategy_error():
             self._daqp = check_daqp_settings(self._solver_options)
         self._models: dict[tuple, daqp.Model] = {}

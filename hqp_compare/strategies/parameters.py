@@ -4,7 +4,7 @@
 from __future__ import annotations
 
 import contextlib
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 
 import numpy as np
 
@@ -29,6 +29,13 @@ def check_flag(name: str, value: object) -> bool:
     if not isinstance(value, bool):
         raise StrategyError(f"{name} must be True or False, got {value!r}")
     return value
+
+
+def check_settings(name: str, value: object) -> dict[str, object]:
+    """The settings ``value`` (a mapping; ``None``: none) as a new dict, else StrategyError."""
+    if value is not None and not isinstance(value, Mapping):
+        raise StrategyError(f"{name} must be a mapping, got {value!r}")
+    return dict(value or {})
 
 
 @contextlib.contextmanager
