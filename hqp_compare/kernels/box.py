@@ -5,13 +5,15 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from .backend import jit
 from .status import BOX_FAILED, OK
 from .tolerances import BOX_ROUNDOFF
 
 
 @jit
-def max_scale(u, lo, hi):
+def max_scale(u: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> float:
     """:func:`hqp_compare.linalg.max_feasible_scale`: largest ``beta`` in ``(0, 1]`` with
     ``lo <= beta u <= hi``, or 0."""
     h_min = math.inf
@@ -40,7 +42,7 @@ def max_scale(u, lo, hi):
 
 
 @jit(internal=True)
-def roundoff_slack(lower, upper):
+def roundoff_slack(lower: np.ndarray, upper: np.ndarray) -> float:
     """:func:`hqp_compare.strategies.projection.roundoff_slack`."""
     big = 0.0
     for j in range(lower.shape[0]):
@@ -49,7 +51,7 @@ def roundoff_slack(lower, upper):
 
 
 @jit(internal=True)
-def clip_into(qdot, lower, upper, slack):
+def clip_into(qdot: np.ndarray, lower: np.ndarray, upper: np.ndarray, slack: float) -> int:
     """Clip ``qdot`` into the box in place; ``BOX_FAILED`` if it moved by more than
     ``2 slack`` (a real violation), else ``OK``."""
     dev = 0.0

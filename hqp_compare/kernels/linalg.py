@@ -29,7 +29,7 @@ LAPACK_MIN_ROWS = 10
 
 
 @jit(internal=True)
-def row_dot(W, i, j):
+def row_dot(W: np.ndarray, i: int, j: int) -> float:
     """``W_i . W_j`` with four partial sums (the loop is latency-bound otherwise)."""
     L = W.shape[1]
     c0 = 0.0
@@ -50,7 +50,7 @@ def row_dot(W, i, j):
 
 
 @jit(internal=True)
-def jacobi_rows(W, r, G, g):
+def jacobi_rows(W: np.ndarray, r: int, G: np.ndarray, g: int) -> int:
     """Orthogonalise rows ``0..r-1`` of ``W`` in place by one-sided Jacobi plane rotations.
 
     Each rotation of rows ``i, j`` is applied to rows ``i, j`` of ``G[:, :g]`` too (``g = 0``: no
@@ -110,7 +110,7 @@ def jacobi_rows(W, r, G, g):
 
 
 @jit(internal=True)
-def row_norms(W, r, s):
+def row_norms(W: np.ndarray, r: int, s: np.ndarray) -> None:
     """``s[i] = |W_i|`` for the first ``r`` rows."""
     L = W.shape[1]
     for i in range(r):
@@ -121,7 +121,7 @@ def row_norms(W, r, s):
 
 
 @jit(internal=True)
-def order_desc(s, r, order):
+def order_desc(s: np.ndarray, r: int, order: np.ndarray) -> None:
     """``order[:r]``: indices of ``s[:r]`` by decreasing value (stable insertion sort)."""
     for i in range(r):
         order[i] = i
@@ -135,7 +135,7 @@ def order_desc(s, r, order):
 
 
 @jit
-def svd_rows(A):
+def svd_rows(A: np.ndarray) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Jacobi SVD of ``A`` (``m x f``): ``(status, W, G, s, order)`` with ``A = G.T @ W`` and
     ``k = min(m, f)`` rows in ``W`` (``k x f``, mutually orthogonal, ``s_i = |W_i|``) and ``G``
     (``k x m``, orthonormal), ``order`` the rows by decreasing ``s``: ``u_i = G_i``,
@@ -174,7 +174,9 @@ def svd_rows(A):
 
 
 @jit(internal=True)
-def lapack_rows(A, m, W, G, s, order):
+def lapack_rows(
+    A: np.ndarray, m: int, W: np.ndarray, G: np.ndarray, s: np.ndarray, order: np.ndarray
+) -> bool:
     """What :func:`jacobi_rows` (with ``G = I``), :func:`row_norms` and :func:`order_desc` leave,
     from LAPACK's SVD ``A[:m] = U S V^T``: ``W_p = s_p v_p``, ``G_p = u_p`` (rows ``p >= min(m,
     n)`` zero), ``s`` and the identity ``order`` (decreasing already). False for non-finite
@@ -197,7 +199,16 @@ def lapack_rows(A, m, W, G, s, order):
 
 
 @jit(internal=True)
-def pinv_factors(A, m, damping, threshold, F, G, s, order):
+def pinv_factors(
+    A: np.ndarray,
+    m: int,
+    damping: float,
+    threshold: float,
+    F: np.ndarray,
+    G: np.ndarray,
+    s: np.ndarray,
+    order: np.ndarray,
+) -> int:
     """Damped pseudo-inverse of ``A[:m]`` (shape ``(m, n)``) as factors.
 
     On exit ``A^# x = F[:m].T @ (G[:m, :m] @ x)``: ``G = U^T`` and ``F_i = v_i inv_i`` with
@@ -245,7 +256,15 @@ def pinv_factors(A, m, damping, threshold, F, G, s, order):
 
 
 @jit(internal=True)
-def factors(W, s, order, k, damped, damping, threshold):
+def factors(
+    W: np.ndarray,
+    s: np.ndarray,
+    order: np.ndarray,
+    k: int,
+    damped: bool,
+    damping: float,
+    threshold: float,
+) -> np.ndarray:
     """``F`` with ``M^# x = F.T @ (G @ x)`` from the Jacobi SVD of ``M``: the exact inverse of
     the ``k = min(m, f)`` leading singular values, or (``damped``) the damped least-squares
     inverse of :func:`hqp_compare.linalg.damped_pinv`."""
@@ -274,7 +293,9 @@ def factors(W, s, order, k, damped, damping, threshold):
 
 
 @jit(internal=True)
-def apply_factors(F, G, m, x, out, tmp):
+def apply_factors(
+    F: np.ndarray, G: np.ndarray, m: int, x: np.ndarray, out: np.ndarray, tmp: np.ndarray
+) -> None:
     """``out = F[:m].T @ (G[:m, :m] @ x)`` (``tmp``: work vector of length >= m)."""
     n = F.shape[1]
     for i in range(m):
@@ -292,7 +313,7 @@ def apply_factors(F, G, m, x, out, tmp):
 
 
 @jit(internal=True)
-def apply_inv(F, G, x):
+def apply_inv(F: np.ndarray, G: np.ndarray, x: np.ndarray) -> np.ndarray:
     """``F.T @ (G @ x)``."""
     m, f = F.shape
     y = np.zeros(f)
@@ -307,7 +328,9 @@ def apply_inv(F, G, x):
 
 
 @jit
-def null_basis_update(S, rs, B, s, order):
+def null_basis_update(
+    S: np.ndarray, rs: int, B: np.ndarray, s: np.ndarray, order: np.ndarray
+) -> int:
     """Re-orthogonalise the stack ``S[:rs]`` and write its row-space basis into ``B``.
 
     Returns the rank (rows of ``B`` used: ``v_i`` with ``s_i > RANK_TOL * max(1, s_max)``), or
@@ -336,7 +359,7 @@ def null_basis_update(S, rs, B, s, order):
 
 
 @jit(internal=True)
-def project_out(B, rb, x):
+def project_out(B: np.ndarray, rb: int, x: np.ndarray) -> None:
     """``x <- (I - B[:rb].T B[:rb]) x`` in place (orthonormal rows ``B``)."""
     n = B.shape[1]
     for i in range(rb):
@@ -349,7 +372,7 @@ def project_out(B, rb, x):
 
 
 @jit(internal=True)
-def reflect_complement(Z, V, r):
+def reflect_complement(Z: np.ndarray, V: np.ndarray, r: int) -> np.ndarray:
     """``Z @ C`` (``n x (d - r)``) with ``C`` an orthonormal basis of the orthogonal complement
     of the ``r`` orthonormal rows ``V[:r]`` (``d`` columns): the Householder reflections
     ``H_1..H_r`` of the QR factorisation of ``V[:r].T`` are applied to ``Z``'s columns,
@@ -400,7 +423,7 @@ def reflect_complement(Z, V, r):
 
 
 @jit(internal=True)
-def matmul(A, B):
+def matmul(A: np.ndarray, B: np.ndarray) -> np.ndarray:
     """``A @ B`` (plain loops: the matrices are small)."""
     m, k = A.shape
     f = B.shape[1]
@@ -415,7 +438,7 @@ def matmul(A, B):
 
 
 @jit(internal=True)
-def vlin(x, alpha, y):
+def vlin(x: np.ndarray, alpha: float, y: np.ndarray) -> np.ndarray:
     """``x + alpha * y`` (a new array; ``alpha = +-1`` gives exactly ``x +- y``)."""
     z = np.empty(x.shape[0])
     for i in range(x.shape[0]):
@@ -424,7 +447,7 @@ def vlin(x, alpha, y):
 
 
 @jit(internal=True)
-def matvec(A, x):
+def matvec(A: np.ndarray, x: np.ndarray) -> np.ndarray:
     """``A @ x`` (four partial sums per row: the loop is latency-bound otherwise)."""
     m, k = A.shape
     y = np.empty(m)
@@ -448,7 +471,7 @@ def matvec(A, x):
 
 
 @jit(internal=True)
-def matvec2(A, x, y):
+def matvec2(A: np.ndarray, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``A @ x`` and ``A @ y`` in one pass over ``A``."""
     m, k = A.shape
     ax = np.empty(m)

@@ -14,7 +14,15 @@ POSITION, ORIENTATION, POSTURE = 0, 1, 2
 
 
 @jit
-def clik_step(i, H, Jprev, Jnew, u, fpar, ipar):
+def clik_step(
+    i: int,
+    H: np.ndarray,
+    Jprev: np.ndarray,
+    Jnew: np.ndarray,
+    u: np.ndarray,
+    fpar: np.ndarray,
+    ipar: np.ndarray,
+) -> int:
     """Bookkeeping of step ``i - 1`` and task evaluation of step ``i`` of the CLIK simulator.
 
     ``H`` is the run's history, one row per sample: columns ``q`` (``n``), ``qdot`` (``n``), the

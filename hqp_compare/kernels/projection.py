@@ -18,7 +18,20 @@ UNCONSTRAINED, CLIP, UNIFORM, ALPHA = 0, 1, 2, 3
 
 
 @jit
-def projection_solve(J, v, starts, lower, upper, ipar, fpar, cache, cG, qdot, scales, C):
+def projection_solve(
+    J: np.ndarray,
+    v: np.ndarray,
+    starts: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    ipar: np.ndarray,
+    fpar: np.ndarray,
+    cache: np.ndarray,
+    cG: np.ndarray,
+    qdot: np.ndarray,
+    scales: np.ndarray,
+    C: np.ndarray,
+) -> int:
     """One step of ``unconstrained``, ``clip``, ``uniform`` or ``alpha``.
 
     ``J`` (``M x n``) and ``v`` (``M``) stack the tasks, task ``k`` on rows

@@ -12,6 +12,7 @@ from .backend import jit
 from .box import max_scale
 from .linalg import factors, matmul, matvec, reflect_complement, svd_rows, vlin
 from .sns_states import (
+    State,
     sns_at,
     sns_extend,
     sns_make,
@@ -27,7 +28,9 @@ from .tolerances import EPS, MULTIPLIER_TOL, RANK_TOL, STEP_TOL
 
 
 @jit(internal=True)
-def sns_max_step(x, d, sat, ns, lo, hi):
+def sns_max_step(
+    x: np.ndarray, d: np.ndarray, sat: np.ndarray, ns: int, lo: np.ndarray, hi: np.ndarray
+) -> tuple[float, int]:
     """``_max_step`` of Opt-SNS: largest ``t`` keeping the free joints of ``x + t d`` in the
     box, and the blocking joint (``inf, -1`` if none)."""
     n = x.shape[0]
@@ -60,7 +63,19 @@ def sns_max_step(x, d, sat, ns, lo, hi):
 
 
 @jit(internal=True)
-def sns_worst_multiplier(J, q0, hasZ, Z, JZ, sat, vals, ns, x, lo, hi):
+def sns_worst_multiplier(
+    J: np.ndarray,
+    q0: np.ndarray,
+    hasZ: bool,
+    Z: np.ndarray,
+    JZ: np.ndarray,
+    sat: np.ndarray,
+    vals: np.ndarray,
+    ns: int,
+    x: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+) -> int:
     """``OptimalSNS._worst_multiplier``: position in ``sat`` of the saturation with the most
     wrong-signed Lagrange multiplier, or -1 (minimum-norm least squares as ``np.linalg.lstsq``
     with its default ``rcond``)."""
@@ -125,8 +140,23 @@ def sns_worst_multiplier(J, q0, hasZ, Z, JZ, sat, vals, ns, x, lo, hi):
 
 
 @jit(internal=True)
-def sns_refine(J, v, q0, hasZ, Z, JZ, st, st0, scale, lo, hi, optimal, damped, damping,
-               threshold):  # fmt: skip
+def sns_refine(
+    J: np.ndarray,
+    v: np.ndarray,
+    q0: np.ndarray,
+    hasZ: bool,
+    Z: np.ndarray,
+    JZ: np.ndarray,
+    st: State,
+    st0: State,
+    scale: float,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    optimal: bool,
+    damped: bool,
+    damping: float,
+    threshold: float,
+) -> tuple[int, np.ndarray]:
     """``_refine``: the task's command from its final state; Opt-SNS releases, one at a time,
     the saturations with wrong-signed multipliers (primal active set at the fixed scale)."""
     x = sns_at(st, scale, v, hasZ, lo, hi)
@@ -181,8 +211,23 @@ def sns_refine(J, v, q0, hasZ, Z, JZ, st, st0, scale, lo, hi, optimal, damped, d
 
 
 @jit(internal=True)
-def sns_saturate(J, v, q0, hasZ, Z, JZ, st0, lo, hi, lo_t, hi_t, optimal, damped, damping,
-                 threshold):  # fmt: skip
+def sns_saturate(
+    J: np.ndarray,
+    v: np.ndarray,
+    q0: np.ndarray,
+    hasZ: bool,
+    Z: np.ndarray,
+    JZ: np.ndarray,
+    st0: State,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    lo_t: np.ndarray,
+    hi_t: np.ndarray,
+    optimal: bool,
+    damped: bool,
+    damping: float,
+    threshold: float,
+) -> tuple[int, float, np.ndarray]:
     """``SNSBase._saturate``: the saturation loop of one full-rank task, ``(status, s_k,
     qdot_k)``; ``s_k = 0``: skipped."""
     n = J.shape[1]
@@ -222,8 +267,23 @@ def sns_saturate(J, v, q0, hasZ, Z, JZ, st0, lo, hi, lo_t, hi_t, optimal, damped
 
 
 @jit(internal=True)
-def sns_whole(J, v, q0, hasZ, Z, W0, G0, s0, order0, rank, lo, hi, damped, damping,
-              threshold):  # fmt: skip
+def sns_whole(
+    J: np.ndarray,
+    v: np.ndarray,
+    q0: np.ndarray,
+    hasZ: bool,
+    Z: np.ndarray,
+    W0: np.ndarray,
+    G0: np.ndarray,
+    s0: np.ndarray,
+    order0: np.ndarray,
+    rank: int,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    damped: bool,
+    damping: float,
+    threshold: float,
+) -> tuple[float, np.ndarray]:
     """``SNSBase._whole``: the least-squares correction of a rank-deficient task, scaled as a
     whole into the box; ``(s_k, qdot_k)``."""
     m, n = J.shape
@@ -268,7 +328,17 @@ def sns_whole(J, v, q0, hasZ, Z, W0, G0, s0, order0, rank, lo, hi, damped, dampi
 
 
 @jit
-def sns_solve(J, v, starts, lower, upper, fpar, optimal, qdot, scales):
+def sns_solve(
+    J: np.ndarray,
+    v: np.ndarray,
+    starts: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    fpar: np.ndarray,
+    optimal: bool,
+    qdot: np.ndarray,
+    scales: np.ndarray,
+) -> int:
     """One step of ``sns`` (``optimal = False``) or ``sns-optimal``: writes ``qdot`` and
     ``scales``; returns the status. ``fpar = (damping, threshold, tolerance)``."""
     M, n = J.shape

@@ -18,9 +18,15 @@ from .linalg import apply_inv, factors, matmul, matvec, matvec2, reflect_complem
 from .status import OK, REJECTED
 from .tolerances import COND_TOL, SATURABLE_TOL
 
+#: A saturation state ``(a, b, qc, qt, r1, B, M, F, G, sat, vals, ns)``.
+State = tuple[
+    np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+    np.ndarray, np.ndarray, np.ndarray, np.ndarray, int,
+]  # fmt: skip
+
 
 @jit(internal=True)
-def sns_dummy():
+def sns_dummy() -> State:
     """A placeholder state (returned with a non-OK status)."""
     e1 = np.empty(0)
     e2 = np.empty((0, 0))
@@ -28,7 +34,19 @@ def sns_dummy():
 
 
 @jit(internal=True)
-def sns_make(J, v, qt, hasB, B, M, F, G, sat, vals, ns):
+def sns_make(
+    J: np.ndarray,
+    v: np.ndarray,
+    qt: np.ndarray,
+    hasB: bool,
+    B: np.ndarray,
+    M: np.ndarray,
+    F: np.ndarray,
+    G: np.ndarray,
+    sat: np.ndarray,
+    vals: np.ndarray,
+    ns: int,
+) -> State:
     """The state ``(a, b, qc, ...)`` from its factors (``_Level._solve`` after the SVD)."""
     m, n = J.shape
     r1 = np.empty(m)
@@ -53,7 +71,20 @@ def sns_make(J, v, qt, hasB, B, M, F, G, sat, vals, ns):
 
 
 @jit(internal=True)
-def sns_solve_state(J, v, qt, hasB, B, M, sat, vals, ns, damped, damping, threshold):
+def sns_solve_state(
+    J: np.ndarray,
+    v: np.ndarray,
+    qt: np.ndarray,
+    hasB: bool,
+    B: np.ndarray,
+    M: np.ndarray,
+    sat: np.ndarray,
+    vals: np.ndarray,
+    ns: int,
+    damped: bool,
+    damping: float,
+    threshold: float,
+) -> tuple[int, State]:
     """``_Level._solve`` without a given SVD: ``(status, state)``, ``REJECTED`` when ``M`` is
     rank-deficient (condition number above ``1 / COND_TOL``)."""
     m = J.shape[0]
@@ -67,7 +98,19 @@ def sns_solve_state(J, v, qt, hasB, B, M, sat, vals, ns, damped, damping, thresh
 
 
 @jit(internal=True)
-def sns_state(J, v, q0, hasZ, Z, sat, vals, ns, damped, damping, threshold):
+def sns_state(
+    J: np.ndarray,
+    v: np.ndarray,
+    q0: np.ndarray,
+    hasZ: bool,
+    Z: np.ndarray,
+    sat: np.ndarray,
+    vals: np.ndarray,
+    ns: int,
+    damped: bool,
+    damping: float,
+    threshold: float,
+) -> tuple[int, State]:
     """``_Level.state`` for a non-empty saturation set ``sat[:ns]`` at ``vals[:ns]``."""
     m, n = J.shape
     sat0, vals0 = sat, vals
@@ -114,7 +157,19 @@ def sns_state(J, v, q0, hasZ, Z, sat, vals, ns, damped, damping, threshold):
 
 
 @jit(internal=True)
-def sns_extend(J, v, q0, hasZ, Z, st, j, value, damped, damping, threshold):
+def sns_extend(
+    J: np.ndarray,
+    v: np.ndarray,
+    q0: np.ndarray,
+    hasZ: bool,
+    Z: np.ndarray,
+    st: State,
+    j: int,
+    value: float,
+    damped: bool,
+    damping: float,
+    threshold: float,
+) -> tuple[int, State]:
     """``_Level.extend``: ``st`` with joint ``j`` saturated at ``value`` too (Householder
     update of the free-space basis below the first task)."""
     m, n = J.shape
@@ -161,7 +216,7 @@ def sns_extend(J, v, q0, hasZ, Z, st, j, value, damped, damping, threshold):
 
 
 @jit(internal=True)
-def sns_raw(st, scale, v, hasB):
+def sns_raw(st: State, scale: float, v: np.ndarray, hasB: bool) -> np.ndarray:
     """``_State.raw``: ``qdot(scale)``, the saturated joints exactly at their bounds."""
     a, b, qc, qt, r1, B, M, F, G, sat, vals, ns = st
     if scale == 1.0:
@@ -180,7 +235,9 @@ def sns_raw(st, scale, v, hasB):
 
 
 @jit(internal=True)
-def sns_trim(st, scale, v, hasB, lo, hi):
+def sns_trim(
+    st: State, scale: float, v: np.ndarray, hasB: bool, lo: np.ndarray, hi: np.ndarray
+) -> float:
     """``_State.trim``: ``scale`` lowered so that :func:`sns_raw` is in the box up to the
     round-off of ``|qdot|``."""
     q = sns_raw(st, scale, v, hasB)
@@ -200,7 +257,9 @@ def sns_trim(st, scale, v, hasB, lo, hi):
 
 
 @jit(internal=True)
-def sns_at(st, scale, v, hasB, lo, hi):
+def sns_at(
+    st: State, scale: float, v: np.ndarray, hasB: bool, lo: np.ndarray, hi: np.ndarray
+) -> np.ndarray:
     """``_State.at``: :func:`sns_raw` clipped into the box."""
     q = sns_raw(st, scale, v, hasB)
     for i in range(q.shape[0]):
@@ -209,7 +268,7 @@ def sns_at(st, scale, v, hasB, lo, hi):
 
 
 @jit(internal=True)
-def sns_scale(st, lo_t, hi_t, viol):
+def sns_scale(st: State, lo_t: np.ndarray, hi_t: np.ndarray, viol: np.ndarray) -> tuple[float, int]:
     """``_Level.scale``: the state's largest ``s`` in ``[0, 1]`` (-1 if none) and the most
     critical violated joint (the first with the smallest upper end of its interval).
 
@@ -246,7 +305,7 @@ def sns_scale(st, lo_t, hi_t, viol):
 
 
 @jit(internal=True)
-def sns_violated(qc, lo_t, hi_t):
+def sns_violated(qc: np.ndarray, lo_t: np.ndarray, hi_t: np.ndarray) -> tuple[np.ndarray, bool]:
     """Mask of the joints outside the widened box, and whether there is any."""
     n = qc.shape[0]
     viol = np.zeros(n, dtype=np.bool_)
@@ -259,7 +318,7 @@ def sns_violated(qc, lo_t, hi_t):
 
 
 @jit(internal=True)
-def sns_saturable(st, hasB, j):
+def sns_saturable(st: State, hasB: bool, j: int) -> bool:
     """``_Level.saturable``: whether the task can still move joint ``j``."""
     if not hasB:
         return True

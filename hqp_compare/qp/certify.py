@@ -90,7 +90,15 @@ def certify(
 
 
 @jit
-def certify_loop(z, lam, C, has_C, lb, ub, slack):
+def certify_loop(
+    z: np.ndarray,
+    lam: np.ndarray,
+    C: np.ndarray,
+    has_C: bool,
+    lb: np.ndarray,
+    ub: np.ndarray,
+    slack: float,
+) -> bool:
     """:func:`certify` without stationarity, as one loop (``has_C=False``: box rows, ``C`` is
     :data:`NO_ROWS`); compiled, it saves the numpy temporaries of a per-level check."""
     Cz = C @ z if has_C else z

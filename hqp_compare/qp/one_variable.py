@@ -8,7 +8,9 @@ from ..kernels.backend import jit
 
 
 @jit
-def interval_minimiser(p, q, c, has_c, lb, ub):
+def interval_minimiser(
+    p: float, q: float, c: np.ndarray, has_c: bool, lb: np.ndarray, ub: np.ndarray
+) -> float:
     """``argmin 1/2 p z^2 + q z`` over ``{z : lb_i <= c_i z <= ub_i}`` for one variable ``z``.
 
     Rows with ``|c_i| <= 1e-12`` constrain nothing (they hold when the problem is feasible;

@@ -215,7 +215,17 @@ class HQP(QPStrategy):
 
 
 @jit
-def level_setup(J, v, x, Z, identity, lo, hi, eps, rank_tol):
+def level_setup(
+    J: np.ndarray,
+    v: np.ndarray,
+    x: np.ndarray,
+    Z: np.ndarray,
+    identity: bool,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    eps: float,
+    rank_tol: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int, np.ndarray, np.ndarray]:
     """The QP of one level in ``z`` (``x = x_{k-1} + Z z``), and what the next level needs.
 
     Returns ``A = J Z``, ``P = A'A + eps I``, ``q = A'(J x - v)``, the right singular vectors
@@ -241,7 +251,17 @@ def level_setup(J, v, x, Z, identity, lo, hi, eps, rank_tol):
 
 
 @jit
-def level_update(x, z, Z, identity, Vt, r, lo, hi, next_basis):
+def level_update(
+    x: np.ndarray,
+    z: np.ndarray,
+    Z: np.ndarray,
+    identity: bool,
+    Vt: np.ndarray,
+    r: int,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    next_basis: bool,
+) -> tuple[np.ndarray, np.ndarray]:
     """``x_k = clip(x + Z z, lo, hi)`` and, if ``next_basis``, ``Z_k = Z Vt[r:]'`` (else ``Z``).
 
     Numba-compatible, like :func:`level_setup`.
