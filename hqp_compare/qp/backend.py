@@ -136,7 +136,20 @@ class QPBackend(ABC):
             reasons.append(f"widened constraints: {answer.message}")
         return QPAnswer(None, message=f"{self.solver}: " + "; ".join(reasons))
 
-    def _answer(self, slot, P, q, C, lb, ub, z_ref, warm, C0, lb0, ub0) -> QPAnswer:
+    def _answer(
+        self,
+        slot: Hashable,
+        P: np.ndarray,
+        q: np.ndarray,
+        C: np.ndarray | None,
+        lb: np.ndarray,
+        ub: np.ndarray,
+        z_ref: np.ndarray | None,
+        warm: bool,
+        C0: np.ndarray | None,
+        lb0: np.ndarray,
+        ub0: np.ndarray,
+    ) -> QPAnswer:
         """One solver attempt on ``(C, lb, ub)``, polished against ``(C0, lb0, ub0)``, checked."""
         self.solver_calls += 1
         m = max(float(P.diagonal().max()), float(abs(q).max())) if self.normalize_objective else 1.0
@@ -158,13 +171,24 @@ class QPBackend(ABC):
             return QPAnswer(None, reason)
         return QPAnswer(z)
 
-    def _certify(self, z, lam, C, lb, ub) -> bool:
+    def _certify(
+        self, z: np.ndarray, lam: np.ndarray, C: np.ndarray | None, lb: np.ndarray, ub: np.ndarray
+    ) -> bool:
         if self.use_kernels and self._slack is not None:
             return certify_loop.compiled(z, lam, NO_ROWS if C is None else C, C is not None, lb,
                                          ub, self._slack)  # fmt: skip
         return certify(z, lam, C, lb, ub, slack=self._slack)
 
-    def _reject(self, z, P, q, C, lb, ub, z_ref) -> str | None:
+    def _reject(
+        self,
+        z: np.ndarray | None,
+        P: np.ndarray,
+        q: np.ndarray,
+        C: np.ndarray | None,
+        lb: np.ndarray,
+        ub: np.ndarray,
+        z_ref: np.ndarray | None,
+    ) -> str | None:
         return rejection_reason(z, P, q, C, lb, ub, z_ref, self.feasibility_tol, self.objective_tol)
 
     @abstractmethod

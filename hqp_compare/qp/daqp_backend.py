@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Hashable, Mapping
 from types import ModuleType
+from typing import Any
 
 import numpy as np
 
@@ -53,11 +54,20 @@ class DaqpBackend(QPBackend):
     normalize_objective = False  # its multipliers are used as they are
     tolerates_zero_rows = True
 
-    def __init__(self, *args, **kwargs) -> None:
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
         self._daqp = check_daqp_settings(self.options)
 
-    def _run(self, slot, P, q, C, lb, ub, warm):
+    def _run(
+        self,
+        slot: Hashable,
+        P: np.ndarray,
+        q: np.ndarray,
+        C: np.ndarray | None,
+        lb: np.ndarray,
+        ub: np.ndarray,
+        warm: bool,
+    ) -> tuple[np.ndarray | None, str | None, np.ndarray | None]:
         d = q.shape[0]
         A = np.zeros((0, d)) if C is None else np.ascontiguousarray(C)
         if not self.warm_start:

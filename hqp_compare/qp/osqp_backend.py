@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import contextlib
+from collections.abc import Hashable
+from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
@@ -42,7 +44,7 @@ class OsqpBackend(QPBackend):
 
     persistent = True
 
-    def __init__(self, *args, **kwargs) -> None:
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
         import osqp
 
@@ -54,7 +56,16 @@ class OsqpBackend(QPBackend):
             self._patterns[d] = _upper_pattern(d)
         return self._patterns[d]
 
-    def _run(self, slot, P, q, C, lb, ub, warm):
+    def _run(
+        self,
+        slot: Hashable,
+        P: np.ndarray,
+        q: np.ndarray,
+        C: np.ndarray | None,
+        lb: np.ndarray,
+        ub: np.ndarray,
+        warm: bool,
+    ) -> tuple[np.ndarray | None, str | None, np.ndarray | None]:
         d = q.shape[0]
         rows, cols, indptr = self._pattern(d)
         Px = P[rows, cols]

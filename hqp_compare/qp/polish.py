@@ -11,7 +11,14 @@ from .certify import certify, constraint_scale
 from .tolerances import ACTIVE_TOLS, CERTIFICATE_SLACK, KKT_TOL
 
 
-def _kkt_on_working_set(P, q, C, lb, ub, active: np.ndarray) -> np.ndarray | None:
+def _kkt_on_working_set(
+    P: np.ndarray,
+    q: np.ndarray,
+    C: np.ndarray | None,
+    lb: np.ndarray,
+    ub: np.ndarray,
+    active: np.ndarray,
+) -> np.ndarray | None:
     """Exact optimum on a linearly independent working set, if its multipliers certify it.
 
     ``active`` holds +1 (upper bound active), -1 (lower) or 0 per constraint row. Solves
@@ -125,7 +132,16 @@ def polish(
     return None
 
 
-def _primal_active_set(z, P, q, C, lb, ub, slack, max_iter: int | None = None):
+def _primal_active_set(
+    z: np.ndarray,
+    P: np.ndarray,
+    q: np.ndarray,
+    C: np.ndarray | None,
+    lb: np.ndarray,
+    ub: np.ndarray,
+    slack: np.ndarray,
+    max_iter: int | None = None,
+) -> np.ndarray | None:
     """Textbook primal active-set method from a feasible ``z``; the certified optimum or None.
 
     Working set ``W``: the rows on a bound at ``z``. Each iteration solves the equality problem on
@@ -170,7 +186,16 @@ def _primal_active_set(z, P, q, C, lb, ub, slack, max_iter: int | None = None):
     return None
 
 
-def _face_point(P, q, C, lb, ub, at_lo, at_hi, consistency) -> np.ndarray | None:
+def _face_point(
+    P: np.ndarray,
+    q: np.ndarray,
+    C: np.ndarray | None,
+    lb: np.ndarray,
+    ub: np.ndarray,
+    at_lo: np.ndarray,
+    at_hi: np.ndarray,
+    consistency: np.ndarray,
+) -> np.ndarray | None:
     """Minimiser of ``f`` on the face ``C_A z = b_A`` (``A``: the rows ``at_lo | at_hi``, at
     those bounds), or None if the rows miss ``b_A`` by more than ``consistency`` (per row) or
     the Hessian restricted to the face is singular.
@@ -200,7 +225,16 @@ def _face_point(P, q, C, lb, ub, at_lo, at_hi, consistency) -> np.ndarray | None
     return z
 
 
-def _face_optimum(P, q, C, lb, ub, at_lo, at_hi, slack):
+def _face_optimum(
+    P: np.ndarray,
+    q: np.ndarray,
+    C: np.ndarray | None,
+    lb: np.ndarray,
+    ub: np.ndarray,
+    at_lo: np.ndarray,
+    at_hi: np.ndarray,
+    slack: np.ndarray,
+) -> tuple[np.ndarray | None, np.ndarray, np.ndarray]:
     """Optimum on the face ``C_A z = b_A``: ``(z, none, none)`` if feasible, else
     ``(None, below, above)`` with the rows it pushes below / above their bounds (``none``, too,
     for an inconsistent active set, which is not a face of the feasible set)."""
@@ -215,7 +249,14 @@ def _face_optimum(P, q, C, lb, ub, at_lo, at_hi, slack):
     return z, none, none
 
 
-def _nnls_certificate(z, P, q, C, at_lo, at_hi) -> int | None:
+def _nnls_certificate(
+    z: np.ndarray,
+    P: np.ndarray,
+    q: np.ndarray,
+    C: np.ndarray | None,
+    at_lo: np.ndarray,
+    at_hi: np.ndarray,
+) -> int | None:
     """None if some ``mu >= 0`` gives ``P z + q + sum_i mu_i sigma_i C_i' = 0`` (to ``KKT_TOL``),
     else the row to release: the one with the most negative least-squares multiplier (-1 when
     there is no active row)."""

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Hashable
+from typing import Any
+
 import numpy as np
 
 from ..errors import BackendError
@@ -17,7 +20,7 @@ class ProxqpBackend(QPBackend):
 
     persistent = True
 
-    def __init__(self, *args, **kwargs) -> None:
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
         from proxsuite import proxqp
 
@@ -31,7 +34,16 @@ class ProxqpBackend(QPBackend):
                 f"unknown proxqp settings {unknown}; valid: {', '.join(sorted(valid))}"
             )
 
-    def _run(self, slot, P, q, C, lb, ub, warm):
+    def _run(
+        self,
+        slot: Hashable,
+        P: np.ndarray,
+        q: np.ndarray,
+        C: np.ndarray | None,
+        lb: np.ndarray,
+        ub: np.ndarray,
+        warm: bool,
+    ) -> tuple[np.ndarray | None, str | None, np.ndarray | None]:
         proxqp = self._proxqp
         box = C is None
         if warm:

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import warnings
+from collections.abc import Hashable
+from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
@@ -19,7 +21,7 @@ class QpsolversBackend(QPBackend):
     their status is checked here.
     """
 
-    def __init__(self, *args, **kwargs) -> None:
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
         import qpsolvers
 
@@ -30,7 +32,16 @@ class QpsolversBackend(QPBackend):
             self.solver in qpsolvers.sparse_solvers and self.solver not in qpsolvers.dense_solvers
         )
 
-    def _run(self, slot, P, q, C, lb, ub, warm):
+    def _run(
+        self,
+        slot: Hashable,
+        P: np.ndarray,
+        q: np.ndarray,
+        C: np.ndarray | None,
+        lb: np.ndarray,
+        ub: np.ndarray,
+        warm: bool,
+    ) -> tuple[np.ndarray | None, str | None, np.ndarray | None]:
         qpsolvers = self._qpsolvers
         if C is None:
             problem = qpsolvers.Problem(self._matrix(P), q, lb=lb, ub=ub)
@@ -47,5 +58,5 @@ class QpsolversBackend(QPBackend):
             return x, f"no solution found{f' (status {status})' if status else ''}", None
         return x, None, None
 
-    def _matrix(self, M: np.ndarray):
+    def _matrix(self, M: np.ndarray) -> Any:
         return sp.csc_matrix(M) if self._sparse else M
