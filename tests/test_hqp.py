@@ -16,10 +16,12 @@ import pytest
 from conftest import PAPER
 
 from hqp_compare import StepProblem, StrategyError, get_strategy
+from hqp_compare.kernels.backend import NUMBA_AVAILABLE
 from hqp_compare.problem_generators import KINDS, random_problems
-from hqp_compare.strategies import qp_backends
+from hqp_compare.qp import backend as qp_backend
+from hqp_compare.qp.certify import certify, certify_loop
+from hqp_compare.qp.solvers import installed_solvers, known_solvers
 from hqp_compare.strategies.hqp import HQP
-from hqp_compare.strategies.qp_backends import installed_solvers
 from hqp_compare.verification import lexicographic_verdicts, residual_table, task_residuals
 
 TOL = 1e-6  # relative to 1 + residual
@@ -301,7 +303,7 @@ def test_solver_failure_falls_back_to_the_levels_above(monkeypatch):
         return run(self, slot, P, q, C, lb, ub, warm)
 
     monkeypatch.setattr(type(strategy.qp), "_run", fail_level_2)
-    monkeypatch.setattr(qp_backends, "polish", lambda *args, **kwargs: None)
+    monkeypatch.setattr(qp_backend, "polish", lambda *args, **kwargs: None)
     result = strategy.solve(problem)
     assert result.failed
     assert "solver exploded" in result.message and "level 2" in result.message
@@ -324,7 +326,7 @@ def test_unknown_solver_lists_the_installed_ones():
 
 
 def test_uninstalled_solver_says_so():
-    missing = [s for s in qp_backends.known_solvers() if s not in installed_solvers()]
+    missing = [s for s in known_solvers() if s not in installed_solvers()]
     if not missing:
         pytest.skip("every qpsolvers backend is installed")
     with pytest.raises(StrategyError, match="not installed"):
@@ -357,9 +359,7 @@ def test_solver_options_reach_the_solver():
 
 
 def test_numba_and_numpy_kernels_agree(problems):
-    from hqp_compare import compiled
-
-    if not compiled.NUMBA_AVAILABLE:
+    if not NUMBA_AVAILABLE:
         pytest.skip("numba is not installed")
     fast, reference = get_strategy("hqp", backend="numba"), get_strategy("hqp", backend="numpy")
     assert fast.params()["backend"] == "numba" and "backend" not in get_strategy("hqp").params()
@@ -370,8 +370,6 @@ def test_numba_and_numpy_kernels_agree(problems):
 
 
 def test_compiled_certificate_equals_the_numpy_one():
-    from hqp_compare.strategies.qp_backends import certify, certify_compiled
-
     rng = np.random.default_rng(12)
     for _ in range(300):
         box = bool(rng.integers(2))
@@ -385,7 +383,7 @@ def test_compiled_certificate_equals_the_numpy_one():
         lam = rng.choice([-1.0, 0.0, 1.0], m)
         expected = certify(z, lam, C, lb, ub, slack=1e-12)
         rows = np.zeros((0, 0)) if box else C
-        assert certify_compiled(z, lam, rows, not box, lb, ub, 1e-12) == expected
+        assert certify_loop(z, lam, rows, not box, lb, ub, 1e-12) == expected
 
 
 @pytest.mark.parametrize("backend", ["numpy", "fortran"])

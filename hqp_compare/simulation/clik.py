@@ -8,8 +8,8 @@ from collections.abc import Callable
 
 import numpy as np
 
-from .. import compiled
 from ..errors import SimulationError
+from ..kernels import backend, planar_clik
 from ..problem import StepProblem
 from ..robots.limits import limit_margins
 from ..robots.planar_arm import PlanarArm
@@ -61,17 +61,18 @@ class _Layout:
 
 
 def _fused_parameters(case: Case, layout: _Layout, N: int) -> tuple[np.ndarray, np.ndarray] | None:
-    """``(fpar, ipar)`` of the compiled planar step (:func:`hqp_compare.compiled.clik_step`), or
-    None when the robot is not a :class:`PlanarArm` or a task is not one of its built-in kinds
-    (then every task is evaluated through its methods)."""
+    """``(fpar, ipar)`` of the compiled planar step
+    (:func:`~hqp_compare.kernels.planar_clik.clik_step`), or None when the robot is not a
+    :class:`PlanarArm` or a task is not one of its built-in kinds (then every task is evaluated
+    through its methods)."""
     robot = case.robot
     if not isinstance(robot, PlanarArm):
         return None
     n, p = layout.n, len(case.tasks)
     kinds, links = [], []
     for task in case.tasks:
-        kind = {PointPosition: compiled.POSITION, Orientation: compiled.ORIENTATION,
-                Posture: compiled.POSTURE}.get(type(task))  # fmt: skip
+        kind = {PointPosition: planar_clik.POSITION, Orientation: planar_clik.ORIENTATION,
+                Posture: planar_clik.POSTURE}.get(type(task))  # fmt: skip
         arm = task.robot
         if kind is None or not isinstance(arm, PlanarArm) or arm.n != n:
             return None
@@ -88,8 +89,8 @@ def _fused_parameters(case: Case, layout: _Layout, N: int) -> tuple[np.ndarray, 
 
 
 def _python_step(case: Case, layout: _Layout, N: int) -> Callable[..., bool]:
-    """The task evaluation of :func:`hqp_compare.compiled.clik_step` through the robot and the
-    tasks' own methods: ``q_i = q_{i-1} (+) T u`` by ``robot.integrate``, one
+    """The task evaluation of :func:`~hqp_compare.kernels.planar_clik.clik_step` through the
+    robot and the tasks' own methods: ``q_i = q_{i-1} (+) T u`` by ``robot.integrate``, one
     :class:`~hqp_compare.robots.Configuration` per step, ``Task.error`` and ``Task.jacobian``
     on it (any robot and task, and the numpy backend)."""
     dt, robot = case.dt, case.robot
@@ -141,11 +142,11 @@ def simulate(
     (error rates, task-velocity norms, direction errors) are computed afterwards, vectorised,
     from the recorded errors, velocities and ``J_k qdot``. With the numba backend and built-in
     tasks the task evaluation of step ``i`` and the bookkeeping and Euler update of step ``i -
-    1`` are one compiled call (:func:`hqp_compare.compiled.clik_step`); other tasks go through
-    their ``error``/``jacobian`` methods. ``total_time`` holds the intervals between consecutive
-    step ends, so each step's integration is counted in the next step's interval. BLAS runs on
-    :data:`BLAS_THREADS` threads (oversubscribed BLAS threads on tiny matrices cost 10-100x when
-    worker processes share the cores).
+    1`` are one compiled call (:func:`~hqp_compare.kernels.planar_clik.clik_step`); other tasks
+    go through their ``error``/``jacobian`` methods. ``total_time`` holds the intervals between
+    consecutive step ends, so each step's integration is counted in the next step's interval.
+    BLAS runs on :data:`BLAS_THREADS` threads (oversubscribed BLAS threads on tiny matrices cost
+    10-100x when worker processes share the cores).
 
     ``on_step(i)``, when given, is called before each step's solve (a worker's heartbeat).
 
@@ -176,9 +177,9 @@ def simulate(
     names = tuple("+".join(tasks[k].name for k in ks) for ks in levels)
     level_gains = [{tasks[k].gain for k in ks} for ks in levels]
     gains = tuple(g.pop() for g in level_gains) if all(len(g) == 1 for g in level_gains) else None
-    fused = _fused_parameters(case, lay, N) if compiled.get_backend() == "numba" else None
+    fused = _fused_parameters(case, lay, N) if backend.get_backend() == "numba" else None
     if fused is not None:
-        advance, (fpar, ipar) = compiled.clik_step, fused
+        advance, (fpar, ipar) = planar_clik.clik_step, fused
     else:
         advance, fpar, ipar = _python_step(case, lay, N), None, None
     lower = np.ascontiguousarray(case.lower, dtype=float)

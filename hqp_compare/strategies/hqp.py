@@ -31,10 +31,11 @@ Robustness and speed:
   once ``Z`` has no column left every remaining level is skipped (no solver call);
 - rows of ``Z`` that are numerically zero (joints the levels above determine) are dropped from
   a level's constraints (except for daqp, which never activates them);
-- the backend (:mod:`.qp_backends`) returns the unconstrained minimiser when it is feasible, solves
-  one-variable levels in closed form, and otherwise calls the solver -- warm-started from the same
-  level's previous step if ``warm_start`` -- and refines its answer to a KKT-certified optimum
-  (:func:`~.qp_backends.polish`), so every backend meets the exact cascade to ~1e-9;
+- the QP backend (:mod:`hqp_compare.qp`) returns the unconstrained minimiser when it is feasible,
+  solves one-variable levels in closed form, and otherwise calls the solver -- warm-started from
+  the same level's previous step if ``warm_start`` -- and refines its answer to a KKT-certified
+  optimum (:func:`~hqp_compare.qp.polish.polish`), so every backend meets the exact cascade to
+  ~1e-9;
 - the per-level linear algebra (:func:`level_setup`, :func:`level_update`) and daqp's certificate
   are compiled by numba when it is installed (``backend``): the same source runs as numpy code
   otherwise. With the daqp backend this halves the step time (about 90 us on the paper case).
@@ -52,19 +53,15 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from ..kernels.backend import jit
+from ..kernels.tolerances import RANK_TOL
 from ..problem import StepProblem, StepResult
-from .qp_backends import (
-    QPStrategy,
-    check_positive,
-    free_joints,
-    interval_minimiser,
-    interval_minimiser_compiled,
-    jit_kernel,
-)
-from .registry import StrategyError, register_strategy
+from ..qp.one_variable import interval_minimiser
+from .fixed_joints import free_joints
+from .parameters import check_flag, check_positive
+from .qp_strategy import QPStrategy
+from .registry import register_strategy
 
-#: Relative singular-value threshold for the rank of a level (see :func:`level_setup`).
-RANK_TOL = 1e-10
 #: Rows of ``Z`` with a norm below this are dropped from a level's constraints.
 ZERO_ROW_TOL = 1e-10
 
@@ -87,7 +84,7 @@ class HQP(QPStrategy):
         piqp, highs, scs); default ``"daqp"``, the fastest here (dual active set, exact
         multipliers, so its answers are certified without re-solving).
     solver_options
-        Solver settings merged over :data:`~.qp_backends.DEFAULT_SOLVER_OPTIONS`.
+        Solver settings merged over :data:`~hqp_compare.qp.solvers.DEFAULT_SOLVER_OPTIONS`.
     warm_start
         Keep one solver object per level between steps and warm-start it (daqp, proxqp, osqp).
         False solves every level from scratch; the results agree to the solver tolerance.
@@ -96,11 +93,12 @@ class HQP(QPStrategy):
     min_norm
         Add the final level that picks the minimum-norm ``x`` among the optima (default True).
     rank_tol
-        Relative singular-value threshold deciding the rank of each level (default 1e-10).
+        Relative singular-value threshold deciding the rank of each level (default
+        :data:`~hqp_compare.kernels.tolerances.RANK_TOL`, 1e-10).
     backend
         ``"numba"`` or ``"numpy"`` for the per-level linear algebra around the solver calls
         (:func:`level_setup`, :func:`level_update`; same source, compiled or not); ``None``
-        (default): the module default of :mod:`hqp_compare.compiled`.
+        (default): the module default of :mod:`hqp_compare.kernels.backend`.
     """
 
     name = "hqp"
@@ -118,9 +116,7 @@ class HQP(QPStrategy):
         backend: str | None = None,
     ) -> None:
         super().__init__(solver, solver_options, warm_start, regularization, backend)
-        if not isinstance(min_norm, bool):
-            raise StrategyError(f"min_norm must be True or False, got {min_norm!r}")
-        self.min_norm = min_norm
+        self.min_norm = check_flag("min_norm", min_norm)
         self.rank_tol = check_positive("rank_tol", rank_tol)
 
     def params(self) -> dict[str, object]:
@@ -166,9 +162,11 @@ class HQP(QPStrategy):
         n = problem.n
         eps, rank_tol = self.regularization, self.rank_tol
         if self.use_kernels():
-            setup, update, one_variable = _SETUP, _UPDATE, interval_minimiser_compiled
+            setup, update = level_setup.compiled, level_update.compiled
+            one_variable = interval_minimiser.compiled
         else:
-            setup, update, one_variable = level_setup, level_update, interval_minimiser
+            setup, update = level_setup.py_func, level_update.py_func
+            one_variable = interval_minimiser.py_func
         keep_zero_rows = self.qp.tolerates_zero_rows
         x = np.minimum(np.maximum(0.0, lo), hi)
         bound_scale = 2.0 * max(float(-lo.min()), float(hi.max()), float(hi.max() - lo.min()))
@@ -216,14 +214,24 @@ class HQP(QPStrategy):
         return StepResult(qdot=x)
 
 
-def level_setup(J, v, x, Z, identity, lo, hi, eps, rank_tol):
+@jit
+def level_setup(
+    J: np.ndarray,
+    v: np.ndarray,
+    x: np.ndarray,
+    Z: np.ndarray,
+    identity: bool,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    eps: float,
+    rank_tol: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int, np.ndarray, np.ndarray]:
     """The QP of one level in ``z`` (``x = x_{k-1} + Z z``), and what the next level needs.
 
     Returns ``A = J Z``, ``P = A'A + eps I``, ``q = A'(J x - v)``, the right singular vectors
     ``Vt`` of ``A`` (full, ``(d, d)``), its rank ``r = #{s_i > rank_tol max(1, s_1)}``, and
-    ``lb = lo - x``, ``ub = hi - x``. ``identity`` says ``Z = I`` (``A = J``). Written in the
-    numba-compatible subset of numpy: the same function is the numpy backend and, compiled, the
-    numba one.
+    ``lb = lo - x``, ``ub = hi - x``. ``identity`` says ``Z = I`` (``A = J``). A kernel: its
+    ``py_func`` is the numpy backend and, compiled, the numba one.
     """
     A = J.copy() if identity else J @ Z
     Jx_v = J @ x - v
@@ -242,7 +250,18 @@ def level_setup(J, v, x, Z, identity, lo, hi, eps, rank_tol):
     return A, P, q, Vt, r, lo - x, hi - x
 
 
-def level_update(x, z, Z, identity, Vt, r, lo, hi, next_basis):
+@jit
+def level_update(
+    x: np.ndarray,
+    z: np.ndarray,
+    Z: np.ndarray,
+    identity: bool,
+    Vt: np.ndarray,
+    r: int,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    next_basis: bool,
+) -> tuple[np.ndarray, np.ndarray]:
     """``x_k = clip(x + Z z, lo, hi)`` and, if ``next_basis``, ``Z_k = Z Vt[r:]'`` (else ``Z``).
 
     Numba-compatible, like :func:`level_setup`.
@@ -253,7 +272,3 @@ def level_update(x, z, Z, identity, Vt, r, lo, hi, next_basis):
         return x_new, Z
     W = np.ascontiguousarray(Vt[r:].T)
     return x_new, (W if identity else Z @ W)
-
-
-_SETUP = jit_kernel(level_setup)
-_UPDATE = jit_kernel(level_update)

@@ -45,15 +45,20 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Mapping
+from typing import TYPE_CHECKING
 
-import cvxpy as cp
 import numpy as np
 
 from ..problem import StepProblem, StepResult
+from ..qp.tolerances import ACTIVE_TOLS
 from .base import Strategy
+from .fixed_joints import free_joints
 from .hqp import level_label
-from .qp_backends import check_positive, free_joints
+from .parameters import check_flag, check_positive, check_settings
 from .registry import StrategyError, register_strategy
+
+if TYPE_CHECKING:
+    import cvxpy as cp
 
 FORMULATIONS = ("band", "residual")
 
@@ -66,6 +71,7 @@ DEFAULT_CVXPY_OPTIONS: dict[str, dict[str, object]] = {
 
 def conic_solvers() -> list[str]:
     """Installed cvxpy solvers that handle second-order cones (usable by ``hqp-cvxpy``)."""
+    import cvxpy as cp  # slow to import (~1 s): on first use
     from cvxpy.reductions.solvers import defines
 
     installed = set(cp.installed_solvers())
@@ -80,6 +86,8 @@ class _Cascade:
     """The parametrised cvxpy problems of one shape: one per level, plus the min-norm level."""
 
     def __init__(self, n: int, rows: tuple[int, ...], fixed: np.ndarray, formulation: str) -> None:
+        import cvxpy as cp
+
         self.x = x = cp.Variable(n)
         self.lo = cp.Parameter(n)
         self.hi = cp.Parameter(n)
@@ -112,8 +120,6 @@ class _Cascade:
         self.min_norm = cp.Problem(cp.Minimize(cp.norm2(x)), box + every)
 
 
-#: Relative distances to a bound tried, in order, to guess the active set of an answer.
-ACTIVE_TOLS = (1e-9, 1e-7, 1e-5, 1e-3)
 #: Factors on ``tolerance`` tried in turn for the constraints holding the levels above.
 WIDEN = (1.0, 1e2, 1e4)
 
@@ -291,15 +297,12 @@ class HQPCvxpy(Strategy):
             raise StrategyError(
                 f"formulation must be one of {', '.join(FORMULATIONS)}, got {formulation!r}"
             )
-        if not isinstance(min_norm, bool):
-            raise StrategyError(f"min_norm must be True or False, got {min_norm!r}")
-        if solver_options is not None and not isinstance(solver_options, Mapping):
-            raise StrategyError(f"solver_options must be a mapping, got {solver_options!r}")
+        check_flag("min_norm", min_norm)
+        self._solver_options = check_settings("solver_options", solver_options)
         self.solver = solver
         self.formulation = formulation
         self.tolerance = check_positive("tolerance", tolerance)
         self.min_norm = min_norm
-        self._solver_options = dict(solver_options or {})
         self.options = {**DEFAULT_CVXPY_OPTIONS.get(solver, {}), **self._solver_options}
         self._cache: dict[tuple, _Cascade] = {}
 
@@ -393,6 +396,8 @@ class HQPCvxpy(Strategy):
         (clipped to the box; recorded as uncertified in ``last_certified``). Anything else is a
         failure, described by the returned string.
         """
+        import cvxpy as cp
+
         fallback, failure = None, ""
         for widen in WIDEN:
             for j in range(k):
