@@ -1,5 +1,11 @@
-"""The compiled step of the CLIK simulator on a planar arm: task evaluation (the forward
-kinematics shared by every task) and per-step bookkeeping."""
+"""The planar arm's kinematics, the one implementation: link vectors, the position of a link's
+end and its Jacobian (used by :class:`~hqp_compare.robots.PlanarArm` and by the simulator's
+compiled step), and the compiled CLIK step itself (task evaluation and per-step bookkeeping).
+
+With ``phi_i = q_1 + ... + q_i``: link vectors ``(lc_i, ls_i) = l_i (cos phi_i, sin phi_i)``;
+the end of link ``L`` is ``p_L = sum_{i <= L} (lc_i, ls_i)`` and column ``j`` of its Jacobian
+``sum_{j <= i <= L} (-ls_i, lc_i)`` (zero for ``j > L``).
+"""
 
 from __future__ import annotations
 
@@ -11,6 +17,44 @@ from .backend import jit
 
 #: Task kinds (``ipar[4 : 4 + p]``) of :func:`clik_step`.
 POSITION, ORIENTATION, POSTURE = 0, 1, 2
+
+
+@jit
+def link_vectors(q: np.ndarray, ell: np.ndarray, lc: np.ndarray, ls: np.ndarray) -> None:
+    """``lc, ls`` (out, ``(n,)``): the link vectors of an arm of lengths ``ell`` at ``q``."""
+    phi = 0.0
+    for j in range(ell.size):
+        phi += q[j]
+        lc[j] = ell[j] * math.cos(phi)
+        ls[j] = ell[j] * math.sin(phi)
+
+
+@jit
+def link_end(lc: np.ndarray, ls: np.ndarray, L: int, out: np.ndarray) -> None:
+    """``out`` (``(2,)``): the position of the end of link ``L`` (1-based)."""
+    x = 0.0
+    y = 0.0
+    for j in range(L):
+        x += lc[j]
+        y += ls[j]
+    out[0] = x
+    out[1] = y
+
+
+@jit
+def link_end_jacobian(lc: np.ndarray, ls: np.ndarray, L: int, J: np.ndarray, a: int) -> None:
+    """Rows ``a, a + 1`` of ``J`` (``(M, n)``): the Jacobian of the end of link ``L``."""
+    sx = 0.0
+    sy = 0.0
+    for j in range(lc.size - 1, -1, -1):
+        if j < L:
+            sx += ls[j]
+            sy += lc[j]
+            J[a, j] = -sx
+            J[a + 1, j] = sy
+        else:
+            J[a, j] = 0.0
+            J[a + 1, j] = 0.0
 
 
 @jit
@@ -60,35 +104,18 @@ def clik_step(
     t = i * dt
     lc = np.empty(n)
     ls = np.empty(n)
-    phi = 0.0
-    for j in range(n):
-        phi += H[i, cq + j]
-        lc[j] = ell[j] * math.cos(phi)
-        ls[j] = ell[j] * math.sin(phi)
+    link_vectors(H[i, cq : cq + n], ell, lc, ls)
+    xy = np.empty(2)
     for k in range(p):
         a = starts[k]
         m = starts[k + 1] - a
         L = links[k]
         kind = kinds[k]
         if kind == POSITION:
-            x = 0.0
-            y = 0.0
-            for j in range(L):
-                x += lc[j]
-                y += ls[j]
-            sx = 0.0
-            sy = 0.0
-            for j in range(n - 1, -1, -1):
-                if j < L:
-                    sx += ls[j]
-                    sy += lc[j]
-                    Jnew[a, j] = -sx
-                    Jnew[a + 1, j] = sy
-                else:
-                    Jnew[a, j] = 0.0
-                    Jnew[a + 1, j] = 0.0
-            H[i, ce + a] = (target[a] + rate[a] * t) - x
-            H[i, ce + a + 1] = (target[a + 1] + rate[a + 1] * t) - y
+            link_end(lc, ls, L, xy)
+            link_end_jacobian(lc, ls, L, Jnew, a)
+            H[i, ce + a] = (target[a] + rate[a] * t) - xy[0]
+            H[i, ce + a + 1] = (target[a + 1] + rate[a + 1] * t) - xy[1]
         elif kind == ORIENTATION:
             ang = 0.0
             for j in range(L):

@@ -6,6 +6,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ..errors import RobotError
+from ..kernels import backend, planar_clik
 from .base import Configuration, Robot
 
 
@@ -84,25 +85,28 @@ class PlanarArm(Robot):
 
 
 class PlanarConfiguration(Configuration):
-    """The forward kinematics of a :class:`PlanarArm` at ``q``: ``l_i cos(phi_i)``,
-    ``l_i sin(phi_i)`` and their prefix sums, computed once and shared by every task."""
+    """The forward kinematics of a :class:`PlanarArm` at ``q``: the link vectors
+    ``l_i (cos phi_i, sin phi_i)``, computed once and shared by every task, by the kernels of
+    :mod:`hqp_compare.kernels.planar_clik` (compiled with the numba backend, their Python
+    source with the numpy one), the same code as the simulator's compiled step."""
 
-    __slots__ = ("lc", "ls", "cx", "cy")
+    __slots__ = ("lc", "ls", "_kernels")
     robot: PlanarArm
 
     def __init__(self, arm: PlanarArm, q: np.ndarray) -> None:
         q = np.asarray(q, dtype=float)
         super().__init__(arm, q)
-        phi = np.cumsum(q)
-        self.lc = arm.link_lengths * np.cos(phi)
-        self.ls = arm.link_lengths * np.sin(phi)
-        self.cx = np.cumsum(self.lc)
-        self.cy = np.cumsum(self.ls)
+        self._kernels = _planar_kernels()
+        n = arm.n
+        self.lc, self.ls = np.empty(n), np.empty(n)
+        self._kernels[0](q, arm.link_lengths, self.lc, self.ls)
 
     def point(self, link: int) -> np.ndarray:
         """Position [m] of the end of link ``link`` (1-based), shape ``(2,)``."""
         self.robot.check_link(link)
-        return np.array([self.cx[link - 1], self.cy[link - 1]])
+        out = np.empty(2)
+        self._kernels[1](self.lc, self.ls, link, out)
+        return out
 
     def point_jacobian(self, link: int) -> np.ndarray:
         """Jacobian of :meth:`point`, shape ``(2, n)``; columns beyond ``link`` are zero.
@@ -110,14 +114,19 @@ class PlanarConfiguration(Configuration):
         Column ``j <= link``: ``sum_{i=j..link} l_i [-sin(phi_i), cos(phi_i)]``.
         """
         self.robot.check_link(link)
-        J = np.zeros((2, self.robot.n))
-        # reverse cumulative sums give sum_{i >= j}
-        J[0, :link] = np.cumsum(self.ls[link - 1 :: -1])[::-1]
-        np.negative(J[0, :link], out=J[0, :link])
-        J[1, :link] = np.cumsum(self.lc[link - 1 :: -1])[::-1]
+        J = np.empty((2, self.robot.n))
+        self._kernels[2](self.lc, self.ls, link, J, 0)
         return J
 
     def angle(self, link: int) -> float:
         """Absolute angle [rad] of link ``link``: ``q_1 + ... + q_link``."""
         self.robot.check_link(link)
         return float(self.q[:link].sum())
+
+
+def _planar_kernels() -> tuple:
+    """``(link_vectors, link_end, link_end_jacobian)`` of the current backend."""
+    kernels = (planar_clik.link_vectors, planar_clik.link_end, planar_clik.link_end_jacobian)
+    if backend.get_backend() == "numba":
+        return tuple(k.compiled for k in kernels)
+    return tuple(k.py_func for k in kernels)
