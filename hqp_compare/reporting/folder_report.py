@@ -15,6 +15,7 @@ from ..schema import RUN_SCHEMA, TASK_SCHEMA, read_table
 from ..storage import ResultStore, atomic_write
 from .figures import plot_paper_figures
 from .markdown import write_run_report
+from .robot_figures import plot_robot_runs
 from .suite_report import write_suite_report
 
 
@@ -78,6 +79,10 @@ def write_results(
             first = tasks[tasks["strategy"] == tasks["strategy"].iloc[0]]
             names = first.sort_values("priority")["task"].tolist()
             paths = plot_paper_figures(frame, names, out / "figures")
+            stick = plot_robot_runs(
+                frame, scenario.get("case") or {}, out / "figures" / "robot.png"
+            )
+            paths = ([stick] if stick is not None else []) + paths
             written = [str(p.relative_to(out)) for p in paths]
         write_run_report(out, tasks, runs, manifest, written)
         return FolderReport(tasks, runs, None, broken)

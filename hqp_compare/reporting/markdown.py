@@ -40,6 +40,39 @@ def header_lines(
     ]
 
 
+def _case_lines(case: dict) -> list[str]:
+    """The robot and the limits used for each of its coordinates (URDF robots, single cases)."""
+    robot = case.get("robot") or {}
+    if "nq" not in robot:
+        return []
+    lines = [
+        "## Robot",
+        "",
+        f"- {robot.get('name')}: nq = {robot.get('nq')}, nv = {robot.get('nv')}, "
+        f"free flyer: {robot.get('free_flyer')}; URDF sha256 {robot.get('urdf_sha256')}; "
+        f"pinocchio {robot.get('pinocchio')}, example-robot-data "
+        f"{robot.get('example_robot_data')}",
+        "",
+    ]
+    limits = case.get("limits") or {}
+    rows = limits.get("velocity") or []
+    if rows:
+        table = pd.DataFrame(rows).rename(columns={"name": "coordinate"})
+        table = table.fillna({"note": ""}).astype({"limit": object}).fillna({"limit": "inf"})
+        scale = limits.get("velocity_scale", 1)
+        gain = limits.get("position_gain")
+        position = (
+            f"folded into each step's box (gain {gain:g})" if limits.get("position") else "off"
+        )
+        lines += [
+            f"## Velocity limits used (scale x{scale:g}; position limits {position})",
+            "",
+            markdown_table(table),
+            "",
+        ]
+    return lines
+
+
 def write_run_report(
     out: Path, tasks: pd.DataFrame, runs: pd.DataFrame, manifest: dict, figures: list[str]
 ) -> Path:
@@ -57,6 +90,7 @@ def write_run_report(
         markdown_table(runs),
         "",
     ]
+    lines += _case_lines(scenario.get("case") or {})
     if figures:
         lines += ["## Figures", ""] + [f"![{Path(f).stem}]({f})" for f in figures] + [""]
     path = out / "report.md"

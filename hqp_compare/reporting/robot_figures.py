@@ -11,6 +11,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 from matplotlib.figure import Figure
 
 from ..storage import atomic_write
@@ -57,3 +58,23 @@ def plot_stick_figures(
     fig.tight_layout()
     atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=100, format="png"))
     return path
+
+
+def plot_robot_runs(traces: pd.DataFrame, case: Mapping[str, object], path: Path) -> Path | None:
+    """The stick figures of a URDF robot's case from its traces (``q_1..q_nq`` columns) and its
+    record in the manifest (robot spec, targets); None for a robot without a skeleton."""
+    spec = (case.get("robot") or {}).get("spec") or {}  # type: ignore[union-attr]
+    if "model" not in spec and "urdf" not in spec:
+        return None
+    from ..robots import robot_from_spec
+
+    robot = robot_from_spec(spec)
+    columns = [f"q_{j + 1}" for j in range(robot.nq)]
+    runs = {s: g.sort_values("step") for s, g in traces.groupby("strategy", sort=False)}
+    first = next(iter(runs.values()))
+    frames = list(dict.fromkeys(case.get("frames") or []))  # type: ignore[call-overload]
+    start, parents = robot.skeleton(first[columns].to_numpy()[0], frames)
+    ends = {s: robot.skeleton(g[columns].to_numpy()[-1], frames)[0] for s, g in runs.items()}
+    targets = np.asarray(case.get("targets") or [], dtype=float).reshape(-1, 3)
+    title = f"{robot.name}: start (grey) and end (blue) of each run; targets x"
+    return plot_stick_figures(start, ends, parents, targets, path, title)

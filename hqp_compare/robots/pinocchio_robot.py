@@ -17,7 +17,7 @@ Importing this module imports pinocchio; :mod:`hqp_compare.robots` imports it la
 from __future__ import annotations
 
 import difflib
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -258,6 +258,22 @@ class PinocchioRobot(Robot):
             "references": sorted(self.references),
             "default_reference": self.default_reference,
         }
+
+    def skeleton(self, q: np.ndarray, frames: Sequence[str] = ()) -> tuple[np.ndarray, list[int]]:
+        """World positions [m] of the joint frames' origins at ``q`` and of the named
+        ``frames``, ``(J, 3)``, and each point's parent index in that array (``-1`` for the
+        root; a frame hangs from its joint): a stick figure of the kinematic tree (the world
+        "universe" joint left out)."""
+        model, data = self.model, self.model.createData()
+        pin.forwardKinematics(model, data, np.asarray(q, dtype=float))
+        pin.updateFramePlacements(model, data)
+        points = [data.oMi[j].translation for j in range(1, model.njoints)]
+        parents = [int(model.parents[j]) - 1 for j in range(1, model.njoints)]
+        for name in frames:
+            frame = model.frames[self.frame_id(name)]
+            points.append(data.oMf[self.frame_id(name)].translation)
+            parents.append(int(frame.parentJoint) - 1)
+        return np.array(points), parents
 
     def __repr__(self) -> str:
         return f"PinocchioRobot({self.name!r}, nq={self.nq}, nv={self.nv})"

@@ -199,6 +199,23 @@ def parse_case(root: Section, name: str, dt: float, horizon: float, tol: float,
                 limits=limits.record)  # fmt: skip
 
 
+def case_record(case: Case) -> dict[str, object]:
+    """What a single-case report shows of its case: the robot (its spec, to rebuild it, and
+    its description), the limits used per coordinate, and the frame targets [m] at t = 0."""
+    robot = case.robot
+    describe = getattr(robot, "describe", None)
+    targets = [
+        t.target[:3].tolist() for t in case.tasks if t.kind in ("frame_position", "frame_pose")
+    ]
+    return {
+        "robot": {"spec": robot.spec(), **(describe() if describe else {})},
+        "q0": case.q0.tolist(),
+        "limits": case.limits,
+        "targets": targets,
+        "frames": [t.frame for t in case.tasks if hasattr(t, "frame")],
+    }
+
+
 def scenario_summary(scenario: Scenario) -> dict[str, object]:
     """JSON-ready description of a scenario for manifests."""
     return json.loads(
@@ -211,6 +228,7 @@ def scenario_summary(scenario: Scenario) -> dict[str, object]:
                 "settings": scenario.settings,
                 "strategies": [vars(s) for s in scenario.strategies],
                 "cases": len(scenario.cases),
+                **({"case": case_record(scenario.cases[0])} if len(scenario.cases) == 1 else {}),
             },
             default=str,
         )
