@@ -25,6 +25,8 @@ def build_parser() -> argparse.ArgumentParser:
         prog="hqp-compare",
         description="Compare prioritized IK strategies under joint-velocity limits.",
     )
+    parser.add_argument("--debug", action="store_true",
+                        help="show the full traceback of an unexpected error")  # fmt: skip
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for name in COMMANDS:
         importlib.import_module(f"{__name__}.{name}").add_parser(sub)
@@ -38,10 +40,22 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return int(args.func(args) or 0)
     except (HqpCompareError, FileNotFoundError) as exc:
-        print(f"hqp-compare {args.command}: error: {exc}", file=sys.stderr)
+        print(f"hqp-compare {args.command}: error: {_one_line(exc)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(
             f"hqp-compare {args.command}: interrupted; finished results are kept", file=sys.stderr
         )
         return 130
+    except Exception as exc:  # a bug, not a user's mistake: one line, the traceback on demand
+        if args.debug:
+            raise
+        print(f"hqp-compare {args.command}: internal error: {type(exc).__name__}: "
+              f"{_one_line(exc)} (run with --debug for the traceback)",
+              file=sys.stderr)  # fmt: skip
+        return 1
+
+
+def _one_line(exc: BaseException) -> str:
+    """The message of ``exc`` on one line."""
+    return " ".join(str(exc).split()) or type(exc).__name__

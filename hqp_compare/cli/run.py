@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import argparse
 import json
-import shlex
+import re
 import sys
+from collections.abc import Iterable
 from pathlib import Path
 
 import pandas as pd
@@ -60,23 +61,53 @@ def add_parser(sub) -> None:
     p.set_defaults(func=run)
 
 
-def parse_strategy_arg(text: str):
-    """``"SPEC k=v k=v"`` to a :class:`StrategySpec` (values parsed as JSON where they can be)."""
+def parse_strategy_arg(text: str, taken: Iterable[str] = ()):
+    """``"SPEC k=v k=v"`` to a :class:`StrategySpec`. A value is read as JSON where it is JSON
+    (``solver_options={"eps_abs": 1e-9}``, quotes and spaces inside kept), else as one word
+    (quotes allowed). The label is the spec, or ``SPEC[k=v,...]`` when a strategy of the
+    scenario (``taken``) already has that label."""
     from ..scenario import StrategySpec
 
-    words = shlex.split(text)
-    if not words:
+    name, _, rest = text.strip().partition(" ")
+    if not name:
         raise CLIError("--strategy needs a name or spec")
     params: dict[str, object] = {}
-    for word in words[1:]:
-        key, sep, raw = word.partition("=")
-        if not sep or not key:
+    decoder = json.JSONDecoder()
+    i, rest = 0, rest.strip()
+    while i < len(rest):
+        match = re.match(r"([A-Za-z_][A-Za-z0-9_]*)=", rest[i:])
+        if match is None:
+            word = rest[i:].split(None, 1)[0]
             raise CLIError(f"--strategy {text!r}: parameter {word!r} must look like key=value")
+        key, i = match.group(1), i + match.end()
         try:
-            params[key] = json.loads(raw)
+            value, end = decoder.raw_decode(rest, i)
+            if end < len(rest) and not rest[end].isspace():
+                raise json.JSONDecodeError("not a whole value", rest, end)
         except json.JSONDecodeError:
-            params[key] = raw
-    return StrategySpec(label=words[0], name=words[0], params=params)
+            value, end = _word(rest, i, text)
+        params[key] = value
+        i = end
+        while i < len(rest) and rest[i].isspace():
+            i += 1
+    label = name
+    if label in set(taken) and params:
+        shown = (f"{k}={v if isinstance(v, str) else json.dumps(v)}" for k, v in params.items())
+        label = f"{name}[{','.join(shown)}]"
+    return StrategySpec(label=label, name=name, params=params)
+
+
+def _word(text: str, start: int, whole: str) -> tuple[str, int]:
+    """A plain or quoted word of ``text`` from ``start``: ``(word, end)``."""
+    if start < len(text) and text[start] in "'\"":
+        end = text.find(text[start], start + 1)
+        if end < 0:
+            raise CLIError(f"--strategy {whole!r}: unbalanced quote {text[start]} in a value")
+        return text[start + 1 : end], end + 1
+    end = start
+    while end < len(text) and not text[end].isspace():
+        end += 1
+    return text[start:end], end
 
 
 def run(args: argparse.Namespace) -> int:
@@ -92,12 +123,15 @@ def run(args: argparse.Namespace) -> int:
         if value is not None and not value > 0:
             raise CLIError(f"{flag} must be a positive number of seconds, got {value}")
     scenario = load_scenario(args.scenario, cases=args.cases, seed=args.seed)
-    added = [parse_strategy_arg(text) for text in args.strategy]
-    for spec in added:
+    added = []
+    for text in args.strategy:
+        spec = parse_strategy_arg(text, taken=[s.label for s in scenario.strategies])
         if spec.label in {s.label for s in scenario.strategies}:
-            raise CLIError(f"--strategy {spec.label!r} is already in {args.scenario.name}")
+            raise CLIError(f"--strategy {spec.label!r} is already in {args.scenario.name}: "
+                           "give it parameters or leave it out")  # fmt: skip
         spec.build()  # fail now, with the registry's message, not in a worker
         scenario.strategies.append(spec)
+        added.append(spec)
     selected = args.strategies.split(",") if args.strategies else None
     if selected is not None:  # strategies added with --strategy always run
         selected += [spec.label for spec in added]
