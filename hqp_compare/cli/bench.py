@@ -36,7 +36,7 @@ def run(args: argparse.Namespace) -> int:
     from ..reporting.manifest import machine, package_versions
     from ..scenario import load_scenario
     from ..storage import atomic_write, atomic_write_text, writable_folder
-    from ..strategies import available_strategies
+    from ..strategies import available_strategies, get_strategy
 
     if args.steps < 10 or args.warmup < 0:
         raise CLIError("--steps must be >= 10 and --warmup >= 0")
@@ -48,6 +48,8 @@ def run(args: argparse.Namespace) -> int:
         raise CLIError("--sizes: every arm needs at least 3 joints (4 tasks)")
     names = (args.strategies.split(",") if args.strategies
              else [s for s in available_strategies() if s not in ORACLES])  # fmt: skip
+    for name in names:  # unknown names fail now, not after the other timings
+        get_strategy(name)
     paper = load_scenario(args.scenario).cases[0]
     if args.out:
         writable_folder(args.out)  # before the timings, not after

@@ -1,0 +1,199 @@
+"""The catalogue of a user's mistakes: each is one line on stderr naming the problem, exit code
+2 (a failed run is 1, an interrupt 130), and never a traceback."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+import pytest
+from conftest import PAPER, ROOT
+
+from hqp_compare.cli import main
+
+RANDOM = ROOT / "scenarios" / "random.toml"
+PANDA = ROOT / "scenarios" / "panda.toml"
+
+
+def edited(source: Path, old: str, new: str) -> Callable[[Path], list[str]]:
+    """A scenario copied with ``old`` replaced by ``new``, run into a fresh folder."""
+
+    def make(tmp: Path) -> list[str]:
+        text = source.read_text()
+        assert old in text, old
+        path = tmp / source.name
+        path.write_text(text.replace(old, new, 1))
+        return ["run", str(path), "--out", str(tmp / "out"), "--no-progress"]
+
+    return make
+
+
+def run_args(*extra: str, scenario: Path = PAPER) -> Callable[[Path], list[str]]:
+    return lambda tmp: ["run", str(scenario), "--out", str(tmp / "out"), "--no-progress", *extra]
+
+
+def written(content: bytes) -> Callable[[Path], list[str]]:
+    def make(tmp: Path) -> list[str]:
+        path = tmp / "s.toml"
+        path.write_bytes(content)
+        return ["run", str(path), "--out", str(tmp / "out")]
+
+    return make
+
+
+def with_folder(setup: Callable[[Path], Path], *verb: str) -> Callable[[Path], list[str]]:
+    def make(tmp: Path) -> list[str]:
+        return [verb[0], str(setup(tmp)), *verb[1:]]
+
+    return make
+
+
+def out_file(tmp: Path) -> list[str]:
+    (tmp / "f").write_text("x")
+    return ["run", str(PAPER), "--out", str(tmp / "f")]
+
+
+def out_under_file(tmp: Path) -> list[str]:
+    (tmp / "f").write_text("x")
+    return ["run", str(PAPER), "--out", str(tmp / "f" / "sub")]
+
+
+def broken_manifest(tmp: Path) -> list[str]:
+    (tmp / "out").mkdir()
+    (tmp / "out" / "manifest.json").write_text("{broken")
+    return ["run", str(PAPER), "--out", str(tmp / "out"), "--no-progress"]
+
+
+def foreign_manifest(tmp: Path) -> list[str]:
+    (tmp / "out").mkdir()
+    (tmp / "out" / "manifest.json").write_text('{"scenario": {"sha256": "x", "cases": 1}}')
+    return ["run", str(PAPER), "--out", str(tmp / "out"), "--no-progress"]
+
+
+def empty_folder(tmp: Path) -> Path:
+    (tmp / "empty").mkdir()
+    return tmp / "empty"
+
+
+def a_file(tmp: Path) -> Path:
+    (tmp / "file").write_text("x")
+    return tmp / "file"
+
+
+CATALOGUE = {
+    # scenario files
+    "missing file": (run_args(scenario=Path("no/such.toml")), "no such scenario file"),
+    "directory as scenario": (lambda tmp: ["run", str(tmp), "--out", str(tmp / "o")],
+                              "is not a file"),
+    "device as scenario": (lambda tmp: ["run", "/dev/null", "--out", str(tmp / "o")],
+                           "is not a file"),
+    "empty file": (written(b""), "is empty"),
+    "not utf-8": (written(b"name = \"\xff\xfe\"\n"), "is not UTF-8"),
+    "not toml": (written(b"[simulation\n"), "not valid TOML"),
+    "unknown section": (edited(PAPER, "[robot]", "[robots]"), "unknown key(s) ['robots']"),
+    "missing simulation": (edited(PAPER, "[simulation]", "[simulations]"), "unknown key"),
+    "negative dt": (edited(PAPER, "dt = 0.001", "dt = -0.001"), "[simulation].dt: must be > 0"),
+    "horizon below dt": (edited(PAPER, "horizon = 1.5", "horizon = 0.0001"), "at least one step"),
+    "too many steps": (edited(PAPER, "horizon = 1.5", "horizon = 1e6"), "above the cap"),
+    "string where a number goes": (edited(PAPER, "gain = 50.0", 'gain = "fast"'),
+                                   "must be a number"),
+    "nan target": (edited(PAPER, "target = [3.0, 2.0]", "target = [nan, 2.0]"), "must be finite"),
+    "wrong target size": (edited(PAPER, "target = [3.0, 2.0]", "target = [3.0]"), "2 values"),
+    "unknown task kind": (edited(PAPER, 'kind = "orientation"', 'kind = "wrist"'),
+                          "must be one of"),
+    "link out of range": (edited(PAPER, "link = 2", "link = 9"), "must be in 1..6"),
+    "duplicate task name": (edited(PAPER, 'name = "b: EE orientation"',
+                                   'name = "a: EE position"'), "duplicate task name"),
+    "positive lower limit": (edited(PAPER, "lower = -10.0", "lower = 1.0"), "must be negative"),
+    "limits of the wrong size": (edited(PAPER, "upper = 10.0", "upper = [1.0, 2.0]"),
+                                 "must have 6 values"),
+    "unknown strategy": (edited(PAPER, 'name = "clip"', 'name = "clipp"'), "clipp"),
+    "unknown solver": (edited(PAPER, 'name = "weighted"',
+                              'name = "weighted"\nparams = { solver = "nosolver" }'), "nosolver"),
+    "bad strategy parameter": (edited(PAPER, 'name = "alpha"',
+                                      'name = "alpha"\nparams = { damping = -1 }'), "damping"),
+    "unknown strategy parameter": (edited(PAPER, 'name = "alpha"',
+                                          'name = "alpha"\nparams = { dampling = 1 }'),
+                                   "dampling"),
+    "duplicate strategy label": (edited(PAPER, 'name = "clip"', 'name = "alpha"'),
+                                 "duplicate strategy labels"),
+    "missing plugin file": (edited(PAPER, 'name = "clip"', 'name = "nope.py:Nope"'), "nope.py"),
+    "cases on a case file": (run_args("--cases", "3"), "apply to random suites only"),
+    # random suites
+    "unknown random key": (edited(RANDOM, "shuffle = false", "shufle = false"), "shufle"),
+    "unknown pool kind": (edited(RANDOM, '"point_position"]', '"elbow"]'), "'elbow'"),
+    "more levels than the pool": (edited(RANDOM, "levels = [1, 3]", "levels = [1, 5]"),
+                                  "exceeds the 3 kind(s)"),
+    "share above one": (edited(RANDOM, "conflicting = 0.3", "conflicting = 3"),
+                        "must be a share in [0, 1]"),
+    "zero cases": (run_args("--cases", "0", scenario=RANDOM), "--cases must be an integer >= 1"),
+    "negative seed": (run_args("--seed", "-1", scenario=RANDOM), "--seed must be an integer"),
+    "unknown case": (run_args("--case", "r9999", "--cases", "3", scenario=RANDOM),
+                     "are not in this scenario"),
+    # robots
+    "unknown robot model": (edited(PANDA, 'model = "panda"', 'model = "pandaa"'), "pandaa"),
+    "unknown frame": (edited(PANDA, 'frame = "panda_link4"', 'frame = "panda_link44"'),
+                      "no frame 'panda_link44'"),
+    "unknown joint in q0": (edited(PANDA, "panda_joint7 = 0.8", "panda_joint8 = 0.8"),
+                            "no joint 'panda_joint8'"),
+    "unknown locked joint": (edited(PANDA, '"panda_finger_joint2"]', '"panda_fingr"]'),
+                             "panda_fingr"),
+    "velocity of an unknown joint": (edited(PANDA, "velocity_scale = 0.3",
+                                            "velocity = { panda_joint9 = 1.0 }"), "panda_joint9"),
+    "position not a flag": (edited(PANDA, "position = true", "position = 1"),
+                            "must be true or false"),
+    "pose target not a table": (edited(PANDA, "offset = { position = [0.15, -0.2, -0.15], "
+                                              "rpy = [0.3, -0.2, 0.4] }",
+                                       "target = [1.0, 2.0]"), "must be a table"),
+    # command line
+    "jobs zero": (run_args("--jobs", "0"), "--jobs must be >= 1"),
+    "negative timeout": (run_args("--run-timeout", "-1"), "--run-timeout must be a positive"),
+    "unbalanced quote in --strategy": (run_args("--strategy", 'hqp solver="osqp'),
+                                       "unbalanced quote"),
+    "parameter without value": (run_args("--strategy", "hqp solver"), "must look like key=value"),
+    "unknown --strategy": (run_args("--strategy", "nosuch"), "nosuch"),
+    "--strategy already in the file": (run_args("--strategy", "alpha"), "already in paper.toml"),
+    "unknown --strategies label": (run_args("--strategies", "alpha,nosuch"), "['nosuch']"),
+    "--out is a file": (out_file, "is a file, not a folder"),
+    "--out under a file": (out_under_file, "which is a file"),
+    "broken manifest": (broken_manifest, "manifest.json is broken"),
+    "folder of another scenario": (foreign_manifest, "holds results of another scenario"),
+    "report of a missing folder": (lambda tmp: ["report", str(tmp / "nope")],
+                                   "no such results folder"),
+    "report of a file": (with_folder(a_file, "report"), "is not a folder"),
+    "report of a folder never run": (with_folder(empty_folder, "report"), "has no manifest.json"),
+    "verify negative seed": (lambda tmp: ["verify", "--seed", "-1"], "--seed must be"),
+    "verify zero problems": (lambda tmp: ["verify", "--problems", "0"], "--problems must be"),
+    "verify unknown kind": (lambda tmp: ["verify", "--kinds", "bogus"], "unknown kinds"),
+    "bench sizes not numbers": (lambda tmp: ["bench", "--sizes", "six"], "comma-separated"),
+    "bench unknown strategy": (lambda tmp: ["bench", "--strategies", "nosuch", "--sizes", "6"],
+                               "nosuch"),
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("kind", sorted(CATALOGUE))
+def test_a_users_mistake_is_one_line_and_exit_2(kind, tmp_path, capsys):
+    make, message = CATALOGUE[kind]
+    code = main(make(tmp_path))
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2, (kind, err)
+    assert len(err) == 1, (kind, err)
+    assert message in err[0], (kind, err[0])
+    assert "Traceback" not in err[0] and err[0].startswith("hqp-compare ")
+
+
+def test_the_catalogue_is_large():
+    assert len(CATALOGUE) >= 40
+
+
+def test_an_unexpected_error_is_one_line_with_the_way_to_the_traceback(monkeypatch, capsys):
+    def boom(args):
+        raise RuntimeError("a bug\nacross lines")
+
+    monkeypatch.setattr("hqp_compare.cli.strategies.run", boom)
+    assert main(["strategies"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["hqp-compare strategies: internal error: RuntimeError: a bug across lines "
+                   "(run with --debug for the traceback)"]  # fmt: skip
+    with pytest.raises(RuntimeError, match="a bug"):
+        main(["--debug", "strategies"])
