@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -63,7 +64,8 @@ def plot_stick_figures(
 def plot_robot_runs(traces: pd.DataFrame, case: Mapping[str, object], path: Path) -> Path | None:
     """The stick figures of a URDF robot's case from its traces (``q_1..q_nq`` columns) and its
     record in the manifest (robot spec, targets); None for a robot without a skeleton."""
-    spec = (case.get("robot") or {}).get("spec") or {}  # type: ignore[union-attr]
+    robot_record: Any = case.get("robot") or {}
+    spec = robot_record.get("spec") or {}
     if "model" not in spec and "urdf" not in spec:
         return None
     from ..robots import robot_from_spec
@@ -72,7 +74,7 @@ def plot_robot_runs(traces: pd.DataFrame, case: Mapping[str, object], path: Path
     columns = [f"q_{j + 1}" for j in range(robot.nq)]
     runs = {s: g.sort_values("step") for s, g in traces.groupby("strategy", sort=False)}
     first = next(iter(runs.values()))
-    frames = list(dict.fromkeys(case.get("frames") or []))  # type: ignore[call-overload]
+    frames: list[str] = list(dict.fromkeys(case.get("frames") or []))  # type: ignore[call-overload]
     start, parents = robot.skeleton(first[columns].to_numpy()[0], frames)
     ends = {s: robot.skeleton(g[columns].to_numpy()[-1], frames)[0] for s, g in runs.items()}
     targets = np.asarray(case.get("targets") or [], dtype=float).reshape(-1, 3)

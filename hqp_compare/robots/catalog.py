@@ -29,6 +29,7 @@ import os
 from collections.abc import Mapping, Sequence
 from importlib import metadata
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -285,17 +286,18 @@ def robot_from_spec(spec: Mapping[str, object]) -> PinocchioRobot:
     if extra:
         raise RobotError(f"robot spec: unknown keys {extra}; allowed: {sorted(allowed)}")
     if "model" in spec:
-        key = {k: spec.get(k) for k in sorted(_MODEL_KEYS)}
+        key: dict[str, Any] = {k: spec.get(k) for k in sorted(_MODEL_KEYS)}
         key["locked_joints"] = list(key["locked_joints"] or ())
     else:
-        text = _text(spec["urdf"], "URDF")[0]
+        text = _text(str(spec["urdf"]), "URDF")[0]
         digest = sha256(text)
         if spec.get("sha256") is not None and spec["sha256"] != digest:
             raise RobotError(f"robot spec: the URDF's sha256 is {digest}, not {spec['sha256']}: "
                              "the file changed since the spec was written")  # fmt: skip
-        srdf = spec.get("srdf")
+        srdf: Any = spec.get("srdf")
+        locked: Any = spec.get("locked_joints") or ()
         key = {"urdf": text, "free_flyer": bool(spec.get("free_flyer", False)),
-               "locked_joints": list(spec.get("locked_joints") or ()),
+               "locked_joints": list(locked),
                "srdf": _text(srdf, "SRDF")[0] if srdf is not None else None,
                "reference": spec.get("reference"), "name": spec.get("name")}  # fmt: skip
     return _cached(json.dumps(key, sort_keys=True))

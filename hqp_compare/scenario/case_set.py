@@ -50,10 +50,10 @@ class SuiteIds(Sequence[str]):
     """The ids ``r0000 .. r{count-1}`` of a random suite, without a list of them."""
 
     def __init__(self, count: int, name: Callable[[int], str]) -> None:
-        self.count, self.name = count, name
+        self.size, self.name = count, name
 
     def __len__(self) -> int:
-        return self.count
+        return self.size
 
     @overload
     def __getitem__(self, i: int) -> str: ...
@@ -62,14 +62,14 @@ class SuiteIds(Sequence[str]):
 
     def __getitem__(self, i: int | slice) -> str | list[str]:
         if isinstance(i, slice):
-            return [self.name(j) for j in range(self.count)[i]]
-        if not -self.count <= i < self.count:
+            return [self.name(j) for j in range(self.size)[i]]
+        if not -self.size <= i < self.size:
             raise IndexError(f"case index {i} out of range")
-        return self.name(i % self.count)
+        return self.name(i % self.size)
 
     def index(self, case_id: object, start: int = 0, stop: int | None = None) -> int:
         if isinstance(case_id, str) and case_id[:1] == "r" and case_id[1:].isdigit():
             i = int(case_id[1:])
-            if i < self.count and self.name(i) == case_id:
+            if i < self.size and self.name(i) == case_id:
                 return i
         raise ValueError(f"{case_id!r} is not a case of this suite")

@@ -375,5 +375,5 @@ def build_random_cases(
     else:
         seed = file_seed
     ids = SuiteIds(count, case_id)
-    cases = CaseSet(ids, lambda i: generate_case(settings, seed, i, dt, horizon, tolerance))
-    return cases, seed, {"count": count, "random": settings.summary()}
+    suite = CaseSet(ids, lambda i: generate_case(settings, seed, i, dt, horizon, tolerance))
+    return suite, seed, {"count": count, "random": settings.summary()}

@@ -209,7 +209,7 @@ def simulate(
                 break
             row = H[i]
             lo, hi = lower, upper
-            if boxes is not None:
+            if step_box is not None and boxes is not None:
                 lo, hi = step_box(row[cq], lower, upper, dt)
                 boxes[0, i], boxes[1, i] = lo, hi
             problem = new_problem(Jnew, row[cv], level_starts, lo, hi, row[cq], dt, row[ce],

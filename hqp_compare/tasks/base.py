@@ -16,6 +16,7 @@ from collections.abc import Mapping, Sequence
 from typing import ClassVar, Generic, TypeVar
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import RobotError
 from ..robots.base import Configuration, Robot
@@ -83,9 +84,7 @@ class Task(ABC, Generic[ConfigT]):
         if target is not None:
             self.set_target(target, target_velocity)
 
-    def set_target(
-        self, target: Sequence[float] | float, target_velocity: Sequence[float] | float | None
-    ) -> None:
+    def set_target(self, target: ArrayLike, target_velocity: ArrayLike | None) -> None:
         """Set ``sigma_des(0)`` (``target_size`` values) and its rate (``dim`` values, default
         zero); a task built without a target gets it here (e.g. from its value at ``q0``)."""
         value = np.atleast_1d(np.asarray(target, dtype=float))

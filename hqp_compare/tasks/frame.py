@@ -28,6 +28,7 @@ pinocchio is imported when a task is built (the robot has already imported it).
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -37,7 +38,7 @@ from .base import Task
 _Vector = Sequence[float] | np.ndarray | None
 
 
-_pin = None
+_pin: Any = None
 
 
 def _pinocchio():
