@@ -13,12 +13,22 @@ velocity projected in the null space of ``J`` never moves the task of ``J`` to f
 
 from __future__ import annotations
 
+import functools
+from typing import Any
+
 import numpy as np
-from scipy.linalg import lapack
 
 from .kernels.tolerances import RANK_TOL
 
-_dgesdd = lapack.dgesdd
+
+@functools.cache
+def lapack() -> Any:
+    """scipy's LAPACK wrappers (``scipy.linalg.lapack``), imported on first use: importing scipy
+    costs about 0.3 s, which ``import hqp_compare`` does not pay."""
+    from scipy.linalg import lapack as routines
+
+    return routines
+
 
 #: Default maximal damping factor ``damping`` of the damped least-squares inverse.
 DEFAULT_DAMPING = 1e-2
@@ -31,7 +41,7 @@ def svd(A: np.ndarray, full_matrices: bool = False) -> tuple[np.ndarray, np.ndar
     microseconds cheaper per call on small matrices); ``np.linalg.svd`` for empty matrices
     and when gesdd fails (it then raises ``LinAlgError`` on non-finite input)."""
     if A.size:
-        U, s, Vt, info = _dgesdd(A, compute_uv=1, full_matrices=int(full_matrices))
+        U, s, Vt, info = lapack().dgesdd(A, compute_uv=1, full_matrices=int(full_matrices))
         if info == 0:
             return U, s, Vt
     return np.linalg.svd(A, full_matrices=full_matrices)

@@ -3,7 +3,8 @@
 
 The rules are read from the sources (every import statement, function-level ones included):
 ``kernels/`` imports only numpy, the standard library, :mod:`hqp_compare.errors` and itself;
-``qp/`` (the solver layer) nothing of the strategies or above.
+``qp/`` (the solver layer) nothing of the strategies or above; no import cycle anywhere in the
+package.
 """
 
 from __future__ import annotations
@@ -18,9 +19,11 @@ from conftest import ROOT
 PACKAGE = ROOT / "hqp_compare"
 #: Imported on first use only: ``import hqp_compare`` must not load them.
 HEAVY = ("numba", "qpsolvers", "daqp", "proxsuite", "osqp", "quadprog", "clarabel", "piqp",
-         "highspy", "scs", "cvxpy")  # fmt: skip
-#: The layers checked for import cycles (modules under these paths).
-CHECKED = ("kernels", "qp", "strategies", "simulation", "linalg.py")
+         "highspy", "scs", "cvxpy", "matplotlib", "pinocchio", "example_robot_data", "dask",
+         "distributed")  # fmt: skip
+#: The layers checked for import cycles: the whole package.
+CHECKED = tuple(sorted(p.name for p in PACKAGE.iterdir()
+                       if p.suffix == ".py" or (p / "__init__.py").exists()))  # fmt: skip
 
 
 def module_name(path: Path) -> str:
@@ -75,7 +78,10 @@ def test_the_solver_layer_knows_nothing_of_strategies():
         for name in imports(path):
             if name.startswith("hqp_compare."):
                 layer = name.split(".")[1]
-                assert layer in ("errors", "kernels", "qp"), f"{module_name(path)} imports {name}"
+                # linalg: the package's numpy linear-algebra leaf (no strategy, no state)
+                assert layer in ("errors", "kernels", "linalg", "qp"), (
+                    f"{module_name(path)} imports {name}"
+                )
 
 
 def test_no_import_cycles():

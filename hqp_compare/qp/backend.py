@@ -8,9 +8,9 @@ from collections.abc import Hashable, Mapping
 from typing import ClassVar
 
 import numpy as np
-from scipy.linalg import lapack
 
 from ..errors import BackendError
+from ..linalg import lapack
 from .answer import QPAnswer
 from .certify import NO_ROWS, certify, certify_loop, constraint_scale, rejection_reason
 from .one_variable import solve_one_variable
@@ -96,7 +96,7 @@ class QPBackend(ABC):
         d = q.shape[0]
         # 1. unconstrained minimiser (an active-set solver with multipliers finds it as fast)
         if not self.reports_multipliers:
-            _, z, info = lapack.dposv(P, -q)
+            _, z, info = lapack().dposv(P, -q)
             if info == 0:
                 Cz = z if C is None else C @ z
                 if (Cz >= lb).all() and (Cz <= ub).all():

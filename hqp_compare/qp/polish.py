@@ -4,9 +4,9 @@ active-set method behind it, and the non-negative least-squares certificate."""
 from __future__ import annotations
 
 import numpy as np
-from scipy.linalg import lapack
 
 from ..kernels.tolerances import RANK_TOL
+from ..linalg import lapack
 from .certify import certify, constraint_scale
 from .tolerances import ACTIVE_TOLS, CERTIFICATE_SLACK, KKT_TOL
 
@@ -34,7 +34,7 @@ def _kkt_on_working_set(
     K[:d, :d] = P
     K[:d, d:] = rows.T
     K[d:, :d] = rows
-    _, _, sol, info = lapack.dgesv(K, np.concatenate((-q, b)))
+    _, _, sol, info = lapack().dgesv(K, np.concatenate((-q, b)))
     if info != 0 or not np.isfinite(sol).all():
         return None
     lam = np.zeros(active.shape[0])
