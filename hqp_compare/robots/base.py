@@ -53,6 +53,10 @@ class Robot(ABC):
     nq: int
     nv: int
     joint_names: tuple[str, ...]
+    #: Velocity and configuration indices of the position-limited coordinates (aligned), where
+    #: they differ (``nq != nv``); None: the ``position_limited`` coordinates of both.
+    limited_v_index: np.ndarray | None = None
+    limited_q_index: np.ndarray | None = None
     velocity_limit: np.ndarray
     position_lower: np.ndarray
     position_upper: np.ndarray

@@ -202,10 +202,8 @@ def _limited(robot: Robot) -> tuple[slice | np.ndarray, slice | np.ndarray, np.n
     cached per robot."""
     cached = _INDEX.get(robot)
     if cached is None:
-        v = getattr(robot, "limited_v_index", None)
-        if v is not None:
-            i = robot.limited_q_index
-        else:
+        v, i = robot.limited_v_index, robot.limited_q_index
+        if v is None or i is None:
             v = i = np.flatnonzero(robot.position_limited)
             if v.size and robot.nq != robot.nv:
                 raise RobotError(f"{type(robot).__name__}: position limits with nq != nv need "

@@ -296,6 +296,7 @@ class PinocchioConfiguration(Configuration):
     """
 
     __slots__ = ("_model", "_data", "_jac", "_com", "_com_jac")
+    robot: PinocchioRobot
 
     def __init__(self, robot: PinocchioRobot, q: np.ndarray) -> None:
         q = np.asarray(q, dtype=float)
@@ -353,10 +354,12 @@ class PinocchioConfiguration(Configuration):
         """Centre of mass [m] in the world frame, ``(3,)`` (read-only, cached)."""
         if self._com is None:
             self._centre_of_mass()
+        assert self._com is not None
         return self._com
 
     def com_jacobian(self) -> np.ndarray:
         """``d com / dt = J_com v``, ``(3, nv)`` (read-only, cached)."""
         if self._com_jac is None:
             self._centre_of_mass()
+        assert self._com_jac is not None
         return self._com_jac

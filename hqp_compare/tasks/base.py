@@ -110,7 +110,7 @@ class Task(ABC, Generic[ConfigT]):
             start = value[: self.trajectory_dim]
             self.trajectory = make_trajectory(self._trajectory_spec, start, f"task {self.name!r}")
 
-    def set_target_from(self, config: Configuration) -> None:
+    def set_target_from(self, config: ConfigT) -> None:
         """Give a task built without a target its target from the start configuration: here
         ``sigma_des = sigma(q0)``; tasks with a relative target (an offset) override this. A
         task that already has a target keeps it."""

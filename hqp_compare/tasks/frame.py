@@ -270,6 +270,7 @@ class FramePose(_FrameTask):
         if position is not None:
             if kwargs.get("target") is not None:
                 raise RobotError(f"task {name!r}: give `target` or `position` + `rpy`, not both")
+            assert quat is not None  # both or neither, checked above
             kwargs["target"] = np.concatenate((_vec(position, 3, "position", name), quat))
         super().__init__(robot, frame,
                          tolerance=min(self.position_tolerance, self.orientation_tolerance),

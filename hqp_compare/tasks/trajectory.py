@@ -118,6 +118,14 @@ def _vector(spec: Mapping, key: str, dim: int, where: str) -> np.ndarray:
     return value
 
 
+def _number(spec: Mapping[str, object], key: str, default: float | None = None) -> float:
+    """``spec[key]`` as a float (``default`` when absent); a RobotError when not a number."""
+    value = spec.get(key, default)
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise RobotError(f"trajectory `{key}` must be a number, got {value!r}")
+    return float(value)
+
+
 def check_trajectory(spec: Mapping[str, object], dim: int, where: str) -> None:
     """Validate a trajectory spec for a ``dim``-D position (raises one-line ``RobotError``)."""
     kind = spec.get("type")
@@ -134,9 +142,9 @@ def check_trajectory(spec: Mapping[str, object], dim: int, where: str) -> None:
     for key in ("radius", "rate"):
         if key not in spec:
             raise RobotError(f"{where}: a circle needs `radius` [m] and `rate` [rad/s]")
-    if not float(spec["radius"]) > 0:
+    if not _number(spec, "radius") > 0:
         raise RobotError(f"{where}: circle `radius` must be > 0 m, got {spec['radius']!r}")
-    if not np.isfinite(float(spec["rate"])):
+    if not np.isfinite(_number(spec, "rate")):
         raise RobotError(f"{where}: circle `rate` must be finite, got {spec['rate']!r}")
     if dim not in (2, 3):
         raise RobotError(f"{where}: a circle needs a 2-D or 3-D position, this task has {dim}")
@@ -157,8 +165,8 @@ def make_trajectory(spec: Mapping[str, object], start: np.ndarray, where: str) -
     if spec["type"] == "line":
         return Line(start, _vector(spec, "velocity", dim, where))
     normal = _vector(spec, "normal", 3, where) if "normal" in spec else np.array([0.0, 0, 1])
-    circle = Circle(np.zeros(dim), float(spec["radius"]), float(spec["rate"]),
-                    float(spec.get("phase", 0.0)), normal if dim == 3 else None)  # fmt: skip
+    circle = Circle(np.zeros(dim), _number(spec, "radius"), _number(spec, "rate"),
+                    _number(spec, "phase", 0.0), normal if dim == 3 else None)  # fmt: skip
     if "centre" in spec:
         circle.centre = _vector(spec, "centre", dim, where)
     else:
