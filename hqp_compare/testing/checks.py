@@ -8,6 +8,8 @@ raised while checking one problem is one message. What each check means is in
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from ..problem import StepProblem
@@ -81,7 +83,7 @@ def _top(problem: StepProblem, levels: int) -> StepProblem:
                        names=P.names[:k] if P.names else None)  # fmt: skip
 
 
-def _output_failures(result: object, cp: ContractProblem, before: list[np.ndarray]) -> list[str]:
+def _output_failures(result: Any, cp: ContractProblem, before: list[np.ndarray]) -> list[str]:
     """What is wrong with ``result`` for ``cp`` (``before``: :func:`_arrays` before solving)."""
     fails = []
     try:
@@ -91,7 +93,7 @@ def _output_failures(result: object, cp: ContractProblem, before: list[np.ndarra
     p = cp.problem.num_tasks
     if result.scales is not None:
         try:
-            scales = np.asarray(result.scales, dtype=float)
+            scales = np.asarray(result.scales, dtype=np.float64)
         except (TypeError, ValueError):
             scales = None
         if scales is None or scales.shape != (p,):

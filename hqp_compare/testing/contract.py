@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Iterable
+from typing import Any
 
 from ..errors import ContractError, UsageError
 from .cases import ContractCase, contract_cases, evaluate
@@ -75,7 +76,7 @@ def run_contract(
     *,
     budget: int = DEFAULT_BUDGET,
     seed: int = DEFAULT_SEED,
-    **params: object,
+    **params: Any,
 ) -> ContractReport:
     """Run one check (a :class:`ContractCase` or its name) or, with ``case=None``, all of them;
     raise :class:`ContractError` on failure. For pytest::
