@@ -1,4 +1,5 @@
-"""Seeded random suites: the ``[random]`` section of a scenario file.
+"""Seeded random suites of planar arms: the ``[random]`` section of a scenario file (a
+``[random.robot]`` with ``models`` selects the URDF-robot suite of :mod:`.random_robots`).
 
 A suite of ``count`` cases is fully determined by its seed ``S`` and the section's parameters:
 case ``i`` (id ``r0003`` for ``i = 3``) draws everything from its own generator
@@ -66,6 +67,16 @@ from ..simulation.case import Case
 from ..tasks import POOL_ALIASES, TASK_KINDS, Task, make_task
 from .case_set import CaseSet, SuiteIds
 from .errors import ScenarioError
+from .random_common import (
+    case_id,
+    case_rng,
+    count_and_seed,
+    flag,
+    overrides,
+    share,
+    subsection,
+    value_range,
+)
 from .section import Section
 
 #: Link choices of a pool entry: the end effector, or a link drawn per case below it.
@@ -99,48 +110,7 @@ class RandomSettings:
         return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
 
 
-def case_id(index: int) -> str:
-    """Stable id of case ``index`` (0-based): ``r0003``; wider past 9999 (``r12345``)."""
-    return f"r{index:04d}"
-
-
-def case_rng(seed: int, index: int) -> np.random.Generator:
-    """The generator of case ``index``: child ``index`` of ``SeedSequence(seed)``."""
-    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(index,)))
-
-
 # --------------------------------------------------------------------------- validation
-
-
-def _range(section: Section, key: str, default, *, positive=False, integer=False):
-    """A ``[min, max]`` pair (or one number: a fixed value) with ``min <= max``."""
-    arr = section.vector(key, size=2, default=list(default), allow_scalar=True,
-                         positive=positive)  # fmt: skip
-    if integer and not all(float(x).is_integer() for x in arr):
-        section.fail(f"must be integers, got {arr.tolist()}", key)
-    if arr[0] > arr[1]:
-        section.fail(f"needs min <= max, got [{arr[0]:g}, {arr[1]:g}]", key)
-    return (int(arr[0]), int(arr[1])) if integer else (float(arr[0]), float(arr[1]))
-
-
-def _share(section: Section, key: str, default: float) -> float:
-    """A probability in ``[0, 1]``."""
-    value = section.number(key, default=default, nonneg=True)
-    if value > 1:
-        section.fail(f"must be a share in [0, 1], got {value:g}", key)
-    return value
-
-
-def _flag(section: Section, key: str, default: bool) -> bool:
-    value = section.table.get(key, default)
-    if not isinstance(value, bool):
-        section.fail(f"must be true or false, got {value!r}", key)
-    return value
-
-
-def _subsection(section: Section, key: str) -> Section:
-    """``[random.KEY]`` (empty if absent), named as in the file."""
-    return Section(section.file, f"[random.{key}]", section.table.get(key, {}))
 
 
 def _pool(section: Section, pool: object) -> tuple[str, ...]:
@@ -171,30 +141,27 @@ def parse_random_section(section: Section) -> tuple[RandomSettings, int, int]:
     """Validate ``[random]``; returns the settings, the file's ``count`` and ``seed``."""
     d = RandomSettings()
     section.only("count", "seed", "robot", "tasks", "targets", "limits")
-    count = section.number("count", default=100, integer=True)
-    if count < 1:
-        section.fail(f"must be >= 1, got {count}", "count")
-    seed = section.number("seed", default=0, integer=True, nonneg=True)
+    count, seed = count_and_seed(section)
 
-    robot = _subsection(section, "robot")
+    robot = subsection(section, "robot")
     robot.only("links", "link_length", "q0", "singular_margin")
-    links = _range(robot, "links", d.links, positive=True, integer=True)
-    link_length = _range(robot, "link_length", d.link_length, positive=True)
-    q0 = _range(robot, "q0", d.q0)
+    links = value_range(robot, "links", d.links, positive=True, integer=True)
+    link_length = value_range(robot, "link_length", d.link_length, positive=True)
+    q0 = value_range(robot, "q0", d.q0)
     margin = robot.number("singular_margin", default=d.singular_margin, positive=True)
     if margin >= 1:
         robot.fail(f"must be < 1 (a share of the reach), got {margin:g}", "singular_margin")
 
-    tasks = _subsection(section, "tasks")
+    tasks = subsection(section, "tasks")
     tasks.only("pool", "levels", "shuffle", "posture", "gain")
     pool = _pool(tasks, tasks.table.get("pool", list(d.pool)))
-    levels = _range(tasks, "levels", d.levels, positive=True, integer=True)
+    levels = value_range(tasks, "levels", d.levels, positive=True, integer=True)
     if levels[1] > len(pool):
         tasks.fail(f"max {levels[1]} exceeds the {len(pool)} kind(s) of `pool` (drawn without "
                    "replacement)", "levels")  # fmt: skip
-    shuffle = _flag(tasks, "shuffle", d.shuffle)
-    posture = _share(tasks, "posture", d.posture)
-    gain = _range(tasks, "gain", d.gain, positive=True)
+    shuffle = flag(tasks, "shuffle", d.shuffle)
+    posture = share(tasks, "posture", d.posture)
+    gain = value_range(tasks, "gain", d.gain, positive=True)
     if any(entry.endswith(":inner") for entry in pool):  # room for links 2..n-1-c below c
         ee = min(levels[1] - 1, sum(entry.endswith(":end") for entry in pool))
         if links[0] < 3 + ee:
@@ -203,15 +170,15 @@ def parse_random_section(section: Section) -> tuple[RandomSettings, int, int]:
     elif "position:end" in pool and links[0] < 2:
         robot.fail(f"min must be >= 2 for an end-effector position task, got {links[0]}", "links")
 
-    targets = _subsection(section, "targets")
+    targets = subsection(section, "targets")
     targets.only("displacement", "conflicting")
     displacement = targets.number("displacement", default=d.displacement, positive=True)
-    conflicting = _share(targets, "conflicting", d.conflicting)
+    conflicting = share(targets, "conflicting", d.conflicting)
 
-    limits = _subsection(section, "limits")
+    limits = subsection(section, "limits")
     limits.only("magnitude", "asymmetric")
-    magnitude = _range(limits, "magnitude", d.magnitude, positive=True)
-    asymmetric = _share(limits, "asymmetric", d.asymmetric)
+    magnitude = value_range(limits, "magnitude", d.magnitude, positive=True)
+    asymmetric = share(limits, "asymmetric", d.asymmetric)
 
     settings = RandomSettings(
         links=links, link_length=link_length, q0=q0, singular_margin=margin, pool=tuple(pool),
@@ -365,15 +332,7 @@ def build_random_cases(
         settings for the manifest.
     """
     settings, count, file_seed = parse_random_section(section)
-    if cases is not None:
-        if isinstance(cases, bool) or not isinstance(cases, int) or cases < 1:
-            raise ScenarioError(f"{section.file}: --cases must be an integer >= 1, got {cases!r}")
-        count = cases
-    if seed is not None:
-        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-            raise ScenarioError(f"{section.file}: --seed must be an integer >= 0, got {seed!r}")
-    else:
-        seed = file_seed
+    count, seed = overrides(section, count, file_seed, cases, seed)
     ids = SuiteIds(count, case_id)
     cases = CaseSet(ids, lambda i: generate_case(settings, seed, i, dt, horizon, tolerance))
     return cases, seed, {"count": count, "random": settings.summary()}
