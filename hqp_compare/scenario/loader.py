@@ -1,7 +1,9 @@
 """Read and validate scenario files (TOML).
 
 A scenario file holds either one case (sections ``[robot]``, ``[limits]``, ``[[tasks]]``) or a
-random suite (section ``[random]``, see :mod:`.random_suite`), plus the strategies to compare::
+random suite (section ``[random]``: of planar arms, see :mod:`.random_suite`, or of URDF robots
+when ``[random.robot]`` has ``models``, see :mod:`.random_robots`), plus the strategies to
+compare::
 
     [scenario]            name, description
     [simulation]          dt [s], horizon [s], tolerance (default task tolerance)
@@ -26,6 +28,7 @@ from ..simulation.case import Case
 from .case_set import CaseSet
 from .errors import ScenarioError
 from .limits_section import parse_limits
+from .random_robots import build_robot_cases, is_robot_suite
 from .random_suite import build_random_cases
 from .robot_section import parse_robot
 from .section import Section
@@ -173,9 +176,10 @@ def load_scenario(path: str | Path, cases: int | None = None, seed: int | None =
     settings: dict[str, object] = {"dt": dt, "horizon": horizon, "tolerance": tol}
     suite_seed = None
     if is_random:
-        case_set, suite_seed, extra = build_random_cases(
-            root.sub("random"), dt=dt, horizon=horizon, tolerance=tol, cases=cases, seed=seed
-        )
+        section = root.sub("random")
+        build = build_robot_cases if is_robot_suite(section) else build_random_cases
+        case_set, suite_seed, extra = build(section, dt=dt, horizon=horizon, tolerance=tol,
+                                            cases=cases, seed=seed)  # fmt: skip
         settings.update(extra)
     else:
         if cases is not None or seed is not None:
