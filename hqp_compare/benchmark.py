@@ -1,12 +1,16 @@
-"""Step-time benchmark: every strategy on the paper case and on larger random arms.
+"""Step-time benchmark: every strategy on the paper case, larger random arms and URDF robots.
 
-For each (arm, strategy) it simulates ``steps`` closed-loop steps, discards the first ``warmup``
-(imports, caches, solver set-up), and reports the median, p95 and p99 of
+For each (case, strategy) it simulates ``steps`` closed-loop steps, discards the first
+``warmup`` (imports, caches, solver set-up), and reports the median, p95 and p99 of
 
-- the strategy's own step (``strategy.solve`` alone), and
-- the whole simulated step (task evaluation, problem, strategy, bookkeeping, integration),
+- the strategy's own step (``strategy.solve`` alone),
+- the whole simulated step (task evaluation, problem, strategy, bookkeeping, integration), and
+- on the URDF robot cases (panda, talos: :mod:`.bench_robots`), the robot side of the step
+  (kinematics, every task's error and Jacobian, the position box), replayed on the run's
+  configurations by :func:`~.bench_robots.robot_side_times`; the planar arms' robot side is
+  part of one compiled call and is not timed apart (NaN),
 
-both in microseconds, so the cost of a strategy is seen as a 1 kHz loop would see it.
+all in microseconds, so the cost of a strategy is seen as a 1 kHz loop would see it.
 """
 
 from __future__ import annotations
@@ -14,6 +18,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from .bench_robots import ROBOT_CASES, ROBOT_SIDE_TARGETS, robot_side_times
 from .robots import PlanarArm
 from .simulation import Case, simulate
 from .strategies.registry import get_strategy
@@ -48,20 +53,25 @@ def scaling_case(n: int, seed: int = 0) -> Case:
 
 
 def bench_strategy(case: Case, name: str, steps: int, warmup: int) -> dict[str, object]:
-    """Time one strategy on one case; returns one row of the benchmark table."""
+    """Time one strategy on one case; returns one row of the benchmark table (``robot``: the
+    robot's name, ``planar`` for a planar arm)."""
     horizon_case = Case(**{**vars(case), "horizon": (steps + warmup) * case.dt})
     trace = simulate(horizon_case, get_strategy(name), name)
-    own = trace.step_time[warmup:] * 1e6
-    whole = trace.total_time[warmup:] * 1e6
+    planar = isinstance(case.robot, PlanarArm)
+    times = {"strategy": trace.step_time, "step": trace.total_time,
+             "robot": None if planar else robot_side_times(horizon_case, trace)}  # fmt: skip
     row: dict[str, object] = {
         "case": case.id,
+        "robot": "planar" if planar else case.robot.name,
         "n": case.robot.nv,
         "tasks": len(case.tasks),
         "strategy": name,
     }
-    for label, values in (("strategy", own), ("step", whole)):
+    for label, values in times.items():
         for q, tag in ((50, "median"), (95, "p95"), (99, "p99")):
-            row[f"{label}_{tag}_us"] = float(np.percentile(values, q))
+            row[f"{label}_{tag}_us"] = (
+                np.nan if values is None else float(np.percentile(values[warmup:] * 1e6, q))
+            )
     row["failed_steps"] = int(trace.failed[warmup:].sum())
     return row
 
@@ -73,8 +83,9 @@ def run_benchmark(
     steps: int = 500,
     warmup: int = 50,
     progress=None,
+    robots: tuple[str, ...] = tuple(ROBOT_CASES),
 ) -> pd.DataFrame:
-    """The benchmark table, sorted by case then strategy.
+    """The benchmark table, in case order (paper, arms by size, robots), then strategy.
 
     Parameters
     ----------
@@ -84,10 +95,13 @@ def run_benchmark(
         The paper case (from ``scenarios/paper.toml``), or None to skip it.
     sizes
         Arm sizes of :func:`scaling_case`.
+    robots
+        Names of :data:`~.bench_robots.ROBOT_CASES` to time.
     progress
         Optional callable ``progress(case_id, strategy)`` called before each measurement.
     """
     cases = ([paper] if paper is not None else []) + [scaling_case(n) for n in sizes]
+    cases += [ROBOT_CASES[name]() for name in robots]
     rows = []
     for case in cases:
         for name in strategies:
@@ -97,10 +111,17 @@ def run_benchmark(
     return pd.DataFrame(rows)
 
 
+def robot_side_table(table: pd.DataFrame) -> pd.DataFrame:
+    """The rows of the URDF robot cases: robot side, strategy and whole step [us]."""
+    columns = ["case", "n", "tasks", "strategy", "robot_median_us", "robot_p95_us",
+               "robot_p99_us", "strategy_median_us", "step_median_us"]  # fmt: skip
+    return table.loc[table["robot"] != "planar", columns].reset_index(drop=True)
+
+
 def growth_table(table: pd.DataFrame) -> pd.DataFrame:
     """Per strategy: median strategy step at the smallest and largest random arm, and the
     fitted exponent ``b`` of ``t ~ n^b`` over the random arms (least squares in log-log)."""
-    scaled = table[table["case"] != "paper"]
+    scaled = table[(table["robot"] == "planar") & (table["case"] != "paper")]
     rows = []
     for name, group in scaled.groupby("strategy", sort=True):
         group = group.sort_values("n")
@@ -126,8 +147,11 @@ TARGETS: dict[str, dict[int, float]] = {
 def targets_table(table: pd.DataFrame) -> pd.DataFrame:
     """Each target that the table can check, with the measured value and whether it is met.
 
-    Checked: median strategy step per :data:`TARGETS` (``n = 6`` on the paper case), and the
-    whole simulated step of the paper case at most twice the strategy's own step.
+    Checked: median strategy step per :data:`TARGETS` (``n = 6`` on the paper case); the whole
+    simulated step of the paper case at most twice the strategy's own step; and, per robot case,
+    the median robot side per :data:`~.bench_robots.ROBOT_SIDE_TARGETS`: the median over the
+    strategies of each run's median (the same calls on each run's own configurations, so the
+    spread between strategies, given in brackets, is the machine's noise).
     """
     rows = []
     for name, by_n in TARGETS.items():
@@ -143,4 +167,13 @@ def targets_table(table: pd.DataFrame) -> pd.DataFrame:
         ratio = row["step_median_us"] / row["strategy_median_us"]
         rows.append({"target": f"{row['strategy']} whole step / strategy step, paper",
                      "limit": "<= 2", "measured": f"{ratio:.2f}", "met": ratio <= 2.0})  # fmt: skip
+    for robot, target in ROBOT_SIDE_TARGETS.items():
+        medians = table.loc[table["robot"] == robot, "robot_median_us"]
+        if medians.empty:
+            continue
+        value = float(medians.median())
+        rows.append({"target": f"robot side median step, {robot} (median over strategies)",
+                     "limit": f"<= {target:g} us",
+                     "measured": f"{value:.1f} us ({medians.min():.1f}-{medians.max():.1f})",
+                     "met": value <= target})  # fmt: skip
     return pd.DataFrame(rows, columns=["target", "limit", "measured", "met"])

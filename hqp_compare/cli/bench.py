@@ -1,4 +1,4 @@
-"""``hqp-compare bench``: time every strategy's step on the paper case and larger arms."""
+"""``hqp-compare bench``: time every strategy's step on the paper case, larger arms and robots."""
 
 from __future__ import annotations
 
@@ -14,13 +14,17 @@ def add_parser(sub) -> None:
     p = sub.add_parser(
         "bench",
         help="benchmark step times (strategy alone and whole simulated step)",
-        description="Median, p95 and p99 step time of each strategy on the paper case and on "
-        "random arms of n joints (4 tasks), warm-up discarded. Prints the tables; with --out "
-        "also writes bench.csv, growth.csv, bench.md and manifest.json.",
+        description="Median, p95 and p99 step time of each strategy on the paper case, on "
+        "random arms of n joints (4 tasks) and on URDF robots (panda, talos), warm-up "
+        "discarded; on the robots also the robot side of the step (kinematics, every task's "
+        "error and Jacobian, position box). Prints the tables; with --out also writes "
+        "bench.csv, growth.csv, bench.md and manifest.json.",
     )
     p.add_argument("--strategies", help="comma-separated names (default: all registered "
                    "but the slow cvxpy oracle)")  # fmt: skip
     p.add_argument("--sizes", default="6,12,24,48", help="arm sizes (default 6,12,24,48)")
+    p.add_argument("--robots", default="panda,talos",
+                   help="URDF robot cases (default panda,talos; '' for none)")  # fmt: skip
     p.add_argument("--scenario", type=Path, default=Path("scenarios/paper.toml"),
                    help="the paper scenario file (default scenarios/paper.toml)")  # fmt: skip
     p.add_argument("--steps", type=int, default=500, help="timed steps per measurement")
@@ -31,7 +35,8 @@ def add_parser(sub) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from .. import compiled
-    from ..benchmark import ORACLES, growth_table, run_benchmark, targets_table
+    from ..bench_robots import ROBOT_CASES
+    from ..benchmark import ORACLES, growth_table, robot_side_table, run_benchmark, targets_table
     from ..reporting import build_manifest, markdown_table, write_manifest
     from ..reporting.manifest import machine, package_versions
     from ..scenario import load_scenario
@@ -46,6 +51,11 @@ def run(args: argparse.Namespace) -> int:
         raise CLIError(f"--sizes must be comma-separated integers, got {args.sizes!r}") from None
     if any(n < 3 for n in sizes):
         raise CLIError("--sizes: every arm needs at least 3 joints (4 tasks)")
+    robots = tuple(r for r in args.robots.split(",") if r)
+    unknown = [r for r in robots if r not in ROBOT_CASES]
+    if unknown:
+        raise CLIError(f"--robots: unknown robot case(s) {unknown}; choose from "
+                       f"{sorted(ROBOT_CASES)}")  # fmt: skip
     names = (args.strategies.split(",") if args.strategies
              else [s for s in available_strategies() if s not in ORACLES])  # fmt: skip
     paper = load_scenario(args.scenario).cases[0]
@@ -57,8 +67,9 @@ def run(args: argparse.Namespace) -> int:
 
     # the machine's load when the timing starts (shared machines: read the numbers with it)
     load = "/".join(f"{x:.2f}" for x in os.getloadavg()) if hasattr(os, "getloadavg") else "?"
-    table = run_benchmark(names, paper, sizes, args.steps, args.warmup, progress)
+    table = run_benchmark(names, paper, sizes, args.steps, args.warmup, progress, robots)
     growth = growth_table(table)
+    robot_side = robot_side_table(table)
     targets = targets_table(table)
     m, v = machine(), package_versions()
     backend = compiled.get_backend()
@@ -67,11 +78,15 @@ def run(args: argparse.Namespace) -> int:
               f"the start; python {v['python']}, numpy {v['numpy']}, numba {numba_version}, "
               f"qpsolvers {v['qpsolvers']}, daqp {v['daqp']}; backend {backend}; "
               f"{args.steps} timed steps after {args.warmup} warm-up")  # fmt: skip
+    step_times = table.drop(columns=[c for c in table if c.startswith("robot_")])
     sections = [
-        ("Step times [us] (strategy alone, and whole simulated step)", table),
+        ("Step times [us] (strategy alone, and whole simulated step)", step_times),
         ("Growth of the median strategy step from the smallest to the largest arm", growth),
+        ("Robot side [us] (kinematics, every task's error and Jacobian, position box; replayed "
+         "on each run's configurations)", robot_side),
         ("Targets", targets),
-    ]
+    ]  # fmt: skip
+    sections = [(title, frame) for title, frame in sections if not frame.empty]
     text = "\n\n".join(f"## {title}\n\n{markdown_table(frame, '.1f')}" for title, frame in sections)
     print(header + "\n\n" + text)
     if args.out:
@@ -79,6 +94,7 @@ def run(args: argparse.Namespace) -> int:
         atomic_write(args.out / "growth.csv", lambda tmp: growth.to_csv(tmp, index=False))
         atomic_write_text(args.out / "bench.md", f"# hqp_compare benchmark\n\n{header}\n\n{text}\n")
         write_manifest(args.out, build_manifest(None, strategies=names, sizes=sizes,
-                                                steps=args.steps, warmup=args.warmup,
+                                                robots=list(robots), steps=args.steps,
+                                                warmup=args.warmup,
                                                 backend=backend, load_average=load))  # fmt: skip
     return 0

@@ -1,0 +1,93 @@
+"""The benchmark's URDF robot cases and the robot-side timing of ``hqp-compare bench``."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+pytest.importorskip("pinocchio")
+
+from conftest import PAPER  # noqa: E402
+
+from hqp_compare.bench_robots import (  # noqa: E402
+    PANDA_GOAL,
+    PANDA_Q0,
+    TALOS_ARM,
+    panda_case,
+    robot_side_times,
+    talos_case,
+)
+from hqp_compare.cli import main  # noqa: E402
+from hqp_compare.simulation import Case, simulate  # noqa: E402
+from hqp_compare.strategies.registry import get_strategy  # noqa: E402
+
+
+def section(text: str, title: str) -> list[str]:
+    """The table lines of the Markdown section starting with ``## title``."""
+    lines = text.split(f"## {title}", 1)[1].split("\n## ", 1)[0].strip().splitlines()
+    return [line for line in lines[1:] if line.startswith("|")]
+
+
+def test_bench_prints_the_robot_side_table(tmp_path, capsys):
+    out = tmp_path / "bench"
+    argv = ["bench", "--steps", "20", "--strategies", "alpha", "--robots", "panda",
+            "--scenario", str(PAPER), "--sizes", "6", "--out", str(out)]  # fmt: skip
+    assert main(argv) == 0
+    text = capsys.readouterr().out
+    header, _, *rows = section(text, "Robot side")
+    columns = [c.strip() for c in header.strip("|").split("|")]
+    assert {"robot_median_us", "robot_p95_us", "robot_p99_us"} <= set(columns)
+    assert len(rows) == 1
+    row = dict(zip(columns, (c.strip() for c in rows[0].strip("|").split("|")), strict=True))
+    assert row["case"] == "panda" and row["strategy"] == "alpha"
+    assert 0 < float(row["robot_median_us"]) <= float(row["robot_p99_us"])
+    targets = "\n".join(section(text, "Targets"))
+    assert "robot side median step, panda" in targets and "<= 20 us" in targets
+    table = pd.read_csv(out / "bench.csv")
+    robot = table[table["robot"] == "panda"]
+    assert len(robot) == 1 and np.isfinite(robot["robot_median_us"]).all()
+    assert table.loc[table["robot"] == "planar", "robot_median_us"].isna().all()
+    assert "## Robot side" in (out / "bench.md").read_text()
+
+
+def test_an_unknown_robot_case_is_named(capsys):
+    assert main(["bench", "--robots", "panda,iiwa", "--scenario", str(PAPER)]) == 2
+    err = capsys.readouterr().err
+    assert "--robots" in err and "'iiwa'" in err and "talos" in err
+
+
+def test_robot_side_times_one_value_per_step():
+    case = panda_case()
+    short = Case(**{**vars(case), "horizon": 20 * case.dt})
+    trace = simulate(short, get_strategy("alpha"), "alpha")
+    times = robot_side_times(short, trace)
+    assert times.shape == (20,) and np.all(times > 0) and np.all(np.isfinite(times))
+
+
+def test_panda_case_targets_are_met_at_the_goal():
+    case = panda_case()
+    robot = case.robot
+    goal = robot.configuration(np.array(PANDA_Q0) + np.array(PANDA_GOAL))
+    assert [t.kind for t in case.tasks] == ["frame_pose", "frame_position", "posture"]
+    for task in case.tasks:
+        assert np.linalg.norm(task.error(goal, 0.0)) < 1e-9
+    assert case.step_box is not None and case.priorities == [1, 2, 3]
+    np.testing.assert_allclose(case.upper, 0.3 * robot.velocity_limit)
+
+
+def test_talos_case_holds_the_feet_and_the_com_and_moves_the_hand():
+    case = talos_case()
+    robot = case.robot
+    assert [t.name for t in case.tasks] == ["left foot", "right foot", "com xy",
+                                            "left hand pose", "posture"]  # fmt: skip
+    assert case.priorities == [1, 1, 2, 3, 4] and case.levels()[0] == [0, 1]
+    start = robot.configuration(case.q0)
+    errors = [np.linalg.norm(t.error(start, 0.0)) for t in case.tasks]
+    assert max(errors[:3] + errors[4:]) < 1e-9 and errors[3] > 0.05
+    goal = case.q0.copy()
+    for name, offset in TALOS_ARM.items():
+        goal[robot.joint(name).idx_q] += offset
+    hand = case.tasks[3]
+    assert np.linalg.norm(hand.error(robot.configuration(goal), 0.0)) < 1e-9
+    assert np.isinf(case.upper[:6]).all() and case.step_box is not None
