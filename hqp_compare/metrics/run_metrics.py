@@ -111,9 +111,10 @@ def run_metrics(trace: Trace, respects_bounds: bool = True) -> dict[str, object]
     finite = finite[np.isfinite(finite)]
     worst = float(violation.max()) if violation.size else 0.0
     broken = respects_bounds and worst > BOUND_TOL * (1.0 + (finite.max() if finite.size else 0.0))
-    at_bound = (u >= hi - SATURATION_TOL * (1 + np.abs(hi))) | (
-        u <= lo + SATURATION_TOL * (1 + np.abs(lo))
-    )
+    with np.errstate(invalid="ignore"):  # an infinite bound (inf - inf) is never reached
+        at_bound = (u >= hi - SATURATION_TOL * (1 + np.abs(hi))) | (
+            u <= lo + SATURATION_TOL * (1 + np.abs(lo))
+        )
     us = trace.step_time * 1e6
     margin = float(trace.limit_margin.min())
     return {

@@ -282,12 +282,28 @@ class PositionLimitBox:
     robot: Robot
     gain: float = POSITION_GAIN
 
+    def __post_init__(self) -> None:
+        if not 0 < self.gain <= 1:
+            raise RobotError(f"position-limit gain must be in (0, 1], got {self.gain!r}")
+
     def __call__(
         self, q: np.ndarray, lower: np.ndarray, upper: np.ndarray, dt: float
     ) -> tuple[np.ndarray, np.ndarray]:
-        lo, hi = position_box(self.robot, q, dt, self.gain)
-        np.maximum(lo, lower, out=lo)
-        np.minimum(hi, upper, out=hi)
+        # position_box, then the intersection, in a few numpy calls (the simulator's hot loop)
+        if not dt > 0:
+            raise RobotError(f"position box: dt must be > 0 s, got {dt!r}")
+        v, i, q_min, q_max = _limited(self.robot)
+        k = self.gain / dt
+        qi = q[i]
+        lo, hi = lower.copy(), upper.copy()
+        gap = np.subtract(q_min, qi)
+        gap *= k
+        np.minimum(gap, 0.0, out=gap)
+        lo[v] = np.maximum(lo[v], gap)
+        gap = np.subtract(q_max, qi, out=gap)
+        gap *= k
+        np.maximum(gap, 0.0, out=gap)
+        hi[v] = np.minimum(hi[v], gap)
         return lo, hi
 
 
