@@ -14,7 +14,7 @@ import warnings
 from ..errors import HqpCompareError, UsageError
 
 #: Verb modules, in the order ``--help`` lists them.
-COMMANDS = ("run", "strategies", "bench", "report", "verify")
+COMMANDS = ("run", "strategies", "bench", "report", "verify", "diff")
 
 
 CLIError = UsageError
