@@ -115,5 +115,6 @@ def read_table(path: str | os.PathLike[str], schema: Sequence[Column]) -> pd.Dat
     frame = pd.read_csv(path, keep_default_na=True)
     for c in schema:
         if c.name in frame and c.dtype == "string":
-            frame[c.name] = frame[c.name].fillna("")
+            column = frame[c.name].astype(object)  # an all-empty column is read as float
+            frame[c.name] = column.where(column.notna(), "")
     return frame.astype({c.name: c.dtype for c in schema if c.name in frame})

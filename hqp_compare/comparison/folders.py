@@ -8,7 +8,6 @@ After an interrupted run, ``hqp-compare report DIR`` rebuilds them from ``DIR/ru
 from __future__ import annotations
 
 import os
-import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -67,10 +66,7 @@ def _read(path: Path, schema: Sequence[Column], needs: Sequence[str]) -> pd.Data
         raise ResultsError(f"{path.parent} has no {path.name}: rebuild the tables with "
                            f"'hqp-compare report {path.parent}'")  # fmt: skip
     try:
-        with warnings.catch_warnings():  # read_table fills an all-empty text column, which
-            # pandas reads as float, with "": harmless, and not the user's concern
-            warnings.filterwarnings("ignore", message=".*not supported as a fill value")
-            frame = read_table(path, schema)
+        frame = read_table(path, schema)
     except (OSError, ValueError, TypeError) as exc:
         reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise ResultsError(f"{path} cannot be read as a result table ({reason})") from None
