@@ -378,12 +378,15 @@ def test_compiled_certificate_equals_the_numpy_one():
         C = None if box else rng.normal(size=(m, d))
         z = rng.normal(size=d)
         Cz = z if box else C @ z
-        lb = Cz - rng.choice([0.0, 1e-14, -1e-9, 0.3], m)  # on, at, beyond or off the bound
-        ub = Cz + rng.choice([0.0, 1e-14, -1e-9, 0.3], m)
+        # on, at, beyond, off or infinitely far from the bound (an unbounded side)
+        lb = Cz - rng.choice([0.0, 1e-14, -1e-9, 0.3, np.inf], m)
+        ub = Cz + rng.choice([0.0, 1e-14, -1e-9, 0.3, np.inf], m)
         lam = rng.choice([-1.0, 0.0, 1.0], m)
-        expected = certify(z, lam, C, lb, ub, slack=1e-12)
+        expected = certify(z, lam, C, lb, ub)
         rows = np.zeros((0, 0)) if box else C
-        assert certify_loop(z, lam, rows, not box, lb, ub, 1e-12) == expected
+        assert certify_loop(z, lam, rows, not box, lb, ub) == expected
+        if np.any((lam > 0) & (ub == np.inf)) or np.any((lam < 0) & (lb == -np.inf)):
+            assert not expected  # a multiplier on an unbounded side certifies nothing
 
 
 @pytest.mark.parametrize("backend", ["numpy", "fortran"])

@@ -12,10 +12,10 @@ from scipy.linalg import lapack
 
 from ..errors import BackendError
 from .answer import QPAnswer
-from .certify import NO_ROWS, certify, certify_loop, constraint_scale, rejection_reason
+from .certify import NO_ROWS, certify, certify_loop, rejection_reason, side_scales
 from .one_variable import solve_one_variable
 from .polish import polish
-from .tolerances import BOX_MARGIN, CERTIFICATE_SLACK, FEASIBILITY_TOL, OBJECTIVE_TOL
+from .tolerances import BOX_MARGIN, FEASIBILITY_TOL, OBJECTIVE_TOL
 
 
 class QPBackend(ABC):
@@ -60,7 +60,6 @@ class QPBackend(ABC):
         self.feasibility_tol = feasibility_tol
         self.objective_tol = objective_tol
         self._slots: dict[Hashable, object] = {}
-        self._slack: float | None = None
         #: Use the numba-compiled certificate (set per step by the strategy).
         self.use_kernels = False
         #: Warm answers rejected (and re-solved) since the last reset.
@@ -83,17 +82,28 @@ class QPBackend(ABC):
         lb: np.ndarray,
         ub: np.ndarray,
         z_ref: np.ndarray | None = None,
-        bound_scale: float | None = None,
     ) -> QPAnswer:
         """Solve ``min 1/2 z'Pz + q'z  s.t.  lb <= C z <= ub`` (``C=None``: box on ``z``).
 
         ``slot`` names the sequence of similar problems this one belongs to (same shapes); a
         warm start only ever uses the previous solution of the same slot. ``z_ref`` is a point
-        known to be feasible (used by checks (d) and step 4). ``bound_scale``, if given, is
-        ``max(|lb|, |ub|)`` or a bound of it (it scales the certificate's ``CERTIFICATE_SLACK``).
+        known to be feasible (used by checks (d) and step 4).
+
+        Infinite bounds mean unbounded sides: rows of ``C`` with both sides infinite constrain
+        nothing and are dropped before anything else (the slot then gets the number of rows
+        kept); a one-sided row keeps its infinite side, which every backend passes on in its
+        solver's own convention and no tolerance or certificate ever refers to.
         """
-        self._slack = None if bound_scale is None else CERTIFICATE_SLACK * (1.0 + bound_scale)
+        if C is not None:
+            bounded = (lb > -np.inf) | (ub < np.inf)
+            if not bounded.all():
+                C, lb, ub = C[bounded], lb[bounded], ub[bounded]
+                slot = (slot, "bounded", lb.shape[0])
         d = q.shape[0]
+        if lb.shape[0] == 0 or not ((lb > -np.inf).any() or (ub < np.inf).any()):
+            _, z, info = lapack.dposv(P, -q)  # no constraint at all
+            if info == 0:
+                return QPAnswer(z, "", True)
         # 1. unconstrained minimiser (an active-set solver with multipliers finds it as fast)
         if not self.reports_multipliers:
             _, z, info = lapack.dposv(P, -q)
@@ -123,9 +133,10 @@ class QPBackend(ABC):
             if z is not None:
                 return QPAnswer(z, "", True, warm)
         # 5. degenerate vertex: widen the constraints, polish against the true ones
-        margin = BOX_MARGIN * constraint_scale(lb, ub)
+        s_lo, s_hi = side_scales(lb, ub)
         widened = ("widened", slot)
-        answer = self._answer(widened, P, q, C, lb - margin, ub + margin, None, False, C, lb, ub)
+        answer = self._answer(widened, P, q, C, lb - BOX_MARGIN * s_lo, ub + BOX_MARGIN * s_hi,
+                              None, False, C, lb, ub)  # fmt: skip
         self._slots.pop(widened, None)
         if answer.z is not None:
             reason = None if answer.exact else self._reject(answer.z, P, q, C, lb, ub, z_ref)
@@ -174,10 +185,10 @@ class QPBackend(ABC):
     def _certify(
         self, z: np.ndarray, lam: np.ndarray, C: np.ndarray | None, lb: np.ndarray, ub: np.ndarray
     ) -> bool:
-        if self.use_kernels and self._slack is not None:
+        if self.use_kernels:
             return certify_loop.compiled(z, lam, NO_ROWS if C is None else C, C is not None, lb,
-                                         ub, self._slack)  # fmt: skip
-        return certify(z, lam, C, lb, ub, slack=self._slack)
+                                         ub)  # fmt: skip
+        return certify(z, lam, C, lb, ub)
 
     def _reject(
         self,

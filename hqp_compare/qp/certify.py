@@ -12,9 +12,23 @@ from .tolerances import CERTIFICATE_SLACK, FEASIBILITY_TOL, KKT_TOL, OBJECTIVE_T
 NO_ROWS = np.zeros((0, 0))
 
 
+def side_scales(lb: np.ndarray, ub: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(1 + |lb_i|, 1 + |ub_i|)`` per row: the scales of the relative tolerances of each side
+    of a row, 1 for an infinite side (it is never active).
+
+    Each side has its own scale: in a box such as ``[-1e-9, 1e9]`` a tolerance relative to
+    ``1 + max(|lb|, |ub|)`` would be 1e9 times too loose on the lower bound.
+    """
+    return (
+        1.0 + np.where(lb > -np.inf, np.abs(lb), 0.0),
+        1.0 + np.where(ub < np.inf, np.abs(ub), 0.0),
+    )
+
+
 def constraint_scale(lb: np.ndarray, ub: np.ndarray) -> np.ndarray:
-    """``1 + max(|lb_i|, |ub_i|)`` per row: the scale of the relative tolerances."""
-    return 1.0 + np.maximum(np.abs(lb), np.abs(ub))
+    """``1 + max(|lb_i|, |ub_i|)`` per row over the finite sides (see :func:`side_scales`)."""
+    s_lo, s_hi = side_scales(lb, ub)
+    return np.maximum(s_lo, s_hi)
 
 
 def rejection_reason(
@@ -37,7 +51,8 @@ def rejection_reason(
     if not np.all(np.isfinite(z)):
         return "solution is not finite"
     Cz = z if C is None else C @ z
-    violation = float(np.max(np.maximum(lb - Cz, Cz - ub) / constraint_scale(lb, ub), initial=0.0))
+    s_lo, s_hi = side_scales(lb, ub)
+    violation = float(np.max(np.maximum((lb - Cz) / s_lo, (Cz - ub) / s_hi), initial=0.0))
     if violation > feasibility_tol:
         return f"solution violates the constraints by {violation:.3g} (relative)"
     if z_ref is not None:
@@ -61,26 +76,30 @@ def certify(
     """True if ``(z, lam)`` satisfy the KKT conditions of the QP (a certificate of optimality).
 
     ``lam`` are multipliers in daqp's convention, one per row: ``> 0`` at an active upper bound,
-    ``< 0`` at an active lower bound, ``0`` for an inactive row. With
-    ``s = CERTIFICATE_SLACK (1 + max(-min lb, max ub))`` (``lb <= 0 <= ub`` in the cascade) it
-    checks primal feasibility, every row within ``[lb - s, ub + s]``, and complementarity with
-    dual feasibility: a row with ``lam > 0`` on its *upper* bound to ``s``, one with ``lam < 0``
-    on its *lower* bound. Stationarity,
-    ``||P z + q + C' lam||_inf <= KKT_TOL (1 + ||q||_inf + ||lam||_inf)``, is checked when ``P``
-    and ``q`` are given; callers whose ``z`` is computed from ``lam`` on the working set (daqp:
-    ``z = -P^{-1}(q + C_W' lam_W)``; the KKT solve of :func:`~.polish.polish`) have it by
-    construction -- what daqp's ``primal_tol`` relaxes is feasibility. ``slack`` may be given
-    (the callers that know the scale of the bounds save its computation). NaNs fail every test.
+    ``< 0`` at an active lower bound, ``0`` for an inactive row. With the slack of each side
+    ``s = CERTIFICATE_SLACK (1 + |b|)`` of its own bound ``b`` (:func:`side_scales`) it checks
+    primal feasibility, every row within ``[lb - s_lo, ub + s_hi]``, and complementarity with
+    dual feasibility: a row with ``lam > 0`` on its *upper* bound to ``s_hi``, one with
+    ``lam < 0`` on its *lower* bound to ``s_lo``; a multiplier on an infinite side fails.
+    Stationarity, ``||P z + q + C' lam||_inf <= KKT_TOL (1 + ||q||_inf + ||lam||_inf)``, is
+    checked when ``P`` and ``q`` are given; callers whose ``z`` is computed from ``lam`` on the
+    working set (daqp: ``z = -P^{-1}(q + C_W' lam_W)``; the KKT solve of
+    :func:`~.polish.polish`) have it by construction -- what daqp's ``primal_tol`` relaxes is
+    feasibility. ``slack``, if given, is one absolute slack for every side instead. NaNs fail
+    every test.
     """
     Cz = z if C is None else C @ z
     below = lb - Cz
     above = Cz - ub
     if slack is None:
-        slack = CERTIFICATE_SLACK * (1.0 - lb.min() if -lb.min() > ub.max() else 1.0 + ub.max())
-    if not np.maximum(below, above).max() <= slack:
+        s_lo, s_hi = side_scales(lb, ub)
+        s_lo *= CERTIFICATE_SLACK
+        s_hi *= CERTIFICATE_SLACK
+    else:
+        s_lo = s_hi = np.full(lb.shape[0], slack)
+    if not ((below <= s_lo).all() and (above <= s_hi).all()):
         return False
-    on_bound = np.where(lam > 0, above, np.where(lam < 0, below, 0.0))
-    if not on_bound.min() >= -slack:
+    if not ((above[lam > 0] >= -s_hi[lam > 0]).all() and (below[lam < 0] >= -s_lo[lam < 0]).all()):
         return False
     if P is None or q is None:
         return True
@@ -97,7 +116,6 @@ def certify_loop(
     has_C: bool,
     lb: np.ndarray,
     ub: np.ndarray,
-    slack: float,
 ) -> bool:
     """:func:`certify` without stationarity, as one loop (``has_C=False``: box rows, ``C`` is
     :data:`NO_ROWS`); compiled, it saves the numpy temporaries of a per-level check."""
@@ -105,10 +123,12 @@ def certify_loop(
     for i in range(lb.shape[0]):
         below = lb[i] - Cz[i]
         above = Cz[i] - ub[i]
-        if not (below <= slack and above <= slack):  # NaN fails too
+        s_lo = CERTIFICATE_SLACK * (1.0 + abs(lb[i])) if lb[i] > -np.inf else CERTIFICATE_SLACK
+        s_hi = CERTIFICATE_SLACK * (1.0 + abs(ub[i])) if ub[i] < np.inf else CERTIFICATE_SLACK
+        if not (below <= s_lo and above <= s_hi):  # NaN fails too
             return False
-        if lam[i] > 0.0 and above < -slack:
+        if lam[i] > 0.0 and not (above >= -s_hi):
             return False
-        if lam[i] < 0.0 and below < -slack:
+        if lam[i] < 0.0 and not (below >= -s_lo):
             return False
     return True

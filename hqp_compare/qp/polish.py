@@ -7,7 +7,7 @@ import numpy as np
 from scipy.linalg import lapack
 
 from ..kernels.tolerances import RANK_TOL
-from .certify import certify, constraint_scale
+from .certify import certify, side_scales
 from .tolerances import ACTIVE_TOLS, CERTIFICATE_SLACK, KKT_TOL
 
 
@@ -93,22 +93,22 @@ def polish(
             return z
         # the working set, plus the rows the solver left violated (daqp's primal_tol)
         Cz = z if C is None else C @ z
-        slack = CERTIFICATE_SLACK * constraint_scale(lb, ub)
+        s_lo, s_hi = side_scales(lb, ub)
         active = np.sign(lam)
-        active[(active == 0) & (Cz > ub + slack)] = 1
-        active[(active == 0) & (Cz < lb - slack)] = -1
+        active[(active == 0) & (Cz > ub + CERTIFICATE_SLACK * s_hi)] = 1
+        active[(active == 0) & (Cz < lb - CERTIFICATE_SLACK * s_lo)] = -1
         if active.any():
             z_new = _kkt_on_working_set(P, q, C, lb, ub, active)
             if z_new is not None:
                 return z_new
     d = z.shape[0]
     Cz = z if C is None else C @ z
-    scale = constraint_scale(lb, ub)
-    slack = CERTIFICATE_SLACK * scale
+    s_lo, s_hi = side_scales(lb, ub)
+    slack = (CERTIFICATE_SLACK * s_lo, CERTIFICATE_SLACK * s_hi)
     tried: set[bytes] = set()
     for t in (*ACTIVE_TOLS, -np.inf):  # -inf: start from no active constraint at all
-        at_lo = Cz - lb <= t * scale
-        at_hi = (ub - Cz <= t * scale) & ~at_lo
+        at_lo = Cz - lb <= t * s_lo
+        at_hi = (ub - Cz <= t * s_hi) & ~at_lo
         for _ in range(2 * d + 2):
             key = np.concatenate((at_lo, at_hi)).tobytes()
             if key in tried:
@@ -139,7 +139,7 @@ def _primal_active_set(
     C: np.ndarray | None,
     lb: np.ndarray,
     ub: np.ndarray,
-    slack: np.ndarray,
+    slack: tuple[np.ndarray, np.ndarray],
     max_iter: int | None = None,
 ) -> np.ndarray | None:
     """Textbook primal active-set method from a feasible ``z``; the certified optimum or None.
@@ -152,10 +152,11 @@ def _primal_active_set(
     """
     d = q.shape[0]
     Cz = z if C is None else C @ z
-    at_lo = Cz - lb <= slack
-    at_hi = (ub - Cz <= slack) & ~at_lo
+    at_lo = Cz - lb <= slack[0]
+    at_hi = (ub - Cz <= slack[1]) & ~at_lo
+    wide = (1e3 * slack[0], 1e3 * slack[1])
     for _ in range(max_iter or 10 * (lb.shape[0] + d)):
-        target = _face_point(P, q, C, lb, ub, at_lo, at_hi, 1e3 * slack)
+        target = _face_point(P, q, C, lb, ub, at_lo, at_hi, wide)
         if target is None:
             return None
         step = target - z
@@ -194,11 +195,11 @@ def _face_point(
     ub: np.ndarray,
     at_lo: np.ndarray,
     at_hi: np.ndarray,
-    consistency: np.ndarray,
+    consistency: tuple[np.ndarray, np.ndarray],
 ) -> np.ndarray | None:
     """Minimiser of ``f`` on the face ``C_A z = b_A`` (``A``: the rows ``at_lo | at_hi``, at
-    those bounds), or None if the rows miss ``b_A`` by more than ``consistency`` (per row) or
-    the Hessian restricted to the face is singular.
+    those bounds), or None if the rows miss ``b_A`` by more than ``consistency`` (per row, for
+    the lower and the upper sides) or the Hessian restricted to the face is singular.
 
     Through the SVD ``C_A = U S V'`` of rank ``rho`` (rank by ``RANK_TOL``):
     ``z_p = V_rho S_rho^{-1} U_rho' b_A``, ``N = V[:, rho:]``,
@@ -212,7 +213,8 @@ def _face_point(
         U, s, Vt = np.linalg.svd(rows, full_matrices=True)
         rho = int(np.count_nonzero(s > RANK_TOL * max(1.0, float(s[0]))))
         z = Vt[:rho].T @ ((U[:, :rho].T @ b) / s[:rho])
-        if np.any(np.abs(rows @ z - b) > consistency[act]):
+        tol = np.where(at_lo, consistency[0], consistency[1])[act]
+        if np.any(np.abs(rows @ z - b) > tol):
             return None
     else:
         rho, z, Vt = 0, np.zeros(d), np.eye(d)
@@ -233,7 +235,7 @@ def _face_optimum(
     ub: np.ndarray,
     at_lo: np.ndarray,
     at_hi: np.ndarray,
-    slack: np.ndarray,
+    slack: tuple[np.ndarray, np.ndarray],
 ) -> tuple[np.ndarray | None, np.ndarray, np.ndarray]:
     """Optimum on the face ``C_A z = b_A``: ``(z, none, none)`` if feasible, else
     ``(None, below, above)`` with the rows it pushes below / above their bounds (``none``, too,
@@ -243,7 +245,7 @@ def _face_optimum(
     if z is None:
         return None, none, none
     Cz = z if C is None else C @ z
-    below, above = Cz < lb - slack, Cz > ub + slack
+    below, above = Cz < lb - slack[0], Cz > ub + slack[1]
     if below.any() or above.any():
         return None, below, above
     return z, none, none

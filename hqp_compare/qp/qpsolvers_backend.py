@@ -15,7 +15,8 @@ from .backend import QPBackend
 class QpsolversBackend(QPBackend):
     """Any other backend through ``qpsolvers.solve_problem`` (stateless; no warm start).
 
-    The two-sided rows become ``G = [C; -C]``, ``h = [ub; -lb]``; a box becomes ``lb``/``ub``.
+    The two-sided rows become ``G = [C; -C]``, ``h = [ub; -lb]`` without the rows of infinite
+    ``h``; a box becomes ``lb``/``ub`` (infinite entries passed on: qpsolvers handles them).
     Settings are passed to the solver as keyword arguments (see qpsolvers' documentation of each
     solver); ``Solution.found`` is checked, and warnings of the wrapped solvers are silenced since
     their status is checked here.
@@ -46,8 +47,12 @@ class QpsolversBackend(QPBackend):
         if C is None:
             problem = qpsolvers.Problem(self._matrix(P), q, lb=lb, ub=ub)
         else:
-            G = self._matrix(np.vstack((C, -C)))
-            problem = qpsolvers.Problem(self._matrix(P), q, G, np.concatenate((ub, -lb)))
+            G = np.vstack((C, -C))
+            h = np.concatenate((ub, -lb))
+            finite = h < np.inf  # an infinite side is no inequality (SCS fails on h = inf)
+            if not finite.all():
+                G, h = G[finite], h[finite]
+            problem = qpsolvers.Problem(self._matrix(P), q, self._matrix(G), h)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             solution = qpsolvers.solve_problem(problem, solver=self.solver, **self.options)
