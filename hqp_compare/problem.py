@@ -12,6 +12,7 @@ read-only views of them, made on first access.
 
 from __future__ import annotations
 
+import numbers
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
@@ -19,18 +20,38 @@ import numpy as np
 
 from .errors import ProblemError
 
-__all__ = ["ProblemError", "StepProblem", "StepResult"]
+__all__ = ["ProblemError", "StepProblem", "StepResult", "bound_scale"]
 
 
 def _as_array(name: str, value: object, ndim: int, allow_inf: bool = False) -> np.ndarray:
     """``value`` as a float array of ``ndim`` dimensions (a scalar is one entry when
-    ``ndim == 1``); NaN is refused, and infinities unless ``allow_inf``."""
+    ``ndim == 1``); NaN is refused, and infinities unless ``allow_inf``. Complex, boolean and
+    string values are refused too: numpy would silently drop an imaginary part, and turn
+    ``True`` or ``"1.5"`` into numbers."""
     if value is None:
         raise ProblemError(f"{name} is missing: give a numeric array")
     try:
-        arr = np.array(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ProblemError(f"{name} must be a numeric array, got {value!r} ({exc})") from None
+        raw = np.asarray(value)
+        kind = raw.dtype.kind
+        if kind == "O":  # Python objects (huge ints, Fractions, nested ragged lists, ...)
+            flat = raw.ravel()
+            if any(isinstance(x, (complex, np.complexfloating)) for x in flat):
+                kind = "c"
+            elif any(isinstance(x, (bool, np.bool_, str, bytes)) for x in flat):
+                kind = "U"
+        if kind == "c":
+            raise ProblemError(f"{name} must be real, got complex values: {_short(value)}")
+        if kind == "b":
+            raise ProblemError(f"{name} must be numeric, got booleans: {_short(value)}")
+        if kind in "USV":
+            raise ProblemError(f"{name} must be numeric, got {_short(value)}")
+        arr = np.array(raw, dtype=float)
+    except ProblemError:
+        raise
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise ProblemError(
+            f"{name} must be a numeric array, got {_short(value)} ({_one_line(exc)})"
+        ) from None
     if ndim == 1 and arr.ndim == 0:
         arr = arr.reshape(1)
     if arr.ndim != ndim:
@@ -38,8 +59,34 @@ def _as_array(name: str, value: object, ndim: int, allow_inf: bool = False) -> n
     bad = np.isnan(arr) if allow_inf else ~np.isfinite(arr)
     if np.any(bad):
         what = "NaN" if allow_inf else "NaN or infinite values"
-        raise ProblemError(f"{name} contains {what}: {arr}")
+        where = np.argwhere(bad)[:3].tolist()
+        raise ProblemError(f"{name} contains {what} (at {where}, shape {arr.shape})")
     return arr
+
+
+def _short(value: object, limit: int = 80) -> str:
+    """``repr(value)`` on one line, cut to ``limit`` characters."""
+    text = _one_line(repr(value))
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def _one_line(text: object) -> str:
+    return " ".join(str(text).split())
+
+
+def bound_scale(lower: np.ndarray, upper: np.ndarray) -> float:
+    """``max |bound|`` over the finite bounds (0 when there is none): the size of the box that
+    relative tolerances refer to; an infinite bound (an unbounded joint) has no size."""
+    big = 0.0
+    for b in (lower, upper):
+        if b.size:
+            a = np.abs(b)
+            m = float(a.max())
+            if m == np.inf:
+                finite = a[np.isfinite(a)]
+                m = float(finite.max()) if finite.size else 0.0
+            big = max(big, m)
+    return big
 
 
 def _bounds(name: str, value: object, n: int) -> np.ndarray:
@@ -113,8 +160,11 @@ class StepProblem:
         gains: Iterable[float] | None = None,
         names: Iterable[str] | None = None,
     ) -> None:
-        jacs = [_as_array(f"jacobians[{k}]", J, 2) for k, J in enumerate(_listed(jacobians))]
-        vel_list = _listed(velocities)
+        jacs = [
+            _as_array(f"jacobians[{k}]", J, 2)
+            for k, J in enumerate(_listed("jacobians", jacobians))
+        ]
+        vel_list = _listed("velocities", velocities)
         if not jacs:
             raise ProblemError("a step problem needs at least one task")
         if len(vel_list) != len(jacs):
@@ -146,14 +196,18 @@ class StepProblem:
                 f"lower > upper for joints {bad.tolist()} "
                 f"(lower={lo[bad].tolist()}, upper={hi[bad].tolist()}): swap or fix them"
             )
-        if np.any(lo == np.inf) or np.any(hi == -np.inf):
-            raise ProblemError("lower = +inf or upper = -inf leaves no admissible velocity")
+        for name, b, value in (("lower", lo, np.inf), ("upper", hi, -np.inf)):
+            bad = np.flatnonzero(b == value)
+            if bad.size:
+                raise ProblemError(
+                    f"{name} = {value} for joints {bad.tolist()} leaves no admissible velocity"
+                )
         p = len(jacs)
         err = None
         if errors is not None:
-            err_list = _listed(errors)
+            err_list = _listed("errors", errors)
             if len(err_list) != p:
-                raise ProblemError(f"{len(err_list)} errors for {p} tasks")
+                raise ProblemError(f"errors has {len(err_list)} entries for {p} tasks")
             errs = [_as_array(f"errors[{k}]", e, 1) for k, e in enumerate(err_list)]
             for k, (e, J) in enumerate(zip(errs, jacs, strict=True)):
                 if e.shape != (J.shape[0],):
@@ -170,17 +224,19 @@ class StepProblem:
                     "many coordinates as velocities or more"
                 )
         if dt is not None:
-            if isinstance(dt, bool) or not isinstance(dt, (int, float, np.floating, np.integer)):
-                raise ProblemError(f"dt must be a positive number of seconds, got {dt!r}")
-            if not (np.isfinite(dt) and dt > 0):
-                raise ProblemError(f"dt must be a positive number of seconds, got {dt!r}")
-            dt = float(dt)
-        gains_t = None if gains is None else tuple(float(g) for g in gains)
-        if gains_t is not None and len(gains_t) != p:
-            raise ProblemError(f"{len(gains_t)} gains for {p} tasks")
-        names_t = None if names is None else tuple(str(s) for s in names)
-        if names_t is not None and len(names_t) != p:
-            raise ProblemError(f"{len(names_t)} names for {p} tasks")
+            dt = _positive_seconds(dt)
+        gains_t = None
+        if gains is not None:
+            gains_t = tuple(_real(f"gains[{k}]", g) for k, g in enumerate(_listed("gains", gains)))
+            if len(gains_t) != p:
+                raise ProblemError(f"gains has {len(gains_t)} entries for {p} tasks")
+        names_t = None
+        if names is not None:
+            if isinstance(names, (str, bytes)):
+                raise ProblemError(f"names must be a sequence of task names, got {names!r}")
+            names_t = tuple(_name(f"names[{k}]", s) for k, s in enumerate(_listed("names", names)))
+            if len(names_t) != p:
+                raise ProblemError(f"names has {len(names_t)} entries for {p} tasks")
         self._set(
             np.ascontiguousarray(np.vstack(jacs)),
             np.ascontiguousarray(np.concatenate(vels)),
@@ -270,12 +326,54 @@ class StepProblem:
         return f"StepProblem(n={self.n}, task rows={sizes})"
 
 
-def _listed(items: object) -> list[object]:
-    """A list of an iterable's items; a numpy array is iterated along its first axis."""
+def _listed(name: str, items: object) -> list[object]:
+    """A list of an iterable's items (any iterable: a list, a generator, ...); a numpy array is
+    iterated along its first axis."""
+    if items is None:
+        raise ProblemError(f"{name} is missing: give one entry per task")
+    if isinstance(items, (str, bytes)):
+        raise ProblemError(f"{name} must be a sequence with one entry per task, got {items!r}")
     try:
         return list(items)  # type: ignore[call-overload]
     except TypeError:
-        raise ProblemError(f"expected a sequence of per-task arrays, got {items!r}") from None
+        raise ProblemError(
+            f"{name} must be a sequence with one entry per task, got {_short(items)}"
+        ) from None
+
+
+def _real(name: str, value: object) -> float:
+    """``value`` as a finite float; booleans, strings and complex numbers are refused."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+        raise ProblemError(f"{name} must be a real number, got {_short(value)}")
+    try:
+        out = float(value)
+    except (TypeError, ValueError, OverflowError):
+        out = np.nan
+    if not np.isfinite(out):
+        raise ProblemError(f"{name} must be a finite number, got {_short(value)}")
+    return out
+
+
+def _positive_seconds(dt: object) -> float:
+    """The sampling time ``dt`` as a positive finite float, else a ProblemError naming it."""
+    if isinstance(dt, (bool, np.bool_)) or not isinstance(dt, numbers.Real):
+        raise ProblemError(f"dt must be a positive number of seconds, got {_short(dt)}")
+    try:
+        out = float(dt)
+    except (TypeError, ValueError, OverflowError):
+        out = np.nan
+    if not (np.isfinite(out) and out > 0):
+        raise ProblemError(f"dt must be a positive number of seconds, got {_short(dt)}")
+    return out
+
+
+def _name(name: str, value: object) -> str:
+    """A task name: a string (numbers are accepted and written as text)."""
+    if isinstance(value, str):
+        return value
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (numbers.Number, np.generic)):
+        raise ProblemError(f"{name} must be a string, got {_short(value)}")
+    return str(value)
 
 
 @dataclass
