@@ -43,10 +43,13 @@ def max_scale(u: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> float:
 
 @jit(internal=True)
 def roundoff_slack(lower: np.ndarray, upper: np.ndarray) -> float:
-    """:func:`hqp_compare.strategies.projection.roundoff_slack`."""
+    """:func:`hqp_compare.strategies.projection.roundoff_slack` (finite bounds only)."""
     big = 0.0
     for j in range(lower.shape[0]):
-        big = max(big, abs(lower[j]), abs(upper[j]))
+        if abs(lower[j]) < math.inf:
+            big = max(big, abs(lower[j]))
+        if abs(upper[j]) < math.inf:
+            big = max(big, abs(upper[j]))
     return BOX_ROUNDOFF * (1.0 + big)
 
 

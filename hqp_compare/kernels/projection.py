@@ -36,17 +36,19 @@ def projection_solve(
 
     ``J`` (``M x n``) and ``v`` (``M``) stack the tasks, task ``k`` on rows
     ``starts[k]:starts[k+1]``. ``ipar = (projection, combine, valid[p], cached_starts[p+1])``,
-    ``fpar = (damping, threshold)``. Per task, ``cache[:M]`` keeps the matrix last
-    pseudo-inverted (``J_k``, or ``J_k N`` for the successive projection), ``cache[M:]`` and
-    ``cG`` its factors, and ``valid[k] = 1`` marks them usable: they are reused while that
-    matrix does not change (the constant Jacobians of orientation and posture tasks), with the
-    same result as recomputing. Writes ``qdot``, the contributions ``C`` (``p x n``) and
-    (uniform, alpha) ``scales``; returns the status.
+    ``fpar = (damping, threshold)`` or ``(damping, threshold, f[p])``: task ``k`` was rescaled by
+    ``f_k`` and uses ``f_k damping``, ``f_k threshold`` (the same inverse as the original task's).
+    Per task, ``cache[:M]`` keeps the matrix last pseudo-inverted (``J_k``, or ``J_k N`` for the
+    successive projection), ``cache[M:]`` and ``cG`` its factors, and ``valid[k] = 1`` marks them
+    usable: they are reused while that matrix does not change (the constant Jacobians of orientation
+    and posture tasks), with the same result as recomputing. Writes ``qdot``, the contributions
+    ``C`` (``p x n``) and (uniform, alpha) ``scales``; returns the status.
     """
     M, n = J.shape
     p = starts.shape[0] - 1
     projection, combine = ipar[0], ipar[1]
     damping, threshold = fpar[0], fpar[1]
+    per_task = fpar.shape[0] >= 2 + p
     cJ = cache[0:M]
     cF = cache[M : 2 * M]
     S = np.empty((M, n))  # the stacked Jacobians above, rows orthogonalised
@@ -110,7 +112,8 @@ def projection_solve(
                     break
         if not same:
             ipar[2 + k] = 0
-            if pinv_factors(Ak, m, damping, threshold, Fk, Gk, sv, order) != OK:
+            fk = fpar[2 + k] if per_task else 1.0
+            if pinv_factors(Ak, m, fk * damping, fk * threshold, Fk, Gk, sv, order) != OK:
                 return NO_CONVERGENCE
             for i in range(m):
                 for t in range(n):

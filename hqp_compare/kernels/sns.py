@@ -340,14 +340,20 @@ def sns_solve(
     scales: np.ndarray,
 ) -> int:
     """One step of ``sns`` (``optimal = False``) or ``sns-optimal``: writes ``qdot`` and
-    ``scales``; returns the status. ``fpar = (damping, threshold, tolerance)``."""
+    ``scales``; returns the status. ``fpar = (damping, threshold, tolerance)`` or
+    ``(damping, threshold, tolerance, f[p])``: task ``k`` was rescaled by ``f_k`` and uses
+    ``f_k damping``, ``f_k threshold`` (the same inverses as the original task's)."""
     M, n = J.shape
     p = starts.shape[0] - 1
-    damping, threshold, tolerance = fpar[0], fpar[1], fpar[2]
+    damping0, threshold0, tolerance = fpar[0], fpar[1], fpar[2]
+    per_task = fpar.shape[0] >= 3 + p
     lo, hi = lower, upper
-    big = 1.0
+    big = 1.0  # over the finite bounds: an unbounded joint has no size
     for i in range(n):
-        big = max(big, -lo[i], hi[i])
+        if lo[i] > -math.inf:
+            big = max(big, -lo[i])
+        if hi[i] < math.inf:
+            big = max(big, hi[i])
     tol = tolerance * big
     lo_t = np.empty(n)
     hi_t = np.empty(n)
@@ -367,6 +373,9 @@ def sns_solve(
     no_val = np.empty(0)
     none = np.int64(0)  # not the literal 0: one compiled specialisation of everything below
     for k in range(p):
+        fk = fpar[3 + k] if per_task else 1.0
+        damping = fk * damping0
+        threshold = fk * threshold0
         a0 = starts[k]
         m = starts[k + 1] - a0
         if m == 0:

@@ -15,10 +15,11 @@ def free_joints(lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
 
     A joint with ``upper - lower <= FIXED_JOINT_TOL * (1 + max(|lower|, |upper|))`` is fixed at
     ``clip(0, lower, upper)``: the QP strategies give it no variable, since a zero-width box is a
-    degenerate constraint for every solver.
+    degenerate constraint for every solver. A joint with an infinite bound is free.
     """
+    width = upper - lower
     scale = 1.0 + np.maximum(np.abs(lower), np.abs(upper))
-    return (upper - lower) > FIXED_JOINT_TOL * scale
+    return (width > FIXED_JOINT_TOL * scale) | (width == np.inf)
 
 
 def eliminate_fixed_joints(

@@ -61,6 +61,7 @@ from .fixed_joints import free_joints
 from .parameters import check_flag, check_positive
 from .qp_strategy import QPStrategy
 from .registry import register_strategy
+from .task_scaling import balanced
 
 #: Rows of ``Z`` with a norm below this are dropped from a level's constraints.
 ZERO_ROW_TOL = 1e-10
@@ -158,6 +159,9 @@ class HQP(QPStrategy):
         return zero
 
     def solve(self, problem: StepProblem) -> StepResult:
+        # huge tasks rescaled as a whole (the same minimisers; ``eps`` is then relative to the
+        # rescaled task, ``max |J_k| in [1, 2)``): ``J'J`` would overflow
+        problem, _ = balanced(problem)
         lo, hi = problem.lower, problem.upper
         n = problem.n
         eps, rank_tol = self.regularization, self.rank_tol
@@ -169,8 +173,10 @@ class HQP(QPStrategy):
             one_variable = interval_minimiser.py_func
         keep_zero_rows = self.qp.tolerates_zero_rows
         x = np.minimum(np.maximum(0.0, lo), hi)
-        bound_scale = 2.0 * max(float(-lo.min()), float(hi.max()), float(hi.max() - lo.min()))
         free = free_joints(lo, hi)
+        # joints unbounded on both sides put no row in the constraints of levels below the first
+        bounded = (lo > -np.inf) | (hi < np.inf)
+        all_bounded = bool(bounded.all())
         all_free = bool(free.all())
         # Z: basis of what the levels above leave free (the identity while ``identity``)
         Z = np.eye(n) if all_free else np.eye(n)[:, free]
@@ -184,6 +190,8 @@ class HQP(QPStrategy):
             d = Z.shape[1]
             if d == 0:
                 break  # no freedom left: the remaining levels are determined
+            if J.shape[0] == 0:
+                continue  # a task with no rows asks nothing
             A, P, q, Vt, r, lb, ub = setup(J, v, x, Z, identity, lo, hi, eps, rank_tol)
             if r == 0:
                 continue  # the level cannot move: zero Jacobian or determined by the levels above
@@ -191,9 +199,12 @@ class HQP(QPStrategy):
                 C = None
                 rows = None if all_free else free
             elif keep_zero_rows:
-                C, rows = Z, None
+                rows = None if all_bounded else bounded
+                C = Z if rows is None else Z[rows]
             else:
                 live = np.einsum("ij,ij->i", Z, Z) > ZERO_ROW_TOL**2
+                if not all_bounded:
+                    live &= bounded
                 rows = None if live.all() else live
                 C = Z if rows is None else Z[rows]
             if rows is not None:
@@ -205,8 +216,7 @@ class HQP(QPStrategy):
                     return self._failed(problem, k, x, "the level's constraints are empty")
                 x, Z = update(x, np.array([z]), Z, identity, Vt, r, lo, hi, False)
                 break
-            answer = self.qp.solve((k, d, box, lb.shape[0]), P, q, C, lb, ub, self._zeros(d),
-                                   bound_scale)  # fmt: skip
+            answer = self.qp.solve((k, d, box, lb.shape[0]), P, q, C, lb, ub, self._zeros(d))
             if answer.z is None:
                 return self._failed(problem, k, x, answer.message)
             x, Z = update(x, answer.z, Z, identity, Vt, r, lo, hi, k < last)

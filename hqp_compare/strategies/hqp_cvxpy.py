@@ -50,12 +50,14 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..problem import StepProblem, StepResult
+from ..qp.certify import side_scales
 from ..qp.tolerances import ACTIVE_TOLS
 from .base import Strategy
 from .fixed_joints import free_joints
 from .hqp import level_label
 from .parameters import check_flag, check_positive, check_settings
 from .registry import StrategyError, register_strategy
+from .task_scaling import balanced
 
 if TYPE_CHECKING:
     import cvxpy as cp
@@ -85,7 +87,15 @@ def conic_solvers() -> list[str]:
 class _Cascade:
     """The parametrised cvxpy problems of one shape: one per level, plus the min-norm level."""
 
-    def __init__(self, n: int, rows: tuple[int, ...], fixed: np.ndarray, formulation: str) -> None:
+    def __init__(
+        self,
+        n: int,
+        rows: tuple[int, ...],
+        fixed: np.ndarray,
+        formulation: str,
+        has_lo: np.ndarray,
+        has_hi: np.ndarray,
+    ) -> None:
         import cvxpy as cp
 
         self.x = x = cp.Variable(n)
@@ -93,11 +103,15 @@ class _Cascade:
         self.hi = cp.Parameter(n)
         self.J = [cp.Parameter((m, n)) for m in rows]
         self.v = [cp.Parameter(m) for m in rows]
-        free = np.flatnonzero(~fixed)
+        # an infinite bound is no constraint (the solver never sees an infinite number)
+        lower = np.flatnonzero(~fixed & has_lo)
+        upper = np.flatnonzero(~fixed & has_hi)
         fixed_idx = np.flatnonzero(fixed)
         box = []
-        if free.size:
-            box += [x[free] >= self.lo[free], x[free] <= self.hi[free]]
+        if lower.size:
+            box.append(x[lower] >= self.lo[lower])
+        if upper.size:
+            box.append(x[upper] <= self.hi[upper])
         if fixed_idx.size:
             box += [x[fixed_idx] == self.lo[fixed_idx]]
         held: list[list[cp.Constraint]] = []
@@ -157,12 +171,12 @@ def polish_level(
     numpy.ndarray or None
         The certified optimum, shape ``(n,)``, or None if no candidate could be certified.
     """
-    bound_scale = 1.0 + np.maximum(np.abs(lo), np.abs(hi))
+    s_lo, s_hi = side_scales(lo, hi)  # per side, finite sides only (never active otherwise)
     e_tol = 1e-9 * (1.0 + float(np.max(np.abs(e), initial=0.0)))
     tried: set[bytes] = set()
     for t in ACTIVE_TOLS:
-        at_lo = x - lo <= t * bound_scale
-        at_hi = (hi - x <= t * bound_scale) & ~at_lo
+        at_lo = x - lo <= t * s_lo
+        at_hi = (hi - x <= t * s_hi) & ~at_lo
         for _ in range(x.shape[0] + 1):
             key = np.concatenate((at_lo, at_hi)).tobytes()
             if key in tried:
@@ -216,8 +230,8 @@ def _face_optimum(x, J, v, E, e, lo, hi, at_lo, at_hi, e_tol):
         w = Vt[keep].T @ ((U[:, keep].T @ (r - J_F @ xF)) / s[keep])
         xF = xF + N @ w
     x[F] = xF
-    slack = 1e-12 * (1.0 + np.maximum(np.abs(lo), np.abs(hi)))
-    below, above = x < lo - slack, x > hi + slack
+    s_lo, s_hi = side_scales(lo, hi)
+    below, above = x < lo - 1e-12 * s_lo, x > hi + 1e-12 * s_hi
     if below.any() or above.any():
         return None, below, above
     return np.clip(x, lo, hi), none, none
@@ -317,20 +331,27 @@ class HQPCvxpy(Strategy):
 
     def _cascade(self, problem: StepProblem, fixed: np.ndarray) -> _Cascade:
         rows = tuple(J.shape[0] for J in problem.jacobians)
-        key = (problem.n, rows, tuple(fixed.tolist()))
+        has_lo, has_hi = problem.lower > -np.inf, problem.upper < np.inf
+        key = (problem.n, rows, fixed.tobytes(), has_lo.tobytes(), has_hi.tobytes())
         cascade = self._cache.get(key)
         if cascade is None:
-            cascade = self._cache[key] = _Cascade(problem.n, rows, fixed, self.formulation)
+            cascade = self._cache[key] = _Cascade(
+                problem.n, rows, fixed, self.formulation, has_lo, has_hi
+            )
         return cascade
 
     def solve(self, problem: StepProblem) -> StepResult:
+        problem, _ = balanced(problem)  # huge tasks rescaled as a whole: the same minimisers
         lo, hi = problem.lower, problem.upper
         n = problem.n
         fixed = ~free_joints(lo, hi)
         c = self._cascade(problem, fixed)
         x = np.clip(np.zeros(n), lo, hi)
-        c.lo.value = np.where(fixed, x, lo)
-        c.hi.value = np.where(fixed, x, hi)
+        lo_eff, hi_eff = np.where(fixed, x, lo), np.where(fixed, x, hi)
+        # parameters must be finite: an infinite entry is in no constraint (see _Cascade)
+        c.lo.value = np.where(lo_eff > -np.inf, lo_eff, 0.0)
+        c.hi.value = np.where(hi_eff < np.inf, hi_eff, 0.0)
+        self._box = (lo_eff, hi_eff)
         for k, (J, v) in enumerate(zip(problem.jacobians, problem.velocities, strict=True)):
             scale = 1.0 + float(np.abs(v).max(initial=0.0))
             c.J[k].value = J / scale  # level k in units of its velocity: O(1) solver data
@@ -418,12 +439,12 @@ class HQPCvxpy(Strategy):
                 failure = failure or f"status {status!r} without a finite solution"
                 continue
             x = np.asarray(x, dtype=float)
-            exact = polish_level(x, J, v, E, e, c.lo.value, c.hi.value, fixed)
+            exact = polish_level(x, J, v, E, e, *self._box, fixed)
             if exact is not None:
                 self.last_certified.append(True)
                 return exact, ""
             if status == cp.OPTIMAL and widen == 1.0:
-                fallback = np.clip(x, c.lo.value, c.hi.value)
+                fallback = np.clip(x, *self._box)
             failure = failure or f"status {status!r} and no KKT certificate for a polished answer"
             if fallback is None and k == 0:
                 break  # nothing is held at level 1: widening changes nothing

@@ -35,13 +35,14 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..problem import StepProblem, StepResult
+from ..problem import StepProblem, StepResult, bound_scale
 from ..qp.daqp_backend import check_daqp_settings
 from .base import Strategy
 from .fixed_joints import eliminate_fixed_joints
 from .hqp import HQP
 from .parameters import as_strategy_error, check_flag, check_positive, check_settings
 from .registry import register_strategy
+from .task_scaling import balanced
 
 if TYPE_CHECKING:
     import daqp
@@ -106,6 +107,8 @@ class HQPDaqp(Strategy):
             self._fallback.reset()
 
     def solve(self, problem: StepProblem) -> StepResult:
+        original = problem
+        problem, _ = balanced(problem)  # huge tasks rescaled as a whole: daqp normalises rows
         lo, hi = problem.lower, problem.upper
         free, x0, jacobians, velocities = eliminate_fixed_joints(problem)
         d = int(free.sum())
@@ -142,7 +145,7 @@ class HQPDaqp(Strategy):
         self._models.pop(key, None)
         if self._fallback is None:
             self._fallback = HQP(solver="daqp", warm_start=self.warm_start)
-        result = self._fallback.solve(problem)
+        result = self._fallback.solve(original)
         return StepResult(
             qdot=result.qdot,
             failed=True,
@@ -187,7 +190,7 @@ class HQPDaqp(Strategy):
             return f"exit flag {flag}" if flag != -100 else "raised an exception"
         if x is None or x.shape != lo.shape or not np.isfinite(x).all():
             return "returned no finite solution"
-        tol = BOX_TOL * (1.0 + max(float(np.abs(lo).max()), float(np.abs(hi).max())))
+        tol = BOX_TOL * (1.0 + bound_scale(lo, hi))
         if (x < lo - tol).any() or (x > hi + tol).any():
             return "solution leaves the box"
         return ""

@@ -26,8 +26,9 @@ from ..kernels.projection import AUGMENTED, SUCCESSIVE, UNCONSTRAINED, UNIFORM, 
 from ..kernels.status import BOX_FAILED, NO_CONVERGENCE
 from ..kernels.tolerances import BOX_ROUNDOFF
 from ..linalg import DEFAULT_DAMPING, DEFAULT_THRESHOLD, damped_pinv, null_projector
-from ..problem import StepProblem, StepResult
+from ..problem import StepProblem, StepResult, bound_scale
 from .base import Strategy
+from .task_scaling import balanced
 
 PROJECTIONS = ("augmented", "successive")
 #: Message of a step whose box excludes zero (no scaling fits).
@@ -72,17 +73,26 @@ def task_contributions(
     :class:`PinvCache`). ``backend``: ``"numba"`` or ``"numpy"`` (``None``: the module default
     of :mod:`hqp_compare.kernels.backend`), the same choice as the strategies', so that a strategy's
     contributions are exactly those returned here.
+
+    Tasks of huge magnitude are rescaled as a whole by a power of two ``f_k``
+    (:mod:`.task_scaling`) with their damping and threshold: ``(f J)^#`` damped by ``f damping``
+    below ``f threshold`` is exactly ``J^# / f``, so the contributions are those of the original
+    tasks, without the overflow of squaring 1e160.
     """
+    problem, factors = balanced(problem)
     if resolve_backend(backend) == "numba":
-        return _compiled_contributions(problem, projection, damping, threshold)
+        return _compiled_contributions(problem, projection, damping, threshold, factors)
     n = problem.n
     jacobians, velocities = problem.jacobians, problem.velocities
     p = len(jacobians)
     contributions: list[np.ndarray] = []
     N: np.ndarray | None = None  # None: the identity (no task above)
     total = np.zeros(n)
+    base_damping, base_threshold = damping, threshold
     for k in range(p):
         J, v = jacobians[k], velocities[k]
+        if factors is not None:
+            damping, threshold = base_damping * factors[k], base_threshold * factors[k]
         if projection == "augmented":
             P = damped_pinv(J, damping, threshold) if cache is None else (
                 cache.pinv(k, J, damping, threshold))  # fmt: skip
@@ -102,13 +112,17 @@ def task_contributions(
 
 
 def _compiled_contributions(
-    problem: StepProblem, projection: str, damping: float, threshold: float
+    problem: StepProblem,
+    projection: str,
+    damping: float,
+    threshold: float,
+    factors: np.ndarray | None = None,
 ) -> list[np.ndarray]:
     J = problem.stacked_jacobian
     starts = problem.row_starts
     p = starts.shape[0] - 1
     state = _KernelState(projection, damping, threshold, None, J.shape, p)
-    state.run(problem)
+    state.run(problem, factors)
     return list(state.C)
 
 
@@ -171,7 +185,7 @@ class ProjectionStrategy(Strategy):
             return self._solve_compiled(problem)
         contributions = task_contributions(
             problem, self.projection, self.damping, self.threshold, self._cache, "numpy"
-        )
+        )  # (huge tasks rescaled there: the contributions are the original problem's)
         return self.combine(contributions, problem)
 
     @abstractmethod
@@ -179,7 +193,8 @@ class ProjectionStrategy(Strategy):
         """Turn the contributions ``qdot_k`` into the command (the numpy reference)."""
 
     def _solve_compiled(self, problem: StepProblem) -> StepResult:
-        J = problem.stacked_jacobian
+        scaled, factors = balanced(problem)  # huge tasks rescaled (see task_contributions)
+        J = scaled.stacked_jacobian
         starts = problem.row_starts
         state = self._kernel_state
         if state is None or state.shape != J.shape or state.p != starts.shape[0] - 1:
@@ -187,7 +202,7 @@ class ProjectionStrategy(Strategy):
                 self.projection, self.damping, self.threshold, self.combine_code, J.shape,
                 starts.shape[0] - 1,
             )  # fmt: skip
-        status, qdot, scales = state.run(problem)
+        status, qdot, scales = state.run(scaled, factors)
         code = self.combine_code
         if code is None:
             return self.combine(list(state.C.copy()), problem)
@@ -224,25 +239,28 @@ class _KernelState:
         self.cG = np.zeros((M, max(M, 1)))
         self.C = np.zeros((p, n))
 
-    def run(self, problem: StepProblem) -> tuple[int, np.ndarray, np.ndarray]:
-        """Call the kernel on ``problem``: its status, the command and the scales (the
+    def run(
+        self, problem: StepProblem, factors: np.ndarray | None = None
+    ) -> tuple[int, np.ndarray, np.ndarray]:
+        """Call the kernel on ``problem`` (whose task ``k`` was rescaled by ``factors[k]``, if
+        given: its damping and threshold follow): its status, the command and the scales (the
         contributions are left in ``self.C``)."""
         qdot, scales = np.empty(self.shape[1]), np.empty(self.p)
+        fpar = self.fpar if factors is None else np.concatenate((self.fpar, factors))
         status = projection_solve.compiled(
             problem.stacked_jacobian, problem.stacked_velocity, problem.row_starts,
-            problem.lower, problem.upper, self.ipar, self.fpar, self.cache, self.cG, qdot,
+            problem.lower, problem.upper, self.ipar, fpar, self.cache, self.cG, qdot,
             scales, self.C,
         )  # fmt: skip
-        if status == NO_CONVERGENCE:
+        if status == NO_CONVERGENCE:  # unreachable for a valid StepProblem (finite entries)
             raise np.linalg.LinAlgError("SVD did not converge (non-finite Jacobian?)")
         return status, qdot, scales
 
 
 def roundoff_slack(problem: StepProblem) -> float:
-    """Absolute slack [rad/s] by which a scaled command may leave the box through round-off."""
-    return BOX_ROUNDOFF * (
-        1.0 + max(float(np.abs(problem.lower).max()), float(np.abs(problem.upper).max()))
-    )
+    """Absolute slack [rad/s] by which a scaled command may leave the box through round-off
+    (relative to the finite bounds: an unbounded joint has no size)."""
+    return BOX_ROUNDOFF * (1.0 + bound_scale(problem.lower, problem.upper))
 
 
 def clip_fallback(

@@ -54,9 +54,10 @@ from ..kernels.sns import sns_solve
 from ..kernels.status import OK
 from ..kernels.tolerances import COND_TOL, MULTIPLIER_TOL, RANK_TOL, SATURABLE_TOL, STEP_TOL
 from ..linalg import DEFAULT_DAMPING, DEFAULT_THRESHOLD, damped_pinv, max_feasible_scale, svd
-from ..problem import StepProblem, StepResult
+from ..problem import StepProblem, StepResult, bound_scale
 from .base import Strategy
 from .registry import register_strategy
+from .task_scaling import balanced
 
 
 class _State:
@@ -334,11 +335,13 @@ class SNSBase(Strategy):
         return params
 
     def solve(self, problem: StepProblem) -> StepResult:
+        # huge tasks rescaled as a whole, with their damping and threshold: the same inverses
+        problem, factors = balanced(problem)
         if resolve_backend(self.backend) == "numba":
-            return self._solve_compiled(problem)
+            return self._solve_compiled(problem, factors)
         lo, hi = problem.lower, problem.upper
         n, p = problem.n, problem.num_tasks
-        tol = self.tolerance * max(1.0, -float(lo.min()), float(hi.max()))
+        tol = self.tolerance * max(1.0, bound_scale(lo, hi))  # finite bounds only
         box = (lo, hi, lo - tol, hi + tol)
         qdot = np.minimum(np.maximum(lo, 0.0), hi)  # the point of the box closest to 0
         scales = np.zeros(p)
@@ -360,8 +363,10 @@ class SNSBase(Strategy):
             rank = sum(1 for x in sv if x > cut)
             if rank == 0:
                 continue
-            damped = self.damping > 0.0 and sv[rank - 1] < self.threshold
-            lev = _Level(J, v, qdot, Z, JZ, (U, s, Vt), box, damped, self.damping, self.threshold)
+            f = 1.0 if factors is None else float(factors[k])
+            damping, threshold = f * self.damping, f * self.threshold
+            damped = damping > 0.0 and sv[rank - 1] < threshold
+            lev = _Level(J, v, qdot, Z, JZ, (U, s, Vt), box, damped, damping, threshold)
             if rank < m:
                 scale, new = self._whole(lev, rank)
             else:
@@ -375,15 +380,16 @@ class SNSBase(Strategy):
                 d = Z.shape[1]
         return StepResult(qdot=qdot, scales=scales)
 
-    def _solve_compiled(self, problem: StepProblem) -> StepResult:
+    def _solve_compiled(self, problem: StepProblem, factors: np.ndarray | None) -> StepResult:
         starts = problem.row_starts
         qdot = np.empty(problem.n)
         scales = np.empty(starts.shape[0] - 1)
+        fpar = self._fpar if factors is None else np.concatenate((self._fpar, factors))
         status = sns_solve.compiled(
             problem.stacked_jacobian, problem.stacked_velocity, starts, problem.lower,
-            problem.upper, self._fpar, self.optimal, qdot, scales,
+            problem.upper, fpar, self.optimal, qdot, scales,
         )  # fmt: skip
-        if status != OK:
+        if status != OK:  # unreachable for a valid StepProblem (finite entries)
             raise np.linalg.LinAlgError("SVD did not converge (non-finite Jacobian?)")
         return StepResult(qdot=qdot, scales=scales)
 
@@ -397,7 +403,7 @@ class SNSBase(Strategy):
         if not lev.damped:
             y = Vt[:rank].T @ (c / s_r)
         else:
-            y = damped_pinv(s_r[:, None] * Vt[:rank], self.damping, self.threshold) @ c
+            y = damped_pinv(s_r[:, None] * Vt[:rank], lev.damping, lev.threshold) @ c
         u = y if lev.Z is None else lev.Z @ y
         scale = max_feasible_scale(u, np.minimum(lev.lo - q0, 0.0), np.maximum(lev.hi - q0, 0.0))
         if scale <= 0.0:

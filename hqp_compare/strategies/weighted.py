@@ -29,6 +29,7 @@ from .fixed_joints import eliminate_fixed_joints
 from .parameters import check_positive
 from .qp_strategy import QPStrategy
 from .registry import StrategyError, register_strategy
+from .task_scaling import HUGE_TASK, balanced
 
 #: Default weights of the first three tasks; more tasks continue the geometric sequence.
 DEFAULT_WEIGHTS = (1e4, 1e2, 1.0)
@@ -96,31 +97,51 @@ class Weighted(QPStrategy):
     def params(self) -> dict[str, object]:
         return {"weights": list(self.weights), **super().params()}
 
-    def damping(self, problem: StepProblem) -> float:
-        """The absolute ``eps`` used on ``problem``: ``rho max_i (J'WJ)_ii`` (free joints ``i``)."""
-        free, _, jacobians, _ = eliminate_fixed_joints(problem)
-        if not free.any():
-            return 0.0
+    def _weighted_rows(
+        self, problem: StepProblem
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
+        """``(free, x0, sqrt(W) J, sqrt(W) v, unit)`` on the free joints.
+
+        Tasks of huge or tiny magnitude are rescaled as a whole by powers of two ``f_k``
+        (:mod:`.task_scaling`) and their weights divided by ``f_k^2``, which leaves the objective
+        exactly as it was; the weights are then divided by the largest one, in logarithms (a
+        constant factor: the same minimiser), so that nothing overflows: a task whose relative
+        weight underflows to 0 is below the precision of the others. ``unit`` is the factor the
+        objective was divided by (1 without rescaling).
+        """
+        scaled, factors = balanced(problem, tiny=1.0 / HUGE_TASK)
+        free, x0, jacobians, velocities = eliminate_fixed_joints(scaled)
         w = task_weights(self.weights, problem.num_tasks)
+        unit = 1.0
+        if factors is not None:
+            log_w = np.log2(w) - 2.0 * np.log2(factors)
+            top = float(log_w.max())
+            w = np.exp2(log_w - top)
+            with np.errstate(over="ignore"):
+                unit = float(np.exp2(top))  # inf when the objective's size exceeds float64
         sw = np.repeat(np.sqrt(w), [J.shape[0] for J in jacobians])
         Jw = np.vstack(jacobians) * sw[:, None]
-        return self.regularization * float(np.einsum("ij,ij->j", Jw, Jw).max())
+        return free, x0, Jw, np.concatenate(velocities) * sw, unit
+
+    def damping(self, problem: StepProblem) -> float:
+        """The absolute ``eps`` used on ``problem``: ``rho max_i (J'WJ)_ii`` (free joints ``i``)."""
+        free, _, Jw, _, unit = self._weighted_rows(problem)
+        if not free.any():
+            return 0.0
+        return self.regularization * float(np.einsum("ij,ij->j", Jw, Jw).max()) * unit
 
     def solve(self, problem: StepProblem) -> StepResult:
         lo, hi = problem.lower, problem.upper
-        free, x0, jacobians, velocities = eliminate_fixed_joints(problem)
+        free, x0, Jw, vw, _ = self._weighted_rows(problem)
         if not free.any():
             return StepResult(qdot=x0)
         self.use_kernels()
-        w = task_weights(self.weights, problem.num_tasks)
-        sw = np.repeat(np.sqrt(w), [J.shape[0] for J in jacobians])
-        Jw = np.vstack(jacobians) * sw[:, None]
         d = Jw.shape[1]
         P = Jw.T @ Jw
         c = 1.0 / max(float(P.diagonal().max()), 1e-300)
         P *= c
         P.flat[:: d + 1] += self.regularization
-        q = -(Jw.T @ (np.concatenate(velocities) * sw)) * c
+        q = -(Jw.T @ vw) * c
         answer = self.qp.solve(("weighted", d), P, q, None, lo[free], hi[free], x0[free])
         if answer.z is None:
             return StepResult(qdot=x0, failed=True, message=f"weighted: {answer.message}")

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..problem import StepProblem
+from ..problem import StepProblem, bound_scale
 from ..problem_generators import regulation_problem
 from ..strategies.base import Strategy
 from .problem_set import DEFAULT_SEED, ContractProblem
@@ -35,8 +35,8 @@ STILL_TOL = 1e-9
 
 
 def _box_scale(problem: StepProblem) -> float:
-    """``max |bound|`` [rad/s]."""
-    return float(np.max(np.abs(np.concatenate((problem.lower, problem.upper)))))
+    """``max |bound|`` over the finite bounds [rad/s] (an unbounded joint has no size)."""
+    return bound_scale(problem.lower, problem.upper)
 
 
 def _arrays(problem: StepProblem) -> list[np.ndarray]:
