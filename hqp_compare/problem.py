@@ -190,18 +190,18 @@ class StepProblem:
                 )
             vels.append(v)
         lo, hi = _bounds("lower", lower, n), _bounds("upper", upper, n)
-        bad = np.flatnonzero(lo > hi)
-        if bad.size:
-            raise ProblemError(
-                f"lower > upper for joints {bad.tolist()} "
-                f"(lower={lo[bad].tolist()}, upper={hi[bad].tolist()}): swap or fix them"
-            )
         for name, b, value in (("lower", lo, np.inf), ("upper", hi, -np.inf)):
             bad = np.flatnonzero(b == value)
             if bad.size:
                 raise ProblemError(
                     f"{name} = {value} for joints {bad.tolist()} leaves no admissible velocity"
                 )
+        bad = np.flatnonzero(lo > hi)
+        if bad.size:
+            raise ProblemError(
+                f"lower > upper for joints {bad.tolist()} "
+                f"(lower={lo[bad].tolist()}, upper={hi[bad].tolist()}): swap or fix them"
+            )
         p = len(jacs)
         err = None
         if errors is not None:

@@ -57,7 +57,8 @@ class Weighted(QPStrategy):
     ----------
     weights
         Positive weights ``w_k`` of the tasks, highest priority first (default ``1e4, 1e2, 1``,
-        extended geometrically for more tasks, see :func:`task_weights`).
+        extended geometrically for more tasks, see :func:`task_weights`); tasks without rows
+        (they ask nothing) take no weight: the others get the weights as if they were absent.
     solver
         QP backend, one of the installed qpsolvers backends (default ``"daqp"``).
     solver_options
@@ -111,7 +112,9 @@ class Weighted(QPStrategy):
         """
         scaled, factors = balanced(problem, tiny=1.0 / HUGE_TASK)
         free, x0, jacobians, velocities = eliminate_fixed_joints(scaled)
-        w = task_weights(self.weights, problem.num_tasks)
+        rows = np.diff(problem.row_starts)
+        w = np.ones(problem.num_tasks)  # a task without rows asks nothing and takes no weight
+        w[rows > 0] = task_weights(self.weights, int(np.count_nonzero(rows)))
         unit = 1.0
         if factors is not None:
             log_w = np.log2(w) - 2.0 * np.log2(factors)
