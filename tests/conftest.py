@@ -26,3 +26,25 @@ def short_paper(tmp_path: Path, horizon: float = 0.05) -> Path:
     path = tmp_path / "paper_short.toml"
     path.write_text(text)
     return path
+
+
+# -- hypothesis profiles (tests/test_fuzz.py) -------------------------------------------------
+# "ci" (the default): a fast slice, derandomized so that every run draws the same examples;
+# "long": many more examples, for the tests marked slow (deselected by default; run them with
+# `pytest -m slow tests/test_fuzz.py`). No deadline: kernels compile on first use. No example
+# database: nothing is written into the work tree.
+try:
+    from hypothesis import HealthCheck, settings
+except ImportError:  # hypothesis is in the `test` extra; without it test_fuzz.py is skipped
+    pass
+else:
+    _common = dict(
+        deadline=None,
+        derandomize=True,
+        database=None,
+        print_blob=True,
+        suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
+    )
+    settings.register_profile("ci", max_examples=60, **_common)
+    settings.register_profile("long", max_examples=2000, **_common)
+    settings.load_profile("ci")
