@@ -19,7 +19,7 @@ from hqp_compare.errors import HqpCompareError
 from hqp_compare.qp import backend as qp_backend
 from hqp_compare.qp.solvers import installed_solvers
 from hqp_compare.strategies import get_strategy, strategy_class
-from hqp_compare.strategies.task_scaling import HUGE_TASK, balanced
+from hqp_compare.strategies.task_scaling import HUGE_TASK, TINY_TASK, balanced
 from hqp_compare.strategies.weighted import task_weights
 
 ALL = ["unconstrained", "clip", "uniform", "alpha", "sns", "sns-optimal", "hqp", "hqp-daqp",
@@ -333,9 +333,14 @@ def test_balanced_rescales_by_powers_of_two_only():
     big = np.abs(scaled.jacobians[0]).max()
     assert 1.0 <= big < 2.0
     np.testing.assert_array_equal(scaled.jacobians[0] / factors[0], problem.jacobians[0])
+    np.testing.assert_array_equal(scaled.jacobians[2], 0.0)  # below TINY_TASK: flushed
+    np.testing.assert_array_equal(scaled.velocities[2], problem.velocities[2])
     at_limit = J / np.abs(J).max() * HUGE_TASK
     assert balanced(StepProblem([at_limit], [np.ones(3)], -1, 1))[1] is None
     assert balanced(StepProblem([at_limit * 2], [np.ones(3)], -1, 1))[1] is not None
+    small = J / np.abs(J).max() * TINY_TASK
+    assert np.all(balanced(StepProblem([small / 2], [np.ones(3)], -1, 1))[0].jacobians[0] == 0)
+    assert balanced(StepProblem([small], [np.ones(3)], -1, 1))[0].jacobians[0].any()
 
 
 def test_no_linalg_error_escapes_on_extreme_problems():

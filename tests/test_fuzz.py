@@ -194,9 +194,12 @@ def odd_arrays(draw, ndim: int | None = None, n: int | None = None):
             values = np.array(flat.tolist()).reshape(shape)
         except (ValueError, TypeError, OverflowError):
             values = flat.tolist()
-    if draw(st.integers(0, 4)) == 0:
-        values = values * draw(st.sampled_from([1e300, 1e-300, np.inf, 1j]))
-    return values.tolist() if draw(st.booleans()) else values
+    if draw(st.integers(0, 4)) == 0 and isinstance(values, np.ndarray) and values.dtype == float:
+        with np.errstate(all="ignore"):  # overflow to inf and 0 * inf = NaN are wanted here
+            values = values * draw(st.sampled_from([1e300, 1e-300, np.inf, 1j]))
+    if isinstance(values, np.ndarray) and draw(st.booleans()):
+        return values.tolist()
+    return values
 
 
 @st.composite

@@ -9,10 +9,12 @@ exponent: no rounding at all (only entries ``2^-1074`` times smaller than the la
 any precision the task has, underflow).
 
 A task is rescaled when its largest ``|J_k|`` entry exceeds :data:`HUGE_TASK`; it then gets
-``max |f_k J_k| in [1, 2)``. Tiny Jacobians are not rescaled: a task whose singular values are all
-below ``RANK_TOL`` (1e-10) is numerically zero by the package's rank rule
+``max |f_k J_k| in [1, 2)``. Tiny Jacobians are not rescaled up: a task whose singular values are
+all below ``RANK_TOL`` (1e-10) is numerically zero by the package's rank rule
 (:mod:`hqp_compare.kernels.tolerances`), whatever its scale, so 1e-160 entries are a task that
-cannot be served, and no strategy overflows on them. What each strategy does with the factors is
+cannot be served; below :data:`TINY_TASK` its Jacobian is flushed to exact zeros (whose squares
+do not underflow). ``weighted``, whose objective has no rank rule, rescales tiny tasks up instead
+(``tiny``) and compensates in the weights. What each strategy does with the factors is
 in ``docs/pitfalls.md`` (section huge-jacobians).
 """
 
@@ -25,59 +27,48 @@ from ..problem import StepProblem
 #: Largest ``|J_k|`` entry [task units / (rad/s)] below which a task is left as it is (2^32,
 #: about 4.3e9: far beyond any physical Jacobian, far below where squares overflow).
 HUGE_TASK = 2.0**32
+#: Largest ``|J_k|`` entry below which a task is numerically zero and flushed to 0 (2^-256, about
+#: 8.6e-78: 67 orders of magnitude below the rank rule's floor, ``RANK_TOL = 1e-10``, and above
+#: where squares underflow, which stalls the kernels' Jacobi SVD on 1e-160 entries).
+TINY_TASK = 2.0**-256
 
 
-def task_exponents(
-    problem: StepProblem, huge: float = HUGE_TASK, tiny: float = 0.0
-) -> np.ndarray | None:
-    """Per-task exponents ``e_k`` (``f_k = 2^e_k``) putting ``max |2^e_k J_k|`` in ``[1, 2)`` for
-    the tasks whose largest entry is above ``huge`` or, when ``tiny > 0``, non-zero and below
-    ``tiny`` (0 for the others), or None when no task is."""
-    J = problem.stacked_jacobian
-    if J.size == 0:
-        return None
-    if not max(float(J.max()), -float(J.min())) > huge:  # (no temporary on the common path)
-        if not (tiny > 0.0 and _any_tiny_task(np.abs(J), problem.row_starts, tiny)):
-            return None
-    starts = problem.row_starts
-    exps = np.zeros(starts.shape[0] - 1, dtype=np.int64)
-    for k in range(exps.shape[0]):
-        block = J[starts[k] : starts[k + 1]]
-        if block.size:
-            big = float(np.abs(block).max())
-            if big > huge or 0.0 < big < tiny:
-                exps[k] = 1 - np.frexp(big)[1]  # big = m 2^e, m in [0.5, 1): big 2^(1-e) in [1, 2)
-    return exps
-
-
-def rescaled(problem: StepProblem, exps: np.ndarray) -> StepProblem:
-    """``problem`` with task ``k`` multiplied by ``2^exps[k]`` (Jacobian, velocity, error)."""
-    starts = problem.row_starts
-    rows = np.repeat(exps, np.diff(starts))
-    J = np.ascontiguousarray(np.ldexp(problem.stacked_jacobian, rows[:, None]))
-    v = np.ldexp(problem.stacked_velocity, rows)
-    e = problem._stacked_error
-    return StepProblem._from_stacked(
-        J, v, starts, problem.lower, problem.upper, problem.q, problem.dt,
-        None if e is None else np.ldexp(e, rows), problem.gains, problem.names,
-    )  # fmt: skip
-
-
-def _any_tiny_task(A: np.ndarray, starts: np.ndarray, tiny: float) -> bool:
-    for k in range(starts.shape[0] - 1):
-        block = A[starts[k] : starts[k + 1]]
-        if block.size and 0.0 < float(block.max()) < tiny:
-            return True
-    return False
+def task_maxima(problem: StepProblem) -> np.ndarray:
+    """``max |J_k|`` per task, shape ``(p,)`` (0 for a task without rows)."""
+    J, starts = problem.stacked_jacobian, problem.row_starts
+    out = np.zeros(starts.shape[0] - 1)
+    if J.size:
+        rows = np.abs(J).max(axis=1)
+        nonempty = starts[1:] > starts[:-1]
+        out[nonempty] = np.maximum.reduceat(rows, starts[:-1][nonempty])
+    return out
 
 
 def balanced(
-    problem: StepProblem, huge: float = HUGE_TASK, tiny: float = 0.0
+    problem: StepProblem, huge: float = HUGE_TASK, tiny: float = 0.0, flush: float = TINY_TASK
 ) -> tuple[StepProblem, np.ndarray | None]:
-    """``(problem', factors)``: the problem with its huge (and, with ``tiny``, tiny) tasks rescaled
-    (:func:`task_exponents`) and the factors ``f_k`` applied (shape ``(p,)``), or
-    ``(problem, None)`` when no task is."""
-    exps = task_exponents(problem, huge, tiny)
-    if exps is None:
+    """``(problem', factors)``: ``problem`` with every task whose largest entry is above ``huge``
+    or (``tiny > 0``) non-zero and below ``tiny`` multiplied as a whole (Jacobian, velocity and
+    error) by the power of two ``f_k`` putting that entry in ``[1, 2)``, and every other task
+    whose largest entry is non-zero and below ``flush`` given a zero Jacobian; ``factors`` holds
+    the ``f_k`` (1 for the other tasks, shape ``(p,)``), or is None when no task was rescaled.
+    ``(problem, None)`` when nothing changes."""
+    big = task_maxima(problem)
+    scale = (big > huge) | ((big < tiny) & (big > 0.0))
+    zero = (big < flush) & (big > 0.0) & ~scale
+    if not (scale.any() or zero.any()):
         return problem, None
-    return rescaled(problem, exps), np.ldexp(1.0, exps)
+    exps = np.where(scale, 1 - np.frexp(big)[1], 0)  # big = m 2^e, m in [0.5, 1)
+    starts = problem.row_starts
+    sizes = np.diff(starts)
+    rows = np.repeat(exps, sizes)
+    J = np.ldexp(problem.stacked_jacobian, rows[:, None])
+    if zero.any():
+        J[np.repeat(zero, sizes)] = 0.0
+    v = np.ldexp(problem.stacked_velocity, rows)
+    e = problem._stacked_error
+    scaled = StepProblem._from_stacked(
+        np.ascontiguousarray(J), v, starts, problem.lower, problem.upper, problem.q, problem.dt,
+        None if e is None else np.ldexp(e, rows), problem.gains, problem.names,
+    )  # fmt: skip
+    return scaled, (np.ldexp(1.0, exps) if scale.any() else None)

@@ -110,7 +110,7 @@ class Weighted(QPStrategy):
         weight underflows to 0 is below the precision of the others. ``unit`` is the factor the
         objective was divided by (1 without rescaling).
         """
-        scaled, factors = balanced(problem, tiny=1.0 / HUGE_TASK)
+        scaled, factors = balanced(problem, tiny=1.0 / HUGE_TASK, flush=0.0)
         free, x0, jacobians, velocities = eliminate_fixed_joints(scaled)
         rows = np.diff(problem.row_starts)
         w = np.ones(problem.num_tasks)  # a task without rows asks nothing and takes no weight
