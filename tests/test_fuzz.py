@@ -121,13 +121,23 @@ def instance(name: str):
     return _INSTANCES[name]
 
 
+#: Problems solved per (strategy, profile) in this process, for docs/reliability.md.
+SOLVED: dict[tuple[str, str], int] = {}
+
+
 def fuzz(name: str, examples: int, profile: str):
+    SOLVED[name, profile] = 0
+
     @settings(settings.get_profile(profile), max_examples=examples)
     @given(problem=step_problems())
     def run(problem):
+        SOLVED[name, profile] += 1
         check_strategy_on(name, instance(name), problem)
 
     run()
+    # the budget was spent on distinct problems (hypothesis stops early only on an exhausted
+    # search space, which would mean the generator lost its variety)
+    assert SOLVED[name, profile] >= examples, (name, SOLVED[name, profile])
 
 
 @pytest.mark.parametrize("name", STRATEGIES)

@@ -18,9 +18,12 @@ nothing:
    object if the warm answer is not accepted;
 4. :func:`.polish.polish` from the caller's reference point ``z_ref`` (known feasible), ending
    with a primal active-set method started there;
-5. the solver on the constraints widened by ``BOX_MARGIN (1 + max(|lb|, |ub|))``, its answer then
-   polished against the true constraints -- a degenerate vertex (``z_ref`` on many constraints at
-   once) makes active-set solvers report "infeasible" and interior points stall.
+5. the solver on the constraints widened by ``BOX_MARGIN (1 + |b|)`` at each bound ``b``, its
+   answer then polished against the true constraints -- a degenerate vertex (``z_ref`` on many
+   constraints at once) makes active-set solvers report "infeasible" and interior points stall.
+
+Infinite bounds are unbounded sides: rows with both sides infinite are dropped before step 1, and
+every tolerance refers to each side's own finite bound (``certify.side_scales``).
 
 Acceptance of a solver answer ``z`` (steps 3 and 5). :func:`.polish.polish` first refines ``z``
 on the face of its active constraints and returns a point only with a KKT certificate of
@@ -30,7 +33,7 @@ proof). Otherwise ``z`` itself is accepted only if all of these hold:
 a. the backend reported success (daqp exit flag 1, proxqp ``PROXQP_SOLVED``, OSQP ``solved``,
    qpsolvers ``Solution.found`` not False); raised exceptions count as failures;
 b. ``z`` is finite with shape ``(d,)``;
-c. ``z`` is feasible within ``feasibility_tol (1 + max(|lb|, |ub|))``;
+c. ``z`` is feasible within ``feasibility_tol (1 + |b|)`` of each finite bound ``b``;
 d. when the caller gives a feasible reference point ``z_ref``,
    ``f(z) <= f(z_ref) + objective_tol (1 + |f(z_ref)|)``: a solver stopping early or misled by a
    warm start can never return something worse than a point we already have.

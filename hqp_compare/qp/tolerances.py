@@ -1,4 +1,4 @@
-"""Tolerances of the QP solver layer (relative to ``1 + max(|lb|, |ub|)`` row by row unless
+"""Tolerances of the QP solver layer (relative to ``1 + |b|`` for each finite bound ``b`` unless
 stated); the acceptance checks (a)-(d) and pipeline steps are those of :mod:`hqp_compare.qp`."""
 
 #: Default constraint violation beyond which an uncertified answer is rejected (check c).
