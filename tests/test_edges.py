@@ -394,18 +394,22 @@ def test_lopsided_boxes_are_exact(seed, oracle):
 
 
 def test_lopsided_boxes_stay_in_milliseconds():
-    """Tolerances relative to 1 + |bound| per side: a 1e9 upper bound no longer makes every row
-    look active (0.2-0.8 s a step before; a few ms now)."""
+    """CPU time per step on one BLAS thread, as ``simulate`` runs (docs/pitfalls.md,
+    blas-oversubscription: unconfined BLAS threads on a shared machine cost 10-100x, which is
+    where steps of 1-2 s on such boxes came from)."""
+    from threadpoolctl import threadpool_limits
+
     strategy = get_strategy("hqp")
     problems = [lopsided(seed) for seed in range(12)]
-    for problem in problems:  # compile every kernel specialisation first
-        strategy.solve(problem)
     times = []
-    for problem in problems:
-        start = time.perf_counter()
-        strategy.solve(problem)
-        times.append(time.perf_counter() - start)
-    assert float(np.median(times)) < 0.02 and max(times) < 0.15, times
+    with threadpool_limits(limits=1, user_api="blas"):
+        for problem in problems:  # compile every kernel specialisation first
+            strategy.solve(problem)
+        for problem in problems:
+            start = time.process_time()
+            strategy.solve(problem)
+            times.append(time.process_time() - start)
+    assert float(np.median(times)) < 0.01 and max(times) < 0.1, times
 
 
 # -- StepProblem at the edges ------------------------------------------------------------------
