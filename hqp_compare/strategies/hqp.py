@@ -30,7 +30,10 @@ Robustness and speed:
   level of rank 0 (zero Jacobian, or a task fully determined by the levels above) is skipped, and
   once ``Z`` has no column left every remaining level is skipped (no solver call);
 - rows of ``Z`` that are numerically zero (joints the levels above determine) are dropped from
-  a level's constraints (except for daqp, which never activates them);
+  a level's constraints (except for daqp, which never activates them), and so are the rows of
+  joints unbounded on both sides (a floating base): no infinite bound becomes a big number;
+- a task without rows is skipped; a task of huge entries is rescaled as a whole by a power of two
+  first (:mod:`.task_scaling`: the same minimisers);
 - the QP backend (:mod:`hqp_compare.qp`) returns the unconstrained minimiser when it is feasible,
   solves one-variable levels in closed form, and otherwise calls the solver -- warm-started from
   the same level's previous step if ``warm_start`` -- and refines its answer to a KKT-certified

@@ -17,7 +17,9 @@ residual are weighted differently), and so do the levels below. It is reported a
 strategy, to show what the shortcut costs; ``hqp`` is the exact cascade.
 
 Details: joints with ``lower == upper`` are fixed and removed; task rows with a norm below
-``1e-12`` (they cannot be influenced) are dropped, a task without rows left is skipped. The answer
+``1e-12`` (they cannot be influenced) are dropped, a task without rows left is skipped; infinite
+bounds are passed as they are (daqp's own convention for an absent bound); tasks of huge entries
+are rescaled as a whole first (daqp normalises rows anyway). The answer
 is clipped to the box (daqp returns points up to ~3e-5 relative outside it on huge velocities).
 Every answer is checked: an exit flag that is not optimal (1, or 2 "soft optimal"), a non-finite
 answer, or one leaving the box by more than ``BOX_TOL (1 + max|bound|)`` is rejected. With
