@@ -30,7 +30,10 @@ Robustness and speed:
   level of rank 0 (zero Jacobian, or a task fully determined by the levels above) is skipped, and
   once ``Z`` has no column left every remaining level is skipped (no solver call);
 - rows of ``Z`` that are numerically zero (joints the levels above determine) are dropped from
-  a level's constraints (except for daqp, which never activates them);
+  a level's constraints (except for daqp, which never activates them), and so are the rows of
+  joints unbounded on both sides (a floating base): no infinite bound becomes a big number;
+- a task without rows is skipped; a task of huge entries is rescaled as a whole by a power of two
+  first (:mod:`.task_scaling`: the same minimisers);
 - the QP backend (:mod:`hqp_compare.qp`) returns the unconstrained minimiser when it is feasible,
   solves one-variable levels in closed form, and otherwise calls the solver -- warm-started from
   the same level's previous step if ``warm_start`` -- and refines its answer to a KKT-certified
@@ -61,6 +64,7 @@ from .fixed_joints import free_joints
 from .parameters import check_flag, check_positive
 from .qp_strategy import QPStrategy
 from .registry import register_strategy
+from .task_scaling import balanced
 
 #: Rows of ``Z`` with a norm below this are dropped from a level's constraints.
 ZERO_ROW_TOL = 1e-10
@@ -158,6 +162,9 @@ class HQP(QPStrategy):
         return zero
 
     def solve(self, problem: StepProblem) -> StepResult:
+        # huge tasks rescaled as a whole (the same minimisers; ``eps`` is then relative to the
+        # rescaled task, ``max |J_k| in [1, 2)``): ``J'J`` would overflow
+        problem, _ = balanced(problem)
         lo, hi = problem.lower, problem.upper
         n = problem.n
         eps, rank_tol = self.regularization, self.rank_tol
@@ -169,8 +176,10 @@ class HQP(QPStrategy):
             one_variable = interval_minimiser.py_func
         keep_zero_rows = self.qp.tolerates_zero_rows
         x = np.minimum(np.maximum(0.0, lo), hi)
-        bound_scale = 2.0 * max(float(-lo.min()), float(hi.max()), float(hi.max() - lo.min()))
         free = free_joints(lo, hi)
+        # joints unbounded on both sides put no row in the constraints of levels below the first
+        bounded = (lo > -np.inf) | (hi < np.inf)
+        all_bounded = bool(bounded.all())
         all_free = bool(free.all())
         # Z: basis of what the levels above leave free (the identity while ``identity``)
         Z = np.eye(n) if all_free else np.eye(n)[:, free]
@@ -184,6 +193,8 @@ class HQP(QPStrategy):
             d = Z.shape[1]
             if d == 0:
                 break  # no freedom left: the remaining levels are determined
+            if J.shape[0] == 0:
+                continue  # a task with no rows asks nothing
             A, P, q, Vt, r, lb, ub = setup(J, v, x, Z, identity, lo, hi, eps, rank_tol)
             if r == 0:
                 continue  # the level cannot move: zero Jacobian or determined by the levels above
@@ -191,9 +202,12 @@ class HQP(QPStrategy):
                 C = None
                 rows = None if all_free else free
             elif keep_zero_rows:
-                C, rows = Z, None
+                rows = None if all_bounded else bounded
+                C = Z if rows is None else Z[rows]
             else:
                 live = np.einsum("ij,ij->i", Z, Z) > ZERO_ROW_TOL**2
+                if not all_bounded:
+                    live &= bounded
                 rows = None if live.all() else live
                 C = Z if rows is None else Z[rows]
             if rows is not None:
@@ -205,8 +219,7 @@ class HQP(QPStrategy):
                     return self._failed(problem, k, x, "the level's constraints are empty")
                 x, Z = update(x, np.array([z]), Z, identity, Vt, r, lo, hi, False)
                 break
-            answer = self.qp.solve((k, d, box, lb.shape[0]), P, q, C, lb, ub, self._zeros(d),
-                                   bound_scale)  # fmt: skip
+            answer = self.qp.solve((k, d, box, lb.shape[0]), P, q, C, lb, ub, self._zeros(d))
             if answer.z is None:
                 return self._failed(problem, k, x, answer.message)
             x, Z = update(x, answer.z, Z, identity, Vt, r, lo, hi, k < last)

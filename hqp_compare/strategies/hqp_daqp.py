@@ -17,7 +17,9 @@ residual are weighted differently), and so do the levels below. It is reported a
 strategy, to show what the shortcut costs; ``hqp`` is the exact cascade.
 
 Details: joints with ``lower == upper`` are fixed and removed; task rows with a norm below
-``1e-12`` (they cannot be influenced) are dropped, a task without rows left is skipped. The answer
+``1e-12`` (they cannot be influenced) are dropped, a task without rows left is skipped; infinite
+bounds are passed as they are (daqp's own convention for an absent bound); tasks of huge entries
+are rescaled as a whole first (daqp normalises rows anyway). The answer
 is clipped to the box (daqp returns points up to ~3e-5 relative outside it on huge velocities).
 Every answer is checked: an exit flag that is not optimal (1, or 2 "soft optimal"), a non-finite
 answer, or one leaving the box by more than ``BOX_TOL (1 + max|bound|)`` is rejected. With
@@ -35,13 +37,14 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..problem import StepProblem, StepResult
+from ..problem import StepProblem, StepResult, bound_scale
 from ..qp.daqp_backend import check_daqp_settings
 from .base import Strategy
 from .fixed_joints import eliminate_fixed_joints
 from .hqp import HQP
 from .parameters import as_strategy_error, check_flag, check_positive, check_settings
 from .registry import register_strategy
+from .task_scaling import balanced
 
 if TYPE_CHECKING:
     import daqp
@@ -106,6 +109,8 @@ class HQPDaqp(Strategy):
             self._fallback.reset()
 
     def solve(self, problem: StepProblem) -> StepResult:
+        original = problem
+        problem, _ = balanced(problem)  # huge tasks rescaled as a whole: daqp normalises rows
         lo, hi = problem.lower, problem.upper
         free, x0, jacobians, velocities = eliminate_fixed_joints(problem)
         d = int(free.sum())
@@ -142,7 +147,7 @@ class HQPDaqp(Strategy):
         self._models.pop(key, None)
         if self._fallback is None:
             self._fallback = HQP(solver="daqp", warm_start=self.warm_start)
-        result = self._fallback.solve(problem)
+        result = self._fallback.solve(original)
         return StepResult(
             qdot=result.qdot,
             failed=True,
@@ -187,7 +192,7 @@ class HQPDaqp(Strategy):
             return f"exit flag {flag}" if flag != -100 else "raised an exception"
         if x is None or x.shape != lo.shape or not np.isfinite(x).all():
             return "returned no finite solution"
-        tol = BOX_TOL * (1.0 + max(float(np.abs(lo).max()), float(np.abs(hi).max())))
+        tol = BOX_TOL * (1.0 + bound_scale(lo, hi))
         if (x < lo - tol).any() or (x > hi + tol).any():
             return "solution leaves the box"
         return ""

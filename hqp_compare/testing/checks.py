@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from ..problem import StepProblem
+from ..problem import StepProblem, bound_scale
 from ..problem_generators import regulation_problem
 from ..strategies.base import Strategy
 from .problem_set import DEFAULT_SEED, ContractProblem
@@ -37,8 +37,8 @@ STILL_TOL = 1e-9
 
 
 def _box_scale(problem: StepProblem) -> float:
-    """``max |bound|`` [rad/s]."""
-    return float(np.max(np.abs(np.concatenate((problem.lower, problem.upper)))))
+    """``max |bound|`` over the finite bounds [rad/s] (an unbounded joint has no size)."""
+    return bound_scale(problem.lower, problem.upper)
 
 
 def _arrays(problem: StepProblem) -> list[np.ndarray]:
