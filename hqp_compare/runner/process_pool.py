@@ -18,13 +18,13 @@ from collections import deque
 from collections.abc import Callable
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
-from dataclasses import dataclass
 from typing import Any
 
 import pandas as pd
 
 from ..scenario.loader import StrategySpec
 from ..simulation import Case
+from .limits import NO_LIMITS, Limits
 from .worker import SLOT, failed_record, init_worker, run_one
 
 Finish = Callable[[dict, "pd.DataFrame | None"], None]
@@ -32,18 +32,6 @@ Run = tuple[Case, StrategySpec]
 
 #: How often [s] the parent looks at the heartbeats when a time limit is set.
 POLL = 0.05
-
-
-@dataclass(frozen=True)
-class Limits:
-    """Time limits of one run [s] (None: unlimited)."""
-
-    run_timeout: float | None = None
-    step_timeout: float | None = None
-
-    @property
-    def any(self) -> bool:
-        return self.run_timeout is not None or self.step_timeout is not None
 
 
 class _Pool:
@@ -64,12 +52,9 @@ class _Pool:
             token, run_start, step_start, step = self.slots[base : base + SLOT]
             if token <= 0:
                 continue
-            if limits.run_timeout is not None and now - run_start > limits.run_timeout:
-                why = f"run exceeded --run-timeout {limits.run_timeout:g} s at step {int(step)}"
-                return int(token), why, int(step)
-            if limits.step_timeout is not None and now - step_start > limits.step_timeout:
-                why = f"step {int(step)} exceeded --step-timeout {limits.step_timeout:g} s"
-                return int(token), why, int(step)
+            over = limits.overdue(now, run_start, step_start, int(step))
+            if over is not None:
+                return int(token), *over
         return None
 
     def stop(self) -> None:
@@ -100,7 +85,7 @@ def _outcome(fut: Future, case: Case, spec: StrategySpec):
 
 
 def run_in_workers(
-    todo: list[Run], jobs: int, keep_traces: bool, finish: Finish, limits: Limits = Limits()
+    todo: list[Run], jobs: int, keep_traces: bool, finish: Finish, limits: Limits = NO_LIMITS
 ) -> None:
     """Run every (case, strategy) of ``todo`` in worker processes; ``finish(record, frame)``
     is called in this process for each, in completion order."""

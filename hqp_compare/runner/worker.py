@@ -40,12 +40,21 @@ def init_worker(slots: Any, counter: Any) -> None:
     _slots = slots
 
 
-def _beat(token: float, run_start: float) -> Any:
-    """The per-step callback writing this run's heartbeat (None without a slot)."""
-    if _slots is None:
+def _where(own: Any) -> tuple[Any, int] | None:
+    """The heartbeat array and offset of a run: its ``own`` array, else this worker's slot,
+    else None (no heartbeat)."""
+    if own is not None:
+        return own, 0
+    if _slots is not None:
+        return _slots, _slot * SLOT
+    return None
+
+
+def _beat(where: tuple[Any, int] | None, token: float, run_start: float) -> Any:
+    """The per-step callback writing this run's heartbeat (None without one)."""
+    if where is None:
         return None
-    base = _slot * SLOT
-    slots = _slots
+    slots, base = where
     clock = time.monotonic
     slots[base + 1] = run_start
     slots[base + 2] = run_start
@@ -59,9 +68,9 @@ def _beat(token: float, run_start: float) -> Any:
     return on_step
 
 
-def _clear() -> None:
-    if _slots is not None:
-        _slots[_slot * SLOT] = 0.0
+def _clear(where: tuple[Any, int] | None) -> None:
+    if where is not None:
+        where[0][where[1]] = 0.0
 
 
 def failed_record(case: Case, label: str, message: str, steps: int = 0) -> dict:
@@ -80,15 +89,21 @@ def failed_case_record(case_id: str, label: str, message: str) -> dict:
 
 
 def run_one(
-    case: Case, spec: StrategySpec, keep_trace: bool = False, token: float = 0.0
+    case: Case,
+    spec: StrategySpec,
+    keep_trace: bool = False,
+    token: float = 0.0,
+    heartbeat: Any = None,
 ) -> tuple[dict, pd.DataFrame | None]:
     """Simulate one (case, strategy) pair; never raises for a strategy's fault.
 
     Returns the record (``run`` row and ``tasks`` rows) and, if asked, the trace table. An
     exception (or ``SystemExit``) from building or running the strategy gives a failed record
-    with the steps it ran. ``token`` identifies the run in the heartbeat slot (pool workers).
+    with the steps it ran. ``token`` identifies the run in the heartbeat: ``heartbeat`` (an
+    array of :data:`SLOT` doubles of this run's own) or else the pool worker's slot.
     """
-    on_step = _beat(token, time.monotonic())
+    where = _where(heartbeat)
+    on_step = _beat(where, token, time.monotonic())
     try:
         strategy = spec.build()
         trace = simulate(case, strategy, spec.label, on_step=on_step)
@@ -97,7 +112,7 @@ def run_one(
         steps = exc.step if isinstance(exc, SimulationError) and exc.step is not None else 0
         return failed_record(case, spec.label, detail, steps), None
     finally:
-        _clear()
+        _clear(where)
     record = {
         "case": case.id,
         "strategy": spec.label,
