@@ -38,7 +38,14 @@ def add_parser(sub) -> None:
     p.add_argument("--cases", type=int, help="number of cases of a random suite")
     p.add_argument("--seed", type=int, help="seed of a random suite")
     p.add_argument("--case", action="append", metavar="ID", help="run only this case (repeatable)")
-    p.add_argument("--jobs", type=int, default=None, help="worker processes (default: all CPUs)")
+    p.add_argument("--jobs", type=int, default=None,
+                   help="worker processes (default: all CPUs); with --scheduler: unused, the "
+                   "cluster's workers run")  # fmt: skip
+    p.add_argument("--executor", choices=("local", "dask"), default="local",
+                   help="where runs execute: a local process pool (default) or a Dask cluster "
+                   "(a local one of --jobs workers, or the one at --scheduler)")  # fmt: skip
+    p.add_argument("--scheduler", metavar="tcp://HOST:PORT",
+                   help="with --executor dask: the scheduler of a running cluster")  # fmt: skip
     p.add_argument("--rerun", action="store_true", help="recompute runs already saved")
     traces = p.add_mutually_exclusive_group()
     traces.add_argument("--traces", dest="traces", action="store_true", default=None,
@@ -122,6 +129,12 @@ def run(args: argparse.Namespace) -> int:
     for flag, value in (("--run-timeout", args.run_timeout), ("--step-timeout", args.step_timeout)):
         if value is not None and not value > 0:
             raise CLIError(f"{flag} must be a positive number of seconds, got {value}")
+    if args.scheduler is not None and args.executor != "dask":
+        raise CLIError("--scheduler needs --executor dask")
+    if args.executor == "dask":
+        from ..runner.dask_executor import require_dask
+
+        require_dask()  # before the results folder is touched
     scenario = load_scenario(args.scenario, cases=args.cases, seed=args.seed)
     added = []
     for text in args.strategy:
@@ -151,6 +164,7 @@ def run(args: argparse.Namespace) -> int:
             scenario, out, jobs=args.jobs, rerun=args.rerun, strategies=selected,
             case_ids=args.case, keep_traces=keep_traces, progress=not args.no_progress,
             run_timeout=args.run_timeout, step_timeout=args.step_timeout,
+            executor=args.executor, scheduler=args.scheduler,
         )  # fmt: skip
         report = write_results(out, manifest, traces=keep_traces)
     tasks, runs, agg = report.tasks, report.runs, report.aggregates

@@ -1,8 +1,9 @@
 """Run every selected strategy on every case of a scenario, resumably.
 
 Each (case, strategy) run is independent and deterministic, so the metric tables do not depend
-on the number of worker processes. Runs execute in worker processes (:mod:`.process_pool`, also
-for ``jobs = 1``, so that time limits hold and a crash is contained); a finished run is saved at
+on the executor or the number of workers. Runs execute in worker processes: a local pool
+(:mod:`.process_pool`, also for ``jobs = 1``, so that time limits hold and a crash is contained)
+or a Dask cluster (:mod:`.dask_executor`); this process alone saves a finished run, at
 once (:mod:`hqp_compare.storage`) and a rerun of the same command skips it. An exception inside
 a run is recorded as a failed run with its message and the suite goes on.
 """
@@ -17,13 +18,17 @@ from dataclasses import dataclass
 import pandas as pd
 from tqdm import tqdm
 
-from ..errors import StrategyError
+from ..errors import StrategyError, UsageError
 from ..scenario.errors import ScenarioError
 from ..scenario.loader import Scenario, StrategySpec
 from ..simulation import Case
 from ..storage import ResultStore
-from .process_pool import Limits, run_in_workers
+from .limits import Limits
+from .process_pool import run_in_workers
 from .worker import failed_case_record
+
+#: The executors of :func:`run_scenario`.
+EXECUTORS = ("local", "dask")
 
 
 @dataclass(frozen=True)
@@ -78,13 +83,16 @@ def run_scenario(
     run_timeout: float | None = None,
     step_timeout: float | None = None,
     keep_cases: bool | None = None,
+    executor: str = "local",
+    scheduler: str | None = None,
 ) -> RunRecord:
     """Run the selected (case, strategy) pairs of ``scenario`` into the folder ``out``.
 
     Parameters
     ----------
     jobs
-        Worker processes (default: the number of CPUs; 1 runs in this process).
+        Worker processes (default: the number of CPUs), also for ``jobs = 1``; with a
+        ``scheduler`` the cluster's workers are used instead.
     rerun
         Recompute runs that are already saved.
     strategies, case_ids
@@ -93,12 +101,23 @@ def run_scenario(
         Also save every run's time history.
     run_timeout, step_timeout
         Time limits [s] of a run and of one of its steps; a run over them is stopped and
-        recorded as failed (see :mod:`.process_pool`).
+        recorded as failed (see :mod:`.process_pool` and :mod:`.dask_executor`).
     keep_cases
         Record each case run in ``cases.jsonl`` (default: for random suites and multi-case
         scenarios). Cases are built only when one of their runs is to be done; a case that
         cannot be generated gives failed runs naming the reason, and the suite goes on.
+    executor
+        ``"local"`` (a process pool) or ``"dask"`` (a local Dask cluster of ``jobs`` workers,
+        or the one at ``scheduler``, e.g. ``"tcp://host:8786"``).
     """
+    if executor not in EXECUTORS:
+        raise UsageError(f"executor must be one of {', '.join(EXECUTORS)}, got {executor!r}")
+    if scheduler is not None and executor != "dask":
+        raise UsageError("a Dask scheduler address needs the dask executor (--executor dask)")
+    if executor == "dask":
+        from .dask_executor import require_dask
+
+        require_dask()  # before any work: one line naming the fix
     if keep_cases is None:
         keep_cases = scenario.seed is not None or len(scenario.cases) > 1
     store = ResultStore(out, scenario=scenario.sha256)
@@ -141,7 +160,13 @@ def run_scenario(
     try:
         for record in unbuilt:
             finish(record, None)
-        run_in_workers(todo, jobs, keep_traces, finish, Limits(run_timeout, step_timeout))
+        limits = Limits(run_timeout, step_timeout)
+        if executor == "dask":
+            from .dask_executor import run_in_dask
+
+            run_in_dask(todo, jobs, keep_traces, finish, limits, scheduler)
+        else:
+            run_in_workers(todo, jobs, keep_traces, finish, limits)
     finally:
         bar.close()
     return RunRecord(len(todo) + len(unbuilt), skipped, failed, time.perf_counter() - start)

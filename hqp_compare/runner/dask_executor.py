@@ -1,0 +1,282 @@
+"""Runs on a Dask cluster (``--executor dask``): whole runs as tasks, results written here.
+
+Without a scheduler address a :class:`distributed.LocalCluster` of ``jobs`` single-threaded
+worker processes is started (no dashboard) and closed at the end; with one (``tcp://HOST:PORT``)
+the cluster's workers are used as they are. Each (case, strategy) run is one task calling
+:func:`.worker.run_one`; about :data:`PER_THREAD` runs per worker thread are in flight, and this
+process alone calls ``finish`` (which saves the run) as results arrive, so memory stays flat and
+a rerun resumes as with the local executor. Results do not depend on the executor or the number
+of workers (timing columns aside).
+
+Lost workers: Dask itself retries a task whose worker died, until that has happened more than
+the scheduler's ``allowed-failures`` times (``distributed.KilledWorker``). Such a run is then
+tried once more alone (nothing else of this suite in flight), so that a run that only shared
+a worker with a crashing one completes; if it kills that worker too it is recorded as failed
+naming the crash, and the suite goes on. The cluster started here sets ``allowed-failures`` to
+0, so a crashing run is tried exactly twice, as with the local executor; an external scheduler
+keeps its own setting (Dask's default 3: up to 4 tries, then 4 alone).
+
+Time limits are enforced on the workers: with ``--run-timeout``/``--step-timeout`` a task runs
+its run in a thread and watches the run's heartbeat; a run over a limit is returned as failed
+(same message as locally) and this process restarts that worker through its nanny, which stops
+the stalled run (runs that were on that worker are computed again elsewhere). A run stalled in
+compiled code that holds the GIL freezes its whole worker: Dask drops it when it stops answering
+(``distributed.scheduler.worker-ttl``) and the run then counts as a crash.
+
+Ctrl-C: the runs in flight are cancelled and ``KeyboardInterrupt`` is re-raised; every run saved
+before stays saved. ``dask``/``distributed`` are imported only when this executor runs.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+import uuid
+import warnings
+from array import array
+from collections import deque
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from typing import Any
+
+import pandas as pd
+
+from ..errors import HqpCompareError
+from .limits import NO_LIMITS, Limits
+from .process_pool import POLL, Finish, Run
+from .worker import SLOT, failed_record, run_one
+
+#: Runs in flight per worker thread: workers never wait for the next run, memory stays flat.
+PER_THREAD = 2
+
+#: How often [s] the number of worker threads of an external cluster is asked again.
+REFRESH = 2.0
+
+#: How long [s] to wait for a worker restarted after a stalled run.
+RESTART_TIMEOUT = 60.0
+
+#: The install command named when Dask is missing.
+INSTALL = 'pip install "hqp_compare[dask]"'
+
+
+class ExecutorError(HqpCompareError, RuntimeError):
+    """The Dask executor cannot run as asked (Dask missing, scheduler unreachable, workers
+    without hqp_compare or with another version of it)."""
+
+
+@dataclass(frozen=True)
+class _Outcome:
+    """A task's answer: the run's record and trace; ``stalled``: the address of the worker
+    where the run, over its time limit, goes on; ``interrupted``: the run raised
+    KeyboardInterrupt (as Ctrl-C would)."""
+
+    record: dict | None
+    frame: pd.DataFrame | None
+    stalled: str | None = None
+    interrupted: bool = False
+
+
+def _task(case: Any, spec: Any, keep_trace: bool, limits: Limits) -> _Outcome:
+    """One run on a Dask worker (watched against ``limits`` if there are any)."""
+    try:
+        if not limits.any:
+            return _Outcome(*run_one(case, spec, keep_trace))
+        return _watched(case, spec, keep_trace, limits)
+    except KeyboardInterrupt:
+        return _Outcome(None, None, interrupted=True)
+
+
+def _watched(case: Any, spec: Any, keep_trace: bool, limits: Limits) -> _Outcome:
+    """Run in a thread of this worker and watch its heartbeat; a failed record naming the
+    limit (and this worker, to be restarted) if the run goes over it."""
+    beat = array("d", [0.0] * SLOT)
+    box: list[Any] = []
+
+    def target() -> None:
+        try:
+            box.append(run_one(case, spec, keep_trace, 1.0, beat))
+        except BaseException as exc:  # handed to the task's thread
+            box.append(exc)
+
+    thread = threading.Thread(target=target, name=f"run {case.id}/{spec.label}", daemon=True)
+    thread.start()
+    while thread.is_alive():
+        thread.join(POLL)
+        token, run_start, step_start, step = beat
+        over = limits.overdue(time.monotonic(), run_start, step_start, int(step))
+        if token > 0 and over is not None and thread.is_alive():
+            from distributed import get_worker
+
+            record = failed_record(case, spec.label, *over)
+            return _Outcome(record, None, stalled=get_worker().address)
+    if isinstance(box[0], BaseException):
+        raise box[0]
+    return _Outcome(*box[0])
+
+
+def _worker_version() -> str:
+    """The hqp_compare version of the worker it runs on."""
+    from .. import __version__
+
+    return __version__
+
+
+def require_dask() -> Any:
+    """The ``distributed`` module, or a one-line error naming the fix."""
+    try:
+        import distributed
+    except ImportError as exc:
+        raise ExecutorError(f"--executor dask needs Dask ({exc}): {INSTALL}") from None
+    return distributed
+
+
+@contextmanager
+def _connect(distributed: Any, scheduler: str | None, jobs: int) -> Iterator[Any]:
+    """A client of the scheduler at ``scheduler``, or of a local cluster of ``jobs``
+    single-threaded worker processes started (and closed) here."""
+    if scheduler is not None:
+        try:
+            client = distributed.Client(scheduler, set_as_default=False)
+        except (OSError, ValueError, TypeError) as exc:
+            message = " ".join(str(exc).split())
+            raise ExecutorError(f"cannot reach the Dask scheduler {scheduler}: {message}") from None
+        with client:
+            yield client
+        return
+    import dask
+
+    with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
+        cluster = distributed.LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True,
+                                           dashboard_address=None,
+                                           silence_logs=logging.CRITICAL)  # fmt: skip
+    with cluster, distributed.Client(cluster, set_as_default=False) as client:
+        yield client
+
+
+def _check_workers(client: Any) -> None:
+    """Refuse workers with another hqp_compare (or none); warn of multi-threaded ones."""
+    from .. import __version__
+
+    try:
+        versions = client.run(_worker_version)
+    except Exception as exc:
+        raise ExecutorError(f"a Dask worker cannot run hqp_compare ({type(exc).__name__}: "
+                            f"{exc}): install hqp_compare {__version__} on the "
+                            "workers") from None  # fmt: skip
+    other = {a: v for a, v in versions.items() if v != __version__}
+    if other:
+        address, version = next(iter(other.items()))
+        raise ExecutorError(f"Dask worker {address} has hqp_compare {version}, this process "
+                            f"{__version__}: install the same version on the workers")  # fmt: skip
+    threaded = {a: n for a, n in client.nthreads().items() if n > 1}
+    if threaded:
+        warnings.warn(f"Dask workers {sorted(threaded)} have several threads: their runs share "
+                      "one interpreter and their step times are not comparable; start workers "
+                      "with --nthreads 1", stacklevel=3)  # fmt: skip
+
+
+class _Runner:
+    """Runs submitted to one client, a bounded number in flight, settled as they finish."""
+
+    def __init__(self, client: Any, distributed: Any, keep_traces: bool, finish: Finish,
+                 limits: Limits) -> None:  # fmt: skip
+        self.client, self.distributed = client, distributed
+        self.keep_traces, self.finish, self.limits = keep_traces, finish, limits
+        self._threads, self._asked = 1, -REFRESH
+
+    def threads(self) -> int:
+        """The cluster's worker threads (at least 1), asked again every :data:`REFRESH` s."""
+        now = time.monotonic()
+        if now - self._asked >= REFRESH:
+            self._threads = max(1, sum(self.client.nthreads().values()))
+            self._asked = now
+        return self._threads
+
+    def run(self, runs: list[Run], alone: bool = False) -> list[tuple[Run, int]]:
+        """Run every run of ``runs`` (one at a time if ``alone``); returns those whose workers
+        kept dying, with the scheduler's ``allowed-failures``."""
+        queue: deque[Run] = deque(runs)
+        pending: dict[Any, Run] = {}
+        done = self.distributed.as_completed(loop=self.client.loop)
+        lost: list[tuple[Run, int]] = []
+        try:
+            self._submit(queue, pending, done, alone)
+            for fut in done:
+                self._settle(fut, pending.pop(fut), lost)
+                fut.release()
+                self._submit(queue, pending, done, alone)
+        except BaseException:
+            self.client.cancel(list(pending), force=True)
+            raise
+        return lost
+
+    def _submit(self, queue: deque[Run], pending: dict[Any, Run], done: Any, alone: bool) -> None:
+        bound = 1 if alone else PER_THREAD * self.threads()
+        while queue and len(pending) < bound:
+            case, spec = run = queue.popleft()
+            fut = self.client.submit(_task, case, spec, self.keep_traces, self.limits,
+                                     key=f"hqp_run-{uuid.uuid4().hex}", pure=False)  # fmt: skip
+            pending[fut] = run
+            done.add(fut)
+
+    def _settle(self, fut: Any, run: Run, lost: list[tuple[Run, int]]) -> None:
+        """Save a finished run, or note it lost with its workers."""
+        case, spec = run
+        try:
+            out = fut.result()
+        except self.distributed.KilledWorker as exc:
+            lost.append((run, exc.allowed_failures))
+            return
+        except (Exception, SystemExit) as exc:  # e.g. a result that cannot be unpickled
+            self.finish(failed_record(case, spec.label, f"run failed in its worker: "
+                                      f"{type(exc).__name__}: {exc}"), None)  # fmt: skip
+            return
+        if out.interrupted:
+            raise KeyboardInterrupt
+        self.finish(out.record, out.frame)
+        if out.stalled is not None:
+            self._restart(out.stalled)
+
+    def _restart(self, address: str) -> None:
+        """Restart the worker where a stalled run goes on (its nanny starts a fresh one)."""
+        try:
+            status = self.client.restart_workers([address], timeout=RESTART_TIMEOUT,
+                                                 raise_for_error=False)  # fmt: skip
+        except Exception as exc:
+            status = {address: f"{type(exc).__name__}: {exc}"}
+        if status.get(address, "OK") not in ("OK", "removed"):
+            warnings.warn(f"could not restart Dask worker {address} ({status[address]}): a "
+                          "stalled run may go on there", stacklevel=2)  # fmt: skip
+
+
+def _crash_message(allowed_failures: int) -> str:
+    """The error of a run whose workers died every time, in the pool and alone."""
+    if allowed_failures == 0:
+        return "worker process died (crash), twice: once in the pool and once alone"
+    tries = allowed_failures + 1
+    return (f"worker process died (crash), {2 * tries} times: {tries} in the pool and {tries} "
+            f"alone (Dask allowed-failures {allowed_failures})")  # fmt: skip
+
+
+def run_in_dask(
+    todo: list[Run],
+    jobs: int,
+    keep_traces: bool,
+    finish: Finish,
+    limits: Limits = NO_LIMITS,
+    scheduler: str | None = None,
+) -> None:
+    """Run every (case, strategy) of ``todo`` on a Dask cluster (``scheduler``, or a local one
+    of ``jobs`` workers); ``finish(record, frame)`` is called here for each, in completion
+    order."""
+    distributed = require_dask()
+    if not todo:
+        return
+    with _connect(distributed, scheduler, jobs) as client:
+        _check_workers(client)
+        runner = _Runner(client, distributed, keep_traces, finish, limits)
+        for (case, spec), allowed_failures in runner.run(todo):
+            for _ in runner.run([(case, spec)], alone=True):
+                finish(failed_record(case, spec.label, _crash_message(allowed_failures)), None)
