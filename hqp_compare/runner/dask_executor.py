@@ -205,7 +205,6 @@ class _Runner:
             self._submit(queue, pending, done, alone)
             for fut in done:
                 self._settle(fut, pending.pop(fut), lost)
-                fut.release()
                 self._submit(queue, pending, done, alone)
         except BaseException:
             self.client.cancel(list(pending), force=True)
@@ -222,7 +221,8 @@ class _Runner:
             done.add(fut)
 
     def _settle(self, fut: Any, run: Run, lost: list[tuple[Run, int]]) -> None:
-        """Save a finished run, or note it lost with its workers."""
+        """Save a finished run, or note it lost with its workers; the future is released
+        first (a worker restarted now must not compute it again)."""
         case, spec = run
         try:
             out = fut.result()
@@ -233,6 +233,8 @@ class _Runner:
             self.finish(failed_record(case, spec.label, f"run failed in its worker: "
                                       f"{type(exc).__name__}: {exc}"), None)  # fmt: skip
             return
+        finally:
+            fut.release()
         if out.interrupted:
             raise KeyboardInterrupt
         self.finish(out.record, out.frame)

@@ -1,0 +1,229 @@
+"""The Dask executor: the local executor's tables, resumable, lost workers and stalled runs
+handled, Ctrl-C keeps what is saved; the CLI's --executor/--scheduler; one line without Dask.
+
+One local cluster serves the module; the tests reach it by its address (``--scheduler``). It
+sets ``allowed-failures`` to 1, so a run that kills its worker is tried 2 + 2 times.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import time
+
+import dask
+import pandas as pd
+import pytest
+from distributed import Client, LocalCluster
+from suite_helpers import PROBE, fingerprint, log_lines, strategies_toml, write_suite
+
+from hqp_compare.cli import main
+from hqp_compare.kernels.warm_up import warm_up
+from hqp_compare.runner import run_scenario
+from hqp_compare.scenario import load_scenario
+from hqp_compare.schema import TIMING_COLUMNS
+from hqp_compare.storage import ResultStore
+
+ALLOWED_FAILURES = 1
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    with dask.config.set({"distributed.scheduler.allowed-failures": ALLOWED_FAILURES}):
+        cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                               dashboard_address=None)  # fmt: skip
+    with cluster:
+        yield cluster
+
+
+@pytest.fixture
+def address(cluster) -> str:
+    """The scheduler's address, with both workers up (a test may have restarted one)."""
+    with Client(cluster.scheduler_address, set_as_default=False) as client:
+        client.wait_for_workers(2, timeout=60)
+    return cluster.scheduler_address
+
+
+def _tables(out) -> tuple[pd.DataFrame, pd.DataFrame]:
+    tasks, runs = ResultStore(out).tables()
+    return tasks, runs.drop(columns=TIMING_COLUMNS)
+
+
+def _assert_same(a, b) -> None:
+    for x, y in zip(_tables(a), _tables(b), strict=True):
+        pd.testing.assert_frame_equal(x, y)
+
+
+def _mtimes(out) -> dict[str, int]:
+    return {str(p.relative_to(out)): p.stat().st_mtime_ns for p in (out / "runs").glob("*/*.json")}
+
+
+def _probe_suite(tmp_path, mode: str, count: int):
+    """The tiny suite with clip and a probe misbehaving on r0003 while ``trigger`` exists."""
+    scenario = load_scenario(write_suite(tmp_path / "tiny.toml", count=count))
+    bad = fingerprint(scenario.cases[3].q0)
+    log, trigger = tmp_path / "probe.log", tmp_path / "trigger"
+    params = {"log": str(log), "fail_q0_sum": bad, "mode": mode, "trigger": str(trigger)}
+    path = write_suite(tmp_path / "tiny.toml", count=count, strategies=strategies_toml(
+        ("clip", "clip", {}), (PROBE, "probe", params)))  # fmt: skip
+    return path, log, trigger, bad
+
+
+def test_dask_gives_the_local_tables_and_traces(tmp_path, address):
+    path = write_suite(tmp_path / "tiny.toml", count=4, strategies=strategies_toml(
+        ("clip", "clip", {}), ("alpha", "alpha", {}), ("hqp", "hqp", {})))  # fmt: skip
+    local = run_scenario(load_scenario(path), tmp_path / "local", jobs=2, keep_traces=True,
+                         progress=False)  # fmt: skip
+    remote = run_scenario(load_scenario(path), tmp_path / "dask", keep_traces=True,
+                          progress=False, executor="dask", scheduler=address)  # fmt: skip
+    assert local.done == remote.done == 12 and local.failed == remote.failed == 0
+    _assert_same(tmp_path / "local", tmp_path / "dask")
+    traces = [ResultStore(tmp_path / out).traces().drop(columns="step_time_us")
+              for out in ("local", "dask")]  # fmt: skip
+    assert len(traces[0]) > 0
+    pd.testing.assert_frame_equal(*traces)
+
+
+def test_a_partly_done_suite_resumes_on_dask(tmp_path, address):
+    path, log, _, _ = _probe_suite(tmp_path, "raise", count=4)  # no trigger: a plain probe
+    out = tmp_path / "out"
+    first = run_scenario(load_scenario(path), out, case_ids=["r0001", "r0002"], progress=False,
+                         executor="dask", scheduler=address)  # fmt: skip
+    assert first.done == 4 and len(log_lines(log)) == 2
+    saved = _mtimes(out)
+    record = run_scenario(load_scenario(path), out, progress=False, executor="dask",
+                          scheduler=address)  # fmt: skip
+    assert record.skipped == 4 and record.done == 4 and record.failed == 0
+    after = _mtimes(out)
+    assert {k: after[k] for k in saved} == saved  # finished results were not rewritten
+    assert len(log_lines(log)) == 4  # nor recomputed
+    run_scenario(load_scenario(path), tmp_path / "ref", jobs=1, progress=False)
+    _assert_same(tmp_path / "ref", out)
+
+
+def test_a_run_killing_its_workers_is_retried_then_failed(tmp_path, address):
+    path, log, trigger, bad = _probe_suite(tmp_path, "exit", count=5)
+    trigger.touch()
+    record = run_scenario(load_scenario(path), tmp_path / "out", progress=False,
+                          executor="dask", scheduler=address)  # fmt: skip
+    assert record.done == 10 and record.failed == 1
+    tasks, runs = _tables(tmp_path / "out")
+    failed = runs[runs["status"] != "ok"]
+    assert failed[["case", "strategy"]].values.tolist() == [["r0003", "probe"]]
+    tries = ALLOWED_FAILURES + 1
+    assert failed["error"].iloc[0] == (
+        f"worker process died (crash), {2 * tries} times: {tries} in the pool and {tries} alone "
+        f"(Dask allowed-failures {ALLOWED_FAILURES})"
+    )
+    assert log_lines(log).count(repr(bad)) == 2 * tries  # Dask's tries, then as many alone
+    # the other runs equal an undisturbed run
+    trigger.unlink()
+    run_scenario(load_scenario(path), tmp_path / "ref", progress=False, executor="dask",
+                 scheduler=address)  # fmt: skip
+    ref_tasks, ref_runs = _tables(tmp_path / "ref")
+    ok = runs["status"] == "ok"
+    pd.testing.assert_frame_equal(runs[ok].reset_index(drop=True),
+                                  ref_runs[ok].reset_index(drop=True))  # fmt: skip
+    keep = ~((tasks["case"] == "r0003") & (tasks["strategy"] == "probe"))
+    pd.testing.assert_frame_equal(tasks[keep].reset_index(drop=True),
+                                  ref_tasks[keep].reset_index(drop=True),
+                                  check_dtype=False)  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    ("limit", "message"),
+    [({"step_timeout": 2.0}, "step 3 exceeded --step-timeout 2 s"),
+     ({"run_timeout": 3.0}, "run exceeded --run-timeout 3 s at step 3")],
+)  # fmt: skip
+def test_a_stalled_run_is_stopped_on_dask_and_the_suite_goes_on(tmp_path, address, limit,
+                                                                message):  # fmt: skip
+    path, log, trigger, bad = _probe_suite(tmp_path, "hang", count=4)
+    trigger.touch()
+    with Client(address, set_as_default=False) as client:  # a limit on runs, not on loading
+        client.run(warm_up)  # the compiled kernels in a fresh worker
+    start = time.monotonic()
+    record = run_scenario(load_scenario(path), tmp_path / "out", progress=False,
+                          executor="dask", scheduler=address, **limit)  # fmt: skip
+    assert time.monotonic() - start < 30  # not the 60 s the plugin sleeps
+    assert record.done == 8 and record.failed == 1
+    runs = ResultStore(tmp_path / "out").tables()[1]
+    failed = runs[runs["status"] != "ok"]
+    assert failed[["case", "strategy"]].values.tolist() == [["r0003", "probe"]]
+    assert failed["error"].iloc[0] == message and failed["steps"].iloc[0] == 3
+    assert log_lines(log).count(repr(bad)) == 1  # stopped, not retried
+    with Client(address, set_as_default=False) as client:  # the stalled worker was restarted
+        client.wait_for_workers(2, timeout=30)
+        assert not any(client.processing().values())
+
+
+def test_ctrl_c_on_dask_keeps_the_saved_runs_and_resumes(tmp_path, address):
+    path, log, trigger, _ = _probe_suite(tmp_path, "interrupt", count=6)
+    trigger.touch()
+    out = tmp_path / "out"
+    with pytest.raises(KeyboardInterrupt):
+        run_scenario(load_scenario(path), out, progress=False, executor="dask",
+                     scheduler=address)  # fmt: skip
+    saved = _mtimes(out)
+    assert 0 < len(saved) < 12 and "r0003/probe.json" not in saved
+    assert not list(out.rglob("*.tmp"))
+    trigger.unlink()
+    record = run_scenario(load_scenario(path), out, progress=False, executor="dask",
+                          scheduler=address)  # fmt: skip
+    assert record.skipped == len(saved) and record.done == 12 - len(saved)
+    after = _mtimes(out)
+    assert {k: after[k] for k in saved} == saved
+    run_scenario(load_scenario(path), tmp_path / "ref", jobs=1, progress=False)
+    _assert_same(tmp_path / "ref", out)
+
+
+def test_cli_runs_on_a_cluster_by_its_address(tmp_path, address, capsys):
+    path = write_suite(tmp_path / "tiny.toml", count=3)
+    out = tmp_path / "out"
+    code = main(["run", str(path), "--out", str(out), "--executor", "dask", "--scheduler",
+                 address, "--no-progress"])  # fmt: skip
+    assert code == 0
+    assert "6 run(s) done, 0 already saved, 0 failed" in capsys.readouterr().out
+    assert (out / "runs.csv").exists() and (out / "report.md").exists()
+
+
+def test_dask_without_an_address_starts_and_closes_its_own_cluster(tmp_path, address):
+    path = write_suite(tmp_path / "tiny.toml", count=2)
+    own = run_scenario(load_scenario(path), tmp_path / "own", jobs=1, progress=False,
+                       executor="dask")  # fmt: skip
+    assert own.done == 4 and own.failed == 0
+    run_scenario(load_scenario(path), tmp_path / "ref", progress=False, executor="dask",
+                 scheduler=address)  # fmt: skip
+    _assert_same(tmp_path / "ref", tmp_path / "own")
+
+
+def test_missing_dask_is_one_line_naming_the_fix(tmp_path, monkeypatch, capsys):
+    path = write_suite(tmp_path / "tiny.toml", count=2)
+    monkeypatch.setitem(sys.modules, "distributed", None)  # import distributed fails
+    code = main(["run", str(path), "--out", str(tmp_path / "out"), "--executor", "dask"])
+    assert code == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1
+    assert "error: --executor dask needs Dask" in err and 'pip install "hqp_compare[dask]"' in err
+    assert not (tmp_path / "out").exists()
+
+
+def test_scheduler_mistakes_are_one_line(tmp_path, capsys):
+    path = write_suite(tmp_path / "tiny.toml", count=2)
+    code = main(["run", str(path), "--out", str(tmp_path / "a"), "--scheduler", "tcp://x:1"])
+    assert code == 2 and "--scheduler needs --executor dask" in capsys.readouterr().err
+    with dask.config.set({"distributed.comm.timeouts.connect": "1s"}):
+        code = main(["run", str(path), "--out", str(tmp_path / "b"), "--executor", "dask",
+                     "--scheduler", "tcp://127.0.0.1:9", "--no-progress"])  # fmt: skip
+    err = capsys.readouterr().err
+    assert code == 2 and len(err.strip().splitlines()) == 1
+    assert "cannot reach the Dask scheduler tcp://127.0.0.1:9" in err
+
+
+def test_the_local_executor_never_imports_dask():
+    code = (
+        "import sys, hqp_compare, hqp_compare.runner, hqp_compare.cli\n"
+        "hqp_compare.cli.build_parser()\n"
+        "bad = sorted(m for m in sys.modules if m.split('.')[0] in ('dask', 'distributed'))\n"
+        "assert not bad, bad\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True)
