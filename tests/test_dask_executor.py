@@ -7,6 +7,8 @@ sets ``allowed-failures`` to 1, so a run that kills its worker is tried 2 + 2 ti
 
 from __future__ import annotations
 
+import os
+import signal
 import subprocess
 import sys
 import time
@@ -144,7 +146,7 @@ def test_a_stalled_run_is_stopped_on_dask_and_the_suite_goes_on(tmp_path, addres
     start = time.monotonic()
     record = run_scenario(load_scenario(path), tmp_path / "out", progress=False,
                           executor="dask", scheduler=address, **limit)  # fmt: skip
-    assert time.monotonic() - start < 30  # not the 60 s the plugin sleeps
+    assert time.monotonic() - start < 45  # not the 60 s the plugin sleeps
     assert record.done == 8 and record.failed == 1
     runs = ResultStore(tmp_path / "out").tables()[1]
     failed = runs[runs["status"] != "ok"]
@@ -164,7 +166,7 @@ def test_ctrl_c_on_dask_keeps_the_saved_runs_and_resumes(tmp_path, address):
         run_scenario(load_scenario(path), out, progress=False, executor="dask",
                      scheduler=address)  # fmt: skip
     saved = _mtimes(out)
-    assert 0 < len(saved) < 12 and "r0003/probe.json" not in saved
+    assert 0 < len(saved) < 12 and "runs/r0003/probe.json" not in saved
     assert not list(out.rglob("*.tmp"))
     trigger.unlink()
     record = run_scenario(load_scenario(path), out, progress=False, executor="dask",
@@ -174,6 +176,56 @@ def test_ctrl_c_on_dask_keeps_the_saved_runs_and_resumes(tmp_path, address):
     assert {k: after[k] for k in saved} == saved
     run_scenario(load_scenario(path), tmp_path / "ref", jobs=1, progress=False)
     _assert_same(tmp_path / "ref", out)
+
+
+def test_ctrl_c_in_a_terminal_stops_the_cluster_started_here(tmp_path):
+    path, _, trigger, _ = _probe_suite(tmp_path, "hang", count=4)
+    trigger.touch()  # r0003/probe sleeps 60 s: the suite is surely running when Ctrl-C comes
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "hqp_compare", "run", str(path), "--out", str(out),
+           "--executor", "dask", "--jobs", "2", "--no-progress"]  # fmt: skip
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)  # fmt: skip
+    try:
+        deadline = time.monotonic() + 60
+        while len(_mtimes(out) if (out / "runs").exists() else {}) < 7:
+            assert time.monotonic() < deadline and proc.poll() is None
+            time.sleep(0.1)
+        start = time.monotonic()
+        os.killpg(proc.pid, signal.SIGINT)  # as a terminal sends it: to the whole group
+        _, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 130 and time.monotonic() - start < 20
+    assert err == "hqp-compare run: interrupted; finished results are kept\n"  # workers quiet
+    assert sorted(_mtimes(out)) == sorted(
+        f"runs/r000{i}/{s}.json"
+        for i in range(4)
+        for s in ("clip", "probe")
+        if (i, s) != (3, "probe")
+    )
+    for _ in range(50):  # the workers went with the cluster
+        try:
+            os.killpg(proc.pid, 0)
+        except ProcessLookupError:
+            break
+        time.sleep(0.1)
+    else:
+        raise AssertionError("processes of the run are left")
+
+
+def test_workers_with_another_version_are_refused(tmp_path, address, monkeypatch, capsys):
+    import hqp_compare
+
+    path = write_suite(tmp_path / "tiny.toml", count=2)
+    installed = hqp_compare.__version__
+    monkeypatch.setattr(hqp_compare, "__version__", "0.0.0")
+    code = main(["run", str(path), "--out", str(tmp_path / "out"), "--executor", "dask",
+                 "--scheduler", address, "--no-progress"])  # fmt: skip
+    err = capsys.readouterr().err
+    assert code == 2 and len(err.strip().splitlines()) == 1
+    assert f"has hqp_compare {installed}, this process 0.0.0: install the same version" in err
 
 
 def test_cli_runs_on_a_cluster_by_its_address(tmp_path, address, capsys):

@@ -55,7 +55,11 @@ PER_THREAD = 2
 REFRESH = 2.0
 
 #: How long [s] to wait for a worker restarted after a stalled run.
-RESTART_TIMEOUT = 60.0
+RESTART_TIMEOUT = 30.0
+
+#: Run by each worker of the cluster started here: Ctrl-C is left to this process, which
+#: cancels the runs and closes the cluster (Dask runs a preload given as code text).
+IGNORE_SIGINT = "import signal\nsignal.signal(signal.SIGINT, signal.SIG_IGN)\n"
 
 #: The install command named when Dask is missing.
 INSTALL = 'pip install "hqp_compare[dask]"'
@@ -148,8 +152,11 @@ def _connect(distributed: Any, scheduler: str | None, jobs: int) -> Iterator[Any
     import dask
 
     with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
+        # no dashboard; the scheduler's small HTTP server on a free port, not 8787
         cluster = distributed.LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True,
                                            dashboard_address=None,
+                                           scheduler_kwargs={"dashboard_address": ":0"},
+                                           preload=[IGNORE_SIGINT],
                                            silence_logs=logging.CRITICAL)  # fmt: skip
     with cluster, distributed.Client(cluster, set_as_default=False) as client:
         yield client
