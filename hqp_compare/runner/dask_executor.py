@@ -172,6 +172,8 @@ def _check_workers(client: Any) -> None:
         raise ExecutorError(f"a Dask worker cannot run hqp_compare ({type(exc).__name__}: "
                             f"{exc}): install hqp_compare {__version__} on the "
                             "workers") from None  # fmt: skip
+    if not versions:
+        warnings.warn("the Dask cluster has no workers yet: the runs wait for them", stacklevel=3)
     other = {a: v for a, v in versions.items() if v != __version__}
     if other:
         address, version = next(iter(other.items()))
@@ -191,12 +193,13 @@ class _Runner:
                  limits: Limits) -> None:  # fmt: skip
         self.client, self.distributed = client, distributed
         self.keep_traces, self.finish, self.limits = keep_traces, finish, limits
-        self._threads, self._asked = 1, -REFRESH
+        self._threads = 1
+        self._asked: float | None = None
 
     def threads(self) -> int:
         """The cluster's worker threads (at least 1), asked again every :data:`REFRESH` s."""
         now = time.monotonic()
-        if now - self._asked >= REFRESH:
+        if self._asked is None or now - self._asked >= REFRESH:
             self._threads = max(1, sum(self.client.nthreads().values()))
             self._asked = now
         return self._threads

@@ -4,7 +4,8 @@ strategy's fault; and the heartbeat through which the parent watches a worker's 
 A worker of a pool owns one slot of a shared array of doubles: ``[token, run_start,
 step_start, step]`` (``time.monotonic`` seconds, system-wide on one machine). The parent reads
 the slots to find a run that exceeds its time limits, even when the worker is stuck inside
-compiled code or a C solver and cannot answer.
+compiled code or a C solver and cannot answer. A Dask task watching its run (see
+:mod:`.dask_executor`) passes an array of that layout of its own instead.
 """
 
 from __future__ import annotations
