@@ -19,12 +19,18 @@ keeps its own setting (Dask's default 3: up to 4 tries, then 4 alone).
 Time limits are enforced on the workers: with ``--run-timeout``/``--step-timeout`` a task runs
 its run in a thread and watches the run's heartbeat; a run over a limit is returned as failed
 (same message as locally) and this process restarts that worker through its nanny, which stops
-the stalled run (runs that were on that worker are computed again elsewhere). A run stalled in
-compiled code that holds the GIL freezes its whole worker: Dask drops it when it stops answering
-(``distributed.scheduler.worker-ttl``) and the run then counts as a crash.
+the stalled run (runs that were on that worker are computed again elsewhere). Unlike the local
+executor's, this watch needs the GIL: a run stalled in compiled code that holds it freezes its
+whole worker, which Dask drops only after ``distributed.scheduler.worker-ttl`` (5 min by
+default); the run then counts as a crash.
+
+Workers should be single-threaded (``dask worker --nthreads 1``, a warning says otherwise):
+runs hold the GIL, and the step times of runs sharing a process are not comparable. Before the
+first run every worker must have this process's hqp_compare version (one-line error otherwise).
 
 Ctrl-C: the runs in flight are cancelled and ``KeyboardInterrupt`` is re-raised; every run saved
-before stays saved. ``dask``/``distributed`` are imported only when this executor runs.
+before stays saved (the workers of a cluster started here ignore SIGINT and close with it).
+``dask``/``distributed`` are imported only when this executor runs.
 """
 
 from __future__ import annotations
