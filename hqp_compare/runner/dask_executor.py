@@ -50,6 +50,8 @@ from typing import Any
 import pandas as pd
 
 from ..errors import HqpCompareError
+from ..scenario.loader import StrategySpec
+from ..simulation import Case
 from .limits import NO_LIMITS, Limits
 from .process_pool import POLL, Finish, Run
 from .worker import SLOT, failed_record, run_one
@@ -88,7 +90,7 @@ class _Outcome:
     interrupted: bool = False
 
 
-def _task(case: Any, spec: Any, keep_trace: bool, limits: Limits) -> _Outcome:
+def _task(case: Case, spec: StrategySpec, keep_trace: bool, limits: Limits) -> _Outcome:
     """One run on a Dask worker (watched against ``limits`` if there are any)."""
     try:
         if not limits.any:
@@ -98,7 +100,7 @@ def _task(case: Any, spec: Any, keep_trace: bool, limits: Limits) -> _Outcome:
         return _Outcome(None, None, interrupted=True)
 
 
-def _watched(case: Any, spec: Any, keep_trace: bool, limits: Limits) -> _Outcome:
+def _watched(case: Case, spec: StrategySpec, keep_trace: bool, limits: Limits) -> _Outcome:
     """Run in a thread of this worker and watch its heartbeat; a failed record naming the
     limit (and this worker, to be restarted) if the run goes over it."""
     beat = array("d", [0.0] * SLOT)
