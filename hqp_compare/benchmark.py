@@ -62,7 +62,7 @@ def bench_strategy(case: Case, name: str, steps: int, warmup: int) -> dict[str, 
              "robot": None if planar else robot_side_times(horizon_case, trace)}  # fmt: skip
     row: dict[str, object] = {
         "case": case.id,
-        "robot": "planar" if planar else case.robot.name,
+        "robot": "planar" if planar else getattr(case.robot, "name", type(case.robot).__name__),
         "n": case.robot.nv,
         "tasks": len(case.tasks),
         "strategy": name,

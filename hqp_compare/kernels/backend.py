@@ -126,7 +126,7 @@ class Kernel:
         self.internal = internal
 
     @functools.cached_property
-    def compiled(self) -> Callable[..., Any]:
+    def compiled(self) -> Any:
         """The numba dispatcher (``cache=True``, numpy's error model), or :attr:`py_func`
         without numba; call it directly in hot loops to skip this wrapper's call."""
         if not NUMBA_AVAILABLE:
@@ -150,7 +150,7 @@ class Kernel:
         return self.compiled(*args)
 
     def __repr__(self) -> str:
-        return f"<kernel {self.__module__}.{self.__qualname__}>"
+        return f"<kernel {self.py_func.__module__}.{self.py_func.__qualname__}>"
 
 
 def jit(fn: Callable[..., Any] | None = None, *, internal: bool = False) -> Any:

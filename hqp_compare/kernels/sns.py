@@ -116,12 +116,12 @@ def sns_worst_multiplier(
         i = order[p]
         if not (s[i] > cutoff):
             break
-        c = 0.0
+        coef = 0.0
         for t in range(L):
-            c += W[i, t] * y[t]
-        c /= s[i] * s[i]
+            coef += W[i, t] * y[t]
+        coef /= s[i] * s[i]
         for t in range(r):
-            w[t] += G[i, t] * c
+            w[t] += G[i, t] * coef
     big = 0.0
     for t in range(L):
         big = max(big, abs(y[t]))

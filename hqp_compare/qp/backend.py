@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Hashable, Mapping
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -59,7 +59,7 @@ class QPBackend(ABC):
         self.warm_start = bool(warm_start)
         self.feasibility_tol = feasibility_tol
         self.objective_tol = objective_tol
-        self._slots: dict[Hashable, object] = {}
+        self._slots: dict[Hashable, Any] = {}
         #: Use the numba-compiled certificate (set per step by the strategy).
         self.use_kernels = False
         #: Warm answers rejected (and re-solved) since the last reset.
@@ -101,7 +101,7 @@ class QPBackend(ABC):
                 slot = (slot, "bounded", lb.shape[0])
         d = q.shape[0]
         if lb.shape[0] == 0 or not ((lb > -np.inf).any() or (ub < np.inf).any()):
-            _, z, info = lapack.dposv(P, -q)  # no constraint at all
+            _, z, info = lapack().dposv(P, -q)  # no constraint at all
             if info == 0:
                 return QPAnswer(z, "", True)
         # 1. unconstrained minimiser (an active-set solver with multipliers finds it as fast)
@@ -171,7 +171,8 @@ class QPBackend(ABC):
                 z, status, lam = self._run(slot, P, q, C, lb, ub, warm)
         except Exception as exc:  # numerical trouble inside a backend: a failed attempt
             return QPAnswer(None, message=f"raised {type(exc).__name__}: {exc}")
-        if lam is not None and status is None and lb is lb0 and self._certify(z, lam, C, lb, ub):
+        if (lam is not None and z is not None and status is None and lb is lb0
+                and self._certify(z, lam, C, lb, ub)):  # fmt: skip
             return QPAnswer(z, "", True)
         if z is not None and z.shape == q.shape and np.isfinite(z).all():
             z_exact = polish(z, P, q, C0, lb0, ub0, lam if lb is lb0 else None, z_ref)

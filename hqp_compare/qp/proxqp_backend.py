@@ -55,7 +55,7 @@ class ProxqpBackend(QPBackend):
                 qp.update(H=P, g=q, C=C, lb=lb, ub=ub)
         else:
             d = q.shape[0]
-            qp = proxqp.dense.QP(d, 0, 0 if box else C.shape[0], box)
+            qp = proxqp.dense.QP(d, 0, 0 if C is None else C.shape[0], box)
             for key, value in self.options.items():
                 setattr(qp.settings, key, value)
             qp.settings.initial_guess = proxqp.InitialGuess.NO_INITIAL_GUESS
@@ -67,7 +67,7 @@ class ProxqpBackend(QPBackend):
                 self._slots[slot] = qp
         qp.solve()
         status = qp.results.info.status
-        x = np.array(qp.results.x, dtype=float)
+        x = np.array(qp.results.x, dtype=np.float64)
         if status != proxqp.QPSolverOutput.PROXQP_SOLVED:
             return x, f"status {status.name}", None
         return x, None, None

@@ -95,6 +95,9 @@ class PinocchioRobot(Robot):
         Velocity and configuration indices of the limited coordinates (aligned).
     """
 
+    limited_v_index: np.ndarray
+    limited_q_index: np.ndarray
+
     def __init__(
         self,
         model: pin.Model,

@@ -80,7 +80,7 @@ def conic_solvers() -> list[str]:
     return sorted(
         name
         for name, solver in defines.SOLVER_MAP_CONIC.items()
-        if name in installed and cp.SOC in solver.SUPPORTED_CONSTRAINTS
+        if name in installed and any(c.__name__ == "SOC" for c in solver.SUPPORTED_CONSTRAINTS)
     )
 
 
@@ -360,7 +360,7 @@ class HQPCvxpy(Strategy):
         if self.min_norm:
             levels.append((np.eye(n), np.zeros(n), c.min_norm))
         ys: list[np.ndarray] = []
-        self.last_certified = []
+        self.last_certified: list[bool] = []
         for k, (J, v, prob) in enumerate(levels):
             E = np.vstack(problem.jacobians[:k]) if k else np.zeros((0, n))
             e = np.concatenate(ys) if k else np.zeros(0)

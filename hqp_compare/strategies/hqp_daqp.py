@@ -138,7 +138,7 @@ class HQPDaqp(Strategy):
                 key, A, bupper, blower, np.array(breaks, dtype=np.intc), attempt_warm
             )
             status = self._check(x, flag, lo_f, hi_f)
-            if not status:
+            if not status and x is not None:
                 qdot = x0.copy()
                 qdot[free] = np.minimum(np.maximum(x, lo_f), hi_f)
                 return StepResult(qdot=qdot)
