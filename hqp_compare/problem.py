@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import ProblemError
+from .kernels.box import finite_bound_scale
 
 __all__ = ["ProblemError", "StepProblem", "StepResult", "bound_scale"]
 
@@ -76,17 +77,9 @@ def _one_line(text: object) -> str:
 
 def bound_scale(lower: np.ndarray, upper: np.ndarray) -> float:
     """``max |bound|`` over the finite bounds (0 when there is none): the size of the box that
-    relative tolerances refer to; an infinite bound (an unbounded joint) has no size."""
-    big = 0.0
-    for b in (lower, upper):
-        if b.size:
-            a = np.abs(b)
-            m = float(a.max())
-            if m == np.inf:
-                finite = a[np.isfinite(a)]
-                m = float(finite.max()) if finite.size else 0.0
-            big = max(big, m)
-    return big
+    relative tolerances refer to; an infinite bound (an unbounded joint) has no size. (A
+    compiled loop: it runs at every step of every strategy.)"""
+    return float(finite_bound_scale(lower, upper))
 
 
 def _bounds(name: str, value: object, n: int) -> np.ndarray:

@@ -64,3 +64,36 @@ def clip_into(qdot: np.ndarray, lower: np.ndarray, upper: np.ndarray, slack: flo
         dev = max(dev, abs(y - x))
         qdot[j] = y
     return OK if dev <= 2.0 * slack else BOX_FAILED
+
+
+@jit
+def finite_bound_scale(lower: np.ndarray, upper: np.ndarray) -> float:
+    """``max |bound|`` over the finite entries of ``lower`` and ``upper`` (0 when none)."""
+    big = 0.0
+    for b in (lower, upper):
+        for j in range(b.shape[0]):
+            a = abs(b[j])
+            if a < math.inf and a > big:
+                big = a
+    return big
+
+
+@jit
+def task_maxima(
+    J: np.ndarray, starts: np.ndarray, huge: float, tiny: float, flush: float, out: np.ndarray
+) -> bool:
+    """``out[k] = max |J[starts[k]:starts[k+1]]|`` (0 for a task without rows); True when a task
+    is above ``huge``, or non-zero and below ``tiny`` or ``flush`` (it needs rescaling)."""
+    n = J.shape[1]
+    act = False
+    for k in range(starts.shape[0] - 1):
+        big = 0.0
+        for r in range(starts[k], starts[k + 1]):
+            for j in range(n):
+                a = abs(J[r, j])
+                if a > big:
+                    big = a
+        out[k] = big
+        if big > huge or (big > 0.0 and (big < tiny or big < flush)):
+            act = True
+    return act

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..kernels.box import task_maxima as kernel_task_maxima
 from ..problem import StepProblem
 
 #: Largest ``|J_k|`` entry [task units / (rad/s)] below which a task is left as it is (2^32,
@@ -35,12 +36,9 @@ TINY_TASK = 2.0**-256
 
 def task_maxima(problem: StepProblem) -> np.ndarray:
     """``max |J_k|`` per task, shape ``(p,)`` (0 for a task without rows)."""
-    J, starts = problem.stacked_jacobian, problem.row_starts
+    starts = problem.row_starts
     out = np.zeros(starts.shape[0] - 1)
-    if J.size:
-        rows = np.abs(J).max(axis=1)
-        nonempty = starts[1:] > starts[:-1]
-        out[nonempty] = np.maximum.reduceat(rows, starts[:-1][nonempty])
+    kernel_task_maxima(problem.stacked_jacobian, starts, np.inf, 0.0, 0.0, out)
     return out
 
 
@@ -53,7 +51,10 @@ def balanced(
     whose largest entry is non-zero and below ``flush`` given a zero Jacobian; ``factors`` holds
     the ``f_k`` (1 for the other tasks, shape ``(p,)``), or is None when no task was rescaled.
     ``(problem, None)`` when nothing changes."""
-    big = task_maxima(problem)
+    starts = problem.row_starts
+    big = np.empty(starts.shape[0] - 1)
+    if not kernel_task_maxima(problem.stacked_jacobian, starts, huge, tiny, flush, big):
+        return problem, None  # the common case, decided in one compiled pass (every step)
     scale = (big > huge) | ((big < tiny) & (big > 0.0))
     zero = (big < flush) & (big > 0.0) & ~scale
     if not (scale.any() or zero.any()):
