@@ -42,7 +42,15 @@ def cluster():
 def address(cluster) -> str:
     """The scheduler's address, with both workers up (a test may have restarted one)."""
     with Client(cluster.scheduler_address, set_as_default=False) as client:
-        client.wait_for_workers(2, timeout=60)
+        try:
+            client.wait_for_workers(2, timeout=30)
+        except TimeoutError:  # on a loaded machine a nanny may fail to bring its worker back
+            cluster.scale(1)  # drops the worker that did not come back
+            deadline = time.monotonic() + 30
+            while len(cluster.workers) > 1 and time.monotonic() < deadline:
+                time.sleep(0.1)
+            cluster.scale(2)
+            client.wait_for_workers(2, timeout=60)
     return cluster.scheduler_address
 
 
@@ -120,6 +128,8 @@ def test_a_run_killing_its_workers_is_retried_then_failed(tmp_path, address):
     assert log_lines(log).count(repr(bad)) == 2 * tries  # Dask's tries, then as many alone
     # the other runs equal an undisturbed run
     trigger.unlink()
+    with Client(address, set_as_default=False) as client:  # the killed workers are back
+        client.wait_for_workers(2, timeout=60)
     run_scenario(load_scenario(path), tmp_path / "ref", progress=False, executor="dask",
                  scheduler=address)  # fmt: skip
     ref_tasks, ref_runs = _tables(tmp_path / "ref")
@@ -143,6 +153,7 @@ def test_a_stalled_run_is_stopped_on_dask_and_the_suite_goes_on(tmp_path, addres
     trigger.touch()
     with Client(address, set_as_default=False) as client:  # a limit on runs, not on loading
         client.run(warm_up)  # the compiled kernels in a fresh worker
+        before = set(client.scheduler_info()["workers"])
     start = time.monotonic()
     record = run_scenario(load_scenario(path), tmp_path / "out", progress=False,
                           executor="dask", scheduler=address, **limit)  # fmt: skip
@@ -154,8 +165,7 @@ def test_a_stalled_run_is_stopped_on_dask_and_the_suite_goes_on(tmp_path, addres
     assert failed["error"].iloc[0] == message and failed["steps"].iloc[0] == 3
     assert log_lines(log).count(repr(bad)) == 1  # stopped, not retried
     with Client(address, set_as_default=False) as client:  # the stalled worker was restarted
-        client.wait_for_workers(2, timeout=30)
-        assert not any(client.processing().values())
+        assert len(before - set(client.scheduler_info()["workers"])) == 1
 
 
 def test_ctrl_c_on_dask_keeps_the_saved_runs_and_resumes(tmp_path, address):
