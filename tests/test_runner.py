@@ -250,3 +250,33 @@ def test_jobs_1_dying_worker_names_the_run(tmp_path, capsys):
     assert code == 1
     err = capsys.readouterr().err
     assert "r0003/probe: worker process died" in err
+
+
+def test_killed_at_random_points_then_resumed_gives_the_same_tables(tmp_path):
+    """SIGKILL of the whole run (parent and workers) at seeded random moments, then the same
+    command to the end: the tables equal an undisturbed run's."""
+    import os
+    import signal
+    import subprocess
+    import sys
+
+    import numpy as np
+
+    path = write_suite(tmp_path / "tiny.toml", count=4, strategies=strategies_toml(
+        ("clip", "clip", {}), ("alpha", "alpha", {}), ("sns", "sns", {})))  # fmt: skip
+    run_scenario(load_scenario(path), tmp_path / "ref", jobs=1, progress=False)
+    out = tmp_path / "out"
+    argv = [sys.executable, "-m", "hqp_compare", "run", str(path), "--out", str(out),
+            "--jobs", "2", "--no-progress"]  # fmt: skip
+    rng = np.random.default_rng(12)
+    for delay in rng.uniform(2.0, 6.0, size=2):
+        proc = subprocess.Popen(argv, start_new_session=True, stdout=subprocess.DEVNULL,
+                                stderr=subprocess.DEVNULL)  # fmt: skip
+        try:
+            proc.wait(timeout=delay)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)  # the parent and its workers, mid-write
+            proc.wait()
+    assert subprocess.run(argv, capture_output=True, timeout=300).returncode == 0
+    _assert_same(tmp_path / "ref", out)
+    assert not list(out.rglob("*.tmp"))
