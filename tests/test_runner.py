@@ -87,7 +87,7 @@ def test_interrupted_suite_resumes_to_the_same_tables(tmp_path, jobs):
         run_scenario(load_scenario(path), out, jobs=jobs, progress=False)
     saved = _mtimes(out)
     assert 0 < len(saved) < 12
-    assert "r0003/probe.json" not in saved
+    assert "runs/r0003/probe.json" not in saved
     assert not list(out.rglob("*.tmp"))  # nothing half-written
     computed_before = len(log_lines(log))
 
