@@ -11,13 +11,10 @@ import importlib
 import sys
 import warnings
 
-from ..errors import HqpCompareError, UsageError
+from ..errors import HqpCompareError
 
 #: Verb modules, in the order ``--help`` lists them.
 COMMANDS = ("run", "strategies", "bench", "report", "verify", "diff")
-
-
-CLIError = UsageError
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -7,7 +7,7 @@ import os
 import sys
 from pathlib import Path
 
-from . import CLIError
+from ..errors import UsageError
 
 
 def add_parser(sub) -> None:
@@ -44,17 +44,17 @@ def run(args: argparse.Namespace) -> int:
     from ..strategies import available_strategies, get_strategy
 
     if args.steps < 10 or args.warmup < 0:
-        raise CLIError("--steps must be >= 10 and --warmup >= 0")
+        raise UsageError("--steps must be >= 10 and --warmup >= 0")
     try:
         sizes = tuple(int(s) for s in args.sizes.split(",") if s)
     except ValueError:
-        raise CLIError(f"--sizes must be comma-separated integers, got {args.sizes!r}") from None
+        raise UsageError(f"--sizes must be comma-separated integers, got {args.sizes!r}") from None
     if any(n < 3 for n in sizes):
-        raise CLIError("--sizes: every arm needs at least 3 joints (4 tasks)")
+        raise UsageError("--sizes: every arm needs at least 3 joints (4 tasks)")
     robots = tuple(r for r in args.robots.split(",") if r)
     unknown = [r for r in robots if r not in ROBOT_CASES]
     if unknown:
-        raise CLIError(f"--robots: unknown robot case(s) {unknown}; choose from "
+        raise UsageError(f"--robots: unknown robot case(s) {unknown}; choose from "
                        f"{sorted(ROBOT_CASES)}")  # fmt: skip
     names = (args.strategies.split(",") if args.strategies
              else [s for s in available_strategies() if s not in ORACLES])  # fmt: skip

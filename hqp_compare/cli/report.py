@@ -11,7 +11,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from . import CLIError
+from ..errors import UsageError
 
 
 def add_parser(sub) -> None:
@@ -39,11 +39,13 @@ def run(args: argparse.Namespace) -> int:
 
     out: Path = args.results
     if out.exists() and not out.is_dir():
-        raise CLIError(f"{out} is not a folder: give a results folder written by 'hqp-compare run'")
+        raise UsageError(
+            f"{out} is not a folder: give a results folder written by 'hqp-compare run'"
+        )
     if not out.is_dir():
-        raise CLIError(f"{out}: no such results folder")
+        raise UsageError(f"{out}: no such results folder")
     if not args.shift_ms >= 0:
-        raise CLIError(f"--shift-ms must be >= 0, got {args.shift_ms}")
+        raise UsageError(f"--shift-ms must be >= 0, got {args.shift_ms}")
     manifest = read_manifest(out)
     writable_folder(out, what="results folder")
     traces = (out / "traces").is_dir()

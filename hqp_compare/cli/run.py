@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from . import CLIError
+from ..errors import UsageError
 
 #: Failed runs listed at the end of a run (the rest are in runs.csv).
 MAX_LISTED = 5
@@ -77,7 +77,7 @@ def parse_strategy_arg(text: str, taken: Iterable[str] = ()):
 
     name, _, rest = text.strip().partition(" ")
     if not name:
-        raise CLIError("--strategy needs a name or spec")
+        raise UsageError("--strategy needs a name or spec")
     params: dict[str, object] = {}
     decoder = json.JSONDecoder()
     i, rest = 0, rest.strip()
@@ -85,7 +85,7 @@ def parse_strategy_arg(text: str, taken: Iterable[str] = ()):
         match = re.match(r"([A-Za-z_][A-Za-z0-9_]*)=", rest[i:])
         if match is None:
             word = rest[i:].split(None, 1)[0]
-            raise CLIError(f"--strategy {text!r}: parameter {word!r} must look like key=value")
+            raise UsageError(f"--strategy {text!r}: parameter {word!r} must look like key=value")
         key, i = match.group(1), i + match.end()
         try:
             value, end = decoder.raw_decode(rest, i)
@@ -109,7 +109,7 @@ def _word(text: str, start: int, whole: str) -> tuple[str, int]:
     if start < len(text) and text[start] in "'\"":
         end = text.find(text[start], start + 1)
         if end < 0:
-            raise CLIError(f"--strategy {whole!r}: unbalanced quote {text[start]} in a value")
+            raise UsageError(f"--strategy {whole!r}: unbalanced quote {text[start]} in a value")
         return text[start + 1 : end], end + 1
     end = start
     while end < len(text) and not text[end].isspace():
@@ -125,12 +125,12 @@ def run(args: argparse.Namespace) -> int:
     from ..storage import FolderLock, ResultStore, writable_folder
 
     if args.jobs is not None and args.jobs < 1:
-        raise CLIError(f"--jobs must be >= 1, got {args.jobs}")
+        raise UsageError(f"--jobs must be >= 1, got {args.jobs}")
     for flag, value in (("--run-timeout", args.run_timeout), ("--step-timeout", args.step_timeout)):
         if value is not None and not value > 0:
-            raise CLIError(f"{flag} must be a positive number of seconds, got {value}")
+            raise UsageError(f"{flag} must be a positive number of seconds, got {value}")
     if args.scheduler is not None and args.executor != "dask":
-        raise CLIError("--scheduler needs --executor dask")
+        raise UsageError("--scheduler needs --executor dask")
     if args.executor == "dask":
         from ..runner.dask_executor import require_dask
 
@@ -140,7 +140,7 @@ def run(args: argparse.Namespace) -> int:
     for text in args.strategy:
         spec = parse_strategy_arg(text, taken=[s.label for s in scenario.strategies])
         if spec.label in {s.label for s in scenario.strategies}:
-            raise CLIError(f"--strategy {spec.label!r} is already in {args.scenario.name}: "
+            raise UsageError(f"--strategy {spec.label!r} is already in {args.scenario.name}: "
                            "give it parameters or leave it out")  # fmt: skip
         spec.build()  # fail now, with the registry's message, not in a worker
         scenario.strategies.append(spec)

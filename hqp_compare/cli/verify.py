@@ -7,7 +7,7 @@ import sys
 from functools import partial
 from pathlib import Path
 
-from . import CLIError
+from ..errors import UsageError
 
 
 def add_parser(sub) -> None:
@@ -45,18 +45,18 @@ def run(args: argparse.Namespace) -> int:
     from ..verification import verify
 
     if args.problems < 1:
-        raise CLIError(f"--problems must be >= 1, got {args.problems}")
+        raise UsageError(f"--problems must be >= 1, got {args.problems}")
     if not args.tolerance > 0:
-        raise CLIError(f"--tolerance must be > 0, got {args.tolerance}")
+        raise UsageError(f"--tolerance must be > 0, got {args.tolerance}")
     if args.seed < 0:
-        raise CLIError(f"--seed must be an integer >= 0, got {args.seed}")
+        raise UsageError(f"--seed must be an integer >= 0, got {args.seed}")
     if args.csv:
         writable_file(args.csv, "--csv")  # before the solves, not after
     names = [s for s in args.strategies.split(",") if s] if args.strategies else None
     kinds = [k for k in args.kinds.split(",") if k] if args.kinds else list(KINDS)
     unknown = [k for k in kinds if k not in KINDS]
     if unknown or not kinds:
-        raise CLIError(f"--kinds: unknown kinds {unknown}; choose from {', '.join(KINDS)}")
+        raise UsageError(f"--kinds: unknown kinds {unknown}; choose from {', '.join(KINDS)}")
 
     def progress(name: str) -> None:
         print(f"  verifying {name} ...", file=sys.stderr, flush=True)

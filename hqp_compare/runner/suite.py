@@ -18,8 +18,7 @@ from dataclasses import dataclass
 import pandas as pd
 from tqdm import tqdm
 
-from ..errors import StrategyError, UsageError
-from ..scenario.errors import ScenarioError
+from ..errors import ScenarioError, StrategyError, UsageError
 from ..scenario.loader import Scenario, StrategySpec
 from ..simulation import Case
 from ..storage import ResultStore

@@ -43,11 +43,9 @@ class Limits:
     record: dict[str, object]
 
 
-def parse_limits(section: Section, robot: Robot, defaults: dict | None = None) -> Limits:
-    """The limits of ``robot`` from ``section`` (``defaults``: values a random suite sets)."""
+def parse_limits(section: Section, robot: Robot) -> Limits:
+    """The limits of ``robot`` from ``section``."""
     section.only(*LIMIT_KEYS)
-    table = {**(defaults or {}), **section.table}
-    section = Section(section.file, section.where, table)
     n = robot.nv
     scale = section.number("velocity_scale", default=1.0, positive=True)
     explicit = section.has("lower") or section.has("upper")

@@ -24,9 +24,9 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from ..errors import ScenarioError
 from ..simulation.case import Case
 from .case_set import CaseSet
-from .errors import ScenarioError
 from .limits_section import parse_limits
 from .random_robots import build_robot_cases, is_robot_suite
 from .random_suite import build_random_cases

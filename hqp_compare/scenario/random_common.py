@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .errors import ScenarioError
+from ..errors import ScenarioError
 from .section import Section
 
 

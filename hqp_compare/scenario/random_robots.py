@@ -83,11 +83,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ..errors import ScenarioError
 from ..robots.limits import POSITION_GAIN, PositionLimitBox, velocity_limits
 from ..simulation.case import Case
 from ..tasks import Task, make_task
 from .case_set import CaseSet, SuiteIds
-from .errors import ScenarioError
 from .random_common import (
     case_id,
     case_rng,

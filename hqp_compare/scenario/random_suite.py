@@ -62,11 +62,11 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from ..errors import ScenarioError
 from ..robots import PlanarArm
 from ..simulation.case import Case
 from ..tasks import POOL_ALIASES, TASK_KINDS, Task, make_task
 from .case_set import CaseSet, SuiteIds
-from .errors import ScenarioError
 from .random_common import (
     case_id,
     case_rng,

@@ -8,7 +8,7 @@ from typing import Literal, NoReturn, overload
 
 import numpy as np
 
-from .errors import ScenarioError
+from ..errors import ScenarioError
 
 
 class Section:

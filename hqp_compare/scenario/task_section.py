@@ -60,11 +60,10 @@ def parse_tasks(
     if any(with_priority) and not all(with_priority):
         root.fail("give every task a `priority`, or none (then file order is priority order)",
                   "tasks")  # fmt: skip
-    planar = isinstance(robot, PlanarArm)
+    kinds = PLANAR_KINDS if isinstance(robot, PlanarArm) else tuple(
+        k for k in TASK_KINDS if k not in ("position", "orientation"))  # fmt: skip
     config = robot.configuration(q0)
     for i, entry in enumerate(entries):
-        kinds = PLANAR_KINDS if planar else tuple(k for k in TASK_KINDS if k not in
-                                                  ("position", "orientation"))  # fmt: skip
         kind = entry.string("kind", choices=kinds)
         entry.only(*COMMON, *KIND_KEYS[kind])
         name = entry.string("name", default=f"{kind}{i + 1}")
