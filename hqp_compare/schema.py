@@ -118,3 +118,29 @@ def read_table(path: str | os.PathLike[str], schema: Sequence[Column]) -> pd.Dat
             column = frame[c.name].astype(object)  # an all-empty column is read as float
             frame[c.name] = column.where(column.notna(), "")
     return frame.astype({c.name: c.dtype for c in schema if c.name in frame})
+
+
+def sweep_dtypes(frame: pd.DataFrame, axes: Sequence[str]) -> pd.DataFrame:
+    """``frame`` with its swept columns ``axes`` typed by their values: numbers as
+    ``float64``, booleans as ``boolean``, strings as ``string`` (missing where an axis does not
+    apply to a run)."""
+    types = {}
+    for key in axes:
+        values = frame[key].dropna()
+        if values.map(lambda v: isinstance(v, bool)).all() and len(values):
+            types[key] = "boolean"
+        elif values.map(lambda v: isinstance(v, (int, float))).all():
+            types[key] = "float64"
+        else:
+            types[key] = "string"
+    return frame.astype(types)
+
+
+def swept_text(value: object) -> str:
+    """A swept value as names and messages write it: ``true``/``false``, a float's shortest
+    repr, a string as is."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return repr(value)
+    return str(value)

@@ -209,7 +209,9 @@ def test_fixed_values_and_shuffle(tmp_path):
             "tiny.toml: [random.limits].magnitude: must be > 0",
         ),
         ("asymmetric = 0.5", "asymmetric = true", "[random.limits].asymmetric: must be a number"),
-        ("[random.limits]", "[robot]\nq0 = [0.0]\n[random.limits]", "unknown key(s) ['robot']"),
+        # a [robot] beside [random] is a case run with the suite: it must be whole
+        ("[random.limits]", "[robot]\nq0 = [0.0]\n[random.limits]",
+         "tiny.toml: [robot].link_lengths: is required"),
         (
             "[random.limits]",
             "[random.limit]\n[random.limits]",

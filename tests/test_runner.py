@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import time
+import tomllib
 
 import pandas as pd
 import pytest
@@ -12,6 +13,7 @@ from suite_helpers import PROBE, fingerprint, log_lines, strategies_toml, write_
 from hqp_compare.cli import main
 from hqp_compare.runner import run_scenario
 from hqp_compare.scenario import ScenarioError, load_scenario, scenario_summary
+from hqp_compare.scenario.loader import canonical_text
 from hqp_compare.schema import TIMING_COLUMNS
 from hqp_compare.storage import ResultStore
 
@@ -201,7 +203,8 @@ def test_manifest_records_seed_hash_versions_machine(tmp_path):
     manifest = json.loads((out / "manifest.json").read_text())
     scenario = manifest["scenario"]
     assert scenario["seed"] == 11 and scenario["cases"] == 2
-    assert scenario["sha256"] == hashlib.sha256(path.read_bytes()).hexdigest()
+    canonical = canonical_text(tomllib.loads(path.read_text()))  # comments do not count
+    assert scenario["sha256"] == hashlib.sha256(canonical.encode()).hexdigest()
     assert scenario["settings"]["random"]["links"] == [5, 7]
     assert scenario == scenario_summary(load_scenario(path, seed=11))
     versions = manifest["versions"]

@@ -50,11 +50,9 @@ from typing import Any
 import pandas as pd
 
 from ..errors import HqpCompareError
-from ..scenario.loader import StrategySpec
-from ..simulation import Case
 from .limits import NO_LIMITS, Limits
-from .process_pool import POLL, Finish, Run
-from .worker import SLOT, failed_record, run_one
+from .process_pool import POLL, Finish
+from .worker import SLOT, Job, run_one
 
 #: Runs in flight per worker thread: workers never wait for the next run, memory stays flat.
 PER_THREAD = 2
@@ -90,17 +88,17 @@ class _Outcome:
     interrupted: bool = False
 
 
-def _task(case: Case, spec: StrategySpec, keep_trace: bool, limits: Limits) -> _Outcome:
+def _task(job: Job, keep_trace: bool, limits: Limits) -> _Outcome:
     """One run on a Dask worker (watched against ``limits`` if there are any)."""
     try:
         if not limits.any:
-            return _Outcome(*run_one(case, spec, keep_trace))
-        return _watched(case, spec, keep_trace, limits)
+            return _Outcome(*run_one(job, keep_trace))
+        return _watched(job, keep_trace, limits)
     except KeyboardInterrupt:
         return _Outcome(None, None, interrupted=True)
 
 
-def _watched(case: Case, spec: StrategySpec, keep_trace: bool, limits: Limits) -> _Outcome:
+def _watched(job: Job, keep_trace: bool, limits: Limits) -> _Outcome:
     """Run in a thread of this worker and watch its heartbeat; a failed record naming the
     limit (and this worker, to be restarted) if the run goes over it."""
     beat = array("d", [0.0] * SLOT)
@@ -108,11 +106,11 @@ def _watched(case: Case, spec: StrategySpec, keep_trace: bool, limits: Limits) -
 
     def target() -> None:
         try:
-            box.append(run_one(case, spec, keep_trace, 1.0, beat))
+            box.append(run_one(job, keep_trace, 1.0, beat))
         except BaseException as exc:  # handed to the task's thread
             box.append(exc)
 
-    thread = threading.Thread(target=target, name=f"run {case.id}/{spec.label}", daemon=True)
+    thread = threading.Thread(target=target, name=f"run {job.name}", daemon=True)
     thread.start()
     while thread.is_alive():
         thread.join(POLL)
@@ -121,7 +119,7 @@ def _watched(case: Case, spec: StrategySpec, keep_trace: bool, limits: Limits) -
         if token > 0 and over is not None and thread.is_alive():
             from distributed import get_worker
 
-            record = failed_record(case, spec.label, *over)
+            record = job.failed(*over)
             return _Outcome(record, None, stalled=get_worker().address)
     if isinstance(box[0], BaseException):
         raise box[0]
@@ -212,13 +210,13 @@ class _Runner:
             self._asked = now
         return self._threads
 
-    def run(self, runs: list[Run], alone: bool = False) -> list[tuple[Run, int]]:
+    def run(self, runs: list[Job], alone: bool = False) -> list[tuple[Job, int]]:
         """Run every run of ``runs`` (one at a time if ``alone``); returns those whose workers
         kept dying, with the scheduler's ``allowed-failures``."""
-        queue: deque[Run] = deque(runs)
-        pending: dict[Any, Run] = {}
+        queue: deque[Job] = deque(runs)
+        pending: dict[Any, Job] = {}
         done = self.distributed.as_completed(loop=self.client.loop)
-        lost: list[tuple[Run, int]] = []
+        lost: list[tuple[Job, int]] = []
         try:
             self._submit(queue, pending, done, alone)
             for fut in done:
@@ -229,27 +227,26 @@ class _Runner:
             raise
         return lost
 
-    def _submit(self, queue: deque[Run], pending: dict[Any, Run], done: Any, alone: bool) -> None:
+    def _submit(self, queue: deque[Job], pending: dict[Any, Job], done: Any, alone: bool) -> None:
         bound = 1 if alone else PER_THREAD * self.threads()
         while queue and len(pending) < bound:
-            case, spec = run = queue.popleft()
-            fut = self.client.submit(_task, case, spec, self.keep_traces, self.limits,
+            job = queue.popleft()
+            fut = self.client.submit(_task, job, self.keep_traces, self.limits,
                                      key=f"hqp_run-{uuid.uuid4().hex}", pure=False)  # fmt: skip
-            pending[fut] = run
+            pending[fut] = job
             done.add(fut)
 
-    def _settle(self, fut: Any, run: Run, lost: list[tuple[Run, int]]) -> None:
+    def _settle(self, fut: Any, job: Job, lost: list[tuple[Job, int]]) -> None:
         """Save a finished run, or note it lost with its workers; the future is released
         first (a worker restarted now must not compute it again)."""
-        case, spec = run
         try:
             out = fut.result()
         except self.distributed.KilledWorker as exc:
-            lost.append((run, exc.allowed_failures))
+            lost.append((job, exc.allowed_failures))
             return
         except (Exception, SystemExit) as exc:  # e.g. a result that cannot be unpickled
-            self.finish(failed_record(case, spec.label, f"run failed in its worker: "
-                                      f"{type(exc).__name__}: {exc}"), None)  # fmt: skip
+            self.finish(job.failed(f"run failed in its worker: {type(exc).__name__}: {exc}"),
+                        None)  # fmt: skip
             return
         finally:
             fut.release()
@@ -281,14 +278,14 @@ def _crash_message(allowed_failures: int) -> str:
 
 
 def run_in_dask(
-    todo: list[Run],
+    todo: list[Job],
     jobs: int,
     keep_traces: bool,
     finish: Finish,
     limits: Limits = NO_LIMITS,
     scheduler: str | None = None,
 ) -> None:
-    """Run every (case, strategy) of ``todo`` on a Dask cluster (``scheduler``, or a local one
+    """Run every job of ``todo`` on a Dask cluster (``scheduler``, or a local one
     of ``jobs`` workers); ``finish(record, frame)`` is called here for each, in completion
     order."""
     distributed = require_dask()
@@ -297,6 +294,6 @@ def run_in_dask(
     with _connect(distributed, scheduler, jobs) as client:
         _check_workers(client)
         runner = _Runner(client, distributed, keep_traces, finish, limits)
-        for (case, spec), allowed_failures in runner.run(todo):
-            for _ in runner.run([(case, spec)], alone=True):
-                finish(failed_record(case, spec.label, _crash_message(allowed_failures)), None)
+        for job, allowed_failures in runner.run(todo):
+            for _ in runner.run([job], alone=True):
+                finish(job.failed(_crash_message(allowed_failures)), None)

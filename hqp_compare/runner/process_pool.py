@@ -22,13 +22,10 @@ from typing import Any
 
 import pandas as pd
 
-from ..scenario.loader import StrategySpec
-from ..simulation import Case
 from .limits import NO_LIMITS, Limits
-from .worker import SLOT, failed_record, init_worker, run_one
+from .worker import SLOT, Job, init_worker, run_one
 
 Finish = Callable[[dict, "pd.DataFrame | None"], None]
-Run = tuple[Case, StrategySpec]
 
 #: How often [s] the parent looks at the heartbeats when a time limit is set.
 POLL = 0.05
@@ -73,67 +70,66 @@ class _Pool:
             process.join(timeout=5)
 
 
-def _outcome(fut: Future, case: Case, spec: StrategySpec):
+def _outcome(fut: Future, job: Job):
     """The result of a finished future; None if its worker died (the pool is broken)."""
     try:
         return fut.result()
     except BrokenProcessPool:
         return None
     except (Exception, SystemExit) as exc:  # e.g. a result that cannot be unpickled
-        return failed_record(case, spec.label, f"run failed in its worker: "
-                             f"{type(exc).__name__}: {exc}"), None  # fmt: skip
+        return job.failed(f"run failed in its worker: {type(exc).__name__}: {exc}"), None
 
 
 def run_in_workers(
-    todo: list[Run], jobs: int, keep_traces: bool, finish: Finish, limits: Limits = NO_LIMITS
+    todo: list[Job], jobs: int, keep_traces: bool, finish: Finish, limits: Limits = NO_LIMITS
 ) -> None:
-    """Run every (case, strategy) of ``todo`` in worker processes; ``finish(record, frame)``
-    is called in this process for each, in completion order."""
-    queue: deque[Run] = deque(todo)
+    """Run every job of ``todo`` in worker processes; ``finish(record, frame)`` is called in
+    this process for each, in completion order."""
+    queue: deque[Job] = deque(todo)
     while queue:
-        for case, spec in _run_pool(queue, jobs, keep_traces, finish, limits):
-            _run_alone(case, spec, keep_traces, finish, limits)
+        for job in _run_pool(queue, jobs, keep_traces, finish, limits):
+            _run_alone(job, keep_traces, finish, limits)
 
 
-def _run_pool(queue: deque[Run], jobs: int, keep_traces: bool, finish: Finish,
-              limits: Limits) -> list[Run]:  # fmt: skip
+def _run_pool(queue: deque[Job], jobs: int, keep_traces: bool, finish: Finish,
+              limits: Limits) -> list[Job]:  # fmt: skip
     """Run from ``queue`` until it is empty, the pool breaks or a run is overdue; returns the
     runs lost with a dead worker (runs stopped with an overdue one go back to ``queue``)."""
-    lost: list[Run] = []
+    lost: list[Job] = []
     pool = _Pool(jobs)
     token = 0
     try:
-        running: dict[Future, tuple[int, Run]] = {}
+        running: dict[Future, tuple[int, Job]] = {}
         while running or (queue and not lost):
             while queue and not lost and len(running) < jobs:
-                run = queue.popleft()
+                job = queue.popleft()
                 token += 1
                 try:
-                    fut = pool.executor.submit(run_one, run[0], run[1], keep_traces, token)
+                    fut = pool.executor.submit(run_one, job, keep_traces, token)
                 except BrokenProcessPool:
-                    lost.append(run)
+                    lost.append(job)
                     continue
-                running[fut] = (token, run)
+                running[fut] = (token, job)
             if not running:
                 break
             finished, _ = wait(running, timeout=POLL if limits.any else None,
                                return_when=FIRST_COMPLETED)  # fmt: skip
             for fut in finished:
-                _, (case, spec) = running.pop(fut)
-                outcome = _outcome(fut, case, spec)
+                _, job = running.pop(fut)
+                outcome = _outcome(fut, job)
                 if outcome is None:
-                    lost.append((case, spec))
+                    lost.append(job)
                 else:
                     finish(*outcome)
             overdue = pool.overdue(limits) if limits.any and not lost else None
             if overdue is not None:
                 pool.stop()
                 stalled, why, step = overdue
-                for t, (case, spec) in running.values():
+                for t, job in running.values():
                     if t == stalled:
-                        finish(failed_record(case, spec.label, why, step), None)
+                        finish(job.failed(why, step), None)
                     else:
-                        queue.appendleft((case, spec))
+                        queue.appendleft(job)
                 return lost
     except BaseException:
         pool.stop()
@@ -142,11 +138,9 @@ def _run_pool(queue: deque[Run], jobs: int, keep_traces: bool, finish: Finish,
     return lost
 
 
-def _run_alone(case: Case, spec: StrategySpec, keep_traces: bool, finish: Finish,
-               limits: Limits) -> None:  # fmt: skip
+def _run_alone(job: Job, keep_traces: bool, finish: Finish, limits: Limits) -> None:
     """Retry a run whose worker died, alone in a fresh worker; failed if it dies again."""
-    queue: deque[Run] = deque([(case, spec)])
-    lost = _run_pool(queue, 1, keep_traces, finish, limits)
+    lost = _run_pool(deque([job]), 1, keep_traces, finish, limits)
     if lost:
-        finish(failed_record(case, spec.label, "worker process died (crash), twice: once in "
-                             "the pool and once alone"), None)  # fmt: skip
+        finish(job.failed("worker process died (crash), twice: once in the pool and once "
+                          "alone"), None)  # fmt: skip

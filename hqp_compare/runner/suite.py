@@ -20,11 +20,10 @@ from tqdm import tqdm
 
 from ..errors import ScenarioError, StrategyError, UsageError
 from ..scenario.loader import Scenario, StrategySpec
-from ..simulation import Case
 from ..storage import ResultStore
 from .limits import Limits
 from .process_pool import run_in_workers
-from .worker import failed_case_record
+from .worker import Job, failed_case_record
 
 #: The executors of :func:`run_scenario`.
 EXECUTORS = ("local", "dask")
@@ -51,7 +50,7 @@ def _select(
         unknown = [w for w in wanted if w not in labels]
         if unknown:
             raise StrategyError(
-                f"strategies {unknown} are not in {scenario.path.name}; it has: {', '.join(labels)}"
+                f"strategies {unknown} are not in {scenario.source}; it has: {', '.join(labels)}"
             )
         specs = [s for s in specs if s.label in wanted]
     cases = scenario.cases
@@ -64,10 +63,15 @@ def _select(
         ids = cases.ids
         span = f"{ids[0]!r}..{ids[-1]!r}" if len(ids) > 1 else repr(ids[0])
         raise ScenarioError(
-            f"{scenario.path.name}: cases {unknown} are not in this scenario (it has "
+            f"{scenario.source}: cases {unknown} are not in this scenario (it has "
             f"{len(cases)} case(s): {span}; a random suite grows with --cases)"
         )
     return sorted(i for i in found.values() if i is not None), specs
+
+
+def _point(values: dict) -> dict:
+    """The ``point`` entry of a case spec in a sweep (none without one)."""
+    return {"point": values} if values else {}
 
 
 def run_scenario(
@@ -85,7 +89,12 @@ def run_scenario(
     executor: str = "local",
     scheduler: str | None = None,
 ) -> RunRecord:
-    """Run the selected (case, strategy) pairs of ``scenario`` into the folder ``out``.
+    """Run the selected (case, strategy) pairs of ``scenario`` into the folder ``out``, at
+    every point of its sweep.
+
+    A sweep's run is one (grid point, case, strategy), where the point counts only the
+    scenario's axes and the strategy's own (a solver axis of ``hqp`` multiplies hqp's runs
+    only). ``strategies`` and ``case_ids`` select across every point.
 
     Parameters
     ----------
@@ -121,25 +130,29 @@ def run_scenario(
         keep_cases = scenario.seed is not None or len(scenario.cases) > 1
     store = ResultStore(out, scenario=scenario.sha256)
     indices, specs = _select(scenario, strategies, case_ids)
-    todo: list[tuple[Case, StrategySpec]] = []
-    unbuilt: list[dict] = []  # records of cases that could not be generated
+    todo: list[Job] = []
+    unbuilt: list[dict] = []  # records of runs whose case could not be generated
     built: list[dict] = []  # specs of the cases built now, for cases.jsonl
     total = 0
-    for i in indices:
-        cid = scenario.cases.ids[i]
-        missing = [s for s in specs if rerun or not store.is_done(cid, s.label)]
-        total += len(specs)
-        if not missing:
-            continue
-        try:
-            case = scenario.cases[i]
-        except ScenarioError as exc:
-            unbuilt += [failed_case_record(cid, s.label, f"case not generated: {exc}")
-                        for s in missing]  # fmt: skip
-            built.append({"id": cid, "error": str(exc)})
-            continue
-        built.append(case.spec())
-        todo += [(case, s) for s in missing]
+    for at in scenario.points:
+        variants = [(part, spec) for s in specs for part, spec in at.variants(s)]
+        total += len(variants) * len(indices)
+        for i in indices:
+            cid = at.cases.ids[i]
+            missing = [(part, spec) for part, spec in variants if rerun
+                       or not store.is_done(cid, spec.label, {**at.values, **part})]  # fmt: skip
+            if not missing:
+                continue
+            try:
+                case = at.cases[i]
+            except ScenarioError as exc:
+                unbuilt += [failed_case_record(cid, spec.label, f"case not generated: {exc}",
+                                               {**at.values, **part})
+                            for part, spec in missing]  # fmt: skip
+                built.append({"id": cid, "error": str(exc), **_point(at.values)})
+                continue
+            built.append({**case.spec(), **_point(at.values)})
+            todo += [Job(case, spec, {**at.values, **part}) for part, spec in missing]
     if keep_cases:
         store.update_cases(built)
     skipped = total - len(todo) - len(unbuilt)
@@ -151,7 +164,7 @@ def run_scenario(
     def finish(record: dict, frame: pd.DataFrame | None) -> None:
         nonlocal failed
         if frame is not None:
-            store.save_trace(record["case"], record["strategy"], frame)
+            store.save_trace(record["case"], record["strategy"], frame, record.get("point"))
         store.save(record)  # last: a run counts as done only when its trace is saved too
         failed += record["run"]["status"] != "ok"
         bar.update()

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import time
 import traceback
+from dataclasses import dataclass, field
 from typing import Any
 
 import pandas as pd
@@ -19,6 +20,7 @@ import pandas as pd
 from ..errors import SimulationError
 from ..metrics import run_metrics, task_metrics
 from ..scenario.loader import StrategySpec
+from ..scenario.sweep import Point
 from ..schema import failed_run_row, failed_task_row
 from ..simulation import Case, simulate
 
@@ -74,35 +76,51 @@ def _clear(where: tuple[Any, int] | None) -> None:
         where[0][where[1]] = 0.0
 
 
-def failed_record(case: Case, label: str, message: str, steps: int = 0) -> dict:
-    """The record of a run that could not finish: tasks unconverged, the error and the number
-    of steps it ran kept."""
-    tasks = [failed_task_row(case.id, label, task.name, level)
-             for task, level in zip(case.tasks, case.priorities, strict=True)]  # fmt: skip
-    run = failed_run_row(case.id, label, message, steps)
-    return {"case": case.id, "strategy": label, "run": run, "tasks": tasks}
+@dataclass(frozen=True)
+class Job:
+    """One run to do: a case, a strategy (at its sweep values), and the point of the sweep
+    the run is at (its values on the scenario axes and on the strategy's own axes; empty
+    without a sweep). The point is part of the run's identity and of its record."""
+
+    case: Case
+    spec: StrategySpec
+    point: Point = field(default_factory=dict)
+
+    @property
+    def name(self) -> str:
+        return f"{self.case.id}/{self.spec.label}"
+
+    def failed(self, message: str, steps: int = 0) -> dict:
+        """The record of this run when it could not finish: tasks unconverged, the error and
+        the number of steps it ran kept."""
+        case, label = self.case, self.spec.label
+        tasks = [failed_task_row(case.id, label, task.name, level)
+                 for task, level in zip(case.tasks, case.priorities, strict=True)]  # fmt: skip
+        run = failed_run_row(case.id, label, message, steps)
+        return {"case": case.id, "strategy": label, "point": self.point, "run": run,
+                "tasks": tasks}  # fmt: skip
 
 
-def failed_case_record(case_id: str, label: str, message: str) -> dict:
+def failed_case_record(case_id: str, label: str, message: str, point: Point) -> dict:
     """The record of a run whose case could not be built (no tasks to report)."""
     run = failed_run_row(case_id, label, message)
-    return {"case": case_id, "strategy": label, "run": run, "tasks": []}
+    return {"case": case_id, "strategy": label, "point": point, "run": run, "tasks": []}
 
 
 def run_one(
-    case: Case,
-    spec: StrategySpec,
+    job: Job,
     keep_trace: bool = False,
     token: float = 0.0,
     heartbeat: Any = None,
 ) -> tuple[dict, pd.DataFrame | None]:
-    """Simulate one (case, strategy) pair; never raises for a strategy's fault.
+    """Simulate one run; never raises for a strategy's fault.
 
     Returns the record (``run`` row and ``tasks`` rows) and, if asked, the trace table. An
     exception (or ``SystemExit``) from building or running the strategy gives a failed record
     with the steps it ran. ``token`` identifies the run in the heartbeat: ``heartbeat`` (an
     array of :data:`SLOT` doubles of this run's own) or else the pool worker's slot.
     """
+    case, spec = job.case, job.spec
     where = _where(heartbeat)
     on_step = _beat(where, token, time.monotonic())
     try:
@@ -111,12 +129,13 @@ def run_one(
     except (Exception, SystemExit) as exc:
         detail = "".join(traceback.format_exception_only(type(exc), exc)).strip()
         steps = exc.step if isinstance(exc, SimulationError) and exc.step is not None else 0
-        return failed_record(case, spec.label, detail, steps), None
+        return job.failed(detail, steps), None
     finally:
         _clear(where)
     record = {
         "case": case.id,
         "strategy": spec.label,
+        "point": job.point,
         "run": run_metrics(trace, respects_bounds=strategy.respects_bounds),
         "tasks": task_metrics(trace),
     }

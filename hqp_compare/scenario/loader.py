@@ -32,6 +32,7 @@ from .random_robots import build_robot_cases, is_robot_suite
 from .random_suite import build_random_cases
 from .robot_section import parse_robot
 from .section import Section
+from .sweep import Point, Sweep, apply_point, describe, parse_sweep, task_names
 from .task_section import parse_tasks
 
 if sys.version_info >= (3, 11):
@@ -56,32 +57,76 @@ class StrategySpec:
 
 
 @dataclass
-class Scenario:
-    """A validated scenario file.
+class SweepPoint:
+    """The scenario at one point of its sweep's scenario axes (the whole scenario without a
+    sweep).
 
     Attributes
     ----------
+    values
+        The values of the scenario axes at this point (empty without a sweep).
     cases
-        The cases to run (one for a case file; ``count`` generated ones for a random suite).
+        The cases at this point; case ``i`` has the same id (and random draws) at every point.
+    specs
+        Per strategy label with axes of its own: ``(values of its axes, the strategy at them)``
+        for every combination occurring with this point.
+    """
+
+    values: Point
+    cases: CaseSet
+    settings: dict[str, object]
+    specs: dict[str, list[tuple[Point, StrategySpec]]] = field(default_factory=dict)
+
+    def variants(self, spec: StrategySpec) -> list[tuple[Point, StrategySpec]]:
+        """The runs ``spec`` has at this point: one per combination of its own axes."""
+        return self.specs.get(spec.label, [({}, spec)])
+
+
+@dataclass
+class Scenario:
+    """A validated scenario.
+
+    Attributes
+    ----------
+    source
+        Where it came from, as errors name it (the file name, or ``<python>``).
+    data
+        The scenario as TOML data; :attr:`sha256` hashes its canonical form.
+    cases, settings
+        The cases (one for a case file; ``count`` generated ones for a random suite; both
+        for a file with both) and settings at the first point of a sweep.
     strategies
         What to compare on every case.
     seed
         Random seed of a suite (None for a case file).
+    sweep, points
+        The ``[sweep]`` (None without one) and the scenario at each point of its scenario
+        axes (one point without a sweep).
     """
 
     name: str
     description: str
-    path: Path
-    text: str
+    source: str
+    data: dict
     strategies: list[StrategySpec]
     cases: CaseSet
     seed: int | None = None
     settings: dict[str, object] = field(default_factory=dict)
+    path: Path | None = None
+    sweep: Sweep | None = None
+    points: list[SweepPoint] = field(default_factory=list)
 
     @property
     def sha256(self) -> str:
-        """Hash of the file's content (recorded in manifests)."""
-        return hashlib.sha256(self.text.encode()).hexdigest()
+        """Hash of the canonical form of :attr:`data` (recorded in manifests and records): a
+        file and the same scenario built in Python hash alike; comments do not count."""
+        return hashlib.sha256(canonical_text(self.data).encode()).hexdigest()
+
+
+def canonical_text(data: Mapping) -> str:
+    """The canonical form of scenario data: JSON with sorted keys and no spaces."""
+    return json.dumps(data, sort_keys=True, separators=(",", ":"), ensure_ascii=False,
+                      allow_nan=False)  # fmt: skip
 
 
 def parse_strategies(root: Section) -> list[StrategySpec]:
@@ -155,13 +200,83 @@ def load_scenario(path: str | Path, cases: int | None = None, seed: int | None =
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{path}: not valid TOML: {exc}") from None
-    root = Section(path.name, "", data)
-    is_random = root.has("random")
-    root.only("scenario", "simulation", "strategies",
-              *(("random",) if is_random else ("robot", "limits", "tasks")))  # fmt: skip
-    meta = root.sub("scenario", required=False) or Section(path.name, "[scenario]", {})
-    meta.only("name", "description")
-    name = meta.string("name", default=path.stem)
+    scenario = scenario_from_data(data, source=path.name, folder=path.parent, cases=cases,
+                                  seed=seed, default_name=path.stem)  # fmt: skip
+    scenario.path = path
+    return scenario
+
+
+def scenario_from_data(
+    data: Mapping,
+    *,
+    source: str = "<python>",
+    folder: Path = Path("."),
+    cases: int | None = None,
+    seed: int | None = None,
+    default_name: str = "scenario",
+) -> Scenario:
+    """Validate and expand scenario ``data`` (the TOML grammar as plain Python values: tables
+    as dicts, arrays as lists); relative paths (URDF files) are taken from ``folder``."""
+    root = Section(source, "", data)
+    has_random, has_case = root.has("random"), root.has("robot") or root.has("tasks")
+    root.only("scenario", "simulation", "strategies", "sweep",
+              *(("random",) if has_random or not has_case else ()),
+              *(("robot", "limits", "tasks") if has_case or not has_random else ()))  # fmt: skip
+    meta = root.sub("scenario", required=False) or Section(source, "[scenario]", {})
+    meta.only("name", "description", "case")
+    name = meta.string("name", default=default_name)
+    case_id = meta.string("case", default=name)
+    if not has_random and (cases is not None or seed is not None):
+        raise ScenarioError(f"{source}: --cases and --seed apply to random suites only "
+                            "(this scenario has no [random] section)")  # fmt: skip
+    labels = [s.label for s in parse_strategies(root)]
+    sweep = None
+    if root.has("sweep"):
+        entries = root.table.get("tasks")
+        sweep = parse_sweep(root.sub("sweep"), labels, task_names(entries), has_random, has_case)
+    full_points = sweep.points if sweep is not None else ({},)
+    points: dict[str, SweepPoint] = {}
+    strategies: list[StrategySpec] = []
+    suite_seed = None
+    for full in full_points:
+        where = f" (at sweep point {describe(full)})" if sweep is not None else ""
+        part = sweep.scenario_part(full) if sweep is not None else {}
+        try:
+            at = apply_point(data, full, sweep) if sweep is not None else dict(data)
+            point_root = Section(source, "", at)
+            specs = parse_strategies(point_root)
+            key = describe(part)
+            if key not in points:
+                case_set, suite_seed, settings = _parse_cases(point_root, folder, case_id,
+                                                              cases, seed)  # fmt: skip
+                points[key] = SweepPoint(part, case_set, settings)
+        except ScenarioError as exc:
+            raise ScenarioError(f"{exc}{where}") from None
+        if not strategies:
+            strategies = specs
+        if sweep is not None:
+            for spec in specs:
+                own = sweep.strategy_part(full, spec.label)
+                variants = points[key].specs.setdefault(spec.label, [])
+                if own and own not in [v for v, _ in variants]:
+                    variants.append((own, spec))
+            points[key].specs = {k: v for k, v in points[key].specs.items() if v}
+    first = next(iter(points.values()))
+    return Scenario(name=name, description=str(meta.table.get("description", "")),
+                    source=source, data=_plain(data), strategies=strategies, cases=first.cases,
+                    seed=suite_seed, settings=first.settings, sweep=sweep,
+                    points=list(points.values()))  # fmt: skip
+
+
+def _plain(data: Mapping) -> dict:
+    """``data`` as plain JSON values (a TOML date becomes its ISO string)."""
+    return json.loads(json.dumps(data, default=str))
+
+
+def _parse_cases(root: Section, folder: Path, case_id: str, cases: int | None,
+                 seed: int | None) -> tuple[CaseSet, int | None, dict[str, object]]:  # fmt: skip
+    """The cases of ``root`` (its case, its random suite, or both: the case first), the
+    suite's seed and the settings for the manifest."""
     sim = root.sub("simulation")
     sim.only("dt", "horizon", "tolerance")
     dt = sim.number("dt", positive=True)
@@ -172,24 +287,20 @@ def load_scenario(path: str | Path, cases: int | None = None, seed: int | None =
         sim.fail(f"horizon / dt = {horizon / dt:.3g} steps is above the cap of {MAX_STEPS:,}: "
                  "shorten the horizon or lengthen dt", "horizon")  # fmt: skip
     tol = sim.number("tolerance", default=1e-3, positive=True)
-    strategies = parse_strategies(root)
     settings: dict[str, object] = {"dt": dt, "horizon": horizon, "tolerance": tol}
+    parts: list[CaseSet] = []
     suite_seed = None
-    if is_random:
+    if root.has("robot") or root.has("tasks") or not root.has("random"):
+        case = parse_case(root, case_id, dt, horizon, tol, folder)
+        parts.append(CaseSet([case.id], lambda i: case))
+    if root.has("random"):
         section = root.sub("random")
         build = build_robot_cases if is_robot_suite(section) else build_random_cases
-        case_set, suite_seed, extra = build(section, dt=dt, horizon=horizon, tolerance=tol,
-                                            cases=cases, seed=seed)  # fmt: skip
+        suite, suite_seed, extra = build(section, dt=dt, horizon=horizon, tolerance=tol,
+                                         cases=cases, seed=seed)  # fmt: skip
         settings.update(extra)
-    else:
-        if cases is not None or seed is not None:
-            raise ScenarioError(f"{path.name}: --cases and --seed apply to random suites only "
-                                "(this file has no [random] section)")  # fmt: skip
-        case = parse_case(root, name, dt, horizon, tol, path.parent)
-        case_set = CaseSet([case.id], lambda i: case)
-    return Scenario(name=name, description=str(meta.table.get("description", "")), path=path,
-                    text=text, strategies=strategies, cases=case_set, seed=suite_seed,
-                    settings=settings)  # fmt: skip
+        parts.append(suite)
+    return CaseSet.joined(parts, root.file), suite_seed, settings
 
 
 def parse_case(root: Section, name: str, dt: float, horizon: float, tol: float,
@@ -226,12 +337,13 @@ def scenario_summary(scenario: Scenario) -> dict[str, object]:
         json.dumps(
             {
                 "name": scenario.name,
-                "file": str(scenario.path),
+                "file": str(scenario.path) if scenario.path is not None else scenario.source,
                 "sha256": scenario.sha256,
                 "seed": scenario.seed,
                 "settings": scenario.settings,
                 "strategies": [vars(s) for s in scenario.strategies],
                 "cases": len(scenario.cases),
+                **({"sweep": scenario.sweep.summary()} if scenario.sweep is not None else {}),
                 **({"case": case_record(scenario.cases[0])} if len(scenario.cases) == 1 else {}),
             },
             default=str,

@@ -31,6 +31,8 @@ It is therefore the same case on every machine, whatever the suite size, the sel
     [random.limits]
     magnitude = [1.0, 5.0]      # rad/s: |lower_j| and upper_j uniform in [min, max]
     asymmetric = 0.5            # share of cases whose |lower_j| and upper_j are drawn apart
+    velocity_scale = 1.0        # multiplies the drawn limits (no draw depends on it: a sweep
+                                # over it keeps every case's other draws)
 
 A range may be written as one number (a fixed value). A pool entry is a task kind of the
 scenario files' vocabulary (``position``, ``orientation``) on the end effector (``:end``, the
@@ -104,6 +106,7 @@ class RandomSettings:
     conflicting: float = 0.3
     magnitude: tuple[float, float] = (1.0, 5.0)
     asymmetric: float = 0.5
+    velocity_scale: float = 1.0
 
     def summary(self) -> dict[str, object]:
         """JSON-ready form (for manifests)."""
@@ -176,14 +179,16 @@ def parse_random_section(section: Section) -> tuple[RandomSettings, int, int]:
     conflicting = share(targets, "conflicting", d.conflicting)
 
     limits = subsection(section, "limits")
-    limits.only("magnitude", "asymmetric")
+    limits.only("magnitude", "asymmetric", "velocity_scale")
     magnitude = value_range(limits, "magnitude", d.magnitude, positive=True)
     asymmetric = share(limits, "asymmetric", d.asymmetric)
+    velocity_scale = limits.number("velocity_scale", default=d.velocity_scale, positive=True)
 
     settings = RandomSettings(
         links=links, link_length=link_length, q0=q0, singular_margin=margin, pool=tuple(pool),
         levels=levels, shuffle=shuffle, posture=posture, gain=gain, displacement=displacement,
         conflicting=conflicting, magnitude=magnitude, asymmetric=asymmetric,
+        velocity_scale=velocity_scale,
     )  # fmt: skip
     return settings, count, seed
 
@@ -284,6 +289,7 @@ def generate_case(
     gains = np.exp(rng.uniform(np.log(s.gain[0]), np.log(s.gain[1]), size=len(stack)))
     upper = rng.uniform(*s.magnitude, size=n)
     lower = -(rng.uniform(*s.magnitude, size=n) if asymmetric else upper)
+    upper, lower = upper * s.velocity_scale, lower * s.velocity_scale  # after every draw
 
     names: dict[str, int] = {}
     for k, (slot, task) in enumerate(zip(stack, tasks, strict=True)):

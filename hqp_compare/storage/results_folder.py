@@ -3,10 +3,16 @@
 Layout of a results folder::
 
     DIR/runs/<case>/<strategy>.json       metrics of one run (written as soon as it is done)
-    DIR/traces/<case>/<strategy>.parquet  its time history, when traces are kept
+    DIR/runs/<point>/<case>/<strategy>.json   ... of a sweep's run at grid point <point>
+    DIR/traces/[<point>/]<case>/<strategy>.parquet  its time history, when traces are kept
     DIR/cases.jsonl                       the cases of a multi-case scenario, a Case.spec per line
-    DIR/tasks.csv, DIR/runs.csv           the tables, rebuilt from runs/ at the end
-    DIR/manifest.json                     versions, machine, scenario and settings
+    DIR/tasks.csv, DIR/runs.csv           the tables, rebuilt from runs/ at the end (and the
+    DIR/tasks.parquet, DIR/runs.parquet   same as Parquet, typed)
+    DIR/manifest.json                     versions, machine, scenario, settings, format_version
+
+A sweep's run is identified by (point, case, strategy): ``<point>`` names the run's values on
+the scenario axes and on its strategy's own axes (:func:`~hqp_compare.scenario.sweep.point_name`,
+e.g. ``limits.velocity_scale=0.5,simulation.dt=0.001``); the record holds them as ``point``.
 
 Every file is written atomically (:mod:`.atomic`), so an interrupted run never leaves a
 half-written file; what is finished stays finished. A run counts as done only when its record
@@ -16,16 +22,17 @@ a truncated, empty, foreign or unreadable record is named and recomputed on resu
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import re
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 
 import pandas as pd
 
 from ..errors import ResultsError
-from ..schema import RUN_SCHEMA, RUN_SORT, TASK_SCHEMA, TASK_SORT, table
+from ..schema import RUN_SCHEMA, RUN_SORT, TASK_SCHEMA, TASK_SORT, sweep_dtypes, swept_text, table
 from .atomic import atomic_write, atomic_write_text
 
 
@@ -34,8 +41,27 @@ def safe_name(label: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]", lambda m: f"%{ord(m.group()):02x}", label)
 
 
-#: Keys every run record has.
+#: Longest readable point name; longer ones are hashed (file systems allow 255 bytes).
+MAX_POINT_NAME = 200
+
+
+def point_name(point: Mapping[str, object]) -> str:
+    """A file-name-safe, injective name of a sweep point's values ``{key: value}``:
+    ``limits.velocity_scale=0.5,simulation.dt=0.001``, characters other than letters, digits
+    and ``_.=,+-`` escaped as ``%xx`` (hashed when longer than :data:`MAX_POINT_NAME`)."""
+    text = ",".join(f"{k}={swept_text(v)}" for k, v in point.items())
+    name = re.sub(r"[^A-Za-z0-9_.=,+-]",
+                  lambda m: "".join(f"%{b:02x}" for b in m.group().encode()), text)  # fmt: skip
+    if len(name) > MAX_POINT_NAME:
+        return "point-" + hashlib.sha256(text.encode()).hexdigest()[:32]
+    return name
+
+
+#: Keys every run record has (``point`` too in a sweep; absent means no sweep).
 RECORD_KEYS = ("case", "strategy", "run", "tasks")
+#: Version of the folder layout and record format (absent in a manifest means 1: the layout
+#: before sweeps, which is the layout of a scenario without a sweep).
+FORMAT_VERSION = 2
 
 
 class ResultStore:
@@ -54,11 +80,17 @@ class ResultStore:
         self.root = Path(root)
         self.scenario = scenario
 
-    def run_path(self, case_id: str, label: str) -> Path:
-        return self.root / "runs" / safe_name(case_id) / f"{safe_name(label)}.json"
+    def _run_dir(self, kind: str, case_id: str, point: Mapping[str, object] | None) -> Path:
+        base = self.root / kind
+        if point:
+            base = base / point_name(point)
+        return base / safe_name(case_id)
 
-    def trace_path(self, case_id: str, label: str) -> Path:
-        return self.root / "traces" / safe_name(case_id) / f"{safe_name(label)}.parquet"
+    def run_path(self, case_id: str, label: str, point: Mapping | None = None) -> Path:
+        return self._run_dir("runs", case_id, point) / f"{safe_name(label)}.json"
+
+    def trace_path(self, case_id: str, label: str, point: Mapping | None = None) -> Path:
+        return self._run_dir("traces", case_id, point) / f"{safe_name(label)}.parquet"
 
     def read_record(self, path: Path) -> dict:
         """The record at ``path`` (``runs/<case>/<strategy>.json``);
@@ -74,8 +106,10 @@ class ResultStore:
                                f"{list(RECORD_KEYS)})")  # fmt: skip
         if not isinstance(record["run"], dict) or not isinstance(record["tasks"], list):
             raise ResultsError(f"{path}: broken run record (malformed 'run' or 'tasks')")
-        where = (safe_name(str(record["case"])), f"{safe_name(str(record['strategy']))}.json")
-        if where != (path.parent.name, path.name):
+        point = record.setdefault("point", {})
+        if not isinstance(point, dict):
+            raise ResultsError(f"{path}: broken run record (malformed 'point')")
+        if self.run_path(str(record["case"]), str(record["strategy"]), point) != path:
             raise ResultsError(f"{path}: the record is of run ({record['case']!r}, "
                                f"{record['strategy']!r}), not of this file's run")  # fmt: skip
         if self.scenario is not None and record.get("scenario", self.scenario) != self.scenario:
@@ -83,9 +117,9 @@ class ResultStore:
             # written before records carried their scenario, under the folder's manifest)
         return record
 
-    def is_done(self, case_id: str, label: str) -> bool:
+    def is_done(self, case_id: str, label: str, point: Mapping | None = None) -> bool:
         """True when the run's record exists, parses and belongs to this scenario."""
-        path = self.run_path(case_id, label)
+        path = self.run_path(case_id, label, point)
         if not path.is_file():
             return False
         try:
@@ -100,7 +134,7 @@ class ResultStore:
         if self.scenario is not None:
             record = {**record, "scenario": self.scenario}
         atomic_write_text(
-            self.run_path(record["case"], record["strategy"]),
+            self.run_path(record["case"], record["strategy"], record.get("point")),
             json.dumps(record, indent=1, sort_keys=True, allow_nan=True),
         )
 
@@ -126,6 +160,11 @@ class ResultStore:
         manifest = self.manifest()
         if manifest is None:
             return
+        version = manifest.get("format_version", 1)
+        if not isinstance(version, int) or version > FORMAT_VERSION:
+            raise ResultsError(f"{self.root} was written in results format {version!r}, newer "
+                               f"than this hqp_compare's {FORMAT_VERSION}: upgrade hqp_compare "
+                               "or use another --out")  # fmt: skip
         old = manifest.get("scenario") or {}
         for key in ("sha256", "seed", "cases"):
             if old.get(key) != summary.get(key):
@@ -144,18 +183,25 @@ class ResultStore:
             count += 1
         return count
 
-    def save_trace(self, case_id: str, label: str, frame: pd.DataFrame) -> None:
-        atomic_write(self.trace_path(case_id, label), lambda tmp: frame.to_parquet(tmp))
+    def save_trace(self, case_id: str, label: str, frame: pd.DataFrame,
+                   point: Mapping | None = None) -> None:  # fmt: skip
+        atomic_write(self.trace_path(case_id, label, point), lambda tmp: frame.to_parquet(tmp))
 
     def update_cases(self, specs: Iterable[Mapping[str, object]]) -> None:
-        """Add (or replace, by ``id``) case specs in ``cases.jsonl`` (a
-        :meth:`~hqp_compare.simulation.Case.spec` per line, or ``{id, error}`` for a case that
-        could not be generated), kept sorted by id."""
+        """Add (or replace, by ``id`` and sweep ``point``) case specs in ``cases.jsonl`` (a
+        :meth:`~hqp_compare.simulation.Case.spec` per line, with the scenario-axis values
+        ``point`` in a sweep, or ``{id, error}`` for a case that could not be generated), kept
+        sorted."""
         specs = list(specs)
         if not specs:
             return
-        known = {spec["id"]: spec for spec in self._case_specs()}
-        known.update({str(spec["id"]): dict(spec) for spec in specs})
+
+        def key(spec: Mapping[str, object]) -> tuple[str, str]:
+            point = spec.get("point")
+            return str(spec["id"]), point_name(point) if isinstance(point, Mapping) else ""
+
+        known = {key(spec): spec for spec in self._case_specs()}
+        known.update({key(spec): dict(spec) for spec in specs})
         lines = [json.dumps(known[k], sort_keys=True) for k in sorted(known)]
         atomic_write_text(self.root / "cases.jsonl", "\n".join(lines) + "\n")
 
@@ -177,13 +223,14 @@ class ResultStore:
         """The finished run records, sorted by (case, strategy), and one message per broken
         record (which :meth:`is_done` does not count, so a resume recomputes it)."""
         good, broken = [], []
-        for path in sorted((self.root / "runs").glob("*/*.json")):
+        for path in sorted((self.root / "runs").rglob("*.json")):
             try:
                 record = self.read_record(path)
                 good.append(record)
             except ResultsError as exc:
                 broken.append(str(exc))
-        return sorted(good, key=lambda r: (r["case"], r["strategy"])), broken
+        good.sort(key=lambda r: (r["case"], r["strategy"], point_name(r["point"])))
+        return good, broken
 
     def tables(self) -> tuple[pd.DataFrame, pd.DataFrame]:
         """The per-task and per-run tables of the good records (:mod:`hqp_compare.schema`),
@@ -191,15 +238,28 @@ class ResultStore:
         return self.tables_of(self.records()[0])
 
     @staticmethod
-    def tables_of(records: list[dict]) -> tuple[pd.DataFrame, pd.DataFrame]:
-        """The per-task and per-run tables of ``records``."""
-        tasks = table((row for r in records for row in r["tasks"]), TASK_SCHEMA, TASK_SORT)
-        runs = table((r["run"] for r in records), RUN_SCHEMA, RUN_SORT)
-        return tasks, runs
+    def tables_of(records: list[dict], axes: Sequence[str] | None = None
+                  ) -> tuple[pd.DataFrame, pd.DataFrame]:  # fmt: skip
+        """The per-task and per-run tables of ``records``, with one column per swept key
+        (``axes``, default: the keys of the records' points in order of appearance), missing
+        where a run's point has no value for it."""
+        if axes is None:
+            axes = list(dict.fromkeys(k for r in records for k in r.get("point", {})))
+
+        def rows(r: dict, key: str) -> Iterable[dict]:
+            point = r.get("point") or {}
+            rows = r[key] if key == "tasks" else [r[key]]
+            return ({**row, **{k: point.get(k) for k in axes}} for row in rows)
+
+        tasks = table((row for r in records for row in rows(r, "tasks")), TASK_SCHEMA,
+                      [*TASK_SORT[:2], *axes, *TASK_SORT[2:]], extra=axes)  # fmt: skip
+        runs = table((row for r in records for row in rows(r, "run")), RUN_SCHEMA,
+                     [*RUN_SORT, *axes], extra=axes)  # fmt: skip
+        return sweep_dtypes(tasks, axes), sweep_dtypes(runs, axes)
 
     def traces(self) -> pd.DataFrame:
         """All saved traces, concatenated (long over steps, wide over joints and tasks)."""
-        files = sorted((self.root / "traces").glob("*/*.parquet"))
+        files = sorted((self.root / "traces").rglob("*.parquet"))
         if not files:
             return pd.DataFrame()
         return pd.concat([pd.read_parquet(f) for f in files], ignore_index=True)
