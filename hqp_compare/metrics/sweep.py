@@ -123,8 +123,8 @@ def _check_columns(frame: pd.DataFrame, axes: Sequence[Axis], name: str) -> None
         raise ResultsError(f"the {name} table has no column for the swept key(s) {missing}")
 
 
-def _with_variants(frame: pd.DataFrame, axes: Sequence[Axis], skip: str | None = None) -> list:
-    """The variant name of each row, leaving the axis ``skip`` out of the names."""
+def variant_names(frame: pd.DataFrame, axes: Sequence[Axis], skip: str | None = None) -> list[str]:
+    """The variant name of each row of a results table, leaving the axis ``skip`` out."""
     own: dict[str, list[Axis]] = {}
     for a in axes:
         if a.strategy is not None and a.key != skip:
@@ -140,7 +140,7 @@ def variants(frame: pd.DataFrame, axes: Sequence[Axis], skip: str | None = None)
     axes' columns), in their stable order: by label, then by each strategy axis's value.
     With ``skip``, that axis is left out of the names (the lines of its own plots)."""
     keys = [a.key for a in axes if a.strategy is not None and a.key != skip]
-    table = frame[["strategy", *keys]].assign(variant=_with_variants(frame, axes, skip))
+    table = frame[["strategy", *keys]].assign(variant=variant_names(frame, axes, skip))
     table = table.drop_duplicates("variant")
     table = table.sort_values(["strategy", *keys], na_position="first", kind="stable")
     return table[["variant", "strategy", *keys]].reset_index(drop=True)
@@ -160,7 +160,7 @@ def _levels_frame(tasks: pd.DataFrame, axes: Sequence[Axis], horizon: float) -> 
     ``variant``, the charged time ``t`` [s] and ``rise`` (1.0 if ``rise_steps > 0``, else 0.0;
     NaN when a task of the level has no rise count: a failed run)."""
     points = scenario_keys(axes)
-    frame = tasks.assign(variant=_with_variants(tasks, axes))
+    frame = tasks.assign(variant=variant_names(tasks, axes))
     run = frame.groupby([*points, "variant", "case"], dropna=False, sort=False).ngroup()
     frame = frame.assign(case=run.astype(str))  # one id per run, so a level stays in its run
     keys = ["case", "strategy", "priority"]
@@ -204,12 +204,14 @@ def _run_stats(frame: pd.DataFrame, by: list[str]) -> pd.DataFrame:
     return out.reset_index()[[*by, *RUN_METRICS]]
 
 
-def _attach(stats: pd.DataFrame, table: pd.DataFrame, points: list[str], by: list[str]
-            ) -> pd.DataFrame:
+def _attach(
+    stats: pd.DataFrame, table: pd.DataFrame, points: list[str], by: list[str]
+) -> pd.DataFrame:
     """``stats`` with the variants' label and strategy-axis columns after ``variant``."""
     merged = stats.merge(table, on="variant", how="left", validate="many_to_one")
     order = {v: i for i, v in enumerate(table["variant"])}
-    columns = [*points, *table.columns, *[c for c in stats.columns if c not in (*points, "variant")]]
+    rest = [c for c in stats.columns if c not in (*points, "variant")]
+    columns = [*points, *table.columns, *rest]
     return _order(merged[columns], [*points, *by], order)
 
 
@@ -219,7 +221,8 @@ def _marginal(
     """Per axis: the level and run statistics per value of that axis and line, pooling the runs
     of all the other axes' values. The line of a scenario axis is a variant; that of a strategy
     axis is its strategy's variant without this axis."""
-    level_parts, run_parts = [], []
+    level_parts: list[pd.DataFrame] = []
+    run_parts: list[pd.DataFrame] = []
     for a in axes:
         lv, rn = levels, runs
         if a.strategy is not None:
@@ -228,8 +231,8 @@ def _marginal(
             continue
         table = variants(rn, axes, skip=a.key)
         order = {v: i for i, v in enumerate(table["variant"])}
-        lv = lv.assign(variant=_with_variants(lv, axes, skip=a.key))
-        rn = rn.assign(variant=_with_variants(rn, axes, skip=a.key))
+        lv = lv.assign(variant=variant_names(lv, axes, skip=a.key))
+        rn = rn.assign(variant=variant_names(rn, axes, skip=a.key))
         for frame, stats, parts, by in (
             (lv, _level_stats, level_parts, ["variant", "priority"]),
             (rn, _run_stats, run_parts, ["variant"]),
@@ -274,7 +277,7 @@ def sweep_tables(
     points = scenario_keys(axes)
     table = variants(runs, axes)
     levels = _levels_frame(tasks, axes, horizon)
-    runs = runs.assign(variant=_with_variants(runs, axes))
+    runs = runs.assign(variant=variant_names(runs, axes))
     level_stats = _level_stats(levels, [*points, "variant", "priority"])
     run_stats = _run_stats(runs, [*points, "variant"])
     axis_levels, axis_strategies = _marginal(levels, runs, axes)
@@ -326,7 +329,7 @@ def ranking_of(tables: Mapping[str, pd.DataFrame], axes: Sequence[Axis]) -> pd.D
     out = info.assign(rank=ranks)
     out = out.merge(wide, on=[*points, "variant"], how="left")
     order = {v: i for i, v in enumerate(variants(strategies, axes)["variant"])}
-    columns = [*points, "rank", *info.columns[len(points):], *success, *times]
+    columns = [*points, "rank", *info.columns.drop(points), *success, *times]
     return _order(out[columns], [*points, "rank", "variant"], order)
 
 

@@ -1,0 +1,212 @@
+"""The report of a parameter sweep: tables per scenario point, ranking, line plots, ``report.md``.
+
+Files written into the results folder ``out`` (tables of :mod:`hqp_compare.metrics.sweep`):
+
+- ``sweep_levels.csv``: per scenario point, variant and priority level: success rate with its
+  Wilson 95 % band, median charged convergence time with its 25-75 % band, rise rate and band;
+- ``sweep_strategies.csv``: per scenario point and variant: runs, failed runs, step time;
+- ``sweep_axis_levels.csv``, ``sweep_axis_strategies.csv``: the same per swept axis and value,
+  pooled over the other axes' values (the data of the figures);
+- ``sweep_ranking.csv``: the rank of each variant at each scenario point and the keys compared;
+- ``figures/sweep_<metric>_<axis>.png`` for each axis, ``metric`` one of ``success_rate``,
+  ``convergence_time``, ``rise_rate`` (a panel per priority level) and ``step_time``: the metric
+  against the axis's values, a line per variant with its band shaded. A strategy axis is drawn
+  for its own strategy only, a line per variant of it without that axis, pooled over the
+  scenario points; string values are evenly spaced categories;
+- ``report.md``: header, axes, the ranking per scenario point, the per-point tables, figures.
+
+Every table is sorted by scenario point, variant and priority, so two reports diff cleanly.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping, Sequence
+from functools import partial
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from ..metrics.sweep import (
+    Axis,
+    axes_from_manifest,
+    format_value,
+    ranking_of,
+    ranking_wide,
+    scenario_keys,
+    sweep_tables,
+    variant_names,
+)
+from ..storage import atomic_write, atomic_write_text, safe_name
+from .figures import _save
+from .markdown import header_lines, markdown_table
+from .suite_report import _escape, _panels
+
+__all__ = ["Axis", "axes_from_manifest", "plot_sweep_figures", "write_sweep_report"]
+
+#: The figures of each axis: file metric name, table, columns (value, lo, hi), y label, per level.
+FIGURES = (
+    ("success_rate", "axis_levels", ("success_rate", "success_lo", "success_hi"),
+     "success rate (Wilson 95 %)", True),
+    ("convergence_time", "axis_levels", ("t_median_s", "t_q25_s", "t_q75_s"),
+     "charged convergence time [s] (median, 25-75 %)", True),
+    ("rise_rate", "axis_levels", ("rise_rate", "rise_lo", "rise_hi"),
+     "share of runs with a rise (Wilson 95 %)", True),
+    ("step_time", "axis_strategies", ("step_time_median_us", "step_time_q25_us",
+     "step_time_q75_us"), "median step time of a run [us] (median, 25-75 %)", False),
+)  # fmt: skip
+
+
+def _is_number(value: object) -> bool:
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(
+        value, (bool, np.bool_)
+    )
+
+
+def _positions(axis: Axis, values: pd.Series) -> tuple[dict[object, float], bool, bool]:
+    """Where each value of ``axis`` goes on the x axis, whether it is categorical, whether the
+    x axis is logarithmic (positive numbers spanning more than a factor 10)."""
+    present = list(dict.fromkeys(values))
+    if all(_is_number(v) for v in present):
+        x = np.asarray(present, dtype=float)
+        log = bool(np.all(x > 0) and x.max() > 10 * x.min())
+        return {v: float(v) for v in present}, False, log
+    known = [v for v in axis.values if v in present]
+    ordered = known + [v for v in present if v not in known]
+    return {v: float(i) for i, v in enumerate(ordered)}, True, False
+
+
+def plot_sweep_figures(
+    tables: Mapping[str, pd.DataFrame], axes: Sequence[Axis], out: Path
+) -> list[Path]:
+    """Write the line plots of each axis into ``out`` (see the module docstring); returns the
+    files written."""
+    written = []
+    for axis in axes:
+        for metric, name, (mid, lo, hi), ylabel, per_level in FIGURES:
+            table = tables[name]
+            table = table[table["axis"] == axis.key]
+            if table.empty:
+                continue
+            where, categorical, log = _positions(axis, table["value"])
+            levels = sorted(int(p) for p in table["priority"].unique()) if per_level else [0]
+            whose = f" ({axis.strategy} only)" if axis.strategy else ""
+            fig, panels = _panels(len(levels), f"{ylabel} vs {axis.key}{whose}")
+            for ax, level in zip(panels, levels, strict=True):
+                here = table[table["priority"] == level] if per_level else table
+                for variant, g in here.groupby("variant", sort=False):
+                    g = g.assign(x=g["value"].map(where)).sort_values("x")
+                    x = g["x"].to_numpy(dtype=float)
+                    ax.plot(x, g[mid].to_numpy(dtype=float), marker="o", label=str(variant))
+                    ax.fill_between(x, g[lo].to_numpy(dtype=float), g[hi].to_numpy(dtype=float),
+                                    alpha=0.2)  # fmt: skip
+                if categorical:
+                    ax.set_xticks(list(where.values()))
+                    ax.set_xticklabels([format_value(v) for v in where], fontsize=8)
+                if log:
+                    ax.set_xscale("log")
+                if metric == "step_time" and (here[mid] > 0).any():
+                    ax.set_yscale("log")
+                if metric.endswith("_rate"):
+                    ax.set_ylim(-0.02, 1.02)
+                ax.set_title(f"priority {level}" if per_level else "strategy step time")
+                ax.set_xlabel(axis.key)
+                ax.set_ylabel(ylabel.split(" (")[0])
+                ax.grid(alpha=0.3, which="both")
+            panels[0].legend(fontsize=7)
+            written.append(_save(fig, out / f"sweep_{metric}_{safe_name(axis.key)}.png"))
+    return written
+
+
+def _missing_as_blank(frame: pd.DataFrame) -> pd.DataFrame:
+    return frame.astype(object).where(frame.notna(), "")
+
+
+def write_sweep_report(
+    out: Path,
+    tasks: pd.DataFrame,
+    runs: pd.DataFrame,
+    manifest: dict,
+    axes: Sequence[Axis],
+    horizon: float,
+    figures: bool = True,
+) -> dict[str, pd.DataFrame]:
+    """Compute the sweep tables and write the CSVs, figures and ``out/report.md``.
+
+    Parameters
+    ----------
+    tasks, runs
+        The results tables, one column per swept key after the schema's.
+    manifest
+        The folder's manifest (header, sweep size).
+    axes
+        The swept axes (:func:`axes_from_manifest`).
+    horizon
+        ``H`` [s] charged to unconverged tasks.
+    figures
+        Also draw the figures.
+
+    Returns
+    -------
+    dict
+        The tables of :func:`~hqp_compare.metrics.sweep.sweep_tables` and ``ranking``.
+    """
+    tables = sweep_tables(tasks, runs, axes, horizon)
+    tables["ranking"] = ranking_of(tables, axes)
+    for name, frame in tables.items():
+        atomic_write(out / f"sweep_{name}.csv", partial(frame.to_csv, index=False))
+    written = plot_sweep_figures(tables, axes, out / "figures") if figures else []
+
+    points = scenario_keys(axes)
+    scenario = manifest.get("scenario") or {}
+    settings = dict(scenario.get("settings") or {})
+    n_points = (scenario.get("sweep") or {}).get("points")
+    failed = runs[runs["status"] != "ok"]
+    failed = failed.assign(variant=variant_names(failed, axes), error=failed["error"].map(_escape))
+    own = [a.key for a in axes if a.strategy is not None]
+    axes_table = pd.DataFrame(
+        [(a.key, a.strategy or "every strategy", ", ".join(map(format_value, a.values)))
+         for a in axes], columns=["key", "applies to", "values"],
+    )  # fmt: skip
+    lines = [
+        *header_lines(manifest, out, "sweep report",
+                      [f"- settings: {json.dumps(settings, sort_keys=True)}"],
+                      with_seed=True),  # fmt: skip
+        f"- sweep: {n_points} point(s); runs saved: {len(runs)}; failed runs: {len(failed)}",
+        f"- conventions: unconverged tasks charged at the horizon H = {horizon:g} s; bands: "
+        "Wilson 95 % for rates, 25-75 % for times; a variant is a strategy label with the "
+        "values of its own axes",
+        "",
+        "## Swept axes",
+        "",
+        markdown_table(axes_table) if axes else "none",
+        "",
+        "## Ranking of the variants per scenario point (1 = best: success rate of priority 1,"
+        " 2, ... higher first, then median convergence time of priority 1, 2, ... lower first;"
+        " ties share the lowest rank)",
+        "",
+        markdown_table(_missing_as_blank(ranking_wide(tables["ranking"], axes))),
+        "",
+        "## Success rate [Wilson 95 %] and charged convergence time [s] per scenario point, "
+        "variant and priority level",
+        "",
+        markdown_table(_missing_as_blank(tables["levels"][
+            [*points, "variant", "priority", "runs", "success_rate", "success_lo", "success_hi",
+             "t_median_s", "t_q25_s", "t_q75_s", "rise_rate"]])),
+        "",
+        "## Failed runs and step time of the strategy [us] per scenario point and variant",
+        "",
+        markdown_table(_missing_as_blank(tables["strategies"].drop(columns=["strategy", *own]))),
+        "",
+        "## Failed runs",
+        "",
+        markdown_table(_missing_as_blank(failed[[*points, "case", "variant", "error"]]))
+        if len(failed) else "none",
+        "",
+    ]  # fmt: skip
+    if written:
+        lines += ["## Figures", ""]
+        lines += [f"![{p.stem}]({p.relative_to(out).as_posix()})" for p in written] + [""]
+    atomic_write_text(out / "report.md", "\n".join(lines))
+    return tables
