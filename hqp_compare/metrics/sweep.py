@@ -323,8 +323,12 @@ def ranking_of(tables: Mapping[str, pd.DataFrame], axes: Sequence[Axis]) -> pd.D
     times = [f"t_median_s_p{p}" for p in priorities]
     key = pd.concat([-wide[success], wide[times]], axis=1).astype(float).fillna(np.inf)
     ranks = pd.Series(0, index=wide.index, dtype="int64")
-    groups = wide.groupby(points, sort=False, dropna=False).groups if points else {(): wide.index}
-    for index in groups.values():
+    groups = (
+        [g.index for _, g in wide.groupby(points, sort=False, dropna=False)]
+        if points
+        else [wide.index]
+    )
+    for index in groups:
         ranks[index] = _rank_min([tuple(row) for row in key.loc[index].to_numpy().tolist()])
     out = info.assign(rank=ranks)
     out = out.merge(wide, on=[*points, "variant"], how="left")

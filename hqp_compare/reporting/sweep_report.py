@@ -12,7 +12,8 @@ Files written into the results folder ``out`` (tables of :mod:`hqp_compare.metri
   ``convergence_time``, ``rise_rate`` (a panel per priority level) and ``step_time``: the metric
   against the axis's values, a line per variant with its band shaded. A strategy axis is drawn
   for its own strategy only, a line per variant of it without that axis, pooled over the
-  scenario points; string values are evenly spaced categories;
+  scenario points. Values that are not all numbers (solver names) are evenly spaced
+  categories, drawn as points with error bars (no line: there is nothing between them);
 - ``report.md``: header, axes, the ranking per scenario point, the per-point tables, figures.
 
 Every table is sorted by scenario point, variant and priority, so two reports diff cleanly.
@@ -95,12 +96,18 @@ def plot_sweep_figures(
             fig, panels = _panels(len(levels), f"{ylabel} vs {axis.key}{whose}")
             for ax, level in zip(panels, levels, strict=True):
                 here = table[table["priority"] == level] if per_level else table
-                for variant, g in here.groupby("variant", sort=False):
+                lines = list(here.groupby("variant", sort=False))
+                for i, (variant, g) in enumerate(lines):
                     g = g.assign(x=g["value"].map(where)).sort_values("x")
                     x = g["x"].to_numpy(dtype=float)
-                    ax.plot(x, g[mid].to_numpy(dtype=float), marker="o", label=str(variant))
-                    ax.fill_between(x, g[lo].to_numpy(dtype=float), g[hi].to_numpy(dtype=float),
-                                    alpha=0.2)  # fmt: skip
+                    y, low, high = (g[c].to_numpy(dtype=float) for c in (mid, lo, hi))
+                    if categorical:  # no line between categories: points with their bands
+                        shift = 0.3 * (i - (len(lines) - 1) / 2) / max(len(lines), 1)
+                        ax.errorbar(x + shift, y, yerr=[np.maximum(y - low, 0), np.maximum(high - y, 0)], fmt="o", capsize=3,
+                                    label=str(variant))  # fmt: skip
+                    else:
+                        ax.plot(x, y, marker="o", label=str(variant))
+                        ax.fill_between(x, low, high, alpha=0.2)
                 if categorical:
                     ax.set_xticks(list(where.values()))
                     ax.set_xticklabels([format_value(v) for v in where], fontsize=8)
