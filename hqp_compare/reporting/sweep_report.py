@@ -103,7 +103,8 @@ def plot_sweep_figures(
                     y, low, high = (g[c].to_numpy(dtype=float) for c in (mid, lo, hi))
                     if categorical:  # no line between categories: points with their bands
                         shift = 0.3 * (i - (len(lines) - 1) / 2) / max(len(lines), 1)
-                        ax.errorbar(x + shift, y, yerr=[np.maximum(y - low, 0), np.maximum(high - y, 0)], fmt="o", capsize=3,
+                        spread = [np.maximum(y - low, 0), np.maximum(high - y, 0)]  # rounding
+                        ax.errorbar(x + shift, y, yerr=spread, fmt="o", capsize=3,
                                     label=str(variant))  # fmt: skip
                     else:
                         ax.plot(x, y, marker="o", label=str(variant))
