@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import json
 import time
-import tomllib
 
 import pandas as pd
 import pytest
+import tomllib
 from suite_helpers import PROBE, fingerprint, log_lines, strategies_toml, write_suite
 
 from hqp_compare.cli import main

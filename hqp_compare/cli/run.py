@@ -118,6 +118,7 @@ def _word(text: str, start: int, whole: str) -> tuple[str, int]:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..metrics.sweep import ranking_wide
     from ..reporting import build_manifest, write_manifest
     from ..reporting.folder_report import write_results
     from ..runner import run_scenario
@@ -157,8 +158,9 @@ def run(args: argparse.Namespace) -> int:
         store.check_resume(summary)
         store.remove_temporaries()
         manifest = build_manifest(summary, jobs=args.jobs, traces=keep_traces,
-                                  strategies_selected=selected,
-                                  cases_selected=args.case)  # fmt: skip
+                                  strategies_selected=selected, cases_selected=args.case,
+                                  executor=args.executor,
+                                  scheduler=args.scheduler)  # fmt: skip
         write_manifest(out, manifest)
         record = run_scenario(
             scenario, out, jobs=args.jobs, rerun=args.rerun, strategies=selected,
@@ -186,7 +188,15 @@ def run(args: argparse.Namespace) -> int:
         f"{record.done} run(s) done, {record.skipped} already saved, {record.failed} failed, "
         f"in {record.wall_time:.1f} s -> {out}"
     )
-    if single:
+    if report.axes:
+        assert agg is not None
+        wide = ranking_wide(agg["ranking"], report.axes)
+        print("ranking per grid point (1 = best: higher success rates by priority, then "
+              "shorter convergence times):")  # fmt: skip
+        with pd.option_context("display.width", 200, "display.max_columns", 50):
+            print(wide.to_string(index=False))
+        print(f"report: {out / 'report.md'}")
+    elif single:
         order = list(dict.fromkeys(tasks.sort_values("priority", kind="stable")["task"]))
         view = tasks.pivot(index="strategy", columns="task", values="convergence_time")[order]
         view.columns = [f"t_conv task {k + 1} [s]" for k in range(len(order))]

@@ -194,9 +194,12 @@ def level_table(tasks: pd.DataFrame) -> pd.DataFrame:
     t = tasks.groupby(keys, sort=False)["convergence_time"].transform("max")
     frame = tasks.assign(converged=converged, convergence_time=t.where(converged))
     rules = {c: "first" for c in frame.columns if c not in keys}
-    rules.update(task="first", rise_steps="sum", inversion_steps="sum",
-                 direction_error="mean", direction_error_max="max")  # fmt: skip
-    return frame.groupby(keys, as_index=False, sort=True).agg(rules)
+    rules.update(task="first", direction_error="mean", direction_error_max="max")
+    grouped = frame.groupby(keys, as_index=False, sort=True)
+    out = grouped.agg(rules)
+    for column in ("rise_steps", "inversion_steps"):  # a failed run's level stays missing
+        out[column] = grouped[column].sum(min_count=1)[column].astype("Int64")
+    return out
 
 
 def aggregate(

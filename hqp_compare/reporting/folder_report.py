@@ -5,6 +5,7 @@ aggregates of :mod:`.suite_report`)."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 
 import pandas as pd
@@ -17,17 +18,20 @@ from .figures import plot_paper_figures
 from .markdown import write_run_report
 from .robot_figures import plot_robot_runs
 from .suite_report import write_suite_report
+from .sweep_report import Axis, axes_from_manifest, write_sweep_report
 
 
 @dataclass
 class FolderReport:
-    """What :func:`write_results` wrote: the tables, the suite aggregates (None for a single
-    case) and one message per broken run record left out."""
+    """What :func:`write_results` wrote: the tables, the aggregates (the suite's, or a
+    sweep's tables with its ``ranking``; None for a single case), the swept axes (empty
+    without a sweep) and one message per broken run record left out."""
 
     tasks: pd.DataFrame
     runs: pd.DataFrame
     aggregates: dict[str, pd.DataFrame] | None
     broken: list[str] = field(default_factory=list)
+    axes: list[Axis] = field(default_factory=list)
 
 
 def read_manifest(out: Path) -> dict:
@@ -38,13 +42,16 @@ def read_manifest(out: Path) -> dict:
     return manifest
 
 
-def _tables(store: ResultStore) -> tuple[pd.DataFrame, pd.DataFrame, list[str]]:
-    """The tables from the run records or, when ``runs/`` was removed, from the CSV files;
-    and the messages of the broken records left out."""
+def _tables(store: ResultStore, axes: list[str]) -> tuple[pd.DataFrame, pd.DataFrame, list[str]]:
+    """The tables (with the swept columns ``axes``) from the run records or, when ``runs/``
+    was removed, from the Parquet (else CSV) files; and the messages of the broken records
+    left out."""
     out = store.root
     if (out / "runs").is_dir():
         records, broken = store.records()
-        return *ResultStore.tables_of(records), broken
+        return *ResultStore.tables_of(records, axes), broken
+    if (out / "tasks.parquet").is_file() and (out / "runs.parquet").is_file():
+        return pd.read_parquet(out / "tasks.parquet"), pd.read_parquet(out / "runs.parquet"), []
     if (out / "tasks.csv").is_file() and (out / "runs.csv").is_file():
         return (
             read_table(out / "tasks.csv", TASK_SCHEMA),
@@ -67,12 +74,19 @@ def write_results(
     """
     scenario = manifest.get("scenario") or {}
     store = ResultStore(out, scenario=scenario.get("sha256"))
-    tasks, runs, broken = _tables(store)
-    atomic_write(out / "tasks.csv", lambda tmp: tasks.to_csv(tmp, index=False))
-    atomic_write(out / "runs.csv", lambda tmp: runs.to_csv(tmp, index=False))
+    axes = axes_from_manifest(manifest)
+    tasks, runs, broken = _tables(store, [a.key for a in axes])
+    for name, table in (("tasks", tasks), ("runs", runs)):
+        atomic_write(out / f"{name}.csv", partial(table.to_csv, index=False))
+        atomic_write(out / f"{name}.parquet", partial(table.to_parquet, index=False))
     frame = store.traces() if traces else pd.DataFrame()
     if not frame.empty:
         atomic_write(out / "traces.parquet", lambda tmp: frame.to_parquet(tmp, index=False))
+    horizon = (scenario.get("settings") or {}).get("horizon")
+    if axes:
+        tables = write_sweep_report(out, tasks, runs, manifest, axes, _horizon(out, horizon),
+                                    figures=figures)  # fmt: skip
+        return FolderReport(tasks, runs, tables, broken, axes)
     if scenario.get("cases") == 1:
         written: list[str] = []
         if figures and not frame.empty:
@@ -86,11 +100,15 @@ def write_results(
             written = [str(p.relative_to(out)) for p in paths]
         write_run_report(out, tasks, runs, manifest, written)
         return FolderReport(tasks, runs, None, broken)
-    horizon = (scenario.get("settings") or {}).get("horizon")
-    if not isinstance(horizon, (int, float)) or not horizon > 0:
-        raise ResultsError(f"{out}/manifest.json gives no horizon (scenario.settings.horizon)")
     shift = SHIFT if shift is None else shift
     groups = {cid: p["targets"] for cid, p in store.case_params().items() if "targets" in p}
-    agg = write_suite_report(out, tasks, runs, manifest, float(horizon), shift=shift,
+    agg = write_suite_report(out, tasks, runs, manifest, _horizon(out, horizon), shift=shift,
                              groups=groups or None, figures=figures)  # fmt: skip
     return FolderReport(tasks, runs, agg, broken)
+
+
+def _horizon(out: Path, horizon: object) -> float:
+    """The manifest's horizon [s]; ResultsError when it gives none."""
+    if not isinstance(horizon, (int, float)) or not horizon > 0:
+        raise ResultsError(f"{out}/manifest.json gives no horizon (scenario.settings.horizon)")
+    return float(horizon)

@@ -11,7 +11,7 @@ import sys
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
-from ..storage import atomic_write_text
+from ..storage import FORMAT_VERSION, atomic_write_text
 
 #: Distributions whose versions are recorded.
 PACKAGES = (
@@ -64,6 +64,7 @@ def git_commit(where: Path) -> str | None:
 def build_manifest(scenario_summary: dict | None = None, **settings: object) -> dict[str, object]:
     """The manifest of a results folder."""
     return {
+        "format_version": FORMAT_VERSION,
         "created": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
         "command": " ".join(["hqp-compare", *sys.argv[1:]]),
         "versions": package_versions(),

@@ -3,14 +3,16 @@ the checks that an output can be written."""
 
 from .atomic import atomic_write, atomic_write_text
 from .folder_lock import FolderLock
-from .results_folder import ResultStore, safe_name
+from .results_folder import FORMAT_VERSION, ResultStore, point_name, safe_name
 from .writable import writable_file, writable_folder
 
 __all__ = [
+    "FORMAT_VERSION",
     "FolderLock",
     "ResultStore",
     "atomic_write",
     "atomic_write_text",
+    "point_name",
     "safe_name",
     "writable_file",
     "writable_folder",

@@ -46,10 +46,10 @@ MAX_POINT_NAME = 200
 
 
 def point_name(point: Mapping[str, object]) -> str:
-    """A file-name-safe, injective name of a sweep point's values ``{key: value}``:
-    ``limits.velocity_scale=0.5,simulation.dt=0.001``, characters other than letters, digits
+    """A file-name-safe, injective name of a sweep point's values ``{key: value}``, keys
+    sorted: ``limits.velocity_scale=0.5,simulation.dt=0.001``, characters other than letters, digits
     and ``_.=,+-`` escaped as ``%xx`` (hashed when longer than :data:`MAX_POINT_NAME`)."""
-    text = ",".join(f"{k}={swept_text(v)}" for k, v in point.items())
+    text = ",".join(f"{k}={swept_text(point[k])}" for k in sorted(point))
     name = re.sub(r"[^A-Za-z0-9_.=,+-]",
                   lambda m: "".join(f"%{b:02x}" for b in m.group().encode()), text)  # fmt: skip
     if len(name) > MAX_POINT_NAME:
