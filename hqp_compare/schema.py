@@ -139,8 +139,10 @@ def sweep_dtypes(frame: pd.DataFrame, axes: Sequence[str]) -> pd.DataFrame:
 def swept_text(value: object) -> str:
     """A swept value as names and messages write it: ``true``/``false``, a float's shortest
     repr, a string as is."""
-    if isinstance(value, bool):
+    if isinstance(value, (bool, np.bool_)):
         return "true" if value else "false"
-    if isinstance(value, float):
-        return repr(value)
+    if isinstance(value, (float, np.floating)):
+        return repr(float(value))
+    if isinstance(value, np.integer):
+        return str(int(value))
     return str(value)

@@ -5,7 +5,8 @@ workers load it too. It acts like ``clip``, appends the fingerprint ``round(sum(
 run it starts to a log file (a counter of computed runs, shared by processes), and misbehaves on
 the case whose fingerprint is ``fail_q0_sum``: ``mode="raise"`` raises RuntimeError,
 ``"interrupt"`` raises KeyboardInterrupt (as Ctrl-C would), ``"exit"`` kills its process
-(``os._exit``), ``"hang"`` sleeps 60 s in its fourth step (a stalled plugin). With ``trigger``
+(``os._exit``), ``"exit_once"`` deletes the trigger file, then kills its process (so a retry
+succeeds), ``"hang"`` sleeps 60 s in its fourth step (a stalled plugin). With ``trigger``
 it misbehaves only while that file exists.
 """
 
@@ -85,6 +86,13 @@ def write_suite(
     return path
 
 
+def write_sweep(path: Path, sweep: str, **suite) -> Path:
+    """The tiny suite of :func:`write_suite` with a ``[sweep]`` (TOML text) appended."""
+    write_suite(path, **suite)
+    path.write_text(path.read_text() + "\n" + sweep)
+    return path
+
+
 def fingerprint(q0) -> float:
     """The probe's key of a case: ``round(sum(q0), 9)``."""
     return round(float(sum(q0)), 9)
@@ -107,8 +115,9 @@ class Probe(Strategy):
         mode: str = "raise",
         trigger: str = "",
     ) -> None:
-        if mode not in ("raise", "interrupt", "exit", "hang"):
-            raise ValueError(f"mode must be raise, interrupt, exit or hang, got {mode!r}")
+        if mode not in ("raise", "interrupt", "exit", "exit_once", "hang"):
+            raise ValueError(f"mode must be raise, interrupt, exit, exit_once or hang, got "
+                             f"{mode!r}")  # fmt: skip
         self.log, self.fail, self.mode, self.trigger = log, fail_q0_sum, mode, trigger
         self.inner = get_strategy("clip")
         self.first = True
@@ -134,6 +143,9 @@ class Probe(Strategy):
             if self.armed and self.mode == "interrupt":
                 raise KeyboardInterrupt
             if self.armed and self.mode == "exit":
+                os._exit(3)
+            if self.armed and self.mode == "exit_once":
+                Path(self.trigger).unlink()
                 os._exit(3)
         if self.armed and self.mode == "hang" and self.steps == 3:
             time.sleep(60)

@@ -138,7 +138,8 @@ def parse_sweep(section: Section, labels: Sequence[str], task_names: Sequence[st
         section.fail("needs a [sweep.grid] or a [sweep.zip] table of axes")
     groups: dict[str, list[Axis]] = {}
     for group in ("grid", "zip"):
-        sub = section.sub(group, required=False)
+        sub = (Section(section.file, f"[sweep.{group}]", section.table[group])
+               if section.has(group) else None)  # fmt: skip
         axes = []
         for path, value in _leaves(sub.table, ()) if sub is not None else []:
             where = key_name(path)
