@@ -17,7 +17,7 @@ import dask
 import pandas as pd
 import pytest
 from distributed import Client, LocalCluster
-from suite_helpers import PROBE, fingerprint, log_lines, strategies_toml, write_suite
+from suite_helpers import PROBE, fingerprint, log_lines, strategies_toml, write_suite, write_sweep
 
 from hqp_compare.cli import main
 from hqp_compare.kernels.warm_up import warm_up
@@ -65,7 +65,7 @@ def _assert_same(a, b) -> None:
 
 
 def _mtimes(out) -> dict[str, int]:
-    return {str(p.relative_to(out)): p.stat().st_mtime_ns for p in (out / "runs").glob("*/*.json")}
+    return {str(p.relative_to(out)): p.stat().st_mtime_ns for p in (out / "runs").rglob("*.json")}
 
 
 def _probe_suite(tmp_path, mode: str, count: int):
@@ -108,6 +108,67 @@ def test_a_partly_done_suite_resumes_on_dask(tmp_path, address):
     assert {k: after[k] for k in saved} == saved  # finished results were not rewritten
     assert len(log_lines(log)) == 4  # nor recomputed
     run_scenario(load_scenario(path), tmp_path / "ref", jobs=1, progress=False)
+    _assert_same(tmp_path / "ref", out)
+
+
+#: A sweep of two scenario values and a strategy axis: 2 x (clip + 2 alphas + probe) runs a case.
+SWEEP = """[sweep.grid]
+random.limits.velocity_scale = [0.5, 1.0]
+strategies.alpha.damping = [0.01, 0.05]
+"""
+
+
+def _probe_sweep(tmp_path, mode: str, count: int):
+    """:data:`SWEEP` over clip, alpha and the probe misbehaving on r0002 while ``trigger``
+    exists."""
+    path, log, trigger, _ = _probe_suite(tmp_path, mode, count=4)
+    scenario = load_scenario(path)
+    bad = fingerprint(scenario.cases[2].q0)
+    params = {"log": str(log), "fail_q0_sum": bad, "mode": mode, "trigger": str(trigger)}
+    strategies = strategies_toml(("clip", "clip", {}), ("alpha", "alpha", {}),
+                                 (PROBE, "probe", params))  # fmt: skip
+    return write_sweep(path, SWEEP, count=count, strategies=strategies), log, trigger, bad
+
+
+def test_a_sweep_on_dask_gives_the_local_tables(tmp_path, address):
+    path, _, _, _ = _probe_sweep(tmp_path, "raise", count=3)  # no trigger: a plain probe
+    local = run_scenario(load_scenario(path), tmp_path / "local", jobs=2, progress=False)
+    remote = run_scenario(load_scenario(path), tmp_path / "dask", progress=False,
+                          executor="dask", scheduler=address)  # fmt: skip
+    assert local.done == remote.done == 3 * 2 * 4 and local.failed == remote.failed == 0
+    _assert_same(tmp_path / "local", tmp_path / "dask")
+    runs = _tables(tmp_path / "dask")[1]
+    assert runs.groupby("strategy").size().to_dict() == {"alpha": 12, "clip": 6, "probe": 6}
+
+
+def test_a_partly_done_sweep_resumes_on_dask(tmp_path, address):
+    path, log, _, _ = _probe_sweep(tmp_path, "raise", count=3)
+    out = tmp_path / "out"
+    first = run_scenario(load_scenario(path), out, case_ids=["r0001"], progress=False,
+                         executor="dask", scheduler=address)  # fmt: skip
+    assert first.done == 8 and len(log_lines(log)) == 2  # the probe at both scales
+    saved = _mtimes(out)
+    record = run_scenario(load_scenario(path), out, progress=False, executor="dask",
+                          scheduler=address)  # fmt: skip
+    assert record.skipped == 8 and record.done == 16 and record.failed == 0
+    after = _mtimes(out)
+    assert {k: after[k] for k in saved} == saved  # finished results were not rewritten
+    assert len(log_lines(log)) == 6  # nor recomputed
+    run_scenario(load_scenario(path), tmp_path / "ref", jobs=1, progress=False)
+    _assert_same(tmp_path / "ref", out)
+
+
+def test_a_worker_killed_mid_sweep_loses_nothing(tmp_path, address):
+    path, log, trigger, bad = _probe_sweep(tmp_path, "exit_once", count=3)
+    trigger.touch()  # the probe's first run of r0002 kills its worker, once
+    out = tmp_path / "out"
+    record = run_scenario(load_scenario(path), out, progress=False, executor="dask",
+                          scheduler=address)  # fmt: skip
+    assert not trigger.exists() and record.done == 24 and record.failed == 0
+    assert log_lines(log).count(repr(bad)) == 2 + 1  # two scales, one of them tried twice
+    with Client(address, set_as_default=False) as client:  # the killed worker is back
+        client.wait_for_workers(2, timeout=60)
+    run_scenario(load_scenario(path), tmp_path / "ref", jobs=2, progress=False)
     _assert_same(tmp_path / "ref", out)
 
 
