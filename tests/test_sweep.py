@@ -258,3 +258,26 @@ def test_a_file_with_a_case_and_a_random_suite(tmp_path):
     path.write_text(path.read_text().replace('case = "paper"', 'case = "r0001"'))
     with pytest.raises(ScenarioError, match="case id 'r0001' is also a case of the random suite"):
         load_scenario(path)
+
+
+def test_report_rebuilds_a_sweep_from_records_or_from_parquet(tmp_path, capsys):
+    path = _case_file(tmp_path, '[sweep.grid]\nlimits.velocity_scale = [0.1, 1.0]\n'
+                      'strategies.hqp.solver = ["daqp", "proxqp"]\n')  # fmt: skip
+    out = tmp_path / "out"
+    assert main(["run", str(path), "--out", str(out), "--no-progress"]) == 0
+    capsys.readouterr()
+    ranking = pd.read_csv(out / "sweep_ranking.csv")
+    assert len(ranking) == 2 * 3  # per scale: alpha, hqp[solver=daqp], hqp[solver=proxqp]
+    assert set(ranking["variant"]) == {"alpha", "hqp[solver=daqp]", "hqp[solver=proxqp]"}
+    (out / "sweep_ranking.csv").unlink()
+    assert main(["report", str(out)]) == 0
+    pd.testing.assert_frame_equal(pd.read_csv(out / "sweep_ranking.csv"), ranking)
+    runs = pd.read_parquet(out / "runs.parquet")
+    for folder in ("runs", "traces"):
+        for file in sorted((out / folder).rglob("*"), reverse=True):
+            file.unlink() if file.is_file() else file.rmdir()
+        (out / folder).rmdir()
+    (out / "sweep_ranking.csv").unlink()
+    assert main(["report", str(out)]) == 0  # from the Parquet tables
+    pd.testing.assert_frame_equal(pd.read_csv(out / "sweep_ranking.csv"), ranking)
+    pd.testing.assert_frame_equal(pd.read_parquet(out / "runs.parquet"), runs)
