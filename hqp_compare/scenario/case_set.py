@@ -7,38 +7,49 @@ builds one case whatever ``--cases`` says. Ids are known without building anythi
 from __future__ import annotations
 
 import bisect
-from collections.abc import Callable, Iterator, Sequence
-from typing import overload
+from collections.abc import Callable, Sequence
+from typing import TypeVar, overload
 
 from ..errors import ScenarioError
 from ..simulation.case import Case
 
+T = TypeVar("T")
 
-class CaseSet(Sequence[Case]):
+
+class Lazy(Sequence[T]):
+    """A sequence of ``size`` items, item ``i`` made by ``self.item(i)`` when read (slices,
+    negative indices and bounds checks as for a list)."""
+
+    size: int
+
+    def item(self, i: int) -> T:
+        raise NotImplementedError
+
+    def __len__(self) -> int:
+        return self.size
+
+    @overload
+    def __getitem__(self, i: int) -> T: ...
+    @overload
+    def __getitem__(self, i: slice) -> list[T]: ...
+
+    def __getitem__(self, i: int | slice) -> T | list[T]:
+        if isinstance(i, slice):
+            return [self.item(j) for j in range(self.size)[i]]
+        if not -self.size <= i < self.size:
+            raise IndexError(f"case index {i} out of range")
+        return self.item(i % self.size)
+
+
+class CaseSet(Lazy[Case]):
     """``len(ids)`` cases; ``build(i)`` makes case ``i`` (and may raise
     :class:`~hqp_compare.errors.ScenarioError` when it cannot be generated)."""
 
     def __init__(self, ids: Sequence[str], build: Callable[[int], Case]) -> None:
-        self.ids = ids
-        self._build = build
+        self.ids, self.size, self._build = ids, len(ids), build
 
-    def __len__(self) -> int:
-        return len(self.ids)
-
-    @overload
-    def __getitem__(self, i: int) -> Case: ...
-    @overload
-    def __getitem__(self, i: slice) -> list[Case]: ...
-
-    def __getitem__(self, i: int | slice) -> Case | list[Case]:
-        if isinstance(i, slice):
-            return [self._build(j) for j in range(len(self))[i]]
-        if not -len(self) <= i < len(self):
-            raise IndexError(f"case index {i} out of range")
-        return self._build(i % len(self))
-
-    def __iter__(self) -> Iterator[Case]:
-        return (self._build(i) for i in range(len(self)))
+    def item(self, i: int) -> Case:
+        return self._build(i)
 
     @staticmethod
     def joined(parts: Sequence[CaseSet], where: str) -> CaseSet:
@@ -46,21 +57,13 @@ class CaseSet(Sequence[Case]):
         naming ``where`` when two parts share a case id."""
         if len(parts) == 1:
             return parts[0]
-        ids = JoinedIds([p.ids for p in parts])
         for k, part in enumerate(parts[:-1]):
             for cid in part.ids:
                 if any(other.index_of(cid) is not None for other in parts[k + 1 :]):
                     raise ScenarioError(f"{where}: case id {cid!r} is also a case of the random "
                                         "suite: set [scenario].case to another id")  # fmt: skip
-        offsets = [0]
-        for part in parts:
-            offsets.append(offsets[-1] + len(part))
-
-        def build(i: int) -> Case:
-            k = bisect.bisect_right(offsets, i) - 1
-            return parts[k][i - offsets[k]]
-
-        return CaseSet(ids, build)
+        ids = JoinedIds([p.ids for p in parts])
+        return CaseSet(ids, lambda i: parts[ids.part(i)][i - ids.offsets[ids.part(i)]])
 
     def index_of(self, case_id: str) -> int | None:
         """The index of ``case_id``, or None when the scenario has no such case."""
@@ -70,26 +73,14 @@ class CaseSet(Sequence[Case]):
             return None
 
 
-class SuiteIds(Sequence[str]):
+class SuiteIds(Lazy[str]):
     """The ids ``r0000 .. r{count-1}`` of a random suite, without a list of them."""
 
     def __init__(self, count: int, name: Callable[[int], str]) -> None:
         self.size, self.name = count, name
 
-    def __len__(self) -> int:
-        return self.size
-
-    @overload
-    def __getitem__(self, i: int) -> str: ...
-    @overload
-    def __getitem__(self, i: slice) -> list[str]: ...
-
-    def __getitem__(self, i: int | slice) -> str | list[str]:
-        if isinstance(i, slice):
-            return [self.name(j) for j in range(self.size)[i]]
-        if not -self.size <= i < self.size:
-            raise IndexError(f"case index {i} out of range")
-        return self.name(i % self.size)
+    def item(self, i: int) -> str:
+        return self.name(i)
 
     def index(self, case_id: object, start: int = 0, stop: int | None = None) -> int:
         if isinstance(case_id, str) and case_id[:1] == "r" and case_id[1:].isdigit():
@@ -99,7 +90,7 @@ class SuiteIds(Sequence[str]):
         raise ValueError(f"{case_id!r} is not a case of this suite")
 
 
-class JoinedIds(Sequence[str]):
+class JoinedIds(Lazy[str]):
     """The ids of several case sets, one after the other, without a list of them."""
 
     def __init__(self, parts: Sequence[Sequence[str]]) -> None:
@@ -107,22 +98,14 @@ class JoinedIds(Sequence[str]):
         self.offsets = [0]
         for part in self.parts:
             self.offsets.append(self.offsets[-1] + len(part))
+        self.size = self.offsets[-1]
 
-    def __len__(self) -> int:
-        return self.offsets[-1]
+    def part(self, i: int) -> int:
+        """Which part holds index ``i`` (``0 <= i < size``)."""
+        return bisect.bisect_right(self.offsets, i) - 1
 
-    @overload
-    def __getitem__(self, i: int) -> str: ...
-    @overload
-    def __getitem__(self, i: slice) -> list[str]: ...
-
-    def __getitem__(self, i: int | slice) -> str | list[str]:
-        if isinstance(i, slice):
-            return [self[j] for j in range(len(self))[i]]
-        if not -len(self) <= i < len(self):
-            raise IndexError(f"case index {i} out of range")
-        i %= len(self)
-        k = bisect.bisect_right(self.offsets, i) - 1
+    def item(self, i: int) -> str:
+        k = self.part(i)
         return self.parts[k][i - self.offsets[k]]
 
     def index(self, case_id: object, start: int = 0, stop: int | None = None) -> int:
