@@ -68,8 +68,9 @@ def write_results(
 
     A single-case folder gets ``report.md`` with both tables and the paper-style figures (when
     traces are saved); a multi-case folder gets the suite report
-    (:func:`~hqp_compare.reporting.suite_report.write_suite_report`). With ``traces`` the saved
-    time histories are also gathered into ``traces.parquet``. Records that do not parse or
+    (:func:`~hqp_compare.reporting.suite_report.write_suite_report`), a sweep the sweep
+    report. With ``traces`` the saved time histories of a scenario without a sweep are also
+    gathered into ``traces.parquet``. Records that do not parse or
     belong to another scenario are left out and named in :attr:`FolderReport.broken`.
     """
     scenario = manifest.get("scenario") or {}
@@ -79,7 +80,9 @@ def write_results(
     for name, table in (("tasks", tasks), ("runs", runs)):
         atomic_write(out / f"{name}.csv", partial(table.to_csv, index=False))
         atomic_write(out / f"{name}.parquet", partial(table.to_parquet, index=False))
-    frame = store.traces() if traces else pd.DataFrame()
+    # a sweep's traces stay one file per run (traces/<point>/<case>/<strategy>.parquet): they
+    # are never all held in memory
+    frame = store.traces() if traces and not axes else pd.DataFrame()
     if not frame.empty:
         atomic_write(out / "traces.parquet", lambda tmp: frame.to_parquet(tmp, index=False))
     horizon = (scenario.get("settings") or {}).get("horizon")
