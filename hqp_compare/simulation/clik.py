@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import functools
 import time
 from collections.abc import Callable
 
@@ -20,9 +21,9 @@ from .case import Case
 from .trace import Trace
 
 try:
-    from threadpoolctl import threadpool_limits
+    from threadpoolctl import ThreadpoolController
 except ImportError:  # pragma: no cover - threadpoolctl is a dependency; stay usable without it
-    threadpool_limits = None
+    ThreadpoolController = None
 
 #: BLAS threads during a run (``None``: leave the BLAS alone). One thread is fastest on the
 #: small matrices of a step, and keeps parallel worker processes from oversubscribing cores.
@@ -119,10 +120,16 @@ def _python_step(case: Case, layout: _Layout, N: int) -> Callable[..., bool]:
     return step
 
 
+@functools.cache
+def _threadpools() -> ThreadpoolController:
+    """The process's thread pools, found once (scanning the loaded libraries costs ~2 ms)."""
+    return ThreadpoolController()
+
+
 def _blas_limits() -> contextlib.AbstractContextManager:
-    if BLAS_THREADS is None or threadpool_limits is None:
+    if BLAS_THREADS is None or ThreadpoolController is None:
         return contextlib.nullcontext()
-    return threadpool_limits(limits=BLAS_THREADS, user_api="blas")
+    return _threadpools().limit(limits=BLAS_THREADS, user_api="blas")
 
 
 def simulate(
