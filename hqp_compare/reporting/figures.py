@@ -30,22 +30,10 @@ def _grid(count: int, title: str, ylabel: str):
     return fig, list(axes.flat[:count])
 
 
-def plot_paper_figures(
-    traces: pd.DataFrame, task_names: list[str], out: Path, zoom: float = 0.5
-) -> list[Path]:
-    """Write the figures of one case's runs into ``out``; returns the files written.
-
-    - ``errors.png``: task-error norms per strategy (paper Figs. 1, 3, 5);
-    - ``errors_by_task.png``: each task's error under every strategy (the comparison at a glance);
-    - ``joint_velocities.png``: joint velocities per strategy over the first ``zoom`` s
-      (Figs. 2, 4, 7);
-    - ``scales.png``: the scale factors of the strategies that have them (alpha: Fig. 6).
-    """
-    out.mkdir(parents=True, exist_ok=True)
-    strategies = list(dict.fromkeys(traces["strategy"]))
-    by = {s: traces[traces["strategy"] == s] for s in strategies}
-    written = []
-
+def errors_figure(traces: pd.DataFrame, task_names: list[str]) -> Figure:
+    """Task-error norms ``||e_k||`` over time [s], one panel per strategy (paper Figs. 1, 3,
+    5)."""
+    strategies, by = _by_strategy(traces)
     fig, axes = _grid(len(strategies), "Task-error norms", "||e_k||")
     for ax, s in zip(axes, strategies, strict=True):
         for k, col in enumerate(_columns(by[s], "error_")):
@@ -53,8 +41,12 @@ def plot_paper_figures(
         ax.set_title(s)
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8)
-    written.append(_save(fig, out / "errors.png"))
+    return fig
 
+
+def errors_by_task_figure(traces: pd.DataFrame, task_names: list[str]) -> Figure:
+    """Each task's error norm under every strategy (log scale), one panel per priority."""
+    strategies, by = _by_strategy(traces)
     fig, axes = _grid(len(task_names), "Each task's error under every strategy", "||e_k||")
     for k, ax in enumerate(axes):
         for s in strategies:
@@ -64,8 +56,13 @@ def plot_paper_figures(
         ax.set_ylim(1e-6, None)
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8)
-    written.append(_save(fig, out / "errors_by_task.png"))
+    return fig
 
+
+def joint_velocities_figure(traces: pd.DataFrame, zoom: float = 0.5) -> Figure:
+    """Joint velocities [rad/s] over the first ``zoom`` s, one panel per strategy (Figs. 2, 4,
+    7)."""
+    strategies, by = _by_strategy(traces)
     fig, axes = _grid(len(strategies), f"Joint velocities (first {zoom:g} s)", "qdot [rad/s]")
     for ax, s in zip(axes, strategies, strict=True):
         early = by[s][by[s]["t"] <= zoom]
@@ -74,20 +71,57 @@ def plot_paper_figures(
         ax.set_title(s)
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=7, ncol=2)
-    written.append(_save(fig, out / "joint_velocities.png"))
+    return fig
 
+
+def scales_figure(traces: pd.DataFrame, task_names: list[str]) -> Figure | None:
+    """The scale factors in [0, 1] of the strategies that have them (alpha: Fig. 6), one panel
+    per such strategy; None when no strategy has any."""
+    strategies, by = _by_strategy(traces)
     scaled = [s for s in strategies if _columns(by[s], "scale_")]
-    if scaled:
-        fig, axes = _grid(len(scaled), "Scale factors", "scale")
-        for ax, s in zip(axes, scaled, strict=True):
-            for k, col in enumerate(_columns(by[s], "scale_")):
-                ax.plot(by[s]["t"], by[s][col], label=task_names[k])
-            ax.set_title(s)
-            ax.set_ylim(-0.05, 1.05)
-            ax.grid(alpha=0.3)
-        axes[0].legend(fontsize=8)
-        written.append(_save(fig, out / "scales.png"))
-    return written
+    if not scaled:
+        return None
+    fig, axes = _grid(len(scaled), "Scale factors", "scale")
+    for ax, s in zip(axes, scaled, strict=True):
+        for k, col in enumerate(_columns(by[s], "scale_")):
+            ax.plot(by[s]["t"], by[s][col], label=task_names[k])
+        ax.set_title(s)
+        ax.set_ylim(-0.05, 1.05)
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8)
+    return fig
+
+
+def paper_figures(
+    traces: pd.DataFrame, task_names: list[str], zoom: float = 0.5
+) -> dict[str, Figure]:
+    """The figures of one case's runs by file stem: ``errors``, ``errors_by_task``,
+    ``joint_velocities`` and, when a strategy has scale factors, ``scales``."""
+    figures = {
+        "errors": errors_figure(traces, task_names),
+        "errors_by_task": errors_by_task_figure(traces, task_names),
+        "joint_velocities": joint_velocities_figure(traces, zoom),
+    }
+    scales = scales_figure(traces, task_names)
+    if scales is not None:
+        figures["scales"] = scales
+    return figures
+
+
+def plot_paper_figures(
+    traces: pd.DataFrame, task_names: list[str], out: Path, zoom: float = 0.5
+) -> list[Path]:
+    """Write the figures of :func:`paper_figures` into ``out`` as ``<name>.png``; returns the
+    files written."""
+    out.mkdir(parents=True, exist_ok=True)
+    return [_save(fig, out / f"{name}.png")
+            for name, fig in paper_figures(traces, task_names, zoom).items()]  # fmt: skip
+
+
+def _by_strategy(traces: pd.DataFrame) -> tuple[list[str], dict[str, pd.DataFrame]]:
+    """The strategies of ``traces`` in order of appearance, and each one's rows."""
+    strategies = list(dict.fromkeys(traces["strategy"]))
+    return strategies, {s: traces[traces["strategy"] == s] for s in strategies}
 
 
 def _save(fig, path: Path) -> Path:

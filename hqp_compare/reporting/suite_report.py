@@ -47,18 +47,9 @@ def _panels(count: int, title: str, width: float = 4.8, height: float = 3.4):
     return fig, list(axes.flat[:count])
 
 
-def plot_suite_figures(
-    agg: dict[str, pd.DataFrame], tasks: pd.DataFrame, runs: pd.DataFrame, out: Path
-) -> list[Path]:
-    """Write the suite figures into ``out``; returns the files written."""
-    out.mkdir(parents=True, exist_ok=True)
-    strategies = sorted(runs["strategy"].unique())
-    levels = sorted(int(p) for p in tasks["priority"].unique())
-    if not strategies or not levels:
-        return []
-    written = []
-
-    ratios = agg["ratios"]
+def profiles_figure(ratios: pd.DataFrame, strategies: list[str], levels: list[int]) -> Figure:
+    """Performance profiles ``rho_s(tau)`` of convergence time, one panel per priority level,
+    from the ``ratios`` table of :func:`~hqp_compare.metrics.aggregate.aggregate`."""
     finite = ratios["ratio"][np.isfinite(ratios["ratio"])]
     tau_max = max(2.0, float(finite.max()) * 1.1) if len(finite) else 2.0
     grid = np.geomspace(1.0, tau_max, 400)
@@ -76,7 +67,19 @@ def plot_suite_figures(
         ax.set_ylabel("rho_s(tau)")
         ax.grid(alpha=0.3, which="both")
     axes[0].legend(fontsize=8)
-    written.append(_save(fig, out / "profiles.png"))
+    return fig
+
+
+def plot_suite_figures(
+    agg: dict[str, pd.DataFrame], tasks: pd.DataFrame, runs: pd.DataFrame, out: Path
+) -> list[Path]:
+    """Write the suite figures into ``out``; returns the files written."""
+    out.mkdir(parents=True, exist_ok=True)
+    strategies = sorted(runs["strategy"].unique())
+    levels = sorted(int(p) for p in tasks["priority"].unique())
+    if not strategies or not levels:
+        return []
+    written = [_save(profiles_figure(agg["ratios"], strategies, levels), out / "profiles.png")]
 
     success = agg["levels"].set_index(["priority", "strategy"])["success_rate"]
     fig, axes = _panels(len(levels), "Convergence time of converged runs [s]")

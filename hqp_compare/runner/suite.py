@@ -16,11 +16,12 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 
 import pandas as pd
-from tqdm import tqdm
+from tqdm.auto import tqdm
 
 from ..errors import ScenarioError, StrategyError, UsageError
 from ..scenario.loader import Scenario, StrategySpec
 from ..storage import ResultStore
+from ..storage.memory_store import Store
 from .limits import Limits
 from .process_pool import run_in_workers
 from .worker import Job, failed_case_record
@@ -76,7 +77,7 @@ def _point(values: dict) -> dict:
 
 def run_scenario(
     scenario: Scenario,
-    out: str | os.PathLike,
+    out: str | os.PathLike | Store,
     jobs: int | None = None,
     rerun: bool = False,
     strategies: Iterable[str] | None = None,
@@ -89,8 +90,9 @@ def run_scenario(
     executor: str = "local",
     scheduler: str | None = None,
 ) -> RunRecord:
-    """Run the selected (case, strategy) pairs of ``scenario`` into the folder ``out``, at
-    every point of its sweep.
+    """Run the selected (case, strategy) pairs of ``scenario`` into the folder ``out`` (or the
+    store ``out``, such as a :class:`~hqp_compare.storage.memory_store.MemoryStore`), at every
+    point of its sweep.
 
     A sweep's run is one (grid point, case, strategy), where the point counts only the
     scenario's axes and the strategy's own (a solver axis of ``hqp`` multiplies hqp's runs
@@ -128,7 +130,8 @@ def run_scenario(
         require_dask()  # before any work: one line naming the fix
     if keep_cases is None:
         keep_cases = scenario.seed is not None or len(scenario.cases) > 1
-    store = ResultStore(out, scenario=scenario.sha256)
+    store: Store = (ResultStore(out, scenario=scenario.sha256)
+                    if isinstance(out, (str, os.PathLike)) else out)  # fmt: skip
     indices, specs = _select(scenario, strategies, case_ids)
     todo: list[Job] = []
     unbuilt: list[dict] = []  # records of runs whose case could not be generated
