@@ -3,15 +3,10 @@
 from __future__ import annotations
 
 import argparse
-import json
-import re
 import sys
-from collections.abc import Iterable
 from pathlib import Path
 
 import pandas as pd
-
-from ..errors import UsageError
 
 #: Failed runs listed at the end of a run (the rest are in runs.csv).
 MAX_LISTED = 5
@@ -68,109 +63,31 @@ def add_parser(sub) -> None:
     p.set_defaults(func=run)
 
 
-def parse_strategy_arg(text: str, taken: Iterable[str] = ()):
-    """``"SPEC k=v k=v"`` to a :class:`StrategySpec`. A value is read as JSON where it is JSON
-    (``solver_options={"eps_abs": 1e-9}``, quotes and spaces inside kept), else as one word
-    (quotes allowed). The label is the spec, or ``SPEC[k=v,...]`` when a strategy of the
-    scenario (``taken``) already has that label."""
-    from ..scenario import StrategySpec
-
-    name, _, rest = text.strip().partition(" ")
-    if not name:
-        raise UsageError("--strategy needs a name or spec")
-    params: dict[str, object] = {}
-    decoder = json.JSONDecoder()
-    i, rest = 0, rest.strip()
-    while i < len(rest):
-        match = re.match(r"([A-Za-z_][A-Za-z0-9_]*)=", rest[i:])
-        if match is None:
-            word = rest[i:].split(None, 1)[0]
-            raise UsageError(f"--strategy {text!r}: parameter {word!r} must look like key=value")
-        key, i = match.group(1), i + match.end()
-        try:
-            value, end = decoder.raw_decode(rest, i)
-            if end < len(rest) and not rest[end].isspace():
-                raise json.JSONDecodeError("not a whole value", rest, end)
-        except json.JSONDecodeError:
-            value, end = _word(rest, i, text)
-        params[key] = value
-        i = end
-        while i < len(rest) and rest[i].isspace():
-            i += 1
-    label = name
-    if label in set(taken) and params:
-        shown = (f"{k}={v if isinstance(v, str) else json.dumps(v)}" for k, v in params.items())
-        label = f"{name}[{','.join(shown)}]"
-    return StrategySpec(label=label, name=name, params=params)
-
-
-def _word(text: str, start: int, whole: str) -> tuple[str, int]:
-    """A plain or quoted word of ``text`` from ``start``: ``(word, end)``."""
-    if start < len(text) and text[start] in "'\"":
-        end = text.find(text[start], start + 1)
-        if end < 0:
-            raise UsageError(f"--strategy {whole!r}: unbalanced quote {text[start]} in a value")
-        return text[start + 1 : end], end + 1
-    end = start
-    while end < len(text) and not text[end].isspace():
-        end += 1
-    return text[start:end], end
-
-
 def run(args: argparse.Namespace) -> int:
+    from ..api.running import check_options, cli_option, execute
+    from ..api.strategies import add_strategies, parse_strategy_arg
     from ..metrics.sweep import ranking_wide
-    from ..reporting import build_manifest, write_manifest
-    from ..reporting.folder_report import write_results
-    from ..runner import run_scenario
-    from ..scenario import load_scenario, scenario_summary
-    from ..storage import FolderLock, ResultStore, writable_folder
+    from ..scenario import load_scenario
 
-    if args.jobs is not None and args.jobs < 1:
-        raise UsageError(f"--jobs must be >= 1, got {args.jobs}")
-    for flag, value in (("--run-timeout", args.run_timeout), ("--step-timeout", args.step_timeout)):
-        if value is not None and not value > 0:
-            raise UsageError(f"{flag} must be a positive number of seconds, got {value}")
-    if args.scheduler is not None and args.executor != "dask":
-        raise UsageError("--scheduler needs --executor dask")
-    if args.executor == "dask":
-        from ..runner.dask_executor import require_dask
-
-        require_dask()  # before the results folder is touched
+    check_options(jobs=args.jobs, run_timeout=args.run_timeout, step_timeout=args.step_timeout,
+                  executor=args.executor, scheduler=args.scheduler,
+                  option=cli_option)  # fmt: skip
     scenario = load_scenario(args.scenario, cases=args.cases, seed=args.seed)
     added = []
     for text in args.strategy:
         spec = parse_strategy_arg(text, taken=[s.label for s in scenario.strategies])
-        if spec.label in {s.label for s in scenario.strategies}:
-            raise UsageError(f"--strategy {spec.label!r} is already in {args.scenario.name}: "
-                           "give it parameters or leave it out")  # fmt: skip
-        spec.build()  # fail now, with the registry's message, not in a worker
-        scenario.strategies.append(spec)
-        added.append(spec)
+        added += add_strategies(scenario, [spec], what="--strategy")
     selected = args.strategies.split(",") if args.strategies else None
     if selected is not None:  # strategies added with --strategy always run
-        selected += [spec.label for spec in added]
-    single = len(scenario.cases) == 1
-    keep_traces = single if args.traces is None else args.traces
-    out = writable_folder(args.out)
-    summary = scenario_summary(scenario)
-    with FolderLock(out):
-        store = ResultStore(out, scenario=scenario.sha256)
-        store.check_resume(summary)
-        store.remove_temporaries()
-        manifest = build_manifest(summary, jobs=args.jobs, traces=keep_traces,
-                                  strategies_selected=selected, cases_selected=args.case,
-                                  executor=args.executor,
-                                  scheduler=args.scheduler)  # fmt: skip
-        write_manifest(out, manifest)
-        record = run_scenario(
-            scenario, out, jobs=args.jobs, rerun=args.rerun, strategies=selected,
-            case_ids=args.case, keep_traces=keep_traces, progress=not args.no_progress,
-            run_timeout=args.run_timeout, step_timeout=args.step_timeout,
-            executor=args.executor, scheduler=args.scheduler,
-        )  # fmt: skip
-        report = write_results(out, manifest, traces=keep_traces)
-    tasks, runs, agg = report.tasks, report.runs, report.aggregates
-    for message in report.broken:
+        selected += added
+    results = execute(scenario, out=args.out, selected=selected, case_ids=args.case,
+                      jobs=args.jobs, rerun=args.rerun, traces=args.traces,
+                      progress=not args.no_progress, executor=args.executor,
+                      scheduler=args.scheduler, run_timeout=args.run_timeout,
+                      step_timeout=args.step_timeout, option=cli_option)  # fmt: skip
+    tasks, runs, record, out = results.tasks, results.runs, results.run_record, results.folder
+    assert record is not None and out is not None
+    for message in results.broken:
         print(f"hqp-compare run: warning: {message} (left out)", file=sys.stderr)
     failed = runs[runs["status"] != "ok"]
     for _, row in failed.head(MAX_LISTED).iterrows():
@@ -188,25 +105,25 @@ def run(args: argparse.Namespace) -> int:
         f"{record.done} run(s) done, {record.skipped} already saved, {record.failed} failed, "
         f"in {record.wall_time:.1f} s -> {out}"
     )
-    if report.axes:
-        assert agg is not None
-        wide = ranking_wide(agg["ranking"], report.axes)
+    if results.axes:
+        wide = ranking_wide(results.ranking(), results.axes)
         print("ranking per grid point (1 = best: higher success rates by priority, then "
               "shorter convergence times):")  # fmt: skip
         with pd.option_context("display.width", 200, "display.max_columns", 50):
             print(wide.to_string(index=False))
         print(f"report: {out / 'report.md'}")
-    elif single:
+    elif len(scenario.cases) == 1:
         order = list(dict.fromkeys(tasks.sort_values("priority", kind="stable")["task"]))
         view = tasks.pivot(index="strategy", columns="task", values="convergence_time")[order]
         view.columns = [f"t_conv task {k + 1} [s]" for k in range(len(order))]
         view = view.join(runs.set_index("strategy")[["step_time_median_us", "failed_steps"]])
         with pd.option_context("display.width", 200):
             print(view.to_string(float_format=lambda x: f"{x:.4g}"))
-    elif agg is not None:
-        view = agg["levels"].pivot(index="strategy", columns="priority", values="success_rate")
+    else:
+        view = results.by_priority().pivot(index="strategy", columns="priority",
+                                           values="success_rate")  # fmt: skip
         view.columns = [f"success task {c}" for c in view.columns]
-        view = view.join(agg["strategies"].set_index("strategy")[["step_time_median_us"]])
+        view = view.join(results.by_strategy().set_index("strategy")[["step_time_median_us"]])
         with pd.option_context("display.width", 200):
             print(view.to_string(float_format=lambda x: f"{x:.3g}"))
         print(f"report: {out / 'report.md'}")

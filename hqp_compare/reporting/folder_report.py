@@ -42,7 +42,8 @@ def read_manifest(out: Path) -> dict:
     return manifest
 
 
-def _tables(store: ResultStore, axes: list[str]) -> tuple[pd.DataFrame, pd.DataFrame, list[str]]:
+def read_tables(store: ResultStore, axes: list[str]
+                ) -> tuple[pd.DataFrame, pd.DataFrame, list[str]]:  # fmt: skip
     """The tables (with the swept columns ``axes``) from the run records or, when ``runs/``
     was removed, from the Parquet (else CSV) files; and the messages of the broken records
     left out."""
@@ -75,7 +76,7 @@ def write_results(
     scenario = manifest.get("scenario") or {}
     store = ResultStore(out, scenario=scenario.get("sha256"))
     axes = axes_from_manifest(manifest)
-    tasks, runs, broken = _tables(store, [a.key for a in axes])
+    tasks, runs, broken = read_tables(store, [a.key for a in axes])
     for name, table in (("tasks", tasks), ("runs", runs)):
         atomic_write(out / f"{name}.csv", partial(table.to_csv, index=False))
         atomic_write(out / f"{name}.parquet", partial(table.to_parquet, index=False))

@@ -200,12 +200,13 @@ class ResultStore:
             point = spec.get("point")
             return str(spec["id"]), point_name(point) if isinstance(point, Mapping) else ""
 
-        known = {key(spec): spec for spec in self._case_specs()}
+        known = {key(spec): spec for spec in self.case_specs()}
         known.update({key(spec): dict(spec) for spec in specs})
         lines = [json.dumps(known[k], sort_keys=True) for k in sorted(known)]
         atomic_write_text(self.root / "cases.jsonl", "\n".join(lines) + "\n")
 
-    def _case_specs(self) -> list[dict]:
+    def case_specs(self) -> list[dict]:
+        """The case specs of ``cases.jsonl`` (none without it)."""
         path = self.root / "cases.jsonl"
         if not path.is_file():
             return []
@@ -217,7 +218,7 @@ class ResultStore:
 
     def case_params(self) -> dict[str, dict]:
         """Case id -> the ``params`` it was generated with (empty without ``cases.jsonl``)."""
-        return {spec["id"]: spec.get("params", {}) for spec in self._case_specs()}
+        return {spec["id"]: spec.get("params", {}) for spec in self.case_specs()}
 
     def records(self) -> tuple[list[dict], list[str]]:
         """The finished run records, sorted by (case, strategy), and one message per broken

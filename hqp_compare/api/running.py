@@ -1,0 +1,220 @@
+"""Run a scenario: the machinery behind :func:`hqp_compare.run` and ``hqp-compare run``.
+
+:func:`execute` runs a loaded scenario into a results folder (locked, resumable, with its
+manifest, tables and report, exactly as the CLI does) or in memory; :func:`run` is the public
+call, taking a scenario as a file, as Python data or loaded, and strategies of any kind.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import replace
+from pathlib import Path
+
+from ..errors import UsageError
+from ..scenario.loader import Scenario, StrategySpec, scenario_summary
+from ..strategies.base import Strategy
+from .errors import public
+from .results import Results, TraceItem
+from .scenario_builder import ScenarioLike, as_scenario
+from .strategies import add_strategies, spec_summary, split_strategies
+
+#: How an error names an option: ``option(name)``, or ``option(name, value)`` for a setting.
+Option = Callable[..., str]
+
+#: A strategy as :func:`run` accepts it.
+StrategyLike = str | type[Strategy] | Strategy | StrategySpec
+
+
+def python_option(name: str, value: object = None) -> str:
+    """``jobs``, ``executor='dask'``: options as Python keywords."""
+    return name if value is None else f"{name}={value!r}"
+
+
+def cli_option(name: str, value: object = None) -> str:
+    """``--jobs``, ``--executor dask``: options as command-line flags."""
+    flag = "--" + name.replace("_", "-")
+    return flag if value is None else f"{flag} {value}"
+
+
+def check_options(*, jobs: int | None, run_timeout: float | None, step_timeout: float | None,
+                  executor: str, scheduler: str | None,
+                  option: Option = python_option) -> None:  # fmt: skip
+    """UsageError (naming the option as ``option`` writes it) for a bad setting; a missing
+    Dask a one-line error naming the fix, before anything is loaded or written."""
+    from ..runner.suite import EXECUTORS
+
+    if jobs is not None and jobs < 1:
+        raise UsageError(f"{option('jobs')} must be >= 1, got {jobs}")
+    for name, value in (("run_timeout", run_timeout), ("step_timeout", step_timeout)):
+        if value is not None and not value > 0:
+            raise UsageError(f"{option(name)} must be a positive number of seconds, got {value}")
+    if executor not in EXECUTORS:
+        raise UsageError(f"{option('executor')} must be one of {', '.join(EXECUTORS)}, got "
+                         f"{executor!r}")  # fmt: skip
+    if scheduler is not None and executor != "dask":
+        raise UsageError(f"{option('scheduler')} needs {option('executor', 'dask')}")
+    if executor == "dask":
+        from ..runner.dask_executor import require_dask
+
+        require_dask()
+
+
+def execute(
+    scenario: Scenario,
+    *,
+    out: str | os.PathLike | None,
+    selected: Sequence[str] | None = None,
+    case_ids: Sequence[str] | None = None,
+    jobs: int | None = None,
+    rerun: bool = False,
+    traces: bool | None = None,
+    progress: bool = True,
+    executor: str = "local",
+    scheduler: str | None = None,
+    run_timeout: float | None = None,
+    step_timeout: float | None = None,
+    option: Option = python_option,
+    command: str | None = None,
+) -> Results:
+    """Run the ``selected`` strategies (default: all) of ``scenario`` on its cases (or
+    ``case_ids``) into the results folder ``out``, or in memory when ``out`` is None.
+
+    A folder is written as by ``hqp-compare run``: its lock held throughout, its manifest
+    checked against the scenario (a resume of the same scenario skips the saved runs), then
+    the tables and the report. Traces are kept by default for a single case. ``command``
+    replaces the manifest's command line.
+    """
+    from ..reporting import build_manifest, write_manifest
+    from ..reporting.folder_report import write_results
+    from ..runner import run_scenario
+    from ..storage import FolderLock, ResultStore, writable_folder
+
+    keep_traces = len(scenario.cases) == 1 if traces is None else traces
+    summary = scenario_summary(scenario)
+    summary["strategies"] = [spec_summary(s) for s in scenario.strategies]
+    settings = dict(jobs=jobs, traces=keep_traces, strategies_selected=selected,
+                    cases_selected=case_ids, executor=executor, scheduler=scheduler)  # fmt: skip
+    options = dict(jobs=jobs, rerun=rerun, strategies=selected, case_ids=case_ids,
+                   keep_traces=keep_traces, progress=progress, run_timeout=run_timeout,
+                   step_timeout=step_timeout, executor=executor,
+                   scheduler=scheduler)  # fmt: skip
+
+    def manifest() -> dict:
+        made = build_manifest(summary, **settings)
+        if command is not None:
+            made["command"] = command
+        return made
+
+    if out is None:
+        return _in_memory(scenario, manifest(), options)
+    folder = writable_folder(Path(out), what=option("out"))
+    with FolderLock(folder):
+        store = ResultStore(folder, scenario=scenario.sha256)
+        store.check_resume(summary)
+        store.remove_temporaries()
+        made = manifest()
+        write_manifest(folder, made)
+        record = run_scenario(scenario, folder, **options)  # type: ignore[arg-type]
+        report = write_results(folder, made, traces=keep_traces)
+    from .loading import folder_results
+
+    return folder_results(folder, made, (report.tasks, report.runs, report.broken),
+                          run_record=record)  # fmt: skip
+
+
+def _in_memory(scenario: Scenario, manifest: dict, options: dict) -> Results:
+    """Run into a :class:`~hqp_compare.storage.memory_store.MemoryStore`."""
+    from ..metrics.sweep import axes_from_manifest
+    from ..runner import run_scenario
+    from ..storage import ResultStore
+    from ..storage.memory_store import MemoryStore
+
+    store = MemoryStore()
+    record = run_scenario(scenario, store, **options)
+    records = store.records()
+    tasks, runs = ResultStore.tables_of(records, [a.key for a in axes_from_manifest(manifest)])
+    traces = [TraceItem(case, label, store.runs[case, label, point]["point"], frame.copy)
+              for (case, label, point), frame in sorted(store.traces.items())]  # fmt: skip
+    return Results(tasks, runs, manifest, case_specs=store.case_specs(), traces=traces,
+                   records=records, run_record=record)  # fmt: skip
+
+
+@public
+def run(
+    scenario: ScenarioLike,
+    *,
+    strategies: StrategyLike | Iterable[StrategyLike] | None = None,
+    out: str | os.PathLike | None = None,
+    jobs: int | None = None,
+    cases: int | None = None,
+    case_ids: Iterable[str] | None = None,
+    seed: int | None = None,
+    rerun: bool = False,
+    traces: bool | None = None,
+    progress: bool = True,
+    executor: str = "local",
+    scheduler: str | None = None,
+    run_timeout: float | None = None,
+    step_timeout: float | None = None,
+) -> Results:
+    """Run every selected strategy on every case of ``scenario``; returns the :class:`Results`.
+
+    Parameters
+    ----------
+    scenario
+        A scenario file (TOML), a dict in the grammar of scenario files (NumPy arrays
+        allowed; it hashes like the same file), or a loaded
+        :class:`~hqp_compare.scenario.Scenario`.
+    strategies
+        Labels of the scenario's strategies select them (like ``--strategies``; default: all);
+        anything else is added (like ``--strategy``) and always runs: a registered name, a
+        ``"file.py:Class k=v"`` or ``"module:Class"`` spec, a Strategy class (built without
+        arguments) or instance; a class or instance defined in a notebook travels to the
+        worker processes by cloudpickle.
+    out
+        The results folder, written (and resumed) as by ``hqp-compare run``; None keeps the
+        results in memory.
+    jobs
+        Worker processes (default: all CPUs); runs always execute in workers.
+    cases, seed
+        Size and seed of a random suite, overriding the scenario's.
+    case_ids
+        Run only these cases.
+    rerun
+        Recompute runs already saved in ``out``.
+    traces
+        Keep the time histories (default: for a single case only).
+    progress
+        Show a progress bar (a notebook widget where tqdm supports it).
+    executor, scheduler
+        ``"local"`` (a process pool) or ``"dask"`` (a local Dask cluster of ``jobs`` workers,
+        or the one at ``scheduler``, e.g. ``"tcp://host:8786"``).
+    run_timeout, step_timeout
+        Time limits [s] of a run and of one of its steps; a run over them is recorded as
+        failed.
+
+    Raises
+    ------
+    HqpCompareError
+        A :class:`~hqp_compare.errors.ScenarioError`, ``StrategyError``, ``ResultsError`` or
+        ``UsageError`` with the one-line message the CLI prints.
+    """
+    check_options(jobs=jobs, run_timeout=run_timeout, step_timeout=step_timeout,
+                  executor=executor, scheduler=scheduler)  # fmt: skip
+    loaded = as_scenario(scenario, cases=cases, seed=seed)
+    loaded = replace(loaded, strategies=list(loaded.strategies))  # the caller's stays as it is
+    if strategies is None:
+        items: list[StrategyLike] = []
+    elif isinstance(strategies, (str, type, Strategy, StrategySpec)):
+        items = [strategies]
+    else:
+        items = list(strategies)
+    selected, specs = split_strategies(loaded, items)
+    added = add_strategies(loaded, specs, what="strategy")
+    return execute(loaded, out=out, selected=[*selected, *added] if selected else None,
+                   case_ids=None if case_ids is None else list(case_ids), jobs=jobs,
+                   rerun=rerun, traces=traces, progress=progress, executor=executor,
+                   scheduler=scheduler, run_timeout=run_timeout, step_timeout=step_timeout,
+                   command=f"hqp_compare.run({loaded.source!r})")  # fmt: skip

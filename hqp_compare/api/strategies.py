@@ -1,0 +1,174 @@
+"""The strategies of a run beyond its scenario's: spec strings, and Strategy classes or
+instances given inline (defined in a notebook, a script or a test).
+
+Runs execute in spawned worker processes, which receive each run's :class:`StrategySpec` by
+pickle. A name or a ``file.py:Class`` spec is a string the worker resolves again; an inline
+strategy travels as its cloudpickled bytes (:class:`InlineStrategySpec`), so a class defined in
+``__main__`` or inside a function works as well as an importable one.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+
+from ..errors import StrategyError, UsageError
+from ..scenario.loader import Scenario, StrategySpec
+from ..strategies.base import Strategy
+
+
+@dataclass(frozen=True)
+class InlineStrategySpec(StrategySpec):
+    """A strategy given as a class (built without arguments) or an instance (a fresh copy for
+    every run, its ``params()`` recorded as ``params``), carried as ``payload``, its
+    cloudpickled bytes; ``name`` is its class's ``module.qualname``, for display."""
+
+    payload: bytes = b""
+
+    def build(self) -> Strategy:
+        """A fresh strategy from the payload."""
+        import cloudpickle
+
+        obj = cloudpickle.loads(self.payload)
+        if not isinstance(obj, type):
+            return obj
+        try:
+            return obj()
+        except (TypeError, ValueError) as exc:
+            raise StrategyError(f"strategy {self.name} cannot be built without arguments "
+                                f"({exc}): pass an instance") from None  # fmt: skip
+
+    def summary(self) -> dict[str, object]:
+        """What a manifest records of it (the payload is left out)."""
+        return {"label": self.label, "name": self.name, "params": self.params, "inline": True}
+
+
+def spec_summary(spec: StrategySpec) -> dict[str, object]:
+    """What a manifest records of ``spec``."""
+    if isinstance(spec, InlineStrategySpec):
+        return spec.summary()
+    return {"label": spec.label, "name": spec.name, "params": spec.params}
+
+
+def inline_spec(strategy: type[Strategy] | Strategy, taken: Iterable[str]) -> InlineStrategySpec:
+    """The spec of a Strategy class or instance; its label is the class's ``name`` (else the
+    class name), ``name[k=v,...]`` when that is ``taken`` and an instance has parameters.
+
+    Raises
+    ------
+    StrategyError
+        When it is not a Strategy or cannot be pickled for the workers.
+    """
+    import cloudpickle
+
+    cls = strategy if isinstance(strategy, type) else type(strategy)
+    if not issubclass(cls, Strategy):
+        raise StrategyError(f"{cls.__module__}.{cls.__qualname__} is not a subclass of "
+                            "hqp_compare.Strategy")  # fmt: skip
+    shown = f"{cls.__module__}.{cls.__qualname__}"
+    params = {} if isinstance(strategy, type) else dict(strategy.params())
+    try:
+        payload = cloudpickle.dumps(strategy)
+    except Exception as exc:
+        reason = " ".join(str(exc).split())
+        raise StrategyError(
+            f"strategy {shown} cannot be sent to the worker processes (cloudpickle: "
+            f"{type(exc).__name__}: {reason}): keep unpicklable state (locks, open files, "
+            "solvers) out of the instance, or put the class in a module and pass "
+            "'file.py:Class' or 'module:Class'"
+        ) from None
+    label = _label(cls.name or cls.__name__, params, taken)
+    return InlineStrategySpec(label=label, name=shown, params=params, payload=payload)
+
+
+def _label(name: str, params: Mapping[str, object], taken: Iterable[str]) -> str:
+    """``name``, or ``name[k=v,...]`` when ``name`` is ``taken`` and there are ``params``."""
+    if name not in set(taken) or not params:
+        return name
+    shown = (f"{k}={v if isinstance(v, str) else json.dumps(v)}" for k, v in params.items())
+    return f"{name}[{','.join(shown)}]"
+
+
+def parse_strategy_arg(text: str, taken: Iterable[str] = (), what: str = "--strategy"
+                       ) -> StrategySpec:  # fmt: skip
+    """``"SPEC k=v k=v"`` to a :class:`StrategySpec`. A value is read as JSON where it is JSON
+    (``solver_options={"eps_abs": 1e-9}``, quotes and spaces inside kept), else as one word
+    (quotes allowed). The label is the spec, or ``SPEC[k=v,...]`` when a strategy of the
+    scenario (``taken``) already has that label. Errors name the option as ``what``."""
+    name, _, rest = text.strip().partition(" ")
+    if not name:
+        raise UsageError(f"{what} needs a name or spec")
+    params: dict[str, object] = {}
+    decoder = json.JSONDecoder()
+    i, rest = 0, rest.strip()
+    while i < len(rest):
+        match = re.match(r"([A-Za-z_][A-Za-z0-9_]*)=", rest[i:])
+        if match is None:
+            word = rest[i:].split(None, 1)[0]
+            raise UsageError(f"{what} {text!r}: parameter {word!r} must look like key=value")
+        key, i = match.group(1), i + match.end()
+        try:
+            value, end = decoder.raw_decode(rest, i)
+            if end < len(rest) and not rest[end].isspace():
+                raise json.JSONDecodeError("not a whole value", rest, end)
+        except json.JSONDecodeError:
+            value, end = _word(rest, i, text, what)
+        params[key] = value
+        i = end
+        while i < len(rest) and rest[i].isspace():
+            i += 1
+    return StrategySpec(label=_label(name, params, taken), name=name, params=params)
+
+
+def _word(text: str, start: int, whole: str, what: str) -> tuple[str, int]:
+    """A plain or quoted word of ``text`` from ``start``: ``(word, end)``."""
+    if start < len(text) and text[start] in "'\"":
+        end = text.find(text[start], start + 1)
+        if end < 0:
+            raise UsageError(f"{what} {whole!r}: unbalanced quote {text[start]} in a value")
+        return text[start + 1 : end], end + 1
+    end = start
+    while end < len(text) and not text[end].isspace():
+        end += 1
+    return text[start:end], end
+
+
+def add_strategies(scenario: Scenario, specs: Iterable[StrategySpec], what: str) -> list[str]:
+    """Append ``specs`` to the scenario's strategies, each built once now (a bad one fails
+    here, with the registry's message, not in a worker); returns their labels."""
+    added = []
+    for spec in specs:
+        if spec.label in {s.label for s in scenario.strategies}:
+            raise UsageError(f"{what} {spec.label!r} is already in {scenario.source}: "
+                             "give it parameters or leave it out")  # fmt: skip
+        spec.build()
+        scenario.strategies.append(spec)
+        added.append(spec.label)
+    return added
+
+
+def split_strategies(
+    scenario: Scenario, items: Iterable[str | type[Strategy] | Strategy | StrategySpec]
+) -> tuple[list[str], list[StrategySpec]]:
+    """The labels of ``scenario`` among ``items`` (selected) and the specs of the others
+    (to add): a name or ``file.py:Class k=v`` spec string, a Strategy class or instance, a
+    :class:`StrategySpec`."""
+    labels = [s.label for s in scenario.strategies]
+    selected: list[str] = []
+    added: list[StrategySpec] = []
+    for item in items:
+        taken = [*labels, *(s.label for s in added)]
+        if isinstance(item, str) and item in labels:
+            selected.append(item)
+        elif isinstance(item, str):
+            added.append(parse_strategy_arg(item, taken, what="strategy"))
+        elif isinstance(item, StrategySpec):
+            added.append(item)
+        elif isinstance(item, Strategy) or isinstance(item, type):
+            added.append(inline_spec(item, taken))
+        else:
+            raise StrategyError(f"a strategy must be a label, a name or spec string, a Strategy "
+                                f"class or instance, got {item!r}")  # fmt: skip
+    return selected, added
