@@ -11,6 +11,7 @@ import os
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 from ..errors import UsageError
 from ..scenario.loader import Scenario, StrategySpec, scenario_summary
@@ -36,6 +37,18 @@ def cli_option(name: str, value: object = None) -> str:
     """``--jobs``, ``--executor dask``: options as command-line flags."""
     flag = "--" + name.replace("_", "-")
     return flag if value is None else f"{flag} {value}"
+
+
+def progress_bar() -> Callable[..., Any]:
+    """tqdm's notebook widget where it can show one (a Jupyter kernel with ipywidgets), else
+    its text bar."""
+    from importlib.util import find_spec
+
+    if find_spec("ipywidgets") is None:
+        from tqdm import tqdm
+    else:
+        from tqdm.auto import tqdm
+    return tqdm
 
 
 def check_options(*, jobs: int | None, run_timeout: float | None, step_timeout: float | None,
@@ -77,6 +90,7 @@ def execute(
     step_timeout: float | None = None,
     option: Option = python_option,
     command: str | None = None,
+    bar: Callable[..., Any] | None = None,
 ) -> Results:
     """Run the ``selected`` strategies (default: all) of ``scenario`` on its cases (or
     ``case_ids``) into the results folder ``out``, or in memory when ``out`` is None.
@@ -84,8 +98,11 @@ def execute(
     A folder is written as by ``hqp-compare run``: its lock held throughout, its manifest
     checked against the scenario (a resume of the same scenario skips the saved runs), then
     the tables and the report. Traces are kept by default for a single case. ``command``
-    replaces the manifest's command line.
+    replaces the manifest's command line; ``bar`` is the progress bar's class (default:
+    tqdm's text bar).
     """
+    from tqdm import tqdm
+
     from ..reporting import build_manifest, write_manifest
     from ..reporting.folder_report import write_results
     from ..runner import run_scenario
@@ -98,8 +115,8 @@ def execute(
                     cases_selected=case_ids, executor=executor, scheduler=scheduler)  # fmt: skip
     options = dict(jobs=jobs, rerun=rerun, strategies=selected, case_ids=case_ids,
                    keep_traces=keep_traces, progress=progress, run_timeout=run_timeout,
-                   step_timeout=step_timeout, executor=executor,
-                   scheduler=scheduler)  # fmt: skip
+                   step_timeout=step_timeout, executor=executor, scheduler=scheduler,
+                   progress_bar=bar or tqdm)  # fmt: skip
 
     def manifest() -> dict:
         made = build_manifest(summary, **settings)
@@ -217,4 +234,5 @@ def run(
                    case_ids=None if case_ids is None else list(case_ids), jobs=jobs,
                    rerun=rerun, traces=traces, progress=progress, executor=executor,
                    scheduler=scheduler, run_timeout=run_timeout, step_timeout=step_timeout,
-                   command=f"hqp_compare.run({loaded.source!r})")  # fmt: skip
+                   command=f"hqp_compare.run({loaded.source!r})",
+                   bar=progress_bar())  # fmt: skip

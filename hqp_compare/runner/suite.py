@@ -12,11 +12,11 @@ from __future__ import annotations
 
 import os
 import time
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
 import pandas as pd
-from tqdm.auto import tqdm
+from tqdm import tqdm
 
 from ..errors import ScenarioError, StrategyError, UsageError
 from ..scenario.loader import Scenario, StrategySpec
@@ -89,6 +89,7 @@ def run_scenario(
     keep_cases: bool | None = None,
     executor: str = "local",
     scheduler: str | None = None,
+    progress_bar: Callable[..., tqdm] = tqdm,
 ) -> RunRecord:
     """Run the selected (case, strategy) pairs of ``scenario`` into the folder ``out`` (or the
     store ``out``, such as a :class:`~hqp_compare.storage.memory_store.MemoryStore`), at every
@@ -119,6 +120,8 @@ def run_scenario(
     executor
         ``"local"`` (a process pool) or ``"dask"`` (a local Dask cluster of ``jobs`` workers,
         or the one at ``scheduler``, e.g. ``"tcp://host:8786"``).
+    progress_bar
+        The progress bar's class (a tqdm; its notebook widget in Jupyter).
     """
     if executor not in EXECUTORS:
         raise UsageError(f"executor must be one of {', '.join(EXECUTORS)}, got {executor!r}")
@@ -162,7 +165,8 @@ def run_scenario(
     jobs = max(1, jobs or os.cpu_count() or 1)
     start = time.perf_counter()
     failed = 0
-    bar = tqdm(total=len(todo) + len(unbuilt), disable=not progress, unit="run", desc=scenario.name)
+    bar = progress_bar(total=len(todo) + len(unbuilt), disable=not progress, unit="run",
+                       desc=scenario.name)
 
     def finish(record: dict, frame: pd.DataFrame | None) -> None:
         nonlocal failed

@@ -1,0 +1,214 @@
+"""The Python API: ``hqp_compare.run``, ``load`` and ``Results``, against the CLI and itself."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import threading
+import traceback
+
+import numpy as np
+import pandas as pd
+import pytest
+from conftest import PAPER, ROOT, short_paper
+from matplotlib.figure import Figure
+from suite_helpers import write_suite
+
+import hqp_compare
+from hqp_compare import HqpCompareError, StepResult, Strategy, get_strategy, load, run
+from hqp_compare.api.scenario_builder import as_scenario
+from hqp_compare.cli import main
+from hqp_compare.errors import ResultsError, ScenarioError, StrategyError, UsageError
+from hqp_compare.scenario import load_scenario
+from hqp_compare.schema import TIMING_COLUMNS
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+
+def assert_same_tables(a, b) -> None:
+    """The tables of two results are equal, wall-clock columns aside."""
+    pd.testing.assert_frame_equal(a.tasks, b.tasks)
+    pd.testing.assert_frame_equal(a.runs.drop(columns=TIMING_COLUMNS),
+                                  b.runs.drop(columns=TIMING_COLUMNS))  # fmt: skip
+
+
+def paper_data(path) -> dict:
+    """The scenario of the file ``path`` as Python data, with NumPy arrays and tuples."""
+    data = tomllib.loads(path.read_text())
+    data["robot"]["q0"] = np.array(data["robot"]["q0"])
+    data["tasks"][0]["target"] = tuple(data["tasks"][0]["target"])
+    return data
+
+
+def test_api_and_cli_give_the_same_tables_and_load_round_trips(tmp_path):
+    scenario = short_paper(tmp_path)
+    assert main(["run", str(scenario), "--out", str(tmp_path / "cli"), "--strategies",
+                 "alpha,clip", "--jobs", "2", "--no-progress"]) == 0  # fmt: skip
+    folder = run(scenario, strategies=["alpha", "clip"], out=tmp_path / "api", jobs=2,
+                 progress=False)  # fmt: skip
+    memory = run(paper_data(scenario), strategies=["clip", "alpha"], jobs=2, progress=False)
+    cli = load(tmp_path / "cli")
+    assert_same_tables(cli, folder)
+    assert_same_tables(cli, memory)
+    assert folder.folder == tmp_path / "api" and memory.folder is None
+    assert memory.run_record is not None and memory.run_record.done == 2
+    assert memory.scenario["sha256"] == cli.scenario["sha256"]
+    again = load(tmp_path / "api")
+    assert_same_tables(again, folder)
+    pd.testing.assert_frame_equal(again.traces(), folder.traces())
+    pd.testing.assert_frame_equal(again.traces(), memory.traces().astype(again.traces().dtypes))
+    assert list(memory.cases["id"]) == ["paper"]
+    # the report of results in memory is the CLI's, and the folder it writes loads back
+    report = memory.report(tmp_path / "mem")
+    assert "## Per-task metrics" in report.read_text()
+    assert (tmp_path / "mem" / "figures" / "errors.png").is_file()
+    assert_same_tables(load(tmp_path / "mem"), memory)
+    assert memory.report(tmp_path / "mem") == report  # its own folder: rewritten in place
+    with pytest.raises(ResultsError, match="holds other results"):
+        memory.report(tmp_path / "cli")
+
+
+def test_results_tables_traces_and_figures_of_a_case(tmp_path):
+    res = run(short_paper(tmp_path), strategies=["alpha", "clip"], jobs=2, progress=False)
+    assert list(res.by_priority()["priority"].unique()) == [1, 2, 3]
+    assert set(res.violations().columns) >= {"max_bound_violation", "position_limit_violation"}
+    per = res.violations(per="strategy")
+    assert list(per["strategy"]) == ["alpha", "clip"] and (per["runs"] == 1).all()
+    assert set(res.ranking()["variant"]) == {"alpha", "clip"}
+    assert set(res.profiles()["strategy"]) == {"alpha", "clip"}
+    wide = res.traces(strategy="alpha")
+    assert len(wide) == 51 and "qdot_6" in wide and set(wide["strategy"]) == {"alpha"}
+    long = res.traces(case="paper", strategy="alpha", wide=False)
+    q3 = long[(long["quantity"] == "q") & (long["index"] == 3)]
+    np.testing.assert_array_equal(q3["value"].to_numpy(), wide["q_3"].to_numpy())
+    for figure in (res.plot_errors(), res.plot_errors(by_task=True),
+                   res.plot_joint_velocities(zoom=0.02), res.plot_scales(),
+                   res.plot_profiles()):  # fmt: skip
+        assert isinstance(figure, Figure)
+    with pytest.raises(ResultsError, match="no traces of case 'nope'"):
+        res.traces(case="nope")
+    with pytest.raises(UsageError, match="in memory"):
+        res.report()
+
+
+def test_a_suite_through_the_api_and_the_cli(tmp_path):
+    suite = write_suite(tmp_path / "tiny.toml", count=4)
+    assert main(["run", str(suite), "--out", str(tmp_path / "cli"), "--jobs", "2",
+                 "--no-progress"]) == 0  # fmt: skip
+    res = run(suite, jobs=2, progress=False)
+    cli = load(tmp_path / "cli")
+    assert_same_tables(cli, res)
+    pd.testing.assert_frame_equal(res.by_priority(), cli.by_priority())
+    assert list(res.cases["id"]) == list(cli.cases["id"]) and len(res.cases) == 4
+    levels = pd.read_csv(tmp_path / "cli" / "aggregate_levels.csv")
+    assert list(levels["success_rate"]) == list(res.by_priority()["success_rate"])
+    assert isinstance(res.plot_profiles(), Figure)
+    with pytest.raises(ResultsError, match="no traces were kept"):
+        res.traces()
+
+
+def test_a_sweep_round_trips(tmp_path):
+    data = paper_data(short_paper(tmp_path))
+    data["strategies"] = [{"name": "alpha"}, {"name": "clip"}]
+    data["sweep"] = {"grid": {"simulation": {"tolerance": [1e-3, 1e-1]}}}
+    res = run(data, out=tmp_path / "sweep", jobs=2, progress=False)
+    back = load(tmp_path / "sweep")
+    assert_same_tables(back, res)
+    assert [a.key for a in back.axes] == ["simulation.tolerance"]
+    assert set(back.runs["simulation.tolerance"]) == {1e-3, 1e-1}
+    ranking = back.ranking()
+    assert len(ranking) == 4 and "simulation.tolerance" in ranking
+    assert set(back.profiles()["simulation.tolerance"]) == {1e-3, 1e-1}
+    frame = back.traces(strategy="clip", point={"simulation.tolerance": 0.1})
+    assert len(frame) == 51 and set(frame["simulation.tolerance"]) == {0.1}
+    assert isinstance(back.plot_errors(point={"simulation.tolerance": 0.1}), Figure)
+    with pytest.raises(UsageError, match="several sweep points"):
+        back.plot_errors()
+
+
+def test_a_python_scenario_hashes_like_its_file():
+    assert as_scenario(paper_data(PAPER)).sha256 == load_scenario(PAPER).sha256
+    loaded = load_scenario(PAPER)
+    assert as_scenario(loaded) is loaded
+
+
+def test_an_inline_strategy_travels_to_the_workers(tmp_path):
+    class Damped(Strategy):
+        """clip, scaled down."""
+
+        name = "damped"
+
+        def __init__(self, factor: float = 0.5) -> None:
+            self.factor = factor
+            self.inner = get_strategy("clip")
+
+        def params(self) -> dict[str, object]:
+            return {"factor": self.factor}
+
+        def solve(self, problem):
+            return StepResult(qdot=self.factor * self.inner.solve(problem).qdot)
+
+    res = run(short_paper(tmp_path), strategies=["alpha", Damped, Damped(0.25)], jobs=2,
+              progress=False, out=tmp_path / "out")  # fmt: skip
+    runs = res.runs.set_index("strategy")
+    assert list(runs.index) == ["alpha", "damped", "damped[factor=0.25]"]
+    assert (runs["status"] == "ok").all(), runs["error"].tolist()
+    final = res.tasks.set_index(["strategy", "priority"])["final_error"]
+    assert final["damped", 1] != final["damped[factor=0.25]", 1]
+    inline = [s for s in res.scenario["strategies"] if s.get("inline")]
+    assert [s["params"] for s in inline] == [{}, {"factor": 0.25}]
+
+
+def test_a_strategy_that_cannot_be_pickled_is_a_clear_error(tmp_path):
+    class Locked(Strategy):
+        name = "locked"
+
+        def __init__(self) -> None:
+            self.lock = threading.Lock()
+
+        def solve(self, problem):
+            return StepResult(qdot=np.zeros_like(problem.lower))
+
+    with pytest.raises(StrategyError) as info:
+        run(short_paper(tmp_path), strategies=[Locked()], progress=False)
+    message = str(info.value)
+    assert "cannot be sent to the worker processes" in message and "module" in message
+    assert "\n" not in message
+
+
+@pytest.mark.parametrize(
+    "call, kind, message",
+    [
+        (lambda tmp: run(tmp / "nope.toml"), ScenarioError, "no such scenario file"),
+        (lambda tmp: run(PAPER, jobs=0), UsageError, "jobs must be >= 1, got 0"),
+        (lambda tmp: run(PAPER, scheduler="tcp://x:1"), UsageError,
+         "scheduler needs executor='dask'"),
+        (lambda tmp: run(PAPER, strategies=["nosuch"]), StrategyError, "unknown strategy"),
+        (lambda tmp: run(PAPER, cases=3), ScenarioError, "apply to random suites only"),
+        (lambda tmp: run(PAPER, strategies=[42]), StrategyError, "got 42"),
+        (lambda tmp: load(tmp), ResultsError, "has no manifest.json"),
+        (lambda tmp: load(tmp / "nope"), ResultsError, "no such results folder"),
+    ],
+)  # fmt: skip
+def test_errors_are_the_package_s_with_one_line_messages(tmp_path, call, kind, message):
+    with pytest.raises(kind) as info:
+        call(tmp_path)
+    error = info.value
+    assert isinstance(error, HqpCompareError) and message in str(error)
+    assert "\n" not in str(error) and error.__cause__ is None and error.__suppress_context__
+    frames = traceback.extract_tb(error.__traceback__)
+    assert frames[-1].filename.endswith("api/errors.py"), frames  # raised from the public call
+
+
+def test_import_stays_light():
+    code = ("import sys, hqp_compare; heavy = ('pandas', 'matplotlib', 'numba'); "
+            "print(sorted(m for m in heavy if m in sys.modules)); hqp_compare.run; "
+            "import hqp_compare.api.results, hqp_compare.reporting.figures; "
+            "print('pandas' in sys.modules, 'matplotlib.pyplot' in sys.modules)")  # fmt: skip
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         cwd=ROOT, check=True).stdout.split("\n")  # fmt: skip
+    assert out[:2] == ["[]", "True False"]
+    assert {"run", "load", "Results"} <= set(dir(hqp_compare))
