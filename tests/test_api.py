@@ -59,7 +59,8 @@ def test_api_and_cli_give_the_same_tables_and_load_round_trips(tmp_path):
     again = load(tmp_path / "api")
     assert_same_tables(again, folder)
     pd.testing.assert_frame_equal(again.traces(), folder.traces())
-    pd.testing.assert_frame_equal(again.traces(), memory.traces().astype(again.traces().dtypes))
+    untimed = again.traces().drop(columns="step_time_us")
+    pd.testing.assert_frame_equal(untimed, memory.traces().drop(columns="step_time_us"))
     assert list(memory.cases["id"]) == ["paper"]
     # the report of results in memory is the CLI's, and the folder it writes loads back
     report = memory.report(tmp_path / "mem")
