@@ -6,6 +6,7 @@ use, so that ``import hqp_compare`` stays light (no pandas, matplotlib or numba)
 
 from __future__ import annotations
 
+import importlib
 from typing import TYPE_CHECKING, Any
 
 from .errors import HqpCompareError
@@ -29,9 +30,7 @@ _LAZY = ("Results", "load", "run")
 
 def __getattr__(name: str) -> Any:
     if name in _LAZY:
-        from . import api
-
-        return getattr(api, name)
+        return getattr(importlib.import_module(f"{__name__}.api"), name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 

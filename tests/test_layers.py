@@ -38,11 +38,17 @@ def is_module(name: str) -> bool:
 
 def imports(path: Path) -> set[str]:
     """Absolute names of everything ``path`` imports (``from a import b``: ``a.b`` if that is a
-    module of the package, else ``a``)."""
+    module of the package, else ``a``), leaving out ``if TYPE_CHECKING:`` blocks (never run)."""
     name = module_name(path)
     package = (name if path.name == "__init__.py" else name.rpartition(".")[0]).split(".")
     found: set[str] = set()
-    for node in ast.walk(ast.parse(path.read_text())):
+    tree = ast.parse(path.read_text())
+    typing_only = {id(inner) for node in ast.walk(tree) if isinstance(node, ast.If)
+                   and isinstance(node.test, ast.Name) and node.test.id == "TYPE_CHECKING"
+                   for stmt in node.body for inner in ast.walk(stmt)}  # fmt: skip
+    for node in ast.walk(tree):
+        if id(node) in typing_only:
+            continue
         if isinstance(node, ast.Import):
             found.update(alias.name for alias in node.names)
         elif isinstance(node, ast.ImportFrom):
