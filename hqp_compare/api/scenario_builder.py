@@ -32,11 +32,11 @@ def plain(value: object) -> object:
     return value
 
 
-def as_scenario(scenario: ScenarioLike, cases: int | None = None, seed: int | None = None,
-                folder: str | os.PathLike = ".") -> Scenario:  # fmt: skip
+def as_scenario(scenario: ScenarioLike, cases: int | None = None,
+                seed: int | None = None) -> Scenario:  # fmt: skip
     """The validated scenario of a file path, of TOML-grammar data (relative paths in it taken
-    from ``folder``), or ``scenario`` itself when already loaded (then without ``cases`` and
-    ``seed``, which apply when loading)."""
+    from the working directory), or ``scenario`` itself when already loaded (then without
+    ``cases`` and ``seed``, which apply when loading)."""
     if isinstance(scenario, Scenario):
         if cases is not None or seed is not None:
             raise UsageError("cases and seed apply when a scenario is loaded: pass its file "
@@ -47,6 +47,6 @@ def as_scenario(scenario: ScenarioLike, cases: int | None = None, seed: int | No
     if isinstance(scenario, Mapping):
         data = plain(scenario)
         assert isinstance(data, dict)
-        return scenario_from_data(data, folder=Path(folder), cases=cases, seed=seed)
+        return scenario_from_data(data, cases=cases, seed=seed)
     raise ScenarioError(f"a scenario is a file path, a dict in the scenario grammar or a "
                         f"Scenario, got {type(scenario).__name__}")  # fmt: skip

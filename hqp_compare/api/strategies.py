@@ -166,7 +166,7 @@ def split_strategies(
             added.append(parse_strategy_arg(item, taken, what="strategy"))
         elif isinstance(item, StrategySpec):
             added.append(item)
-        elif isinstance(item, Strategy) or isinstance(item, type):
+        elif isinstance(item, (Strategy, type)):
             added.append(inline_spec(item, taken))
         else:
             raise StrategyError(f"a strategy must be a label, a name or spec string, a Strategy "
