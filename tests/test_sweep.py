@@ -90,7 +90,8 @@ tasks."a: EE position".gain = [50.0, 20.0]
         assert case.tasks[1].gain == 200.0
         hqp = [s for s in scenario.strategies if s.label == "hqp"][0]
         solvers = [(own, spec.params) for own, spec in point.variants(hqp)]
-        assert solvers == [({"strategies.hqp.solver": s}, {"solver": s}) for s in ("daqp", "proxqp")]
+        assert solvers == [({"strategies.hqp.solver": s}, {"solver": s})
+                           for s in ("daqp", "proxqp")]  # fmt: skip
     out = tmp_path / "out"
     record = run_scenario(scenario, out, jobs=2, progress=False)
     assert record.done == 6 * (1 + 2) and record.failed == 0  # alpha once per point, hqp twice
@@ -246,8 +247,8 @@ def test_comments_do_not_change_the_scenario_hash_and_content_does(tmp_path):
 
 def test_a_file_with_a_case_and_a_random_suite(tmp_path):
     suite = write_sweep(tmp_path / "tiny.toml", "", count=2).read_text()
-    case = CASE_TOML.split("[[strategies]]")[0].replace('name = "short"', 'name = "both"\ncase = "paper"')
-    robot = case[case.index("[robot]"):]
+    case = CASE_TOML.split("[[strategies]]")[0]
+    robot = case[case.index("[robot]") :]
     path = tmp_path / "both.toml"
     path.write_text(suite.replace('name = "tiny"', 'name = "both"\ncase = "paper"') + "\n" + robot)
     scenario = load_scenario(path)

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import os
 import time
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
 import pandas as pd
@@ -21,6 +21,7 @@ from tqdm import tqdm
 from ..errors import ScenarioError, StrategyError, UsageError
 from ..scenario.loader import Scenario, StrategySpec
 from ..storage import ResultStore
+from ..storage.memory_store import Store
 from .limits import Limits
 from .process_pool import run_in_workers
 from .worker import Job, failed_case_record
@@ -76,7 +77,7 @@ def _point(values: dict) -> dict:
 
 def run_scenario(
     scenario: Scenario,
-    out: str | os.PathLike,
+    out: str | os.PathLike | Store,
     jobs: int | None = None,
     rerun: bool = False,
     strategies: Iterable[str] | None = None,
@@ -88,9 +89,11 @@ def run_scenario(
     keep_cases: bool | None = None,
     executor: str = "local",
     scheduler: str | None = None,
+    progress_bar: Callable[..., tqdm] = tqdm,
 ) -> RunRecord:
-    """Run the selected (case, strategy) pairs of ``scenario`` into the folder ``out``, at
-    every point of its sweep.
+    """Run the selected (case, strategy) pairs of ``scenario`` into the folder ``out`` (or the
+    store ``out``, such as a :class:`~hqp_compare.storage.memory_store.MemoryStore`), at every
+    point of its sweep.
 
     A sweep's run is one (grid point, case, strategy), where the point counts only the
     scenario's axes and the strategy's own (a solver axis of ``hqp`` multiplies hqp's runs
@@ -117,6 +120,8 @@ def run_scenario(
     executor
         ``"local"`` (a process pool) or ``"dask"`` (a local Dask cluster of ``jobs`` workers,
         or the one at ``scheduler``, e.g. ``"tcp://host:8786"``).
+    progress_bar
+        The progress bar's class (a tqdm; its notebook widget in Jupyter).
     """
     if executor not in EXECUTORS:
         raise UsageError(f"executor must be one of {', '.join(EXECUTORS)}, got {executor!r}")
@@ -128,7 +133,8 @@ def run_scenario(
         require_dask()  # before any work: one line naming the fix
     if keep_cases is None:
         keep_cases = scenario.seed is not None or len(scenario.cases) > 1
-    store = ResultStore(out, scenario=scenario.sha256)
+    store: Store = (ResultStore(out, scenario=scenario.sha256)
+                    if isinstance(out, (str, os.PathLike)) else out)  # fmt: skip
     indices, specs = _select(scenario, strategies, case_ids)
     todo: list[Job] = []
     unbuilt: list[dict] = []  # records of runs whose case could not be generated
@@ -159,7 +165,8 @@ def run_scenario(
     jobs = max(1, jobs or os.cpu_count() or 1)
     start = time.perf_counter()
     failed = 0
-    bar = tqdm(total=len(todo) + len(unbuilt), disable=not progress, unit="run", desc=scenario.name)
+    bar = progress_bar(total=len(todo) + len(unbuilt), disable=not progress, unit="run",
+                       desc=scenario.name)
 
     def finish(record: dict, frame: pd.DataFrame | None) -> None:
         nonlocal failed
