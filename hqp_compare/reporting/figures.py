@@ -114,7 +114,7 @@ def plot_paper_figures(
     """Write the figures of :func:`paper_figures` into ``out`` as ``<name>.png``; returns the
     files written."""
     out.mkdir(parents=True, exist_ok=True)
-    return [_save(fig, out / f"{name}.png")
+    return [save_figure(fig, out / f"{name}.png")
             for name, fig in paper_figures(traces, task_names, zoom).items()]  # fmt: skip
 
 
@@ -124,7 +124,22 @@ def _by_strategy(traces: pd.DataFrame) -> tuple[list[str], dict[str, pd.DataFram
     return strategies, {s: traces[traces["strategy"] == s] for s in strategies}
 
 
-def _save(fig, path: Path) -> Path:
+def panel_grid(count: int, title: str, width: float = 4.8,
+               height: float = 3.4) -> tuple[Figure, list]:  # fmt: skip
+    """A figure titled ``title`` with ``count`` panels of ``width`` x ``height`` inches, two
+    per row (the unused ones hidden); returns it and its panels."""
+    cols = min(count, 2)
+    rows = -(-count // cols)
+    fig = Figure(figsize=(width * cols, height * rows))
+    axes = fig.subplots(rows, cols, squeeze=False)
+    fig.suptitle(title)
+    for ax in axes.flat[count:]:
+        ax.set_visible(False)
+    return fig, list(axes.flat[:count])
+
+
+def save_figure(fig: Figure, path: Path) -> Path:
+    """Lay ``fig`` out and write it as a PNG at ``path``, atomically; returns ``path``."""
     fig.tight_layout()
     atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
     return path

@@ -91,8 +91,20 @@ def write_run_report(
         "",
     ]
     lines += _case_lines(scenario.get("case") or {})
+    return write_report(out, lines, [out / f for f in figures])
+
+
+def escape_cell(text: object) -> str:
+    """``text`` made safe for one cell of a Markdown table (pipes escaped, one line)."""
+    return str(text).replace("|", "\\|").replace("\n", " ")
+
+
+def write_report(out: Path, lines: list[str], figures: list[Path]) -> Path:
+    """Write ``out/report.md``: ``lines``, then a Figures section linking ``figures`` (files
+    under ``out``) when there are any."""
     if figures:
-        lines += ["## Figures", ""] + [f"![{Path(f).stem}]({f})" for f in figures] + [""]
+        links = [f"![{p.stem}]({p.relative_to(out).as_posix()})" for p in figures]
+        lines = [*lines, "## Figures", "", *links, ""]
     path = out / "report.md"
     atomic_write_text(path, "\n".join(lines))
     return path

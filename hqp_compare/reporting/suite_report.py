@@ -25,9 +25,9 @@ import pandas as pd
 from matplotlib.figure import Figure
 
 from ..metrics.aggregate import SHIFT, aggregate, performance_profile
-from ..storage import atomic_write, atomic_write_text
-from .figures import _save
-from .markdown import header_lines, markdown_table
+from ..storage import atomic_write
+from .figures import panel_grid, save_figure
+from .markdown import escape_cell, header_lines, markdown_table, write_report
 
 #: Columns of the two per-level sections of the report.
 SUCCESS_COLUMNS = ["priority", "strategy", "runs", "success_rate", "t_median_s", "t_p90_s",
@@ -36,24 +36,13 @@ BEHAVIOUR_COLUMNS = ["priority", "strategy", "rise_rate", "rise_steps_mean", "in
                      "inversion_steps_mean", "direction_error_mean"]  # fmt: skip
 
 
-def _panels(count: int, title: str, width: float = 4.8, height: float = 3.4):
-    cols = min(count, 2)
-    rows = -(-count // cols)
-    fig = Figure(figsize=(width * cols, height * rows))
-    axes = fig.subplots(rows, cols, squeeze=False)
-    fig.suptitle(title)
-    for ax in axes.flat[count:]:
-        ax.set_visible(False)
-    return fig, list(axes.flat[:count])
-
-
 def profiles_figure(ratios: pd.DataFrame, strategies: list[str], levels: list[int]) -> Figure:
     """Performance profiles ``rho_s(tau)`` of convergence time, one panel per priority level,
     from the ``ratios`` table of :func:`~hqp_compare.metrics.aggregate.aggregate`."""
     finite = ratios["ratio"][np.isfinite(ratios["ratio"])]
     tau_max = max(2.0, float(finite.max()) * 1.1) if len(finite) else 2.0
     grid = np.geomspace(1.0, tau_max, 400)
-    fig, axes = _panels(len(levels), "Performance profiles of convergence time")
+    fig, axes = panel_grid(len(levels), "Performance profiles of convergence time")
     for ax, level in zip(axes, levels, strict=True):
         here = ratios[ratios["priority"] == level]
         for s in strategies:
@@ -79,10 +68,11 @@ def plot_suite_figures(
     levels = sorted(int(p) for p in tasks["priority"].unique())
     if not strategies or not levels:
         return []
-    written = [_save(profiles_figure(agg["ratios"], strategies, levels), out / "profiles.png")]
+    profiles = profiles_figure(agg["ratios"], strategies, levels)
+    written = [save_figure(profiles, out / "profiles.png")]
 
     success = agg["levels"].set_index(["priority", "strategy"])["success_rate"]
-    fig, axes = _panels(len(levels), "Convergence time of converged runs [s]")
+    fig, axes = panel_grid(len(levels), "Convergence time of converged runs [s]")
     for ax, level in zip(axes, levels, strict=True):
         here = tasks[(tasks["priority"] == level) & tasks["converged"].astype(bool)]
         data = [here.loc[here["strategy"] == s, "convergence_time"].to_numpy() for s in strategies]
@@ -93,7 +83,7 @@ def plot_suite_figures(
         ax.set_title(f"priority {level} (success rate under the labels)")
         ax.set_ylabel("convergence time [s]")
         ax.grid(alpha=0.3, axis="y")
-    written.append(_save(fig, out / "convergence_time_box.png"))
+    written.append(save_figure(fig, out / "convergence_time_box.png"))
 
     fig = Figure(figsize=(max(4.8, 1.0 * len(strategies) + 2), 3.6))
     ax = fig.subplots()
@@ -106,12 +96,8 @@ def plot_suite_figures(
     ax.set_ylabel("median step time of a run [us]")
     ax.set_title("Strategy step time (the strategy alone)")
     ax.grid(alpha=0.3, axis="y", which="both")
-    written.append(_save(fig, out / "step_time_box.png"))
+    written.append(save_figure(fig, out / "step_time_box.png"))
     return written
-
-
-def _escape(text: object) -> str:
-    return str(text).replace("|", "\\|").replace("\n", " ")
 
 
 def write_suite_report(
@@ -199,11 +185,8 @@ def write_suite_report(
         "## Failed runs",
         "",
         markdown_table(failed[["case", "strategy", "error"]].assign(error=failed["error"].map(
-            _escape))) if len(failed) else "none",
+            escape_cell))) if len(failed) else "none",
         "",
     ]  # fmt: skip
-    if written:
-        lines += ["## Figures", ""]
-        lines += [f"![{p.stem}]({p.relative_to(out).as_posix()})" for p in written] + [""]
-    atomic_write_text(out / "report.md", "\n".join(lines))
+    write_report(out, lines, written)
     return agg

@@ -39,10 +39,9 @@ from ..metrics.sweep import (
     sweep_tables,
     variant_names,
 )
-from ..storage import atomic_write, atomic_write_text, safe_name
-from .figures import _save
-from .markdown import header_lines, markdown_table
-from .suite_report import _escape, _panels
+from ..storage import atomic_write, safe_name
+from .figures import panel_grid, save_figure
+from .markdown import escape_cell, header_lines, markdown_table, write_report
 
 __all__ = ["Axis", "axes_from_manifest", "plot_sweep_figures", "write_sweep_report"]
 
@@ -93,7 +92,7 @@ def plot_sweep_figures(
             where, categorical, log = _positions(axis, table["value"])
             levels = sorted(int(p) for p in table["priority"].unique()) if per_level else [0]
             whose = f" ({axis.strategy} only)" if axis.strategy else ""
-            fig, panels = _panels(len(levels), f"{ylabel} vs {axis.key}{whose}")
+            fig, panels = panel_grid(len(levels), f"{ylabel} vs {axis.key}{whose}")
             for ax, level in zip(panels, levels, strict=True):
                 here = table[table["priority"] == level] if per_level else table
                 lines = list(here.groupby("variant", sort=False))
@@ -123,7 +122,7 @@ def plot_sweep_figures(
                 ax.set_ylabel(ylabel.split(" (")[0])
                 ax.grid(alpha=0.3, which="both")
             panels[0].legend(fontsize=7)
-            written.append(_save(fig, out / f"sweep_{metric}_{safe_name(axis.key)}.png"))
+            written.append(save_figure(fig, out / f"sweep_{metric}_{safe_name(axis.key)}.png"))
     return written
 
 
@@ -171,7 +170,8 @@ def write_sweep_report(
     settings = dict(scenario.get("settings") or {})
     n_points = (scenario.get("sweep") or {}).get("points")
     failed = runs[runs["status"] != "ok"]
-    failed = failed.assign(variant=variant_names(failed, axes), error=failed["error"].map(_escape))
+    failed = failed.assign(variant=variant_names(failed, axes),
+                           error=failed["error"].map(escape_cell))  # fmt: skip
     own = [a.key for a in axes if a.strategy is not None]
     axes_table = pd.DataFrame(
         [(a.key, a.strategy or "every strategy", ", ".join(map(format_value, a.values)))
@@ -213,8 +213,5 @@ def write_sweep_report(
         if len(failed) else "none",
         "",
     ]  # fmt: skip
-    if written:
-        lines += ["## Figures", ""]
-        lines += [f"![{p.stem}]({p.relative_to(out).as_posix()})" for p in written] + [""]
-    atomic_write_text(out / "report.md", "\n".join(lines))
+    write_report(out, lines, written)
     return tables
