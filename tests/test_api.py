@@ -190,6 +190,15 @@ def test_a_strategy_that_cannot_be_pickled_is_a_clear_error(tmp_path):
         (lambda tmp: run(PAPER, strategies=["nosuch"]), StrategyError, "unknown strategy"),
         (lambda tmp: run(PAPER, cases=3), ScenarioError, "apply to random suites only"),
         (lambda tmp: run(PAPER, strategies=[42]), StrategyError, "got 42"),
+        (lambda tmp: run(PAPER, strategies=3), UsageError,
+         "strategies must be a strategy or a list of them, got 3"),
+        (lambda tmp: run(PAPER, jobs="2"), UsageError, "jobs must be int, got '2'"),
+        (lambda tmp: run(PAPER, jobs=True), UsageError, "jobs must be int, got True"),
+        (lambda tmp: run(PAPER, rerun="yes"), UsageError, "rerun must be bool, got 'yes'"),
+        (lambda tmp: run(PAPER, traces="no"), UsageError, "traces must be bool, got 'no'"),
+        (lambda tmp: run(PAPER, run_timeout="5"), UsageError,
+         "run_timeout must be int or float, got '5'"),
+        (lambda tmp: run(PAPER, case_ids="nope"), ScenarioError, "cases ['nope'] are not in"),
         (lambda tmp: load(tmp), ResultsError, "has no manifest.json"),
         (lambda tmp: load(tmp / "nope"), ResultsError, "no such results folder"),
     ],
@@ -213,3 +222,18 @@ def test_import_stays_light():
                          cwd=ROOT, check=True).stdout.split("\n")  # fmt: skip
     assert out[:2] == ["[]", "True False"]
     assert {"run", "load", "Results"} <= set(dir(hqp_compare))
+
+
+def test_a_script_calling_run_unguarded_gets_one_line_naming_the_fix(tmp_path):
+    script = tmp_path / "unguarded.py"
+    out = str(tmp_path / "out")
+    script.write_text("import hqp_compare\n"
+                      f"hqp_compare.run({str(PAPER)!r}, strategies=['alpha'], jobs=1,\n"
+                      f"                out={out!r}, progress=False)\n")  # fmt: skip
+    done = subprocess.run([sys.executable, str(script)], cwd=tmp_path, capture_output=True,
+                          text=True, timeout=120)  # fmt: skip
+    assert done.returncode == 1
+    last = done.stderr.strip().splitlines()[-1]
+    assert last.startswith("hqp_compare.errors.UsageError: the worker processes died while "
+                           "starting") and 'if __name__ == "__main__":' in last  # fmt: skip
+    assert not list((tmp_path / "out").rglob("runs/*/*.json"))  # nothing recorded as failed

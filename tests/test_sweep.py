@@ -282,3 +282,83 @@ def test_report_rebuilds_a_sweep_from_records_or_from_parquet(tmp_path, capsys):
     assert main(["report", str(out)]) == 0  # from the Parquet tables
     pd.testing.assert_frame_equal(pd.read_csv(out / "sweep_ranking.csv"), ranking)
     pd.testing.assert_frame_equal(pd.read_parquet(out / "runs.parquet"), runs)
+
+
+def test_a_task_swept_by_name_and_by_index_is_one_key(tmp_path):
+    path = _case_file(tmp_path, '[sweep.grid]\ntasks.1.gain = [10.0, 20.0]\n[sweep.zip]\n'
+                      'tasks."a: EE position".gain = [30.0, 40.0]\n')  # fmt: skip
+    with pytest.raises(ScenarioError, match='tasks.1.gain and tasks."a: EE position".gain set '
+                       "the same key: sweep it once"):  # fmt: skip
+        load_scenario(path)
+
+
+@pytest.mark.parametrize(
+    "points",
+    [
+        [{"s.m.tag": "p,s.m.tag2=q", "s.m.tag2": "r"},
+         {"s.m.tag": "p", "s.m.tag2": "q,s.m.tag2=r"}],
+        [{"k": "A"}, {"k": "a"}],  # distinct on a case-insensitive file system too
+        [{"k": "a/b"}, {"k": "a%2fb"}, {"k": "a_2fb"}],
+        [{"k": 0.1}, {"k": 0.1 + 1e-16}, {"k": 1e-05}],  # an axis has values of one type
+    ],
+)
+def test_point_names_are_injective_and_safe(points):
+    names = [point_name(p) for p in points]
+    assert len({n.lower() for n in names}) == len(points)
+    assert all("/" not in n and len(n) <= 255 for n in names)
+
+
+def test_a_single_case_sweep_records_its_case_at_every_point(tmp_path, capsys):
+    path = _case_file(tmp_path, "[sweep.grid]\nlimits.velocity_scale = [0.5, 1.0]\n")
+    out = tmp_path / "out"
+    assert main(["run", str(path), "--out", str(out), "--no-progress", "--strategies",
+                 "alpha"]) == 0  # fmt: skip
+    specs = [json.loads(line) for line in (out / "cases.jsonl").read_text().splitlines()]
+    assert [s["point"] for s in specs] == [{"limits.velocity_scale": 0.5},
+                                           {"limits.velocity_scale": 1.0}]  # fmt: skip
+    assert [s["limits"]["velocity_scale"] for s in specs] == [0.5, 1.0]
+
+
+def test_a_case_is_run_once_per_value_of_the_axes_that_apply_to_it(tmp_path, capsys):
+    suite = write_sweep(tmp_path / "tiny.toml", "", count=2).read_text()
+    case = CASE_TOML.split("[[strategies]]")[0]
+    path = tmp_path / "both.toml"
+    path.write_text(suite.replace('name = "tiny"', 'name = "both"\ncase = "paper"') + "\n"
+                    + case[case.index("[robot]") :] + "[sweep.grid]\n"
+                    "random.limits.velocity_scale = [0.5, 1.0]\n"
+                    "limits.velocity_scale = [0.25, 1.0]\n")  # fmt: skip
+    out = tmp_path / "out"
+    assert main(["run", str(path), "--out", str(out), "--no-progress", "--strategies",
+                 "alpha"]) == 0  # fmt: skip
+    assert "6 run(s) done" in capsys.readouterr().out  # paper at 2 scales, 2 cases at 2
+    runs = pd.read_csv(out / "runs.csv")
+    paper, suite_runs = runs[runs["case"] == "paper"], runs[runs["case"] != "paper"]
+    assert sorted(paper["limits.velocity_scale"]) == [0.25, 1.0]
+    assert paper["random.limits.velocity_scale"].isna().all()
+    assert suite_runs["limits.velocity_scale"].isna().all()
+    assert sorted(suite_runs["random.limits.velocity_scale"]) == [0.5, 0.5, 1.0, 1.0]
+
+
+def test_an_added_strategy_cannot_duplicate_a_swept_variant(tmp_path, capsys):
+    path = _case_file(tmp_path, '[sweep.grid]\nstrategies.hqp.solver = ["daqp", "proxqp"]\n')
+    code = main(["run", str(path), "--out", str(tmp_path / "out"), "--no-progress",
+                 "--strategy", "hqp solver=proxqp"])  # fmt: skip
+    err = capsys.readouterr().err
+    assert code == 2 and "'hqp[solver=proxqp]' is a variant the sweep of short.toml already " \
+        "runs: leave it out" in err  # fmt: skip
+
+
+def test_results_files_get_the_usual_mode(tmp_path, capsys):
+    import os
+
+    from hqp_compare.storage.atomic import FILE_MODE
+
+    path = _case_file(tmp_path, "[sweep.grid]\nsimulation.dt = [0.001]\n")
+    out = tmp_path / "out"
+    assert main(["run", str(path), "--out", str(out), "--no-progress", "--strategies",
+                 "alpha"]) == 0  # fmt: skip
+    umask = os.umask(0)
+    os.umask(umask)
+    assert FILE_MODE == 0o666 & ~umask
+    for file in (out / "manifest.json", out / "runs.csv", next((out / "runs").rglob("*.json"))):
+        assert file.stat().st_mode & 0o777 == FILE_MODE

@@ -51,6 +51,17 @@ def progress_bar() -> Callable[..., Any]:
     return tqdm
 
 
+def _check_types(**options: tuple[object, type | tuple[type, ...]]) -> None:
+    """UsageError naming the first option ``name=(value, types)`` whose value is neither None
+    nor of ``types`` (a bool is not an int here)."""
+    for name, (value, types) in options.items():
+        wanted = types if isinstance(types, tuple) else (types,)
+        wrong_bool = isinstance(value, bool) and bool not in wanted
+        if value is not None and (wrong_bool or not isinstance(value, wanted)):
+            kinds = " or ".join(t.__name__ for t in wanted)
+            raise UsageError(f"{name} must be {kinds}, got {value!r}")
+
+
 def check_options(*, jobs: int | None, run_timeout: float | None, step_timeout: float | None,
                   executor: str, scheduler: str | None,
                   option: Option = python_option) -> None:  # fmt: skip
@@ -218,6 +229,10 @@ def run(
         A :class:`~hqp_compare.errors.ScenarioError`, ``StrategyError``, ``ResultsError`` or
         ``UsageError`` with the one-line message the CLI prints.
     """
+    _check_types(jobs=(jobs, int), cases=(cases, int), seed=(seed, int), rerun=(rerun, bool),
+                 traces=(traces, bool), progress=(progress, bool), executor=(executor, str),
+                 scheduler=(scheduler, str), run_timeout=(run_timeout, (int, float)),
+                 step_timeout=(step_timeout, (int, float)))  # fmt: skip
     check_options(jobs=jobs, run_timeout=run_timeout, step_timeout=step_timeout,
                   executor=executor, scheduler=scheduler)  # fmt: skip
     loaded = as_scenario(scenario, cases=cases, seed=seed)
@@ -226,8 +241,12 @@ def run(
         items: list[StrategyLike] = []
     elif isinstance(strategies, (str, type, Strategy, StrategySpec)):
         items = [strategies]
-    else:
+    elif isinstance(strategies, Iterable):
         items = list(strategies)
+    else:
+        raise UsageError(f"strategies must be a strategy or a list of them, got {strategies!r}")
+    if isinstance(case_ids, str):
+        case_ids = [case_ids]  # one id, not its characters
     selected, specs = split_strategies(loaded, items)
     added = add_strategies(loaded, specs, what="strategy")
     return execute(loaded, out=out, selected=[*selected, *added] if selected else None,

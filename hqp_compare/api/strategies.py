@@ -15,6 +15,7 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
 from ..errors import StrategyError, UsageError
+from ..metrics.sweep import variant_name
 from ..scenario.loader import Scenario, StrategySpec
 from ..strategies.base import Strategy
 
@@ -139,10 +140,15 @@ def add_strategies(scenario: Scenario, specs: Iterable[StrategySpec], what: str)
     """Append ``specs`` to the scenario's strategies, each built once now (a bad one fails
     here, with the registry's message, not in a worker); returns their labels."""
     added = []
+    variants = {variant_name(label, own) for point in scenario.points
+                for label, runs in point.specs.items() for own, _ in runs}  # fmt: skip
     for spec in specs:
         if spec.label in {s.label for s in scenario.strategies}:
             raise UsageError(f"{what} {spec.label!r} is already in {scenario.source}: "
                              "give it parameters or leave it out")  # fmt: skip
+        if spec.label in variants:
+            raise UsageError(f"{what} {spec.label!r} is a variant the sweep of "
+                             f"{scenario.source} already runs: leave it out")  # fmt: skip
         spec.build()
         scenario.strategies.append(spec)
         added.append(spec.label)

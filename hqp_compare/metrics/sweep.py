@@ -218,15 +218,16 @@ def _attach(
 def _marginal(
     levels: pd.DataFrame, runs: pd.DataFrame, axes: Sequence[Axis]
 ) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """Per axis: the level and run statistics per value of that axis and line, pooling the runs
-    of all the other axes' values. The line of a scenario axis is a variant; that of a strategy
-    axis is its strategy's variant without this axis."""
+    """Per axis: the level and run statistics per value of that axis and line, over the runs
+    the axis applies to, pooling the runs of all the other axes' values. The line of a
+    scenario axis is a variant; that of a strategy axis is its strategy's variant without
+    this axis."""
     level_parts: list[pd.DataFrame] = []
     run_parts: list[pd.DataFrame] = []
     for a in axes:
-        lv, rn = levels, runs
-        if a.strategy is not None:
-            lv, rn = lv[lv["strategy"] == a.strategy], rn[rn["strategy"] == a.strategy]
+        # the runs the axis applies to: its strategy's, and the cases it sweeps (in a file with
+        # its own case and a random suite, limits.* sweeps the one, random.limits.* the others)
+        lv, rn = levels[levels[a.key].notna()], runs[runs[a.key].notna()]
         if lv.empty:
             continue
         table = variants(rn, axes, skip=a.key)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import pandas as pd
@@ -140,6 +141,8 @@ def panel_grid(count: int, title: str, width: float = 4.8,
 
 def save_figure(fig: Figure, path: Path) -> Path:
     """Lay ``fig`` out and write it as a PNG at ``path``, atomically; returns ``path``."""
-    fig.tight_layout()
+    with warnings.catch_warnings():  # long legends may not fit: the figure is still drawn
+        warnings.filterwarnings("ignore", message="Tight layout not applied")
+        fig.tight_layout()
     atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
     return path

@@ -22,8 +22,9 @@ from typing import Any
 
 import pandas as pd
 
+from ..errors import UsageError
 from .limits import NO_LIMITS, Limits
-from .worker import SLOT, Job, init_worker, run_one
+from .worker import SLOT, Job, init_worker, ready, run_one
 
 Finish = Callable[[dict, "pd.DataFrame | None"], None]
 
@@ -41,6 +42,19 @@ class _Pool:
         self.executor = ProcessPoolExecutor(max_workers=jobs, mp_context=ctx,
                                             initializer=init_worker,
                                             initargs=(self.slots, counter))  # fmt: skip
+
+    def started(self) -> None:
+        """Wait until a worker answers; a one-line UsageError if the workers die while they
+        start (before any run), typically a script calling hqp_compare.run unguarded."""
+        try:
+            self.executor.submit(ready).result()
+        except BrokenProcessPool:
+            self.stop()
+            raise UsageError(
+                "the worker processes died while starting: a script that calls hqp_compare.run "
+                "must do so under `if __name__ == \"__main__\":` (each worker imports the "
+                "script); otherwise see the workers' error above"
+            ) from None
 
     def overdue(self, limits: Limits) -> tuple[int, str, int] | None:
         """``(token, why, step)`` of a run over its limits, or None."""
@@ -97,6 +111,7 @@ def _run_pool(queue: deque[Job], jobs: int, keep_traces: bool, finish: Finish,
     runs lost with a dead worker (runs stopped with an overdue one go back to ``queue``)."""
     lost: list[Job] = []
     pool = _Pool(jobs)
+    pool.started()
     token = 0
     try:
         running: dict[Future, tuple[int, Job]] = {}

@@ -20,7 +20,7 @@ from tqdm import tqdm
 
 from ..errors import ScenarioError, StrategyError, UsageError
 from ..scenario.loader import Scenario, StrategySpec
-from ..storage import ResultStore
+from ..storage import ResultStore, point_name
 from ..storage.memory_store import Store
 from .limits import Limits
 from .process_pool import run_in_workers
@@ -132,7 +132,8 @@ def run_scenario(
 
         require_dask()  # before any work: one line naming the fix
     if keep_cases is None:
-        keep_cases = scenario.seed is not None or len(scenario.cases) > 1
+        keep_cases = (scenario.seed is not None or len(scenario.cases) > 1
+                      or scenario.sweep is not None)  # fmt: skip
     store: Store = (ResultStore(out, scenario=scenario.sha256)
                     if isinstance(out, (str, os.PathLike)) else out)  # fmt: skip
     indices, specs = _select(scenario, strategies, case_ids)
@@ -140,25 +141,30 @@ def run_scenario(
     unbuilt: list[dict] = []  # records of runs whose case could not be generated
     built: list[dict] = []  # specs of the cases built now, for cases.jsonl
     total = 0
+    seen: set[tuple[int, str]] = set()  # (case, point name) already listed
     for at in scenario.points:
         variants = [(part, spec) for s in specs for part, spec in at.variants(s)]
-        total += len(variants) * len(indices)
         for i in indices:
+            values = scenario.values_for(at.values, i)  # the axes this case is swept over
+            if (i, point_name(values)) in seen:
+                continue  # e.g. a file's own case at another value of random.limits.*
+            seen.add((i, point_name(values)))
+            total += len(variants)
             cid = at.cases.ids[i]
             missing = [(part, spec) for part, spec in variants if rerun
-                       or not store.is_done(cid, spec.label, {**at.values, **part})]  # fmt: skip
+                       or not store.is_done(cid, spec.label, {**values, **part})]  # fmt: skip
             if not missing:
                 continue
             try:
                 case = at.cases[i]
             except ScenarioError as exc:
                 unbuilt += [failed_case_record(cid, spec.label, f"case not generated: {exc}",
-                                               {**at.values, **part})
+                                               {**values, **part})
                             for part, spec in missing]  # fmt: skip
-                built.append({"id": cid, "error": str(exc), **_point(at.values)})
+                built.append({"id": cid, "error": str(exc), **_point(values)})
                 continue
-            built.append({**case.spec(), **_point(at.values)})
-            todo += [Job(case, spec, {**at.values, **part}) for part, spec in missing]
+            built.append({**case.spec(), **_point(values)})
+            todo += [Job(case, spec, {**values, **part}) for part, spec in missing]
     if keep_cases:
         store.update_cases(built)
     skipped = total - len(todo) - len(unbuilt)

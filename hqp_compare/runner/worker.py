@@ -43,6 +43,11 @@ def init_worker(slots: Any, counter: Any) -> None:
     _slots = slots
 
 
+def ready() -> bool:
+    """A worker's answer that it has started (its pool's first task)."""
+    return True
+
+
 def _where(own: Any) -> tuple[Any, int] | None:
     """The heartbeat array and offset of a run: its ``own`` array, else this worker's slot,
     else None (no heartbeat)."""

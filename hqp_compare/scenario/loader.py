@@ -115,6 +115,18 @@ class Scenario:
     path: Path | None = None
     sweep: Sweep | None = None
     points: list[SweepPoint] = field(default_factory=list)
+    own_cases: int = 0
+
+    def values_for(self, values: Point, index: int) -> Point:
+        """The scenario-axis ``values`` that apply to case ``index``: ``limits.*`` and
+        ``tasks.*`` to the file's own case (:attr:`own_cases`: 0 or 1, the first), and
+        ``random.*`` to the random suite's cases. A zipped axis applies to every case: the
+        zip advances as one axis, so its position identifies the point of every case."""
+        if self.sweep is None:
+            return values
+        other = ("random",) if index < self.own_cases else ("limits", "tasks")
+        dropped = {a.key for a in self.sweep.axes if a.path[0] in other and not a.zipped}
+        return {k: v for k, v in values.items() if k not in dropped}
 
     @property
     def sha256(self) -> str:
@@ -227,8 +239,9 @@ def scenario_from_data(
     name = meta.string("name", default=default_name)
     case_id = meta.string("case", default=name)
     if not has_random and (cases is not None or seed is not None):
-        raise ScenarioError(f"{source}: --cases and --seed apply to random suites only "
-                            "(this scenario has no [random] section)")  # fmt: skip
+        raise ScenarioError(f"{source}: a number of cases and a seed (--cases, --seed) "
+                            "apply to random suites only (this scenario has no [random] "
+                            "section)")  # fmt: skip
     labels = [s.label for s in parse_strategies(root)]
     sweep = None
     if root.has("sweep"):
@@ -265,7 +278,7 @@ def scenario_from_data(
     return Scenario(name=name, description=str(meta.table.get("description", "")),
                     source=source, data=_plain(data), strategies=strategies, cases=first.cases,
                     seed=suite_seed, settings=first.settings, sweep=sweep,
-                    points=list(points.values()))  # fmt: skip
+                    points=list(points.values()), own_cases=int(has_case))  # fmt: skip
 
 
 def _plain(data: Mapping) -> dict:

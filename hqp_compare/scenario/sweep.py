@@ -60,12 +60,14 @@ def key_name(path: Sequence[str]) -> str:
 
 @dataclass(frozen=True)
 class Axis:
-    """One swept key: its ``path`` in the scenario file, its values, and the strategy label
-    it belongs to (None: a scenario axis, which changes every strategy's runs)."""
+    """One swept key: its ``path`` in the scenario file, its values, the strategy label it
+    belongs to (None: a scenario axis, which changes every strategy's runs), and whether it is
+    one of the ``zip`` axes (which advance together, as one axis)."""
 
     path: tuple[str, ...]
     values: tuple[Value, ...]
     strategy: str | None
+    zipped: bool = False
 
     @property
     def key(self) -> str:
@@ -146,7 +148,7 @@ def parse_sweep(section: Section, labels: Sequence[str], task_names: Sequence[st
             assert sub is not None
             _check_key(sub, path, where, labels, task_names, is_random, is_case)
             strategy = path[1] if path[0] == "strategies" else None
-            axes.append(Axis(path, _values(sub, where, value), strategy))
+            axes.append(Axis(path, _values(sub, where, value), strategy, group == "zip"))
         if sub is not None and not axes:
             sub.fail("has no axes")
         groups[group] = axes
@@ -158,6 +160,12 @@ def parse_sweep(section: Section, labels: Sequence[str], task_names: Sequence[st
     twice = sorted({k for k in keys if keys.count(k) > 1})
     if twice:
         section.fail(f"{twice} swept twice (in grid and zip)")
+    targets: dict[tuple[str, ...], str] = {}
+    for axis in (*groups["grid"], *zipped):  # a task by name and by index is one key
+        target = _target(axis.path, task_names)
+        if target in targets:
+            section.fail(f"{targets[target]} and {axis.key} set the same key: sweep it once")
+        targets[target] = axis.key
     dimensions = [[{a.key: v} for v in a.values] for a in groups["grid"]]
     if zipped:
         dimensions.append([{a.key: a.values[i] for a in zipped}
@@ -168,6 +176,15 @@ def parse_sweep(section: Section, labels: Sequence[str], task_names: Sequence[st
     points = tuple({k: v for part in combo for k, v in part.items()}
                    for combo in itertools.product(*dimensions))  # fmt: skip
     return Sweep(tuple((*groups["grid"], *zipped)), points)
+
+
+def _target(path: tuple[str, ...], task_names: Sequence[str]) -> tuple[str, ...]:
+    """The key ``path`` sets, with a task named by its 1-based index."""
+    if path[0] == "tasks" and not path[1].isdigit():
+        return ("tasks", str(task_names.index(path[1]) + 1), *path[2:])
+    if path[0] == "tasks":
+        return ("tasks", str(int(path[1])), *path[2:])
+    return path
 
 
 def _check_key(section: Section, path: tuple[str, ...], where: str, labels: Sequence[str],

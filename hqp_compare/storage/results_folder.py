@@ -47,11 +47,17 @@ MAX_POINT_NAME = 200
 
 def point_name(point: Mapping[str, object]) -> str:
     """A file-name-safe, injective name of a sweep point's values ``{key: value}``, keys
-    sorted: ``limits.velocity_scale=0.5,simulation.dt=0.001``, characters other than letters, digits
-    and ``_.=,+-`` escaped as ``%xx`` (hashed when longer than :data:`MAX_POINT_NAME`)."""
+    sorted: ``limits.velocity_scale=0.5,simulation.dt=0.001``. In keys and values, characters
+    other than lower-case letters, digits and ``_.+-`` are escaped as ``%xx`` (upper case too,
+    so that names differ on case-insensitive file systems); hashed when longer than
+    :data:`MAX_POINT_NAME`."""
     text = ",".join(f"{k}={swept_text(point[k])}" for k in sorted(point))
-    name = re.sub(r"[^A-Za-z0-9_.=,+-]",
-                  lambda m: "".join(f"%{b:02x}" for b in m.group().encode()), text)  # fmt: skip
+
+    def escape(part: str) -> str:
+        return re.sub(r"[^a-z0-9_.+-]", lambda m: "".join(f"%{b:02x}" for b in m.group().encode()),
+                      part)  # fmt: skip
+
+    name = ",".join(f"{escape(k)}={escape(swept_text(point[k]))}" for k in sorted(point))
     if len(name) > MAX_POINT_NAME:
         return "point-" + hashlib.sha256(text.encode()).hexdigest()[:32]
     return name
