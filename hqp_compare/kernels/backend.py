@@ -86,11 +86,16 @@ def __getattr__(name: str) -> Any:
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
+#: The files of :mod:`hqp_compare.qp` whose kernels and constants the kernels use.
+QP_KERNEL_SOURCES = ("certify.py", "one_variable.py", "tolerances.py")
+
+
 @functools.cache
 def _package_fingerprint() -> str:
-    """SHA-256 of the sources of :mod:`hqp_compare.kernels`."""
+    """SHA-256 of the sources of :mod:`hqp_compare.kernels` and :data:`QP_KERNEL_SOURCES`."""
     digest = hashlib.sha256()
-    for path in sorted(Path(__file__).parent.glob("*.py")):
+    here = Path(__file__).parent
+    for path in [*sorted(here.glob("*.py")), *(here.parent / "qp" / f for f in QP_KERNEL_SOURCES)]:
         digest.update(path.read_bytes())
     return digest.hexdigest()
 
@@ -100,8 +105,8 @@ def _stamp_with_package_sources(dispatcher: Any) -> None:
 
     numba invalidates a cached kernel when its own file changes only, but the cached machine
     code also holds the kernels it calls and the constants it reads (tolerances, status codes),
-    which live in other files of this package. numba has no public hook for this: the stamp is
-    its private ``_cache._cache_file._source_stamp`` (``tests/test_kernels.py`` checks it).
+    which live in other files of this package (and of :data:`QP_KERNEL_SOURCES`). numba has no
+    public hook for this: the stamp is its private ``_cache._cache_file._source_stamp`` (``tests/test_kernels.py`` checks it).
     """
     cache_file = getattr(getattr(dispatcher, "_cache", None), "_cache_file", None)
     if cache_file is not None:  # None: not cached (no writable cache location)
@@ -114,8 +119,8 @@ class Kernel:
     ``kernel(*args)`` runs :attr:`compiled`; :attr:`py_func` is the function itself, i.e. the
     numpy path of the same source. Kernels call each other by name: numba types a
     :class:`Kernel` as its compiled dispatcher (``_numba_type_``). The on-disk cache of a kernel
-    is keyed on its own file and on the sources of :mod:`hqp_compare.kernels`: a kernel reads
-    constants and calls kernels from these files only.
+    is keyed on its own file and on the sources of :mod:`hqp_compare.kernels` and
+    :data:`QP_KERNEL_SOURCES`: a kernel reads constants and calls kernels from these files only.
     """
 
     def __init__(self, fn: Callable[..., Any], internal: bool = False) -> None:

@@ -21,12 +21,17 @@ class QPAnswer(NamedTuple):
         a solver answer accepted by checks (a)-(d) only.
     retried_cold
         True when a warm-started answer was rejected and a later step gave ``z``.
+    lam
+        The multipliers that certified ``z``, one per constraint row passed to the solve (daqp's
+        convention, see :func:`~.certify.certify`; their non-zeros form a linearly independent
+        working set), when an active-set solver's own multipliers certified it; else None.
     """
 
     z: np.ndarray | None
     message: str = ""
     exact: bool = False
     retried_cold: bool = False
+    lam: np.ndarray | None = None
 
     @property
     def ok(self) -> bool:

@@ -94,9 +94,11 @@ class QPBackend(ABC):
         kept); a one-sided row keeps its infinite side, which every backend passes on in its
         solver's own convention and no tolerance or certificate ever refers to.
         """
+        kept = None  # the rows kept, if some were dropped
         if C is not None:
             bounded = (lb > -np.inf) | (ub < np.inf)
             if not bounded.all():
+                kept = bounded
                 C, lb, ub = C[bounded], lb[bounded], ub[bounded]
                 slot = (slot, "bounded", lb.shape[0])
         d = q.shape[0]
@@ -122,6 +124,10 @@ class QPBackend(ABC):
         for attempt_warm in (True, False) if warm else (False,):
             answer = self._answer(slot, P, q, C, lb, ub, z_ref, attempt_warm, C, lb, ub)
             if answer.z is not None:
+                if answer.lam is not None and kept is not None:
+                    lam = np.zeros(kept.shape[0])
+                    lam[kept] = answer.lam
+                    answer = answer._replace(lam=lam)
                 return answer if attempt_warm or not warm else answer._replace(retried_cold=True)
             reasons.append(("warm start: " if attempt_warm else "") + answer.message)
             if attempt_warm:
@@ -173,7 +179,7 @@ class QPBackend(ABC):
             return QPAnswer(None, message=f"raised {type(exc).__name__}: {exc}")
         if (lam is not None and z is not None and status is None and lb is lb0
                 and self._certify(z, lam, C, lb, ub)):  # fmt: skip
-            return QPAnswer(z, "", True)
+            return QPAnswer(z, "", True, lam=lam)
         if z is not None and z.shape == q.shape and np.isfinite(z).all():
             z_exact = polish(z, P, q, C0, lb0, ub0, lam if lb is lb0 else None, z_ref)
             if z_exact is not None:

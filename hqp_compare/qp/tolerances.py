@@ -14,3 +14,6 @@ ACTIVE_TOLS = (1e-9, 1e-7, 1e-5, 1e-3)
 KKT_TOL = 1e-9
 #: Slack within which a certified point satisfies its constraints and sits on its active ones.
 CERTIFICATE_SLACK = 1e-12
+#: Distance to a bound (relative to ``1 + |b|``) at which a row of an accepted answer is guessed
+#: active for the next step's warm start (only a guess: the next answer is certified).
+ACTIVE_GUESS_TOL = 1e-9

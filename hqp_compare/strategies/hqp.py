@@ -56,7 +56,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from ..kernels.backend import jit
+from ..kernels.cascade import ZERO_ROW_TOL, active_signs, level_setup, level_update, warm_cascade
 from ..kernels.tolerances import RANK_TOL
 from ..problem import StepProblem, StepResult
 from ..qp.one_variable import interval_minimiser
@@ -65,9 +65,6 @@ from .parameters import check_flag, check_positive
 from .qp_strategy import QPStrategy
 from .registry import register_strategy
 from .task_scaling import balanced
-
-#: Rows of ``Z`` with a norm below this are dropped from a level's constraints.
-ZERO_ROW_TOL = 1e-10
 
 
 def level_label(problem: StepProblem, k: int) -> str:
@@ -161,6 +158,15 @@ class HQP(QPStrategy):
             zero.flags.writeable = False
         return zero
 
+    #: Active set of each level at the previous step, a sign per joint (see
+    #: :mod:`hqp_compare.kernels.cascade`), shape ``(levels, n)``; None before the first step.
+    _signs: np.ndarray | None = None
+
+    def reset(self) -> None:
+        """Drop the solver objects and the active sets of the previous step."""
+        super().reset()
+        self._signs = None
+
     def solve(self, problem: StepProblem) -> StepResult:
         # huge tasks rescaled as a whole (the same minimisers; ``eps`` is then relative to the
         # rescaled task, ``max |J_k| in [1, 2)``): ``J'J`` would overflow
@@ -168,15 +174,28 @@ class HQP(QPStrategy):
         lo, hi = problem.lower, problem.upper
         n = problem.n
         eps, rank_tol = self.regularization, self.rank_tol
+        keep_zero_rows = self.qp.tolerates_zero_rows
+        free = free_joints(lo, hi)
+        shape = (problem.num_tasks + int(self.min_norm), n)
+        signs = self._signs
+        if signs is None or signs.shape != shape:
+            signs = self._signs = np.zeros(shape, dtype=np.int8)
         if self.use_kernels():
+            if self.warm_start:
+                x = np.empty(n)
+                if warm_cascade.compiled(problem.stacked_jacobian, problem.stacked_velocity,
+                                         problem.row_starts, lo, hi, free, eps, rank_tol,
+                                         self.min_norm, keep_zero_rows, signs, x):  # fmt: skip
+                    return StepResult(qdot=x)
             setup, update = level_setup.compiled, level_update.compiled
             one_variable = interval_minimiser.compiled
+            record = active_signs.compiled
         else:
             setup, update = level_setup.py_func, level_update.py_func
             one_variable = interval_minimiser.py_func
-        keep_zero_rows = self.qp.tolerates_zero_rows
+            record = active_signs.py_func
+        signs[:] = 0
         x = np.minimum(np.maximum(0.0, lo), hi)
-        free = free_joints(lo, hi)
         # joints unbounded on both sides put no row in the constraints of levels below the first
         bounded = (lo > -np.inf) | (hi < np.inf)
         all_bounded = bool(bounded.all())
@@ -210,6 +229,7 @@ class HQP(QPStrategy):
                     live &= bounded
                 rows = None if live.all() else live
                 C = Z if rows is None else Z[rows]
+            lb_full, ub_full = lb, ub
             if rows is not None:
                 lb, ub = lb[rows], ub[rows]
             if d == 1:  # closed form, and nothing is left free below
@@ -222,66 +242,13 @@ class HQP(QPStrategy):
             answer = self.qp.solve((k, d, box, lb.shape[0]), P, q, C, lb, ub, self._zeros(d))
             if answer.z is None:
                 return self._failed(problem, k, x, answer.message)
+            if answer.lam is None:
+                record(Z, answer.z, lb_full, ub_full, signs[k])
+            elif rows is None:
+                np.sign(answer.lam, out=signs[k], casting="unsafe")
+            else:
+                signs[k, rows] = np.sign(answer.lam)
             x, Z = update(x, answer.z, Z, identity, Vt, r, lo, hi, k < last)
             identity = box = False
         return StepResult(qdot=x)
 
-
-@jit
-def level_setup(
-    J: np.ndarray,
-    v: np.ndarray,
-    x: np.ndarray,
-    Z: np.ndarray,
-    identity: bool,
-    lo: np.ndarray,
-    hi: np.ndarray,
-    eps: float,
-    rank_tol: float,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int, np.ndarray, np.ndarray]:
-    """The QP of one level in ``z`` (``x = x_{k-1} + Z z``), and what the next level needs.
-
-    Returns ``A = J Z``, ``P = A'A + eps I``, ``q = A'(J x - v)``, the right singular vectors
-    ``Vt`` of ``A`` (full, ``(d, d)``), its rank ``r = #{s_i > rank_tol max(1, s_1)}``, and
-    ``lb = lo - x``, ``ub = hi - x``. ``identity`` says ``Z = I`` (``A = J``). A kernel: its
-    ``py_func`` is the numpy backend and, compiled, the numba one.
-    """
-    A = J.copy() if identity else J @ Z
-    Jx_v = J @ x - v
-    d = A.shape[1]
-    _, s, Vt = np.linalg.svd(A)
-    r = 0
-    if s.shape[0] > 0:
-        threshold = rank_tol * max(1.0, s[0])
-        for i in range(s.shape[0]):
-            if s[i] > threshold:
-                r += 1
-    P = A.T @ A
-    for i in range(d):
-        P[i, i] += eps
-    q = A.T @ Jx_v
-    return A, P, q, Vt, r, lo - x, hi - x
-
-
-@jit
-def level_update(
-    x: np.ndarray,
-    z: np.ndarray,
-    Z: np.ndarray,
-    identity: bool,
-    Vt: np.ndarray,
-    r: int,
-    lo: np.ndarray,
-    hi: np.ndarray,
-    next_basis: bool,
-) -> tuple[np.ndarray, np.ndarray]:
-    """``x_k = clip(x + Z z, lo, hi)`` and, if ``next_basis``, ``Z_k = Z Vt[r:]'`` (else ``Z``).
-
-    Numba-compatible, like :func:`level_setup`.
-    """
-    step = z.copy() if identity else Z @ z
-    x_new = np.minimum(np.maximum(x + step, lo), hi)
-    if not next_basis:
-        return x_new, Z
-    W = np.ascontiguousarray(Vt[r:].T)
-    return x_new, (W if identity else Z @ W)
