@@ -106,7 +106,8 @@ def _stamp_with_package_sources(dispatcher: Any) -> None:
     numba invalidates a cached kernel when its own file changes only, but the cached machine
     code also holds the kernels it calls and the constants it reads (tolerances, status codes),
     which live in other files of this package (and of :data:`QP_KERNEL_SOURCES`). numba has no
-    public hook for this: the stamp is its private ``_cache._cache_file._source_stamp`` (``tests/test_kernels.py`` checks it).
+    public hook for this: the stamp is its private ``_cache._cache_file._source_stamp``
+    (``tests/test_kernels.py`` checks it).
     """
     cache_file = getattr(getattr(dispatcher, "_cache", None), "_cache_file", None)
     if cache_file is not None:  # None: not cached (no writable cache location)

@@ -19,6 +19,8 @@ from ..qp.certify import certify_loop
 from ..qp.one_variable import interval_minimiser
 from ..qp.tolerances import ACTIVE_GUESS_TOL, KKT_TOL
 from .backend import jit
+from .linalg import reflect_complement, svd_rows
+from .status import OK
 
 #: Rows of ``Z`` with a norm below this are dropped from a level's constraints (solvers other
 #: than daqp) and never enter an active set.
@@ -108,87 +110,154 @@ def active_signs(
 
 
 @jit(internal=True)
-def lu_solve(K: np.ndarray, rhs: np.ndarray) -> tuple[bool, np.ndarray]:
-    """``K^{-1} rhs`` by Gaussian elimination with partial pivoting (``K`` is overwritten);
-    False if a pivot is zero or not finite (``K`` singular)."""
-    n = K.shape[0]
-    y = rhs.copy()
-    for j in range(n):
-        piv = j
-        best = abs(K[j, j])
-        for i in range(j + 1, n):
-            if abs(K[i, j]) > best:
-                best, piv = abs(K[i, j]), i
-        if not (best > 0.0) or not np.isfinite(best):
-            return False, y
-        if piv != j:
-            for t in range(n):
-                K[j, t], K[piv, t] = K[piv, t], K[j, t]
-            y[j], y[piv] = y[piv], y[j]
-        for i in range(j + 1, n):
-            f = K[i, j] / K[j, j]
-            if f != 0.0:
-                for t in range(j + 1, n):
-                    K[i, t] -= f * K[j, t]
-                y[i] -= f * y[j]
-    for i in range(n - 1, -1, -1):
-        s = y[i]
-        for t in range(i + 1, n):
-            s -= K[i, t] * y[t]
-        y[i] = s / K[i, i]
-    return bool(np.isfinite(y).all()), y
+def level_factor(
+    J: np.ndarray, v: np.ndarray, x: np.ndarray, Z: np.ndarray, rank_tol: float
+) -> tuple[bool, np.ndarray, np.ndarray, np.ndarray, int]:
+    """The level of :func:`warm_cascade` in factored form: ``(ok, A, c, V, r)`` with
+    ``A = J Z``, ``c = J x - v`` (the QP is ``min 1/2 |A z + c|^2 + eps/2 |z|^2``), ``V`` the
+    ``r`` leading right singular vectors of ``A`` as rows and ``r`` its rank as in
+    :func:`level_setup`, through the Jacobi SVD of :func:`~.linalg.svd_rows` (one sweep for a
+    posture task in a null space, where LAPACK's full ``Vt`` costs ``O(d^3)``); ``ok`` False
+    if the SVD did not converge."""
+    A = J @ Z
+    d = A.shape[1]
+    status, W, _, s, order = svd_rows(A)
+    r = 0
+    k = s.shape[0]
+    if k > 0:
+        threshold = rank_tol * max(1.0, s[order[0]])
+        for p in range(k):
+            if s[order[p]] > threshold:
+                r += 1
+    V = np.empty((r, d))
+    for p in range(r):
+        V[p] = W[order[p]] / s[order[p]]
+    return status == OK, A, J @ x - v, V, r
+
+
+@jit(internal=True)
+def working_rows(
+    C: np.ndarray, lb: np.ndarray, ub: np.ndarray, signs: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(rows, C_W, b_W)``: the rows of the working set ``signs`` and their bounds."""
+    a = 0
+    for i in range(signs.shape[0]):
+        if signs[i] != 0:
+            a += 1
+    rows = np.empty(a, dtype=np.int64)
+    CW = np.empty((a, C.shape[1]))
+    b = np.empty(a)
+    t = 0
+    for i in range(signs.shape[0]):
+        if signs[i] != 0:
+            rows[t] = i
+            CW[t] = C[i]
+            b[t] = ub[i] if signs[i] > 0 else lb[i]
+            t += 1
+    return rows, CW, b
+
+
+@jit(internal=True)
+def kkt_face(
+    A: np.ndarray, c: np.ndarray, eps: float, CW: np.ndarray, b: np.ndarray
+) -> tuple[bool, np.ndarray, np.ndarray]:
+    """``(ok, z, lam_W)`` of ``min 1/2 |A z + c|^2 + eps/2 |z|^2  s.t.  C_W z = b_W``.
+
+    With ``C_W' = Q' R`` (Gram-Schmidt, twice; ``Q``: orthonormal rows), ``N`` an orthonormal
+    basis of the face's directions (:func:`~.linalg.reflect_complement`) and
+    ``z_p = Q' R'^{-1} b_W`` (the face's point orthogonal to them), ``z = z_p + N w`` with ``w``
+    the Tikhonov solution of ``min |A N w + r|^2 + eps |w|^2``, ``r = A z_p + c``, from the
+    Jacobi SVD ``A N = sum_i s_i u_i v_i'``: ``w = -sum_i v_i s_i (u_i' r) / (s_i^2 + eps)``,
+    stable where ``A N`` is rank-deficient (the Hessian's eigenvalues near ``eps``), which the
+    normal equations are not. ``lam_W = R^{-1} Q g`` with ``g = -(A'(A z + c) + eps z)``.
+    False if the rows of ``C_W`` are dependent (a pivot of ``R`` under ``1e-12`` of its row's
+    norm) or the SVD does not converge.
+    """
+    d = A.shape[1]
+    a = b.shape[0]
+    z = np.zeros(d)
+    lam = np.zeros(a)
+    Q = np.empty((a, d))
+    R = np.zeros((a, a))  # C_W = R' Q (R upper triangular)
+    for j in range(a):
+        w = CW[j].copy()
+        norm0 = np.sqrt(w @ w)
+        for _ in range(2):
+            for i in range(j):
+                h = Q[i] @ w
+                R[i, j] += h
+                w -= h * Q[i]
+        nrm = np.sqrt(w @ w)
+        if not (nrm > 1e-12 * norm0):
+            return False, z, lam
+        R[j, j] = nrm
+        Q[j] = w / nrm
+    u = np.empty(a)  # R' u = b (forward substitution)
+    for j in range(a):
+        acc = b[j]
+        for i in range(j):
+            acc -= R[i, j] * u[i]
+        u[j] = acc / R[j, j]
+    zp = Q.T @ u
+    if a < d:
+        N = reflect_complement(np.eye(d), Q, a)
+        AN = A @ N if a > 0 else A
+        r = A @ zp + c
+        status, W, G, s, _ = svd_rows(AN)
+        if status != OK:
+            return False, z, lam
+        w = np.zeros(d - a)
+        for i in range(s.shape[0]):
+            if s[i] > 0.0:
+                w -= W[i] * ((G[i] @ r) / (s[i] * s[i] + eps))
+        z = zp + N @ w if a > 0 else zp + w
+    else:
+        z = zp
+    g = -(A.T @ (A @ z + c) + eps * z)
+    h = Q @ g  # R lam = Q g (back substitution)
+    for j in range(a - 1, -1, -1):
+        acc = h[j]
+        for i in range(j + 1, a):
+            acc -= R[j, i] * lam[i]
+        lam[j] = acc / R[j, j]
+    return True, z, lam
 
 
 @jit(internal=True)
 def kkt_certificate(
-    P: np.ndarray,
-    q: np.ndarray,
+    A: np.ndarray,
+    c: np.ndarray,
+    eps: float,
     C: np.ndarray,
     lb: np.ndarray,
     ub: np.ndarray,
     signs: np.ndarray,
 ) -> tuple[bool, np.ndarray]:
-    """The optimum of ``min 1/2 z'Pz + q'z  s.t.  lb <= C z <= ub`` (``C``: ``(m, d)``, ``P``
-    positive definite) on the working set ``W`` of ``signs`` (``+1``/``-1``: row at its
-    upper/lower bound), and whether it is certified.
+    """The optimum of ``min 1/2 z'Pz + q'z  s.t.  lb <= C z <= ub`` with ``P = A'A + eps I``,
+    ``q = A'c`` (``C``: ``(m, d)``) on the working set ``W`` of ``signs`` (``+1``/``-1``: row at
+    its upper/lower bound), and whether it is certified.
 
-    Solves the KKT system ``[[P, C_W'], [C_W, 0]] [z; lam_W] = [-q; b_W]`` (the full system:
-    ``P`` has eigenvalues near ``eps``, which a range-space method would invert) and certifies
-    ``(z, lam)`` as :func:`~hqp_compare.qp.certify.certify` does with ``P`` and ``q`` given:
-    feasibility and complementarity with the right multiplier signs to ``CERTIFICATE_SLACK``
+    The face optimum comes from :func:`kkt_face`; ``(z, lam)`` is certified as
+    :func:`~hqp_compare.qp.certify.certify` does with ``P`` and ``q`` given: feasibility and
+    complementarity with the right multiplier signs to ``CERTIFICATE_SLACK``
     (:func:`~hqp_compare.qp.certify.certify_loop`), and stationarity
     ``||P z + q + C' lam||_inf <= KKT_TOL (1 + ||q||_inf + ||lam||_inf)``.
     """
-    d = q.shape[0]
-    m = lb.shape[0]
-    a = 0
-    for i in range(m):
-        if signs[i] != 0:
-            a += 1
-    K = np.zeros((d + a, d + a))
-    rhs = np.empty(d + a)
-    K[:d, :d] = P
-    rhs[:d] = -q
-    rows = np.empty(a, dtype=np.int64)
-    t = 0
-    for i in range(m):
-        if signs[i] != 0:
-            rows[t] = i
-            K[d + t, :d] = C[i]
-            K[:d, d + t] = C[i]
-            rhs[d + t] = ub[i] if signs[i] > 0 else lb[i]
-            t += 1
-    ok, sol = lu_solve(K, rhs)
-    z = sol[:d].copy()
+    d = A.shape[1]
+    rows, CW, b = working_rows(C, lb, ub, signs)
+    if rows.shape[0] > d:
+        return False, np.zeros(d)
+    ok, z, lam_w = kkt_face(A, c, eps, CW, b)
     if not ok:
         return False, z
-    lam = np.zeros(m)
-    for t in range(a):
-        lam[rows[t]] = sol[d + t]
+    lam = np.zeros(lb.shape[0])
+    for t in range(rows.shape[0]):
+        lam[rows[t]] = lam_w[t]
     if not certify_loop(z, lam, C, True, lb, ub):
         return False, z
-    g = P @ z + q + C.T @ lam
-    scale = 1.0 + np.abs(q).max() + (np.abs(lam).max() if m > 0 else 0.0)
+    q = A.T @ c
+    g = A.T @ (A @ z) + eps * z + q + C.T @ lam
+    scale = 1.0 + np.abs(q).max() + (np.abs(lam).max() if lam.shape[0] > 0 else 0.0)
     return bool(np.abs(g).max() <= KKT_TOL * scale), z
 
 
@@ -211,9 +280,10 @@ def warm_cascade(
     active set ``signs[k]`` (int8, shape ``(levels, n)``) of its previous step; True with the
     command in ``x_out`` if every such level is certified, else False (``x_out`` undefined).
 
-    Mirrors :meth:`hqp_compare.strategies.hqp.HQP.solve` level by level (the same
-    :func:`level_setup`, rank decisions, skipped levels, closed-form one-variable level and
-    :func:`level_update`); ``J``, ``v``, ``starts`` are the stacked task rows, ``free`` the mask
+    Mirrors :meth:`hqp_compare.strategies.hqp.HQP.solve` level by level (the same rank
+    decisions, skipped levels, closed-form one-variable level and updates; the SVD and the next
+    basis from :func:`level_factor` and :func:`~.linalg.reflect_complement`, the same subspaces
+    to round-off); ``J``, ``v``, ``starts`` are the stacked task rows, ``free`` the mask
     of free joints, ``keep_zero_rows`` the backend's choice for numerically zero rows of ``Z``
     on a one-variable level.
     """
@@ -231,7 +301,6 @@ def warm_cascade(
         if free[i]:
             Z[i, col] = 1.0
             col += 1
-    identity = nfree == n
     box = True
     eye = np.eye(n)
     zero = np.zeros(n)
@@ -246,9 +315,12 @@ def warm_cascade(
             vk = v[starts[k] : starts[k + 1]]
         else:
             Jk, vk = eye, zero
-        A, P, q, Vt, r, lb, ub = level_setup(Jk, vk, x, Z, identity, lo, hi, eps, rank_tol)
+        ok, A, c_k, V, r = level_factor(Jk, vk, x, Z, rank_tol)
+        if not ok:
+            return False
         if r == 0:
             continue
+        lb, ub = lo - x, hi - x
         if d == 1:
             c = np.empty(n)
             lb1 = np.empty(n)
@@ -266,15 +338,24 @@ def warm_cascade(
                 if use:
                     c[t], lb1[t], ub1[t] = ci, lb[i], ub[i]
                     t += 1
-            z1 = interval_minimiser(P[0, 0], q[0], c[:t], not box, lb1[:t], ub1[:t])
+            p00 = eps
+            q0 = 0.0
+            for i in range(A.shape[0]):
+                p00 += A[i, 0] * A[i, 0]
+                q0 += A[i, 0] * c_k[i]
+            z1 = interval_minimiser(p00, q0, c[:t], not box, lb1[:t], ub1[:t])
             if np.isnan(z1):
                 return False
-            x, Z = level_update(x, np.array([z1]), Z, identity, Vt, r, lo, hi, False)
+            x = np.minimum(np.maximum(x + Z[:, 0] * z1, lo), hi)
             break
-        ok, z = kkt_certificate(P, q, Z, lb, ub, signs[k])
+        ok, z = kkt_certificate(A, c_k, eps, Z, lb, ub, signs[k])
         if not ok:
             return False
-        x, Z = level_update(x, z, Z, identity, Vt, r, lo, hi, k < levels - 1)
-        identity = box = False
+        x = np.minimum(np.maximum(x + Z @ z, lo), hi)
+        if r == d:
+            break  # no freedom left: the remaining levels are determined
+        if k < levels - 1:
+            Z = reflect_complement(Z, V, r)
+        box = False
     x_out[:] = x
     return True
