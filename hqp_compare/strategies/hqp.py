@@ -56,7 +56,8 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from ..kernels.cascade import ZERO_ROW_TOL, active_signs, level_setup, level_update, warm_cascade
+from ..kernels.active_set import ZERO_ROW_TOL, active_signs
+from ..kernels.cascade import level_setup, level_update, warm_cascade
 from ..kernels.tolerances import RANK_TOL
 from ..problem import StepProblem, StepResult
 from ..qp.one_variable import interval_minimiser

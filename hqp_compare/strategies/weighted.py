@@ -24,8 +24,9 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
+from ..kernels.active_set import active_signs, warm_weighted
 from ..problem import StepProblem, StepResult
-from .fixed_joints import eliminate_fixed_joints
+from .fixed_joints import eliminate_fixed_joints, free_joints
 from .parameters import check_positive
 from .qp_strategy import QPStrategy
 from .registry import StrategyError, register_strategy
@@ -133,12 +134,56 @@ class Weighted(QPStrategy):
             return 0.0
         return self.regularization * float(np.einsum("ij,ij->j", Jw, Jw).max()) * unit
 
+    #: Active set of the QP at the previous step, a sign per joint
+    #: (:mod:`hqp_compare.kernels.active_set`); None before the first step.
+    _signs: np.ndarray | None = None
+
+    def reset(self) -> None:
+        """Drop the solver objects and the active set of the previous step."""
+        super().reset()
+        self._signs = None
+
+    def _eye(self, d: int) -> np.ndarray:
+        """The identity ``I_d``, cached (read-only)."""
+        cache = self.__dict__.setdefault("_eyes", {})
+        eye = cache.get(d)
+        if eye is None:
+            eye = cache[d] = np.eye(d)
+            eye.flags.writeable = False
+        return eye
+
+    def _row_weights(self, starts: np.ndarray) -> np.ndarray:
+        """``sqrt(w_k)`` repeated over the rows of each task (no task rescaled), cached."""
+        key = starts.tobytes()
+        cache = self.__dict__.setdefault("_row_weight_cache", {})
+        sw = cache.get(key)
+        if sw is None:
+            rows = np.diff(starts)
+            w = np.ones(rows.shape[0])
+            w[rows > 0] = task_weights(self.weights, int(np.count_nonzero(rows)))
+            sw = cache[key] = np.repeat(np.sqrt(w), rows)
+        return sw
+
     def solve(self, problem: StepProblem) -> StepResult:
         lo, hi = problem.lower, problem.upper
+        n = problem.n
+        signs = self._signs
+        if signs is None or signs.shape != (n,):
+            signs = self._signs = np.zeros(n, dtype=np.int8)
+        warm = self.use_kernels() and self.warm_start
+        if warm:
+            # warm start on the previous active set, certified (every joint free, no task
+            # rescaled: the same QP as below)
+            scaled, factors = balanced(problem, tiny=1.0 / HUGE_TASK, flush=0.0)
+            if factors is None and scaled is problem and free_joints(lo, hi).all():
+                x = np.empty(n)
+                sw = self._row_weights(problem.row_starts)
+                if warm_weighted.compiled(problem.stacked_jacobian, problem.stacked_velocity, sw,
+                                          lo, hi, self.regularization, signs, x):  # fmt: skip
+                    return StepResult(qdot=x)
         free, x0, Jw, vw, _ = self._weighted_rows(problem)
         if not free.any():
             return StepResult(qdot=x0)
-        self.use_kernels()
         d = Jw.shape[1]
         P = Jw.T @ Jw
         c = 1.0 / max(float(P.diagonal().max()), 1e-300)
@@ -148,6 +193,14 @@ class Weighted(QPStrategy):
         answer = self.qp.solve(("weighted", d), P, q, None, lo[free], hi[free], x0[free])
         if answer.z is None:
             return StepResult(qdot=x0, failed=True, message=f"weighted: {answer.message}")
+        if warm:  # the active set, for the next step's warm start
+            active = np.zeros(d, dtype=np.int8)
+            if answer.lam is not None:
+                active[:] = np.sign(answer.lam)
+            else:
+                active_signs.compiled(self._eye(d), answer.z, lo[free], hi[free], active)
+            signs[:] = 0
+            signs[free] = active
         x = x0.copy()
         x[free] = np.minimum(np.maximum(answer.z, lo[free]), hi[free])
         return StepResult(qdot=x)

@@ -1,0 +1,293 @@
+"""Equality-constrained QP faces solved in compiled code and certified optimal: the warm starts
+of the QP strategies (``hqp``: :mod:`.cascade`; ``weighted``: :func:`warm_weighted`).
+
+A QP strategy remembers the active set of each of its QPs at the previous step, a sign per
+constraint row (``+1`` at the upper bound, ``-1`` at the lower one, 0 free), and first solves the
+new QP on that working set (:func:`kkt_face`). The answer is kept only with a certificate of
+optimality (:func:`kkt_certificate`: feasibility, complementarity with the right multiplier
+signs, stationarity); every QP here has a positive definite Hessian, so a certified point is *the*
+optimum and the warm start changes nothing but the round-off. Without a certificate the strategy
+calls its solver as before.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..qp.certify import NO_ROWS, certify_loop
+from ..qp.tolerances import ACTIVE_GUESS_TOL, KKT_TOL
+from .backend import jit
+from .linalg import reflect_complement, svd_rows
+from .status import OK
+
+#: Rows of ``Z`` with a norm below this are dropped from a level's constraints (solvers other
+#: than daqp) and never enter an active set.
+ZERO_ROW_TOL = 1e-10
+
+
+@jit
+def active_signs(
+    Z: np.ndarray, z: np.ndarray, lb: np.ndarray, ub: np.ndarray, out: np.ndarray
+) -> None:
+    """The active set of an accepted answer ``z`` of a level, per joint, into ``out`` (int8,
+    shape ``(n,)``): ``+1`` where ``(Z z)_i`` is within ``ACTIVE_GUESS_TOL (1 + |ub_i|)`` of
+    ``ub_i``, ``-1`` likewise at ``lb_i``, 0 elsewhere and on rows of ``Z`` below
+    :data:`ZERO_ROW_TOL`. Only a guess for the next step: :func:`kkt_certificate` decides."""
+    s = Z @ z
+    for i in range(out.shape[0]):
+        out[i] = 0
+        norm2 = 0.0
+        for j in range(Z.shape[1]):
+            norm2 += Z[i, j] * Z[i, j]
+        if norm2 <= ZERO_ROW_TOL * ZERO_ROW_TOL:
+            continue
+        if ub[i] < np.inf and abs(s[i] - ub[i]) <= ACTIVE_GUESS_TOL * (1.0 + abs(ub[i])):
+            out[i] = 1
+        elif lb[i] > -np.inf and abs(s[i] - lb[i]) <= ACTIVE_GUESS_TOL * (1.0 + abs(lb[i])):
+            out[i] = -1
+
+
+@jit(internal=True)
+def working_rows(
+    C: np.ndarray, lb: np.ndarray, ub: np.ndarray, signs: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(rows, C_W, b_W)``: the rows of the working set ``signs`` and their bounds."""
+    a = 0
+    for i in range(signs.shape[0]):
+        if signs[i] != 0:
+            a += 1
+    rows = np.empty(a, dtype=np.int64)
+    CW = np.empty((a, C.shape[1]))
+    b = np.empty(a)
+    t = 0
+    for i in range(signs.shape[0]):
+        if signs[i] != 0:
+            rows[t] = i
+            CW[t] = C[i]
+            b[t] = ub[i] if signs[i] > 0 else lb[i]
+            t += 1
+    return rows, CW, b
+
+
+@jit(internal=True)
+def face_step(B: np.ndarray, r: np.ndarray, eps: float) -> tuple[bool, np.ndarray]:
+    """``(ok, w)``: the minimiser of ``|B w + r|^2 + eps |w|^2`` (``B``: ``(m, f)``).
+
+    With at most ``f`` rows, from the Jacobi SVD ``B = sum_i s_i u_i v_i'``:
+    ``w = -sum_i v_i s_i (u_i' r) / (s_i^2 + eps)``, stable where ``B`` is rank-deficient (the
+    Hessian's eigenvalues near ``eps``); with more rows, from the Cholesky factor of
+    ``B'B + eps I`` (backward stable: a small KKT residual, which is what is certified), in
+    ``O(m f^2)`` instead of Jacobi sweeps over long columns. False if the SVD does not converge
+    or a Cholesky pivot is not positive.
+    """
+    m, f = B.shape
+    w = np.zeros(f)
+    if m <= f:
+        status, W, G, s, _ = svd_rows(B)
+        if status != OK:
+            return False, w
+        for i in range(s.shape[0]):
+            if s[i] > 0.0:
+                w -= W[i] * ((G[i] @ r) / (s[i] * s[i] + eps))
+        return True, w
+    H = B.T @ B
+    y = -(B.T @ r)
+    for j in range(f):  # H = L L' in place (lower triangle), then L L' w = y
+        acc = H[j, j] + eps
+        for t in range(j):
+            acc -= H[j, t] * H[j, t]
+        if not (acc > 0.0) or not np.isfinite(acc):
+            return False, w
+        H[j, j] = np.sqrt(acc)
+        for i in range(j + 1, f):
+            acc = H[i, j]
+            for t in range(j):
+                acc -= H[i, t] * H[j, t]
+            H[i, j] = acc / H[j, j]
+    for i in range(f):
+        acc = y[i]
+        for t in range(i):
+            acc -= H[i, t] * w[t]
+        w[i] = acc / H[i, i]
+    for i in range(f - 1, -1, -1):
+        acc = w[i]
+        for t in range(i + 1, f):
+            acc -= H[t, i] * w[t]
+        w[i] = acc / H[i, i]
+    return True, w
+
+
+@jit(internal=True)
+def kkt_box(
+    A: np.ndarray, c: np.ndarray, eps: float, signs: np.ndarray, lb: np.ndarray, ub: np.ndarray
+) -> tuple[bool, np.ndarray, np.ndarray]:
+    """:func:`kkt_face` for box rows (``C = I``): ``(ok, z, lam)`` with ``z_W`` at its bounds,
+    ``z_F`` (the other coordinates) from :func:`face_step` on ``A[:, F]`` and ``lam`` (one per
+    row) ``= g_W``, ``g = -(A'(A z + c) + eps z)``, 0 on ``F``."""
+    d = A.shape[1]
+    z = np.zeros(d)
+    f = 0
+    for i in range(d):
+        if signs[i] > 0:
+            z[i] = ub[i]
+        elif signs[i] < 0:
+            z[i] = lb[i]
+        else:
+            f += 1
+    lam = np.zeros(d)
+    if not np.isfinite(z).all():
+        return False, z, lam
+    cols = np.empty(f, dtype=np.int64)
+    t = 0
+    for i in range(d):
+        if signs[i] == 0:
+            cols[t] = i
+            t += 1
+    if f > 0:
+        ok, w = face_step(np.ascontiguousarray(A[:, cols]), A @ z + c, eps)
+        if not ok:
+            return False, z, lam
+        for t in range(f):
+            z[cols[t]] = w[t]
+    g = -(A.T @ (A @ z + c) + eps * z)
+    for i in range(d):
+        if signs[i] != 0:
+            lam[i] = g[i]
+    return True, z, lam
+
+
+@jit(internal=True)
+def kkt_face(
+    A: np.ndarray, c: np.ndarray, eps: float, CW: np.ndarray, b: np.ndarray
+) -> tuple[bool, np.ndarray, np.ndarray]:
+    """``(ok, z, lam_W)`` of ``min 1/2 |A z + c|^2 + eps/2 |z|^2  s.t.  C_W z = b_W``.
+
+    With ``C_W' = Q' R`` (Gram-Schmidt, twice; ``Q``: orthonormal rows), ``N`` an orthonormal
+    basis of the face's directions (:func:`~.linalg.reflect_complement`) and
+    ``z_p = Q' R'^{-1} b_W`` (the face's point orthogonal to them), ``z = z_p + N w`` with ``w``
+    the solution of ``min |A N w + r|^2 + eps |w|^2``, ``r = A z_p + c`` (:func:`face_step`).
+    ``lam_W = R^{-1} Q g`` with ``g = -(A'(A z + c) + eps z)``.
+    False if the rows of ``C_W`` are dependent (a pivot of ``R`` under ``1e-12`` of its row's
+    norm) or :func:`face_step` fails.
+    """
+    d = A.shape[1]
+    a = b.shape[0]
+    z = np.zeros(d)
+    lam = np.zeros(a)
+    Q = np.empty((a, d))
+    R = np.zeros((a, a))  # C_W = R' Q (R upper triangular)
+    for j in range(a):
+        w = CW[j].copy()
+        norm0 = np.sqrt(w @ w)
+        for _ in range(2):
+            for i in range(j):
+                h = Q[i] @ w
+                R[i, j] += h
+                w -= h * Q[i]
+        nrm = np.sqrt(w @ w)
+        if not (nrm > 1e-12 * norm0):
+            return False, z, lam
+        R[j, j] = nrm
+        Q[j] = w / nrm
+    u = np.empty(a)  # R' u = b (forward substitution)
+    for j in range(a):
+        acc = b[j]
+        for i in range(j):
+            acc -= R[i, j] * u[i]
+        u[j] = acc / R[j, j]
+    zp = Q.T @ u
+    if a < d:
+        N = reflect_complement(np.eye(d), Q, a)
+        AN = A @ N if a > 0 else A
+        ok, w = face_step(AN, A @ zp + c, eps)
+        if not ok:
+            return False, z, lam
+        z = zp + N @ w if a > 0 else zp + w
+    else:
+        z = zp
+    g = -(A.T @ (A @ z + c) + eps * z)
+    h = Q @ g  # R lam = Q g (back substitution)
+    for j in range(a - 1, -1, -1):
+        acc = h[j]
+        for i in range(j + 1, a):
+            acc -= R[j, i] * lam[i]
+        lam[j] = acc / R[j, j]
+    return True, z, lam
+
+
+@jit(internal=True)
+def kkt_certificate(
+    A: np.ndarray,
+    c: np.ndarray,
+    eps: float,
+    C: np.ndarray,
+    box: bool,
+    lb: np.ndarray,
+    ub: np.ndarray,
+    signs: np.ndarray,
+) -> tuple[bool, np.ndarray]:
+    """The optimum of ``min 1/2 z'Pz + q'z  s.t.  lb <= C z <= ub`` with ``P = A'A + eps I``,
+    ``q = A'c`` (``C``: ``(m, d)``) on the working set ``W`` of ``signs`` (``+1``/``-1``: row at
+    its upper/lower bound), and whether it is certified; ``box``: ``C = I`` (the argument
+    unused, :data:`~hqp_compare.qp.certify.NO_ROWS`).
+
+    The face optimum comes from :func:`kkt_box` or :func:`kkt_face`; ``(z, lam)`` is certified as
+    :func:`~hqp_compare.qp.certify.certify` does with ``P`` and ``q`` given: feasibility and
+    complementarity with the right multiplier signs to ``CERTIFICATE_SLACK``
+    (:func:`~hqp_compare.qp.certify.certify_loop`), and stationarity
+    ``||P z + q + C' lam||_inf <= KKT_TOL (1 + ||q||_inf + ||lam||_inf)``.
+    """
+    d = A.shape[1]
+    if box:
+        ok, z, lam = kkt_box(A, c, eps, signs, lb, ub)
+    else:
+        rows, CW, b = working_rows(C, lb, ub, signs)
+        if rows.shape[0] > d:
+            return False, np.zeros(d)
+        ok, z, lam_w = kkt_face(A, c, eps, CW, b)
+        lam = np.zeros(lb.shape[0])
+        for t in range(rows.shape[0]):
+            lam[rows[t]] = lam_w[t]
+    if not ok or not certify_loop(z, lam, C, not box, lb, ub):
+        return False, z
+    q = A.T @ c
+    g = A.T @ (A @ z) + eps * z + q + (lam if box else C.T @ lam)
+    scale = 1.0 + np.abs(q).max() + (np.abs(lam).max() if lam.shape[0] > 0 else 0.0)
+    return bool(np.abs(g).max() <= KKT_TOL * scale), z
+
+
+@jit
+def warm_weighted(
+    J: np.ndarray,
+    v: np.ndarray,
+    sw: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    rho: float,
+    signs: np.ndarray,
+    x_out: np.ndarray,
+) -> bool:
+    """The QP of ``weighted`` on the working set ``signs`` (int8, one per joint): with
+    ``Jw = diag(sw) J``, ``vw = sw * v`` and ``c = 1 / max(max_i (Jw'Jw)_ii, 1e-300)``,
+    ``min 1/2 z'(c Jw'Jw + rho I) z - c vw'Jw z  s.t.  lo <= z <= hi``, i.e. ``A = sqrt(c) Jw``,
+    ``c_vec = -sqrt(c) vw``, ``eps = rho`` in :func:`kkt_certificate`. True with
+    ``clip(z, lo, hi)`` in ``x_out`` if certified (every joint free)."""
+    M, n = J.shape
+    A = np.empty((M, n))
+    cv = np.empty(M)
+    for i in range(M):
+        A[i] = sw[i] * J[i]
+        cv[i] = -sw[i] * v[i]
+    top = 0.0
+    for j in range(n):
+        acc = 0.0
+        for i in range(M):
+            acc += A[i, j] * A[i, j]
+        top = max(top, acc)
+    root = np.sqrt(1.0 / max(top, 1e-300))
+    A *= root
+    cv *= root
+    ok, z = kkt_certificate(A, cv, rho, NO_ROWS, True, lo, hi, signs)
+    if ok:
+        x_out[:] = np.minimum(np.maximum(z, lo), hi)
+    return ok
