@@ -97,3 +97,51 @@ def task_maxima(
         if big > huge or (big > 0.0 and (big < tiny or big < flush)):
             act = True
     return act
+
+
+@jit
+def stack_bounds(
+    J: np.ndarray,
+    v: np.ndarray,
+    starts: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    zero_row_tol: float,
+    bupper: np.ndarray,
+    blower: np.ndarray,
+) -> bool:
+    """``bupper = [hi; v]``, ``blower = [lo; v]`` (shapes ``(n + M,)``); True if every task has
+    rows and every row of ``J`` (``M x n``) has a norm above ``zero_row_tol``."""
+    n = lo.shape[0]
+    for j in range(n):
+        bupper[j] = hi[j]
+        blower[j] = lo[j]
+    for i in range(v.shape[0]):
+        bupper[n + i] = v[i]
+        blower[n + i] = v[i]
+    for k in range(starts.shape[0] - 1):
+        if starts[k + 1] <= starts[k]:
+            return False
+    for i in range(J.shape[0]):
+        norm2 = 0.0
+        for j in range(J.shape[1]):
+            norm2 += J[i, j] * J[i, j]
+        if not norm2 > zero_row_tol * zero_row_tol:
+            return False
+    return True
+
+
+@jit
+def clip_checked(
+    x: np.ndarray, lo: np.ndarray, hi: np.ndarray, tol: float, out: np.ndarray
+) -> bool:
+    """``out = clip(x, lo, hi)``; True if ``x`` is finite and within
+    ``tol (1 + max |finite bound|)`` of the box."""
+    slack = tol * (1.0 + finite_bound_scale(lo, hi))
+    ok = True
+    for j in range(x.shape[0]):
+        xj = x[j]
+        if not (abs(xj) < math.inf) or xj < lo[j] - slack or xj > hi[j] + slack:
+            ok = False
+        out[j] = min(max(xj, lo[j]), hi[j])
+    return ok

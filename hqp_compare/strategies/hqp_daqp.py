@@ -37,10 +37,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..problem import StepProblem, StepResult, bound_scale
+from ..kernels.box import clip_checked, stack_bounds
+from ..problem import StepProblem, StepResult
 from ..qp.daqp_backend import check_daqp_settings
 from .base import Strategy
-from .fixed_joints import eliminate_fixed_joints
+from .fixed_joints import eliminate_fixed_joints, free_joints
 from .hqp import HQP
 from .parameters import as_strategy_error, check_flag, check_positive, check_settings
 from .registry import register_strategy
@@ -108,39 +109,60 @@ class HQPDaqp(Strategy):
         if self._fallback is not None:
             self._fallback.reset()
 
-    def solve(self, problem: StepProblem) -> StepResult:
-        original = problem
-        problem, _ = balanced(problem)  # huge tasks rescaled as a whole: daqp normalises rows
+    @staticmethod
+    def _stack(
+        problem: StepProblem,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+               tuple[int, ...]]:  # fmt: skip
+        """``(free, A, bupper, blower, lo_f, hi_f, breaks)``: the rows passed to daqp (fixed
+        joints removed, zero rows dropped, tasks without rows skipped), their bounds after the
+        box's, the box of the free joints and the break points."""
         lo, hi = problem.lower, problem.upper
+        n = problem.n
+        J = problem.stacked_jacobian
+        starts = problem.row_starts
+        free = free_joints(lo, hi)
+        if free.all():  # the common case: the stacked rows as they are, if none is zero
+            v = problem.stacked_velocity
+            bupper, blower = np.empty(n + v.shape[0]), np.empty(n + v.shape[0])
+            if stack_bounds.compiled(J, v, starts, lo, hi, ZERO_ROW_TOL, bupper, blower):
+                return free, J, bupper, blower, lo, hi, tuple((starts + n).tolist())
         free, x0, jacobians, velocities = eliminate_fixed_joints(problem)
         d = int(free.sum())
         if d == 0:
-            return StepResult(qdot=x0)
-        rows, rhs, breaks = [], [], [d]
-        for J, v in zip(jacobians, velocities, strict=True):
-            keep = np.einsum("ij,ij->i", J, J) > ZERO_ROW_TOL**2
+            return free, np.zeros((0, 0)), np.zeros(0), np.zeros(0), lo[free], hi[free], (0,)
+        rows, rhs, ends = [], [], [d]
+        for Jk, v in zip(jacobians, velocities, strict=True):
+            keep = np.einsum("ij,ij->i", Jk, Jk) > ZERO_ROW_TOL**2
             if keep.any():
-                rows.append(J[keep])
+                rows.append(Jk[keep])
                 rhs.append(v[keep])
-                breaks.append(breaks[-1] + int(keep.sum()))
+                ends.append(ends[-1] + int(keep.sum()))
         if not rows:
-            return StepResult(qdot=x0)
-        A = np.vstack(rows)
+            return free, np.zeros((0, d)), np.zeros(0), np.zeros(0), lo[free], hi[free], (d,)
         b = np.concatenate(rhs)
         lo_f, hi_f = lo[free], hi[free]
-        bupper = np.concatenate((hi_f, b))
-        blower = np.concatenate((lo_f, b))
-        key = (d, tuple(breaks))
+        return (free, np.vstack(rows), np.concatenate((hi_f, b)), np.concatenate((lo_f, b)),
+                lo_f, hi_f, tuple(ends))  # fmt: skip
+
+    def solve(self, problem: StepProblem) -> StepResult:
+        original = problem
+        problem, _ = balanced(problem)  # huge tasks rescaled as a whole: daqp normalises rows
+        free, A, bupper, blower, lo_f, hi_f, breaks = self._stack(problem)
+        d = lo_f.shape[0]
+        if d == 0 or A.shape[0] == 0:
+            return StepResult(qdot=np.minimum(np.maximum(0.0, problem.lower), problem.upper))
+        key = (d, breaks)
         warm = self.warm_start and key in self._models
         status = ""
         for attempt_warm in (True, False) if warm else (False,):
-            x, flag = self._run(
-                key, A, bupper, blower, np.array(breaks, dtype=np.intc), attempt_warm
-            )
+            x, flag = self._run(key, A, bupper, blower, attempt_warm)
             status = self._check(x, flag, lo_f, hi_f)
             if not status and x is not None:
-                qdot = x0.copy()
-                qdot[free] = np.minimum(np.maximum(x, lo_f), hi_f)
+                if d == free.shape[0]:
+                    return StepResult(qdot=x)
+                qdot = np.minimum(np.maximum(0.0, problem.lower), problem.upper)
+                qdot[free] = x
                 return StepResult(qdot=qdot)
             if attempt_warm:
                 self.cold_retries += 1
@@ -155,31 +177,42 @@ class HQPDaqp(Strategy):
             + (f" ({result.message})" if result.failed else ""),
         )
 
+    def _constants(self, key: tuple) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(H, f, sense, break_points)`` of a problem shape ``key = (d, breaks)``, cached
+        (daqp reads them; ``sense`` is passed as a copy, being its working-set flags):
+        ``H = eps I_d``, ``f = 0``, the box hard and every task row soft."""
+        cache = self.__dict__.setdefault("_constant_cache", {})
+        found = cache.get(key)
+        if found is None:
+            d, breaks = key
+            sense = np.full(breaks[-1], SOFT, dtype=np.intc)
+            sense[:d] = HARD
+            found = cache[key] = (self.regularization * np.eye(d), np.zeros(d), sense,
+                                  np.array(breaks, dtype=np.intc))  # fmt: skip
+        return found
+
     def _run(
-        self,
-        key: tuple,
-        A: np.ndarray,
-        bupper: np.ndarray,
-        blower: np.ndarray,
-        breaks: np.ndarray,
-        warm: bool,
+        self, key: tuple, A: np.ndarray, bupper: np.ndarray, blower: np.ndarray, warm: bool
     ) -> tuple[np.ndarray | None, int]:
-        d = A.shape[1]
+        """One daqp call: ``daqp.solve`` (no model kept), or a kept model warm-started or set up."""
+        H, f, sense, breaks = self._constants(key)
         try:
+            if not self.warm_start:
+                x, _, flag, _ = self._daqp.solve(H, f, A, bupper, blower, sense.copy(),
+                                                 break_points=breaks,
+                                                 **self._solver_options)  # fmt: skip
+                return x, flag
             if warm:
                 model = self._models[key]
                 model.update(A=A, bupper=bupper, blower=blower)
             else:
-                H = self.regularization * np.eye(d)
-                sense = np.full(bupper.shape[0], SOFT, dtype=np.intc)
-                sense[:d] = HARD
                 model = self._daqp.Model()
                 model.settings = self._solver_options
-                flag, _ = model.setup(H, np.zeros(d), A, bupper, blower, sense, break_points=breaks)
+                flag, _ = model.setup(H, f, A, bupper, blower, sense.copy(),
+                                      break_points=breaks)  # fmt: skip
                 if flag < 0:
                     return None, flag
-                if self.warm_start:
-                    self._models[key] = model
+                self._models[key] = model
             x, _, flag, _ = model.solve()
         except Exception:  # numerical trouble inside daqp: a failed attempt
             return None, -100
@@ -187,12 +220,13 @@ class HQPDaqp(Strategy):
 
     @staticmethod
     def _check(x: np.ndarray | None, flag: int, lo: np.ndarray, hi: np.ndarray) -> str:
-        """Why the answer is not usable (empty string when it is)."""
+        """Why the answer is not usable (empty string when it is); a usable ``x`` is clipped to
+        the box in place."""
         if flag not in (1, 2):
             return f"exit flag {flag}" if flag != -100 else "raised an exception"
-        if x is None or x.shape != lo.shape or not np.isfinite(x).all():
+        if x is None or x.shape != lo.shape:
             return "returned no finite solution"
-        tol = BOX_TOL * (1.0 + bound_scale(lo, hi))
-        if (x < lo - tol).any() or (x > hi + tol).any():
-            return "solution leaves the box"
+        if not clip_checked.compiled(x, lo, hi, BOX_TOL, x):
+            return ("returned no finite solution" if not np.isfinite(x).all()
+                    else "solution leaves the box")  # fmt: skip
         return ""
