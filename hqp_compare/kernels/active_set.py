@@ -17,7 +17,7 @@ import numpy as np
 from ..qp.certify import NO_ROWS, certify_loop
 from ..qp.tolerances import ACTIVE_GUESS_TOL, KKT_TOL
 from .backend import jit
-from .linalg import reflect_complement, svd_rows
+from .linalg import dot, gram, matmul, matvec, reflect_complement, svd_rows, tmatvec
 from .status import OK
 
 #: Rows of ``Z`` with a norm below this are dropped from a level's constraints (solvers other
@@ -33,17 +33,18 @@ def active_signs(
     shape ``(n,)``): ``+1`` where ``(Z z)_i`` is within ``ACTIVE_GUESS_TOL (1 + |ub_i|)`` of
     ``ub_i``, ``-1`` likewise at ``lb_i``, 0 elsewhere and on rows of ``Z`` below
     :data:`ZERO_ROW_TOL`. Only a guess for the next step: :func:`kkt_certificate` decides."""
-    s = Z @ z
-    for i in range(out.shape[0]):
+    for i in range(out.shape[0]):  # (loops, not internal kernels: py_func is the numpy path)
         out[i] = 0
         norm2 = 0.0
+        si = 0.0
         for j in range(Z.shape[1]):
             norm2 += Z[i, j] * Z[i, j]
+            si += Z[i, j] * z[j]
         if norm2 <= ZERO_ROW_TOL * ZERO_ROW_TOL:
             continue
-        if ub[i] < np.inf and abs(s[i] - ub[i]) <= ACTIVE_GUESS_TOL * (1.0 + abs(ub[i])):
+        if ub[i] < np.inf and abs(si - ub[i]) <= ACTIVE_GUESS_TOL * (1.0 + abs(ub[i])):
             out[i] = 1
-        elif lb[i] > -np.inf and abs(s[i] - lb[i]) <= ACTIVE_GUESS_TOL * (1.0 + abs(lb[i])):
+        elif lb[i] > -np.inf and abs(si - lb[i]) <= ACTIVE_GUESS_TOL * (1.0 + abs(lb[i])):
             out[i] = -1
 
 
@@ -63,10 +64,29 @@ def working_rows(
     for i in range(signs.shape[0]):
         if signs[i] != 0:
             rows[t] = i
-            CW[t] = C[i]
+            for j in range(C.shape[1]):
+                CW[t, j] = C[i, j]
             b[t] = ub[i] if signs[i] > 0 else lb[i]
             t += 1
     return rows, CW, b
+
+
+@jit(internal=True)
+def residual(A: np.ndarray, z: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """``A z + c``."""
+    r = matvec(A, z)
+    for i in range(r.shape[0]):
+        r[i] += c[i]
+    return r
+
+
+@jit(internal=True)
+def gradient(A: np.ndarray, z: np.ndarray, c: np.ndarray, eps: float) -> np.ndarray:
+    """``-(A'(A z + c) + eps z)``: minus the objective's gradient."""
+    g = tmatvec(A, residual(A, z, c))
+    for i in range(g.shape[0]):
+        g[i] = -(g[i] + eps * z[i])
+    return g
 
 
 @jit(internal=True)
@@ -88,10 +108,14 @@ def face_step(B: np.ndarray, r: np.ndarray, eps: float) -> tuple[bool, np.ndarra
             return False, w
         for i in range(s.shape[0]):
             if s[i] > 0.0:
-                w -= W[i] * ((G[i] @ r) / (s[i] * s[i] + eps))
+                coef = dot(G[i], r) / (s[i] * s[i] + eps)
+                for t in range(f):
+                    w[t] -= coef * W[i, t]
         return True, w
-    H = B.T @ B
-    y = -(B.T @ r)
+    H = gram(B)
+    y = tmatvec(B, r)
+    for j in range(f):
+        y[j] = -y[j]
     for j in range(f):  # H = L L' in place (lower triangle), then L L' w = y
         acc = H[j, j] + eps
         for t in range(j):
@@ -135,8 +159,9 @@ def kkt_box(
         else:
             f += 1
     lam = np.zeros(d)
-    if not np.isfinite(z).all():
-        return False, z, lam
+    for i in range(d):
+        if not abs(z[i]) < np.inf:
+            return False, z, lam
     cols = np.empty(f, dtype=np.int64)
     t = 0
     for i in range(d):
@@ -144,12 +169,16 @@ def kkt_box(
             cols[t] = i
             t += 1
     if f > 0:
-        ok, w = face_step(np.ascontiguousarray(A[:, cols]), A @ z + c, eps)
+        AF = np.empty((A.shape[0], f))
+        for i in range(A.shape[0]):
+            for t in range(f):
+                AF[i, t] = A[i, cols[t]]
+        ok, w = face_step(AF, residual(A, z, c), eps)
         if not ok:
             return False, z, lam
         for t in range(f):
             z[cols[t]] = w[t]
-    g = -(A.T @ (A @ z + c) + eps * z)
+    g = gradient(A, z, c, eps)
     for i in range(d):
         if signs[i] != 0:
             lam[i] = g[i]
@@ -177,36 +206,39 @@ def kkt_face(
     Q = np.empty((a, d))
     R = np.zeros((a, a))  # C_W = R' Q (R upper triangular)
     for j in range(a):
-        w = CW[j].copy()
-        norm0 = np.sqrt(w @ w)
+        w = np.empty(d)
+        for t in range(d):
+            w[t] = CW[j, t]
+        norm0 = np.sqrt(dot(w, w))
         for _ in range(2):
             for i in range(j):
-                h = Q[i] @ w
+                h = dot(Q[i], w)
                 R[i, j] += h
-                w -= h * Q[i]
-        nrm = np.sqrt(w @ w)
+                for t in range(d):
+                    w[t] -= h * Q[i, t]
+        nrm = np.sqrt(dot(w, w))
         if not (nrm > 1e-12 * norm0):
             return False, z, lam
         R[j, j] = nrm
-        Q[j] = w / nrm
+        for t in range(d):
+            Q[j, t] = w[t] / nrm
     u = np.empty(a)  # R' u = b (forward substitution)
     for j in range(a):
         acc = b[j]
         for i in range(j):
             acc -= R[i, j] * u[i]
         u[j] = acc / R[j, j]
-    zp = Q.T @ u
+    z = tmatvec(Q, u)  # z_p
     if a < d:
         N = reflect_complement(np.eye(d), Q, a)
-        AN = A @ N if a > 0 else A
-        ok, w = face_step(AN, A @ zp + c, eps)
+        ok, w = face_step(matmul(A, N), residual(A, z, c), eps)
         if not ok:
             return False, z, lam
-        z = zp + N @ w if a > 0 else zp + w
-    else:
-        z = zp
-    g = -(A.T @ (A @ z + c) + eps * z)
-    h = Q @ g  # R lam = Q g (back substitution)
+        Nw = matvec(N, w)
+        for t in range(d):
+            z[t] += Nw[t]
+    g = gradient(A, z, c, eps)
+    h = matvec(Q, g)  # R lam = Q g (back substitution)
     for j in range(a - 1, -1, -1):
         acc = h[j]
         for i in range(j + 1, a):
@@ -250,10 +282,18 @@ def kkt_certificate(
             lam[rows[t]] = lam_w[t]
     if not ok or not certify_loop(z, lam, C, not box, lb, ub):
         return False, z
-    q = A.T @ c
-    g = A.T @ (A @ z) + eps * z + q + (lam if box else C.T @ lam)
-    scale = 1.0 + np.abs(q).max() + (np.abs(lam).max() if lam.shape[0] > 0 else 0.0)
-    return bool(np.abs(g).max() <= KKT_TOL * scale), z
+    g = gradient(A, z, c, eps)  # -(P z + q); + C' lam must vanish
+    Clam = lam if box else tmatvec(C, lam)
+    q = tmatvec(A, c)
+    scale = 1.0
+    worst = 0.0
+    for i in range(d):
+        scale = max(scale, 1.0 + abs(q[i]))
+        worst = max(worst, abs(Clam[i] - g[i]))
+    top = 0.0
+    for i in range(lam.shape[0]):
+        top = max(top, abs(lam[i]))
+    return worst <= KKT_TOL * (scale + top), z
 
 
 @jit
@@ -276,7 +316,8 @@ def warm_weighted(
     A = np.empty((M, n))
     cv = np.empty(M)
     for i in range(M):
-        A[i] = sw[i] * J[i]
+        for j in range(n):
+            A[i, j] = sw[i] * J[i, j]
         cv[i] = -sw[i] * v[i]
     top = 0.0
     for j in range(n):
@@ -285,9 +326,12 @@ def warm_weighted(
             acc += A[i, j] * A[i, j]
         top = max(top, acc)
     root = np.sqrt(1.0 / max(top, 1e-300))
-    A *= root
-    cv *= root
+    for i in range(M):
+        cv[i] *= root
+        for j in range(n):
+            A[i, j] *= root
     ok, z = kkt_certificate(A, cv, rho, NO_ROWS, True, lo, hi, signs)
     if ok:
-        x_out[:] = np.minimum(np.maximum(z, lo), hi)
+        for i in range(n):
+            x_out[i] = min(max(z[i], lo[i]), hi[i])
     return ok

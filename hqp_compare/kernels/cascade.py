@@ -18,7 +18,7 @@ import numpy as np
 from ..qp.one_variable import interval_minimiser
 from .active_set import ZERO_ROW_TOL, kkt_certificate
 from .backend import jit
-from .linalg import reflect_complement, svd_rows
+from .linalg import matmul, matvec, reflect_complement, svd_rows
 from .status import OK
 
 
@@ -92,7 +92,7 @@ def level_factor(
     :func:`level_setup`, through the Jacobi SVD of :func:`~.linalg.svd_rows` (one sweep for a
     posture task in a null space, where LAPACK's full ``Vt`` costs ``O(d^3)``); ``ok`` False
     if the SVD did not converge."""
-    A = J @ Z
+    A = matmul(J, Z)
     d = A.shape[1]
     status, W, _, s, order = svd_rows(A)
     r = 0
@@ -104,8 +104,12 @@ def level_factor(
                 r += 1
     V = np.empty((r, d))
     for p in range(r):
-        V[p] = W[order[p]] / s[order[p]]
-    return status == OK, A, J @ x - v, V, r
+        for t in range(d):
+            V[p, t] = W[order[p], t] / s[order[p]]
+    c = matvec(J, x)
+    for i in range(c.shape[0]):
+        c[i] -= v[i]
+    return status == OK, A, c, V, r
 
 
 @jit
@@ -137,7 +141,9 @@ def warm_cascade(
     n = lo.shape[0]
     p = starts.shape[0] - 1
     levels = p + 1 if min_norm else p
-    x = np.minimum(np.maximum(0.0, lo), hi)
+    x = np.empty(n)
+    for i in range(n):
+        x[i] = min(max(0.0, lo[i]), hi[i])
     nfree = 0
     for i in range(n):
         if free[i]:
@@ -158,7 +164,7 @@ def warm_cascade(
         if k < p:
             if starts[k + 1] == starts[k]:
                 continue
-            Jk = np.ascontiguousarray(J[starts[k] : starts[k + 1]])
+            Jk = J[starts[k] : starts[k + 1]]
             vk = v[starts[k] : starts[k + 1]]
         else:
             Jk, vk = eye, zero
@@ -167,7 +173,11 @@ def warm_cascade(
             return False
         if r == 0:
             continue
-        lb, ub = lo - x, hi - x
+        lb = np.empty(n)
+        ub = np.empty(n)
+        for i in range(n):
+            lb[i] = lo[i] - x[i]
+            ub[i] = hi[i] - x[i]
         if d == 1:
             c = np.empty(n)
             lb1 = np.empty(n)
@@ -193,16 +203,20 @@ def warm_cascade(
             z1 = interval_minimiser(p00, q0, c[:t], not box, lb1[:t], ub1[:t])
             if np.isnan(z1):
                 return False
-            x = np.minimum(np.maximum(x + Z[:, 0] * z1, lo), hi)
+            for i in range(n):
+                x[i] = min(max(x[i] + Z[i, 0] * z1, lo[i]), hi[i])
             break
         ok, z = kkt_certificate(A, c_k, eps, Z, box and nfree == n, lb, ub, signs[k])
         if not ok:
             return False
-        x = np.minimum(np.maximum(x + Z @ z, lo), hi)
+        step = matvec(Z, z)
+        for i in range(n):
+            x[i] = min(max(x[i] + step[i], lo[i]), hi[i])
         if r == d:
             break  # no freedom left: the remaining levels are determined
         if k < levels - 1:
             Z = reflect_complement(Z, V, r)
         box = False
-    x_out[:] = x
+    for i in range(n):
+        x_out[i] = x[i]
     return True

@@ -494,3 +494,42 @@ def matvec2(A: np.ndarray, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np
         ax[i] = c0 + c1
         ay[i] = d0 + d1
     return ax, ay
+
+
+@jit(internal=True)
+def dot(x: np.ndarray, y: np.ndarray) -> float:
+    """``x . y`` (plain loop)."""
+    acc = 0.0
+    for i in range(x.shape[0]):
+        acc += x[i] * y[i]
+    return acc
+
+
+@jit(internal=True)
+def tmatvec(A: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``A.T @ x`` (plain loops over the rows of ``A``)."""
+    m, k = A.shape
+    y = np.zeros(k)
+    for i in range(m):
+        xi = x[i]
+        if xi != 0.0:
+            for t in range(k):
+                y[t] += A[i, t] * xi
+    return y
+
+
+@jit(internal=True)
+def gram(B: np.ndarray) -> np.ndarray:
+    """``B.T @ B`` (plain loops; the lower triangle mirrored)."""
+    m, f = B.shape
+    H = np.zeros((f, f))
+    for i in range(m):
+        for s in range(f):
+            b = B[i, s]
+            if b != 0.0:
+                for t in range(s + 1):
+                    H[s, t] += b * B[i, t]
+    for s in range(f):
+        for t in range(s):
+            H[t, s] = H[s, t]
+    return H
