@@ -17,6 +17,7 @@ import hashlib
 import importlib
 import importlib.util
 import os
+import sys
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
@@ -114,6 +115,34 @@ def _stamp_with_package_sources(dispatcher: Any) -> None:
         cache_file._source_stamp = (cache_file._source_stamp, _package_fingerprint())
 
 
+#: The one-line notice printed on stderr when a process first compiles a kernel.
+COMPILE_NOTICE = "hqp-compare: compiling kernels (first run only) ..."
+
+
+@functools.cache
+def _announce_compilation() -> None:
+    """Print :data:`COMPILE_NOTICE` on stderr when numba first compiles in this process.
+
+    numba triggers its ``numba:compile`` event only on a cache miss (loading a cached kernel
+    compiles nothing), so a warm run prints nothing. Called once, on numba's first import by
+    :attr:`Kernel.compiled`.
+    """
+    from numba.core import event
+
+    class Notice(event.Listener):
+        shown = False
+
+        def on_start(self, ev: Any) -> None:
+            if not self.shown:
+                self.shown = True
+                print(COMPILE_NOTICE, file=sys.stderr, flush=True)
+
+        def on_end(self, ev: Any) -> None:
+            pass
+
+    event.register("numba:compile", Notice())
+
+
 class Kernel:
     """A function in the numba-compatible subset of numpy, compiled by numba on first use.
 
@@ -138,6 +167,7 @@ class Kernel:
         if not NUMBA_AVAILABLE:
             return self.py_func
         numba = importlib.import_module("numba")
+        _announce_compilation()
         options: dict[str, bool | str] = {"nogil": True, "error_model": "numpy"}
         if self.internal:
             options.update(no_cpython_wrapper=True, no_cfunc_wrapper=True)
