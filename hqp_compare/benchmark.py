@@ -5,6 +5,9 @@ For each (case, strategy) it simulates ``steps`` closed-loop steps, discards the
 
 - the strategy's own step (``strategy.solve`` alone),
 - the whole simulated step (task evaluation, problem, strategy, bookkeeping, integration), and
+- for the QP strategies on daqp, the *floor*: the bare ``daqp.solve`` calls on the QPs of the
+  step, summed over its levels (:func:`floor_timer`), and ``vs_floor``, the median strategy
+  step over the median floor (the cost of everything around the solver),
 - on the URDF robot cases (panda, talos: :mod:`.bench_robots`), the robot side of the step
   (kinematics, every task's error and Jacobian, the position box), replayed on the run's
   configurations by :func:`~.bench_robots.robot_side_times`; the planar arms' robot side is
@@ -15,12 +18,20 @@ all in microseconds, so the cost of a strategy is seen as a 1 kHz loop would see
 
 from __future__ import annotations
 
+import time
+from collections.abc import Callable, Hashable
+from typing import Any
+
 import numpy as np
 import pandas as pd
 
 from .bench_robots import ROBOT_CASES, ROBOT_SIDE_TARGETS, robot_side_times
+from .problem import StepProblem, StepResult
 from .robots import PlanarArm
 from .simulation import Case, simulate
+from .strategies.base import Strategy
+from .strategies.hqp_daqp import HQPDaqp
+from .strategies.qp_strategy import QPStrategy
 from .strategies.registry import get_strategy
 from .tasks import make_task
 
@@ -52,9 +63,84 @@ def scaling_case(n: int, seed: int = 0) -> Case:
                 dt=1e-3, horizon=1.0)  # fmt: skip
 
 
+#: One bare ``daqp.solve`` call: ``(H, f, A, bupper, blower, sense, keyword settings)``.
+DaqpCall = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                 dict[str, Any]]  # fmt: skip
+
+
+def _recording(name: str, calls: list[DaqpCall]) -> Strategy | None:
+    """A new instance of strategy ``name`` that appends the daqp calls of its solver path to
+    ``calls`` (see :func:`floor_timer`), or None if it does not solve QPs with daqp."""
+    strategy = get_strategy(name)
+    if isinstance(strategy, HQPDaqp):
+        if strategy.warm_start:
+            return None
+        hier: HQPDaqp = strategy
+        run_hier = hier._run
+
+        def record_hier(key: tuple, A: np.ndarray, bupper: np.ndarray, blower: np.ndarray,
+                        warm: bool) -> tuple[np.ndarray | None, int]:  # fmt: skip
+            H, f, sense, breaks = hier._constants(key)
+            calls.append((H, f, A.copy(), bupper.copy(), blower.copy(), sense,
+                          {"break_points": breaks}))  # fmt: skip
+            return run_hier(key, A, bupper, blower, warm)
+
+        hier._run = record_hier  # type: ignore[method-assign]
+        return hier
+    if not (isinstance(strategy, QPStrategy) and strategy.solver == "daqp"):
+        return None
+    params: dict[str, Any] = {**strategy.params(), "warm_start": False}
+    cold: QPStrategy = type(strategy)(**params)
+    qp = cold.qp
+    run_qp = qp._run
+
+    def record_qp(slot: Hashable, P: np.ndarray, q: np.ndarray, C: np.ndarray | None,
+                  lb: np.ndarray, ub: np.ndarray, warm: bool) -> tuple:  # fmt: skip
+        A = np.zeros((0, q.shape[0])) if C is None else np.ascontiguousarray(C)
+        calls.append((P.copy(), q.copy(), A.copy(), ub.copy(), lb.copy(),
+                      np.zeros(lb.shape[0], dtype=np.intc), qp.options))  # fmt: skip
+        return run_qp(slot, P, q, C, lb, ub, warm)
+
+    qp._run = record_qp  # type: ignore[method-assign]
+    return cold
+
+
+def floor_timer(name: str) -> Callable[[StepProblem], float] | None:
+    """For a QP strategy on daqp (``hqp``, ``weighted``, ``hqp-daqp``): a function giving, for
+    a step problem, the summed wall time [s] of *bare* ``daqp.solve`` calls on the QPs that
+    the step solves (every level of the cascade; the one weighted QP; the one hierarchical
+    call), i.e. what the step would cost with nothing around the solver. None for the others.
+
+    The QPs are those of the strategy's solver path (``warm_start=False``: every QP goes to the
+    solver, none is answered from the previous step's active set), recorded at the solver call
+    and solved again, bare, with the same arrays.
+    """
+    calls: list[DaqpCall] = []
+    strategy = _recording(name, calls)
+    if strategy is None:
+        return None
+    import daqp
+
+    clock = time.perf_counter
+
+    def floor(problem: StepProblem) -> float:
+        calls.clear()
+        strategy.solve(problem)
+        total = 0.0
+        for H, f, A, bupper, blower, sense, options in calls:
+            start = clock()
+            daqp.solve(H, f, A, bupper, blower, sense.copy(), **options)
+            total += clock() - start
+        return total
+
+    return floor
+
+
 def bench_strategy(case: Case, name: str, steps: int, warmup: int) -> dict[str, object]:
     """Time one strategy on one case; returns one row of the benchmark table (``robot``: the
-    robot's name, ``planar`` for a planar arm)."""
+    robot's name, ``planar`` for a planar arm). For the QP strategies on daqp, the same run is
+    replayed untimed to time the bare solver calls of each step (:func:`floor_timer`):
+    ``floor_median_us`` and ``vs_floor``, the strategy's median step over it."""
     horizon_case = Case(**{**vars(case), "horizon": (steps + warmup) * case.dt})
     trace = simulate(horizon_case, get_strategy(name), name)
     planar = isinstance(case.robot, PlanarArm)
@@ -73,6 +159,23 @@ def bench_strategy(case: Case, name: str, steps: int, warmup: int) -> dict[str, 
                 np.nan if values is None else float(np.percentile(values[warmup:] * 1e6, q))
             )
     row["failed_steps"] = int(trace.failed[warmup:].sum())
+    row["floor_median_us"] = row["vs_floor"] = np.nan
+    median_step = float(np.percentile(trace.step_time[warmup:] * 1e6, 50))
+    timer = floor_timer(name)
+    if timer is not None:
+        strategy = get_strategy(name)
+        solve = strategy.solve
+        floors: list[float] = []
+
+        def timed_floor(problem: StepProblem) -> StepResult:
+            floors.append(timer(problem))
+            return solve(problem)
+
+        strategy.solve = timed_floor  # type: ignore[method-assign]
+        simulate(horizon_case, strategy, name)
+        floor = float(np.median(np.array(floors[warmup:]) * 1e6))
+        row["floor_median_us"] = floor
+        row["vs_floor"] = median_step / floor if floor > 0 else np.nan
     return row
 
 
@@ -139,8 +242,12 @@ def growth_table(table: pd.DataFrame) -> pd.DataFrame:
 
 #: Median step-time targets [us] on a 2-core machine: strategy -> {n: target}.
 TARGETS: dict[str, dict[int, float]] = {
-    **{name: {6: 30.0, 48: 200.0} for name in ("unconstrained", "clip", "uniform", "alpha", "sns")},
-    "hqp": {6: 150.0, 48: 1000.0},
+    **{name: {6: 30.0, 48: 200.0} for name in ("unconstrained", "clip", "uniform", "alpha")},
+    "sns": {6: 8.0, 48: 200.0},
+    "sns-optimal": {6: 8.0},
+    "hqp": {6: 25.0, 48: 200.0},
+    "weighted": {6: 10.0},
+    "hqp-daqp": {6: 20.0},
 }
 
 
