@@ -1,0 +1,82 @@
+"""The warm starts of ``hqp`` and ``weighted`` (:mod:`hqp_compare.kernels.active_set`,
+:mod:`hqp_compare.kernels.cascade`): a QP solved on the previous step's active set is accepted
+only with a certificate, and then equals the solver path's answer; and the bench's floor."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import PAPER
+
+from hqp_compare import get_strategy
+from hqp_compare.benchmark import bench_strategy, floor_timer
+from hqp_compare.kernels.backend import NUMBA_AVAILABLE
+from hqp_compare.kernels.cascade import warm_cascade
+from hqp_compare.problem_generators import KINDS, random_problems
+from hqp_compare.scenario import load_scenario
+from hqp_compare.simulation import Case, simulate
+from hqp_compare.strategies.fixed_joints import free_joints
+
+pytestmark = pytest.mark.skipif(not NUMBA_AVAILABLE, reason="numba is not installed")
+
+
+def paper_case(horizon: float) -> Case:
+    return Case(**{**vars(load_scenario(PAPER).cases[0]), "horizon": horizon})
+
+
+@pytest.mark.parametrize("name", ["hqp", "weighted"])
+def test_warm_and_solver_paths_agree_along_a_run(name):
+    """The same run with and without warm starts: the commands agree to round-off."""
+    case = paper_case(0.3)
+    warm = simulate(case, get_strategy(name, backend="numba"), name)
+    cold = simulate(case, get_strategy(name, backend="numba", warm_start=False), name)
+    scale = 1.0 + np.abs(cold.qdot).max()
+    assert np.max(np.abs(warm.qdot - cold.qdot)) <= 1e-8 * scale
+    assert not warm.failed.any()
+
+
+def test_most_paper_steps_skip_the_solver():
+    """In steady state the previous active set is the right one: the solver is rarely called."""
+    strategy = get_strategy("hqp", backend="numba")
+    simulate(paper_case(0.3), strategy, "hqp")
+    assert strategy.qp.solver_calls < 0.2 * 300 * 3
+
+
+def test_a_wrong_active_set_is_never_accepted():
+    """Random working sets: a certified warm answer is the solver path's optimum, else False."""
+    rng = np.random.default_rng(5)
+    reference = get_strategy("hqp", backend="numba", warm_start=False)
+    accepted = 0
+    for _, problem in random_problems(10 * len(KINDS), seed=77):
+        expected = reference.solve(problem)
+        if expected.failed:
+            continue
+        n = problem.n
+        signs = rng.integers(-1, 2, size=(problem.num_tasks + 1, n)).astype(np.int8)
+        signs[rng.random(signs.shape) < 0.7] = 0
+        for guess in (signs, np.zeros_like(signs)):
+            x = np.empty(n)
+            lo, hi = problem.lower, problem.upper
+            if problem.stacked_jacobian.max(initial=0.0) > 1e6:
+                continue  # huge tasks: the strategy rescales them before the kernel
+            ok = warm_cascade(problem.stacked_jacobian, problem.stacked_velocity,
+                              problem.row_starts, lo, hi, free_joints(lo, hi), 1e-9, 1e-10, True,
+                              True, guess, x)  # fmt: skip
+            if ok:
+                accepted += 1
+                scale = 1.0 + np.abs(expected.qdot).max()
+                assert np.max(np.abs(x - expected.qdot)) <= 1e-7 * scale
+    assert accepted > 0
+
+
+def test_bench_floor_columns():
+    """QP strategies on daqp get the bare solver time of their steps; the others NaN."""
+    case = load_scenario(PAPER).cases[0]
+    for name in ("hqp", "weighted", "hqp-daqp"):
+        row = bench_strategy(case, name, 20, 5)
+        floor = row["floor_median_us"]
+        assert isinstance(floor, float) and 0.0 < floor < np.inf
+        assert row["vs_floor"] == pytest.approx(row["strategy_median_us"] / floor)
+    row = bench_strategy(case, "alpha", 20, 5)
+    assert np.isnan(row["floor_median_us"]) and np.isnan(row["vs_floor"])
+    assert floor_timer("sns") is None
