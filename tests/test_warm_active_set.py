@@ -15,7 +15,7 @@ from hqp_compare.kernels.cascade import warm_cascade
 from hqp_compare.problem_generators import KINDS, random_problems
 from hqp_compare.scenario import load_scenario
 from hqp_compare.simulation import Case, simulate
-from hqp_compare.strategies.fixed_joints import free_joints
+from hqp_compare.strategies.fixed_joints import FIXED_JOINT_TOL
 
 pytestmark = pytest.mark.skipif(not NUMBA_AVAILABLE, reason="numba is not installed")
 
@@ -60,7 +60,7 @@ def test_a_wrong_active_set_is_never_accepted():
             if problem.stacked_jacobian.max(initial=0.0) > 1e6:
                 continue  # huge tasks: the strategy rescales them before the kernel
             ok = warm_cascade(problem.stacked_jacobian, problem.stacked_velocity,
-                              problem.row_starts, lo, hi, free_joints(lo, hi), 1e-9, 1e-10, True,
+                              problem.row_starts, lo, hi, FIXED_JOINT_TOL, 1e-9, 1e-10, True,
                               True, guess, x)  # fmt: skip
             if ok:
                 accepted += 1

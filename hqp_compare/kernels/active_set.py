@@ -49,6 +49,19 @@ def active_signs(
 
 
 @jit(internal=True)
+def free_mask(lo: np.ndarray, hi: np.ndarray, fixed_tol: float) -> np.ndarray:
+    """:func:`hqp_compare.strategies.fixed_joints.free_joints` (``fixed_tol``: its
+    ``FIXED_JOINT_TOL``): ``hi - lo > fixed_tol (1 + max(|lo|, |hi|))`` or infinite."""
+    n = lo.shape[0]
+    free = np.empty(n, dtype=np.bool_)
+    for i in range(n):
+        width = hi[i] - lo[i]
+        scale = 1.0 + max(abs(lo[i]), abs(hi[i]))
+        free[i] = width > fixed_tol * scale or width == np.inf
+    return free
+
+
+@jit(internal=True)
 def working_rows(
     C: np.ndarray, lb: np.ndarray, ub: np.ndarray, signs: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -303,6 +316,7 @@ def warm_weighted(
     sw: np.ndarray,
     lo: np.ndarray,
     hi: np.ndarray,
+    fixed_tol: float,
     rho: float,
     signs: np.ndarray,
     x_out: np.ndarray,
@@ -311,8 +325,13 @@ def warm_weighted(
     ``Jw = diag(sw) J``, ``vw = sw * v`` and ``c = 1 / max(max_i (Jw'Jw)_ii, 1e-300)``,
     ``min 1/2 z'(c Jw'Jw + rho I) z - c vw'Jw z  s.t.  lo <= z <= hi``, i.e. ``A = sqrt(c) Jw``,
     ``c_vec = -sqrt(c) vw``, ``eps = rho`` in :func:`kkt_certificate`. True with
-    ``clip(z, lo, hi)`` in ``x_out`` if certified (every joint free)."""
+    ``clip(z, lo, hi)`` in ``x_out`` if certified; False at once if a joint is fixed
+    (:func:`free_mask`)."""
     M, n = J.shape
+    free = free_mask(lo, hi, fixed_tol)
+    for i in range(n):
+        if not free[i]:
+            return False
     A = np.empty((M, n))
     cv = np.empty(M)
     for i in range(M):

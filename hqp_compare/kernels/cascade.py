@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..qp.one_variable import interval_minimiser
-from .active_set import ZERO_ROW_TOL, kkt_certificate
+from .active_set import ZERO_ROW_TOL, free_mask, kkt_certificate
 from .backend import jit
 from .linalg import matmul, matvec, reflect_complement, svd_rows
 from .status import OK
@@ -119,7 +119,7 @@ def warm_cascade(
     starts: np.ndarray,
     lo: np.ndarray,
     hi: np.ndarray,
-    free: np.ndarray,
+    fixed_tol: float,
     eps: float,
     rank_tol: float,
     min_norm: bool,
@@ -134,13 +134,14 @@ def warm_cascade(
     Mirrors :meth:`hqp_compare.strategies.hqp.HQP.solve` level by level (the same rank
     decisions, skipped levels, closed-form one-variable level and updates; the SVD and the next
     basis from :func:`level_factor` and :func:`~.linalg.reflect_complement`, the same subspaces
-    to round-off); ``J``, ``v``, ``starts`` are the stacked task rows, ``free`` the mask
-    of free joints, ``keep_zero_rows`` the backend's choice for numerically zero rows of ``Z``
-    on a one-variable level.
+    to round-off); ``J``, ``v``, ``starts`` are the stacked task rows, ``fixed_tol`` the
+    tolerance of fixed joints (:func:`~.active_set.free_mask`), ``keep_zero_rows`` the
+    backend's choice for numerically zero rows of ``Z`` on a one-variable level.
     """
     n = lo.shape[0]
     p = starts.shape[0] - 1
     levels = p + 1 if min_norm else p
+    free = free_mask(lo, hi, fixed_tol)
     x = np.empty(n)
     for i in range(n):
         x[i] = min(max(0.0, lo[i]), hi[i])

@@ -61,7 +61,7 @@ from ..kernels.cascade import level_setup, level_update, warm_cascade
 from ..kernels.tolerances import RANK_TOL
 from ..problem import StepProblem, StepResult
 from ..qp.one_variable import interval_minimiser
-from .fixed_joints import free_joints
+from .fixed_joints import FIXED_JOINT_TOL, free_joints
 from .parameters import check_flag, check_positive
 from .qp_strategy import QPStrategy
 from .registry import register_strategy
@@ -176,7 +176,6 @@ class HQP(QPStrategy):
         n = problem.n
         eps, rank_tol = self.regularization, self.rank_tol
         keep_zero_rows = self.qp.tolerates_zero_rows
-        free = free_joints(lo, hi)
         shape = (problem.num_tasks + int(self.min_norm), n)
         signs = self._signs
         if signs is None or signs.shape != shape:
@@ -185,7 +184,8 @@ class HQP(QPStrategy):
             if self.warm_start:
                 x = np.empty(n)
                 if warm_cascade.compiled(problem.stacked_jacobian, problem.stacked_velocity,
-                                         problem.row_starts, lo, hi, free, eps, rank_tol,
+                                         problem.row_starts, lo, hi, FIXED_JOINT_TOL, eps,
+                                         rank_tol,
                                          self.min_norm, keep_zero_rows, signs, x):  # fmt: skip
                     return StepResult(qdot=x)
             setup, update = level_setup.compiled, level_update.compiled
@@ -196,6 +196,7 @@ class HQP(QPStrategy):
             one_variable = interval_minimiser.py_func
             record = active_signs.py_func
         signs[:] = 0
+        free = free_joints(lo, hi)
         x = np.minimum(np.maximum(0.0, lo), hi)
         # joints unbounded on both sides put no row in the constraints of levels below the first
         bounded = (lo > -np.inf) | (hi < np.inf)

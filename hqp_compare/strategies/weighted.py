@@ -26,7 +26,7 @@ import numpy as np
 
 from ..kernels.active_set import active_signs, warm_weighted
 from ..problem import StepProblem, StepResult
-from .fixed_joints import eliminate_fixed_joints, free_joints
+from .fixed_joints import FIXED_JOINT_TOL, eliminate_fixed_joints
 from .parameters import check_positive
 from .qp_strategy import QPStrategy
 from .registry import StrategyError, register_strategy
@@ -175,11 +175,12 @@ class Weighted(QPStrategy):
             # warm start on the previous active set, certified (every joint free, no task
             # rescaled: the same QP as below)
             scaled, factors = balanced(problem, tiny=1.0 / HUGE_TASK, flush=0.0)
-            if factors is None and scaled is problem and free_joints(lo, hi).all():
+            if factors is None and scaled is problem:
                 x = np.empty(n)
                 sw = self._row_weights(problem.row_starts)
                 if warm_weighted.compiled(problem.stacked_jacobian, problem.stacked_velocity, sw,
-                                          lo, hi, self.regularization, signs, x):  # fmt: skip
+                                          lo, hi, FIXED_JOINT_TOL, self.regularization, signs,
+                                          x):  # fmt: skip
                     return StepResult(qdot=x)
         free, x0, Jw, vw, _ = self._weighted_rows(problem)
         if not free.any():
