@@ -17,6 +17,7 @@ import numpy as np
 from ..qp.certify import NO_ROWS, certify_loop
 from ..qp.tolerances import ACTIVE_GUESS_TOL, KKT_TOL
 from .backend import jit
+from .box import free_mask
 from .linalg import dot, gram, matmul, matvec, reflect_complement, svd_rows, tmatvec
 from .status import OK
 
@@ -46,19 +47,6 @@ def active_signs(
             out[i] = 1
         elif lb[i] > -np.inf and abs(si - lb[i]) <= ACTIVE_GUESS_TOL * (1.0 + abs(lb[i])):
             out[i] = -1
-
-
-@jit(internal=True)
-def free_mask(lo: np.ndarray, hi: np.ndarray, fixed_tol: float) -> np.ndarray:
-    """:func:`hqp_compare.strategies.fixed_joints.free_joints` (``fixed_tol``: its
-    ``FIXED_JOINT_TOL``): ``hi - lo > fixed_tol (1 + max(|lo|, |hi|))`` or infinite."""
-    n = lo.shape[0]
-    free = np.empty(n, dtype=np.bool_)
-    for i in range(n):
-        width = hi[i] - lo[i]
-        scale = 1.0 + max(abs(lo[i]), abs(hi[i]))
-        free[i] = width > fixed_tol * scale or width == np.inf
-    return free
 
 
 @jit(internal=True)

@@ -1,5 +1,5 @@
 """Joint-velocity box helpers of the kernels: the largest feasible scaling, the round-off slack
-of a box and the final clip."""
+of a box, the final clip, the free joints and the bounds of ``hqp-daqp``'s rows."""
 
 from __future__ import annotations
 
@@ -99,6 +99,19 @@ def task_maxima(
     return act
 
 
+@jit(internal=True)
+def free_mask(lo: np.ndarray, hi: np.ndarray, fixed_tol: float) -> np.ndarray:
+    """:func:`hqp_compare.strategies.fixed_joints.free_joints` (``fixed_tol``: its
+    ``FIXED_JOINT_TOL``): ``hi - lo > fixed_tol (1 + max(|lo|, |hi|))`` or infinite."""
+    n = lo.shape[0]
+    free = np.empty(n, dtype=np.bool_)
+    for i in range(n):
+        width = hi[i] - lo[i]
+        scale = 1.0 + max(abs(lo[i]), abs(hi[i]))
+        free[i] = width > fixed_tol * scale or width == np.inf
+    return free
+
+
 @jit
 def stack_bounds(
     J: np.ndarray,
@@ -106,13 +119,19 @@ def stack_bounds(
     starts: np.ndarray,
     lo: np.ndarray,
     hi: np.ndarray,
+    fixed_tol: float,
     zero_row_tol: float,
     bupper: np.ndarray,
     blower: np.ndarray,
 ) -> bool:
-    """``bupper = [hi; v]``, ``blower = [lo; v]`` (shapes ``(n + M,)``); True if every task has
-    rows and every row of ``J`` (``M x n``) has a norm above ``zero_row_tol``."""
+    """``bupper = [hi; v]``, ``blower = [lo; v]`` (shapes ``(n + M,)``); True if no joint is
+    fixed (:func:`free_mask`), every task has rows and every row of ``J`` (``M x n``) has a norm
+    above ``zero_row_tol``."""
     n = lo.shape[0]
+    free = free_mask(lo, hi, fixed_tol)
+    for j in range(n):
+        if not free[j]:
+            return False
     for j in range(n):
         bupper[j] = hi[j]
         blower[j] = lo[j]

@@ -16,8 +16,9 @@ from __future__ import annotations
 import numpy as np
 
 from ..qp.one_variable import interval_minimiser
-from .active_set import ZERO_ROW_TOL, free_mask, kkt_certificate
+from .active_set import ZERO_ROW_TOL, kkt_certificate
 from .backend import jit
+from .box import free_mask
 from .linalg import matmul, matvec, reflect_complement, svd_rows
 from .status import OK
 
@@ -135,7 +136,7 @@ def warm_cascade(
     decisions, skipped levels, closed-form one-variable level and updates; the SVD and the next
     basis from :func:`level_factor` and :func:`~.linalg.reflect_complement`, the same subspaces
     to round-off); ``J``, ``v``, ``starts`` are the stacked task rows, ``fixed_tol`` the
-    tolerance of fixed joints (:func:`~.active_set.free_mask`), ``keep_zero_rows`` the
+    tolerance of fixed joints (:func:`~.box.free_mask`), ``keep_zero_rows`` the
     backend's choice for numerically zero rows of ``Z`` on a one-variable level.
     """
     n = lo.shape[0]

@@ -41,7 +41,7 @@ from ..kernels.box import clip_checked, stack_bounds
 from ..problem import StepProblem, StepResult
 from ..qp.daqp_backend import check_daqp_settings
 from .base import Strategy
-from .fixed_joints import eliminate_fixed_joints, free_joints
+from .fixed_joints import FIXED_JOINT_TOL, eliminate_fixed_joints
 from .hqp import HQP
 from .parameters import as_strategy_error, check_flag, check_positive, check_settings
 from .registry import register_strategy
@@ -121,12 +121,13 @@ class HQPDaqp(Strategy):
         n = problem.n
         J = problem.stacked_jacobian
         starts = problem.row_starts
-        free = free_joints(lo, hi)
-        if free.all():  # the common case: the stacked rows as they are, if none is zero
-            v = problem.stacked_velocity
-            bupper, blower = np.empty(n + v.shape[0]), np.empty(n + v.shape[0])
-            if stack_bounds.compiled(J, v, starts, lo, hi, ZERO_ROW_TOL, bupper, blower):
-                return free, J, bupper, blower, lo, hi, tuple((starts + n).tolist())
+        # the common case: every joint free, the stacked rows as they are if none is zero
+        v = problem.stacked_velocity
+        bupper, blower = np.empty(n + v.shape[0]), np.empty(n + v.shape[0])
+        if stack_bounds.compiled(J, v, starts, lo, hi, FIXED_JOINT_TOL, ZERO_ROW_TOL, bupper,
+                                 blower):  # fmt: skip
+            free = np.ones(n, dtype=bool)
+            return free, J, bupper, blower, lo, hi, tuple((starts + n).tolist())
         free, x0, jacobians, velocities = eliminate_fixed_joints(problem)
         d = int(free.sum())
         if d == 0:
