@@ -39,9 +39,14 @@ Robustness and speed:
   the same level's previous step if ``warm_start`` -- and refines its answer to a KKT-certified
   optimum (:func:`~hqp_compare.qp.polish.polish`), so every backend meets the exact cascade to
   ~1e-9;
-- the per-level linear algebra (:func:`level_setup`, :func:`level_update`) and daqp's certificate
-  are compiled by numba when it is installed (``backend``): the same source runs as numpy code
-  otherwise. With the daqp backend this halves the step time (about 90 us on the paper case).
+- the per-level linear algebra (:func:`~hqp_compare.kernels.cascade.level_setup`,
+  :func:`~hqp_compare.kernels.cascade.level_update`) and daqp's certificate are compiled by numba
+  when it is installed (``backend``): the same source runs as numpy code otherwise;
+- with ``warm_start`` and numba, a step first runs the whole cascade in one compiled call
+  (:func:`~hqp_compare.kernels.cascade.warm_cascade`), every level solved on the active set it
+  had at the previous step (``_signs``, recorded below from daqp's multipliers or the rows on
+  their bounds) and KKT-certified; only if a level is not certified does the step take the
+  solver path below (about 3% of the paper case's steps; 11 us instead of 97 us a step).
 
 The regularisation moves a level's optimum by about ``eps |z| / s`` in task space along a
 direction of singular value ``s``: below 1e-7 unless a task is within ``1e-2`` of a singularity.

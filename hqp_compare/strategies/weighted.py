@@ -8,11 +8,13 @@ pull a higher one away from its best achievable velocity (the primary task "leak
 ``W = diag(w_k I_{m_k})`` and the stacked ``J``, ``v``, the QP is ``P = J'WJ + eps I``,
 ``q = -J'Wv``, solved by the same backends as ``hqp`` (:mod:`hqp_compare.qp`): the unconstrained
 minimiser when it is feasible, else the solver (warm-started across steps with ``warm_start``),
-its answer refined to a KKT-certified optimum. The damping ``eps`` is relative (``rho``, the
-``regularization`` parameter): the weights already spread the Hessian's eigenvalues over
-``w_1 / w_p`` (1e4 by default), and an absolute ``eps`` of 1e-9 would push its condition number to
-~1e13, where daqp reports box-only problems "infeasible". The QP is scaled by ``1 / max(diag P)``.
-Joints with ``lower == upper`` are fixed and get no variable.
+its answer refined to a KKT-certified optimum; with ``warm_start`` and numba the QP is first
+solved in one compiled call on the previous step's active set and kept only if certified
+(:func:`~hqp_compare.kernels.active_set.warm_weighted`). The damping ``eps`` is relative
+(``rho``, the ``regularization`` parameter): the weights already spread the Hessian's
+eigenvalues over ``w_1 / w_p`` (1e4 by default), and an absolute ``eps`` of 1e-9 would push its
+condition number to ~1e13, where daqp reports box-only problems "infeasible". The QP is scaled
+by ``1 / max(diag P)``. Joints with ``lower == upper`` are fixed and get no variable.
 
 Fallback: if the backend fails, the command is ``clip(0, lower, upper)`` and the step is reported
 ``failed`` with the solver's messages.
