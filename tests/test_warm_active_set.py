@@ -1,5 +1,5 @@
-"""The warm starts of ``hqp`` and ``weighted`` (:mod:`hqp_compare.kernels.active_set`,
-:mod:`hqp_compare.kernels.cascade`): a QP solved on the previous step's active set is accepted
+"""The warm starts of ``hqp`` and ``weighted`` (:mod:`hqp_compare.qp.active_set`,
+:mod:`hqp_compare.qp.cascade`): a QP solved on the previous step's active set is accepted
 only with a certificate, and then equals the solver path's answer; and the bench's floor."""
 
 from __future__ import annotations
@@ -11,8 +11,8 @@ from conftest import PAPER
 from hqp_compare import get_strategy
 from hqp_compare.benchmark import bench_strategy, floor_timer
 from hqp_compare.kernels.backend import NUMBA_AVAILABLE
-from hqp_compare.kernels.cascade import warm_cascade
 from hqp_compare.problem_generators import KINDS, random_problems
+from hqp_compare.qp.cascade import warm_cascade
 from hqp_compare.scenario import load_scenario
 from hqp_compare.simulation import Case, simulate
 from hqp_compare.strategies.fixed_joints import FIXED_JOINT_TOL

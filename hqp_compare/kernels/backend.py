@@ -87,8 +87,11 @@ def __getattr__(name: str) -> Any:
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
-#: The files of :mod:`hqp_compare.qp` whose kernels and constants the kernels use.
-QP_KERNEL_SOURCES = ("certify.py", "one_variable.py", "tolerances.py")
+#: The files of :mod:`hqp_compare.qp` that hold kernels (the warm starts of the QP strategies,
+#: the certificate, the one-variable QP) or the constants they read.
+QP_KERNEL_SOURCES = (
+    "active_set.py", "cascade.py", "certify.py", "one_variable.py", "tolerances.py",
+)  # fmt: skip
 
 
 @functools.cache
@@ -127,9 +130,9 @@ def _announce_compilation() -> None:
     compiles nothing), so a warm run prints nothing. Called once, on numba's first import by
     :attr:`Kernel.compiled`.
     """
-    from numba.core import event
+    event = importlib.import_module("numba.core.event")
 
-    class Notice(event.Listener):
+    class Notice(event.Listener):  # type: ignore[name-defined]
         shown = False
 
         def on_start(self, ev: Any) -> None:

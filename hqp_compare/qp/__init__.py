@@ -53,7 +53,10 @@ Modules: :mod:`.solvers` (which solvers exist, their default settings and
 backend (:mod:`.daqp_backend`, :mod:`.proxqp_backend`, :mod:`.osqp_backend`,
 :mod:`.qpsolvers_backend`), :mod:`.answer` (:class:`~.answer.QPAnswer`), :mod:`.certify` (checks
 b-d and the KKT certificate), :mod:`.polish` (step 4 and the refinement of answers),
-:mod:`.one_variable` (step 2) and :mod:`.tolerances` (``BOX_MARGIN`` and the other tolerances).
+:mod:`.one_variable` (step 2) and :mod:`.tolerances` (``BOX_MARGIN`` and the other tolerances);
+before any of it, the strategies' warm starts on the previous step's active sets, compiled and
+certified: :mod:`.active_set` (the face solves and ``weighted``'s QP) and :mod:`.cascade`
+(``hqp``'s levels and whole cascade).
 The layer knows nothing of strategies; a solver's package is imported when its first backend is
 made. Errors are :class:`~hqp_compare.errors.BackendError`.
 """

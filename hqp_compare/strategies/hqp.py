@@ -39,11 +39,11 @@ Robustness and speed:
   the same level's previous step if ``warm_start`` -- and refines its answer to a KKT-certified
   optimum (:func:`~hqp_compare.qp.polish.polish`), so every backend meets the exact cascade to
   ~1e-9;
-- the per-level linear algebra (:func:`~hqp_compare.kernels.cascade.level_setup`,
-  :func:`~hqp_compare.kernels.cascade.level_update`) and daqp's certificate are compiled by numba
+- the per-level linear algebra (:func:`~hqp_compare.qp.cascade.level_setup`,
+  :func:`~hqp_compare.qp.cascade.level_update`) and daqp's certificate are compiled by numba
   when it is installed (``backend``): the same source runs as numpy code otherwise;
 - with ``warm_start`` and numba, a step first runs the whole cascade in one compiled call
-  (:func:`~hqp_compare.kernels.cascade.warm_cascade`), every level solved on the active set it
+  (:func:`~hqp_compare.qp.cascade.warm_cascade`), every level solved on the active set it
   had at the previous step (``_signs``, recorded below from daqp's multipliers or the rows on
   their bounds) and KKT-certified; only if a level is not certified does the step take the
   solver path below (about 3% of the paper case's steps; 11 us instead of 97 us a step).
@@ -61,10 +61,10 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from ..kernels.active_set import ZERO_ROW_TOL, active_signs
-from ..kernels.cascade import level_setup, level_update, warm_cascade
 from ..kernels.tolerances import RANK_TOL
 from ..problem import StepProblem, StepResult
+from ..qp.active_set import ZERO_ROW_TOL, active_signs
+from ..qp.cascade import level_setup, level_update, warm_cascade
 from ..qp.one_variable import interval_minimiser
 from .fixed_joints import FIXED_JOINT_TOL, free_joints
 from .parameters import check_flag, check_positive
@@ -165,7 +165,7 @@ class HQP(QPStrategy):
         return zero
 
     #: Active set of each level at the previous step, a sign per joint (see
-    #: :mod:`hqp_compare.kernels.cascade`), shape ``(levels, n)``; None before the first step.
+    #: :mod:`hqp_compare.qp.cascade`), shape ``(levels, n)``; None before the first step.
     _signs: np.ndarray | None = None
 
     def reset(self) -> None:

@@ -10,7 +10,7 @@ pull a higher one away from its best achievable velocity (the primary task "leak
 minimiser when it is feasible, else the solver (warm-started across steps with ``warm_start``),
 its answer refined to a KKT-certified optimum; with ``warm_start`` and numba the QP is first
 solved in one compiled call on the previous step's active set and kept only if certified
-(:func:`~hqp_compare.kernels.active_set.warm_weighted`). The damping ``eps`` is relative
+(:func:`~hqp_compare.qp.active_set.warm_weighted`). The damping ``eps`` is relative
 (``rho``, the ``regularization`` parameter): the weights already spread the Hessian's
 eigenvalues over ``w_1 / w_p`` (1e4 by default), and an absolute ``eps`` of 1e-9 would push its
 condition number to ~1e13, where daqp reports box-only problems "infeasible". The QP is scaled
@@ -26,8 +26,8 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from ..kernels.active_set import active_signs, warm_weighted
 from ..problem import StepProblem, StepResult
+from ..qp.active_set import active_signs, warm_weighted
 from .fixed_joints import FIXED_JOINT_TOL, eliminate_fixed_joints
 from .parameters import check_positive
 from .qp_strategy import QPStrategy
@@ -137,7 +137,7 @@ class Weighted(QPStrategy):
         return self.regularization * float(np.einsum("ij,ij->j", Jw, Jw).max()) * unit
 
     #: Active set of the QP at the previous step, a sign per joint
-    #: (:mod:`hqp_compare.kernels.active_set`); None before the first step.
+    #: (:mod:`hqp_compare.qp.active_set`); None before the first step.
     _signs: np.ndarray | None = None
 
     def reset(self) -> None:

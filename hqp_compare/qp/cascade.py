@@ -15,12 +15,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..qp.one_variable import interval_minimiser
+from ..kernels.backend import jit
+from ..kernels.box import free_mask
+from ..kernels.linalg import matmul, matvec, reflect_complement, svd_rows
+from ..kernels.status import OK
 from .active_set import ZERO_ROW_TOL, kkt_certificate
-from .backend import jit
-from .box import free_mask
-from .linalg import matmul, matvec, reflect_complement, svd_rows
-from .status import OK
+from .one_variable import interval_minimiser
 
 
 @jit
@@ -90,9 +90,9 @@ def level_factor(
     """The level of :func:`warm_cascade` in factored form: ``(ok, A, c, V, r)`` with
     ``A = J Z``, ``c = J x - v`` (the QP is ``min 1/2 |A z + c|^2 + eps/2 |z|^2``), ``V`` the
     ``r`` leading right singular vectors of ``A`` as rows and ``r`` its rank as in
-    :func:`level_setup`, through the Jacobi SVD of :func:`~.linalg.svd_rows` (one sweep for a
-    posture task in a null space, where LAPACK's full ``Vt`` costs ``O(d^3)``); ``ok`` False
-    if the SVD did not converge."""
+    :func:`level_setup`, through the Jacobi SVD of
+    :func:`~hqp_compare.kernels.linalg.svd_rows` (one sweep for a posture task in a null space,
+    where LAPACK's full ``Vt`` costs ``O(d^3)``); ``ok`` False if the SVD did not converge."""
     A = matmul(J, Z)
     d = A.shape[1]
     status, W, _, s, order = svd_rows(A)
@@ -134,10 +134,11 @@ def warm_cascade(
 
     Mirrors :meth:`hqp_compare.strategies.hqp.HQP.solve` level by level (the same rank
     decisions, skipped levels, closed-form one-variable level and updates; the SVD and the next
-    basis from :func:`level_factor` and :func:`~.linalg.reflect_complement`, the same subspaces
-    to round-off); ``J``, ``v``, ``starts`` are the stacked task rows, ``fixed_tol`` the
-    tolerance of fixed joints (:func:`~.box.free_mask`), ``keep_zero_rows`` the
-    backend's choice for numerically zero rows of ``Z`` on a one-variable level.
+    basis from :func:`level_factor` and
+    :func:`~hqp_compare.kernels.linalg.reflect_complement`, the same subspaces to round-off);
+    ``J``, ``v``, ``starts`` are the stacked task rows, ``fixed_tol`` the tolerance of fixed
+    joints (:func:`~hqp_compare.kernels.box.free_mask`), ``keep_zero_rows`` the backend's choice
+    for numerically zero rows of ``Z`` on a one-variable level.
     """
     n = lo.shape[0]
     p = starts.shape[0] - 1

@@ -14,12 +14,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..qp.certify import NO_ROWS, certify_loop
-from ..qp.tolerances import ACTIVE_GUESS_TOL, KKT_TOL
-from .backend import jit
-from .box import free_mask
-from .linalg import dot, gram, matmul, matvec, reflect_complement, svd_rows, tmatvec
-from .status import OK
+from ..kernels.backend import jit
+from ..kernels.box import free_mask
+from ..kernels.linalg import dot, gram, matmul, matvec, reflect_complement, svd_rows, tmatvec
+from ..kernels.status import OK
+from .certify import NO_ROWS, certify_loop
+from .tolerances import ACTIVE_GUESS_TOL, KKT_TOL
 
 #: Rows of ``Z`` with a norm below this are dropped from a level's constraints (solvers other
 #: than daqp) and never enter an active set.
@@ -193,7 +193,7 @@ def kkt_face(
     """``(ok, z, lam_W)`` of ``min 1/2 |A z + c|^2 + eps/2 |z|^2  s.t.  C_W z = b_W``.
 
     With ``C_W' = Q' R`` (Gram-Schmidt, twice; ``Q``: orthonormal rows), ``N`` an orthonormal
-    basis of the face's directions (:func:`~.linalg.reflect_complement`) and
+    basis of the face's directions (:func:`~hqp_compare.kernels.linalg.reflect_complement`) and
     ``z_p = Q' R'^{-1} b_W`` (the face's point orthogonal to them), ``z = z_p + N w`` with ``w``
     the solution of ``min |A N w + r|^2 + eps |w|^2``, ``r = A z_p + c`` (:func:`face_step`).
     ``lam_W = R^{-1} Q g`` with ``g = -(A'(A z + c) + eps z)``.
