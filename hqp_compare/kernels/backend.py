@@ -17,6 +17,7 @@ import hashlib
 import importlib
 import importlib.util
 import os
+import sys
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
@@ -86,11 +87,19 @@ def __getattr__(name: str) -> Any:
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
+#: The files of :mod:`hqp_compare.qp` that hold kernels (the warm starts of the QP strategies,
+#: the certificate, the one-variable QP) or the constants they read.
+QP_KERNEL_SOURCES = (
+    "active_set.py", "cascade.py", "certify.py", "one_variable.py", "tolerances.py",
+)  # fmt: skip
+
+
 @functools.cache
 def _package_fingerprint() -> str:
-    """SHA-256 of the sources of :mod:`hqp_compare.kernels`."""
+    """SHA-256 of the sources of :mod:`hqp_compare.kernels` and :data:`QP_KERNEL_SOURCES`."""
     digest = hashlib.sha256()
-    for path in sorted(Path(__file__).parent.glob("*.py")):
+    here = Path(__file__).parent
+    for path in [*sorted(here.glob("*.py")), *(here.parent / "qp" / f for f in QP_KERNEL_SOURCES)]:
         digest.update(path.read_bytes())
     return digest.hexdigest()
 
@@ -100,12 +109,41 @@ def _stamp_with_package_sources(dispatcher: Any) -> None:
 
     numba invalidates a cached kernel when its own file changes only, but the cached machine
     code also holds the kernels it calls and the constants it reads (tolerances, status codes),
-    which live in other files of this package. numba has no public hook for this: the stamp is
-    its private ``_cache._cache_file._source_stamp`` (``tests/test_kernels.py`` checks it).
+    which live in other files of this package (and of :data:`QP_KERNEL_SOURCES`). numba has no
+    public hook for this: the stamp is its private ``_cache._cache_file._source_stamp``
+    (``tests/test_kernels.py`` checks it).
     """
     cache_file = getattr(getattr(dispatcher, "_cache", None), "_cache_file", None)
     if cache_file is not None:  # None: not cached (no writable cache location)
         cache_file._source_stamp = (cache_file._source_stamp, _package_fingerprint())
+
+
+#: The one-line notice printed on stderr when a process first compiles a kernel.
+COMPILE_NOTICE = "hqp-compare: compiling kernels (first run only) ..."
+
+
+@functools.cache
+def _announce_compilation() -> None:
+    """Print :data:`COMPILE_NOTICE` on stderr when numba first compiles in this process.
+
+    numba triggers its ``numba:compile`` event only on a cache miss (loading a cached kernel
+    compiles nothing), so a warm run prints nothing. Called once, on numba's first import by
+    :attr:`Kernel.compiled`.
+    """
+    event = importlib.import_module("numba.core.event")
+
+    class Notice(event.Listener):  # type: ignore[name-defined]
+        shown = False
+
+        def on_start(self, ev: Any) -> None:
+            if not self.shown:
+                self.shown = True
+                print(COMPILE_NOTICE, file=sys.stderr, flush=True)
+
+        def on_end(self, ev: Any) -> None:
+            pass
+
+    event.register("numba:compile", Notice())
 
 
 class Kernel:
@@ -114,8 +152,8 @@ class Kernel:
     ``kernel(*args)`` runs :attr:`compiled`; :attr:`py_func` is the function itself, i.e. the
     numpy path of the same source. Kernels call each other by name: numba types a
     :class:`Kernel` as its compiled dispatcher (``_numba_type_``). The on-disk cache of a kernel
-    is keyed on its own file and on the sources of :mod:`hqp_compare.kernels`: a kernel reads
-    constants and calls kernels from these files only.
+    is keyed on its own file and on the sources of :mod:`hqp_compare.kernels` and
+    :data:`QP_KERNEL_SOURCES`: a kernel reads constants and calls kernels from these files only.
     """
 
     def __init__(self, fn: Callable[..., Any], internal: bool = False) -> None:
@@ -132,6 +170,7 @@ class Kernel:
         if not NUMBA_AVAILABLE:
             return self.py_func
         numba = importlib.import_module("numba")
+        _announce_compilation()
         options: dict[str, bool | str] = {"nogil": True, "error_model": "numpy"}
         if self.internal:
             options.update(no_cpython_wrapper=True, no_cfunc_wrapper=True)

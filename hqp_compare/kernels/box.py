@@ -1,5 +1,5 @@
 """Joint-velocity box helpers of the kernels: the largest feasible scaling, the round-off slack
-of a box and the final clip."""
+of a box, the final clip, the free joints and the bounds of ``hqp-daqp``'s rows."""
 
 from __future__ import annotations
 
@@ -97,3 +97,70 @@ def task_maxima(
         if big > huge or (big > 0.0 and (big < tiny or big < flush)):
             act = True
     return act
+
+
+@jit(internal=True)
+def free_mask(lo: np.ndarray, hi: np.ndarray, fixed_tol: float) -> np.ndarray:
+    """:func:`hqp_compare.strategies.fixed_joints.free_joints` (``fixed_tol``: its
+    ``FIXED_JOINT_TOL``): ``hi - lo > fixed_tol (1 + max(|lo|, |hi|))`` or infinite."""
+    n = lo.shape[0]
+    free = np.empty(n, dtype=np.bool_)
+    for i in range(n):
+        width = hi[i] - lo[i]
+        scale = 1.0 + max(abs(lo[i]), abs(hi[i]))
+        free[i] = width > fixed_tol * scale or width == np.inf
+    return free
+
+
+@jit
+def stack_bounds(
+    J: np.ndarray,
+    v: np.ndarray,
+    starts: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    fixed_tol: float,
+    zero_row_tol: float,
+    bupper: np.ndarray,
+    blower: np.ndarray,
+) -> bool:
+    """``bupper = [hi; v]``, ``blower = [lo; v]`` (shapes ``(n + M,)``); True if no joint is
+    fixed (:func:`free_mask`), every task has rows and every row of ``J`` (``M x n``) has a norm
+    above ``zero_row_tol``."""
+    n = lo.shape[0]
+    free = free_mask(lo, hi, fixed_tol)
+    for j in range(n):
+        if not free[j]:
+            return False
+    for j in range(n):
+        bupper[j] = hi[j]
+        blower[j] = lo[j]
+    for i in range(v.shape[0]):
+        bupper[n + i] = v[i]
+        blower[n + i] = v[i]
+    for k in range(starts.shape[0] - 1):
+        if starts[k + 1] <= starts[k]:
+            return False
+    for i in range(J.shape[0]):
+        norm2 = 0.0
+        for j in range(J.shape[1]):
+            norm2 += J[i, j] * J[i, j]
+        if not norm2 > zero_row_tol * zero_row_tol:
+            return False
+    return True
+
+
+@jit
+def clip_checked(
+    x: np.ndarray, lo: np.ndarray, hi: np.ndarray, tol: float, out: np.ndarray
+) -> bool:
+    """``out = clip(x, lo, hi)``; True if ``x`` is finite and within
+    ``tol (1 + max |finite bound|)`` of the box."""
+    slack = tol * (1.0 + finite_bound_scale(lo, hi))
+    ok = True
+    for j in range(x.shape[0]):
+        xj = x[j]
+        if not (abs(xj) < math.inf) or xj < lo[j] - slack or xj > hi[j] + slack:
+            ok = False
+        out[j] = min(max(xj, lo[j]), hi[j])
+    return ok

@@ -8,11 +8,13 @@ pull a higher one away from its best achievable velocity (the primary task "leak
 ``W = diag(w_k I_{m_k})`` and the stacked ``J``, ``v``, the QP is ``P = J'WJ + eps I``,
 ``q = -J'Wv``, solved by the same backends as ``hqp`` (:mod:`hqp_compare.qp`): the unconstrained
 minimiser when it is feasible, else the solver (warm-started across steps with ``warm_start``),
-its answer refined to a KKT-certified optimum. The damping ``eps`` is relative (``rho``, the
-``regularization`` parameter): the weights already spread the Hessian's eigenvalues over
-``w_1 / w_p`` (1e4 by default), and an absolute ``eps`` of 1e-9 would push its condition number to
-~1e13, where daqp reports box-only problems "infeasible". The QP is scaled by ``1 / max(diag P)``.
-Joints with ``lower == upper`` are fixed and get no variable.
+its answer refined to a KKT-certified optimum; with ``warm_start`` and numba the QP is first
+solved in one compiled call on the previous step's active set and kept only if certified
+(:func:`~hqp_compare.qp.active_set.warm_weighted`). The damping ``eps`` is relative
+(``rho``, the ``regularization`` parameter): the weights already spread the Hessian's
+eigenvalues over ``w_1 / w_p`` (1e4 by default), and an absolute ``eps`` of 1e-9 would push its
+condition number to ~1e13, where daqp reports box-only problems "infeasible". The QP is scaled
+by ``1 / max(diag P)``. Joints with ``lower == upper`` are fixed and get no variable.
 
 Fallback: if the backend fails, the command is ``clip(0, lower, upper)`` and the step is reported
 ``failed`` with the solver's messages.
@@ -25,7 +27,8 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 from ..problem import StepProblem, StepResult
-from .fixed_joints import eliminate_fixed_joints
+from ..qp.active_set import active_signs, warm_weighted
+from .fixed_joints import FIXED_JOINT_TOL, eliminate_fixed_joints
 from .parameters import check_positive
 from .qp_strategy import QPStrategy
 from .registry import StrategyError, register_strategy
@@ -133,12 +136,57 @@ class Weighted(QPStrategy):
             return 0.0
         return self.regularization * float(np.einsum("ij,ij->j", Jw, Jw).max()) * unit
 
+    #: Active set of the QP at the previous step, a sign per joint
+    #: (:mod:`hqp_compare.qp.active_set`); None before the first step.
+    _signs: np.ndarray | None = None
+
+    def reset(self) -> None:
+        """Drop the solver objects and the active set of the previous step."""
+        super().reset()
+        self._signs = None
+
+    def _eye(self, d: int) -> np.ndarray:
+        """The identity ``I_d``, cached (read-only)."""
+        cache = self.__dict__.setdefault("_eyes", {})
+        eye = cache.get(d)
+        if eye is None:
+            eye = cache[d] = np.eye(d)
+            eye.flags.writeable = False
+        return eye
+
+    def _row_weights(self, starts: np.ndarray) -> np.ndarray:
+        """``sqrt(w_k)`` repeated over the rows of each task (no task rescaled), cached."""
+        key = starts.tobytes()
+        cache = self.__dict__.setdefault("_row_weight_cache", {})
+        sw = cache.get(key)
+        if sw is None:
+            rows = np.diff(starts)
+            w = np.ones(rows.shape[0])
+            w[rows > 0] = task_weights(self.weights, int(np.count_nonzero(rows)))
+            sw = cache[key] = np.repeat(np.sqrt(w), rows)
+        return sw
+
     def solve(self, problem: StepProblem) -> StepResult:
         lo, hi = problem.lower, problem.upper
+        n = problem.n
+        signs = self._signs
+        if signs is None or signs.shape != (n,):
+            signs = self._signs = np.zeros(n, dtype=np.int8)
+        warm = self.use_kernels() and self.warm_start
+        if warm:
+            # warm start on the previous active set, certified (every joint free, no task
+            # rescaled: the same QP as below)
+            scaled, factors = balanced(problem, tiny=1.0 / HUGE_TASK, flush=0.0)
+            if factors is None and scaled is problem:
+                x = np.empty(n)
+                sw = self._row_weights(problem.row_starts)
+                if warm_weighted.compiled(problem.stacked_jacobian, problem.stacked_velocity, sw,
+                                          lo, hi, FIXED_JOINT_TOL, self.regularization, signs,
+                                          x):  # fmt: skip
+                    return StepResult(qdot=x)
         free, x0, Jw, vw, _ = self._weighted_rows(problem)
         if not free.any():
             return StepResult(qdot=x0)
-        self.use_kernels()
         d = Jw.shape[1]
         P = Jw.T @ Jw
         c = 1.0 / max(float(P.diagonal().max()), 1e-300)
@@ -148,6 +196,14 @@ class Weighted(QPStrategy):
         answer = self.qp.solve(("weighted", d), P, q, None, lo[free], hi[free], x0[free])
         if answer.z is None:
             return StepResult(qdot=x0, failed=True, message=f"weighted: {answer.message}")
+        if warm:  # the active set, for the next step's warm start
+            active = np.zeros(d, dtype=np.int8)
+            if answer.lam is not None:
+                active[:] = np.sign(answer.lam)
+            else:
+                active_signs.compiled(self._eye(d), answer.z, lo[free], hi[free], active)
+            signs[:] = 0
+            signs[free] = active
         x = x0.copy()
         x[free] = np.minimum(np.maximum(answer.z, lo[free]), hi[free])
         return StepResult(qdot=x)

@@ -1,0 +1,344 @@
+"""Equality-constrained QP faces solved in compiled code and certified optimal: the warm starts
+of the QP strategies (``hqp``: :mod:`.cascade`; ``weighted``: :func:`warm_weighted`).
+
+A QP strategy remembers the active set of each of its QPs at the previous step, a sign per
+constraint row (``+1`` at the upper bound, ``-1`` at the lower one, 0 free), and first solves the
+new QP on that working set (:func:`kkt_face`). The answer is kept only with a certificate of
+optimality (:func:`kkt_certificate`: feasibility, complementarity with the right multiplier
+signs, stationarity); every QP here has a positive definite Hessian, so a certified point is *the*
+optimum and the warm start changes nothing but the round-off. Without a certificate the strategy
+calls its solver as before.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..kernels.backend import jit
+from ..kernels.box import free_mask
+from ..kernels.linalg import dot, gram, matmul, matvec, reflect_complement, svd_rows, tmatvec
+from ..kernels.status import OK
+from .certify import NO_ROWS, certify_loop
+from .tolerances import ACTIVE_GUESS_TOL, KKT_TOL
+
+#: Rows of ``Z`` with a norm below this are dropped from a level's constraints (solvers other
+#: than daqp) and never enter an active set.
+ZERO_ROW_TOL = 1e-10
+
+
+@jit
+def active_signs(
+    Z: np.ndarray, z: np.ndarray, lb: np.ndarray, ub: np.ndarray, out: np.ndarray
+) -> None:
+    """The active set of an accepted answer ``z`` of a level, per joint, into ``out`` (int8,
+    shape ``(n,)``): ``+1`` where ``(Z z)_i`` is within ``ACTIVE_GUESS_TOL (1 + |ub_i|)`` of
+    ``ub_i``, ``-1`` likewise at ``lb_i``, 0 elsewhere and on rows of ``Z`` below
+    :data:`ZERO_ROW_TOL`. Only a guess for the next step: :func:`kkt_certificate` decides."""
+    for i in range(out.shape[0]):  # (loops, not internal kernels: py_func is the numpy path)
+        out[i] = 0
+        norm2 = 0.0
+        si = 0.0
+        for j in range(Z.shape[1]):
+            norm2 += Z[i, j] * Z[i, j]
+            si += Z[i, j] * z[j]
+        if norm2 <= ZERO_ROW_TOL * ZERO_ROW_TOL:
+            continue
+        if ub[i] < np.inf and abs(si - ub[i]) <= ACTIVE_GUESS_TOL * (1.0 + abs(ub[i])):
+            out[i] = 1
+        elif lb[i] > -np.inf and abs(si - lb[i]) <= ACTIVE_GUESS_TOL * (1.0 + abs(lb[i])):
+            out[i] = -1
+
+
+@jit(internal=True)
+def working_rows(
+    C: np.ndarray, lb: np.ndarray, ub: np.ndarray, signs: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(rows, C_W, b_W)``: the rows of the working set ``signs`` and their bounds."""
+    a = 0
+    for i in range(signs.shape[0]):
+        if signs[i] != 0:
+            a += 1
+    rows = np.empty(a, dtype=np.int64)
+    CW = np.empty((a, C.shape[1]))
+    b = np.empty(a)
+    t = 0
+    for i in range(signs.shape[0]):
+        if signs[i] != 0:
+            rows[t] = i
+            for j in range(C.shape[1]):
+                CW[t, j] = C[i, j]
+            b[t] = ub[i] if signs[i] > 0 else lb[i]
+            t += 1
+    return rows, CW, b
+
+
+@jit(internal=True)
+def residual(A: np.ndarray, z: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """``A z + c``."""
+    r = matvec(A, z)
+    for i in range(r.shape[0]):
+        r[i] += c[i]
+    return r
+
+
+@jit(internal=True)
+def gradient(A: np.ndarray, z: np.ndarray, c: np.ndarray, eps: float) -> np.ndarray:
+    """``-(A'(A z + c) + eps z)``: minus the objective's gradient."""
+    g = tmatvec(A, residual(A, z, c))
+    for i in range(g.shape[0]):
+        g[i] = -(g[i] + eps * z[i])
+    return g
+
+
+@jit(internal=True)
+def face_step(B: np.ndarray, r: np.ndarray, eps: float) -> tuple[bool, np.ndarray]:
+    """``(ok, w)``: the minimiser of ``|B w + r|^2 + eps |w|^2`` (``B``: ``(m, f)``).
+
+    With at most ``f`` rows, from the Jacobi SVD ``B = sum_i s_i u_i v_i'``:
+    ``w = -sum_i v_i s_i (u_i' r) / (s_i^2 + eps)``, stable where ``B`` is rank-deficient (the
+    Hessian's eigenvalues near ``eps``); with more rows, from the Cholesky factor of
+    ``B'B + eps I`` (backward stable: a small KKT residual, which is what is certified), in
+    ``O(m f^2)`` instead of Jacobi sweeps over long columns. False if the SVD does not converge
+    or a Cholesky pivot is not positive.
+    """
+    m, f = B.shape
+    w = np.zeros(f)
+    if m <= f:
+        status, W, G, s, _ = svd_rows(B)
+        if status != OK:
+            return False, w
+        for i in range(s.shape[0]):
+            if s[i] > 0.0:
+                coef = dot(G[i], r) / (s[i] * s[i] + eps)
+                for t in range(f):
+                    w[t] -= coef * W[i, t]
+        return True, w
+    H = gram(B)
+    y = tmatvec(B, r)
+    for j in range(f):
+        y[j] = -y[j]
+    for j in range(f):  # H = L L' in place (lower triangle), then L L' w = y
+        acc = H[j, j] + eps
+        for t in range(j):
+            acc -= H[j, t] * H[j, t]
+        if not (acc > 0.0) or not np.isfinite(acc):
+            return False, w
+        H[j, j] = np.sqrt(acc)
+        for i in range(j + 1, f):
+            acc = H[i, j]
+            for t in range(j):
+                acc -= H[i, t] * H[j, t]
+            H[i, j] = acc / H[j, j]
+    for i in range(f):
+        acc = y[i]
+        for t in range(i):
+            acc -= H[i, t] * w[t]
+        w[i] = acc / H[i, i]
+    for i in range(f - 1, -1, -1):
+        acc = w[i]
+        for t in range(i + 1, f):
+            acc -= H[t, i] * w[t]
+        w[i] = acc / H[i, i]
+    return True, w
+
+
+@jit(internal=True)
+def kkt_box(
+    A: np.ndarray, c: np.ndarray, eps: float, signs: np.ndarray, lb: np.ndarray, ub: np.ndarray
+) -> tuple[bool, np.ndarray, np.ndarray]:
+    """:func:`kkt_face` for box rows (``C = I``): ``(ok, z, lam)`` with ``z_W`` at its bounds,
+    ``z_F`` (the other coordinates) from :func:`face_step` on ``A[:, F]`` and ``lam`` (one per
+    row) ``= g_W``, ``g = -(A'(A z + c) + eps z)``, 0 on ``F``."""
+    d = A.shape[1]
+    z = np.zeros(d)
+    f = 0
+    for i in range(d):
+        if signs[i] > 0:
+            z[i] = ub[i]
+        elif signs[i] < 0:
+            z[i] = lb[i]
+        else:
+            f += 1
+    lam = np.zeros(d)
+    for i in range(d):
+        if not abs(z[i]) < np.inf:
+            return False, z, lam
+    cols = np.empty(f, dtype=np.int64)
+    t = 0
+    for i in range(d):
+        if signs[i] == 0:
+            cols[t] = i
+            t += 1
+    if f > 0:
+        AF = np.empty((A.shape[0], f))
+        for i in range(A.shape[0]):
+            for t in range(f):
+                AF[i, t] = A[i, cols[t]]
+        ok, w = face_step(AF, residual(A, z, c), eps)
+        if not ok:
+            return False, z, lam
+        for t in range(f):
+            z[cols[t]] = w[t]
+    g = gradient(A, z, c, eps)
+    for i in range(d):
+        if signs[i] != 0:
+            lam[i] = g[i]
+    return True, z, lam
+
+
+@jit(internal=True)
+def kkt_face(
+    A: np.ndarray, c: np.ndarray, eps: float, CW: np.ndarray, b: np.ndarray
+) -> tuple[bool, np.ndarray, np.ndarray]:
+    """``(ok, z, lam_W)`` of ``min 1/2 |A z + c|^2 + eps/2 |z|^2  s.t.  C_W z = b_W``.
+
+    With ``C_W' = Q' R`` (Gram-Schmidt, twice; ``Q``: orthonormal rows), ``N`` an orthonormal
+    basis of the face's directions (:func:`~hqp_compare.kernels.linalg.reflect_complement`) and
+    ``z_p = Q' R'^{-1} b_W`` (the face's point orthogonal to them), ``z = z_p + N w`` with ``w``
+    the solution of ``min |A N w + r|^2 + eps |w|^2``, ``r = A z_p + c`` (:func:`face_step`).
+    ``lam_W = R^{-1} Q g`` with ``g = -(A'(A z + c) + eps z)``.
+    False if the rows of ``C_W`` are dependent (a pivot of ``R`` under ``1e-12`` of its row's
+    norm) or :func:`face_step` fails.
+    """
+    d = A.shape[1]
+    a = b.shape[0]
+    z = np.zeros(d)
+    lam = np.zeros(a)
+    Q = np.empty((a, d))
+    R = np.zeros((a, a))  # C_W = R' Q (R upper triangular)
+    for j in range(a):
+        w = np.empty(d)
+        for t in range(d):
+            w[t] = CW[j, t]
+        norm0 = np.sqrt(dot(w, w))
+        for _ in range(2):
+            for i in range(j):
+                h = dot(Q[i], w)
+                R[i, j] += h
+                for t in range(d):
+                    w[t] -= h * Q[i, t]
+        nrm = np.sqrt(dot(w, w))
+        if not (nrm > 1e-12 * norm0):
+            return False, z, lam
+        R[j, j] = nrm
+        for t in range(d):
+            Q[j, t] = w[t] / nrm
+    u = np.empty(a)  # R' u = b (forward substitution)
+    for j in range(a):
+        acc = b[j]
+        for i in range(j):
+            acc -= R[i, j] * u[i]
+        u[j] = acc / R[j, j]
+    z = tmatvec(Q, u)  # z_p
+    if a < d:
+        N = reflect_complement(np.eye(d), Q, a)
+        ok, w = face_step(matmul(A, N), residual(A, z, c), eps)
+        if not ok:
+            return False, z, lam
+        Nw = matvec(N, w)
+        for t in range(d):
+            z[t] += Nw[t]
+    g = gradient(A, z, c, eps)
+    h = matvec(Q, g)  # R lam = Q g (back substitution)
+    for j in range(a - 1, -1, -1):
+        acc = h[j]
+        for i in range(j + 1, a):
+            acc -= R[j, i] * lam[i]
+        lam[j] = acc / R[j, j]
+    return True, z, lam
+
+
+@jit(internal=True)
+def kkt_certificate(
+    A: np.ndarray,
+    c: np.ndarray,
+    eps: float,
+    C: np.ndarray,
+    box: bool,
+    lb: np.ndarray,
+    ub: np.ndarray,
+    signs: np.ndarray,
+) -> tuple[bool, np.ndarray]:
+    """The optimum of ``min 1/2 z'Pz + q'z  s.t.  lb <= C z <= ub`` with ``P = A'A + eps I``,
+    ``q = A'c`` (``C``: ``(m, d)``) on the working set ``W`` of ``signs`` (``+1``/``-1``: row at
+    its upper/lower bound), and whether it is certified; ``box``: ``C = I`` (the argument
+    unused, :data:`~hqp_compare.qp.certify.NO_ROWS`).
+
+    The face optimum comes from :func:`kkt_box` or :func:`kkt_face`; ``(z, lam)`` is certified as
+    :func:`~hqp_compare.qp.certify.certify` does with ``P`` and ``q`` given: feasibility and
+    complementarity with the right multiplier signs to ``CERTIFICATE_SLACK``
+    (:func:`~hqp_compare.qp.certify.certify_loop`), and stationarity
+    ``||P z + q + C' lam||_inf <= KKT_TOL (1 + ||q||_inf + ||lam||_inf)``.
+    """
+    d = A.shape[1]
+    if box:
+        ok, z, lam = kkt_box(A, c, eps, signs, lb, ub)
+    else:
+        rows, CW, b = working_rows(C, lb, ub, signs)
+        if rows.shape[0] > d:
+            return False, np.zeros(d)
+        ok, z, lam_w = kkt_face(A, c, eps, CW, b)
+        lam = np.zeros(lb.shape[0])
+        for t in range(rows.shape[0]):
+            lam[rows[t]] = lam_w[t]
+    if not ok or not certify_loop(z, lam, C, not box, lb, ub):
+        return False, z
+    g = gradient(A, z, c, eps)  # -(P z + q); + C' lam must vanish
+    Clam = lam if box else tmatvec(C, lam)
+    q = tmatvec(A, c)
+    scale = 1.0
+    worst = 0.0
+    for i in range(d):
+        scale = max(scale, 1.0 + abs(q[i]))
+        worst = max(worst, abs(Clam[i] - g[i]))
+    top = 0.0
+    for i in range(lam.shape[0]):
+        top = max(top, abs(lam[i]))
+    return worst <= KKT_TOL * (scale + top), z
+
+
+@jit
+def warm_weighted(
+    J: np.ndarray,
+    v: np.ndarray,
+    sw: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    fixed_tol: float,
+    rho: float,
+    signs: np.ndarray,
+    x_out: np.ndarray,
+) -> bool:
+    """The QP of ``weighted`` on the working set ``signs`` (int8, one per joint): with
+    ``Jw = diag(sw) J``, ``vw = sw * v`` and ``c = 1 / max(max_i (Jw'Jw)_ii, 1e-300)``,
+    ``min 1/2 z'(c Jw'Jw + rho I) z - c vw'Jw z  s.t.  lo <= z <= hi``, i.e. ``A = sqrt(c) Jw``,
+    ``c_vec = -sqrt(c) vw``, ``eps = rho`` in :func:`kkt_certificate`. True with
+    ``clip(z, lo, hi)`` in ``x_out`` if certified; False at once if a joint is fixed
+    (:func:`free_mask`)."""
+    M, n = J.shape
+    free = free_mask(lo, hi, fixed_tol)
+    for i in range(n):
+        if not free[i]:
+            return False
+    A = np.empty((M, n))
+    cv = np.empty(M)
+    for i in range(M):
+        for j in range(n):
+            A[i, j] = sw[i] * J[i, j]
+        cv[i] = -sw[i] * v[i]
+    top = 0.0
+    for j in range(n):
+        acc = 0.0
+        for i in range(M):
+            acc += A[i, j] * A[i, j]
+        top = max(top, acc)
+    root = np.sqrt(1.0 / max(top, 1e-300))
+    for i in range(M):
+        cv[i] *= root
+        for j in range(n):
+            A[i, j] *= root
+    ok, z = kkt_certificate(A, cv, rho, NO_ROWS, True, lo, hi, signs)
+    if ok:
+        for i in range(n):
+            x_out[i] = min(max(z[i], lo[i]), hi[i])
+    return ok

@@ -1,0 +1,225 @@
+"""Compiled pieces of the ``hqp`` cascade (:mod:`hqp_compare.strategies.hqp`): the per-level
+linear algebra, and the whole cascade of one step solved on the active sets of the previous one.
+
+Every constraint row of a level in null-space form, ``lo - x <= Z z <= hi - x``, belongs to a
+joint (row ``i`` of ``Z``; on the first level ``Z`` selects the free joints), so the active set
+of a level is a sign per joint: ``+1`` at the upper bound, ``-1`` at the lower one, 0 free.
+:func:`warm_cascade` guesses each level's active set from the same level's previous step, solves
+its KKT system and accepts the answer only with a certificate of optimality
+(:func:`~.active_set.kkt_certificate`); the first level without one sends the whole step back to the
+solver path. A certified point is *the* optimum of a level (its Hessian is positive definite), so
+the warm path changes nothing but the round-off.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..kernels.backend import jit
+from ..kernels.box import free_mask
+from ..kernels.linalg import matmul, matvec, reflect_complement, svd_rows
+from ..kernels.status import OK
+from .active_set import ZERO_ROW_TOL, kkt_certificate
+from .one_variable import interval_minimiser
+
+
+@jit
+def level_setup(
+    J: np.ndarray,
+    v: np.ndarray,
+    x: np.ndarray,
+    Z: np.ndarray,
+    identity: bool,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    eps: float,
+    rank_tol: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int, np.ndarray, np.ndarray]:
+    """The QP of one level in ``z`` (``x = x_{k-1} + Z z``), and what the next level needs.
+
+    Returns ``A = J Z``, ``P = A'A + eps I``, ``q = A'(J x - v)``, the right singular vectors
+    ``Vt`` of ``A`` (full, ``(d, d)``), its rank ``r = #{s_i > rank_tol max(1, s_1)}``, and
+    ``lb = lo - x``, ``ub = hi - x``. ``identity`` says ``Z = I`` (``A = J``). A kernel: its
+    ``py_func`` is the numpy backend and, compiled, the numba one.
+    """
+    A = J.copy() if identity else J @ Z
+    Jx_v = J @ x - v
+    d = A.shape[1]
+    _, s, Vt = np.linalg.svd(A)
+    r = 0
+    if s.shape[0] > 0:
+        threshold = rank_tol * max(1.0, s[0])
+        for i in range(s.shape[0]):
+            if s[i] > threshold:
+                r += 1
+    P = A.T @ A
+    for i in range(d):
+        P[i, i] += eps
+    q = A.T @ Jx_v
+    return A, P, q, Vt, r, lo - x, hi - x
+
+
+@jit
+def level_update(
+    x: np.ndarray,
+    z: np.ndarray,
+    Z: np.ndarray,
+    identity: bool,
+    Vt: np.ndarray,
+    r: int,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    next_basis: bool,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``x_k = clip(x + Z z, lo, hi)`` and, if ``next_basis``, ``Z_k = Z Vt[r:]'`` (else ``Z``).
+
+    Numba-compatible, like :func:`level_setup`.
+    """
+    step = z.copy() if identity else Z @ z
+    x_new = np.minimum(np.maximum(x + step, lo), hi)
+    if not next_basis:
+        return x_new, Z
+    W = np.ascontiguousarray(Vt[r:].T)
+    return x_new, (W if identity else Z @ W)
+
+
+@jit(internal=True)
+def level_factor(
+    J: np.ndarray, v: np.ndarray, x: np.ndarray, Z: np.ndarray, rank_tol: float
+) -> tuple[bool, np.ndarray, np.ndarray, np.ndarray, int]:
+    """The level of :func:`warm_cascade` in factored form: ``(ok, A, c, V, r)`` with
+    ``A = J Z``, ``c = J x - v`` (the QP is ``min 1/2 |A z + c|^2 + eps/2 |z|^2``), ``V`` the
+    ``r`` leading right singular vectors of ``A`` as rows and ``r`` its rank as in
+    :func:`level_setup`, through the Jacobi SVD of
+    :func:`~hqp_compare.kernels.linalg.svd_rows` (one sweep for a posture task in a null space,
+    where LAPACK's full ``Vt`` costs ``O(d^3)``); ``ok`` False if the SVD did not converge."""
+    A = matmul(J, Z)
+    d = A.shape[1]
+    status, W, _, s, order = svd_rows(A)
+    r = 0
+    k = s.shape[0]
+    if k > 0:
+        threshold = rank_tol * max(1.0, s[order[0]])
+        for p in range(k):
+            if s[order[p]] > threshold:
+                r += 1
+    V = np.empty((r, d))
+    for p in range(r):
+        for t in range(d):
+            V[p, t] = W[order[p], t] / s[order[p]]
+    c = matvec(J, x)
+    for i in range(c.shape[0]):
+        c[i] -= v[i]
+    return status == OK, A, c, V, r
+
+
+@jit
+def warm_cascade(
+    J: np.ndarray,
+    v: np.ndarray,
+    starts: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    fixed_tol: float,
+    eps: float,
+    rank_tol: float,
+    min_norm: bool,
+    keep_zero_rows: bool,
+    signs: np.ndarray,
+    x_out: np.ndarray,
+) -> bool:
+    """The whole null-space cascade of ``hqp`` for one step, every QP level solved on the
+    active set ``signs[k]`` (int8, shape ``(levels, n)``) of its previous step; True with the
+    command in ``x_out`` if every such level is certified, else False (``x_out`` undefined).
+
+    Mirrors :meth:`hqp_compare.strategies.hqp.HQP.solve` level by level (the same rank
+    decisions, skipped levels, closed-form one-variable level and updates; the SVD and the next
+    basis from :func:`level_factor` and
+    :func:`~hqp_compare.kernels.linalg.reflect_complement`, the same subspaces to round-off);
+    ``J``, ``v``, ``starts`` are the stacked task rows, ``fixed_tol`` the tolerance of fixed
+    joints (:func:`~hqp_compare.kernels.box.free_mask`), ``keep_zero_rows`` the backend's choice
+    for numerically zero rows of ``Z`` on a one-variable level.
+    """
+    n = lo.shape[0]
+    p = starts.shape[0] - 1
+    levels = p + 1 if min_norm else p
+    free = free_mask(lo, hi, fixed_tol)
+    x = np.empty(n)
+    for i in range(n):
+        x[i] = min(max(0.0, lo[i]), hi[i])
+    nfree = 0
+    for i in range(n):
+        if free[i]:
+            nfree += 1
+    Z = np.zeros((n, nfree))
+    col = 0
+    for i in range(n):
+        if free[i]:
+            Z[i, col] = 1.0
+            col += 1
+    box = True
+    eye = np.eye(n)
+    zero = np.zeros(n)
+    for k in range(levels):
+        d = Z.shape[1]
+        if d == 0:
+            break
+        if k < p:
+            if starts[k + 1] == starts[k]:
+                continue
+            Jk = J[starts[k] : starts[k + 1]]
+            vk = v[starts[k] : starts[k + 1]]
+        else:
+            Jk, vk = eye, zero
+        ok, A, c_k, V, r = level_factor(Jk, vk, x, Z, rank_tol)
+        if not ok:
+            return False
+        if r == 0:
+            continue
+        lb = np.empty(n)
+        ub = np.empty(n)
+        for i in range(n):
+            lb[i] = lo[i] - x[i]
+            ub[i] = hi[i] - x[i]
+        if d == 1:
+            c = np.empty(n)
+            lb1 = np.empty(n)
+            ub1 = np.empty(n)
+            t = 0
+            for i in range(n):
+                if box:
+                    use = free[i]
+                    ci = 1.0
+                else:
+                    ci = Z[i, 0]
+                    use = lo[i] > -np.inf or hi[i] < np.inf
+                    if not keep_zero_rows and abs(ci) <= ZERO_ROW_TOL:
+                        use = False
+                if use:
+                    c[t], lb1[t], ub1[t] = ci, lb[i], ub[i]
+                    t += 1
+            p00 = eps
+            q0 = 0.0
+            for i in range(A.shape[0]):
+                p00 += A[i, 0] * A[i, 0]
+                q0 += A[i, 0] * c_k[i]
+            z1 = interval_minimiser(p00, q0, c[:t], not box, lb1[:t], ub1[:t])
+            if np.isnan(z1):
+                return False
+            for i in range(n):
+                x[i] = min(max(x[i] + Z[i, 0] * z1, lo[i]), hi[i])
+            break
+        ok, z = kkt_certificate(A, c_k, eps, Z, box and nfree == n, lb, ub, signs[k])
+        if not ok:
+            return False
+        step = matvec(Z, z)
+        for i in range(n):
+            x[i] = min(max(x[i] + step[i], lo[i]), hi[i])
+        if r == d:
+            break  # no freedom left: the remaining levels are determined
+        if k < levels - 1:
+            Z = reflect_complement(Z, V, r)
+        box = False
+    for i in range(n):
+        x_out[i] = x[i]
+    return True
