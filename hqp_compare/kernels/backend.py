@@ -118,13 +118,14 @@ def _stamp_with_package_sources(dispatcher: Any) -> None:
         cache_file._source_stamp = (cache_file._source_stamp, _package_fingerprint())
 
 
-#: The one-line notice printed on stderr when a process first compiles a kernel.
+#: The one-line notice printed on stderr (a terminal) when a process first compiles a kernel.
 COMPILE_NOTICE = "hqp-compare: compiling kernels (first run only) ..."
 
 
 @functools.cache
 def _announce_compilation() -> None:
-    """Print :data:`COMPILE_NOTICE` on stderr when numba first compiles in this process.
+    """Print :data:`COMPILE_NOTICE` on stderr when numba first compiles in this process and
+    stderr is a terminal (a person waiting; piped or captured output stays as it was).
 
     numba triggers its ``numba:compile`` event only on a cache miss (loading a cached kernel
     compiles nothing), so a warm run prints nothing. Called once, on numba's first import by
@@ -138,7 +139,8 @@ def _announce_compilation() -> None:
         def on_start(self, ev: Any) -> None:
             if not self.shown:
                 self.shown = True
-                print(COMPILE_NOTICE, file=sys.stderr, flush=True)
+                if sys.stderr is not None and sys.stderr.isatty():
+                    print(COMPILE_NOTICE, file=sys.stderr, flush=True)
 
         def on_end(self, ev: Any) -> None:
             pass
