@@ -28,6 +28,9 @@ from .worker import SLOT, Job, init_worker, ready, run_one
 
 Finish = Callable[[dict, "pd.DataFrame | None"], None]
 
+#: Runs in flight per worker: a worker finds its next run queued while this process saves
+#: the last one (two; a time limit watches each run from its own start).
+IN_FLIGHT = 2
 #: How often [s] the parent looks at the heartbeats when a time limit is set.
 POLL = 0.05
 
@@ -116,7 +119,7 @@ def _run_pool(queue: deque[Job], jobs: int, keep_traces: bool, finish: Finish,
     try:
         running: dict[Future, tuple[int, Job]] = {}
         while running or (queue and not lost):
-            while queue and not lost and len(running) < jobs:
+            while queue and not lost and len(running) < IN_FLIGHT * jobs:
                 job = queue.popleft()
                 token += 1
                 try:
