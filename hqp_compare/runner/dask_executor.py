@@ -36,6 +36,7 @@ before stays saved (the workers of a cluster started here ignore SIGINT and clos
 from __future__ import annotations
 
 import logging
+import multiprocessing
 import threading
 import time
 import uuid
@@ -165,7 +166,14 @@ def _connect(distributed: Any, scheduler: str | None, jobs: int) -> Iterator[Any
                                            preload=[IGNORE_SIGINT],
                                            silence_logs=logging.CRITICAL)  # fmt: skip
     with cluster, distributed.Client(cluster, set_as_default=False) as client:
-        yield client
+        try:
+            yield client
+        except KeyboardInterrupt:
+            # a worker whose thread is inside a run cannot stop it: end the workers now, so
+            # that closing the cluster never waits for a run (its result would be discarded)
+            for process in multiprocessing.active_children():
+                process.kill()
+            raise
 
 
 def _check_workers(client: Any) -> None:
