@@ -64,6 +64,10 @@ def _assert_same(a, b) -> None:
         pd.testing.assert_frame_equal(x, y)
 
 
+def _sigint_default() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _mtimes(out) -> dict[str, int]:
     return {str(p.relative_to(out)): p.stat().st_mtime_ns for p in (out / "runs").rglob("*.json")}
 
@@ -255,8 +259,10 @@ def test_ctrl_c_in_a_terminal_stops_the_cluster_started_here(tmp_path):
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "hqp_compare", "run", str(path), "--out", str(out),
            "--executor", "dask", "--jobs", "2", "--no-progress"]  # fmt: skip
+    # a terminal's process starts with Ctrl-C at its default, even when these tests run in a
+    # background job (which starts every process with SIGINT ignored)
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)  # fmt: skip
+                            start_new_session=True, preexec_fn=_sigint_default)  # fmt: skip
     try:
         deadline = time.monotonic() + 60
         while len(_mtimes(out) if (out / "runs").exists() else {}) < 7:
