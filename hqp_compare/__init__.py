@@ -18,11 +18,11 @@ from .strategies import (
     get_strategy,
     register_strategy,
 )
+from .version import __version__
 
 if TYPE_CHECKING:
     from .api import Results, load, run
 
-__version__ = "0.1.0"
 
 #: Names imported from :mod:`hqp_compare.api` on first use.
 _LAZY = ("Results", "load", "run")

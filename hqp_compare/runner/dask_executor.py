@@ -50,6 +50,7 @@ from typing import Any
 
 import pandas as pd
 
+from .. import version
 from ..errors import HqpCompareError
 from .limits import NO_LIMITS, Limits
 from .process_pool import POLL, Finish
@@ -129,9 +130,7 @@ def _watched(job: Job, keep_trace: bool, limits: Limits) -> _Outcome:
 
 def _worker_version() -> str:
     """The hqp_compare version of the worker it runs on."""
-    from .. import __version__
-
-    return __version__
+    return version.__version__
 
 
 def require_dask() -> Any:
@@ -178,21 +177,20 @@ def _connect(distributed: Any, scheduler: str | None, jobs: int) -> Iterator[Any
 
 def _check_workers(client: Any) -> None:
     """Refuse workers with another hqp_compare (or none); warn of multi-threaded ones."""
-    from .. import __version__
-
     try:
         versions = client.run(_worker_version)
     except Exception as exc:
         raise ExecutorError(f"a Dask worker cannot run hqp_compare ({type(exc).__name__}: "
-                            f"{exc}): install hqp_compare {__version__} on the "
+                            f"{exc}): install hqp_compare {version.__version__} on the "
                             "workers") from None  # fmt: skip
     if not versions:
         warnings.warn("the Dask cluster has no workers yet: the runs wait for them", stacklevel=3)
-    other = {a: v for a, v in versions.items() if v != __version__}
+    ours = version.__version__
+    other = {a: v for a, v in versions.items() if v != ours}
     if other:
-        address, version = next(iter(other.items()))
-        raise ExecutorError(f"Dask worker {address} has hqp_compare {version}, this process "
-                            f"{__version__}: install the same version on the workers")  # fmt: skip
+        address, theirs = next(iter(other.items()))
+        raise ExecutorError(f"Dask worker {address} has hqp_compare {theirs}, this process "
+                            f"{ours}: install the same version on the workers")  # fmt: skip
     threaded = {a: n for a, n in client.nthreads().items() if n > 1}
     if threaded:
         warnings.warn(f"Dask workers {sorted(threaded)} have several threads: their runs share "
