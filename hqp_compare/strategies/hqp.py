@@ -137,33 +137,6 @@ class HQP(QPStrategy):
             message=f"hqp: {why} at {level_label(problem, k)}; the command keeps the levels above",
         )
 
-    def _eps_eye(self, d: int) -> np.ndarray:
-        """``eps I_d``, cached (read-only)."""
-        cache = self.__dict__.setdefault("_eps_eyes", {})
-        eye = cache.get(d)
-        if eye is None:
-            eye = cache[d] = self.regularization * np.eye(d)
-            eye.flags.writeable = False
-        return eye
-
-    def _eye(self, n: int) -> np.ndarray:
-        """The identity ``I_n``, cached (read-only)."""
-        cache = self.__dict__.setdefault("_eyes", {})
-        eye = cache.get(n)
-        if eye is None:
-            eye = cache[n] = np.eye(n)
-            eye.flags.writeable = False
-        return eye
-
-    def _zeros(self, d: int) -> np.ndarray:
-        """The reference point ``z = 0`` of a level, cached (read-only)."""
-        cache = self.__dict__.setdefault("_zero_vectors", {})
-        zero = cache.get(d)
-        if zero is None:
-            zero = cache[d] = np.zeros(d)
-            zero.flags.writeable = False
-        return zero
-
     #: Active set of each level at the previous step, a sign per joint (see
     #: :mod:`hqp_compare.qp.cascade`), shape ``(levels, n)``; None before the first step.
     _signs: np.ndarray | None = None
@@ -213,7 +186,8 @@ class HQP(QPStrategy):
         box = True  # Z selects joints: the constraints on z are a box
         levels = list(zip(problem.jacobians, problem.velocities, strict=True))
         if self.min_norm:
-            levels.append((self._eye(n), self._zeros(n)))  # ||x + Z z||^2: J = I, v = 0
+            # ||x + Z z||^2: J = I, v = 0
+            levels.append((self.constant("eye", n), self.constant("zeros", n)))
         last = len(levels) - 1
         for k, (J, v) in enumerate(levels):
             d = Z.shape[1]
@@ -246,7 +220,8 @@ class HQP(QPStrategy):
                     return self._failed(problem, k, x, "the level's constraints are empty")
                 x, Z = update(x, np.array([z]), Z, identity, Vt, r, lo, hi, False)
                 break
-            answer = self.qp.solve((k, d, box, lb.shape[0]), P, q, C, lb, ub, self._zeros(d))
+            z0 = self.constant("zeros", d)
+            answer = self.qp.solve((k, d, box, lb.shape[0]), P, q, C, lb, ub, z0)
             if answer.z is None:
                 return self._failed(problem, k, x, answer.message)
             if answer.lam is None:

@@ -2,12 +2,17 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
+
+import numpy as np
 
 from ..kernels.backend import resolve_backend
 from ..qp.solvers import make_backend
 from .base import Strategy
 from .parameters import as_strategy_error, check_flag, check_positive
+
+#: The constants :meth:`QPStrategy.constant` makes, by kind.
+CONSTANTS: dict[str, Callable[[int], np.ndarray]] = {"eye": np.eye, "zeros": np.zeros}
 
 
 class QPStrategy(Strategy):
@@ -67,6 +72,16 @@ class QPStrategy(Strategy):
     def reset(self) -> None:
         """Drop the persistent solver objects (called by the simulator before every run)."""
         self.qp.reset()
+
+    def constant(self, kind: str, n: int) -> np.ndarray:
+        """A read-only constant of size ``n``, made once per strategy: ``"eye"`` the identity
+        ``I_n``, ``"zeros"`` the zero vector of length ``n``."""
+        cache = self.__dict__.setdefault("_constants", {})
+        value = cache.get((kind, n))
+        if value is None:
+            value = cache[kind, n] = CONSTANTS[kind](n)
+            value.flags.writeable = False
+        return value
 
     def use_kernels(self) -> bool:
         """Whether this step runs the numba kernels (resolved now: the default may change)."""

@@ -145,15 +145,6 @@ class Weighted(QPStrategy):
         super().reset()
         self._signs = None
 
-    def _eye(self, d: int) -> np.ndarray:
-        """The identity ``I_d``, cached (read-only)."""
-        cache = self.__dict__.setdefault("_eyes", {})
-        eye = cache.get(d)
-        if eye is None:
-            eye = cache[d] = np.eye(d)
-            eye.flags.writeable = False
-        return eye
-
     def _row_weights(self, starts: np.ndarray) -> np.ndarray:
         """``sqrt(w_k)`` repeated over the rows of each task (no task rescaled), cached."""
         key = starts.tobytes()
@@ -201,7 +192,7 @@ class Weighted(QPStrategy):
             if answer.lam is not None:
                 active[:] = np.sign(answer.lam)
             else:
-                active_signs.compiled(self._eye(d), answer.z, lo[free], hi[free], active)
+                active_signs.compiled(self.constant("eye", d), answer.z, lo[free], hi[free], active)
             signs[:] = 0
             signs[free] = active
         x = x0.copy()
