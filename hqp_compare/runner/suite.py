@@ -146,9 +146,10 @@ def run_scenario(
         variants = [(part, spec) for s in specs for part, spec in at.variants(s)]
         for i in indices:
             values = scenario.values_for(at.values, i)  # the axes this case is swept over
-            if (i, point_name(values)) in seen:
+            key = (i, point_name(values))
+            if key in seen:
                 continue  # e.g. a file's own case at another value of random.limits.*
-            seen.add((i, point_name(values)))
+            seen.add(key)
             total += len(variants)
             cid = at.cases.ids[i]
             missing = [(part, spec) for part, spec in variants if rerun

@@ -242,9 +242,9 @@ def scenario_from_data(
         raise ScenarioError(f"{source}: a number of cases and a seed (--cases, --seed) "
                             "apply to random suites only (this scenario has no [random] "
                             "section)")  # fmt: skip
-    labels = [s.label for s in parse_strategies(root)]
     sweep = None
-    if root.has("sweep"):
+    if root.has("sweep"):  # the strategies are parsed at every point below
+        labels = [s.label for s in parse_strategies(root)]
         entries = root.table.get("tasks")
         sweep = parse_sweep(root.sub("sweep"), labels, task_names(entries), has_random, has_case)
     full_points = sweep.points if sweep is not None else ({},)
