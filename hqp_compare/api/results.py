@@ -349,7 +349,7 @@ class Results:
 
         frame, names = self._case_traces(case, point)
         build = errors_by_task_figure if by_task else errors_figure
-        return _laid_out(build(frame, names))
+        return build(frame, names)
 
     @public
     def plot_joint_velocities(self, case: str | None = None, zoom: float = 0.5,
@@ -359,7 +359,7 @@ class Results:
         from ..reporting.figures import joint_velocities_figure
 
         frame, _ = self._case_traces(case, point)
-        return _laid_out(joint_velocities_figure(frame, zoom))
+        return joint_velocities_figure(frame, zoom)
 
     @public
     def plot_scales(self, case: str | None = None,
@@ -372,7 +372,7 @@ class Results:
         figure = scales_figure(frame, names)
         if figure is None:
             raise ResultsError("no strategy of these runs has scale factors")
-        return _laid_out(figure)
+        return figure
 
     @public
     def plot_profiles(self) -> Figure:
@@ -385,7 +385,7 @@ class Results:
         ratios = self._aggregate()["ratios"]
         strategies = sorted(self.runs["strategy"].unique())
         levels = sorted(int(p) for p in self.tasks["priority"].unique())
-        return _laid_out(profiles_figure(ratios, strategies, levels))
+        return profiles_figure(ratios, strategies, levels)
 
 
 def _names(value: str | Iterable[str] | None) -> set[str] | None:
@@ -402,8 +402,3 @@ def _long(frame: pd.DataFrame) -> pd.DataFrame:
     parts = long["column"].str.extract(INDEXED.pattern)
     long = long.assign(quantity=parts[0].astype("string"), index=parts[1].astype("int64"))
     return long.drop(columns="column")[[*ids, "quantity", "index", "value"]]
-
-
-def _laid_out(figure: Figure) -> Figure:
-    figure.tight_layout()
-    return figure

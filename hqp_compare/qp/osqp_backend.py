@@ -7,7 +7,6 @@ from collections.abc import Hashable
 from typing import Any
 
 import numpy as np
-import scipy.sparse as sp
 
 from .backend import QPBackend
 
@@ -47,8 +46,10 @@ class OsqpBackend(QPBackend):
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
         import osqp
+        import scipy.sparse  # slow to import: only with an OSQP backend
 
         self._osqp = osqp
+        self._sparse = scipy.sparse
         self._patterns: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
     def _pattern(self, d: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -74,6 +75,7 @@ class OsqpBackend(QPBackend):
             solver = self._slots[slot]
             solver.update(Px=Px, q=q, Ax=Ax, lb=lb, ub=ub)
         else:
+            sp = self._sparse
             P_csc = sp.csc_matrix((Px, rows, indptr), shape=(d, d))
             if C is None:
                 A_csc = sp.identity(d, format="csc")

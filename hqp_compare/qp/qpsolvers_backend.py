@@ -7,7 +7,6 @@ from collections.abc import Hashable
 from typing import Any
 
 import numpy as np
-import scipy.sparse as sp
 
 from .backend import QPBackend
 
@@ -64,4 +63,8 @@ class QpsolversBackend(QPBackend):
         return x, None, None
 
     def _matrix(self, M: np.ndarray) -> Any:
-        return sp.csc_matrix(M) if self._sparse else M
+        if not self._sparse:
+            return M
+        import scipy.sparse  # qpsolvers has imported it already
+
+        return scipy.sparse.csc_matrix(M)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import warnings
 from pathlib import Path
 
 import pandas as pd
@@ -21,6 +20,7 @@ def _grid(count: int, title: str, ylabel: str):
     rows = -(-count // cols)
     fig = Figure(figsize=(4.6 * cols, 3.2 * rows))
     axes = fig.subplots(rows, cols, squeeze=False, sharex=True)
+    place_panels(fig, rows, cols, gaps=(0.7, 0.6))  # x labels on the last row only
     fig.suptitle(title)
     for ax in axes.flat[count:]:
         ax.set_visible(False)
@@ -125,24 +125,41 @@ def _by_strategy(traces: pd.DataFrame) -> tuple[list[str], dict[str, pd.DataFram
     return strategies, {s: traces[traces["strategy"] == s] for s in strategies}
 
 
-def panel_grid(count: int, title: str, width: float = 4.8,
-               height: float = 3.4) -> tuple[Figure, list]:  # fmt: skip
-    """A figure titled ``title`` with ``count`` panels of ``width`` x ``height`` inches, two
-    per row (the unused ones hidden); returns it and its panels."""
+def panel_grid(count: int, title: str, width: float = 4.8, height: float = 3.4,
+               bottom: float = 0.6) -> tuple[Figure, list]:  # fmt: skip
+    """A figure titled ``title`` with ``count`` panels in cells of ``width`` x ``height``
+    inches, two per row (the unused ones hidden), ``bottom`` inches below the last row (see
+    :func:`place_panels`); returns it and its panels."""
     cols = min(count, 2)
     rows = -(-count // cols)
     fig = Figure(figsize=(width * cols, height * rows))
     axes = fig.subplots(rows, cols, squeeze=False)
+    place_panels(fig, rows, cols, bottom=bottom)
     fig.suptitle(title)
     for ax in axes.flat[count:]:
         ax.set_visible(False)
     return fig, list(axes.flat[:count])
 
 
+def place_panels(fig: Figure, rows: int, cols: int, *, bottom: float = 0.6,
+                 gaps: tuple[float, float] = (0.95, 0.95)) -> None:  # fmt: skip
+    """Place the ``rows x cols`` panels of ``fig`` with fixed margins [in]: 0.85 left (tick
+    and axis labels), 0.2 right, 0.75 top (the title and a panel title), ``bottom``, and
+    ``gaps`` (width, height) between panels, room for a panel's labels and the title below.
+
+    Fixed margins instead of ``tight_layout``, which measures every text of the figure (about
+    as long as drawing it once).
+    """
+    width, height = fig.get_size_inches()
+    panel_w = (width - 0.85 - 0.2 - (cols - 1) * gaps[0]) / cols
+    panel_h = (height - 0.75 - bottom - (rows - 1) * gaps[1]) / rows
+    fig.subplots_adjust(left=0.85 / width, right=1 - 0.2 / width, bottom=bottom / height,
+                        top=1 - 0.75 / height, wspace=gaps[0] / panel_w,
+                        hspace=gaps[1] / panel_h)  # fmt: skip
+
+
 def save_figure(fig: Figure, path: Path) -> Path:
-    """Lay ``fig`` out and write it as a PNG at ``path``, atomically; returns ``path``."""
-    with warnings.catch_warnings():  # long legends may not fit: the figure is still drawn
-        warnings.filterwarnings("ignore", message="Tight layout not applied")
-        fig.tight_layout()
+    """Write ``fig`` (laid out by :func:`place_panels`) as a PNG at ``path``, atomically;
+    returns ``path``."""
     atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
     return path

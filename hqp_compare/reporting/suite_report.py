@@ -26,7 +26,7 @@ from matplotlib.figure import Figure
 
 from ..metrics.aggregate import SHIFT, aggregate, performance_profile
 from ..storage import atomic_write
-from .figures import panel_grid, save_figure
+from .figures import panel_grid, place_panels, save_figure
 from .markdown import escape_cell, header_lines, markdown_table, write_report
 
 #: Columns of the two per-level sections of the report.
@@ -72,7 +72,9 @@ def plot_suite_figures(
     written = [save_figure(profiles, out / "profiles.png")]
 
     success = agg["levels"].set_index(["priority", "strategy"])["success_rate"]
-    fig, axes = panel_grid(len(levels), "Convergence time of converged runs [s]")
+    fig, axes = panel_grid(
+        len(levels), "Convergence time of converged runs [s]", bottom=0.8
+    )  # two-line labels: name and success rate
     for ax, level in zip(axes, levels, strict=True):
         here = tasks[(tasks["priority"] == level) & tasks["converged"].astype(bool)]
         data = [here.loc[here["strategy"] == s, "convergence_time"].to_numpy() for s in strategies]
@@ -87,6 +89,7 @@ def plot_suite_figures(
 
     fig = Figure(figsize=(max(4.8, 1.0 * len(strategies) + 2), 3.6))
     ax = fig.subplots()
+    place_panels(fig, 1, 1)
     data = [runs.loc[runs["strategy"] == s, "step_time_median_us"].dropna().to_numpy()
             for s in strategies]  # fmt: skip
     ax.boxplot([d if d.size else [np.nan] for d in data], showfliers=True)

@@ -1,13 +1,15 @@
 """Runs in a pool of spawned worker processes, watched for crashes and time limits.
 
-At most ``jobs`` runs are in flight, one per worker. The parent watches each worker's heartbeat
-(:mod:`.worker`): a run over its ``run_timeout``, or whose current step is over
-``step_timeout``, is recorded as failed with the step it reached, the pool is stopped (a stuck
-worker may be inside compiled code and never answer) and the other runs in flight go back to
-the queue. If a worker dies (segfault, ``os._exit``, out of memory) the pool breaks: the runs it
-held are retried once, each alone in a fresh worker, and recorded as failed naming the crash if
-that worker dies too. Workers ignore SIGINT: on Ctrl-C the parent stops the workers and
-re-raises ``KeyboardInterrupt``; every run saved before stays saved.
+Before the runs, the pool compiles the kernels of their strategies, one kernel family per
+worker at a time (:mod:`.compile_ahead`). At most :data:`IN_FLIGHT` runs per worker are in
+flight. The parent watches each worker's heartbeat (:mod:`.worker`): a run over its
+``run_timeout``, or whose current step is over ``step_timeout``, is recorded as failed with the
+step it reached, the pool is stopped (a stuck worker may be inside compiled code and never
+answer) and the other runs in flight go back to the queue. If a worker dies (segfault,
+``os._exit``, out of memory) the pool breaks: the runs it held are retried once, each alone in
+a fresh worker, and recorded as failed naming the crash if that worker dies too. Workers ignore
+SIGINT: on Ctrl-C the parent stops the workers and re-raises ``KeyboardInterrupt``; every run
+saved before stays saved.
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ from __future__ import annotations
 import multiprocessing
 import time
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any
@@ -23,6 +25,7 @@ from typing import Any
 import pandas as pd
 
 from ..errors import UsageError
+from .compile_ahead import STEPS, compile_run, families_ahead
 from .limits import NO_LIMITS, Limits
 from .worker import SLOT, Job, init_worker, ready, run_one
 
@@ -103,20 +106,44 @@ def run_in_workers(
     """Run every job of ``todo`` in worker processes; ``finish(record, frame)`` is called in
     this process for each, in completion order."""
     queue: deque[Job] = deque(todo)
+    ahead = families_ahead(queue)
     while queue:
-        for job in _run_pool(queue, jobs, keep_traces, finish, limits):
+        for job in _run_pool(queue, jobs, keep_traces, finish, limits, ahead):
             _run_alone(job, keep_traces, finish, limits)
+        ahead = []  # once: after a pool that broke or stopped, the runs compile what they use
+
+
+def _compile_ahead(pool: _Pool, ahead: Sequence[Job], limits: Limits) -> bool:
+    """Compile the kernel families of ``ahead`` in ``pool`` before any run (each family in one
+    worker, longest first); False, with the pool stopped, if a worker died or this took longer
+    than one run may (:func:`_stage_budget`)."""
+    futures = [pool.executor.submit(compile_run, job) for job in ahead]
+    done, pending = wait(futures, timeout=_stage_budget(limits))
+    if pending or any(f.exception() is not None for f in done):
+        pool.stop()
+        return False
+    return True
+
+
+def _stage_budget(limits: Limits) -> float | None:
+    """The time [s] the compile stage may take: a run's limit, else that of its steps."""
+    if limits.run_timeout is not None:
+        return limits.run_timeout
+    return None if limits.step_timeout is None else STEPS * limits.step_timeout
 
 
 def _run_pool(queue: deque[Job], jobs: int, keep_traces: bool, finish: Finish,
-              limits: Limits) -> list[Job]:  # fmt: skip
-    """Run from ``queue`` until it is empty, the pool breaks or a run is overdue; returns the
-    runs lost with a dead worker (runs stopped with an overdue one go back to ``queue``)."""
+              limits: Limits, ahead: Sequence[Job] = ()) -> list[Job]:  # fmt: skip
+    """Run from ``queue`` until it is empty, the pool breaks or a run is overdue, after
+    compiling the kernel families of ``ahead``; returns the runs lost with a dead worker (runs
+    stopped with an overdue one go back to ``queue``)."""
     lost: list[Job] = []
     pool = _Pool(jobs)
     pool.started()
     token = 0
     try:
+        if ahead and not _compile_ahead(pool, ahead, limits):
+            return lost  # the pool is stopped: the caller starts another without compiling
         running: dict[Future, tuple[int, Job]] = {}
         while running or (queue and not lost):
             while queue and not lost and len(running) < IN_FLIGHT * jobs:
@@ -152,7 +179,7 @@ def _run_pool(queue: deque[Job], jobs: int, keep_traces: bool, finish: Finish,
     except BaseException:
         pool.stop()
         raise
-    pool.executor.shutdown(wait=True)
+    pool.executor.shutdown(wait=False)  # the workers exit while this process goes on
     return lost
 
 

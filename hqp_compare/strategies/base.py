@@ -27,12 +27,22 @@ class Strategy(ABC):
         contract tests then check it).
     respects_bounds
         True when every command lies in the joint-velocity box.
+    kernel_family
+        Strategies of one family call the same compiled kernels (every projection strategy
+        calls ``projection_solve``); before the runs, the runner compiles one short run of each
+        family of its strategies, the families in parallel across its workers
+        (:mod:`hqp_compare.runner.compile_ahead`). Empty (the default): no compiled kernels.
+    compile_seconds
+        Rough cold compile time [s] of the family's kernels on a 2-core machine: the families
+        are compiled longest first.
     """
 
     name: ClassVar[str] = ""
     description: ClassVar[str] = ""
     strict_priority: ClassVar[bool] = False
     respects_bounds: ClassVar[bool] = True
+    kernel_family: ClassVar[str] = ""
+    compile_seconds: ClassVar[float] = 0.0
 
     @abstractmethod
     def solve(self, problem: StepProblem) -> StepResult:

@@ -111,6 +111,8 @@ class HQP(QPStrategy):
     name = "hqp"
     description = "exact lexicographic HQP cascade with box limits (any qpsolvers backend)"
     strict_priority = True
+    kernel_family = "hqp"
+    compile_seconds = 15.0
 
     def __init__(
         self,

@@ -78,6 +78,8 @@ class HQPDaqp(Strategy):
     name = "hqp-daqp"
     description = "DAQP hierarchical mode, one call: row-normalised residuals, not the exact HQP"
     strict_priority = False
+    kernel_family = "hqp-daqp"
+    compile_seconds = 0.6
 
     def __init__(
         self,

@@ -146,6 +146,8 @@ class ProjectionStrategy(Strategy):
     #: Code of :meth:`combine` in :func:`~hqp_compare.kernels.projection.projection_solve`;
     #: subclasses without one get the compiled contributions and their own Python :meth:`combine`.
     combine_code: ClassVar[int | None] = None
+    kernel_family = "projection"
+    compile_seconds = 5.0
 
     def __init__(
         self,

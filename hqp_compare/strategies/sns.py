@@ -302,6 +302,8 @@ class SNSBase(Strategy):
     """
 
     strict_priority = True
+    kernel_family = "sns"
+    compile_seconds = 16.0
     #: Opt-SNS refinement of each task's command (:class:`OptimalSNS`).
     optimal = False
 

@@ -77,6 +77,8 @@ class Weighted(QPStrategy):
     name = "weighted"
     description = "one weighted QP (weights 1e4, 1e2, 1, ...) with box limits: soft priorities"
     strict_priority = False
+    kernel_family = "weighted"
+    compile_seconds = 2.5
 
     def __init__(
         self,

@@ -1,0 +1,54 @@
+"""Compile the kernels of a run's strategies before the runs, one kernel family per worker.
+
+numba compiles a kernel in the first process that calls it and caches it on disk, where the
+other processes find it. Two workers that start runs of the same kernel family at once would
+both compile it; a worker that starts with a family compiled by nobody yet waits for nothing
+but its own compiler. So before the runs the pool does a few steps of one run of each family
+of its strategies (:attr:`~hqp_compare.strategies.base.Strategy.kernel_family`), the families
+with the longest compile first: each family compiles once, the families in parallel, and every
+run after loads its kernels from the cache. With a warm cache this only loads them.
+
+The shortened runs are real runs (the case, the strategy and its parameters of the family's
+first job) cut to :data:`STEPS` steps, so they compile exactly the kernels and argument types
+of the runs, and the second step onward takes the strategies' warm-start paths. Their results
+are discarded; an error is left for the run itself to report.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Iterable
+
+from ..simulation import simulate
+from ..strategies.registry import available_strategies, strategy_class
+from .worker import Job
+
+#: Steps of a family's shortened run: the first step takes the cold paths, the next ones the
+#: warm starts (kernels of their own in ``hqp`` and ``weighted``).
+STEPS = 3
+
+
+def families_ahead(todo: Iterable[Job]) -> list[Job]:
+    """The first job of each kernel family in ``todo``, cut to :data:`STEPS` steps, longest
+    compile first (then in order of appearance). Strategies of no family (pure Python, ad hoc
+    and inline ones) compile nothing ahead."""
+    registered = set(available_strategies())
+    first: dict[str, tuple[float, int, Job]] = {}
+    for job in todo:
+        if job.spec.name not in registered:
+            continue
+        cls = strategy_class(job.spec.name)
+        if cls.kernel_family and cls.kernel_family not in first:
+            short = dataclasses.replace(job.case, horizon=STEPS * job.case.dt)
+            first[cls.kernel_family] = (cls.compile_seconds, len(first), Job(short, job.spec))
+    ranked = sorted(first.values(), key=lambda entry: (-entry[0], entry[1]))
+    return [job for _, _, job in ranked]
+
+
+def compile_run(job: Job) -> None:
+    """Simulate ``job`` in this worker and discard it: its kernels are compiled (or loaded) and
+    cached. An exception is not this run's to report: the full run meets it again."""
+    try:
+        simulate(job.case, job.spec.build(), job.spec.label)
+    except (Exception, SystemExit):  # noqa: BLE001  (the run reports it)
+        pass

@@ -1,0 +1,119 @@
+"""The compile stage before the runs: one shortened run per kernel family, longest first, and
+a pool that goes on with the runs when that stage breaks or stalls."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+from suite_helpers import PROBE, fingerprint, log_lines, strategies_toml, write_suite
+
+from hqp_compare.runner import compile_ahead, process_pool, run_scenario
+from hqp_compare.runner.compile_ahead import STEPS, families_ahead
+from hqp_compare.runner.limits import Limits
+from hqp_compare.runner.worker import Job
+from hqp_compare.scenario import load_scenario
+from hqp_compare.scenario.loader import StrategySpec
+from hqp_compare.storage import ResultStore
+from hqp_compare.strategies.registry import strategy_class
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _jobs(tmp_path, *names: str) -> list[Job]:
+    scenario = load_scenario(write_suite(tmp_path / "tiny.toml", count=2))
+    return [Job(case, StrategySpec(name, name)) for case in scenario.cases for name in names]
+
+
+def test_one_shortened_run_per_family_longest_compile_first(tmp_path):
+    todo = _jobs(tmp_path, "clip", "alpha", "hqp-cvxpy", PROBE, "weighted", "sns-optimal",
+                 "hqp", "sns", "unconstrained")  # fmt: skip
+    ahead = families_ahead(todo)
+    families = [strategy_class(job.spec.name).kernel_family for job in ahead]
+    assert families == ["sns", "hqp", "projection", "weighted"]
+    # each family's first job: sns-optimal comes before sns, clip before alpha
+    assert [job.spec.name for job in ahead] == ["sns-optimal", "hqp", "clip", "weighted"]
+    seconds = [strategy_class(job.spec.name).compile_seconds for job in ahead]
+    assert seconds == sorted(seconds, reverse=True)
+    first = todo[0].case
+    for job in ahead:
+        assert job.case.id == first.id and job.case.steps == STEPS
+        assert (job.case.q0 == first.q0).all() and job.case.horizon < first.horizon
+
+
+def test_strategies_without_kernels_compile_nothing_ahead(tmp_path):
+    assert families_ahead(_jobs(tmp_path, "hqp-cvxpy", PROBE)) == []
+
+
+@pytest.mark.parametrize("mode", ["exit", "hang"])
+def test_a_compile_stage_that_dies_or_stalls_leaves_the_runs_to_do(tmp_path, monkeypatch, mode):
+    """A shortened run that kills its worker or hangs stops the compile stage (after the run
+    time limit), and every run is then done in a fresh pool, as without the stage."""
+    log, trigger = tmp_path / "log.txt", tmp_path / "trigger"
+    path = write_suite(tmp_path / "tiny.toml", count=3, strategies=strategies_toml(
+        ("clip", "clip", {}), ("alpha", "alpha", {})))  # fmt: skip
+    scenario = load_scenario(path)
+    bad = fingerprint(scenario.cases[0].q0)
+    params = {"log": str(log), "fail_q0_sum": bad, "mode": mode, "trigger": str(trigger)}
+    breaking = Job(scenario.cases[0], StrategySpec("probe", PROBE, params))
+    monkeypatch.setattr(process_pool, "families_ahead", lambda todo: [breaking])
+    trigger.touch()
+    record = run_scenario(scenario, tmp_path / "out", jobs=2, progress=False,
+                          run_timeout=5.0 if mode == "hang" else None)  # fmt: skip
+    assert log_lines(log) == [repr(bad)]  # the stage ran the breaking run, once
+    assert record.done == 6 and record.failed == 0
+    _, runs = ResultStore(tmp_path / "out").tables()
+    assert set(runs["status"]) == {"ok"} and len(runs) == 6
+
+
+def test_the_stage_budget_is_the_run_limit_else_its_steps():
+    assert process_pool._stage_budget(Limits()) is None
+    assert process_pool._stage_budget(Limits(run_timeout=7.0, step_timeout=1.0)) == 7.0
+    assert process_pool._stage_budget(Limits(step_timeout=2.0)) == STEPS * 2.0
+
+
+def test_a_failing_shortened_run_is_left_to_the_run(tmp_path):
+    """An exception in the compile stage is not reported there: the real run reports it."""
+    job = _jobs(tmp_path, "clip")[0]
+    broken = Job(job.case, StrategySpec("clip", "clip", {"projection": "nonsense"}))
+    assert compile_ahead.compile_run(broken) is None
+
+
+@pytest.mark.slow
+def test_after_the_stage_the_runs_compile_nothing(tmp_path):
+    """With an empty kernel cache, the compile stage of the paper's strategies leaves nothing
+    for a full run to compile (checked in a fresh process by numba's compile events)."""
+    code = textwrap.dedent(f"""
+        import dataclasses
+        from numba.core import event
+        from hqp_compare.runner.compile_ahead import compile_run, families_ahead
+        from hqp_compare.runner.worker import Job
+        from hqp_compare.scenario import load_scenario
+        from hqp_compare.simulation import simulate
+
+        paper = load_scenario({str(ROOT / "scenarios" / "paper.toml")!r})
+        case = paper.cases[0]
+        todo = [Job(case, spec) for spec in paper.strategies]
+        for job in families_ahead(todo):
+            compile_run(job)
+        compiled = []
+
+        class Listener(event.Listener):
+            def on_start(self, ev):
+                compiled.append(ev.data["dispatcher"].py_func.__qualname__)
+
+            def on_end(self, ev):
+                pass
+
+        event.register("numba:compile", Listener())
+        short = dataclasses.replace(case, horizon=0.2)
+        for spec in paper.strategies:
+            simulate(short, spec.build(), spec.label)
+        assert compiled == [], compiled
+    """)
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "kernels")}
+    subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT, env=env, timeout=900)
