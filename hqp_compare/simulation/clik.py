@@ -186,7 +186,7 @@ def simulate(
     gains = tuple(g.pop() for g in level_gains) if all(len(g) == 1 for g in level_gains) else None
     fused = _fused_parameters(case, lay, N) if backend.get_backend() == "numba" else None
     if fused is not None:
-        advance, (fpar, ipar) = planar_clik.clik_step, fused
+        advance, (fpar, ipar) = planar_clik.clik_step.compiled, fused  # no wrapper per step
     else:
         advance, fpar, ipar = _python_step(case, lay, N), None, None
     lower = np.ascontiguousarray(case.lower, dtype=float)

@@ -53,7 +53,7 @@ def balanced(
     ``(problem, None)`` when nothing changes."""
     starts = problem.row_starts
     big = np.empty(starts.shape[0] - 1)
-    if not kernel_task_maxima(problem.stacked_jacobian, starts, huge, tiny, flush, big):
+    if not kernel_task_maxima.compiled(problem.stacked_jacobian, starts, huge, tiny, flush, big):
         return problem, None  # the common case, decided in one compiled pass (every step)
     scale = (big > huge) | ((big < tiny) & (big > 0.0))
     zero = (big < flush) & (big > 0.0) & ~scale
