@@ -12,9 +12,12 @@ from __future__ import annotations
 import os
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
+
+if TYPE_CHECKING:  # pandas is imported on first use: a worker process needs none
+    import pandas as pd
 
 
 @dataclass(frozen=True)
@@ -103,6 +106,8 @@ def table(
     Floats stay ``float64`` (NaN for missing); counts that may be missing are nullable ``Int64``
     in memory and plain integers in CSV; strings are read back as ``string``.
     """
+    import pandas as pd
+
     names = [c.name for c in schema]
     frame = pd.DataFrame(list(rows), columns=[*names, *extra])
     frame = frame.sort_values(list(sort), ignore_index=True, kind="stable")
@@ -112,6 +117,8 @@ def table(
 def read_table(path: str | os.PathLike[str], schema: Sequence[Column]) -> pd.DataFrame:
     """Read a CSV written from a :func:`table`, with the schema's dtypes on its core columns
     (a missing string, such as an empty ``error``, reads back as the empty string)."""
+    import pandas as pd
+
     frame = pd.read_csv(path, keep_default_na=True)
     for c in schema:
         if c.name in frame and c.dtype == "string":

@@ -117,3 +117,24 @@ def test_after_the_stage_the_runs_compile_nothing(tmp_path):
     """)
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "kernels")}
     subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT, env=env, timeout=900)
+
+
+def test_a_worker_imports_no_pandas():
+    """What a worker process does (the compile stage, a run with its trace) needs neither
+    pandas nor the progress bar: both cost a worker about 0.4 s to import."""
+    code = textwrap.dedent(f"""
+        import sys
+        from hqp_compare.runner.compile_ahead import compile_run, families_ahead
+        from hqp_compare.runner.worker import Job, run_one
+        from hqp_compare.scenario import load_scenario
+
+        paper = load_scenario({str(ROOT / "scenarios" / "paper.toml")!r})
+        todo = [Job(paper.cases[0], spec) for spec in paper.strategies]
+        for job in families_ahead(todo):
+            compile_run(job)
+        record, trace = run_one(families_ahead(todo)[0], True)
+        assert record["run"]["status"] == "ok" and trace is not None
+        heavy = sorted(m for m in ("pandas", "tqdm", "matplotlib") if m in sys.modules)
+        assert heavy == [], heavy
+    """)
+    subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT, timeout=600)

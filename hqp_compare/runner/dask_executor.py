@@ -46,15 +46,16 @@ from collections import deque
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
-from typing import Any
-
-import pandas as pd
+from typing import TYPE_CHECKING, Any
 
 from .. import version
 from ..errors import HqpCompareError
 from .limits import NO_LIMITS, Limits
 from .process_pool import POLL, Finish
 from .worker import SLOT, Job, run_one
+
+if TYPE_CHECKING:
+    from ..simulation import Trace
 
 #: Runs in flight per worker thread: workers never wait for the next run, memory stays flat.
 PER_THREAD = 2
@@ -85,7 +86,7 @@ class _Outcome:
     KeyboardInterrupt (as Ctrl-C would)."""
 
     record: dict | None
-    frame: pd.DataFrame | None
+    trace: Trace | None
     stalled: str | None = None
     interrupted: bool = False
 
@@ -258,7 +259,7 @@ class _Runner:
             fut.release()
         if out.interrupted:
             raise KeyboardInterrupt
-        self.finish(out.record, out.frame)
+        self.finish(out.record, out.trace)
         if out.stalled is not None:
             self._restart(out.stalled)
 

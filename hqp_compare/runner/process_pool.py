@@ -20,16 +20,17 @@ from collections import deque
 from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
-from typing import Any
-
-import pandas as pd
+from typing import TYPE_CHECKING, Any
 
 from ..errors import UsageError
 from .compile_ahead import STEPS, compile_run, families_ahead
 from .limits import NO_LIMITS, Limits
 from .worker import SLOT, Job, init_worker, ready, run_one
 
-Finish = Callable[[dict, "pd.DataFrame | None"], None]
+if TYPE_CHECKING:
+    from ..simulation import Trace
+
+Finish = Callable[[dict, "Trace | None"], None]
 
 #: Runs in flight per worker: a worker finds its next run queued while this process saves
 #: the last one (two; a time limit watches each run from its own start).

@@ -15,11 +15,11 @@ import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
-import pandas as pd
 from tqdm import tqdm
 
 from ..errors import ScenarioError, StrategyError, UsageError
 from ..scenario.loader import Scenario, StrategySpec
+from ..simulation import Trace
 from ..storage import ResultStore, point_name
 from ..storage.memory_store import Store
 from .limits import Limits
@@ -175,10 +175,11 @@ def run_scenario(
     bar = progress_bar(total=len(todo) + len(unbuilt), disable=not progress, unit="run",
                        desc=scenario.name)
 
-    def finish(record: dict, frame: pd.DataFrame | None) -> None:
+    def finish(record: dict, trace: Trace | None) -> None:
         nonlocal failed
-        if frame is not None:
-            store.save_trace(record["case"], record["strategy"], frame, record.get("point"))
+        if trace is not None:
+            store.save_trace(record["case"], record["strategy"], trace.to_frame(),
+                             record.get("point"))  # fmt: skip
         store.save(record)  # last: a run counts as done only when its trace is saved too
         failed += record["run"]["status"] != "ok"
         bar.update()

@@ -15,14 +15,12 @@ import traceback
 from dataclasses import dataclass, field
 from typing import Any
 
-import pandas as pd
-
 from ..errors import SimulationError
 from ..metrics import run_metrics, task_metrics
 from ..scenario.loader import StrategySpec
 from ..scenario.sweep import Point
 from ..schema import failed_run_row, failed_task_row
-from ..simulation import Case, simulate
+from ..simulation import Case, Trace, simulate
 
 #: Doubles per heartbeat slot: run token, run start, step start, step index.
 SLOT = 4
@@ -117,10 +115,11 @@ def run_one(
     keep_trace: bool = False,
     token: float = 0.0,
     heartbeat: Any = None,
-) -> tuple[dict, pd.DataFrame | None]:
+) -> tuple[dict, Trace | None]:
     """Simulate one run; never raises for a strategy's fault.
 
-    Returns the record (``run`` row and ``tasks`` rows) and, if asked, the trace table. An
+    Returns the record (``run`` row and ``tasks`` rows) and, if asked, the trace (the parent
+    makes it a table: a worker imports no pandas). An
     exception (or ``SystemExit``) from building or running the strategy gives a failed record
     with the steps it ran. ``token`` identifies the run in the heartbeat: ``heartbeat`` (an
     array of :data:`SLOT` doubles of this run's own) or else the pool worker's slot.
@@ -144,4 +143,4 @@ def run_one(
         "run": run_metrics(trace, respects_bounds=strategy.respects_bounds),
         "tasks": task_metrics(trace),
     }
-    return record, trace.to_frame() if keep_trace else None
+    return record, trace if keep_trace else None

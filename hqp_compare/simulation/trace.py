@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
+
+if TYPE_CHECKING:  # pandas is imported by to_frame: a worker process needs none
+    import pandas as pd
 
 
 @dataclass
@@ -80,6 +83,8 @@ class Trace:
     def to_frame(self) -> pd.DataFrame:
         """The trace as a table: one row per sample ``t_0..t_N`` (``qdot`` and rates NaN at
         ``t_N``)."""
+        import pandas as pd
+
         N = self.qdot.shape[0]
 
         def padded(a: np.ndarray) -> np.ndarray:
