@@ -62,7 +62,7 @@ def parse_tasks(
                   "tasks")  # fmt: skip
     kinds = PLANAR_KINDS if isinstance(robot, PlanarArm) else tuple(
         k for k in TASK_KINDS if k not in ("position", "orientation"))  # fmt: skip
-    config = robot.configuration(q0)
+    config = None  # the kinematics at q0, computed for the first task without a target
     for i, entry in enumerate(entries):
         kind = entry.string("kind", choices=kinds)
         entry.only(*COMMON, *KIND_KEYS[kind])
@@ -80,6 +80,7 @@ def parse_tasks(
             if kind in ("position", "orientation"):
                 _planar_target(entry, task)
             if task.target.size == 0:
+                config = robot.configuration(q0) if config is None else config
                 task.set_target_from(config)
         except RobotError as exc:
             entry.fail(str(exc), "target" if "target" in str(exc) else "kind")
