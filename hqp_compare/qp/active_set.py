@@ -3,11 +3,11 @@ of the QP strategies (``hqp``: :mod:`.cascade`; ``weighted``: :func:`warm_weight
 
 A QP strategy remembers the active set of each of its QPs at the previous step, a sign per
 constraint row (``+1`` at the upper bound, ``-1`` at the lower one, 0 free), and first solves the
-new QP on that working set (:func:`kkt_face`). The answer is kept only with a certificate of
-optimality (:func:`kkt_certificate`: feasibility, complementarity with the right multiplier
-signs, stationarity); every QP here has a positive definite Hessian, so a certified point is *the*
-optimum and the warm start changes nothing but the round-off. Without a certificate the strategy
-calls its solver as before.
+new QP on that working set. The answer is kept only with a certificate of optimality
+(:func:`box_certificate` for box rows, :func:`face_certificate` for general ones: feasibility,
+complementarity with the right multiplier signs, stationarity); every QP here has a positive
+definite Hessian, so a certified point is *the* optimum and the warm start changes nothing but
+the round-off. Without a certificate the strategy calls its solver as before.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from ..kernels.backend import jit
 from ..kernels.box import free_mask
 from ..kernels.linalg import dot, gram, matmul, matvec, reflect_complement, svd_rows, tmatvec
 from ..kernels.status import OK
-from .certify import NO_ROWS, certify_loop
+from .certify import certify_loop
 from .tolerances import ACTIVE_GUESS_TOL, KKT_TOL
 
 #: Rows of ``Z`` with a norm below this are dropped from a level's constraints (solvers other
@@ -33,7 +33,7 @@ def active_signs(
     """The active set of an accepted answer ``z`` of a level, per joint, into ``out`` (int8,
     shape ``(n,)``): ``+1`` where ``(Z z)_i`` is within ``ACTIVE_GUESS_TOL (1 + |ub_i|)`` of
     ``ub_i``, ``-1`` likewise at ``lb_i``, 0 elsewhere and on rows of ``Z`` below
-    :data:`ZERO_ROW_TOL`. Only a guess for the next step: :func:`kkt_certificate` decides."""
+    :data:`ZERO_ROW_TOL`. Only a guess for the next step: the certificates decide."""
     for i in range(out.shape[0]):  # (loops, not internal kernels: py_func is the numpy path)
         out[i] = 0
         norm2 = 0.0
@@ -54,7 +54,7 @@ def working_rows(
     C: np.ndarray, lb: np.ndarray, ub: np.ndarray, signs: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(rows, C_W, b_W)``: the rows of the working set ``signs`` and their bounds."""
-    a = 0
+    a = np.int64(0)  # not a literal: no speculative specialisation of np.empty for 0 rows
     for i in range(signs.shape[0]):
         if signs[i] != 0:
             a += 1
@@ -143,15 +143,41 @@ def face_step(B: np.ndarray, r: np.ndarray, eps: float) -> tuple[bool, np.ndarra
 
 
 @jit(internal=True)
-def kkt_box(
+def stationary(
+    A: np.ndarray, c: np.ndarray, g: np.ndarray, Clam: np.ndarray, lam: np.ndarray
+) -> bool:
+    """Stationarity of a KKT point: ``||C' lam - g||_inf <= KKT_TOL (max(1, 1 + ||q||_inf) +
+    ||lam||_inf)`` with ``q = A'c``, ``g = -(P z + q)`` (:func:`gradient`) and ``Clam = C' lam``
+    (shape ``(d,)``)."""
+    q = tmatvec(A, c)
+    scale = 1.0
+    worst = 0.0
+    for i in range(g.shape[0]):
+        scale = max(scale, 1.0 + abs(q[i]))
+        worst = max(worst, abs(Clam[i] - g[i]))
+    top = 0.0
+    for i in range(lam.shape[0]):
+        top = max(top, abs(lam[i]))
+    return worst <= KKT_TOL * (scale + top)
+
+
+@jit(internal=True)
+def box_certificate(
     A: np.ndarray, c: np.ndarray, eps: float, signs: np.ndarray, lb: np.ndarray, ub: np.ndarray
-) -> tuple[bool, np.ndarray, np.ndarray]:
-    """:func:`kkt_face` for box rows (``C = I``): ``(ok, z, lam)`` with ``z_W`` at its bounds,
-    ``z_F`` (the other coordinates) from :func:`face_step` on ``A[:, F]`` and ``lam`` (one per
-    row) ``= g_W``, ``g = -(A'(A z + c) + eps z)``, 0 on ``F``."""
+) -> tuple[bool, np.ndarray]:
+    """The optimum ``z`` (shape ``(d,)``) of ``min 1/2 z'Pz + q'z  s.t.  lb <= z <= ub`` with
+    ``P = A'A + eps I``, ``q = A'c`` on the working set ``W`` of ``signs`` (``+1``/``-1``:
+    coordinate at its upper/lower bound), and whether it is certified.
+
+    ``z_W`` at its bounds, ``z_F`` (the other coordinates) from :func:`face_step` on ``A[:, F]``,
+    the multipliers ``lam = g_W`` (0 on ``F``), ``g = -(A'(A z + c) + eps z)``; certified as
+    :func:`~hqp_compare.qp.certify.certify` does with ``P`` and ``q`` given: feasibility and
+    complementarity to ``CERTIFICATE_SLACK`` (:func:`~hqp_compare.qp.certify.certify_loop`) and
+    :func:`stationary`. False too if a bound of ``W`` is infinite.
+    """
     d = A.shape[1]
     z = np.zeros(d)
-    f = 0
+    f = np.int64(0)  # (not a literal, as in working_rows)
     for i in range(d):
         if signs[i] > 0:
             z[i] = ub[i]
@@ -159,10 +185,9 @@ def kkt_box(
             z[i] = lb[i]
         else:
             f += 1
-    lam = np.zeros(d)
     for i in range(d):
         if not abs(z[i]) < np.inf:
-            return False, z, lam
+            return False, z
     cols = np.empty(f, dtype=np.int64)
     t = 0
     for i in range(d):
@@ -176,34 +201,48 @@ def kkt_box(
                 AF[i, t] = A[i, cols[t]]
         ok, w = face_step(AF, residual(A, z, c), eps)
         if not ok:
-            return False, z, lam
+            return False, z
         for t in range(f):
             z[cols[t]] = w[t]
     g = gradient(A, z, c, eps)
+    lam = np.zeros(d)
     for i in range(d):
         if signs[i] != 0:
             lam[i] = g[i]
-    return True, z, lam
+    # C unused (has_C False); a writable array and a run-time flag, as on the solver path's
+    # check: one specialisation of certify_loop
+    if not certify_loop(z, lam, np.zeros((0, 0)), np.bool_(False), lb, ub):
+        return False, z
+    return stationary(A, c, g, lam, lam), z
 
 
 @jit(internal=True)
-def kkt_face(
-    A: np.ndarray, c: np.ndarray, eps: float, CW: np.ndarray, b: np.ndarray
-) -> tuple[bool, np.ndarray, np.ndarray]:
-    """``(ok, z, lam_W)`` of ``min 1/2 |A z + c|^2 + eps/2 |z|^2  s.t.  C_W z = b_W``.
+def face_certificate(
+    A: np.ndarray,
+    c: np.ndarray,
+    eps: float,
+    C: np.ndarray,
+    lb: np.ndarray,
+    ub: np.ndarray,
+    signs: np.ndarray,
+) -> tuple[bool, np.ndarray]:
+    """:func:`box_certificate` for general rows ``lb <= C z <= ub`` (``C``: ``(m, d)``), on the
+    working set ``W`` of ``signs`` (one per row).
 
-    With ``C_W' = Q' R`` (Gram-Schmidt, twice; ``Q``: orthonormal rows), ``N`` an orthonormal
-    basis of the face's directions (:func:`~hqp_compare.kernels.linalg.reflect_complement`) and
+    The face ``C_W z = b_W`` (:func:`working_rows`; more than ``d`` rows fail): with
+    ``C_W' = Q' R`` (Gram-Schmidt, twice; ``Q``: orthonormal rows), ``N`` an orthonormal basis
+    of the face's directions (:func:`~hqp_compare.kernels.linalg.reflect_complement`) and
     ``z_p = Q' R'^{-1} b_W`` (the face's point orthogonal to them), ``z = z_p + N w`` with ``w``
-    the solution of ``min |A N w + r|^2 + eps |w|^2``, ``r = A z_p + c`` (:func:`face_step`).
-    ``lam_W = R^{-1} Q g`` with ``g = -(A'(A z + c) + eps z)``.
-    False if the rows of ``C_W`` are dependent (a pivot of ``R`` under ``1e-12`` of its row's
-    norm) or :func:`face_step` fails.
+    the solution of ``min |A N w + r|^2 + eps |w|^2``, ``r = A z_p + c`` (:func:`face_step`);
+    ``lam_W = R^{-1} Q g``. Certified as in :func:`box_certificate`. False if the rows of
+    ``C_W`` are dependent (a pivot of ``R`` under ``1e-12`` of its row's norm) or
+    :func:`face_step` fails.
     """
     d = A.shape[1]
+    rows, CW, b = working_rows(C, lb, ub, signs)
     a = b.shape[0]
-    z = np.zeros(d)
-    lam = np.zeros(a)
+    if a > d:
+        return False, np.zeros(d)
     Q = np.empty((a, d))
     R = np.zeros((a, a))  # C_W = R' Q (R upper triangular)
     for j in range(a):
@@ -219,7 +258,7 @@ def kkt_face(
                     w[t] -= h * Q[i, t]
         nrm = np.sqrt(dot(w, w))
         if not (nrm > 1e-12 * norm0):
-            return False, z, lam
+            return False, np.zeros(d)
         R[j, j] = nrm
         for t in range(d):
             Q[j, t] = w[t] / nrm
@@ -234,67 +273,24 @@ def kkt_face(
         N = reflect_complement(np.eye(d), Q, a)
         ok, w = face_step(matmul(A, N), residual(A, z, c), eps)
         if not ok:
-            return False, z, lam
+            return False, z
         Nw = matvec(N, w)
         for t in range(d):
             z[t] += Nw[t]
     g = gradient(A, z, c, eps)
-    h = matvec(Q, g)  # R lam = Q g (back substitution)
+    h = matvec(Q, g)  # R lam_W = Q g (back substitution)
+    lam_w = np.zeros(a)
     for j in range(a - 1, -1, -1):
         acc = h[j]
         for i in range(j + 1, a):
-            acc -= R[j, i] * lam[i]
-        lam[j] = acc / R[j, j]
-    return True, z, lam
-
-
-@jit(internal=True)
-def kkt_certificate(
-    A: np.ndarray,
-    c: np.ndarray,
-    eps: float,
-    C: np.ndarray,
-    box: bool,
-    lb: np.ndarray,
-    ub: np.ndarray,
-    signs: np.ndarray,
-) -> tuple[bool, np.ndarray]:
-    """The optimum of ``min 1/2 z'Pz + q'z  s.t.  lb <= C z <= ub`` with ``P = A'A + eps I``,
-    ``q = A'c`` (``C``: ``(m, d)``) on the working set ``W`` of ``signs`` (``+1``/``-1``: row at
-    its upper/lower bound), and whether it is certified; ``box``: ``C = I`` (the argument
-    unused, :data:`~hqp_compare.qp.certify.NO_ROWS`).
-
-    The face optimum comes from :func:`kkt_box` or :func:`kkt_face`; ``(z, lam)`` is certified as
-    :func:`~hqp_compare.qp.certify.certify` does with ``P`` and ``q`` given: feasibility and
-    complementarity with the right multiplier signs to ``CERTIFICATE_SLACK``
-    (:func:`~hqp_compare.qp.certify.certify_loop`), and stationarity
-    ``||P z + q + C' lam||_inf <= KKT_TOL (1 + ||q||_inf + ||lam||_inf)``.
-    """
-    d = A.shape[1]
-    if box:
-        ok, z, lam = kkt_box(A, c, eps, signs, lb, ub)
-    else:
-        rows, CW, b = working_rows(C, lb, ub, signs)
-        if rows.shape[0] > d:
-            return False, np.zeros(d)
-        ok, z, lam_w = kkt_face(A, c, eps, CW, b)
-        lam = np.zeros(lb.shape[0])
-        for t in range(rows.shape[0]):
-            lam[rows[t]] = lam_w[t]
-    if not ok or not certify_loop(z, lam, C, not box, lb, ub):
+            acc -= R[j, i] * lam_w[i]
+        lam_w[j] = acc / R[j, j]
+    lam = np.zeros(lb.shape[0])
+    for t in range(a):
+        lam[rows[t]] = lam_w[t]
+    if not certify_loop(z, lam, C, np.bool_(True), lb, ub):  # (a run-time flag, as above)
         return False, z
-    g = gradient(A, z, c, eps)  # -(P z + q); + C' lam must vanish
-    Clam = lam if box else tmatvec(C, lam)
-    q = tmatvec(A, c)
-    scale = 1.0
-    worst = 0.0
-    for i in range(d):
-        scale = max(scale, 1.0 + abs(q[i]))
-        worst = max(worst, abs(Clam[i] - g[i]))
-    top = 0.0
-    for i in range(lam.shape[0]):
-        top = max(top, abs(lam[i]))
-    return worst <= KKT_TOL * (scale + top), z
+    return stationary(A, c, g, tmatvec(C, lam), lam), z
 
 
 @jit
@@ -312,7 +308,7 @@ def warm_weighted(
     """The QP of ``weighted`` on the working set ``signs`` (int8, one per joint): with
     ``Jw = diag(sw) J``, ``vw = sw * v`` and ``c = 1 / max(max_i (Jw'Jw)_ii, 1e-300)``,
     ``min 1/2 z'(c Jw'Jw + rho I) z - c vw'Jw z  s.t.  lo <= z <= hi``, i.e. ``A = sqrt(c) Jw``,
-    ``c_vec = -sqrt(c) vw``, ``eps = rho`` in :func:`kkt_certificate`. True with
+    ``c_vec = -sqrt(c) vw``, ``eps = rho`` in :func:`box_certificate`. True with
     ``clip(z, lo, hi)`` in ``x_out`` if certified; False at once if a joint is fixed
     (:func:`free_mask`)."""
     M, n = J.shape
@@ -337,7 +333,7 @@ def warm_weighted(
         cv[i] *= root
         for j in range(n):
             A[i, j] *= root
-    ok, z = kkt_certificate(A, cv, rho, NO_ROWS, True, lo, hi, signs)
+    ok, z = box_certificate(A, cv, rho, signs, lo, hi)
     if ok:
         for i in range(n):
             x_out[i] = min(max(z[i], lo[i]), hi[i])

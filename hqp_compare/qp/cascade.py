@@ -6,9 +6,10 @@ joint (row ``i`` of ``Z``; on the first level ``Z`` selects the free joints), so
 of a level is a sign per joint: ``+1`` at the upper bound, ``-1`` at the lower one, 0 free.
 :func:`warm_cascade` guesses each level's active set from the same level's previous step, solves
 its KKT system and accepts the answer only with a certificate of optimality
-(:func:`~.active_set.kkt_certificate`); the first level without one sends the whole step back to the
-solver path. A certified point is *the* optimum of a level (its Hessian is positive definite), so
-the warm path changes nothing but the round-off.
+(:func:`~.active_set.box_certificate`, :func:`~.active_set.face_certificate`); the first level
+without one sends the whole step back to the solver path. A certified point is *the* optimum
+of a level (its Hessian is positive definite), so the warm path changes nothing but the
+round-off.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ from ..kernels.backend import jit
 from ..kernels.box import free_mask
 from ..kernels.linalg import matmul, matvec, reflect_complement, svd_rows
 from ..kernels.status import OK
-from .active_set import ZERO_ROW_TOL, kkt_certificate
+from .active_set import ZERO_ROW_TOL, box_certificate, face_certificate
 from .one_variable import interval_minimiser
 
 
@@ -38,7 +39,8 @@ def level_setup(
     """The QP of one level in ``z`` (``x = x_{k-1} + Z z``), and what the next level needs.
 
     Returns ``A = J Z``, ``P = A'A + eps I``, ``q = A'(J x - v)``, the right singular vectors
-    ``Vt`` of ``A`` (full, ``(d, d)``), its rank ``r = #{s_i > rank_tol max(1, s_1)}``, and
+    ``V`` of ``A`` as columns (full, ``(d, d)``, C-ordered whatever ``d``: one specialisation of
+    :func:`level_update`), its rank ``r = #{s_i > rank_tol max(1, s_1)}``, and
     ``lb = lo - x``, ``ub = hi - x``. ``identity`` says ``Z = I`` (``A = J``). A kernel: its
     ``py_func`` is the numpy backend and, compiled, the numba one.
     """
@@ -56,7 +58,7 @@ def level_setup(
     for i in range(d):
         P[i, i] += eps
     q = A.T @ Jx_v
-    return A, P, q, Vt, r, lo - x, hi - x
+    return A, P, q, Vt.T, r, lo - x, hi - x
 
 
 @jit
@@ -65,13 +67,13 @@ def level_update(
     z: np.ndarray,
     Z: np.ndarray,
     identity: bool,
-    Vt: np.ndarray,
+    V: np.ndarray,
     r: int,
     lo: np.ndarray,
     hi: np.ndarray,
     next_basis: bool,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """``x_k = clip(x + Z z, lo, hi)`` and, if ``next_basis``, ``Z_k = Z Vt[r:]'`` (else ``Z``).
+    """``x_k = clip(x + Z z, lo, hi)`` and, if ``next_basis``, ``Z_k = Z V[:, r:]`` (else ``Z``).
 
     Numba-compatible, like :func:`level_setup`.
     """
@@ -79,38 +81,8 @@ def level_update(
     x_new = np.minimum(np.maximum(x + step, lo), hi)
     if not next_basis:
         return x_new, Z
-    W = np.ascontiguousarray(Vt[r:].T)
+    W = np.ascontiguousarray(V[:, r:])
     return x_new, (W if identity else Z @ W)
-
-
-@jit(internal=True)
-def level_factor(
-    J: np.ndarray, v: np.ndarray, x: np.ndarray, Z: np.ndarray, rank_tol: float
-) -> tuple[bool, np.ndarray, np.ndarray, np.ndarray, int]:
-    """The level of :func:`warm_cascade` in factored form: ``(ok, A, c, V, r)`` with
-    ``A = J Z``, ``c = J x - v`` (the QP is ``min 1/2 |A z + c|^2 + eps/2 |z|^2``), ``V`` the
-    ``r`` leading right singular vectors of ``A`` as rows and ``r`` its rank as in
-    :func:`level_setup`, through the Jacobi SVD of
-    :func:`~hqp_compare.kernels.linalg.svd_rows` (one sweep for a posture task in a null space,
-    where LAPACK's full ``Vt`` costs ``O(d^3)``); ``ok`` False if the SVD did not converge."""
-    A = matmul(J, Z)
-    d = A.shape[1]
-    status, W, _, s, order = svd_rows(A)
-    r = 0
-    k = s.shape[0]
-    if k > 0:
-        threshold = rank_tol * max(1.0, s[order[0]])
-        for p in range(k):
-            if s[order[p]] > threshold:
-                r += 1
-    V = np.empty((r, d))
-    for p in range(r):
-        for t in range(d):
-            V[p, t] = W[order[p], t] / s[order[p]]
-    c = matvec(J, x)
-    for i in range(c.shape[0]):
-        c[i] -= v[i]
-    return status == OK, A, c, V, r
 
 
 @jit
@@ -133,8 +105,8 @@ def warm_cascade(
     command in ``x_out`` if every such level is certified, else False (``x_out`` undefined).
 
     Mirrors :meth:`hqp_compare.strategies.hqp.HQP.solve` level by level (the same rank
-    decisions, skipped levels, closed-form one-variable level and updates; the SVD and the next
-    basis from :func:`level_factor` and
+    decisions, skipped levels, closed-form one-variable level and updates; the SVD from
+    :func:`~hqp_compare.kernels.linalg.svd_rows` and the next basis from
     :func:`~hqp_compare.kernels.linalg.reflect_complement`, the same subspaces to round-off);
     ``J``, ``v``, ``starts`` are the stacked task rows, ``fixed_tol`` the tolerance of fixed
     joints (:func:`~hqp_compare.kernels.box.free_mask`), ``keep_zero_rows`` the backend's choice
@@ -147,7 +119,7 @@ def warm_cascade(
     x = np.empty(n)
     for i in range(n):
         x[i] = min(max(0.0, lo[i]), hi[i])
-    nfree = 0
+    nfree = np.int64(0)  # counters passed on are not literals: one specialisation each
     for i in range(n):
         if free[i]:
             nfree += 1
@@ -171,11 +143,29 @@ def warm_cascade(
             vk = v[starts[k] : starts[k + 1]]
         else:
             Jk, vk = eye, zero
-        ok, A, c_k, V, r = level_factor(Jk, vk, x, Z, rank_tol)
-        if not ok:
+        # the level factored: A = J_k Z, c = J_k x - v_k (the QP is min 1/2 |A z + c|^2 +
+        # eps/2 |z|^2), its rank r as in level_setup and its r leading right singular vectors
+        # V (rows), from the Jacobi SVD (one sweep for a posture task in a null space, where
+        # LAPACK's full Vt costs O(d^3))
+        A = matmul(Jk, Z)
+        status, W, _, s, order = svd_rows(A)
+        if status != OK:
             return False
+        r = np.int64(0)
+        if s.shape[0] > 0:
+            threshold = rank_tol * max(1.0, s[order[0]])
+            for t in range(s.shape[0]):
+                if s[order[t]] > threshold:
+                    r += 1
         if r == 0:
             continue
+        V = np.empty((r, d))
+        for t in range(r):
+            for i in range(d):
+                V[t, i] = W[order[t], i] / s[order[t]]
+        c_k = matvec(Jk, x)
+        for i in range(c_k.shape[0]):
+            c_k[i] -= vk[i]
         lb = np.empty(n)
         ub = np.empty(n)
         for i in range(n):
@@ -209,7 +199,10 @@ def warm_cascade(
             for i in range(n):
                 x[i] = min(max(x[i] + Z[i, 0] * z1, lo[i]), hi[i])
             break
-        ok, z = kkt_certificate(A, c_k, eps, Z, box and nfree == n, lb, ub, signs[k])
+        if box and nfree == n:
+            ok, z = box_certificate(A, c_k, eps, signs[k], lb, ub)
+        else:
+            ok, z = face_certificate(A, c_k, eps, Z, lb, ub, signs[k])
         if not ok:
             return False
         step = matvec(Z, z)

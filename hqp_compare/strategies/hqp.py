@@ -186,8 +186,8 @@ class HQP(QPStrategy):
         box = True  # Z selects joints: the constraints on z are a box
         levels = list(zip(problem.jacobians, problem.velocities, strict=True))
         if self.min_norm:
-            # ||x + Z z||^2: J = I, v = 0
-            levels.append((self.constant("eye", n), self.constant("zeros", n)))
+            # ||x + Z z||^2: J = I, v = 0 (writable, as the tasks' rows: one kernel specialisation)
+            levels.append((np.eye(n), np.zeros(n)))
         last = len(levels) - 1
         for k, (J, v) in enumerate(levels):
             d = Z.shape[1]
@@ -195,7 +195,7 @@ class HQP(QPStrategy):
                 break  # no freedom left: the remaining levels are determined
             if J.shape[0] == 0:
                 continue  # a task with no rows asks nothing
-            A, P, q, Vt, r, lb, ub = setup(J, v, x, Z, identity, lo, hi, eps, rank_tol)
+            A, P, q, V, r, lb, ub = setup(J, v, x, Z, identity, lo, hi, eps, rank_tol)
             if r == 0:
                 continue  # the level cannot move: zero Jacobian or determined by the levels above
             if box:
@@ -218,7 +218,7 @@ class HQP(QPStrategy):
                 z = one_variable(P[0, 0], q[0], c, C is not None, lb, ub)
                 if np.isnan(z):
                     return self._failed(problem, k, x, "the level's constraints are empty")
-                x, Z = update(x, np.array([z]), Z, identity, Vt, r, lo, hi, False)
+                x, Z = update(x, np.array([z]), Z, identity, V, r, lo, hi, False)
                 break
             z0 = self.constant("zeros", d)
             answer = self.qp.solve((k, d, box, lb.shape[0]), P, q, C, lb, ub, z0)
@@ -230,7 +230,7 @@ class HQP(QPStrategy):
                 np.sign(answer.lam, out=signs[k], casting="unsafe")
             else:
                 signs[k, rows] = np.sign(answer.lam)
-            x, Z = update(x, answer.z, Z, identity, Vt, r, lo, hi, k < last)
+            x, Z = update(x, answer.z, Z, identity, V, r, lo, hi, k < last)
             identity = box = False
         return StepResult(qdot=x)
 

@@ -192,7 +192,8 @@ class Weighted(QPStrategy):
             if answer.lam is not None:
                 active[:] = np.sign(answer.lam)
             else:
-                active_signs.compiled(self.constant("eye", d), answer.z, lo[free], hi[free], active)
+                # a writable identity, as hqp's Z: one specialisation of the kernel
+                active_signs.compiled(np.eye(d), answer.z, lo[free], hi[free], active)
             signs[:] = 0
             signs[free] = active
         x = x0.copy()
