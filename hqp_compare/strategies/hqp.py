@@ -222,7 +222,7 @@ class HQP(QPStrategy):
                     return self._failed(problem, k, x, "the level's constraints are empty")
                 x, Z = update(x, np.array([z]), Z, identity, V, r, lo, hi, False)
                 break
-            z0 = self.constant("zeros", d)
+            z0 = self.zeros(d)
             answer = self.qp.solve((k, d, box, lb.shape[0]), P, q, C, lb, ub, z0)
             if answer.z is None:
                 return self._failed(problem, k, x, answer.message)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 
 import numpy as np
 
@@ -10,9 +10,6 @@ from ..kernels.backend import resolve_backend
 from ..qp.solvers import make_backend
 from .base import Strategy
 from .parameters import as_strategy_error, check_flag, check_positive
-
-#: The constants :meth:`QPStrategy.constant` makes, by kind.
-CONSTANTS: dict[str, Callable[[int], np.ndarray]] = {"eye": np.eye, "zeros": np.zeros}
 
 
 class QPStrategy(Strategy):
@@ -73,13 +70,12 @@ class QPStrategy(Strategy):
         """Drop the persistent solver objects (called by the simulator before every run)."""
         self.qp.reset()
 
-    def constant(self, kind: str, n: int) -> np.ndarray:
-        """A read-only constant of size ``n``, made once per strategy: ``"eye"`` the identity
-        ``I_n``, ``"zeros"`` the zero vector of length ``n``."""
-        cache = self.__dict__.setdefault("_constants", {})
-        value = cache.get((kind, n))
+    def zeros(self, n: int) -> np.ndarray:
+        """A read-only zero vector of length ``n``, made once per strategy (a solver's start)."""
+        cache = self.__dict__.setdefault("_zeros", {})
+        value = cache.get(n)
         if value is None:
-            value = cache[kind, n] = CONSTANTS[kind](n)
+            value = cache[n] = np.zeros(n)
             value.flags.writeable = False
         return value
 
