@@ -1,6 +1,11 @@
 """The compiled step of ``sns`` and ``sns-optimal``: a line-by-line port of
-:mod:`hqp_compare.strategies.sns` (same states, tolerances and decisions) on the states of
-:mod:`.sns_states`."""
+:mod:`hqp_compare.strategies.sns` (same states, tolerances, decisions and arithmetic), with the
+saturation states in the slots of the store of :mod:`.sns_states`.
+
+Call graph: :func:`sns_solve` runs the tasks, the saturation loop and the Opt-SNS refinement
+itself and calls leaf helpers only (the state helpers of :mod:`.sns_states`, :func:`sns_whole`,
+:func:`sns_max_step`, :func:`sns_worst_multiplier`), each compiled once for one signature.
+"""
 
 from __future__ import annotations
 
@@ -10,18 +15,27 @@ import numpy as np
 
 from .backend import jit
 from .box import max_scale
-from .linalg import factors, matmul, matvec, reflect_complement, svd_rows, vlin
+from .linalg import factors, matmul, matvec, reflect_complement, svd_rows
 from .sns_states import (
-    State,
-    sns_at,
+    BASE,
+    BASIS,
+    FULL,
+    INVERSE,
+    LEFT,
+    MATRICES,
+    OFFSET,
+    SLOPE,
+    SLOTS,
+    TASK,
+    VALUES,
+    VECTORS,
     sns_extend,
+    sns_factor,
     sns_make,
     sns_raw,
-    sns_saturable,
+    sns_restart,
     sns_scale,
-    sns_state,
     sns_trim,
-    sns_violated,
 )
 from .status import NO_CONVERGENCE, OK
 from .tolerances import EPS, MULTIPLIER_TOL, RANK_TOL, STEP_TOL
@@ -82,7 +96,9 @@ def sns_worst_multiplier(
     if ns == 0:
         return -1
     m, n = J.shape
-    delta = vlin(x, -1.0, q0)
+    delta = np.empty(n)
+    for i in range(n):
+        delta[i] = x[i] - q0[i]
     if not hasZ:
         L = n
         A = np.zeros((m + ns, n))
@@ -140,137 +156,10 @@ def sns_worst_multiplier(
 
 
 @jit(internal=True)
-def sns_refine(
-    J: np.ndarray,
-    v: np.ndarray,
-    q0: np.ndarray,
-    hasZ: bool,
-    Z: np.ndarray,
-    JZ: np.ndarray,
-    st: State,
-    st0: State,
-    scale: float,
-    lo: np.ndarray,
-    hi: np.ndarray,
-    optimal: bool,
-    damped: bool,
-    damping: float,
-    threshold: float,
-) -> tuple[int, np.ndarray]:
-    """``_refine``: the task's command from its final state; Opt-SNS releases, one at a time,
-    the saturations with wrong-signed multipliers (primal active set at the fixed scale)."""
-    x = sns_at(st, scale, v, hasZ, lo, hi)
-    if not optimal:
-        return OK, x
-    n = J.shape[1]
-    ns0 = st[11]
-    sat = np.empty(n + 1, dtype=np.int64)
-    vals = np.empty(n + 1)
-    for idx in range(ns0):
-        sat[idx] = st[9][idx]
-        vals[idx] = st[10][idx]
-    ns = ns0
-    at_eq = True
-    for _ in range(4 * n):
-        if not at_eq:
-            if ns == 0:
-                new = st0
-            else:
-                status, new = sns_state(J, v, q0, hasZ, Z, sat, vals, ns, damped, damping,
-                                        threshold)  # fmt: skip
-                if status == NO_CONVERGENCE:
-                    return status, x
-                if status != OK:
-                    break  # ill-conditioned working set: keep the feasible point we have
-            x_eq = sns_raw(new, scale, v, hasZ)  # may leave the box: the step stops at it
-            d = vlin(x_eq, -1.0, x)
-            t, j = sns_max_step(x, d, sat, ns, lo, hi)
-            if t >= 1.0:
-                x = x_eq
-                at_eq = True
-            else:
-                for i in range(n):
-                    x[i] += t * d[i]
-                bound = hi[j] if d[j] > 0 else lo[j]
-                x[j] = bound
-                sat[ns] = j
-                vals[ns] = bound
-                ns += 1
-                continue
-        i = sns_worst_multiplier(J, q0, hasZ, Z, JZ, sat, vals, ns, x, lo, hi)
-        if i < 0:
-            break  # KKT holds: minimum norm at this scale
-        for idx in range(i, ns - 1):
-            sat[idx] = sat[idx + 1]
-            vals[idx] = vals[idx + 1]
-        ns -= 1
-        at_eq = False
-    for i in range(n):
-        x[i] = min(max(x[i], lo[i]), hi[i])
-    return OK, x
-
-
-@jit(internal=True)
-def sns_saturate(
-    J: np.ndarray,
-    v: np.ndarray,
-    q0: np.ndarray,
-    hasZ: bool,
-    Z: np.ndarray,
-    JZ: np.ndarray,
-    st0: State,
-    lo: np.ndarray,
-    hi: np.ndarray,
-    lo_t: np.ndarray,
-    hi_t: np.ndarray,
-    optimal: bool,
-    damped: bool,
-    damping: float,
-    threshold: float,
-) -> tuple[int, float, np.ndarray]:
-    """``SNSBase._saturate``: the saturation loop of one full-rank task, ``(status, s_k,
-    qdot_k)``; ``s_k = 0``: skipped."""
-    n = J.shape[1]
-    best = st0
-    best_scale = -1.0
-    found = False
-    st = st0
-    alive = True
-    for _ in range(2 * n):
-        if not alive:
-            break  # rank-deficient or impossible saturation: restore the best state
-        viol, any_viol = sns_violated(st[2], lo_t, hi_t)
-        if not any_viol:
-            status, x = sns_refine(J, v, q0, hasZ, Z, JZ, st, st0, 1.0, lo, hi, optimal,
-                                   damped, damping, threshold)  # fmt: skip
-            return status, 1.0, x
-        scale, j = sns_scale(st, lo_t, hi_t, viol)
-        if scale > best_scale:
-            best = st
-            best_scale = scale
-            found = True
-        if not sns_saturable(st, hasZ, j):
-            break
-        value = hi[j] if st[2][j] > hi[j] else lo[j]
-        status, st = sns_extend(J, v, q0, hasZ, Z, st, j, value, damped, damping, threshold)
-        if status == NO_CONVERGENCE:
-            return status, 0.0, q0
-        alive = status == OK
-    if not found or best_scale <= 0.0:
-        return OK, 0.0, q0
-    best_scale = sns_trim(best, best_scale, v, hasZ, lo, hi)
-    if best_scale <= 0.0:
-        return OK, 0.0, q0
-    status, x = sns_refine(J, v, q0, hasZ, Z, JZ, best, st0, best_scale, lo, hi, optimal,
-                           damped, damping, threshold)  # fmt: skip
-    return status, best_scale, x
-
-
-@jit(internal=True)
 def sns_whole(
     J: np.ndarray,
     v: np.ndarray,
-    q0: np.ndarray,
+    q: np.ndarray,
     hasZ: bool,
     Z: np.ndarray,
     W0: np.ndarray,
@@ -283,16 +172,17 @@ def sns_whole(
     damped: bool,
     damping: float,
     threshold: float,
-) -> tuple[float, np.ndarray]:
-    """``SNSBase._whole``: the least-squares correction of a rank-deficient task, scaled as a
-    whole into the box; ``(s_k, qdot_k)``."""
+) -> float:
+    """``SNSBase._whole``: the least-squares correction ``u`` of a rank-deficient task (``J Z``
+    compressed to its ``rank``, SVD ``W0, G0, s0, order0``), scaled as a whole into the box:
+    ``q <- clip(q + s_k u)``; returns ``s_k`` (0: skipped, ``q`` unchanged)."""
     m, n = J.shape
     f = W0.shape[1]
     r0 = np.empty(m)
     for i in range(m):
         acc = 0.0
         for t in range(n):
-            acc += J[i, t] * q0[t]
+            acc += J[i, t] * q[t]
         r0[i] = v[i] - acc
     lam2 = 0.0
     if damped:
@@ -316,15 +206,14 @@ def sns_whole(
     lo_w = np.empty(n)
     hi_w = np.empty(n)
     for i in range(n):
-        lo_w[i] = min(lo[i] - q0[i], 0.0)
-        hi_w[i] = max(hi[i] - q0[i], 0.0)
+        lo_w[i] = min(lo[i] - q[i], 0.0)
+        hi_w[i] = max(hi[i] - q[i], 0.0)
     scale = max_scale(u, lo_w, hi_w)
     if scale <= 0.0:
-        return 0.0, q0
-    x = np.empty(n)
+        return 0.0
     for i in range(n):
-        x[i] = min(max(q0[i] + scale * u[i], lo[i]), hi[i])
-    return scale, x
+        q[i] = min(max(q[i] + scale * u[i], lo[i]), hi[i])
+    return scale
 
 
 @jit
@@ -339,10 +228,12 @@ def sns_solve(
     qdot: np.ndarray,
     scales: np.ndarray,
 ) -> int:
-    """One step of ``sns`` (``optimal = False``) or ``sns-optimal``: writes ``qdot`` and
-    ``scales``; returns the status. ``fpar = (damping, threshold, tolerance)`` or
-    ``(damping, threshold, tolerance, f[p])``: task ``k`` was rescaled by ``f_k`` and uses
-    ``f_k damping``, ``f_k threshold`` (the same inverses as the original task's)."""
+    """One step of ``sns`` (``optimal = False``) or ``sns-optimal``: writes ``qdot`` (``n``,
+    rad/s) and ``scales`` (``p``); returns the status. ``J`` (``M x n``) and ``v`` (``M``) stack
+    the tasks, rows ``starts[k]:starts[k + 1]`` for task ``k``. ``fpar = (damping, threshold,
+    tolerance)`` or ``(damping, threshold, tolerance, f[p])``: task ``k`` was rescaled by
+    ``f_k`` and uses ``f_k damping``, ``f_k threshold`` (the same inverses as the original
+    task's)."""
     M, n = J.shape
     p = starts.shape[0] - 1
     damping0, threshold0, tolerance = fpar[0], fpar[1], fpar[2]
@@ -355,23 +246,25 @@ def sns_solve(
         if hi[i] < math.inf:
             big = max(big, hi[i])
     tol = tolerance * big
-    lo_t = np.empty(n)
-    hi_t = np.empty(n)
-    q = np.empty(n)
+    rows = np.empty((6, n))
+    lo_t, hi_t, q, x, x_eq, step = rows[0], rows[1], rows[2], rows[3], rows[4], rows[5]
     for i in range(n):
         lo_t[i] = lo[i] - tol
         hi_t[i] = hi[i] + tol
         q[i] = min(max(lo[i], 0.0), hi[i])  # the point of the box closest to 0
     for k in range(p):
         scales[k] = 0.0
+    # the saturation states of a task (slot 0: its first state)
+    vec = np.empty((SLOTS + 1, VECTORS, n))
+    mat = np.empty((SLOTS + 1, MATRICES, n * n))
+    sat = np.empty((SLOTS + 1, n), dtype=np.int64)
+    sizes = np.empty((SLOTS + 1, 2), dtype=np.int64)
+    first = np.int64(0)  # slot numbers are int64 values, not literals (one specialisation)
     # (initial values computed, not literals: numba would compile every callee once more for
     # the literal types of the first loop iteration)
     hasZ = n < 0
     Z = np.empty((n, 0))  # orthonormal basis of range(P_{k-1}) once hasZ
     d = n
-    no_sat = np.empty(0, dtype=np.int64)
-    no_val = np.empty(0)
-    none = np.int64(0)  # not the literal 0: one compiled specialisation of everything below
     for k in range(p):
         fk = fpar[3 + k] if per_task else 1.0
         damping = fk * damping0
@@ -383,8 +276,8 @@ def sns_solve(
             continue
         if d == 0:
             break  # no freedom left: this task and all below are skipped (scale 0)
-        Jk = J[a0 : a0 + m].copy()
-        vk = v[a0 : a0 + m].copy()
+        Jk = J[a0 : a0 + m]
+        vk = v[a0 : a0 + m]
         JZ = matmul(Jk, Z) if hasZ else Jk
         status, W0, G0, s0, order0 = svd_rows(JZ)
         if status != OK:
@@ -399,20 +292,139 @@ def sns_solve(
             continue
         damped = damping > 0.0 and s0[order0[rank - 1]] < threshold
         if rank < m:
-            scale, new = sns_whole(Jk, vk, q, hasZ, Z, W0, G0, s0, order0, rank, lo, hi,
-                                   damped, damping, threshold)  # fmt: skip
+            scale = sns_whole(Jk, vk, q, hasZ, Z, W0, G0, s0, order0, rank, lo, hi, damped,
+                              damping, threshold)  # fmt: skip
         else:
+            # the first state, from the SVD of J Z: B = Z, M = J Z, no saturation
             F0 = factors(W0, s0, order0, m, damped, damping, threshold)
-            B0 = Z if hasZ else np.empty((0, 0))
-            st0 = sns_make(Jk, vk, q, hasZ, B0, JZ, F0, G0, no_sat, no_val, none)
-            status, scale, new = sns_saturate(Jk, vk, q, hasZ, Z, JZ, st0, lo, hi, lo_t, hi_t,
-                                              optimal, damped, damping, threshold)  # fmt: skip
-            if status != OK:
-                return status
+            B = mat[first, BASIS, : n * d].reshape((n, d))
+            M0 = mat[first, TASK, : m * d].reshape((m, d))
+            F = mat[first, INVERSE, : m * d].reshape((m, d))
+            G = mat[first, LEFT, : m * m].reshape((m, m))
+            for i in range(n):
+                vec[first, BASE, i] = q[i]
+                if hasZ:
+                    for t in range(d):
+                        B[i, t] = Z[i, t]
+            for i in range(m):
+                for t in range(d):
+                    M0[i, t] = JZ[i, t]
+                    F[i, t] = F0[i, t]
+                for t in range(m):
+                    G[i, t] = G0[i, t]
+            sizes[first, 0] = 0
+            sizes[first, 1] = d
+            sns_make(Jk, vk, hasZ, vec, mat, sat, sizes, first)
+            # SNSBase._saturate: saturate the most critical joint until qdot(1) is in the box
+            # or the task cannot go on; then the best state seen, at its (trimmed) scale
+            cur, best = first, first
+            best_scale = -1.0
+            final, final_scale = -first - 1, 1.0  # final < 0: no state, the task is skipped
+            alive = True
+            for _ in range(2 * n):
+                if not alive:
+                    break  # rank-deficient or impossible saturation: restore the best state
+                s_cur, j = sns_scale(vec[cur, SLOPE], vec[cur, OFFSET], vec[cur, FULL], lo_t, hi_t)
+                if j < 0:
+                    final = cur  # qdot(1) in the box: s_k = 1
+                    break
+                if s_cur > best_scale:
+                    best = cur
+                    best_scale = s_cur
+                nxt = first + 1
+                while nxt == cur or nxt == best:
+                    nxt += 1
+                value = hi[j] if vec[cur, FULL, j] > hi[j] else lo[j]
+                ns = sizes[cur, 0]
+                for idx in range(ns):
+                    sat[nxt, idx] = sat[cur, idx]
+                    vec[nxt, VALUES, idx] = vec[cur, VALUES, idx]
+                sat[nxt, ns] = j
+                vec[nxt, VALUES, ns] = value
+                sizes[nxt, 0] = ns + 1
+                if hasZ:
+                    status = sns_extend(m, j, value, vec, mat, sizes, cur, nxt)
+                else:
+                    status = sns_restart(Jk, q, hasZ, Z, vec, mat, sat, sizes, nxt)
+                if status == OK:
+                    status = sns_factor(m, damped, damping, threshold, vec, mat, sat, sizes, nxt)
+                if status == OK:
+                    sns_make(Jk, vk, hasZ, vec, mat, sat, sizes, nxt)
+                if status == NO_CONVERGENCE:
+                    return status
+                alive = status == OK
+                cur = nxt
+            if final < 0 and best_scale > 0.0:
+                sns_raw(vk, hasZ, best_scale, vec, mat, sat, sizes, best, x)
+                trimmed = sns_trim(vec[best, SLOPE], x, best_scale, lo, hi)
+                if trimmed > 0.0:
+                    final = best
+                    final_scale = trimmed
+            scale = 0.0
+            if final >= 0:
+                scale = final_scale
+                sns_raw(vk, hasZ, scale, vec, mat, sat, sizes, final, x)
+                for i in range(n):
+                    x[i] = min(max(x[i], lo[i]), hi[i])
+            if final >= 0 and optimal:
+                # OptimalSNS._refine: release the saturations with wrong-signed multipliers one
+                # at a time (primal active set at the fixed scale); the working set is kept in
+                # the final state's slot (slot 1 for the first state, which stays as it is)
+                w = final if final != first else first + 1
+                ns = sizes[final, 0]
+                sizes[w, 0] = ns
+                at_eq = True
+                for _ in range(4 * n):
+                    if not at_eq:
+                        src = first
+                        if ns > 0:
+                            sizes[w, 0] = ns
+                            status = sns_restart(Jk, q, hasZ, Z, vec, mat, sat, sizes, w)
+                            if status == OK:
+                                status = sns_factor(m, damped, damping, threshold, vec, mat,
+                                                    sat, sizes, w)  # fmt: skip
+                            if status == OK:
+                                sns_make(Jk, vk, hasZ, vec, mat, sat, sizes, w)
+                            if status == NO_CONVERGENCE:
+                                return status
+                            if status != OK:
+                                break  # ill-conditioned working set: keep the feasible point
+                            src = w
+                        # the working set's minimum (may leave the box: the step stops at it)
+                        sns_raw(vk, hasZ, scale, vec, mat, sat, sizes, src, x_eq)
+                        for i in range(n):
+                            step[i] = x_eq[i] - x[i]
+                        length, jb = sns_max_step(x, step, sat[w], ns, lo, hi)
+                        if length >= 1.0:
+                            for i in range(n):
+                                x[i] = x_eq[i]
+                            at_eq = True
+                        else:
+                            for i in range(n):
+                                x[i] += length * step[i]
+                            bound = hi[jb] if step[jb] > 0 else lo[jb]
+                            x[jb] = bound
+                            sat[w, ns] = jb
+                            vec[w, VALUES, ns] = bound
+                            ns += 1
+                            continue
+                    i = sns_worst_multiplier(Jk, q, hasZ, Z, JZ, sat[w], vec[w, VALUES], ns, x,
+                                             lo, hi)  # fmt: skip
+                    if i < 0:
+                        break  # KKT holds: minimum norm at this scale
+                    for idx in range(i, ns - 1):
+                        sat[w, idx] = sat[w, idx + 1]
+                        vec[w, VALUES, idx] = vec[w, VALUES, idx + 1]
+                    ns -= 1
+                    at_eq = False
+                for i in range(n):
+                    x[i] = min(max(x[i], lo[i]), hi[i])
+            if scale > 0.0:
+                for i in range(n):
+                    q[i] = x[i]
         if scale <= 0.0:
             continue  # skipped: qdot_k = qdot_{k-1}, P_k = P_{k-1}
         scales[k] = scale
-        q = new
         if k + 1 < p:
             V = np.empty((rank, d))
             for i in range(rank):

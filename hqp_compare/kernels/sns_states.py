@@ -1,10 +1,25 @@
-"""Saturation states of one SNS task: the numba port of ``_Level`` and ``_State`` of
-:mod:`hqp_compare.strategies.sns` (same states, tolerances and decisions).
+"""Saturation states of one SNS task, kept in the slots of a preallocated store: the numba port
+of ``_Level`` and ``_State`` of :mod:`hqp_compare.strategies.sns` (same states, tolerances and
+decisions, same arithmetic in the same order).
 
-A state is the tuple ``(a, b, qc, qt, r1, B, M, F, G, sat, vals, ns)``: ``qdot(s) = qt + B M^#
-(s v - J qt)`` with ``M^# x = F.T @ (G @ x)``; ``B`` has no columns on the first level
-(``Z = I``: no basis, the saturated joints' columns of ``M = J W`` are zeroed instead);
-``sat[:ns]`` are the saturated joints, at ``vals[:ns]``.
+A state is ``qdot(s) = qt + B M^# (s v - J qt) = s a + b`` with ``M^# x = F.T @ (G @ x)`` and
+``M = J B``; ``B`` (``n x f``) is an orthonormal basis of what the task may still move, absent on
+the first level (``Z = I``: the saturated joints' columns of ``M = J W`` are zeroed instead,
+``f = n``); ``sat[:ns]`` are the saturated joints, at ``vals[:ns]``.
+
+The store of one :func:`~hqp_compare.kernels.sns.sns_solve` call is four arrays with one row
+per slot (``SLOTS`` states and the helpers' ``SCRATCH``), allocated once per call:
+
+- ``vec`` (``(SLOTS + 1, 6, n)``): the vectors ``a, b, qc = qdot(1), qt, r1 = v - J qt`` (first
+  ``m`` entries) and ``vals`` (first ``ns``), rows ``SLOPE .. VALUES``;
+- ``mat`` (``(SLOTS + 1, 4, n * n)``): the matrices ``B`` (``n x f``), ``M`` and ``F``
+  (``m x f``) and ``G`` (``m x m``), rows ``BASIS .. LEFT``, each row-major in the first entries
+  of its row (``mat[slot, BASIS, : n * f].reshape((n, f))``: a C-contiguous view);
+- ``sat`` (``(SLOTS + 1, n)``, int64): the saturated joints;
+- ``sizes`` (``(SLOTS + 1, 2)``, int64): ``ns`` and ``f``.
+
+Slot indices are passed as int64 values, never as literals: a literal argument would compile a
+second specialisation of the callee.
 """
 
 from __future__ import annotations
@@ -14,187 +29,149 @@ import math
 import numpy as np
 
 from .backend import jit
-from .linalg import apply_inv, factors, matmul, matvec, matvec2, reflect_complement, svd_rows, vlin
-from .status import OK, REJECTED
+from .linalg import (
+    apply_factors,
+    factors,
+    jacobi_rows,
+    matmul,
+    matvec,
+    matvec2,
+    order_desc,
+    reflect_complement,
+    row_norms,
+    svd_rows,
+)
+from .status import NO_CONVERGENCE, OK, REJECTED
 from .tolerances import COND_TOL, SATURABLE_TOL
 
-#: A saturation state ``(a, b, qc, qt, r1, B, M, F, G, sat, vals, ns)``.
-State = tuple[
-    np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
-    np.ndarray, np.ndarray, np.ndarray, np.ndarray, int,
-]  # fmt: skip
-
-
-@jit(internal=True)
-def sns_dummy() -> State:
-    """A placeholder state (returned with a non-OK status)."""
-    e1 = np.empty(0)
-    e2 = np.empty((0, 0))
-    return (e1, e1, e1, e1, e1, e2, e2, e2, e2, np.empty(0, dtype=np.int64), e1, np.int64(0))
+#: State slots of the store (the task's first state, and the current, best and next states of
+#: the saturation loop); the row after them, ``SCRATCH``, is the helpers' work space.
+SLOTS = 4
+SCRATCH = SLOTS
+#: Rows of ``vec[slot]``: ``a``, ``b``, ``qdot(1)``, ``qt``, ``v - J qt``, the saturated values.
+SLOPE, OFFSET, FULL, BASE, RESIDUAL, VALUES = 0, 1, 2, 3, 4, 5
+VECTORS = 6
+#: Rows of ``mat[slot]``: ``B``, ``M = J B``, ``F`` and ``G`` of ``M^# = F.T G``.
+BASIS, TASK, INVERSE, LEFT = 0, 1, 2, 3
+MATRICES = 4
 
 
 @jit(internal=True)
 def sns_make(
     J: np.ndarray,
     v: np.ndarray,
-    qt: np.ndarray,
     hasB: bool,
-    B: np.ndarray,
-    M: np.ndarray,
-    F: np.ndarray,
-    G: np.ndarray,
+    vec: np.ndarray,
+    mat: np.ndarray,
     sat: np.ndarray,
-    vals: np.ndarray,
-    ns: int,
-) -> State:
-    """The state ``(a, b, qc, ...)`` from its factors (``_Level._solve`` after the SVD)."""
+    sizes: np.ndarray,
+    slot: int,
+) -> None:
+    """The state's ``a = B M^# v``, ``qc = qt + B M^# r1``, ``b = qc - a`` and ``r1 = v - J qt``
+    from its ``qt``, ``B``, ``F``, ``G`` and saturations (``_Level._solve`` after the SVD)."""
     m, n = J.shape
-    r1 = np.empty(m)
+    ns, f = sizes[slot, 0], sizes[slot, 1]
+    qt = vec[slot, BASE]
+    r1 = vec[slot, RESIDUAL]
     for i in range(m):
         acc = 0.0
         for t in range(n):
             acc += J[i, t] * qt[t]
         r1[i] = v[i] - acc
-    y0 = apply_inv(F, G, v)
-    y1 = apply_inv(F, G, r1)
+    F = mat[slot, INVERSE, : m * f].reshape((m, f))
+    G = mat[slot, LEFT, : m * m].reshape((m, m))
+    y0, y1, tmp = vec[SCRATCH, 0], vec[SCRATCH, 1], vec[SCRATCH, 2]
+    apply_factors(F, G, m, v, y0, tmp)
+    apply_factors(F, G, m, r1, y1, tmp)
+    a, b, qc = vec[slot, SLOPE], vec[slot, OFFSET], vec[slot, FULL]
     if hasB:
-        a, z = matvec2(B, y0, y1)
+        Ba, Bz = matvec2(mat[slot, BASIS, : n * f].reshape((n, f)), y0, y1)
+        for i in range(n):
+            a[i] = Ba[i]
+            qc[i] = qt[i] + Bz[i]
     else:
-        a = y0
-        z = y1
-    qc = vlin(qt, 1.0, z)
+        for i in range(n):
+            a[i] = y0[i]
+            qc[i] = qt[i] + y1[i]
+    vals = vec[slot, VALUES]
     for idx in range(ns):
-        a[sat[idx]] = 0.0
-        qc[sat[idx]] = vals[idx]
-    b = vlin(qc, -1.0, a)
-    return (a, b, qc, qt, r1, B, M, F, G, sat, vals, ns)
+        a[sat[slot, idx]] = 0.0
+        qc[sat[slot, idx]] = vals[idx]
+    for i in range(n):
+        b[i] = qc[i] - a[i]
 
 
 @jit(internal=True)
-def sns_solve_state(
-    J: np.ndarray,
-    v: np.ndarray,
-    qt: np.ndarray,
-    hasB: bool,
-    B: np.ndarray,
-    M: np.ndarray,
-    sat: np.ndarray,
-    vals: np.ndarray,
-    ns: int,
+def sns_factor(
+    m: int,
     damped: bool,
     damping: float,
     threshold: float,
-) -> tuple[int, State]:
-    """``_Level._solve`` without a given SVD: ``(status, state)``, ``REJECTED`` when ``M`` is
-    rank-deficient (condition number above ``1 / COND_TOL``)."""
-    m = J.shape[0]
-    status, W, G, s, order = svd_rows(M)
-    if status != OK:
-        return status, sns_dummy()
+    vec: np.ndarray,
+    mat: np.ndarray,
+    sat: np.ndarray,
+    sizes: np.ndarray,
+    slot: int,
+) -> int:
+    """``F`` and ``G`` of the state's ``M^#`` from the Jacobi SVD of its ``M`` (``m x f``,
+    ``m <= f``: :func:`~.linalg.svd_rows` in the store); ``REJECTED`` when ``M`` is
+    rank-deficient (condition number above ``1 / COND_TOL``), ``NO_CONVERGENCE`` or ``OK``."""
+    f = sizes[slot, 1]
+    M = mat[slot, TASK, : m * f].reshape((m, f))
+    W = mat[SCRATCH, BASIS, : m * f].reshape((m, f))
+    G = mat[slot, LEFT, : m * m].reshape((m, m))
+    for i in range(m):
+        for t in range(f):
+            W[i, t] = M[i, t]
+        for t in range(m):
+            G[i, t] = 0.0
+        G[i, i] = 1.0
+    s, order = vec[SCRATCH, 0], sat[SCRATCH]
+    if jacobi_rows(W, m, G, m) < 0:
+        return NO_CONVERGENCE
+    row_norms(W, m, s)
+    order_desc(s, m, order)
     if s[order[m - 1]] <= COND_TOL * s[order[0]]:
-        return REJECTED, sns_dummy()
+        return REJECTED
     F = factors(W, s, order, m, damped, damping, threshold)
-    return OK, sns_make(J, v, qt, hasB, B, M, F, G, sat, vals, ns)
-
-
-@jit(internal=True)
-def sns_state(
-    J: np.ndarray,
-    v: np.ndarray,
-    q0: np.ndarray,
-    hasZ: bool,
-    Z: np.ndarray,
-    sat: np.ndarray,
-    vals: np.ndarray,
-    ns: int,
-    damped: bool,
-    damping: float,
-    threshold: float,
-) -> tuple[int, State]:
-    """``_Level.state`` for a non-empty saturation set ``sat[:ns]`` at ``vals[:ns]``."""
-    m, n = J.shape
-    sat0, vals0 = sat, vals
-    sat = np.empty(ns, dtype=np.int64)
-    vals = np.empty(ns)
-    for idx in range(ns):
-        sat[idx] = sat0[idx]
-        vals[idx] = vals0[idx]
-    if not hasZ:
-        if n - ns < m:
-            return REJECTED, sns_dummy()
-        qt = q0.copy()
-        M = J.copy()
-        for idx in range(ns):
-            qt[sat[idx]] = vals[idx]
-            for i in range(m):
-                M[i, sat[idx]] = 0.0
-        return sns_solve_state(J, v, qt, hasZ, np.empty((0, 0)), M, sat, vals, ns, damped,
-                               damping, threshold)  # fmt: skip
-    d = Z.shape[1]
-    if d - ns < m:
-        return REJECTED, sns_dummy()
-    Zs = np.empty((ns, d))
-    r = np.empty(ns)
-    for idx in range(ns):
-        for t in range(d):
-            Zs[idx, t] = Z[sat[idx], t]
-        r[idx] = vals[idx] - q0[sat[idx]]
-    status, W, G, s, order = svd_rows(Zs)
-    if status != OK:
-        return status, sns_dummy()
-    if s[order[ns - 1]] <= SATURABLE_TOL:
-        return REJECTED, sns_dummy()
-    # qtil = q0 + Z Zs^+ (vals - q0_S): the smallest move in range(P) that saturates
-    Fz = factors(W, s, order, ns, not hasZ, 0.0, 1.0)  # exact: not damped
-    qt = vlin(q0, 1.0, matvec(Z, apply_inv(Fz, G, r)))
-    V = np.empty((ns, d))
-    for p in range(ns):
-        for t in range(d):
-            V[p, t] = W[order[p], t] / s[order[p]]
-    B = reflect_complement(Z, V, ns)  # orthonormal basis of range(Pbar)
-    return sns_solve_state(J, v, qt, hasZ, B, matmul(J, B), sat, vals, ns, damped, damping,
-                           threshold)  # fmt: skip
+    Fs = mat[slot, INVERSE, : m * f].reshape((m, f))
+    for i in range(m):
+        for t in range(f):
+            Fs[i, t] = F[i, t]
+    return OK
 
 
 @jit(internal=True)
 def sns_extend(
-    J: np.ndarray,
-    v: np.ndarray,
-    q0: np.ndarray,
-    hasZ: bool,
-    Z: np.ndarray,
-    st: State,
+    m: int,
     j: int,
     value: float,
-    damped: bool,
-    damping: float,
-    threshold: float,
-) -> tuple[int, State]:
-    """``_Level.extend``: ``st`` with joint ``j`` saturated at ``value`` too (Householder
-    update of the free-space basis below the first task)."""
-    m, n = J.shape
-    a, b, qc, qt, r1, B, M, F, G, sat0, vals0, ns0 = st
-    ns = ns0 + 1
-    sat = np.empty(ns, dtype=np.int64)
-    vals = np.empty(ns)
-    for idx in range(ns0):
-        sat[idx] = sat0[idx]
-        vals[idx] = vals0[idx]
-    sat[ns0] = j
-    vals[ns0] = value
-    if not hasZ:
-        return sns_state(J, v, q0, hasZ, Z, sat, vals, ns, damped, damping, threshold)
-    f = B.shape[1]
-    if f - 1 < m:
-        return REJECTED, sns_dummy()
-    g = B[j].copy()
+    vec: np.ndarray,
+    mat: np.ndarray,
+    sizes: np.ndarray,
+    src: int,
+    dst: int,
+) -> int:
+    """``_Level.extend`` below the first task: ``qt``, ``B`` and ``M`` of ``dst``, the state
+    ``src`` with joint ``j`` saturated at ``value`` too, by a Householder reflection ``H`` of
+    ``B`` taking its row ``g = B_j`` to the first axis (``B' = (B H)[:, 1:]``) and the smallest
+    step in ``range(B)`` putting joint ``j`` on ``value``; ``REJECTED`` when the task cannot
+    move joint ``j`` (``|g| <= SATURABLE_TOL``) or would have fewer freedoms than rows."""
+    n = vec.shape[2]
+    f = sizes[src, 1]
+    B = mat[src, BASIS, : n * f].reshape((n, f))
+    g = vec[SCRATCH, 0]
     g2 = 0.0
     for t in range(f):
+        g[t] = B[j, t]
         g2 += g[t] * g[t]
-    if g2 <= SATURABLE_TOL**2:
-        return REJECTED, sns_dummy()
+    if not g2 > SATURABLE_TOL**2 or f - 1 < m:
+        return REJECTED
+    qt, qt2 = vec[src, BASE], vec[dst, BASE]
     Bg = matvec(B, g)
-    qt2 = vlin(qt, (value - qt[j]) / g2, Bg)
+    alpha = (value - qt[j]) / g2
+    for i in range(n):
+        qt2[i] = qt[i] + alpha * Bg[i]
     delta = math.copysign(math.sqrt(g2), g[0])
     g[0] += delta
     gg = 0.0
@@ -203,45 +180,140 @@ def sns_extend(
     c = 2.0 / gg
     for i in range(n):  # B g for the modified g = g + delta e_1
         Bg[i] += delta * B[i, 0]
+    M = mat[src, TASK, : m * f].reshape((m, f))
     Mg = matvec(M, g)
-    B2 = np.empty((n, f - 1))
-    M2 = np.empty((m, f - 1))
+    B2 = mat[dst, BASIS, : n * (f - 1)].reshape((n, f - 1))
+    M2 = mat[dst, TASK, : m * (f - 1)].reshape((m, f - 1))
     for i in range(n):
         for t in range(1, f):
             B2[i, t - 1] = B[i, t] - Bg[i] * (c * g[t])
     for i in range(m):
         for t in range(1, f):
             M2[i, t - 1] = M[i, t] - Mg[i] * (c * g[t])
-    return sns_solve_state(J, v, qt2, True, B2, M2, sat, vals, ns, damped, damping, threshold)
+    sizes[dst, 1] = f - 1
+    return OK
 
 
 @jit(internal=True)
-def sns_raw(st: State, scale: float, v: np.ndarray, hasB: bool) -> np.ndarray:
-    """``_State.raw``: ``qdot(scale)``, the saturated joints exactly at their bounds."""
-    a, b, qc, qt, r1, B, M, F, G, sat, vals, ns = st
+def sns_restart(
+    J: np.ndarray,
+    q0: np.ndarray,
+    hasZ: bool,
+    Z: np.ndarray,
+    vec: np.ndarray,
+    mat: np.ndarray,
+    sat: np.ndarray,
+    sizes: np.ndarray,
+    slot: int,
+) -> int:
+    """``_Level.state`` before the SVD: ``qt``, ``B`` and ``M`` of ``slot`` for its saturations
+    (``ns >= 1``) from scratch. First level: ``qt = q0`` with the saturated values, ``M = J W``;
+    below (``Z``, ``n x d``): ``qt = q0 + Z Zs^+ (vals - q0_S)``, the smallest move in
+    ``range(Z)`` that saturates, and ``B = Z C`` with ``C`` a basis of the complement of the
+    rows of ``Zs = Z[sat]``. ``REJECTED`` when that leaves fewer freedoms than rows or the task
+    cannot move a saturated joint (``s_min(Zs) <= SATURABLE_TOL``)."""
+    m, n = J.shape
+    ns = sizes[slot, 0]
+    vals, qt = vec[slot, VALUES], vec[slot, BASE]
+    if not hasZ:
+        if n - ns < m:
+            return REJECTED
+        M = mat[slot, TASK, : m * n].reshape((m, n))
+        for i in range(n):
+            qt[i] = q0[i]
+        for i in range(m):
+            for t in range(n):
+                M[i, t] = J[i, t]
+        for idx in range(ns):
+            qt[sat[slot, idx]] = vals[idx]
+            for i in range(m):
+                M[i, sat[slot, idx]] = 0.0
+        sizes[slot, 1] = n
+        return OK
+    d = Z.shape[1]
+    if d - ns < m:
+        return REJECTED
+    Zs = mat[SCRATCH, BASIS, : ns * d].reshape((ns, d))
+    r = vec[SCRATCH, 0]
+    for idx in range(ns):
+        for t in range(d):
+            Zs[idx, t] = Z[sat[slot, idx], t]
+        r[idx] = vals[idx] - q0[sat[slot, idx]]
+    status, W, G, s, order = svd_rows(Zs)
+    if status != OK:
+        return status
+    if s[order[ns - 1]] <= SATURABLE_TOL:
+        return REJECTED
+    Fz = factors(W, s, order, ns, not hasZ, 0.0, 1.0)  # exact: not damped
+    y, tmp = vec[SCRATCH, 1], vec[SCRATCH, 2]
+    apply_factors(Fz, G, ns, r, y, tmp)
+    Zy = matvec(Z, y)
+    for i in range(n):
+        qt[i] = q0[i] + Zy[i]
+    V = mat[SCRATCH, TASK, : ns * d].reshape((ns, d))
+    for p in range(ns):
+        for t in range(d):
+            V[p, t] = W[order[p], t] / s[order[p]]
+    C = reflect_complement(Z, V, ns)  # orthonormal basis of range(Pbar)
+    JC = matmul(J, C)
+    f = d - ns
+    B = mat[slot, BASIS, : n * f].reshape((n, f))
+    M = mat[slot, TASK, : m * f].reshape((m, f))
+    for i in range(n):
+        for t in range(f):
+            B[i, t] = C[i, t]
+    for i in range(m):
+        for t in range(f):
+            M[i, t] = JC[i, t]
+    sizes[slot, 1] = f
+    return OK
+
+
+@jit(internal=True)
+def sns_raw(
+    v: np.ndarray,
+    hasB: bool,
+    scale: float,
+    vec: np.ndarray,
+    mat: np.ndarray,
+    sat: np.ndarray,
+    sizes: np.ndarray,
+    slot: int,
+    out: np.ndarray,
+) -> None:
+    """``_State.raw``: ``out = qdot(scale) = qt + B M^# (r1 - (1 - scale) v)`` (the residual
+    formed before the inverse is applied), the saturated joints exactly at their bounds."""
+    n = out.shape[0]
     if scale == 1.0:
-        return qc.copy()
-    m = r1.shape[0]
-    x = np.empty(m)
+        qc = vec[slot, FULL]
+        for i in range(n):
+            out[i] = qc[i]
+        return
+    m = v.shape[0]
+    ns, f = sizes[slot, 0], sizes[slot, 1]
+    r1, qt = vec[slot, RESIDUAL], vec[slot, BASE]
+    x, y, tmp = vec[SCRATCH, 0], vec[SCRATCH, 1], vec[SCRATCH, 2]
     for i in range(m):
         x[i] = r1[i] - (1.0 - scale) * v[i]
-    y = apply_inv(F, G, x)
+    F = mat[slot, INVERSE, : m * f].reshape((m, f))
+    G = mat[slot, LEFT, : m * m].reshape((m, m))
+    apply_factors(F, G, m, x, y, tmp)
     if hasB:
-        y = matvec(B, y)
-    q = vlin(qt, 1.0, y)
+        By = matvec(mat[slot, BASIS, : n * f].reshape((n, f)), y)
+        for i in range(n):
+            out[i] = qt[i] + By[i]
+    else:
+        for i in range(n):
+            out[i] = qt[i] + y[i]
+    vals = vec[slot, VALUES]
     for idx in range(ns):
-        q[sat[idx]] = vals[idx]
-    return q
+        out[sat[slot, idx]] = vals[idx]
 
 
 @jit(internal=True)
-def sns_trim(
-    st: State, scale: float, v: np.ndarray, hasB: bool, lo: np.ndarray, hi: np.ndarray
-) -> float:
-    """``_State.trim``: ``scale`` lowered so that :func:`sns_raw` is in the box up to the
-    round-off of ``|qdot|``."""
-    q = sns_raw(st, scale, v, hasB)
-    a = st[0]
+def sns_trim(a: np.ndarray, q: np.ndarray, scale: float, lo: np.ndarray, hi: np.ndarray) -> float:
+    """``_State.trim``: ``scale`` lowered along the slope ``a`` so that ``q = qdot(scale)``
+    (:func:`sns_raw`) is in the box up to the round-off of ``|qdot|``."""
     step = -math.inf
     for i in range(q.shape[0]):
         if a[i] > 0.0:
@@ -257,32 +329,22 @@ def sns_trim(
 
 
 @jit(internal=True)
-def sns_at(
-    st: State, scale: float, v: np.ndarray, hasB: bool, lo: np.ndarray, hi: np.ndarray
-) -> np.ndarray:
-    """``_State.at``: :func:`sns_raw` clipped into the box."""
-    q = sns_raw(st, scale, v, hasB)
-    for i in range(q.shape[0]):
-        q[i] = min(max(q[i], lo[i]), hi[i])
-    return q
-
-
-@jit(internal=True)
-def sns_scale(st: State, lo_t: np.ndarray, hi_t: np.ndarray, viol: np.ndarray) -> tuple[float, int]:
-    """``_Level.scale``: the state's largest ``s`` in ``[0, 1]`` (-1 if none) and the most
-    critical violated joint (the first with the smallest upper end of its interval).
+def sns_scale(
+    a: np.ndarray, b: np.ndarray, qc: np.ndarray, lo_t: np.ndarray, hi_t: np.ndarray
+) -> tuple[float, int]:
+    """``_Level.violated`` and ``_Level.scale``: the state's largest ``s`` in ``[0, 1]`` with
+    ``lo_t <= s a + b <= hi_t`` (-1 if none) and the most critical joint outside the widened box
+    at ``s = 1`` (the first with the smallest upper end of its interval; -1: none is outside).
 
     ``a_i = 0`` gives the ends ``+-inf`` (``b_i`` inside the box: no constraint) or an empty
     interval; ``0 / 0`` (``b_i`` on a widened bound) is NaN and, as with ``np.fmax``/``np.fmin``,
     the other end decides.
     """
-    a, b = st[0], st[1]
-    n = a.shape[0]
     up_min = math.inf
     low_max = -math.inf
     best = math.inf
     j = -1
-    for i in range(n):
+    for i in range(a.shape[0]):
         r_lo = (lo_t[i] - b[i]) / a[i]
         r_hi = (hi_t[i] - b[i]) / a[i]
         if math.isnan(r_lo):
@@ -296,34 +358,9 @@ def sns_scale(st: State, lo_t: np.ndarray, hi_t: np.ndarray, viol: np.ndarray) -
             lw = min(r_lo, r_hi)
         up_min = min(up_min, up)
         low_max = max(low_max, lw)
-        if viol[i] and (j < 0 or up < best):
+        if (qc[i] > hi_t[i] or qc[i] < lo_t[i]) and (j < 0 or up < best):
             best = up
             j = i
     s_max = min(up_min, 1.0)
     scale = s_max if (s_max >= 0.0 and s_max >= low_max) else -1.0
     return scale, j
-
-
-@jit(internal=True)
-def sns_violated(qc: np.ndarray, lo_t: np.ndarray, hi_t: np.ndarray) -> tuple[np.ndarray, bool]:
-    """Mask of the joints outside the widened box, and whether there is any."""
-    n = qc.shape[0]
-    viol = np.zeros(n, dtype=np.bool_)
-    found = False
-    for i in range(n):
-        if qc[i] > hi_t[i] or qc[i] < lo_t[i]:
-            viol[i] = True
-            found = True
-    return viol, found
-
-
-@jit(internal=True)
-def sns_saturable(st: State, hasB: bool, j: int) -> bool:
-    """``_Level.saturable``: whether the task can still move joint ``j``."""
-    if not hasB:
-        return True
-    B = st[5]
-    acc = 0.0
-    for t in range(B.shape[1]):
-        acc += B[j, t] * B[j, t]
-    return acc > SATURABLE_TOL**2
