@@ -19,23 +19,23 @@ from .linalg import factors, matmul, matvec, reflect_complement, svd_rows
 from .sns_states import (
     BASE,
     BASIS,
+    FIRST,
     FULL,
     INVERSE,
     LEFT,
     MATRICES,
-    OFFSET,
-    SLOPE,
+    SCRATCH,
     SLOTS,
     TASK,
     VALUES,
     VECTORS,
     sns_extend,
-    sns_factor,
-    sns_make,
     sns_raw,
     sns_restart,
     sns_scale,
+    sns_solve_state,
     sns_trim,
+    svd_wide,
 )
 from .status import NO_CONVERGENCE, OK
 from .tolerances import EPS, MULTIPLIER_TOL, RANK_TOL, STEP_TOL
@@ -83,58 +83,66 @@ def sns_worst_multiplier(
     hasZ: bool,
     Z: np.ndarray,
     JZ: np.ndarray,
-    sat: np.ndarray,
-    vals: np.ndarray,
-    ns: int,
     x: np.ndarray,
     lo: np.ndarray,
     hi: np.ndarray,
+    vec: np.ndarray,
+    mat: np.ndarray,
+    sat: np.ndarray,
+    slot: int,
+    ns: int,
 ) -> int:
-    """``OptimalSNS._worst_multiplier``: position in ``sat`` of the saturation with the most
-    wrong-signed Lagrange multiplier, or -1 (minimum-norm least squares as ``np.linalg.lstsq``
-    with its default ``rcond``)."""
+    """``OptimalSNS._worst_multiplier``: position in the working set (the saturations
+    ``sat[slot, :ns]`` at ``vec[slot, VALUES, :ns]``) of the saturation with the most
+    wrong-signed Lagrange multiplier, or -1.
+
+    The multipliers ``w = (lambda, mu)`` solve ``A^T w = y`` in the least-squares sense
+    (minimum norm, as ``np.linalg.lstsq`` with its default ``rcond``) for ``A = [J Z; Z_S]``
+    (``r = m + ns`` rows, ``L`` columns, ``r <= L``: the working set leaves ``J Z`` its rank)
+    and ``y = Z^T (x - q0)``; ``Z = I`` on the first level.
+    """
     if ns == 0:
         return -1
     m, n = J.shape
-    delta = np.empty(n)
+    L = Z.shape[1] if hasZ else n
+    r = m + ns
+    A = mat[SCRATCH, BASIS, : r * L].reshape((r, L))  # then the orthogonal rows of its SVD
+    delta, y, w, s = vec[SCRATCH, 0], vec[SCRATCH, 1], vec[SCRATCH, 2], vec[SCRATCH, 3]
     for i in range(n):
         delta[i] = x[i] - q0[i]
     if not hasZ:
-        L = n
-        A = np.zeros((m + ns, n))
         for i in range(m):
             for t in range(n):
                 A[i, t] = J[i, t]
         for idx in range(ns):
-            A[m + idx, sat[idx]] = 1.0
+            for t in range(n):
+                A[m + idx, t] = 0.0
+            A[m + idx, sat[slot, idx]] = 1.0
         y = delta
     else:
-        L = Z.shape[1]
-        A = np.empty((m + ns, L))
         for i in range(m):
             for t in range(L):
                 A[i, t] = JZ[i, t]
         for idx in range(ns):
             for t in range(L):
-                A[m + idx, t] = Z[sat[idx], t]
-        y = np.empty(L)
+                A[m + idx, t] = Z[sat[slot, idx], t]
         for c in range(L):
             acc = 0.0
             for i in range(n):
                 acc += Z[i, c] * delta[i]
             y[c] = acc
-    r = m + ns
-    status, W, G, s, order = svd_rows(A)
-    k = min(r, L)
+    G, order = mat[SCRATCH, TASK, : r * r].reshape((r, r)), sat[SCRATCH]
+    svd_wide(A, G, s, order)
     cutoff = EPS * max(r, L) * s[order[0]]
-    w = np.zeros(r)
-    for p in range(k):
+    for t in range(r):
+        w[t] = 0.0
+    for p in range(r):
         i = order[p]
         if not (s[i] > cutoff):
             break
         coef = 0.0
         for t in range(L):
-            coef += W[i, t] * y[t]
+            coef += A[i, t] * y[t]
         coef /= s[i] * s[i]
         for t in range(r):
             w[t] += G[i, t] * coef
@@ -144,11 +152,11 @@ def sns_worst_multiplier(
     worst = MULTIPLIER_TOL * max(1.0, big)
     where = -1
     for idx in range(ns):
-        j = sat[idx]
+        j = sat[slot, idx]
         if lo[j] == hi[j]:
             continue  # a fixed joint is never released
         mu = w[m + idx]
-        wrong = mu if vals[idx] == hi[j] else -mu
+        wrong = mu if vec[slot, VALUES, idx] == hi[j] else -mu
         if wrong > worst:
             worst = wrong
             where = idx
@@ -259,7 +267,7 @@ def sns_solve(
     mat = np.empty((SLOTS + 1, MATRICES, n * n))
     sat = np.empty((SLOTS + 1, n), dtype=np.int64)
     sizes = np.empty((SLOTS + 1, 2), dtype=np.int64)
-    first = np.int64(0)  # slot numbers are int64 values, not literals (one specialisation)
+    first = np.int64(FIRST)  # slot numbers are int64 values, not literals (one specialisation)
     # (initial values computed, not literals: numba would compile every callee once more for
     # the literal types of the first loop iteration)
     hasZ = n < 0
@@ -297,24 +305,20 @@ def sns_solve(
         else:
             # the first state, from the SVD of J Z: B = Z, M = J Z, no saturation
             F0 = factors(W0, s0, order0, m, damped, damping, threshold)
-            B = mat[first, BASIS, : n * d].reshape((n, d))
-            M0 = mat[first, TASK, : m * d].reshape((m, d))
-            F = mat[first, INVERSE, : m * d].reshape((m, d))
-            G = mat[first, LEFT, : m * m].reshape((m, m))
             for i in range(n):
                 vec[first, BASE, i] = q[i]
                 if hasZ:
                     for t in range(d):
-                        B[i, t] = Z[i, t]
+                        mat[first, BASIS, i * d + t] = Z[i, t]
             for i in range(m):
                 for t in range(d):
-                    M0[i, t] = JZ[i, t]
-                    F[i, t] = F0[i, t]
+                    mat[first, TASK, i * d + t] = JZ[i, t]
+                    mat[first, INVERSE, i * d + t] = F0[i, t]
                 for t in range(m):
-                    G[i, t] = G0[i, t]
+                    mat[first, LEFT, i * m + t] = G0[i, t]
             sizes[first, 0] = 0
             sizes[first, 1] = d
-            sns_make(Jk, vk, hasZ, vec, mat, sat, sizes, first)
+            sns_solve_state(Jk, vk, hasZ, damped, damping, threshold, vec, mat, sat, sizes, first)
             # SNSBase._saturate: saturate the most critical joint until qdot(1) is in the box
             # or the task cannot go on; then the best state seen, at its (trimmed) scale
             cur, best = first, first
@@ -324,7 +328,7 @@ def sns_solve(
             for _ in range(2 * n):
                 if not alive:
                     break  # rank-deficient or impossible saturation: restore the best state
-                s_cur, j = sns_scale(vec[cur, SLOPE], vec[cur, OFFSET], vec[cur, FULL], lo_t, hi_t)
+                s_cur, j = sns_scale(vec, cur, lo_t, hi_t)
                 if j < 0:
                     final = cur  # qdot(1) in the box: s_k = 1
                     break
@@ -347,16 +351,15 @@ def sns_solve(
                 else:
                     status = sns_restart(Jk, q, hasZ, Z, vec, mat, sat, sizes, nxt)
                 if status == OK:
-                    status = sns_factor(m, damped, damping, threshold, vec, mat, sat, sizes, nxt)
-                if status == OK:
-                    sns_make(Jk, vk, hasZ, vec, mat, sat, sizes, nxt)
+                    status = sns_solve_state(Jk, vk, hasZ, damped, damping, threshold, vec, mat,
+                                             sat, sizes, nxt)  # fmt: skip
                 if status == NO_CONVERGENCE:
                     return status
                 alive = status == OK
                 cur = nxt
             if final < 0 and best_scale > 0.0:
                 sns_raw(vk, hasZ, best_scale, vec, mat, sat, sizes, best, x)
-                trimmed = sns_trim(vec[best, SLOPE], x, best_scale, lo, hi)
+                trimmed = sns_trim(vec, best, x, best_scale, lo, hi)
                 if trimmed > 0.0:
                     final = best
                     final_scale = trimmed
@@ -381,10 +384,10 @@ def sns_solve(
                             sizes[w, 0] = ns
                             status = sns_restart(Jk, q, hasZ, Z, vec, mat, sat, sizes, w)
                             if status == OK:
-                                status = sns_factor(m, damped, damping, threshold, vec, mat,
-                                                    sat, sizes, w)  # fmt: skip
-                            if status == OK:
-                                sns_make(Jk, vk, hasZ, vec, mat, sat, sizes, w)
+                                status = sns_solve_state(
+                                    Jk, vk, hasZ, damped, damping, threshold, vec, mat, sat,
+                                    sizes, w,
+                                )  # fmt: skip
                             if status == NO_CONVERGENCE:
                                 return status
                             if status != OK:
@@ -408,8 +411,7 @@ def sns_solve(
                             vec[w, VALUES, ns] = bound
                             ns += 1
                             continue
-                    i = sns_worst_multiplier(Jk, q, hasZ, Z, JZ, sat[w], vec[w, VALUES], ns, x,
-                                             lo, hi)  # fmt: skip
+                    i = sns_worst_multiplier(Jk, q, hasZ, Z, JZ, x, lo, hi, vec, mat, sat, w, ns)
                     if i < 0:
                         break  # KKT holds: minimum norm at this scale
                     for idx in range(i, ns - 1):

@@ -14,12 +14,15 @@ per slot (``SLOTS`` states and the helpers' ``SCRATCH``), allocated once per cal
   ``m`` entries) and ``vals`` (first ``ns``), rows ``SLOPE .. VALUES``;
 - ``mat`` (``(SLOTS + 1, 4, n * n)``): the matrices ``B`` (``n x f``), ``M`` and ``F``
   (``m x f``) and ``G`` (``m x m``), rows ``BASIS .. LEFT``, each row-major in the first entries
-  of its row (``mat[slot, BASIS, : n * f].reshape((n, f))``: a C-contiguous view);
+  of its row (entry ``(i, t)`` of ``B`` at ``mat[slot, BASIS, i * f + t]``);
 - ``sat`` (``(SLOTS + 1, n)``, int64): the saturated joints;
 - ``sizes`` (``(SLOTS + 1, 2)``, int64): ``ns`` and ``f``.
 
-Slot indices are passed as int64 values, never as literals: a literal argument would compile a
-second specialisation of the callee.
+Slot 0 holds the task's first state, whose ``F`` and ``G`` come from the task's SVD (copied in
+by the caller). The helpers index the store directly and make views (``mat[slot, BASIS, : n *
+f].reshape((n, f))``, C-contiguous) only for the arguments of :mod:`.linalg`: every view and
+every array argument costs an atomic reference count. Slot indices are passed as int64 values,
+never as literals: a literal argument would compile a second specialisation of the callee.
 """
 
 from __future__ import annotations
@@ -39,7 +42,6 @@ from .linalg import (
     order_desc,
     reflect_complement,
     row_norms,
-    svd_rows,
 )
 from .status import NO_CONVERGENCE, OK, REJECTED
 from .tolerances import COND_TOL, SATURABLE_TOL
@@ -47,6 +49,7 @@ from .tolerances import COND_TOL, SATURABLE_TOL
 #: State slots of the store (the task's first state, and the current, best and next states of
 #: the saturation loop); the row after them, ``SCRATCH``, is the helpers' work space.
 SLOTS = 4
+FIRST = 0
 SCRATCH = SLOTS
 #: Rows of ``vec[slot]``: ``a``, ``b``, ``qdot(1)``, ``qt``, ``v - J qt``, the saturated values.
 SLOPE, OFFSET, FULL, BASE, RESIDUAL, VALUES = 0, 1, 2, 3, 4, 5
@@ -57,53 +60,26 @@ MATRICES = 4
 
 
 @jit(internal=True)
-def sns_make(
-    J: np.ndarray,
-    v: np.ndarray,
-    hasB: bool,
-    vec: np.ndarray,
-    mat: np.ndarray,
-    sat: np.ndarray,
-    sizes: np.ndarray,
-    slot: int,
-) -> None:
-    """The state's ``a = B M^# v``, ``qc = qt + B M^# r1``, ``b = qc - a`` and ``r1 = v - J qt``
-    from its ``qt``, ``B``, ``F``, ``G`` and saturations (``_Level._solve`` after the SVD)."""
-    m, n = J.shape
-    ns, f = sizes[slot, 0], sizes[slot, 1]
-    qt = vec[slot, BASE]
-    r1 = vec[slot, RESIDUAL]
-    for i in range(m):
-        acc = 0.0
-        for t in range(n):
-            acc += J[i, t] * qt[t]
-        r1[i] = v[i] - acc
-    F = mat[slot, INVERSE, : m * f].reshape((m, f))
-    G = mat[slot, LEFT, : m * m].reshape((m, m))
-    y0, y1, tmp = vec[SCRATCH, 0], vec[SCRATCH, 1], vec[SCRATCH, 2]
-    apply_factors(F, G, m, v, y0, tmp)
-    apply_factors(F, G, m, r1, y1, tmp)
-    a, b, qc = vec[slot, SLOPE], vec[slot, OFFSET], vec[slot, FULL]
-    if hasB:
-        Ba, Bz = matvec2(mat[slot, BASIS, : n * f].reshape((n, f)), y0, y1)
-        for i in range(n):
-            a[i] = Ba[i]
-            qc[i] = qt[i] + Bz[i]
-    else:
-        for i in range(n):
-            a[i] = y0[i]
-            qc[i] = qt[i] + y1[i]
-    vals = vec[slot, VALUES]
-    for idx in range(ns):
-        a[sat[slot, idx]] = 0.0
-        qc[sat[slot, idx]] = vals[idx]
-    for i in range(n):
-        b[i] = qc[i] - a[i]
+def svd_wide(W: np.ndarray, G: np.ndarray, s: np.ndarray, order: np.ndarray) -> int:
+    """:func:`~.linalg.svd_rows` of a wide ``A`` (``r x L``, ``r <= L``) in caller-owned arrays:
+    ``W`` holds ``A`` on entry and its orthogonal rows on exit, ``A = G.T @ W`` (``G``, ``r x r``,
+    set here), ``s[:r]`` the row norms and ``order[:r]`` their decreasing order; the status."""
+    r = W.shape[0]
+    for i in range(r):
+        for t in range(r):
+            G[i, t] = 0.0
+        G[i, i] = 1.0
+    status = OK if jacobi_rows(W, r, G, r) >= 0 else NO_CONVERGENCE
+    row_norms(W, r, s)
+    order_desc(s, r, order)
+    return status
 
 
 @jit(internal=True)
-def sns_factor(
-    m: int,
+def sns_solve_state(
+    J: np.ndarray,
+    v: np.ndarray,
+    hasB: bool,
     damped: bool,
     damping: float,
     threshold: float,
@@ -113,31 +89,50 @@ def sns_factor(
     sizes: np.ndarray,
     slot: int,
 ) -> int:
-    """``F`` and ``G`` of the state's ``M^#`` from the Jacobi SVD of its ``M`` (``m x f``,
-    ``m <= f``: :func:`~.linalg.svd_rows` in the store); ``REJECTED`` when ``M`` is
-    rank-deficient (condition number above ``1 / COND_TOL``), ``NO_CONVERGENCE`` or ``OK``."""
-    f = sizes[slot, 1]
-    M = mat[slot, TASK, : m * f].reshape((m, f))
-    W = mat[SCRATCH, BASIS, : m * f].reshape((m, f))
+    """``_Level._solve``: the state of ``slot`` from its ``qt``, ``B``, ``M`` and saturations.
+
+    ``F`` and ``G`` of ``M^#`` from the Jacobi SVD of ``M`` (``m x f``, ``m <= f``:
+    :func:`~.linalg.svd_rows` in the store; already there for slot ``FIRST``), then
+    ``r1 = v - J qt``, ``a = B M^# v``, ``qc = qt + B M^# r1`` and ``b = qc - a``, the saturated
+    joints at their values. Returns ``REJECTED`` when ``M`` is rank-deficient (condition number
+    above ``1 / COND_TOL``), ``NO_CONVERGENCE`` or ``OK``.
+    """
+    m, n = J.shape
+    ns, f = sizes[slot, 0], sizes[slot, 1]
+    F = mat[slot, INVERSE, : m * f].reshape((m, f))
     G = mat[slot, LEFT, : m * m].reshape((m, m))
+    if slot != FIRST:
+        W = mat[SCRATCH, BASIS, : m * f].reshape((m, f))
+        for i in range(m * f):
+            mat[SCRATCH, BASIS, i] = mat[slot, TASK, i]
+        s, order = vec[SCRATCH, 0], sat[SCRATCH]
+        if svd_wide(W, G, s, order) != OK:
+            return NO_CONVERGENCE
+        if s[order[m - 1]] <= COND_TOL * s[order[0]]:
+            return REJECTED
+        Fn = factors(W, s, order, m, damped, damping, threshold)
+        for i in range(m):
+            for t in range(f):
+                F[i, t] = Fn[i, t]
+    r1 = vec[slot, RESIDUAL]
     for i in range(m):
-        for t in range(f):
-            W[i, t] = M[i, t]
-        for t in range(m):
-            G[i, t] = 0.0
-        G[i, i] = 1.0
-    s, order = vec[SCRATCH, 0], sat[SCRATCH]
-    if jacobi_rows(W, m, G, m) < 0:
-        return NO_CONVERGENCE
-    row_norms(W, m, s)
-    order_desc(s, m, order)
-    if s[order[m - 1]] <= COND_TOL * s[order[0]]:
-        return REJECTED
-    F = factors(W, s, order, m, damped, damping, threshold)
-    Fs = mat[slot, INVERSE, : m * f].reshape((m, f))
-    for i in range(m):
-        for t in range(f):
-            Fs[i, t] = F[i, t]
+        acc = 0.0
+        for t in range(n):
+            acc += J[i, t] * vec[slot, BASE, t]
+        r1[i] = v[i] - acc
+    y0, y1, tmp = vec[SCRATCH, 0], vec[SCRATCH, 1], vec[SCRATCH, 2]
+    apply_factors(F, G, m, v, y0, tmp)
+    apply_factors(F, G, m, r1, y1, tmp)
+    if hasB:
+        y0, y1 = matvec2(mat[slot, BASIS, : n * f].reshape((n, f)), y0, y1)
+    for i in range(n):
+        vec[slot, SLOPE, i] = y0[i]
+        vec[slot, FULL, i] = vec[slot, BASE, i] + y1[i]
+    for idx in range(ns):
+        vec[slot, SLOPE, sat[slot, idx]] = 0.0
+        vec[slot, FULL, sat[slot, idx]] = vec[slot, VALUES, idx]
+    for i in range(n):
+        vec[slot, OFFSET, i] = vec[slot, FULL, i] - vec[slot, SLOPE, i]
     return OK
 
 
@@ -159,19 +154,18 @@ def sns_extend(
     move joint ``j`` (``|g| <= SATURABLE_TOL``) or would have fewer freedoms than rows."""
     n = vec.shape[2]
     f = sizes[src, 1]
-    B = mat[src, BASIS, : n * f].reshape((n, f))
     g = vec[SCRATCH, 0]
     g2 = 0.0
     for t in range(f):
-        g[t] = B[j, t]
+        g[t] = mat[src, BASIS, j * f + t]
         g2 += g[t] * g[t]
     if not g2 > SATURABLE_TOL**2 or f - 1 < m:
         return REJECTED
-    qt, qt2 = vec[src, BASE], vec[dst, BASE]
+    B = mat[src, BASIS, : n * f].reshape((n, f))
     Bg = matvec(B, g)
-    alpha = (value - qt[j]) / g2
+    alpha = (value - vec[src, BASE, j]) / g2
     for i in range(n):
-        qt2[i] = qt[i] + alpha * Bg[i]
+        vec[dst, BASE, i] = vec[src, BASE, i] + alpha * Bg[i]
     delta = math.copysign(math.sqrt(g2), g[0])
     g[0] += delta
     gg = 0.0
@@ -180,17 +174,15 @@ def sns_extend(
     c = 2.0 / gg
     for i in range(n):  # B g for the modified g = g + delta e_1
         Bg[i] += delta * B[i, 0]
-    M = mat[src, TASK, : m * f].reshape((m, f))
-    Mg = matvec(M, g)
-    B2 = mat[dst, BASIS, : n * (f - 1)].reshape((n, f - 1))
-    M2 = mat[dst, TASK, : m * (f - 1)].reshape((m, f - 1))
+    Mg = matvec(mat[src, TASK, : m * f].reshape((m, f)), g)
+    e = f - 1
     for i in range(n):
         for t in range(1, f):
-            B2[i, t - 1] = B[i, t] - Bg[i] * (c * g[t])
+            mat[dst, BASIS, i * e + t - 1] = B[i, t] - Bg[i] * (c * g[t])
     for i in range(m):
         for t in range(1, f):
-            M2[i, t - 1] = M[i, t] - Mg[i] * (c * g[t])
-    sizes[dst, 1] = f - 1
+            mat[dst, TASK, i * e + t - 1] = mat[src, TASK, i * f + t] - Mg[i] * (c * g[t])
+    sizes[dst, 1] = e
     return OK
 
 
@@ -214,32 +206,33 @@ def sns_restart(
     cannot move a saturated joint (``s_min(Zs) <= SATURABLE_TOL``)."""
     m, n = J.shape
     ns = sizes[slot, 0]
-    vals, qt = vec[slot, VALUES], vec[slot, BASE]
     if not hasZ:
         if n - ns < m:
             return REJECTED
-        M = mat[slot, TASK, : m * n].reshape((m, n))
         for i in range(n):
-            qt[i] = q0[i]
+            vec[slot, BASE, i] = q0[i]
         for i in range(m):
             for t in range(n):
-                M[i, t] = J[i, t]
+                mat[slot, TASK, i * n + t] = J[i, t]
         for idx in range(ns):
-            qt[sat[slot, idx]] = vals[idx]
+            j = sat[slot, idx]
+            vec[slot, BASE, j] = vec[slot, VALUES, idx]
             for i in range(m):
-                M[i, sat[slot, idx]] = 0.0
+                mat[slot, TASK, i * n + j] = 0.0
         sizes[slot, 1] = n
         return OK
     d = Z.shape[1]
     if d - ns < m:
         return REJECTED
-    Zs = mat[SCRATCH, BASIS, : ns * d].reshape((ns, d))
-    r = vec[SCRATCH, 0]
+    W = mat[SCRATCH, BASIS, : ns * d].reshape((ns, d))  # Zs, then its orthogonal rows
+    G = mat[SCRATCH, LEFT, : ns * ns].reshape((ns, ns))
+    r, s, order = vec[SCRATCH, 0], vec[SCRATCH, 3], sat[SCRATCH]
     for idx in range(ns):
+        j = sat[slot, idx]
         for t in range(d):
-            Zs[idx, t] = Z[sat[slot, idx], t]
-        r[idx] = vals[idx] - q0[sat[slot, idx]]
-    status, W, G, s, order = svd_rows(Zs)
+            W[idx, t] = Z[j, t]
+        r[idx] = vec[slot, VALUES, idx] - q0[j]
+    status = svd_wide(W, G, s, order)
     if status != OK:
         return status
     if s[order[ns - 1]] <= SATURABLE_TOL:
@@ -249,7 +242,7 @@ def sns_restart(
     apply_factors(Fz, G, ns, r, y, tmp)
     Zy = matvec(Z, y)
     for i in range(n):
-        qt[i] = q0[i] + Zy[i]
+        vec[slot, BASE, i] = q0[i] + Zy[i]
     V = mat[SCRATCH, TASK, : ns * d].reshape((ns, d))
     for p in range(ns):
         for t in range(d):
@@ -257,14 +250,12 @@ def sns_restart(
     C = reflect_complement(Z, V, ns)  # orthonormal basis of range(Pbar)
     JC = matmul(J, C)
     f = d - ns
-    B = mat[slot, BASIS, : n * f].reshape((n, f))
-    M = mat[slot, TASK, : m * f].reshape((m, f))
     for i in range(n):
         for t in range(f):
-            B[i, t] = C[i, t]
+            mat[slot, BASIS, i * f + t] = C[i, t]
     for i in range(m):
         for t in range(f):
-            M[i, t] = JC[i, t]
+            mat[slot, TASK, i * f + t] = JC[i, t]
     sizes[slot, 1] = f
     return OK
 
@@ -285,41 +276,38 @@ def sns_raw(
     formed before the inverse is applied), the saturated joints exactly at their bounds."""
     n = out.shape[0]
     if scale == 1.0:
-        qc = vec[slot, FULL]
         for i in range(n):
-            out[i] = qc[i]
+            out[i] = vec[slot, FULL, i]
         return
     m = v.shape[0]
     ns, f = sizes[slot, 0], sizes[slot, 1]
-    r1, qt = vec[slot, RESIDUAL], vec[slot, BASE]
     x, y, tmp = vec[SCRATCH, 0], vec[SCRATCH, 1], vec[SCRATCH, 2]
     for i in range(m):
-        x[i] = r1[i] - (1.0 - scale) * v[i]
+        x[i] = vec[slot, RESIDUAL, i] - (1.0 - scale) * v[i]
     F = mat[slot, INVERSE, : m * f].reshape((m, f))
     G = mat[slot, LEFT, : m * m].reshape((m, m))
     apply_factors(F, G, m, x, y, tmp)
     if hasB:
-        By = matvec(mat[slot, BASIS, : n * f].reshape((n, f)), y)
-        for i in range(n):
-            out[i] = qt[i] + By[i]
-    else:
-        for i in range(n):
-            out[i] = qt[i] + y[i]
-    vals = vec[slot, VALUES]
+        y = matvec(mat[slot, BASIS, : n * f].reshape((n, f)), y)
+    for i in range(n):
+        out[i] = vec[slot, BASE, i] + y[i]
     for idx in range(ns):
-        out[sat[slot, idx]] = vals[idx]
+        out[sat[slot, idx]] = vec[slot, VALUES, idx]
 
 
 @jit(internal=True)
-def sns_trim(a: np.ndarray, q: np.ndarray, scale: float, lo: np.ndarray, hi: np.ndarray) -> float:
-    """``_State.trim``: ``scale`` lowered along the slope ``a`` so that ``q = qdot(scale)``
-    (:func:`sns_raw`) is in the box up to the round-off of ``|qdot|``."""
+def sns_trim(
+    vec: np.ndarray, slot: int, q: np.ndarray, scale: float, lo: np.ndarray, hi: np.ndarray
+) -> float:
+    """``_State.trim``: ``scale`` lowered along the state's slope ``a`` so that
+    ``q = qdot(scale)`` (:func:`sns_raw`) is in the box up to the round-off of ``|qdot|``."""
     step = -math.inf
     for i in range(q.shape[0]):
-        if a[i] > 0.0:
-            e = (q[i] - hi[i]) / a[i]
-        elif a[i] < 0.0:
-            e = (q[i] - lo[i]) / a[i]
+        a = vec[slot, SLOPE, i]
+        if a > 0.0:
+            e = (q[i] - hi[i]) / a
+        elif a < 0.0:
+            e = (q[i] - lo[i]) / a
         else:
             e = 0.0
         step = max(step, e)
@@ -329,9 +317,7 @@ def sns_trim(a: np.ndarray, q: np.ndarray, scale: float, lo: np.ndarray, hi: np.
 
 
 @jit(internal=True)
-def sns_scale(
-    a: np.ndarray, b: np.ndarray, qc: np.ndarray, lo_t: np.ndarray, hi_t: np.ndarray
-) -> tuple[float, int]:
+def sns_scale(vec: np.ndarray, slot: int, lo_t: np.ndarray, hi_t: np.ndarray) -> tuple[float, int]:
     """``_Level.violated`` and ``_Level.scale``: the state's largest ``s`` in ``[0, 1]`` with
     ``lo_t <= s a + b <= hi_t`` (-1 if none) and the most critical joint outside the widened box
     at ``s = 1`` (the first with the smallest upper end of its interval; -1: none is outside).
@@ -344,9 +330,10 @@ def sns_scale(
     low_max = -math.inf
     best = math.inf
     j = -1
-    for i in range(a.shape[0]):
-        r_lo = (lo_t[i] - b[i]) / a[i]
-        r_hi = (hi_t[i] - b[i]) / a[i]
+    for i in range(lo_t.shape[0]):
+        a, b, qc = vec[slot, SLOPE, i], vec[slot, OFFSET, i], vec[slot, FULL, i]
+        r_lo = (lo_t[i] - b) / a
+        r_hi = (hi_t[i] - b) / a
         if math.isnan(r_lo):
             up = r_hi
             lw = r_hi
@@ -358,7 +345,7 @@ def sns_scale(
             lw = min(r_lo, r_hi)
         up_min = min(up_min, up)
         low_max = max(low_max, lw)
-        if (qc[i] > hi_t[i] or qc[i] < lo_t[i]) and (j < 0 or up < best):
+        if (qc > hi_t[i] or qc < lo_t[i]) and (j < 0 or up < best):
             best = up
             j = i
     s_max = min(up_min, 1.0)
