@@ -14,7 +14,7 @@ import math
 import numpy as np
 
 from .backend import jit
-from .box import max_scale
+from .box import max_scale, task_maxima
 from .linalg import factors, matmul, matvec, reflect_complement, svd_rows
 from .sns_states import (
     BASE,
@@ -23,9 +23,10 @@ from .sns_states import (
     FULL,
     INVERSE,
     LEFT,
+    LEVEL,
     MATRICES,
+    ROWS,
     SCRATCH,
-    SLOTS,
     TASK,
     VALUES,
     VECTORS,
@@ -37,7 +38,7 @@ from .sns_states import (
     sns_trim,
     svd_wide,
 )
-from .status import NO_CONVERGENCE, OK
+from .status import NO_CONVERGENCE, OK, REJECTED
 from .tolerances import EPS, MULTIPLIER_TOL, RANK_TOL, STEP_TOL
 
 
@@ -238,14 +239,20 @@ def sns_solve(
 ) -> int:
     """One step of ``sns`` (``optimal = False``) or ``sns-optimal``: writes ``qdot`` (``n``,
     rad/s) and ``scales`` (``p``); returns the status. ``J`` (``M x n``) and ``v`` (``M``) stack
-    the tasks, rows ``starts[k]:starts[k + 1]`` for task ``k``. ``fpar = (damping, threshold,
-    tolerance)`` or ``(damping, threshold, tolerance, f[p])``: task ``k`` was rescaled by
-    ``f_k`` and uses ``f_k damping``, ``f_k threshold`` (the same inverses as the original
-    task's)."""
+    the tasks, rows ``starts[k]:starts[k + 1]`` for task ``k``.
+
+    ``fpar = (damping, threshold, tolerance, huge, flush)``, optionally followed by ``f[p]``: task
+    ``k`` was rescaled by ``f_k`` and uses ``f_k damping``, ``f_k threshold`` (the same inverses
+    as the original task's). A task whose largest ``|J|`` entry is above ``huge`` or non-zero and
+    below ``flush`` must be rescaled first (:func:`hqp_compare.strategies.task_scaling.balanced`):
+    the step is then ``REJECTED``, ``qdot`` and ``scales`` undefined.
+    """
     M, n = J.shape
     p = starts.shape[0] - 1
+    if task_maxima(J, starts, fpar[3], 0.0, fpar[4], scales):
+        return REJECTED  # a huge or tiny task, to rescale as a whole first
     damping0, threshold0, tolerance = fpar[0], fpar[1], fpar[2]
-    per_task = fpar.shape[0] >= 3 + p
+    per_task = fpar.shape[0] >= 5 + p
     lo, hi = lower, upper
     big = 1.0  # over the finite bounds: an unbounded joint has no size
     for i in range(n):
@@ -263,10 +270,10 @@ def sns_solve(
     for k in range(p):
         scales[k] = 0.0
     # the saturation states of a task (slot 0: its first state)
-    vec = np.empty((SLOTS + 1, VECTORS, n))
-    mat = np.empty((SLOTS + 1, MATRICES, n * n))
-    sat = np.empty((SLOTS + 1, n), dtype=np.int64)
-    sizes = np.empty((SLOTS + 1, 2), dtype=np.int64)
+    vec = np.empty((ROWS, VECTORS, n))
+    mat = np.empty((ROWS, MATRICES, n * n))
+    sat = np.empty((ROWS, n), dtype=np.int64)
+    sizes = np.empty((ROWS, 2), dtype=np.int64)
     first = np.int64(FIRST)  # slot numbers are int64 values, not literals (one specialisation)
     # (initial values computed, not literals: numba would compile every callee once more for
     # the literal types of the first loop iteration)
@@ -274,7 +281,7 @@ def sns_solve(
     Z = np.empty((n, 0))  # orthonormal basis of range(P_{k-1}) once hasZ
     d = n
     for k in range(p):
-        fk = fpar[3 + k] if per_task else 1.0
+        fk = fpar[5 + k] if per_task else 1.0
         damping = fk * damping0
         threshold = fk * threshold0
         a0 = starts[k]
@@ -287,7 +294,16 @@ def sns_solve(
         Jk = J[a0 : a0 + m]
         vk = v[a0 : a0 + m]
         JZ = matmul(Jk, Z) if hasZ else Jk
-        status, W0, G0, s0, order0 = svd_rows(JZ)
+        if m <= d:  # in the store: G0 is the first state's G
+            W0 = mat[LEVEL, BASIS, : m * d].reshape((m, d))
+            G0 = mat[first, LEFT, : m * m].reshape((m, m))
+            s0, order0 = vec[LEVEL, 0], sat[LEVEL]
+            for i in range(m):
+                for t in range(d):
+                    W0[i, t] = JZ[i, t]
+            status = svd_wide(W0, G0, s0, order0)
+        else:
+            status, W0, G0, s0, order0 = svd_rows(JZ)
         if status != OK:
             return status
         kk = min(m, d)
@@ -310,12 +326,10 @@ def sns_solve(
                 if hasZ:
                     for t in range(d):
                         mat[first, BASIS, i * d + t] = Z[i, t]
-            for i in range(m):
+            for i in range(m):  # (G0 is there already: m <= d)
                 for t in range(d):
                     mat[first, TASK, i * d + t] = JZ[i, t]
                     mat[first, INVERSE, i * d + t] = F0[i, t]
-                for t in range(m):
-                    mat[first, LEFT, i * m + t] = G0[i, t]
             sizes[first, 0] = 0
             sizes[first, 1] = d
             sns_solve_state(Jk, vk, hasZ, damped, damping, threshold, vec, mat, sat, sizes, first)
@@ -428,7 +442,7 @@ def sns_solve(
             continue  # skipped: qdot_k = qdot_{k-1}, P_k = P_{k-1}
         scales[k] = scale
         if k + 1 < p:
-            V = np.empty((rank, d))
+            V = mat[SCRATCH, BASIS, : rank * d].reshape((rank, d))
             for i in range(rank):
                 for t in range(d):
                     V[i, t] = W0[order0[i], t] / s0[order0[i]]

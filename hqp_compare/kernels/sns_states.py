@@ -8,15 +8,16 @@ the first level (``Z = I``: the saturated joints' columns of ``M = J W`` are zer
 ``f = n``); ``sat[:ns]`` are the saturated joints, at ``vals[:ns]``.
 
 The store of one :func:`~hqp_compare.kernels.sns.sns_solve` call is four arrays with one row
-per slot (``SLOTS`` states and the helpers' ``SCRATCH``), allocated once per call:
+per slot (``SLOTS`` states, then ``SCRATCH`` and ``LEVEL``: ``ROWS`` in all), allocated once per
+call:
 
-- ``vec`` (``(SLOTS + 1, 6, n)``): the vectors ``a, b, qc = qdot(1), qt, r1 = v - J qt`` (first
+- ``vec`` (``(ROWS, 6, n)``): the vectors ``a, b, qc = qdot(1), qt, r1 = v - J qt`` (first
   ``m`` entries) and ``vals`` (first ``ns``), rows ``SLOPE .. VALUES``;
-- ``mat`` (``(SLOTS + 1, 4, n * n)``): the matrices ``B`` (``n x f``), ``M`` and ``F``
+- ``mat`` (``(ROWS, 4, n * n)``): the matrices ``B`` (``n x f``), ``M`` and ``F``
   (``m x f``) and ``G`` (``m x m``), rows ``BASIS .. LEFT``, each row-major in the first entries
   of its row (entry ``(i, t)`` of ``B`` at ``mat[slot, BASIS, i * f + t]``);
-- ``sat`` (``(SLOTS + 1, n)``, int64): the saturated joints;
-- ``sizes`` (``(SLOTS + 1, 2)``, int64): ``ns`` and ``f``.
+- ``sat`` (``(ROWS, n)``, int64): the saturated joints;
+- ``sizes`` (``(ROWS, 2)``, int64): ``ns`` and ``f``.
 
 Slot 0 holds the task's first state, whose ``F`` and ``G`` come from the task's SVD (copied in
 by the caller). The helpers index the store directly and make views (``mat[slot, BASIS, : n *
@@ -47,10 +48,14 @@ from .status import NO_CONVERGENCE, OK, REJECTED
 from .tolerances import COND_TOL, SATURABLE_TOL
 
 #: State slots of the store (the task's first state, and the current, best and next states of
-#: the saturation loop); the row after them, ``SCRATCH``, is the helpers' work space.
+#: the saturation loop); after them the helpers' work space ``SCRATCH`` and ``LEVEL``, the SVD
+#: of the task's ``J Z`` (``W0`` in ``mat[LEVEL, BASIS]``, ``s0`` in ``vec[LEVEL, 0]``, ``order0``
+#: in ``sat[LEVEL]``; ``G0`` is the first state's ``G``), kept for the whole task.
 SLOTS = 4
 FIRST = 0
 SCRATCH = SLOTS
+LEVEL = SLOTS + 1
+ROWS = SLOTS + 2
 #: Rows of ``vec[slot]``: ``a``, ``b``, ``qdot(1)``, ``qt``, ``v - J qt``, the saturated values.
 SLOPE, OFFSET, FULL, BASE, RESIDUAL, VALUES = 0, 1, 2, 3, 4, 5
 VECTORS = 6

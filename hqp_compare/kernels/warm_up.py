@@ -37,8 +37,8 @@ def warm_up() -> dict[str, float]:
     times["projection"] = time.perf_counter() - start
     start = time.perf_counter()
     for optimal in (False, True):
-        sns_solve(J, v, starts, lower, upper, np.array([1e-2, 1e-2, 1e-12]), optimal,
-                  np.empty(n), np.empty(p))  # fmt: skip
+        sns_solve(J, v, starts, lower, upper, np.array([1e-2, 1e-2, 1e-12, np.inf, 0.0]),
+                  optimal, np.empty(n), np.empty(p))  # fmt: skip
     times["sns"] = time.perf_counter() - start
     start = time.perf_counter()
     steps, dt = 2, 1e-3  # one position task of a 2-link arm, two steps

@@ -51,13 +51,13 @@ import numpy as np
 from ..errors import StrategyError
 from ..kernels.backend import resolve_backend
 from ..kernels.sns import sns_solve
-from ..kernels.status import OK
+from ..kernels.status import OK, REJECTED
 from ..kernels.tolerances import COND_TOL, MULTIPLIER_TOL, RANK_TOL, SATURABLE_TOL, STEP_TOL
 from ..linalg import DEFAULT_DAMPING, DEFAULT_THRESHOLD, damped_pinv, max_feasible_scale, svd
 from ..problem import StepProblem, StepResult, bound_scale
 from .base import Strategy
 from .registry import register_strategy
-from .task_scaling import balanced
+from .task_scaling import HUGE_TASK, TINY_TASK, balanced
 
 
 class _State:
@@ -324,7 +324,8 @@ class SNSBase(Strategy):
         self.threshold = float(threshold)
         self.tolerance = float(tolerance)
         self.backend = backend
-        self._fpar = np.array([self.damping, self.threshold, self.tolerance])
+        #: The kernel's parameters (:func:`~hqp_compare.kernels.sns.sns_solve`).
+        self._fpar = np.array([self.damping, self.threshold, self.tolerance, HUGE_TASK, TINY_TASK])
 
     def params(self) -> dict[str, object]:
         params: dict[str, object] = {
@@ -335,10 +336,10 @@ class SNSBase(Strategy):
         return params
 
     def solve(self, problem: StepProblem) -> StepResult:
+        if resolve_backend(self.backend) == "numba":
+            return self._solve_compiled(problem)
         # huge tasks rescaled as a whole, with their damping and threshold: the same inverses
         problem, factors = balanced(problem)
-        if resolve_backend(self.backend) == "numba":
-            return self._solve_compiled(problem, factors)
         lo, hi = problem.lower, problem.upper
         n, p = problem.n, problem.num_tasks
         tol = self.tolerance * max(1.0, bound_scale(lo, hi))  # finite bounds only
@@ -380,15 +381,23 @@ class SNSBase(Strategy):
                 d = Z.shape[1]
         return StepResult(qdot=qdot, scales=scales)
 
-    def _solve_compiled(self, problem: StepProblem, factors: np.ndarray | None) -> StepResult:
+    def _solve_compiled(self, problem: StepProblem) -> StepResult:
+        """:func:`~hqp_compare.kernels.sns.sns_solve`; a stack with a huge or tiny task (the
+        kernel's ``REJECTED``) is rescaled by :func:`balanced` and solved again."""
         starts = problem.row_starts
         qdot = np.empty(problem.n)
         scales = np.empty(starts.shape[0] - 1)
-        fpar = self._fpar if factors is None else np.concatenate((self._fpar, factors))
         status = sns_solve.compiled(
             problem.stacked_jacobian, problem.stacked_velocity, starts, problem.lower,
-            problem.upper, fpar, self.optimal, qdot, scales,
+            problem.upper, self._fpar, self.optimal, qdot, scales,
         )  # fmt: skip
+        if status == REJECTED:
+            problem, factors = balanced(problem)
+            fpar = self._fpar if factors is None else np.concatenate((self._fpar, factors))
+            status = sns_solve.compiled(
+                problem.stacked_jacobian, problem.stacked_velocity, starts, problem.lower,
+                problem.upper, fpar, self.optimal, qdot, scales,
+            )  # fmt: skip
         if status != OK:  # unreachable for a valid StepProblem (finite entries)
             raise np.linalg.LinAlgError("SVD did not converge (non-finite Jacobian?)")
         return StepResult(qdot=qdot, scales=scales)
