@@ -384,23 +384,21 @@ class SNSBase(Strategy):
     def _solve_compiled(self, problem: StepProblem) -> StepResult:
         """:func:`~hqp_compare.kernels.sns.sns_solve`; a stack with a huge or tiny task (the
         kernel's ``REJECTED``) is rescaled by :func:`balanced` and solved again."""
-        starts = problem.row_starts
-        qdot = np.empty(problem.n)
+        J, starts = problem.stacked_jacobian, problem.row_starts
+        qdot = np.empty(J.shape[1])
         scales = np.empty(starts.shape[0] - 1)
-        status = sns_solve.compiled(
-            problem.stacked_jacobian, problem.stacked_velocity, starts, problem.lower,
-            problem.upper, self._fpar, self.optimal, qdot, scales,
-        )  # fmt: skip
+        kernel = sns_solve.compiled
+        status = kernel(J, problem.stacked_velocity, starts, problem.lower, problem.upper,
+                        self._fpar, self.optimal, qdot, scales)  # fmt: skip
         if status == REJECTED:
             problem, factors = balanced(problem)
             fpar = self._fpar if factors is None else np.concatenate((self._fpar, factors))
-            status = sns_solve.compiled(
-                problem.stacked_jacobian, problem.stacked_velocity, starts, problem.lower,
-                problem.upper, fpar, self.optimal, qdot, scales,
-            )  # fmt: skip
+            J, v = problem.stacked_jacobian, problem.stacked_velocity
+            status = kernel(J, v, starts, problem.lower, problem.upper, fpar, self.optimal, qdot,
+                            scales)  # fmt: skip
         if status != OK:  # unreachable for a valid StepProblem (finite entries)
             raise np.linalg.LinAlgError("SVD did not converge (non-finite Jacobian?)")
-        return StepResult(qdot=qdot, scales=scales)
+        return StepResult(qdot, scales)
 
     def _whole(self, lev: _Level, rank: int) -> tuple[float, np.ndarray]:
         """Scale the least-squares correction of a rank-deficient task as a whole."""
