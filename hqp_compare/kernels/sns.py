@@ -1,10 +1,13 @@
-"""The compiled step of ``sns`` and ``sns-optimal``: a line-by-line port of
-:mod:`hqp_compare.strategies.sns` (same states, tolerances, decisions and arithmetic), with the
-saturation states in the slots of the store of :mod:`.sns_states`.
+"""The compiled step of ``sns`` and ``sns-optimal``: a port of
+:mod:`hqp_compare.strategies.sns` (same states, tolerances and decisions, the arithmetic of
+:mod:`.linalg` in the same order), with the saturation states in the slots of the store of
+:mod:`.sns_states`.
 
 Call graph: :func:`sns_solve` runs the tasks, the saturation loop and the Opt-SNS refinement
 itself and calls leaf helpers only (the state helpers of :mod:`.sns_states`, :func:`sns_whole`,
-:func:`sns_max_step`, :func:`sns_worst_multiplier`), each compiled once for one signature.
+:func:`sns_max_step`, :func:`sns_worst_multiplier`), each compiled once, for one signature:
+numba links every callee into its caller and optimises it again there, so a deep call chain
+costs its depth times its size in compile time.
 """
 
 from __future__ import annotations
