@@ -41,7 +41,7 @@ from .sns_states import (
     sns_trim,
     svd_wide,
 )
-from .status import NO_CONVERGENCE, OK, REJECTED
+from .status import NO_CONVERGENCE, OK, RESCALE
 from .tolerances import EPS, MULTIPLIER_TOL, RANK_TOL, STEP_TOL
 
 
@@ -248,12 +248,12 @@ def sns_solve(
     ``k`` was rescaled by ``f_k`` and uses ``f_k damping``, ``f_k threshold`` (the same inverses
     as the original task's). A task whose largest ``|J|`` entry is above ``huge`` or non-zero and
     below ``flush`` must be rescaled first (:func:`hqp_compare.strategies.task_scaling.balanced`):
-    the step is then ``REJECTED``, ``qdot`` and ``scales`` undefined.
+    the step is then ``RESCALE``, ``qdot`` and ``scales`` undefined.
     """
     M, n = J.shape
     p = starts.shape[0] - 1
     if task_maxima(J, starts, fpar[3], 0.0, fpar[4], scales):
-        return REJECTED  # a huge or tiny task, to rescale as a whole first
+        return RESCALE  # a huge or tiny task, to rescale as a whole first
     damping0, threshold0, tolerance = fpar[0], fpar[1], fpar[2]
     per_task = fpar.shape[0] >= 5 + p
     lo, hi = lower, upper

@@ -8,3 +8,5 @@ BOX_FAILED = 1
 NO_CONVERGENCE = 2
 #: SNS: a saturation state that cannot hold (rank-deficient or unsaturable).
 REJECTED = 3
+#: A task's entries are huge or tiny: rescale it as a whole (``balanced``), then solve again.
+RESCALE = 4

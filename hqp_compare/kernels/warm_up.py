@@ -13,12 +13,13 @@ from .sns import sns_solve
 
 
 def warm_up() -> dict[str, float]:
-    """Compile every kernel the strategies and the simulator call, on tiny synthetic inputs of
-    the argument types they pass; returns the seconds spent per kernel group (``{}`` without
-    numba).
+    """Compile the projection, SNS and CLIK-step kernels on tiny synthetic inputs of the
+    argument types the strategies and the simulator pass; returns the seconds spent per kernel
+    group (``{}`` without numba). (The runner compiles what its strategies call with short real
+    runs instead: :mod:`hqp_compare.runner.compile_ahead`.)
 
-    Measured on the 2-core benchmark machine: about 6 s (projection), 27 s (SNS and Opt-SNS)
-    and 1 s (CLIK step) to compile, about 0.4 s in all to load from the cache.
+    Measured on the 2-core benchmark machine: about 5 s (projection), 10-11 s (SNS and
+    Opt-SNS) and 1 s (CLIK step) to compile, about 0.4 s in all to load from the cache.
     """
     if not NUMBA_AVAILABLE:
         return {}

@@ -51,7 +51,7 @@ import numpy as np
 from ..errors import StrategyError
 from ..kernels.backend import resolve_backend
 from ..kernels.sns import sns_solve
-from ..kernels.status import OK, REJECTED
+from ..kernels.status import OK, RESCALE
 from ..kernels.tolerances import COND_TOL, MULTIPLIER_TOL, RANK_TOL, SATURABLE_TOL, STEP_TOL
 from ..linalg import DEFAULT_DAMPING, DEFAULT_THRESHOLD, damped_pinv, max_feasible_scale, svd
 from ..problem import StepProblem, StepResult, bound_scale
@@ -385,14 +385,14 @@ class SNSBase(Strategy):
 
     def _solve_compiled(self, problem: StepProblem) -> StepResult:
         """:func:`~hqp_compare.kernels.sns.sns_solve`; a stack with a huge or tiny task (the
-        kernel's ``REJECTED``) is rescaled by :func:`balanced` and solved again."""
+        kernel's ``RESCALE``) is rescaled by :func:`balanced` and solved again."""
         J, starts = problem.stacked_jacobian, problem.row_starts
         qdot = np.empty(J.shape[1])
         scales = np.empty(starts.shape[0] - 1)
         kernel = sns_solve.compiled
         status = kernel(J, problem.stacked_velocity, starts, problem.lower, problem.upper,
                         self._fpar, self.optimal, qdot, scales)  # fmt: skip
-        if status == REJECTED:
+        if status == RESCALE:
             problem, factors = balanced(problem)
             fpar = self._fpar if factors is None else np.concatenate((self._fpar, factors))
             J, v = problem.stacked_jacobian, problem.stacked_velocity
