@@ -33,12 +33,18 @@ def test_one_shortened_run_per_family_longest_compile_first(tmp_path):
     todo = _jobs(tmp_path, "clip", "alpha", "hqp-cvxpy", PROBE, "weighted", "sns-optimal",
                  "hqp", "sns", "unconstrained")  # fmt: skip
     ahead = families_ahead(todo)
-    families = [strategy_class(job.spec.name).kernel_family for job in ahead]
-    assert families == ["sns", "hqp", "projection", "weighted"]
-    # each family's first job: sns-optimal comes before sns, clip before alpha
-    assert [job.spec.name for job in ahead] == ["sns-optimal", "hqp", "clip", "weighted"]
+    family = {name: strategy_class(name).kernel_family for name in
+              ("clip", "alpha", "weighted", "sns-optimal", "hqp", "sns", "unconstrained")}
+    assert sorted(strategy_class(job.spec.name).kernel_family for job in ahead) == sorted(
+        set(family.values()))  # one job per family; none for hqp-cvxpy nor the probe
+    # each family's first job of todo (sns-optimal before sns, clip before alpha) ...
+    firsts = {}
+    for job in todo:
+        firsts.setdefault(family.get(job.spec.name), job.spec.name)
+    assert {job.spec.name for job in ahead} == {firsts[f] for f in set(family.values())}
+    # ... the longest compile first
     seconds = [strategy_class(job.spec.name).compile_seconds for job in ahead]
-    assert seconds == sorted(seconds, reverse=True)
+    assert seconds == sorted(seconds, reverse=True) and len(set(seconds)) == len(seconds)
     first = todo[0].case
     for job in ahead:
         assert job.case.id == first.id and job.case.steps == STEPS

@@ -112,7 +112,7 @@ class HQP(QPStrategy):
     description = "exact lexicographic HQP cascade with box limits (any qpsolvers backend)"
     strict_priority = True
     kernel_family = "hqp"
-    compile_seconds = 15.0
+    compile_seconds = 12.0
 
     def __init__(
         self,

@@ -303,7 +303,7 @@ class SNSBase(Strategy):
 
     strict_priority = True
     kernel_family = "sns"
-    compile_seconds = 16.0
+    compile_seconds = 9.0
     #: Opt-SNS refinement of each task's command (:class:`OptimalSNS`).
     optimal = False
 

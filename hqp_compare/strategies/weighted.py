@@ -78,7 +78,7 @@ class Weighted(QPStrategy):
     description = "one weighted QP (weights 1e4, 1e2, 1, ...) with box limits: soft priorities"
     strict_priority = False
     kernel_family = "weighted"
-    compile_seconds = 2.5
+    compile_seconds = 1.0
 
     def __init__(
         self,
