@@ -3,6 +3,7 @@ a pool that goes on with the runs when that stage breaks or stalls."""
 
 from __future__ import annotations
 
+import io
 import os
 import subprocess
 import sys
@@ -12,6 +13,7 @@ from pathlib import Path
 import pytest
 from suite_helpers import PROBE, fingerprint, log_lines, strategies_toml, write_suite
 
+from hqp_compare.kernels.backend import COMPILE_NOTICE
 from hqp_compare.runner import compile_ahead, process_pool, run_scenario
 from hqp_compare.runner.compile_ahead import STEPS, families_ahead
 from hqp_compare.runner.limits import Limits
@@ -144,3 +146,46 @@ def test_a_worker_imports_no_pandas():
         assert heavy == [], heavy
     """)
     subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT, timeout=600)
+
+
+@pytest.mark.parametrize("notice_after, shown", [(0.0, 1), (600.0, 0)])
+def test_one_compile_notice_for_a_stage_that_compiles(tmp_path, monkeypatch, notice_after, shown):
+    """The parent prints the notice once when the stage outlasts loading cached kernels (the
+    workers print none), and not when it ends before."""
+    calls = []
+    monkeypatch.setattr(process_pool, "NOTICE_AFTER", notice_after)
+    monkeypatch.setattr(process_pool, "_announce_compilation", lambda: calls.append(1))
+    path = write_suite(tmp_path / "tiny.toml", count=2, strategies=strategies_toml(
+        ("clip", "clip", {}), ("sns", "sns", {})))  # fmt: skip
+    record = run_scenario(load_scenario(path), tmp_path / "out", jobs=2, progress=False)
+    assert record.done == 4 and record.failed == 0
+    assert len(calls) == shown
+
+
+def test_the_notice_goes_to_a_terminal_only(monkeypatch):
+    class Stream(io.StringIO):
+        def __init__(self, tty: bool) -> None:
+            super().__init__()
+            self.tty = tty
+
+        def isatty(self) -> bool:
+            return self.tty
+
+    for tty in (True, False):
+        stream = Stream(tty)
+        monkeypatch.setattr(sys, "stderr", stream)
+        process_pool._announce_compilation()
+        assert (COMPILE_NOTICE in stream.getvalue()) is tty
+
+
+def test_pool_workers_leave_the_notice_to_their_parent():
+    code = textwrap.dedent("""
+        import multiprocessing
+        from hqp_compare.kernels import backend
+        from hqp_compare.runner.worker import init_worker
+
+        assert backend._notice_here
+        init_worker(None, multiprocessing.Value("i", 0))
+        assert not backend._notice_here
+    """)
+    subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT, timeout=120)

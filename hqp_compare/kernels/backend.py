@@ -121,6 +121,16 @@ def _stamp_with_package_sources(dispatcher: Any) -> None:
 #: The one-line notice printed on stderr (a terminal) when a process first compiles a kernel.
 COMPILE_NOTICE = "hqp-compare: compiling kernels (first run only) ..."
 
+#: Whether this process prints :data:`COMPILE_NOTICE` itself (not a pool worker: its parent
+#: prints one line for all of its workers).
+_notice_here = True
+
+
+def silence_compile_notice() -> None:
+    """Leave :data:`COMPILE_NOTICE` to the parent of this (worker) process."""
+    global _notice_here
+    _notice_here = False
+
 
 @functools.cache
 def _announce_compilation() -> None:
@@ -139,7 +149,7 @@ def _announce_compilation() -> None:
         def on_start(self, ev: Any) -> None:
             if not self.shown:
                 self.shown = True
-                if sys.stderr is not None and sys.stderr.isatty():
+                if _notice_here and sys.stderr is not None and sys.stderr.isatty():
                     print(COMPILE_NOTICE, file=sys.stderr, flush=True)
 
         def on_end(self, ev: Any) -> None:

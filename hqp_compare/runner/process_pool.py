@@ -15,6 +15,7 @@ saved before stays saved.
 from __future__ import annotations
 
 import multiprocessing
+import sys
 import time
 from collections import deque
 from collections.abc import Callable, Sequence
@@ -22,7 +23,10 @@ from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wai
 from concurrent.futures.process import BrokenProcessPool
 from typing import TYPE_CHECKING, Any
 
+from tqdm import tqdm
+
 from ..errors import UsageError
+from ..kernels.backend import COMPILE_NOTICE
 from .compile_ahead import STEPS, compile_run, families_ahead
 from .limits import NO_LIMITS, Limits
 from .worker import SLOT, Job, init_worker, ready, run_one
@@ -37,6 +41,8 @@ Finish = Callable[[dict, "Trace | None"], None]
 IN_FLIGHT = 2
 #: How often [s] the parent looks at the heartbeats when a time limit is set.
 POLL = 0.05
+#: After how long [s] a compile stage still running means compiling, not loading, kernels.
+NOTICE_AFTER = 3.0
 
 
 class _Pool:
@@ -119,11 +125,23 @@ def _compile_ahead(pool: _Pool, ahead: Sequence[Job], limits: Limits) -> bool:
     worker, longest first); False, with the pool stopped, if a worker died or this took longer
     than one run may (:func:`_stage_budget`)."""
     futures = [pool.executor.submit(compile_run, job) for job in ahead]
-    done, pending = wait(futures, timeout=_stage_budget(limits))
-    if pending or any(f.exception() is not None for f in done):
+    budget = _stage_budget(limits)
+    first = NOTICE_AFTER if budget is None else min(budget, NOTICE_AFTER)
+    _, pending = wait(futures, timeout=first)
+    if pending:  # loading cached kernels takes about 1 s: these compile
+        _announce_compilation()
+        _, pending = wait(pending, timeout=None if budget is None else budget - first)
+    if pending or any(f.exception() is not None for f in futures):
         pool.stop()
         return False
     return True
+
+
+def _announce_compilation() -> None:
+    """:data:`~hqp_compare.kernels.backend.COMPILE_NOTICE` on stderr if it is a terminal,
+    above the progress bar (the workers print none)."""
+    if sys.stderr is not None and sys.stderr.isatty():
+        tqdm.write(COMPILE_NOTICE, file=sys.stderr)
 
 
 def _stage_budget(limits: Limits) -> float | None:

@@ -30,11 +30,15 @@ _slot: int = 0
 
 
 def init_worker(slots: Any, counter: Any) -> None:
-    """Pool initializer: claim a heartbeat slot (Ctrl-C is left to the parent)."""
+    """Pool initializer: claim a heartbeat slot (Ctrl-C and the compile notice are left to the
+    parent)."""
     import signal
+
+    from ..kernels.backend import silence_compile_notice
 
     global _slots, _slot
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    silence_compile_notice()
     with counter.get_lock():
         _slot = counter.value
         counter.value += 1
