@@ -126,15 +126,15 @@ def _by_strategy(traces: pd.DataFrame) -> tuple[list[str], dict[str, pd.DataFram
 
 
 def panel_grid(count: int, title: str, width: float = 4.8, height: float = 3.4,
-               bottom: float = 0.6) -> tuple[Figure, list]:  # fmt: skip
+               bottom: float = 0.6, row_gap: float = 0.95) -> tuple[Figure, list]:  # fmt: skip
     """A figure titled ``title`` with ``count`` panels in cells of ``width`` x ``height``
-    inches, two per row (the unused ones hidden), ``bottom`` inches below the last row (see
-    :func:`place_panels`); returns it and its panels."""
+    inches, two per row (the unused ones hidden), ``bottom`` inches below the last row and
+    ``row_gap`` between rows (see :func:`place_panels`); returns it and its panels."""
     cols = min(count, 2)
     rows = -(-count // cols)
     fig = Figure(figsize=(width * cols, height * rows))
     axes = fig.subplots(rows, cols, squeeze=False)
-    place_panels(fig, rows, cols, bottom=bottom)
+    place_panels(fig, rows, cols, bottom=bottom, gaps=(0.95, row_gap))
     fig.suptitle(title)
     for ax in axes.flat[count:]:
         ax.set_visible(False)

@@ -72,16 +72,16 @@ def plot_suite_figures(
     written = [save_figure(profiles, out / "profiles.png")]
 
     success = agg["levels"].set_index(["priority", "strategy"])["success_rate"]
-    fig, axes = panel_grid(
-        len(levels), "Convergence time of converged runs [s]", bottom=0.8
-    )  # two-line labels: name and success rate
+    fig, axes = panel_grid(  # slanted two-line labels: name and success rate
+        len(levels), "Convergence time of converged runs [s]", bottom=1.1, row_gap=1.4
+    )
     for ax, level in zip(axes, levels, strict=True):
         here = tasks[(tasks["priority"] == level) & tasks["converged"].astype(bool)]
         data = [here.loc[here["strategy"] == s, "convergence_time"].to_numpy() for s in strategies]
         ax.boxplot([d if d.size else [np.nan] for d in data], showfliers=True)
         ax.set_xticks(range(1, len(strategies) + 1))
         ax.set_xticklabels([f"{s}\n{success.get((level, s), np.nan):.0%}" for s in strategies],
-                           fontsize=7)  # fmt: skip
+                           fontsize=7, rotation=30, ha="right")  # fmt: skip
         ax.set_title(f"priority {level} (success rate under the labels)")
         ax.set_ylabel("convergence time [s]")
         ax.grid(alpha=0.3, axis="y")
