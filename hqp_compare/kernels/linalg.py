@@ -256,7 +256,7 @@ def pinv_factors(
 
 
 @jit(internal=True)
-def factors(
+def factors_into(
     W: np.ndarray,
     s: np.ndarray,
     order: np.ndarray,
@@ -264,12 +264,13 @@ def factors(
     damped: bool,
     damping: float,
     threshold: float,
-) -> np.ndarray:
-    """``F`` with ``M^# x = F.T @ (G @ x)`` from the Jacobi SVD of ``M``: the exact inverse of
-    the ``k = min(m, f)`` leading singular values, or (``damped``) the damped least-squares
-    inverse of :func:`hqp_compare.linalg.damped_pinv`."""
+    F: np.ndarray,
+) -> None:
+    """:func:`factors` written into ``F`` (``m x f``, the shape of ``W``; zeroed here)."""
     m, f = W.shape
-    F = np.zeros((m, f))
+    for i in range(m):
+        for t in range(f):
+            F[i, t] = 0.0
     lam2 = 0.0
     cut = 0.0
     if damped:
@@ -289,6 +290,23 @@ def factors(
         coef = inv / si if inv != 0.0 else 0.0
         for t in range(f):
             F[i, t] = W[i, t] * coef
+
+
+@jit(internal=True)
+def factors(
+    W: np.ndarray,
+    s: np.ndarray,
+    order: np.ndarray,
+    k: int,
+    damped: bool,
+    damping: float,
+    threshold: float,
+) -> np.ndarray:
+    """``F`` (``m x f``, the shape of ``W``) with ``M^# x = F.T @ (G @ x)`` from the Jacobi SVD
+    of ``M``: the exact inverse of the ``k = min(m, f)`` leading singular values, or (``damped``)
+    the damped least-squares inverse of :func:`hqp_compare.linalg.damped_pinv`."""
+    F = np.empty(W.shape)
+    factors_into(W, s, order, k, damped, damping, threshold, F)
     return F
 
 
@@ -372,18 +390,18 @@ def project_out(B: np.ndarray, rb: int, x: np.ndarray) -> None:
 
 
 @jit(internal=True)
-def reflect_complement(Z: np.ndarray, V: np.ndarray, r: int) -> np.ndarray:
-    """``Z @ C`` (``n x (d - r)``) with ``C`` an orthonormal basis of the orthogonal complement
-    of the ``r`` orthonormal rows ``V[:r]`` (``d`` columns): the Householder reflections
-    ``H_1..H_r`` of the QR factorisation of ``V[:r].T`` are applied to ``Z``'s columns,
-    ``C = (H_1 .. H_r)[:, r:]``, in ``O(n d r)`` instead of a product with ``C``."""
-    n, d = Z.shape
-    A = np.empty((d, r))
+def reflect_into(X: np.ndarray, V: np.ndarray, r: int, A: np.ndarray, beta: np.ndarray) -> None:
+    """``X <- X H_1 .. H_r`` in place (``X``: ``n x d``) for the Householder reflections ``H_j``
+    of the QR factorisation of ``V[:r].T`` (``r`` orthonormal rows, ``d`` columns): the columns
+    ``r:`` of ``X H_1 .. H_r`` are ``X C``, ``C`` an orthonormal basis of the orthogonal
+    complement of ``V[:r]``. Work space: ``A`` (``d x r``, the reflections' vectors) and ``beta``
+    (``r``)."""
+    n, d = X.shape
     for i in range(r):
         for t in range(d):
             A[t, i] = V[i, t]
-    beta = np.zeros(r)
     for j in range(r):
+        beta[j] = 0.0
         nrm = 0.0
         for t in range(j, d):
             nrm += A[t, j] * A[t, j]
@@ -403,7 +421,6 @@ def reflect_complement(Z: np.ndarray, V: np.ndarray, r: int) -> np.ndarray:
             dot *= beta[j]
             for t in range(j, d):
                 A[t, c] -= dot * A[t, j]
-    X = Z.copy()
     for j in range(r):  # X <- X H_j = X - beta_j (X v_j) v_j^T
         if beta[j] == 0.0:
             continue
@@ -415,6 +432,18 @@ def reflect_complement(Z: np.ndarray, V: np.ndarray, r: int) -> np.ndarray:
             if dot != 0.0:
                 for t in range(j, d):
                     X[i, t] -= dot * A[t, j]
+
+
+@jit(internal=True)
+def reflect_complement(Z: np.ndarray, V: np.ndarray, r: int) -> np.ndarray:
+    """``Z @ C`` (``n x (d - r)``) with ``C`` an orthonormal basis of the orthogonal complement
+    of the ``r`` orthonormal rows ``V[:r]`` (``d`` columns): the Householder reflections
+    ``H_1..H_r`` of the QR factorisation of ``V[:r].T`` are applied to ``Z``'s columns
+    (:func:`reflect_into`), ``C = (H_1 .. H_r)[:, r:]``, in ``O(n d r)`` instead of a product
+    with ``C``."""
+    n, d = Z.shape
+    X = Z.copy()
+    reflect_into(X, V, r, np.empty((d, r)), np.empty(r))
     C = np.empty((n, d - r))
     for i in range(n):
         for c in range(d - r):
@@ -423,17 +452,26 @@ def reflect_complement(Z: np.ndarray, V: np.ndarray, r: int) -> np.ndarray:
 
 
 @jit(internal=True)
-def matmul(A: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """``A @ B`` (plain loops: the matrices are small)."""
+def matmul_into(A: np.ndarray, B: np.ndarray, C: np.ndarray) -> None:
+    """``C = A @ B`` (``m x f``; plain loops: the matrices are small)."""
     m, k = A.shape
     f = B.shape[1]
-    C = np.zeros((m, f))
+    for i in range(m):
+        for c in range(f):
+            C[i, c] = 0.0
     for i in range(m):
         for t in range(k):
             a = A[i, t]
             if a != 0.0:
                 for c in range(f):
                     C[i, c] += a * B[t, c]
+
+
+@jit(internal=True)
+def matmul(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """``A @ B`` (``m x f``, a new array)."""
+    C = np.empty((A.shape[0], B.shape[1]))
+    matmul_into(A, B, C)
     return C
 
 
@@ -447,10 +485,10 @@ def vlin(x: np.ndarray, alpha: float, y: np.ndarray) -> np.ndarray:
 
 
 @jit(internal=True)
-def matvec(A: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """``A @ x`` (four partial sums per row: the loop is latency-bound otherwise)."""
+def matvec_into(A: np.ndarray, x: np.ndarray, y: np.ndarray) -> None:
+    """``y[:m] = A @ x`` (``A``: ``m x k``; four partial sums per row: the loop is
+    latency-bound otherwise)."""
     m, k = A.shape
-    y = np.empty(m)
     for i in range(m):
         c0 = 0.0
         c1 = 0.0
@@ -467,15 +505,22 @@ def matvec(A: np.ndarray, x: np.ndarray) -> np.ndarray:
             c0 += A[i, t] * x[t]
             t += 1
         y[i] = (c0 + c1) + (c2 + c3)
+
+
+@jit(internal=True)
+def matvec(A: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``A @ x`` (``m``, a new array)."""
+    y = np.empty(A.shape[0])
+    matvec_into(A, x, y)
     return y
 
 
 @jit(internal=True)
-def matvec2(A: np.ndarray, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``A @ x`` and ``A @ y`` in one pass over ``A``."""
+def matvec2_into(
+    A: np.ndarray, x: np.ndarray, y: np.ndarray, ax: np.ndarray, ay: np.ndarray
+) -> None:
+    """``ax[:m] = A @ x`` and ``ay[:m] = A @ y`` in one pass over ``A`` (``m x k``)."""
     m, k = A.shape
-    ax = np.empty(m)
-    ay = np.empty(m)
     for i in range(m):
         c0 = 0.0
         c1 = 0.0
@@ -493,6 +538,14 @@ def matvec2(A: np.ndarray, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np
             d0 += A[i, t] * y[t]
         ax[i] = c0 + c1
         ay[i] = d0 + d1
+
+
+@jit(internal=True)
+def matvec2(A: np.ndarray, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``A @ x`` and ``A @ y`` (``m`` each, new arrays) in one pass over ``A``."""
+    ax = np.empty(A.shape[0])
+    ay = np.empty(A.shape[0])
+    matvec2_into(A, x, y, ax, ay)
     return ax, ay
 
 

@@ -18,7 +18,7 @@ import numpy as np
 
 from .backend import jit
 from .box import max_scale, task_maxima
-from .linalg import factors, matmul, matvec, reflect_complement, svd_rows
+from .linalg import factors_into, matmul_into, matvec, reflect_into, svd_rows
 from .sns_states import (
     BASE,
     BASIS,
@@ -281,7 +281,8 @@ def sns_solve(
     # (initial values computed, not literals: numba would compile every callee once more for
     # the literal types of the first loop iteration)
     hasZ = n < 0
-    Z = np.empty((n, 0))  # orthonormal basis of range(P_{k-1}) once hasZ
+    # orthonormal basis of range(P_{k-1}) once hasZ, in the first state's B (its B for every task)
+    Z = mat[first, BASIS, :0].reshape((n, 0))
     d = n
     for k in range(p):
         fk = fpar[5 + k] if per_task else 1.0
@@ -296,7 +297,13 @@ def sns_solve(
             break  # no freedom left: this task and all below are skipped (scale 0)
         Jk = J[a0 : a0 + m]
         vk = v[a0 : a0 + m]
-        JZ = matmul(Jk, Z) if hasZ else Jk
+        JZ = mat[first, TASK, : m * d].reshape((m, d))  # the first state's M
+        if hasZ:
+            matmul_into(Jk, Z, JZ)
+        else:
+            for i in range(m):
+                for t in range(n):
+                    JZ[i, t] = Jk[i, t]
         if m <= d:  # in the store: G0 is the first state's G
             W0 = mat[LEVEL, BASIS, : m * d].reshape((m, d))
             G0 = mat[first, LEFT, : m * m].reshape((m, m))
@@ -323,16 +330,11 @@ def sns_solve(
                               damping, threshold)  # fmt: skip
         else:
             # the first state, from the SVD of J Z: B = Z, M = J Z, no saturation
-            F0 = factors(W0, s0, order0, m, damped, damping, threshold)
+            # (M = J Z, G0 and B = Z are there already: m <= d)
+            F0 = mat[first, INVERSE, : m * d].reshape((m, d))
+            factors_into(W0, s0, order0, m, damped, damping, threshold, F0)
             for i in range(n):
                 vec[first, BASE, i] = q[i]
-                if hasZ:
-                    for t in range(d):
-                        mat[first, BASIS, i * d + t] = Z[i, t]
-            for i in range(m):  # (G0 is there already: m <= d)
-                for t in range(d):
-                    mat[first, TASK, i * d + t] = JZ[i, t]
-                    mat[first, INVERSE, i * d + t] = F0[i, t]
             sizes[first, 0] = 0
             sizes[first, 1] = d
             sns_solve_state(Jk, vk, hasZ, damped, damping, threshold, vec, mat, sat, sizes, first)
@@ -449,9 +451,19 @@ def sns_solve(
             for i in range(rank):
                 for t in range(d):
                     V[i, t] = W0[order0[i], t] / s0[order0[i]]
-            Z = reflect_complement(Z if hasZ else np.eye(n), V, rank)
+            X = mat[SCRATCH, INVERSE, : n * d].reshape((n, d))  # Z H_1 .. H_rank
+            for i in range(n):
+                for t in range(d):
+                    X[i, t] = Z[i, t] if hasZ else (1.0 if i == t else 0.0)
+            reflect_into(X, V, rank, mat[SCRATCH, LEFT, : d * rank].reshape((d, rank)),
+                         vec[SCRATCH, 5])  # fmt: skip
+            e = d - rank
+            for i in range(n):
+                for t in range(e):
+                    mat[first, BASIS, i * e + t] = X[i, rank + t]
+            Z = mat[first, BASIS, : n * e].reshape((n, e))
             hasZ = True
-            d = Z.shape[1]
+            d = e
     for i in range(n):
         qdot[i] = q[i]
     return OK

@@ -35,13 +35,13 @@ import numpy as np
 from .backend import jit
 from .linalg import (
     apply_factors,
-    factors,
+    factors_into,
     jacobi_rows,
-    matmul,
-    matvec,
-    matvec2,
+    matmul_into,
+    matvec2_into,
+    matvec_into,
     order_desc,
-    reflect_complement,
+    reflect_into,
     row_norms,
 )
 from .status import NO_CONVERGENCE, OK, REJECTED
@@ -115,10 +115,7 @@ def sns_solve_state(
             return NO_CONVERGENCE
         if s[order[m - 1]] <= COND_TOL * s[order[0]]:
             return REJECTED
-        Fn = factors(W, s, order, m, damped, damping, threshold)
-        for i in range(m):
-            for t in range(f):
-                F[i, t] = Fn[i, t]
+        factors_into(W, s, order, m, damped, damping, threshold, F)
     r1 = vec[slot, RESIDUAL]
     for i in range(m):
         acc = 0.0
@@ -129,7 +126,9 @@ def sns_solve_state(
     apply_factors(F, G, m, v, y0, tmp)
     apply_factors(F, G, m, r1, y1, tmp)
     if hasB:
-        y0, y1 = matvec2(mat[slot, BASIS, : n * f].reshape((n, f)), y0, y1)
+        x0, x1 = vec[SCRATCH, 3], vec[SCRATCH, 4]
+        matvec2_into(mat[slot, BASIS, : n * f].reshape((n, f)), y0, y1, x0, x1)
+        y0, y1 = x0, x1
     for i in range(n):
         vec[slot, SLOPE, i] = y0[i]
         vec[slot, FULL, i] = vec[slot, BASE, i] + y1[i]
@@ -167,7 +166,8 @@ def sns_extend(
     if not g2 > SATURABLE_TOL**2 or f - 1 < m:
         return REJECTED
     B = mat[src, BASIS, : n * f].reshape((n, f))
-    Bg = matvec(B, g)
+    Bg, Mg = vec[SCRATCH, 1], vec[SCRATCH, 2]
+    matvec_into(B, g, Bg)
     alpha = (value - vec[src, BASE, j]) / g2
     for i in range(n):
         vec[dst, BASE, i] = vec[src, BASE, i] + alpha * Bg[i]
@@ -179,7 +179,7 @@ def sns_extend(
     c = 2.0 / gg
     for i in range(n):  # B g for the modified g = g + delta e_1
         Bg[i] += delta * B[i, 0]
-    Mg = matvec(mat[src, TASK, : m * f].reshape((m, f)), g)
+    matvec_into(mat[src, TASK, : m * f].reshape((m, f)), g, Mg)
     e = f - 1
     for i in range(n):
         for t in range(1, f):
@@ -242,25 +242,28 @@ def sns_restart(
         return status
     if s[order[ns - 1]] <= SATURABLE_TOL:
         return REJECTED
-    Fz = factors(W, s, order, ns, not hasZ, 0.0, 1.0)  # exact: not damped
-    y, tmp = vec[SCRATCH, 1], vec[SCRATCH, 2]
+    Fz = mat[SCRATCH, INVERSE, : ns * d].reshape((ns, d))
+    factors_into(W, s, order, ns, not hasZ, 0.0, 1.0, Fz)  # exact: not damped
+    y, tmp, Zy = vec[SCRATCH, 1], vec[SCRATCH, 2], vec[SCRATCH, 4]
     apply_factors(Fz, G, ns, r, y, tmp)
-    Zy = matvec(Z, y)
+    matvec_into(Z, y, Zy)
     for i in range(n):
         vec[slot, BASE, i] = q0[i] + Zy[i]
     V = mat[SCRATCH, TASK, : ns * d].reshape((ns, d))
     for p in range(ns):
         for t in range(d):
             V[p, t] = W[order[p], t] / s[order[p]]
-    C = reflect_complement(Z, V, ns)  # orthonormal basis of range(Pbar)
-    JC = matmul(J, C)
-    f = d - ns
+    X = mat[SCRATCH, INVERSE, : n * d].reshape((n, d))  # Z H_1 .. H_ns (Fz is used)
     for i in range(n):
+        for t in range(d):
+            X[i, t] = Z[i, t]
+    reflect_into(X, V, ns, mat[SCRATCH, LEFT, : d * ns].reshape((d, ns)), vec[SCRATCH, 5])
+    f = d - ns
+    for i in range(n):  # B = Z C: the orthonormal basis of range(Pbar), columns ns: of X
         for t in range(f):
-            mat[slot, BASIS, i * f + t] = C[i, t]
-    for i in range(m):
-        for t in range(f):
-            mat[slot, TASK, i * f + t] = JC[i, t]
+            mat[slot, BASIS, i * f + t] = X[i, ns + t]
+    C = mat[slot, BASIS, : n * f].reshape((n, f))
+    matmul_into(J, C, mat[slot, TASK, : m * f].reshape((m, f)))
     sizes[slot, 1] = f
     return OK
 
@@ -293,7 +296,9 @@ def sns_raw(
     G = mat[slot, LEFT, : m * m].reshape((m, m))
     apply_factors(F, G, m, x, y, tmp)
     if hasB:
-        y = matvec(mat[slot, BASIS, : n * f].reshape((n, f)), y)
+        By = vec[SCRATCH, 3]
+        matvec_into(mat[slot, BASIS, : n * f].reshape((n, f)), y, By)
+        y = By
     for i in range(n):
         out[i] = vec[slot, BASE, i] + y[i]
     for idx in range(ns):
