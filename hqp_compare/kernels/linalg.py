@@ -51,6 +51,12 @@ def row_dot(W: np.ndarray, i: int, j: int) -> float:
 
 @jit(internal=True)
 def jacobi_rows(W: np.ndarray, r: int, G: np.ndarray, g: int) -> int:
+    """:func:`jacobi_rows_into` with its own work vector."""
+    return jacobi_rows_into(W, r, G, g, np.empty(max(r, 1)))
+
+
+@jit(internal=True)
+def jacobi_rows_into(W: np.ndarray, r: int, G: np.ndarray, g: int, norm2: np.ndarray) -> int:
     """Orthogonalise rows ``0..r-1`` of ``W`` in place by one-sided Jacobi plane rotations.
 
     Each rotation of rows ``i, j`` is applied to rows ``i, j`` of ``G[:, :g]`` too (``g = 0``: no
@@ -61,11 +67,11 @@ def jacobi_rows(W: np.ndarray, r: int, G: np.ndarray, g: int) -> int:
     A row whose squared norm falls under ``(eps |A|_F)^2 / 100`` is round-off (a dependent row of
     a rank-deficient ``A``): it is left alone, not rotated towards orthogonality it cannot reach.
 
+    ``norm2`` (length >= r): work space, the squared row norms (recomputed when a row rotates).
     Returns the number of sweeps, or -1 without convergence (non-finite input).
     """
     L = W.shape[1]
     tol = EPS * max(1.0, math.sqrt(L))
-    norm2 = np.empty(max(r, 1))  # squared row norms, recomputed when a row rotates
     fro2 = 0.0
     for i in range(r):
         norm2[i] = row_dot(W, i, i)

@@ -36,7 +36,7 @@ from .backend import jit
 from .linalg import (
     apply_factors,
     factors_into,
-    jacobi_rows,
+    jacobi_rows_into,
     matmul_into,
     matvec2_into,
     matvec_into,
@@ -74,7 +74,7 @@ def svd_wide(W: np.ndarray, G: np.ndarray, s: np.ndarray, order: np.ndarray) -> 
         for t in range(r):
             G[i, t] = 0.0
         G[i, i] = 1.0
-    status = OK if jacobi_rows(W, r, G, r) >= 0 else NO_CONVERGENCE
+    status = OK if jacobi_rows_into(W, r, G, r, s) >= 0 else NO_CONVERGENCE  # s: work space
     row_norms(W, r, s)
     order_desc(s, r, order)
     return status
@@ -122,16 +122,20 @@ def sns_solve_state(
         for t in range(n):
             acc += J[i, t] * vec[slot, BASE, t]
         r1[i] = v[i] - acc
-    y0, y1, tmp = vec[SCRATCH, 0], vec[SCRATCH, 1], vec[SCRATCH, 2]
+    y0 = vec[SCRATCH, 0]
+    y1 = vec[SCRATCH, 1]
+    tmp = vec[SCRATCH, 2]
     apply_factors(F, G, m, v, y0, tmp)
     apply_factors(F, G, m, r1, y1, tmp)
-    if hasB:
-        x0, x1 = vec[SCRATCH, 3], vec[SCRATCH, 4]
-        matvec2_into(mat[slot, BASIS, : n * f].reshape((n, f)), y0, y1, x0, x1)
-        y0, y1 = x0, x1
+    if hasB:  # a = B y0 and qc = B y1, then qc += qt
+        B = mat[slot, BASIS, : n * f].reshape((n, f))
+        matvec2_into(B, y0, y1, vec[slot, SLOPE], vec[slot, FULL])
+    else:
+        for i in range(n):
+            vec[slot, SLOPE, i] = y0[i]
+            vec[slot, FULL, i] = y1[i]
     for i in range(n):
-        vec[slot, SLOPE, i] = y0[i]
-        vec[slot, FULL, i] = vec[slot, BASE, i] + y1[i]
+        vec[slot, FULL, i] = vec[slot, BASE, i] + vec[slot, FULL, i]
     for idx in range(ns):
         vec[slot, SLOPE, sat[slot, idx]] = 0.0
         vec[slot, FULL, sat[slot, idx]] = vec[slot, VALUES, idx]
