@@ -111,7 +111,10 @@ def sns_worst_multiplier(
     L = Z.shape[1] if hasZ else n
     r = m + ns
     A = mat[SCRATCH, BASIS, : r * L].reshape((r, L))  # then the orthogonal rows of its SVD
-    delta, y, w, s = vec[SCRATCH, 0], vec[SCRATCH, 1], vec[SCRATCH, 2], vec[SCRATCH, 3]
+    delta = vec[SCRATCH, 0]
+    y = vec[SCRATCH, 1]
+    w = vec[SCRATCH, 2]
+    s = vec[SCRATCH, 3]
     for i in range(n):
         delta[i] = x[i] - q0[i]
     if not hasZ:
@@ -135,7 +138,8 @@ def sns_worst_multiplier(
             for i in range(n):
                 acc += Z[i, c] * delta[i]
             y[c] = acc
-    G, order = mat[SCRATCH, TASK, : r * r].reshape((r, r)), sat[SCRATCH]
+    G = mat[SCRATCH, TASK, : r * r].reshape((r, r))
+    order = sat[SCRATCH]
     svd_wide(A, G, s, order)
     cutoff = EPS * max(r, L) * s[order[0]]
     for t in range(r):
@@ -265,7 +269,12 @@ def sns_solve(
             big = max(big, hi[i])
     tol = tolerance * big
     rows = np.empty((6, n))
-    lo_t, hi_t, q, x, x_eq, step = rows[0], rows[1], rows[2], rows[3], rows[4], rows[5]
+    lo_t = rows[0]
+    hi_t = rows[1]
+    q = rows[2]
+    x = rows[3]
+    x_eq = rows[4]
+    step = rows[5]
     for i in range(n):
         lo_t[i] = lo[i] - tol
         hi_t[i] = hi[i] + tol
@@ -307,7 +316,8 @@ def sns_solve(
         if m <= d:  # in the store: G0 is the first state's G
             W0 = mat[LEVEL, BASIS, : m * d].reshape((m, d))
             G0 = mat[first, LEFT, : m * m].reshape((m, m))
-            s0, order0 = vec[LEVEL, 0], sat[LEVEL]
+            s0 = vec[LEVEL, 0]
+            order0 = sat[LEVEL]
             for i in range(m):
                 for t in range(d):
                     W0[i, t] = JZ[i, t]

@@ -110,7 +110,8 @@ def sns_solve_state(
         W = mat[SCRATCH, BASIS, : m * f].reshape((m, f))
         for i in range(m * f):
             mat[SCRATCH, BASIS, i] = mat[slot, TASK, i]
-        s, order = vec[SCRATCH, 0], sat[SCRATCH]
+        s = vec[SCRATCH, 0]
+        order = sat[SCRATCH]
         if svd_wide(W, G, s, order) != OK:
             return NO_CONVERGENCE
         if s[order[m - 1]] <= COND_TOL * s[order[0]]:
@@ -170,7 +171,8 @@ def sns_extend(
     if not g2 > SATURABLE_TOL**2 or f - 1 < m:
         return REJECTED
     B = mat[src, BASIS, : n * f].reshape((n, f))
-    Bg, Mg = vec[SCRATCH, 1], vec[SCRATCH, 2]
+    Bg = vec[SCRATCH, 1]
+    Mg = vec[SCRATCH, 2]
     matvec_into(B, g, Bg)
     alpha = (value - vec[src, BASE, j]) / g2
     for i in range(n):
@@ -235,7 +237,9 @@ def sns_restart(
         return REJECTED
     W = mat[SCRATCH, BASIS, : ns * d].reshape((ns, d))  # Zs, then its orthogonal rows
     G = mat[SCRATCH, LEFT, : ns * ns].reshape((ns, ns))
-    r, s, order = vec[SCRATCH, 0], vec[SCRATCH, 3], sat[SCRATCH]
+    r = vec[SCRATCH, 0]
+    s = vec[SCRATCH, 3]
+    order = sat[SCRATCH]
     for idx in range(ns):
         j = sat[slot, idx]
         for t in range(d):
@@ -248,7 +252,9 @@ def sns_restart(
         return REJECTED
     Fz = mat[SCRATCH, INVERSE, : ns * d].reshape((ns, d))
     factors_into(W, s, order, ns, not hasZ, 0.0, 1.0, Fz)  # exact: not damped
-    y, tmp, Zy = vec[SCRATCH, 1], vec[SCRATCH, 2], vec[SCRATCH, 4]
+    y = vec[SCRATCH, 1]
+    tmp = vec[SCRATCH, 2]
+    Zy = vec[SCRATCH, 4]
     apply_factors(Fz, G, ns, r, y, tmp)
     matvec_into(Z, y, Zy)
     for i in range(n):
@@ -293,18 +299,21 @@ def sns_raw(
         return
     m = v.shape[0]
     ns, f = sizes[slot, 0], sizes[slot, 1]
-    x, y, tmp = vec[SCRATCH, 0], vec[SCRATCH, 1], vec[SCRATCH, 2]
+    x = vec[SCRATCH, 0]
+    y = vec[SCRATCH, 1]
+    tmp = vec[SCRATCH, 2]
     for i in range(m):
         x[i] = vec[slot, RESIDUAL, i] - (1.0 - scale) * v[i]
     F = mat[slot, INVERSE, : m * f].reshape((m, f))
     G = mat[slot, LEFT, : m * m].reshape((m, m))
     apply_factors(F, G, m, x, y, tmp)
-    if hasB:
-        By = vec[SCRATCH, 3]
-        matvec_into(mat[slot, BASIS, : n * f].reshape((n, f)), y, By)
-        y = By
+    if hasB:  # out = B y, then out += qt
+        matvec_into(mat[slot, BASIS, : n * f].reshape((n, f)), y, out)
+    else:
+        for i in range(n):
+            out[i] = y[i]
     for i in range(n):
-        out[i] = vec[slot, BASE, i] + y[i]
+        out[i] = vec[slot, BASE, i] + out[i]
     for idx in range(ns):
         out[sat[slot, idx]] = vec[slot, VALUES, idx]
 
