@@ -18,7 +18,7 @@ import numpy as np
 
 from .backend import jit
 from .box import max_scale, task_maxima
-from .linalg import factors_into, matmul_into, matvec, reflect_into, svd_rows
+from .linalg import factors_into, matmul_into, matvec_into, reflect_into, svd_rows
 from .sns_states import (
     BASE,
     BASIS,
@@ -188,13 +188,15 @@ def sns_whole(
     damped: bool,
     damping: float,
     threshold: float,
+    vec: np.ndarray,
 ) -> float:
     """``SNSBase._whole``: the least-squares correction ``u`` of a rank-deficient task (``J Z``
     compressed to its ``rank``, SVD ``W0, G0, s0, order0``), scaled as a whole into the box:
-    ``q <- clip(q + s_k u)``; returns ``s_k`` (0: skipped, ``q`` unchanged)."""
+    ``q <- clip(q + s_k u)``; returns ``s_k`` (0: skipped, ``q`` unchanged). Work space:
+    ``vec[SCRATCH]`` of the store."""
     m, n = J.shape
     f = W0.shape[1]
-    r0 = np.empty(m)
+    r0 = np.empty(m)  # (m may exceed n here: not in the store)
     for i in range(m):
         acc = 0.0
         for t in range(n):
@@ -204,7 +206,9 @@ def sns_whole(
     if damped:
         s_min = s0[order0[rank - 1]]
         lam2 = (1.0 - (s_min / threshold) ** 2) * damping**2 if s_min < threshold else 0.0
-    y = np.zeros(f)
+    y = vec[SCRATCH, 0]
+    for t in range(f):
+        y[t] = 0.0
     for p in range(rank):
         i = order0[p]
         si = s0[i]
@@ -218,9 +222,14 @@ def sns_whole(
             coef = (c / si) / si
         for t in range(f):
             y[t] += W0[i, t] * coef
-    u = matvec(Z, y) if hasZ else y
-    lo_w = np.empty(n)
-    hi_w = np.empty(n)
+    u = vec[SCRATCH, 1]
+    if hasZ:
+        matvec_into(Z, y, u)
+    else:
+        for i in range(n):
+            u[i] = y[i]
+    lo_w = vec[SCRATCH, 2]
+    hi_w = vec[SCRATCH, 3]
     for i in range(n):
         lo_w[i] = min(lo[i] - q[i], 0.0)
         hi_w[i] = max(hi[i] - q[i], 0.0)
@@ -306,7 +315,8 @@ def sns_solve(
             break  # no freedom left: this task and all below are skipped (scale 0)
         Jk = J[a0 : a0 + m]
         vk = v[a0 : a0 + m]
-        JZ = mat[first, TASK, : m * d].reshape((m, d))  # the first state's M
+        # J Z in the store (the first state's M), unless the task has more rows than joints
+        JZ = mat[first, TASK, : m * d].reshape((m, d)) if m <= n else np.empty((m, d))
         if hasZ:
             matmul_into(Jk, Z, JZ)
         else:
@@ -337,7 +347,7 @@ def sns_solve(
         damped = damping > 0.0 and s0[order0[rank - 1]] < threshold
         if rank < m:
             scale = sns_whole(Jk, vk, q, hasZ, Z, W0, G0, s0, order0, rank, lo, hi, damped,
-                              damping, threshold)  # fmt: skip
+                              damping, threshold, vec)  # fmt: skip
         else:
             # the first state, from the SVD of J Z: B = Z, M = J Z, no saturation
             # (M = J Z, G0 and B = Z are there already: m <= d)
