@@ -1,4 +1,5 @@
 import numpy as np
+import pytest
 
 from hqp_compare.linalg import (
     damped_pinv,
@@ -62,3 +63,63 @@ def test_max_feasible_scale_empty_and_boxes_without_zero():
     # box [2, 3] with u = 4: beta in [0.5, 0.75]
     assert max_feasible_scale(np.array([4.0]), np.array([2.0]), np.array([3.0])) == 0.75
     assert max_feasible_scale(np.array([1.0]), np.array([2.0]), np.array([3.0])) == 0.0
+
+
+def _in_place_pairs():
+    """A compiled function returning, per helper, the allocating kernel's result and the in-place
+    one's (written into the first entries of flat buffers, as the SNS store does)."""
+    numba = pytest.importorskip("numba")
+    from hqp_compare.kernels import linalg as kl
+
+    @numba.njit
+    def pairs(A, x, y, B, V, r, s, order, damped):
+        m, k = A.shape
+        buf = np.full(4 * (m + k) * (m + k), np.nan)
+        mv = buf[:m]
+        kl.matvec_into(A, x, mv)
+        ax = buf[m : 2 * m]
+        ay = buf[2 * m : 3 * m]
+        kl.matvec2_into(A, x, y, ax, ay)
+        ax0, ay0 = kl.matvec2(A, x, y)
+        vectors = (kl.matvec(A, x), mv.copy(), ax0, ax.copy(), ay0, ay.copy())
+        f = B.shape[1]
+        C = buf[: m * f].reshape((m, f))
+        kl.matmul_into(A, B, C)
+        products = (kl.matmul(A, B), C.copy())
+        F = buf[: m * k].reshape((m, k))
+        kl.factors_into(A, s, order, min(m, k), damped, 0.1, 0.5, F)
+        inverses = (kl.factors(A, s, order, min(m, k), damped, 0.1, 0.5), F.copy())
+        X = buf[: k * k].reshape((k, k))  # Z = I (k x k): X holds Z on entry
+        for i in range(k):
+            for t in range(k):
+                X[i, t] = 1.0 if i == t else 0.0
+        H = buf[k * k : k * k + k * r].reshape((k, r))
+        kl.reflect_into(X, V, r, H, buf[2 * k * k : 2 * k * k + r])
+        bases = (kl.reflect_complement(np.eye(k), V, r), X[:, r:].copy())
+        W1 = A.copy()
+        W2 = A.copy()
+        G1 = np.eye(m)
+        G2 = np.eye(m)
+        sweeps = kl.jacobi_rows(W1, m, G1, m)
+        sweeps2 = kl.jacobi_rows_into(W2, m, G2, m, buf[: max(m, 1)])
+        sweeps = (np.array([float(sweeps)]), np.array([float(sweeps2)]))
+        return vectors + products + inverses + bases + (W1, W2, G1, G2) + sweeps
+
+    return pairs
+
+
+def test_in_place_helpers_equal_the_allocating_ones_bitwise(rng):
+    pairs = _in_place_pairs()
+    for _ in range(30):
+        m, k = int(rng.integers(1, 5)), int(rng.integers(5, 9))
+        A = rng.normal(size=(m, k))
+        A[rng.random((m, k)) < 0.2] = 0.0
+        x, y = rng.normal(size=k), rng.normal(size=k)
+        B = rng.normal(size=(k, int(rng.integers(1, 6))))
+        r = int(rng.integers(1, 4))
+        V = np.linalg.qr(rng.normal(size=(k, r)))[0].T.copy()
+        s = np.abs(rng.normal(size=m)) * rng.choice([1e-3, 1.0])
+        order = np.argsort(-s, kind="stable").astype(np.int64)
+        out = pairs(A, x, y, B, V, r, s, order, bool(rng.integers(2)))
+        for allocated, in_place in zip(out[::2], out[1::2], strict=True):  # (pairs)
+            assert allocated.tobytes() == in_place.tobytes()
