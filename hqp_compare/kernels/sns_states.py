@@ -19,9 +19,13 @@ call:
 - ``sat`` (``(ROWS, n)``, int64): the saturated joints;
 - ``sizes`` (``(ROWS, 2)``, int64): ``ns`` and ``f``.
 
-Slot 0 holds the task's first state, whose ``F`` and ``G`` come from the task's SVD (copied in
-by the caller). The helpers index the store directly and make views (``mat[slot, BASIS, : n *
-f].reshape((n, f))``, C-contiguous) only for the arguments of :mod:`.linalg`: every view and
+Slot 0 holds the task's first state, written by the caller: its ``M = J Z`` and ``G`` before
+the task's SVD, ``F`` from that SVD, and its ``B`` is ``Z`` itself, kept there from one task to
+the next. The work space of the Householder reflections is ``mat[SCRATCH, INVERSE]`` (``Z H_1 ..
+H_r``) and ``mat[SCRATCH, LEFT]`` (their vectors).
+
+The helpers index the store directly and make views (``mat[slot, BASIS, : n * f].reshape((n,
+f))``, C-contiguous) only for the arguments of :mod:`.linalg`: every view and
 every array argument costs an atomic reference count. Slot indices are passed as int64 values,
 never as literals: a literal argument would compile a second specialisation of the callee.
 """
