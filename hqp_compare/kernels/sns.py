@@ -18,7 +18,7 @@ import numpy as np
 
 from .backend import jit
 from .box import max_scale, task_maxima
-from .linalg import factors, matmul, matvec, reflect_complement, svd_rows
+from .linalg import factors_into, matmul_into, matvec_into, reflect_into, svd_rows
 from .sns_states import (
     BASE,
     BASIS,
@@ -111,7 +111,10 @@ def sns_worst_multiplier(
     L = Z.shape[1] if hasZ else n
     r = m + ns
     A = mat[SCRATCH, BASIS, : r * L].reshape((r, L))  # then the orthogonal rows of its SVD
-    delta, y, w, s = vec[SCRATCH, 0], vec[SCRATCH, 1], vec[SCRATCH, 2], vec[SCRATCH, 3]
+    delta = vec[SCRATCH, 0]
+    y = vec[SCRATCH, 1]
+    w = vec[SCRATCH, 2]
+    s = vec[SCRATCH, 3]
     for i in range(n):
         delta[i] = x[i] - q0[i]
     if not hasZ:
@@ -135,7 +138,8 @@ def sns_worst_multiplier(
             for i in range(n):
                 acc += Z[i, c] * delta[i]
             y[c] = acc
-    G, order = mat[SCRATCH, TASK, : r * r].reshape((r, r)), sat[SCRATCH]
+    G = mat[SCRATCH, TASK, : r * r].reshape((r, r))
+    order = sat[SCRATCH]
     svd_wide(A, G, s, order)
     cutoff = EPS * max(r, L) * s[order[0]]
     for t in range(r):
@@ -184,13 +188,15 @@ def sns_whole(
     damped: bool,
     damping: float,
     threshold: float,
+    vec: np.ndarray,
 ) -> float:
     """``SNSBase._whole``: the least-squares correction ``u`` of a rank-deficient task (``J Z``
     compressed to its ``rank``, SVD ``W0, G0, s0, order0``), scaled as a whole into the box:
-    ``q <- clip(q + s_k u)``; returns ``s_k`` (0: skipped, ``q`` unchanged)."""
+    ``q <- clip(q + s_k u)``; returns ``s_k`` (0: skipped, ``q`` unchanged). Work space:
+    ``vec[SCRATCH]`` of the store."""
     m, n = J.shape
     f = W0.shape[1]
-    r0 = np.empty(m)
+    r0 = np.empty(m)  # (m may exceed n here: not in the store)
     for i in range(m):
         acc = 0.0
         for t in range(n):
@@ -200,7 +206,9 @@ def sns_whole(
     if damped:
         s_min = s0[order0[rank - 1]]
         lam2 = (1.0 - (s_min / threshold) ** 2) * damping**2 if s_min < threshold else 0.0
-    y = np.zeros(f)
+    y = vec[SCRATCH, 0]
+    for t in range(f):
+        y[t] = 0.0
     for p in range(rank):
         i = order0[p]
         si = s0[i]
@@ -214,9 +222,14 @@ def sns_whole(
             coef = (c / si) / si
         for t in range(f):
             y[t] += W0[i, t] * coef
-    u = matvec(Z, y) if hasZ else y
-    lo_w = np.empty(n)
-    hi_w = np.empty(n)
+    u = vec[SCRATCH, 1]
+    if hasZ:
+        matvec_into(Z, y, u)
+    else:
+        for i in range(n):
+            u[i] = y[i]
+    lo_w = vec[SCRATCH, 2]
+    hi_w = vec[SCRATCH, 3]
     for i in range(n):
         lo_w[i] = min(lo[i] - q[i], 0.0)
         hi_w[i] = max(hi[i] - q[i], 0.0)
@@ -265,7 +278,12 @@ def sns_solve(
             big = max(big, hi[i])
     tol = tolerance * big
     rows = np.empty((6, n))
-    lo_t, hi_t, q, x, x_eq, step = rows[0], rows[1], rows[2], rows[3], rows[4], rows[5]
+    lo_t = rows[0]
+    hi_t = rows[1]
+    q = rows[2]
+    x = rows[3]
+    x_eq = rows[4]
+    step = rows[5]
     for i in range(n):
         lo_t[i] = lo[i] - tol
         hi_t[i] = hi[i] + tol
@@ -281,7 +299,8 @@ def sns_solve(
     # (initial values computed, not literals: numba would compile every callee once more for
     # the literal types of the first loop iteration)
     hasZ = n < 0
-    Z = np.empty((n, 0))  # orthonormal basis of range(P_{k-1}) once hasZ
+    # orthonormal basis of range(P_{k-1}) once hasZ, in the first state's B (its B for every task)
+    Z = mat[first, BASIS, :0].reshape((n, 0))
     d = n
     for k in range(p):
         fk = fpar[5 + k] if per_task else 1.0
@@ -296,11 +315,19 @@ def sns_solve(
             break  # no freedom left: this task and all below are skipped (scale 0)
         Jk = J[a0 : a0 + m]
         vk = v[a0 : a0 + m]
-        JZ = matmul(Jk, Z) if hasZ else Jk
+        # J Z in the store (the first state's M), unless the task has more rows than joints
+        JZ = mat[first, TASK, : m * d].reshape((m, d)) if m <= n else np.empty((m, d))
+        if hasZ:
+            matmul_into(Jk, Z, JZ)
+        else:
+            for i in range(m):
+                for t in range(n):
+                    JZ[i, t] = Jk[i, t]
         if m <= d:  # in the store: G0 is the first state's G
             W0 = mat[LEVEL, BASIS, : m * d].reshape((m, d))
             G0 = mat[first, LEFT, : m * m].reshape((m, m))
-            s0, order0 = vec[LEVEL, 0], sat[LEVEL]
+            s0 = vec[LEVEL, 0]
+            order0 = sat[LEVEL]
             for i in range(m):
                 for t in range(d):
                     W0[i, t] = JZ[i, t]
@@ -320,19 +347,14 @@ def sns_solve(
         damped = damping > 0.0 and s0[order0[rank - 1]] < threshold
         if rank < m:
             scale = sns_whole(Jk, vk, q, hasZ, Z, W0, G0, s0, order0, rank, lo, hi, damped,
-                              damping, threshold)  # fmt: skip
+                              damping, threshold, vec)  # fmt: skip
         else:
             # the first state, from the SVD of J Z: B = Z, M = J Z, no saturation
-            F0 = factors(W0, s0, order0, m, damped, damping, threshold)
+            # (M = J Z, G0 and B = Z are there already: m <= d)
+            F0 = mat[first, INVERSE, : m * d].reshape((m, d))
+            factors_into(W0, s0, order0, m, damped, damping, threshold, F0)
             for i in range(n):
                 vec[first, BASE, i] = q[i]
-                if hasZ:
-                    for t in range(d):
-                        mat[first, BASIS, i * d + t] = Z[i, t]
-            for i in range(m):  # (G0 is there already: m <= d)
-                for t in range(d):
-                    mat[first, TASK, i * d + t] = JZ[i, t]
-                    mat[first, INVERSE, i * d + t] = F0[i, t]
             sizes[first, 0] = 0
             sizes[first, 1] = d
             sns_solve_state(Jk, vk, hasZ, damped, damping, threshold, vec, mat, sat, sizes, first)
@@ -449,9 +471,19 @@ def sns_solve(
             for i in range(rank):
                 for t in range(d):
                     V[i, t] = W0[order0[i], t] / s0[order0[i]]
-            Z = reflect_complement(Z if hasZ else np.eye(n), V, rank)
+            X = mat[SCRATCH, INVERSE, : n * d].reshape((n, d))  # Z H_1 .. H_rank
+            for i in range(n):
+                for t in range(d):
+                    X[i, t] = Z[i, t] if hasZ else (1.0 if i == t else 0.0)
+            reflect_into(X, V, rank, mat[SCRATCH, LEFT, : d * rank].reshape((d, rank)),
+                         vec[SCRATCH, 5])  # fmt: skip
+            e = d - rank
+            for i in range(n):
+                for t in range(e):
+                    mat[first, BASIS, i * e + t] = X[i, rank + t]
+            Z = mat[first, BASIS, : n * e].reshape((n, e))
             hasZ = True
-            d = Z.shape[1]
+            d = e
     for i in range(n):
         qdot[i] = q[i]
     return OK

@@ -19,9 +19,13 @@ call:
 - ``sat`` (``(ROWS, n)``, int64): the saturated joints;
 - ``sizes`` (``(ROWS, 2)``, int64): ``ns`` and ``f``.
 
-Slot 0 holds the task's first state, whose ``F`` and ``G`` come from the task's SVD (copied in
-by the caller). The helpers index the store directly and make views (``mat[slot, BASIS, : n *
-f].reshape((n, f))``, C-contiguous) only for the arguments of :mod:`.linalg`: every view and
+Slot 0 holds the task's first state, written by the caller: its ``M = J Z`` and ``G`` before
+the task's SVD, ``F`` from that SVD, and its ``B`` is ``Z`` itself, kept there from one task to
+the next. The work space of the Householder reflections is ``mat[SCRATCH, INVERSE]`` (``Z H_1 ..
+H_r``) and ``mat[SCRATCH, LEFT]`` (their vectors).
+
+The helpers index the store directly and make views (``mat[slot, BASIS, : n * f].reshape((n,
+f))``, C-contiguous) only for the arguments of :mod:`.linalg`: every view and
 every array argument costs an atomic reference count. Slot indices are passed as int64 values,
 never as literals: a literal argument would compile a second specialisation of the callee.
 """
@@ -35,13 +39,13 @@ import numpy as np
 from .backend import jit
 from .linalg import (
     apply_factors,
-    factors,
-    jacobi_rows,
-    matmul,
-    matvec,
-    matvec2,
+    factors_into,
+    jacobi_rows_into,
+    matmul_into,
+    matvec2_into,
+    matvec_into,
     order_desc,
-    reflect_complement,
+    reflect_into,
     row_norms,
 )
 from .status import NO_CONVERGENCE, OK, REJECTED
@@ -74,7 +78,7 @@ def svd_wide(W: np.ndarray, G: np.ndarray, s: np.ndarray, order: np.ndarray) -> 
         for t in range(r):
             G[i, t] = 0.0
         G[i, i] = 1.0
-    status = OK if jacobi_rows(W, r, G, r) >= 0 else NO_CONVERGENCE
+    status = OK if jacobi_rows_into(W, r, G, r, s) >= 0 else NO_CONVERGENCE  # s: work space
     row_norms(W, r, s)
     order_desc(s, r, order)
     return status
@@ -110,29 +114,33 @@ def sns_solve_state(
         W = mat[SCRATCH, BASIS, : m * f].reshape((m, f))
         for i in range(m * f):
             mat[SCRATCH, BASIS, i] = mat[slot, TASK, i]
-        s, order = vec[SCRATCH, 0], sat[SCRATCH]
+        s = vec[SCRATCH, 0]
+        order = sat[SCRATCH]
         if svd_wide(W, G, s, order) != OK:
             return NO_CONVERGENCE
         if s[order[m - 1]] <= COND_TOL * s[order[0]]:
             return REJECTED
-        Fn = factors(W, s, order, m, damped, damping, threshold)
-        for i in range(m):
-            for t in range(f):
-                F[i, t] = Fn[i, t]
+        factors_into(W, s, order, m, damped, damping, threshold, F)
     r1 = vec[slot, RESIDUAL]
     for i in range(m):
         acc = 0.0
         for t in range(n):
             acc += J[i, t] * vec[slot, BASE, t]
         r1[i] = v[i] - acc
-    y0, y1, tmp = vec[SCRATCH, 0], vec[SCRATCH, 1], vec[SCRATCH, 2]
+    y0 = vec[SCRATCH, 0]
+    y1 = vec[SCRATCH, 1]
+    tmp = vec[SCRATCH, 2]
     apply_factors(F, G, m, v, y0, tmp)
     apply_factors(F, G, m, r1, y1, tmp)
-    if hasB:
-        y0, y1 = matvec2(mat[slot, BASIS, : n * f].reshape((n, f)), y0, y1)
+    if hasB:  # a = B y0 and qc = B y1, then qc += qt
+        B = mat[slot, BASIS, : n * f].reshape((n, f))
+        matvec2_into(B, y0, y1, vec[slot, SLOPE], vec[slot, FULL])
+    else:
+        for i in range(n):
+            vec[slot, SLOPE, i] = y0[i]
+            vec[slot, FULL, i] = y1[i]
     for i in range(n):
-        vec[slot, SLOPE, i] = y0[i]
-        vec[slot, FULL, i] = vec[slot, BASE, i] + y1[i]
+        vec[slot, FULL, i] = vec[slot, BASE, i] + vec[slot, FULL, i]
     for idx in range(ns):
         vec[slot, SLOPE, sat[slot, idx]] = 0.0
         vec[slot, FULL, sat[slot, idx]] = vec[slot, VALUES, idx]
@@ -167,7 +175,9 @@ def sns_extend(
     if not g2 > SATURABLE_TOL**2 or f - 1 < m:
         return REJECTED
     B = mat[src, BASIS, : n * f].reshape((n, f))
-    Bg = matvec(B, g)
+    Bg = vec[SCRATCH, 1]
+    Mg = vec[SCRATCH, 2]
+    matvec_into(B, g, Bg)
     alpha = (value - vec[src, BASE, j]) / g2
     for i in range(n):
         vec[dst, BASE, i] = vec[src, BASE, i] + alpha * Bg[i]
@@ -179,7 +189,7 @@ def sns_extend(
     c = 2.0 / gg
     for i in range(n):  # B g for the modified g = g + delta e_1
         Bg[i] += delta * B[i, 0]
-    Mg = matvec(mat[src, TASK, : m * f].reshape((m, f)), g)
+    matvec_into(mat[src, TASK, : m * f].reshape((m, f)), g, Mg)
     e = f - 1
     for i in range(n):
         for t in range(1, f):
@@ -231,7 +241,9 @@ def sns_restart(
         return REJECTED
     W = mat[SCRATCH, BASIS, : ns * d].reshape((ns, d))  # Zs, then its orthogonal rows
     G = mat[SCRATCH, LEFT, : ns * ns].reshape((ns, ns))
-    r, s, order = vec[SCRATCH, 0], vec[SCRATCH, 3], sat[SCRATCH]
+    r = vec[SCRATCH, 0]
+    s = vec[SCRATCH, 3]
+    order = sat[SCRATCH]
     for idx in range(ns):
         j = sat[slot, idx]
         for t in range(d):
@@ -242,25 +254,30 @@ def sns_restart(
         return status
     if s[order[ns - 1]] <= SATURABLE_TOL:
         return REJECTED
-    Fz = factors(W, s, order, ns, not hasZ, 0.0, 1.0)  # exact: not damped
-    y, tmp = vec[SCRATCH, 1], vec[SCRATCH, 2]
+    Fz = mat[SCRATCH, INVERSE, : ns * d].reshape((ns, d))
+    factors_into(W, s, order, ns, not hasZ, 0.0, 1.0, Fz)  # exact: not damped
+    y = vec[SCRATCH, 1]
+    tmp = vec[SCRATCH, 2]
+    Zy = vec[SCRATCH, 4]
     apply_factors(Fz, G, ns, r, y, tmp)
-    Zy = matvec(Z, y)
+    matvec_into(Z, y, Zy)
     for i in range(n):
         vec[slot, BASE, i] = q0[i] + Zy[i]
     V = mat[SCRATCH, TASK, : ns * d].reshape((ns, d))
     for p in range(ns):
         for t in range(d):
             V[p, t] = W[order[p], t] / s[order[p]]
-    C = reflect_complement(Z, V, ns)  # orthonormal basis of range(Pbar)
-    JC = matmul(J, C)
-    f = d - ns
+    X = mat[SCRATCH, INVERSE, : n * d].reshape((n, d))  # Z H_1 .. H_ns (Fz is used)
     for i in range(n):
+        for t in range(d):
+            X[i, t] = Z[i, t]
+    reflect_into(X, V, ns, mat[SCRATCH, LEFT, : d * ns].reshape((d, ns)), vec[SCRATCH, 5])
+    f = d - ns
+    for i in range(n):  # B = Z C: the orthonormal basis of range(Pbar), columns ns: of X
         for t in range(f):
-            mat[slot, BASIS, i * f + t] = C[i, t]
-    for i in range(m):
-        for t in range(f):
-            mat[slot, TASK, i * f + t] = JC[i, t]
+            mat[slot, BASIS, i * f + t] = X[i, ns + t]
+    C = mat[slot, BASIS, : n * f].reshape((n, f))
+    matmul_into(J, C, mat[slot, TASK, : m * f].reshape((m, f)))
     sizes[slot, 1] = f
     return OK
 
@@ -286,16 +303,21 @@ def sns_raw(
         return
     m = v.shape[0]
     ns, f = sizes[slot, 0], sizes[slot, 1]
-    x, y, tmp = vec[SCRATCH, 0], vec[SCRATCH, 1], vec[SCRATCH, 2]
+    x = vec[SCRATCH, 0]
+    y = vec[SCRATCH, 1]
+    tmp = vec[SCRATCH, 2]
     for i in range(m):
         x[i] = vec[slot, RESIDUAL, i] - (1.0 - scale) * v[i]
     F = mat[slot, INVERSE, : m * f].reshape((m, f))
     G = mat[slot, LEFT, : m * m].reshape((m, m))
     apply_factors(F, G, m, x, y, tmp)
-    if hasB:
-        y = matvec(mat[slot, BASIS, : n * f].reshape((n, f)), y)
+    if hasB:  # out = B y, then out += qt
+        matvec_into(mat[slot, BASIS, : n * f].reshape((n, f)), y, out)
+    else:
+        for i in range(n):
+            out[i] = y[i]
     for i in range(n):
-        out[i] = vec[slot, BASE, i] + y[i]
+        out[i] = vec[slot, BASE, i] + out[i]
     for idx in range(ns):
         out[sat[slot, idx]] = vec[slot, VALUES, idx]
 
