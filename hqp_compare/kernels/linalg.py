@@ -205,6 +205,20 @@ def lapack_rows(
 
 
 @jit(internal=True)
+def damping_square(s_min: float, damping: float, threshold: float) -> float:
+    """``lambda^2`` of the variable damping of :func:`hqp_compare.linalg.damped_pinv`:
+    ``(1 - (s_min / threshold)^2) damping^2`` below the threshold, else 0."""
+    return (1.0 - (s_min / threshold) ** 2) * damping**2 if s_min < threshold else 0.0
+
+
+@jit(internal=True)
+def damped_inverse(s: float, lam2: float) -> float:
+    """``s / (s^2 + lambda^2)``, 0 when both vanish."""
+    denom = s * s + lam2
+    return s / denom if denom > 0.0 else 0.0
+
+
+@jit(internal=True)
 def pinv_factors(
     A: np.ndarray,
     m: int,
@@ -243,16 +257,14 @@ def pinv_factors(
     k = min(m, n)
     s_max = s[order[0]]
     s_min = s[order[k - 1]]
-    lam2 = (1.0 - (s_min / threshold) ** 2) * damping**2 if s_min < threshold else 0.0
+    lam2 = damping_square(s_min, damping, threshold)
     cut = RANK_TOL * max(1.0, s_max)
     for p in range(m):
         i = order[p]
         si = s[i]
         inv = 0.0
         if p < k:
-            denom = si * si + lam2
-            if denom > 0.0:
-                inv = si / denom
+            inv = damped_inverse(si, lam2)
             if lam2 == 0.0 and si <= cut:
                 inv = 0.0
         coef = inv / si if inv != 0.0 else 0.0
@@ -281,14 +293,13 @@ def factors_into(
     cut = 0.0
     if damped:
         s_min = s[order[k - 1]]
-        lam2 = (1.0 - (s_min / threshold) ** 2) * damping**2 if s_min < threshold else 0.0
+        lam2 = damping_square(s_min, damping, threshold)
         cut = RANK_TOL * max(1.0, s[order[0]])
     for p in range(k):
         i = order[p]
         si = s[i]
         if damped:
-            denom = si * si + lam2
-            inv = si / denom if denom > 0.0 else 0.0
+            inv = damped_inverse(si, lam2)
             if lam2 == 0.0 and si <= cut:
                 inv = 0.0
         else:

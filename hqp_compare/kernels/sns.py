@@ -18,7 +18,15 @@ import numpy as np
 
 from .backend import jit
 from .box import max_scale, task_maxima
-from .linalg import factors_into, matmul_into, matvec_into, reflect_into, svd_rows
+from .linalg import (
+    damped_inverse,
+    damping_square,
+    factors_into,
+    matmul_into,
+    matvec_into,
+    reflect_into,
+    svd_rows,
+)
 from .sns_states import (
     BASE,
     BASIS,
@@ -205,7 +213,7 @@ def sns_whole(
     lam2 = 0.0
     if damped:
         s_min = s0[order0[rank - 1]]
-        lam2 = (1.0 - (s_min / threshold) ** 2) * damping**2 if s_min < threshold else 0.0
+        lam2 = damping_square(s_min, damping, threshold)
     y = vec[SCRATCH, 0]
     for t in range(f):
         y[t] = 0.0
@@ -216,8 +224,7 @@ def sns_whole(
         for t in range(m):
             c += G0[i, t] * r0[t]
         if damped:
-            denom = si * si + lam2
-            coef = (si / denom if denom > 0.0 else 0.0) * c / si
+            coef = damped_inverse(si, lam2) * c / si
         else:
             coef = (c / si) / si
         for t in range(f):
