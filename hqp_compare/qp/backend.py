@@ -36,6 +36,9 @@ class QPBackend(ABC):
 
     #: True for backends that keep solver objects between calls.
     persistent: ClassVar[bool] = False
+    #: The Python module of a native backend's solver (installed: the solver is); empty for
+    #: the qpsolvers backend, which asks qpsolvers.
+    module: ClassVar[str] = ""
     #: True for active-set backends returning exact multipliers (daqp): step 1 is skipped.
     reports_multipliers: ClassVar[bool] = False
     #: Divide ``P`` and ``q`` by ``max(max_i P_ii, |q|_inf)`` before calling the solver (solvers

@@ -50,6 +50,7 @@ class DaqpBackend(QPBackend):
     """
 
     persistent = True
+    module = "daqp"
     reports_multipliers = True
     normalize_objective = False  # its multipliers are used as they are
     tolerates_zero_rows = True

@@ -42,6 +42,7 @@ class OsqpBackend(QPBackend):
     """
 
     persistent = True
+    module = "osqp"
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)

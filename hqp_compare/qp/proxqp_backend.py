@@ -19,6 +19,7 @@ class ProxqpBackend(QPBackend):
     """
 
     persistent = True
+    module = "proxsuite"
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)

@@ -63,8 +63,8 @@ def check_solver(solver: object) -> str:
     BackendError
         Unknown or uninstalled solver name; the message lists the installed ones.
     """
-    native = NATIVE_MODULES.get(solver) if isinstance(solver, str) else None
-    if native is not None and importlib.util.find_spec(native) is not None:
+    native = NATIVE_BACKENDS.get(solver) if isinstance(solver, str) else None
+    if native is not None and importlib.util.find_spec(native.module) is not None:
         return str(solver)  # without importing qpsolvers (and every solver it wraps)
     installed = installed_solvers()
     if isinstance(solver, str) and solver in installed:
@@ -84,8 +84,6 @@ NATIVE_BACKENDS: dict[str, type[QPBackend]] = {
     "proxqp": ProxqpBackend,
     "osqp": OsqpBackend,
 }
-#: The Python module each native backend imports (installed: the solver is).
-NATIVE_MODULES = {"daqp": "daqp", "proxqp": "proxsuite", "osqp": "osqp"}
 
 
 def make_backend(

@@ -110,7 +110,7 @@ def _outcome(fut: Future, job: Job):
 def run_in_workers(
     todo: list[Job], jobs: int, keep_traces: bool, finish: Finish, limits: Limits = NO_LIMITS
 ) -> None:
-    """Run every job of ``todo`` in worker processes; ``finish(record, frame)`` is called in
+    """Run every job of ``todo`` in worker processes; ``finish(record, trace)`` is called in
     this process for each, in completion order."""
     queue: deque[Job] = deque(todo)
     ahead = families_ahead(queue)

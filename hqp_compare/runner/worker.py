@@ -123,10 +123,10 @@ def run_one(
     """Simulate one run; never raises for a strategy's fault.
 
     Returns the record (``run`` row and ``tasks`` rows) and, if asked, the trace (the parent
-    makes it a table: a worker imports no pandas). An
-    exception (or ``SystemExit``) from building or running the strategy gives a failed record
-    with the steps it ran. ``token`` identifies the run in the heartbeat: ``heartbeat`` (an
-    array of :data:`SLOT` doubles of this run's own) or else the pool worker's slot.
+    makes it a table: a worker imports no pandas). An exception (or ``SystemExit``) from
+    building or running the strategy gives a failed record with the steps it ran. ``token``
+    identifies the run in the heartbeat: ``heartbeat`` (an array of :data:`SLOT` doubles of this
+    run's own) or else the pool worker's slot.
     """
     case, spec = job.case, job.spec
     where = _where(heartbeat)
