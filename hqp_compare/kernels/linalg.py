@@ -347,21 +347,6 @@ def apply_factors(
                 out[t] += F[i, t] * c
 
 
-@jit(internal=True)
-def apply_inv(F: np.ndarray, G: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """``F.T @ (G @ x)``."""
-    m, f = F.shape
-    y = np.zeros(f)
-    for i in range(m):
-        c = 0.0
-        for t in range(m):
-            c += G[i, t] * x[t]
-        if c != 0.0:
-            for t in range(f):
-                y[t] += F[i, t] * c
-    return y
-
-
 @jit
 def null_basis_update(
     S: np.ndarray, rs: int, B: np.ndarray, s: np.ndarray, order: np.ndarray
@@ -490,15 +475,6 @@ def matmul(A: np.ndarray, B: np.ndarray) -> np.ndarray:
     C = np.empty((A.shape[0], B.shape[1]))
     matmul_into(A, B, C)
     return C
-
-
-@jit(internal=True)
-def vlin(x: np.ndarray, alpha: float, y: np.ndarray) -> np.ndarray:
-    """``x + alpha * y`` (a new array; ``alpha = +-1`` gives exactly ``x +- y``)."""
-    z = np.empty(x.shape[0])
-    for i in range(x.shape[0]):
-        z[i] = x[i] + alpha * y[i]
-    return z
 
 
 @jit(internal=True)

@@ -25,12 +25,6 @@ def side_scales(lb: np.ndarray, ub: np.ndarray) -> tuple[np.ndarray, np.ndarray]
     )
 
 
-def constraint_scale(lb: np.ndarray, ub: np.ndarray) -> np.ndarray:
-    """``1 + max(|lb_i|, |ub_i|)`` per row over the finite sides (see :func:`side_scales`)."""
-    s_lo, s_hi = side_scales(lb, ub)
-    return np.maximum(s_lo, s_hi)
-
-
 def rejection_reason(
     z: np.ndarray | None,
     P: np.ndarray,
