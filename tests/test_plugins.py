@@ -298,6 +298,21 @@ def test_registry_state_does_not_leak_from_plugin_tests():
     assert str(EXAMPLE_SRC) not in sys.path
 
 
+def test_bad_kernel_family_or_compile_time_is_a_one_line_error():
+    alpha = strategy_class("alpha")
+    with isolated_registry():
+        for attrs, message in (({"kernel_family": 3}, "kernel_family 3: it must be a string"),
+                               ({"compile_seconds": "5"}, "compile_seconds '5': it must be"),
+                               ({"compile_seconds": -1.0}, "compile_seconds -1.0: it must be"),
+                               ({"compile_seconds": True}, "compile_seconds True: it must be")):
+            bad = type("Bad", (alpha,), {"name": "bad", **attrs})
+            with pytest.raises(StrategyError, match=message):
+                register_strategy(bad)
+        good = type("Good", (alpha,), {"name": "good", "kernel_family": "mine",
+                                       "compile_seconds": 2})  # fmt: skip
+        assert register_strategy(good) is good
+
+
 # -- duplicates and unknown names ------------------------------------------------------------
 
 

@@ -101,6 +101,13 @@ def _check_strategy_class(cls: object, origin: str) -> None:
     if inspect.isabstract(cls):
         missing = ", ".join(sorted(cls.__abstractmethods__))
         raise StrategyError(f"{origin} is abstract: implement {missing}")
+    if not isinstance(cls.kernel_family, str):
+        raise StrategyError(f"{origin} has kernel_family {cls.kernel_family!r}: it must be a "
+                            "string naming its compiled kernels ('' for none)")  # fmt: skip
+    seconds = cls.compile_seconds
+    if isinstance(seconds, bool) or not isinstance(seconds, (int, float)) or not seconds >= 0:
+        raise StrategyError(f"{origin} has compile_seconds {seconds!r}: it must be a number of "
+                            "seconds >= 0")  # fmt: skip
 
 
 # -- entry-point plugins ---------------------------------------------------------------------
