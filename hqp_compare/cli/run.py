@@ -3,10 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 from pathlib import Path
-
-import pandas as pd
 
 #: Failed runs listed at the end of a run (the rest are in runs.csv).
 MAX_LISTED = 5
@@ -64,6 +63,17 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..runner.process_pool import workers_ahead
+
+    # the local pool's workers start while this process imports and loads the scenario
+    ahead = workers_ahead(args.jobs) if args.executor == "local" else contextlib.nullcontext()
+    with ahead:
+        return _run(args)
+
+
+def _run(args: argparse.Namespace) -> int:
+    import pandas as pd
+
     from ..api.running import check_options, cli_option, execute
     from ..api.strategies import add_strategies, parse_strategy_arg
     from ..metrics.sweep import ranking_wide

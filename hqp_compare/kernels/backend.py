@@ -158,6 +158,18 @@ def _announce_compilation() -> None:
     event.register("numba:compile", Notice())
 
 
+def _one(x: int) -> int:
+    return x + 1
+
+
+def start_compiler() -> None:
+    """Import numba and initialise its compiler (about 0.4 s: its typing and lowering
+    registries) by compiling a trivial function, so that the first kernel only loads or
+    compiles itself; nothing without numba or when this process's default is numpy."""
+    if NUMBA_AVAILABLE and _default_backend == "numba":
+        importlib.import_module("numba").njit(cache=False)(_one)(1)
+
+
 class Kernel:
     """A function in the numba-compatible subset of numpy, compiled by numba on first use.
 

@@ -14,11 +14,13 @@ saved before stays saved.
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing
+import os
 import sys
 import time
 from collections import deque
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from typing import TYPE_CHECKING, Any
@@ -45,22 +47,33 @@ POLL = 0.05
 NOTICE_AFTER = 3.0
 
 
+def worker_count(jobs: int | None) -> int:
+    """The workers of a pool asked for ``jobs`` (None: one per CPU)."""
+    return max(1, jobs or os.cpu_count() or 1)
+
+
 class _Pool:
-    """A process pool with one heartbeat slot per worker."""
+    """A process pool with one heartbeat slot per worker, its workers starting from its
+    creation on."""
 
     def __init__(self, jobs: int) -> None:
+        self.jobs = jobs
         ctx = multiprocessing.get_context("spawn")
         self.slots: Any = ctx.Array("d", SLOT * jobs, lock=False)
         counter = ctx.Value("i", 0)
         self.executor = ProcessPoolExecutor(max_workers=jobs, mp_context=ctx,
                                             initializer=init_worker,
                                             initargs=(self.slots, counter))  # fmt: skip
+        # the executor starts a worker per task waiting for a free one: all of them, now
+        self._ready = [self.executor.submit(ready, jobs) for _ in range(jobs)]
 
     def started(self) -> None:
-        """Wait until a worker answers; a one-line UsageError if the workers die while they
-        start (before any run), typically a script calling hqp_compare.run unguarded."""
+        """Wait until every worker has started; a one-line UsageError if the workers die
+        while they start (before any run), typically a script calling hqp_compare.run
+        unguarded."""
         try:
-            self.executor.submit(ready).result()
+            for fut in self._ready:
+                fut.result()
         except BrokenProcessPool:
             self.stop()
             raise UsageError(
@@ -105,6 +118,37 @@ def _outcome(fut: Future, job: Job):
         return None
     except (Exception, SystemExit) as exc:  # e.g. a result that cannot be unpickled
         return job.failed(f"run failed in its worker: {type(exc).__name__}: {exc}"), None
+
+
+#: A pool started ahead by :func:`workers_ahead`, for the next :func:`run_in_workers`.
+_ahead: _Pool | None = None
+
+
+@contextlib.contextmanager
+def workers_ahead(jobs: int | None) -> Iterator[None]:
+    """Start the workers of a pool of ``jobs`` now, for the block's :func:`run_in_workers`:
+    they start (about 1 s) while this process imports and prepares the runs. Stopped at the
+    end of the block if no run took them (a wrong scenario, nothing left to run, another
+    number of jobs)."""
+    global _ahead
+    _ahead = _Pool(worker_count(jobs))
+    try:
+        yield
+    finally:
+        if _ahead is not None:
+            _ahead.stop()
+        _ahead = None
+
+
+def _new_pool(jobs: int) -> _Pool:
+    """The pool started ahead if it has ``jobs`` workers, else a new one."""
+    global _ahead
+    pool, _ahead = _ahead, None
+    if pool is not None and pool.jobs == jobs:
+        return pool
+    if pool is not None:
+        pool.stop()
+    return _Pool(jobs)
 
 
 def run_in_workers(
@@ -157,7 +201,7 @@ def _run_pool(queue: deque[Job], jobs: int, keep_traces: bool, finish: Finish,
     compiling the kernel families of ``ahead``; returns the runs lost with a dead worker (runs
     stopped with an overdue one go back to ``queue``)."""
     lost: list[Job] = []
-    pool = _Pool(jobs)
+    pool = _new_pool(jobs)
     pool.started()
     token = 0
     try:

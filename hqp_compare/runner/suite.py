@@ -23,7 +23,7 @@ from ..simulation import Trace
 from ..storage import ResultStore, point_name
 from ..storage.memory_store import Store
 from .limits import Limits
-from .process_pool import run_in_workers
+from .process_pool import run_in_workers, worker_count
 from .worker import Job, failed_case_record
 
 #: The executors of :func:`run_scenario`.
@@ -169,7 +169,7 @@ def run_scenario(
     if keep_cases:
         store.update_cases(built)
     skipped = total - len(todo) - len(unbuilt)
-    jobs = max(1, jobs or os.cpu_count() or 1)
+    jobs = worker_count(jobs)
     start = time.perf_counter()
     failed = 0
     bar = progress_bar(total=len(todo) + len(unbuilt), disable=not progress, unit="run",

@@ -27,26 +27,32 @@ SLOT = 4
 
 _slots: Any = None  # this worker's shared array (None in the parent or without limits)
 _slot: int = 0
+_started: Any = None  # the pool's count of started workers (None in the parent)
 
 
 def init_worker(slots: Any, counter: Any) -> None:
     """Pool initializer: claim a heartbeat slot (Ctrl-C and the compile notice are left to the
-    parent)."""
+    parent) and start numba's compiler (while the parent still prepares the runs)."""
     import signal
 
-    from ..kernels.backend import silence_compile_notice
+    from ..kernels.backend import silence_compile_notice, start_compiler
 
-    global _slots, _slot
+    global _slots, _slot, _started
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     silence_compile_notice()
     with counter.get_lock():
         _slot = counter.value
         counter.value += 1
-    _slots = slots
+    _slots, _started = slots, counter
+    start_compiler()
 
 
-def ready() -> bool:
-    """A worker's answer that it has started (its pool's first task)."""
+def ready(workers: int) -> bool:
+    """A worker's answer that all ``workers`` of its pool have started (its pool's first
+    task, one per worker): the pool starts them all at once, and none is still starting when
+    the pool is shut down."""
+    while _started is not None and _started.value < workers:
+        time.sleep(0.002)
     return True
 
 

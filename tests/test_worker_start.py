@@ -1,0 +1,107 @@
+"""How a pool's workers start: all at once, numba's compiler started in each, and (for the
+CLI) ahead of the parent's own preparation, never left behind."""
+
+from __future__ import annotations
+
+import contextlib
+import multiprocessing
+import os
+import sys
+from collections.abc import Iterable
+from pathlib import Path
+
+from conftest import PAPER
+from suite_helpers import write_suite
+
+from hqp_compare.cli import main
+from hqp_compare.runner import process_pool, run_scenario
+from hqp_compare.scenario import load_scenario
+
+
+def _state() -> tuple[bool, bool]:
+    """In a worker: whether numba is imported and its CPU target's registries are loaded."""
+    if "numba" not in sys.modules:
+        return False, False
+    from numba.core.registry import cpu_target
+
+    return True, bool(getattr(cpu_target.target_context, "_registries", None))
+
+
+def _processes(pool: process_pool._Pool) -> list[multiprocessing.Process]:
+    """The worker processes of ``pool`` (before it is stopped)."""
+    return list((pool.executor._processes or {}).values())
+
+
+def _running(processes: Iterable[multiprocessing.Process]) -> list[int]:
+    """The pids of ``processes`` still running, as the OS sees them (not a zombie)."""
+    pids = []
+    for process in processes:
+        stat = Path(f"/proc/{process.pid}/stat")
+        with contextlib.suppress(FileNotFoundError):
+            if stat.read_text().rsplit(")", 1)[1].split()[0] != "Z":
+                pids.append(process.pid)
+    return pids
+
+
+def test_every_worker_is_started_and_compiler_ready_before_the_first_task():
+    pool = process_pool._Pool(2)
+    workers = _processes(pool)
+    try:
+        pool.started()
+        assert len(_running(workers)) == 2  # not one, with the other started by the first task
+        states = [pool.executor.submit(_state).result() for _ in range(4)]
+        assert states == [(True, True)] * 4
+    finally:
+        pool.stop()
+    assert _running(workers) == []
+
+
+def test_a_pool_started_ahead_is_taken_by_the_run_of_its_size(tmp_path, monkeypatch):
+    made = []
+    original = process_pool._Pool
+
+    class Counted(original):  # type: ignore[misc,valid-type]
+        def __init__(self, jobs: int) -> None:
+            made.append(jobs)
+            super().__init__(jobs)
+
+    monkeypatch.setattr(process_pool, "_Pool", Counted)
+    path = write_suite(tmp_path / "tiny.toml", count=2)
+    with process_pool.workers_ahead(2):
+        assert made == [2]
+        record = run_scenario(load_scenario(path), tmp_path / "out", jobs=2, progress=False)
+        assert process_pool._ahead is None
+    assert record.done > 0 and record.failed == 0
+    assert made == [2]  # no second pool
+
+
+def test_a_pool_started_ahead_of_another_size_or_unused_is_stopped(tmp_path):
+    path = write_suite(tmp_path / "tiny.toml", count=1)
+    with process_pool.workers_ahead(2):
+        assert process_pool._ahead is not None
+        workers = _processes(process_pool._ahead)
+        run_scenario(load_scenario(path), tmp_path / "out", jobs=1, progress=False)
+        assert len(workers) == 2 and _running(workers) == []  # stopped: the run made its own
+    with process_pool.workers_ahead(2):
+        assert process_pool._ahead is not None
+        workers = _processes(process_pool._ahead)
+    assert len(workers) == 2 and _running(workers) == []
+    assert process_pool._ahead is None
+
+
+def test_a_cli_run_that_fails_early_leaves_no_worker_behind(tmp_path, capsys, monkeypatch):
+    bad = tmp_path / "bad.toml"
+    bad.write_text(PAPER.read_text().replace("gain = 50.0", "gain = -50.0"))
+    started = []
+    original = process_pool._Pool
+
+    class Watched(original):  # type: ignore[misc,valid-type]
+        def __init__(self, jobs: int) -> None:
+            super().__init__(jobs)
+            started.extend(_processes(self))
+
+    monkeypatch.setattr(process_pool, "_Pool", Watched)
+    code = main(["run", str(bad), "--out", str(tmp_path / "out"), "--no-progress"])
+    assert code == 2
+    assert capsys.readouterr().err.count("\n") == 1
+    assert len(started) == os.cpu_count() and _running(started) == []
