@@ -195,6 +195,7 @@ class Kernel:
             return self.py_func
         numba = importlib.import_module("numba")
         _announce_compilation()
+        importlib.import_module(f"{__package__}.unowned").register()
         options: dict[str, bool | str] = {"nogil": True, "error_model": "numpy"}
         if self.internal:
             options.update(no_cpython_wrapper=True, no_cfunc_wrapper=True)

@@ -49,8 +49,21 @@ from .sns_states import (
     sns_trim,
     svd_wide,
 )
-from .status import NO_CONVERGENCE, OK, RESCALE
+from .status import NO_CONVERGENCE, OK, RESCALE, SMALL_WORK
 from .tolerances import EPS, MULTIPLIER_TOL, RANK_TOL, STEP_TOL
+from .unowned import unowned
+
+#: Vectors of ``n`` of :func:`sns_solve`'s own in its float work space, before the store of
+#: :mod:`.sns_states`: the widened box (two), the command, the task's answer, and Opt-SNS's
+#: working-set minimum and step to it.
+OWN_VECTORS = 6
+
+
+def sns_work(n: int) -> np.ndarray:
+    """The work space of :func:`sns_solve` for ``n`` joints, uninitialised: one allocation of
+    :data:`OWN_VECTORS` vectors, the store's ``vec`` and ``mat``, then its int64 ``sat`` and
+    ``sizes`` (in the same bytes, as int64)."""
+    return np.empty(OWN_VECTORS * n + ROWS * (VECTORS * n + MATRICES * n * n) + ROWS * (n + 2))
 
 
 @jit(internal=True)
@@ -259,10 +272,13 @@ def sns_solve(
     optimal: bool,
     qdot: np.ndarray,
     scales: np.ndarray,
+    work: np.ndarray,
 ) -> int:
     """One step of ``sns`` (``optimal = False``) or ``sns-optimal``: writes ``qdot`` (``n``,
     rad/s) and ``scales`` (``p``); returns the status. ``J`` (``M x n``) and ``v`` (``M``) stack
-    the tasks, rows ``starts[k]:starts[k + 1]`` for task ``k``.
+    the tasks, rows ``starts[k]:starts[k + 1]`` for task ``k``; ``work`` is the work space of
+    :func:`sns_work` (``SMALL_WORK`` if smaller). The arrays handed to helpers
+    or cut into views are used :func:`~.unowned.unowned`, without reference counts.
 
     ``fpar = (damping, threshold, tolerance, huge, flush)``, optionally followed by ``f[p]``: task
     ``k`` was rescaled by ``f_k`` and uses ``f_k damping``, ``f_k threshold`` (the same inverses
@@ -270,13 +286,18 @@ def sns_solve(
     below ``flush`` must be rescaled first (:func:`hqp_compare.strategies.task_scaling.balanced`):
     the step is then ``RESCALE``, ``qdot`` and ``scales`` undefined.
     """
+    J, v, lo, hi = unowned(J), unowned(v), unowned(lower), unowned(upper)
     M, n = J.shape
     p = starts.shape[0] - 1
+    n_vec = ROWS * VECTORS * n
+    n_mat = ROWS * MATRICES * n * n
+    n_floats = OWN_VECTORS * n + n_vec + n_mat
+    if work.shape[0] < n_floats + ROWS * (n + 2):
+        return SMALL_WORK
     if task_maxima(J, starts, fpar[3], 0.0, fpar[4], scales):
         return RESCALE  # a huge or tiny task, to rescale as a whole first
     damping0, threshold0, tolerance = fpar[0], fpar[1], fpar[2]
     per_task = fpar.shape[0] >= 5 + p
-    lo, hi = lower, upper
     big = 1.0  # over the finite bounds: an unbounded joint has no size
     for i in range(n):
         if lo[i] > -math.inf:
@@ -284,7 +305,9 @@ def sns_solve(
         if hi[i] < math.inf:
             big = max(big, hi[i])
     tol = tolerance * big
-    rows = np.empty((6, n))
+    floats = unowned(work)
+    ints = floats[n_floats : n_floats + ROWS * (n + 2)].view(np.int64)
+    rows = floats[: OWN_VECTORS * n].reshape((OWN_VECTORS, n))
     lo_t = rows[0]
     hi_t = rows[1]
     q = rows[2]
@@ -298,10 +321,11 @@ def sns_solve(
     for k in range(p):
         scales[k] = 0.0
     # the saturation states of a task (slot 0: its first state)
-    vec = np.empty((ROWS, VECTORS, n))
-    mat = np.empty((ROWS, MATRICES, n * n))
-    sat = np.empty((ROWS, n), dtype=np.int64)
-    sizes = np.empty((ROWS, 2), dtype=np.int64)
+    start = OWN_VECTORS * n
+    vec = floats[start : start + n_vec].reshape((ROWS, VECTORS, n))
+    mat = floats[start + n_vec : start + n_vec + n_mat].reshape((ROWS, MATRICES, n * n))
+    sat = ints[: ROWS * n].reshape((ROWS, n))
+    sizes = ints[ROWS * n : ROWS * (n + 2)].reshape((ROWS, 2))
     first = np.int64(FIRST)  # slot numbers are int64 values, not literals (one specialisation)
     # (initial values computed, not literals: numba would compile every callee once more for
     # the literal types of the first loop iteration)

@@ -8,8 +8,8 @@ the first level (``Z = I``: the saturated joints' columns of ``M = J W`` are zer
 ``f = n``); ``sat[:ns]`` are the saturated joints, at ``vals[:ns]``.
 
 The store of one :func:`~hqp_compare.kernels.sns.sns_solve` call is four arrays with one row
-per slot (``SLOTS`` states, then ``SCRATCH`` and ``LEVEL``: ``ROWS`` in all), allocated once per
-call:
+per slot (``SLOTS`` states, then ``SCRATCH`` and ``LEVEL``: ``ROWS`` in all), cut from the work
+space its caller passes (:func:`~hqp_compare.kernels.sns.sns_work`):
 
 - ``vec`` (``(ROWS, 6, n)``): the vectors ``a, b, qc = qdot(1), qt, r1 = v - J qt`` (first
   ``m`` entries) and ``vals`` (first ``ns``), rows ``SLOPE .. VALUES``;
@@ -25,8 +25,9 @@ the next. The work space of the Householder reflections is ``mat[SCRATCH, INVERS
 H_r``) and ``mat[SCRATCH, LEFT]`` (their vectors).
 
 The helpers index the store directly and make views (``mat[slot, BASIS, : n * f].reshape((n,
-f))``, C-contiguous) only for the arguments of :mod:`.linalg`: every view and
-every array argument costs an atomic reference count. Slot indices are passed as int64 values,
+f))``, C-contiguous) only for the arguments of :mod:`.linalg`. The store is
+:func:`~.unowned.unowned`: its views and the arrays handed to the helpers carry no reference
+counts (an atomic increment and decrement each otherwise). Slot indices are passed as int64 values,
 never as literals: a literal argument would compile a second specialisation of the callee.
 """
 

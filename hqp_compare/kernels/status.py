@@ -10,3 +10,5 @@ NO_CONVERGENCE = 2
 REJECTED = 3
 #: A task's entries are huge or tiny: rescale it as a whole (``balanced``), then solve again.
 RESCALE = 4
+#: A kernel's work space is smaller than it needs (a caller's mistake).
+SMALL_WORK = 5

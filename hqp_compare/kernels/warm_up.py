@@ -9,7 +9,7 @@ import numpy as np
 from .backend import NUMBA_AVAILABLE
 from .planar_clik import POSITION, clik_step
 from .projection import ALPHA, AUGMENTED, projection_solve
-from .sns import sns_solve
+from .sns import sns_solve, sns_work
 
 
 def warm_up() -> dict[str, float]:
@@ -39,7 +39,7 @@ def warm_up() -> dict[str, float]:
     start = time.perf_counter()
     for optimal in (False, True):
         sns_solve(J, v, starts, lower, upper, np.array([1e-2, 1e-2, 1e-12, np.inf, 0.0]),
-                  optimal, np.empty(n), np.empty(p))  # fmt: skip
+                  optimal, np.empty(n), np.empty(p), sns_work(n))  # fmt: skip
     times["sns"] = time.perf_counter() - start
     start = time.perf_counter()
     steps, dt = 2, 1e-3  # one position task of a 2-link arm, two steps

@@ -50,7 +50,7 @@ import numpy as np
 
 from ..errors import StrategyError
 from ..kernels.backend import resolve_backend
-from ..kernels.sns import sns_solve
+from ..kernels.sns import sns_solve, sns_work
 from ..kernels.status import OK, RESCALE
 from ..kernels.tolerances import COND_TOL, MULTIPLIER_TOL, RANK_TOL, SATURABLE_TOL, STEP_TOL
 from ..linalg import DEFAULT_DAMPING, DEFAULT_THRESHOLD, damped_pinv, max_feasible_scale, svd
@@ -389,15 +389,16 @@ class SNSBase(Strategy):
         J, starts = problem.stacked_jacobian, problem.row_starts
         qdot = np.empty(J.shape[1])
         scales = np.empty(starts.shape[0] - 1)
+        work = sns_work(J.shape[1])
         kernel = sns_solve.compiled
         status = kernel(J, problem.stacked_velocity, starts, problem.lower, problem.upper,
-                        self._fpar, self.optimal, qdot, scales)  # fmt: skip
+                        self._fpar, self.optimal, qdot, scales, work)  # fmt: skip
         if status == RESCALE:
             problem, factors = balanced(problem)
             fpar = self._fpar if factors is None else np.concatenate((self._fpar, factors))
             J, v = problem.stacked_jacobian, problem.stacked_velocity
             status = kernel(J, v, starts, problem.lower, problem.upper, fpar, self.optimal, qdot,
-                            scales)  # fmt: skip
+                            scales, work)  # fmt: skip
         if status != OK:  # unreachable for a valid StepProblem (finite entries)
             raise np.linalg.LinAlgError("SVD did not converge (non-finite Jacobian?)")
         return StepResult(qdot, scales)
