@@ -2,7 +2,8 @@
 ``import hqp_compare`` (numba and the solvers load when first used).
 
 The rules are read from the sources (every import statement, function-level ones included):
-``kernels/`` imports only numpy, the standard library, :mod:`hqp_compare.errors` and itself;
+``kernels/`` imports only numpy, the standard library, :mod:`hqp_compare.errors` and itself, and
+numba inside functions only (the ones run when a kernel is first compiled);
 ``qp/`` (the solver layer) nothing of the strategies or above; no import cycle anywhere in the
 package.
 """
@@ -36,9 +37,10 @@ def is_module(name: str) -> bool:
     return path.with_suffix(".py").exists() or (path / "__init__.py").exists()
 
 
-def imports(path: Path) -> set[str]:
+def imports(path: Path, in_functions: bool | None = None) -> set[str]:
     """Absolute names of everything ``path`` imports (``from a import b``: ``a.b`` if that is a
-    module of the package, else ``a``), leaving out ``if TYPE_CHECKING:`` blocks (never run)."""
+    module of the package, else ``a``), leaving out ``if TYPE_CHECKING:`` blocks (never run);
+    ``in_functions`` True: only the imports inside a function's body, False: only the others."""
     name = module_name(path)
     package = (name if path.name == "__init__.py" else name.rpartition(".")[0]).split(".")
     found: set[str] = set()
@@ -46,8 +48,13 @@ def imports(path: Path) -> set[str]:
     typing_only = {id(inner) for node in ast.walk(tree) if isinstance(node, ast.If)
                    and isinstance(node.test, ast.Name) and node.test.id == "TYPE_CHECKING"
                    for stmt in node.body for inner in ast.walk(stmt)}  # fmt: skip
+    nested = {id(inner) for node in ast.walk(tree)
+              if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef))
+              for inner in ast.walk(node)}  # fmt: skip
     for node in ast.walk(tree):
         if id(node) in typing_only:
+            continue
+        if in_functions is not None and (id(node) in nested) != in_functions:
             continue
         if isinstance(node, ast.Import):
             found.update(alias.name for alias in node.names)
@@ -68,6 +75,7 @@ def modules_under(sub: str) -> list[Path]:
 def test_kernels_import_only_numpy_errors_and_themselves():
     stdlib = set(sys.stdlib_module_names)
     for path in modules_under("kernels"):
+        eager = imports(path, in_functions=False)
         for name in imports(path):
             top = name.split(".")[0]
             allowed = (
@@ -75,6 +83,7 @@ def test_kernels_import_only_numpy_errors_and_themselves():
                 or top == "numpy"
                 or name == "hqp_compare.errors"
                 or name.startswith("hqp_compare.kernels")
+                or (top == "numba" and name not in eager)
             )
             assert allowed, f"{module_name(path)} imports {name}"
 

@@ -10,7 +10,8 @@ of :mod:`hqp_compare.robots`) and a kernel here, equal to it up to floating-poin
 - :mod:`.sns` (on the saturation states of :mod:`.sns_states`): ``sns`` and ``sns-optimal``;
 - :mod:`.planar_clik`: the simulator's task evaluation on a planar arm and its bookkeeping;
 - :mod:`.linalg` and :mod:`.box`: the Jacobi SVD, pseudo-inverse factors and box helpers they
-  share; :mod:`.status` their status codes, :mod:`.tolerances` the tolerances both paths use.
+  share; :mod:`.status` their status codes, :mod:`.tolerances` the tolerances both paths use;
+- :mod:`.unowned`: views of a kernel's arguments without numba's reference counts (SNS's store).
 
 :mod:`.backend` holds the numba/numpy switch and :func:`~.backend.jit`, the decorator of every
 compiled function of the package. Per-step results that are pure round-off in both backends

@@ -3,7 +3,7 @@
 numba counts the references of every array view a kernel makes and of every array argument of
 a compiled call, with an atomic increment and decrement of the array's owner (its NRT
 meminfo). A kernel that cuts its work space into views and hands them to helpers does
-hundreds of these per call: about 30 % of an ``sns-optimal`` step. :func:`unowned` gives a view
+hundreds of these per call: about a quarter of the SNS kernel's time. :func:`unowned` gives a view
 of the same memory with no owner (numba's ``carray``), so that neither it nor the views cut
 from it are counted.
 
