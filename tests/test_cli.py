@@ -108,3 +108,26 @@ def test_missing_file_and_bad_args(tmp_path, capsys):
     assert main(["run", str(PAPER), "--out", str(tmp_path), "--jobs", "0"]) == 2
     assert main(["run", str(PAPER), "--out", str(tmp_path), "--strategies", "nope"]) == 2
     assert "nope" in capsys.readouterr().err
+
+
+def test_a_verb_parses_with_its_own_module_only():
+    """``hqp-compare run ...`` builds the parser of ``run`` alone (the other verbs' modules,
+    ``diff``'s pandas among them, stay unimported); ``--help`` and a mistyped verb get all."""
+    from hqp_compare.cli import COMMANDS, _verb
+
+    assert _verb(["--debug", "run", "paper.toml"]) == ("run",)
+    assert _verb(["--help"]) == COMMANDS and _verb(["rn", "x"]) == COMMANDS
+    code = (
+        "import sys\n"
+        "from hqp_compare.cli import main\n"
+        "try:\n"
+        "    main(['run', '--help'])\n"
+        "except SystemExit:\n"
+        "    pass\n"
+        "loaded = sorted(m for m in ('hqp_compare.cli.diff', 'hqp_compare.cli.bench', 'pandas')\n"
+        "                if m in sys.modules)\n"
+        "assert loaded == [], loaded\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert "usage: hqp-compare run" in done.stdout

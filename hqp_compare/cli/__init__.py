@@ -17,7 +17,8 @@ from ..errors import HqpCompareError
 COMMANDS = ("run", "strategies", "bench", "report", "verify", "diff")
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(commands: tuple[str, ...] = COMMANDS) -> argparse.ArgumentParser:
+    """The parser of ``commands`` (default: every verb)."""
     parser = argparse.ArgumentParser(
         prog="hqp-compare",
         description="Compare prioritized IK strategies under joint-velocity limits.",
@@ -25,14 +26,23 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--debug", action="store_true",
                         help="show the full traceback of an unexpected error")  # fmt: skip
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
-    for name in COMMANDS:
+    for name in commands:
         importlib.import_module(f"{__name__}.{name}").add_parser(sub)
     return parser
 
 
+def _verb(argv: list[str]) -> tuple[str, ...]:
+    """The verb of ``argv`` alone when it names one (its first word that is no option: the
+    only option before a verb is ``--debug``), so that a command imports only its own module;
+    else every verb (``--help``, a mistyped verb)."""
+    first = next((a for a in argv if not a.startswith("-")), None)
+    return (first,) if first in COMMANDS else COMMANDS
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``hqp-compare`` console script."""
-    args = build_parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else argv
+    args = build_parser(_verb(argv)).parse_args(argv)
     warnings.simplefilter("default")
     try:
         return int(args.func(args) or 0)
