@@ -254,7 +254,8 @@ TARGETS: dict[str, dict[int, float]] = {
 def targets_table(table: pd.DataFrame) -> pd.DataFrame:
     """Each target that the table can check, with the measured value and whether it is met.
 
-    Checked: median strategy step per :data:`TARGETS` (``n = 6`` on the paper case); the whole
+    Checked: median strategy step per :data:`TARGETS` (``n = 6``: the paper case and the
+    random 6-joint arm); the whole
     simulated step of the paper case at most twice the strategy's own step; and, per robot case,
     the median robot side per :data:`~.bench_robots.ROBOT_SIDE_TARGETS`: the median over the
     strategies of each run's median (the same calls on each run's own configurations, so the
@@ -263,13 +264,14 @@ def targets_table(table: pd.DataFrame) -> pd.DataFrame:
     rows = []
     for name, by_n in TARGETS.items():
         for n, target in by_n.items():
-            case = "paper" if n == 6 else f"n{n}"
-            hit = table[(table["strategy"] == name) & (table["case"] == case)]
-            if hit.empty:
-                continue
-            value = float(hit["strategy_median_us"].iloc[0])
-            rows.append({"target": f"{name} median step, {case}", "limit": f"<= {target:g} us",
-                         "measured": f"{value:.1f} us", "met": value <= target})  # fmt: skip
+            for case in ("paper", "n6") if n == 6 else (f"n{n}",):
+                hit = table[(table["strategy"] == name) & (table["case"] == case)]
+                if hit.empty:
+                    continue
+                value = float(hit["strategy_median_us"].iloc[0])
+                rows.append({"target": f"{name} median step, {case}",
+                             "limit": f"<= {target:g} us", "measured": f"{value:.1f} us",
+                             "met": value <= target})  # fmt: skip
     for _, row in table[table["case"] == "paper"].iterrows():
         ratio = row["step_median_us"] / row["strategy_median_us"]
         rows.append({"target": f"{row['strategy']} whole step / strategy step, paper",
