@@ -105,3 +105,14 @@ def test_a_cli_run_that_fails_early_leaves_no_worker_behind(tmp_path, capsys, mo
     assert code == 2
     assert capsys.readouterr().err.count("\n") == 1
     assert len(started) == os.cpu_count() and _running(started) == []
+
+
+def test_a_cli_run_that_cannot_start_starts_no_worker(tmp_path, monkeypatch, capsys):
+    made = []
+    monkeypatch.setattr(process_pool, "_Pool", lambda jobs: made.append(jobs))
+    out = str(tmp_path / "out")
+    assert main(["run", str(tmp_path / "missing.toml"), "--out", out]) == 2
+    assert main(["run", str(PAPER), "--out", out, "--jobs", "0"]) == 2
+    assert main(["run", str(PAPER), "--out", out, "--jobs", "-2"]) == 2
+    assert made == []
+    assert capsys.readouterr().err.count("\n") == 3
