@@ -185,7 +185,7 @@ def test_pool_workers_leave_the_notice_to_their_parent():
         from hqp_compare.runner.worker import init_worker
 
         assert backend._notice_here
-        init_worker(None, multiprocessing.Value("i", 0))
+        init_worker(None, multiprocessing.Value("i", 0), multiprocessing.Value("i", 0))
         assert not backend._notice_here
     """)
     subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT, timeout=120)

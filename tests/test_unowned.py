@@ -30,6 +30,12 @@ def _fill_rows(a: np.ndarray) -> float:
     return total
 
 
+@jit
+def _unowned_of(a: np.ndarray) -> np.ndarray:
+    """``unowned(a)`` returned, as no kernel may (a probe: the caller holds ``a``)."""
+    return unowned(a)
+
+
 def test_the_numpy_path_is_the_identity():
     a = np.zeros((2, 3))
     assert unowned(a) is a
@@ -47,6 +53,11 @@ def test_compiled_views_write_the_arguments_memory(layout):
     expected[:] = np.arange(a.shape[0])[:, None]
     assert _fill_rows(a) == expected.sum()
     np.testing.assert_array_equal(a, expected)
+    view = _unowned_of(a)
+    np.testing.assert_array_equal(view, a)
+    # C layout: a new array over the same memory, owned by nobody; else a itself
+    assert (view is not a and view.base is None) if layout == "C" else view is a
+    assert np.shares_memory(view, a)
 
 
 @needs_numba

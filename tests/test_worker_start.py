@@ -7,15 +7,22 @@ import contextlib
 import multiprocessing
 import os
 import sys
+import time
 from collections.abc import Iterable
 from pathlib import Path
 
+import pytest
 from conftest import PAPER
 from suite_helpers import write_suite
 
 from hqp_compare.cli import main
+from hqp_compare.kernels import backend
 from hqp_compare.runner import process_pool, run_scenario
+from hqp_compare.runner.worker import init_worker
 from hqp_compare.scenario import load_scenario
+
+#: These tests read the processes' states in /proc.
+pytestmark = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc")
 
 
 def _state() -> tuple[bool, bool]:
@@ -41,6 +48,82 @@ def _running(processes: Iterable[multiprocessing.Process]) -> list[int]:
             if stat.read_text().rsplit(")", 1)[1].split()[0] != "Z":
                 pids.append(process.pid)
     return pids
+
+
+def _slow_first_initializer(slots, counter, initialized) -> None:
+    """In a worker: :func:`init_worker`, whose compiler start takes one second more in the
+    worker of the first slot (after it claimed its slot, before it counts as initialized)."""
+    from hqp_compare.runner import worker
+
+    start = backend.start_compiler
+
+    def slow_for_the_first() -> None:
+        if worker._slot == 0:
+            time.sleep(1.0)
+        start()
+
+    monkey = pytest.MonkeyPatch()
+    monkey.setattr(backend, "start_compiler", slow_for_the_first)
+    init_worker(slots, counter, initialized)
+    if worker._slot == 0:  # done: tell the test
+        Path(os.environ["SLOW_WORKER_DONE"]).touch()
+
+
+def test_the_pool_waits_for_every_initializer(monkeypatch, tmp_path):
+    """A worker slow in its initializer is waited for (a fast one could take every first
+    task)."""
+    done = tmp_path / "slow worker done"
+    monkeypatch.setenv("SLOW_WORKER_DONE", str(done))
+    monkeypatch.setattr(process_pool, "init_worker", _slow_first_initializer)
+    pool = process_pool._Pool(2)
+    try:
+        pool.started()
+        assert done.exists() and pool.initialized.value == 2
+    finally:
+        pool.stop()
+
+
+def test_an_interrupted_pool_start_leaves_no_worker(monkeypatch):
+    spawned = []
+
+    class Interrupted(process_pool.ProcessPoolExecutor):
+        def submit(self, fn, *args):
+            if len(spawned) == 1:
+                raise KeyboardInterrupt
+            future = super().submit(fn, *args)
+            spawned.extend((self._processes or {}).values())
+            return future
+
+    monkeypatch.setattr(process_pool, "ProcessPoolExecutor", Interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        process_pool._Pool(3)
+    assert len(spawned) == 1 and _running(spawned) == []
+
+
+def test_ctrl_c_while_the_workers_start_stops_them(tmp_path, monkeypatch):
+    pools = []
+    original = process_pool._Pool
+
+    class Interrupted(original):  # type: ignore[misc,valid-type]
+        def started(self) -> None:
+            pools.append(_processes(self))
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(process_pool, "_Pool", Interrupted)
+    path = write_suite(tmp_path / "tiny.toml", count=1)
+    with pytest.raises(KeyboardInterrupt), process_pool.workers_ahead(2):
+        run_scenario(load_scenario(path), tmp_path / "out", jobs=2, progress=False)
+    assert len(pools) == 1 and len(pools[0]) == 2 and _running(pools[0]) == []
+
+
+def test_a_numba_that_does_not_import_does_not_stop_a_worker(monkeypatch):
+    def broken(name: str):
+        raise ImportError(f"{name}: compiled against another NumPy")
+
+    monkeypatch.setattr(backend, "NUMBA_AVAILABLE", True)
+    monkeypatch.setattr(backend, "_default_backend", "numba")
+    monkeypatch.setattr(backend.importlib, "import_module", broken)
+    backend.start_compiler()  # the first kernel meets the error and reports it
 
 
 def test_every_worker_is_started_and_compiler_ready_before_the_first_task():

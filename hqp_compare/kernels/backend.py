@@ -165,9 +165,12 @@ def _one(x: int) -> int:
 def start_compiler() -> None:
     """Import numba and initialise its compiler (about 0.4 s: its typing and lowering
     registries) by compiling a trivial function, so that the first kernel only loads or
-    compiles itself; nothing without numba or when this process's default is numpy."""
+    compiles itself; nothing without numba or when this process's default is numpy. Only a
+    head start: an error (a numba that does not import) is left for the first kernel to
+    meet, and to report."""
     if NUMBA_AVAILABLE and _default_backend == "numba":
-        importlib.import_module("numba").njit(cache=False)(_one)(1)
+        with contextlib.suppress(Exception):
+            importlib.import_module("numba").njit(cache=False)(_one)(1)
 
 
 class Kernel:

@@ -10,7 +10,7 @@ from it are counted.
 The price is the lifetime: nothing keeps the memory of an unowned view alive. Kernels make
 unowned views of their arguments only, which their caller holds for the whole call (an array
 the kernel allocated itself would be freed after the last use of its own name, its views still
-in use).
+in use), and never return one (it would reach Python as an array of borrowed memory).
 
 On the numpy path (a kernel's ``py_func``) :func:`unowned` is the identity. numba gets its
 implementation from :func:`register`, called before the first kernel compiles.
@@ -25,9 +25,9 @@ import numpy as np
 
 
 def unowned(a: np.ndarray) -> np.ndarray:
-    """``a`` itself on the numpy path; compiled, the same C-contiguous memory without an owner
-    (an array of another layout is returned as it is, counted). Only for a kernel's argument:
-    see the module's notes."""
+    """``a`` itself on the numpy path; compiled, the same C-contiguous, aligned memory without
+    an owner (an array of another layout is returned as it is, counted). Only for a kernel's
+    argument, never returned: see the module's notes."""
     return a
 
 
@@ -50,6 +50,6 @@ def register() -> None:
     # (numba compares the implementation's signature with this one's, annotations included)
     @overload(unowned, inline="always")
     def unowned_impl(a):
-        if isinstance(a, types.Array) and a.layout == "C":
+        if isinstance(a, types.Array) and a.layout == "C" and a.aligned:
             return lambda a: numba.carray(data_pointer(a), a.shape)  # type: ignore[call-arg]
         return lambda a: a

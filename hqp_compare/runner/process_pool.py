@@ -60,15 +60,24 @@ class _Pool:
         self.jobs = jobs
         ctx = multiprocessing.get_context("spawn")
         self.slots: Any = ctx.Array("d", SLOT * jobs, lock=False)
-        counter = ctx.Value("i", 0)
+        #: Workers done with their initializer.
+        self.initialized: Any = ctx.Value("i", 0)
         self.executor = ProcessPoolExecutor(max_workers=jobs, mp_context=ctx,
                                             initializer=init_worker,
-                                            initargs=(self.slots, counter))  # fmt: skip
+                                            initargs=(self.slots, ctx.Value("i", 0),
+                                                      self.initialized))  # fmt: skip
         # the executor starts a worker per task waiting for a free one: all of them, now
-        self._ready = [self.executor.submit(ready, jobs) for _ in range(jobs)]
+        self._ready: list[Future] = []
+        try:
+            for _ in range(jobs):
+                self._ready.append(self.executor.submit(ready, jobs))
+        except BaseException:  # e.g. Ctrl-C: no worker left waiting for the others
+            self.stop()
+            raise
 
     def started(self) -> None:
-        """Wait until every worker has started; a one-line UsageError if the workers die
+        """Wait until every worker has run its initializer (or
+        :data:`~.worker.READY_WAIT` passed); a one-line UsageError if the workers die
         while they start (before any run), typically a script calling hqp_compare.run
         unguarded."""
         try:
@@ -95,18 +104,19 @@ class _Pool:
         return None
 
     def stop(self) -> None:
-        """Cancel pending work and stop the workers now (they ignore SIGINT)."""
+        """Cancel pending work and stop the workers now (they ignore SIGINT), gone when this
+        returns: no run goes on behind the caller's back."""
         pool = self.executor
+        # taken before shutdown forgets them
+        processes = list((getattr(pool, "_processes", None) or {}).values())
         terminate = getattr(pool, "terminate_workers", None)  # Python >= 3.14
         if terminate is not None:
             terminate()
-            return
-        # before 3.14 there is no public way: take the processes before shutdown forgets them
-        processes = list((getattr(pool, "_processes", None) or {}).values())
-        pool.shutdown(wait=False, cancel_futures=True)
+        else:  # before 3.14 there is no public way
+            pool.shutdown(wait=False, cancel_futures=True)
+            for process in processes:
+                process.terminate()
         for process in processes:
-            process.terminate()
-        for process in processes:  # gone before we return: no run goes on behind our back
             process.join(timeout=5)
 
 
@@ -202,9 +212,9 @@ def _run_pool(queue: deque[Job], jobs: int, keep_traces: bool, finish: Finish,
     stopped with an overdue one go back to ``queue``)."""
     lost: list[Job] = []
     pool = _new_pool(jobs)
-    pool.started()
     token = 0
     try:
+        pool.started()
         if ahead and not _compile_ahead(pool, ahead, limits):
             return lost  # the pool is stopped: the caller starts another without compiling
         running: dict[Future, tuple[int, Job]] = {}

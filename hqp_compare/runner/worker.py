@@ -27,31 +27,38 @@ SLOT = 4
 
 _slots: Any = None  # this worker's shared array (None in the parent or without limits)
 _slot: int = 0
-_started: Any = None  # the pool's count of started workers (None in the parent)
+_ready: Any = None  # the pool's count of workers done with this initializer (None: parent)
+#: How long [s] a worker's first task waits for the others to start before it gives up
+#: waiting (the barrier only makes the workers start together).
+READY_WAIT = 30.0
 
 
-def init_worker(slots: Any, counter: Any) -> None:
+def init_worker(slots: Any, counter: Any, initialized: Any) -> None:
     """Pool initializer: claim a heartbeat slot (Ctrl-C and the compile notice are left to the
-    parent) and start numba's compiler (while the parent still prepares the runs)."""
+    parent), start numba's compiler (while the parent still prepares the runs), then count
+    this worker in ``initialized``."""
     import signal
 
     from ..kernels.backend import silence_compile_notice, start_compiler
 
-    global _slots, _slot, _started
+    global _slots, _slot, _ready
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     silence_compile_notice()
     with counter.get_lock():
         _slot = counter.value
         counter.value += 1
-    _slots, _started = slots, counter
+    _slots, _ready = slots, initialized
     start_compiler()
+    with initialized.get_lock():
+        initialized.value += 1
 
 
 def ready(workers: int) -> bool:
-    """A worker's answer that all ``workers`` of its pool have started (its pool's first
-    task, one per worker): the pool starts them all at once, and none is still starting when
-    the pool is shut down."""
-    while _started is not None and _started.value < workers:
+    """A worker's answer that all ``workers`` of its pool are done with their initializer
+    (its pool's first task, one per worker), or :data:`READY_WAIT` has passed: the pool starts
+    them all at once and has them all running before its first run."""
+    deadline = time.monotonic() + READY_WAIT
+    while _ready is not None and _ready.value < workers and time.monotonic() < deadline:
         time.sleep(0.002)
     return True
 

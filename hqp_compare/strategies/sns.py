@@ -51,7 +51,7 @@ import numpy as np
 from ..errors import StrategyError
 from ..kernels.backend import resolve_backend
 from ..kernels.sns import sns_solve, sns_work
-from ..kernels.status import OK, RESCALE
+from ..kernels.status import NO_CONVERGENCE, OK, RESCALE
 from ..kernels.tolerances import COND_TOL, MULTIPLIER_TOL, RANK_TOL, SATURABLE_TOL, STEP_TOL
 from ..linalg import DEFAULT_DAMPING, DEFAULT_THRESHOLD, damped_pinv, max_feasible_scale, svd
 from ..problem import StepProblem, StepResult, bound_scale
@@ -400,7 +400,9 @@ class SNSBase(Strategy):
             status = kernel(J, v, starts, problem.lower, problem.upper, fpar, self.optimal, qdot,
                             scales, work)  # fmt: skip
         if status != OK:  # unreachable for a valid StepProblem (finite entries)
-            raise np.linalg.LinAlgError("SVD did not converge (non-finite Jacobian?)")
+            raise np.linalg.LinAlgError("SVD did not converge (non-finite Jacobian?)"
+                                        if status == NO_CONVERGENCE else
+                                        f"the SNS kernel failed with status {status}")  # fmt: skip
         return StepResult(qdot, scales)
 
     def _whole(self, lev: _Level, rank: int) -> tuple[float, np.ndarray]:
