@@ -72,23 +72,16 @@ def _in_place_pairs():
     from hqp_compare.kernels import linalg as kl
 
     @numba.njit
-    def pairs(A, x, y, B, V, r, s, order, damped):
+    def pairs(A, x, y, B, V, r):
         m, k = A.shape
         buf = np.full(4 * (m + k) * (m + k), np.nan)
         mv = buf[:m]
         kl.matvec_into(A, x, mv)
-        ax = buf[m : 2 * m]
-        ay = buf[2 * m : 3 * m]
-        kl.matvec2_into(A, x, y, ax, ay)
-        ax0, ay0 = kl.matvec2(A, x, y)
-        vectors = (kl.matvec(A, x), mv.copy(), ax0, ax.copy(), ay0, ay.copy())
+        vectors = (kl.matvec(A, x), mv.copy())
         f = B.shape[1]
         C = buf[: m * f].reshape((m, f))
         kl.matmul_into(A, B, C)
         products = (kl.matmul(A, B), C.copy())
-        F = buf[: m * k].reshape((m, k))
-        kl.factors_into(A, s, order, min(m, k), damped, 0.1, 0.5, F)
-        inverses = (kl.factors(A, s, order, min(m, k), damped, 0.1, 0.5), F.copy())
         X = buf[: k * k].reshape((k, k))  # Z = I (k x k): X holds Z on entry
         for i in range(k):
             for t in range(k):
@@ -103,7 +96,7 @@ def _in_place_pairs():
         sweeps = kl.jacobi_rows(W1, m, G1, m)
         sweeps2 = kl.jacobi_rows_into(W2, m, G2, m, buf[: max(m, 1)])
         sweeps = (np.array([float(sweeps)]), np.array([float(sweeps2)]))
-        return vectors + products + inverses + bases + (W1, W2, G1, G2) + sweeps
+        return vectors + products + bases + (W1, W2, G1, G2) + sweeps
 
     return pairs
 
@@ -118,8 +111,60 @@ def test_in_place_helpers_equal_the_allocating_ones_bitwise(rng):
         B = rng.normal(size=(k, int(rng.integers(1, 6))))
         r = int(rng.integers(1, 4))
         V = np.linalg.qr(rng.normal(size=(k, r)))[0].T.copy()
-        s = np.abs(rng.normal(size=m)) * rng.choice([1e-3, 1.0])
-        order = np.argsort(-s, kind="stable").astype(np.int64)
-        out = pairs(A, x, y, B, V, r, s, order, bool(rng.integers(2)))
+        out = pairs(A, x, y, B, V, r)
         for allocated, in_place in zip(out[::2], out[1::2], strict=True):  # (pairs)
             assert allocated.tobytes() == in_place.tobytes()
+
+
+def _into_buffers():
+    """Compiled calls of the in-place helpers that have no allocating twin, writing into the
+    first entries of a flat buffer as the SNS store does."""
+    numba = pytest.importorskip("numba")
+    from hqp_compare.kernels import linalg as kl
+
+    @numba.njit
+    def products(A, x, y):
+        m = A.shape[0]
+        buf = np.full(2 * m + 2, np.nan)
+        ax, ay = buf[:m], buf[m : 2 * m]
+        kl.matvec2_into(A, x, y, ax, ay)
+        return ax.copy(), ay.copy()
+
+    @numba.njit
+    def inverse(W, s, order, damped, damping, threshold):
+        m, f = W.shape
+        F = np.full(m * f + 3, np.nan)[: m * f].reshape((m, f))
+        kl.factors_into(W, s, order, min(m, f), damped, damping, threshold, F)
+        return F.copy()
+
+    return products, inverse
+
+
+def test_the_paired_products_are_the_two_products(rng):
+    products, _ = _into_buffers()
+    for _ in range(30):
+        A = rng.normal(size=(int(rng.integers(1, 6)), int(rng.integers(1, 9))))
+        x, y = rng.normal(size=A.shape[1]), rng.normal(size=A.shape[1])
+        ax, ay = products(A, x, y)
+        np.testing.assert_allclose(ax, A @ x, rtol=1e-13, atol=1e-13)
+        np.testing.assert_allclose(ay, A @ y, rtol=1e-13, atol=1e-13)
+
+
+@pytest.mark.parametrize("damped", [False, True])
+def test_the_inverse_factors_give_the_damped_pseudo_inverse(rng, damped):
+    """From the SVD ``M = G.T @ W`` (orthogonal rows ``W``), ``F.T @ (G @ x)`` is ``M^+ x``, or
+    with damping ``damped_pinv(M) @ x``: computed by numpy's SVD here."""
+    _, inverse = _into_buffers()
+    damping, threshold = 0.1, 0.5
+    for _ in range(30):
+        m, f = int(rng.integers(1, 4)), int(rng.integers(4, 8))
+        M = rng.normal(size=(m, f)) * rng.choice([1e-2, 1.0])
+        U, s, Vt = np.linalg.svd(M, full_matrices=False)
+        W, G = s[:, None] * Vt, U.T.copy()  # M = G.T @ W
+        perm = rng.permutation(m)  # the kernel reads the rows in the order given
+        W, G, s = W[perm].copy(), G[perm].copy(), s[perm].copy()
+        order = np.argsort(-s, kind="stable").astype(np.int64)
+        F = inverse(W, s, order, damped, damping, threshold)
+        x = rng.normal(size=m)
+        expected = damped_pinv(M, damping, threshold) if damped else np.linalg.pinv(M)
+        np.testing.assert_allclose(F.T @ (G @ x), expected @ x, rtol=1e-10, atol=1e-12)

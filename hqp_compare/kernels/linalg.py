@@ -284,7 +284,10 @@ def factors_into(
     threshold: float,
     F: np.ndarray,
 ) -> None:
-    """:func:`factors` written into ``F`` (``m x f``, the shape of ``W``; zeroed here)."""
+    """``F`` (``m x f``, the shape of ``W``; written here) with ``M^# x = F.T @ (G @ x)`` from
+    the Jacobi SVD of ``M``: the exact inverse of the ``k = min(m, f)`` leading singular
+    values, or (``damped``) the damped least-squares inverse of
+    :func:`hqp_compare.linalg.damped_pinv`."""
     m, f = W.shape
     for i in range(m):
         for t in range(f):
@@ -307,24 +310,6 @@ def factors_into(
         coef = inv / si if inv != 0.0 else 0.0
         for t in range(f):
             F[i, t] = W[i, t] * coef
-
-
-@jit(internal=True)
-def factors(
-    W: np.ndarray,
-    s: np.ndarray,
-    order: np.ndarray,
-    k: int,
-    damped: bool,
-    damping: float,
-    threshold: float,
-) -> np.ndarray:
-    """``F`` (``m x f``, the shape of ``W``) with ``M^# x = F.T @ (G @ x)`` from the Jacobi SVD
-    of ``M``: the exact inverse of the ``k = min(m, f)`` leading singular values, or (``damped``)
-    the damped least-squares inverse of :func:`hqp_compare.linalg.damped_pinv`."""
-    F = np.empty(W.shape)
-    factors_into(W, s, order, k, damped, damping, threshold, F)
-    return F
 
 
 @jit(internal=True)
@@ -531,15 +516,6 @@ def matvec2_into(
             d0 += A[i, t] * y[t]
         ax[i] = c0 + c1
         ay[i] = d0 + d1
-
-
-@jit(internal=True)
-def matvec2(A: np.ndarray, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``A @ x`` and ``A @ y`` (``m`` each, new arrays) in one pass over ``A``."""
-    ax = np.empty(A.shape[0])
-    ay = np.empty(A.shape[0])
-    matvec2_into(A, x, y, ax, ay)
-    return ax, ay
 
 
 @jit(internal=True)
