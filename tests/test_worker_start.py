@@ -172,6 +172,17 @@ def test_a_pool_started_ahead_of_another_size_or_unused_is_stopped(tmp_path):
     assert process_pool._ahead is None
 
 
+def test_a_pool_started_ahead_is_stopped_when_nothing_is_left_to_run(tmp_path):
+    path = write_suite(tmp_path / "tiny.toml", count=1)
+    run_scenario(load_scenario(path), tmp_path / "out", jobs=1, progress=False)
+    with process_pool.workers_ahead(2):
+        workers = _processes(process_pool._ahead)
+        record = run_scenario(load_scenario(path), tmp_path / "out", jobs=2, progress=False)
+        assert record.done == 0 and record.skipped > 0  # resumed: every run was done
+        assert process_pool._ahead is None  # stopped inside the block, before any report
+        assert len(workers) == 2 and _running(workers) == []
+
+
 def test_a_cli_run_that_fails_early_leaves_no_worker_behind(tmp_path, capsys, monkeypatch):
     bad = tmp_path / "bad.toml"
     bad.write_text(PAPER.read_text().replace("gain = 50.0", "gain = -50.0"))

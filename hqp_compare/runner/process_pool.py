@@ -137,27 +137,32 @@ _ahead: _Pool | None = None
 @contextlib.contextmanager
 def workers_ahead(jobs: int | None) -> Iterator[None]:
     """Start the workers of a pool of ``jobs`` now, for the block's :func:`run_in_workers`:
-    they start (about 1 s) while this process imports and prepares the runs. Stopped at the
-    end of the block if no run took them (a wrong scenario, nothing left to run, another
-    number of jobs)."""
+    they start (about 1 s) while this process imports and prepares the runs. Stopped when a
+    :func:`run_in_workers` finds nothing to run, or at the end of the block if no run took
+    them (a wrong scenario, another number of jobs)."""
     global _ahead
     _ahead = _Pool(worker_count(jobs))
     try:
         yield
     finally:
-        if _ahead is not None:
-            _ahead.stop()
-        _ahead = None
+        _stop_ahead()
+
+
+def _stop_ahead() -> None:
+    """Stop the pool started ahead, if there is one."""
+    global _ahead
+    pool, _ahead = _ahead, None
+    if pool is not None:
+        pool.stop()
 
 
 def _new_pool(jobs: int) -> _Pool:
     """The pool started ahead if it has ``jobs`` workers, else a new one."""
     global _ahead
-    pool, _ahead = _ahead, None
-    if pool is not None and pool.jobs == jobs:
+    if _ahead is not None and _ahead.jobs == jobs:
+        pool, _ahead = _ahead, None
         return pool
-    if pool is not None:
-        pool.stop()
+    _stop_ahead()
     return _Pool(jobs)
 
 
@@ -165,7 +170,11 @@ def run_in_workers(
     todo: list[Job], jobs: int, keep_traces: bool, finish: Finish, limits: Limits = NO_LIMITS
 ) -> None:
     """Run every job of ``todo`` in worker processes; ``finish(record, trace)`` is called in
-    this process for each, in completion order."""
+    this process for each, in completion order. With nothing to run (a run resumed to its
+    end), the pool started ahead is stopped at once: its workers do not idle through the
+    report."""
+    if not todo:
+        _stop_ahead()
     queue: deque[Job] = deque(todo)
     ahead = families_ahead(queue)
     while queue:
