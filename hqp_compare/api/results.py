@@ -106,8 +106,15 @@ class Results:
 
     def __repr__(self) -> str:
         where = self.folder if self.folder is not None else "in memory"
+        state = "" if self.complete else ", incomplete"
         return (f"<Results of {self.scenario.get('name')!r}: {len(self.runs)} run(s), "
-                f"{self.runs['case'].nunique()} case(s), {where}>")  # fmt: skip
+                f"{self.runs['case'].nunique()} case(s){state}, {where}>")  # fmt: skip
+
+    @property
+    def complete(self) -> bool:
+        """False when the last run into the folder stopped before its end (interrupted or
+        killed): the tables hold what it saved; rerunning its command finishes it."""
+        return self.manifest.get("complete") is not False
 
     @property
     def scenario(self) -> dict:

@@ -114,8 +114,10 @@ def execute(
     """
     from tqdm import tqdm
 
+    from ..kernels.backend import get_backend
     from ..reporting import build_manifest, write_manifest
     from ..reporting.folder_report import write_results
+    from ..reporting.manifest import numeric_versions
     from ..runner import run_scenario
     from ..storage import FolderLock, ResultStore, writable_folder
 
@@ -123,7 +125,9 @@ def execute(
     summary = scenario_summary(scenario)
     summary["strategies"] = [spec_summary(s) for s in scenario.strategies]
     settings = dict(jobs=jobs, traces=keep_traces, strategies_selected=selected,
-                    cases_selected=case_ids, executor=executor, scheduler=scheduler)  # fmt: skip
+                    cases_selected=case_ids, executor=executor, scheduler=scheduler,
+                    backend=get_backend(), run_timeout=run_timeout,
+                    step_timeout=step_timeout)  # fmt: skip
     options = dict(jobs=jobs, rerun=rerun, strategies=selected, case_ids=case_ids,
                    keep_traces=keep_traces, progress=progress, run_timeout=run_timeout,
                    step_timeout=step_timeout, executor=executor, scheduler=scheduler,
@@ -140,11 +144,14 @@ def execute(
     folder = writable_folder(Path(out), what=option("out"))
     with FolderLock(folder):
         store = ResultStore(folder, scenario=scenario.sha256)
-        store.check_resume(summary)
-        store.remove_temporaries()
         made = manifest()
+        store.check_resume(summary, None if rerun else numeric_versions(made["versions"]))
+        store.remove_temporaries()
+        made["complete"] = False  # until every run of this call is saved
         write_manifest(folder, made)
         record = run_scenario(scenario, folder, **options)  # type: ignore[arg-type]
+        made["complete"] = True
+        write_manifest(folder, made)
         report = write_results(folder, made, traces=keep_traces)
     from .loading import folder_results
 

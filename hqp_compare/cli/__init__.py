@@ -7,9 +7,13 @@ Each verb module defines ``add_parser(subparsers)`` (registering its sub-parser,
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
+import signal
 import sys
+import threading
 import warnings
+from collections.abc import Iterator
 
 from ..errors import HqpCompareError
 
@@ -39,16 +43,44 @@ def _verb(argv: list[str]) -> tuple[str, ...]:
     return (first,) if first in COMMANDS else COMMANDS
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM (a batch scheduler's stop, ``kill``), met as Ctrl-C is: the runs stop, the
+    workers are stopped and every finished run is kept."""
+
+
+def _terminate(signum: int, frame: object) -> None:
+    raise Terminated
+
+
+@contextlib.contextmanager
+def _sigterm_as_interrupt() -> Iterator[None]:
+    """Raise :class:`Terminated` on SIGTERM in this block (only the main thread can catch a
+    signal: elsewhere the block changes nothing)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, _terminate)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``hqp-compare`` console script."""
     argv = sys.argv[1:] if argv is None else argv
     args = build_parser(_verb(argv)).parse_args(argv)
     warnings.simplefilter("default")
     try:
-        return int(args.func(args) or 0)
+        with _sigterm_as_interrupt():
+            return int(args.func(args) or 0)
     except (HqpCompareError, FileNotFoundError) as exc:
         print(f"hqp-compare {args.command}: error: {_one_line(exc)}", file=sys.stderr)
         return 2
+    except Terminated:
+        print(f"hqp-compare {args.command}: terminated; finished results are kept",
+              file=sys.stderr)  # fmt: skip
+        return 143
     except KeyboardInterrupt:
         print(
             f"hqp-compare {args.command}: interrupted; finished results are kept", file=sys.stderr

@@ -35,6 +35,7 @@ def add_parser(sub) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from ..reporting.folder_report import read_manifest, write_results
+    from ..reporting.markdown import INCOMPLETE
     from ..storage import FolderLock, writable_folder
 
     out: Path = args.results
@@ -55,6 +56,8 @@ def run(args: argparse.Namespace) -> int:
         )
     for message in report.broken:
         print(f"hqp-compare report: warning: {message} (left out)", file=sys.stderr)
+    if manifest.get("complete") is False:
+        print(f"hqp-compare report: warning: {INCOMPLETE}", file=sys.stderr)
     print(f"{len(report.runs)} run(s), {report.tasks['case'].nunique()} case(s) -> "
           f"{out / 'report.md'}")  # fmt: skip
     return 0

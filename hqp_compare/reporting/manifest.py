@@ -13,11 +13,23 @@ from pathlib import Path
 
 from ..storage import FORMAT_VERSION, atomic_write_text
 
-#: Distributions whose versions are recorded.
-PACKAGES = (
-    "hqp_compare", "numpy", "scipy", "pandas", "qpsolvers", "daqp", "proxsuite", "osqp",
-    "quadprog", "clarabel", "piqp", "highspy", "scs", "cvxpy", "matplotlib", "pyarrow",
+#: Distributions whose versions change a run's numbers: a folder is resumed only with the
+#: same versions of these (and of Python).
+NUMERIC_PACKAGES = (
+    "hqp_compare", "numpy", "scipy", "numba", "llvmlite", "qpsolvers", "daqp", "proxsuite",
+    "osqp", "quadprog", "clarabel", "piqp", "highspy", "scs", "cvxpy", "pin",
+    "example-robot-data",
 )  # fmt: skip
+#: Distributions whose versions are recorded.
+PACKAGES = (*NUMERIC_PACKAGES, "pandas", "matplotlib", "pyarrow", "dask", "distributed",
+            "cloudpickle")  # fmt: skip
+
+
+def numeric_versions(versions: dict[str, str | None]) -> dict[str, str | None]:
+    """The entries of ``versions`` (:func:`package_versions`) that change a run's numbers:
+    Python's and :data:`NUMERIC_PACKAGES`'."""
+    keys = ("python", *NUMERIC_PACKAGES)
+    return {key: versions[key] for key in keys if key in versions}
 
 
 def package_versions() -> dict[str, str | None]:
@@ -62,7 +74,8 @@ def git_commit(where: Path) -> str | None:
 
 
 def build_manifest(scenario_summary: dict | None = None, **settings: object) -> dict[str, object]:
-    """The manifest of a results folder."""
+    """The manifest of a results folder (a run's sets ``complete`` when all its runs are
+    saved: False while it runs, and after an interruption)."""
     return {
         "format_version": FORMAT_VERSION,
         "created": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),

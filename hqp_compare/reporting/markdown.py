@@ -20,6 +20,11 @@ def _versions_line(manifest: dict) -> str:
     return ", ".join(f"{k} {v[k]}" for k in keys if v.get(k))
 
 
+#: What a report (and ``hqp-compare report``) says of a folder whose last run did not finish.
+INCOMPLETE = ("the last run into this folder stopped before its end: these tables hold the runs "
+              "it saved; rerun its command to finish it")  # fmt: skip
+
+
 def header_lines(
     manifest: dict, out: Path, kind: str, settings_lines: list[str], with_seed: bool = False
 ) -> list[str]:
@@ -34,6 +39,7 @@ def header_lines(
         f"{seed}{scenario.get('cases')} case(s), strategies: "
         + ", ".join(s["label"] for s in scenario.get("strategies", [])),
         *settings_lines,
+        *([f"- **incomplete**: {INCOMPLETE}"] if manifest.get("complete") is False else []),
         f"- date: {manifest.get('created')}; machine: {machine.get('cpu')}, "
         f"{machine.get('cores')} cores",
         f"- versions: {_versions_line(manifest)}",

@@ -19,6 +19,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Iterable
 
+from ..kernels.backend import use_backend
 from ..simulation import simulate
 from ..strategies.registry import available_strategies, strategy_class
 from .worker import Job
@@ -49,6 +50,7 @@ def compile_run(job: Job) -> None:
     """Simulate ``job`` in this worker and discard it: its kernels are compiled (or loaded) and
     cached. An exception is not this run's to report: the full run meets it again."""
     try:
-        simulate(job.case, job.spec.build(), job.spec.label)
+        with use_backend(job.backend):
+            simulate(job.case, job.spec.build(), job.spec.label)
     except (Exception, SystemExit):  # noqa: BLE001  (the run reports it)
         pass

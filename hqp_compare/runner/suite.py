@@ -18,13 +18,14 @@ from dataclasses import dataclass
 from tqdm import tqdm
 
 from ..errors import ScenarioError, StrategyError, UsageError
+from ..kernels.backend import get_backend
 from ..scenario.loader import Scenario, StrategySpec
 from ..simulation import Trace
 from ..storage import ResultStore, point_name
 from ..storage.memory_store import Store
 from .limits import Limits
 from .process_pool import run_in_workers, worker_count
-from .worker import Job, failed_case_record
+from .worker import Job, failed_case_record, run_tags
 
 #: The executors of :func:`run_scenario`.
 EXECUTORS = ("local", "dask")
@@ -142,8 +143,10 @@ def run_scenario(
     built: list[dict] = []  # specs of the cases built now, for cases.jsonl
     total = 0
     seen: set[tuple[int, str]] = set()  # (case, point name) already listed
+    backend = get_backend()  # every job's (Job.backend), whatever the workers' own default
     for at in scenario.points:
-        variants = [(part, spec) for s in specs for part, spec in at.variants(s)]
+        variants = [(part, spec, run_tags(spec, backend))
+                    for s in specs for part, spec in at.variants(s)]  # fmt: skip
         for i in indices:
             values = scenario.values_for(at.values, i)  # the axes this case is swept over
             key = (i, point_name(values))
@@ -152,20 +155,21 @@ def run_scenario(
             seen.add(key)
             total += len(variants)
             cid = at.cases.ids[i]
-            missing = [(part, spec) for part, spec in variants if rerun
-                       or not store.is_done(cid, spec.label, {**values, **part})]  # fmt: skip
+            missing = [(part, spec) for part, spec, tags in variants if rerun
+                       or not store.is_done(cid, spec.label, {**values, **part}, tags,
+                                            keep_traces)]  # fmt: skip
             if not missing:
                 continue
             try:
                 case = at.cases[i]
             except ScenarioError as exc:
-                unbuilt += [failed_case_record(cid, spec.label, f"case not generated: {exc}",
+                unbuilt += [failed_case_record(cid, spec, f"case not generated: {exc}",
                                                {**values, **part})
                             for part, spec in missing]  # fmt: skip
                 built.append({"id": cid, "error": str(exc), **_point(values)})
                 continue
             built.append({**case.spec(), **_point(values)})
-            todo += [Job(case, spec, {**values, **part}) for part, spec in missing]
+            todo += [Job(case, spec, {**values, **part}, backend) for part, spec in missing]
     if keep_cases:
         store.update_cases(built)
     skipped = total - len(todo) - len(unbuilt)

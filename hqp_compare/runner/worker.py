@@ -10,12 +10,15 @@ compiled code or a C solver and cannot answer. A Dask task watching its run (see
 
 from __future__ import annotations
 
+import os
+import threading
 import time
 import traceback
 from dataclasses import dataclass, field
 from typing import Any
 
 from ..errors import SimulationError
+from ..kernels.backend import get_backend, use_backend
 from ..metrics import run_metrics, task_metrics
 from ..scenario.loader import StrategySpec
 from ..scenario.sweep import Point
@@ -28,6 +31,8 @@ SLOT = 4
 _slots: Any = None  # this worker's shared array (None in the parent or without limits)
 _slot: int = 0
 _ready: Any = None  # the pool's count of workers done with this initializer (None: parent)
+#: How often [s] a worker looks whether its parent process is still there.
+PARENT_POLL = 0.5
 #: How long [s] a worker's first task waits for the others to start before it gives up
 #: waiting (the barrier only makes the workers start together).
 READY_WAIT = 30.0
@@ -43,6 +48,7 @@ def init_worker(slots: Any, counter: Any, initialized: Any) -> None:
 
     global _slots, _slot, _ready
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    threading.Thread(target=_exit_with_parent, args=(os.getppid(),), daemon=True).start()
     silence_compile_notice()
     with counter.get_lock():
         _slot = counter.value
@@ -51,6 +57,14 @@ def init_worker(slots: Any, counter: Any, initialized: Any) -> None:
     start_compiler()
     with initialized.get_lock():
         initialized.value += 1
+
+
+def _exit_with_parent(parent: int) -> None:
+    """Exit this worker once its parent process is gone (killed: nothing else would stop the
+    worker, which would idle on; the pool of a living parent stops its workers itself)."""
+    while os.getppid() == parent:
+        time.sleep(PARENT_POLL)
+    os._exit(1)
 
 
 def ready(workers: int) -> bool:
@@ -98,13 +112,16 @@ def _clear(where: tuple[Any, int] | None) -> None:
 
 @dataclass(frozen=True)
 class Job:
-    """One run to do: a case, a strategy (at its sweep values), and the point of the sweep
-    the run is at (its values on the scenario axes and on the strategy's own axes; empty
-    without a sweep). The point is part of the run's identity and of its record."""
+    """One run to do: a case, a strategy (at its sweep values), the point of the sweep the
+    run is at (its values on the scenario axes and on the strategy's own axes; empty without
+    a sweep), and the kernel backend it runs with (by default the one of the process that
+    makes the job, whatever the worker's own default). The point is part of the run's
+    identity and of its record; the spec and the backend are tagged in the record."""
 
     case: Case
     spec: StrategySpec
     point: Point = field(default_factory=dict)
+    backend: str = field(default_factory=get_backend)
 
     @property
     def name(self) -> str:
@@ -118,13 +135,24 @@ class Job:
                  for task, level in zip(case.tasks, case.priorities, strict=True)]  # fmt: skip
         run = failed_run_row(case.id, label, message, steps)
         return {"case": case.id, "strategy": label, "point": self.point, "run": run,
-                "tasks": tasks}  # fmt: skip
+                "tasks": tasks, **self.tags()}  # fmt: skip
+
+    def tags(self) -> dict[str, str]:
+        """The :func:`run_tags` of this job."""
+        return run_tags(self.spec, self.backend)
 
 
-def failed_case_record(case_id: str, label: str, message: str, point: Point) -> dict:
+def run_tags(spec: StrategySpec, backend: str) -> dict[str, str]:
+    """What the record of a run of ``spec`` on ``backend`` carries, so that only a job of the
+    same spec and backend resumes it (:func:`~hqp_compare.storage.results_folder.reusable`)."""
+    return {"spec": spec.identity(), "backend": backend}
+
+
+def failed_case_record(case_id: str, spec: StrategySpec, message: str, point: Point) -> dict:
     """The record of a run whose case could not be built (no tasks to report)."""
-    run = failed_run_row(case_id, label, message)
-    return {"case": case_id, "strategy": label, "point": point, "run": run, "tasks": []}
+    run = failed_run_row(case_id, spec.label, message)
+    return {"case": case_id, "strategy": spec.label, "point": point, "run": run, "tasks": [],
+            **run_tags(spec, get_backend())}  # fmt: skip
 
 
 def run_one(
@@ -145,8 +173,9 @@ def run_one(
     where = _where(heartbeat)
     on_step = _beat(where, token, time.monotonic())
     try:
-        strategy = spec.build()
-        trace = simulate(case, strategy, spec.label, on_step=on_step)
+        with use_backend(job.backend):
+            strategy = spec.build()
+            trace = simulate(case, strategy, spec.label, on_step=on_step)
     except (Exception, SystemExit) as exc:
         detail = "".join(traceback.format_exception_only(type(exc), exc)).strip()
         steps = exc.step if isinstance(exc, SimulationError) and exc.step is not None else 0
@@ -159,5 +188,6 @@ def run_one(
         "point": job.point,
         "run": run_metrics(trace, respects_bounds=strategy.respects_bounds),
         "tasks": task_metrics(trace),
+        **job.tags(),
     }
     return record, trace if keep_trace else None

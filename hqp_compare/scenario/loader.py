@@ -55,6 +55,21 @@ class StrategySpec:
 
         return get_strategy(self.name, **self.params)
 
+    def identity(self) -> str:
+        """16 hex digits of SHA-256 over ``name`` and ``params`` (canonical JSON): a saved run
+        is resumed only by the spec it was computed with (a strategy given on the command
+        line with other parameters under the same label is run again). A plugin's code is not
+        part of it: after editing one, rerun with ``--rerun``."""
+        text = json.dumps({"name": self.name, "params": self.params}, sort_keys=True,
+                          default=_json_value)  # fmt: skip
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _json_value(value: object) -> object:
+    """A JSON-able stand-in for a parameter value json cannot write (an array: its list)."""
+    tolist = getattr(value, "tolist", None)
+    return tolist() if callable(tolist) else repr(value)
+
 
 @dataclass
 class SweepPoint:

@@ -13,7 +13,7 @@ from typing import Protocol
 
 import pandas as pd
 
-from .results_folder import point_name
+from .results_folder import point_name, reusable
 
 #: The key of a run: (case id, strategy label, point name).
 RunKey = tuple[str, str, str]
@@ -22,7 +22,9 @@ RunKey = tuple[str, str, str]
 class Store(Protocol):
     """Where :func:`~hqp_compare.runner.run_scenario` saves finished runs."""
 
-    def is_done(self, case_id: str, label: str, point: Mapping | None = None) -> bool: ...
+    def is_done(self, case_id: str, label: str, point: Mapping | None = None,
+                tags: Mapping[str, str] | None = None,
+                trace: bool = False) -> bool: ...  # fmt: skip
 
     def save(self, record: dict) -> None: ...
 
@@ -44,8 +46,14 @@ class MemoryStore:
         self.traces: dict[RunKey, pd.DataFrame] = {}
         self.cases: dict[tuple[str, str], dict] = {}
 
-    def is_done(self, case_id: str, label: str, point: Mapping | None = None) -> bool:
-        return run_key(case_id, label, point) in self.runs
+    def is_done(self, case_id: str, label: str, point: Mapping | None = None,
+                tags: Mapping[str, str] | None = None, trace: bool = False) -> bool:  # fmt: skip
+        """As :meth:`ResultStore.is_done <.results_folder.ResultStore.is_done>`."""
+        key = run_key(case_id, label, point)
+        record = self.runs.get(key)
+        if record is None or (trace and key not in self.traces):
+            return False
+        return reusable(record, tags)
 
     def save(self, record: dict) -> None:
         record = {**record, "point": dict(record.get("point") or {})}

@@ -70,6 +70,18 @@ RECORD_KEYS = ("case", "strategy", "run", "tasks")
 FORMAT_VERSION = 2
 
 
+def reusable(record: Mapping, tags: Mapping[str, str] | None) -> bool:
+    """Whether a saved run's ``record`` stands in a resume: the run finished (a failed one is
+    run again, its cause may have been the machine's: a killed worker, a time limit) and was
+    computed with the strategy spec and the kernel backend of ``tags`` (those of the job to
+    do, :meth:`Job.tags <hqp_compare.runner.worker.Job.tags>`; a record without a tag,
+    written before records carried it, is taken on its scenario's word)."""
+    run = record.get("run")
+    if not isinstance(run, Mapping) or run.get("status") != "ok":
+        return False
+    return all(record.get(key, value) == value for key, value in (tags or {}).items())
+
+
 class ResultStore:
     """The results folder of a scenario run.
 
@@ -123,16 +135,20 @@ class ResultStore:
             # written before records carried their scenario, under the folder's manifest)
         return record
 
-    def is_done(self, case_id: str, label: str, point: Mapping | None = None) -> bool:
-        """True when the run's record exists, parses and belongs to this scenario."""
+    def is_done(self, case_id: str, label: str, point: Mapping | None = None,
+                tags: Mapping[str, str] | None = None, trace: bool = False) -> bool:  # fmt: skip
+        """True when the run's record exists, parses, belongs to this scenario and is
+        :func:`reusable` for ``tags``, and (with ``trace``) its trace is saved."""
         path = self.run_path(case_id, label, point)
         if not path.is_file():
             return False
         try:
-            self.read_record(path)
+            record = self.read_record(path)
         except ResultsError:
             return False
-        return True
+        if trace and not self.trace_path(case_id, label, point).is_file():
+            return False
+        return reusable(record, tags)
 
     def save(self, record: dict) -> None:
         """Write one run's record (``case``, ``strategy``, ``run`` row, ``tasks`` rows),
@@ -160,9 +176,12 @@ class ResultStore:
                                "use another --out")  # fmt: skip
         return manifest
 
-    def check_resume(self, summary: Mapping[str, object]) -> None:
+    def check_resume(self, summary: Mapping[str, object],
+                     versions: Mapping[str, object] | None = None) -> None:  # fmt: skip
         """Refuse to extend a folder whose manifest is of another scenario, seed or suite
-        size (another selection of the same scenario's strategies or cases is fine)."""
+        size (another selection of the same scenario's strategies or cases is fine), or
+        records other ``versions`` of the packages that change a run's numbers (None: not
+        checked, every run is recomputed)."""
         manifest = self.manifest()
         if manifest is None:
             return
@@ -178,6 +197,14 @@ class ResultStore:
                     f"{self.root} holds results of another scenario or suite size ({key}: "
                     f"{old.get(key)!r} there, {summary.get(key)!r} now); use another --out "
                     "or delete the folder"
+                )
+        recorded = manifest.get("versions") or {}
+        for name, now in (versions or {}).items():
+            if name in recorded and recorded[name] != now:
+                raise ResultsError(
+                    f"{self.root} was computed with {name} {recorded[name]}, this is {name} "
+                    f"{now}: its runs would not compare with new ones; recompute them all "
+                    "with --rerun, or use another --out"
                 )
 
     def remove_temporaries(self) -> int:

@@ -1,0 +1,229 @@
+"""What a resume trusts: a saved run stands for a job only if it finished, was computed with
+the same strategy spec and kernel backend (the tags of its record), has its trace when traces
+are kept, and the folder's package versions are today's; the manifest says whether the last
+run into the folder finished."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+from conftest import ROOT, short_paper
+from suite_helpers import PROBE, strategies_toml, write_suite
+
+import hqp_compare as hc
+from hqp_compare.cli import main
+from hqp_compare.kernels.backend import use_backend
+from hqp_compare.runner import run_scenario
+from hqp_compare.scenario import load_scenario
+from hqp_compare.storage import ResultStore
+
+
+def _cli(*args: object) -> int:
+    return main([str(a) for a in args])
+
+
+def _records(out: Path) -> list[dict]:
+    return ResultStore(out).records()[0]
+
+
+def _alpha_final_errors(out: Path) -> list[float]:
+    tasks = pd.read_csv(out / "tasks.csv")
+    return tasks[tasks["strategy"] == "alpha"].sort_values(["case", "task"])["iae"].tolist()
+
+
+def test_a_strategy_added_with_other_parameters_is_run_again(tmp_path, capsys):
+    path = write_suite(tmp_path / "tiny.toml", count=2, strategies=strategies_toml(
+        ("clip", "clip", {})))  # fmt: skip
+    out, fresh = tmp_path / "out", tmp_path / "fresh"
+    base = ("run", path, "--jobs", 1, "--no-progress", "--strategy")
+    assert _cli(*base, "alpha damping=0.05", "--out", out) == 0
+    assert _cli(*base, "alpha damping=0.05", "--out", out) == 0
+    assert "0 run(s) done, 4 already saved" in capsys.readouterr().out
+    assert _cli(*base, "alpha damping=0.5", "--out", out) == 0
+    assert "2 run(s) done, 2 already saved" in capsys.readouterr().out  # alpha's, not clip's
+    assert _cli(*base, "alpha damping=0.5", "--out", fresh) == 0
+    assert _alpha_final_errors(out) == _alpha_final_errors(fresh)
+    tags = {(r["strategy"], r["spec"]) for r in _records(out)}
+    assert len(tags) == 2 and all(len(spec) == 16 for _, spec in tags)
+
+
+def test_a_failed_run_is_run_again_by_a_resume(tmp_path, capsys):
+    scenario = load_scenario(write_suite(tmp_path / "tiny.toml", count=4))
+    from suite_helpers import fingerprint
+
+    trigger = tmp_path / "trigger"
+    params = {"log": str(tmp_path / "log"), "fail_q0_sum": fingerprint(scenario.cases[3].q0),
+              "mode": "raise", "trigger": str(trigger)}  # fmt: skip
+    path = write_suite(tmp_path / "tiny.toml", count=4, strategies=strategies_toml(
+        ("clip", "clip", {}), (PROBE, "probe", params)))  # fmt: skip
+    out = tmp_path / "out"
+    trigger.touch()
+    assert run_scenario(load_scenario(path), out, jobs=1, progress=False).failed == 1
+    again = run_scenario(load_scenario(path), out, jobs=1, progress=False)
+    assert (again.done, again.failed) == (1, 1)  # tried again, failed again: counted again
+    trigger.unlink()
+    last = run_scenario(load_scenario(path), out, jobs=1, progress=False)
+    assert (last.done, last.failed, last.skipped) == (1, 0, 7)
+    assert {r["run"]["status"] for r in _records(out)} == {"ok"}
+
+
+def test_runs_saved_without_traces_are_run_again_when_traces_are_kept(tmp_path, capsys):
+    scenario, out = short_paper(tmp_path), tmp_path / "out"
+    picked = ("--strategies", "alpha,clip", "--jobs", 1, "--no-progress", "--out", out)
+    assert _cli("run", scenario, *picked, "--no-traces") == 0
+    capsys.readouterr()
+    assert _cli("run", scenario, *picked) == 0  # a single case keeps traces by default
+    assert "2 run(s) done, 0 already saved" in capsys.readouterr().out
+    traces = pd.read_parquet(out / "traces.parquet")
+    assert set(traces["strategy"]) == {"alpha", "clip"}
+    assert _cli("run", scenario, *picked) == 0
+    assert "0 run(s) done, 2 already saved" in capsys.readouterr().out
+
+
+def test_the_kernel_backend_is_the_callers_and_part_of_a_runs_identity(tmp_path):
+    path = write_suite(tmp_path / "tiny.toml", count=2)
+    out = tmp_path / "out"
+    with use_backend("numpy"):  # the workers follow this process, not their own default
+        first = run_scenario(load_scenario(path), out, jobs=1, progress=False)
+    assert first.done == 4 and {r["backend"] for r in _records(out)} == {"numpy"}
+    with use_backend("numpy"):
+        assert run_scenario(load_scenario(path), out, jobs=1, progress=False).done == 0
+    with use_backend("numba"):
+        assert run_scenario(load_scenario(path), out, jobs=1, progress=False).done == 4
+    assert {r["backend"] for r in _records(out)} == {"numba"}
+
+
+def test_a_folder_of_other_package_versions_is_not_resumed(tmp_path, capsys):
+    scenario, out = short_paper(tmp_path), tmp_path / "out"
+    args = ("run", scenario, "--strategies", "alpha", "--jobs", 1, "--no-progress", "--out", out)
+    assert _cli(*args) == 0
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert {"numba", "pin", "example-robot-data", "dask"} <= set(manifest["versions"])
+    assert manifest["settings"]["backend"] in ("numba", "numpy")
+    assert manifest["settings"]["run_timeout"] is None and manifest["complete"] is True
+    manifest["versions"]["numpy"] = "0.0.1"
+    (out / "manifest.json").write_text(json.dumps(manifest))
+    capsys.readouterr()
+    assert _cli(*args) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "numpy 0.0.1" in err and "--rerun" in err
+    assert _cli(*args, "--rerun") == 0
+
+
+def test_an_interrupted_run_leaves_its_folder_marked_incomplete(tmp_path, capsys, monkeypatch):
+    scenario, out = short_paper(tmp_path), tmp_path / "out"
+    args = ("run", scenario, "--strategies", "alpha,clip,uniform", "--jobs", 1, "--no-progress",
+            "--out", out)  # fmt: skip
+    saved = []
+    original = ResultStore.save
+
+    def save_two_then_interrupt(self, record):
+        if len(saved) == 2:
+            raise KeyboardInterrupt
+        saved.append(record)
+        original(self, record)
+
+    monkeypatch.setattr(ResultStore, "save", save_two_then_interrupt)
+    assert _cli(*args) == 130
+    monkeypatch.setattr(ResultStore, "save", original)
+    assert json.loads((out / "manifest.json").read_text())["complete"] is False
+    capsys.readouterr()
+    assert _cli("report", out, "--no-figures") == 0
+    err = capsys.readouterr().err
+    assert "warning: the last run into this folder stopped before its end" in err
+    assert "**incomplete**" in (out / "report.md").read_text()
+    loaded = hc.load(out)
+    assert not loaded.complete and "incomplete" in repr(loaded) and len(loaded.runs) == 2
+    assert _cli(*args) == 0
+    assert json.loads((out / "manifest.json").read_text())["complete"] is True
+    assert hc.load(out).complete and "**incomplete**" not in (out / "report.md").read_text()
+
+
+# -- processes ------------------------------------------------------------------------------
+
+
+def _children(pid: int) -> list[int]:
+    """The pids of the live (non-zombie) child processes of ``pid``, from /proc."""
+    out = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid and fields[0] != "Z":
+            out.append(int(stat.parent.name))
+    return out
+
+
+def _alive(pids: list[int]) -> list[int]:
+    alive = []
+    for pid in pids:
+        try:
+            state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+        except OSError:
+            continue
+        if state != "Z":
+            alive.append(pid)
+    return alive
+
+
+def _wait_for(condition, timeout: float = 60.0) -> None:
+    deadline = time.monotonic() + timeout
+    while not condition():
+        assert time.monotonic() < deadline, "timed out"
+        time.sleep(0.05)
+
+
+needs_proc = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc")
+
+
+@needs_proc
+def test_workers_exit_when_their_parent_is_killed(tmp_path):
+    script = ("from hqp_compare.runner import process_pool\n"
+              "pool = process_pool._Pool(2)\npool.started()\nprint('up', flush=True)\n"
+              "import time\ntime.sleep(600)\n")  # fmt: skip
+    parent = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True,
+                              cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)})  # fmt: skip
+    try:
+        assert parent.stdout is not None and parent.stdout.readline().strip() == "up"
+        workers = [p for p in _children(parent.pid) if "spawn_main" in
+                   Path(f"/proc/{p}/cmdline").read_bytes().decode(errors="replace")]  # fmt: skip
+        assert len(workers) == 2
+        parent.kill()
+        parent.wait()
+        _wait_for(lambda: not _alive(workers), timeout=10.0)
+    finally:
+        parent.kill()
+
+
+@needs_proc
+def test_sigterm_stops_a_run_like_ctrl_c_and_it_resumes(tmp_path):
+    scenario, out = short_paper(tmp_path, horizon=20.0), tmp_path / "out"  # runs of seconds
+    command = [sys.executable, "-m", "hqp_compare", "run", str(scenario), "--out", str(out),
+               "--jobs", "2", "--no-progress", "--strategies", "alpha,clip,uniform,sns"]
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    cli = subprocess.Popen(command, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL,
+                           text=True, cwd=ROOT, env=env)  # fmt: skip
+    try:
+        _wait_for(lambda: list((out / "runs").glob("*/*.json")) or cli.poll() is not None)
+        workers = _children(cli.pid)
+        cli.send_signal(signal.SIGTERM)
+        _, err = cli.communicate(timeout=60)
+    finally:
+        cli.kill()
+    assert cli.returncode == 143 and "terminated; finished results are kept" in err
+    _wait_for(lambda: not _alive(workers), timeout=10.0)
+    assert json.loads((out / "manifest.json").read_text())["complete"] is False
+    saved = len(list((out / "runs").glob("*/*.json")))
+    assert 0 < saved < 4
+    done = subprocess.run(command, capture_output=True, text=True, cwd=ROOT, env=env)
+    assert done.returncode == 0, done.stderr
+    assert f"{4 - saved} run(s) done, {saved} already saved" in done.stdout
