@@ -70,6 +70,33 @@ def foreign_manifest(tmp: Path) -> list[str]:
     return ["run", str(PAPER), "--out", str(tmp / "out"), "--no-progress"]
 
 
+def out_with_other_files(tmp: Path) -> list[str]:
+    (tmp / "out").mkdir()
+    (tmp / "out" / "notes.txt").write_text("mine")
+    return ["run", str(PAPER), "--out", str(tmp / "out"), "--no-progress"]
+
+
+def bench_into_results(tmp: Path) -> list[str]:
+    foreign_manifest(tmp)
+    return ["bench", "--strategies", "alpha", "--sizes", "6", "--robots", "", "--steps", "10",
+            "--out", str(tmp / "out")]  # fmt: skip
+
+
+def run_into_bench(tmp: Path) -> list[str]:
+    (tmp / "out").mkdir()
+    (tmp / "out" / "manifest.json").write_text('{"scenario": null}')
+    (tmp / "out" / "bench.csv").write_text("x")
+    return ["run", str(PAPER), "--out", str(tmp / "out"), "--no-progress"]
+
+
+def broken_srdf(tmp: Path) -> list[str]:
+    from hqp_compare.robots.catalog import _model_files
+
+    (tmp / "broken.srdf").write_text('<robot name="panda"><broken')
+    urdf = _model_files("panda")[0]
+    return edited(PANDA, 'model = "panda"', f'urdf = "{urdf}"\nsrdf = "broken.srdf"')(tmp)
+
+
 def empty_folder(tmp: Path) -> Path:
     (tmp / "empty").mkdir()
     return tmp / "empty"
@@ -158,6 +185,26 @@ CATALOGUE = {
     "--out under a file": (out_under_file, "which is a file"),
     "broken manifest": (broken_manifest, "manifest.json is broken"),
     "folder of another scenario": (foreign_manifest, "holds results of another scenario"),
+    "--out holds other files": (out_with_other_files, "(notes.txt) but no manifest.json"),
+    "bench into a run's folder": (bench_into_results, "holds the results of a run"),
+    "run into a bench folder": (run_into_bench, "holds a benchmark"),
+    "tolerance of a pose as text": (edited(PANDA, "position = 1e-3, orientation",
+                                           'position = "1mm", orientation'),
+                                    "[[tasks]][1]: a value of the wrong type"),
+    "rpy as text": (edited(PANDA, "rpy = [0.3, -0.2, 0.4] }", 'rpy = "up" }'),
+                    "a value of the wrong type (could not convert string to float: 'up')"),
+    "joints not a list": (edited(PANDA, 'kind = "posture"', 'kind = "joints"\njoints = [1]'),
+                          "[[tasks]][3]: a value of the wrong type"),
+    "trajectory normal as text": (edited(PANDA, "offset = [0.0, 0.08, 0.05]", "offset = [0.0, "
+                                         '0.08, 0.05]\ntrajectory = { type = "circle", radius '
+                                         '= 0.1, rate = 1.0, normal = "z" }'),
+                                  "[[tasks]][2]: a value of the wrong type"),
+    "srdf beside a model": (edited(PANDA, 'model = "panda"', 'model = "panda"\nsrdf = "x.srdf"'),
+                            "[robot].srdf: applies to a robot given by `urdf`"),
+    "an SRDF pinocchio cannot parse": (broken_srdf, "[robot].srdf: pinocchio cannot parse the "
+                                       "SRDF"),
+    "description not a string": (edited(PAPER, 'description = "', 'description = 5\n# "'),
+                                 "[scenario].description: must be a string"),
     "report of a missing folder": (lambda tmp: ["report", str(tmp / "nope")],
                                    "no such results folder"),
     "report of a file": (with_folder(a_file, "report"), "is not a folder"),
@@ -197,3 +244,40 @@ def test_an_unexpected_error_is_one_line_with_the_way_to_the_traceback(monkeypat
                    "(run with --debug for the traceback)"]  # fmt: skip
     with pytest.raises(RuntimeError, match="a bug"):
         main(["--debug", "strategies"])
+
+
+@pytest.mark.parametrize("argv", [["run", str(PAPER), "--out", "o", "--jobs", "abc"], ["rn"],
+                                  ["run"], ["report", "x", "--shift-ms", "ten"]])  # fmt: skip
+def test_a_mistyped_command_line_is_one_line(argv, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(argv)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert exit_info.value.code == 2 and len(err) == 1, err
+    assert err[0].startswith("hqp-compare") and err[0].endswith("--help)"), err
+
+
+def test_a_package_the_command_needs_and_lacks_is_one_line_naming_it(monkeypatch, capsys):
+    def needs(args):
+        raise ModuleNotFoundError("No module named 'pinocchio'", name="pinocchio")
+
+    monkeypatch.setattr("hqp_compare.cli.strategies.run", needs)
+    assert main(["strategies"]) == 2
+    assert capsys.readouterr().err.strip().splitlines() == [
+        "hqp-compare strategies: error: this needs the Python package 'pinocchio', which is not "
+        "installed: pip install pin"]  # fmt: skip
+
+    def bug(args):
+        raise ModuleNotFoundError("No module named 'hqp_compare.nosuch'", name="hqp_compare.nosuch")
+
+    monkeypatch.setattr("hqp_compare.cli.strategies.run", bug)
+    assert main(["strategies"]) == 1  # a module of this package missing is a bug
+    assert "internal error: ModuleNotFoundError" in capsys.readouterr().err
+
+
+def test_an_unlimited_joint_velocity_is_accepted(tmp_path, capsys):
+    text = PANDA.read_text().replace("velocity_scale = 0.3", "velocity = inf")
+    text = text.replace("horizon = ", "horizon = 0.02 # ", 1)
+    (tmp_path / "panda.toml").write_text(text)
+    code = main(["run", str(tmp_path / "panda.toml"), "--out", str(tmp_path / "out"),
+                 "--strategies", "unconstrained", "--jobs", "1", "--no-progress"])  # fmt: skip
+    assert code == 0, capsys.readouterr().err

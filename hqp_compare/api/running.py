@@ -119,7 +119,7 @@ def execute(
     from ..reporting.folder_report import write_results
     from ..reporting.manifest import numeric_versions
     from ..runner import run_scenario
-    from ..storage import FolderLock, ResultStore, writable_folder
+    from ..storage import FolderLock, ResultStore, check_output_kind, writable_folder
 
     keep_traces = len(scenario.cases) == 1 if traces is None else traces
     summary = scenario_summary(scenario)
@@ -142,6 +142,7 @@ def execute(
     if out is None:
         return _in_memory(scenario, manifest(), options)
     folder = writable_folder(Path(out), what=option("out"))
+    check_output_kind(folder, bench=False, what=option("out"))
     with FolderLock(folder):
         store = ResultStore(folder, scenario=scenario.sha256)
         made = manifest()

@@ -9,11 +9,13 @@ from __future__ import annotations
 import argparse
 import contextlib
 import importlib
+import os
 import signal
 import sys
 import threading
 import warnings
 from collections.abc import Iterator
+from typing import NoReturn
 
 from ..errors import HqpCompareError
 
@@ -21,9 +23,17 @@ from ..errors import HqpCompareError
 COMMANDS = ("run", "strategies", "bench", "report", "verify", "diff")
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse's parser, with its errors on one line (the usage is behind ``--help``); the
+    verbs' parsers are of this class too."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser(commands: tuple[str, ...] = COMMANDS) -> argparse.ArgumentParser:
     """The parser of ``commands`` (default: every verb)."""
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="hqp-compare",
         description="Compare prioritized IK strategies under joint-velocity limits.",
     )
@@ -86,13 +96,36 @@ def main(argv: list[str] | None = None) -> int:
             f"hqp-compare {args.command}: interrupted; finished results are kept", file=sys.stderr
         )
         return 130
+    except BrokenPipeError:  # the reader of stdout went away (``| head``): nothing to tell it
+        with contextlib.suppress(OSError, ValueError):  # no second error when Python flushes
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141
     except Exception as exc:  # a bug, not a user's mistake: one line, the traceback on demand
+        missing = _missing_package(exc) if isinstance(exc, ModuleNotFoundError) else None
+        if missing is not None:
+            print(f"hqp-compare {args.command}: error: {missing}", file=sys.stderr)
+            return 2
         if args.debug:
             raise
         print(f"hqp-compare {args.command}: internal error: {type(exc).__name__}: "
               f"{_one_line(exc)} (run with --debug for the traceback)",
               file=sys.stderr)  # fmt: skip
         return 1
+
+
+#: The pip name of the distributions whose import name differs.
+_PIP_NAMES = {"pinocchio": "pin", "example_robot_data": "example-robot-data-loaders",
+              "dask": '"hqp_compare[dask]"', "distributed": '"hqp_compare[dask]"'}  # fmt: skip
+
+
+def _missing_package(exc: ModuleNotFoundError) -> str | None:
+    """The one-line error of a package this command needs but is not installed (None for a
+    module of this package: a bug)."""
+    root = (exc.name or "").split(".")[0]
+    if not root or root == "hqp_compare":
+        return None
+    return (f"this needs the Python package {root!r}, which is not installed: pip install "
+            f"{_PIP_NAMES.get(root, root)}")  # fmt: skip
 
 
 def _one_line(exc: BaseException) -> str:

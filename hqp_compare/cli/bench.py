@@ -40,7 +40,7 @@ def run(args: argparse.Namespace) -> int:
     from ..reporting import build_manifest, markdown_table, write_manifest
     from ..reporting.manifest import machine, package_versions
     from ..scenario import load_scenario
-    from ..storage import atomic_write, atomic_write_text, writable_folder
+    from ..storage import atomic_write, atomic_write_text, check_output_kind, writable_folder
     from ..strategies import available_strategies, get_strategy
 
     if args.steps < 10 or args.warmup < 0:
@@ -63,6 +63,7 @@ def run(args: argparse.Namespace) -> int:
     paper = load_scenario(args.scenario).cases[0]
     if args.out:
         writable_folder(args.out)  # before the timings, not after
+        check_output_kind(args.out, bench=True)
 
     def progress(case: str, name: str) -> None:
         print(f"  timing {name} on {case} ...", file=sys.stderr, flush=True)

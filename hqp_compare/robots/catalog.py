@@ -105,7 +105,11 @@ def _references(model: pin.Model, srdf_text: str | None) -> dict[str, np.ndarray
     """The SRDF's ``<group_state>`` configurations of ``model`` (empty without an SRDF)."""
     if not srdf_text:
         return {}
-    pin.loadReferenceConfigurationsFromXML(model, srdf_text, False)
+    try:
+        pin.loadReferenceConfigurationsFromXML(model, srdf_text, False)
+    except (RuntimeError, ValueError) as exc:
+        first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+        raise RobotError(f"pinocchio cannot parse the SRDF: {first}") from None
     return {e.key(): np.array(e.data(), dtype=float) for e in model.referenceConfigurations}
 
 

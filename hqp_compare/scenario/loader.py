@@ -151,9 +151,10 @@ class Scenario:
 
 
 def canonical_text(data: Mapping) -> str:
-    """The canonical form of scenario data: JSON with sorted keys and no spaces."""
-    return json.dumps(data, sort_keys=True, separators=(",", ":"), ensure_ascii=False,
-                      allow_nan=False)  # fmt: skip
+    """The canonical form of scenario data: JSON with sorted keys and no spaces (an infinite
+    limit, TOML's ``inf``, as ``Infinity``; whether a value may be infinite or NaN is for the
+    sections to check)."""
+    return json.dumps(data, sort_keys=True, separators=(",", ":"), ensure_ascii=False)
 
 
 def parse_strategies(root: Section) -> list[StrategySpec]:
@@ -252,6 +253,9 @@ def scenario_from_data(
     meta = root.sub("scenario", required=False) or Section(source, "[scenario]", {})
     meta.only("name", "description", "case")
     name = meta.string("name", default=default_name)
+    description = meta.table.get("description", "")
+    if not isinstance(description, str):
+        meta.fail(f"must be a string, got {description!r}", "description")
     case_id = meta.string("case", default=name)
     if not has_random and (cases is not None or seed is not None):
         raise ScenarioError(f"{source}: a number of cases and a seed (--cases, --seed) "
@@ -290,7 +294,7 @@ def scenario_from_data(
                     variants.append((own, spec))
             points[key].specs = {k: v for k, v in points[key].specs.items() if v}
     first = next(iter(points.values()))
-    return Scenario(name=name, description=str(meta.table.get("description", "")),
+    return Scenario(name=name, description=description,
                     source=source, data=_plain(data), strategies=strategies, cases=first.cases,
                     seed=suite_seed, settings=first.settings, sweep=sweep,
                     points=list(points.values()), own_cases=int(has_case))  # fmt: skip

@@ -42,6 +42,10 @@ def parse_robot(section: Section, folder: Path) -> tuple[Robot, np.ndarray]:
         section.fail(f"must be true or false, got {free_flyer!r}", "free_flyer")
     from ..robots import load_robot, load_urdf
 
+    for key in ("srdf", "package_dirs"):
+        if section.has("model") and section.has(key):
+            section.fail("applies to a robot given by `urdf` (a `model` brings its own files)",
+                         key)  # fmt: skip
     try:
         if section.has("model"):
             robot = load_robot(section.string("model"), locked_joints=locked,
@@ -55,7 +59,8 @@ def parse_robot(section: Section, folder: Path) -> tuple[Robot, np.ndarray]:
             robot = load_urdf(urdf, free_flyer=bool(free_flyer), locked_joints=locked,
                               srdf=srdf)  # fmt: skip
     except RobotError as exc:
-        section.fail(str(exc), "model" if section.has("model") else "urdf")
+        blamed = "srdf" if "SRDF" in str(exc) else "model" if section.has("model") else "urdf"
+        section.fail(str(exc), blamed)
     return robot, _q0(section, robot)
 
 

@@ -83,11 +83,24 @@ def parse_tasks(
                 config = robot.configuration(q0) if config is None else config
                 task.set_target_from(config)
         except RobotError as exc:
-            entry.fail(str(exc), "target" if "target" in str(exc) else "kind")
+            entry.fail(str(exc), _blamed_key(entry, str(exc)))
+        except (TypeError, ValueError) as exc:  # a value of the wrong type, met by the task
+            entry.fail(f"a value of the wrong type ({exc}): give numbers where numbers go, "
+                       "lists of numbers where vectors go")  # fmt: skip
         tasks.append(task)
         levels.append(level)
     order = sorted(range(len(tasks)), key=lambda k: levels[k])
     return [tasks[k] for k in order], [levels[k] for k in order]
+
+
+#: The keys of a task entry an error may be about, in the order they are looked for in it.
+_BLAMABLE = ("tolerance", "offset_frame", "offset", "trajectory", "target", "joints", "frame",
+             "axes")  # fmt: skip
+
+
+def _blamed_key(entry: Section, message: str) -> str:
+    """The key of ``entry`` that ``message`` (a task's error) names, else ``kind``."""
+    return next((key for key in _BLAMABLE if entry.has(key) and key in message), "kind")
 
 
 def _params(entry: Section, kind: str, robot: Robot, q0: np.ndarray, tol: float) -> dict:

@@ -4,7 +4,7 @@ the checks that an output can be written."""
 from .atomic import atomic_write, atomic_write_text
 from .folder_lock import FolderLock
 from .results_folder import FORMAT_VERSION, ResultStore, point_name, safe_name
-from .writable import writable_file, writable_folder
+from .writable import check_output_kind, writable_file, writable_folder
 
 __all__ = [
     "FORMAT_VERSION",
@@ -12,6 +12,7 @@ __all__ = [
     "ResultStore",
     "atomic_write",
     "atomic_write_text",
+    "check_output_kind",
     "point_name",
     "safe_name",
     "writable_file",

@@ -6,6 +6,7 @@ Each failure is one :class:`~hqp_compare.errors.ResultsError` line naming the pa
 
 from __future__ import annotations
 
+import json
 import os
 import tempfile
 from pathlib import Path
@@ -41,3 +42,27 @@ def writable_file(path: Path, what: str) -> Path:
         raise ResultsError(f"{what} {path} is a folder: give a file path")
     writable_folder(path.parent, what=f"{what} {path}: folder")
     return path
+
+
+def check_output_kind(path: Path, bench: bool, what: str = "--out") -> None:
+    """Refuse to write the results of a run (``bench`` False) or a benchmark into a folder
+    ``path`` that holds files but no ``manifest.json`` (not a results folder: a run would mix
+    its files with others), or the manifest of the other kind. A lock or the temporaries of
+    an interrupted write do not count (see :mod:`.folder_lock`)."""
+    entries = [p.name for p in path.iterdir()
+               if p.name != ".lock" and not (p.name.startswith(".") and p.name.endswith(".tmp"))]
+    if not entries:
+        return
+    manifest = path / "manifest.json"
+    if not manifest.is_file():
+        raise ResultsError(f"{what} {path} holds files ({', '.join(sorted(entries)[:3])}"
+                           f"{', ...' if len(entries) > 3 else ''}) but no manifest.json: not "
+                           "a results folder; give a new or empty folder")  # fmt: skip
+    try:
+        recorded = json.loads(manifest.read_bytes().decode("utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError):
+        return  # broken: named by whoever reads it (ResultStore.manifest)
+    is_bench = isinstance(recorded, dict) and recorded.get("scenario") is None
+    if is_bench != bench:
+        held = "a benchmark" if is_bench else "the results of a run"
+        raise ResultsError(f"{what} {path} holds {held}: give another folder")
