@@ -203,6 +203,10 @@ CATALOGUE = {
                             "[robot].srdf: applies to a robot given by `urdf`"),
     "an SRDF pinocchio cannot parse": (broken_srdf, "[robot].srdf: pinocchio cannot parse the "
                                        "SRDF"),
+    "empty --strategies": (run_args("--strategies", ""), "--strategies is empty"),
+    "verify too many problems": (lambda tmp: ["verify", "--problems", "99999999999999999999"],
+                                 "--problems must be between 1 and"),
+    "verify empty --kinds": (lambda tmp: ["verify", "--kinds", ""], "--kinds is empty"),
     "description not a string": (edited(PAPER, 'description = "', 'description = 5\n# "'),
                                  "[scenario].description: must be a string"),
     "report of a missing folder": (lambda tmp: ["report", str(tmp / "nope")],
@@ -281,3 +285,12 @@ def test_an_unlimited_joint_velocity_is_accepted(tmp_path, capsys):
     code = main(["run", str(tmp_path / "panda.toml"), "--out", str(tmp_path / "out"),
                  "--strategies", "unconstrained", "--jobs", "1", "--no-progress"])  # fmt: skip
     assert code == 0, capsys.readouterr().err
+
+
+def test_a_suite_none_of_whose_runs_finish_says_so(tmp_path, capsys):
+    text = RANDOM.read_text().replace("singular_margin = ", "singular_margin = 0.9 # ", 1)
+    (tmp_path / "random.toml").write_text(text)
+    code = main(["run", str(tmp_path / "random.toml"), "--cases", "2", "--strategies", "alpha",
+                 "--out", str(tmp_path / "out"), "--jobs", "1", "--no-progress"])  # fmt: skip
+    out = capsys.readouterr().out
+    assert code == 1 and "no run finished" in out and "Empty DataFrame" not in out

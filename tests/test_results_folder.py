@@ -46,7 +46,9 @@ def test_broken_record_is_named_and_recomputed(tmp_path, finished, capsys, conte
     assert main(["report", str(finished), "--no-figures"]) == 0  # names it, does not crash
     err = capsys.readouterr().err
     assert str(path) in err and ("broken run record" in err or "not of this file's run" in err)
+    assert "**left out**: 1 run record(s)" in (finished / "report.md").read_text()
     assert run(tmp_path, finished) == 0  # resume recomputes exactly the broken run
+    assert "**left out**" not in (finished / "report.md").read_text()
     again = json.loads(path.read_text())
 
     def untimed(run):

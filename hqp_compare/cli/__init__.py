@@ -17,7 +17,7 @@ import warnings
 from collections.abc import Iterator
 from typing import NoReturn
 
-from ..errors import HqpCompareError
+from ..errors import HqpCompareError, UsageError
 
 #: Verb modules, in the order ``--help`` lists them.
 COMMANDS = ("run", "strategies", "bench", "report", "verify", "diff")
@@ -43,6 +43,17 @@ def build_parser(commands: tuple[str, ...] = COMMANDS) -> argparse.ArgumentParse
     for name in commands:
         importlib.import_module(f"{__name__}.{name}").add_parser(sub)
     return parser
+
+
+def comma_list(text: str | None, option: str) -> list[str] | None:
+    """The items of a comma-separated option (None when it is not given); a UsageError when
+    it is given but names nothing (``--strategies ""`` is no way to say "all")."""
+    if text is None:
+        return None
+    items = [item.strip() for item in text.split(",") if item.strip()]
+    if not items:
+        raise UsageError(f"{option} is empty: give names separated by commas, or leave it out")
+    return items
 
 
 def _verb(argv: list[str]) -> tuple[str, ...]:

@@ -42,6 +42,7 @@ def run(args: argparse.Namespace) -> int:
     from ..scenario import load_scenario
     from ..storage import atomic_write, atomic_write_text, check_output_kind, writable_folder
     from ..strategies import available_strategies, get_strategy
+    from . import comma_list
 
     if args.steps < 10 or args.warmup < 0:
         raise UsageError("--steps must be >= 10 and --warmup >= 0")
@@ -56,8 +57,8 @@ def run(args: argparse.Namespace) -> int:
     if unknown:
         raise UsageError(f"--robots: unknown robot case(s) {unknown}; choose from "
                        f"{sorted(ROBOT_CASES)}")  # fmt: skip
-    names = (args.strategies.split(",") if args.strategies
-             else [s for s in available_strategies() if s not in ORACLES])  # fmt: skip
+    names = (comma_list(args.strategies, "--strategies")
+             or [s for s in available_strategies() if s not in ORACLES])  # fmt: skip
     for name in names:  # unknown names fail now, not after the other timings
         get_strategy(name)
     paper = load_scenario(args.scenario).cases[0]

@@ -80,6 +80,7 @@ def _run(args: argparse.Namespace) -> int:
     from ..api.strategies import add_strategies, parse_strategy_arg
     from ..metrics.sweep import ranking_wide
     from ..scenario import load_scenario
+    from . import comma_list
 
     check_options(jobs=args.jobs, run_timeout=args.run_timeout, step_timeout=args.step_timeout,
                   executor=args.executor, scheduler=args.scheduler,
@@ -89,7 +90,7 @@ def _run(args: argparse.Namespace) -> int:
     for text in args.strategy:
         spec = parse_strategy_arg(text, taken=[s.label for s in scenario.strategies])
         added += add_strategies(scenario, [spec], what="--strategy")
-    selected = args.strategies.split(",") if args.strategies else None
+    selected = comma_list(args.strategies, "--strategies")
     if selected is not None:  # strategies added with --strategy always run
         selected += added
     results = execute(scenario, out=args.out, selected=selected, case_ids=args.case,
@@ -117,7 +118,9 @@ def _run(args: argparse.Namespace) -> int:
         f"{record.done} run(s) done, {record.skipped} already saved, {record.failed} failed, "
         f"in {record.wall_time:.1f} s -> {out}"
     )
-    if results.axes:
+    if not (runs["status"] == "ok").any():
+        print("no run finished: nothing to tabulate (the failures are listed above)")
+    elif results.axes:
         wide = ranking_wide(results.ranking(), results.axes)
         print("ranking per grid point (1 = best: higher success rates by priority, then "
               "shorter convergence times):")  # fmt: skip

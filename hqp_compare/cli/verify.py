@@ -38,22 +38,27 @@ def add_parser(sub) -> None:
     p.set_defaults(func=run)
 
 
+#: The most random problems one ``verify`` solves (they are all generated first).
+MAX_PROBLEMS = 100_000
+
+
 def run(args: argparse.Namespace) -> int:
     from ..problem_generators import KINDS
     from ..reporting import markdown_table
     from ..storage import atomic_write, writable_file
     from ..verification import verify
+    from . import comma_list
 
-    if args.problems < 1:
-        raise UsageError(f"--problems must be >= 1, got {args.problems}")
+    if not 1 <= args.problems <= MAX_PROBLEMS:
+        raise UsageError(f"--problems must be between 1 and {MAX_PROBLEMS}, got {args.problems}")
     if not args.tolerance > 0:
         raise UsageError(f"--tolerance must be > 0, got {args.tolerance}")
     if args.seed < 0:
         raise UsageError(f"--seed must be an integer >= 0, got {args.seed}")
     if args.csv:
         writable_file(args.csv, "--csv")  # before the solves, not after
-    names = [s for s in args.strategies.split(",") if s] if args.strategies else None
-    kinds = [k for k in args.kinds.split(",") if k] if args.kinds else list(KINDS)
+    names = comma_list(args.strategies, "--strategies")
+    kinds = comma_list(args.kinds, "--kinds") or list(KINDS)
     unknown = [k for k in kinds if k not in KINDS]
     if unknown or not kinds:
         raise UsageError(f"--kinds: unknown kinds {unknown}; choose from {', '.join(KINDS)}")

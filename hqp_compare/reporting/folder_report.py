@@ -78,6 +78,8 @@ def write_results(
     store = ResultStore(out, scenario=scenario.get("sha256"))
     axes = axes_from_manifest(manifest)
     tasks, runs, broken = read_tables(store, [a.key for a in axes])
+    if broken:  # said in the report's header (header_lines), as the folder's state is
+        manifest = {**manifest, "left_out": len(broken)}
     for name, table in (("tasks", tasks), ("runs", runs)):
         atomic_write(out / f"{name}.csv", partial(table.to_csv, index=False))
         atomic_write(out / f"{name}.parquet", partial(table.to_parquet, index=False))

@@ -40,6 +40,9 @@ def header_lines(
         + ", ".join(s["label"] for s in scenario.get("strategies", [])),
         *settings_lines,
         *([f"- **incomplete**: {INCOMPLETE}"] if manifest.get("complete") is False else []),
+        *([f"- **left out**: {manifest['left_out']} run record(s) that do not parse or are "
+           "another run's (named by `hqp-compare report`; `run` recomputes them)"]
+          if manifest.get("left_out") else []),
         f"- date: {manifest.get('created')}; machine: {machine.get('cpu')}, "
         f"{machine.get('cores')} cores",
         f"- versions: {_versions_line(manifest)}",
