@@ -201,6 +201,8 @@ def test_a_strategy_that_cannot_be_pickled_is_a_clear_error(tmp_path):
         (lambda tmp: run(PAPER, case_ids="nope"), ScenarioError, "cases ['nope'] are not in"),
         (lambda tmp: load(tmp), ResultsError, "has no manifest.json"),
         (lambda tmp: load(tmp / "nope"), ResultsError, "no such results folder"),
+        (lambda tmp: run(PAPER, out=5), UsageError, "out must be str or PathLike, got 5"),
+        (lambda tmp: load(3), UsageError, "folder must be a path (str or os.PathLike), got 3"),
     ],
 )  # fmt: skip
 def test_errors_are_the_package_s_with_one_line_messages(tmp_path, call, kind, message):

@@ -203,6 +203,9 @@ CATALOGUE = {
                             "[robot].srdf: applies to a robot given by `urdf`"),
     "an SRDF pinocchio cannot parse": (broken_srdf, "[robot].srdf: pinocchio cannot parse the "
                                        "SRDF"),
+    "a Dask scheduler address without a port": (run_args("--executor", "dask", "--scheduler",
+                                                         "notaurl"),
+                                                "is no Dask scheduler address"),
     "empty --strategies": (run_args("--strategies", ""), "--strategies is empty"),
     "verify too many problems": (lambda tmp: ["verify", "--problems", "99999999999999999999"],
                                  "--problems must be between 1 and"),

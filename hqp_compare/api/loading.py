@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING
 
 import pandas as pd
 
-from ..errors import ResultsError
+from ..errors import ResultsError, UsageError
 from ..metrics.sweep import axes_from_manifest
 from ..reporting.folder_report import read_manifest, read_tables
 from ..storage import ResultStore
@@ -30,6 +30,8 @@ def load(folder: str | os.PathLike) -> Results:
         When ``folder`` does not exist, is not a folder, or is not a results folder (no
         ``manifest.json``, no runs).
     """
+    if not isinstance(folder, (str, os.PathLike)):
+        raise UsageError(f"folder must be a path (str or os.PathLike), got {folder!r}")
     folder = Path(folder)
     if not folder.exists():
         raise ResultsError(f"{folder}: no such results folder")

@@ -80,9 +80,11 @@ def check_options(*, jobs: int | None, run_timeout: float | None, step_timeout: 
     if scheduler is not None and executor != "dask":
         raise UsageError(f"{option('scheduler')} needs {option('executor', 'dask')}")
     if executor == "dask":
-        from ..runner.dask_executor import require_dask
+        from ..runner.dask_executor import check_scheduler_address, require_dask
 
-        require_dask()
+        distributed = require_dask()
+        if scheduler is not None:
+            check_scheduler_address(distributed, scheduler)
 
 
 def execute(
@@ -240,7 +242,8 @@ def run(
     _check_types(jobs=(jobs, int), cases=(cases, int), seed=(seed, int), rerun=(rerun, bool),
                  traces=(traces, bool), progress=(progress, bool), executor=(executor, str),
                  scheduler=(scheduler, str), run_timeout=(run_timeout, (int, float)),
-                 step_timeout=(step_timeout, (int, float)))  # fmt: skip
+                 step_timeout=(step_timeout, (int, float)),
+                 out=(out, (str, os.PathLike)))  # fmt: skip
     check_options(jobs=jobs, run_timeout=run_timeout, step_timeout=step_timeout,
                   executor=executor, scheduler=scheduler)  # fmt: skip
     loaded = as_scenario(scenario, cases=cases, seed=seed)

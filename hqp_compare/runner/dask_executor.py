@@ -143,6 +143,16 @@ def require_dask() -> Any:
     return distributed
 
 
+def check_scheduler_address(distributed: Any, scheduler: str) -> None:
+    """A one-line error for a scheduler address without a host and port (before any work:
+    a Client made of one would hang on its way out)."""
+    try:
+        distributed.comm.get_address_host_port(scheduler)
+    except (ValueError, TypeError) as exc:
+        raise ExecutorError(f"--scheduler {scheduler!r} is no Dask scheduler address ({exc}): "
+                            "give one like tcp://host:8786") from None  # fmt: skip
+
+
 @contextmanager
 def _connect(distributed: Any, scheduler: str | None, jobs: int) -> Iterator[Any]:
     """A client of the scheduler at ``scheduler``, or of a local cluster of ``jobs``

@@ -172,7 +172,8 @@ def parse_strategies(root: Section) -> list[StrategySpec]:
         try:
             get_strategy(name, **params)
         except (StrategyError, ValueError, TypeError) as exc:
-            entry.fail(str(exc), "name")
+            about_name = not params or str(exc).startswith("unknown strategy")
+            entry.fail(str(exc), "name" if about_name else "params")
         specs.append(StrategySpec(label=label, name=name, params=dict(params)))
     labels = [s.label for s in specs]
     duplicated = sorted({x for x in labels if labels.count(x) > 1})
