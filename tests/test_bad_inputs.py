@@ -206,6 +206,8 @@ CATALOGUE = {
     "a Dask scheduler address without a port": (run_args("--executor", "dask", "--scheduler",
                                                          "notaurl"),
                                                 "is no Dask scheduler address"),
+    "a URDF task kind in a planar pool": (edited(RANDOM, 'pool = [', 'pool = ["com", '),
+                                          "[random.tasks].pool: unknown task kind(s) ['com']"),
     "empty --strategies": (run_args("--strategies", ""), "--strategies is empty"),
     "verify too many problems": (lambda tmp: ["verify", "--problems", "99999999999999999999"],
                                  "--problems must be between 1 and"),

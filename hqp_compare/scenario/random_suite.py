@@ -67,7 +67,7 @@ import numpy as np
 from ..errors import ScenarioError
 from ..robots import PlanarArm
 from ..simulation.case import Case
-from ..tasks import POOL_ALIASES, TASK_KINDS, Task, make_task
+from ..tasks import POOL_ALIASES, Task, make_task
 from .case_set import CaseSet, SuiteIds
 from .random_common import (
     case_id,
@@ -116,13 +116,18 @@ class RandomSettings:
 # --------------------------------------------------------------------------- validation
 
 
+#: The task kinds of a planar arm a pool may draw (posture is set by ``posture``).
+PLANAR_POOL_KINDS = ("orientation", "position")
+
+
 def _pool(section: Section, pool: object) -> tuple[str, ...]:
-    """The pool as ``kind:link`` entries: a task kind of the scenario vocabulary
-    (:data:`~hqp_compare.tasks.TASK_KINDS`, posture aside) with ``:end`` (default) or
-    ``:inner``, or one of the older names of :data:`~hqp_compare.tasks.POOL_ALIASES`."""
+    """The pool as ``kind:link`` entries: a task kind of a planar arm (posture aside: see
+    :data:`~hqp_compare.tasks.TASK_KINDS`; the kinds of URDF robots are
+    :mod:`.random_robots`') with ``:end`` (default) or ``:inner``, or one of the older names
+    of :data:`~hqp_compare.tasks.POOL_ALIASES`."""
     if not isinstance(pool, list) or not pool or not all(isinstance(k, str) for k in pool):
         section.fail(f"must be a non-empty list of task kinds, got {pool!r}", "pool")
-    kinds = sorted(set(TASK_KINDS) - {"posture"})
+    kinds = list(PLANAR_POOL_KINDS)
     entries, unknown = [], []
     for entry in pool:
         kind, _, link = (":".join(POOL_ALIASES[entry]) if entry in POOL_ALIASES else entry
