@@ -76,7 +76,7 @@ def test_cli_prints_the_table(capsys, tmp_path):
 @pytest.mark.parametrize(
     "argv, message",
     [
-        (["--problems", "0"], "--problems must be >= 1"),
+        (["--problems", "0"], "--problems must be between 1 and"),
         (["--strategies", "nope", "--problems", "2"], "unknown strategy 'nope'"),
         (["--kinds", "bogus"], "--kinds: unknown kinds"),
         (["--tolerance", "-1"], "--tolerance must be > 0"),

@@ -434,7 +434,7 @@ def test_specs_in_a_scenario_file(site, tmp_path, monkeypatch, capsys):
     (tmp_path / "bad.toml").write_text(bad)
     index = len(load_scenario(short_paper(tmp_path)).strategies) + 1  # the first one added
     with pytest.raises(
-        ScenarioError, match=rf"\[\[strategies\]\]\[{index}\]\.name: .*gain must be > 0"
+        ScenarioError, match=rf"\[\[strategies\]\]\[{index}\]\.params: .*gain must be > 0"
     ):
         load_scenario(tmp_path / "bad.toml")
 
