@@ -227,3 +227,25 @@ def test_sigterm_stops_a_run_like_ctrl_c_and_it_resumes(tmp_path):
     done = subprocess.run(command, capture_output=True, text=True, cwd=ROOT, env=env)
     assert done.returncode == 0, done.stderr
     assert f"{4 - saved} run(s) done, {saved} already saved" in done.stdout
+
+
+def test_the_commit_is_dirty_only_for_changes_of_the_code_that_wrote_the_results(tmp_path):
+    from hqp_compare.reporting.manifest import git_commit
+
+    def git(*args: str) -> None:
+        subprocess.run(["git", *args], cwd=tmp_path, check=True, capture_output=True)
+
+    (tmp_path / "pkg").mkdir()
+    (tmp_path / "results").mkdir()
+    (tmp_path / "pkg" / "code.py").write_text("x = 1\n")
+    (tmp_path / "results" / "tasks.csv").write_text("a\n")
+    git("init", "-q")
+    git("add", ".")
+    git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "first")
+    head = git_commit(tmp_path / "pkg")
+    assert head is not None and len(head) == 40
+    (tmp_path / "results" / "tasks.csv").write_text("b\n")  # results regenerated
+    assert git_commit(tmp_path / "pkg") == head
+    (tmp_path / "pkg" / "code.py").write_text("x = 2\n")  # the code changed
+    assert git_commit(tmp_path / "pkg") == head + "-dirty"
+    assert git_commit(tmp_path.parent / "nowhere") is None

@@ -57,7 +57,9 @@ def machine() -> dict[str, object]:
 
 
 def git_commit(where: Path) -> str | None:
-    """Commit of the checkout containing ``where`` (suffixed ``-dirty`` if modified), or None."""
+    """Commit of the checkout containing the folder ``where``, suffixed ``-dirty`` if files
+    under ``where`` are modified (the package's sources: results regenerated into the same
+    checkout do not make the code that wrote them dirty), or None outside a checkout."""
     try:
         head = subprocess.run(
             ["git", "rev-parse", "HEAD"], cwd=where, capture_output=True, text=True, timeout=5
@@ -65,7 +67,7 @@ def git_commit(where: Path) -> str | None:
         if head.returncode != 0:
             return None
         dirty = subprocess.run(
-            ["git", "status", "--porcelain", "--untracked-files=no"],
+            ["git", "status", "--porcelain", "--untracked-files=no", "--", "."],
             cwd=where, capture_output=True, text=True, timeout=5,
         ).stdout.strip()  # fmt: skip
         return head.stdout.strip() + ("-dirty" if dirty else "")
@@ -82,7 +84,7 @@ def build_manifest(scenario_summary: dict | None = None, **settings: object) -> 
         "command": " ".join(["hqp-compare", *sys.argv[1:]]),
         "versions": package_versions(),
         "machine": machine(),
-        "git_commit": git_commit(Path(__file__).resolve().parent),
+        "git_commit": git_commit(Path(__file__).resolve().parents[1]),
         "scenario": scenario_summary,
         "settings": settings,
     }
