@@ -1,5 +1,7 @@
 """The CLIK simulator and the metrics, on cases with closed-form answers."""
 
+import re
+
 import numpy as np
 import pytest
 
@@ -108,7 +110,7 @@ class Spy(Strategy):
 
     def solve(self, problem):
         self.problems.append(problem)
-        return StepResult(qdot=self.qdot, scales=np.arange(1.0, problem.num_tasks + 1))
+        return StepResult(qdot=self.qdot, scales=1.0 / np.arange(1.0, problem.num_tasks + 1))
 
 
 def test_tasks_of_equal_priority_form_one_level():
@@ -125,7 +127,7 @@ def test_tasks_of_equal_priority_form_one_level():
     np.testing.assert_array_equal(problem.jacobians[0], [[1.0, 0.0, 0.0], [1.0, 1.0, 0.0]])
     assert problem.names == ("a+b", "post") and problem.gains is None  # gains differ in a level
     # scales are per level, reported per task; a and b share level 1
-    np.testing.assert_array_equal(trace.scales[0], [1.0, 1.0, 2.0])
+    np.testing.assert_array_equal(trace.scales[0], [1.0, 1.0, 0.5])
     rows = task_metrics(trace)
     assert [r["priority"] for r in rows] == [1, 1, 2]
     # qdot = [-1, 0, 0] raises both level-1 errors while the posture's falls: an inversion for
@@ -156,3 +158,25 @@ def test_per_step_box_is_applied_recorded_and_measured():
     assert run_metrics(trace)["max_bound_violation"] == pytest.approx(0.2)
     frame = trace.to_frame()
     np.testing.assert_allclose(frame["qdot_max_1"].iloc[:4], [1 / 2, 1 / 3, 1 / 4, 1 / 5])
+
+
+@pytest.mark.parametrize(("scales", "message"), [
+    ([1.0], "expected 2 values in [0, 1], one per priority level"),
+    ([1.0, 0.5, 0.5], "expected 2 values in [0, 1], one per priority level"),
+    ([1.0, 1.5], "the scale 1.5 for priority level 2 at step 0"),
+    ([-0.1, 1.0], "the scale -0.1 for priority level 1 at step 0"),
+])  # fmt: skip
+def test_scales_outside_the_unit_interval_or_of_another_size_are_refused(scales, message):
+    arm = PlanarArm([1.0, 1.0, 1.0])
+    tasks = [make_task(arm, "orientation", name="a", link=1, target=1.0, gain=1.0),
+             make_task(arm, "posture", name="post", target=[0.0, 0.0, 0.0], gain=1.0)]
+    case = Case(id="c", robot=arm, q0=np.zeros(3), tasks=tasks, lower=-np.ones(3),
+                upper=np.ones(3), dt=1e-3, horizon=0.003)  # fmt: skip
+
+    class Scaled(Spy):
+        def solve(self, problem):
+            return StepResult(qdot=self.qdot, scales=np.array(scales))
+
+    with pytest.raises(SimulationError, match=re.escape(message)) as info:
+        simulate(case, Scaled([0.0, 0.0, 0.0]), "scaled")
+    assert info.value.step == 0

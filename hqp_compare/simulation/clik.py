@@ -195,7 +195,7 @@ def simulate(
     boxes = np.empty((2, N, n)) if step_box is not None else None
     new_problem = StepProblem._from_stacked
     cq, cv, ce = lay.q, lay.v, lay.e
-    shape = (n,)
+    shape, scale_shape = (n,), (len(levels),)
     f64 = np.dtype(np.float64)
     solve = strategy.solve
     clock = time.perf_counter
@@ -243,6 +243,13 @@ def simulate(
                     step=i,
                 )
             if result.scales is not None:
+                if np.shape(result.scales) != scale_shape:
+                    raise SimulationError(
+                        f"strategy {label!r} returned scales={result.scales!r} at step {i} of "
+                        f"case {case.id!r}: expected {scale_shape[0]} values in [0, 1], one "
+                        "per priority level",
+                        step=i,
+                    )
                 scales[i] = result.scales
             if result.failed:
                 failed[i] = True
@@ -252,9 +259,23 @@ def simulate(
             now = clock()
             total_time[i] = now - step_start
             step_start = now
+    _check_scales(scales, label, case.id)
     box = (lower, upper) if boxes is None else (boxes[0], boxes[1])
     return _trace(case, label, lay, H, scales[:, level_of_task], box, step_time, total_time,
                   failed, messages)  # fmt: skip
+
+
+def _check_scales(scales: np.ndarray, label: str, case_id: str) -> None:
+    """SimulationError at the first step whose scales (``(N, levels)``; NaN where a strategy
+    gave none) leave ``[0, 1]``: checked once per run, after its steps."""
+    bad = (scales < 0) | (scales > 1)
+    if bad.any():
+        i, level = (int(k) for k in np.argwhere(bad)[0])
+        raise SimulationError(
+            f"strategy {label!r} returned the scale {float(scales[i, level])!r} for priority level "
+            f"{level + 1} at step {i} of case {case_id!r}: scales must be in [0, 1]",
+            step=i,
+        )
 
 
 def _trace(case, label, lay, H, scales, box, step_time, total_time, failed, messages) -> Trace:
