@@ -299,3 +299,20 @@ def test_a_suite_none_of_whose_runs_finish_says_so(tmp_path, capsys):
                  "--out", str(tmp_path / "out"), "--jobs", "1", "--no-progress"])  # fmt: skip
     out = capsys.readouterr().out
     assert code == 1 and "no run finished" in out and "Empty DataFrame" not in out
+
+
+def test_a_urdf_the_parser_rejects_is_one_line_on_the_real_stderr(tmp_path):
+    """urdfdom (C++) prints its own error lines on file descriptor 2, which capsys does not
+    see: the command runs in a process of its own here."""
+    import subprocess
+    import sys
+
+    (tmp_path / "bad.urdf").write_text('<robot name="x"><link name="a"/><joint')
+    text = PANDA.read_text().replace('model = "panda"', 'urdf = "bad.urdf"')
+    (tmp_path / "s.toml").write_text(text)
+    done = subprocess.run([sys.executable, "-m", "hqp_compare", "run", str(tmp_path / "s.toml"),
+                           "--out", str(tmp_path / "out")], capture_output=True, text=True,
+                          cwd=ROOT)  # fmt: skip
+    lines = done.stderr.strip().splitlines()
+    assert done.returncode == 2 and len(lines) == 1, done.stderr
+    assert "[robot].urdf: robot from URDF: pinocchio cannot parse the URDF" in lines[0]

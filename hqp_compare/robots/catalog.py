@@ -21,12 +21,14 @@ Importing this module imports pinocchio and example_robot_data.
 
 from __future__ import annotations
 
+import contextlib
 import difflib
 import functools
 import hashlib
 import json
 import os
-from collections.abc import Mapping, Sequence
+import sys
+from collections.abc import Iterator, Mapping, Sequence
 from importlib import metadata
 from pathlib import Path
 from typing import Any
@@ -113,11 +115,34 @@ def _references(model: pin.Model, srdf_text: str | None) -> dict[str, np.ndarray
     return {e.key(): np.array(e.data(), dtype=float) for e in model.referenceConfigurations}
 
 
+@contextlib.contextmanager
+def _quiet_stderr() -> Iterator[None]:
+    """The process's file descriptor 2 to the null device in this block: the URDF parser
+    (urdfdom, C++) prints its own error lines there, before the one-line error that follows
+    names the problem."""
+    try:
+        saved = os.dup(2)
+    except OSError:  # no descriptor 2: nothing to quiet
+        yield
+        return
+    try:
+        with open(os.devnull, "w") as null:
+            sys.stderr.flush()
+            os.dup2(null.fileno(), 2)
+            try:
+                yield
+            finally:
+                os.dup2(saved, 2)
+    finally:
+        os.close(saved)
+
+
 def _parse(urdf_text: str, free_flyer: bool, label: str) -> pin.Model:
     try:
-        if free_flyer:
-            return pin.buildModelFromXML(urdf_text, pin.JointModelFreeFlyer())
-        return pin.buildModelFromXML(urdf_text)
+        with _quiet_stderr():
+            if free_flyer:
+                return pin.buildModelFromXML(urdf_text, pin.JointModelFreeFlyer())
+            return pin.buildModelFromXML(urdf_text)
     except (RuntimeError, ValueError) as exc:
         first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
         raise RobotError(f"robot {label}: pinocchio cannot parse the URDF: {first}") from None
