@@ -316,3 +316,22 @@ def test_a_urdf_the_parser_rejects_is_one_line_on_the_real_stderr(tmp_path):
     lines = done.stderr.strip().splitlines()
     assert done.returncode == 2 and len(lines) == 1, done.stderr
     assert "[robot].urdf: robot from URDF: pinocchio cannot parse the URDF" in lines[0]
+
+
+def test_hidden_files_and_a_run_scenario_folder_are_no_obstacle_to_run(tmp_path, capsys):
+    from conftest import short_paper
+
+    from hqp_compare.runner import run_scenario
+    from hqp_compare.scenario import load_scenario
+
+    scenario = short_paper(tmp_path)
+    hidden = tmp_path / "hidden"
+    (hidden / ".ipynb_checkpoints").mkdir(parents=True)
+    (hidden / ".DS_Store").write_text("x")
+    args = ["run", str(scenario), "--strategies", "alpha", "--jobs", "1", "--no-progress"]
+    assert main([*args, "--out", str(hidden)]) == 0, capsys.readouterr().err
+    bare = tmp_path / "bare"
+    run_scenario(load_scenario(scenario), bare, jobs=1, progress=False, strategies=["alpha"],
+                 keep_traces=True)  # as the CLI keeps them for a single case
+    assert main([*args, "--out", str(bare)]) == 0, capsys.readouterr().err
+    assert "0 run(s) done, 1 already saved" in capsys.readouterr().out

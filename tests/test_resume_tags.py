@@ -24,6 +24,7 @@ from hqp_compare.kernels.backend import use_backend
 from hqp_compare.runner import run_scenario
 from hqp_compare.scenario import load_scenario
 from hqp_compare.storage import ResultStore
+from hqp_compare.versions import core_digest
 
 
 def _cli(*args: object) -> int:
@@ -88,12 +89,43 @@ def test_runs_saved_without_traces_are_run_again_when_traces_are_kept(tmp_path, 
     assert "0 run(s) done, 2 already saved" in capsys.readouterr().out
 
 
+BACKEND_PROBE = """
+import os
+
+from hqp_compare import Strategy, get_strategy
+from hqp_compare.kernels.backend import get_backend
+
+
+class BackendProbe(Strategy):
+    name = "probe"
+
+    def __init__(self, log):  # clip, after writing down its process and backend
+        self.log, self.inner = log, get_strategy("clip")
+        with open(log, "a") as f:
+            f.write(f"{os.getpid()} {get_backend()}\\n")
+
+    def params(self):
+        return {"log": self.log}
+
+    def solve(self, problem):
+        return self.inner.solve(problem)
+"""
+
+
 def test_the_kernel_backend_is_the_callers_and_part_of_a_runs_identity(tmp_path):
-    path = write_suite(tmp_path / "tiny.toml", count=2)
+    (tmp_path / "probe.py").write_text(BACKEND_PROBE)
+    log = tmp_path / "backend.log"
+    path = write_suite(tmp_path / "tiny.toml", count=2, strategies=strategies_toml(
+        ("alpha", "alpha", {}), (f"{tmp_path / 'probe.py'}:BackendProbe", "probe",
+                                 {"log": str(log)})))  # fmt: skip
     out = tmp_path / "out"
+    log.write_text("")
     with use_backend("numpy"):  # the workers follow this process, not their own default
         first = run_scenario(load_scenario(path), out, jobs=1, progress=False)
     assert first.done == 4 and {r["backend"] for r in _records(out)} == {"numpy"}
+    seen = [line.split() for line in log.read_text().splitlines()]
+    in_workers = {backend for pid, backend in seen if int(pid) != os.getpid()}
+    assert in_workers == {"numpy"}  # the workers' runs, the compile stage's included
     with use_backend("numpy"):
         assert run_scenario(load_scenario(path), out, jobs=1, progress=False).done == 0
     with use_backend("numba"):
@@ -101,21 +133,36 @@ def test_the_kernel_backend_is_the_callers_and_part_of_a_runs_identity(tmp_path)
     assert {r["backend"] for r in _records(out)} == {"numba"}
 
 
-def test_a_folder_of_other_package_versions_is_not_resumed(tmp_path, capsys):
+def test_runs_of_other_package_versions_are_run_again(tmp_path, capsys):
     scenario, out = short_paper(tmp_path), tmp_path / "out"
-    args = ("run", scenario, "--strategies", "alpha", "--jobs", 1, "--no-progress", "--out", out)
+    args = ("run", scenario, "--strategies", "alpha,clip", "--jobs", 1, "--no-progress", "--out",
+            out)  # fmt: skip
     assert _cli(*args) == 0
     manifest = json.loads((out / "manifest.json").read_text())
     assert {"numba", "pin", "example-robot-data", "dask"} <= set(manifest["versions"])
     assert manifest["settings"]["backend"] in ("numba", "numpy")
     assert manifest["settings"]["run_timeout"] is None and manifest["complete"] is True
-    manifest["versions"]["numpy"] = "0.0.1"
-    (out / "manifest.json").write_text(json.dumps(manifest))
+    path = out / "runs" / "paper" / "clip.json"
+    record = json.loads(path.read_text())
+    assert record["versions"] == core_digest()
+    path.write_text(json.dumps({**record, "versions": "0" * 16}))  # as if numpy were older
     capsys.readouterr()
-    assert _cli(*args) == 2
-    err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "numpy 0.0.1" in err and "--rerun" in err
-    assert _cli(*args, "--rerun") == 0
+    assert _cli(*args) == 0
+    assert "1 run(s) done, 1 already saved" in capsys.readouterr().out
+    assert json.loads(path.read_text())["versions"] == core_digest()
+
+
+def test_the_memory_store_resumes_by_the_same_rules():
+    from hqp_compare.storage.memory_store import MemoryStore
+
+    store = MemoryStore()
+    tags = {"spec": "a" * 16, "backend": "numba", "versions": "b" * 16}
+    store.save({"case": "c", "strategy": "s", "run": {"status": "ok"}, "tasks": [], **tags})
+    assert store.is_done("c", "s", None, tags)
+    assert not store.is_done("c", "s", None, {**tags, "backend": "numpy"})
+    assert not store.is_done("c", "s", None, tags, trace=True)  # no trace saved
+    store.save({"case": "c", "strategy": "f", "run": {"status": "failed"}, "tasks": [], **tags})
+    assert not store.is_done("c", "f", None, tags)
 
 
 def test_an_interrupted_run_leaves_its_folder_marked_incomplete(tmp_path, capsys, monkeypatch):
@@ -142,6 +189,9 @@ def test_an_interrupted_run_leaves_its_folder_marked_incomplete(tmp_path, capsys
     assert "**incomplete**" in (out / "report.md").read_text()
     loaded = hc.load(out)
     assert not loaded.complete and "incomplete" in repr(loaded) and len(loaded.runs) == 2
+    narrower = [a if a != "alpha,clip,uniform" else "alpha" for a in args]
+    assert _cli(*narrower) == 0  # a selection that finishes leaves the rest unfinished
+    assert json.loads((out / "manifest.json").read_text())["complete"] is False
     assert _cli(*args) == 0
     assert json.loads((out / "manifest.json").read_text())["complete"] is True
     assert hc.load(out).complete and "**incomplete**" not in (out / "report.md").read_text()
@@ -186,16 +236,19 @@ needs_proc = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="ne
 
 
 @needs_proc
-def test_workers_exit_when_their_parent_is_killed(tmp_path):
+@pytest.mark.parametrize("started", [True, False])
+def test_workers_exit_when_their_parent_is_killed(tmp_path, started):
+    """Killed after its workers started, or at once, while they still start."""
     script = ("from hqp_compare.runner import process_pool\n"
-              "pool = process_pool._Pool(2)\npool.started()\nprint('up', flush=True)\n"
+              "pool = process_pool._Pool(2)\n"
+              f"{'pool.started()' if started else 'pass'}\n"
+              "print(*(p.pid for p in pool.executor._processes.values()), flush=True)\n"
               "import time\ntime.sleep(600)\n")  # fmt: skip
     parent = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True,
                               cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)})  # fmt: skip
     try:
-        assert parent.stdout is not None and parent.stdout.readline().strip() == "up"
-        workers = [p for p in _children(parent.pid) if "spawn_main" in
-                   Path(f"/proc/{p}/cmdline").read_bytes().decode(errors="replace")]  # fmt: skip
+        assert parent.stdout is not None
+        workers = [int(pid) for pid in parent.stdout.readline().split()]
         assert len(workers) == 2
         parent.kill()
         parent.wait()
@@ -249,3 +302,28 @@ def test_the_commit_is_dirty_only_for_changes_of_the_code_that_wrote_the_results
     (tmp_path / "pkg" / "code.py").write_text("x = 2\n")  # the code changed
     assert git_commit(tmp_path / "pkg") == head + "-dirty"
     assert git_commit(tmp_path.parent / "nowhere") is None
+
+
+def test_an_inline_strategy_is_resumed_only_with_the_same_code_and_state(tmp_path):
+    from hqp_compare import StepResult, Strategy, get_strategy
+    from hqp_compare.api.strategies import inline_identity
+
+    class Scaled(Strategy):
+        """clip, scaled by ``k`` (left out of ``params()`` on purpose)."""
+
+        name = "scaled"
+
+        def __init__(self, k: float = 1.0) -> None:
+            self.k = k
+            self.inner = get_strategy("clip")
+
+        def solve(self, problem):
+            return StepResult(qdot=self.k * self.inner.solve(problem).qdot)
+
+    assert inline_identity(Scaled(0.5)) == inline_identity(Scaled(0.5))  # stable
+    assert inline_identity(Scaled(0.5)) != inline_identity(Scaled(0.25))
+    scenario, out = short_paper(tmp_path), tmp_path / "out"
+    first = hc.run(scenario, strategies=["alpha", Scaled(0.5)], out=out, jobs=1, progress=False)
+    again = hc.run(scenario, strategies=["alpha", Scaled(0.5)], out=out, jobs=1, progress=False)
+    other = hc.run(scenario, strategies=["alpha", Scaled(0.25)], out=out, jobs=1, progress=False)
+    assert (first.run_record.done, again.run_record.done, other.run_record.done) == (2, 0, 1)

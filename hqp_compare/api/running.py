@@ -119,7 +119,6 @@ def execute(
     from ..kernels.backend import get_backend
     from ..reporting import build_manifest, write_manifest
     from ..reporting.folder_report import write_results
-    from ..reporting.manifest import numeric_versions
     from ..runner import run_scenario
     from ..storage import FolderLock, ResultStore, check_output_kind, writable_folder
 
@@ -148,18 +147,57 @@ def execute(
     with FolderLock(folder):
         store = ResultStore(folder, scenario=scenario.sha256)
         made = manifest()
-        store.check_resume(summary, None if rerun else numeric_versions(made["versions"]))
+        store.check_resume(summary)
         store.remove_temporaries()
-        made["complete"] = False  # until every run of this call is saved
+        left = _pending(store.manifest())  # what a call that did not finish left
+        this = _selection(selected, case_ids)
+        _mark(made, this if left is None else _union(left, this))  # until this call ends
         write_manifest(folder, made)
         record = run_scenario(scenario, folder, **options)  # type: ignore[arg-type]
-        made["complete"] = True
+        _mark(made, None if left is None or _covers(this, left) else left)
         write_manifest(folder, made)
         report = write_results(folder, made, traces=keep_traces)
     from .loading import folder_results
 
     return folder_results(folder, made, (report.tasks, report.runs, report.broken),
                           run_record=record)  # fmt: skip
+
+
+#: A selection of runs: (strategy labels, case ids), None for all.
+Selection = tuple[list[str] | None, list[str] | None]
+
+
+def _selection(strategies: Sequence[str] | None, cases: Sequence[str] | None) -> Selection:
+    return (None if strategies is None else list(strategies),
+            None if cases is None else list(cases))  # fmt: skip
+
+
+def _pending(manifest: dict | None) -> Selection | None:
+    """The selection of runs a call into the folder began and did not finish (the
+    manifest's ``pending``; all runs for a manifest marked incomplete without one), or None."""
+    if manifest is None or manifest.get("complete") is not False:
+        return None
+    pending = manifest.get("pending") or {}
+    return _selection(pending.get("strategies"), pending.get("cases"))
+
+
+def _union(a: Selection, b: Selection) -> Selection:
+    """A selection holding both (labels and ids joined: it may hold more)."""
+    return _selection(*(None if x is None or y is None else sorted({*x, *y})
+                        for x, y in zip(a, b, strict=True)))  # fmt: skip
+
+
+def _covers(a: Selection, b: Selection) -> bool:
+    """Whether selection ``a`` holds every run of ``b``."""
+    return all(x is None or (y is not None and set(y) <= set(x)) for x, y in zip(a, b, strict=True))
+
+
+def _mark(manifest: dict, pending: Selection | None) -> None:
+    """Set the manifest's ``complete`` and ``pending`` (the runs begun and not known to be
+    finished: a call's own until it ends, and those of an earlier call it does not cover)."""
+    manifest["complete"] = pending is None
+    manifest["pending"] = (None if pending is None
+                           else {"strategies": pending[0], "cases": pending[1]})  # fmt: skip
 
 
 def _in_memory(scenario: Scenario, manifest: dict, options: dict) -> Results:

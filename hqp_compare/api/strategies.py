@@ -9,6 +9,8 @@ strategy travels as its cloudpickled bytes (:class:`InlineStrategySpec`), so a c
 
 from __future__ import annotations
 
+import hashlib
+import inspect
 import json
 import re
 from collections.abc import Iterable, Mapping
@@ -16,7 +18,7 @@ from dataclasses import dataclass
 
 from ..errors import StrategyError, UsageError
 from ..metrics.sweep import variant_name
-from ..scenario.loader import Scenario, StrategySpec
+from ..scenario.loader import Scenario, StrategySpec, json_value
 from ..strategies.base import Strategy
 
 
@@ -27,6 +29,15 @@ class InlineStrategySpec(StrategySpec):
     cloudpickled bytes; ``name`` is its class's ``module.qualname``, for display."""
 
     payload: bytes = b""
+    #: :func:`inline_identity` of the strategy, made where it was given (a worker sees only
+    #: the payload).
+    digest: str = ""
+
+    def identity(self) -> str:
+        """The :attr:`digest`: the class's code and the instance's state, not only its
+        ``params()`` (an instance whose ``params()`` leave state out, or a class edited in a
+        notebook, is run again)."""
+        return self.digest
 
     def build(self) -> Strategy:
         """A fresh strategy from the payload."""
@@ -81,7 +92,32 @@ def inline_spec(strategy: type[Strategy] | Strategy, taken: Iterable[str]) -> In
             "'file.py:Class' or 'module:Class'"
         ) from None
     label = _label(cls.name or cls.__name__, params, taken)
-    return InlineStrategySpec(label=label, name=shown, params=params, payload=payload)
+    return InlineStrategySpec(label=label, name=shown, params=params, payload=payload,
+                              digest=inline_identity(strategy))  # fmt: skip
+
+
+def inline_identity(strategy: type[Strategy] | Strategy) -> str:
+    """16 hex digits of SHA-256 over the source of the strategy's class and its bases up to
+    :class:`Strategy` (the bytecode of their functions where there is no source) and, for an
+    instance, its attributes (canonical JSON, objects by their class and attributes:
+    :func:`~hqp_compare.scenario.loader.json_value`)."""
+    cls = strategy if isinstance(strategy, type) else type(strategy)
+    parts = [f"{cls.__module__}.{cls.__qualname__}"]
+    for klass in cls.__mro__:
+        if klass is Strategy or klass is object:
+            break
+        try:
+            parts.append(inspect.getsource(klass))
+        except (OSError, TypeError):  # defined where no source is kept
+            parts += [repr((name, value.__code__.co_code, value.__code__.co_consts))
+                      for name, value in sorted(vars(klass).items())
+                      if hasattr(value, "__code__")]  # fmt: skip
+    state = {} if isinstance(strategy, type) else vars(strategy)
+    try:
+        parts.append(json.dumps(state, sort_keys=True, default=json_value))
+    except (TypeError, ValueError, RecursionError):  # e.g. a cycle: counted by its repr
+        parts.append(repr(state))
+    return hashlib.sha256("\n".join(parts).encode()).hexdigest()[:16]
 
 
 def _label(name: str, params: Mapping[str, object], taken: Iterable[str]) -> str:

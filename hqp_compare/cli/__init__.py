@@ -107,11 +107,9 @@ def main(argv: list[str] | None = None) -> int:
             f"hqp-compare {args.command}: interrupted; finished results are kept", file=sys.stderr
         )
         return 130
-    except BrokenPipeError:  # the reader of stdout went away (``| head``): nothing to tell it
-        with contextlib.suppress(OSError, ValueError):  # no second error when Python flushes
-            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-        return 141
     except Exception as exc:  # a bug, not a user's mistake: one line, the traceback on demand
+        if isinstance(exc, BrokenPipeError) and _stdout_closed():
+            return 141  # the reader of stdout went away (``| head``): nothing to tell it
         missing = _missing_package(exc) if isinstance(exc, ModuleNotFoundError) else None
         if missing is not None:
             print(f"hqp-compare {args.command}: error: {missing}", file=sys.stderr)
@@ -122,6 +120,18 @@ def main(argv: list[str] | None = None) -> int:
               f"{_one_line(exc)} (run with --debug for the traceback)",
               file=sys.stderr)  # fmt: skip
         return 1
+
+
+def _stdout_closed() -> bool:
+    """Whether stdout's reader went away; then stdout goes to the null device (no second
+    error when Python flushes it at exit)."""
+    try:
+        sys.stdout.flush()
+    except BrokenPipeError:
+        with contextlib.suppress(OSError, ValueError):
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return True
+    return False
 
 
 #: The pip name of the distributions whose import name differs.

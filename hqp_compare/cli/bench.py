@@ -38,10 +38,11 @@ def run(args: argparse.Namespace) -> int:
     from ..benchmark import ORACLES, growth_table, robot_side_table, run_benchmark, targets_table
     from ..kernels import backend as compiled
     from ..reporting import build_manifest, markdown_table, write_manifest
-    from ..reporting.manifest import machine, package_versions
+    from ..reporting.manifest import machine
     from ..scenario import load_scenario
     from ..storage import atomic_write, atomic_write_text, check_output_kind, writable_folder
     from ..strategies import available_strategies, get_strategy
+    from ..versions import package_versions
     from . import comma_list
 
     if args.steps < 10 or args.warmup < 0:

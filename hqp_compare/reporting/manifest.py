@@ -8,39 +8,10 @@ import os
 import platform
 import subprocess
 import sys
-from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
 from ..storage import FORMAT_VERSION, atomic_write_text
-
-#: Distributions whose versions change a run's numbers: a folder is resumed only with the
-#: same versions of these (and of Python).
-NUMERIC_PACKAGES = (
-    "hqp_compare", "numpy", "scipy", "numba", "llvmlite", "qpsolvers", "daqp", "proxsuite",
-    "osqp", "quadprog", "clarabel", "piqp", "highspy", "scs", "cvxpy", "pin",
-    "example-robot-data",
-)  # fmt: skip
-#: Distributions whose versions are recorded.
-PACKAGES = (*NUMERIC_PACKAGES, "pandas", "matplotlib", "pyarrow", "dask", "distributed",
-            "cloudpickle")  # fmt: skip
-
-
-def numeric_versions(versions: dict[str, str | None]) -> dict[str, str | None]:
-    """The entries of ``versions`` (:func:`package_versions`) that change a run's numbers:
-    Python's and :data:`NUMERIC_PACKAGES`'."""
-    keys = ("python", *NUMERIC_PACKAGES)
-    return {key: versions[key] for key in keys if key in versions}
-
-
-def package_versions() -> dict[str, str | None]:
-    """Installed version of each of :data:`PACKAGES` (None where absent)."""
-    out: dict[str, str | None] = {"python": platform.python_version()}
-    for name in PACKAGES:
-        try:
-            out[name] = version(name)
-        except PackageNotFoundError:
-            out[name] = None
-    return out
+from ..versions import package_versions
 
 
 def machine() -> dict[str, object]:

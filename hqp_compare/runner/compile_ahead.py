@@ -40,8 +40,9 @@ def families_ahead(todo: Iterable[Job]) -> list[Job]:
             continue
         cls = strategy_class(job.spec.name)
         if cls.kernel_family and cls.kernel_family not in first:
-            short = dataclasses.replace(job.case, horizon=STEPS * job.case.dt)
-            first[cls.kernel_family] = (cls.compile_seconds, len(first), Job(short, job.spec))
+            short = dataclasses.replace(job, case=dataclasses.replace(
+                job.case, horizon=STEPS * job.case.dt))  # fmt: skip
+            first[cls.kernel_family] = (cls.compile_seconds, len(first), short)
     ranked = sorted(first.values(), key=lambda entry: (-entry[0], entry[1]))
     return [job for _, _, job in ranked]
 

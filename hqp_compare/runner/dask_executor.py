@@ -129,9 +129,14 @@ def _watched(job: Job, keep_trace: bool, limits: Limits) -> _Outcome:
     return _Outcome(*box[0])
 
 
-def _worker_version() -> str:
-    """The hqp_compare version of the worker it runs on."""
-    return version.__version__
+def _worker_versions() -> dict[str, str | None]:
+    """The hqp_compare version, then the core package versions
+    (:func:`~hqp_compare.versions.core_versions`), of the process it runs in (a worker's,
+    or this one's to compare with)."""
+    from hqp_compare.versions import core_versions
+
+    core = {k: v for k, v in core_versions().items() if k != "hqp_compare"}
+    return {"hqp_compare": version.__version__, **core}
 
 
 def require_dask() -> Any:
@@ -144,8 +149,11 @@ def require_dask() -> Any:
 
 
 def check_scheduler_address(distributed: Any, scheduler: str) -> None:
-    """A one-line error for a scheduler address without a host and port (before any work:
-    a Client made of one would hang on its way out)."""
+    """A one-line error for a TCP or TLS scheduler address without a host and port (before
+    any work: a Client made of one would hang on its way out)."""
+    scheme = scheduler.split("://", 1)[0] if "://" in scheduler else "tcp"
+    if scheme not in ("tcp", "tls"):
+        return  # another transport (ucx, ...): its own address rules, checked on connecting
     try:
         distributed.comm.get_address_host_port(scheduler)
     except (ValueError, TypeError) as exc:
@@ -187,21 +195,23 @@ def _connect(distributed: Any, scheduler: str | None, jobs: int) -> Iterator[Any
 
 
 def _check_workers(client: Any) -> None:
-    """Refuse workers with another hqp_compare (or none); warn of multi-threaded ones."""
+    """Refuse workers with another hqp_compare (or none) or other versions of the core
+    packages (their runs would not compare, nor resume); warn of multi-threaded ones."""
     try:
-        versions = client.run(_worker_version)
+        versions = client.run(_worker_versions)
     except Exception as exc:
         raise ExecutorError(f"a Dask worker cannot run hqp_compare ({type(exc).__name__}: "
                             f"{exc}): install hqp_compare {version.__version__} on the "
                             "workers") from None  # fmt: skip
     if not versions:
         warnings.warn("the Dask cluster has no workers yet: the runs wait for them", stacklevel=3)
-    ours = version.__version__
-    other = {a: v for a, v in versions.items() if v != ours}
-    if other:
-        address, theirs = next(iter(other.items()))
-        raise ExecutorError(f"Dask worker {address} has hqp_compare {theirs}, this process "
-                            f"{ours}: install the same version on the workers")  # fmt: skip
+    ours = _worker_versions()
+    for address, theirs in versions.items():
+        name = next((k for k in ours if theirs.get(k) != ours[k]), None)
+        if name is not None:
+            raise ExecutorError(f"Dask worker {address} has {name} {theirs.get(name)}, this "
+                                f"process {ours[name]}: install the same version on the "
+                                "workers")  # fmt: skip
     threaded = {a: n for a, n in client.nthreads().items() if n > 1}
     if threaded:
         warnings.warn(f"Dask workers {sorted(threaded)} have several threads: their runs share "

@@ -10,6 +10,8 @@ compiled code or a C solver and cannot answer. A Dask task watching its run (see
 
 from __future__ import annotations
 
+import multiprocessing
+import multiprocessing.connection
 import os
 import threading
 import time
@@ -24,6 +26,7 @@ from ..scenario.loader import StrategySpec
 from ..scenario.sweep import Point
 from ..schema import failed_run_row, failed_task_row
 from ..simulation import Case, Trace, simulate
+from ..versions import core_digest
 
 #: Doubles per heartbeat slot: run token, run start, step start, step index.
 SLOT = 4
@@ -31,8 +34,6 @@ SLOT = 4
 _slots: Any = None  # this worker's shared array (None in the parent or without limits)
 _slot: int = 0
 _ready: Any = None  # the pool's count of workers done with this initializer (None: parent)
-#: How often [s] a worker looks whether its parent process is still there.
-PARENT_POLL = 0.5
 #: How long [s] a worker's first task waits for the others to start before it gives up
 #: waiting (the barrier only makes the workers start together).
 READY_WAIT = 30.0
@@ -48,7 +49,7 @@ def init_worker(slots: Any, counter: Any, initialized: Any) -> None:
 
     global _slots, _slot, _ready
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    threading.Thread(target=_exit_with_parent, args=(os.getppid(),), daemon=True).start()
+    threading.Thread(target=_exit_with_parent, daemon=True).start()
     silence_compile_notice()
     with counter.get_lock():
         _slot = counter.value
@@ -59,11 +60,14 @@ def init_worker(slots: Any, counter: Any, initialized: Any) -> None:
         initialized.value += 1
 
 
-def _exit_with_parent(parent: int) -> None:
+def _exit_with_parent() -> None:
     """Exit this worker once its parent process is gone (killed: nothing else would stop the
-    worker, which would idle on; the pool of a living parent stops its workers itself)."""
-    while os.getppid() == parent:
-        time.sleep(PARENT_POLL)
+    worker, which would idle on; the pool of a living parent stops its workers itself). Waits
+    on the parent's sentinel, which is ready at once if the parent died before this started."""
+    parent = multiprocessing.parent_process()
+    if parent is None:
+        return
+    multiprocessing.connection.wait([parent.sentinel])
     os._exit(1)
 
 
@@ -144,8 +148,10 @@ class Job:
 
 def run_tags(spec: StrategySpec, backend: str) -> dict[str, str]:
     """What the record of a run of ``spec`` on ``backend`` carries, so that only a job of the
-    same spec and backend resumes it (:func:`~hqp_compare.storage.results_folder.reusable`)."""
-    return {"spec": spec.identity(), "backend": backend}
+    same spec and backend, with the same versions of the core packages
+    (:func:`~hqp_compare.versions.core_digest`), resumes it
+    (:func:`~hqp_compare.storage.results_folder.reusable`)."""
+    return {"spec": spec.identity(), "backend": backend, "versions": core_digest()}
 
 
 def failed_case_record(case_id: str, spec: StrategySpec, message: str, point: Point) -> dict:

@@ -61,14 +61,25 @@ class StrategySpec:
         line with other parameters under the same label is run again). A plugin's code is not
         part of it: after editing one, rerun with ``--rerun``."""
         text = json.dumps({"name": self.name, "params": self.params}, sort_keys=True,
-                          default=_json_value)  # fmt: skip
+                          default=json_value)  # fmt: skip
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
-def _json_value(value: object) -> object:
-    """A JSON-able stand-in for a parameter value json cannot write (an array: its list)."""
+def json_value(value: object) -> object:
+    """A JSON-able stand-in for a value json cannot write: an array's list, a function's
+    qualified name, an object's class and attributes (slots too), else its ``repr``."""
     tolist = getattr(value, "tolist", None)
-    return tolist() if callable(tolist) else repr(value)
+    if callable(tolist):
+        return tolist()
+    if callable(value):
+        return f"{getattr(value, '__module__', '')}.{getattr(value, '__qualname__', value)}"
+    attributes = getattr(value, "__dict__", None)
+    slots = [name for cls in type(value).__mro__ for name in getattr(cls, "__slots__", ())]
+    if isinstance(attributes, dict) or slots:
+        state = {name: getattr(value, name) for name in slots if hasattr(value, name)}
+        return {"class": f"{type(value).__module__}.{type(value).__qualname__}",
+                **state, **(attributes or {})}  # fmt: skip
+    return repr(value)
 
 
 @dataclass

@@ -73,9 +73,9 @@ FORMAT_VERSION = 2
 def reusable(record: Mapping, tags: Mapping[str, str] | None) -> bool:
     """Whether a saved run's ``record`` stands in a resume: the run finished (a failed one is
     run again, its cause may have been the machine's: a killed worker, a time limit) and was
-    computed with the strategy spec and the kernel backend of ``tags`` (those of the job to
-    do, :meth:`Job.tags <hqp_compare.runner.worker.Job.tags>`; a record without a tag,
-    written before records carried it, is taken on its scenario's word)."""
+    computed with the strategy spec, the kernel backend and the package versions of ``tags``
+    (those of the job to do, :func:`~hqp_compare.runner.worker.run_tags`; a record without a
+    tag, written before records carried it, is taken on its scenario's word)."""
     run = record.get("run")
     if not isinstance(run, Mapping) or run.get("status") != "ok":
         return False
@@ -176,12 +176,9 @@ class ResultStore:
                                "use another --out")  # fmt: skip
         return manifest
 
-    def check_resume(self, summary: Mapping[str, object],
-                     versions: Mapping[str, object] | None = None) -> None:  # fmt: skip
+    def check_resume(self, summary: Mapping[str, object]) -> None:
         """Refuse to extend a folder whose manifest is of another scenario, seed or suite
-        size (another selection of the same scenario's strategies or cases is fine), or
-        records other ``versions`` of the packages that change a run's numbers (None: not
-        checked, every run is recomputed)."""
+        size (another selection of the same scenario's strategies or cases is fine)."""
         manifest = self.manifest()
         if manifest is None:
             return
@@ -197,14 +194,6 @@ class ResultStore:
                     f"{self.root} holds results of another scenario or suite size ({key}: "
                     f"{old.get(key)!r} there, {summary.get(key)!r} now); use another --out "
                     "or delete the folder"
-                )
-        recorded = manifest.get("versions") or {}
-        for name, now in (versions or {}).items():
-            if name in recorded and recorded[name] != now:
-                raise ResultsError(
-                    f"{self.root} was computed with {name} {recorded[name]}, this is {name} "
-                    f"{now}: its runs would not compare with new ones; recompute them all "
-                    "with --rerun, or use another --out"
                 )
 
     def remove_temporaries(self) -> int:

@@ -44,14 +44,19 @@ def writable_file(path: Path, what: str) -> Path:
     return path
 
 
+#: What :func:`~hqp_compare.runner.run_scenario` writes in a folder without a manifest.
+RUN_SCENARIO_FILES = {"runs", "traces", "cases.jsonl"}
+
+
 def check_output_kind(path: Path, bench: bool, what: str = "--out") -> None:
     """Refuse to write the results of a run (``bench`` False) or a benchmark into a folder
     ``path`` that holds files but no ``manifest.json`` (not a results folder: a run would mix
-    its files with others), or the manifest of the other kind. A lock or the temporaries of
-    an interrupted write do not count (see :mod:`.folder_lock`)."""
-    entries = [p.name for p in path.iterdir()
-               if p.name != ".lock" and not (p.name.startswith(".") and p.name.endswith(".tmp"))]
-    if not entries:
+    its files with others), or the manifest of the other kind. Hidden files (a lock, the
+    temporaries of an interrupted write, ``.DS_Store``, ``.ipynb_checkpoints``) do not count,
+    nor the runs of :func:`~hqp_compare.runner.run_scenario` (``runs/``, ``traces/``,
+    ``cases.jsonl``: no manifest of their own)."""
+    entries = [p.name for p in path.iterdir() if not p.name.startswith(".")]
+    if not entries or (not bench and set(entries) <= RUN_SCENARIO_FILES):
         return
     manifest = path / "manifest.json"
     if not manifest.is_file():

@@ -1,0 +1,52 @@
+"""The installed versions of the packages behind a run's numbers, and of the others that a
+results folder records. Readable without numpy or the package's modules (Dask workers report
+theirs to the executor)."""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import json
+import platform
+from importlib.metadata import PackageNotFoundError, version
+
+#: Distributions whose versions shape the numbers of every run (with Python's): a saved run
+#: computed with other versions of these is run again on a resume.
+CORE_PACKAGES = ("hqp_compare", "numpy", "scipy", "numba", "llvmlite", "qpsolvers", "daqp",
+                 "pin", "example-robot-data")  # fmt: skip
+#: The QP solvers a strategy may be given besides daqp (recorded, not part of a run's tag: a
+#: solver installed later does not make every saved run stale).
+OPTIONAL_SOLVERS = ("proxsuite", "osqp", "quadprog", "clarabel", "piqp", "highspy", "scs",
+                    "cvxpy")  # fmt: skip
+#: Distributions whose versions a manifest records.
+PACKAGES = (*CORE_PACKAGES, *OPTIONAL_SOLVERS, "pandas", "matplotlib", "pyarrow", "dask",
+            "distributed", "cloudpickle")  # fmt: skip
+
+
+def _versions(names: tuple[str, ...]) -> dict[str, str | None]:
+    out: dict[str, str | None] = {"python": platform.python_version()}
+    for name in names:
+        try:
+            out[name] = version(name)
+        except PackageNotFoundError:
+            out[name] = None
+    return out
+
+
+def package_versions() -> dict[str, str | None]:
+    """Python's version and the installed version of each of :data:`PACKAGES` (None where
+    absent)."""
+    return _versions(PACKAGES)
+
+
+@functools.cache
+def core_versions() -> dict[str, str | None]:
+    """Python's version and those of :data:`CORE_PACKAGES` in this process."""
+    return _versions(CORE_PACKAGES)
+
+
+@functools.cache
+def core_digest() -> str:
+    """16 hex digits of SHA-256 over :func:`core_versions`: the tag of a run's versions."""
+    text = json.dumps(core_versions(), sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
