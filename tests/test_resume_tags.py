@@ -327,3 +327,17 @@ def test_an_inline_strategy_is_resumed_only_with_the_same_code_and_state(tmp_pat
     again = hc.run(scenario, strategies=["alpha", Scaled(0.5)], out=out, jobs=1, progress=False)
     other = hc.run(scenario, strategies=["alpha", Scaled(0.25)], out=out, jobs=1, progress=False)
     assert (first.run_record.done, again.run_record.done, other.run_record.done) == (2, 0, 1)
+
+
+def test_an_edited_plugin_file_is_run_again(tmp_path, capsys):
+    plugin = tmp_path / "wrapped.py"
+    plugin.write_text(BACKEND_PROBE)
+    scenario, out = short_paper(tmp_path), tmp_path / "out"
+    log = tmp_path / "log"
+    args = ("run", scenario, "--strategies", "alpha", "--strategy",
+            f"{plugin}:BackendProbe log={log}", "--jobs", 1, "--no-progress", "--out", out)
+    assert _cli(*args) == 0 and _cli(*args) == 0
+    assert "0 run(s) done, 2 already saved" in capsys.readouterr().out
+    plugin.write_text(BACKEND_PROBE + "\n# edited\n")
+    assert _cli(*args) == 0
+    assert "1 run(s) done, 1 already saved" in capsys.readouterr().out

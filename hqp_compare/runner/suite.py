@@ -155,7 +155,7 @@ def run_scenario(
             seen.add(key)
             total += len(variants)
             cid = at.cases.ids[i]
-            missing = [(part, spec) for part, spec, tags in variants if rerun
+            missing = [(part, spec, tags) for part, spec, tags in variants if rerun
                        or not store.is_done(cid, spec.label, {**values, **part}, tags,
                                             keep_traces)]  # fmt: skip
             if not missing:
@@ -165,11 +165,12 @@ def run_scenario(
             except ScenarioError as exc:
                 unbuilt += [failed_case_record(cid, spec, f"case not generated: {exc}",
                                                {**values, **part})
-                            for part, spec in missing]  # fmt: skip
+                            for part, spec, _ in missing]  # fmt: skip
                 built.append({"id": cid, "error": str(exc), **_point(values)})
                 continue
             built.append({**case.spec(), **_point(values)})
-            todo += [Job(case, spec, {**values, **part}, backend) for part, spec in missing]
+            todo += [Job(case, spec, {**values, **part}, backend, tags)
+                     for part, spec, tags in missing]  # fmt: skip
     if keep_cases:
         store.update_cases(built)
     skipped = total - len(todo) - len(unbuilt)

@@ -120,12 +120,18 @@ class Job:
     run is at (its values on the scenario axes and on the strategy's own axes; empty without
     a sweep), and the kernel backend it runs with (by default the one of the process that
     makes the job, whatever the worker's own default). The point is part of the run's
-    identity and of its record; the spec and the backend are tagged in the record."""
+    identity and of its record; ``tags`` (:func:`run_tags`, made with the job, in the process
+    that resumes the folder) go into the record."""
 
     case: Case
     spec: StrategySpec
     point: Point = field(default_factory=dict)
     backend: str = field(default_factory=get_backend)
+    tags: dict[str, str] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if not self.tags:  # frozen: set once, here
+            object.__setattr__(self, "tags", run_tags(self.spec, self.backend))
 
     @property
     def name(self) -> str:
@@ -139,11 +145,7 @@ class Job:
                  for task, level in zip(case.tasks, case.priorities, strict=True)]  # fmt: skip
         run = failed_run_row(case.id, label, message, steps)
         return {"case": case.id, "strategy": label, "point": self.point, "run": run,
-                "tasks": tasks, **self.tags()}  # fmt: skip
-
-    def tags(self) -> dict[str, str]:
-        """The :func:`run_tags` of this job."""
-        return run_tags(self.spec, self.backend)
+                "tasks": tasks, **self.tags}  # fmt: skip
 
 
 def run_tags(spec: StrategySpec, backend: str) -> dict[str, str]:
@@ -194,6 +196,6 @@ def run_one(
         "point": job.point,
         "run": run_metrics(trace, respects_bounds=strategy.respects_bounds),
         "tasks": task_metrics(trace),
-        **job.tags(),
+        **job.tags,
     }
     return record, trace if keep_trace else None

@@ -56,13 +56,29 @@ class StrategySpec:
         return get_strategy(self.name, **self.params)
 
     def identity(self) -> str:
-        """16 hex digits of SHA-256 over ``name`` and ``params`` (canonical JSON): a saved run
-        is resumed only by the spec it was computed with (a strategy given on the command
-        line with other parameters under the same label is run again). A plugin's code is not
-        part of it: after editing one, rerun with ``--rerun``."""
-        text = json.dumps({"name": self.name, "params": self.params}, sort_keys=True,
-                          default=json_value)  # fmt: skip
+        """16 hex digits of SHA-256 over ``name``, ``params`` (canonical JSON) and, for an ad
+        hoc ``file.py:Class``, the file's bytes: a saved run is resumed only by the spec it
+        was computed with (a strategy given on the command line with other parameters under
+        the same label, or an edited plugin file, is run again; an installed plugin's code is
+        not part of it: after editing one, use ``--rerun``)."""
+        text = json.dumps({"name": self.name, "params": self.params,
+                           "file": _file_digest(self.name)},
+                          sort_keys=True, default=json_value)  # fmt: skip
         return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _file_digest(name: str) -> str | None:
+    """SHA-256 of the file of an ad hoc ``path/to/file.py:Class`` spec (relative to the
+    working directory, as the registry reads it), None for any other name."""
+    target = name.rpartition(":")[0]
+    if not target.endswith(".py"):
+        return None
+    path = Path(target).expanduser()
+    try:
+        return hashlib.sha256((path if path.is_absolute() else Path.cwd() / path).read_bytes()
+                              ).hexdigest()  # fmt: skip
+    except OSError:
+        return None
 
 
 def json_value(value: object) -> object:
