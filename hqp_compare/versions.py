@@ -14,8 +14,7 @@ from importlib.metadata import PackageNotFoundError, version
 #: computed with other versions of these is run again on a resume.
 CORE_PACKAGES = ("hqp_compare", "numpy", "scipy", "numba", "llvmlite", "qpsolvers", "daqp",
                  "pin", "example-robot-data")  # fmt: skip
-#: The QP solvers a strategy may be given besides daqp (recorded, not part of a run's tag: a
-#: solver installed later does not make every saved run stale).
+#: The QP solvers a strategy may be given besides daqp (part of a run's tag too).
 OPTIONAL_SOLVERS = ("proxsuite", "osqp", "quadprog", "clarabel", "piqp", "highspy", "scs",
                     "cvxpy")  # fmt: skip
 #: Distributions whose versions a manifest records.
@@ -41,12 +40,17 @@ def package_versions() -> dict[str, str | None]:
 
 @functools.cache
 def core_versions() -> dict[str, str | None]:
-    """Python's version and those of :data:`CORE_PACKAGES` in this process."""
-    return _versions(CORE_PACKAGES)
+    """Python's version and those of :data:`CORE_PACKAGES` and :data:`OPTIONAL_SOLVERS` in
+    this process (hqp_compare's as the package says, installed or not)."""
+    from .version import __version__
+
+    return {**_versions((*CORE_PACKAGES, *OPTIONAL_SOLVERS)), "hqp_compare": __version__}
 
 
 @functools.cache
 def core_digest() -> str:
-    """16 hex digits of SHA-256 over :func:`core_versions`: the tag of a run's versions."""
+    """16 hex digits of SHA-256 over :func:`core_versions`: the tag of a run's versions (a
+    solver installed or upgraded since makes every saved run stale: which runs used it is
+    not known)."""
     text = json.dumps(core_versions(), sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()[:16]

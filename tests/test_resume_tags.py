@@ -341,3 +341,32 @@ def test_an_edited_plugin_file_is_run_again(tmp_path, capsys):
     plugin.write_text(BACKEND_PROBE + "\n# edited\n")
     assert _cli(*args) == 0
     assert "1 run(s) done, 1 already saved" in capsys.readouterr().out
+
+
+def test_completeness_follows_the_runs_begun_not_the_last_selection(tmp_path, capsys,
+                                                                     monkeypatch):  # fmt: skip
+    scenario, out = short_paper(tmp_path), tmp_path / "out"
+    base = ("run", scenario, "--jobs", 1, "--no-progress", "--out", out)
+    original = ResultStore.save
+    saved: list[dict] = []
+
+    def save_one_then_interrupt(self, record):
+        if saved:
+            raise KeyboardInterrupt
+        saved.append(record)
+        original(self, record)
+
+    def complete() -> bool:
+        return json.loads((out / "manifest.json").read_text())["complete"]
+
+    monkeypatch.setattr(ResultStore, "save", save_one_then_interrupt)
+    assert _cli(*base, "--strategies", "alpha", "--strategy", "alpha damping=0.5") == 130
+    monkeypatch.setattr(ResultStore, "save", original)
+    assert _cli(*base) == 0  # every strategy of the file, but not the one added then
+    assert not complete()
+    assert _cli(*base, "--strategies", "nosuch") == 2  # refused before anything is marked
+    assert not complete()
+    assert _cli(*base, "--strategies", "alpha", "--strategy", "alpha damping=0.5") == 0
+    assert complete()
+    assert _cli(*base, "--strategies", "nosuch") == 2
+    assert complete()

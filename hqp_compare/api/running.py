@@ -120,6 +120,7 @@ def execute(
     from ..reporting import build_manifest, write_manifest
     from ..reporting.folder_report import write_results
     from ..runner import run_scenario
+    from ..runner.suite import select_runs
     from ..storage import FolderLock, ResultStore, check_output_kind, writable_folder
 
     keep_traces = len(scenario.cases) == 1 if traces is None else traces
@@ -149,8 +150,10 @@ def execute(
         made = manifest()
         store.check_resume(summary)
         store.remove_temporaries()
+        _, specs = select_runs(scenario, selected, case_ids)  # a wrong label marks nothing
         left = _pending(store.manifest())  # what a call that did not finish left
-        this = _selection(selected, case_ids)
+        this = _selection([s.label for s in specs], case_ids)  # labels: an added strategy
+        # is not in the next call's scenario
         _mark(made, this if left is None else _union(left, this))  # until this call ends
         write_manifest(folder, made)
         record = run_scenario(scenario, folder, **options)  # type: ignore[arg-type]

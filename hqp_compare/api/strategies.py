@@ -9,7 +9,6 @@ strategy travels as its cloudpickled bytes (:class:`InlineStrategySpec`), so a c
 
 from __future__ import annotations
 
-import hashlib
 import inspect
 import json
 import re
@@ -17,8 +16,9 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
 from ..errors import StrategyError, UsageError
+from ..fingerprint import digest
 from ..metrics.sweep import variant_name
-from ..scenario.loader import Scenario, StrategySpec, json_value
+from ..scenario.loader import Scenario, StrategySpec
 from ..strategies.base import Strategy
 
 
@@ -98,26 +98,20 @@ def inline_spec(strategy: type[Strategy] | Strategy, taken: Iterable[str]) -> In
 
 def inline_identity(strategy: type[Strategy] | Strategy) -> str:
     """16 hex digits of SHA-256 over the source of the strategy's class and its bases up to
-    :class:`Strategy` (the bytecode of their functions where there is no source) and, for an
-    instance, its attributes (canonical JSON, objects by their class and attributes:
-    :func:`~hqp_compare.scenario.loader.json_value`)."""
+    :class:`Strategy` (their functions' code where there is no source) and, for an instance,
+    the instance itself (:func:`~hqp_compare.fingerprint.canonical`: its attributes, slots,
+    the functions it holds)."""
     cls = strategy if isinstance(strategy, type) else type(strategy)
-    parts = [f"{cls.__module__}.{cls.__qualname__}"]
+    parts: list[object] = [f"{cls.__module__}.{cls.__qualname__}"]
     for klass in cls.__mro__:
         if klass is Strategy or klass is object:
             break
         try:
             parts.append(inspect.getsource(klass))
         except (OSError, TypeError):  # defined where no source is kept
-            parts += [repr((name, value.__code__.co_code, value.__code__.co_consts))
-                      for name, value in sorted(vars(klass).items())
-                      if hasattr(value, "__code__")]  # fmt: skip
-    state = {} if isinstance(strategy, type) else vars(strategy)
-    try:
-        parts.append(json.dumps(state, sort_keys=True, default=json_value))
-    except (TypeError, ValueError, RecursionError):  # e.g. a cycle: counted by its repr
-        parts.append(repr(state))
-    return hashlib.sha256("\n".join(parts).encode()).hexdigest()[:16]
+            parts.append(dict(vars(klass)))
+    parts.append(None if isinstance(strategy, type) else strategy)
+    return digest(parts)
 
 
 def _label(name: str, params: Mapping[str, object], taken: Iterable[str]) -> str:

@@ -135,8 +135,7 @@ def _worker_versions() -> dict[str, str | None]:
     or this one's to compare with)."""
     from hqp_compare.versions import core_versions
 
-    core = {k: v for k, v in core_versions().items() if k != "hqp_compare"}
-    return {"hqp_compare": version.__version__, **core}
+    return {**core_versions(), "hqp_compare": version.__version__}
 
 
 def require_dask() -> Any:

@@ -41,10 +41,11 @@ class RunRecord:
     wall_time: float
 
 
-def _select(
+def select_runs(
     scenario: Scenario, strategies: Iterable[str] | None, case_ids: Iterable[str] | None
 ) -> tuple[list[int], list[StrategySpec]]:
-    """The indices of the selected cases (none is built) and the selected strategies."""
+    """The indices of the selected cases (none is built) and the selected strategies; a
+    StrategyError or ScenarioError for a label or case id the scenario does not have."""
     specs = scenario.strategies
     if strategies is not None:
         wanted = list(strategies)
@@ -137,7 +138,7 @@ def run_scenario(
                       or scenario.sweep is not None)  # fmt: skip
     store: Store = (ResultStore(out, scenario=scenario.sha256)
                     if isinstance(out, (str, os.PathLike)) else out)  # fmt: skip
-    indices, specs = _select(scenario, strategies, case_ids)
+    indices, specs = select_runs(scenario, strategies, case_ids)
     todo: list[Job] = []
     unbuilt: list[dict] = []  # records of runs whose case could not be generated
     built: list[dict] = []  # specs of the cases built now, for cases.jsonl

@@ -34,6 +34,9 @@ SLOT = 4
 _slots: Any = None  # this worker's shared array (None in the parent or without limits)
 _slot: int = 0
 _ready: Any = None  # the pool's count of workers done with this initializer (None: parent)
+#: How often [s] a worker looks whether its parent process is still there, besides the
+#: parent's sentinel.
+PARENT_POLL = 1.0
 #: How long [s] a worker's first task waits for the others to start before it gives up
 #: waiting (the barrier only makes the workers start together).
 READY_WAIT = 30.0
@@ -67,7 +70,11 @@ def _exit_with_parent() -> None:
     parent = multiprocessing.parent_process()
     if parent is None:
         return
-    multiprocessing.connection.wait([parent.sentinel])
+    # the sentinel alone misses a parent whose fork()ed child holds its end: the parent's
+    # pid is looked at too
+    while os.getppid() == parent.pid:
+        if multiprocessing.connection.wait([parent.sentinel], timeout=PARENT_POLL):
+            break
     os._exit(1)
 
 

@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..errors import ScenarioError
+from ..fingerprint import digest
 from ..simulation.case import Case
 from .case_set import CaseSet
 from .limits_section import parse_limits
@@ -61,10 +62,8 @@ class StrategySpec:
         was computed with (a strategy given on the command line with other parameters under
         the same label, or an edited plugin file, is run again; an installed plugin's code is
         not part of it: after editing one, use ``--rerun``)."""
-        text = json.dumps({"name": self.name, "params": self.params,
-                           "file": _file_digest(self.name)},
-                          sort_keys=True, default=json_value)  # fmt: skip
-        return hashlib.sha256(text.encode()).hexdigest()[:16]
+        return digest({"name": self.name, "params": self.params,
+                       "file": _file_digest(self.name)})
 
 
 def _file_digest(name: str) -> str | None:
@@ -79,23 +78,6 @@ def _file_digest(name: str) -> str | None:
                               ).hexdigest()  # fmt: skip
     except OSError:
         return None
-
-
-def json_value(value: object) -> object:
-    """A JSON-able stand-in for a value json cannot write: an array's list, a function's
-    qualified name, an object's class and attributes (slots too), else its ``repr``."""
-    tolist = getattr(value, "tolist", None)
-    if callable(tolist):
-        return tolist()
-    if callable(value):
-        return f"{getattr(value, '__module__', '')}.{getattr(value, '__qualname__', value)}"
-    attributes = getattr(value, "__dict__", None)
-    slots = [name for cls in type(value).__mro__ for name in getattr(cls, "__slots__", ())]
-    if isinstance(attributes, dict) or slots:
-        state = {name: getattr(value, name) for name in slots if hasattr(value, name)}
-        return {"class": f"{type(value).__module__}.{type(value).__qualname__}",
-                **state, **(attributes or {})}  # fmt: skip
-    return repr(value)
 
 
 @dataclass

@@ -74,12 +74,12 @@ def reusable(record: Mapping, tags: Mapping[str, str] | None) -> bool:
     """Whether a saved run's ``record`` stands in a resume: the run finished (a failed one is
     run again, its cause may have been the machine's: a killed worker, a time limit) and was
     computed with the strategy spec, the kernel backend and the package versions of ``tags``
-    (those of the job to do, :func:`~hqp_compare.runner.worker.run_tags`; a record without a
-    tag, written before records carried it, is taken on its scenario's word)."""
+    (those of the job to do, :func:`~hqp_compare.runner.worker.run_tags`; a record without
+    them, written before records carried them, is run again)."""
     run = record.get("run")
     if not isinstance(run, Mapping) or run.get("status") != "ok":
         return False
-    return all(record.get(key, value) == value for key, value in (tags or {}).items())
+    return all(record.get(key) == value for key, value in (tags or {}).items())
 
 
 class ResultStore:
