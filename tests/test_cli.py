@@ -1,13 +1,14 @@
 """``hqp-compare`` end to end, and the errors promised for bad scenario files."""
 
 import json
+import os
 import re
 import subprocess
 import sys
 
 import pandas as pd
 import pytest
-from conftest import PAPER, short_paper
+from conftest import PAPER, ROOT, short_paper
 
 from hqp_compare.cli import main
 from hqp_compare.scenario import load_scenario
@@ -131,3 +132,15 @@ def test_a_verb_parses_with_its_own_module_only():
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
     assert "usage: hqp-compare run" in done.stdout
+
+
+def test_a_reader_that_went_away_ends_the_command_quietly():
+    """``hqp-compare ... | head``: stdout's pipe closed by its reader is exit 141, no error."""
+    read, write = os.pipe()
+    os.close(read)
+    try:
+        done = subprocess.run([sys.executable, "-m", "hqp_compare", "strategies"], stdout=write,
+                              stderr=subprocess.PIPE, cwd=ROOT)  # fmt: skip
+    finally:
+        os.close(write)
+    assert done.returncode == 141 and done.stderr == b"", done.stderr
