@@ -5,10 +5,10 @@ theirs to the executor)."""
 from __future__ import annotations
 
 import functools
-import hashlib
-import json
 import platform
 from importlib.metadata import PackageNotFoundError, version
+
+from .fingerprint import digest
 
 #: Distributions whose versions shape the numbers of every run (with Python's): a saved run
 #: computed with other versions of these is run again on a resume.
@@ -49,8 +49,8 @@ def core_versions() -> dict[str, str | None]:
 
 @functools.cache
 def core_digest() -> str:
-    """16 hex digits of SHA-256 over :func:`core_versions`: the tag of a run's versions (a
+    """The :func:`~hqp_compare.fingerprint.digest` of :func:`core_versions`: the tag of a
+    run's versions (a
     solver installed or upgraded since makes every saved run stale: which runs used it is
     not known)."""
-    text = json.dumps(core_versions(), sort_keys=True)
-    return hashlib.sha256(text.encode()).hexdigest()[:16]
+    return digest(core_versions())

@@ -60,7 +60,7 @@ def run(args: argparse.Namespace) -> int:
     names = comma_list(args.strategies, "--strategies")
     kinds = comma_list(args.kinds, "--kinds") or list(KINDS)
     unknown = [k for k in kinds if k not in KINDS]
-    if unknown or not kinds:
+    if unknown:
         raise UsageError(f"--kinds: unknown kinds {unknown}; choose from {', '.join(KINDS)}")
 
     def progress(name: str) -> None:

@@ -164,9 +164,9 @@ def run_scenario(
             try:
                 case = at.cases[i]
             except ScenarioError as exc:
-                unbuilt += [failed_case_record(cid, spec, f"case not generated: {exc}",
-                                               {**values, **part})
-                            for part, spec, _ in missing]  # fmt: skip
+                unbuilt += [failed_case_record(cid, spec.label, f"case not generated: {exc}",
+                                               {**values, **part}, tags)
+                            for part, spec, tags in missing]  # fmt: skip
                 built.append({"id": cid, "error": str(exc), **_point(values)})
                 continue
             built.append({**case.spec(), **_point(values)})

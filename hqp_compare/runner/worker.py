@@ -163,11 +163,13 @@ def run_tags(spec: StrategySpec, backend: str) -> dict[str, str]:
     return {"spec": spec.identity(), "backend": backend, "versions": core_digest()}
 
 
-def failed_case_record(case_id: str, spec: StrategySpec, message: str, point: Point) -> dict:
-    """The record of a run whose case could not be built (no tasks to report)."""
-    run = failed_run_row(case_id, spec.label, message)
-    return {"case": case_id, "strategy": spec.label, "point": point, "run": run, "tasks": [],
-            **run_tags(spec, get_backend())}  # fmt: skip
+def failed_case_record(case_id: str, label: str, message: str, point: Point,
+                       tags: dict[str, str]) -> dict:  # fmt: skip
+    """The record of a run whose case could not be built (no tasks to report), with the
+    run's ``tags`` (:func:`run_tags`)."""
+    run = failed_run_row(case_id, label, message)
+    return {"case": case_id, "strategy": label, "point": point, "run": run, "tasks": [],
+            **tags}  # fmt: skip
 
 
 def run_one(

@@ -67,15 +67,13 @@ class StrategySpec:
 
 
 def _file_digest(name: str) -> str | None:
-    """SHA-256 of the file of an ad hoc ``path/to/file.py:Class`` spec (relative to the
-    working directory, as the registry reads it), None for any other name."""
-    target = name.rpartition(":")[0]
-    if not target.endswith(".py"):
-        return None
-    path = Path(target).expanduser()
+    """SHA-256 of the file of an ad hoc ``path/to/file.py:Class`` spec (the file the registry
+    reads), None for any other name or a file that cannot be read."""
+    from ..strategies.registry import spec_file
+
+    path = spec_file(name)
     try:
-        return hashlib.sha256((path if path.is_absolute() else Path.cwd() / path).read_bytes()
-                              ).hexdigest()  # fmt: skip
+        return None if path is None else hashlib.sha256(path.read_bytes()).hexdigest()
     except OSError:
         return None
 

@@ -298,11 +298,21 @@ def _adhoc_module_name(path: Path) -> str:
     return f"_hqp_compare_adhoc_{stem}_{digest}"
 
 
-def _import_file(target: str, spec: str):
+def _file_path(target: str) -> Path:
+    """The file ``target`` of an ad hoc spec, resolved: relative to the working directory."""
     path = Path(target).expanduser()
-    if not path.is_absolute():
-        path = Path.cwd() / path
-    path = path.resolve()
+    return (path if path.is_absolute() else Path.cwd() / path).resolve()
+
+
+def spec_file(spec: str) -> Path | None:
+    """The file an ad hoc ``path/to/file.py:Class`` spec reads (it may not exist), None for
+    any other name."""
+    target = spec.strip().rpartition(":")[0]
+    return _file_path(target) if target.endswith(".py") else None
+
+
+def _import_file(target: str, spec: str):
+    path = _file_path(target)
     if not path.is_file():
         raise StrategyError(
             f"strategy spec {spec!r}: no such file {target!r} (looked for {path}; relative "
