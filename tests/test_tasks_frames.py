@@ -89,9 +89,43 @@ def test_jacobians_are_derivatives_of_the_values_along_integrate(robots, rng, na
             for task, a, b in zip(tasks, values_minus, values_plus, strict=True):
                 J = task.jacobian(config)
                 assert J.shape == (task.dim, robot.nv), task.name
+                if getattr(task, "_curved", False):
+                    continue  # J is the error's derivative there: the next test
                 fd = tangent(task, robot, a, b) / (2 * h)
                 np.testing.assert_allclose(J @ v, fd, atol=1e-7 * (1 + np.abs(fd).max()),
                                            err_msg=f"{name} {task.name}")  # fmt: skip
+
+
+@pytest.mark.parametrize("name", ["talos", "g1", "kinova"])
+def test_joint_space_jacobians_are_derivatives_of_the_errors(robots, rng, name):
+    """``de/dt = -J v`` for posture and joints tasks far from their targets, free-flyer and
+    continuous joints included (the identity is exact only at ``e = 0`` on a free-flyer),
+    and the norm rate the simulator reports is the finite difference of ``|e|``."""
+    robot = robots[name]
+    q_des = robot.integrate(robot.reference(), rng.uniform(-0.8, 0.8, robot.nv), 1.0)
+    joints = [j.name for j in robot.joints[:2]]
+    tasks = [make_task(robot, "posture", name="post", target=q_des),
+             make_task(robot, "joints", name="j", joints=joints, target=np.concatenate(
+                 [q_des[j.idx_q : j.idx_q + j.nq] for j in robot.joints[:2]]))]  # fmt: skip
+    if robot.base_nv:
+        tasks.append(make_task(robot, "posture", name="base", target=q_des, include_base=True))
+        assert tasks[1]._curved and tasks[2]._curved
+    h = 1e-6
+    for _ in range(4):
+        q = robot.integrate(robot.reference(), rng.uniform(-0.8, 0.8, robot.nv), 1.0)
+        v = rng.normal(size=robot.nv)
+        config = robot.configuration(q)
+        plus = robot.configuration(robot.integrate(q, v, h))
+        minus = robot.configuration(robot.integrate(q, v, -h))
+        for task in tasks:
+            e, J = task.error(config, 0.0), task.jacobian(config)
+            assert J.shape == (task.dim, robot.nv), task.name
+            fd = (task.error(plus, 0.0) - task.error(minus, 0.0)) / (2 * h)
+            np.testing.assert_allclose(-J @ v, fd, atol=1e-7 * (1 + np.abs(fd).max()),
+                                       err_msg=f"{name} {task.name}")  # fmt: skip
+            norms = [np.linalg.norm(task.error(c, 0.0)) for c in (plus, minus)]
+            assert (norms[0] - norms[1]) / (2 * h) == pytest.approx(
+                -e @ (J @ v) / np.linalg.norm(e), rel=1e-6, abs=1e-9), task.name
 
 
 @pytest.mark.parametrize("name", ["panda", "talos"])

@@ -8,7 +8,7 @@ result tables carry one column per axis, named by its key (missing where it does
 with the values of its own axes, named ``hqp[solver=osqp]`` (the last key component), or the
 label alone when it has none.
 
-With ``n`` runs of a group and ``k`` successes, ``p = k / n`` and ``z = 1.96`` (95 %), the
+With ``n`` runs of a group and ``k`` successes, ``p = k / n`` and ``z = 1.959964`` (95 %), the
 Wilson score band is
 
     lo, hi = (p + z^2 / 2n -+ z sqrt(p (1 - p) / n + z^2 / 4n^2)) / (1 + z^2 / n)

@@ -48,6 +48,12 @@ class Joint:
     idx_v: int
     nv: int
 
+    @property
+    def curved(self) -> bool:
+        """Whether ``difference`` is not linear on this joint (free-flyer, spherical, planar):
+        its derivative is then not ``-I``. A continuous joint's is exactly ``-1``."""
+        return self.nq != self.nv and self.nv > 1
+
 
 def _readonly(a: np.ndarray) -> np.ndarray:
     a = np.array(a, dtype=float)
@@ -190,6 +196,12 @@ class PinocchioRobot(Robot):
 
     def difference(self, q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
         return pin.difference(self.model, q0, q1)
+
+    def difference_jacobian(self, q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
+        """``d(q1 (-) q0) / d q0`` along ``q0 (+) v``, shape ``(nv, nv)``
+        (``pinocchio.dDifference(..., ARG0)``): block diagonal, ``-I`` on the joints that are
+        not :attr:`Joint.curved`."""
+        return pin.dDifference(self.model, q0, q1, pin.ARG0)
 
     def reference(self, name: str | None = None) -> np.ndarray:
         """The named reference configuration (``(nq,)``, a copy); ``None``: the default one

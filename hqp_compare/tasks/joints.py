@@ -2,7 +2,9 @@
 
 ``sigma = q_S`` (the configuration coordinates of the joints ``S``), ``e = (q_des (-) q)_S``
 (``pinocchio.difference`` restricted to their velocity coordinates: exact for continuous
-joints and a free-flyer), ``J = [I]_S`` (the rows of the identity of those coordinates).
+joints and a free-flyer), ``J = -[d e / d q]_S``: the rows of the identity of those
+coordinates, except on curved joints (a free-flyer, a spherical joint), where they are those
+of ``-pinocchio.dDifference(q, q_des)``; ``de/dt = -J v`` exactly.
 Units: rad for revolute joints, m for prismatic ones. The target is absolute (``target``:
 the ``q`` values of ``S`` in joint order), relative to the start configuration
 (``offset``: velocity-coordinate values, ``q_des = q0 (+) offset``), or the start value.
@@ -21,7 +23,8 @@ from .frame import _robot, _vec
 
 class Joints(Task):
     """Named joints ``S``: ``e = difference(q, q_des)`` on ``S``'s velocity coordinates,
-    ``J`` the matching rows of the identity (read-only, constant)."""
+    ``J`` the matching rows of ``-d e / d q`` (of the identity unless ``S`` has a curved
+    joint)."""
 
     kind = "joints"
 
@@ -39,6 +42,8 @@ class Joints(Task):
         self._v_index = np.array([i for j in chosen for i in range(j.idx_v, j.idx_v + j.nv)])
         self._J = np.eye(robot.nv)[self._v_index]
         self._J.flags.writeable = False  # constant: returned as is, strategies may cache it
+        #: Whether ``S`` has a curved joint: ``J`` then depends on ``q``.
+        self._curved = any(j.curved for j in chosen)
         if offset is not None and kwargs.get("target") is not None:
             raise RobotError(f"task {name!r}: give an absolute target or an offset, not both")
         self.offset = (np.zeros(self._v_index.size) if offset is None
@@ -62,14 +67,22 @@ class Joints(Task):
     def value(self, config) -> np.ndarray:
         return config.q[self._q_index]
 
-    def error(self, config, t: float) -> np.ndarray:
+    def _q_des(self, config, t: float) -> np.ndarray:
+        """``q`` with the coordinates of ``S`` at their target, ``(nq,)``."""
         q_des = config.q.copy()
         q_des[self._q_index] = self.desired(t)
-        return self.robot.difference(config.q, q_des)[self._v_index]
+        return q_des
+
+    def error(self, config, t: float) -> np.ndarray:
+        return self.robot.difference(config.q, self._q_des(config, t))[self._v_index]
 
     def jacobian(self, config) -> np.ndarray:
-        """The constant selection, shape ``(dim, nv)`` (read-only, the same array)."""
-        return self._J
+        """Shape ``(dim, nv)``: the constant selection (read-only, the same array), or with a
+        curved joint the rows of ``-dDifference(q, q_des)`` (such a target never moves)."""
+        if not self._curved or not self.target.size:  # no target yet: J at e = 0
+            return self._J
+        dd = self.robot.difference_jacobian(config.q, self._q_des(config, 0.0))
+        return -dd[self._v_index]
 
     def spec(self) -> dict[str, object]:
         out = {**super().spec(), "joints": list(self.joints)}

@@ -11,9 +11,11 @@ from .base import Task
 
 class Posture(Task):
     """Joint posture: ``e = difference(q, q_des(t))`` (``q_des - q`` on a vector space) and
-    ``J = I`` (``nv x nv``); usually the lowest priority. The target is a configuration
-    (``nq`` values), or the name of one of the robot's reference configurations
-    (``reference = "half_sitting"``).
+    ``J = -d e / d q`` (``nv x nv``), so that ``de/dt = -J v`` exactly: the identity, except
+    on the blocks of curved joints (a free-flyer's ``log6``, a spherical joint's ``log3``),
+    where it is ``-pinocchio.dDifference(q, q_des)``. Usually the lowest priority. The
+    target is a configuration (``nq`` values), or the name of one of the robot's reference
+    configurations (``reference = "half_sitting"``).
 
     On a robot with a floating base (``robot.base_nv > 0``, e.g. a free-flyer's 6 velocity
     coordinates) the base is left out unless ``include_base``: then ``e`` and ``J`` keep only
@@ -28,6 +30,8 @@ class Posture(Task):
         self._skip = 0 if include_base else int(getattr(robot, "base_nv", 0))
         self._J = np.eye(robot.nv)[self._skip :]
         self._J.flags.writeable = False  # constant: returned as is, strategies may cache it
+        #: Whether the rows include a curved joint: ``J`` then depends on ``q``.
+        self._curved = any(j.curved and j.idx_v >= self._skip for j in getattr(robot, "joints", ()))
         if reference is not None:
             if not hasattr(robot, "reference"):
                 raise RobotError(
@@ -49,9 +53,12 @@ class Posture(Task):
         return config.q.copy()
 
     def jacobian(self, config: Configuration) -> np.ndarray:
-        """The constant identity (its joint rows without the base), shape ``(dim, nv)``
-        (read-only, the same array)."""
-        return self._J
+        """Shape ``(dim, nv)``: the constant identity rows (read-only, the same array), or
+        with curved joints ``-dDifference(q, q_des)``'s rows (a target of ``nq != nv``
+        values never moves)."""
+        if not self._curved or not self.target.size:  # no target yet: J at e = 0
+            return self._J
+        return -self.robot.difference_jacobian(config.q, self.target)[self._skip :]
 
     def error(self, config: Configuration, t: float) -> np.ndarray:
         e = self.robot.difference(config.q, self.desired(t))
