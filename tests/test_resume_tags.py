@@ -343,6 +343,25 @@ def test_an_edited_plugin_file_is_run_again(tmp_path, capsys):
     assert "1 run(s) done, 1 already saved" in capsys.readouterr().out
 
 
+def test_an_edited_installed_plugin_module_is_run_again(tmp_path, capsys, monkeypatch):
+    """A ``module:Class`` found on ``sys.path`` (as an installed plugin's is): the module's
+    file is part of the spec's identity; a built-in's is not (its version covers it)."""
+    from hqp_compare.scenario.loader import _code_digest
+
+    (tmp_path / "probe_plugin.py").write_text(BACKEND_PROBE)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    scenario, out = short_paper(tmp_path), tmp_path / "out"
+    args = ("run", scenario, "--strategies", "alpha", "--strategy",
+            f"probe_plugin:BackendProbe log={tmp_path / 'log'}", "--jobs", 1, "--no-progress",
+            "--out", out)  # fmt: skip
+    assert _cli(*args) == 0 and _cli(*args) == 0
+    assert "0 run(s) done, 2 already saved" in capsys.readouterr().out
+    (tmp_path / "probe_plugin.py").write_text(BACKEND_PROBE + "\n# edited\n")
+    assert _cli(*args) == 0
+    assert "1 run(s) done, 1 already saved" in capsys.readouterr().out
+    assert _code_digest("alpha") is None and _code_digest("no-such-strategy") is None
+
+
 def test_completeness_follows_the_runs_begun_not_the_last_selection(tmp_path, capsys,
                                                                      monkeypatch):  # fmt: skip
     scenario, out = short_paper(tmp_path), tmp_path / "out"

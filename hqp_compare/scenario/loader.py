@@ -18,13 +18,14 @@ Every error names the file and the key, e.g. ``paper.toml: [[tasks]][2].target: 
 from __future__ import annotations
 
 import hashlib
+import inspect
 import json
 import sys
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ..errors import ScenarioError
+from ..errors import ScenarioError, StrategyError
 from ..fingerprint import digest
 from ..simulation.case import Case
 from .case_set import CaseSet
@@ -57,21 +58,36 @@ class StrategySpec:
         return get_strategy(self.name, **self.params)
 
     def identity(self) -> str:
-        """16 hex digits of SHA-256 over ``name``, ``params`` (canonical JSON) and, for an ad
-        hoc ``file.py:Class``, the file's bytes: a saved run is resumed only by the spec it
-        was computed with (a strategy given on the command line with other parameters under
-        the same label, or an edited plugin file, is run again; an installed plugin's code is
-        not part of it: after editing one, use ``--rerun``)."""
+        """16 hex digits of SHA-256 over ``name``, ``params`` (canonical JSON) and the bytes of
+        the file that defines the strategy when it is not a built-in (:func:`_code_digest`): a
+        saved run is resumed only by the spec it was computed with (a strategy given on the
+        command line with other parameters under the same label, or an edited plugin, is run
+        again)."""
         return digest({"name": self.name, "params": self.params,
-                       "file": _file_digest(self.name)})
+                       "file": _code_digest(self.name)})
 
 
-def _file_digest(name: str) -> str | None:
-    """SHA-256 of the file of an ad hoc ``path/to/file.py:Class`` spec (the file the registry
-    reads), None for any other name or a file that cannot be read."""
-    from ..strategies.registry import spec_file
+def _code_digest(name: str) -> str | None:
+    """SHA-256 of the file that defines the strategy ``name``: an ad hoc
+    ``path/to/file.py:Class``'s file (the one the registry reads), or the module file of the
+    class of a ``module:Class`` spec, of an installed plugin or of a class registered by hand.
+    None for a built-in (hqp_compare's version covers it), an unknown name or a file that
+    cannot be read. Only that file: a plugin's other modules are not read."""
+    from ..strategies.registry import spec_file, strategy_class
 
     path = spec_file(name)
+    if path is None:
+        try:
+            cls = strategy_class(name)
+        except StrategyError:
+            return None
+        if cls.__module__.partition(".")[0] == "hqp_compare":
+            return None
+        try:
+            source = inspect.getsourcefile(cls)
+        except TypeError:  # a class without a file (defined in an interpreter)
+            return None
+        path = None if source is None else Path(source)
     try:
         return None if path is None else hashlib.sha256(path.read_bytes()).hexdigest()
     except OSError:
