@@ -305,6 +305,26 @@ def test_workers_with_another_version_are_refused(tmp_path, address, monkeypatch
     assert f"has hqp_compare {installed}, this process 0.0.0: install the same version" in err
 
 
+def test_a_late_worker_with_other_versions_fails_its_runs(tmp_path):
+    """Checked again by each task (a worker may join after the check of the cluster): a run
+    made with other core versions than the worker's fails at once, naming the fix."""
+    import dataclasses
+
+    from conftest import short_paper
+
+    from hqp_compare.runner.dask_executor import _task
+    from hqp_compare.runner.limits import NO_LIMITS
+    from hqp_compare.runner.worker import Job
+
+    scenario = load_scenario(short_paper(tmp_path))
+    spec = next(s for s in scenario.strategies if s.name == "clip")
+    job = Job(list(scenario.cases)[0], spec)
+    stale = dataclasses.replace(job, tags={**job.tags, "versions": "0" * 16})
+    run = _task(stale, False, NO_LIMITS).record["run"]
+    assert run["status"] == "error" and "has other package versions" in run["error"]
+    assert _task(job, False, NO_LIMITS).record["run"]["status"] == "ok"
+
+
 def test_cli_runs_on_a_cluster_by_its_address(tmp_path, address, capsys):
     path = write_suite(tmp_path / "tiny.toml", count=3)
     out = tmp_path / "out"

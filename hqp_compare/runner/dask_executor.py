@@ -92,13 +92,32 @@ class _Outcome:
 
 
 def _task(job: Job, keep_trace: bool, limits: Limits) -> _Outcome:
-    """One run on a Dask worker (watched against ``limits`` if there are any)."""
+    """One run on a Dask worker (watched against ``limits`` if there are any); failed at
+    once on a worker whose core package versions are not the job's (one that joined the
+    cluster after :func:`_check_workers`)."""
+    from hqp_compare.versions import core_digest
+
+    if job.tags.get("versions", core_digest()) != core_digest():
+        return _Outcome(job.failed(f"Dask worker {_address()} has other package versions than "
+                                   "the process that made this run (it joined after the "
+                                   "check): install the same versions on every worker, then "
+                                   "resume"), None)  # fmt: skip
     try:
         if not limits.any:
             return _Outcome(*run_one(job, keep_trace))
         return _watched(job, keep_trace, limits)
     except KeyboardInterrupt:
         return _Outcome(None, None, interrupted=True)
+
+
+def _address() -> str:
+    """This Dask worker's address ("?" outside a worker)."""
+    try:
+        from distributed import get_worker
+
+        return str(get_worker().address)
+    except (ImportError, ValueError):
+        return "?"
 
 
 def _watched(job: Job, keep_trace: bool, limits: Limits) -> _Outcome:
@@ -120,10 +139,7 @@ def _watched(job: Job, keep_trace: bool, limits: Limits) -> _Outcome:
         token, run_start, step_start, step = beat
         over = limits.overdue(time.monotonic(), run_start, step_start, int(step))
         if token > 0 and over is not None and thread.is_alive():
-            from distributed import get_worker
-
-            record = job.failed(*over)
-            return _Outcome(record, None, stalled=get_worker().address)
+            return _Outcome(job.failed(*over), None, stalled=_address())
     if isinstance(box[0], BaseException):
         raise box[0]
     return _Outcome(*box[0])
