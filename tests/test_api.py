@@ -70,6 +70,13 @@ def test_api_and_cli_give_the_same_tables_and_load_round_trips(tmp_path):
     assert memory.report(tmp_path / "mem") == report  # its own folder: rewritten in place
     with pytest.raises(ResultsError, match="holds other results"):
         memory.report(tmp_path / "cli")
+    mine = tmp_path / "mine"  # a user's folder, not a results folder: left as it is
+    mine.mkdir()
+    (mine / "report.md").write_text("my own notes")
+    with pytest.raises(ResultsError, match="no manifest.json: not a results folder"):
+        memory.report(mine)
+    assert [p.name for p in mine.iterdir()] == ["report.md"]
+    assert (mine / "report.md").read_text() == "my own notes"
 
 
 def test_results_tables_traces_and_figures_of_a_case(tmp_path):

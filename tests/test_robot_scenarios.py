@@ -79,6 +79,18 @@ def short(path: Path, tmp_path: Path, horizon: float) -> Path:
     return out
 
 
+def test_an_explicit_box_on_a_urdf_robot_is_reported(tmp_path):
+    """``lower``/``upper`` instead of the model's limits: the report lists the box."""
+    scenario = user_arm(tmp_path, horizon=0.05, **{
+        "velocity_scale = 0.5": "lower = [-1.0, -2.0, -0.25]\nupper = [1.0, 2.0, 0.5]"})
+    out = tmp_path / "out"
+    assert main(["run", str(scenario), "--out", str(out), "--jobs", "1",
+                 "--no-progress"]) == 0  # fmt: skip
+    report = (out / "report.md").read_text()
+    assert "| coordinate   |   lower |   upper | origin   |" in report
+    assert "| wrist        |   -0.25 |     0.5 | scenario |" in report
+
+
 def test_user_urdf_by_path_q0_table_and_limits_record(tmp_path):
     case = load_scenario(user_arm(tmp_path)).cases[0]
     robot = case.robot

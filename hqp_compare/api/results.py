@@ -289,7 +289,7 @@ class Results:
         another folder, are first written there as a results folder (``path`` must then be
         new or empty). Returns the path of ``report.md``."""
         from ..reporting.folder_report import write_results
-        from ..storage import FolderLock, ResultStore, writable_folder
+        from ..storage import FolderLock, ResultStore, check_output_kind, writable_folder
 
         if path is None and self.folder is None:
             raise UsageError("these results are in memory: give report(path), the folder to "
@@ -297,6 +297,7 @@ class Results:
         target = Path(path) if path is not None else self.folder
         assert target is not None
         writable_folder(target, what="report folder")
+        check_output_kind(target, bench=False, what="report folder")
         with FolderLock(target):
             existing = ResultStore(target).manifest()
             if existing is None:

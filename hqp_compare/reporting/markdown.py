@@ -49,6 +49,11 @@ def header_lines(
     ]
 
 
+#: How the limits table shows a coordinate without a limit: a model limit (``limit``), or
+#: either side of an explicit ``lower``/``upper`` box.
+UNLIMITED_TEXT = {"limit": "inf", "lower": "-inf", "upper": "inf"}
+
+
 def _case_lines(case: dict) -> list[str]:
     """The robot and the limits used for each of its coordinates (URDF robots, single cases)."""
     robot = case.get("robot") or {}
@@ -67,7 +72,8 @@ def _case_lines(case: dict) -> list[str]:
     rows = limits.get("velocity") or []
     if rows:
         table = pd.DataFrame(rows).rename(columns={"name": "coordinate"})
-        table = table.fillna({"note": ""}).astype({"limit": object}).fillna({"limit": "inf"})
+        unlimited = {k: v for k, v in UNLIMITED_TEXT.items() if k in table}  # None: no limit
+        table = table.astype(dict.fromkeys(unlimited, object)).fillna({"note": "", **unlimited})
         scale = limits.get("velocity_scale", 1)
         gain = limits.get("position_gain")
         position = (
