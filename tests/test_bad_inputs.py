@@ -208,6 +208,11 @@ CATALOGUE = {
                                                 "is no Dask scheduler address"),
     "a URDF task kind in a planar pool": (edited(RANDOM, 'pool = [', 'pool = ["com", '),
                                           "[random.tasks].pool: unknown task kind(s) ['com']"),
+    "a zero base quaternion": (edited(
+        PANDA, "q0 = { panda_joint1 = 0.0, panda_joint2 = -0.3, panda_joint3 = 0.0, panda_joint4 "
+        "= -2.2, panda_joint5 = 0.0, panda_joint6 = 2.0, panda_joint7 = 0.8 }",
+        "free_flyer = true\nq0 = [0, 0, 0, 0, 0, 0, 0, 0, -0.3, 0, -2.2, 0, 2.0, 0.8]"),
+        "[robot].q0: joint 'root_joint': q[3:7] = [0.0, 0.0, 0.0, 0.0] has norm 0, not 1"),
     "empty --strategies": (run_args("--strategies", ""), "--strategies is empty"),
     "verify too many problems": (lambda tmp: ["verify", "--problems", "99999999999999999999"],
                                  "--problems must be between 1 and"),

@@ -83,6 +83,11 @@ class Robot(ABC):
     def difference(self, q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
         """``q1 (-) q0``: the velocity (shape ``(nv,)``) that takes ``q0`` to ``q1`` in 1 s."""
 
+    def check_configuration(self, q: np.ndarray) -> np.ndarray:
+        """``q`` as a configuration of this robot (on a vector space: as it is; robots with
+        quaternions normalise them, and refuse ones far from unit norm)."""
+        return q
+
     def difference_jacobian(self, q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
         """``d(q1 (-) q0) / d q0`` along ``q0 (+) v``, shape ``(nv, nv)``: ``-I`` on a vector
         space (robots with curved joints override it)."""

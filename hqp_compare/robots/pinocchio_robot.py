@@ -37,6 +37,16 @@ _SUFFIXES = {
 }
 
 
+#: The unit-norm coordinates of a joint kind, as ``(start, stop)`` in its ``q`` block: a
+#: free-flyer's and a spherical joint's quaternion, the ``(cos, sin)`` of a planar or
+#: continuous joint.
+_UNIT_PART = {
+    "JointModelFreeFlyer": (3, 7), "JointModelSpherical": (0, 4), "JointModelPlanar": (2, 4),
+    "JointModelRUBX": (0, 2), "JointModelRUBY": (0, 2), "JointModelRUBZ": (0, 2),
+    "JointModelRevoluteUnboundedUnaligned": (0, 2),
+}  # fmt: skip
+
+
 @dataclass(frozen=True)
 class Joint:
     """One joint of the model: ``q[idx_q : idx_q + nq]`` and ``v[idx_v : idx_v + nv]``."""
@@ -196,6 +206,26 @@ class PinocchioRobot(Robot):
 
     def difference(self, q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
         return pin.difference(self.model, q0, q1)
+
+    def check_configuration(self, q: np.ndarray, tol: float = 1e-3) -> np.ndarray:
+        """``q`` (``(nq,)``) with each joint's unit-norm coordinates (a quaternion, a
+        ``(cos, sin)`` pair) normalised; a RobotError naming the joint when their norm is off
+        by more than ``tol`` (e.g. an all-zero quaternion)."""
+        q = np.array(q, dtype=float)
+        for j in self.joints:
+            unit = _UNIT_PART.get(j.kind)
+            if unit is None:
+                continue
+            part = q[j.idx_q + unit[0] : j.idx_q + unit[1]]
+            norm = float(np.linalg.norm(part))
+            if not abs(norm - 1.0) <= tol:
+                raise RobotError(
+                    f"joint {j.name!r}: q[{j.idx_q + unit[0]}:{j.idx_q + unit[1]}] = "
+                    f"{np.round(part, 6).tolist()} has norm {norm:.3g}, not 1 (a quaternion "
+                    "[x, y, z, w] or a (cos, sin) pair): e.g. [0, 0, 0, 1] for no rotation"
+                )
+            part /= norm
+        return q
 
     def difference_jacobian(self, q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
         """``d(q1 (-) q0) / d q0`` along ``q0 (+) v``, shape ``(nv, nv)``

@@ -79,13 +79,14 @@ def _file(section: Section, key: str, folder: Path) -> Path:
 
 
 def configuration(section: Section, key: str, robot: Robot, value: object) -> np.ndarray:
-    """A configuration given as ``"neutral"``, a reference name, a list of ``nq`` numbers or a
-    table ``{joint = value}`` over the robot's default reference; errors name ``key``."""
+    """A configuration given as ``"neutral"``, a reference name, a list of ``nq`` numbers
+    (quaternions normalised, refused far from unit norm) or a table ``{joint = value}`` over
+    the robot's default reference; errors name ``key``."""
     try:
         if isinstance(value, str):
             return robot.neutral() if value == "neutral" else robot.reference(value)
         if isinstance(value, list):
-            return section.vector(key, size=robot.nq, default=value)
+            return robot.check_configuration(section.vector(key, size=robot.nq, default=value))
         if isinstance(value, dict):
             q = robot.reference()
             joint_of = getattr(robot, "joint", None)
