@@ -213,6 +213,10 @@ CATALOGUE = {
         "= -2.2, panda_joint5 = 0.0, panda_joint6 = 2.0, panda_joint7 = 0.8 }",
         "free_flyer = true\nq0 = [0, 0, 0, 0, 0, 0, 0, 0, -0.3, 0, -2.2, 0, 2.0, 0.8]"),
         "[robot].q0: joint 'root_joint': q[3:7] = [0.0, 0.0, 0.0, 0.0] has norm 0, not 1"),
+    "a horizon of no whole number of steps": (
+        edited(PAPER, "horizon = 1.5 ", "horizon = 0.1355 "),
+        "[simulation].horizon: horizon 0.1355 s is not a whole number of steps of dt = 0.001 s "
+        "(135.5): give e.g. 0.135 or 0.136"),
     "empty --strategies": (run_args("--strategies", ""), "--strategies is empty"),
     "verify too many problems": (lambda tmp: ["verify", "--problems", "99999999999999999999"],
                                  "--problems must be between 1 and"),

@@ -27,7 +27,7 @@ from pathlib import Path
 
 from ..errors import ScenarioError, StrategyError
 from ..fingerprint import digest
-from ..simulation.case import Case
+from ..simulation.case import Case, uneven_horizon
 from .case_set import CaseSet
 from .limits_section import parse_limits
 from .random_robots import build_robot_cases, is_robot_suite
@@ -339,6 +339,8 @@ def _parse_cases(root: Section, folder: Path, case_id: str, cases: int | None,
     horizon = sim.number("horizon", positive=True)
     if horizon < dt:
         sim.fail(f"must be at least one step (dt={dt}), got {horizon}", "horizon")
+    if uneven_horizon(horizon, dt):
+        sim.fail(uneven_horizon(horizon, dt), "horizon")
     if horizon / dt > MAX_STEPS:
         sim.fail(f"horizon / dt = {horizon / dt:.3g} steps is above the cap of {MAX_STEPS:,}: "
                  "shorten the horizon or lengthen dt", "horizon")  # fmt: skip

@@ -15,6 +15,20 @@ from ..tasks.base import Task
 StepBox = Callable[[np.ndarray, np.ndarray, np.ndarray, float], tuple[np.ndarray, np.ndarray]]
 
 
+#: How far [steps, relative] ``horizon / dt`` may be from a whole number (decimal round-off).
+STEP_SLACK = 1e-6
+
+
+def uneven_horizon(horizon: float, dt: float) -> str:
+    """Why ``horizon`` [s] is not a whole number of steps of ``dt`` [s] ("" when it is)."""
+    steps = horizon / dt
+    if abs(steps - round(steps)) <= STEP_SLACK * max(1.0, steps):
+        return ""
+    below = int(steps) * dt
+    return (f"horizon {horizon:g} s is not a whole number of steps of dt = {dt:g} s "
+            f"({steps:.6g}): give e.g. {below:.6g} or {below + dt:.6g}")  # fmt: skip
+
+
 @dataclass
 class Case:
     """Everything a run needs except the strategy.
@@ -35,7 +49,7 @@ class Case:
         Sampling time ``T`` [s] (explicit Euler on the configuration space,
         ``q <- q (+) T qdot``).
     horizon
-        Simulated time [s]; the run has ``round(horizon / dt)`` steps.
+        Simulated time [s], a whole number of steps: the run has ``round(horizon / dt)``.
     params
         Parameters that generated the case (recorded so it can be rerun alone).
     priorities
@@ -62,6 +76,9 @@ class Case:
     limits: dict[str, object] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
+        uneven = uneven_horizon(self.horizon, self.dt)
+        if uneven:
+            raise ScenarioError(f"case {self.id!r}: {uneven}")
         if not self.priorities:
             self.priorities = list(range(1, len(self.tasks) + 1))
         if len(self.priorities) != len(self.tasks) or any(
