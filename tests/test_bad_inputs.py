@@ -97,6 +97,14 @@ def broken_srdf(tmp: Path) -> list[str]:
     return edited(PANDA, 'model = "panda"', f'urdf = "{urdf}"\nsrdf = "broken.srdf"')(tmp)
 
 
+def plugin_raising_in_init(tmp: Path) -> list[str]:
+    (tmp / "boom.py").write_text("from hqp_compare import Strategy\n\n\nclass Boom(Strategy):\n"
+                                 "    name = 'boom'\n\n    def __init__(self, table='a'):\n"
+                                 "        {'a': 1}[table]\n\n    def solve(self, problem):\n"
+                                 "        raise AssertionError\n")  # fmt: skip
+    return run_args("--strategy", f"{tmp / 'boom.py'}:Boom table=b")(tmp)
+
+
 def empty_folder(tmp: Path) -> Path:
     (tmp / "empty").mkdir()
     return tmp / "empty"
@@ -217,6 +225,8 @@ CATALOGUE = {
         edited(PAPER, "horizon = 1.5 ", "horizon = 0.1355 "),
         "[simulation].horizon: horizon 0.1355 s is not a whole number of steps of dt = 0.001 s "
         "(135.5): give e.g. 0.135 or 0.136"),
+    "a plugin whose constructor raises": (plugin_raising_in_init, "boom.py:Boom' could not be "
+                                          "built with {'table': 'b'}: KeyError: 'b'"),
     "empty --strategies": (run_args("--strategies", ""), "--strategies is empty"),
     "verify too many problems": (lambda tmp: ["verify", "--problems", "99999999999999999999"],
                                  "--problems must be between 1 and"),

@@ -37,7 +37,7 @@ from contextlib import contextmanager
 from importlib.metadata import EntryPoint, entry_points
 from pathlib import Path
 
-from ..errors import StrategyError
+from ..errors import HqpCompareError, StrategyError
 from .base import Strategy
 
 ENTRY_POINT_GROUP = "hqp_compare.strategies"
@@ -265,7 +265,7 @@ def get_strategy(name: str, **params: object) -> Strategy:
     ------
     StrategyError
         Unknown name, unloadable spec, parameters the strategy does not accept, or parameter
-        values its constructor rejects (the constructor's message is kept).
+        values its constructor rejects, or any other error it raises (its message is kept).
     """
     cls = strategy_class(name)
     try:
@@ -282,10 +282,13 @@ def get_strategy(name: str, **params: object) -> Strategy:
             ) from None
     try:
         return cls(**params)
+    except (HqpCompareError, ImportError):  # one line already, or a package to name
+        raise
     except (ValueError, TypeError) as exc:
-        if isinstance(exc, StrategyError):
-            raise
         raise StrategyError(f"strategy {name!r}: invalid parameters {params}: {exc}") from exc
+    except Exception as exc:  # noqa: BLE001  (a plugin's constructor may raise anything)
+        raise StrategyError(f"strategy {name!r} could not be built with {params}: "
+                            f"{type(exc).__name__}: {exc}") from exc  # fmt: skip
 
 
 # -- ad hoc specs ----------------------------------------------------------------------------
