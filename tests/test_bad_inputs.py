@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+import shutil
+import sys
 from collections.abc import Callable
 from pathlib import Path
 
@@ -300,6 +302,18 @@ def test_a_package_the_command_needs_and_lacks_is_one_line_naming_it(monkeypatch
     monkeypatch.setattr("hqp_compare.cli.strategies.run", bug)
     assert main(["strategies"]) == 1  # a module of this package missing is a bug
     assert "internal error: ModuleNotFoundError" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("module", ["tabulate", "pyarrow"])
+def test_a_missing_optional_dependency_of_pandas_is_named(tmp_path, monkeypatch, capsys, module):
+    """pandas names them in an ImportError's message only (markdown tables, parquet)."""
+    folder = tmp_path / "paper"
+    shutil.copytree(ROOT / "results" / "paper", folder)
+    monkeypatch.setitem(sys.modules, module, None)  # its import fails
+    assert main(["report", str(folder)]) == 2
+    assert capsys.readouterr().err.strip().splitlines() == [
+        f"hqp-compare report: error: this needs the Python package {module!r}, which is not "
+        f"installed: pip install {module}"]  # fmt: skip
 
 
 def test_an_unlimited_joint_velocity_is_accepted(tmp_path, capsys):

@@ -10,6 +10,7 @@ import argparse
 import contextlib
 import importlib
 import os
+import re
 import select
 import signal
 import sys
@@ -111,7 +112,7 @@ def main(argv: list[str] | None = None) -> int:
     except Exception as exc:  # a bug, not a user's mistake: one line, the traceback on demand
         if isinstance(exc, BrokenPipeError) and _stdout_closed():
             return 141  # the reader of stdout went away (``| head``): nothing to tell it
-        missing = _missing_package(exc) if isinstance(exc, ModuleNotFoundError) else None
+        missing = _missing_package(exc) if isinstance(exc, ImportError) else None
         if missing is not None:
             print(f"hqp-compare {args.command}: error: {missing}", file=sys.stderr)
             return 2
@@ -144,14 +145,27 @@ _PIP_NAMES = {"pinocchio": "pin", "example_robot_data": "example-robot-data-load
               "dask": '"hqp_compare[dask]"', "distributed": '"hqp_compare[dask]"'}  # fmt: skip
 
 
-def _missing_package(exc: ModuleNotFoundError) -> str | None:
+def _missing_package(exc: ImportError) -> str | None:
     """The one-line error of a package this command needs but is not installed (None for a
-    module of this package: a bug)."""
-    root = (exc.name or "").split(".")[0]
+    module of this package, a bug, or an ImportError that names no package)."""
+    root = _missing_module(exc)
     if not root or root == "hqp_compare":
         return None
     return (f"this needs the Python package {root!r}, which is not installed: pip install "
             f"{_PIP_NAMES.get(root, root)}")  # fmt: skip
+
+
+def _missing_module(exc: BaseException) -> str:
+    """The top-level module that ``exc``, or an ImportError it was raised from, could not
+    import; pandas names its optional ones in the message only ("Missing optional dependency
+    'tabulate'", "tried using: 'pyarrow'")."""
+    cause: BaseException | None = exc
+    while cause is not None:
+        if isinstance(cause, ModuleNotFoundError) and cause.name:
+            return cause.name.split(".")[0]
+        cause = cause.__cause__ or cause.__context__
+    named = re.search(r"(?:optional dependency|tried using:) '([\w-]+)'", str(exc))
+    return named.group(1) if named else ""
 
 
 def _one_line(exc: BaseException) -> str:
