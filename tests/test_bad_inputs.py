@@ -229,6 +229,8 @@ CATALOGUE = {
         "(135.5): give e.g. 0.135 or 0.136"),
     "a plugin whose constructor raises": (plugin_raising_in_init, "boom.py:Boom' could not be "
                                           "built with {'table': 'b'}: KeyError: 'b'"),
+    "a negative task gain": (edited(PAPER, "gain = 50.0", "gain = -50.0"),
+                             "paper.toml: [[tasks]][1].gain: must be > 0, got -50.0"),
     "empty --strategies": (run_args("--strategies", ""), "--strategies is empty"),
     "verify too many problems": (lambda tmp: ["verify", "--problems", "99999999999999999999"],
                                  "--problems must be between 1 and"),

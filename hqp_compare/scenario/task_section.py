@@ -29,7 +29,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from ..errors import RobotError
+from ..errors import RobotError, ScenarioError
 from ..robots import PlanarArm, Robot
 from ..tasks import TASK_KINDS, Task, make_task
 from .robot_section import configuration
@@ -82,6 +82,8 @@ def parse_tasks(
             if task.target.size == 0:
                 config = robot.configuration(q0) if config is None else config
                 task.set_target_from(config)
+        except ScenarioError:  # a section's own check (e.g. gain > 0): one line already
+            raise
         except RobotError as exc:
             entry.fail(str(exc), _blamed_key(entry, str(exc)))
         except (TypeError, ValueError) as exc:  # a value of the wrong type, met by the task
