@@ -3,10 +3,27 @@
 Catch the root to handle anything the package reports; catch a specific class for one layer.
 The specific classes also derive from the built-in exception their callers historically caught
 (``ValueError`` for bad input, ``RuntimeError`` for a failed run, ``AssertionError`` for a broken
-contract), so ``except ValueError`` keeps working.
+contract), so ``except ValueError`` keeps working. Warnings are shown on one line too
+(:func:`format_warning`).
 """
 
 from __future__ import annotations
+
+from pathlib import Path
+
+#: The package's folder: warnings raised from there are the tool's own.
+_PACKAGE_DIR = Path(__file__).resolve().parent
+
+
+def format_warning(message: Warning | str, category: type[Warning], filename: str,
+                   lineno: int, line: str | None = None) -> str:  # fmt: skip
+    """A :func:`warnings.formatwarning` on one line: the tool's own as ``hqp-compare:
+    warning: ...``, another package's with its origin and no source line (the CLI and pool
+    workers use it)."""
+    ours = Path(filename).resolve().is_relative_to(_PACKAGE_DIR)
+    text = (f"hqp-compare: warning: {str(message).removeprefix('hqp_compare: ')}" if ours
+            else f"{filename}:{lineno}: {category.__name__}: {message}")  # fmt: skip
+    return " ".join(text.split()) + "\n"
 
 
 class HqpCompareError(Exception):

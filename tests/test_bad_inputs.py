@@ -306,6 +306,27 @@ def test_a_package_the_command_needs_and_lacks_is_one_line_naming_it(monkeypatch
     assert "internal error: ModuleNotFoundError" in capsys.readouterr().err
 
 
+def test_warnings_are_one_line_in_the_cli_and_its_workers(tmp_path, capfd):
+    """A plugin's warning (in this process and in the worker that runs it) keeps its origin
+    but not its source line; the tool's own read ``hqp-compare: warning: ...``."""
+    from hqp_compare.errors import format_warning
+
+    (tmp_path / "loud.py").write_text(
+        "import warnings\n\nfrom hqp_compare import Strategy, get_strategy\n\n\n"
+        "class Loud(Strategy):\n    name = 'loud'\n\n    def __init__(self):\n"
+        "        warnings.warn('experimental,\\nbeware')\n"
+        "        self.inner = get_strategy('clip')\n\n    def solve(self, problem):\n"
+        "        return self.inner.solve(problem)\n")  # fmt: skip
+    short = run_args("--strategies", "alpha", "--strategy", f"{tmp_path / 'loud.py'}:Loud",
+                     "--jobs", "1")(tmp_path)  # fmt: skip
+    assert main(short) == 0
+    err = capfd.readouterr().err.splitlines()
+    # the worker's (this process's own is recorded by pytest), its source line left out
+    assert err and set(err) == {f"{tmp_path / 'loud.py'}:10: UserWarning: experimental, beware"}
+    ours = format_warning("a\nb", UserWarning, str(ROOT / "hqp_compare" / "cli" / "run.py"), 1)
+    assert ours == "hqp-compare: warning: a b\n"
+
+
 @pytest.mark.parametrize("module", ["tabulate", "pyarrow"])
 def test_a_missing_optional_dependency_of_pandas_is_named(tmp_path, monkeypatch, capsys, module):
     """pandas names them in an ImportError's message only (markdown tables, parquet)."""

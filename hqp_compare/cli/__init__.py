@@ -19,7 +19,7 @@ import warnings
 from collections.abc import Iterator
 from typing import NoReturn
 
-from ..errors import HqpCompareError, UsageError
+from ..errors import HqpCompareError, UsageError, format_warning
 
 #: Verb modules, in the order ``--help`` lists them.
 COMMANDS = ("run", "strategies", "bench", "report", "verify", "diff")
@@ -93,9 +93,8 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``hqp-compare`` console script."""
     argv = sys.argv[1:] if argv is None else argv
     args = build_parser(_verb(argv)).parse_args(argv)
-    warnings.simplefilter("default")
     try:
-        with _sigterm_as_interrupt():
+        with _sigterm_as_interrupt(), _one_line_warnings():
             return int(args.func(args) or 0)
     except (HqpCompareError, FileNotFoundError) as exc:
         print(f"hqp-compare {args.command}: error: {_one_line(exc)}", file=sys.stderr)
@@ -122,6 +121,20 @@ def main(argv: list[str] | None = None) -> int:
               f"{_one_line(exc)} (run with --debug for the traceback)",
               file=sys.stderr)  # fmt: skip
         return 1
+
+
+@contextlib.contextmanager
+def _one_line_warnings() -> Iterator[None]:
+    """Show each warning once per place, on one line
+    (:func:`~hqp_compare.errors.format_warning`)."""
+    previous = warnings.formatwarning
+    with warnings.catch_warnings():
+        warnings.simplefilter("default")
+        warnings.formatwarning = format_warning
+        try:
+            yield
+        finally:
+            warnings.formatwarning = previous
 
 
 def _stdout_closed() -> bool:

@@ -47,11 +47,14 @@ def init_worker(slots: Any, counter: Any, initialized: Any) -> None:
     parent), start numba's compiler (while the parent still prepares the runs), then count
     this worker in ``initialized``."""
     import signal
+    import warnings
 
+    from ..errors import format_warning
     from ..kernels.backend import silence_compile_notice, start_compiler
 
     global _slots, _slot, _ready
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    warnings.formatwarning = format_warning
     threading.Thread(target=_exit_with_parent, daemon=True).start()
     silence_compile_notice()
     with counter.get_lock():
