@@ -144,3 +144,30 @@ def test_a_reader_that_went_away_ends_the_command_quietly():
     finally:
         os.close(write)
     assert done.returncode == 141 and done.stderr == b"", done.stderr
+
+
+@pytest.mark.parametrize("after", ["an error", "a normal end"])
+def test_a_sigterm_whose_interrupt_was_swallowed_still_ends_as_terminated(monkeypatch, capsys,
+                                                                          after):  # fmt: skip
+    """Raised inside a ``__del__`` or a lock's release, the Terminated of a SIGTERM is lost;
+    what follows (a broken pool's error, or the command's end) is reported as terminated."""
+    import signal
+    import time
+
+    from hqp_compare.cli import Terminated
+
+    def command(args):
+        try:
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(1.0)  # the handler raises here
+        except Terminated:
+            pass  # swallowed, as in a __del__
+        if after == "an error":
+            raise RuntimeError("release unlocked lock")
+
+    monkeypatch.setattr("hqp_compare.cli.strategies.run", command)
+    assert main(["strategies"]) == 143
+    assert capsys.readouterr().err.strip().splitlines() == [
+        "hqp-compare strategies: terminated; finished results are kept"]
+    monkeypatch.setattr("hqp_compare.cli.strategies.run", lambda args: 0)
+    assert main(["strategies"]) == 0  # the next command starts afresh

@@ -71,7 +71,14 @@ class Terminated(KeyboardInterrupt):
     workers are stopped and every finished run is kept."""
 
 
+#: Whether SIGTERM arrived in this process (its Terminated may have been swallowed: raised
+#: inside a ``__del__`` or a lock's release, it leaves only a later, unrelated error).
+_terminated = False
+
+
 def _terminate(signum: int, frame: object) -> None:
+    global _terminated
+    _terminated = True
     raise Terminated
 
 
@@ -93,22 +100,27 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``hqp-compare`` console script."""
     argv = sys.argv[1:] if argv is None else argv
     args = build_parser(_verb(argv)).parse_args(argv)
+    global _terminated
+    _terminated = False
     try:
         with _sigterm_as_interrupt(), _one_line_warnings():
-            return int(args.func(args) or 0)
+            code = int(args.func(args) or 0)
+        return _report_terminated(args.command) if _terminated else code
     except (HqpCompareError, FileNotFoundError) as exc:
+        if _terminated:  # e.g. the workers, stopped by the same SIGTERM, "died while starting"
+            return _report_terminated(args.command)
         print(f"hqp-compare {args.command}: error: {_one_line(exc)}", file=sys.stderr)
         return 2
     except Terminated:
-        print(f"hqp-compare {args.command}: terminated; finished results are kept",
-              file=sys.stderr)  # fmt: skip
-        return 143
+        return _report_terminated(args.command)
     except KeyboardInterrupt:
         print(
             f"hqp-compare {args.command}: interrupted; finished results are kept", file=sys.stderr
         )
         return 130
     except Exception as exc:  # a bug, not a user's mistake: one line, the traceback on demand
+        if _terminated:  # the aftermath of a SIGTERM whose Terminated was swallowed
+            return _report_terminated(args.command)
         if isinstance(exc, BrokenPipeError) and _stdout_closed():
             return 141  # the reader of stdout went away (``| head``): nothing to tell it
         missing = _missing_package(exc) if isinstance(exc, ImportError) else None
@@ -121,6 +133,11 @@ def main(argv: list[str] | None = None) -> int:
               f"{_one_line(exc)} (run with --debug for the traceback)",
               file=sys.stderr)  # fmt: skip
         return 1
+
+
+def _report_terminated(command: str) -> int:
+    print(f"hqp-compare {command}: terminated; finished results are kept", file=sys.stderr)
+    return 143
 
 
 @contextlib.contextmanager
