@@ -467,6 +467,32 @@ def test_bad_specs_are_rejected_clearly(site, tmp_path, capsys):
     assert "which is not a subclass of hqp_compare.Strategy" in capsys.readouterr().err
 
 
+def test_a_scenarios_plugin_file_is_found_beside_it_from_anywhere(site, tmp_path,
+                                                                   monkeypatch):  # fmt: skip
+    """As a URDF is: relative to the scenario file, else to the working directory; kept
+    absolute, so that a worker started in another folder (a Dask worker) reads the same file;
+    the label stays as written."""
+    project = tmp_path / "project"
+    project.mkdir()
+    (project / "mine.py").write_text(MINE)
+    text = short_paper(tmp_path).read_text() + '\n[[strategies]]\nname = "mine.py:Mine"\n'
+    (project / "specs.toml").write_text(text)
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    spec = load_scenario(project / "specs.toml").strategies[-1]
+    assert (spec.label, spec.name) == ("mine.py:Mine", f"{project / 'mine.py'}:Mine")
+    out = tmp_path / "out"
+    assert cli("run", project / "specs.toml", "--out", out, "--strategies", "mine.py:Mine",
+               "--jobs", 1, "--no-progress", "--no-traces") == 0  # fmt: skip
+    assert list(run_rows(out)["status"]) == ["ok"]
+    (elsewhere / "other.py").write_text(MINE)  # a --strategy: from the working directory
+    from hqp_compare.api.strategies import parse_strategy_arg
+
+    added = parse_strategy_arg("other.py:Mine")
+    assert (added.label, added.name) == ("other.py:Mine", f"{elsewhere / 'other.py'}:Mine")
+
+
 def test_a_fixed_file_is_reloaded_after_a_failed_attempt(site, tmp_path):
     path = tmp_path / "fixme.py"
     path.write_text("raise RuntimeError('not yet')\n")

@@ -20,6 +20,7 @@ from ..fingerprint import digest
 from ..metrics.sweep import variant_name
 from ..scenario.loader import Scenario, StrategySpec
 from ..strategies.base import Strategy
+from ..strategies.registry import absolute_spec
 
 
 @dataclass(frozen=True)
@@ -150,7 +151,8 @@ def parse_strategy_arg(text: str, taken: Iterable[str] = (), what: str = "--stra
         i = end
         while i < len(rest) and rest[i].isspace():
             i += 1
-    return StrategySpec(label=_label(name, params, taken), name=name, params=params)
+    return StrategySpec(label=_label(name, params, taken), name=absolute_spec(name),
+                        params=params)  # fmt: skip
 
 
 def _word(text: str, start: int, whole: str, what: str) -> tuple[str, int]:

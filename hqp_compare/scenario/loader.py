@@ -180,15 +180,17 @@ def canonical_text(data: Mapping) -> str:
     return json.dumps(data, sort_keys=True, separators=(",", ":"), ensure_ascii=False)
 
 
-def parse_strategies(root: Section) -> list[StrategySpec]:
-    """The ``[[strategies]]`` entries, with unique labels and checked names and parameters."""
-    from ..strategies.registry import StrategyError, get_strategy
+def parse_strategies(root: Section, folder: Path) -> list[StrategySpec]:
+    """The ``[[strategies]]`` entries, with unique labels and checked names and parameters; a
+    plugin file's path is taken from ``folder`` (the scenario file's) when it is there, else
+    from the working directory, and kept absolute (the label keeps it as written)."""
+    from ..strategies.registry import StrategyError, absolute_spec, get_strategy
 
     specs = []
     for entry in root.tables("strategies"):
         entry.only("name", "label", "params")
-        name = entry.string("name")
-        label = entry.string("label", default=name)
+        label = entry.string("label", default=entry.string("name"))
+        name = absolute_spec(entry.string("name"), folder)
         params = entry.table.get("params", {})
         if not isinstance(params, Mapping):
             entry.fail(f"must be a table, got {params!r}", "params")
@@ -287,7 +289,7 @@ def scenario_from_data(
                             "section)")  # fmt: skip
     sweep = None
     if root.has("sweep"):  # the strategies are parsed at every point below
-        labels = [s.label for s in parse_strategies(root)]
+        labels = [s.label for s in parse_strategies(root, folder)]
         entries = root.table.get("tasks")
         sweep = parse_sweep(root.sub("sweep"), labels, task_names(entries), has_random, has_case)
     full_points = sweep.points if sweep is not None else ({},)
@@ -300,7 +302,7 @@ def scenario_from_data(
         try:
             at = apply_point(data, full, sweep) if sweep is not None else dict(data)
             point_root = Section(source, "", at)
-            specs = parse_strategies(point_root)
+            specs = parse_strategies(point_root, folder)
             key = describe(part)
             if key not in points:
                 case_set, suite_seed, settings = _parse_cases(point_root, folder, case_id,

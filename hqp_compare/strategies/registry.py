@@ -14,9 +14,10 @@ Strategy, name clash, ...) is skipped with a :class:`PluginWarning` and reported
 :func:`plugin_errors`; it never breaks the tool.
 
 A strategy can also be named ad hoc, without packaging, as ``path/to/file.py:ClassName`` (a
-relative path is relative to the working directory) or ``package.module:ClassName`` (found on
-``sys.path``, then in the working directory). Such specs are plain strings, so they resolve the
-same way in the spawned worker processes of :mod:`hqp_compare.runner`.
+relative path is relative to the working directory; :func:`absolute_spec` makes it absolute,
+from a scenario file's folder first) or ``package.module:ClassName`` (found on ``sys.path``,
+then in the working directory). Such specs are plain strings, so they resolve the same way in
+the spawned worker processes of :mod:`hqp_compare.runner`.
 
 Tests that change the registry do so inside :func:`isolated_registry`, which restores it.
 """
@@ -305,6 +306,19 @@ def _file_path(target: str) -> Path:
     """The file ``target`` of an ad hoc spec, resolved: relative to the working directory."""
     path = Path(target).expanduser()
     return (path if path.is_absolute() else Path.cwd() / path).resolve()
+
+
+def absolute_spec(spec: str, folder: Path | None = None) -> str:
+    """``spec`` with the file of an ad hoc ``path/to/file.py:Class`` made absolute, so that
+    any process (a Dask worker started elsewhere) reads the same file: relative to ``folder``
+    (a scenario file's) when the file is there, else to the working directory. Other names
+    are returned as they are."""
+    target, _, cls = spec.strip().rpartition(":")
+    if not target.endswith(".py") or Path(target).expanduser().is_absolute():
+        return spec
+    beside = None if folder is None else (folder / target).resolve()
+    path = beside if beside is not None and beside.is_file() else _file_path(target)
+    return f"{path}:{cls}"
 
 
 def spec_file(spec: str) -> Path | None:
