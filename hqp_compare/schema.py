@@ -10,6 +10,7 @@ runner's records of failed runs and the reports all take their columns from this
 from __future__ import annotations
 
 import os
+import reprlib
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -77,6 +78,34 @@ TIMING_COLUMNS = [c.name for c in RUN_SCHEMA if c.name.startswith("step_time_")]
 #: Sort keys that make the tables stable under any execution order.
 TASK_SORT = ["case", "strategy", "priority"]
 RUN_SORT = ["case", "strategy"]
+
+
+#: The JSON value types a column of each dtype takes; ``None`` (null, a missing key) and NaN are
+#: missing values, which only the dtypes taking ``None`` take.
+JSON_TYPES: dict[str, frozenset[type]] = {
+    "float64": frozenset({int, float, type(None)}),
+    "Int64": frozenset({int, type(None)}),
+    "int64": frozenset({int}),
+    "boolean": frozenset({bool, type(None)}),
+    "bool": frozenset({bool}),
+    "string": frozenset({str}),
+}
+
+
+def row_problem(row: object, schema: Sequence[Column]) -> str | None:
+    """What keeps ``row``, parsed from JSON, out of a :func:`table` of ``schema`` (not an
+    object, a column's value not of its dtype, or missing where the dtype takes none); None
+    when nothing does."""
+    if not isinstance(row, dict):
+        return f"a row is {reprlib.repr(row)}, not an object"
+    for c in schema:
+        value = row.get(c.name)
+        types = JSON_TYPES[c.dtype]
+        if type(value) not in types and not (value != value and type(None) in types):
+            if c.name not in row:
+                return f"no {c.name!r}"
+            return f"{c.name!r} is {reprlib.repr(value)}, not {c.dtype}"
+    return None
 
 
 def failed_task_row(case: str, strategy: str, task: str, priority: int) -> dict[str, object]:

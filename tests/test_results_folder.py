@@ -13,9 +13,13 @@ import pandas as pd
 import pytest
 from conftest import short_paper
 
+from hqp_compare import load
 from hqp_compare.cli import main
 from hqp_compare.errors import ResultsError
+from hqp_compare.runner.worker import failed_case_record
+from hqp_compare.schema import failed_run_row, failed_task_row
 from hqp_compare.storage import FolderLock, ResultStore, writable_folder
+from hqp_compare.storage.results_folder import record_problem
 
 
 def run(tmp_path, out, *extra):
@@ -30,6 +34,31 @@ def finished(tmp_path):
     return out
 
 
+def named_left_out_and_recomputed(tmp_path, finished, capsys, path, good):
+    """The broken record at ``path`` (of good record ``good``, of run alpha) is named by
+    ``report`` and ``load``, left out of their tables, and recomputed by a resume."""
+    store = ResultStore(finished, scenario=good["scenario"])
+    assert not store.is_done("paper", "alpha") and store.is_done("paper", "clip")
+    capsys.readouterr()
+    assert main(["report", str(finished), "--no-figures"]) == 0  # names it, does not crash
+    err = capsys.readouterr().err
+    assert str(path) in err and ("broken run record" in err or "not of this file's run" in err)
+    assert "**left out**: 1 run record(s)" in (finished / "report.md").read_text()
+    assert set(pd.read_csv(finished / "runs.csv")["strategy"]) == {"clip"}
+    results = load(finished)
+    assert len(results.broken) == 1 and str(path) in results.broken[0]
+    assert set(results.runs["strategy"]) == set(results.tasks["strategy"]) == {"clip"}
+    assert run(tmp_path, finished) == 0  # resume recomputes exactly the broken run
+    assert "**left out**" not in (finished / "report.md").read_text()
+    again = json.loads(path.read_text())
+
+    def untimed(run):
+        return {k: v for k, v in run.items() if not k.startswith("step_time")}
+
+    assert untimed(again["run"]) == untimed(good["run"]) and again["tasks"] == good["tasks"]
+    assert set(pd.read_csv(finished / "runs.csv")["strategy"]) == {"alpha", "clip"}
+
+
 @pytest.mark.parametrize(
     "content",
     [b"", b"{}", b'{"case": "paper", "strategy": "alpha", "run": {}, "ta', b"\xff\xfe\x00",
@@ -40,22 +69,60 @@ def test_broken_record_is_named_and_recomputed(tmp_path, finished, capsys, conte
     path = finished / "runs" / "paper" / "alpha.json"
     good = json.loads(path.read_text())
     path.write_bytes(content)
-    store = ResultStore(finished, scenario=good["scenario"])
-    assert not store.is_done("paper", "alpha") and store.is_done("paper", "clip")
-    capsys.readouterr()
-    assert main(["report", str(finished), "--no-figures"]) == 0  # names it, does not crash
-    err = capsys.readouterr().err
-    assert str(path) in err and ("broken run record" in err or "not of this file's run" in err)
-    assert "**left out**: 1 run record(s)" in (finished / "report.md").read_text()
-    assert run(tmp_path, finished) == 0  # resume recomputes exactly the broken run
-    assert "**left out**" not in (finished / "report.md").read_text()
-    again = json.loads(path.read_text())
+    named_left_out_and_recomputed(tmp_path, finished, capsys, path, good)
 
-    def untimed(run):
-        return {k: v for k, v in run.items() if not k.startswith("step_time")}
 
-    assert untimed(again["run"]) == untimed(good["run"]) and again["tasks"] == good["tasks"]
-    assert set(pd.read_csv(finished / "runs.csv")["strategy"]) == {"alpha", "clip"}
+def task_field(key, value):
+    def edit(record):
+        record["tasks"][0][key] = value
+
+    return edit
+
+
+def run_field(key, value):
+    def edit(record):
+        record["run"][key] = value
+
+    return edit
+
+
+def tasks(value):
+    def edit(record):
+        record["tasks"] = value
+
+    return edit
+
+
+def no_priority(record):
+    del record["tasks"][0]["priority"]
+
+
+@pytest.mark.parametrize(
+    "edit",
+    [task_field("convergence_time", "abc"), run_field("saturated_fraction", True),
+     task_field("priority", "first"), task_field("rise_steps", "x"), run_field("steps", None),
+     task_field("converged", "yes"), run_field("contract_violation", 1),
+     task_field("task", 7), run_field("status", None), no_priority,
+     tasks([1, 2]), tasks([])],
+    ids=["float", "float-bool", "int", "nullable-int", "int-null", "bool", "nullable-bool",
+         "str", "str-null", "key-missing", "tasks-not-rows", "tasks-empty"],
+)  # fmt: skip
+def test_wrong_typed_record_is_named_and_recomputed(tmp_path, finished, capsys, edit):
+    path = finished / "runs" / "paper" / "alpha.json"
+    good = json.loads(path.read_text())
+    record = json.loads(path.read_text())
+    edit(record)
+    path.write_text(json.dumps(record, allow_nan=True))
+    named_left_out_and_recomputed(tmp_path, finished, capsys, path, good)
+
+
+def test_records_of_failed_runs_are_not_broken():
+    tasks = [failed_task_row("c", "s", "t", 1)]  # every metric NaN, as the runner saves them
+    failed = {"case": "c", "strategy": "s", "run": failed_run_row("c", "s", "boom", 3),
+              "tasks": tasks}  # fmt: skip
+    unbuilt = failed_case_record("c", "s", "case not generated: boom", {}, {})  # no tasks
+    for record in (failed, unbuilt):
+        assert record_problem(json.loads(json.dumps(record))) is None
 
 
 def test_record_of_another_scenario_is_not_done(finished):

@@ -16,8 +16,9 @@ e.g. ``limits.velocity_scale=0.5,simulation.dt=0.001``); the record holds them a
 
 Every file is written atomically (:mod:`.atomic`), so an interrupted run never leaves a
 half-written file; what is finished stays finished. A run counts as done only when its record
-parses and belongs to the folder's scenario (its ``scenario`` field is the scenario's SHA-256):
-a truncated, empty, foreign or unreadable record is named and recomputed on resume.
+parses, fits the schema of the tables (:func:`record_problem`) and belongs to the folder's
+scenario (its ``scenario`` field is the scenario's SHA-256): a truncated, empty, wrong-typed,
+foreign or unreadable record is named and recomputed on resume.
 """
 
 from __future__ import annotations
@@ -32,7 +33,16 @@ from pathlib import Path
 import pandas as pd
 
 from ..errors import ResultsError
-from ..schema import RUN_SCHEMA, RUN_SORT, TASK_SCHEMA, TASK_SORT, sweep_dtypes, swept_text, table
+from ..schema import (
+    RUN_SCHEMA,
+    RUN_SORT,
+    TASK_SCHEMA,
+    TASK_SORT,
+    row_problem,
+    sweep_dtypes,
+    swept_text,
+    table,
+)
 from .atomic import atomic_write, atomic_write_text
 
 
@@ -68,6 +78,28 @@ RECORD_KEYS = ("case", "strategy", "run", "tasks")
 #: Version of the folder layout and record format (absent in a manifest means 1: the layout
 #: before sweeps, which is the layout of a scenario without a sweep).
 FORMAT_VERSION = 2
+
+
+def record_problem(record: Mapping) -> str | None:
+    """What keeps a run ``record`` (with the :data:`RECORD_KEYS`) out of the tables:
+    ``case`` or ``strategy`` not a string, ``run`` not a row of the run schema, ``tasks`` not a
+    list of task rows, or empty though the run is ok (a run whose case could not be built has
+    none); None when nothing does."""
+    if not isinstance(record["case"], str) or not isinstance(record["strategy"], str):
+        return "'case' or 'strategy' not a string"
+    run, tasks = record["run"], record["tasks"]
+    problem = row_problem(run, RUN_SCHEMA)
+    if problem is not None:
+        return f"'run': {problem}"
+    if not isinstance(tasks, list):
+        return "'tasks' not a list"
+    if not tasks and run["status"] == "ok":
+        return "'tasks' empty, of a run that is ok"
+    for i, row in enumerate(tasks):
+        problem = row_problem(row, TASK_SCHEMA)
+        if problem is not None:
+            return f"'tasks'[{i}]: {problem}"
+    return None
 
 
 def reusable(record: Mapping, tags: Mapping[str, str] | None) -> bool:
@@ -113,7 +145,8 @@ class ResultStore:
     def read_record(self, path: Path) -> dict:
         """The record at ``path`` (``runs/<case>/<strategy>.json``);
         :class:`~hqp_compare.errors.ResultsError` naming the file and what is wrong with it
-        (unreadable, not UTF-8, not JSON, keys missing, another run's or another scenario's)."""
+        (unreadable, not UTF-8, not JSON, keys missing, not fitting the schema
+        (:func:`record_problem`), another run's or another scenario's)."""
         try:
             record = json.loads(path.read_bytes().decode("utf-8"))
         except (OSError, UnicodeDecodeError, ValueError) as exc:
@@ -122,8 +155,9 @@ class ResultStore:
         if not isinstance(record, dict) or any(k not in record for k in RECORD_KEYS):
             raise ResultsError(f"{path}: broken run record (not an object with keys "
                                f"{list(RECORD_KEYS)})")  # fmt: skip
-        if not isinstance(record["run"], dict) or not isinstance(record["tasks"], list):
-            raise ResultsError(f"{path}: broken run record (malformed 'run' or 'tasks')")
+        problem = record_problem(record)
+        if problem is not None:
+            raise ResultsError(f"{path}: broken run record ({problem})")
         point = record.setdefault("point", {})
         if not isinstance(point, dict):
             raise ResultsError(f"{path}: broken run record (malformed 'point')")
