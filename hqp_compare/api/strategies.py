@@ -10,8 +10,10 @@ strategy travels as its cloudpickled bytes (:class:`InlineStrategySpec`), so a c
 from __future__ import annotations
 
 import inspect
+import itertools
 import json
 import re
+import types
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
@@ -99,20 +101,44 @@ def inline_spec(strategy: type[Strategy] | Strategy, taken: Iterable[str]) -> In
 
 def inline_identity(strategy: type[Strategy] | Strategy) -> str:
     """16 hex digits of SHA-256 over the source of the strategy's class and its bases up to
-    :class:`Strategy` (their functions' code where there is no source) and, for an instance,
-    the instance itself (:func:`~hqp_compare.fingerprint.canonical`: its attributes, slots,
-    the functions it holds)."""
+    :class:`Strategy` (their functions' code where there is no source), the module-level
+    values their functions read (:func:`_globals_read`) and, for an instance, the instance
+    itself (:func:`~hqp_compare.fingerprint.canonical`: its attributes, slots, the functions
+    it holds)."""
     cls = strategy if isinstance(strategy, type) else type(strategy)
     parts: list[object] = [f"{cls.__module__}.{cls.__qualname__}"]
-    for klass in cls.__mro__:
-        if klass is Strategy or klass is object:
-            break
+    for klass in _own_classes(cls):
         try:
             parts.append(inspect.getsource(klass))
-        except (OSError, TypeError):  # defined where no source is kept
-            parts.append(dict(vars(klass)))
+        except (OSError, TypeError):  # defined where no source is kept (abc's cache left out)
+            parts.append({k: v for k, v in vars(klass).items() if k != "_abc_impl"})
+    parts.append(_globals_read(cls))
     parts.append(None if isinstance(strategy, type) else strategy)
     return digest(parts)
+
+
+def _own_classes(cls: type) -> list[type]:
+    """``cls`` and its bases up to :class:`Strategy` (excluded)."""
+    return list(itertools.takewhile(lambda k: k not in (Strategy, object), cls.__mro__))
+
+
+def _globals_read(cls: type) -> dict[str, object]:
+    """The module-level names the functions of ``cls`` and its own bases read, with their
+    values (a constant set in a notebook cell, a helper function); modules count by name."""
+    found: dict[str, object] = {}
+    for klass in _own_classes(cls):
+        for member in vars(klass).values():
+            fn = getattr(member, "__func__", getattr(member, "fget", member))
+            if not isinstance(fn, types.FunctionType):
+                continue
+            codes = [fn.__code__]
+            while codes:
+                code = codes.pop()
+                codes.extend(c for c in code.co_consts if isinstance(c, types.CodeType))
+                for name in code.co_names:
+                    if name in fn.__globals__ and name not in found:
+                        found[name] = fn.__globals__[name]
+    return found
 
 
 def _label(name: str, params: Mapping[str, object], taken: Iterable[str]) -> str:
