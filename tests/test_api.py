@@ -12,7 +12,7 @@ import pandas as pd
 import pytest
 from conftest import PAPER, ROOT, short_paper
 from matplotlib.figure import Figure
-from suite_helpers import write_suite
+from suite_helpers import PROBE, fingerprint, write_suite
 
 import hqp_compare
 from hqp_compare import HqpCompareError, StepResult, Strategy, get_strategy, load, run
@@ -135,6 +135,46 @@ def test_a_sweep_round_trips(tmp_path):
     assert isinstance(back.plot_errors(point={"simulation.tolerance": 0.1}), Figure)
     with pytest.raises(UsageError, match="several sweep points"):
         back.plot_errors()
+
+
+def test_trace_plots_at_a_sweep_point_show_every_variant(tmp_path):
+    data = paper_data(short_paper(tmp_path))
+    data["strategies"] = [{"name": "alpha"}, {"name": "hqp"}]
+    data["sweep"] = {"grid": {"simulation": {"tolerance": [1e-3, 1e-1]},
+                              "strategies": {"hqp": {"solver": ["daqp", "proxqp"]}}}}  # fmt: skip
+    back = load(run(data, out=tmp_path / "sweep", jobs=2, progress=False).folder)
+    point = {"simulation.tolerance": 0.1}
+    assert len(back.traces(point=point)) == 3 * 51
+    tasks = back.tasks[back.tasks["simulation.tolerance"] == 0.1]
+    names = tasks[tasks["strategy"] == "alpha"].sort_values("priority")["task"].tolist()
+    variants = ["alpha", "hqp[solver=daqp]", "hqp[solver=proxqp]"]
+    figure = back.plot_errors(point=point)
+    panels = [ax for ax in figure.axes if ax.get_visible()]
+    assert [ax.get_title() for ax in panels] == variants
+    assert [line.get_label() for line in panels[0].lines] == names  # each task once
+    by_task = back.plot_errors(point=point, by_task=True)
+    assert [line.get_label() for line in by_task.axes[0].lines] == variants
+    assert [ax.get_title() for ax in back.plot_joint_velocities(point=point, zoom=0.02).axes
+            if ax.get_visible()] == variants  # fmt: skip
+    one = back.plot_errors(point={**point, "strategies.hqp.solver": "daqp"})
+    assert [ax.get_title() for ax in one.axes if ax.get_visible()] == ["hqp[solver=daqp]"]
+    with pytest.raises(UsageError, match="several sweep points .* for simulation.tolerance"):
+        back.plot_errors()
+
+
+def test_a_folder_whose_run_failed_says_no_run_with_a_trace_finished(tmp_path):
+    data = paper_data(short_paper(tmp_path))
+    q0_sum = fingerprint(data["robot"]["q0"])
+    data["strategies"] = [{"name": PROBE, "params": {"fail_q0_sum": q0_sum, "mode": "raise"}}]
+    res = load(run(data, out=tmp_path / "failed", jobs=1, progress=False).folder)
+    assert res.manifest["settings"]["traces"] and (res.runs["status"] == "error").all()
+    message = r"no run with a trace finished \(1 of 1 run\(s\) failed: .*probe failure on purpose"
+    for call in (res.traces, res.plot_errors):
+        with pytest.raises(ResultsError, match=message):
+            call()
+    untraced = run(data, jobs=1, progress=False, traces=False)
+    with pytest.raises(ResultsError, match="run with traces=True"):
+        untraced.traces()
 
 
 def test_a_python_scenario_hashes_like_its_file():

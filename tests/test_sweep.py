@@ -12,6 +12,7 @@ from suite_helpers import strategies_toml, write_sweep
 
 from hqp_compare.cli import main
 from hqp_compare.errors import ResultsError, ScenarioError
+from hqp_compare.metrics.sweep import axes_from_manifest, ranking
 from hqp_compare.runner import run_scenario
 from hqp_compare.scenario import load_scenario
 from hqp_compare.schema import TIMING_COLUMNS
@@ -95,7 +96,7 @@ tasks."a: EE position".gain = [50.0, 20.0]
     out = tmp_path / "out"
     record = run_scenario(scenario, out, jobs=2, progress=False)
     assert record.done == 6 * (1 + 2) and record.failed == 0  # alpha once per point, hqp twice
-    tasks, runs = _tables(out)
+    tasks, runs = ResultStore(out).tables()
     assert runs.groupby("strategy").size().to_dict() == {"alpha": 6, "hqp": 12}
     assert runs.loc[runs["strategy"] == "alpha", "strategies.hqp.solver"].isna().all()
     assert set(runs.loc[runs["strategy"] == "hqp", "strategies.hqp.solver"]) == {"daqp", "proxqp"}
@@ -193,7 +194,7 @@ def test_case_and_strategy_selection_span_every_point_and_resume(tmp_path, capsy
     args = ["run", str(path), "--out", str(out), "--jobs", "2", "--no-progress"]
     assert main([*args, "--case", "r0001", "--strategies", "alpha"]) == 0
     assert "4 run(s) done" in capsys.readouterr().out  # 2 scales x 2 dampings, one case
-    tasks, runs = _tables(out)
+    tasks, runs = ResultStore(out).tables()
     assert set(runs["case"]) == {"r0001"} and set(runs["strategy"]) == {"alpha"}
     saved = {p: p.stat().st_mtime_ns for p in (out / "runs").rglob("*.json")}
     assert main(args) == 0
@@ -282,6 +283,34 @@ def test_report_rebuilds_a_sweep_from_records_or_from_parquet(tmp_path, capsys):
     assert main(["report", str(out)]) == 0  # from the Parquet tables
     pd.testing.assert_frame_equal(pd.read_csv(out / "sweep_ranking.csv"), ranking)
     pd.testing.assert_frame_equal(pd.read_parquet(out / "runs.parquet"), runs)
+
+
+def test_a_partial_sweep_is_ranked_on_the_cases_all_variants_ran(tmp_path, capsys):
+    key = "random.limits.velocity_scale"
+    path = write_sweep(tmp_path / "tiny.toml", f"[sweep.grid]\n{key} = [0.5, 1.0]\n", count=3,
+                       horizon=0.6)  # fmt: skip
+    out = tmp_path / "out"
+    assert main(["run", str(path), "--out", str(out), "--jobs", "2", "--no-progress"]) == 0
+    ResultStore(out).run_path("r0001", "alpha", {key: 1.0}).unlink()  # as if never saved
+    assert main(["report", str(out)]) == 0
+    capsys.readouterr()
+    levels = pd.read_csv(out / "sweep_levels.csv").set_index([key, "variant", "priority"])
+    assert levels.loc[(1.0, "alpha", 1), "runs"] == 2  # the tables keep every run
+    assert levels.loc[(1.0, "clip", 1), "runs"] == 3
+    assert levels.loc[(1.0, "clip", 1), "success_rate"] == pytest.approx(2 / 3)
+    # the ranking is that of the folder without clip's r0001 at 1.0 either (r0001: clip's success)
+    tasks, runs = ResultStore(out).tables()
+    axes = axes_from_manifest(json.loads((out / "manifest.json").read_text()))
+    common = [(t[key] == 0.5) | (t["case"] != "r0001") for t in (tasks, runs)]
+    expected = ranking(tasks[common[0]], runs[common[1]], axes, 0.6)
+    ranked = pd.read_csv(out / "sweep_ranking.csv")
+    pd.testing.assert_frame_equal(ranked, expected, check_dtype=False)
+    assert ranked.loc[(ranked[key] == 1.0) & (ranked["variant"] == "clip"),
+                      "success_rate_p1"].tolist() == [0.5]  # fmt: skip
+    text = (out / "report.md").read_text()
+    table = text.split("\nPartial points")[1].split("\n\n")[1].splitlines()
+    assert [c.strip() for c in table[2].strip("|").split("|")] == ["1", "3", "2", "1"]
+    assert len(table) == 3  # one partial point
 
 
 def test_a_task_swept_by_name_and_by_index_is_one_key(tmp_path):

@@ -12,6 +12,7 @@ from hqp_compare.errors import ResultsError
 from hqp_compare.metrics.sweep import (
     Axis,
     axes_from_manifest,
+    partial_points,
     ranking,
     ranking_wide,
     sweep_tables,
@@ -229,6 +230,44 @@ def test_ranking_without_axes_and_with_a_missing_level(sweep):
     assert np.isnan(_row(rank, variant="alpha")["success_rate_p2"])
 
 
+def _without(frame: pd.DataFrame, **keys) -> pd.DataFrame:
+    """``frame`` without the rows matching ``keys`` (a run an interrupted sweep did not save)."""
+    return frame[~np.logical_and.reduce([frame[k] == v for k, v in keys.items()])]
+
+
+#: The run of :data:`RUNS` left out of :func:`partial`.
+UNSAVED = {SCALE: 1.0, "strategy": "alpha", "case": "c1"}
+
+
+@pytest.fixture
+def partial(sweep) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """:func:`sweep` without the run :data:`UNSAVED`: at 1.0, alpha has c2 only."""
+    return tuple(_without(frame, **UNSAVED) for frame in sweep)
+
+
+def test_a_partial_point_is_ranked_on_the_cases_every_variant_ran(sweep, partial):
+    tasks, runs = partial
+    # the per-point tables keep every run: daqp's level 2 at 1.0 is the median of 0.2 and 0.3
+    levels = sweep_tables(tasks, runs, AXES, H)["levels"]
+    assert _row(levels, **{SCALE: 1.0, "variant": "alpha", "priority": 2})["runs"] == 1
+    d2 = _row(levels, **{SCALE: 1.0, "variant": "hqp[solver=daqp]", "priority": 2})
+    assert d2["runs"] == 2 and d2["t_median_s"] == pytest.approx(0.25)
+    # the ranking at 1.0 compares c2 only, where daqp and alpha both take 0.3 on level 2: a tie
+    # (on unequal cases daqp's 0.25 would rank it before alpha); 0.5 is complete, unchanged
+    rank = ranking(tasks, runs, AXES, H)
+    assert ranking_wide(rank, AXES).values.tolist() == [[0.5, 2, 1, 3], [1.0, 2, 2, 1]]
+    assert _row(rank, **{SCALE: 1.0, "variant": "hqp[solver=daqp]"})["t_median_s_p2"] == 0.3
+    left = partial_points(tasks, AXES)
+    assert list(left.columns) == [SCALE, "cases", "compared"]
+    assert left.values.tolist() == [[1.0, 2, 1]]
+    assert partial_points(sweep[0], AXES).empty
+    # without a scenario axis: one point, the whole table
+    axes = AXES[1:]
+    tasks, runs = (frame[frame[SCALE] == 1.0].drop(columns=SCALE) for frame in partial)
+    assert partial_points(tasks, axes).values.tolist() == [[2, 1]]
+    assert ranking(tasks, runs, axes, H)["rank"].tolist() == [1, 2, 2]
+
+
 def test_missing_swept_column_and_bad_horizon(sweep):
     tasks, runs = sweep
     with pytest.raises(ResultsError, match="limits.velocity_scale"):
@@ -297,6 +336,22 @@ def test_report_files_and_text(tmp_path, sweep):
     assert len(success) == 12 and success[1][:5] == ["0.5", "alpha", "2", "2", "0.5"]
     assert f"![sweep_success_rate_{SCALE}](figures/sweep_success_rate_{SCALE}.png)" in text
     assert not any(tmp_path.glob("**/.*.tmp"))
+    assert "Partial points" not in text
+
+
+def test_report_names_the_partial_points(tmp_path, partial):
+    tasks, runs = partial
+    write_sweep_report(tmp_path, tasks, runs, MANIFEST, AXES, H, figures=False)
+    assert pd.read_csv(tmp_path / "sweep_ranking.csv")["rank"].tolist() == [1, 2, 3, 1, 2, 2]
+    text = (tmp_path / "report.md").read_text()
+    assert _section(text, "Ranking") == [["0.5", "2", "1", "3"], ["1", "2", "2", "1"]]
+    lines = text.splitlines()
+    i = next(i for i, line in enumerate(lines) if line.startswith("Partial points"))
+    assert lines[i - 2].split("|")[1].strip() == "1" and lines[i - 1] == ""  # the ranking's end
+    header, _, row = ([c.strip() for c in line.strip("|").split("|")]
+                      for line in lines[i + 2:i + 5])  # fmt: skip
+    assert header == [SCALE, "cases", "compared", "left_out"] and row == ["1", "2", "1", "1"]
+    assert not lines[i + 5].startswith("|")
 
 
 def test_report_without_figures(tmp_path, sweep):

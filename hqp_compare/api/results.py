@@ -164,11 +164,11 @@ class Results:
         ``index`` (joint or priority, from 1) and ``value``, one row per run, sample and
         value.
 
-        Raises ResultsError when no traces were kept (run with ``traces=True``) or none match.
+        Raises ResultsError when no traces were kept (run with ``traces=True``, or every run
+        failed) or none match.
         """
         if not self._traces:
-            raise ResultsError("no traces were kept: run with traces=True (the default for a "
-                               "single case)")  # fmt: skip
+            raise ResultsError(self._no_traces())
         cases, strategies = _names(case), _names(strategy)
         frames = []
         for item in self._traces:
@@ -185,6 +185,15 @@ class Results:
                                + f"; traces are kept of {len(self._traces)} run(s)")  # fmt: skip
         frame = pd.concat(frames, ignore_index=True)
         return frame if wide else _long(frame)
+
+    def _no_traces(self) -> str:
+        """Why no traces are kept: they were not asked for, or no run keeping one finished."""
+        if not (self.manifest.get("settings") or {}).get("traces"):
+            return "no traces were kept: run with traces=True (the default for a single case)"
+        failed = self.runs.loc[self.runs["status"] != "ok", "error"]
+        first = f": {failed.iloc[0]}" if len(failed) else ""
+        return (f"no traces were kept: no run with a trace finished ({len(failed)} of "
+                f"{len(self.runs)} run(s) failed{first})")  # fmt: skip
 
     # -- the report's tables -----------------------------------------------------------------
 
@@ -335,24 +344,27 @@ class Results:
 
     def _case_traces(self, case: str | None, point: Mapping[str, object] | None
                      ) -> tuple[pd.DataFrame, list[str]]:  # fmt: skip
-        """The traces of one case (the only one when ``case`` is None) at one point, and its
-        task names by priority."""
+        """The traces of one case (the only one when ``case`` is None) at one scenario point,
+        a run per variant (named in ``strategy``), and its task names by priority."""
         frame = self.traces(case=case, point=point)
         if frame["case"].nunique() > 1:
             raise UsageError(f"traces of {frame['case'].nunique()} cases are kept: give case=..., "
                              f"one of {sorted(frame['case'].unique())[:5]}")  # fmt: skip
-        if self.axes and len(frame[[a.key for a in self.axes]].drop_duplicates()) > 1:
-            raise UsageError("traces of several sweep points are kept: give point={key: value}")
+        keys = scenario_keys(self.axes)
+        if keys and len(frame[keys].drop_duplicates()) > 1:
+            raise UsageError("traces of several sweep points are kept: give point={key: value} "
+                             f"for {', '.join(keys)}")  # fmt: skip
         tasks = self.tasks[self.tasks["case"] == frame["case"].iloc[0]]
-        first = tasks[tasks["strategy"] == tasks["strategy"].iloc[0]]
-        return frame, first.sort_values("priority")["task"].tolist()
+        first = tasks[tasks["strategy"] == tasks["strategy"].iloc[0]]  # a row per task and point
+        names = first.sort_values("priority", kind="stable").drop_duplicates(["priority", "task"])
+        return frame.assign(strategy=variant_names(frame, self.axes)), names["task"].tolist()
 
     @public
     def plot_errors(self, case: str | None = None, by_task: bool = False,
                     point: Mapping[str, object] | None = None) -> Figure:  # fmt: skip
         """Task-error norms ``||e_k||`` (task units) over time [s] of one case (default: the
-        only one): one panel per strategy, or with ``by_task`` one per task with every
-        strategy (log scale)."""
+        only one) at one scenario ``point`` of a sweep: one panel per strategy (variant), or
+        with ``by_task`` one per task with every strategy (log scale)."""
         from ..reporting.figures import errors_by_task_figure, errors_figure
 
         frame, names = self._case_traces(case, point)

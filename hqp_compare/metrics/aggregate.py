@@ -65,8 +65,9 @@ def shifted_geometric_mean(values: Sequence[float], shift: float = SHIFT) -> flo
     return float(np.exp(np.mean(np.log(x + shift))) - shift)
 
 
-def charged_times(tasks: pd.DataFrame, horizon: float) -> pd.Series:
-    """Convergence times with unconverged tasks (and failed runs) charged at ``horizon``."""
+def charged_times(tasks: pd.DataFrame, horizon: float | pd.Series) -> pd.Series:
+    """Convergence times with unconverged tasks (and failed runs) charged at ``horizon`` (one
+    number, or one per row)."""
     converged = tasks["converged"].astype(bool)
     return tasks["convergence_time"].where(converged, horizon).astype(float)
 
@@ -108,11 +109,14 @@ def _level_rows(tasks: pd.DataFrame, horizon: float, shift: float) -> pd.DataFra
     return levels[LEVEL_COLUMNS]
 
 
-def _common(tasks: pd.DataFrame) -> pd.DataFrame:
-    """Rows of the (priority, case) pairs that every strategy of that priority has run."""
-    strategies = tasks.groupby("priority")["strategy"].transform("nunique")
-    present = tasks.groupby(["priority", "case"])["strategy"].transform("nunique")
-    return tasks[present == strategies]
+def common_cases(tasks: pd.DataFrame, within: Sequence[str] = (),
+                 who: str = "strategy") -> np.ndarray:  # fmt: skip
+    """Which rows are of a (``within``..., priority, case) group that every ``who`` of its
+    (``within``..., priority) group has run: a suite's strategies, a sweep point's variants."""
+    outer = [*within, "priority"]
+    every = tasks.groupby(outer, dropna=False)[who].transform("nunique")
+    present = tasks.groupby([*outer, "case"], dropna=False)[who].transform("nunique")
+    return (present == every).to_numpy()
 
 
 def profile_ratios(tasks: pd.DataFrame, shift: float = SHIFT) -> pd.DataFrame:
@@ -120,7 +124,7 @@ def profile_ratios(tasks: pd.DataFrame, shift: float = SHIFT) -> pd.DataFrame:
 
     Only (priority, case) pairs run by every strategy of that priority are kept.
     """
-    common = _common(tasks)
+    common = tasks[common_cases(tasks)]
     tau = (common["convergence_time"] + shift).where(common["converged"].astype(bool), np.inf)
     frame = common[["priority", "case", "strategy"]].assign(tau=tau.astype(float))
     best = frame.groupby(["priority", "case"])["tau"].transform("min")

@@ -29,7 +29,10 @@ run's median step time [us].
 The ranking at a scenario point orders its variants lexicographically by (1) the success rate
 of priority 1, 2, ... (higher first), then (2) the median charged convergence time of
 priority 1, 2, ... (lower first); a missing value (a level a variant lacks) ranks last. Equal
-keys share the lowest rank of their group (the ``min`` method: 1, 2, 2, 4).
+keys share the lowest rank of their group (the ``min`` method: 1, 2, 2, 4). These keys are
+computed over the cases all of the point's variants ran, as a suite's profiles are
+(:func:`~.aggregate.common_cases`): every case in a finished sweep, fewer at the points an
+interrupted run left partial (:func:`partial_points`).
 """
 
 from __future__ import annotations
@@ -42,7 +45,7 @@ import numpy as np
 import pandas as pd
 
 from ..errors import ResultsError
-from .aggregate import charged_times, level_table
+from .aggregate import charged_times, common_cases, level_table
 
 #: Two-sided 95 % normal quantile of the Wilson bands.
 Z95 = 1.959963984540054
@@ -168,11 +171,7 @@ def _levels_frame(tasks: pd.DataFrame, axes: Sequence[Axis], horizon: float) -> 
     frame = level_table(frame)
     unknown = unknown.reindex(pd.MultiIndex.from_frame(frame[keys])).to_numpy()
     rise = (frame["rise_steps"].astype(float) > 0).astype(float).where(~unknown)
-    if HORIZON_KEY in points:
-        parts = [charged_times(g, float(h)) for h, g in frame.groupby(HORIZON_KEY)]
-        t = pd.concat(parts).reindex(frame.index)
-    else:
-        t = charged_times(frame, horizon)
+    t = charged_times(frame, frame[HORIZON_KEY].astype(float) if HORIZON_KEY in points else horizon)
     return frame.assign(converged=frame["converged"].astype(bool), rise=rise, t=t)
 
 
@@ -247,6 +246,30 @@ def _marginal(
             pd.concat(run_parts, ignore_index=True) if run_parts else empty_runs)  # fmt: skip
 
 
+def _per_point(
+    levels: pd.DataFrame, runs: pd.DataFrame, axes: Sequence[Axis]
+) -> dict[str, pd.DataFrame]:
+    """The ``levels`` and ``strategies`` tables of :func:`sweep_tables` from the frame of
+    :func:`_levels_frame` and the runs with their ``variant``."""
+    points = scenario_keys(axes)
+    table = variants(runs, axes)
+    level_stats = _level_stats(levels, [*points, "variant", "priority"])
+    run_stats = _run_stats(runs, [*points, "variant"])
+    return {
+        "levels": _attach(level_stats, table, points, ["variant", "priority"]),
+        "strategies": _attach(run_stats, table, points, ["variant"]),
+    }
+
+
+def _check_inputs(
+    tasks: pd.DataFrame, runs: pd.DataFrame, axes: Sequence[Axis], horizon: float
+) -> None:
+    if not horizon > 0:
+        raise ResultsError(f"horizon must be > 0, got {horizon!r}")
+    _check_columns(tasks, axes, "tasks")
+    _check_columns(runs, axes, "runs")
+
+
 def sweep_tables(
     tasks: pd.DataFrame, runs: pd.DataFrame, axes: Sequence[Axis], horizon: float
 ) -> dict[str, pd.DataFrame]:
@@ -271,23 +294,30 @@ def sweep_tables(
         (``axis``, ``value``, ``variant``), pooled over the other axes' values. Rows sorted by
         point, variant (label, then strategy-axis values) and priority.
     """
-    if not horizon > 0:
-        raise ResultsError(f"horizon must be > 0, got {horizon!r}")
-    _check_columns(tasks, axes, "tasks")
-    _check_columns(runs, axes, "runs")
-    points = scenario_keys(axes)
-    table = variants(runs, axes)
+    _check_inputs(tasks, runs, axes, horizon)
     levels = _levels_frame(tasks, axes, horizon)
     runs = runs.assign(variant=variant_names(runs, axes))
-    level_stats = _level_stats(levels, [*points, "variant", "priority"])
-    run_stats = _run_stats(runs, [*points, "variant"])
     axis_levels, axis_strategies = _marginal(levels, runs, axes)
-    return {
-        "levels": _attach(level_stats, table, points, ["variant", "priority"]),
-        "strategies": _attach(run_stats, table, points, ["variant"]),
-        "axis_levels": axis_levels,
-        "axis_strategies": axis_strategies,
-    }
+    return {**_per_point(levels, runs, axes), "axis_levels": axis_levels,
+            "axis_strategies": axis_strategies}  # fmt: skip
+
+
+def _compared(tasks: pd.DataFrame, axes: Sequence[Axis]) -> np.ndarray:
+    """Which task rows are of a case that all the variants of their scenario point ran."""
+    frame = tasks.assign(variant=variant_names(tasks, axes))
+    return common_cases(frame, scenario_keys(axes), "variant")
+
+
+def partial_points(tasks: pd.DataFrame, axes: Sequence[Axis]) -> pd.DataFrame:
+    """The scenario points whose variants did not all run the same cases (as an interrupted run
+    leaves them): the point's columns, ``cases`` run there and ``compared``, those all of its
+    variants ran, on which :func:`ranking` compares them."""
+    points = scenario_keys(axes)
+    frame = tasks.assign(compared=tasks["case"].where(_compared(tasks, axes)))
+    groups = frame.groupby(points or np.zeros(len(frame)), dropna=False, sort=True)
+    counts = groups.agg(cases=("case", "nunique"), compared=("compared", "nunique"))
+    counts = counts.reset_index(drop=not points)
+    return counts[counts["compared"] < counts["cases"]].reset_index(drop=True)
 
 
 def _rank_min(keys: list[tuple[float, ...]]) -> list[int]:
@@ -302,14 +332,16 @@ def ranking(
 
     Returns one row per scenario point and variant: the point's columns, ``rank`` (1 = best),
     ``variant``, ``strategy``, the strategy axes' columns, and the keys compared,
-    ``success_rate_p1, success_rate_p2, ...`` then ``t_median_s_p1, ...``; sorted by point,
-    rank and variant.
+    ``success_rate_p1, success_rate_p2, ...`` then ``t_median_s_p1, ...`` (over the cases
+    all of the point's variants ran); sorted by point, rank and variant.
     """
-    return ranking_of(sweep_tables(tasks, runs, axes, horizon), axes)
+    _check_inputs(tasks, runs, axes, horizon)
+    levels = _levels_frame(tasks[_compared(tasks, axes)], axes, horizon)
+    return _ranked(_per_point(levels, runs.assign(variant=variant_names(runs, axes)), axes), axes)
 
 
-def ranking_of(tables: Mapping[str, pd.DataFrame], axes: Sequence[Axis]) -> pd.DataFrame:
-    """:func:`ranking` from the tables of :func:`sweep_tables`."""
+def _ranked(tables: Mapping[str, pd.DataFrame], axes: Sequence[Axis]) -> pd.DataFrame:
+    """:func:`ranking` from the ``levels`` and ``strategies`` tables of :func:`_per_point`."""
     points = scenario_keys(axes)
     strategies, levels = tables["strategies"], tables["levels"]
     info = strategies.drop(columns=RUN_METRICS)

@@ -7,14 +7,16 @@ Files written into the results folder ``out`` (tables of :mod:`hqp_compare.metri
 - ``sweep_strategies.csv``: per scenario point and variant: runs, failed runs, step time;
 - ``sweep_axis_levels.csv``, ``sweep_axis_strategies.csv``: the same per swept axis and value,
   pooled over the other axes' values (the data of the figures);
-- ``sweep_ranking.csv``: the rank of each variant at each scenario point and the keys compared;
+- ``sweep_ranking.csv``: the rank of each variant at each scenario point and the keys compared
+  (over the cases all of the point's variants ran);
 - ``figures/sweep_<metric>_<axis>.png`` for each axis, ``metric`` one of ``success_rate``,
   ``convergence_time``, ``rise_rate`` (a panel per priority level) and ``step_time``: the metric
   against the axis's values, a line per variant with its band shaded. A strategy axis is drawn
   for its own strategy only, a line per variant of it without that axis, pooled over the
   scenario points. Values that are not all numbers (solver names) are evenly spaced
   categories, drawn as points with error bars (no line: there is nothing between them);
-- ``report.md``: header, axes, the ranking per scenario point, the per-point tables, figures.
+- ``report.md``: header, axes, the ranking per scenario point (and the points an interrupted
+  run left partial, with the cases left out of their ranking), the per-point tables, figures.
 
 Every table is sorted by scenario point, variant and priority, so two reports diff cleanly.
 """
@@ -33,7 +35,8 @@ from ..metrics.sweep import (
     Axis,
     axes_from_manifest,
     format_value,
-    ranking_of,
+    partial_points,
+    ranking,
     ranking_wide,
     scenario_keys,
     sweep_tables,
@@ -160,7 +163,7 @@ def write_sweep_report(
         The tables of :func:`~hqp_compare.metrics.sweep.sweep_tables` and ``ranking``.
     """
     tables = sweep_tables(tasks, runs, axes, horizon)
-    tables["ranking"] = ranking_of(tables, axes)
+    tables["ranking"] = ranking(tasks, runs, axes, horizon)
     for name, frame in tables.items():
         atomic_write(out / f"sweep_{name}.csv", partial(frame.to_csv, index=False))
     written = plot_sweep_figures(tables, axes, out / "figures") if figures else []
@@ -173,6 +176,15 @@ def write_sweep_report(
     failed = failed.assign(variant=variant_names(failed, axes),
                            error=failed["error"].map(escape_cell))  # fmt: skip
     own = [a.key for a in axes if a.strategy is not None]
+    uneven = partial_points(tasks, axes)
+    partial_lines = [
+        "Partial points (not every variant ran every case there): ranked on the `compared` cases,"
+        " those all of the point's variants ran; the tables below keep every run",
+        "",
+        markdown_table(_missing_as_blank(
+            uneven.assign(left_out=uneven["cases"] - uneven["compared"]))),
+        "",
+    ] if len(uneven) else []  # fmt: skip
     axes_table = pd.DataFrame(
         [(a.key, a.strategy or "every strategy", ", ".join(map(format_value, a.values)))
          for a in axes], columns=["key", "applies to", "values"],
@@ -196,6 +208,7 @@ def write_sweep_report(
         "",
         markdown_table(_missing_as_blank(ranking_wide(tables["ranking"], axes))),
         "",
+        *partial_lines,
         "## Success rate [Wilson 95 %] and charged convergence time [s] per scenario point, "
         "variant and priority level",
         "",
