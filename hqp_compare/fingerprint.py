@@ -35,14 +35,14 @@ def canonical(value: object, _seen: dict[int, int] | None = None) -> object:
         return value if value == value and abs(value) != float("inf") else repr(value)
     if isinstance(value, bytes):
         return ["bytes", hashlib.sha256(value).hexdigest()]
+    if isinstance(value, type):  # before arrays: numpy's scalar types have a dtype too
+        return ["class", f"{value.__module__}.{value.__qualname__}"]
     if hasattr(value, "dtype") and hasattr(value, "tobytes") and hasattr(value, "shape"):
         data = value.tobytes()
         return ["array", str(value.dtype), list(value.shape), hashlib.sha256(data).hexdigest()]
     if isinstance(value, types.CodeType):
         return ["code", value.co_code.hex(), [again(c) for c in value.co_consts],
                 list(value.co_names)]  # fmt: skip
-    if isinstance(value, type):
-        return ["class", f"{value.__module__}.{value.__qualname__}"]
     if isinstance(value, (types.BuiltinFunctionType, types.ModuleType)):
         return [type(value).__name__, f"{getattr(value, '__module__', '')}.{value.__name__}"]
     if isinstance(value, tuple):  # immutable: a cycle passes through something mutable

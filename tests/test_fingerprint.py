@@ -38,6 +38,7 @@ def test_what_can_change_a_run_changes_the_digest():
         (functools.partial(max, 1), functools.partial(max, 2)),
         (Holder(m=Holder(k=2).__init__), Holder(m=Holder(k=3).__init__)),  # a bound method
         (1.0, 1), ([1, 2], (1, 2)),
+        (np.float64, np.float32),  # numpy's scalar types (with a dtype, no bound tobytes)
     ]
     for a, b in pairs:
         assert digest(a) != digest(b), (a, b)

@@ -322,17 +322,23 @@ def test_an_inline_strategy_is_resumed_only_with_the_same_code_and_state(tmp_pat
 
     assert inline_identity(Scaled(0.5)) == inline_identity(Scaled(0.5))  # stable
     assert inline_identity(Scaled(0.5)) != inline_identity(Scaled(0.25))
-    source = ("from hqp_compare import Strategy\n\n\nclass Global(Strategy):\n"
+    source = ("import logging\nimport threading\n\nimport numpy as np\n\n"
+              "from hqp_compare import Strategy\n\nrng = np.random.default_rng()\n"
+              "log = logging.getLogger('notebook')\nlock = threading.Lock()\n\n\n"
+              "def scaled(x):\n    return SCALE * x\n\n\nclass Global(Strategy):\n"
               "    name = 'global'\n\n    def solve(self, problem):\n"
-              "        return helper(K * problem)\n")  # fmt: skip
+              "        with lock:\n            log.debug(rng.random())\n"
+              "        return helper(scaled(K * problem))\n")  # fmt: skip
 
-    def made_with(k: float, helper: object) -> str:  # the class of a notebook with K = k
-        namespace = {"K": k, "helper": helper, "__name__": "notebook"}
+    def made_with(k: float, helper: object, scale: float = 1.0) -> str:  # a notebook's class
+        namespace = {"K": k, "SCALE": scale, "helper": helper, "__name__": "notebook"}
         exec(source, namespace)
         return inline_identity(namespace["Global"])
 
+    # stable: a generator, a logger and a lock have no content to hash and are left out
     assert made_with(0.5, abs) == made_with(0.5, abs)
     assert made_with(0.5, abs) != made_with(0.05, abs)  # a module-level value it reads
+    assert made_with(0.5, abs) != made_with(0.5, abs, scale=2.0)  # read by a function it calls
     assert made_with(0.5, abs) != made_with(0.5, lambda x: x)  # a function it calls
     scenario, out = short_paper(tmp_path), tmp_path / "out"
     first = hc.run(scenario, strategies=["alpha", Scaled(0.5)], out=out, jobs=1, progress=False)

@@ -123,22 +123,62 @@ def _own_classes(cls: type) -> list[type]:
 
 
 def _globals_read(cls: type) -> dict[str, object]:
-    """The module-level names the functions of ``cls`` and its own bases read, with their
-    values (a constant set in a notebook cell, a helper function); modules count by name."""
+    """The module-level constants and functions that the functions of ``cls`` and its own bases
+    read, directly or through those functions, by name: a number or text set in a notebook
+    cell, an array, plain containers of them (:func:`_plain`), a function without closure
+    and with plain defaults (by its code). Anything else (a module, a class, a random
+    generator, a logger, a robot) is left out: it has no stable content to hash."""
     found: dict[str, object] = {}
-    for klass in _own_classes(cls):
-        for member in vars(klass).values():
-            fn = getattr(member, "__func__", getattr(member, "fget", member))
-            if not isinstance(fn, types.FunctionType):
-                continue
-            codes = [fn.__code__]
-            while codes:
-                code = codes.pop()
-                codes.extend(c for c in code.co_consts if isinstance(c, types.CodeType))
-                for name in code.co_names:
-                    if name in fn.__globals__ and name not in found:
-                        found[name] = fn.__globals__[name]
+    todo = [fn for klass in _own_classes(cls) for fn in map(_function, vars(klass).values())
+            if fn is not None]  # fmt: skip
+    seen: set[int] = set()
+    while todo:
+        fn = todo.pop()
+        if id(fn) in seen:
+            continue
+        seen.add(id(fn))
+        codes = [fn.__code__]
+        while codes:
+            code = codes.pop()
+            codes.extend(c for c in code.co_consts if isinstance(c, types.CodeType))
+            for name in code.co_names:
+                value = fn.__globals__.get(name, _MISSING)
+                if name in found or value is _MISSING:
+                    continue
+                if isinstance(value, types.FunctionType) and _plain_function(value):
+                    found[name] = value
+                    todo.append(value)
+                elif _plain(value):
+                    found[name] = value
     return found
+
+
+_MISSING = object()
+
+
+def _function(member: object) -> types.FunctionType | None:
+    """The function of a class member (a method, static or class method, property getter)."""
+    fn = getattr(member, "__func__", getattr(member, "fget", member))
+    return fn if isinstance(fn, types.FunctionType) else None
+
+
+def _plain_function(fn: types.FunctionType) -> bool:
+    """A function without closure whose defaults are plain data."""
+    defaults = [*(fn.__defaults__ or ()), *(fn.__kwdefaults__ or {}).values()]
+    return not fn.__closure__ and all(_plain(d) for d in defaults)
+
+
+def _plain(value: object, depth: int = 0) -> bool:
+    """Whether ``value`` is plain data: None, a number, text, bytes, a numpy array of numbers,
+    or a tuple, list, dict or set of plain data (nested at most 3 deep)."""
+    if value is None or isinstance(value, (bool, int, float, complex, str, bytes)):
+        return True
+    if type(value).__name__ == "ndarray" and getattr(value, "dtype", None) is not None:
+        return value.dtype.kind in "biufc"  # type: ignore[attr-defined]
+    if depth >= 3 or not isinstance(value, (tuple, list, dict, set, frozenset)):
+        return False
+    items = [*value.keys(), *value.values()] if isinstance(value, dict) else list(value)
+    return len(items) <= 10_000 and all(_plain(v, depth + 1) for v in items)
 
 
 def _label(name: str, params: Mapping[str, object], taken: Iterable[str]) -> str:
