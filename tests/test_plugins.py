@@ -467,8 +467,8 @@ def test_bad_specs_are_rejected_clearly(site, tmp_path, capsys):
     assert "which is not a subclass of hqp_compare.Strategy" in capsys.readouterr().err
 
 
-def test_a_scenarios_plugin_file_is_found_beside_it_from_anywhere(site, tmp_path,
-                                                                   monkeypatch):  # fmt: skip
+def test_a_scenarios_plugin_file_is_found_beside_it_from_anywhere(site, tmp_path, monkeypatch,
+                                                                   capsys):  # fmt: skip
     """As a URDF is: relative to the scenario file, else to the working directory; kept
     absolute, so that a worker started in another folder (a Dask worker) reads the same file;
     the label stays as written."""
@@ -486,6 +486,11 @@ def test_a_scenarios_plugin_file_is_found_beside_it_from_anywhere(site, tmp_path
     assert cli("run", project / "specs.toml", "--out", out, "--strategies", "mine.py:Mine",
                "--jobs", 1, "--no-progress", "--no-traces") == 0  # fmt: skip
     assert list(run_rows(out)["status"]) == ["ok"]
+    moved = shutil.copytree(project, tmp_path / "moved")  # the project cloned elsewhere
+    capsys.readouterr()
+    assert cli("run", moved / "specs.toml", "--out", out, "--strategies", "mine.py:Mine",
+               "--jobs", 1, "--no-progress", "--no-traces") == 0  # fmt: skip
+    assert "0 run(s) done, 1 already saved" in capsys.readouterr().out  # the file's bytes count
     (elsewhere / "other.py").write_text(MINE)  # a --strategy: from the working directory
     from hqp_compare.api.strategies import parse_strategy_arg
 

@@ -63,8 +63,16 @@ class StrategySpec:
         saved run is resumed only by the spec it was computed with (a strategy given on the
         command line with other parameters under the same label, or an edited plugin, is run
         again)."""
-        return digest({"name": self.name, "params": self.params,
-                       "file": _code_digest(self.name)})
+        file = _code_digest(self.name)
+        return digest({"name": _movable(self.name) if file else self.name,
+                       "params": self.params, "file": file})  # fmt: skip
+
+
+def _movable(name: str) -> str:
+    """A plugin file's spec without its folder (its bytes stand for it): a project moved or
+    cloned elsewhere resumes its runs."""
+    target, _, cls = name.rpartition(":")
+    return f"{Path(target).name}:{cls}" if target.endswith(".py") else name
 
 
 def _code_digest(name: str) -> str | None:
