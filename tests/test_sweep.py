@@ -309,7 +309,7 @@ def test_a_partial_sweep_is_ranked_on_the_cases_all_variants_ran(tmp_path, capsy
                       "success_rate_p1"].tolist() == [0.5]  # fmt: skip
     text = (out / "report.md").read_text()
     table = text.split("\nPartial points")[1].split("\n\n")[1].splitlines()
-    assert [c.strip() for c in table[2].strip("|").split("|")] == ["1", "3", "2", "1"]
+    assert [c.strip() for c in table[2].strip("|").split("|")] == ["1", "3", "2", "1", ""]
     assert len(table) == 3  # one partial point
 
 

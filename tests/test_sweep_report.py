@@ -258,13 +258,16 @@ def test_a_partial_point_is_ranked_on_the_cases_every_variant_ran(sweep, partial
     assert ranking_wide(rank, AXES).values.tolist() == [[0.5, 2, 1, 3], [1.0, 2, 2, 1]]
     assert _row(rank, **{SCALE: 1.0, "variant": "hqp[solver=daqp]"})["t_median_s_p2"] == 0.3
     left = partial_points(tasks, AXES)
-    assert list(left.columns) == [SCALE, "cases", "compared"]
-    assert left.values.tolist() == [[1.0, 2, 1]]
+    assert list(left.columns) == [SCALE, "cases", "compared", "missing"]
+    assert left.values.tolist() == [[1.0, 2, 1, ""]]
     assert partial_points(sweep[0], AXES).empty
+    # a variant with no run at a point: the point is partial, naming it
+    gone = sweep[0][~((sweep[0][SCALE] == 0.5) & (sweep[0]["strategy"] == "alpha"))]
+    assert partial_points(gone, AXES).values.tolist() == [[0.5, 2, 2, "alpha"]]
     # without a scenario axis: one point, the whole table
     axes = AXES[1:]
     tasks, runs = (frame[frame[SCALE] == 1.0].drop(columns=SCALE) for frame in partial)
-    assert partial_points(tasks, axes).values.tolist() == [[2, 1]]
+    assert partial_points(tasks, axes).values.tolist() == [[2, 1, ""]]
     assert ranking(tasks, runs, axes, H)["rank"].tolist() == [1, 2, 2]
 
 
@@ -350,7 +353,8 @@ def test_report_names_the_partial_points(tmp_path, partial):
     assert lines[i - 2].split("|")[1].strip() == "1" and lines[i - 1] == ""  # the ranking's end
     header, _, row = ([c.strip() for c in line.strip("|").split("|")]
                       for line in lines[i + 2:i + 5])  # fmt: skip
-    assert header == [SCALE, "cases", "compared", "left_out"] and row == ["1", "2", "1", "1"]
+    assert header == [SCALE, "cases", "compared", "left_out", "missing"]
+    assert row == ["1", "2", "1", "1", ""]
     assert not lines[i + 5].startswith("|")
 
 

@@ -311,13 +311,19 @@ def _compared(tasks: pd.DataFrame, axes: Sequence[Axis]) -> np.ndarray:
 def partial_points(tasks: pd.DataFrame, axes: Sequence[Axis]) -> pd.DataFrame:
     """The scenario points whose variants did not all run the same cases (as an interrupted run
     leaves them): the point's columns, ``cases`` run there and ``compared``, those all of its
-    variants ran, on which :func:`ranking` compares them."""
+    variants ran, on which :func:`ranking` compares them, and ``missing``, the variants of
+    the sweep with no run there at all (left out of its ranking)."""
     points = scenario_keys(axes)
-    frame = tasks.assign(compared=tasks["case"].where(_compared(tasks, axes)))
+    frame = tasks.assign(compared=tasks["case"].where(_compared(tasks, axes)),
+                         variant=variant_names(tasks, axes))  # fmt: skip
+    every = set(frame["variant"])
     groups = frame.groupby(points or np.zeros(len(frame)), dropna=False, sort=True)
-    counts = groups.agg(cases=("case", "nunique"), compared=("compared", "nunique"))
+    absent = ("variant", lambda v: ", ".join(sorted(every - set(v))))
+    counts = groups.agg(cases=("case", "nunique"), compared=("compared", "nunique"),
+                        missing=absent)  # fmt: skip
     counts = counts.reset_index(drop=not points)
-    return counts[counts["compared"] < counts["cases"]].reset_index(drop=True)
+    uneven = (counts["compared"] < counts["cases"]) | (counts["missing"] != "")
+    return counts[uneven].reset_index(drop=True)
 
 
 def _rank_min(keys: list[tuple[float, ...]]) -> list[int]:

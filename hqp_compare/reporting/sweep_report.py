@@ -179,10 +179,11 @@ def write_sweep_report(
     uneven = partial_points(tasks, axes)
     partial_lines = [
         "Partial points (not every variant ran every case there): ranked on the `compared` cases,"
-        " those all of the point's variants ran; the tables below keep every run",
+        " those all of the point's variants ran, without the `missing` variants, which ran none;"
+        " the tables below keep every run",
         "",
-        markdown_table(_missing_as_blank(
-            uneven.assign(left_out=uneven["cases"] - uneven["compared"]))),
+        markdown_table(_missing_as_blank(uneven.drop(columns="missing").assign(
+            left_out=uneven["cases"] - uneven["compared"], missing=uneven["missing"]))),
         "",
     ] if len(uneven) else []  # fmt: skip
     axes_table = pd.DataFrame(
