@@ -231,6 +231,9 @@ CATALOGUE = {
                                           "built with {'table': 'b'}: KeyError: 'b'"),
     "a negative task gain": (edited(PAPER, "gain = 50.0", "gain = -50.0"),
                              "paper.toml: [[tasks]][1].gain: must be > 0, got -50.0"),
+    "a long horizon a fraction of a step off": (
+        edited(PAPER, "horizon = 1.5 ", "horizon = 600.0004 "),
+        "horizon 600.0004 s is not a whole number of steps of dt = 0.001 s (600000.4)"),
     "empty --strategies": (run_args("--strategies", ""), "--strategies is empty"),
     "verify too many problems": (lambda tmp: ["verify", "--problems", "99999999999999999999"],
                                  "--problems must be between 1 and"),

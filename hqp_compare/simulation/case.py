@@ -15,18 +15,19 @@ from ..tasks.base import Task
 StepBox = Callable[[np.ndarray, np.ndarray, np.ndarray, float], tuple[np.ndarray, np.ndarray]]
 
 
-#: How far [steps, relative] ``horizon / dt`` may be from a whole number (decimal round-off).
+#: How far [steps] ``horizon / dt`` may be from a whole number: decimal round-off only (its
+#: error is about 1e-16 relative, 1e-10 steps at the cap of 10^6 steps).
 STEP_SLACK = 1e-6
 
 
 def uneven_horizon(horizon: float, dt: float) -> str:
     """Why ``horizon`` [s] is not a whole number of steps of ``dt`` [s] ("" when it is)."""
     steps = horizon / dt
-    if abs(steps - round(steps)) <= STEP_SLACK * max(1.0, steps):
+    if abs(steps - round(steps)) <= STEP_SLACK:
         return ""
     below = int(steps) * dt
-    return (f"horizon {horizon:g} s is not a whole number of steps of dt = {dt:g} s "
-            f"({steps:.6g}): give e.g. {below:.6g} or {below + dt:.6g}")  # fmt: skip
+    return (f"horizon {horizon:.12g} s is not a whole number of steps of dt = {dt:.12g} s "
+            f"({steps:.12g}): give e.g. {below:.12g} or {below + dt:.12g}")  # fmt: skip
 
 
 @dataclass
