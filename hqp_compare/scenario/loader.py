@@ -349,8 +349,9 @@ def _parse_cases(root: Section, folder: Path, case_id: str, cases: int | None,
     horizon = sim.number("horizon", positive=True)
     if horizon < dt:
         sim.fail(f"must be at least one step (dt={dt}), got {horizon}", "horizon")
-    if uneven_horizon(horizon, dt):
-        sim.fail(uneven_horizon(horizon, dt), "horizon")
+    uneven = uneven_horizon(horizon, dt)
+    if uneven:
+        sim.fail(uneven, "horizon")
     if horizon / dt > MAX_STEPS:
         sim.fail(f"horizon / dt = {horizon / dt:.3g} steps is above the cap of {MAX_STEPS:,}: "
                  "shorten the horizon or lengthen dt", "horizon")  # fmt: skip
