@@ -314,8 +314,8 @@ def partial_points(tasks: pd.DataFrame, axes: Sequence[Axis]) -> pd.DataFrame:
     variants ran, on which :func:`ranking` compares them, and ``missing``, the variants of
     the sweep with no run there at all (left out of its ranking)."""
     points = scenario_keys(axes)
-    frame = tasks.assign(compared=tasks["case"].where(_compared(tasks, axes)),
-                         variant=variant_names(tasks, axes))  # fmt: skip
+    frame = tasks.assign(variant=variant_names(tasks, axes))
+    frame = frame.assign(compared=frame["case"].where(common_cases(frame, points, "variant")))
     every = set(frame["variant"])
     groups = frame.groupby(points or np.zeros(len(frame)), dropna=False, sort=True)
     absent = ("variant", lambda v: ", ".join(sorted(every - set(v))))
