@@ -71,8 +71,10 @@ class StrategySpec:
 def _movable(name: str) -> str:
     """A plugin file's spec without its folder (its bytes stand for it): a project moved or
     cloned elsewhere resumes its runs."""
-    target, _, cls = name.rpartition(":")
-    return f"{Path(target).name}:{cls}" if target.endswith(".py") else name
+    from ..strategies.registry import spec_file
+
+    path = spec_file(name)
+    return name if path is None else f"{path.name}:{name.rpartition(':')[2]}"
 
 
 def _code_digest(name: str) -> str | None:
