@@ -142,7 +142,7 @@ def bench_strategy(case: Case, name: str, steps: int, warmup: int) -> dict[str, 
     replayed untimed to time the bare solver calls of each step (:func:`floor_timer`):
     ``floor_median_us`` and ``vs_floor``, the strategy's median step over it."""
     horizon_case = Case(**{**vars(case), "horizon": (steps + warmup) * case.dt})
-    trace = simulate(horizon_case, get_strategy(name), name)
+    trace = simulate(horizon_case, get_strategy(name), name, check_priority=False)
     planar = isinstance(case.robot, PlanarArm)
     times = {"strategy": trace.step_time, "step": trace.total_time,
              "robot": None if planar else robot_side_times(horizon_case, trace)}  # fmt: skip
@@ -172,7 +172,7 @@ def bench_strategy(case: Case, name: str, steps: int, warmup: int) -> dict[str, 
             return solve(problem)
 
         strategy.solve = timed_floor  # type: ignore[method-assign]
-        simulate(horizon_case, strategy, name)
+        simulate(horizon_case, strategy, name, check_priority=False)
         floor = float(np.median(np.array(floors[warmup:]) * 1e6))
         row["floor_median_us"] = floor
         row["vs_floor"] = median_step / floor if floor > 0 else np.nan

@@ -50,6 +50,10 @@ TASK_SCHEMA: tuple[Column, ...] = (
     Column("inversion_steps", "Int64", "rise steps during which a lower task's error falls"),
     Column("direction_error", "float64", "mean angle [rad] between J qdot and v while unmet"),
     Column("direction_error_max", "float64", "max angle [rad] between J qdot and v while unmet"),
+    Column("disturbed_steps", "Int64",
+           "steps where the levels below changed what this level and those above achieve"),
+    Column("max_task_acceleration", "float64",
+           "max change of J qdot between consecutive steps / T (task units/s^2)"),
 )
 
 RUN_SCHEMA: tuple[Column, ...] = (
@@ -66,6 +70,13 @@ RUN_SCHEMA: tuple[Column, ...] = (
     Column("step_time_max_us", "float64", "longest strategy step [us] (a stall shows here)"),
     Column("failed_steps", "int64", "steps solved by the strategy's documented fallback"),
     Column("error", "string", "failure messages, '; '-separated (empty when none)"),
+    Column("priority_checked_steps", "Int64", "steps of the counterfactual priority check"),
+    Column("frozen", "boolean", "the command was 0 at every step while a task was unmet"),
+    Column("max_joint_acceleration", "float64",
+           "max |qdot_i - qdot_i-1| / T over joints and steps [rad/s^2]"),
+    Column("max_joint_jerk", "float64",
+           "max |qdot_i - 2 qdot_i-1 + qdot_i-2| / T^2 over joints and steps [rad/s^3]"),
+    Column("saturation_switches", "Int64", "(step, joint) changes between at a bound and free"),
 )
 
 #: The column names, in table order.

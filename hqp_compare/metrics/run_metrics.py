@@ -12,7 +12,11 @@ is met when both parts are, and reports both final errors):
 - ``inversion_steps``: rise steps of task ``k`` during which some lower-priority task's error
   falls (rate below ``-rise_tol * ||v_j||``);
 - ``direction_error`` (mean) and ``direction_error_max`` [rad]: angle between ``J_k qdot`` and
-  ``v_k`` over the steps with ``||e_k|| > tol_k`` (steps where either is zero are left out).
+  ``v_k`` over the steps with ``||e_k|| > tol_k`` (steps where either is zero are left out);
+- ``disturbed_steps``: checked steps at which the levels below the task's level changed what
+  the levels ``1..k`` achieve (:mod:`~hqp_compare.simulation.priority`; 0 for the lowest level,
+  missing when the run was not checked);
+- ``max_task_acceleration``: ``max_i ||(J_k qdot)_i - (J_k qdot)_{i-1}|| / T`` (task units/s^2).
 
 Per run: ``max_bound_violation`` = max over steps and joints of the distance of ``qdot`` outside
 the step's ``[lower, upper]``; ``contract_violation``: the strategy claims ``respects_bounds``
@@ -20,7 +24,13 @@ and ``max_bound_violation`` exceeds :data:`BOUND_TOL` ``(1 + max |bound|)``;
 ``saturated_fraction`` = share of steps with a joint at (or beyond) a bound;
 ``position_limit_violation`` = max over the run of how far ``q`` left its position limits and
 ``min_limit_margin`` its smallest distance to them (NaN without position limits); strategy step time
-median, p99 and max [us]; ``failed_steps`` (strategy fallbacks).
+median, p99 and max [us]; ``failed_steps`` (strategy fallbacks); ``priority_checked_steps``
+(steps of the counterfactual priority check); smoothness: ``max_joint_acceleration`` =
+``max_{i>=1,j} |qdot_i,j - qdot_i-1,j| / T`` and ``max_joint_jerk`` =
+``max_{i>=2,j} |qdot_i,j - 2 qdot_i-1,j + qdot_i-2,j| / T^2`` (the start from rest is not
+counted), ``saturation_switches`` = number of (step, joint) pairs whose joint changes between
+at a bound and free; ``frozen``: the command is 0 (``|qdot| <= FROZEN_TOL``) at every step
+while a task is unmet at the start.
 """
 
 from __future__ import annotations
@@ -36,6 +46,8 @@ SATURATION_TOL = 1e-9
 #: A strategy that claims ``respects_bounds`` breaks its contract beyond
 #: ``BOUND_TOL * (1 + max |bound|)`` (the tolerance of the contract kit's bounds check).
 BOUND_TOL = 1e-9
+#: A run is frozen when every command is within ``FROZEN_TOL`` [rad/s] of zero.
+FROZEN_TOL = 1e-12
 
 
 def convergence_index(error_norm: np.ndarray, tol: float) -> int | None:
@@ -74,6 +86,9 @@ def task_metrics(trace: Trace, rise_tol: float = RISE_TOL) -> list[dict[str, obj
     falling = trace.error_rate < -guard
     rows = []
     prio = np.asarray(trace.priorities)
+    level = np.searchsorted(np.unique(prio), prio)
+    checked = bool(trace.priority_checked.any())
+    disturbed = trace.disturbed[trace.priority_checked].sum(axis=0)
     for k, name in enumerate(trace.task_names):
         idx = first_met_for_good(met[:, k])
         lower = prio > prio[k]
@@ -97,9 +112,16 @@ def task_metrics(trace: Trace, rise_tol: float = RISE_TOL) -> list[dict[str, obj
                 "inversion_steps": int((rising[:, k] & lower_falls).sum()),
                 "direction_error": float(angles.mean()) if angles.size else np.nan,
                 "direction_error_max": float(angles.max()) if angles.size else np.nan,
+                "disturbed_steps": int(disturbed[level[k]]) if checked else None,
+                "max_task_acceleration": _nanmax(trace.task_acceleration[:, k]),
             }
         )
     return rows
+
+
+def _nanmax(x: np.ndarray) -> float:
+    x = x[np.isfinite(x)]
+    return float(x.max()) if x.size else np.nan
 
 
 def run_metrics(trace: Trace, respects_bounds: bool = True) -> dict[str, object]:
@@ -117,6 +139,12 @@ def run_metrics(trace: Trace, respects_bounds: bool = True) -> dict[str, object]
         )
     us = trace.step_time * 1e6
     margin = float(trace.limit_margin.min())
+    dt = float(trace.t[1] - trace.t[0]) if trace.t.size > 1 else 1.0
+    change = np.abs(np.diff(u, axis=0)) / dt
+    jerk = np.abs(np.diff(u, n=2, axis=0)) / dt**2
+    switches = int((at_bound[1:] != at_bound[:-1]).sum()) if u.shape[0] > 1 else 0
+    still = bool(u.size == 0 or np.abs(u).max() <= FROZEN_TOL)
+    checked = int(trace.priority_checked.sum())
     return {
         "case": trace.case_id,
         "strategy": trace.strategy,
@@ -132,4 +160,9 @@ def run_metrics(trace: Trace, respects_bounds: bool = True) -> dict[str, object]
         "step_time_max_us": float(us.max()) if us.size else np.nan,
         "failed_steps": int(trace.failed.sum()),
         "error": "; ".join(trace.messages),
+        "priority_checked_steps": checked if trace.disturbed.shape[1] > 1 else None,
+        "frozen": still and not bool(met_matrix(trace)[0].all()),
+        "max_joint_acceleration": float(change.max()) if change.size else np.nan,
+        "max_joint_jerk": float(jerk.max()) if jerk.size else np.nan,
+        "saturation_switches": switches,
     }

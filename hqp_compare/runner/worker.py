@@ -195,7 +195,7 @@ def run_one(
     try:
         with use_backend(job.backend):
             strategy = spec.build()
-            trace = simulate(case, strategy, spec.label, on_step=on_step)
+            trace = simulate(case, strategy, spec.label, on_step=on_step, twin=spec.build)
     except (Exception, SystemExit) as exc:
         detail = "".join(traceback.format_exception_only(type(exc), exc)).strip()
         steps = exc.step if isinstance(exc, SimulationError) and exc.step is not None else 0
