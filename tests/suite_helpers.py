@@ -29,6 +29,7 @@ name = "tiny"
 dt = 0.001
 horizon = {horizon}
 tolerance = 1e-3
+priority_check = {priority_check}
 
 [random]
 count = {count}
@@ -77,12 +78,15 @@ def write_suite(
     count: int = 6,
     seed: int = 7,
     horizon: float = 0.05,
+    priority_check: bool = False,
 ) -> Path:
-    """Write the tiny suite (default strategies: clip and alpha) to ``path``."""
+    """Write the tiny suite (default strategies: clip and alpha) to ``path``; the priority
+    check is off by default (the probe counts its runs by their solves, and twins solve too)."""
     if strategies is None:
         strategies = strategies_toml(("clip", "clip", {}), ("alpha", "alpha", {}))
     path.write_text(RANDOM_TOML.format(horizon=horizon, count=count, seed=seed,
-                                       strategies=strategies))  # fmt: skip
+                                       strategies=strategies,
+                                       priority_check=str(priority_check).lower()))  # fmt: skip
     return path
 
 

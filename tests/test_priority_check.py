@@ -181,3 +181,27 @@ def test_a_run_that_never_moves_is_frozen():
     case = three_task_case(steps=10)
     assert run_metrics(simulate(case, Still()))["frozen"] is True
     assert run_metrics(simulate(case, get_strategy("alpha")))["frozen"] is False
+
+
+def test_the_scenario_switch_reaches_the_runs_and_their_resume_identity(tmp_path):
+    from suite_helpers import write_suite
+
+    from hqp_compare.runner import run_scenario
+    from hqp_compare.scenario import load_scenario
+    from hqp_compare.storage import ResultStore
+
+    on = write_suite(tmp_path / "on.toml", count=2, priority_check=True)
+    record = run_scenario(load_scenario(on), tmp_path / "out", jobs=1, progress=False)
+    assert record.done == 4
+    tasks, runs = ResultStore(tmp_path / "out").tables()
+    assert tasks["disturbed_steps"].notna().all() and (runs["priority_checked_steps"] > 0).all()
+    clip = tasks[(tasks["strategy"] == "clip") & (tasks["priority"] == 1)]
+    alpha = tasks[(tasks["strategy"] == "alpha") & (tasks["priority"] == 1)]
+    assert (alpha["disturbed_steps"] == 0).all()
+    off = write_suite(tmp_path / "off.toml", count=2, priority_check=False)
+    record = run_scenario(load_scenario(off), tmp_path / "out", jobs=1, progress=False)
+    assert record.done == 4 and record.skipped == 0  # another check: another identity
+    tasks, runs = ResultStore(tmp_path / "out").tables()
+    several = tasks.groupby(["case", "strategy"])["priority"].transform("nunique") > 1
+    assert tasks.loc[several, "disturbed_steps"].isna().all()
+    assert len(clip) == 2

@@ -5,6 +5,8 @@ Let ``t_cs`` be the convergence time of a task (one priority level) in case ``c`
 ``tbar_cs = t_cs`` if converged else ``H``. Per strategy and priority level:
 
 - ``success_rate``: share of runs where the task converged;
+- ``undisturbed_rate``: share of the finished runs whose level the levels below never disturbed
+  (``disturbed_steps == 0``; NaN where the runs were not checked);
 - ``t_median_s``, ``t_p90_s``: median and 90th percentile (linear interpolation) of ``tbar_cs``;
   a value equal to ``H`` means at least half (a tenth) of the runs did not converge;
 - ``sgm_s``: shifted geometric mean ``exp(mean_c log(tbar_cs + sh)) - sh`` with the shift
@@ -22,7 +24,9 @@ Let ``t_cs`` be the convergence time of a task (one priority level) in case ``c`
 
 Per strategy: ``runs``, ``failed_runs`` (status not ``ok``), ``failed_steps`` (strategy
 fallbacks, summed), ``all_converged`` (share of runs where every task converged),
-``max_bound_violation`` (max over runs), ``saturated_fraction_mean``, ``step_time_median_us``
+``max_bound_violation`` (max over runs), ``saturated_fraction_mean``, ``frozen_runs``,
+``max_joint_acceleration`` and ``max_joint_jerk`` (max over runs), ``saturation_switches_mean``,
+``step_time_median_us``
 (median over runs of the run's median step time) and ``step_time_p99_us`` (median over runs of
 the run's 99th percentile, the tail of a typical run).
 
@@ -46,13 +50,15 @@ SHIFT = 0.01
 PROFILE_TAUS = (1.0, 1.25, 1.5, 2.0, 5.0, 10.0)
 
 LEVEL_COLUMNS = [
-    "priority", "strategy", "runs", "success_rate", "t_median_s", "t_p90_s", "sgm_s", "sgm_ratio",
+    "priority", "strategy", "runs", "undisturbed_rate", "success_rate", "t_median_s", "t_p90_s",
+    "sgm_s", "sgm_ratio",
     "rise_rate", "rise_steps_mean", "inversion_rate", "inversion_steps_mean",
     "direction_error_mean",
 ]  # fmt: skip
 STRATEGY_COLUMNS = [
     "strategy", "runs", "failed_runs", "failed_steps", "all_converged", "max_bound_violation",
-    "saturated_fraction_mean", "step_time_median_us", "step_time_p99_us",
+    "saturated_fraction_mean", "frozen_runs", "max_joint_acceleration", "max_joint_jerk",
+    "saturation_switches_mean", "step_time_median_us", "step_time_p99_us",
 ]  # fmt: skip
 GROUP_COLUMNS = ["group", "priority", "strategy", "runs", "success_rate", "t_median_s", "t_p90_s"]
 
@@ -82,6 +88,16 @@ def _mean(x: pd.Series) -> float:
     return float(x.mean()) if len(x) else np.nan
 
 
+def _share_zero(x: pd.Series) -> float:
+    x = x.dropna()
+    return float((x == 0).mean()) if len(x) else np.nan
+
+
+def _column(frame: pd.DataFrame, name: str) -> pd.Series:
+    """``frame[name]``, or missing values where an older results folder lacks the column."""
+    return frame[name] if name in frame else pd.Series(np.nan, index=frame.index)
+
+
 def _level_rows(tasks: pd.DataFrame, horizon: float, shift: float) -> pd.DataFrame:
     frame = tasks.assign(t=charged_times(tasks, horizon))
     rows = []
@@ -91,6 +107,7 @@ def _level_rows(tasks: pd.DataFrame, horizon: float, shift: float) -> pd.DataFra
                 "priority": int(priority),
                 "strategy": strategy,
                 "runs": len(g),
+                "undisturbed_rate": _share_zero(_column(g, "disturbed_steps")),
                 "success_rate": float(g["converged"].astype(bool).mean()),
                 "t_median_s": float(np.median(g["t"])),
                 "t_p90_s": float(np.percentile(g["t"], 90)),
@@ -166,6 +183,10 @@ def _strategy_rows(tasks: pd.DataFrame, runs: pd.DataFrame) -> pd.DataFrame:
                 "all_converged": float(all_converged.mean().get(strategy, np.nan)),
                 "max_bound_violation": float(g["max_bound_violation"].max()),
                 "saturated_fraction_mean": _mean(g["saturated_fraction"]),
+                "frozen_runs": int(_column(g, "frozen").fillna(False).astype(bool).sum()),
+                "max_joint_acceleration": float(_column(g, "max_joint_acceleration").max()),
+                "max_joint_jerk": float(_column(g, "max_joint_jerk").max()),
+                "saturation_switches_mean": _mean(_column(g, "saturation_switches")),
                 "step_time_median_us": float(g["step_time_median_us"].median()),
                 "step_time_p99_us": float(g["step_time_p99_us"].median()),
             }
@@ -199,6 +220,7 @@ def level_table(tasks: pd.DataFrame) -> pd.DataFrame:
     frame = tasks.assign(converged=converged, convergence_time=t.where(converged))
     rules = {c: "first" for c in frame.columns if c not in keys}
     rules.update(task="first", direction_error="mean", direction_error_max="max")
+    rules.update({c: "max" for c in ("disturbed_steps", "max_task_acceleration") if c in frame})
     grouped = frame.groupby(keys, as_index=False, sort=True)
     out = grouped.agg(rules)
     for column in ("rise_steps", "inversion_steps"):  # a failed run's level stays missing

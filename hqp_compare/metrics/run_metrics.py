@@ -15,7 +15,7 @@ is met when both parts are, and reports both final errors):
   ``v_k`` over the steps with ``||e_k|| > tol_k`` (steps where either is zero are left out);
 - ``disturbed_steps``: checked steps at which the levels below the task's level changed what
   the levels ``1..k`` achieve (:mod:`~hqp_compare.simulation.priority`; 0 for the lowest level,
-  missing when the run was not checked);
+  missing when a run of several levels was not checked);
 - ``max_task_acceleration``: ``max_i ||(J_k qdot)_i - (J_k qdot)_{i-1}|| / T`` (task units/s^2).
 
 Per run: ``max_bound_violation`` = max over steps and joints of the distance of ``qdot`` outside
@@ -87,7 +87,7 @@ def task_metrics(trace: Trace, rise_tol: float = RISE_TOL) -> list[dict[str, obj
     rows = []
     prio = np.asarray(trace.priorities)
     level = np.searchsorted(np.unique(prio), prio)
-    checked = bool(trace.priority_checked.any())
+    checked = trace.disturbed.shape[1] == 1 or bool(trace.priority_checked.any())
     disturbed = trace.disturbed[trace.priority_checked].sum(axis=0)
     for k, name in enumerate(trace.task_names):
         idx = first_met_for_good(met[:, k])
@@ -160,7 +160,7 @@ def run_metrics(trace: Trace, respects_bounds: bool = True) -> dict[str, object]
         "step_time_max_us": float(us.max()) if us.size else np.nan,
         "failed_steps": int(trace.failed.sum()),
         "error": "; ".join(trace.messages),
-        "priority_checked_steps": checked if trace.disturbed.shape[1] > 1 else None,
+        "priority_checked_steps": checked,
         "frozen": still and not bool(met_matrix(trace)[0].all()),
         "max_joint_acceleration": float(change.max()) if change.size else np.nan,
         "max_joint_jerk": float(jerk.max()) if jerk.size else np.nan,

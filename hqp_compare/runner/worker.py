@@ -158,12 +158,14 @@ class Job:
                 "tasks": tasks, **self.tags}  # fmt: skip
 
 
-def run_tags(spec: StrategySpec, backend: str) -> dict[str, str]:
+def run_tags(spec: StrategySpec, backend: str, priority_check: bool = True) -> dict[str, str]:
     """What the record of a run of ``spec`` on ``backend`` carries, so that only a job of the
     same spec and backend, with the same versions of the core packages
-    (:func:`~hqp_compare.versions.core_digest`), resumes it
+    (:func:`~hqp_compare.versions.core_digest`) and the priority check on or off alike
+    (``simulation.priority_check``), resumes it
     (:func:`~hqp_compare.storage.results_folder.reusable`)."""
-    return {"spec": spec.identity(), "backend": backend, "versions": core_digest()}
+    return {"spec": spec.identity(), "backend": backend, "versions": core_digest(),
+            "priority_check": "on" if priority_check else "off"}  # fmt: skip
 
 
 def failed_case_record(case_id: str, label: str, message: str, point: Point,
@@ -195,7 +197,8 @@ def run_one(
     try:
         with use_backend(job.backend):
             strategy = spec.build()
-            trace = simulate(case, strategy, spec.label, on_step=on_step, twin=spec.build)
+            trace = simulate(case, strategy, spec.label, on_step=on_step, twin=spec.build,
+                             check_priority=job.tags.get("priority_check") != "off")
     except (Exception, SystemExit) as exc:
         detail = "".join(traceback.format_exception_only(type(exc), exc)).strip()
         steps = exc.step if isinstance(exc, SimulationError) and exc.step is not None else 0
