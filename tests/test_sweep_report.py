@@ -196,18 +196,28 @@ def test_marginal_tables_per_axis(sweep):
 def test_ranking_flips_between_points_and_ties_share_a_rank(sweep):
     tasks, runs = sweep
     rank = ranking(tasks, runs, AXES, H)
-    # 0.5: keys (-s1, -s2, t1, t2): daqp (-1, -1, .2, .45) < alpha (-1, -.5, .2, .7)
-    #      < osqp (-.5, -.5, .55, .6)
-    # 1.0: osqp (-1, -1, .05, .1) < alpha = daqp (-1, -1, .1, .25): ranks 1, 2, 2 ("min")
+    # no priority check in these tables; 2 cases: times tie within max(T = H / 100 steps,
+    # 5 % of the larger median). Keys (s1, t1, s2, t2) per point:
+    # 0.5: osqp (1/2) loses to both on s1; alpha and daqp tie on s1 and t1 (0.2, 0.2), then
+    #      daqp's s2 = 2/2 beats alpha's 1/2: daqp 1, alpha 2, osqp 3
+    # 1.0: osqp's t1 = 0.05 beats 0.1 by more than max(0.01, 0.005); alpha and daqp tie on
+    #      every key: osqp 1, alpha 2, daqp 2
     assert rank[[SCALE, "rank", "variant"]].values.tolist() == [
         [0.5, 1, "hqp[solver=daqp]"], [0.5, 2, "alpha"], [0.5, 3, "hqp[solver=osqp]"],
         [1.0, 1, "hqp[solver=osqp]"], [1.0, 2, "alpha"], [1.0, 2, "hqp[solver=daqp]"],
     ]  # fmt: skip
     assert list(rank.columns) == [SCALE, "rank", "variant", "strategy", SOLVER,
-                                  "success_rate_p1", "success_rate_p2",
-                                  "t_median_s_p1", "t_median_s_p2"]  # fmt: skip
+                                  "undisturbed_p1", "success_p1", "cases_p1", "t_median_s_p1",
+                                  "undisturbed_p2", "success_p2", "cases_p2", "t_median_s_p2",
+                                  "why"]  # fmt: skip
     alpha = _row(rank, **{SCALE: 0.5, "variant": "alpha"})
-    assert alpha["success_rate_p2"] == 0.5 and alpha["t_median_s_p2"] == pytest.approx(0.7)
+    assert alpha["success_p2"] == 1 and alpha["cases_p2"] == 2
+    assert alpha["t_median_s_p2"] == pytest.approx(0.7) and pd.isna(alpha["undisturbed_p1"])
+    assert alpha["why"].startswith("priority not checked; priority 1: converged 2/2")
+    assert alpha["why"].endswith("behind hqp[solver=daqp] at priority 2: converged 1/2 "
+                                 "(hqp[solver=daqp]: converged 2/2)")  # fmt: skip
+    osqp = _row(rank, **{SCALE: 0.5, "variant": "hqp[solver=osqp]"})
+    assert "failed (unconverged) in 1/2 runs" in osqp["why"]
     wide = ranking_wide(rank, AXES)
     assert list(wide.columns) == [SCALE, "alpha", "hqp[solver=daqp]", "hqp[solver=osqp]"]
     assert wide.values.tolist() == [[0.5, 2, 1, 3], [1.0, 2, 2, 1]]
@@ -227,7 +237,9 @@ def test_ranking_without_axes_and_with_a_missing_level(sweep):
     no_level = plain_tasks[~((plain_tasks["strategy"] == "alpha") & (plain_tasks["priority"] == 2))]
     rank = ranking(no_level, plain_runs, [], H)
     assert rank[["rank", "variant"]].values.tolist() == [[1, "hqp"], [2, "alpha"]]
-    assert np.isnan(_row(rank, variant="alpha")["success_rate_p2"])
+    assert pd.isna(_row(rank, variant="alpha")["success_p2"])
+    assert _row(rank, variant="alpha")["why"].endswith("behind hqp at priority 2: no result at "
+                                                       "priority 2")  # fmt: skip
 
 
 def _without(frame: pd.DataFrame, **keys) -> pd.DataFrame:

@@ -26,13 +26,12 @@ Per group of runs: ``runs``, ``failed_runs`` (status not ``ok``), and ``step_tim
 ``step_time_q25_us``, ``step_time_q75_us``: median and quartiles over the finished runs of each
 run's median step time [us].
 
-The ranking at a scenario point orders its variants lexicographically by (1) the success rate
-of priority 1, 2, ... (higher first), then (2) the median charged convergence time of
-priority 1, 2, ... (lower first); a missing value (a level a variant lacks) ranks last. Equal
-keys share the lowest rank of their group (the ``min`` method: 1, 2, 2, 4). These keys are
-computed over the cases all of the point's variants ran, as a suite's profiles are
-(:func:`~.aggregate.common_cases`): every case in a finished sweep, fewer at the points an
-interrupted run left partial (:func:`partial_points`).
+The ranking at a scenario point is the verdict of :mod:`.verdict` (per level in priority
+order: runs never disturbed, then successes, as exact counts, then charged times, tied
+statistically; rank = 1 + the number of variants that beat it), over the cases all of the
+point's variants ran, as a suite's profiles are (:func:`~.aggregate.common_cases`): every case
+in a finished sweep, fewer at the points an interrupted run left partial
+(:func:`partial_points`).
 """
 
 from __future__ import annotations
@@ -46,6 +45,7 @@ import pandas as pd
 
 from ..errors import ResultsError
 from .aggregate import charged_times, common_cases, level_table
+from .verdict import DISTURBED, FROZEN, LEVEL_KEYS, verdict
 
 #: Two-sided 95 % normal quantile of the Wilson bands.
 Z95 = 1.959963984540054
@@ -160,19 +160,28 @@ def _order(frame: pd.DataFrame, by: Sequence[str], order: Mapping[str, int]) -> 
 
 def _levels_frame(tasks: pd.DataFrame, axes: Sequence[Axis], horizon: float) -> pd.DataFrame:
     """One row per (run, priority level), levels combined by :func:`level_table`, with
-    ``variant``, the charged time ``t`` [s] and ``rise`` (1.0 if ``rise_steps > 0``, else 0.0;
-    NaN when a task of the level has no rise count: a failed run)."""
+    ``variant``, the charged time ``t`` [s], ``rise`` (1.0 if ``rise_steps > 0``, else 0.0;
+    NaN when a task of the level has no rise count: a failed run) and ``disturbed_steps`` (the
+    level's, NA where not checked or the tables predate the check)."""
     points = scenario_keys(axes)
-    frame = tasks.assign(variant=variant_names(tasks, axes))
+    frame = tasks.assign(variant=variant_names(tasks, axes), source=tasks["case"])
+    if DISTURBED not in frame:
+        frame[DISTURBED] = pd.NA
     run = frame.groupby([*points, "variant", "case"], dropna=False, sort=False).ngroup()
     frame = frame.assign(case=run.astype(str))  # one id per run, so a level stays in its run
     keys = ["case", "strategy", "priority"]
-    unknown = frame["rise_steps"].isna().groupby([frame[k] for k in keys]).any()
+    by = [frame[k] for k in keys]
+    unknown = frame["rise_steps"].isna().groupby(by).any()
+    disturbed = frame[DISTURBED].astype("Float64").groupby(by).max().where(
+        ~frame[DISTURBED].isna().groupby(by).any())  # fmt: skip
     frame = level_table(frame)
-    unknown = unknown.reindex(pd.MultiIndex.from_frame(frame[keys])).to_numpy()
+    index = pd.MultiIndex.from_frame(frame[keys])
+    unknown = unknown.reindex(index).to_numpy()
     rise = (frame["rise_steps"].astype(float) > 0).astype(float).where(~unknown)
     t = charged_times(frame, frame[HORIZON_KEY].astype(float) if HORIZON_KEY in points else horizon)
-    return frame.assign(converged=frame["converged"].astype(bool), rise=rise, t=t)
+    return frame.assign(converged=frame["converged"].astype(bool), rise=rise, t=t,
+                        case=frame["source"], **{DISTURBED: disturbed.reindex(index).to_numpy()}
+                        ).drop(columns="source")  # fmt: skip
 
 
 def _quartiles(groups: Any, column: str) -> pd.DataFrame:
@@ -326,61 +335,78 @@ def partial_points(tasks: pd.DataFrame, axes: Sequence[Axis]) -> pd.DataFrame:
     return counts[uneven].reset_index(drop=True)
 
 
-def _rank_min(keys: list[tuple[float, ...]]) -> list[int]:
-    """Ranks of ``keys`` in increasing lexicographic order, ties sharing the lowest rank."""
-    return [1 + sum(other < key for other in keys) for key in keys]
+def variant_order(
+    frame: pd.DataFrame, axes: Sequence[Axis], order: Sequence[str] = ()
+) -> list[str]:
+    """The variants of a results table in the scenario's order: by the position of their label
+    in ``order`` (labels it lacks after the others, by name), then by their own axes' values."""
+    table = variants(frame, axes)
+    position = {label: i for i, label in enumerate(order)}
+    where = table["strategy"].map(lambda label: position.get(label, len(position)))
+    return table["variant"].loc[where.sort_values(kind="stable").index].tolist()
+
+
+def _level_columns(priorities: Sequence[int]) -> list[str]:
+    return [f"{key}_p{p}" for p in priorities for key in LEVEL_KEYS]
 
 
 def ranking(
-    tasks: pd.DataFrame, runs: pd.DataFrame, axes: Sequence[Axis], horizon: float
+    tasks: pd.DataFrame,
+    runs: pd.DataFrame,
+    axes: Sequence[Axis],
+    horizon: float,
+    order: Sequence[str] = (),
 ) -> pd.DataFrame:
-    """The ranking of the variants at each scenario point (see the module docstring).
+    """The verdict (:func:`~.verdict.verdict`) at each scenario point, over the cases all of
+    the point's variants ran, with the point's sample period ``T = H / steps`` of its finished
+    runs.
 
+    ``order`` gives the strategy labels in the scenario's order, which ties and rows follow.
     Returns one row per scenario point and variant: the point's columns, ``rank`` (1 = best),
-    ``variant``, ``strategy``, the strategy axes' columns, and the keys compared,
-    ``success_rate_p1, success_rate_p2, ...`` then ``t_median_s_p1, ...`` (over the cases
-    all of the point's variants ran); sorted by point, rank and variant.
+    ``variant``, ``strategy``, the strategy axes' columns, per level ``undisturbed_p{k}``,
+    ``success_p{k}``, ``cases_p{k}`` (counts), ``t_median_s_p{k}``, and ``why``; sorted by
+    point, rank and the scenario's order.
     """
     _check_inputs(tasks, runs, axes, horizon)
+    points = scenario_keys(axes)
+    names = variant_order(runs, axes, order)
+    info = variants(runs, axes)
     levels = _levels_frame(tasks[_compared(tasks, axes)], axes, horizon)
-    return _ranked(_per_point(levels, runs.assign(variant=variant_names(runs, axes)), axes), axes)
-
-
-def _ranked(tables: Mapping[str, pd.DataFrame], axes: Sequence[Axis]) -> pd.DataFrame:
-    """:func:`ranking` from the ``levels`` and ``strategies`` tables of :func:`_per_point`."""
-    points = scenario_keys(axes)
-    strategies, levels = tables["strategies"], tables["levels"]
-    info = strategies.drop(columns=RUN_METRICS)
+    runs = runs.assign(variant=variant_names(runs, axes), failed=runs["status"] != "ok")
+    spans = runs[HORIZON_KEY].astype(float) if HORIZON_KEY in points else horizon
+    steps = runs["steps"].astype(float)
+    runs["period"] = (spans / steps).where(~runs["failed"] & (steps > 0))
+    if FROZEN in runs:
+        runs[FROZEN] = runs[FROZEN].astype("boolean").fillna(False).astype(bool)
+    keys = [*points, "variant", "case"]
+    extra = ["failed", "period", *([FROZEN] if FROZEN in runs else [])]
+    levels = levels.merge(runs[[*keys, *extra]], on=keys, how="left", validate="many_to_one")
+    levels["failed"] = levels["failed"].astype("boolean").fillna(False).astype(bool)
+    parts = []
+    for values, here in (
+        levels.groupby(points, sort=True, dropna=False) if points else [((), levels)]
+    ):
+        dt = here["period"].min()
+        ranked = verdict(here, names, 0.0 if np.isnan(dt) else float(dt))
+        parts.append(ranked.assign(**dict(zip(points, values, strict=True))))
     priorities = sorted(int(p) for p in levels["priority"].unique())
-    wide = info[[*points, "variant"]]
-    for metric in ("success_rate", "t_median_s"):
-        for p in priorities:
-            here = levels.loc[levels["priority"] == p, [*points, "variant", metric]]
-            wide = wide.merge(here.rename(columns={metric: f"{metric}_p{p}"}),
-                              on=[*points, "variant"], how="left")  # fmt: skip
-    success = [f"success_rate_p{p}" for p in priorities]
-    times = [f"t_median_s_p{p}" for p in priorities]
-    key = pd.concat([-wide[success], wide[times]], axis=1).astype(float).fillna(np.inf)
-    ranks = pd.Series(0, index=wide.index, dtype="int64")
-    groups = (
-        [g.index for _, g in wide.groupby(points, sort=False, dropna=False)]
-        if points
-        else [wide.index]
-    )
-    for index in groups:
-        ranks[index] = _rank_min([tuple(row) for row in key.loc[index].to_numpy().tolist()])
-    out = info.assign(rank=ranks)
-    out = out.merge(wide, on=[*points, "variant"], how="left")
-    order = {v: i for i, v in enumerate(variants(strategies, axes)["variant"])}
-    columns = [*points, "rank", *info.columns.drop(points), *success, *times]
-    return _order(out[columns], [*points, "rank", "variant"], order)
+    columns = [*points, "rank", *info.columns, *_level_columns(priorities), "why"]
+    if not parts:
+        return pd.DataFrame(columns=columns)
+    out = pd.concat(parts, ignore_index=True).merge(info, on="variant", how="left")
+    out = out.reindex(columns=columns)
+    counts = [c for c in _level_columns(priorities) if not c.startswith("t_")]
+    out = out.astype(dict.fromkeys(counts, "Int64"))
+    return _order(out, [*points, "rank", "variant"], {v: i for i, v in enumerate(names)})
 
 
-def ranking_wide(rank: pd.DataFrame, axes: Sequence[Axis]) -> pd.DataFrame:
-    """One row per scenario point, one column per variant (in the stable variant order) holding
-    its rank (missing where the variant did not run at that point)."""
+def ranking_wide(
+    rank: pd.DataFrame, axes: Sequence[Axis], order: Sequence[str] = ()
+) -> pd.DataFrame:
+    """One row per scenario point, one column per variant (in the scenario's ``order``, as
+    :func:`variant_order`) holding its rank (missing where the variant did not run there)."""
     points = scenario_keys(axes)
-    names = variants(rank, axes)["variant"].tolist()
+    names = variant_order(rank, axes, order)
     if not points:
         return pd.DataFrame([dict(zip(rank["variant"], rank["rank"], strict=True))],
                             columns=names).astype("Int64")  # fmt: skip
