@@ -21,6 +21,7 @@ from ..errors import ScenarioError, StrategyError, UsageError
 from ..kernels.backend import get_backend
 from ..scenario.loader import Scenario, StrategySpec
 from ..simulation import Trace
+from ..simulation.diagnostics import case_warnings
 from ..storage import ResultStore, point_name
 from ..storage.memory_store import Store
 from .limits import Limits
@@ -117,8 +118,9 @@ def run_scenario(
         recorded as failed (see :mod:`.process_pool` and :mod:`.dask_executor`).
     keep_cases
         Record each case run in ``cases.jsonl`` (default: for random suites and multi-case
-        scenarios). Cases are built only when one of their runs is to be done; a case that
-        cannot be generated gives failed runs naming the reason, and the suite goes on.
+        scenarios), with its ``warnings`` (:mod:`hqp_compare.simulation.diagnostics`).
+        Cases are built only when one of their runs is to be done; a case that cannot be
+        generated gives failed runs naming the reason, and the suite goes on.
     executor
         ``"local"`` (a process pool) or ``"dask"`` (a local Dask cluster of ``jobs`` workers,
         or the one at ``scheduler``, e.g. ``"tcp://host:8786"``).
@@ -146,7 +148,8 @@ def run_scenario(
     seen: set[tuple[int, str]] = set()  # (case, point name) already listed
     backend = get_backend()  # every job's (Job.backend), whatever the workers' own default
     for at in scenario.points:
-        variants = [(part, spec, run_tags(spec, backend))
+        check = bool(at.settings.get("priority_check", True))
+        variants = [(part, spec, run_tags(spec, backend, check))
                     for s in specs for part, spec in at.variants(s)]  # fmt: skip
         for i in indices:
             values = scenario.values_for(at.values, i)  # the axes this case is swept over
@@ -169,7 +172,9 @@ def run_scenario(
                             for part, spec, tags in missing]  # fmt: skip
                 built.append({"id": cid, "error": str(exc), **_point(values)})
                 continue
-            built.append({**case.spec(), **_point(values)})
+            warnings = case_warnings(case)  # with the case: a resume keeps them
+            built.append({**case.spec(), **({"warnings": warnings} if warnings else {}),
+                          **_point(values)})  # fmt: skip
             todo += [Job(case, spec, {**values, **part}, backend, tags)
                      for part, spec, tags in missing]  # fmt: skip
     if keep_cases:
