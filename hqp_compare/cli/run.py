@@ -80,6 +80,8 @@ def _run(args: argparse.Namespace) -> int:
     from ..api.strategies import add_strategies, parse_strategy_arg
     from ..metrics.sweep import ranking_wide
     from ..scenario import load_scenario
+    from ..simulation.diagnostics import folder_warnings
+    from ..storage import ResultStore
     from . import comma_list
 
     check_options(jobs=args.jobs, run_timeout=args.run_timeout, step_timeout=args.step_timeout,
@@ -102,6 +104,8 @@ def _run(args: argparse.Namespace) -> int:
     assert record is not None and out is not None
     for message in results.broken:
         print(f"hqp-compare run: warning: {message} (left out)", file=sys.stderr)
+    for message in folder_warnings(results.manifest, ResultStore(out).case_specs(), tasks, runs):
+        print(f"hqp-compare run: warning: {message}", file=sys.stderr)  # as in report.md
     failed = runs[runs["status"] != "ok"]
     for _, row in failed.head(MAX_LISTED).iterrows():
         print(f"hqp-compare run: failed: {row['case']}/{row['strategy']}: {row['error']}",

@@ -13,6 +13,7 @@ import pandas as pd
 from ..errors import ResultsError
 from ..metrics.aggregate import SHIFT
 from ..schema import RUN_SCHEMA, TASK_SCHEMA, read_table
+from ..simulation.diagnostics import folder_warnings
 from ..storage import ResultStore, atomic_write
 from .figures import plot_paper_figures
 from .markdown import write_run_report
@@ -72,7 +73,9 @@ def write_results(
     (:func:`~hqp_compare.reporting.suite_report.write_suite_report`), a sweep the sweep
     report. With ``traces`` the saved time histories of a scenario without a sweep are also
     gathered into ``traces.parquet``. Records that do not parse or
-    belong to another scenario are left out and named in :attr:`FolderReport.broken`.
+    belong to another scenario are left out and named in :attr:`FolderReport.broken`. The
+    report's header lists the folder's warnings
+    (:func:`~hqp_compare.simulation.diagnostics.folder_warnings`).
     """
     scenario = manifest.get("scenario") or {}
     store = ResultStore(out, scenario=scenario.get("sha256"))
@@ -80,6 +83,9 @@ def write_results(
     tasks, runs, broken = read_tables(store, [a.key for a in axes])
     if broken:  # said in the report's header (header_lines), as the folder's state is
         manifest = {**manifest, "left_out": len(broken)}
+    warnings = folder_warnings(manifest, store.case_specs(), tasks, runs)
+    if warnings:  # recomputed from the folder: its cases' warnings and the tables
+        manifest = {**manifest, "warnings": warnings}
     for name, table in (("tasks", tasks), ("runs", runs)):
         atomic_write(out / f"{name}.csv", partial(table.to_csv, index=False))
         atomic_write(out / f"{name}.parquet", partial(table.to_parquet, index=False))

@@ -28,7 +28,9 @@ INCOMPLETE = ("the last run into this folder stopped before its end: these table
 def header_lines(
     manifest: dict, out: Path, kind: str, settings_lines: list[str], with_seed: bool = False
 ) -> list[str]:
-    """The opening lines of a report: title, scenario, ``settings_lines``, date, versions."""
+    """The opening lines of a report: title, scenario, ``settings_lines``, the folder's state
+    and ``warnings`` (set by :func:`~hqp_compare.reporting.folder_report.write_results`), date,
+    versions."""
     scenario = manifest.get("scenario") or {}
     machine = manifest.get("machine", {})
     seed = f"seed {scenario.get('seed')}, " if with_seed else ""
@@ -43,6 +45,7 @@ def header_lines(
         *([f"- **left out**: {manifest['left_out']} run record(s) that do not parse or are "
            "another run's (named by `hqp-compare report`; `run` recomputes them)"]
           if manifest.get("left_out") else []),
+        *(f"- **warning**: {escape_cell(w)}" for w in manifest.get("warnings") or []),
         f"- date: {manifest.get('created')}; machine: {machine.get('cpu')}, "
         f"{machine.get('cores')} cores",
         f"- versions: {_versions_line(manifest)}",

@@ -28,6 +28,7 @@ from pathlib import Path
 from ..errors import ScenarioError, StrategyError
 from ..fingerprint import digest
 from ..simulation.case import Case, uneven_horizon
+from ..simulation.diagnostics import case_warnings
 from .case_set import CaseSet
 from .limits_section import parse_limits
 from .random_robots import build_robot_cases, is_robot_suite
@@ -387,18 +388,21 @@ def parse_case(root: Section, name: str, dt: float, horizon: float, tol: float,
 
 def case_record(case: Case) -> dict[str, object]:
     """What a single-case report shows of its case: the robot (its spec, to rebuild it, and
-    its description), the limits used per coordinate, and the frame targets [m] at t = 0."""
+    its description), the limits used per coordinate, the frame targets [m] at t = 0 and the
+    case's warnings (:func:`~hqp_compare.simulation.diagnostics.case_warnings`, when any)."""
     robot = case.robot
     describe = getattr(robot, "describe", None)
     targets = [
         t.target[:3].tolist() for t in case.tasks if t.kind in ("frame_position", "frame_pose")
     ]
+    warnings = case_warnings(case)
     return {
         "robot": {"spec": robot.spec(), **(describe() if describe else {})},
         "q0": case.q0.tolist(),
         "limits": case.limits,
         "targets": targets,
         "frames": [t.frame for t in case.tasks if hasattr(t, "frame")],
+        **({"warnings": warnings} if warnings else {}),
     }
 
 
