@@ -44,7 +44,7 @@ size), update its data in place and start from that slot's previous solution (da
 working set; proxqp: ``WARM_START_WITH_PREVIOUS_RESULT``; OSQP: its previous primal and dual
 iterates). A warm answer that is not accepted is never returned: the same problem is solved again
 cold on a fresh object, and only that answer counts (proxsuite 0.8 misreports "primal infeasible"
-after some warm starts; see ``design/pitfalls.md``). The other backends go through
+after some warm starts; see ``docs/pitfalls.md#proxqp-warm-start``). The other backends go through
 ``qpsolvers.solve_problem`` and are stateless. With ``warm_start=False`` every problem is solved on
 a fresh object from scratch. :meth:`.backend.QPBackend.reset` forgets every slot.
 

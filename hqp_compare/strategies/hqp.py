@@ -1,6 +1,6 @@
 """``hqp``: the lexicographic hierarchical QP with box limits (cascade of Kanoun et al. 2011).
 
-The exact cascade (``design/strategies.md``, section 5) solves, for k = 1..p,
+The exact cascade (``docs/strategies.md#hqp``) solves, for k = 1..p,
 
     minimize    ||J_k x - v_k||^2
     subject to  J_j x = y_j*  (j < k),    lower <= x <= upper,        y_k* = J_k x_k*

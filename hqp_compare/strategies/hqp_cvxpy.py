@@ -1,6 +1,6 @@
 """``hqp-cvxpy``: the exact lexicographic cascade modelled in cvxpy -- the slow, independent oracle.
 
-It solves the same cascade as ``hqp`` (``design/strategies.md``, section 5) in a different way:
+It solves the same cascade as ``hqp`` (``docs/strategies.md#hqp``) in a different way:
 in the full joint space, with the higher levels held by explicit constraints instead of a null-space
 parametrisation, no regularisation, the residual norm (not its square) as objective, and a conic
 interior-point solver (CLARABEL by default) instead of a QP solver. For k = 1..p:
