@@ -22,7 +22,7 @@ from typing import NoReturn
 from ..errors import HqpCompareError, UsageError, format_warning
 
 #: Verb modules, in the order ``--help`` lists them.
-COMMANDS = ("run", "strategies", "bench", "report", "verify", "diff")
+COMMANDS = ("run", "check", "strategies", "robots", "robot", "bench", "report", "verify", "diff")
 
 
 class _Parser(argparse.ArgumentParser):

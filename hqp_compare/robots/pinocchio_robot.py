@@ -65,6 +65,26 @@ class Joint:
         return self.nq != self.nv and self.nv > 1
 
 
+#: Frame types by the name a task's ``frame_type`` gives (pinocchio's ``FrameType``, lower case).
+FRAME_TYPES = {"body": pin.FrameType.BODY, "joint": pin.FrameType.JOINT,
+               "fixed_joint": pin.FrameType.FIXED_JOINT, "op_frame": pin.FrameType.OP_FRAME,
+               "sensor": pin.FrameType.SENSOR}  # fmt: skip
+_TYPE_NAMES = {value: key for key, value in FRAME_TYPES.items()}
+
+#: An error about an unknown frame or joint lists them all when the robot has at most this many.
+LISTED = 30
+
+
+@dataclass(frozen=True)
+class Frame:
+    """One frame of the model: its name, its type (a key of :data:`FRAME_TYPES`) and the joint
+    it moves with."""
+
+    name: str
+    type: str
+    joint: str
+
+
 def _readonly(a: np.ndarray) -> np.ndarray:
     a = np.array(a, dtype=float)
     a.flags.writeable = False
@@ -192,7 +212,11 @@ class PinocchioRobot(Robot):
                 f"{sorted(self.references)}"
             )
         self.default_reference = default_reference
-        self._frame_names = tuple(f.name for f in model.frames)
+        self.frames = tuple(Frame(f.name, _TYPE_NAMES.get(f.type, str(f.type)),
+                                  model.names[f.parentJoint]) for f in model.frames)  # fmt: skip
+        self._frame_ids: dict[str, list[int]] = {}
+        for i, frame in enumerate(self.frames):
+            self._frame_ids.setdefault(frame.name, []).append(i)
         self._current: PinocchioConfiguration | None = None
         self.total_mass = float(pin.computeTotalMass(model))
 
@@ -257,18 +281,47 @@ class PinocchioRobot(Robot):
         try:
             return self._joint_by_name[name]
         except KeyError:
-            raise RobotError(_unknown("joint", name, self.name, self._joint_by_name)) from None
+            raise RobotError(self._unknown("joint", name, self._joint_by_name)) from None
 
-    def frame_id(self, name: str) -> int:
-        """Index of the frame ``name`` in ``model.frames``; raises with close matches."""
-        if not self.model.existFrame(name):
-            raise RobotError(_unknown("frame", name, self.name, self._frame_names))
-        return int(self.model.getFrameId(name))
+    def frame_id(self, name: str, frame_type: str | None = None) -> int:
+        """Index in ``model.frames`` of the frame ``name``, of type ``frame_type`` (a key of
+        :data:`FRAME_TYPES`; needed when several frames share the name, e.g. a link and the
+        fixed joint that carries it); one-line errors naming the choices, or the close
+        matches of an unknown name."""
+        ids = self._frame_ids.get(name)
+        if not ids:
+            raise RobotError(self._unknown("frame", name, self._frame_ids))
+        types = [self.frames[i].type for i in ids]
+        if frame_type is None:
+            if len(ids) == 1:
+                return ids[0]
+            raise RobotError(f"robot {self.name!r}: {len(ids)} frames are named {name!r}: give "
+                             f"frame_type = {' or '.join(map(repr, types))}")  # fmt: skip
+        if frame_type not in FRAME_TYPES:
+            raise RobotError(f"frame_type must be one of {', '.join(FRAME_TYPES)}, got "
+                             f"{frame_type!r}")  # fmt: skip
+        if frame_type not in types:
+            raise RobotError(f"robot {self.name!r} has no {frame_type!r} frame named {name!r}: "
+                             f"give frame_type = {' or '.join(map(repr, types))}")  # fmt: skip
+        return ids[types.index(frame_type)]
 
     @property
     def frame_names(self) -> tuple[str, ...]:
         """Every frame of the model (joints, links, fixed joints), in model order."""
-        return self._frame_names
+        return tuple(f.name for f in self.frames)
+
+    def _unknown(self, what: str, name: str, known) -> str:
+        """The error about the unknown frame or joint ``name``: close matches, and every name
+        of ``known`` when there are few, else the command that lists them."""
+        known = list(known)
+        close = difflib.get_close_matches(name, known, n=5, cutoff=0.5)
+        text = f"robot {self.name!r} has no {what} {name!r}" + (
+            f"; close matches: {close}" if close else "")  # fmt: skip
+        if len(known) <= LISTED:
+            return f"{text}; its {what}s: {', '.join(known)}"
+        source = self._spec.get("model") or self._manifest.get("urdf_path")
+        command = f"hqp-compare robot {source}" if source else "robot.frames, robot.joints"
+        return f"{text}; `{command}` lists its {len(known)} {what}s"
 
     # -- provenance ----------------------------------------------------------------------
 
@@ -315,19 +368,15 @@ class PinocchioRobot(Robot):
         points = [data.oMi[j].translation for j in range(1, model.njoints)]
         parents = [int(model.parents[j]) - 1 for j in range(1, model.njoints)]
         for name in frames:
-            frame = model.frames[self.frame_id(name)]
-            points.append(data.oMf[self.frame_id(name)].translation)
-            parents.append(int(frame.parentJoint) - 1)
+            # a name several frames share: its first one (a link and the fixed joint that
+            # carries it are placed alike)
+            fid = self._frame_ids[name][0] if name in self._frame_ids else self.frame_id(name)
+            points.append(data.oMf[fid].translation)
+            parents.append(int(model.frames[fid].parentJoint) - 1)
         return np.array(points), parents
 
     def __repr__(self) -> str:
         return f"PinocchioRobot({self.name!r}, nq={self.nq}, nv={self.nv})"
-
-
-def _unknown(what: str, name: str, robot: str, known) -> str:
-    close = difflib.get_close_matches(name, list(known), n=5, cutoff=0.5)
-    hint = f"close matches: {close}" if close else f"{len(known)} {what}s, none close"
-    return f"robot {robot!r} has no {what} {name!r}; {hint}"
 
 
 class PinocchioConfiguration(Configuration):

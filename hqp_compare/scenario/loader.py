@@ -177,6 +177,21 @@ class Scenario:
         dropped = {a.key for a in self.sweep.axes if a.path[0] in other and not a.zipped}
         return {k: v for k, v in values.items() if k not in dropped}
 
+    def run_count(self) -> int:
+        """The number of (point, case, strategy variant) runs of the whole scenario, no case
+        built: a case counts once for the point values that apply to it (:meth:`values_for`,
+        alike for the cases of the random suite)."""
+        total, seen = 0, set()
+        for at in self.points:
+            variants = sum(len(at.variants(s)) for s in self.strategies)
+            own = min(self.own_cases, len(at.cases))
+            for first, size in ((0, own), (own, len(at.cases) - own)):
+                key = (first, tuple(sorted(self.values_for(at.values, first).items())))
+                if size and key not in seen:
+                    seen.add(key)
+                    total += size * variants
+        return total
+
     @property
     def sha256(self) -> str:
         """Hash of the canonical form of :attr:`data` (recorded in manifests and records): a

@@ -6,11 +6,13 @@ order). By kind:
 
 - ``position`` / ``orientation`` (planar arm): ``link`` (default the last), ``target``,
   ``target_velocity``;
-- ``frame_position``: ``frame``, ``target = [x, y, z]`` (world, m) or ``offset = [...]`` from
-  the frame's initial position, ``offset_frame = "world" | "local"``, ``trajectory``;
-- ``frame_orientation``: ``frame``, ``target = { rpy = [...] }`` or ``{ quaternion = [x, y, z,
-  w] }``, or ``offset = { rpy = [...] }``;
-- ``frame_pose``: ``frame``, ``target = { position = [...], rpy = [...] }`` (or
+- ``frame_position``: ``frame`` (and ``frame_type`` when several frames share its name:
+  ``"body"``, ``"joint"``, ``"fixed_joint"``, ``"op_frame"``, ``"sensor"``), ``target = [x, y,
+  z]`` (world, m) or ``offset = [...]`` from the frame's initial position, ``offset_frame =
+  "world" | "local"``, ``trajectory``;
+- ``frame_orientation``: ``frame`` (``frame_type``), ``target = { rpy = [...] }`` or
+  ``{ quaternion = [x, y, z, w] }``, or ``offset = { rpy = [...] }``;
+- ``frame_pose``: ``frame`` (``frame_type``), ``target = { position = [...], rpy = [...] }`` (or
   ``quaternion``), or ``offset = { position = [...], rpy = [...] }``, ``trajectory``,
   ``tolerance = number | { position = m, orientation = rad }``;
 - ``com``: ``axes = "xyz" | "xy"``, ``target`` or ``offset``;
@@ -41,9 +43,9 @@ KIND_KEYS: dict[str, tuple[str, ...]] = {
     "position": ("link", "target", "target_velocity"),
     "orientation": ("link", "target", "target_velocity"),
     "posture": ("target", "target_velocity", "include_base"),
-    "frame_position": ("frame", "target", "offset", "offset_frame", "trajectory"),
-    "frame_orientation": ("frame", "target", "offset", "offset_frame"),
-    "frame_pose": ("frame", "target", "offset", "offset_frame", "trajectory"),
+    "frame_position": ("frame", "frame_type", "target", "offset", "offset_frame", "trajectory"),
+    "frame_orientation": ("frame", "frame_type", "target", "offset", "offset_frame"),
+    "frame_pose": ("frame", "frame_type", "target", "offset", "offset_frame", "trajectory"),
     "com": ("axes", "target", "offset", "trajectory"),
     "joints": ("joints", "target", "offset"),
 }
@@ -96,8 +98,8 @@ def parse_tasks(
 
 
 #: The keys of a task entry an error may be about, in the order they are looked for in it.
-_BLAMABLE = ("tolerance", "offset_frame", "offset", "trajectory", "target", "joints", "frame",
-             "axes")  # fmt: skip
+_BLAMABLE = ("tolerance", "offset_frame", "offset", "trajectory", "target", "joints",
+             "frame_type", "frame", "axes")  # fmt: skip
 
 
 def _blamed_key(entry: Section, message: str) -> str:
@@ -122,7 +124,7 @@ def _params(entry: Section, kind: str, robot: Robot, q0: np.ndarray, tol: float)
                        "link")  # fmt: skip
         params["link"] = link
         return params
-    for key in ("frame", "axes", "offset_frame"):
+    for key in ("frame", "frame_type", "axes", "offset_frame"):
         if key in t:
             params[key] = entry.string(key)
     if "joints" in t:

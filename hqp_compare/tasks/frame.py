@@ -15,6 +15,9 @@ All in the world frame, world-aligned (never the frame's local axes):
 - pose: ``e = [p_des - p; log3(R_des R^T)]``, ``J = [J_lin; J_ang]`` (6, ``nv``): position and
   orientation decoupled (not ``log6``), so their tolerances can differ.
 
+A frame is named by ``frame``; ``frame_type`` (``"body"``, ``"joint"``, ``"fixed_joint"``,
+``"op_frame"``, ``"sensor"``) picks one when several frames share the name.
+
 Targets: absolute (``target``, or ``position``/``rpy``/``quaternion``), or relative to the
 frame's pose at the start configuration (``offset`` [m], ``offset_rpy`` [rad], composed in
 ``offset_frame``: ``"world"``: ``p_des = p0 + d``, ``R_des = R_off R0``; ``"local"``:
@@ -99,6 +102,7 @@ class _FrameTask(Task):
         robot,
         frame: str | None = None,
         *,
+        frame_type: str | None = None,
         offset: _Vector = None,
         offset_rpy: _Vector = None,
         offset_frame: str = "world",
@@ -108,8 +112,8 @@ class _FrameTask(Task):
         self.robot = _robot(robot, self.kind)
         if not isinstance(frame, str):
             raise RobotError(f"task {name!r}: give the `frame` name (e.g. an end-effector link)")
-        self.frame = frame
-        self.frame_id = robot.frame_id(frame)
+        self.frame, self.frame_type = frame, frame_type
+        self.frame_id = robot.frame_id(frame, frame_type)
         pin = _pinocchio()
         if offset_frame not in ("world", "local"):
             raise RobotError(f"task {name!r}: offset_frame must be 'world' or 'local', got "
@@ -154,7 +158,8 @@ class _FrameTask(Task):
         return out
 
     def spec(self) -> dict[str, object]:
-        return {**super().spec(), "frame": self.frame, **self._relative_spec()}
+        typed = {} if self.frame_type is None else {"frame_type": self.frame_type}
+        return {**super().spec(), "frame": self.frame, **typed, **self._relative_spec()}
 
 
 class FramePosition(_FrameTask):
