@@ -364,6 +364,23 @@ def null_basis_update(
 
 
 @jit(internal=True)
+def largest_singular_square(A: np.ndarray, m: int, W: np.ndarray, norm2: np.ndarray) -> float:
+    """``sigma_max(A[:m])^2``: the largest squared row norm once a copy of the rows (in ``W``,
+    ``>= m`` rows) is orthogonalised by :func:`jacobi_rows_into` (``norm2``: its work vector).
+    0 for ``m = 0``; -1 without convergence."""
+    n = A.shape[1]
+    for i in range(m):
+        for t in range(n):
+            W[i, t] = A[i, t]
+    if jacobi_rows_into(W, m, W, np.int64(0), norm2) < 0:
+        return -1.0
+    best = 0.0
+    for i in range(m):
+        best = max(best, norm2[i])
+    return best
+
+
+@jit(internal=True)
 def project_out(B: np.ndarray, rb: int, x: np.ndarray) -> None:
     """``x <- (I - B[:rb].T B[:rb]) x`` in place (orthonormal rows ``B``)."""
     n = B.shape[1]

@@ -8,11 +8,19 @@ import numpy as np
 
 from .backend import jit
 from .box import clip_into, max_scale, roundoff_slack
-from .linalg import apply_factors, null_basis_update, pinv_factors, project_out
+from .linalg import (
+    apply_factors,
+    largest_singular_square,
+    null_basis_update,
+    pinv_factors,
+    project_out,
+)
 from .status import NO_CONVERGENCE, OK
 
 #: Projection codes (``ipar[0]``): ``N_{1..k-1} J_k^# v_k`` or ``(J_k N_{1..k-1})^# (...)``.
 AUGMENTED, SUCCESSIVE = 0, 1
+#: Added to a projection code: the transpose ``(J_k N_{1..k-1})^T`` replaces the inverse ``^#``.
+TRANSPOSE = 2
 #: Combination codes (``ipar[1]``), one per strategy.
 UNCONSTRAINED, CLIP, UNIFORM, ALPHA = 0, 1, 2, 3
 
@@ -31,6 +39,7 @@ def projection_solve(
     qdot: np.ndarray,
     scales: np.ndarray,
     C: np.ndarray,
+    sig2: np.ndarray,
 ) -> int:
     """One step of ``unconstrained``, ``clip``, ``uniform`` or ``alpha``.
 
@@ -43,10 +52,17 @@ def projection_solve(
     usable: they are reused while that matrix does not change (the constant Jacobians of orientation
     and posture tasks), with the same result as recomputing. Writes ``qdot``, the contributions
     ``C`` (``p x n``) and (uniform, alpha) ``scales``; returns the status.
+
+    With ``TRANSPOSE`` added to the projection code, ``qdot_k = (J_k N)^T r_k`` with ``r_k = v_k``
+    (augmented: ``N J_k^T v_k``) or ``v_k - J_k sum_{j<k} qdot_j`` (successive), divided by
+    ``f_k^2`` for a rescaled task, and ``sig2[k] = sigma_max(J_k N)^2`` (the stability bound's);
+    no factor is cached. ``sig2`` is not written otherwise.
     """
     M, n = J.shape
     p = starts.shape[0] - 1
-    projection, combine = ipar[0], ipar[1]
+    transpose = ipar[0] >= TRANSPOSE
+    projection = ipar[0] - TRANSPOSE if transpose else ipar[0]
+    combine = ipar[1]
     damping, threshold = fpar[0], fpar[1]
     per_task = fpar.shape[0] >= 2 + p
     cJ = cache[0:M]
@@ -58,6 +74,7 @@ def projection_solve(
     sv = np.empty(M)
     tmp = np.empty(M)
     order = np.empty(M, dtype=np.int64)
+    W = np.empty((M if transpose else 0, n))  # the rows whose largest singular value is wanted
     cached_starts = ipar[2 + p : 3 + 2 * p]
     for k in range(p + 1):
         if cached_starts[k] != starts[k]:  # another task layout: forget every factor
@@ -87,11 +104,13 @@ def projection_solve(
             for i in range(m):
                 rhs[i] = v[a + i]
         else:
-            for i in range(m):  # J_k N = J_k - (J_k B^T) B;  rhs = v_k - J_k total
+            for i in range(m):  # rhs = v_k - J_k total
                 acc = 0.0
                 for t in range(n):
                     acc += J[a + i, t] * total[t]
                 rhs[i] = v[a + i] - acc
+        if projection == SUCCESSIVE or transpose:
+            for i in range(m):  # J_k N = J_k - (J_k B^T) B
                 for r in range(rb):
                     c = 0.0
                     for t in range(n):
@@ -99,29 +118,47 @@ def projection_solve(
                     if c != 0.0:
                         for t in range(n):
                             Ak[i, t] -= c * B[r, t]
-        Fk = cF[a : a + m]
-        Gk = cG[a : a + m]
-        same = ipar[2 + k] == 1
-        if same:
-            for i in range(m):
-                for t in range(n):
-                    if Ak[i, t] != cJ[a + i, t]:
-                        same = False
-                        break
-                if not same:
-                    break
-        if not same:
-            ipar[2 + k] = 0
-            fk = fpar[2 + k] if per_task else 1.0
-            if pinv_factors(Ak, m, fk * damping, fk * threshold, Fk, Gk, sv, order) != OK:
+        if transpose:
+            s2 = largest_singular_square(Ak, m, W, tmp)
+            if s2 < 0.0:
                 return NO_CONVERGENCE
+            for t in range(n):  # x = (J_k N)^T rhs
+                x[t] = 0.0
             for i in range(m):
+                c = rhs[i]
+                if c != 0.0:
+                    for t in range(n):
+                        x[t] += Ak[i, t] * c
+            if per_task:  # (f J)^T (f r) = f^2 J^T r: undone by two exact divisions
+                inv = 1.0 / fpar[2 + k]
                 for t in range(n):
-                    cJ[a + i, t] = Ak[i, t]
-            ipar[2 + k] = 1
-        apply_factors(Fk, Gk, m, rhs, x, tmp)
-        if projection == AUGMENTED and rb > 0:
-            project_out(B, rb, x)
+                    x[t] = x[t] * inv * inv
+                s2 = s2 * inv * inv
+            sig2[k] = s2
+        else:
+            Fk = cF[a : a + m]
+            Gk = cG[a : a + m]
+            same = ipar[2 + k] == 1
+            if same:
+                for i in range(m):
+                    for t in range(n):
+                        if Ak[i, t] != cJ[a + i, t]:
+                            same = False
+                            break
+                    if not same:
+                        break
+            if not same:
+                ipar[2 + k] = 0
+                fk = fpar[2 + k] if per_task else 1.0
+                if pinv_factors(Ak, m, fk * damping, fk * threshold, Fk, Gk, sv, order) != OK:
+                    return NO_CONVERGENCE
+                for i in range(m):
+                    for t in range(n):
+                        cJ[a + i, t] = Ak[i, t]
+                ipar[2 + k] = 1
+            apply_factors(Fk, Gk, m, rhs, x, tmp)
+            if projection == AUGMENTED and rb > 0:
+                project_out(B, rb, x)
         for t in range(n):
             total[t] += x[t]
         if k + 1 < p:

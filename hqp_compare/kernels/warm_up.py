@@ -34,7 +34,7 @@ def warm_up() -> dict[str, float]:
     ipar[:2] = AUGMENTED, ALPHA
     projection_solve(J, v, starts, lower, upper, ipar, np.array([1e-2, 1e-2]),
                      np.zeros((2 * M, n)), np.zeros((M, M)), np.empty(n), np.empty(p),
-                     np.zeros((p, n)))  # fmt: skip
+                     np.zeros((p, n)), np.zeros(p))  # fmt: skip
     times["projection"] = time.perf_counter() - start
     start = time.perf_counter()
     for optimal in (False, True):

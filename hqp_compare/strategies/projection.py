@@ -4,7 +4,16 @@ augmented (the paper's eq. 6):   qdot_k = N_{1..k-1} J_k^# v_k
 successive (Siciliano-Slotine):  qdot_k = (J_k N_{1..k-1})^# (v_k - J_k sum_{j<k} qdot_j)
 
 with ``N_{1..k-1}`` the exact projector onto the null space of the stacked ``J_1..J_{k-1}`` and
-``^#`` the damped pseudo-inverse of :func:`hqp_compare.linalg.damped_pinv`.
+``^#`` the damped pseudo-inverse of :func:`hqp_compare.linalg.damped_pinv`. With ``inverse =
+"transpose"`` the transpose of the projected Jacobian replaces the inverse (the projectors stay
+exact; ``N J_k^T = (J_k N)^T`` as ``N`` is symmetric)::
+
+    augmented:   qdot_k = (J_k N_{1..k-1})^T v_k
+    successive:  qdot_k = (J_k N_{1..k-1})^T (v_k - J_k sum_{j<k} qdot_j)
+
+Its closed loop ``e_k <- (I - T lambda_k (J_k N)(J_k N)^T) e_k + (terms of the levels above)`` is
+stable only if ``lambda_k T sigma_max(J_k N)^2 < 2``: checked at every step that gives ``gains``
+and ``dt``, with a :class:`StabilityWarning` at the first violation of a run.
 
 Two backends compute the same thing (see :mod:`hqp_compare.kernels`): the numpy reference
 below, and one compiled kernel per step (:func:`hqp_compare.kernels.projection.projection_solve`)
@@ -15,6 +24,7 @@ gives exactly the result of recomputing it.
 
 from __future__ import annotations
 
+import warnings
 from abc import abstractmethod
 from typing import ClassVar
 
@@ -22,7 +32,14 @@ import numpy as np
 
 from ..errors import StrategyError
 from ..kernels.backend import resolve_backend
-from ..kernels.projection import AUGMENTED, SUCCESSIVE, UNCONSTRAINED, UNIFORM, projection_solve
+from ..kernels.projection import (
+    AUGMENTED,
+    SUCCESSIVE,
+    TRANSPOSE,
+    UNCONSTRAINED,
+    UNIFORM,
+    projection_solve,
+)
 from ..kernels.status import BOX_FAILED, NO_CONVERGENCE
 from ..kernels.tolerances import BOX_ROUNDOFF
 from ..linalg import DEFAULT_DAMPING, DEFAULT_THRESHOLD, damped_pinv, null_projector
@@ -31,8 +48,16 @@ from .base import Strategy
 from .task_scaling import balanced
 
 PROJECTIONS = ("augmented", "successive")
+#: The task mappings: the damped pseudo-inverse (default) or the transpose.
+INVERSES = ("pseudoinverse", "transpose")
+#: ``lambda T sigma_max^2`` from which the transpose's discrete closed loop is unstable.
+STABILITY_BOUND = 2.0
 #: Message of a step whose box excludes zero (no scaling fits).
 BOX_MESSAGE = "the joint-velocity box excludes zero: no scaling fits, command clipped"
+
+
+class StabilityWarning(UserWarning):
+    """A transpose mapping whose gain breaks the discrete stability bound."""
 
 
 class PinvCache:
@@ -66,26 +91,47 @@ def task_contributions(
     threshold: float = DEFAULT_THRESHOLD,
     cache: PinvCache | None = None,
     backend: str | None = None,
+    inverse: str = "pseudoinverse",
 ) -> list[np.ndarray]:
     """Unscaled per-task joint velocities ``qdot_k``, each shape ``(n,)``, highest priority first.
 
     ``cache`` (optional, numpy backend) keeps the pseudo-inverses between calls (see
     :class:`PinvCache`). ``backend``: ``"numba"`` or ``"numpy"`` (``None``: the module default
     of :mod:`hqp_compare.kernels.backend`), the same choice as the strategies', so that a strategy's
-    contributions are exactly those returned here.
+    contributions are exactly those returned here. ``inverse``: one of :data:`INVERSES`.
 
     Tasks of huge magnitude are rescaled as a whole by a power of two ``f_k``
     (:mod:`.task_scaling`) with their damping and threshold: ``(f J)^#`` damped by ``f damping``
     below ``f threshold`` is exactly ``J^# / f``, so the contributions are those of the original
-    tasks, without the overflow of squaring 1e160.
+    tasks, without the overflow of squaring 1e160; the transpose's ``(f J)^T (f v)`` is divided
+    by ``f^2``.
     """
+    return _contributions(problem, projection, damping, threshold, cache, backend, inverse)[0]
+
+
+def _contributions(
+    problem: StepProblem,
+    projection: str,
+    damping: float,
+    threshold: float,
+    cache: PinvCache | None,
+    backend: str | None,
+    inverse: str,
+) -> tuple[list[np.ndarray], np.ndarray]:
+    """:func:`task_contributions` and, per task, ``sigma_max(J_k N_{1..k-1})^2`` under the
+    transpose (zeros under the pseudo-inverse)."""
     problem, factors = balanced(problem)
     if resolve_backend(backend) == "numba":
-        return _compiled_contributions(problem, projection, damping, threshold, factors)
+        J = problem.stacked_jacobian
+        state = _KernelState(projection, inverse, damping, threshold, None, J.shape,
+                             problem.num_tasks)  # fmt: skip
+        state.run(problem, factors)
+        return list(state.C), state.sig2
     n = problem.n
     jacobians, velocities = problem.jacobians, problem.velocities
     p = len(jacobians)
     contributions: list[np.ndarray] = []
+    sig2 = np.zeros(p)
     N: np.ndarray | None = None  # None: the identity (no task above)
     total = np.zeros(n)
     base_damping, base_threshold = damping, threshold
@@ -93,7 +139,13 @@ def task_contributions(
         J, v = jacobians[k], velocities[k]
         if factors is not None:
             damping, threshold = base_damping * factors[k], base_threshold * factors[k]
-        if projection == "augmented":
+        if inverse == "transpose":
+            JN = J if N is None else J @ N
+            qk = JN.T @ (v if projection == "augmented" else v - J @ total)
+            sig2[k] = np.linalg.norm(JN, 2) ** 2 if JN.size else 0.0
+            if factors is not None:
+                qk, sig2[k] = qk / factors[k] / factors[k], sig2[k] / factors[k] / factors[k]
+        elif projection == "augmented":
             P = damped_pinv(J, damping, threshold) if cache is None else (
                 cache.pinv(k, J, damping, threshold))  # fmt: skip
             qk = P @ v
@@ -108,22 +160,7 @@ def task_contributions(
         total = total + qk
         if k + 1 < p:
             N = null_projector(np.vstack(jacobians[: k + 1]))
-    return contributions
-
-
-def _compiled_contributions(
-    problem: StepProblem,
-    projection: str,
-    damping: float,
-    threshold: float,
-    factors: np.ndarray | None = None,
-) -> list[np.ndarray]:
-    J = problem.stacked_jacobian
-    starts = problem.row_starts
-    p = starts.shape[0] - 1
-    state = _KernelState(projection, damping, threshold, None, J.shape, p)
-    state.run(problem, factors)
-    return list(state.C)
+    return contributions, sig2
 
 
 class ProjectionStrategy(Strategy):
@@ -137,6 +174,9 @@ class ProjectionStrategy(Strategy):
         Maximal damping factor of the damped least-squares inverse.
     threshold
         Smallest singular value below which damping starts.
+    inverse
+        ``"pseudoinverse"`` (default) or ``"transpose"``: the task mapping (the transpose uses no
+        damping or threshold). :meth:`params` records it when it is not the default.
     backend
         ``"numba"`` (compiled kernel) or ``"numpy"`` (reference); ``None`` (default): the
         module default of :mod:`hqp_compare.kernels.backend`. Both give the same command up to
@@ -155,9 +195,12 @@ class ProjectionStrategy(Strategy):
         damping: float = DEFAULT_DAMPING,
         threshold: float = DEFAULT_THRESHOLD,
         backend: str | None = None,
+        inverse: str = "pseudoinverse",
     ) -> None:
         if projection not in PROJECTIONS:
             raise StrategyError(f"projection must be one of {PROJECTIONS}, got {projection!r}")
+        if inverse not in INVERSES:
+            raise StrategyError(f"inverse must be one of {INVERSES}, got {inverse!r}")
         if not (damping >= 0 and np.isfinite(damping)):
             raise StrategyError(f"damping must be a finite number >= 0, got {damping!r}")
         if not (threshold > 0 and np.isfinite(threshold)):
@@ -168,6 +211,7 @@ class ProjectionStrategy(Strategy):
         self.damping = float(damping)
         self.threshold = float(threshold)
         self.backend = backend
+        self.inverse = inverse
         self.reset()
 
     def params(self) -> dict[str, object]:
@@ -176,52 +220,84 @@ class ProjectionStrategy(Strategy):
         }  # fmt: skip
         if self.backend is not None:
             params["backend"] = self.backend
+        if self.inverse != "pseudoinverse":  # the default's records stay as they were
+            params["inverse"] = self.inverse
         return params
 
     def reset(self) -> None:
         self._cache = PinvCache()
         self._kernel_state: _KernelState | None = None
+        self._stability_warned = False
 
     def solve(self, problem: StepProblem) -> StepResult:
         if resolve_backend(self.backend) == "numba":
-            return self._solve_compiled(problem)
-        contributions = task_contributions(
-            problem, self.projection, self.damping, self.threshold, self._cache, "numpy"
-        )  # (huge tasks rescaled there: the contributions are the original problem's)
-        return self.combine(contributions, problem)
+            result, sig2 = self._solve_compiled(problem)
+        else:
+            # (huge tasks rescaled there: the contributions are the original problem's)
+            contributions, sig2 = _contributions(
+                problem, self.projection, self.damping, self.threshold, self._cache, "numpy",
+                self.inverse,
+            )  # fmt: skip
+            result = self.combine(contributions, problem)
+        if self.inverse == "transpose" and not self._stability_warned:
+            self._check_stability(problem, sig2)
+        return result
+
+    def _check_stability(self, problem: StepProblem, sig2: np.ndarray) -> None:
+        """Warn (once per run) if a level's ``lambda_k T sigma_max(J_k N)^2 >= 2``; nothing to
+        check without ``gains`` and ``dt``."""
+        gains, dt = problem.gains, problem.dt
+        if gains is None or dt is None:
+            return
+        for k, (gain, s2) in enumerate(zip(gains, sig2, strict=True)):
+            if gain * dt * s2 >= STABILITY_BOUND:
+                level = repr(problem.names[k]) if problem.names else f"{k + 1}"
+                warnings.warn(
+                    f"hqp_compare: {self.name} (inverse='transpose'): level {level} breaks the "
+                    f"discrete stability bound lambda T sigma_max(J N)^2 < 2 with gain {gain:g}, "
+                    f"T = {dt:g} s, sigma_max = {np.sqrt(s2):.3g} (product {gain * dt * s2:.3f}):"
+                    f" the largest stable gain is {STABILITY_BOUND / (dt * s2):.3g}",
+                    StabilityWarning,
+                    stacklevel=1,  # issued here: once per message and process, twins included
+                )
+                self._stability_warned = True
+                return
 
     @abstractmethod
     def combine(self, contributions: list[np.ndarray], problem: StepProblem) -> StepResult:
         """Turn the contributions ``qdot_k`` into the command (the numpy reference)."""
 
-    def _solve_compiled(self, problem: StepProblem) -> StepResult:
+    def _solve_compiled(self, problem: StepProblem) -> tuple[StepResult, np.ndarray]:
+        """The command and the kernel's ``sigma_max(J_k N)^2`` (transpose only)."""
         scaled, factors = balanced(problem)  # huge tasks rescaled (see task_contributions)
         J = scaled.stacked_jacobian
         starts = problem.row_starts
         state = self._kernel_state
         if state is None or state.shape != J.shape or state.p != starts.shape[0] - 1:
             state = self._kernel_state = _KernelState(
-                self.projection, self.damping, self.threshold, self.combine_code, J.shape,
-                starts.shape[0] - 1,
+                self.projection, self.inverse, self.damping, self.threshold, self.combine_code,
+                J.shape, starts.shape[0] - 1,
             )  # fmt: skip
         status, qdot, scales = state.run(scaled, factors)
         code = self.combine_code
         if code is None:
-            return self.combine(list(state.C.copy()), problem)
+            return self.combine(list(state.C.copy()), problem), state.sig2
         if status == BOX_FAILED:
-            return StepResult(qdot=qdot, scales=scales, failed=True, message=BOX_MESSAGE)
-        return StepResult(qdot=qdot, scales=scales if code >= UNIFORM else None)
+            failed = StepResult(qdot=qdot, scales=scales, failed=True, message=BOX_MESSAGE)
+            return failed, state.sig2
+        return StepResult(qdot=qdot, scales=scales if code >= UNIFORM else None), state.sig2
 
 
 class _KernelState:
     """Parameters, cached factors and scratch of :func:`~.kernels.projection.projection_solve`
     for one strategy instance and one problem shape."""
 
-    __slots__ = ("shape", "p", "ipar", "fpar", "cache", "cG", "C")
+    __slots__ = ("shape", "p", "ipar", "fpar", "cache", "cG", "C", "sig2")
 
     def __init__(
         self,
         projection: str,
+        inverse: str,
         damping: float,
         threshold: float,
         code: int | None,
@@ -232,6 +308,8 @@ class _KernelState:
         self.shape = shape
         self.p = p
         proj = AUGMENTED if projection == "augmented" else SUCCESSIVE
+        if inverse == "transpose":
+            proj += TRANSPOSE
         combine = UNCONSTRAINED if code is None else code
         # (projection, combine, valid[p], starts[p + 1] of the cached factors)
         self.ipar = np.zeros(2 + 2 * p + 1, dtype=np.int64)
@@ -240,6 +318,7 @@ class _KernelState:
         self.cache = np.zeros((2 * M, n))
         self.cG = np.zeros((M, max(M, 1)))
         self.C = np.zeros((p, n))
+        self.sig2 = np.zeros(p)  # sigma_max(J_k N)^2 of the transpose, per task
 
     def run(
         self, problem: StepProblem, factors: np.ndarray | None = None
@@ -252,7 +331,7 @@ class _KernelState:
         status = projection_solve.compiled(
             problem.stacked_jacobian, problem.stacked_velocity, problem.row_starts,
             problem.lower, problem.upper, self.ipar, fpar, self.cache, self.cG, qdot,
-            scales, self.C,
+            scales, self.C, self.sig2,
         )  # fmt: skip
         if status == NO_CONVERGENCE:  # unreachable for a valid StepProblem (finite entries)
             raise np.linalg.LinAlgError("SVD did not converge (non-finite Jacobian?)")
