@@ -15,12 +15,14 @@ prioritized strategy is never disturbed; the lowest level has nothing below it. 
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Callable, Sequence
 
 import numpy as np
 
 from ..problem import StepProblem
 from ..strategies.base import Strategy
+from ..strategies.registry import get_strategy
 
 #: Relative tolerance of the disturbance test, against the task's requested speed ``||v_j||``:
 #: far above the exact strategies' round-off and QP tolerances (about 1e-9 relative), far
@@ -28,6 +30,19 @@ from ..strategies.base import Strategy
 PRIORITY_TOL = 1e-6
 #: Absolute floor of the disturbance test [task units / s].
 PRIORITY_ATOL = 1e-9
+
+
+def twin_of(strategy: Strategy) -> Strategy:
+    """A fresh instance like ``strategy``: rebuilt from the registry with its recorded
+    ``params()`` when that gives its class (solver objects cannot be copied), else a deep copy
+    of it (a plugin registered nowhere)."""
+    try:
+        twin = get_strategy(strategy.name, **strategy.params())
+    except Exception:
+        twin = None
+    if type(twin) is not type(strategy):
+        twin = copy.deepcopy(strategy)
+    return twin
 
 
 class PriorityCheck:
