@@ -6,7 +6,8 @@ when ``[random.robot]`` has ``models``, see :mod:`.random_robots`), plus the str
 compare::
 
     [scenario]            name, description
-    [simulation]          dt [s], horizon [s], tolerance (default task tolerance)
+    [simulation]          dt [s], horizon [s], tolerance (default task tolerance),
+                          priority_check (default true: the counterfactual check of each step)
     [robot]               link_lengths [m], q0 [rad]
     [limits]              lower, upper [rad/s]: a number or one per joint
     [[tasks]]             kind, name, link, target, gain, tolerance, target_velocity
@@ -362,7 +363,7 @@ def _parse_cases(root: Section, folder: Path, case_id: str, cases: int | None,
     """The cases of ``root`` (its case, its random suite, or both: the case first), the
     suite's seed and the settings for the manifest."""
     sim = root.sub("simulation")
-    sim.only("dt", "horizon", "tolerance")
+    sim.only("dt", "horizon", "tolerance", "priority_check")
     dt = sim.number("dt", positive=True)
     horizon = sim.number("horizon", positive=True)
     if horizon < dt:
@@ -374,7 +375,11 @@ def _parse_cases(root: Section, folder: Path, case_id: str, cases: int | None,
         sim.fail(f"horizon / dt = {horizon / dt:.3g} steps is above the cap of {MAX_STEPS:,}: "
                  "shorten the horizon or lengthen dt", "horizon")  # fmt: skip
     tol = sim.number("tolerance", default=1e-3, positive=True)
-    settings: dict[str, object] = {"dt": dt, "horizon": horizon, "tolerance": tol}
+    check = sim.table.get("priority_check", True)
+    if not isinstance(check, bool):
+        sim.fail(f"must be true or false, got {check!r}", "priority_check")
+    settings: dict[str, object] = {"dt": dt, "horizon": horizon, "tolerance": tol,
+                                   "priority_check": check}  # fmt: skip
     parts: list[CaseSet] = []
     suite_seed = None
     if root.has("robot") or root.has("tasks") or not root.has("random"):
