@@ -343,6 +343,13 @@ def test_report_files_and_text(tmp_path, sweep):
     assert text.startswith("# hqp_compare sweep report: handmade-sweep")
     assert "failed runs: 1" in text and "RuntimeError: boom" in text
     assert _section(text, "Ranking") == [["0.5", "2", "1", "3"], ["1", "2", "2", "1"]]
+    why = [line for line in text.splitlines() if line.startswith(f"- {SCALE} = ")]
+    assert [line.split(":")[1].strip() for line in why] == [
+        "rank 1, hqp[solver=daqp]", "rank 2, alpha", "rank 3, hqp[solver=osqp]",
+        "rank 1, hqp[solver=osqp]", "rank 2, alpha", "rank 2, hqp[solver=daqp]",
+    ]  # fmt: skip
+    assert why[1].endswith("behind hqp[solver=daqp] at priority 2: converged 1/2 "
+                           "(hqp[solver=daqp]: converged 2/2)")  # fmt: skip
     header = next(line for line in text.splitlines() if "hqp[solver=daqp]" in line)
     assert [c.strip() for c in header.strip("|").split("|")] == [
         SCALE, "alpha", "hqp[solver=daqp]", "hqp[solver=osqp]"
@@ -362,7 +369,9 @@ def test_report_names_the_partial_points(tmp_path, partial):
     assert _section(text, "Ranking") == [["0.5", "2", "1", "3"], ["1", "2", "2", "1"]]
     lines = text.splitlines()
     i = next(i for i, line in enumerate(lines) if line.startswith("Partial points"))
-    assert lines[i - 2].split("|")[1].strip() == "1" and lines[i - 1] == ""  # the ranking's end
+    # the ranking's end: its last reason
+    assert lines[i - 2].startswith(f"- {SCALE} = 1: rank 2, hqp[solver=daqp]: ")
+    assert lines[i - 1] == ""
     header, _, row = ([c.strip() for c in line.strip("|").split("|")]
                       for line in lines[i + 2:i + 5])  # fmt: skip
     assert header == [SCALE, "cases", "compared", "left_out", "missing"]

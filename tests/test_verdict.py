@@ -276,3 +276,35 @@ def test_sweep_points_are_ranked_independently():
     at_one = rank[rank[SCALE] == 1.0]
     assert at_one["why"].str.startswith("priority not checked").all()
     assert not rank.loc[rank[SCALE] == 0.5, "why"].str.contains("not checked").any()
+
+
+def test_the_suite_report_ranks_with_reasons_in_the_scenario_order(tmp_path):
+    from hqp_compare.reporting.suite_report import write_suite_report
+
+    spec = {"zeta": [level((0.2, 0))] * 3, "alpha": [level((0.2, 0))] * 3,
+            "clip": [level((0.1, 5))] * 3}  # fmt: skip
+    manifest = {
+        "scenario": {
+            "name": "handmade",
+            "cases": 3,
+            "settings": {"horizon": H},
+            "strategies": [{"label": s} for s in ("zeta", "clip", "alpha")],
+        }
+    }
+    agg = write_suite_report(tmp_path, *tables(spec), manifest, H, figures=False)
+    # zeta and alpha tie (listed in the scenario's order, not by name); clip is disturbed
+    assert agg["ranking"][["rank", "variant"]].values.tolist() == [
+        [1, "zeta"], [1, "alpha"], [3, "clip"]
+    ]  # fmt: skip
+    written = pd.read_csv(tmp_path / "aggregate_ranking.csv")
+    assert written["rank"].tolist() == [1, 1, 3] and written["why"].notna().all()
+    lines = (tmp_path / "report.md").read_text().splitlines()
+    i = next(i for i, line in enumerate(lines) if line.startswith("## Ranking of the strategies"))
+    assert [c.strip() for c in lines[i + 2].strip("|").split("|")][:3] == [
+        "rank", "strategy", "undisturbed_p1"
+    ]  # fmt: skip
+    bullets = [line for line in lines[i:] if line.startswith("- rank ")]
+    assert bullets[0].startswith("- rank 1, zeta: priority 1: undisturbed in 3/3")
+    assert bullets[2] == ("- rank 3, clip: priority 1: undisturbed in 0/3, converged 3/3, median "
+                          "0.1 s; behind zeta at priority 1: disturbed in 3/3 runs (zeta: "
+                          "disturbed in 0/3 runs)")  # fmt: skip

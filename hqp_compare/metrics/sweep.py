@@ -400,6 +400,19 @@ def ranking(
     return _order(out, [*points, "rank", "variant"], {v: i for i, v in enumerate(names)})
 
 
+def reasons(rank: pd.DataFrame, axes: Sequence[Axis]) -> list[str]:
+    """One line per row of a :func:`ranking`: the point's values, the rank, the variant and
+    why (``limits.velocity_scale = 0.5: rank 2, clip: ...``)."""
+    points = scenario_keys(axes)
+    lines = []
+    for row in rank.to_dict("records"):
+        where = ", ".join(f"{key} = {format_value(row[key])}" for key in points)
+        lines.append(
+            f"{where + ': ' if where else ''}rank {row['rank']}, {row['variant']}: {row['why']}"
+        )
+    return lines
+
+
 def ranking_wide(
     rank: pd.DataFrame, axes: Sequence[Axis], order: Sequence[str] = ()
 ) -> pd.DataFrame:

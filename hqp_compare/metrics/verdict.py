@@ -27,7 +27,7 @@ A level only one of the two has ranks the other last on its keys (both lacking i
 ``rank(A) = 1 + #{B : B beats A}``, so ties need not be transitive. Where the priority check was
 not made (``disturbed_steps`` missing for a finished run of the point) ``u_k`` is unknown for
 everyone and skipped. A direction error is no key: NaN (no motion of the task, no request) is
-neither good nor bad; a frozen run (no command at any step, a task unmet at the end) is
+neither good nor bad; a frozen run (no command at any step while a task is unmet) is
 unconverged already and named in the reasons.
 """
 
@@ -41,6 +41,8 @@ import numpy as np
 import pandas as pd
 from scipy.stats import binomtest, wilcoxon
 
+from ..errors import ResultsError
+
 #: Level of the paired test of times (after Holm's correction).
 ALPHA = 0.05
 #: Fewer common cases at a level: times compared by tolerance; fewer differing pairs: sign test.
@@ -48,6 +50,13 @@ MIN_PAIRED_CASES = 10
 #: The relative part of the time tolerance, ``max(T, RELATIVE_TOLERANCE * larger median)``.
 RELATIVE_TOLERANCE = 0.05
 
+#: The rule in one line, for the reports' headings and the command line.
+RULE = (
+    "1 = best: per priority level in order, the runs never disturbed, then the converged "
+    "runs (exact counts), then the charged convergence time (tied unless a paired test on "
+    f">= {MIN_PAIRED_CASES} cases, or a tolerance of max(T, {RELATIVE_TOLERANCE * 100:g} %) on "
+    "fewer, separates them); rank = 1 + the number of variants that beat it"
+)
 #: The tasks column of the priority check (the steps at which the task's level was disturbed)
 #: and the runs column of a run that never moved.
 DISTURBED, FROZEN = "disturbed_steps", "frozen"
@@ -210,6 +219,9 @@ def verdict(frame: pd.DataFrame, order: Sequence[str], dt: float) -> pd.DataFram
         ``success_p{k}``, ``cases_p{k}`` (counts; ``undisturbed`` NA when not checked),
         ``t_median_s_p{k}``, then ``why``; sorted by rank, then ``order``.
     """
+    missing = [c for c in VERDICT_INPUT if c not in frame]
+    if missing:
+        raise ResultsError(f"the verdict needs the columns {missing}")
     finished = frame[~frame["failed"]]
     checked = bool(len(frame)) and bool(finished[DISTURBED].notna().all())
     levels = _levels(frame, checked)
