@@ -88,10 +88,10 @@ def test_results_tables_traces_and_figures_of_a_case(tmp_path):
     assert set(res.ranking()["variant"]) == {"alpha", "clip"}
     assert set(res.profiles()["strategy"]) == {"alpha", "clip"}
     wide = res.traces(strategy="alpha")
-    assert len(wide) == 51 and "qdot_6" in wide and set(wide["strategy"]) == {"alpha"}
+    assert len(wide) == 51 and "qdot[joint6]" in wide and set(wide["strategy"]) == {"alpha"}
     long = res.traces(case="paper", strategy="alpha", wide=False)
-    q3 = long[(long["quantity"] == "q") & (long["index"] == 3)]
-    np.testing.assert_array_equal(q3["value"].to_numpy(), wide["q_3"].to_numpy())
+    q3 = long[(long["quantity"] == "q") & (long["name"] == "joint3")]
+    np.testing.assert_array_equal(q3["value"].to_numpy(), wide["q[joint3]"].to_numpy())
     for figure in (res.plot_errors(), res.plot_errors(by_task=True),
                    res.plot_joint_velocities(zoom=0.02), res.plot_scales(),
                    res.plot_profiles()):  # fmt: skip
@@ -151,9 +151,12 @@ def test_trace_plots_at_a_sweep_point_show_every_variant(tmp_path):
     figure = back.plot_errors(point=point)
     panels = [ax for ax in figure.axes if ax.get_visible()]
     assert [ax.get_title() for ax in panels] == variants
-    assert [line.get_label() for line in panels[0].lines] == names  # each task once
+    entries = [t.get_text() for t in figure.legends[0].get_texts()]
+    assert entries == [f"{n} (priority {k + 1})" for k, n in enumerate(names)] + [
+        "tolerance"]  # each task once, the tolerance (0.1 for all) dashed  # fmt: skip
+    assert len([line for line in panels[0].lines if line.get_linestyle() == "-"]) == len(names)
     by_task = back.plot_errors(point=point, by_task=True)
-    assert [line.get_label() for line in by_task.axes[0].lines] == variants
+    assert [t.get_text() for t in by_task.legends[0].get_texts()] == [*variants, "tolerance"]
     assert [ax.get_title() for ax in back.plot_joint_velocities(point=point, zoom=0.02).axes
             if ax.get_visible()] == variants  # fmt: skip
     one = back.plot_errors(point={**point, "strategies.hqp.solver": "daqp"})

@@ -29,7 +29,8 @@ def test_run_writes_every_output(tmp_path, capsys):
     assert {"max_bound_violation", "saturated_fraction", "step_time_median_us",
             "step_time_p99_us", "failed_steps"} <= set(runs.columns)  # fmt: skip
     traces = pd.read_parquet(out / "traces.parquet")
-    assert len(traces) == len(labels) * 51 and "qdot_6" in traces and "scale_3" in traces
+    assert len(traces) == len(labels) * 51 and "qdot[joint6]" in traces
+    assert "scale[level 3]" in traces and "error[c: link-2 position]" in traces
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["versions"]["qpsolvers"] and manifest["scenario"]["sha256"]
     assert manifest["machine"]["cores"] >= 1
@@ -37,7 +38,10 @@ def test_run_writes_every_output(tmp_path, capsys):
     assert "## Per-task metrics" in report and "| alpha" in report and "numpy" in report
     for name in ("errors", "errors_by_task", "joint_velocities", "scales"):
         assert (out / "figures" / f"{name}.png").stat().st_size > 1000
-    assert "t_conv task 1" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert "t_conv a: EE position [s]" in printed
+    first_words = [line.split()[0] for line in printed.splitlines() if line.strip()]
+    assert [w for w in first_words if w in labels] == labels  # in the scenario's order
 
 
 def test_rerun_resumes_and_select(tmp_path):

@@ -233,7 +233,7 @@ def test_run_ends_with_the_suite_report_and_report_reproduces_it(tmp_path, capsy
     out = tmp_path / "out"
     assert main(["run", str(path), "--out", str(out), "--jobs", "1", "--no-progress"]) == 0
     printed = capsys.readouterr().out
-    assert "success task 1" in printed and "report:" in printed
+    assert "success priority 1" in printed and "report:" in printed
     names = ("report.md", "aggregate_levels.csv", "aggregate_strategies.csv",
              "aggregate_profiles.csv", "aggregate_ratios.csv", "aggregate_groups.csv",
              "tasks.csv", "runs.csv", "cases.jsonl")  # fmt: skip

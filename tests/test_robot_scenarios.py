@@ -170,8 +170,9 @@ def test_robot_run_writes_report_with_limits_and_stick_figure(tmp_path, capsys):
     assert (out / "figures" / "robot.png").stat().st_size > 5000
     assert "![robot](figures/robot.png)" in report
     traces = pd.read_parquet(out / "traces.parquet")
-    assert {"q_4", "qdot_3", "qdot_min_3", "qdot_max_1"} <= set(traces.columns)
-    assert "qdot_4" not in traces.columns
+    assert {"qdot[wrist]", "qdot_min[wrist]", "qdot_max[shoulder]"} <= set(traces.columns)
+    assert len([c for c in traces if c.startswith("q[")]) == 4
+    assert len([c for c in traces if c.startswith("qdot[")]) == 3
     assert main(["report", str(out)]) == 0  # the report verb rebuilds the robot from its spec
 
 

@@ -157,7 +157,7 @@ def test_per_step_box_is_applied_recorded_and_measured():
     # 0.4 is inside the first two boxes and 0.4 - 1/4, 0.4 - 1/5 outside the last two
     assert run_metrics(trace)["max_bound_violation"] == pytest.approx(0.2)
     frame = trace.to_frame()
-    np.testing.assert_allclose(frame["qdot_max_1"].iloc[:4], [1 / 2, 1 / 3, 1 / 4, 1 / 5])
+    np.testing.assert_allclose(frame["qdot_max[joint1]"].iloc[:4], [1 / 2, 1 / 3, 1 / 4, 1 / 5])
 
 
 @pytest.mark.parametrize(("scales", "message"), [

@@ -210,7 +210,7 @@ def test_case_and_strategy_selection_span_every_point_and_resume(tmp_path, capsy
     assert main([*args, "--rerun", "--case", "r0000"]) == 0
     assert "6 run(s) done, 0 already saved" in capsys.readouterr().out  # r0000's 6, again
     manifest = json.loads((out / "manifest.json").read_text())
-    assert manifest["format_version"] == FORMAT_VERSION == 2
+    assert manifest["format_version"] == FORMAT_VERSION == 3
     assert manifest["scenario"]["sweep"]["points"] == 4
     assert manifest["settings"]["executor"] == "local"
     # the written tables carry the swept columns, also as Parquet

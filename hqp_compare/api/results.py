@@ -8,7 +8,6 @@ report (:mod:`hqp_compare.metrics.aggregate`, :mod:`hqp_compare.metrics.sweep`).
 
 from __future__ import annotations
 
-import re
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -27,6 +26,7 @@ from ..metrics.sweep import (
     sweep_tables,
     variant_names,
 )
+from ..simulation.trace import INDEXED, NAMED, joint_names_of, named_trace
 from .errors import public
 
 if TYPE_CHECKING:
@@ -38,8 +38,6 @@ if TYPE_CHECKING:
 VIOLATION_COLUMNS = ["case", "strategy", "status", "max_bound_violation", "contract_violation",
                      "saturated_fraction", "position_limit_violation",
                      "min_limit_margin"]  # fmt: skip
-#: Trace columns holding one value per joint or task: ``<quantity>_<index>``.
-INDEXED = re.compile(r"(q|qdot|qdot_min|qdot_max|error|scale)_(\d+)")
 
 
 @dataclass(frozen=True)
@@ -156,13 +154,14 @@ class Results:
         a name or several), at the sweep ``point`` (the values of some axes; default: all).
 
         Wide (the default): one row per run and sample ``t_0..t_N`` with ``case``,
-        ``strategy``, ``step``, ``t`` [s], ``q_j`` [rad or m], ``qdot_j`` [rad/s] (NaN at
-        ``t_N``), ``error_k`` (``||e_k||``, task units), ``scale_k`` (scale factors, NaN
-        where a strategy has none), ``qdot_min_j``/``qdot_max_j`` when the box changes per
-        step, ``step_time_us`` [us], ``failed``, then the swept columns. Long (``wide=False``):
-        the indexed columns melted into ``quantity`` (``q``, ``qdot``, ``error``, ...),
-        ``index`` (joint or priority, from 1) and ``value``, one row per run, sample and
-        value.
+        ``strategy``, ``step``, ``t`` [s], ``q[<coordinate>]`` [rad or m], ``qdot[<joint>]``
+        and its box ``qdot_min[<joint>]``, ``qdot_max[<joint>]`` [rad/s] (NaN at ``t_N``),
+        ``error[<task>]`` (``||e_k||``, task units) and ``tol[<task>]``, ``scale[level <l>]``
+        (scale factors, NaN where a strategy has none), ``step_time_us`` [us], ``failed``,
+        then the swept columns (:mod:`hqp_compare.simulation.trace`; a results-format-2
+        folder's index-named columns are renamed so). Long (``wide=False``): the named
+        columns melted into ``quantity`` (``q``, ``qdot``, ``error``, ...), ``name`` (joint,
+        task or level) and ``value``, one row per run, sample and value.
 
         Raises ResultsError when no traces were kept (run with ``traces=True``, or every run
         failed) or none match.
@@ -178,13 +177,26 @@ class Results:
                 continue
             if point is not None and any(item.point.get(k) != v for k, v in point.items()):
                 continue
-            frames.append(item.read().assign(**{a.key: item.point.get(a.key) for a in self.axes}))
+            frame = self._named(item.read(), item.case)
+            frames.append(frame.assign(**{a.key: item.point.get(a.key) for a in self.axes}))
         if not frames:
             raise ResultsError(f"no traces of case {case!r}, strategy {strategy!r}"
                                + (f", point {dict(point)!r}" if point else "")
                                + f"; traces are kept of {len(self._traces)} run(s)")  # fmt: skip
         frame = pd.concat(frames, ignore_index=True)
         return frame if wide else _long(frame)
+
+    def _named(self, frame: pd.DataFrame, case: str) -> pd.DataFrame:
+        """A trace of ``case`` with the column names of :meth:`traces` (a results-format-2
+        trace renamed, by the case's tasks and its robot's joints)."""
+        if not any(INDEXED.fullmatch(str(c)) for c in frame.columns):
+            return frame
+        tasks = self.tasks[self.tasks["case"] == case]
+        tasks = tasks[tasks["strategy"] == tasks["strategy"].iloc[0]].drop_duplicates("task")
+        specs = [s for s in self._case_specs if s.get("id") == case]
+        record = specs[0] if specs else self.scenario.get("case") or {}
+        return named_trace(frame, tasks["task"].tolist(), tasks["priority"].tolist(),
+                           joint_names_of(record))  # fmt: skip
 
     def _no_traces(self) -> str:
         """Why no traces are kept: they were not asked for, or no run keeping one finished."""
@@ -343,9 +355,12 @@ class Results:
         store.update_cases(self._case_specs)
 
     def _case_traces(self, case: str | None, point: Mapping[str, object] | None
-                     ) -> tuple[pd.DataFrame, list[str]]:  # fmt: skip
+                     ) -> tuple[pd.DataFrame, list[str], list[int]]:  # fmt: skip
         """The traces of one case (the only one when ``case`` is None) at one scenario point,
-        a run per variant (named in ``strategy``), and its task names by priority."""
+        a run per variant (named in ``strategy``), its task names in priority order and their
+        priority levels."""
+        from ..reporting.markdown import in_order, strategy_labels
+
         frame = self.traces(case=case, point=point)
         if frame["case"].nunique() > 1:
             raise UsageError(f"traces of {frame['case'].nunique()} cases are kept: give case=..., "
@@ -357,7 +372,9 @@ class Results:
         tasks = self.tasks[self.tasks["case"] == frame["case"].iloc[0]]
         first = tasks[tasks["strategy"] == tasks["strategy"].iloc[0]]  # a row per task and point
         names = first.sort_values("priority", kind="stable").drop_duplicates(["priority", "task"])
-        return frame.assign(strategy=variant_names(frame, self.axes)), names["task"].tolist()
+        frame = in_order(frame, strategy_labels(self.manifest))
+        return (frame.assign(strategy=variant_names(frame, self.axes)), names["task"].tolist(),
+                names["priority"].tolist())  # fmt: skip
 
     @public
     def plot_errors(self, case: str | None = None, by_task: bool = False,
@@ -367,9 +384,8 @@ class Results:
         with ``by_task`` one per task with every strategy (log scale)."""
         from ..reporting.figures import errors_by_task_figure, errors_figure
 
-        frame, names = self._case_traces(case, point)
         build = errors_by_task_figure if by_task else errors_figure
-        return build(frame, names)
+        return build(*self._case_traces(case, point))
 
     @public
     def plot_joint_velocities(self, case: str | None = None, zoom: float = 0.5,
@@ -378,8 +394,7 @@ class Results:
         strategy."""
         from ..reporting.figures import joint_velocities_figure
 
-        frame, _ = self._case_traces(case, point)
-        return joint_velocities_figure(frame, zoom)
+        return joint_velocities_figure(self._case_traces(case, point)[0], zoom)
 
     @public
     def plot_scales(self, case: str | None = None,
@@ -388,8 +403,7 @@ class Results:
         one panel per strategy."""
         from ..reporting.figures import scales_figure
 
-        frame, names = self._case_traces(case, point)
-        figure = scales_figure(frame, names)
+        figure = scales_figure(*self._case_traces(case, point))
         if figure is None:
             raise ResultsError("no strategy of these runs has scale factors")
         return figure
@@ -416,9 +430,10 @@ def _names(value: str | Iterable[str] | None) -> set[str] | None:
 
 def _long(frame: pd.DataFrame) -> pd.DataFrame:
     """The long form of wide traces (see :meth:`Results.traces`)."""
-    indexed = [c for c in frame.columns if INDEXED.fullmatch(c)]
-    ids = [c for c in frame.columns if c not in indexed]
-    long = frame.melt(id_vars=ids, value_vars=indexed, var_name="column", value_name="value")
-    parts = long["column"].str.extract(INDEXED.pattern)
-    long = long.assign(quantity=parts[0].astype("string"), index=parts[1].astype("int64"))
-    return long.drop(columns="column")[[*ids, "quantity", "index", "value"]]
+    named = [c for c in frame.columns if NAMED.fullmatch(c)]
+    ids = [c for c in frame.columns if c not in named]
+    long = frame.melt(id_vars=ids, value_vars=named, var_name="column", value_name="value")
+    parts = long["column"].str.extract(NAMED.pattern)
+    long = long.assign(quantity=parts[0].astype("string"), name=parts[1].astype("string"))
+    return long.drop(columns="column")[[*ids, "quantity", "name", "value"]]
+

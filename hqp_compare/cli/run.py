@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import sys
+from collections.abc import Iterable
 from pathlib import Path
 
 #: Failed runs listed at the end of a run (the rest are in runs.csv).
@@ -134,16 +135,23 @@ def _run(args: argparse.Namespace) -> int:
     elif len(scenario.cases) == 1:
         order = list(dict.fromkeys(tasks.sort_values("priority", kind="stable")["task"]))
         view = tasks.pivot(index="strategy", columns="task", values="convergence_time")[order]
-        view.columns = [f"t_conv task {k + 1} [s]" for k in range(len(order))]
+        view.columns = [f"t_conv {name} [s]" for name in order]
         view = view.join(runs.set_index("strategy")[["step_time_median_us", "failed_steps"]])
+        view = view.reindex(_in_order(view.index, [s.label for s in scenario.strategies]))
         with pd.option_context("display.width", 200):
             print(view.to_string(float_format=lambda x: f"{x:.4g}"))
     else:
         view = results.by_priority().pivot(index="strategy", columns="priority",
                                            values="success_rate")  # fmt: skip
-        view.columns = [f"success task {c}" for c in view.columns]
+        view.columns = [f"success priority {c}" for c in view.columns]
         view = view.join(results.by_strategy().set_index("strategy")[["step_time_median_us"]])
+        view = view.reindex(_in_order(view.index, [s.label for s in scenario.strategies]))
         with pd.option_context("display.width", 200):
             print(view.to_string(float_format=lambda x: f"{x:.3g}"))
         print(f"report: {out / 'report.md'}")
     return 1 if record.failed else 0
+
+
+def _in_order(labels: Iterable[str], order: list[str]) -> list[str]:
+    """``labels`` in the order of ``order`` (the scenario's strategies), others after."""
+    return sorted(labels, key=lambda s: order.index(s) if s in order else len(order))

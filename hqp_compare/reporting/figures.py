@@ -2,121 +2,212 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
 
+from ..simulation.trace import level_name, named_columns
 from ..storage import atomic_write
 
-
-def _columns(frame: pd.DataFrame, prefix: str) -> list[str]:
-    cols = [c for c in frame.columns if c.startswith(prefix) and frame[c].notna().any()]
-    return sorted(cols, key=lambda c: int(c.rsplit("_", 1)[1]))
+#: Largest number of panels in a row of the trace figures.
+ROW = 3
 
 
-def _grid(count: int, title: str, ylabel: str):
-    cols = min(count, 3)
+def palette(count: int) -> list:
+    """``count`` distinct colours: tab10, tab20, or tab20, tab20b and tab20c (60) in turn."""
+    import matplotlib
+
+    names = ["tab10"] if count <= 10 else ["tab20"] if count <= 20 else ["tab20", "tab20b",
+                                                                          "tab20c"]  # fmt: skip
+    cycle = [c for n in names for c in matplotlib.colormaps[n].colors]  # type: ignore[attr-defined]
+    return [cycle[i % len(cycle)] for i in range(count)]
+
+
+def _grid(count: int, title: str, ylabel: str, width: float = 4.2, height: float = 3.0):
+    """A constrained-layout figure titled ``title`` with ``count`` panels sharing the time
+    axis, ``ROW`` per row (x labels on the last row, y labels on the first column); returns
+    it and its panels."""
+    cols = min(count, ROW)
     rows = -(-count // cols)
-    fig = Figure(figsize=(4.6 * cols, 3.2 * rows))
+    fig = Figure(figsize=(width * cols + 2.2, height * rows + 0.6), layout="constrained")
     axes = fig.subplots(rows, cols, squeeze=False, sharex=True)
-    place_panels(fig, rows, cols, gaps=(0.7, 0.6))  # x labels on the last row only
     fig.suptitle(title)
     for ax in axes.flat[count:]:
         ax.set_visible(False)
-    for ax in axes[-1]:
+    for ax in axes.flat[:count]:
+        ax.grid(alpha=0.3, which="both")
+    for ax in axes.flat[max(count - cols, 0) : count]:
+        ax.xaxis.set_tick_params(labelbottom=True)
         ax.set_xlabel("t [s]")
     for ax in axes[:, 0]:
         ax.set_ylabel(ylabel)
     return fig, list(axes.flat[:count])
 
 
-def errors_figure(traces: pd.DataFrame, task_names: list[str]) -> Figure:
-    """Task-error norms ``||e_k||`` over time [s], one panel per strategy (paper Figs. 1, 3,
-    5)."""
+def _legend(fig: Figure, handles: list, labels: list[str], title: str | None = None) -> None:
+    """A figure legend right of the panels, one column per 20 entries."""
+    fig.legend(handles, labels, loc="outside right upper", fontsize=8, title=title,
+               title_fontsize=8, ncols=-(-len(labels) // 20), frameon=False)  # fmt: skip
+
+
+def _task_label(name: str, priority: int) -> str:
+    return f"{name} (priority {priority})"
+
+
+def _tolerance(ax, tol: float, **style) -> None:
+    ax.axhline(tol, linestyle=(0, (4, 3)), linewidth=1.0, **{"color": "0.3", **style})
+
+
+def _log_errors(ax, tolerances: list[float]) -> None:
+    """Log scale from a hundredth of the smallest tolerance (or 1e-6 without one)."""
+    ax.set_yscale("log")
+    ax.set_ylim(min(tolerances) / 100 if tolerances else 1e-6, None)
+
+
+def errors_figure(traces: pd.DataFrame, task_names: Sequence[str],
+                  priorities: Sequence[int]) -> Figure:  # fmt: skip
+    """Task-error norms ``||e_k||`` (task units, log scale) over time [s], one panel per
+    strategy (paper Figs. 1, 3, 5), each task in its colour, its tolerance dashed."""
     strategies, by = _by_strategy(traces)
-    fig, axes = _grid(len(strategies), "Task-error norms", "||e_k||")
+    fig, axes = _grid(len(strategies), "Task-error norms (tolerances dashed)", "||e_k||")
+    colours = palette(len(task_names))
+    tols = _tolerances(traces, task_names)
+    shared = len(set(tols.values())) == 1
     for ax, s in zip(axes, strategies, strict=True):
-        for k, col in enumerate(_columns(by[s], "error_")):
-            ax.plot(by[s]["t"], by[s][col], label=task_names[k])
+        errors = named_columns(by[s], "error")
+        for k, name in enumerate(task_names):
+            ax.plot(by[s]["t"], by[s][errors[name]], color=colours[k])
+            if name in tols and not shared:
+                _tolerance(ax, tols[name], color=colours[k])
+        if shared:
+            _tolerance(ax, next(iter(tols.values())))
+        _log_errors(ax, list(tols.values()))
         ax.set_title(s)
-        ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=8)
+    handles = [Line2D([], [], color=c) for c in colours]
+    labels = [_task_label(n, p) for n, p in zip(task_names, priorities, strict=True)]
+    if tols:
+        handles.append(Line2D([], [], color="0.3" if shared else "0.5", linestyle=(0, (4, 3))))
+        labels.append("tolerance" if shared else "tolerance (task's colour)")
+    _legend(fig, handles, labels, "task")
     return fig
 
 
-def errors_by_task_figure(traces: pd.DataFrame, task_names: list[str]) -> Figure:
-    """Each task's error norm under every strategy (log scale), one panel per priority."""
+def errors_by_task_figure(traces: pd.DataFrame, task_names: Sequence[str],
+                          priorities: Sequence[int]) -> Figure:  # fmt: skip
+    """Each task's error norm under every strategy (log scale), one panel per task titled
+    with its priority level as the tables number it, its tolerance dashed."""
     strategies, by = _by_strategy(traces)
     fig, axes = _grid(len(task_names), "Each task's error under every strategy", "||e_k||")
-    for k, ax in enumerate(axes):
+    colours = dict(zip(strategies, palette(len(strategies)), strict=True))
+    tols = _tolerances(traces, task_names)
+    for ax, name, priority in zip(axes, task_names, priorities, strict=True):
         for s in strategies:
-            ax.plot(by[s]["t"], by[s][f"error_{k + 1}"], label=s)
-        ax.set_title(f"priority {k + 1}: {task_names[k]}")
-        ax.set_yscale("log")
-        ax.set_ylim(1e-6, None)
-        ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=8)
+            ax.plot(by[s]["t"], by[s][named_columns(by[s], "error")[name]], color=colours[s])
+        if name in tols:
+            _tolerance(ax, tols[name])
+        _log_errors(ax, list(tols.values()))
+        ax.set_title(f"priority {priority}: {name}")
+    handles = [Line2D([], [], color=c) for c in colours.values()]
+    labels = list(strategies)
+    if tols:
+        handles.append(Line2D([], [], color="0.3", linestyle=(0, (4, 3))))
+        labels.append("tolerance")
+    _legend(fig, handles, labels, "strategy")
     return fig
 
 
 def joint_velocities_figure(traces: pd.DataFrame, zoom: float = 0.5) -> Figure:
     """Joint velocities [rad/s] over the first ``zoom`` s, one panel per strategy (Figs. 2, 4,
-    7)."""
+    7): each joint in its colour, named in the legend; its bounds dashed in the same colour
+    (one grey pair when every joint has the same constant bounds; infinite ones not drawn)."""
     strategies, by = _by_strategy(traces)
-    fig, axes = _grid(len(strategies), f"Joint velocities (first {zoom:g} s)", "qdot [rad/s]")
+    fig, axes = _grid(len(strategies), f"Joint velocities (first {zoom:g} s; bounds dashed)",
+                      "qdot [rad/s]")  # fmt: skip
+    joints = list(named_columns(traces, "qdot"))
+    colours = palette(len(joints))
     for ax, s in zip(axes, strategies, strict=True):
         early = by[s][by[s]["t"] <= zoom]
-        for col in _columns(early, "qdot_"):
-            ax.plot(early["t"], early[col], lw=1, label=col.replace("qdot_", "joint "))
+        qdot = named_columns(early, "qdot")
+        bounds = [named_columns(early, q) for q in ("qdot_min", "qdot_max")]
+        values = [early[list(b.values())].to_numpy(dtype=float) for b in bounds if b]
+        common = bool(values) and all(np.unique(v[np.isfinite(v)]).size <= 1 for v in values)
+        for j, joint in enumerate(joints):
+            ax.plot(early["t"], early[qdot[joint]], lw=1.2, color=colours[j])
+            for b in bounds if not common else ():
+                if joint in b and np.isfinite(early[b[joint]]).any():
+                    ax.plot(early["t"], early[b[joint]], lw=0.8, linestyle=(0, (4, 3)),
+                            color=colours[j], alpha=0.8)  # fmt: skip
+        for v in values if common else ():
+            finite = v[np.isfinite(v)]
+            if finite.size:
+                _tolerance(ax, float(finite[0]))
         ax.set_title(s)
-        ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=7, ncol=2)
+    handles = [Line2D([], [], color=c) for c in colours]
+    handles.append(Line2D([], [], color="0.5", linestyle=(0, (4, 3))))
+    _legend(fig, handles, [*joints, "bounds"], "joint")
     return fig
 
 
-def scales_figure(traces: pd.DataFrame, task_names: list[str]) -> Figure | None:
+def scales_figure(traces: pd.DataFrame, task_names: Sequence[str],
+                  priorities: Sequence[int]) -> Figure | None:  # fmt: skip
     """The scale factors in [0, 1] of the strategies that have them (alpha: Fig. 6), one panel
-    per such strategy; None when no strategy has any."""
+    per such strategy, a line per priority level; None when no strategy has any."""
     strategies, by = _by_strategy(traces)
-    scaled = [s for s in strategies if _columns(by[s], "scale_")]
+    scaled = [s for s in strategies
+              if by[s][list(named_columns(by[s], "scale").values())].notna().any().any()]
     if not scaled:
         return None
-    fig, axes = _grid(len(scaled), "Scale factors", "scale")
+    fig, axes = _grid(len(scaled), "Scale factors per priority level", "scale")
+    levels = list(dict.fromkeys(priorities))
+    colours = palette(len(levels))
     for ax, s in zip(axes, scaled, strict=True):
-        for k, col in enumerate(_columns(by[s], "scale_")):
-            ax.plot(by[s]["t"], by[s][col], label=task_names[k])
+        scales = named_columns(by[s], "scale")
+        for level, colour in zip(levels, colours, strict=True):
+            ax.plot(by[s]["t"], by[s][scales[level_name(level)]], color=colour)
         ax.set_title(s)
         ax.set_ylim(-0.05, 1.05)
-        ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=8)
+    names = {level: ", ".join(n for n, p in zip(task_names, priorities, strict=True)
+                              if p == level) for level in levels}  # fmt: skip
+    _legend(fig, [Line2D([], [], color=c) for c in colours],
+            [f"{level}: {names[level]}" for level in levels], "priority level")
     return fig
 
 
-def paper_figures(
-    traces: pd.DataFrame, task_names: list[str], zoom: float = 0.5
-) -> dict[str, Figure]:
+def _tolerances(traces: pd.DataFrame, task_names: Sequence[str]) -> dict[str, float]:
+    """Each task's tolerance (task units) from the ``tol[...]`` columns (none in a format-2
+    trace)."""
+    tol = named_columns(traces, "tol")
+    return {n: float(traces[tol[n]].iloc[0]) for n in task_names if n in tol}
+
+
+def paper_figures(traces: pd.DataFrame, task_names: Sequence[str], priorities: Sequence[int],
+                  zoom: float = 0.5) -> dict[str, Figure]:  # fmt: skip
     """The figures of one case's runs by file stem: ``errors``, ``errors_by_task``,
-    ``joint_velocities`` and, when a strategy has scale factors, ``scales``."""
+    ``joint_velocities`` and, when a strategy has scale factors, ``scales``; ``task_names``
+    and ``priorities`` are the case's tasks in priority order."""
     figures = {
-        "errors": errors_figure(traces, task_names),
-        "errors_by_task": errors_by_task_figure(traces, task_names),
+        "errors": errors_figure(traces, task_names, priorities),
+        "errors_by_task": errors_by_task_figure(traces, task_names, priorities),
         "joint_velocities": joint_velocities_figure(traces, zoom),
     }
-    scales = scales_figure(traces, task_names)
+    scales = scales_figure(traces, task_names, priorities)
     if scales is not None:
         figures["scales"] = scales
     return figures
 
 
-def plot_paper_figures(
-    traces: pd.DataFrame, task_names: list[str], out: Path, zoom: float = 0.5
-) -> list[Path]:
+def plot_paper_figures(traces: pd.DataFrame, task_names: Sequence[str],
+                       priorities: Sequence[int], out: Path, zoom: float = 0.5
+                       ) -> list[Path]:  # fmt: skip
     """Write the figures of :func:`paper_figures` into ``out`` as ``<name>.png``; returns the
     files written."""
     out.mkdir(parents=True, exist_ok=True)
-    return [save_figure(fig, out / f"{name}.png")
-            for name, fig in paper_figures(traces, task_names, zoom).items()]  # fmt: skip
+    figures = paper_figures(traces, task_names, priorities, zoom)
+    return [save_figure(fig, out / f"{name}.png") for name, fig in figures.items()]
 
 
 def _by_strategy(traces: pd.DataFrame) -> tuple[list[str], dict[str, pd.DataFrame]]:

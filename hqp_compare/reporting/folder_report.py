@@ -14,9 +14,10 @@ from ..errors import ResultsError
 from ..metrics.aggregate import SHIFT
 from ..schema import RUN_SCHEMA, TASK_SCHEMA, read_table
 from ..simulation.diagnostics import folder_warnings
+from ..simulation.trace import joint_names_of, named_trace
 from ..storage import ResultStore, atomic_write
 from .figures import plot_paper_figures
-from .markdown import write_run_report
+from .markdown import in_order, strategy_labels, write_run_report
 from .robot_figures import plot_robot_runs
 from .suite_report import write_suite_report
 from .sweep_report import Axis, axes_from_manifest, write_sweep_report
@@ -103,11 +104,13 @@ def write_results(
         written: list[str] = []
         if figures and not frame.empty:
             first = tasks[tasks["strategy"] == tasks["strategy"].iloc[0]]
-            names = first.sort_values("priority")["task"].tolist()
-            paths = plot_paper_figures(frame, names, out / "figures")
-            stick = plot_robot_runs(
-                frame, scenario.get("case") or {}, out / "figures" / "robot.png"
-            )
+            first = first.sort_values("priority", kind="stable")
+            names, priorities = first["task"].tolist(), first["priority"].tolist()
+            case = scenario.get("case") or {}
+            frame = named_trace(frame, names, priorities, joint_names_of(case))  # format 2
+            frame = in_order(frame, strategy_labels(manifest))
+            paths = plot_paper_figures(frame, names, priorities, out / "figures")
+            stick = plot_robot_runs(frame, case, out / "figures" / "robot.png")
             paths = ([stick] if stick is not None else []) + paths
             written = [str(p.relative_to(out)) for p in paths]
         write_run_report(out, tasks, runs, manifest, written)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import pandas as pd
@@ -101,15 +102,31 @@ def write_run_report(
         "",
         "## Per-task metrics (times in s, errors in task units, angles in rad)",
         "",
-        markdown_table(tasks),
+        markdown_table(in_order(tasks, strategy_labels(manifest))),
         "",
         "## Per-run metrics (step times of the strategy alone, in microseconds)",
         "",
-        markdown_table(runs),
+        markdown_table(in_order(runs, strategy_labels(manifest))),
         "",
     ]
     lines += _case_lines(scenario.get("case") or {})
     return write_report(out, lines, [out / f for f in figures])
+
+
+def strategy_labels(manifest: Mapping[str, object]) -> list[str]:
+    """The strategy labels of ``manifest``'s scenario, in the scenario's order."""
+    scenario = manifest.get("scenario") or {}
+    assert isinstance(scenario, Mapping)
+    return [s["label"] for s in scenario.get("strategies") or []]
+
+
+def in_order(table: pd.DataFrame, labels: Sequence[str], first: Sequence[str] = ()
+             ) -> pd.DataFrame:  # fmt: skip
+    """``table`` sorted by the columns ``first``, then its ``strategy`` in the order of
+    ``labels`` (the scenario's; others after them), otherwise in its own order (stable)."""
+    rank = {label: i for i, label in enumerate(labels)}
+    keyed = table.assign(_rank=table["strategy"].map(rank).fillna(len(rank)))
+    return keyed.sort_values([*first, "_rank"], kind="stable").drop(columns="_rank")
 
 
 def escape_cell(text: object) -> str:

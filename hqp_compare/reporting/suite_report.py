@@ -10,7 +10,8 @@ Files written into the results folder ``out``:
   one panel per priority level (success rate under each box);
 - ``figures/step_time_box.png``: per-run median step time per strategy (log scale);
 - ``report.md``: header (scenario, seed, versions, machine), then one table per section, each
-  under a one-line title, sorted by priority and strategy, so two reports diff cleanly.
+  under a one-line title, sorted by priority, then strategies in the scenario's order (the
+  CSVs by priority and strategy label, for stable diffs).
 """
 
 from __future__ import annotations
@@ -27,7 +28,14 @@ from matplotlib.figure import Figure
 from ..metrics.aggregate import SHIFT, aggregate, performance_profile
 from ..storage import atomic_write
 from .figures import panel_grid, place_panels, save_figure
-from .markdown import escape_cell, header_lines, markdown_table, write_report
+from .markdown import (
+    escape_cell,
+    header_lines,
+    in_order,
+    markdown_table,
+    strategy_labels,
+    write_report,
+)
 
 #: Columns of the two per-level sections of the report.
 SUCCESS_COLUMNS = ["priority", "strategy", "runs", "success_rate", "t_median_s", "t_p90_s",
@@ -142,6 +150,7 @@ def write_suite_report(
     written = plot_suite_figures(agg, tasks, runs, out / "figures") if figures else []
 
     scenario = manifest.get("scenario") or {}
+    labels = strategy_labels(manifest)  # the report's tables in the scenario's order
     settings = dict(scenario.get("settings") or {})
     generator = settings.pop("random", None)
     n_cases, n_strategies = runs["case"].nunique(), runs["strategy"].nunique()
@@ -166,24 +175,25 @@ def write_suite_report(
         f"## Success rate and convergence time per priority level [s] (unconverged = {horizon:g}"
         " s)",
         "",
-        markdown_table(agg["levels"][SUCCESS_COLUMNS]),
+        markdown_table(in_order(agg["levels"], labels, ["priority"])[SUCCESS_COLUMNS]),
         "",
         "## Rises, inversions and direction error per priority level",
         "",
-        markdown_table(agg["levels"][BEHAVIOUR_COLUMNS]),
+        markdown_table(in_order(agg["levels"], labels, ["priority"])[BEHAVIOUR_COLUMNS]),
         "",
         "## Performance profiles rho_s(tau) of convergence time per priority level",
         "",
-        markdown_table(agg["profiles"]),
+        markdown_table(in_order(agg["profiles"], labels, ["priority"])),
         "",
     ]
     if "groups" in agg and not agg["groups"].empty:
+        groups_table = in_order(agg["groups"], labels, ["group", "priority"])
         lines += ["## Success rate and convergence time per priority level and target kind",
-                  "", markdown_table(agg["groups"]), ""]  # fmt: skip
+                  "", markdown_table(groups_table), ""]  # fmt: skip
     lines += [
         "## Per strategy: failures, bound violation [rad/s], step time of the strategy [us]",
         "",
-        markdown_table(agg["strategies"]),
+        markdown_table(in_order(agg["strategies"], labels)),
         "",
         "## Failed runs",
         "",

@@ -11,10 +11,11 @@ Files written into the results folder ``out`` (tables of :mod:`hqp_compare.metri
   (over the cases all of the point's variants ran);
 - ``figures/sweep_<metric>_<axis>.png`` for each axis, ``metric`` one of ``success_rate``,
   ``convergence_time``, ``rise_rate`` (a panel per priority level) and ``step_time``: the metric
-  against the axis's values, a line per variant with its band shaded. A strategy axis is drawn
-  for its own strategy only, a line per variant of it without that axis, pooled over the
-  scenario points. Values that are not all numbers (solver names) are evenly spaced
-  categories, drawn as points with error bars (no line: there is nothing between them);
+  against the axis's values, per variant a marker with its band as an interval bar, the
+  variants side by side around each value and joined by a thin line, the legend right of the
+  panels. A strategy axis is drawn for its own strategy only, a variant of it without that
+  axis each, pooled over the scenario points. Values that are not all numbers (solver names)
+  are evenly spaced categories, drawn without lines (there is nothing between them);
 - ``report.md``: header, axes, the ranking per scenario point (and the points an interrupted
   run left partial, with the cases left out of their ranking), the per-point tables, figures.
 
@@ -24,12 +25,15 @@ Every table is sorted by scenario point, variant and priority, so two reports di
 from __future__ import annotations
 
 import json
+import textwrap
 from collections.abc import Mapping, Sequence
 from functools import partial
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
 
 from ..metrics.sweep import (
     Axis,
@@ -43,7 +47,7 @@ from ..metrics.sweep import (
     variant_names,
 )
 from ..storage import atomic_write, safe_name
-from .figures import panel_grid, save_figure
+from .figures import palette, save_figure
 from .markdown import escape_cell, header_lines, markdown_table, write_report
 
 __all__ = ["Axis", "axes_from_manifest", "plot_sweep_figures", "write_sweep_report"]
@@ -83,8 +87,8 @@ def _positions(axis: Axis, values: pd.Series) -> tuple[dict[object, float], bool
 def plot_sweep_figures(
     tables: Mapping[str, pd.DataFrame], axes: Sequence[Axis], out: Path
 ) -> list[Path]:
-    """Write the line plots of each axis into ``out`` (see the module docstring); returns the
-    files written."""
+    """Write the plots of each axis into ``out`` (see the module docstring); returns the files
+    written."""
     written = []
     for axis in axes:
         for metric, name, (mid, lo, hi), ylabel, per_level in FIGURES:
@@ -92,41 +96,65 @@ def plot_sweep_figures(
             table = table[table["axis"] == axis.key]
             if table.empty:
                 continue
-            where, categorical, log = _positions(axis, table["value"])
             levels = sorted(int(p) for p in table["priority"].unique()) if per_level else [0]
             whose = f" ({axis.strategy} only)" if axis.strategy else ""
-            fig, panels = panel_grid(len(levels), f"{ylabel} vs {axis.key}{whose}")
-            for ax, level in zip(panels, levels, strict=True):
-                here = table[table["priority"] == level] if per_level else table
-                lines = list(here.groupby("variant", sort=False))
-                for i, (variant, g) in enumerate(lines):
-                    g = g.assign(x=g["value"].map(where)).sort_values("x")
-                    x = g["x"].to_numpy(dtype=float)
-                    y, low, high = (g[c].to_numpy(dtype=float) for c in (mid, lo, hi))
-                    if categorical:  # no line between categories: points with their bands
-                        shift = 0.3 * (i - (len(lines) - 1) / 2) / max(len(lines), 1)
-                        spread = [np.maximum(y - low, 0), np.maximum(high - y, 0)]  # rounding
-                        ax.errorbar(x + shift, y, yerr=spread, fmt="o", capsize=3,
-                                    label=str(variant))  # fmt: skip
-                    else:
-                        ax.plot(x, y, marker="o", label=str(variant))
-                        ax.fill_between(x, low, high, alpha=0.2)
-                if categorical:
-                    ax.set_xticks(list(where.values()))
-                    ax.set_xticklabels([format_value(v) for v in where], fontsize=8)
-                if log:
-                    ax.set_xscale("log")
-                if metric == "step_time" and (here[mid] > 0).any():
-                    ax.set_yscale("log")
-                if metric.endswith("_rate"):
-                    ax.set_ylim(-0.02, 1.02)
-                ax.set_title(f"priority {level}" if per_level else "strategy step time")
-                ax.set_xlabel(axis.key)
-                ax.set_ylabel(ylabel.split(" (")[0])
-                ax.grid(alpha=0.3, which="both")
-            panels[0].legend(fontsize=7)
+            fig = sweep_figure(table, axis, levels, (mid, lo, hi), metric,
+                               f"{ylabel} vs {axis.key}{whose}")  # fmt: skip
             written.append(save_figure(fig, out / f"sweep_{metric}_{safe_name(axis.key)}.png"))
     return written
+
+
+def sweep_figure(table: pd.DataFrame, axis: Axis, levels: list[int],
+                 columns: tuple[str, str, str], metric: str, title: str) -> Figure:  # fmt: skip
+    """One panel per priority level (``[0]``: one for the whole run) of ``metric`` against the
+    values of ``axis``: per variant, markers at ``columns[0]`` with bars from ``columns[1]``
+    to ``columns[2]``, side by side around each value (joined by a thin line on a numeric
+    axis); the legend right of the panels; ``title`` wrapped to the figure's width."""
+    where, categorical, log = _positions(axis, table["value"])
+    variants = list(dict.fromkeys(table["variant"]))
+    colours = dict(zip(variants, palette(len(variants)), strict=True))
+    cols = min(len(levels), 2)
+    rows = -(-len(levels) // cols)
+    fig = Figure(figsize=(4.6 * cols + 2.0, 3.2 * rows + 0.8), layout="constrained")
+    panels = list(fig.subplots(rows, cols, squeeze=False, sharex=True, sharey=True).flat)
+    fig.suptitle(textwrap.fill(title, int(8 * (4.6 * cols + 2.0))))
+    x_all = np.unique(np.asarray(list(where.values()), dtype=float))
+    x_all = np.log10(x_all) if log else x_all
+    cell = float(np.diff(x_all).min()) if x_all.size > 1 else 1.0  # between two values
+    for i, (ax, level) in enumerate(zip(panels, levels, strict=False)):
+        here = table[table["priority"] == level] if level else table
+        for variant, g in here.groupby("variant", sort=False):
+            g = g.assign(x=g["value"].map(where)).sort_values("x")
+            x = g["x"].to_numpy(dtype=float)
+            y, low, high = (g[c].to_numpy(dtype=float) for c in columns)
+            shift = 0.4 * cell * ((variants.index(variant) + 0.5) / len(variants) - 0.5)
+            x = x * 10**shift if log else x + shift  # side by side in 0.4 of a cell
+            spread = [np.maximum(y - low, 0), np.maximum(high - y, 0)]  # rounding
+            ax.errorbar(x, y, yerr=spread, fmt="o", ms=4, capsize=2, elinewidth=1,
+                        color=colours[variant], linestyle="none" if categorical else "-",
+                        linewidth=0.6)  # fmt: skip
+        if categorical:
+            ax.set_xticks(list(where.values()))
+            ax.set_xticklabels([format_value(v) for v in where], fontsize=8, rotation=20)
+        if log:
+            ax.set_xscale("log")
+        if metric == "step_time" and (here[columns[0]] > 0).any():
+            ax.set_yscale("log")
+        if metric.endswith("_rate"):
+            ax.set_ylim(-0.04, 1.04)
+        ax.set_title(f"priority {level}" if level else "strategy step time")
+        if i + cols >= len(levels):  # no panel below
+            ax.xaxis.set_tick_params(labelbottom=True)
+            ax.set_xlabel(axis.key)
+        if i % cols == 0:
+            ax.set_ylabel(title.split(" (")[0])
+        ax.grid(alpha=0.3, which="both")
+    for ax in panels[len(levels) :]:
+        ax.set_visible(False)
+    fig.legend([Line2D([], [], color=c, marker="o", ms=4) for c in colours.values()],
+               variants, loc="outside right upper", fontsize=8, title="variant",
+               title_fontsize=8, frameon=False)  # fmt: skip
+    return fig
 
 
 def _missing_as_blank(frame: pd.DataFrame) -> pd.DataFrame:

@@ -83,6 +83,14 @@ class Robot(ABC):
     def difference(self, q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
         """``q1 (-) q0``: the velocity (shape ``(nv,)``) that takes ``q0`` to ``q1`` in 1 s."""
 
+    @property
+    def coordinate_names(self) -> tuple[str, ...]:
+        """One name per configuration coordinate, shape ``(nq,)``: the :attr:`joint_names` on
+        a vector space (robots with curved joints override it)."""
+        if self.nq != self.nv:
+            raise NotImplementedError(f"{type(self).__name__} has nq != nv: name its coordinates")
+        return self.joint_names
+
     def check_configuration(self, q: np.ndarray) -> np.ndarray:
         """``q`` as a configuration of this robot (on a vector space: as it is; robots with
         quaternions normalise them, and refuse ones far from unit norm)."""

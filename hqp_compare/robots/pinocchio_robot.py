@@ -35,6 +35,12 @@ _SUFFIXES = {
     "JointModelPlanar": ("x", "y", "wz"),
     "JointModelTranslation": ("x", "y", "z"),
 }
+#: Suffixes of the configuration coordinates of the joints whose ``nq`` differs from ``nv``.
+_Q_SUFFIXES = {
+    "JointModelFreeFlyer": ("x", "y", "z", "qx", "qy", "qz", "qw"),
+    "JointModelSpherical": ("qx", "qy", "qz", "qw"),
+    "JointModelPlanar": ("x", "y", "cos", "sin"),
+}
 
 
 #: The unit-norm coordinates of a joint kind, as ``(start, stop)`` in its ``q`` block: a
@@ -275,6 +281,21 @@ class PinocchioRobot(Robot):
         return PinocchioConfiguration(self, q)
 
     # -- names ---------------------------------------------------------------------------
+
+    @property
+    def coordinate_names(self) -> tuple[str, ...]:
+        """One name per configuration coordinate, ``(nq,)``: a joint's velocity names where
+        its ``nq = nv``, else its name with a suffix, e.g. ``root_joint:x .. root_joint:z``,
+        ``root_joint:qx .. root_joint:qw`` (the base quaternion), ``wheel:cos``,
+        ``wheel:sin`` (a continuous joint)."""
+        names: list[str] = []
+        for j in self.joints:
+            if j.nq == j.nv:
+                names.extend(self.joint_names[j.idx_v : j.idx_v + j.nv])
+                continue
+            default = ("cos", "sin") if j.nq == 2 else tuple(str(i) for i in range(j.nq))
+            names.extend(f"{j.name}:{s}" for s in _Q_SUFFIXES.get(j.kind, default))
+        return tuple(names)
 
     def joint(self, name: str) -> Joint:
         """The joint called ``name``; raises with the closest names when unknown."""

@@ -309,6 +309,8 @@ def _trace(case, label, lay, H, scales, box, step_time, total_time, failed, mess
         task_names=[task.name for task in case.tasks],
         tolerances=np.array([task.tolerance for task in case.tasks]),
         priorities=list(case.priorities),
+        joint_names=list(case.robot.joint_names),
+        coordinate_names=list(case.robot.coordinate_names),
         lower=box[0],
         upper=box[1],
         t=case.dt * np.arange(N + 1),

@@ -1,7 +1,23 @@
-"""The time history of one run, and its table form (``traces.parquet``)."""
+"""The time history of one run, and its table form (``traces.parquet``).
+
+The table's per-joint and per-task columns are named ``<quantity>[<name>]``:
+
+- ``q[<coordinate>]``: configuration coordinates [rad or m], named by the robot's
+  ``coordinate_names`` (``q[panda_joint1]``; a free flyer's ``q[root_joint:qw]``);
+- ``qdot[<joint>]``, ``qdot_min[<joint>]``, ``qdot_max[<joint>]``: the command and its step's
+  box [rad/s or m/s], by the robot's ``joint_names`` (``qdot[joint1]`` on the planar arm);
+- ``error[<task>]``, ``tol[<task>]``: ``||e_k||`` and its tolerance (task units), by task name;
+- ``scale[level <l>]``: the strategy's scale of priority level ``l`` (as the tables number
+  levels), NaN for a strategy without scales.
+
+Results format 2 named them by index (``q_1``, ``qdot_1``, ``qdot_min_1``, ``error_1``,
+``scale_1`` per task); :func:`named_trace` renames such a table.
+"""
 
 from __future__ import annotations
 
+import re
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -9,6 +25,31 @@ import numpy as np
 
 if TYPE_CHECKING:  # pandas is imported by to_frame: a worker process needs none
     import pandas as pd
+
+#: A named trace column: quantity and name.
+NAMED = re.compile(r"(q|qdot|qdot_min|qdot_max|error|tol|scale)\[(.+)\]")
+#: A column of results format 2: quantity and index (from 1).
+INDEXED = re.compile(r"(q|qdot|qdot_min|qdot_max|error|scale)_(\d+)")
+
+
+def column(quantity: str, name: str) -> str:
+    """The trace column of ``quantity`` (``q``, ``qdot``, ``error``, ...) for ``name``."""
+    return f"{quantity}[{name}]"
+
+
+def level_name(level: int) -> str:
+    """The name of priority level ``level`` in ``scale[...]`` columns: ``level 1``."""
+    return f"level {level}"
+
+
+def named_columns(frame: pd.DataFrame, quantity: str) -> dict[str, str]:
+    """``name -> column`` of the ``quantity`` columns of a trace table, in column order."""
+    out = {}
+    for c in frame.columns:
+        m = NAMED.fullmatch(str(c))
+        if m and m[1] == quantity:
+            out[m[2]] = c
+    return out
 
 
 @dataclass
@@ -19,6 +60,11 @@ class Trace:
     ----------
     priorities
         Priority level of each task (1 = highest; tasks of one level share it).
+    joint_names, coordinate_names
+        The robot's names of its ``nv`` velocity and ``nq`` configuration coordinates.
+    scales
+        Strategy scale factors of each task's level, shape ``(N, p)``; NaN when the strategy
+        has none.
     lower, upper
         The joint-velocity box: shape ``(nv,)`` when constant, ``(N, nv)`` when it changes at
         every step (position limits folded in).
@@ -37,9 +83,6 @@ class Trace:
         ``||v_k||`` requested at each step, shape ``(N, p)``.
     direction_error
         Angle [rad] between ``J_k qdot`` and ``v_k``, shape ``(N, p)``; NaN where either is 0.
-    scales
-        Strategy scale factors of each task's level, shape ``(N, p)``; NaN when the strategy
-        has none.
     part_norms, part_tolerances
         Per task, the norms (``(N + 1,)``) and tolerances of the parts of its error judged
         separately (a pose's position and orientation); empty dicts for other tasks.
@@ -61,6 +104,8 @@ class Trace:
     strategy: str
     task_names: list[str]
     priorities: list[int]
+    joint_names: list[str]
+    coordinate_names: list[str]
     tolerances: np.ndarray
     lower: np.ndarray
     upper: np.ndarray
@@ -81,8 +126,8 @@ class Trace:
     messages: list[str]
 
     def to_frame(self) -> pd.DataFrame:
-        """The trace as a table: one row per sample ``t_0..t_N`` (``qdot`` and rates NaN at
-        ``t_N``)."""
+        """The trace as a table: one row per sample ``t_0..t_N`` (``qdot``, its box and the
+        scales NaN at ``t_N``), columns named as the module docstring says."""
         import pandas as pd
 
         N = self.qdot.shape[0]
@@ -96,20 +141,72 @@ class Trace:
             "step": np.arange(N + 1),
             "t": self.t,
         }
-        nq, nv = self.q.shape[1], self.qdot.shape[1]
-        qdot = padded(self.qdot)
-        for j in range(max(nq, nv)):  # q_j beside qdot_j; a free-flyer's extra q_j comes last
-            if j < nq:
-                cols[f"q_{j + 1}"] = self.q[:, j]
-            if j < nv:
-                cols[f"qdot_{j + 1}"] = qdot[:, j]
-        for k in range(len(self.task_names)):
-            cols[f"error_{k + 1}"] = self.error_norm[:, k]
-            cols[f"scale_{k + 1}"] = padded(self.scales)[:, k]
-        if self.lower.ndim == 2:  # a box that changes at every step
-            for j in range(nv):
-                cols[f"qdot_min_{j + 1}"] = padded(self.lower)[:, j]
-                cols[f"qdot_max_{j + 1}"] = padded(self.upper)[:, j]
+        first = first_of_levels(self.priorities)  # scales are per level
+        box = self.qdot.shape
+        named = [("q", self.coordinate_names, self.q), ("qdot", self.joint_names, self.qdot),
+                 ("qdot_min", self.joint_names, np.broadcast_to(self.lower, box)),
+                 ("qdot_max", self.joint_names, np.broadcast_to(self.upper, box)),
+                 ("error", self.task_names, self.error_norm),
+                 ("tol", self.task_names, np.broadcast_to(self.tolerances, self.error_norm.shape)),
+                 ("scale", [level_name(level) for level in first],
+                  self.scales[:, list(first.values())])]  # fmt: skip
+        for quantity, names, values in named:
+            values = values if values.shape[0] == N + 1 else padded(values)
+            cols.update({column(quantity, name): values[:, j] for j, name in enumerate(names)})
         cols["step_time_us"] = np.append(self.step_time * 1e6, np.nan)
         cols["failed"] = np.append(self.failed, False)
         return pd.DataFrame(cols)
+
+
+def named_trace(frame: pd.DataFrame, task_names: Sequence[str], priorities: Sequence[int],
+                joint_names: Sequence[str] | None = None) -> pd.DataFrame:  # fmt: skip
+    """``frame`` with the index-named columns of results format 2 renamed as
+    :meth:`Trace.to_frame` names them (as it is when it has none).
+
+    ``task_names`` and ``priorities`` are the case's tasks in order (``error_k`` is task ``k``);
+    ``joint_names`` name ``qdot_j`` and, when there are as many, ``q_j`` (default:
+    ``joint1..``, the planar arm's; a free flyer's ``q_j`` keep their index, ``q[j]``). Format
+    2 gave a scale per task (``scale_k``): the first task's of each level is kept. No ``tol``
+    columns: format 2 did not save the tolerances.
+    """
+    indexed = {c: m for c in frame.columns if (m := INDEXED.fullmatch(str(c))) is not None}
+    if not indexed:
+        return frame
+    nq = sum(m[1] == "q" for m in indexed.values())
+    nv = sum(m[1] == "qdot" for m in indexed.values())
+    joints = list(joint_names) if joint_names and len(joint_names) == nv else [
+        f"joint{j + 1}" for j in range(nv)]  # fmt: skip
+    coordinates = joints if nq == nv else [str(j + 1) for j in range(nq)]
+    levels = {k: level_name(level) for level, k in first_of_levels(priorities).items()}
+    names: dict[str, dict[int, str]] = {
+        "q": dict(enumerate(coordinates)), "error": dict(enumerate(task_names)),
+        **{q: dict(enumerate(joints)) for q in ("qdot", "qdot_min", "qdot_max")},
+        "scale": levels}  # fmt: skip
+    renamed, dropped = {}, []
+    for c, m in indexed.items():
+        quantity, i = m[1], int(m[2]) - 1
+        if quantity == "scale" and i not in levels:  # kept for the first task of each level
+            dropped.append(c)
+        else:
+            renamed[c] = column(quantity, names[quantity].get(i, str(i + 1)))
+    return frame.drop(columns=dropped).rename(columns=renamed)
+
+
+def first_of_levels(priorities: Sequence[int]) -> dict[int, int]:
+    """``level -> index of its first task`` for the tasks' ``priorities``, levels in order."""
+    first: dict[int, int] = {}
+    for k, level in enumerate(priorities):
+        first.setdefault(level, k)
+    return first
+
+
+def joint_names_of(record: Mapping[str, object]) -> list[str] | None:
+    """The joint names of a case's record (its manifest entry or spec): its robot's, else those
+    of its velocity limits; None when it gives neither."""
+    robot = record.get("robot")
+    names = robot.get("joint_names") if isinstance(robot, Mapping) else None
+    limits = record.get("limits")
+    velocity = limits.get("velocity") if isinstance(limits, Mapping) else None
+    if names is None and isinstance(velocity, list):
+        names = [v.get("name") for v in velocity if isinstance(v, Mapping)] or None
+    return list(names) if names else None

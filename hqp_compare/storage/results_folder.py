@@ -76,8 +76,9 @@ def point_name(point: Mapping[str, object]) -> str:
 #: Keys every run record has (``point`` too in a sweep; absent means no sweep).
 RECORD_KEYS = ("case", "strategy", "run", "tasks")
 #: Version of the folder layout and record format (absent in a manifest means 1: the layout
-#: before sweeps, which is the layout of a scenario without a sweep).
-FORMAT_VERSION = 2
+#: before sweeps, which is the layout of a scenario without a sweep; 3: trace columns named by
+#: joint, task and level, :mod:`hqp_compare.simulation.trace`, where 2 numbered them).
+FORMAT_VERSION = 3
 
 
 def record_problem(record: Mapping) -> str | None:

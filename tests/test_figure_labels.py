@@ -1,0 +1,182 @@
+"""The figures' labels: joints, tasks and levels by name, bounds and tolerances drawn as such,
+titles whole; and a results-format-2 folder (index-named trace columns) still loads and
+reports."""
+
+from __future__ import annotations
+
+import shutil
+
+import numpy as np
+import pandas as pd
+import pytest
+from conftest import ROOT, short_paper
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+import hqp_compare as hc
+from hqp_compare.cli import main
+from hqp_compare.metrics.sweep import Axis
+from hqp_compare.reporting.figures import (
+    errors_by_task_figure,
+    joint_velocities_figure,
+    scales_figure,
+)
+from hqp_compare.reporting.robot_figures import plot_stick_figures
+from hqp_compare.reporting.sweep_report import sweep_figure
+from hqp_compare.scenario import load_scenario
+
+PAPER_TASKS = ["a: EE position", "b: EE orientation", "c: link-2 position"]
+
+
+def legend_texts(fig: Figure) -> list[str]:
+    """The entries of the figure's legends and of its panels' legends."""
+    legends = [*fig.legends, *(ax.get_legend() for ax in fig.axes if ax.get_legend())]
+    return [t.get_text() for legend in legends for t in legend.get_texts()]
+
+
+def titles(fig: Figure) -> list[str]:
+    return [ax.get_title() for ax in fig.axes if ax.get_visible()]
+
+
+def dashed_levels(ax) -> list[float]:
+    """The heights of the dashed horizontal lines of a panel."""
+    return [float(line.get_ydata()[0]) for line in ax.get_lines()
+            if line.get_linestyle() != "-" and np.ptp(line.get_ydata()) == 0]  # fmt: skip
+
+
+def inside(fig: Figure) -> bool:
+    """Whether everything ``fig`` draws (titles, tick and axis labels, legend) lies inside
+    it: nothing clipped."""
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    drawn, box = fig.get_tightbbox(canvas.get_renderer()), fig.bbox_inches  # inches
+    tol = 0.01
+    return (drawn.x0 >= box.x0 - tol and drawn.x1 <= box.x1 + tol and drawn.y0 >= box.y0 - tol
+            and drawn.y1 <= box.y1 + tol)  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def paper(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("paper")
+    return hc.run(short_paper(tmp), strategies=["alpha", "clip", "hqp"], progress=False)
+
+
+def test_paper_figures_name_tasks_levels_and_draw_tolerances(paper):
+    fig = paper.plot_errors(by_task=True)
+    assert titles(fig) == [f"priority {k + 1}: {name}" for k, name in enumerate(PAPER_TASKS)]
+    assert legend_texts(fig) == ["clip", "alpha", "hqp", "tolerance"]  # the scenario's order
+    assert all(1e-3 in dashed_levels(ax) for ax in fig.axes)
+    fig = paper.plot_errors()
+    assert titles(fig) == ["clip", "alpha", "hqp"]
+    assert legend_texts(fig) == [f"{n} (priority {k + 1})" for k, n in enumerate(PAPER_TASKS)] + [
+        "tolerance"]  # fmt: skip
+    assert all(1e-3 in dashed_levels(ax) for ax in fig.axes)
+    assert all(ax.get_yscale() == "log" for ax in fig.axes)
+    assert inside(fig)
+
+
+def test_joint_velocities_draw_bounds_as_bounds(paper):
+    fig = paper.plot_joint_velocities(zoom=0.05)
+    entries = legend_texts(fig)
+    assert entries == [f"joint{j}" for j in range(1, 7)] + ["bounds"]
+    assert not any("min" in e or "max" in e for e in entries)
+    for ax in fig.axes:  # the paper's box is +-10 rad/s on every joint: one grey pair
+        assert sorted(dashed_levels(ax)) == [-10.0, 10.0]
+        colours = {line.get_color() for line in ax.get_lines() if line.get_linestyle() == "-"}
+        assert len(colours) == 6
+
+
+def test_scales_are_per_level(paper):
+    fig = paper.plot_scales()
+    assert titles(fig) == ["alpha"]
+    assert legend_texts(fig) == [f"{k + 1}: {n}" for k, n in enumerate(PAPER_TASKS)]
+
+
+def test_traces_are_named_by_joint_task_and_level(paper):
+    wide = paper.traces(strategy="alpha")
+    assert {"q[joint1]", "qdot[joint6]", "qdot_min[joint1]", "qdot_max[joint6]",
+            "error[b: EE orientation]", "tol[c: link-2 position]",
+            "scale[level 3]"} <= set(wide.columns)  # fmt: skip
+    assert not any(c.startswith(("q_", "qdot_1", "error_", "scale_")) for c in wide.columns)
+    long = paper.traces(strategy="alpha", wide=False)
+    assert set(long.loc[long["quantity"] == "scale", "name"]) == {"level 1", "level 2",
+                                                                  "level 3"}  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def talos(tmp_path_factory):
+    """Ten steps of alpha and hqp on Talos: both feet at priority 1, a free-flyer base."""
+    tmp = tmp_path_factory.mktemp("talos")
+    text = (ROOT / "scenarios" / "talos.toml").read_text()
+    old = next(line for line in text.splitlines() if line.startswith("horizon"))
+    path = tmp / "talos.toml"
+    path.write_text(text.replace(old, "horizon = 0.05"))
+    case = load_scenario(path).cases[0]
+    return case, hc.run(path, strategies=["alpha", "hqp"], progress=False).traces()
+
+
+def test_shared_levels_are_labelled_as_the_tables_number_them(talos):
+    case, frame = talos
+    names = [t.name for t in case.tasks]
+    fig = errors_by_task_figure(frame, names, case.priorities)
+    assert titles(fig) == [f"priority {p}: {n}" for n, p in zip(names, case.priorities,
+                                                                 strict=True)]  # fmt: skip
+    assert titles(fig)[:3] == ["priority 1: left foot", "priority 1: right foot",
+                               "priority 2: com xy"]  # fmt: skip
+    fig = scales_figure(frame, names, case.priorities)
+    assert fig is not None and legend_texts(fig)[0] == "1: left foot, right foot"
+    assert len(legend_texts(fig)) == 4  # four levels, not five tasks
+    assert [c for c in frame.columns if c.startswith("scale[")] == [
+        f"scale[level {k}]" for k in (1, 2, 3, 4)]  # fmt: skip
+
+
+def test_robot_joint_velocities_are_named_with_their_bounds(talos):
+    case, frame = talos
+    fig = joint_velocities_figure(frame, zoom=0.05)
+    entries = legend_texts(fig)
+    assert entries == [*case.robot.joint_names, "bounds"]
+    assert "root_joint:wz" in entries and "leg_left_1_joint" in entries
+    colours = [line.get_color() for line in fig.axes[0].get_lines() if line.get_linestyle() == "-"]
+    assert len({tuple(np.round(c, 3)) for c in colours}) == case.robot.nv  # one each
+    assert frame.filter(like="q[root_joint:q").shape[1] == 4  # the base quaternion
+
+
+def test_sweep_figure_keeps_the_whole_title_and_its_labels_inside():
+    axis = Axis("random.limits.velocity_scale", (0.25, 0.5, 1.0, 2.0))
+    rows = [{"axis": axis.key, "value": v, "variant": f"variant-{i}", "priority": p,
+             "success_rate": 0.5, "success_lo": 0.1, "success_hi": 0.9}
+            for v in axis.values for i in range(8) for p in (1, 2, 3)]  # fmt: skip
+    title = f"success rate (Wilson 95 %) vs {axis.key}"
+    fig = sweep_figure(pd.DataFrame(rows), axis, [1, 2, 3], ("success_rate", "success_lo",
+                       "success_hi"), "success_rate", title)  # fmt: skip
+    assert fig.get_suptitle().replace("\n", " ") == title
+    assert titles(fig) == ["priority 1", "priority 2", "priority 3"]
+    assert legend_texts(fig) == [f"variant-{i}" for i in range(8)]
+    assert not any(ax.get_legend() for ax in fig.axes)  # outside the data
+    assert all(not ax.collections or all(c.get_alpha() in (None, 1) for c in ax.collections)
+               for ax in fig.axes)  # bars, no shaded bands  # fmt: skip
+    assert inside(fig)
+
+
+def test_robot_figure_merges_equal_ends_on_equal_axes(tmp_path):
+    start = np.array([[0.0, 0, 0], [0, 0, 0.5], [0.3, 0, 0.8]])
+    end = np.array([[0.0, 0, 0], [0, 0, 0.5], [0.0, 0.3, 0.8]])
+    path = plot_stick_figures(start, {"hqp": end, "sns": end + 1e-5, "clip": start},
+                              [-1, 0, 1], np.zeros((0, 3)), tmp_path / "robot.png", "robot")
+    assert path.stat().st_size > 5000
+
+
+def test_a_format_2_folder_loads_reports_and_diffs(tmp_path, capsys):
+    old = tmp_path / "paper"
+    shutil.copytree(ROOT / "results" / "paper", old)
+    traces = pd.read_parquet(old / "traces.parquet")
+    if "error_1" not in traces:  # the committed folder was regenerated in format 3
+        pytest.skip("results/paper is no longer a format-2 folder")
+    res = hc.load(old)
+    wide = res.traces(strategy="alpha")
+    assert {"q[joint1]", "qdot[joint6]", "error[a: EE position]", "scale[level 3]"} <= set(wide)
+    assert titles(res.plot_errors(by_task=True))[0] == "priority 1: a: EE position"
+    assert main(["report", str(old)]) == 0
+    assert (old / "figures" / "errors_by_task.png").stat().st_size > 5000
+    assert main(["diff", str(ROOT / "results" / "paper"), str(old)]) == 0
+    capsys.readouterr()
