@@ -18,6 +18,7 @@ from ..strategies.base import Strategy
 from ..tasks.planar import Orientation, PointPosition
 from ..tasks.posture import Posture
 from .case import Case
+from .priority import PriorityCheck, twin_of
 from .trace import Trace
 
 try:
@@ -137,6 +138,8 @@ def simulate(
     strategy: Strategy,
     label: str | None = None,
     on_step: Callable[[int], None] | None = None,
+    twin: Callable[[], Strategy] | None = None,
+    check_priority: bool = True,
 ) -> Trace:
     """Run ``strategy`` on ``case`` from ``q0`` for ``case.steps`` steps.
 
@@ -156,6 +159,12 @@ def simulate(
     10-100x when worker processes share the cores).
 
     ``on_step(i)``, when given, is called before each step's solve (a worker's heartbeat).
+
+    With ``check_priority`` (and more than one level), every step is also solved with the
+    levels below each level removed, by twins of the strategy made by ``twin()`` (default:
+    :func:`~hqp_compare.simulation.priority.twin_of`), and the trace records which levels the
+    lower ones disturbed (:mod:`~hqp_compare.simulation.priority`); those solves are not timed.
+    When no twin can be made the run is left unchecked.
 
     Raises
     ------
@@ -200,6 +209,14 @@ def simulate(
     solve = strategy.solve
     clock = time.perf_counter
     strategy.reset()
+    disturbed = np.zeros((N, len(levels)), dtype=bool)
+    checked = np.zeros(N, dtype=bool)
+    check = None
+    if check_priority and len(levels) > 1:
+        try:
+            check = PriorityCheck(twin or (lambda: twin_of(strategy)), starts, levels)
+        except Exception:  # no twin can be made (a plugin that cannot be copied): unchecked
+            check = None
     with _blas_limits():
         Jprev = np.zeros((M, n))
         u = np.zeros(n)
@@ -259,10 +276,13 @@ def simulate(
             now = clock()
             total_time[i] = now - step_start
             step_start = now
+            if check is not None and np.all(np.isfinite(u)):  # untimed
+                checked[i] = check.disturbed(problem, u, disturbed[i])
+                step_start = clock()
     _check_scales(scales, label, case.id)
     box = (lower, upper) if boxes is None else (boxes[0], boxes[1])
     return _trace(case, label, lay, H, scales[:, level_of_task], box, step_time, total_time,
-                  failed, messages)  # fmt: skip
+                  failed, messages, disturbed, checked)  # fmt: skip
 
 
 def _check_scales(scales: np.ndarray, label: str, case_id: str) -> None:
@@ -278,15 +298,18 @@ def _check_scales(scales: np.ndarray, label: str, case_id: str) -> None:
         )
 
 
-def _trace(case, label, lay, H, scales, box, step_time, total_time, failed, messages) -> Trace:
+def _trace(case, label, lay, H, scales, box, step_time, total_time, failed, messages,
+           disturbed, checked) -> Trace:  # fmt: skip
     """The trace of a run from its history ``H`` (vectorised per-step metrics); ``scales``
-    per task, ``box`` the constant ``(lower, upper)`` or the per-step ``(N, nv)`` ones."""
+    per task, ``box`` the constant ``(lower, upper)`` or the per-step ``(N, nv)`` ones;
+    ``disturbed`` (``(N, L)``) and ``checked`` (``(N,)``) from the priority check."""
     N, p = H.shape[0] - 1, len(case.tasks)
     E, V, JU = H[:, lay.e], H[:N, lay.v], H[:N, lay.ju]
     error_norm = np.empty((N + 1, p))
     error_rate = np.zeros((N, p))
     vnorm = np.empty((N, p))
     direction = np.empty((N, p))
+    jump = np.full((N, p), np.nan)
     parts: list[dict[str, np.ndarray]] = []
     for k, task in enumerate(case.tasks):
         a, b = int(lay.starts[k]), int(lay.starts[k + 1])
@@ -299,6 +322,9 @@ def _trace(case, label, lay, H, scales, box, step_time, total_time, failed, mess
         rate = np.einsum("ij,ij->i", e[:N], feed - ju)
         error_rate[moving, k] = rate[moving] / en[moving]
         direction[:, k] = _angles(ju, v)
+        if N > 1:
+            step = np.diff(ju, axis=0)
+            jump[1:, k] = np.sqrt(np.einsum("ij,ij->i", step, step)) / case.dt
         parts.append({name: np.linalg.norm(e[:, rows], axis=1)
                       for name, (rows, _) in task.parts.items()})  # fmt: skip
     Q = H[:, lay.q]
@@ -328,4 +354,7 @@ def _trace(case, label, lay, H, scales, box, step_time, total_time, failed, mess
         total_time=total_time,
         failed=failed,
         messages=messages,
+        task_acceleration=jump,
+        disturbed=disturbed,
+        priority_checked=checked,
     )

@@ -98,6 +98,16 @@ class Trace:
         Steps where the strategy used its fallback, shape ``(N,)``.
     messages
         Distinct failure messages.
+    task_acceleration
+        ``||(J_k qdot)_i - (J_k qdot)_{i-1}|| / T``, the change of each task's achieved velocity
+        between consecutive commands, shape ``(N, p)`` (NaN at ``i = 0``).
+    disturbed
+        ``(N, L)`` for the ``L`` priority levels: at step ``i``, levels ``1..k`` achieved other
+        task velocities than the strategy's own answer to the step with the levels below ``k``
+        removed (:data:`~hqp_compare.simulation.priority.PRIORITY_TOL`); the lowest level is
+        never disturbed. All False where ``priority_checked`` is False.
+    priority_checked
+        Steps at which that counterfactual check ran, shape ``(N,)``.
     """
 
     case_id: str
@@ -124,6 +134,9 @@ class Trace:
     total_time: np.ndarray
     failed: np.ndarray
     messages: list[str]
+    task_acceleration: np.ndarray
+    disturbed: np.ndarray
+    priority_checked: np.ndarray
 
     def to_frame(self) -> pd.DataFrame:
         """The trace as a table: one row per sample ``t_0..t_N`` (``qdot``, its box and the
