@@ -305,8 +305,8 @@ def test_a_partial_sweep_is_ranked_on_the_cases_all_variants_ran(tmp_path, capsy
     expected = ranking(tasks[common[0]], runs[common[1]], axes, 0.6)
     ranked = pd.read_csv(out / "sweep_ranking.csv")
     pd.testing.assert_frame_equal(ranked, expected, check_dtype=False)
-    assert ranked.loc[(ranked[key] == 1.0) & (ranked["variant"] == "clip"),
-                      "success_rate_p1"].tolist() == [0.5]  # fmt: skip
+    clip = ranked[(ranked[key] == 1.0) & (ranked["variant"] == "clip")]
+    assert clip[["success_p1", "cases_p1"]].values.tolist() == [[1, 2]]
     text = (out / "report.md").read_text()
     table = text.split("\nPartial points")[1].split("\n\n")[1].splitlines()
     assert [c.strip() for c in table[2].strip("|").split("|")] == ["1", "3", "2", "1", ""]

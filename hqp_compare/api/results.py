@@ -275,11 +275,20 @@ class Results:
 
     @public
     def ranking(self) -> pd.DataFrame:
-        """The ranking of the strategies (variants in a sweep) at each scenario point: rank 1
-        is best, by success rate of priority 1, 2, ... (higher first), then median charged
-        convergence time [s] (lower first); see :func:`hqp_compare.metrics.sweep.ranking`.
-        Without a sweep, one ranking of all strategies."""
-        return ranking(self.tasks, self.runs, self.axes, self.horizon)
+        """The verdict on the strategies (variants in a sweep) at each scenario point, over the
+        cases all of them ran: per priority level in order, the runs whose level was never
+        disturbed, then those where it converged (exact counts), then the charged convergence
+        time (tied unless a paired test, or a tolerance on fewer than 10 cases, separates
+        them); rank 1 is best, a variant's rank is 1 + the number that beat it. Columns: the
+        point's, ``rank``, ``variant``, ``strategy``, the strategy axes', per level ``k``
+        ``undisturbed_p{k}``, ``success_p{k}``, ``cases_p{k}``, ``t_median_s_p{k}`` [s], and
+        ``why``, the reason in words; rows by point, rank and the scenario's order. See
+        :mod:`hqp_compare.metrics.verdict` and ``docs/metrics.md#verdict``. Without a sweep,
+        one ranking of all strategies."""
+        from ..reporting.markdown import strategy_labels
+
+        return ranking(self.tasks, self.runs, self.axes, self.horizon,
+                       strategy_labels(self.manifest))  # fmt: skip
 
     def _aggregate(self) -> dict[str, pd.DataFrame]:
         return aggregate(self.tasks, self.runs, self.horizon)

@@ -79,7 +79,8 @@ def _run(args: argparse.Namespace) -> int:
 
     from ..api.running import check_options, cli_option, execute
     from ..api.strategies import add_strategies, parse_strategy_arg
-    from ..metrics.sweep import ranking_wide
+    from ..metrics.sweep import ranking_wide, reasons
+    from ..metrics.verdict import RULE
     from ..scenario import load_scenario
     from ..simulation.diagnostics import folder_warnings
     from ..storage import ResultStore
@@ -125,14 +126,8 @@ def _run(args: argparse.Namespace) -> int:
     )
     if not (runs["status"] == "ok").any():
         print("no run finished: nothing to tabulate (the failures are listed above)")
-    elif results.axes:
-        wide = ranking_wide(results.ranking(), results.axes)
-        print("ranking per grid point (1 = best: higher success rates by priority, then "
-              "shorter convergence times):")  # fmt: skip
-        with pd.option_context("display.width", 200, "display.max_columns", 50):
-            print(wide.to_string(index=False))
-        print(f"report: {out / 'report.md'}")
-    elif len(scenario.cases) == 1:
+        return 1 if record.failed else 0
+    if not results.axes and len(scenario.cases) == 1:  # a sweep: the ranking below says it all
         order = list(dict.fromkeys(tasks.sort_values("priority", kind="stable")["task"]))
         view = tasks.pivot(index="strategy", columns="task", values="convergence_time")[order]
         view.columns = [f"t_conv {name} [s]" for name in order]
@@ -140,7 +135,7 @@ def _run(args: argparse.Namespace) -> int:
         view = view.reindex(_in_order(view.index, [s.label for s in scenario.strategies]))
         with pd.option_context("display.width", 200):
             print(view.to_string(float_format=lambda x: f"{x:.4g}"))
-    else:
+    elif not results.axes:
         view = results.by_priority().pivot(index="strategy", columns="priority",
                                            values="success_rate")  # fmt: skip
         view.columns = [f"success priority {c}" for c in view.columns]
@@ -148,6 +143,15 @@ def _run(args: argparse.Namespace) -> int:
         view = view.reindex(_in_order(view.index, [s.label for s in scenario.strategies]))
         with pd.option_context("display.width", 200):
             print(view.to_string(float_format=lambda x: f"{x:.3g}"))
+    rank = results.ranking()
+    print(f"ranking{' per grid point' if results.axes else ''} ({RULE}):")
+    if results.axes:
+        wide = ranking_wide(rank, results.axes, [s.label for s in scenario.strategies])
+        with pd.option_context("display.width", 200, "display.max_columns", 50):
+            print(wide.to_string(index=False))
+    for line in reasons(rank, results.axes):
+        print(f"  {line}")
+    if results.axes or len(scenario.cases) > 1:
         print(f"report: {out / 'report.md'}")
     return 1 if record.failed else 0
 

@@ -5,11 +5,14 @@ Files written into the results folder ``out``:
 - ``aggregate_levels.csv``, ``aggregate_strategies.csv``, ``aggregate_profiles.csv``,
   ``aggregate_ratios.csv`` (and ``aggregate_groups.csv`` with case groups): the tables of
   :func:`~hqp_compare.metrics.aggregate.aggregate`;
+- ``aggregate_ranking.csv``: the verdict (:mod:`hqp_compare.metrics.verdict`, over the cases
+  every strategy ran): each strategy's rank, keys and why;
 - ``figures/profiles.png``: performance profiles ``rho_s(tau)`` per priority level;
 - ``figures/convergence_time_box.png``: convergence times of converged runs per strategy,
   one panel per priority level (success rate under each box);
 - ``figures/step_time_box.png``: per-run median step time per strategy (log scale);
-- ``report.md``: header (scenario, seed, versions, machine), then one table per section, each
+- ``report.md``: header (scenario, seed, versions, machine), the ranking with each strategy's
+  reason, then one table per section, each
   under a one-line title, sorted by priority, then strategies in the scenario's order (the
   CSVs by priority and strategy label, for stable diffs).
 """
@@ -26,6 +29,8 @@ import pandas as pd
 from matplotlib.figure import Figure
 
 from ..metrics.aggregate import SHIFT, aggregate, performance_profile
+from ..metrics.sweep import ranking, reasons
+from ..metrics.verdict import RULE
 from ..storage import atomic_write
 from .figures import panel_grid, place_panels, save_figure
 from .markdown import (
@@ -142,9 +147,10 @@ def write_suite_report(
     Returns
     -------
     dict
-        The aggregates (:func:`~hqp_compare.metrics.aggregate.aggregate`).
+        The aggregates (:func:`~hqp_compare.metrics.aggregate.aggregate`) and ``ranking``.
     """
     agg = aggregate(tasks, runs, horizon, shift=shift, groups=groups)
+    agg["ranking"] = ranking(tasks, runs, [], horizon, strategy_labels(manifest))
     for name, frame in agg.items():
         atomic_write(out / f"aggregate_{name}.csv", partial(frame.to_csv, index=False))
     written = plot_suite_figures(agg, tasks, runs, out / "figures") if figures else []
@@ -154,6 +160,7 @@ def write_suite_report(
     settings = dict(scenario.get("settings") or {})
     generator = settings.pop("random", None)
     n_cases, n_strategies = runs["case"].nunique(), runs["strategy"].nunique()
+    keys = agg["ranking"].drop(columns=["variant", "why"])
     failed = runs[runs["status"] != "ok"].sort_values(["case", "strategy"])
     settings_lines = [
         f"- settings: {json.dumps(settings, sort_keys=True)}",
@@ -171,6 +178,12 @@ def write_suite_report(
         f"- conventions: unconverged tasks charged at the horizon H = {horizon:g} s in medians, "
         f"p90 and SGM; SGM and profile shift {shift * 1e3:g} ms; rates = share of runs with "
         "at least one rise (inversion) step; direction error in rad",
+        "",
+        f"## Ranking of the strategies ({RULE})",
+        "",
+        markdown_table(keys.astype(object).where(keys.notna(), "")),  # NA: blank
+        "",
+        *(f"- {line}" for line in reasons(agg["ranking"], [])),
         "",
         f"## Success rate and convergence time per priority level [s] (unconverged = {horizon:g}"
         " s)",

@@ -7,8 +7,8 @@ Files written into the results folder ``out`` (tables of :mod:`hqp_compare.metri
 - ``sweep_strategies.csv``: per scenario point and variant: runs, failed runs, step time;
 - ``sweep_axis_levels.csv``, ``sweep_axis_strategies.csv``: the same per swept axis and value,
   pooled over the other axes' values (the data of the figures);
-- ``sweep_ranking.csv``: the rank of each variant at each scenario point and the keys compared
-  (over the cases all of the point's variants ran);
+- ``sweep_ranking.csv``: the verdict at each scenario point (:mod:`hqp_compare.metrics.verdict`,
+  over the cases all of the point's variants ran): each variant's rank, keys and why;
 - ``figures/sweep_<metric>_<axis>.png`` for each axis, ``metric`` one of ``success_rate``,
   ``convergence_time``, ``rise_rate`` (a panel per priority level) and ``step_time``: the metric
   against the axis's values, per variant a marker with its band as an interval bar, the
@@ -16,8 +16,9 @@ Files written into the results folder ``out`` (tables of :mod:`hqp_compare.metri
   panels. A strategy axis is drawn for its own strategy only, a variant of it without that
   axis each, pooled over the scenario points. Values that are not all numbers (solver names)
   are evenly spaced categories, drawn without lines (there is nothing between them);
-- ``report.md``: header, axes, the ranking per scenario point (and the points an interrupted
-  run left partial, with the cases left out of their ranking), the per-point tables, figures.
+- ``report.md``: header, axes, the ranking per scenario point with each variant's reason (and
+  the points an interrupted run left partial, with the cases left out of their ranking), the
+  per-point tables, figures.
 
 Every table is sorted by scenario point, variant and priority, so two reports diff cleanly.
 """
@@ -42,13 +43,15 @@ from ..metrics.sweep import (
     partial_points,
     ranking,
     ranking_wide,
+    reasons,
     scenario_keys,
     sweep_tables,
     variant_names,
 )
+from ..metrics.verdict import RULE
 from ..storage import atomic_write, safe_name
 from .figures import palette, save_figure
-from .markdown import escape_cell, header_lines, markdown_table, write_report
+from .markdown import escape_cell, header_lines, markdown_table, strategy_labels, write_report
 
 __all__ = ["Axis", "axes_from_manifest", "plot_sweep_figures", "write_sweep_report"]
 
@@ -191,7 +194,8 @@ def write_sweep_report(
         The tables of :func:`~hqp_compare.metrics.sweep.sweep_tables` and ``ranking``.
     """
     tables = sweep_tables(tasks, runs, axes, horizon)
-    tables["ranking"] = ranking(tasks, runs, axes, horizon)
+    order = strategy_labels(manifest)
+    tables["ranking"] = ranking(tasks, runs, axes, horizon, order)
     for name, frame in tables.items():
         atomic_write(out / f"sweep_{name}.csv", partial(frame.to_csv, index=False))
     written = plot_sweep_figures(tables, axes, out / "figures") if figures else []
@@ -231,11 +235,13 @@ def write_sweep_report(
         "",
         markdown_table(axes_table) if axes else "none",
         "",
-        "## Ranking of the variants per scenario point (1 = best: success rate of priority 1,"
-        " 2, ... higher first, then median convergence time of priority 1, 2, ... lower first;"
-        " ties share the lowest rank)",
+        f"## Ranking of the variants per scenario point ({RULE})",
         "",
-        markdown_table(_missing_as_blank(ranking_wide(tables["ranking"], axes))),
+        markdown_table(_missing_as_blank(ranking_wide(tables["ranking"], axes, order))),
+        "",
+        "Why, per scenario point and variant:",
+        "",
+        *(f"- {line}" for line in reasons(tables["ranking"], axes)),
         "",
         *partial_lines,
         "## Success rate [Wilson 95 %] and charged convergence time [s] per scenario point, "
