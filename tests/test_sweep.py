@@ -230,7 +230,7 @@ def test_a_folder_of_a_newer_format_is_refused(tmp_path, capsys):
     capsys.readouterr()
     assert main(["run", str(path), "--out", str(out), "--no-progress"]) == 2
     err = capsys.readouterr().err
-    assert "results format 99, newer than this hqp_compare's 2: upgrade" in err
+    assert "results format 99, newer than this hqp_compare's 3: upgrade" in err
     store = ResultStore(out)
     with pytest.raises(ResultsError, match="newer"):
         store.check_resume(manifest["scenario"])

@@ -308,3 +308,21 @@ def test_the_suite_report_ranks_with_reasons_in_the_scenario_order(tmp_path):
     assert bullets[2] == ("- rank 3, clip: priority 1: undisturbed in 0/3, converged 3/3, median "
                           "0.1 s; behind zeta at priority 1: disturbed in 3/3 runs (zeta: "
                           "disturbed in 0/3 runs)")  # fmt: skip
+
+
+def test_a_strategy_leaving_the_box_ranks_below_every_one_keeping_it():
+    # unconstrained keeps every priority and is fastest, but its commands leave the box: no
+    # robot executes them; among the two that keep the box the usual keys decide
+    spec = {"unconstrained": [level((0.05, 0), (0.2, 0))],
+            "clip": [level((0.4, 9), (0.9, 0))],
+            "alpha": [level((0.13, 0), (0.8, 0))]}  # fmt: skip
+    tasks, runs = tables(spec)
+    runs["max_bound_violation"] = np.where(runs["strategy"] == "unconstrained", 308.0, 0.0)
+    rank = ranking(tasks, runs, [], H, order=["unconstrained", "clip", "alpha"])
+    assert ranks(rank) == {"alpha": 1, "clip": 2, "unconstrained": 3}
+    assert why(rank, "unconstrained").startswith("left the box in 1/1 runs (by up to 308)")
+    assert "behind alpha: left the joint-velocity box in 1/1 runs" in why(rank, "unconstrained")
+    # a violation within the solver tolerance is no violation
+    runs["max_bound_violation"] = np.where(runs["strategy"] == "unconstrained", 1e-9, 0.0)
+    rank = ranking(tasks, runs, [], H, order=["unconstrained", "clip", "alpha"])
+    assert ranks(rank)["unconstrained"] == 1

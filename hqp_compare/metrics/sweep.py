@@ -45,7 +45,7 @@ import pandas as pd
 
 from ..errors import ResultsError
 from .aggregate import charged_times, common_cases, level_table
-from .verdict import DISTURBED, FROZEN, LEVEL_KEYS, verdict
+from .verdict import BOUND, DISTURBED, FROZEN, LEVEL_KEYS, SMOOTHNESS, verdict
 
 #: Two-sided 95 % normal quantile of the Wilson bands.
 Z95 = 1.959963984540054
@@ -379,7 +379,8 @@ def ranking(
     if FROZEN in runs:
         runs[FROZEN] = runs[FROZEN].astype("boolean").fillna(False).astype(bool)
     keys = [*points, "variant", "case"]
-    extra = ["failed", "period", *([FROZEN] if FROZEN in runs else [])]
+    optional = [FROZEN, BOUND, *(c for c, _ in SMOOTHNESS)]
+    extra = ["failed", "period", *(c for c in optional if c in runs)]
     levels = levels.merge(runs[[*keys, *extra]], on=keys, how="left", validate="many_to_one")
     levels["failed"] = levels["failed"].astype("boolean").fillna(False).astype(bool)
     parts = []

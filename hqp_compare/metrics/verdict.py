@@ -10,8 +10,11 @@ with ``N_k`` the cases of level ``k``:
 - ``tbar_k(v, c)``: the convergence time of case ``c`` charged at the horizon
   (:func:`~.aggregate.charged_times`), its median ``m_k(v)``.
 
-``A`` beats ``B`` when, at the first key of ``(u_1, s_1, t_1, u_2, s_2, t_2, ...)`` on which they
-are not tied, ``A`` is better:
+``A`` beats ``B`` when, at the first key of ``(b, u_1, s_1, t_1, u_2, s_2, t_2, ...)`` on which
+they are not tied, ``A`` is better, where ``b(v)`` counts the finished runs whose commands stayed
+in every step's box (``max_bound_violation <= BOX_TOL``; a command the robot cannot execute
+serves no priority: this puts ``unconstrained``, the paper's reference run, below every
+bounded strategy that keeps the box; skipped when the runs carry no violation column):
 
 - ``u_k``, ``s_k``: exact counts, the higher better (never a statistical tie);
 - ``t_k`` with ``N_k >= MIN_PAIRED_CASES``: the paired differences ``d_c = tbar_k(A, c) -
@@ -52,14 +55,21 @@ RELATIVE_TOLERANCE = 0.05
 
 #: The rule in one line, for the reports' headings and the command line.
 RULE = (
-    "1 = best: per priority level in order, the runs never disturbed, then the converged "
-    "runs (exact counts), then the charged convergence time (tied unless a paired test on "
+    "1 = best: the runs that kept the joint-velocity box, then per priority level in order, "
+    "the runs never disturbed, then the converged runs (exact counts), then the charged "
+    "convergence time (tied unless a paired test on "
     f">= {MIN_PAIRED_CASES} cases, or a tolerance of max(T, {RELATIVE_TOLERANCE * 100:g} %) on "
     "fewer, separates them); rank = 1 + the number of variants that beat it"
 )
 #: The tasks column of the priority check (the steps at which the task's level was disturbed)
 #: and the runs column of a run that never moved.
 DISTURBED, FROZEN = "disturbed_steps", "frozen"
+#: The runs column of how far a command left its step's box, and the tolerance [rad/s or
+#: m/s] within which a run kept the box (a solver's round-off, far below any real excursion).
+BOUND, BOX_TOL = "max_bound_violation", 1e-6
+#: The runs' smoothness columns a reason line quotes (when present), not keys of the verdict.
+SMOOTHNESS = [("max_joint_acceleration", "max joint acceleration [rad/s^2]"),
+              ("saturation_switches", "saturation switches")]  # fmt: skip
 #: Columns the verdict reads (``frozen`` only when present).
 VERDICT_INPUT = ["variant", "case", "priority", DISTURBED, "converged", "t", "failed"]
 #: The per-level columns of the verdict's table, ``<key>_p<level>``.
@@ -176,6 +186,15 @@ def _decide(a: str, b: str, levels: dict[int, dict[str, _Level]],
     return None
 
 
+def _boxed(runs: pd.DataFrame, names: Sequence[str]) -> dict[str, int]:
+    """Per variant, its finished runs whose commands stayed in every step's box
+    (``max_bound_violation <= BOX_TOL``); empty when the runs carry no violation column."""
+    if BOUND not in runs:
+        return {}
+    kept = (~runs["failed"]) & (runs[BOUND].astype(float) <= BOX_TOL)
+    return {v: int(kept[runs["variant"] == v].sum()) for v in names}
+
+
 def _summary(variant: str, levels: dict[int, dict[str, _Level]], runs: pd.DataFrame,
              checked: bool) -> list[str]:  # fmt: skip
     """The parts of a variant's reason line that describe its own runs."""
@@ -190,11 +209,20 @@ def _summary(variant: str, levels: dict[int, dict[str, _Level]], runs: pd.DataFr
         parts.append(f"priority {k}: {kept}converged {level.successes}/{n}, "
                      f"median {level.median:.3g} s")  # fmt: skip
     mine = runs[runs["variant"] == variant]
+    if BOUND in mine and (mine[BOUND].astype(float) > BOX_TOL).any():
+        out = mine[BOUND].astype(float)
+        parts.insert(0, f"left the box in {int((out > BOX_TOL).sum())}/{len(mine)} runs "
+                        f"(by up to {out.max():.3g})")  # fmt: skip
     failed = "failed (counted disturbed, unconverged)" if checked else "failed (unconverged)"
     for column, what in (("failed", failed), ("frozen", "frozen (no motion)")):
         count = int(mine[column].sum()) if column in mine else 0
         if count:
             parts.append(f"{what} in {count}/{len(mine)} runs")
+    smooth = [(f"{np.nanmedian(mine[c]):.3g}", what) for c, what in SMOOTHNESS
+              if c in mine and mine[c].notna().any()]  # fmt: skip
+    if smooth:
+        parts.append("smoothness " + ", ".join(f"{what} {v}" for v, what in smooth)
+                     + (" (medians over runs)" if len(mine) > 1 else ""))  # fmt: skip
     return parts
 
 
@@ -228,14 +256,21 @@ def verdict(frame: pd.DataFrame, order: Sequence[str], dt: float) -> pd.DataFram
     names = [v for v in order if v in set(frame["variant"])]
     wins = {k: _time_wins({v: lv.times for v, lv in here.items()}, dt)
             for k, here in levels.items()}  # fmt: skip
+    runs = frame.drop_duplicates(["variant", "case"])
+    boxed = _boxed(runs, names)
     beaten: dict[str, list[tuple[str, int, str]]] = {v: [] for v in names}
     for a, b in combinations(names, 2):
+        if boxed and boxed[a] != boxed[b]:  # the box before any level (see the docstring)
+            winner, loser = (a, b) if boxed[a] > boxed[b] else (b, a)
+            n = int((runs["variant"] == loser).sum())
+            beaten[loser].append((winner, 0, f"left the joint-velocity box in "
+                                             f"{n - boxed[loser]}/{n} runs"))  # fmt: skip
+            continue
         decided = _decide(a, b, levels, wins)
         if decided is not None:
             winner, loser, k, why = decided
             beaten[loser].append((winner, k, why))
     rank = {v: 1 + len(beaten[v]) for v in names}
-    runs = frame.drop_duplicates(["variant", "case"])
     rows = []
     for v in names:
         row: dict[str, object] = {"variant": v, "rank": rank[v]}
@@ -248,9 +283,12 @@ def verdict(frame: pd.DataFrame, order: Sequence[str], dt: float) -> pd.DataFram
         parts = _summary(v, levels, runs, checked)
         if beaten[v]:
             winner, k, why = min(beaten[v], key=lambda e: (rank[e[0]], names.index(e[0])))
-            parts.append(f"behind {winner} at priority {k}: {why}")
+            parts.append(f"behind {winner}: {why}" if k == 0
+                         else f"behind {winner} at priority {k}: {why}")  # fmt: skip
         row["why"] = "; ".join(parts)
         rows.append(row)
+    if not rows:  # no finished task row at this point
+        return pd.DataFrame(columns=["variant", "rank", "why"])
     out = pd.DataFrame(rows)
     counts = [f"{key}_p{k}" for k in levels for key in LEVEL_KEYS[:3]]
     out = out.astype(dict.fromkeys(counts, "Int64"))
