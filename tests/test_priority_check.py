@@ -39,7 +39,8 @@ def test_clip_is_disturbed_where_its_primary_velocity_moves(seed):
     full = get_strategy("clip").solve(problem).qdot
     alone = np.clip(np.linalg.pinv(J1) @ v1, -1.0, 1.0)  # clip of level 1 alone, by hand
     gap = np.linalg.norm(J1 @ (full - alone))
-    expected = gap > PRIORITY_TOL * np.linalg.norm(v1) + PRIORITY_ATOL
+    scale = np.linalg.norm(v1) + np.linalg.norm(J1) * np.linalg.norm(full)
+    expected = gap > PRIORITY_TOL * scale + PRIORITY_ATOL
     assert expected  # the problem is made to saturate
     assert check("clip", problem).tolist() == [expected, False]
 
@@ -129,8 +130,9 @@ def test_clip_level_one_disturbance_matches_a_hand_replay():
     for problem, qdot in zip(seen, trace.qdot, strict=True):
         J1, v1 = problem.jacobians[0], problem.velocities[0]
         alone = np.clip(np.linalg.pinv(J1) @ v1, problem.lower, problem.upper)
+        scale = np.linalg.norm(v1) + np.linalg.norm(J1, "fro") * np.linalg.norm(qdot)
         expected.append(np.linalg.norm(J1 @ (qdot - alone))
-                        > PRIORITY_TOL * np.linalg.norm(v1) + PRIORITY_ATOL)  # fmt: skip
+                        > PRIORITY_TOL * scale + PRIORITY_ATOL)  # fmt: skip
     assert task_metrics(trace)[0]["disturbed_steps"] == sum(expected) > 0
 
 

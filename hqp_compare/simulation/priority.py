@@ -6,9 +6,12 @@ the whole stack. For each ``k < L`` a twin instance of the strategy (its own war
 shared with the run's) answers the same step with the levels below ``k`` removed, ``qdot^(k)``.
 Levels ``1..k`` are *disturbed* at step ``i`` when, for some task ``j`` of those levels,
 
-    || J_j (qdot - qdot^(k)) ||  >  PRIORITY_TOL * ||v_j|| + PRIORITY_ATOL
+    || J_j (qdot - qdot^(k)) ||  >  PRIORITY_TOL (||v_j|| + ||J_j||_F ||qdot||) + PRIORITY_ATOL
 
-i.e. what the lower levels were given changed what a higher one achieves. A strictly
+i.e. what the lower levels were given changed what a higher one achieves. The scale is the
+request plus a bound on what the command can make of the task's rows: round-off in ``J_j qdot``
+grows with ``||J_j|| ||qdot||``, which lower levels moving fast make large next to a small
+``||v_j||`` (a task near its target). A strictly
 prioritized strategy is never disturbed; the lowest level has nothing below it. The check costs
 ``L - 1`` extra solves per step (they are not part of the step time).
 """
@@ -24,9 +27,9 @@ from ..problem import StepProblem
 from ..strategies.base import Strategy
 from ..strategies.registry import get_strategy
 
-#: Relative tolerance of the disturbance test, against the task's requested speed ``||v_j||``:
-#: far above the exact strategies' round-off and QP tolerances (about 1e-9 relative), far
-#: below a weighted QP's leak (its weights 1e4 : 1e2 leak about 1e-2).
+#: Relative tolerance of the disturbance test, against ``||v_j|| + ||J_j||_F ||qdot||``: far
+#: above the exact strategies' round-off and QP tolerances (about 1e-9 relative), far below a
+#: weighted QP's leak (its weights 1e4 : 1e2 leak about 1e-2).
 PRIORITY_TOL = 1e-6
 #: Absolute floor of the disturbance test [task units / s].
 PRIORITY_ATOL = 1e-9
@@ -94,9 +97,11 @@ class PriorityCheck:
                 out[:] = False
                 return False
             gap = J[:rows] @ (qdot - answer)
+            speed = np.linalg.norm(qdot)
             for j in range(tasks):
                 a, b = int(starts[j]), int(starts[j + 1])
-                if np.linalg.norm(gap[a:b]) > PRIORITY_TOL * np.linalg.norm(v[a:b]) + PRIORITY_ATOL:
+                scale = np.linalg.norm(v[a:b]) + np.linalg.norm(J[a:b]) * speed
+                if np.linalg.norm(gap[a:b]) > PRIORITY_TOL * scale + PRIORITY_ATOL:
                     out[k] = True
                     break
         return True
