@@ -8,6 +8,10 @@ One representation is kept: the stacked Jacobian ``J`` (``M x n``, C order), the
 velocities ``v`` (``M``) and the row starts (task ``k`` owns rows ``starts[k]:starts[k+1]``).
 The per-task sequences :attr:`StepProblem.jacobians` and :attr:`StepProblem.velocities` are
 read-only views of them, made on first access.
+
+A level may also hold inequality rows ``lo_k <= C_k qdot <= hi_k``, stacked the same way
+(:attr:`StepProblem.stacked_inequality`, :attr:`StepProblem.inequality_starts`); a problem
+without any has none stored, and the strategies' paths for it are unchanged.
 """
 
 from __future__ import annotations
@@ -121,13 +125,23 @@ class StepProblem:
         strategies that want them (``v_k = lambda_k e_k`` in regulation).
     names
         Optional task names, for messages.
+    inequalities
+        Optional, one entry per level: None, or ``(C_k, lo_k, hi_k)`` with ``C_k`` of shape
+        ``(r_k, n)`` and ``lo_k``, ``hi_k`` of shape ``(r_k,)`` (scalars broadcast), the rows
+        ``lo_k <= C_k qdot <= hi_k`` (task units per second). One side of a row may be
+        infinite, not both; ``lo_k <= hi_k``. A level may hold equality rows, inequality rows
+        or both (``m_k = 0`` with inequality rows only).
 
     The stacked arrays are :attr:`stacked_jacobian` (``M x n``), :attr:`stacked_velocity`
-    (``M``) and :attr:`row_starts` (int64, ``p + 1``). Strategies must not modify any array.
+    (``M``) and :attr:`row_starts` (int64, ``p + 1``); the inequality rows are
+    :attr:`stacked_inequality` (``R x n``), :attr:`inequality_lower`, :attr:`inequality_upper`
+    (``R``) and :attr:`inequality_starts` (int64, ``p + 1``). Strategies must not modify any
+    array.
     """
 
     __slots__ = ("stacked_jacobian", "stacked_velocity", "row_starts", "lower", "upper", "q",
-                 "dt", "gains", "names", "_stacked_error", "_views")  # fmt: skip
+                 "dt", "gains", "names", "_stacked_error", "_views",
+                 "_ineq", "_ineq_views")  # fmt: skip
 
     stacked_jacobian: np.ndarray
     stacked_velocity: np.ndarray
@@ -140,6 +154,8 @@ class StepProblem:
     names: tuple[str, ...] | None
     _stacked_error: np.ndarray | None
     _views: tuple[tuple[np.ndarray, ...], tuple[np.ndarray, ...], tuple[np.ndarray, ...]] | None
+    _ineq: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None
+    _ineq_views: tuple[tuple[np.ndarray, np.ndarray, np.ndarray], ...] | None
 
     def __init__(
         self,
@@ -152,6 +168,7 @@ class StepProblem:
         errors: Iterable[object] | None = None,
         gains: Iterable[float] | None = None,
         names: Iterable[str] | None = None,
+        inequalities: Iterable[object] | None = None,
     ) -> None:
         jacs = [
             _as_array(f"jacobians[{k}]", J, 2)
@@ -230,14 +247,17 @@ class StepProblem:
             names_t = tuple(_name(f"names[{k}]", s) for k, s in enumerate(_listed("names", names)))
             if len(names_t) != p:
                 raise ProblemError(f"names has {len(names_t)} entries for {p} tasks")
+        ineq = None if inequalities is None else _inequality_rows(inequalities, p, n)
         self._set(
             np.ascontiguousarray(np.vstack(jacs)),
             np.ascontiguousarray(np.concatenate(vels)),
             _row_starts([J.shape[0] for J in jacs]),
             lo, hi, q, dt, err, gains_t, names_t,
+            *(ineq or (None, None, None, None)),
         )  # fmt: skip
 
-    def _set(self, J, v, starts, lower, upper, q, dt, error, gains, names) -> None:
+    def _set(self, J, v, starts, lower, upper, q, dt, error, gains, names,
+             C=None, c_lower=None, c_upper=None, c_starts=None) -> None:  # fmt: skip
         self.stacked_jacobian = J
         self.stacked_velocity = v
         self.row_starts = starts
@@ -249,6 +269,8 @@ class StepProblem:
         self.gains = gains
         self.names = names
         self._views = None
+        self._ineq = None if C is None else (C, c_lower, c_upper, c_starts)
+        self._ineq_views = None
 
     @classmethod
     def _from_stacked(
@@ -263,11 +285,17 @@ class StepProblem:
         error: np.ndarray | None = None,
         gains: tuple[float, ...] | None = None,
         names: tuple[str, ...] | None = None,
+        inequality: np.ndarray | None = None,
+        inequality_lower: np.ndarray | None = None,
+        inequality_upper: np.ndarray | None = None,
+        inequality_starts: np.ndarray | None = None,
     ) -> StepProblem:
         """The fast path, without validation: the caller guarantees float64 C-ordered arrays of
-        consistent shapes (the simulator's hot loop and the kernels' tests)."""
+        consistent shapes (the simulator's hot loop and the kernels' tests). The inequality
+        rows are all four given (``R >= 1`` rows) or all None (no inequality)."""
         self = object.__new__(cls)
-        self._set(jacobian, velocity, starts, lower, upper, q, dt, error, gains, names)
+        self._set(jacobian, velocity, starts, lower, upper, q, dt, error, gains, names,
+                  inequality, inequality_lower, inequality_upper, inequality_starts)  # fmt: skip
         return self
 
     def _blocks(
@@ -301,6 +329,46 @@ class StepProblem:
         return None if self._stacked_error is None else self._blocks()[2]
 
     @property
+    def has_inequalities(self) -> bool:
+        """True when some level holds inequality rows."""
+        return self._ineq is not None
+
+    @property
+    def stacked_inequality(self) -> np.ndarray:
+        """Stacked inequality rows ``C`` (``R x n``, float64, C order; ``(0, n)`` when none)."""
+        return np.zeros((0, self.n)) if self._ineq is None else self._ineq[0]
+
+    @property
+    def inequality_lower(self) -> np.ndarray:
+        """Lower sides ``lo`` of the inequality rows, shape ``(R,)`` (``-inf``: none)."""
+        return np.zeros(0) if self._ineq is None else self._ineq[1]
+
+    @property
+    def inequality_upper(self) -> np.ndarray:
+        """Upper sides ``hi`` of the inequality rows, shape ``(R,)`` (``+inf``: none)."""
+        return np.zeros(0) if self._ineq is None else self._ineq[2]
+
+    @property
+    def inequality_starts(self) -> np.ndarray:
+        """Row starts of the inequality rows (int64, ``p + 1``): level ``k`` owns rows
+        ``inequality_starts[k]:inequality_starts[k+1]`` (all zeros when none)."""
+        if self._ineq is None:
+            return np.zeros(self.num_tasks + 1, dtype=np.int64)
+        return self._ineq[3]
+
+    @property
+    def inequalities(self) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray], ...]:
+        """Per level ``(C_k, lo_k, hi_k)``, views of the stacked arrays (``(0, n)`` and
+        ``(0,)`` arrays for a level without inequality rows)."""
+        if self._ineq_views is None:
+            C, lo, hi = self.stacked_inequality, self.inequality_lower, self.inequality_upper
+            b = self.inequality_starts.tolist()
+            self._ineq_views = tuple(
+                (C[i:j], lo[i:j], hi[i:j]) for i, j in zip(b[:-1], b[1:], strict=True)
+            )
+        return self._ineq_views
+
+    @property
     def n(self) -> int:
         """Number of velocity coordinates (columns of every Jacobian)."""
         return self.stacked_jacobian.shape[1]
@@ -316,7 +384,74 @@ class StepProblem:
 
     def __repr__(self) -> str:
         sizes = np.diff(self.row_starts).tolist()
-        return f"StepProblem(n={self.n}, task rows={sizes})"
+        if self._ineq is None:
+            return f"StepProblem(n={self.n}, task rows={sizes})"
+        rows = np.diff(self._ineq[3]).tolist()
+        return f"StepProblem(n={self.n}, task rows={sizes}, inequality rows={rows})"
+
+
+def _inequality_rows(
+    entries: Iterable[object], p: int, n: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
+    """The validated, stacked ``(C, lo, hi, starts)`` of one ``inequalities`` entry per level
+    (None for a level without rows); None when no level has a row."""
+    items = _listed("inequalities", entries)
+    if len(items) != p:
+        raise ProblemError(
+            f"inequalities has {len(items)} entries for {p} levels: give one per level (or None)"
+        )
+    Cs, los, his = [], [], []
+    for k, item in enumerate(items):
+        if item is None:
+            Cs.append(np.zeros((0, n)))
+            los.append(np.zeros(0))
+            his.append(np.zeros(0))
+            continue
+        if not isinstance(item, (tuple, list)) or len(item) != 3:
+            raise ProblemError(
+                f"inequalities[{k}] must be None or a tuple (C, lower, upper), got {_short(item)}"
+            )
+        C = _as_array(f"inequalities[{k}] C", item[0], 2)
+        if C.shape[1] != n:
+            raise ProblemError(
+                f"inequalities[{k}] C has {C.shape[1]} columns, expected {n} like the Jacobians"
+            )
+        r = C.shape[0]
+        sides = []
+        for side, value in (("lower", item[1]), ("upper", item[2])):
+            b = _as_array(f"inequalities[{k}] {side}", value, 1, allow_inf=True)
+            if b.shape == (1,) and r != 1:
+                b = np.full(r, b[0])
+            if b.shape != (r,):
+                raise ProblemError(
+                    f"inequalities[{k}] {side} has shape {b.shape}, expected ({r},) or a scalar"
+                )
+            sides.append(b)
+        lo, hi = sides
+        bad = np.flatnonzero((lo == np.inf) | (hi == -np.inf) | (np.isinf(lo) & np.isinf(hi)))
+        if bad.size:
+            raise ProblemError(
+                f"inequalities[{k}] rows {bad.tolist()} have no finite side (or lower = +inf, "
+                "upper = -inf): a row needs one finite bound"
+            )
+        bad = np.flatnonzero(lo > hi)
+        if bad.size:
+            raise ProblemError(
+                f"inequalities[{k}] has lower > upper in rows {bad.tolist()} "
+                f"(lower={lo[bad].tolist()}, upper={hi[bad].tolist()})"
+            )
+        Cs.append(C)
+        los.append(lo)
+        his.append(hi)
+    starts = _row_starts([C.shape[0] for C in Cs])
+    if starts[-1] == 0:
+        return None
+    return (
+        np.ascontiguousarray(np.vstack(Cs)),
+        np.ascontiguousarray(np.concatenate(los)),
+        np.ascontiguousarray(np.concatenate(his)),
+        starts,
+    )
 
 
 def _listed(name: str, items: object) -> list[object]:

@@ -35,6 +35,11 @@ class Strategy(ABC):
     compile_seconds
         Rough cold compile time [s] of the family's kernels on a 2-core machine: the families
         are compiled longest first.
+    handles_inequalities
+        True when :meth:`solve` takes the inequality rows of a level
+        (:attr:`~hqp_compare.StepProblem.inequalities`). A strategy that cannot leaves it False:
+        the runner records its runs on cases with inequality levels as not applicable (never
+        failed, never silently dropped).
     """
 
     name: ClassVar[str] = ""
@@ -43,6 +48,7 @@ class Strategy(ABC):
     respects_bounds: ClassVar[bool] = True
     kernel_family: ClassVar[str] = ""
     compile_seconds: ClassVar[float] = 0.0
+    handles_inequalities: ClassVar[bool] = False
 
     @abstractmethod
     def solve(self, problem: StepProblem) -> StepResult:
