@@ -35,6 +35,7 @@ import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
+from matplotlib.ticker import NullLocator, ScalarFormatter
 
 from ..metrics.sweep import (
     Axis,
@@ -130,19 +131,23 @@ def sweep_figure(table: pd.DataFrame, axis: Axis, levels: list[int],
             g = g.assign(x=g["value"].map(where)).sort_values("x")
             x = g["x"].to_numpy(dtype=float)
             y, low, high = (g[c].to_numpy(dtype=float) for c in columns)
-            shift = 0.4 * cell * ((variants.index(variant) + 0.5) / len(variants) - 0.5)
-            x = x * 10**shift if log else x + shift  # side by side in 0.4 of a cell
+            shift = 0.25 * cell * ((variants.index(variant) + 0.5) / len(variants) - 0.5)
+            x = x * 10**shift if log else x + shift  # side by side in a quarter of a cell
             spread = [np.maximum(y - low, 0), np.maximum(high - y, 0)]  # rounding
             ax.errorbar(x, y, yerr=spread, fmt="o", ms=4, capsize=2, elinewidth=1,
                         color=colours[variant], linestyle="none" if categorical else "-",
                         linewidth=0.6)  # fmt: skip
-        if categorical:
-            ax.set_xticks(list(where.values()))
-            ax.set_xticklabels([format_value(v) for v in where], fontsize=8, rotation=20)
         if log:
             ax.set_xscale("log")
+        if categorical or len(where) <= 8:  # ticks at the values, the groups around them
+            ax.set_xticks(list(where.values()))
+            ax.set_xticklabels([format_value(v) for v in where], fontsize=8,
+                               rotation=20 if categorical else 0)  # fmt: skip
+            ax.xaxis.set_minor_locator(NullLocator())
         if metric == "step_time" and (here[columns[0]] > 0).any():
             ax.set_yscale("log")
+            ax.yaxis.set_major_formatter(ScalarFormatter())
+            ax.yaxis.set_minor_formatter(ScalarFormatter())
         if metric.endswith("_rate"):
             ax.set_ylim(-0.04, 1.04)
         ax.set_title(f"priority {level}" if level else "strategy step time")
