@@ -167,11 +167,11 @@ def test_robot_figure_merges_equal_ends_on_equal_axes(tmp_path):
 
 
 def test_a_format_2_folder_loads_reports_and_diffs(tmp_path, capsys):
+    """tests/data/format2-paper: the paper run as committed in results format 2 (index-named
+    trace columns; traces thinned to every 25th step, figures and report left out)."""
     old = tmp_path / "paper"
-    shutil.copytree(ROOT / "results" / "paper", old)
-    traces = pd.read_parquet(old / "traces.parquet")
-    if "error_1" not in traces:  # the committed folder was regenerated in format 3
-        pytest.skip("results/paper is no longer a format-2 folder")
+    shutil.copytree(ROOT / "tests" / "data" / "format2-paper", old)
+    assert "error_1" in pd.read_parquet(old / "traces.parquet")
     res = hc.load(old)
     wide = res.traces(strategy="alpha")
     assert {"q[joint1]", "qdot[joint6]", "error[a: EE position]", "scale[level 3]"} <= set(wide)
