@@ -13,10 +13,22 @@ import pytest
 pytest.importorskip("pinocchio")
 
 from hqp_compare.cli import main  # noqa: E402
+from hqp_compare.robots import load_robot  # noqa: E402
+from hqp_compare.robots.suite_frames import derive_frames  # noqa: E402
 from hqp_compare.scenario import ScenarioError, load_scenario  # noqa: E402
-from hqp_compare.scenario.random_robots import MODELS, _Level, _regular  # noqa: E402
+from hqp_compare.scenario.random_robots import _Level, _regular  # noqa: E402
+from hqp_compare.scenario.suite_models import OVERRIDES, SuiteModel, suite_robot  # noqa: E402
 
-SHIPPED = Path(__file__).resolve().parents[1] / "scenarios" / "random-robots.toml"
+ROOT = Path(__file__).resolve().parents[1]
+SHIPPED = ROOT / "scenarios" / "random-robots.toml"
+DATA = Path(__file__).resolve().parent / "data"
+#: The models of the committed suite.
+MODELS = ("panda", "ur5", "xarm7", "kinova", "talos", "g1")
+
+
+def frames_of(name: str):
+    """The stack frames of catalog model ``name``, as a suite listing ``"name"`` gets them."""
+    return suite_robot(SuiteModel(given=json.dumps(name), model=name))[1]
 HUMANOIDS = ("talos", "g1")
 
 SUITE = """\
@@ -142,15 +154,15 @@ def test_every_model_appears_and_the_stacks_have_their_order(suite):
         assert ("feet_pose" in stack) == (case.params["model"] in HUMANOIDS)
         assert stack[int("feet_pose" in stack)].startswith("hand_")
         assert 1 <= len(stack) - ("feet_pose" in stack) <= 3
-        hand = case.tasks[len(MODELS[case.params["model"]].feet)]
-        assert hand.frame == case.params["hand"] in MODELS[case.params["model"]].hands
+        hand = case.tasks[len(frames_of(case.params["model"]).feet)]
+        assert hand.frame == case.params["hand"] in frames_of(case.params["model"]).hands
 
 
 def test_humanoid_feet_share_priority_one_and_hold_their_q0_pose(suite):
     humanoids = [c for c in suite.cases if c.params["model"] in HUMANOIDS]
     assert humanoids
     for case in humanoids:
-        feet = MODELS[case.params["model"]].feet
+        feet = frames_of(case.params["model"]).feet
         assert [t.frame for t in case.tasks[:2]] == list(feet)
         assert [t.kind for t in case.tasks[:2]] == ["frame_pose"] * 2
         assert case.priorities[:2] == [1, 1] and min(case.priorities[2:]) == 2
@@ -192,7 +204,14 @@ def test_drawn_configurations_are_regular(suite):
         ("position = true", "position = true\nmagnitude = 2.0",
          "[random.limits]: unknown key(s) ['magnitude']"),
         ('"talos", "g1"]', '"talos", "iiwa"]',
-         "[random.robot].models: unknown model(s) ['iiwa']"),
+         "[random.robot].models: entry 6 (iiwa): unknown robot 'iiwa'"),
+        ('"talos", "g1"]', '"talos", { model = "g1", frames = { hand = "x" } }]',
+         "[random.robot].models[6].frames: unknown key(s) ['hand']"),
+        ('"talos", "g1"]', '"talos", "gone.urdf"]',
+         "[random.robot].models[6].urdf: no such file"),
+        ('"talos", "g1"]', '"talos", { model = "g1", frames = { hands = ["left_rubber_hand"] } }]',
+         "[random.robot].models: entry 6 (g1): frames: an arm has one hand"),
+
         ('models = ["panda"', 'models = ["panda", "panda"', "[random.robot].models: lists a model"),
         ('q0 = "uniform"', 'q0 = "neutral"', "[random.robot].q0: must be one of"),
         ("levels = [1, 3]", "levels = [1, 4]", "[random.tasks].levels: max is 3"),
@@ -230,3 +249,76 @@ def test_a_short_run_through_the_cli(tmp_path, capsys):
         c.params["model"] for c in load_scenario(path).cases
     ]
     assert "success task 1" in capsys.readouterr().out
+
+
+def test_committed_suite_draws_the_recorded_cases():
+    """The first 20 cases of the committed suite, with frames derived from the models, are
+    the cases its committed results were run on (written before the derivation existed)."""
+    lines = (ROOT / "results" / "random-robots" / "cases.jsonl").read_text().splitlines()
+    recorded = {r["id"]: r for r in map(json.loads, lines)}
+    cases = load_scenario(SHIPPED, cases=20).cases
+    assert len(cases) == 20
+    for case in cases:
+        spec = json.loads(json.dumps(case.spec()))
+        expected = {k: v for k, v in recorded[case.id].items() if k != "warnings"}
+        assert spec == expected, case.id
+
+
+#: The frames the suite used before they were derived: (hands, second, feet, locked).
+FORMER_TABLE = {
+    "panda": (("panda_hand_tcp",), "panda_link5", (), ("panda_finger_joint1",
+                                                       "panda_finger_joint2")),
+    "ur5": (("tool0",), "wrist_1_link", (), ()),
+    "xarm7": (("link_eef",), "link5", (), ()),
+    "kinova": (("j2s6s200_end_effector",), "j2s6s200_link_4", (), ()),
+    "talos": (("gripper_left_base_link", "gripper_right_base_link"), None,
+              ("left_sole_link", "right_sole_link"), ()),
+    "g1": (("left_rubber_hand", "right_rubber_hand"), None,
+           ("left_ankle_roll_link", "right_ankle_roll_link"), ()),
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("name", MODELS)
+def test_derived_frames_are_the_former_table_but_talos_hands(name):
+    from hqp_compare.robots.catalog import _model_files
+    from hqp_compare.robots.suite_frames import srdf_end_effectors
+
+    srdf = _model_files(name)[1]
+    frames, locked = derive_frames(load_robot(name),
+                                   srdf_end_effectors(srdf.read_text() if srdf else None))
+    hands, second, feet, former_locked = FORMER_TABLE[name]
+    assert (frames.second, frames.feet, locked) == (second, feet, former_locked)
+    if name == "talos":  # the arm chains end on the gripper joint: the override keeps the table
+        assert frames.hands == ("gripper_left_motor_double_link", "gripper_right_motor_double_link")
+        assert OVERRIDES["talos"]["hands"] == hands
+    else:
+        assert frames.hands == hands and name not in OVERRIDES
+    suite = frames_of(name)
+    assert (suite.hands, suite.second, suite.feet) == (hands, second, feet)
+    robot, _ = suite_robot(SuiteModel(given=json.dumps(name), model=name))
+    assert robot.spec()["locked_joints"] == list(former_locked)
+
+
+def test_any_catalog_model_and_a_user_urdf(tmp_path):
+    (tmp_path / "arm.urdf").write_text((DATA / "three_link.urdf").read_text())
+    entry = '{ urdf = "arm.urdf", frames = { second = "slider" } }'
+    path = write(tmp_path / "any.toml", count=24, models=["ur10", "z1"])
+    text = path.read_text().replace('"z1"]', f'"z1", {entry}]')
+    path.write_text(text.replace("levels = [1, 3]", "levels = [1, 3]\npose = 0.0"))  # 3 DoF
+    scenario = load_scenario(path)
+    assert scenario.settings["random"]["models"][2] == {"urdf": "arm.urdf",
+                                                        "frames": {"second": "slider"}}
+    seen = set()
+    for case in scenario.cases:
+        seen.add(case.params["model"])
+        assert case.tasks[0].frame == {"ur10": "tool0", "z1": "gripperMover",
+                                       "three_link": "tool"}[case.params["model"]]  # fmt: skip
+        if "second_position" in case.params["stack"]:
+            assert case.tasks[1].frame == {"ur10": "wrist_1_link", "z1": "link05",
+                                           "three_link": "slider"}[case.params["model"]]
+    assert seen == {"ur10", "z1", "three_link"}
+    # without the override, the three-joint arm has no frame past its elbow
+    path.write_text(path.read_text().replace(entry, '"arm.urdf"'))
+    with pytest.raises(ScenarioError, match=r"models: entry 3 \(arm.urdf\): .* fewer than 4 "
+                                            r"joints, .* give `frames = \{ second"):
+        load_scenario(path)

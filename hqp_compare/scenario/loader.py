@@ -18,6 +18,7 @@ Every error names the file and the key, e.g. ``paper.toml: [[tasks]][2].target: 
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import inspect
 import json
@@ -387,7 +388,8 @@ def _parse_cases(root: Section, folder: Path, case_id: str, cases: int | None,
         parts.append(CaseSet([case.id], lambda i: case))
     if root.has("random"):
         section = root.sub("random")
-        build = build_robot_cases if is_robot_suite(section) else build_random_cases
+        build = (functools.partial(build_robot_cases, folder=folder) if is_robot_suite(section)
+                 else build_random_cases)  # fmt: skip
         suite, suite_seed, extra = build(section, dt=dt, horizon=horizon, tolerance=tol,
                                          cases=cases, seed=seed)  # fmt: skip
         settings.update(extra)

@@ -10,7 +10,8 @@ section, with its defaults::
     seed = 0                    # integer >= 0 (overridden by --seed)
 
     [random.robot]
-    models = ["panda", "ur5"]   # required: each case draws one, uniformly (see MODELS)
+    models = ["panda", "ur5"]   # required: each case draws one, uniformly (see .suite_models:
+                                # a robot name, a .urdf file or a table with `frames`)
     q0 = "uniform"              # or "reference": the model's reference posture
     margin = 0.05               # share of each limited joint's range kept clear at both ends
     singular_margin = 0.01      # least singular value kept at drawn configurations
@@ -32,6 +33,8 @@ section, with its defaults::
 A range may be written as one number. Unknown keys are errors naming the file and key.
 
 Stack (highest priority first, one level each unless said):
+
+The frames (hands, second frame, feet) come from the model: :mod:`~hqp_compare.robots.suite_frames`.
 
 1. humanoids (free-flyer): both feet's poses (``frame_pose``, one level, priority 1), held at
    their pose at ``q0``;
@@ -79,6 +82,7 @@ import functools
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -99,9 +103,11 @@ from .random_common import (
     value_range,
 )
 from .section import Section
+from .suite_models import SuiteModel, parse_model, suite_robot
 
 if TYPE_CHECKING:
     from ..robots.pinocchio_robot import PinocchioRobot
+    from ..robots.suite_frames import SuiteFrames
 
 #: Attempts at a non-singular configuration before giving up on a case.
 MAX_DRAWS = 1000
@@ -110,36 +116,10 @@ REVOLUTE = ("JointModelRX", "JointModelRY", "JointModelRZ", "JointModelRevoluteU
 
 
 @dataclass(frozen=True)
-class Model:
-    """The frames a robot's stack uses: ``hands`` (end effectors; an arm has one), the frame of
-    the second-position task of an arm (``second``; a humanoid's is the other hand), the
-    ``feet`` of a humanoid, and the joints locked when it is built."""
-
-    hands: tuple[str, ...]
-    second: str | None = None
-    feet: tuple[str, ...] = ()
-    locked: tuple[str, ...] = ()
-
-
-#: The robots a suite can draw, by example-robot-data name.
-MODELS: dict[str, Model] = {
-    "panda": Model(("panda_hand_tcp",), "panda_link5",
-                   locked=("panda_finger_joint1", "panda_finger_joint2")),
-    "ur5": Model(("tool0",), "wrist_1_link"),
-    "xarm7": Model(("link_eef",), "link5"),
-    "kinova": Model(("j2s6s200_end_effector",), "j2s6s200_link_4"),
-    "talos": Model(("gripper_left_base_link", "gripper_right_base_link"),
-                   feet=("left_sole_link", "right_sole_link")),
-    "g1": Model(("left_rubber_hand", "right_rubber_hand"),
-                feet=("left_ankle_roll_link", "right_ankle_roll_link")),
-}  # fmt: skip
-
-
-@dataclass(frozen=True)
 class RobotSuiteSettings:
     """Validated parameters of the section (ranges as ``(min, max)``)."""
 
-    models: tuple[str, ...]
+    models: tuple[SuiteModel, ...]
     q0: str = "uniform"
     margin: float = 0.05
     singular_margin: float = 0.01
@@ -153,8 +133,9 @@ class RobotSuiteSettings:
     position_gain: float = POSITION_GAIN
 
     def summary(self) -> dict[str, object]:
-        """JSON-ready form (for manifests)."""
-        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
+        """JSON-ready form (for manifests): ``models`` as written."""
+        out = {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
+        return {**out, "models": [m.summary() for m in self.models]}
 
 
 def is_robot_suite(section: Section) -> bool:
@@ -166,25 +147,26 @@ def is_robot_suite(section: Section) -> bool:
 # --------------------------------------------------------------------------- validation
 
 
-def _models(section: Section) -> tuple[str, ...]:
+def _models(section: Section, folder: Path) -> tuple[SuiteModel, ...]:
     value = section.table.get("models")
-    if not isinstance(value, list) or not value or not all(isinstance(m, str) for m in value):
-        section.fail(f"must be a non-empty list of robot names, got {value!r}", "models")
-    unknown = [m for m in value if m not in MODELS]
-    if unknown:
-        section.fail(f"unknown model(s) {unknown}; choose from {sorted(MODELS)}", "models")
-    if len(set(value)) != len(value):
+    if not isinstance(value, list) or not value:
+        section.fail(f"must be a non-empty list of robots (names, .urdf files or tables), got "
+                     f"{value!r}", "models")  # fmt: skip
+    models = tuple(parse_model(section, i + 1, v, folder) for i, v in enumerate(value))
+    if len(set(models)) != len(models):
         section.fail(f"lists a model twice: {value!r}", "models")
-    return tuple(value)
+    return models
 
 
-def parse_robot_suite(section: Section) -> tuple[RobotSuiteSettings, int, int]:
-    """Validate ``[random]``; returns the settings, the file's ``count`` and ``seed``."""
+def parse_robot_suite(section: Section, folder: Path = Path(".")
+                      ) -> tuple[RobotSuiteSettings, int, int]:  # fmt: skip
+    """Validate ``[random]`` (URDF paths relative to ``folder``); returns the settings, the
+    file's ``count`` and ``seed``."""
     section.only("count", "seed", "robot", "tasks", "targets", "limits")
     count, seed = count_and_seed(section)
     robot = subsection(section, "robot")
     robot.only("models", "q0", "margin", "singular_margin")
-    d = RobotSuiteSettings(models=_models(robot))
+    d = RobotSuiteSettings(models=_models(robot, folder))
     q0 = robot.string("q0", default=d.q0, choices=("uniform", "reference"))
     margin = robot.number("margin", default=d.margin, nonneg=True)
     if margin >= 0.5:
@@ -245,18 +227,10 @@ class _Geometry:
 
 
 @functools.cache
-def _robot(name: str) -> PinocchioRobot:
-    """The robot ``name`` of :data:`MODELS`, built once per process."""
-    from ..robots import load_robot
-
-    return load_robot(name, locked_joints=MODELS[name].locked)
-
-
-@functools.cache
-def _geometry(name: str, margin: float) -> _Geometry:
-    """The index sets of robot ``name`` with an inner box of ``margin`` (a share of each
-    range); the legs (joints between the base and a foot) are not displaced."""
-    robot = _robot(name)
+def _geometry(entry: SuiteModel, margin: float) -> _Geometry:
+    """The index sets of the robot of ``entry`` with an inner box of ``margin`` (a share of
+    each range); the legs (joints between the base and a foot) are not displaced."""
+    robot, frames = suite_robot(entry)
     iq, iv = robot.limited_q_index, robot.limited_v_index
     lo, hi = robot.position_lower[iq], robot.position_upper[iq]
     span = hi - lo
@@ -266,7 +240,7 @@ def _geometry(name: str, margin: float) -> _Geometry:
     continuous = np.setdiff1d(actuated, iv)
     legs: set[int] = set()
     model = robot.model
-    for foot in MODELS[name].feet:
+    for foot in frames.feet:
         for joint in model.supports[model.frames[robot.frame_id(foot)].parentJoint]:
             j = model.joints[joint]
             if j.nv and j.shortname() != "JointModelFreeFlyer":
@@ -306,10 +280,9 @@ class _Level:
     tasks: tuple[Task, ...]
 
 
-def _stack(robot: PinocchioRobot, name: str, s: RobotSuiteSettings, rng: np.random.Generator,
-           tolerance: float) -> tuple[list[_Level], str]:  # fmt: skip
+def _stack(robot: PinocchioRobot, model: SuiteFrames, s: RobotSuiteSettings,
+           rng: np.random.Generator, tolerance: float) -> tuple[list[_Level], str]:  # fmt: skip
     """The levels of a case and its hand frame (draws: hand side, levels, extras, pose)."""
-    model = MODELS[name]
     side = int(rng.integers(len(model.hands)))
     hand = model.hands[side]
     second = model.second if model.second is not None else model.hands[1 - side]
@@ -383,9 +356,9 @@ def generate_robot_case(s: RobotSuiteSettings, seed: int, index: int, dt: float,
     """
     cid = case_id(index)
     rng = case_rng(seed, index)
-    name = s.models[int(rng.integers(len(s.models)))]
-    robot, geo = _robot(name), _geometry(name, s.margin)
-    levels, hand = _stack(robot, name, s, rng, tolerance)
+    entry = s.models[int(rng.integers(len(s.models)))]
+    (robot, frames), geo = suite_robot(entry), _geometry(entry, s.margin)
+    levels, hand = _stack(robot, frames, s, rng, tolerance)
     tasks = [task for level in levels for task in level.tasks]
     priorities = [k + 1 for k, level in enumerate(levels) for _ in level.tasks]
     conflicting = bool(rng.random() < s.conflicting)
@@ -434,7 +407,7 @@ def generate_robot_case(s: RobotSuiteSettings, seed: int, index: int, dt: float,
     params: dict[str, object] = {
         "index": index,
         "seed": seed,
-        "model": name,
+        "model": robot.name,
         "q0": s.q0,
         "stack": [level.slot for level in levels],
         "hand": hand,
@@ -456,10 +429,12 @@ def build_robot_cases(
     tolerance: float,
     cases: int | None = None,
     seed: int | None = None,
+    folder: Path = Path("."),
 ) -> tuple[CaseSet, int, dict[str, object]]:
     """Validate the section and return its lazy cases ``r0000 .. r{count-1}``, the seed used
-    and the settings for the manifest (``cases``, ``seed``: ``--cases``, ``--seed``)."""
-    settings, count, file_seed = parse_robot_suite(section)
+    and the settings for the manifest (``cases``, ``seed``: ``--cases``, ``--seed``; URDF
+    files relative to ``folder``)."""
+    settings, count, file_seed = parse_robot_suite(section, folder)
     count, seed = overrides(section, count, file_seed, cases, seed)
     ids = SuiteIds(count, case_id)
     built = CaseSet(ids, lambda i: generate_robot_case(settings, seed, i, dt, horizon, tolerance))
