@@ -58,7 +58,9 @@ TASK_SCHEMA: tuple[Column, ...] = (
 
 RUN_SCHEMA: tuple[Column, ...] = (
     *KEY_COLUMNS,
-    Column("status", "string", "'ok', or 'error' for a run that could not finish"),
+    Column("status", "string", "'ok'; 'error' for a run that could not finish; 'n/a' for a run "
+           "the strategy cannot take (a case with inequality tasks and a strategy without "
+           "handles_inequalities: the reason in error)"),
     Column("steps", "int64", "control steps simulated"),
     Column("max_bound_violation", "float64", "max distance of qdot outside each step's box"),
     Column("contract_violation", "boolean", "the strategy claims respects_bounds and left the box"),

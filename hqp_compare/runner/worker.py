@@ -26,6 +26,7 @@ from ..scenario.loader import StrategySpec
 from ..scenario.sweep import Point
 from ..schema import failed_run_row, failed_task_row
 from ..simulation import Case, Trace, simulate
+from ..strategies.base import Strategy
 from ..versions import core_digest
 
 #: Doubles per heartbeat slot: run token, run start, step start, step index.
@@ -157,6 +158,24 @@ class Job:
         return {"case": case.id, "strategy": label, "point": self.point, "run": run,
                 "tasks": tasks, **self.tags}  # fmt: skip
 
+    def not_applicable(self, reason: str) -> dict:
+        """The record of a run the strategy cannot take (:func:`not_applicable`): status
+        ``"n/a"`` with the ``reason`` in ``error``, no step run, every task metric missing."""
+        record = self.failed(reason)
+        record["run"]["status"] = "n/a"
+        return record
+
+
+def not_applicable(case: Case, strategy: Strategy) -> str:
+    """Why ``strategy`` cannot run ``case`` ("" when it can): a case with inequality tasks and
+    a strategy that takes no inequality rows (``handles_inequalities = False``, e.g. a
+    plugin)."""
+    rows = [t.name for t in case.tasks if t.inequality]
+    if not rows or strategy.handles_inequalities:
+        return ""
+    return (f"not applicable: strategy {strategy.name!r} takes no inequality rows "
+            f"(handles_inequalities = False) and the case has inequality tasks {rows}")
+
 
 def run_tags(spec: StrategySpec, backend: str, priority_check: bool = True) -> dict[str, str]:
     """What the record of a run of ``spec`` on ``backend`` carries, so that only a job of the
@@ -197,6 +216,9 @@ def run_one(
     try:
         with use_backend(job.backend):
             strategy = spec.build()
+            unfit = not_applicable(case, strategy)
+            if unfit:
+                return job.not_applicable(unfit), None
             trace = simulate(case, strategy, spec.label, on_step=on_step, twin=spec.build,
                              check_priority=job.tags.get("priority_check") != "off")
     except (Exception, SystemExit) as exc:

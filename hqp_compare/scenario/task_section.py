@@ -17,6 +17,13 @@ order). By kind:
   ``tolerance = number | { position = m, orientation = rad }``;
 - ``com``: ``axes = "xyz" | "xy"``, ``target`` or ``offset``;
 - ``joints``: ``joints = [names]``, ``target`` or ``offset`` (one value per coordinate);
+- inequality kinds (rows kept within bounds, :mod:`hqp_compare.tasks.inequality`; no
+  target): ``frame_bounds`` (``frame``, ``axes``, ``lower``/``upper`` [m], ``inf`` open),
+  ``frame_plane`` (``frame``, ``point``, ``normal``, ``margin``), ``obstacle`` (``frames = [a,
+  b]``, ``link_radius``, ``obstacle = { centre, radius }`` or ``{ start, end, radius }``,
+  ``margin``), ``com_support`` (``feet = [{ frame, points }]``, ``margin``), ``joint_range``
+  (``joints``, ``lower``/``upper``), and ``keep_out`` on the planar arm (``link``, ``centre``,
+  ``radius``, ``link_radius``, ``margin``);
 - ``posture``: ``target`` a configuration (``"neutral"``, a reference name, a list, a table;
   default the initial configuration ``q0``), ``include_base``.
 
@@ -49,7 +56,17 @@ KIND_KEYS: dict[str, tuple[str, ...]] = {
     "com": ("axes", "target", "offset", "trajectory"),
     "joints": ("joints", "target", "offset"),
 }
-PLANAR_KINDS = ("position", "orientation", "posture")
+#: Keys of each inequality kind (:mod:`~hqp_compare.tasks.inequality`) beside :data:`COMMON`.
+INEQUALITY_KEYS: dict[str, tuple[str, ...]] = {
+    "frame_bounds": ("frame", "frame_type", "axes", "lower", "upper"),
+    "frame_plane": ("frame", "frame_type", "point", "normal", "margin"),
+    "obstacle": ("frames", "frame_type", "obstacle", "link_radius", "margin"),
+    "keep_out": ("link", "centre", "radius", "link_radius", "margin"),
+    "com_support": ("feet", "margin"),
+    "joint_range": ("joints", "lower", "upper"),
+}
+KIND_KEYS.update(INEQUALITY_KEYS)
+PLANAR_KINDS = ("position", "orientation", "posture", "keep_out")
 
 
 def parse_tasks(
@@ -63,7 +80,7 @@ def parse_tasks(
         root.fail("give every task a `priority`, or none (then file order is priority order)",
                   "tasks")  # fmt: skip
     kinds = PLANAR_KINDS if isinstance(robot, PlanarArm) else tuple(
-        k for k in TASK_KINDS if k not in ("position", "orientation"))  # fmt: skip
+        k for k in TASK_KINDS if k not in ("position", "orientation", "keep_out"))  # fmt: skip
     config = None  # the kinematics at q0, computed for the first task without a target
     for i, entry in enumerate(entries):
         kind = entry.string("kind", choices=kinds)
@@ -116,6 +133,8 @@ def _params(entry: Section, kind: str, robot: Robot, q0: np.ndarray, tol: float)
         params["tolerance"] = dict(tolerance)
     else:
         params["tolerance"] = entry.number("tolerance", default=tol, positive=True)
+    if kind in INEQUALITY_KEYS:
+        return {**params, **_inequality_params(entry, kind)}
     if kind in ("position", "orientation"):
         assert isinstance(robot, PlanarArm)
         link = entry.number("link", default=robot.n, integer=True)
@@ -174,6 +193,26 @@ def _params(entry: Section, kind: str, robot: Robot, q0: np.ndarray, tol: float)
         params["target"] = entry.vector("target", default=target)
     if offset is not None:
         params["offset"] = entry.vector("offset", default=offset)
+    return params
+
+
+def _inequality_params(entry: Section, kind: str) -> dict[str, object]:
+    """An inequality kind's keyword arguments: numbers and names checked here; bounds
+    (``inf`` allowed), lists and tables checked by the task (its error names the key)."""
+    params: dict[str, object] = {}
+    for key in INEQUALITY_KEYS[kind]:
+        if not entry.has(key):
+            continue
+        if key in ("margin", "radius", "link_radius"):
+            params[key] = entry.number(key, nonneg=key != "margin")
+        elif key == "link":
+            params[key] = entry.number(key, integer=True)
+        elif key in ("frame", "frame_type", "axes"):
+            params[key] = entry.string(key)
+        elif key in ("point", "normal", "centre"):
+            params[key] = entry.vector(key)
+        else:  # lower, upper, frames, joints, obstacle, feet
+            params[key] = entry.table[key]
     return params
 
 

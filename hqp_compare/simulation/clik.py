@@ -15,9 +15,11 @@ from ..problem import StepProblem
 from ..robots.limits import limit_margins
 from ..robots.planar_arm import PlanarArm
 from ..strategies.base import Strategy
+from ..tasks.inequality import InequalityTask
 from ..tasks.planar import Orientation, PointPosition
 from ..tasks.posture import Posture
 from .case import Case
+from .inequality_rows import InequalityRows
 from .priority import PriorityCheck, twin_of
 from .trace import Trace
 
@@ -90,15 +92,19 @@ def _fused_parameters(case: Case, layout: _Layout, N: int) -> tuple[np.ndarray, 
     return fpar, ipar
 
 
-def _python_step(case: Case, layout: _Layout, N: int) -> Callable[..., bool]:
+def _python_step(case: Case, layout: _Layout, N: int,
+                 rows: InequalityRows | None = None) -> Callable[..., bool]:  # fmt: skip
     """The task evaluation of :func:`~hqp_compare.kernels.planar_clik.clik_step` through the
     robot and the tasks' own methods: ``q_i = q_{i-1} (+) T u`` by ``robot.integrate``, one
     :class:`~hqp_compare.robots.Configuration` per step, ``Task.error`` and ``Task.jacobian``
-    on it (any robot and task, and the numpy backend)."""
+    on it (any robot and task, and the numpy backend). An inequality task writes its
+    velocity-damper sides into ``rows.bounds`` and ``clip(0, lo, hi)`` as its velocity
+    (:mod:`~hqp_compare.simulation.inequality_rows`)."""
     dt, robot = case.dt, case.robot
     cq, cu, ce, cv, cj = layout.q, layout.qdot, layout.e.start, layout.v.start, layout.ju
     blocks = [(task, int(a), int(b)) for task, a, b in
               zip(case.tasks, layout.starts[:-1], layout.starts[1:], strict=True)]  # fmt: skip
+    bounds = None if rows is None else rows.bounds
 
     def step(i: int, H: np.ndarray, Jprev: np.ndarray, Jnew: np.ndarray, u: np.ndarray,
              fpar: None = None, ipar: None = None) -> bool:  # fmt: skip
@@ -115,7 +121,12 @@ def _python_step(case: Case, layout: _Layout, N: int) -> Callable[..., bool]:
             H[i, ce + a : ce + b] = e
             if i < N:
                 Jnew[a:b] = task.jacobian(config)
-                H[i, cv + a : cv + b] = task.desired_velocity(t) + task.gain * e
+                if bounds is not None and isinstance(task, InequalityTask):
+                    lo, hi = task.bounds(config, t)
+                    bounds[0, a:b], bounds[1, a:b] = lo, hi
+                    H[i, cv + a : cv + b] = np.clip(0.0, lo, hi)
+                else:
+                    H[i, cv + a : cv + b] = task.desired_velocity(t) + task.gain * e
         return True
 
     return step
@@ -193,11 +204,12 @@ def simulate(
     names = tuple("+".join(tasks[k].name for k in ks) for ks in levels)
     level_gains = [{tasks[k].gain for k in ks} for ks in levels]
     gains = tuple(g.pop() for g in level_gains) if all(len(g) == 1 for g in level_gains) else None
+    rows = InequalityRows.of(tasks, starts, levels)  # None without inequality tasks
     fused = _fused_parameters(case, lay, N) if backend.get_backend() == "numba" else None
     if fused is not None:
         advance, (fpar, ipar) = planar_clik.clik_step.compiled, fused  # no wrapper per step
     else:
-        advance, fpar, ipar = _python_step(case, lay, N), None, None
+        advance, fpar, ipar = _python_step(case, lay, N, rows), None, None
     lower = np.ascontiguousarray(case.lower, dtype=float)
     upper = np.ascontiguousarray(case.upper, dtype=float)
     step_box = case.step_box
@@ -214,7 +226,8 @@ def simulate(
     check = None
     if check_priority and len(levels) > 1:
         try:
-            check = PriorityCheck(twin or (lambda: twin_of(strategy)), starts, levels)
+            check = PriorityCheck(twin or (lambda: twin_of(strategy)),
+                                  starts if rows is None else rows.task_starts, levels)  # fmt: skip
         except Exception:  # no twin can be made (a plugin that cannot be copied): unchecked
             check = None
     with _blas_limits():
@@ -236,8 +249,11 @@ def simulate(
             if step_box is not None and boxes is not None:
                 lo, hi = step_box(row[cq], lower, upper, dt)
                 boxes[0, i], boxes[1, i] = lo, hi
-            problem = new_problem(Jnew, row[cv], level_starts, lo, hi, row[cq], dt, row[ce],
-                                  gains, names)  # fmt: skip
+            if rows is None:
+                problem = new_problem(Jnew, row[cv], level_starts, lo, hi, row[cq], dt, row[ce],
+                                      gains, names)  # fmt: skip
+            else:
+                problem = rows.problem(Jnew, row[cv], row[ce], lo, hi, row[cq], dt, gains, names)
             if on_step is not None:
                 on_step(i)
             start = clock()

@@ -8,10 +8,12 @@ Levels ``1..k`` are *disturbed* at step ``i`` when, for some task ``j`` of those
 
     || J_j (qdot - qdot^(k)) ||  >  PRIORITY_TOL (||v_j|| + ||J_j||_F ||qdot||) + PRIORITY_ATOL
 
-i.e. what the lower levels were given changed what a higher one achieves. The scale is the
-request plus a bound on what the command can make of the task's rows: round-off in ``J_j qdot``
-grows with ``||J_j|| ||qdot||``, which lower levels moving fast make large next to a small
-``||v_j||`` (a task near its target). A strictly
+i.e. what the lower levels were given changed what a higher one achieves; an inequality row
+``lo <= C_j qdot <= hi`` of those levels is disturbed when ``qdot`` violates it by more than
+``qdot^(k)`` does (beyond the same tolerance; moving within its bounds disturbs nothing).
+The scale is the request plus a bound on what the command can make of the task's rows:
+round-off in ``J_j qdot`` grows with ``||J_j|| ||qdot||``, which lower levels moving fast make
+large next to a small ``||v_j||`` (a task near its target). A strictly
 prioritized strategy is never disturbed; the lowest level has nothing below it. The check costs
 ``L - 1`` extra solves per step (they are not part of the step time).
 """
@@ -48,6 +50,23 @@ def twin_of(strategy: Strategy) -> Strategy:
     return twin
 
 
+def _more_violated(C: np.ndarray, lo: np.ndarray, hi: np.ndarray, qdot: np.ndarray,
+                   answer: np.ndarray) -> bool:
+    """Whether ``qdot`` violates some inequality row ``lo <= C qdot <= hi`` (``(r, n)``, ``(r,)``)
+    by more than ``answer`` does, beyond the disturbance test's tolerance on the row's scale
+    ``|finite side| + ||C_j|| ||qdot||``: what the lower levels were given pushed a higher
+    inequality out of its bounds (a change within them disturbs nothing)."""
+
+    def violation(x: np.ndarray) -> np.ndarray:
+        c = C @ x
+        return np.maximum(np.maximum(lo - c, c - hi), 0.0)
+
+    side = np.where(np.isfinite(lo), np.abs(lo), 0.0) + np.where(np.isfinite(hi), np.abs(hi), 0.0)
+    scale = side + np.linalg.norm(C, axis=1) * np.linalg.norm(qdot)
+    excess = violation(qdot) - violation(answer)
+    return bool(np.any(excess > PRIORITY_TOL * scale + PRIORITY_ATOL))
+
+
 class PriorityCheck:
     """Counterfactual solves of one run: ``L - 1`` twins of the strategy, one per truncated stack.
 
@@ -81,12 +100,18 @@ class PriorityCheck:
         error = problem._stacked_error
         gains, names = problem.gains, problem.names
         starts = self.task_starts
+        ineq = problem.has_inequalities
+        C, c_lo, c_hi = (problem.stacked_inequality, problem.inequality_lower,
+                         problem.inequality_upper)  # fmt: skip
+        c_starts = problem.inequality_starts
         for k, (strategy, (rows, tasks)) in enumerate(zip(self.twins, self.cuts, strict=True)):
+            r = int(c_starts[k + 1])  # inequality rows of levels 1..k
+            truncated = (C[:r], c_lo[:r], c_hi[:r], c_starts[: k + 2]) if ineq and r else ()
             sub = StepProblem._from_stacked(
                 J[:rows], v[:rows], self.level_starts[: k + 2], problem.lower, problem.upper,
                 problem.q, problem.dt, None if error is None else error[:rows],
                 None if gains is None else gains[: k + 1],
-                None if names is None else names[: k + 1],
+                None if names is None else names[: k + 1], *truncated,
             )  # fmt: skip
             try:
                 answer = np.asarray(strategy.solve(sub).qdot, dtype=float)
@@ -104,4 +129,6 @@ class PriorityCheck:
                 if np.linalg.norm(gap[a:b]) > PRIORITY_TOL * scale + PRIORITY_ATOL:
                     out[k] = True
                     break
+            if truncated and not out[k]:
+                out[k] = _more_violated(C[:r], c_lo[:r], c_hi[:r], qdot, answer)
         return True

@@ -44,6 +44,7 @@ from ..kernels.status import BOX_FAILED, NO_CONVERGENCE
 from ..kernels.tolerances import BOX_ROUNDOFF
 from ..linalg import DEFAULT_DAMPING, DEFAULT_THRESHOLD, damped_pinv, null_projector
 from ..problem import StepProblem, StepResult, bound_scale
+from .activation import ACTIVATION_BUFFER, check_buffer, solve_activated
 from .base import Strategy
 from .task_scaling import balanced
 
@@ -181,12 +182,17 @@ class ProjectionStrategy(Strategy):
         ``"numba"`` (compiled kernel) or ``"numpy"`` (reference); ``None`` (default): the
         module default of :mod:`hqp_compare.kernels.backend`. Both give the same command up to
         round-off.
+    activation_buffer
+        Inequality rows within this many task units/s of their velocity-damper side are
+        activated as equalities when the command breaks them
+        (:mod:`~hqp_compare.strategies.activation`; default ``inf``: every row).
     """
 
     #: Code of :meth:`combine` in :func:`~hqp_compare.kernels.projection.projection_solve`;
     #: subclasses without one get the compiled contributions and their own Python :meth:`combine`.
     combine_code: ClassVar[int | None] = None
     kernel_family = "projection"
+    handles_inequalities = True
     compile_seconds = 5.0
 
     def __init__(
@@ -196,7 +202,9 @@ class ProjectionStrategy(Strategy):
         threshold: float = DEFAULT_THRESHOLD,
         backend: str | None = None,
         inverse: str = "pseudoinverse",
+        activation_buffer: float = ACTIVATION_BUFFER,
     ) -> None:
+        self.activation_buffer = check_buffer(activation_buffer)
         if projection not in PROJECTIONS:
             raise StrategyError(f"projection must be one of {PROJECTIONS}, got {projection!r}")
         if inverse not in INVERSES:
@@ -222,6 +230,8 @@ class ProjectionStrategy(Strategy):
             params["backend"] = self.backend
         if self.inverse != "pseudoinverse":  # the default's records stay as they were
             params["inverse"] = self.inverse
+        if self.activation_buffer != ACTIVATION_BUFFER:
+            params["activation_buffer"] = self.activation_buffer
         return params
 
     def reset(self) -> None:
@@ -230,6 +240,13 @@ class ProjectionStrategy(Strategy):
         self._stability_warned = False
 
     def solve(self, problem: StepProblem) -> StepResult:
+        """The command; inequality rows activated as equalities
+        (:func:`~hqp_compare.strategies.activation.solve_activated`)."""
+        if problem.has_inequalities:
+            return solve_activated(self._solve_equalities, problem, self.activation_buffer)
+        return self._solve_equalities(problem)
+
+    def _solve_equalities(self, problem: StepProblem) -> StepResult:
         if resolve_backend(self.backend) == "numba":
             result, sig2 = self._solve_compiled(problem)
         else:

@@ -55,6 +55,7 @@ from ..kernels.status import NO_CONVERGENCE, OK, RESCALE
 from ..kernels.tolerances import COND_TOL, MULTIPLIER_TOL, RANK_TOL, SATURABLE_TOL, STEP_TOL
 from ..linalg import DEFAULT_DAMPING, DEFAULT_THRESHOLD, damped_pinv, max_feasible_scale, svd
 from ..problem import StepProblem, StepResult, bound_scale
+from .activation import ACTIVATION_BUFFER, check_buffer, solve_activated
 from .base import Strategy
 from .registry import register_strategy
 from .task_scaling import HUGE_TASK, TINY_TASK, balanced
@@ -299,10 +300,15 @@ class SNSBase(Strategy):
         ``"numba"`` (:func:`hqp_compare.kernels.sns.sns_solve`, the same algorithm compiled) or
         ``"numpy"`` (this module, the reference); ``None`` (default): the module default of
         :mod:`hqp_compare.kernels.backend`.
+    activation_buffer
+        Inequality rows within this many task units/s of their velocity-damper side are
+        activated as equalities when the command breaks them
+        (:mod:`~hqp_compare.strategies.activation`; default ``inf``: every row).
     """
 
     strict_priority = True
     kernel_family = "sns"
+    handles_inequalities = True
     compile_seconds = 9.0
     #: Opt-SNS refinement of each task's command (:class:`OptimalSNS`).
     optimal = False
@@ -313,7 +319,9 @@ class SNSBase(Strategy):
         threshold: float = DEFAULT_THRESHOLD,
         tolerance: float = 1e-12,
         backend: str | None = None,
+        activation_buffer: float = ACTIVATION_BUFFER,
     ) -> None:
+        self.activation_buffer = check_buffer(activation_buffer)
         if not (damping >= 0 and np.isfinite(damping)):
             raise StrategyError(f"damping must be a finite number >= 0, got {damping!r}")
         if not (threshold > 0 and np.isfinite(threshold)):
@@ -335,9 +343,18 @@ class SNSBase(Strategy):
         }  # fmt: skip
         if self.backend is not None:
             params["backend"] = self.backend
+        if self.activation_buffer != ACTIVATION_BUFFER:  # the default's records stay as they were
+            params["activation_buffer"] = self.activation_buffer
         return params
 
     def solve(self, problem: StepProblem) -> StepResult:
+        """The command; inequality rows activated as equalities
+        (:func:`~hqp_compare.strategies.activation.solve_activated`)."""
+        if problem.has_inequalities:
+            return solve_activated(self._solve_equalities, problem, self.activation_buffer)
+        return self._solve_equalities(problem)
+
+    def _solve_equalities(self, problem: StepProblem) -> StepResult:
         if resolve_backend(self.backend) == "numba":
             return self._solve_compiled(problem)
         # huge tasks rescaled as a whole, with their damping and threshold: the same inverses

@@ -49,6 +49,9 @@ class Task(ABC, Generic[ConfigT]):
     """
 
     kind: ClassVar[str] = ""
+    #: True for the rows ``s_lo <= s(q) <= s_hi`` of an :mod:`~hqp_compare.tasks.inequality`
+    #: task; False for an equality task ``e -> 0``.
+    inequality: ClassVar[bool] = False
     #: Entries of the target that a trajectory moves (the leading ones); None: no trajectory.
     trajectory_dim: ClassVar[int | None] = None
 

@@ -3,7 +3,9 @@
 ``make_task(robot, kind, **params)`` builds a task of a kind on a robot: ``position`` and
 ``orientation`` on the planar arm; ``frame_position``, ``frame_orientation``, ``frame_pose``,
 ``com`` and ``joints`` on a URDF robot (:class:`~hqp_compare.robots.PinocchioRobot`);
-``posture`` on both. The random suites draw
+``posture`` on both; the inequality kinds (:mod:`~hqp_compare.tasks.inequality`)
+``frame_bounds``, ``frame_plane``, ``obstacle``, ``com_support``, ``joint_range`` on a URDF
+robot and ``keep_out`` on the planar arm. The random suites draw
 their stacks from the same kinds; the names their pools used before (``ee_position``,
 ``ee_orientation``, ``point_position``) stay accepted as aliases of a kind and a link choice.
 """
@@ -15,9 +17,13 @@ from ..robots.base import Robot
 from .base import Task
 from .com import CenterOfMass
 from .frame import FrameOrientation, FramePose, FramePosition
+from .frame_region import FrameBounds, FramePlane
+from .joint_range import JointRange
 from .joints import Joints
+from .obstacle import KeepOut, Obstacle
 from .planar import Orientation, PointPosition
 from .posture import Posture
+from .support import SupportPolygon
 
 #: Task kinds by name.
 TASK_KINDS: dict[str, type[Task]] = {
@@ -31,6 +37,12 @@ TASK_KINDS: dict[str, type[Task]] = {
         FramePose,
         CenterOfMass,
         Joints,
+        FrameBounds,
+        FramePlane,
+        Obstacle,
+        KeepOut,
+        SupportPolygon,
+        JointRange,
     )  # fmt: skip
 }
 
