@@ -162,7 +162,9 @@ def test_one_compile_notice_for_a_stage_that_compiles(tmp_path, monkeypatch, not
     assert len(calls) == shown
 
 
-def test_the_notice_goes_to_a_terminal_only(monkeypatch):
+def test_the_notice_goes_to_stderr_terminal_or_not(monkeypatch):
+    """A log (stderr not a terminal) says why the first run waits, as a terminal does."""
+
     class Stream(io.StringIO):
         def __init__(self, tty: bool) -> None:
             super().__init__()
@@ -175,7 +177,7 @@ def test_the_notice_goes_to_a_terminal_only(monkeypatch):
         stream = Stream(tty)
         monkeypatch.setattr(sys, "stderr", stream)
         process_pool._announce_compilation()
-        assert (COMPILE_NOTICE in stream.getvalue()) is tty
+        assert COMPILE_NOTICE in stream.getvalue()
 
 
 def test_pool_workers_leave_the_notice_to_their_parent():

@@ -201,9 +201,10 @@ def _compile_ahead(pool: _Pool, ahead: Sequence[Job], limits: Limits) -> bool:
 
 
 def _announce_compilation() -> None:
-    """:data:`~hqp_compare.kernels.backend.COMPILE_NOTICE` on stderr if it is a terminal,
-    above the progress bar (the workers print none)."""
-    if sys.stderr is not None and sys.stderr.isatty():
+    """:data:`~hqp_compare.kernels.backend.COMPILE_NOTICE` on stderr, above the progress bar,
+    also when it is not a terminal (a log: the bar alone would sit at 0 with no word); the
+    workers print none."""
+    if sys.stderr is not None:
         tqdm.write(COMPILE_NOTICE, file=sys.stderr)
 
 
