@@ -1,4 +1,5 @@
-"""The URDF-robot cases of the benchmark (panda, talos) and the timing of their robot side.
+"""The URDF-robot cases of the benchmark (panda, talos, or any model or URDF) and the timing
+of their robot side.
 
 The *robot side* of a step, as the issue's target defines it, is what the simulator asks of the
 robot and the tasks for step ``i``: the kinematics of ``q_i`` (``robot.configuration``), every
@@ -16,12 +17,17 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .robots.limits import PositionLimitBox, velocity_limits
 from .simulation import Case, Trace
 from .tasks import make_task
+
+if TYPE_CHECKING:
+    from .robots.pinocchio_robot import PinocchioRobot
 
 #: Time step of the robot cases [s] (the planar benchmark's).
 DT = 1e-3
@@ -96,6 +102,57 @@ def _case(name, robot, q0, tasks, priorities, scale: float) -> Case:
 
 #: The robot cases by name.
 ROBOT_CASES: dict[str, Callable[[], Case]] = {"panda": panda_case, "talos": talos_case}
+#: Displacement [rad or m] of each joint of the tip's chain to the target configuration of a
+#: :func:`model_case` (at most a quarter of the joint's position range).
+MODEL_STEP = 0.2
+
+
+def tip_frame(robot: PinocchioRobot) -> str:
+    """The frame at the end of the model's longest chain (most joints from the root; the last
+    such frame in model order): an arm's end effector."""
+    model = robot.model
+    depth = [len(model.supports[frame.parentJoint]) for frame in model.frames]
+    deepest = max(range(len(depth)), key=lambda i: (depth[i], i))
+    return str(model.frames[deepest].name)
+
+
+def model_case(robot: PinocchioRobot, name: str | None = None) -> Case:
+    """A case of any URDF robot: the pose of its :func:`tip_frame` (gain 10) > posture (gain
+    1), from the default reference configuration to the kinematics of the tip's chain moved
+    by :data:`MODEL_STEP` on each joint (towards the middle of its position range, at most a
+    quarter of it; so both tasks are met there); velocity limits x0.5, position limits on,
+    T = 1 ms."""
+    q0 = robot.reference()
+    goal = q0.copy()
+    model = robot.model
+    tip = tip_frame(robot)
+    lower, upper = robot.position_lower, robot.position_upper
+    for joint in model.supports[model.frames[robot.frame_id(tip)].parentJoint]:
+        j = model.joints[joint]
+        if j.nq == 1 and j.nv == 1:
+            i = j.idx_q
+            bounded = np.isfinite(upper[i] - lower[i])
+            step = min(MODEL_STEP, (upper[i] - lower[i]) / 4) if bounded else MODEL_STEP
+            goal[i] += step if not bounded or q0[i] <= (lower[i] + upper[i]) / 2 else -step
+    tasks = [make_task(robot, "frame_pose", name=f"{tip} pose", frame=tip, gain=10.0),
+             make_task(robot, "posture", name="posture", gain=1.0)]  # fmt: skip
+    at_goal = robot.configuration(goal)
+    for task in tasks:
+        task.set_target(task.value(at_goal), None)
+    return _case(name or robot.name, robot, q0, tasks, [1, 2], scale=0.5)
+
+
+def robot_case(name: str) -> Case:
+    """The bench case ``name``: one of :data:`ROBOT_CASES`, else a :func:`model_case` of the
+    example-robot-data robot ``name`` (:func:`~hqp_compare.robots.known_robots`) or of the URDF
+    file at the path ``name`` (ending in ``.urdf``); a RobotError names what it cannot load."""
+    if name in ROBOT_CASES:
+        return ROBOT_CASES[name]()
+    from .robots import load_robot, load_urdf
+
+    if name.endswith(".urdf"):
+        return model_case(load_urdf(Path(name)), Path(name).stem)
+    return model_case(load_robot(name), name)
 
 
 def robot_side_times(case: Case, trace: Trace) -> np.ndarray:

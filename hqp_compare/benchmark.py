@@ -8,10 +8,10 @@ For each (case, strategy) it simulates ``steps`` closed-loop steps, discards the
 - for the QP strategies on daqp, the *floor*: the bare ``daqp.solve`` calls on the QPs of the
   step, summed over its levels (:func:`floor_timer`), and ``vs_floor``, the median strategy
   step over the median floor (the cost of everything around the solver),
-- on the URDF robot cases (panda, talos: :mod:`.bench_robots`), the robot side of the step
-  (kinematics, every task's error and Jacobian, the position box), replayed on the run's
-  configurations by :func:`~.bench_robots.robot_side_times`; the planar arms' robot side is
-  part of one compiled call and is not timed apart (NaN),
+- on the URDF robot cases (panda, talos, any model or URDF: :mod:`.bench_robots`), the robot
+  side of the step (kinematics, every task's error and Jacobian, the position box), replayed
+  on the run's configurations by :func:`~.bench_robots.robot_side_times`; the planar arms'
+  robot side is part of one compiled call and is not timed apart (NaN),
 
 all in microseconds, so the cost of a strategy is seen as a 1 kHz loop would see it.
 """
@@ -19,13 +19,13 @@ all in microseconds, so the cost of a strategy is seen as a 1 kHz loop would see
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Hashable
+from collections.abc import Callable, Hashable, Sequence
 from typing import Any
 
 import numpy as np
 import pandas as pd
 
-from .bench_robots import ROBOT_CASES, ROBOT_SIDE_TARGETS, robot_side_times
+from .bench_robots import ROBOT_CASES, ROBOT_SIDE_TARGETS, robot_case, robot_side_times
 from .problem import StepProblem, StepResult
 from .robots import PlanarArm
 from .simulation import Case, simulate
@@ -186,7 +186,7 @@ def run_benchmark(
     steps: int = 500,
     warmup: int = 50,
     progress=None,
-    robots: tuple[str, ...] = tuple(ROBOT_CASES),
+    robots: Sequence[str | Case] = tuple(ROBOT_CASES),
 ) -> pd.DataFrame:
     """The benchmark table, in case order (paper, arms by size, robots), then strategy.
 
@@ -199,12 +199,13 @@ def run_benchmark(
     sizes
         Arm sizes of :func:`scaling_case`.
     robots
-        Names of :data:`~.bench_robots.ROBOT_CASES` to time.
+        Robot cases to time, or their names for :func:`~.bench_robots.robot_case` (a named
+        case, an example-robot-data robot or a URDF path).
     progress
         Optional callable ``progress(case_id, strategy)`` called before each measurement.
     """
     cases = ([paper] if paper is not None else []) + [scaling_case(n) for n in sizes]
-    cases += [ROBOT_CASES[name]() for name in robots]
+    cases += [r if isinstance(r, Case) else robot_case(r) for r in robots]
     rows = []
     for case in cases:
         for name in strategies:

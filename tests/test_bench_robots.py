@@ -8,15 +8,17 @@ import pytest
 
 pytest.importorskip("pinocchio")
 
-from conftest import PAPER  # noqa: E402
+from conftest import PAPER, ROOT  # noqa: E402
 
 from hqp_compare.bench_robots import (  # noqa: E402
     PANDA_GOAL,
     PANDA_Q0,
     TALOS_ARM,
     panda_case,
+    robot_case,
     robot_side_times,
     talos_case,
+    tip_frame,
 )
 from hqp_compare.cli import main  # noqa: E402
 from hqp_compare.simulation import Case, simulate  # noqa: E402
@@ -55,6 +57,30 @@ def test_an_unknown_robot_case_is_named(capsys):
     assert main(["bench", "--robots", "panda,iiwa", "--scenario", str(PAPER)]) == 2
     err = capsys.readouterr().err
     assert "--robots" in err and "'iiwa'" in err and "talos" in err
+
+
+URDF = ROOT / "tests" / "data" / "three_link.urdf"
+
+
+@pytest.mark.parametrize("name, frame", [("ur5", "tool0"), (str(URDF), "tool")])
+def test_any_model_or_urdf_is_a_case_moving_its_tip(name, frame):
+    """A robot the package loads, or a user URDF: tip pose > posture, both met at the goal."""
+    case = robot_case(name)
+    assert tip_frame(case.robot) == frame and case.priorities == [1, 2]
+    assert [t.kind for t in case.tasks] == ["frame_pose", "posture"]
+    start = case.robot.configuration(case.q0)
+    assert min(np.linalg.norm(t.error(start, 0.0)) for t in case.tasks) > 0.05
+    trace = simulate(case, get_strategy("weighted"), "weighted")
+    assert np.linalg.norm(case.tasks[0].error(case.robot.configuration(trace.q[-1]), 0.0)) < 1e-3
+    assert case.step_box is not None
+
+
+def test_bench_times_a_user_urdf(capsys):
+    argv = ["bench", "--steps", "20", "--warmup", "0", "--strategies", "clip", "--robots",
+            str(URDF), "--scenario", str(PAPER), "--sizes", ""]  # fmt: skip
+    assert main(argv) == 0
+    rows = section(capsys.readouterr().out, "Robot side")[2:]
+    assert len(rows) == 1 and "three_link" in rows[0]
 
 
 def test_robot_side_times_one_value_per_step():

@@ -7,7 +7,7 @@ import os
 import sys
 from pathlib import Path
 
-from ..errors import UsageError
+from ..errors import RobotError, UsageError
 
 
 def add_parser(sub) -> None:
@@ -15,7 +15,7 @@ def add_parser(sub) -> None:
         "bench",
         help="benchmark step times (strategy alone and whole simulated step)",
         description="Median, p95 and p99 step time of each strategy on the paper case, on "
-        "random arms of n joints (4 tasks) and on URDF robots (panda, talos), warm-up "
+        "random arms of n joints (4 tasks) and on URDF robots (--robots), warm-up "
         "discarded; on the robots also the robot side of the step (kinematics, every task's "
         "error and Jacobian, position box). Prints the tables; with --out also writes "
         "bench.csv, growth.csv, bench.md and manifest.json.",
@@ -24,7 +24,8 @@ def add_parser(sub) -> None:
                    "but the slow cvxpy oracle)")  # fmt: skip
     p.add_argument("--sizes", default="6,12,24,48", help="arm sizes (default 6,12,24,48)")
     p.add_argument("--robots", default="panda,talos",
-                   help="URDF robot cases (default panda,talos; '' for none)")  # fmt: skip
+                   help="URDF robot cases: panda, talos (the default), any example-robot-data "
+                   "robot (tip pose > posture) or a path to a .urdf file; '' for none")  # fmt: skip
     p.add_argument("--scenario", type=Path, default=Path("scenarios/paper.toml"),
                    help="the paper scenario file (default scenarios/paper.toml)")  # fmt: skip
     p.add_argument("--steps", type=int, default=500, help="timed steps per measurement")
@@ -34,7 +35,7 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..bench_robots import ROBOT_CASES
+    from ..bench_robots import ROBOT_CASES, robot_case
     from ..benchmark import ORACLES, growth_table, robot_side_table, run_benchmark, targets_table
     from ..kernels import backend as compiled
     from ..reporting import build_manifest, markdown_table, write_manifest
@@ -53,11 +54,13 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--sizes must be comma-separated integers, got {args.sizes!r}") from None
     if any(n < 3 for n in sizes):
         raise UsageError("--sizes: every arm needs at least 3 joints (4 tasks)")
-    robots = tuple(r for r in args.robots.split(",") if r)
-    unknown = [r for r in robots if r not in ROBOT_CASES]
-    if unknown:
-        raise UsageError(f"--robots: unknown robot case(s) {unknown}; choose from "
-                       f"{sorted(ROBOT_CASES)}")  # fmt: skip
+    robots = []
+    for name in (r for r in args.robots.split(",") if r):  # before the timings, not after
+        try:
+            robots.append(robot_case(name))
+        except RobotError as exc:
+            raise UsageError(f"--robots {name!r}: not a named case ({', '.join(ROBOT_CASES)}) "
+                             f"nor a .urdf file: {exc}") from None  # fmt: skip
     names = (comma_list(args.strategies, "--strategies")
              or [s for s in available_strategies() if s not in ORACLES])  # fmt: skip
     for name in names:  # unknown names fail now, not after the other timings
@@ -99,7 +102,8 @@ def run(args: argparse.Namespace) -> int:
         atomic_write(args.out / "growth.csv", lambda tmp: growth.to_csv(tmp, index=False))
         atomic_write_text(args.out / "bench.md", f"# hqp_compare benchmark\n\n{header}\n\n{text}\n")
         write_manifest(args.out, build_manifest(None, strategies=names, sizes=sizes,
-                                                robots=list(robots), steps=args.steps,
+                                                robots=[r.id for r in robots],
+                                                steps=args.steps,
                                                 warmup=args.warmup,
                                                 backend=backend, load_average=load))  # fmt: skip
     return 0
