@@ -180,3 +180,17 @@ def test_a_format_2_folder_loads_reports_and_diffs(tmp_path, capsys):
     assert (old / "figures" / "errors_by_task.png").stat().st_size > 5000
     assert main(["diff", str(ROOT / "results" / "paper"), str(old)]) == 0
     capsys.readouterr()
+
+
+def test_profiles_legend_sits_outside_the_panels_in_the_given_order():
+    from hqp_compare.reporting.suite_report import profiles_figure
+
+    ratios = pd.DataFrame({"priority": [1, 1, 2, 2], "case": ["c0", "c0", "c0", "c0"],
+                           "strategy": ["b", "a", "b", "a"], "ratio": [1.0, 1.5, 1.0, 2.0]})
+    fig = profiles_figure(ratios, ["b", "a"], [1, 2])
+    assert all(ax.get_legend() is None for ax in fig.axes)  # nothing drawn on the data
+    (legend,) = fig.legends
+    assert [t.get_text() for t in legend.get_texts()] == ["b", "a"]
+    assert legend.get_title().get_text() == "strategy"
+    assert [ax.get_title() for ax in fig.axes if ax.get_visible()] == [
+        "priority 1 (1 cases)", "priority 2 (1 cases)"]

@@ -217,15 +217,17 @@ def _by_strategy(traces: pd.DataFrame) -> tuple[list[str], dict[str, pd.DataFram
 
 
 def panel_grid(count: int, title: str, width: float = 4.8, height: float = 3.4,
-               bottom: float = 0.6, row_gap: float = 0.95) -> tuple[Figure, list]:  # fmt: skip
+               bottom: float = 0.6, row_gap: float = 0.95,
+               legend: float = 0.0) -> tuple[Figure, list]:  # fmt: skip
     """A figure titled ``title`` with ``count`` panels in cells of ``width`` x ``height``
-    inches, two per row (the unused ones hidden), ``bottom`` inches below the last row and
-    ``row_gap`` between rows (see :func:`place_panels`); returns it and its panels."""
+    inches, two per row (the unused ones hidden), ``bottom`` inches below the last row,
+    ``row_gap`` between rows and ``legend`` inches right of the panels for a figure legend (see
+    :func:`place_panels`); returns it and its panels."""
     cols = min(count, 2)
     rows = -(-count // cols)
-    fig = Figure(figsize=(width * cols, height * rows))
+    fig = Figure(figsize=(width * cols + legend, height * rows))
     axes = fig.subplots(rows, cols, squeeze=False)
-    place_panels(fig, rows, cols, bottom=bottom, gaps=(0.95, row_gap))
+    place_panels(fig, rows, cols, bottom=bottom, gaps=(0.95, row_gap), right=0.2 + legend)
     fig.suptitle(title)
     for ax in axes.flat[count:]:
         ax.set_visible(False)
@@ -233,18 +235,18 @@ def panel_grid(count: int, title: str, width: float = 4.8, height: float = 3.4,
 
 
 def place_panels(fig: Figure, rows: int, cols: int, *, bottom: float = 0.6,
-                 gaps: tuple[float, float] = (0.95, 0.95)) -> None:  # fmt: skip
+                 gaps: tuple[float, float] = (0.95, 0.95), right: float = 0.2) -> None:  # fmt: skip
     """Place the ``rows x cols`` panels of ``fig`` with fixed margins [in]: 0.85 left (tick
-    and axis labels), 0.2 right, 0.75 top (the title and a panel title), ``bottom``, and
+    and axis labels), ``right``, 0.75 top (the title and a panel title), ``bottom``, and
     ``gaps`` (width, height) between panels, room for a panel's labels and the title below.
 
     Fixed margins instead of ``tight_layout``, which measures every text of the figure (about
     as long as drawing it once).
     """
     width, height = fig.get_size_inches()
-    panel_w = (width - 0.85 - 0.2 - (cols - 1) * gaps[0]) / cols
+    panel_w = (width - 0.85 - right - (cols - 1) * gaps[0]) / cols
     panel_h = (height - 0.75 - bottom - (rows - 1) * gaps[1]) / rows
-    fig.subplots_adjust(left=0.85 / width, right=1 - 0.2 / width, bottom=bottom / height,
+    fig.subplots_adjust(left=0.85 / width, right=1 - right / width, bottom=bottom / height,
                         top=1 - 0.75 / height, wspace=gaps[0] / panel_w,
                         hspace=gaps[1] / panel_h)  # fmt: skip
 

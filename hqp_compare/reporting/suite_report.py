@@ -20,7 +20,7 @@ Files written into the results folder ``out``:
 from __future__ import annotations
 
 import json
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from functools import partial
 from pathlib import Path
 
@@ -55,7 +55,7 @@ def profiles_figure(ratios: pd.DataFrame, strategies: list[str], levels: list[in
     finite = ratios["ratio"][np.isfinite(ratios["ratio"])]
     tau_max = max(2.0, float(finite.max()) * 1.1) if len(finite) else 2.0
     grid = np.geomspace(1.0, tau_max, 400)
-    fig, axes = panel_grid(len(levels), "Performance profiles of convergence time")
+    fig, axes = panel_grid(len(levels), "Performance profiles of convergence time", legend=1.5)
     for ax, level in zip(axes, levels, strict=True):
         here = ratios[ratios["priority"] == level]
         for s in strategies:
@@ -68,16 +68,21 @@ def profiles_figure(ratios: pd.DataFrame, strategies: list[str], levels: list[in
         ax.set_xlabel("tau (time / best time)")
         ax.set_ylabel("rho_s(tau)")
         ax.grid(alpha=0.3, which="both")
-    axes[0].legend(fontsize=8)
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="upper right", fontsize=8, title="strategy",
+               title_fontsize=8, frameon=False)  # fmt: skip
     return fig
 
 
 def plot_suite_figures(
-    agg: dict[str, pd.DataFrame], tasks: pd.DataFrame, runs: pd.DataFrame, out: Path
+    agg: dict[str, pd.DataFrame], tasks: pd.DataFrame, runs: pd.DataFrame, out: Path,
+    order: Sequence[str] = (),
 ) -> list[Path]:
-    """Write the suite figures into ``out``; returns the files written."""
+    """Write the suite figures into ``out``, the strategies in ``order`` (the scenario's;
+    alphabetical without it); returns the files written."""
     out.mkdir(parents=True, exist_ok=True)
-    strategies = sorted(runs["strategy"].unique())
+    present = set(runs["strategy"])
+    strategies = [s for s in order if s in present] or sorted(present)
     levels = sorted(int(p) for p in tasks["priority"].unique())
     if not strategies or not levels:
         return []
@@ -153,7 +158,8 @@ def write_suite_report(
     agg["ranking"] = ranking(tasks, runs, [], horizon, strategy_labels(manifest))
     for name, frame in agg.items():
         atomic_write(out / f"aggregate_{name}.csv", partial(frame.to_csv, index=False))
-    written = plot_suite_figures(agg, tasks, runs, out / "figures") if figures else []
+    written = (plot_suite_figures(agg, tasks, runs, out / "figures", strategy_labels(manifest))
+               if figures else [])  # fmt: skip
 
     scenario = manifest.get("scenario") or {}
     labels = strategy_labels(manifest)  # the report's tables in the scenario's order
