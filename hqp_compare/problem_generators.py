@@ -49,6 +49,13 @@ KINDS = (
     "shifted_box",
 )
 
+#: Kinds of random problems with inequality rows (:func:`random_inequality_problem`); not in
+#: the default :data:`KINDS`, as most strategies take no inequality.
+INEQUALITY_KINDS = ("inequality", "inequality_infeasible", "inequality_degenerate")
+
+#: Every kind :func:`random_problem` draws.
+ALL_KINDS = KINDS + INEQUALITY_KINDS
+
 #: The fixed hard cases of :func:`degenerate_problems`, by name, with what is special about them.
 DEGENERATE_CASES = {
     "zero-velocity": "every v_k = 0",
@@ -154,13 +161,17 @@ def random_problem(rng: np.random.Generator, kind: str = "generic") -> StepProbl
     ``lower == upper``), ``all_pinned`` (every joint), ``tiny`` (velocities ~1e-10), ``huge``
     (~1e6), ``shifted_box`` (boxes that exclude zero).
 
+    A kind of :data:`INEQUALITY_KINDS` is drawn by :func:`random_inequality_problem`.
+
     Raises
     ------
     ProblemError
-        If ``kind`` is not one of :data:`KINDS`.
+        If ``kind`` is not one of :data:`ALL_KINDS`.
     """
-    if kind not in KINDS:
-        raise ProblemError(f"unknown problem kind {kind!r}; choose from {', '.join(KINDS)}")
+    if kind not in ALL_KINDS:
+        raise ProblemError(f"unknown problem kind {kind!r}; choose from {', '.join(ALL_KINDS)}")
+    if kind in INEQUALITY_KINDS:
+        return random_inequality_problem(rng, kind)
     if kind == "paper":
         return paper_problem(rng.uniform(-np.pi, np.pi, 6))
     n = int(rng.integers(3, 9))
@@ -213,6 +224,76 @@ def random_problem(rng: np.random.Generator, kind: str = "generic") -> StepProbl
     return StepProblem(jacobians=J, velocities=v, lower=lo, upper=hi)
 
 
+def random_inequality_problem(rng: np.random.Generator, kind: str = "inequality") -> StepProblem:
+    """One random problem with equality and inequality rows per level (``kind`` one of
+    :data:`INEQUALITY_KINDS`).
+
+    ``inequality``: ``n`` in 3..8 joints, 1..4 levels, each with 0..2 equality rows (velocities
+    ``~ N(0, 1) 10^U(0, 1.5)``) and 0..3 inequality rows (at least one row of either kind),
+    Gaussian rows, intervals ``[c - U(0, 2), c + U(0, 2)]`` around ``c ~ 5 N(0, 1)`` with one
+    side infinite for 30% of the rows, box ``-U(0.5, 5) <= qdot <= U(0.5, 5)``: some sets are
+    feasible, some not. ``inequality_infeasible`` adds to a random level a row pair
+    ``c x >= 1``, ``-c x >= 1`` (infeasible together) and gives the top level a row out of the
+    box's reach. ``inequality_degenerate`` adds a duplicated row, a zero row (its interval
+    holding 0 or not), a row equal to a higher level's equality row, a row with ``lo == hi``,
+    and pins some joints (``lower == upper``).
+    """
+    if kind not in INEQUALITY_KINDS:
+        raise ProblemError(
+            f"unknown inequality kind {kind!r}; choose from {', '.join(INEQUALITY_KINDS)}"
+        )
+    n = int(rng.integers(3, 9))
+    p = int(rng.integers(1, 5))
+    J, v, C, lo, hi = [], [], [], [], []
+    for _ in range(p):
+        m, r = int(rng.integers(0, 3)), int(rng.integers(0, 4))
+        if m + r == 0:
+            r = 1
+        J.append(rng.normal(size=(m, n)))
+        v.append(rng.normal(size=m) * 10 ** rng.uniform(0, 1.5))
+        c = 5.0 * rng.normal(size=r)
+        lo_k, hi_k = c - rng.uniform(0, 2, r), c + rng.uniform(0, 2, r)
+        one_sided = rng.random(r) < 0.3
+        upper_only = rng.random(r) < 0.5
+        lo_k[one_sided & upper_only] = -np.inf
+        hi_k[one_sided & ~upper_only] = np.inf
+        C.append(rng.normal(size=(r, n)))
+        lo.append(lo_k)
+        hi.append(hi_k)
+    box_lo, box_hi = -rng.uniform(0.5, 5, n), rng.uniform(0.5, 5, n)
+
+    def add(k: int, row: np.ndarray, low: float, high: float) -> None:
+        C[k] = np.vstack((C[k], row))
+        lo[k] = np.append(lo[k], low)
+        hi[k] = np.append(hi[k], high)
+
+    if kind == "inequality_infeasible":
+        k = int(rng.integers(p))
+        row = rng.normal(size=n)
+        add(k, row, 1.0, np.inf)
+        add(k, -row, 1.0, np.inf)
+        row = rng.normal(size=n)
+        reach = float(np.abs(row) @ np.maximum(-box_lo, box_hi))
+        add(0, row, reach + rng.uniform(1, 5), np.inf)
+    elif kind == "inequality_degenerate":
+        k = int(rng.integers(p))
+        if C[k].shape[0]:
+            add(k, C[k][0], lo[k][0], hi[k][0])
+        gap = rng.uniform(-1, 1)
+        add(int(rng.integers(p)), np.zeros(n), gap, gap + 1.0)
+        with_rows = [j for j in range(p) if J[j].shape[0]]
+        if with_rows and with_rows[0] + 1 < p:
+            j = with_rows[0]
+            add(int(rng.integers(j + 1, p)), J[j][0], v[j][0] - 1.0, v[j][0] + 1.0)
+        value = rng.normal()
+        add(int(rng.integers(p)), rng.normal(size=n), value, value)
+        pinned = rng.random(n) < 0.3
+        box_lo = np.where(pinned, rng.uniform(-1, 1, n), box_lo)
+        box_hi = np.where(pinned, box_lo, box_hi)
+    inequalities = list(zip(C, lo, hi, strict=True))
+    return StepProblem(J, v, box_lo, box_hi, inequalities=inequalities)
+
+
 def random_problems(
     count: int, seed: int = 0, kinds: Sequence[str] = KINDS
 ) -> list[tuple[str, StepProblem]]:
@@ -224,7 +305,7 @@ def random_problems(
     Raises
     ------
     ProblemError
-        If ``count < 1`` or a kind is not one of :data:`KINDS`.
+        If ``count < 1`` or a kind is not one of :data:`ALL_KINDS`.
     """
     if count < 1:
         raise ProblemError(f"count must be >= 1, got {count}")

@@ -22,8 +22,9 @@ import numpy as np
 import pandas as pd
 
 from .problem import StepProblem
-from .problem_generators import KINDS, random_problems
+from .problem_generators import ALL_KINDS, KINDS, random_problems
 from .strategies.base import Strategy
+from .strategies.hqp_inequalities import level_objectives
 from .strategies.registry import StrategyError, available_strategies, get_strategy
 
 #: Name of the oracle strategy.
@@ -31,7 +32,11 @@ ORACLE = "hqp-cvxpy"
 
 
 def task_residuals(problem: StepProblem, qdot: np.ndarray) -> np.ndarray:
-    """``||J_k qdot - v_k||_2`` for every level ``k``, shape ``(p,)``."""
+    """``||J_k qdot - v_k||_2`` for every level ``k``, shape ``(p,)``; on a problem with
+    inequality rows, ``sqrt(||J_k qdot - v_k||^2 + ||w_k||^2)`` with ``w_k`` the rows'
+    violations (:func:`~.strategies.hqp_inequalities.level_objectives`)."""
+    if problem.has_inequalities:
+        return level_objectives(problem, qdot)
     return np.array(
         [
             np.linalg.norm(J @ qdot - v)
@@ -53,7 +58,8 @@ def residual_table(
     """Per-problem, per-level residuals of each strategy and of the oracle.
 
     Every strategy is ``reset()`` once, then solves the problems in order. A strategy that raises
-    on a problem gets ``error`` set (and NaN residuals) for it instead of stopping the run. A level
+    on a problem, or returns a command of the wrong shape or with NaN or infinity, gets ``error``
+    set (and NaN residuals) for it instead of stopping the run. A level
     is ``comparable`` when the oracle did not fail and every oracle level above it is exact (the
     oracle's ``last_certified``, see :class:`~.strategies.hqp_cvxpy.HQPCvxpy`): below a level the
     oracle solved only to its interior-point tolerance, a tiny slack there can buy a lot lower
@@ -64,7 +70,9 @@ def residual_table(
     pandas.DataFrame
         One row per (strategy, problem, level): ``strategy, problem, kind, level, task,
         residual, oracle_residual, gap, failed, oracle_failed, comparable, error,
-        bound_violation``.
+        bound_violation, applicable``; ``applicable`` is False (and ``error`` says why, the
+        residuals NaN) for a strategy without ``handles_inequalities`` on a problem with
+        inequality rows: recorded, not solved.
     """
     oracle.reset()
     reference = []
@@ -85,15 +93,25 @@ def residual_table(
             zip(problems, reference, strict=True)
         ):
             error = ""
-            try:
-                result = strategy.solve(problem)
-                r = task_residuals(problem, result.qdot)
-                failed = bool(result.failed)
-                violation = _bound_violation(problem, np.asarray(result.qdot, dtype=float))
-            except Exception as exc:  # a broken strategy is reported, not fatal
-                error = f"{type(exc).__name__}: {exc}"
+            applicable = strategy.handles_inequalities or not problem.has_inequalities
+            if not applicable:  # recorded, not solved: its answer would ignore the rows
+                error = "not applicable: the strategy takes no inequality rows"
                 r = np.full(problem.num_tasks, np.nan)
-                failed, violation = True, np.nan
+                failed, violation = False, np.nan
+            else:
+                try:
+                    result = strategy.solve(problem)
+                    qdot = np.asarray(result.qdot, dtype=float)
+                    if qdot.shape != (problem.n,) or not np.isfinite(qdot).all():
+                        raise ValueError(f"returned qdot={qdot!r}: expected {problem.n} finite "
+                                         "values")  # fmt: skip
+                    r = task_residuals(problem, qdot)
+                    failed = bool(result.failed)
+                    violation = _bound_violation(problem, qdot)
+                except Exception as exc:  # a broken strategy is reported, not fatal
+                    error = f"{type(exc).__name__}: {exc}"
+                    r = np.full(problem.num_tasks, np.nan)
+                    failed, violation = True, np.nan
             for k in range(problem.num_tasks):
                 records.append({
                     "strategy": label, "problem": i, "kind": kind, "level": k + 1,
@@ -101,7 +119,7 @@ def residual_table(
                     "oracle_residual": r_oracle[k], "gap": r[k] - r_oracle[k],
                     "failed": failed, "oracle_failed": oracle_failed,
                     "comparable": bool(comparable[k]) and not oracle_failed, "error": error,
-                    "bound_violation": violation,
+                    "bound_violation": violation, "applicable": applicable,
                 })  # fmt: skip
     return pd.DataFrame.from_records(records)
 
@@ -156,7 +174,9 @@ def summarize_gaps(table: pd.DataFrame, tolerance: float = GAP_TOL) -> pd.DataFr
     -------
     pandas.DataFrame
         ``strategy, level, problems, max_gap, median_gap, first_worse, first_better,
-        failed_steps, errors, not_comparable, max_bound_violation``. ``first_worse`` and
+        failed_steps, errors, not_applicable, not_comparable, max_bound_violation``
+        (``not_applicable``: problems with inequality rows the strategy takes not).
+        ``first_worse`` and
         ``first_better`` count the problems whose first level differing from the oracle by more
         than ``tolerance (1 + r_oracle)`` is this level (:func:`lexicographic_verdicts`);
         ``failed_steps`` counts problems with ``failed``.
@@ -165,6 +185,8 @@ def summarize_gaps(table: pd.DataFrame, tolerance: float = GAP_TOL) -> pd.DataFr
     rows = []
     for (label, level), group in table.groupby(["strategy", "level"], sort=False):
         usable = group[group["comparable"] & (group["error"] == "")]
+        # tables made before the column existed: every row applicable
+        applicable = group.get("applicable", pd.Series(True, index=group.index)).astype(bool)
         mine = verdicts[(verdicts["strategy"] == label) & (verdicts["level"] == level)]
         rows.append({
             "strategy": label,
@@ -175,7 +197,8 @@ def summarize_gaps(table: pd.DataFrame, tolerance: float = GAP_TOL) -> pd.DataFr
             "first_worse": int((mine["verdict"] == "worse").sum()),
             "first_better": int((mine["verdict"] == "better").sum()),
             "failed_steps": int(group["failed"].sum()),
-            "errors": int((group["error"] != "").sum()),
+            "errors": int(((group["error"] != "") & applicable).sum()),
+            "not_applicable": int((~applicable).sum()),
             "not_comparable": int((~group["comparable"]).sum()),
             "max_bound_violation": group["bound_violation"].max(),
         })  # fmt: skip
@@ -206,7 +229,8 @@ def verify(
     oracle
         Name of the reference strategy (default ``"hqp-cvxpy"``).
     kinds
-        Problem kinds to use (default all of :data:`~.problem_generators.KINDS`).
+        Problem kinds to use (default all of :data:`~.problem_generators.KINDS`; the kinds with
+        inequality rows, :data:`~.problem_generators.INEQUALITY_KINDS`, on request).
     tolerance
         Relative gap above which a level counts as different (``first_worse``/``first_better``).
     progress
@@ -224,9 +248,9 @@ def verify(
     """
     if problems < 1:
         raise StrategyError(f"the number of problems must be >= 1, got {problems}")
-    bad = [k for k in kinds if k not in KINDS]
+    bad = [k for k in kinds if k not in ALL_KINDS]
     if bad or not kinds:
-        raise StrategyError(f"unknown problem kinds {bad}; choose from {', '.join(KINDS)}")
+        raise StrategyError(f"unknown problem kinds {bad}; choose from {', '.join(ALL_KINDS)}")
     names = list(strategies) if strategies else [s for s in available_strategies() if s != oracle]
     if not names:
         raise StrategyError("no strategy to verify")

@@ -6,14 +6,19 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from hqp_compare import StrategyError
+from hqp_compare import StepProblem, StepResult, Strategy, StrategyError, get_strategy
 from hqp_compare.cli import main
 from hqp_compare.problem_generators import KINDS, random_problem, random_problems
-from hqp_compare.verification import lexicographic_verdicts, summarize_gaps, verify
+from hqp_compare.verification import (
+    lexicographic_verdicts,
+    residual_table,
+    summarize_gaps,
+    verify,
+)
 
 COLUMNS = [
     "strategy", "level", "problems", "max_gap", "median_gap", "first_worse", "first_better",
-    "failed_steps", "errors", "not_comparable", "max_bound_violation",
+    "failed_steps", "errors", "not_applicable", "not_comparable", "max_bound_violation",
 ]  # fmt: skip
 
 
@@ -28,6 +33,24 @@ def test_verify_ranks_the_strategies():
     free = table[table["strategy"] == "unconstrained"]
     assert free["max_bound_violation"].max() > 0  # it ignores the box ...
     assert free.loc[free["level"] == 1, "first_better"].item() > 0  # ... so it does "better"
+
+
+class _NaN(Strategy):
+    """Returns NaN where the oracle's answer would be."""
+
+    name = "nan-probe"
+
+    def solve(self, problem: StepProblem) -> StepResult:
+        return StepResult(np.full(problem.n, np.nan))
+
+
+def test_a_strategy_returning_nan_counts_as_failed_not_usable():
+    problems = random_problems(4, seed=5)
+    table = residual_table({"nan": _NaN()}, problems, get_strategy("hqp-cvxpy"))
+    assert table["error"].str.contains("finite values").all()
+    assert table["failed"].all()
+    summary = summarize_gaps(table)
+    assert (summary["problems"] == 0).all() and summary["errors"].sum() == len(table)
 
 
 def test_random_problems_are_seeded_and_cover_every_kind():

@@ -11,7 +11,7 @@ from ..errors import UsageError
 
 
 def add_parser(sub) -> None:
-    from ..problem_generators import KINDS
+    from ..problem_generators import INEQUALITY_KINDS, KINDS
     from ..verification import GAP_TOL, ORACLE
 
     p = sub.add_parser(
@@ -31,7 +31,8 @@ def add_parser(sub) -> None:
                    "but the oracle)")  # fmt: skip
     p.add_argument("--oracle", default=ORACLE, help=f"reference strategy (default {ORACLE})")
     p.add_argument("--kinds", metavar="K,L",
-                   help=f"problem kinds to use (default all: {', '.join(KINDS)})")  # fmt: skip
+                   help=f"problem kinds to use (default all: {', '.join(KINDS)}; with "
+                   f"inequality rows: {', '.join(INEQUALITY_KINDS)})")  # fmt: skip
     p.add_argument("--tolerance", type=float, default=GAP_TOL,
                    help=f"relative gap counted as a difference (default {GAP_TOL:g})")  # fmt: skip
     p.add_argument("--csv", type=Path, help="also write the table to this CSV file")
@@ -43,7 +44,7 @@ MAX_PROBLEMS = 100_000
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..problem_generators import KINDS
+    from ..problem_generators import ALL_KINDS, KINDS
     from ..reporting import markdown_table
     from ..storage import atomic_write, writable_file
     from ..verification import verify
@@ -59,9 +60,9 @@ def run(args: argparse.Namespace) -> int:
         writable_file(args.csv, "--csv")  # before the solves, not after
     names = comma_list(args.strategies, "--strategies")
     kinds = comma_list(args.kinds, "--kinds") or list(KINDS)
-    unknown = [k for k in kinds if k not in KINDS]
+    unknown = [k for k in kinds if k not in ALL_KINDS]
     if unknown:
-        raise UsageError(f"--kinds: unknown kinds {unknown}; choose from {', '.join(KINDS)}")
+        raise UsageError(f"--kinds: unknown kinds {unknown}; choose from {', '.join(ALL_KINDS)}")
 
     def progress(name: str) -> None:
         print(f"  verifying {name} ...", file=sys.stderr, flush=True)

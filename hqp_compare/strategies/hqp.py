@@ -51,6 +51,10 @@ Robustness and speed:
 The regularisation moves a level's optimum by about ``eps |z| / s`` in task space along a
 direction of singular value ``s``: below 1e-7 unless a task is within ``1e-2`` of a singularity.
 
+Inequality rows (``lo_k <= C_k x <= hi_k`` on a level) take another path, the same cascade with
+a slack per row and the higher levels' optimal slacks held below
+(:mod:`.hqp_inequalities`); a problem without any takes the path above, unchanged.
+
 Fallback: if every step of the backend fails at level ``k``, the command keeps the levels solved so
 far (``x_{k-1}``, inside the box) and the step is reported ``failed`` with the solver's messages.
 """
@@ -67,6 +71,7 @@ from ..qp.active_set import ZERO_ROW_TOL, active_signs
 from ..qp.cascade import level_setup, level_update, warm_cascade
 from ..qp.one_variable import interval_minimiser
 from .fixed_joints import FIXED_JOINT_TOL, free_joints
+from .hqp_inequalities import mixed_cascade
 from .parameters import check_flag, check_positive
 from .qp_strategy import QPStrategy
 from .registry import register_strategy
@@ -113,6 +118,7 @@ class HQP(QPStrategy):
     strict_priority = True
     kernel_family = "hqp"
     compile_seconds = 12.0
+    handles_inequalities = True
 
     def __init__(
         self,
@@ -149,6 +155,11 @@ class HQP(QPStrategy):
         self._signs = None
 
     def solve(self, problem: StepProblem) -> StepResult:
+        if problem.has_inequalities:  # the cascade with slacks (:mod:`.hqp_inequalities`)
+            self.use_kernels()
+            return mixed_cascade(problem, self.qp, self.regularization, self.rank_tol,
+                                 self.min_norm,
+                                 lambda k, x, why: self._failed(problem, k, x, why))  # fmt: skip
         # huge tasks rescaled as a whole (the same minimisers; ``eps`` is then relative to the
         # rescaled task, ``max |J_k| in [1, 2)``): ``J'J`` would overflow
         problem, _ = balanced(problem)
@@ -235,4 +246,3 @@ class HQP(QPStrategy):
             x, Z = update(x, answer.z, Z, identity, V, r, lo, hi, k < last)
             identity = box = False
         return StepResult(qdot=x)
-

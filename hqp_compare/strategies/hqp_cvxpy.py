@@ -34,6 +34,10 @@ and 10^4 times (the polish still uses the exact equalities).
 The cvxpy problems are built once per shape (number of joints, task rows, fixed joints) as
 DPP-parametrised problems and reused, so a level costs one conic solve (about 1-2 ms).
 
+Inequality rows (``lo_k <= C_k x <= hi_k`` on a level) take another path, the same cascade
+with a slack variable per row and the levels above held at their optimal slacks
+(:mod:`.hqp_cvxpy_inequalities`, solved to tighter tolerances and not refined).
+
 Fallback: a task level whose solver status is neither ``optimal`` nor a certified
 ``optimal_inaccurate`` after the widenings ends the cascade; the command keeps the levels solved
 so far and ``failed=True``. If only the final minimum-norm level fails, the command is the last
@@ -55,6 +59,7 @@ from ..qp.tolerances import ACTIVE_TOLS
 from .base import Strategy
 from .fixed_joints import free_joints
 from .hqp import level_label
+from .hqp_cvxpy_inequalities import MIXED_CVXPY_OPTIONS, cvxpy_mixed_cascade
 from .parameters import check_flag, check_positive, check_settings
 from .registry import StrategyError, register_strategy
 from .task_scaling import balanced
@@ -292,6 +297,7 @@ class HQPCvxpy(Strategy):
     name = "hqp-cvxpy"
     description = "exact HQP cascade modelled in cvxpy (conic solver): slow oracle for checks"
     strict_priority = True
+    handles_inequalities = True
 
     def __init__(
         self,
@@ -341,6 +347,8 @@ class HQPCvxpy(Strategy):
         return cascade
 
     def solve(self, problem: StepProblem) -> StepResult:
+        if problem.has_inequalities:  # slacks per row (:mod:`.hqp_cvxpy_inequalities`)
+            return self._solve_mixed(problem)
         problem, _ = balanced(problem)  # huge tasks rescaled as a whole: the same minimisers
         lo, hi = problem.lower, problem.upper
         n = problem.n
@@ -378,6 +386,19 @@ class HQPCvxpy(Strategy):
             if k < problem.num_tasks:
                 ys.append(J @ x)
         return StepResult(qdot=x)
+
+    def _solve_mixed(self, problem: StepProblem) -> StepResult:
+        """The cascade with inequality rows (:func:`cvxpy_mixed_cascade`)."""
+        options = {**MIXED_CVXPY_OPTIONS.get(self.solver, {}), **self._solver_options}
+        result, self.last_certified, failure = cvxpy_mixed_cascade(
+            problem, self.solver, options, self.tolerance, self.min_norm
+        )
+        k = len(self.last_certified)
+        if not failure or k >= problem.num_tasks:
+            return result
+        return StepResult(qdot=result.qdot, failed=True,
+                          message=f"hqp-cvxpy: {failure} at {level_label(problem, k)}; "
+                          "the command keeps the levels above")  # fmt: skip
 
     def _hold(self, c: _Cascade, k: int, y: np.ndarray, v: np.ndarray, widen: float) -> None:
         """Set the parameters that keep level ``k`` at its achieved velocity ``y``.

@@ -16,6 +16,11 @@ where a level cannot be met exactly, the two optima differ (the direction and si
 residual are weighted differently), and so do the levels below. It is reported as its own
 strategy, to show what the shortcut costs; ``hqp`` is the exact cascade.
 
+Inequality rows ``lo_k <= C_k x <= hi_k`` are native to daqp's hierarchy: a level passes them
+as soft rows with ``blower = lo_k``, ``bupper = hi_k`` next to its equality rows (``blower =
+bupper = v_k``), and daqp minimises the level's row-normalised violations of both together;
+the same normalisation makes it differ from the exact cascade where a level cannot be met.
+
 Details: joints with ``lower == upper`` are fixed and removed; task rows with a norm below
 ``1e-12`` (they cannot be influenced) are dropped, a task without rows left is skipped; infinite
 bounds are passed as they are (daqp's own convention for an absent bound); tasks of huge entries
@@ -80,6 +85,7 @@ class HQPDaqp(Strategy):
     strict_priority = False
     kernel_family = "hqp-daqp"
     compile_seconds = 0.6
+    handles_inequalities = True
 
     def __init__(
         self,
@@ -148,10 +154,41 @@ class HQPDaqp(Strategy):
         return (free, np.vstack(rows), np.concatenate((hi_f, b)), np.concatenate((lo_f, b)),
                 lo_f, hi_f, tuple(ends))  # fmt: skip
 
+    @staticmethod
+    def _stack_mixed(
+        problem: StepProblem,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+               tuple[int, ...]]:  # fmt: skip
+        """:meth:`_stack` of a problem with inequality rows: level ``k`` passes its equality
+        rows with ``blower = bupper = v_k`` and its inequality rows with ``[lo_k, hi_k]``, all
+        soft at one break point (fixed joints removed and their share moved into the bounds;
+        rows of norm below :data:`ZERO_ROW_TOL` dropped: they cannot be influenced)."""
+        free, x0, jacobians, velocities = eliminate_fixed_joints(problem)
+        fixed = ~free
+        lo_f, hi_f = problem.lower[free], problem.upper[free]
+        d = int(free.sum())
+        rows, uppers, lowers, ends = [], [hi_f], [lo_f], [d]
+        for Jk, v, (C, c_lo, c_hi) in zip(jacobians, velocities, problem.inequalities,
+                                          strict=True):  # fmt: skip
+            shift = C[:, fixed] @ x0[fixed]
+            A = np.vstack((Jk, C[:, free]))
+            keep = np.einsum("ij,ij->i", A, A) > ZERO_ROW_TOL**2
+            if d and keep.any():
+                rows.append(A[keep])
+                uppers.append(np.concatenate((v, c_hi - shift))[keep])
+                lowers.append(np.concatenate((v, c_lo - shift))[keep])
+                ends.append(ends[-1] + int(keep.sum()))
+        A = np.vstack(rows) if rows else np.zeros((0, d))
+        return (free, A, np.concatenate(uppers), np.concatenate(lowers), lo_f, hi_f,
+                tuple(ends))  # fmt: skip
+
     def solve(self, problem: StepProblem) -> StepResult:
         original = problem
-        problem, _ = balanced(problem)  # huge tasks rescaled as a whole: daqp normalises rows
-        free, A, bupper, blower, lo_f, hi_f, breaks = self._stack(problem)
+        if problem.has_inequalities:  # not rescaled: a level's rows would share one factor
+            free, A, bupper, blower, lo_f, hi_f, breaks = self._stack_mixed(problem)
+        else:
+            problem, _ = balanced(problem)  # huge tasks rescaled as a whole: daqp normalises rows
+            free, A, bupper, blower, lo_f, hi_f, breaks = self._stack(problem)
         d = lo_f.shape[0]
         if d == 0 or A.shape[0] == 0:
             return StepResult(qdot=np.minimum(np.maximum(0.0, problem.lower), problem.upper))

@@ -16,6 +16,11 @@ eigenvalues over ``w_1 / w_p`` (1e4 by default), and an absolute ``eps`` of 1e-9
 condition number to ~1e13, where daqp reports box-only problems "infeasible". The QP is scaled
 by ``1 / max(diag P)``. Joints with ``lower == upper`` are fixed and get no variable.
 
+Inequality rows (``lo_k <= C_k x <= hi_k``) are hard constraints at the top level and
+slack-penalised below, each slack weighted as its level; when the top level's rows and the box
+are infeasible together they are softened with a large weight, a step recorded in its message
+and in ``softened_steps``, not failed (:mod:`.weighted_inequalities`).
+
 Fallback: if the backend fails, the command is ``clip(0, lower, upper)`` and the step is reported
 ``failed`` with the solver's messages.
 """
@@ -33,6 +38,7 @@ from .parameters import check_positive
 from .qp_strategy import QPStrategy
 from .registry import StrategyError, register_strategy
 from .task_scaling import HUGE_TASK, balanced
+from .weighted_inequalities import weighted_mixed
 
 #: Default weights of the first three tasks; more tasks continue the geometric sequence.
 DEFAULT_WEIGHTS = (1e4, 1e2, 1.0)
@@ -79,6 +85,10 @@ class Weighted(QPStrategy):
     strict_priority = False
     kernel_family = "weighted"
     compile_seconds = 1.0
+    handles_inequalities = True
+    #: Steps since the last reset solved by the softened fallback of
+    #: :mod:`.weighted_inequalities` (the top level's inequality rows infeasible with the box).
+    softened_steps = 0
 
     def __init__(
         self,
@@ -146,6 +156,7 @@ class Weighted(QPStrategy):
         """Drop the solver objects and the active set of the previous step."""
         super().reset()
         self._signs = None
+        self.softened_steps = 0
 
     def _row_weights(self, starts: np.ndarray) -> np.ndarray:
         """``sqrt(w_k)`` repeated over the rows of each task (no task rescaled), cached."""
@@ -160,6 +171,9 @@ class Weighted(QPStrategy):
         return sw
 
     def solve(self, problem: StepProblem) -> StepResult:
+        if problem.has_inequalities:  # hard at the top level, soft below
+            self.use_kernels()
+            return weighted_mixed(self, problem)
         lo, hi = problem.lower, problem.upper
         n = problem.n
         signs = self._signs
