@@ -148,16 +148,18 @@ def test_a_worker_imports_no_pandas():
     subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT, timeout=600)
 
 
-@pytest.mark.parametrize("notice_after, shown", [(0.0, 1), (600.0, 0)])
-def test_one_compile_notice_for_a_stage_that_compiles(tmp_path, monkeypatch, notice_after, shown):
+@pytest.mark.parametrize("notice_after, progress, shown",
+                         [(0.0, True, 1), (600.0, True, 0), (0.0, False, 0)])  # fmt: skip
+def test_one_compile_notice_for_a_stage_that_compiles(tmp_path, monkeypatch, notice_after,
+                                                      progress, shown):  # fmt: skip
     """The parent prints the notice once when the stage outlasts loading cached kernels (the
-    workers print none), and not when it ends before."""
+    workers print none), not when it ends before, nor in a run without progress output."""
     calls = []
     monkeypatch.setattr(process_pool, "NOTICE_AFTER", notice_after)
     monkeypatch.setattr(process_pool, "_announce_compilation", lambda: calls.append(1))
     path = write_suite(tmp_path / "tiny.toml", count=2, strategies=strategies_toml(
         ("clip", "clip", {}), ("sns", "sns", {})))  # fmt: skip
-    record = run_scenario(load_scenario(path), tmp_path / "out", jobs=2, progress=False)
+    record = run_scenario(load_scenario(path), tmp_path / "out", jobs=2, progress=progress)
     assert record.done == 4 and record.failed == 0
     assert len(calls) == shown
 

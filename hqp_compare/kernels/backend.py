@@ -118,7 +118,7 @@ def _stamp_with_package_sources(dispatcher: Any) -> None:
         cache_file._source_stamp = (cache_file._source_stamp, _package_fingerprint())
 
 
-#: The one-line notice printed on stderr when a process first compiles a kernel.
+#: The one-line notice printed on stderr (a terminal) when a process first compiles a kernel.
 COMPILE_NOTICE = "hqp-compare: compiling kernels (first run only) ..."
 
 #: Whether this process prints :data:`COMPILE_NOTICE` itself (not a pool worker: its parent
@@ -134,8 +134,8 @@ def silence_compile_notice() -> None:
 
 @functools.cache
 def _announce_compilation() -> None:
-    """Print :data:`COMPILE_NOTICE` on stderr when numba first compiles in this process (also
-    when stderr is not a terminal: a log then says why the first run waits).
+    """Print :data:`COMPILE_NOTICE` on stderr when numba first compiles in this process and
+    stderr is a terminal (a person waiting; piped or captured output stays as it was).
 
     numba triggers its ``numba:compile`` event only on a cache miss (loading a cached kernel
     compiles nothing), so a warm run prints nothing. Called once, on numba's first import by
@@ -149,7 +149,7 @@ def _announce_compilation() -> None:
         def on_start(self, ev: Any) -> None:
             if not self.shown:
                 self.shown = True
-                if _notice_here and sys.stderr is not None:
+                if _notice_here and sys.stderr is not None and sys.stderr.isatty():
                     print(COMPILE_NOTICE, file=sys.stderr, flush=True)
 
         def on_end(self, ev: Any) -> None:

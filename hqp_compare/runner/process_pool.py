@@ -167,32 +167,36 @@ def _new_pool(jobs: int) -> _Pool:
 
 
 def run_in_workers(
-    todo: list[Job], jobs: int, keep_traces: bool, finish: Finish, limits: Limits = NO_LIMITS
+    todo: list[Job], jobs: int, keep_traces: bool, finish: Finish, limits: Limits = NO_LIMITS,
+    notice: bool = True,
 ) -> None:
     """Run every job of ``todo`` in worker processes; ``finish(record, trace)`` is called in
-    this process for each, in completion order. With nothing to run (a run resumed to its
-    end), the pool started ahead is stopped at once: its workers do not idle through the
-    report."""
+    this process for each, in completion order; ``notice``: print
+    :data:`~hqp_compare.kernels.backend.COMPILE_NOTICE` when the kernels compile. With nothing
+    to run (a run resumed to its end), the pool started ahead is stopped at once: its workers
+    do not idle through the report."""
     if not todo:
         _stop_ahead()
     queue: deque[Job] = deque(todo)
     ahead = families_ahead(queue)
     while queue:
-        for job in _run_pool(queue, jobs, keep_traces, finish, limits, ahead):
+        for job in _run_pool(queue, jobs, keep_traces, finish, limits, ahead, notice):
             _run_alone(job, keep_traces, finish, limits)
         ahead = []  # once: after a pool that broke or stopped, the runs compile what they use
 
 
-def _compile_ahead(pool: _Pool, ahead: Sequence[Job], limits: Limits) -> bool:
+def _compile_ahead(pool: _Pool, ahead: Sequence[Job], limits: Limits, notice: bool) -> bool:
     """Compile the kernel families of ``ahead`` in ``pool`` before any run (each family in one
-    worker, longest first); False, with the pool stopped, if a worker died or this took longer
-    than one run may (:func:`_stage_budget`)."""
+    worker, longest first), with the notice if ``notice`` and it takes longer than loading
+    cached kernels; False, with the pool stopped, if a worker died or this took longer than
+    one run may (:func:`_stage_budget`)."""
     futures = [pool.executor.submit(compile_run, job) for job in ahead]
     budget = _stage_budget(limits)
     first = NOTICE_AFTER if budget is None else min(budget, NOTICE_AFTER)
     _, pending = wait(futures, timeout=first)
     if pending:  # loading cached kernels takes about 1 s: these compile
-        _announce_compilation()
+        if notice:
+            _announce_compilation()
         _, pending = wait(pending, timeout=None if budget is None else budget - first)
     if pending or any(f.exception() is not None for f in futures):
         pool.stop()
@@ -202,7 +206,7 @@ def _compile_ahead(pool: _Pool, ahead: Sequence[Job], limits: Limits) -> bool:
 
 def _announce_compilation() -> None:
     """:data:`~hqp_compare.kernels.backend.COMPILE_NOTICE` on stderr, above the progress bar,
-    also when it is not a terminal (a log: the bar alone would sit at 0 with no word); the
+    also when it is not a terminal (in a log the bar alone would sit at 0 with no word); the
     workers print none."""
     if sys.stderr is not None:
         tqdm.write(COMPILE_NOTICE, file=sys.stderr)
@@ -216,7 +220,8 @@ def _stage_budget(limits: Limits) -> float | None:
 
 
 def _run_pool(queue: deque[Job], jobs: int, keep_traces: bool, finish: Finish,
-              limits: Limits, ahead: Sequence[Job] = ()) -> list[Job]:  # fmt: skip
+              limits: Limits, ahead: Sequence[Job] = (),
+              notice: bool = True) -> list[Job]:  # fmt: skip
     """Run from ``queue`` until it is empty, the pool breaks or a run is overdue, after
     compiling the kernel families of ``ahead``; returns the runs lost with a dead worker (runs
     stopped with an overdue one go back to ``queue``)."""
@@ -225,7 +230,7 @@ def _run_pool(queue: deque[Job], jobs: int, keep_traces: bool, finish: Finish,
     token = 0
     try:
         pool.started()
-        if ahead and not _compile_ahead(pool, ahead, limits):
+        if ahead and not _compile_ahead(pool, ahead, limits, notice):
             return lost  # the pool is stopped: the caller starts another without compiling
         running: dict[Future, tuple[int, Job]] = {}
         while running or (queue and not lost):

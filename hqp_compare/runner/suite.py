@@ -204,7 +204,7 @@ def run_scenario(
 
             run_in_dask(todo, jobs, keep_traces, finish, limits, scheduler)
         else:
-            run_in_workers(todo, jobs, keep_traces, finish, limits)
+            run_in_workers(todo, jobs, keep_traces, finish, limits, notice=progress)
     finally:
         bar.close()
     return RunRecord(len(todo) + len(unbuilt), skipped, failed, time.perf_counter() - start)
