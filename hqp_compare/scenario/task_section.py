@@ -15,7 +15,16 @@ order). By kind:
 - ``frame_pose``: ``frame`` (``frame_type``), ``target = { position = [...], rpy = [...] }`` (or
   ``quaternion``), or ``offset = { position = [...], rpy = [...] }``, ``trajectory``,
   ``tolerance = number | { position = m, orientation = rad }``;
+- ``frame_position_axes``: ``frame``, ``axes = ["x", "z"]`` (a subset, in order),
+  ``axes_frame = "world" | "local"`` (the frame's own moving axes), ``target = [x, y, z]``
+  (a world point) or ``offset``;
+- ``axis_alignment``: ``frame``, ``axis = "z" | "-x" | [ax, ay, az]`` (local), ``direction =
+  [dx, dy, dz]`` (world; default the axis's direction at ``q0``);
+- ``relative_position`` / ``relative_pose``: ``frame`` relative to ``relative_to`` (in its
+  axes), ``target`` as ``frame_position`` / ``frame_pose``, or ``offset``; the default holds
+  the relative placement at ``q0``;
 - ``com``: ``axes = "xyz" | "xy"``, ``target`` or ``offset``;
+
 - ``joints``: ``joints = [names]``, ``target`` or ``offset`` (one value per coordinate);
 - inequality kinds (rows kept within bounds, :mod:`hqp_compare.tasks.inequality`; no
   target): ``frame_bounds`` (``frame``, ``axes``, ``lower``/``upper`` [m], ``inf`` open),
@@ -55,6 +64,12 @@ KIND_KEYS: dict[str, tuple[str, ...]] = {
     "frame_pose": ("frame", "frame_type", "target", "offset", "offset_frame", "trajectory"),
     "com": ("axes", "target", "offset", "trajectory"),
     "joints": ("joints", "target", "offset"),
+    "frame_position_axes": ("frame", "frame_type", "axes", "axes_frame", "target", "offset",
+                            "offset_frame"),
+    "axis_alignment": ("frame", "frame_type", "axis", "direction", "target"),
+    "relative_position": ("frame", "frame_type", "relative_to", "target", "offset",
+                          "offset_frame"),
+    "relative_pose": ("frame", "frame_type", "relative_to", "target", "offset", "offset_frame"),
 }
 #: Keys of each inequality kind (:mod:`~hqp_compare.tasks.inequality`) beside :data:`COMMON`.
 INEQUALITY_KEYS: dict[str, tuple[str, ...]] = {
@@ -115,8 +130,9 @@ def parse_tasks(
 
 
 #: The keys of a task entry an error may be about, in the order they are looked for in it.
-_BLAMABLE = ("tolerance", "offset_frame", "offset", "trajectory", "target", "joints",
-             "frame_type", "frame", "axes")  # fmt: skip
+_BLAMABLE = ("axes_frame", "relative_to", "direction", "axis", "tolerance", "offset_frame",
+             "offset", "trajectory", "target", "joints", "frame_type", "frame", "axes")  # fmt: skip
+
 
 
 def _blamed_key(entry: Section, message: str) -> str:
@@ -129,7 +145,7 @@ def _params(entry: Section, kind: str, robot: Robot, q0: np.ndarray, tol: float)
     t = entry.table
     params: dict[str, object] = {}
     tolerance = t.get("tolerance", tol)
-    if kind == "frame_pose" and isinstance(tolerance, Mapping):
+    if kind in ("frame_pose", "relative_pose") and isinstance(tolerance, Mapping):
         params["tolerance"] = dict(tolerance)
     else:
         params["tolerance"] = entry.number("tolerance", default=tol, positive=True)
@@ -143,9 +159,13 @@ def _params(entry: Section, kind: str, robot: Robot, q0: np.ndarray, tol: float)
                        "link")  # fmt: skip
         params["link"] = link
         return params
-    for key in ("frame", "frame_type", "axes", "offset_frame"):
-        if key in t:
-            params[key] = entry.string(key)
+    for key in ("frame", "frame_type", "axes", "offset_frame", "axes_frame", "relative_to"):
+        if key in t:  # a list of axes (frame_position_axes) is checked by the task
+            params[key] = t[key] if isinstance(t[key], list) else entry.string(key)
+    if "axis" in t:  # a name or three numbers, checked by the task
+        params["axis"] = t["axis"]
+    if "direction" in t:
+        params["direction"] = entry.vector("direction", size=3)
     if "joints" in t:
         params["joints"] = t["joints"]
     if "include_base" in t:
@@ -165,17 +185,17 @@ def _params(entry: Section, kind: str, robot: Robot, q0: np.ndarray, tol: float)
                                                      size=robot.nv)  # fmt: skip
         return params
     target, offset = t.get("target"), t.get("offset")
-    if kind in ("frame_orientation", "frame_pose"):
+    if kind in ("frame_orientation", "frame_pose", "relative_pose"):
         for key, value in (("target", target), ("offset", offset)):
             if value is not None and not isinstance(value, Mapping):
                 entry.fail(f"must be a table such as {{ position = [...], rpy = [...] }}, got "
                            f"{value!r}", key)  # fmt: skip
         if target is not None:
-            allowed = ("rpy", "quaternion") + (("position",) if kind == "frame_pose" else ())
+            allowed = ("rpy", "quaternion") + (("position",) if kind != "frame_orientation" else ())
             Section(entry.file, f"{entry.where}.target", target).only(*allowed)
             params.update({k: target[k] for k in allowed if k in target})
         if offset is not None:
-            allowed = ("rpy",) + (("position",) if kind == "frame_pose" else ())
+            allowed = ("rpy",) + (("position",) if kind != "frame_orientation" else ())
             Section(entry.file, f"{entry.where}.offset", offset).only(*allowed)
             if "position" in offset:
                 params["offset"] = offset["position"]

@@ -2,6 +2,7 @@
 
 ``make_task(robot, kind, **params)`` builds a task of a kind on a robot: ``position`` and
 ``orientation`` on the planar arm; ``frame_position``, ``frame_orientation``, ``frame_pose``,
+``frame_position_axes``, ``axis_alignment``, ``relative_position``, ``relative_pose``,
 ``com`` and ``joints`` on a URDF robot (:class:`~hqp_compare.robots.PinocchioRobot`);
 ``posture`` on both; the inequality kinds (:mod:`~hqp_compare.tasks.inequality`)
 ``frame_bounds``, ``frame_plane``, ``obstacle``, ``com_support``, ``joint_range`` on a URDF
@@ -17,12 +18,14 @@ from ..robots.base import Robot
 from .base import Task
 from .com import CenterOfMass
 from .frame import FrameOrientation, FramePose, FramePosition
+from .frame_axes import AxisAlignment, FramePositionAxes
 from .frame_region import FrameBounds, FramePlane
 from .joint_range import JointRange
 from .joints import Joints
 from .obstacle import KeepOut, Obstacle
 from .planar import Orientation, PointPosition
 from .posture import Posture
+from .relative import RelativePose, RelativePosition
 from .support import SupportPolygon
 
 #: Task kinds by name.
@@ -35,6 +38,10 @@ TASK_KINDS: dict[str, type[Task]] = {
         FramePosition,
         FrameOrientation,
         FramePose,
+        FramePositionAxes,
+        AxisAlignment,
+        RelativePosition,
+        RelativePose,
         CenterOfMass,
         Joints,
         FrameBounds,
