@@ -167,6 +167,9 @@ def robot_side_times(case: Case, trace: Trace) -> np.ndarray:
     clock = time.perf_counter
     N = trace.qdot.shape[0]
     times = np.empty(N)
+    zero = np.zeros(robot.nv)
+    if box is not None:
+        box.reset()
     for i in range(N):
         q, t = trace.q[i], i * dt
         start = clock()
@@ -175,6 +178,6 @@ def robot_side_times(case: Case, trace: Trace) -> np.ndarray:
             errors[a:b] = task.error(config, t)
             jacobian[a:b] = task.jacobian(config)
         if box is not None:
-            box(q, lower, upper, dt)
+            box.box(q, trace.qdot[i - 1] if i else zero, lower, upper, dt)
         times[i] = clock() - start
     return times

@@ -79,6 +79,20 @@ RUN_SCHEMA: tuple[Column, ...] = (
     Column("max_joint_jerk", "float64",
            "max |qdot_i - 2 qdot_i-1 + qdot_i-2| / T^2 over joints and steps [rad/s^3]"),
     Column("saturation_switches", "Int64", "(step, joint) changes between at a bound and free"),
+    Column("max_acceleration_ratio", "float64",
+           "max |qdot_i - qdot_i-1| / (T A) over limited joints, from rest (NaN: no limit)"),
+    Column("acceleration_limit_violation", "float64",
+           "max excess of the joint acceleration over its limit [rad/s^2]"),
+    Column("acceleration_limit_fraction", "float64",
+           "share of steps with a joint at its acceleration limit"),
+    Column("max_jerk_ratio", "float64", "max |jerk| / J over limited joints, from rest"),
+    Column("jerk_limit_violation", "float64", "max excess of the joint jerk over its limit"),
+    Column("jerk_limit_fraction", "float64", "share of steps with a joint at its jerk limit"),
+    Column("max_projection", "float64",
+           "max clip of a bounded command into the viable box [rad/s] (NaN: not projected)"),
+    Column("jerk_given_up_steps", "Int64", "steps whose viable box gave up the jerk limit"),
+    Column("acceleration_given_up_steps", "Int64",
+           "steps whose viable box gave up the acceleration limit"),
 )
 
 #: The column names, in table order.

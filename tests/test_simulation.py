@@ -141,13 +141,19 @@ def test_tasks_of_equal_priority_form_one_level():
 def test_per_step_box_is_applied_recorded_and_measured():
     calls = []
 
-    def shrinking(q, lower, upper, dt):
-        calls.append(q.copy())
-        scale = 1.0 / (1 + len(calls))
-        return lower * scale, upper * scale
+    class Shrinking:  # a StepBox: [lower, upper] / (1 + calls)
+        project, given_up = False, None
+
+        def reset(self):
+            calls.clear()
+
+        def box(self, q, previous_qdot, lower, upper, dt):
+            calls.append(q.copy())
+            scale = 1.0 / (1 + len(calls))
+            return lower * scale, upper * scale
 
     case = posture_case(limit=1.0, steps=4)
-    case.step_box = shrinking
+    case.step_box = Shrinking()
     spy = Spy([0.4, 0.0, 0.0])
     trace = simulate(case, spy)
     assert len(calls) == 4

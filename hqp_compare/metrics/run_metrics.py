@@ -30,7 +30,8 @@ median, p99 and max [us]; ``failed_steps`` (strategy fallbacks); ``priority_chec
 ``max_{i>=2,j} |qdot_i,j - 2 qdot_i-1,j + qdot_i-2,j| / T^2`` (the start from rest is not
 counted), ``saturation_switches`` = number of (step, joint) pairs whose joint changes between
 at a bound and free; ``frozen``: the command is 0 (``|qdot| <= FROZEN_TOL``) at every step
-while a task is unmet at the start.
+while a task is unmet at the start. Against acceleration and jerk limits (a viable box): the
+columns of :mod:`~hqp_compare.metrics.limit_metrics`.
 """
 
 from __future__ import annotations
@@ -38,6 +39,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..simulation.clik import Trace
+from .limit_metrics import limit_columns
 
 #: Relative tolerance of the rise test: a rate counts only above ``rise_tol * ||v_k||``.
 RISE_TOL = 1e-6
@@ -165,4 +167,5 @@ def run_metrics(trace: Trace, respects_bounds: bool = True) -> dict[str, object]
         "max_joint_acceleration": float(change.max()) if change.size else np.nan,
         "max_joint_jerk": float(jerk.max()) if jerk.size else np.nan,
         "saturation_switches": switches,
+        **limit_columns(trace),
     }

@@ -81,14 +81,23 @@ def _case_lines(case: dict) -> list[str]:
         scale = limits.get("velocity_scale", 1)
         gain = limits.get("position_gain")
         position = (
-            f"folded into each step's box (gain {gain:g})" if limits.get("position") else "off"
-        )
+            "off" if not limits.get("position")
+            else "folded in with braking (docs/limits.md)" if limits.get("position_braking")
+            else f"folded into each step's box (gain {gain:g})"
+        )  # fmt: skip
         lines += [
             f"## Velocity limits used (scale x{scale:g}; position limits {position})",
             "",
             markdown_table(table),
             "",
         ]
+    for kind in ("acceleration", "jerk"):  # limits of the viable box (robots/viable_box.py)
+        if limits.get(kind):
+            table = pd.DataFrame(limits[kind]).rename(columns={"name": "coordinate"})
+            table = table.astype({"limit": object, "model": object}).fillna(
+                {"note": "", "limit": "none", "model": "none"})  # fmt: skip
+            lines += [f"## {kind.capitalize()} limits used (scale "
+                      f"x{limits.get(kind + '_scale', 1):g})", "", markdown_table(table), ""]
     return lines
 
 

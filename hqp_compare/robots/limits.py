@@ -37,6 +37,7 @@ import difflib
 import weakref
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
@@ -305,6 +306,22 @@ class PositionLimitBox:
         np.maximum(gap, 0.0, out=gap)
         hi[v] = np.minimum(hi[v], gap)
         return lo, hi
+
+    #: Stateless: the simulator applies a strategy's command as it is (no projection), and
+    #: nothing is ever given up.
+    project: ClassVar[bool] = False
+    given_up: ClassVar[None] = None
+
+    def reset(self) -> None:
+        """Stateless: nothing to reset."""
+
+    def box(
+        self, q: np.ndarray, previous_qdot: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+        dt: float,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The :class:`~hqp_compare.simulation.case.StepBox` form: ``self(q, lower, upper, dt)``
+        (the previous command does not matter)."""
+        return self(q, lower, upper, dt)
 
 
 def limit_margins(robot: Robot, Q: np.ndarray) -> np.ndarray:

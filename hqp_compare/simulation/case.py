@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 
@@ -11,8 +11,29 @@ from ..errors import ScenarioError
 from ..robots.base import Robot
 from ..tasks.base import Task
 
-#: ``(q, lower, upper, dt) -> (lo, hi)``: the velocity box of one step at ``q``.
-StepBox = Callable[[np.ndarray, np.ndarray, np.ndarray, float], tuple[np.ndarray, np.ndarray]]
+
+class StepBox(Protocol):
+    """The velocity box of each step (e.g. :class:`~hqp_compare.robots.limits.PositionLimitBox`,
+    :class:`~hqp_compare.robots.viable_box.ViableBox`): :meth:`reset` before a run, then
+    :meth:`box` once per step, in order. ``project``: the simulator clips a bounded strategy's
+    command into the box; ``given_up``: ``(nv,)`` codes of what the last box gave up (None for
+    a box that never gives anything up)."""
+
+    @property
+    def project(self) -> bool: ...
+
+    @property
+    def given_up(self) -> np.ndarray | None: ...
+
+    def reset(self) -> None: ...
+
+    def box(
+        self, q: np.ndarray, previous_qdot: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+        dt: float,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``(lo, hi)``, ``(nv,)``: the box of the step at ``q`` [rad or m] after the command
+        ``previous_qdot`` (zeros at the first step), within ``[lower, upper]`` [rad/s or m/s]."""
+        ...
 
 
 #: How far [steps] ``horizon / dt`` may be from a whole number: decimal round-off only (its
@@ -57,8 +78,8 @@ class Case:
         Priority level of each task, non-decreasing (1 = highest); tasks of equal level form one
         level of the step problem (both feet of a humanoid). Default: one level per task.
     step_box
-        ``step_box(q, lower, upper, dt) -> (lo, hi)``: the velocity box of the step at ``q``
-        (joint position limits folded into ``[lower, upper]``); None keeps ``[lower, upper]``.
+        A :class:`StepBox`: the velocity box of each step (joint position, acceleration and
+        jerk limits folded into ``[lower, upper]``); None keeps ``[lower, upper]``.
     limits
         What the limits are and where each came from (JSON-ready, recorded with the case).
     """

@@ -214,6 +214,13 @@ def simulate(
     upper = np.ascontiguousarray(case.upper, dtype=float)
     step_box = case.step_box
     boxes = np.empty((2, N, n)) if step_box is not None else None
+    # a stateful box: reset, bounded commands clipped into it (their distance recorded)
+    project = step_box is not None and step_box.project and strategy.respects_bounds
+    projection = np.full(N, np.nan) if project else None
+    if step_box is not None:
+        step_box.reset()
+    given_up = (np.zeros((N, n), dtype=np.int8)
+                if step_box is not None and step_box.given_up is not None else None)  # fmt: skip
     new_problem = StepProblem._from_stacked
     cq, cv, ce = lay.q, lay.v, lay.e
     shape, scale_shape = (n,), (len(levels),)
@@ -247,8 +254,10 @@ def simulate(
             row = H[i]
             lo, hi = lower, upper
             if step_box is not None and boxes is not None:
-                lo, hi = step_box(row[cq], lower, upper, dt)
+                lo, hi = step_box.box(row[cq], u, lower, upper, dt)
                 boxes[0, i], boxes[1, i] = lo, hi
+                if step_box.given_up is not None and given_up is not None:
+                    given_up[i] = step_box.given_up
             if rows is None:
                 problem = new_problem(Jnew, row[cv], level_starts, lo, hi, row[cq], dt, row[ce],
                                       gains, names)  # fmt: skip
@@ -275,6 +284,10 @@ def simulate(
                     f"expected {n} finite values",
                     step=i,
                 )
+            if projection is not None:
+                clipped = np.minimum(np.maximum(u, lo), hi)
+                projection[i] = np.abs(clipped - u).max(initial=0.0)
+                u = clipped
             if result.scales is not None:
                 if np.shape(result.scales) != scale_shape:
                     raise SimulationError(
@@ -297,8 +310,12 @@ def simulate(
                 step_start = clock()
     _check_scales(scales, label, case.id)
     box = (lower, upper) if boxes is None else (boxes[0], boxes[1])
-    return _trace(case, label, lay, H, scales[:, level_of_task], box, step_time, total_time,
-                  failed, messages, disturbed, checked)  # fmt: skip
+    trace = _trace(case, label, lay, H, scales[:, level_of_task], box, step_time, total_time,
+                   failed, messages, disturbed, checked)  # fmt: skip
+    trace.projection, trace.given_up = projection, given_up
+    trace.acceleration_limit = getattr(step_box, "acceleration", None)
+    trace.jerk_limit = getattr(step_box, "jerk", None)
+    return trace
 
 
 def _check_scales(scales: np.ndarray, label: str, case_id: str) -> None:

@@ -108,6 +108,15 @@ class Trace:
         never disturbed. All False where ``priority_checked`` is False.
     priority_checked
         Steps at which that counterfactual check ran, shape ``(N,)``.
+    projection
+        ``max_j |clip(qdot_j, lo_j, hi_j) - qdot_j|`` of the strategy's command at each step
+        [rad/s], ``(N,)``, when the simulator projected it onto a stateful box (the
+        :class:`~hqp_compare.robots.viable_box.ViableBox`); None otherwise.
+    given_up
+        ``(N, nv)`` codes of what each step's box gave up per joint
+        (:mod:`~hqp_compare.robots.viable_box`), None for a box that never gives anything up.
+    acceleration_limit, jerk_limit
+        ``(nv,)`` limits [rad/s^2, rad/s^3] of the step box (``inf``: none), None without.
     """
 
     case_id: str
@@ -137,6 +146,10 @@ class Trace:
     task_acceleration: np.ndarray
     disturbed: np.ndarray
     priority_checked: np.ndarray
+    projection: np.ndarray | None = None
+    given_up: np.ndarray | None = None
+    acceleration_limit: np.ndarray | None = None
+    jerk_limit: np.ndarray | None = None
 
     def to_frame(self) -> pd.DataFrame:
         """The trace as a table: one row per sample ``t_0..t_N`` (``qdot``, its box and the
