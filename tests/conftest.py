@@ -1,6 +1,6 @@
 """Shared fixtures: a seeded generator and the project's paths.
 
-Random step problems come from :mod:`hqp_compare.problem_generators`.
+Random step problems come from :mod:`hqp_compare.testing.problem_generators`.
 """
 
 from __future__ import annotations

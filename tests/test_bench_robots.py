@@ -10,7 +10,7 @@ pytest.importorskip("pinocchio")
 
 from conftest import PAPER, ROOT  # noqa: E402
 
-from hqp_compare.bench_robots import (  # noqa: E402
+from hqp_compare.bench.robots import (  # noqa: E402
     PANDA_GOAL,
     PANDA_Q0,
     TALOS_ARM,

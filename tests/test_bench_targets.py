@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pandas as pd
 
-from hqp_compare.benchmark import TARGETS, targets_table
+from hqp_compare.bench.benchmark import TARGETS, targets_table
 
 
 def _table(values: dict[tuple[str, str], float]) -> pd.DataFrame:

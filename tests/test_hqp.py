@@ -2,10 +2,11 @@
 starts, fallbacks and the parameter checks.
 
 The oracle runs once per module on 260 seeded problems (20 of each kind of
-:data:`hqp_compare.verification.KINDS`, degenerate ones included); every backend is compared
+:data:`hqp_compare.testing.verification.KINDS`, degenerate ones included); every backend is compared
 with it level by level: no exception, no failed step, the box never left, and no level whose
 residual differs from the oracle's by more than ``1e-6 (1 + r)`` -- judged lexicographically, the
-first differing level deciding (see :func:`hqp_compare.verification.lexicographic_verdicts`).
+first differing level deciding (see
+:func:`hqp_compare.testing.verification.lexicographic_verdicts`).
 """
 
 from __future__ import annotations
@@ -17,12 +18,12 @@ from conftest import PAPER
 
 from hqp_compare import StepProblem, StrategyError, get_strategy
 from hqp_compare.kernels.backend import NUMBA_AVAILABLE
-from hqp_compare.problem_generators import KINDS, random_problems
 from hqp_compare.qp import backend as qp_backend
 from hqp_compare.qp.certify import certify, certify_loop
 from hqp_compare.qp.solvers import installed_solvers, known_solvers
 from hqp_compare.strategies.hqp import HQP
-from hqp_compare.verification import lexicographic_verdicts, residual_table, task_residuals
+from hqp_compare.testing.problem_generators import KINDS, random_problems
+from hqp_compare.testing.verification import lexicographic_verdicts, residual_table, task_residuals
 
 TOL = 1e-6  # relative to 1 + residual
 PERSISTENT = [s for s in ("daqp", "proxqp", "osqp") if s in installed_solvers()]

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from hqp_compare import StepProblem, StrategyError, get_strategy
-from hqp_compare.problem_generators import KINDS, random_problems
 from hqp_compare.strategies.hqp_daqp import HQPDaqp
-from hqp_compare.verification import task_residuals
+from hqp_compare.testing.problem_generators import KINDS, random_problems
+from hqp_compare.testing.verification import task_residuals
 
 
 def test_bounds_respected_on_every_kind():

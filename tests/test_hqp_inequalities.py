@@ -5,11 +5,11 @@ import numpy as np
 import pytest
 
 from hqp_compare import StepProblem, StepResult
-from hqp_compare.problem_generators import INEQUALITY_KINDS, random_problems
 from hqp_compare.strategies.base import Strategy
 from hqp_compare.strategies.hqp_inequalities import level_objectives
 from hqp_compare.strategies.registry import get_strategy
-from hqp_compare.verification import GAP_TOL, residual_table, summarize_gaps
+from hqp_compare.testing.problem_generators import INEQUALITY_KINDS, random_problems
+from hqp_compare.testing.verification import GAP_TOL, residual_table, summarize_gaps
 
 E2 = np.eye(2)
 

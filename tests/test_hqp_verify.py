@@ -8,8 +8,8 @@ import pytest
 
 from hqp_compare import StepProblem, StepResult, Strategy, StrategyError, get_strategy
 from hqp_compare.cli import main
-from hqp_compare.problem_generators import KINDS, random_problem, random_problems
-from hqp_compare.verification import (
+from hqp_compare.testing.problem_generators import KINDS, random_problem, random_problems
+from hqp_compare.testing.verification import (
     lexicographic_verdicts,
     residual_table,
     summarize_gaps,

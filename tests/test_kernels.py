@@ -19,7 +19,7 @@ from conftest import PAPER, ROOT
 from test_sns import _degenerate_cases, lp_problem, planted_problem
 
 from hqp_compare import StepProblem, get_strategy, linalg
-from hqp_compare.benchmark import scaling_case
+from hqp_compare.bench.benchmark import scaling_case
 from hqp_compare.kernels.backend import (
     BACKENDS,
     NUMBA_AVAILABLE,
@@ -34,13 +34,13 @@ from hqp_compare.kernels.box import max_scale
 from hqp_compare.kernels.linalg import LAPACK_MIN_ROWS, null_basis_update, svd_rows
 from hqp_compare.kernels.planar_clik import clik_step
 from hqp_compare.kernels.status import NO_CONVERGENCE, OK
-from hqp_compare.problem_generators import random_stack as random_problem
 from hqp_compare.robots import PlanarArm
 from hqp_compare.scenario import load_scenario
 from hqp_compare.simulation import Case, simulate
 from hqp_compare.simulation.clik import _fused_parameters, _Layout
 from hqp_compare.strategies.projection import task_contributions
 from hqp_compare.tasks import PointPosition, make_task
+from hqp_compare.testing.problem_generators import random_stack as random_problem
 
 pytestmark = pytest.mark.skipif(not NUMBA_AVAILABLE, reason="numba is not installed")
 

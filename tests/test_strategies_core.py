@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from hqp_compare import StepProblem, get_strategy
-from hqp_compare.problem_generators import random_stack as random_problem
 from hqp_compare.strategies.projection import roundoff_slack, task_contributions
+from hqp_compare.testing.problem_generators import random_stack as random_problem
 
 LIMITED = ["clip", "uniform", "alpha", "hqp"]
 

@@ -18,9 +18,9 @@ from conftest import ROOT
 from hqp_compare import StepProblem, Strategy, get_strategy
 from hqp_compare.errors import StrategyError
 from hqp_compare.kernels.backend import BACKENDS, NUMBA_AVAILABLE
-from hqp_compare.problem_generators import random_stack
 from hqp_compare.scenario import load_scenario
 from hqp_compare.strategies.projection import StabilityWarning, task_contributions
+from hqp_compare.testing.problem_generators import random_stack
 
 PROJECTION = ("unconstrained", "clip", "uniform", "alpha")
 backends = pytest.mark.parametrize(

@@ -9,13 +9,13 @@ import pytest
 from conftest import PAPER
 
 from hqp_compare import get_strategy
-from hqp_compare.benchmark import bench_strategy, floor_timer
+from hqp_compare.bench.benchmark import bench_strategy, floor_timer
 from hqp_compare.kernels.backend import NUMBA_AVAILABLE
-from hqp_compare.problem_generators import KINDS, random_problems
 from hqp_compare.qp.cascade import warm_cascade
 from hqp_compare.scenario import load_scenario
 from hqp_compare.simulation import Case, simulate
 from hqp_compare.strategies.fixed_joints import FIXED_JOINT_TOL
+from hqp_compare.testing.problem_generators import KINDS, random_problems
 
 pytestmark = pytest.mark.skipif(not NUMBA_AVAILABLE, reason="numba is not installed")
 

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from hqp_compare import StepProblem, StrategyError, get_strategy
-from hqp_compare.problem_generators import random_problems
 from hqp_compare.strategies.weighted import task_weights
-from hqp_compare.verification import task_residuals
+from hqp_compare.testing.problem_generators import random_problems
+from hqp_compare.testing.verification import task_residuals
 
 
 @pytest.fixture(scope="module")

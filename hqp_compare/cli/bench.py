@@ -35,8 +35,14 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..bench_robots import ROBOT_CASES, robot_case
-    from ..benchmark import ORACLES, growth_table, robot_side_table, run_benchmark, targets_table
+    from ..bench.benchmark import (
+        ORACLES,
+        growth_table,
+        robot_side_table,
+        run_benchmark,
+        targets_table,
+    )
+    from ..bench.robots import ROBOT_CASES, robot_case
     from ..kernels import backend as compiled
     from ..reporting import build_manifest, markdown_table, write_manifest
     from ..reporting.manifest import machine

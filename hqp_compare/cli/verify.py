@@ -11,8 +11,8 @@ from ..errors import UsageError
 
 
 def add_parser(sub) -> None:
-    from ..problem_generators import INEQUALITY_KINDS, KINDS
-    from ..verification import GAP_TOL, ORACLE
+    from ..testing.problem_generators import INEQUALITY_KINDS, KINDS
+    from ..testing.verification import GAP_TOL, ORACLE
 
     p = sub.add_parser(
         "verify",
@@ -44,10 +44,10 @@ MAX_PROBLEMS = 100_000
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..problem_generators import ALL_KINDS, KINDS
     from ..reporting import markdown_table
     from ..storage import atomic_write, writable_file
-    from ..verification import verify
+    from ..testing.problem_generators import ALL_KINDS, KINDS
+    from ..testing.verification import verify
     from . import comma_list
 
     if not 1 <= args.problems <= MAX_PROBLEMS:

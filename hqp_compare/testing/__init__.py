@@ -43,7 +43,7 @@ Problems are generated from a seed, so a failure names a problem that
 problems (degenerate ones are always all used): lower it for slow strategies.
 
 For tests of your own, :func:`random_problems` and :func:`degenerate_problems` are the
-package's problem generators (:mod:`hqp_compare.problem_generators`), and
+package's problem generators (:mod:`hqp_compare.testing.problem_generators`), and
 :func:`isolated_registry` undoes the strategies registered (or plugins loaded) in a block.
 
 The modules: :mod:`.problem_set` (the problems), :mod:`.subject` (the strategy under test),
@@ -52,10 +52,10 @@ The modules: :mod:`.problem_set` (the problems), :mod:`.subject` (the strategy u
 """
 
 from ..errors import ContractError
-from ..problem_generators import degenerate_problems, random_problems
 from ..strategies.registry import isolated_registry
 from .cases import ContractCase, contract_cases
 from .contract import check_strategy, run_contract
+from .problem_generators import degenerate_problems, random_problems
 from .problem_set import DEFAULT_BUDGET, DEFAULT_SEED, ContractProblem, contract_problems
 from .report import ContractReport
 

@@ -13,8 +13,8 @@ from typing import Any
 import numpy as np
 
 from ..problem import StepProblem, bound_scale
-from ..problem_generators import regulation_problem
 from ..strategies.base import Strategy
+from .problem_generators import regulation_problem
 from .problem_set import DEFAULT_SEED, ContractProblem
 from .subject import Failure, Subject, fresh, qdot_of, solve, solved_qdot
 

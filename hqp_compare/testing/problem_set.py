@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..problem import StepProblem
-from ..problem_generators import degenerate_problems, mixed_problem
+from .problem_generators import degenerate_problems, mixed_problem
 
 #: Random problems per check unless told otherwise.
 DEFAULT_BUDGET = 20
@@ -58,10 +58,10 @@ def contract_problems(
 ) -> list[ContractProblem]:
     """All the problems the suite solves: ``budget`` random ones, then the degenerate cases.
 
-    Random problem ``random-i`` is :func:`~hqp_compare.problem_generators.mixed_problem` drawn
+    Random problem ``random-i`` is :func:`~.problem_generators.mixed_problem` drawn
     from ``default_rng([seed, i])``: it depends only on ``(seed, i)``, so a smaller budget gives
     a prefix of the same list. The degenerate cases are
-    :func:`~hqp_compare.problem_generators.degenerate_problems` of ``seed``.
+    :func:`~hqp_compare.testing.problem_generators.degenerate_problems` of ``seed``.
     """
     out = []
     for i in range(budget):

@@ -8,9 +8,9 @@ For each (case, strategy) it simulates ``steps`` closed-loop steps, discards the
 - for the QP strategies on daqp, the *floor*: the bare ``daqp.solve`` calls on the QPs of the
   step, summed over its levels (:func:`floor_timer`), and ``vs_floor``, the median strategy
   step over the median floor (the cost of everything around the solver),
-- on the URDF robot cases (panda, talos, any model or URDF: :mod:`.bench_robots`), the robot
+- on the URDF robot cases (panda, talos, any model or URDF: :mod:`.robots`), the robot
   side of the step (kinematics, every task's error and Jacobian, the position box), replayed
-  on the run's configurations by :func:`~.bench_robots.robot_side_times`; the planar arms'
+  on the run's configurations by :func:`~.robots.robot_side_times`; the planar arms'
   robot side is part of one compiled call and is not timed apart (NaN),
 
 all in microseconds, so the cost of a strategy is seen as a 1 kHz loop would see it.
@@ -25,15 +25,15 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from .bench_robots import ROBOT_CASES, ROBOT_SIDE_TARGETS, robot_case, robot_side_times
-from .problem import StepProblem, StepResult
-from .robots import PlanarArm
-from .simulation import Case, simulate
-from .strategies.base import Strategy
-from .strategies.hqp_daqp import HQPDaqp
-from .strategies.qp_strategy import QPStrategy
-from .strategies.registry import get_strategy
-from .tasks import make_task
+from ..problem import StepProblem, StepResult
+from ..robots import PlanarArm
+from ..simulation import Case, simulate
+from ..strategies.base import Strategy
+from ..strategies.hqp_daqp import HQPDaqp
+from ..strategies.qp_strategy import QPStrategy
+from ..strategies.registry import get_strategy
+from ..tasks import make_task
+from .robots import ROBOT_CASES, ROBOT_SIDE_TARGETS, robot_case, robot_side_times
 
 #: Arm sizes of the scaling study.
 SIZES = (6, 12, 24, 48)
@@ -199,7 +199,7 @@ def run_benchmark(
     sizes
         Arm sizes of :func:`scaling_case`.
     robots
-        Robot cases to time, or their names for :func:`~.bench_robots.robot_case` (a named
+        Robot cases to time, or their names for :func:`~.robots.robot_case` (a named
         case, an example-robot-data robot or a URDF path).
     progress
         Optional callable ``progress(case_id, strategy)`` called before each measurement.
@@ -258,7 +258,7 @@ def targets_table(table: pd.DataFrame) -> pd.DataFrame:
     Checked: median strategy step per :data:`TARGETS` (``n = 6``: the paper case and the
     random 6-joint arm); the whole
     simulated step of the paper case at most twice the strategy's own step; and, per robot case,
-    the median robot side per :data:`~.bench_robots.ROBOT_SIDE_TARGETS`: the median over the
+    the median robot side per :data:`~.robots.ROBOT_SIDE_TARGETS`: the median over the
     strategies of each run's median (the same calls on each run's own configurations, so the
     spread between strategies, given in brackets, is the machine's noise).
     """

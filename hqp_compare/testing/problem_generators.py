@@ -27,10 +27,10 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .errors import ProblemError
-from .problem import StepProblem
-from .robots import PlanarArm
-from .tasks import make_task
+from ..errors import ProblemError
+from ..problem import StepProblem
+from ..robots import PlanarArm
+from ..tasks import make_task
 
 #: Kinds of random problems, in the order :func:`random_problems` takes them by default.
 KINDS = (

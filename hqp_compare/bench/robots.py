@@ -22,12 +22,12 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .robots.limits import PositionLimitBox, velocity_limits
-from .simulation import Case, Trace
-from .tasks import make_task
+from ..robots.limits import PositionLimitBox, velocity_limits
+from ..simulation import Case, Trace
+from ..tasks import make_task
 
 if TYPE_CHECKING:
-    from .robots.pinocchio_robot import PinocchioRobot
+    from ..robots.pinocchio_robot import PinocchioRobot
 
 #: Time step of the robot cases [s] (the planar benchmark's).
 DT = 1e-3
@@ -47,7 +47,7 @@ def panda_case() -> Case:
     gain 10) > posture (gain 2), targets from the forward kinematics of ``q0 + PANDA_GOAL`` (so
     all are met there; the elbow's origin stays on a sphere about the shoulder, so its position
     task has rank 2), velocity limits x0.3, position limits on, T = 1 ms."""
-    from .robots import load_robot
+    from ..robots import load_robot
 
     robot = load_robot("panda", locked_joints=["panda_finger_joint1", "panda_finger_joint2"])
     q0 = np.array(PANDA_Q0)
@@ -69,7 +69,7 @@ def talos_case() -> Case:
     gain 10) > left-hand pose (gain 10) to its pose with the left arm moved by
     :data:`TALOS_ARM` > posture to ``half_sitting`` (gain 1); velocity limits x0.5, position
     limits on, T = 1 ms."""
-    from .robots import load_robot
+    from ..robots import load_robot
 
     robot = load_robot("talos")
     q0 = robot.reference()
@@ -148,7 +148,7 @@ def robot_case(name: str) -> Case:
     file at the path ``name`` (ending in ``.urdf``); a RobotError names what it cannot load."""
     if name in ROBOT_CASES:
         return ROBOT_CASES[name]()
-    from .robots import load_robot, load_urdf
+    from ..robots import load_robot, load_urdf
 
     if name.endswith(".urdf"):
         return model_case(load_urdf(Path(name)), Path(name).stem)

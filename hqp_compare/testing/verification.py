@@ -21,11 +21,11 @@ from collections.abc import Callable, Sequence
 import numpy as np
 import pandas as pd
 
-from .problem import StepProblem
+from ..problem import StepProblem
+from ..strategies.base import Strategy
+from ..strategies.hqp_inequalities import level_objectives
+from ..strategies.registry import StrategyError, available_strategies, get_strategy
 from .problem_generators import ALL_KINDS, KINDS, random_problems
-from .strategies.base import Strategy
-from .strategies.hqp_inequalities import level_objectives
-from .strategies.registry import StrategyError, available_strategies, get_strategy
 
 #: Name of the oracle strategy.
 ORACLE = "hqp-cvxpy"
