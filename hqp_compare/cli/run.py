@@ -79,7 +79,8 @@ def _run(args: argparse.Namespace) -> int:
 
     from ..api.running import check_options, cli_option, execute
     from ..api.strategies import add_strategies, parse_strategy_arg
-    from ..metrics.sweep import ranking_wide, reasons
+    from ..metrics.applicability import unranked_note
+    from ..metrics.sweep import ranking_wide, reasons, scenario_keys, variant_names
     from ..metrics.verdict import RULE
     from ..scenario import load_scenario
     from ..simulation.diagnostics import folder_warnings
@@ -149,7 +150,9 @@ def _run(args: argparse.Namespace) -> int:
         wide = ranking_wide(rank, results.axes, [s.label for s in scenario.strategies])
         with pd.option_context("display.width", 200, "display.max_columns", 50):
             print(wide.to_string(index=False))
-    for line in reasons(rank, results.axes):
+    named = results.runs.assign(variant=variant_names(results.runs, results.axes))
+    for line in [*reasons(rank, results.axes),
+                 *unranked_note(named, [*scenario_keys(results.axes), "variant"])]:  # fmt: skip
         print(f"  {line}")
     if results.axes or len(scenario.cases) > 1:
         print(f"report: {out / 'report.md'}")

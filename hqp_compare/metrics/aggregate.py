@@ -43,6 +43,7 @@ import numpy as np
 import pandas as pd
 
 from ..errors import ResultsError
+from .applicability import without_not_applicable
 
 #: Shift [s] of the shifted geometric mean and of the performance-profile ratios.
 SHIFT = 0.01
@@ -257,12 +258,14 @@ def aggregate(
     dict
         ``levels`` (per priority and strategy), ``strategies`` (per strategy), ``ratios``
         (per priority, case and strategy: ``r_cs``), ``profiles`` (``rho_s(tau)`` at ``taus``),
-        and ``groups`` when ``groups`` is given.
+        and ``groups`` when ``groups`` is given; the runs recorded not applicable left out
+        (:mod:`.applicability`).
     """
     if not horizon > 0:
         raise ResultsError(f"horizon must be > 0, got {horizon!r}")
     if not shift >= 0:
         raise ResultsError(f"shift must be >= 0, got {shift!r}")
+    tasks, runs = without_not_applicable(tasks, runs)  # neither failed nor charged
     tasks = level_table(tasks)
     ratios = profile_ratios(tasks, shift)
     out = {

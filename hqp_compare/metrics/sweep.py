@@ -45,6 +45,7 @@ import pandas as pd
 
 from ..errors import ResultsError
 from .aggregate import charged_times, common_cases, level_table
+from .applicability import without_not_applicable, without_unranked
 from .verdict import BOUND, DISTURBED, FROZEN, LEVEL_KEYS, SMOOTHNESS, verdict
 
 #: Two-sided 95 % normal quantile of the Wilson bands.
@@ -301,9 +302,11 @@ def sweep_tables(
         :data:`LEVEL_METRICS`); ``strategies``: per scenario point and variant
         (:data:`RUN_METRICS`); ``axis_levels`` and ``axis_strategies``: the same per axis
         (``axis``, ``value``, ``variant``), pooled over the other axes' values. Rows sorted by
-        point, variant (label, then strategy-axis values) and priority.
+        point, variant (label, then strategy-axis values) and priority. The runs recorded
+        not applicable are left out (:mod:`.applicability`).
     """
     _check_inputs(tasks, runs, axes, horizon)
+    tasks, runs = without_not_applicable(tasks, runs)  # neither failed nor charged
     levels = _levels_frame(tasks, axes, horizon)
     runs = runs.assign(variant=variant_names(runs, axes))
     axis_levels, axis_strategies = _marginal(levels, runs, axes)
@@ -365,10 +368,16 @@ def ranking(
     Returns one row per scenario point and variant: the point's columns, ``rank`` (1 = best),
     ``variant``, ``strategy``, the strategy axes' columns, per level ``undisturbed_p{k}``,
     ``success_p{k}``, ``cases_p{k}`` (counts), ``t_median_s_p{k}``, and ``why``; sorted by
-    point, rank and the scenario's order.
+    point, rank and the scenario's order. A variant with a run recorded not applicable at a
+    point is left out of that point's ranking (:mod:`.applicability`; the reports name it).
     """
     _check_inputs(tasks, runs, axes, horizon)
     points = scenario_keys(axes)
+    keys = [*points, "variant"]  # a variant with an n/a run at a point is not ranked there
+    named = runs.assign(variant=variant_names(runs, axes))
+    tasks = without_unranked(tasks.assign(variant=variant_names(tasks, axes)), named,
+                             keys).drop(columns="variant")  # fmt: skip
+    runs = without_unranked(named, named, keys).drop(columns="variant")
     names = variant_order(runs, axes, order)
     info = variants(runs, axes)
     levels = _levels_frame(tasks[_compared(tasks, axes)], axes, horizon)

@@ -12,9 +12,10 @@ Files written into the results folder ``out``:
   one panel per priority level (success rate under each box);
 - ``figures/step_time_box.png``: per-run median step time per strategy (log scale);
 - ``report.md``: header (scenario, seed, versions, machine), the ranking with each strategy's
-  reason, then one table per section, each
-  under a one-line title, sorted by priority, then strategies in the scenario's order (the
-  CSVs by priority and strategy label, for stable diffs).
+  reason (and a note on the strategies left out as not applicable, which a section names with
+  their cases and reason: :mod:`~hqp_compare.metrics.applicability`), then one table per
+  section, each under a one-line title, sorted by priority, then strategies in the scenario's
+  order (the CSVs by priority and strategy label, for stable diffs).
 """
 
 from __future__ import annotations
@@ -29,6 +30,11 @@ import pandas as pd
 from matplotlib.figure import Figure
 
 from ..metrics.aggregate import SHIFT, aggregate, performance_profile
+from ..metrics.applicability import (
+    is_not_applicable,
+    not_applicable_lines,
+    unranked_note,
+)
 from ..metrics.sweep import ranking, reasons
 from ..metrics.verdict import RULE
 from ..storage import atomic_write
@@ -47,6 +53,15 @@ SUCCESS_COLUMNS = ["priority", "strategy", "runs", "success_rate", "t_median_s",
                    "sgm_s", "sgm_ratio"]  # fmt: skip
 BEHAVIOUR_COLUMNS = ["priority", "strategy", "rise_rate", "rise_steps_mean", "inversion_rate",
                      "inversion_steps_mean", "direction_error_mean"]  # fmt: skip
+
+
+def not_applicable_section(runs: pd.DataFrame, keys: Sequence[str] = ("strategy",)) -> list[str]:
+    """The report's section naming the runs recorded not applicable (none: no section)."""
+    lines = not_applicable_lines(runs, keys)
+    if not lines:
+        return []
+    return ["## Not applicable (left out of the ranking and the aggregates, not failed)", "",
+            *(f"- {escape_cell(line)}" for line in lines), ""]  # fmt: skip
 
 
 def profiles_figure(ratios: pd.DataFrame, strategies: list[str], levels: list[int]) -> Figure:
@@ -154,7 +169,7 @@ def write_suite_report(
     dict
         The aggregates (:func:`~hqp_compare.metrics.aggregate.aggregate`) and ``ranking``.
     """
-    agg = aggregate(tasks, runs, horizon, shift=shift, groups=groups)
+    agg = aggregate(tasks, runs, horizon, shift=shift, groups=groups)  # n/a runs left out
     agg["ranking"] = ranking(tasks, runs, [], horizon, strategy_labels(manifest))
     for name, frame in agg.items():
         atomic_write(out / f"aggregate_{name}.csv", partial(frame.to_csv, index=False))
@@ -167,7 +182,8 @@ def write_suite_report(
     generator = settings.pop("random", None)
     n_cases, n_strategies = runs["case"].nunique(), runs["strategy"].nunique()
     keys = agg["ranking"].drop(columns=["variant", "why"])
-    failed = runs[runs["status"] != "ok"].sort_values(["case", "strategy"])
+    failed = runs[(runs["status"] != "ok") & ~is_not_applicable(runs)]
+    failed = failed.sort_values(["case", "strategy"])
     settings_lines = [
         f"- settings: {json.dumps(settings, sort_keys=True)}",
         *([f"- generator: {json.dumps(generator, sort_keys=True)}"] if generator else []),
@@ -180,7 +196,7 @@ def write_suite_report(
             if len(runs) == n_cases * n_strategies
             else " (incomplete: profiles and SGM ratios use the cases every strategy ran)"
         )
-        + f"; failed runs: {len(failed)}",
+        + f"; failed runs: {len(failed)}; not applicable: {int(is_not_applicable(runs).sum())}",
         f"- conventions: unconverged tasks charged at the horizon H = {horizon:g} s in medians, "
         f"p90 and SGM; SGM and profile shift {shift * 1e3:g} ms; rates = share of runs with "
         "at least one rise (inversion) step; direction error in rad",
@@ -190,7 +206,9 @@ def write_suite_report(
         markdown_table(keys.astype(object).where(keys.notna(), "")),  # NA: blank
         "",
         *(f"- {line}" for line in reasons(agg["ranking"], [])),
+        *(f"- {line}" for line in unranked_note(runs)),
         "",
+        *not_applicable_section(runs),
         f"## Success rate and convergence time per priority level [s] (unconverged = {horizon:g}"
         " s)",
         "",

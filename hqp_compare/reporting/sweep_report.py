@@ -37,6 +37,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.ticker import NullLocator, ScalarFormatter
 
+from ..metrics.applicability import is_not_applicable, unranked_note
 from ..metrics.sweep import (
     Axis,
     axes_from_manifest,
@@ -53,6 +54,7 @@ from ..metrics.verdict import RULE
 from ..storage import atomic_write, safe_name
 from .figures import palette, save_figure
 from .markdown import escape_cell, header_lines, markdown_table, strategy_labels, write_report
+from .suite_report import not_applicable_section
 
 __all__ = ["Axis", "axes_from_manifest", "plot_sweep_figures", "write_sweep_report"]
 
@@ -209,7 +211,8 @@ def write_sweep_report(
     scenario = manifest.get("scenario") or {}
     settings = dict(scenario.get("settings") or {})
     n_points = (scenario.get("sweep") or {}).get("points")
-    failed = runs[runs["status"] != "ok"]
+    failed = runs[(runs["status"] != "ok") & ~is_not_applicable(runs)]
+    named = runs.assign(variant=variant_names(runs, axes))
     failed = failed.assign(variant=variant_names(failed, axes),
                            error=failed["error"].map(escape_cell))  # fmt: skip
     own = [a.key for a in axes if a.strategy is not None]
@@ -247,7 +250,9 @@ def write_sweep_report(
         "Why, per scenario point and variant:",
         "",
         *(f"- {line}" for line in reasons(tables["ranking"], axes)),
+        *(f"- {line}" for line in unranked_note(named, [*points, "variant"])),
         "",
+        *not_applicable_section(named, [*points, "variant"]),
         *partial_lines,
         "## Success rate [Wilson 95 %] and charged convergence time [s] per scenario point, "
         "variant and priority level",
