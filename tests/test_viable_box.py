@@ -282,3 +282,21 @@ def test_metrics_without_rate_limits_are_missing(tmp_path):
     cols = limit_columns(simulate(case, get_strategy("clip")))
     assert cols["max_acceleration_ratio"] != cols["max_acceleration_ratio"]  # NaN
     assert cols["jerk_given_up_steps"] is None
+
+
+def test_the_random_robot_suite_takes_acceleration_limits(tmp_path):
+    path = ROOT / "scenarios" / "random-robots-acceleration.toml"
+    cases = load_scenario(path, cases=6).cases
+    for case in cases:
+        box = case.step_box
+        assert isinstance(box, ViableBox) and box.position and box.jerk is None
+        base = int(getattr(case.robot, "base_nv", 0))
+        assert np.isinf(box.acceleration[:base]).all() and np.all(box.acceleration[base:] == 10)
+        assert "position_gain" not in case.limits and case.limits["position_braking"]
+    plain = load_scenario(ROOT / "scenarios" / "random-robots.toml", cases=6).cases
+    assert all(isinstance(c.step_box, PositionLimitBox) for c in plain)  # as before
+    assert [c.q0.tolist() for c in plain] == [c.q0.tolist() for c in cases]  # the same draws
+    bad = tmp_path / "bad.toml"
+    bad.write_text(path.read_text().replace("acceleration = 10.0", "acceleration = { a = 1.0 }"))
+    with pytest.raises(ScenarioError, match=r"\[random.limits\].acceleration: must be true or"):
+        load_scenario(bad, cases=1)

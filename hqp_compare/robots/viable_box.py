@@ -148,7 +148,7 @@ def rate_box(
     Raises
     ------
     RobotError
-        No acceleration setting, no finite limit of a kind that is on, or the errors of
+        No acceleration setting, or the errors of
         :func:`~hqp_compare.robots.rate_limits.rate_limits` and :class:`ViableBox`.
     """
     if acceleration is None or acceleration is False:
@@ -161,10 +161,6 @@ def rate_box(
         if value is None or value is False:
             continue
         limits = rate_limits(robot, kind, None if value is True else value, scale)
-        if not np.isfinite(limits.limit).any():
-            name = getattr(robot, "name", type(robot).__name__)
-            raise RobotError(f"{name} has no published {kind} limits: give them "
-                             f"({kind} = a number or {{joint = limit}})")  # fmt: skip
         resolved[kind] = limits.limit
         record[kind], record[f"{kind}_scale"] = limits.to_dict(), float(scale)
     return ViableBox(robot, resolved["acceleration"], resolved.get("jerk"), position), record

@@ -95,7 +95,7 @@ def parse_limits(section: Section, robot: Robot) -> Limits:
         section.fail(f"must be true or false, got {position!r}", "position")
     step_box: StepBox | None = None
     record: dict[str, object] = {"velocity": rows, "velocity_scale": scale, "position": position}
-    rates = {kind: _rate_setting(section, kind) for kind in KINDS}
+    rates = {kind: rate_setting(section, kind) for kind in KINDS}
     if any(value is not None for value, _ in rates.values()):
         if section.has("position_gain"):
             section.fail("does not apply with acceleration limits: braking bounds the approach "
@@ -109,6 +109,11 @@ def parse_limits(section: Section, robot: Robot) -> Limits:
                                              position)  # fmt: skip
         except RobotError as exc:
             section.fail(str(exc), "acceleration" if acceleration is None else "jerk")
+        for kind in KINDS:
+            used = rate_record.get(kind)
+            if isinstance(used, list) and all(row["limit"] is None for row in used):
+                section.fail(f"{type(robot).__name__} has no published {kind} limits: give "
+                             f"them ({kind} = a number or {{joint = limit}})", kind)  # fmt: skip
         record.update(rate_record)
     elif position:
         gain = section.number("position_gain", default=POSITION_GAIN, positive=True)
@@ -124,7 +129,7 @@ def parse_limits(section: Section, robot: Robot) -> Limits:
     return Limits(np.asarray(lower, float), np.asarray(upper, float), step_box, record)
 
 
-def _rate_setting(section: Section, kind: str) -> tuple[RateSetting, float]:
+def rate_setting(section: Section, kind: str) -> tuple[RateSetting, float]:
     """``(value, scale)`` of ``kind`` (``"acceleration"``, ``"jerk"``): ``value`` True for the
     published data (``kind = true``, or ``<kind>_scale`` alone), None when neither is given."""
     scale_key = f"{kind}_scale"

@@ -29,6 +29,10 @@ section, with its defaults::
     velocity_scale = [0.2, 0.6] # of the model's velocity limits, uniform per case
     position = true             # fold the position limits into each step's velocity box
     position_gain = 0.5         # of the position box, in (0, 1] (with position = true)
+    acceleration = true | a     # acceleration limits: published data (none where a model has
+    acceleration_scale = 1.0    #   none) or a for every joint; braking replaces position_gain
+    jerk = true | j             # jerk limits likewise (with acceleration limits)
+    jerk_scale = 1.0
 
 A range may be written as one number. Unknown keys are errors naming the file and key.
 
@@ -70,7 +74,9 @@ last joint's axis, and the last joints' axes meet at the second frame, so the tw
 have 5 independent rows), which makes the second frame compete with the hand.
 
 Limits: the model's velocity limits times ``velocity_scale`` (an unlimited free-flyer base stays
-unlimited) and, with ``position = true``, the position box of :class:`PositionLimitBox`.
+unlimited) and, with ``position = true``, the position box of :class:`PositionLimitBox`; with
+``acceleration`` (or ``acceleration_scale``) given, the viable box of
+:mod:`~hqp_compare.robots.viable_box` instead (``docs/limits.md``).
 
 :attr:`Case.params` records the draws: index, seed, model, q0, stack, hand frame, targets,
 velocity scale, target configuration(s) and redraws.
@@ -89,9 +95,11 @@ import numpy as np
 
 from ..errors import ScenarioError
 from ..robots.limits import POSITION_GAIN, PositionLimitBox, velocity_limits
-from ..simulation.case import Case
+from ..robots.viable_box import rate_box
+from ..simulation.case import Case, StepBox
 from ..tasks import Task, make_task
 from .case_set import CaseSet, SuiteIds
+from .limits_section import rate_setting
 from .random_common import (
     case_id,
     case_rng,
@@ -131,6 +139,10 @@ class RobotSuiteSettings:
     velocity_scale: tuple[float, float] = (0.2, 0.6)
     position: bool = True
     position_gain: float = POSITION_GAIN
+    acceleration: bool | float | None = None
+    acceleration_scale: float = 1.0
+    jerk: bool | float | None = None
+    jerk_scale: float = 1.0
 
     def summary(self) -> dict[str, object]:
         """JSON-ready form (for manifests): ``models`` as written."""
@@ -187,7 +199,20 @@ def parse_robot_suite(section: Section, folder: Path = Path(".")
     conflicting = share(targets, "conflicting", d.conflicting)
 
     limits = subsection(section, "limits")
-    limits.only("velocity_scale", "position", "position_gain")
+    limits.only("velocity_scale", "position", "position_gain", "acceleration",
+                "acceleration_scale", "jerk", "jerk_scale")  # fmt: skip
+    rates: dict[str, tuple[bool | float | None, float]] = {}
+    for kind in ("acceleration", "jerk"):
+        value, rate_scale = rate_setting(limits, kind)
+        if isinstance(value, Mapping):
+            limits.fail("must be true or a number (joint names differ between models)", kind)
+        rates[kind] = value, rate_scale
+    if rates["jerk"][0] is not None and rates["acceleration"][0] is None:
+        limits.fail("jerk limits need acceleration limits (acceleration = true or a value)",
+                    "jerk")  # fmt: skip
+    if rates["acceleration"][0] is not None and limits.has("position_gain"):
+        limits.fail("does not apply with acceleration limits: braking bounds the approach to a "
+                    "position limit", "position_gain")  # fmt: skip
     scale = value_range(limits, "velocity_scale", d.velocity_scale, positive=True)
     position = flag(limits, "position", d.position)
     gain_p = limits.number("position_gain", default=d.position_gain, positive=True)
@@ -200,6 +225,8 @@ def parse_robot_suite(section: Section, folder: Path = Path(".")
         models=d.models, q0=q0, margin=margin, singular_margin=singular, levels=levels,
         pose=pose, gain=gain, displacement=displacement, conflicting=conflicting,
         velocity_scale=scale, position=position, position_gain=gain_p,
+        acceleration=rates["acceleration"][0], acceleration_scale=rates["acceleration"][1],
+        jerk=rates["jerk"][0], jerk_scale=rates["jerk"][1],
     )  # fmt: skip
     return settings, count, seed
 
@@ -402,7 +429,12 @@ def generate_robot_case(s: RobotSuiteSettings, seed: int, index: int, dt: float,
     limits = velocity_limits(robot, None, scale)
     record: dict[str, object] = {"velocity": limits.to_dict(), "velocity_scale": scale,
                                  "position": s.position}  # fmt: skip
-    if s.position:
+    step_box: StepBox | None = PositionLimitBox(robot, s.position_gain) if s.position else None
+    if s.acceleration is not None:
+        step_box, rates = rate_box(robot, s.acceleration, s.acceleration_scale, s.jerk,
+                                   s.jerk_scale, s.position)  # fmt: skip
+        record.update(rates)
+    elif s.position:
         record["position_gain"] = s.position_gain
     params: dict[str, object] = {
         "index": index,
@@ -418,7 +450,7 @@ def generate_robot_case(s: RobotSuiteSettings, seed: int, index: int, dt: float,
     }
     return Case(id=cid, robot=robot, q0=q0, tasks=tasks, lower=-limits.limit, upper=limits.limit,
                 dt=dt, horizon=horizon, params=params, priorities=priorities,
-                step_box=PositionLimitBox(robot, s.position_gain) if s.position else None,
+                step_box=step_box,
                 limits=record)  # fmt: skip
 
 
