@@ -117,6 +117,41 @@ def test_backend_matches_oracle(solver, warm, problems, oracle_runs):
     assert_matches_oracle(compare(strategy, problems, oracle_runs), problems)
 
 
+def _feasible_first_level(seed: int) -> StepProblem:
+    """Level 1 exactly feasible inside the box (6 rows, 7 joints), level 2 a far posture."""
+    rng = np.random.default_rng(seed)
+    J1 = rng.normal(size=(6, 7))
+    v1 = J1 @ rng.uniform(-1, 1, 7)
+    return StepProblem([J1, np.eye(7)], [v1, rng.normal(size=7) * 3], -np.ones(7), np.ones(7))
+
+
+@pytest.mark.parametrize("solver", installed_solvers())
+def test_a_tiny_regularization_still_meets_a_feasible_level_on_every_backend(solver):
+    """daqp's answer at ``eps = 1e-12`` missed level 1 of seed 227 by 1.1e-5 and was taken on
+    its multipliers' signs (stationarity 1.4e-8 relative): every certificate checks it now;
+    warm started through 60 problems in a row, none misses the oracle by more than TOL."""
+    strategy = get_strategy("hqp", solver=solver, regularization=1e-12)
+    oracle = get_strategy("hqp-cvxpy")
+    for seed in (227, *range(200, 260)):
+        problem = _feasible_first_level(seed)
+        result = strategy.solve(problem)
+        mine = task_residuals(problem, result.qdot)
+        exact = task_residuals(problem, oracle.solve(problem).qdot)
+        assert not result.failed and exact[0] < 1e-12
+        assert np.all(abs(mine - exact) <= TOL * (1 + exact)), (seed, mine - exact)
+
+
+def test_a_certificate_needs_stationarity():
+    """Feasible, on the right sides, with the right signs, but not a minimum: refused."""
+    P, q = np.eye(2), np.array([-2.0, 0.5])  # the optimum in [-1, 1]^2: (1, -0.5)
+    lb, ub = -np.ones(2), np.ones(2)
+    assert certify(np.array([1.0, -0.5]), np.array([1.0, 0.0]), None, lb, ub, P, q)
+    off = np.array([1.0, -0.5 + 1e-6])  # not stationary in the free coordinate
+    assert certify(off, np.array([1.0, 0.0]), None, lb, ub)  # signs and sides alone pass
+    assert not certify(off, np.array([1.0, 0.0]), None, lb, ub, P, q)
+    assert not certify(np.array([1.0, -0.5]), np.array([0.5, 0.0]), None, lb, ub, P, q)
+
+
 @pytest.fixture(scope="module")
 def many_problems():
     """780 more problems (60 of each kind) and the oracle's runs on them (slow tests only)."""

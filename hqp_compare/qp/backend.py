@@ -12,7 +12,7 @@ import numpy as np
 from ..errors import BackendError
 from ..linalg import lapack
 from .answer import QPAnswer
-from .certify import NO_ROWS, certify, certify_loop, rejection_reason, side_scales
+from .certify import NO_ROWS, certify, certify_loop, rejection_reason, side_scales, stationary
 from .one_variable import solve_one_variable
 from .polish import polish
 from .tolerances import BOX_MARGIN, FEASIBILITY_TOL, OBJECTIVE_TOL
@@ -173,15 +173,18 @@ class QPBackend(ABC):
         """One solver attempt on ``(C, lb, ub)``, polished against ``(C0, lb0, ub0)``, checked."""
         self.solver_calls += 1
         m = max(float(P.diagonal().max()), float(abs(q).max())) if self.normalize_objective else 1.0
+        scaled = m != 1.0 and m > 0.0  # an O(1) objective for solvers with absolute tolerances
         try:
-            if m != 1.0 and m > 0.0:  # an O(1) objective for solvers with absolute tolerances
+            if scaled:
                 z, status, lam = self._run(slot, P / m, q / m, C, lb, ub, warm)
             else:
                 z, status, lam = self._run(slot, P, q, C, lb, ub, warm)
         except Exception as exc:  # numerical trouble inside a backend: a failed attempt
             return QPAnswer(None, message=f"raised {type(exc).__name__}: {exc}")
+        if lam is not None and scaled:
+            lam = lam * m  # the multipliers of (P, q)
         if (lam is not None and z is not None and status is None and lb is lb0
-                and self._certify(z, lam, C, lb, ub)):  # fmt: skip
+                and self._certify(z, lam, C, lb, ub, P, q)):  # fmt: skip
             return QPAnswer(z, "", True, lam=lam)
         if z is not None and z.shape == q.shape and np.isfinite(z).all():
             z_exact = polish(z, P, q, C0, lb0, ub0, lam if lb is lb0 else None, z_ref)
@@ -192,13 +195,14 @@ class QPBackend(ABC):
             return QPAnswer(None, reason)
         return QPAnswer(z)
 
-    def _certify(
-        self, z: np.ndarray, lam: np.ndarray, C: np.ndarray | None, lb: np.ndarray, ub: np.ndarray
-    ) -> bool:
+    def _certify(self, z: np.ndarray, lam: np.ndarray, C: np.ndarray | None, lb: np.ndarray,
+                 ub: np.ndarray, P: np.ndarray, q: np.ndarray) -> bool:  # fmt: skip
+        """The KKT certificate of :func:`~.certify.certify`, stationarity included."""
         if self.use_kernels:
-            return certify_loop.compiled(z, lam, NO_ROWS if C is None else C, C is not None, lb,
-                                         ub)  # fmt: skip
-        return certify(z, lam, C, lb, ub)
+            return (certify_loop.compiled(z, lam, NO_ROWS if C is None else C, C is not None,
+                                          lb, ub)
+                    and stationary(z, lam, C, P, q))  # fmt: skip
+        return certify(z, lam, C, lb, ub, P, q)
 
     def _reject(
         self,

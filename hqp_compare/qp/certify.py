@@ -75,12 +75,11 @@ def certify(
     primal feasibility, every row within ``[lb - s_lo, ub + s_hi]``, and complementarity with
     dual feasibility: a row with ``lam > 0`` on its *upper* bound to ``s_hi``, one with
     ``lam < 0`` on its *lower* bound to ``s_lo``; a multiplier on an infinite side fails.
-    Stationarity, ``||P z + q + C' lam||_inf <= KKT_TOL (1 + ||q||_inf + ||lam||_inf)``, is
-    checked when ``P`` and ``q`` are given; callers whose ``z`` is computed from ``lam`` on the
-    working set (daqp: ``z = -P^{-1}(q + C_W' lam_W)``; the KKT solve of
-    :func:`~.polish.polish`) have it by construction -- what daqp's ``primal_tol`` relaxes is
-    feasibility. ``slack``, if given, is one absolute slack for every side instead. NaNs fail
-    every test.
+    Stationarity (:func:`stationary`) is checked when ``P`` and ``q`` are given, as every
+    acceptance of a solver's answer does: ``z = -P^{-1}(q + C_W' lam_W)`` holds by construction
+    only in exact arithmetic, and on a level of condition number ``1 / eps`` (the cascade's,
+    ``eps <= 1e-12``) daqp's answer misses it by far more than rounding. ``slack``, if given, is
+    one absolute slack for every side instead. NaNs fail every test.
     """
     Cz = z if C is None else C @ z
     below = lb - Cz
@@ -95,8 +94,13 @@ def certify(
         return False
     if not ((above[lam > 0] >= -s_hi[lam > 0]).all() and (below[lam < 0] >= -s_lo[lam < 0]).all()):
         return False
-    if P is None or q is None:
-        return True
+    return P is None or q is None or stationary(z, lam, C, P, q)
+
+
+def stationary(z: np.ndarray, lam: np.ndarray, C: np.ndarray | None, P: np.ndarray,
+               q: np.ndarray) -> bool:  # fmt: skip
+    """Stationarity of a KKT point: ``||P z + q + C' lam||_inf <= KKT_TOL (1 + ||q||_inf +
+    ||lam||_inf)`` (False for NaN)."""
     g = P @ z + q
     g += lam if C is None else C.T @ lam
     return bool(abs(g).max() <= KKT_TOL * (1.0 + abs(q).max() + abs(lam).max()))
@@ -111,8 +115,9 @@ def certify_loop(
     lb: np.ndarray,
     ub: np.ndarray,
 ) -> bool:
-    """:func:`certify` without stationarity, as one loop (``has_C=False``: box rows, ``C`` is
-    :data:`NO_ROWS`); compiled, it saves the numpy temporaries of a per-level check."""
+    """:func:`certify` without stationarity (its callers check that too), as one loop
+    (``has_C=False``: box rows, ``C`` is :data:`NO_ROWS`); compiled, it saves the numpy
+    temporaries of a per-level check."""
     Cz = C @ z if has_C else z
     for i in range(lb.shape[0]):
         below = lb[i] - Cz[i]

@@ -22,8 +22,9 @@ def _kkt_on_working_set(
     """Exact optimum on a linearly independent working set, if its multipliers certify it.
 
     ``active`` holds +1 (upper bound active), -1 (lower) or 0 per constraint row. Solves
-    ``[[P, C_A'], [C_A, 0]] [z; lam_A] = [-q; b_A]`` (stationarity by construction) and checks
-    feasibility, complementarity and the multipliers' signs with :func:`~.certify.certify`.
+    ``[[P, C_A'], [C_A, 0]] [z; lam_A] = [-q; b_A]`` and checks feasibility, stationarity (the
+    solve's rounding), complementarity and the multipliers' signs with
+    :func:`~.certify.certify`.
     """
     d = q.shape[0]
     idx = np.flatnonzero(active)
@@ -40,7 +41,7 @@ def _kkt_on_working_set(
     lam = np.zeros(active.shape[0])
     lam[idx] = sol[d:]
     z = sol[:d]
-    return z if certify(z, lam, C, lb, ub) else None
+    return z if certify(z, lam, C, lb, ub, P, q) else None
 
 
 def polish(
@@ -89,7 +90,7 @@ def polish(
         The certified optimum, shape ``(d,)``, or None if no candidate could be certified.
     """
     if lam is not None:
-        if certify(z, lam, C, lb, ub):
+        if certify(z, lam, C, lb, ub, P, q):
             return z
         # the working set, plus the rows the solver left violated (daqp's primal_tol)
         Cz = z if C is None else C @ z
