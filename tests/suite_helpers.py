@@ -4,15 +4,18 @@ The probe is used through the registry's ad hoc spec :data:`PROBE` (``file.py:Cl
 workers load it too. It acts like ``clip``, appends the fingerprint ``round(sum(q0), 9)`` of each
 run it starts to a log file (a counter of computed runs, shared by processes), and misbehaves on
 the case whose fingerprint is ``fail_q0_sum``: ``mode="raise"`` raises RuntimeError,
-``"interrupt"`` raises KeyboardInterrupt (as Ctrl-C would), ``"exit"`` kills its process
-(``os._exit``), ``"exit_once"`` deletes the trigger file, then kills its process (so a retry
-succeeds), ``"hang"`` sleeps 60 s in its fourth step (a stalled plugin). With ``trigger``
-it misbehaves only while that file exists.
+``"interrupt"`` raises KeyboardInterrupt itself (a plugin's fault, not the user's),
+``"sigint"`` sends SIGINT to the process ``pid`` (the user's Ctrl-C) and waits for it to stop the
+run, ``"badresult"`` returns a dict and ``"sysexit"`` raises SystemExit in its fourth step,
+``"exit"`` kills its process (``os._exit``), ``"exit_once"`` deletes the trigger file, then
+kills its process (so a retry succeeds), ``"hang"`` sleeps 60 s in its fourth step (a stalled
+plugin). With ``trigger`` it misbehaves only while that file exists.
 """
 
 from __future__ import annotations
 
 import os
+import signal
 import time
 from pathlib import Path
 
@@ -106,6 +109,10 @@ def log_lines(path: Path) -> list[str]:
     return path.read_text().split() if path.exists() else []
 
 
+#: The probe's ways to misbehave.
+MODES = ("raise", "interrupt", "sigint", "badresult", "sysexit", "exit", "exit_once", "hang")
+
+
 class Probe(Strategy):
     """``clip`` that logs every run and misbehaves on one case (see the module docstring)."""
 
@@ -118,11 +125,12 @@ class Probe(Strategy):
         fail_q0_sum: float | None = None,
         mode: str = "raise",
         trigger: str = "",
+        pid: int = 0,
     ) -> None:
-        if mode not in ("raise", "interrupt", "exit", "exit_once", "hang"):
-            raise ValueError(f"mode must be raise, interrupt, exit, exit_once or hang, got "
-                             f"{mode!r}")  # fmt: skip
+        if mode not in MODES:
+            raise ValueError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
         self.log, self.fail, self.mode, self.trigger = log, fail_q0_sum, mode, trigger
+        self.pid = pid
         self.inner = get_strategy("clip")
         self.first = True
         self.steps = 0
@@ -146,6 +154,9 @@ class Probe(Strategy):
                 raise RuntimeError("probe failure on purpose")
             if self.armed and self.mode == "interrupt":
                 raise KeyboardInterrupt
+            if self.armed and self.mode == "sigint":
+                os.kill(self.pid, signal.SIGINT)
+                time.sleep(5)  # the suite stops this run meanwhile
             if self.armed and self.mode == "exit":
                 os._exit(3)
             if self.armed and self.mode == "exit_once":
@@ -153,5 +164,9 @@ class Probe(Strategy):
                 os._exit(3)
         if self.armed and self.mode == "hang" and self.steps == 3:
             time.sleep(60)
+        if self.armed and self.mode == "badresult" and self.steps == 3:
+            return {"qdot": problem.q}  # type: ignore[return-value]
+        if self.armed and self.mode == "sysexit" and self.steps == 3:
+            raise SystemExit(4)
         self.steps += 1
         return self.inner.solve(problem)

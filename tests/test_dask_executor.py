@@ -73,11 +73,13 @@ def _mtimes(out) -> dict[str, int]:
 
 
 def _probe_suite(tmp_path, mode: str, count: int):
-    """The tiny suite with clip and a probe misbehaving on r0003 while ``trigger`` exists."""
+    """The tiny suite with clip and a probe misbehaving on r0003 while ``trigger`` exists (its
+    SIGINT goes to this process)."""
     scenario = load_scenario(write_suite(tmp_path / "tiny.toml", count=count))
     bad = fingerprint(scenario.cases[3].q0)
     log, trigger = tmp_path / "probe.log", tmp_path / "trigger"
-    params = {"log": str(log), "fail_q0_sum": bad, "mode": mode, "trigger": str(trigger)}
+    params = {"log": str(log), "fail_q0_sum": bad, "mode": mode, "trigger": str(trigger),
+              "pid": os.getpid()}  # fmt: skip
     path = write_suite(tmp_path / "tiny.toml", count=count, strategies=strategies_toml(
         ("clip", "clip", {}), (PROBE, "probe", params)))  # fmt: skip
     return path, log, trigger, bad
@@ -234,12 +236,16 @@ def test_a_stalled_run_is_stopped_on_dask_and_the_suite_goes_on(tmp_path, addres
 
 
 def test_ctrl_c_on_dask_keeps_the_saved_runs_and_resumes(tmp_path, address):
-    path, log, trigger, _ = _probe_suite(tmp_path, "interrupt", count=6)
+    path, log, trigger, _ = _probe_suite(tmp_path, "sigint", count=6)
     trigger.touch()
     out = tmp_path / "out"
-    with pytest.raises(KeyboardInterrupt):
-        run_scenario(load_scenario(path), out, progress=False, executor="dask",
-                     scheduler=address)  # fmt: skip
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)  # as in a terminal
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            run_scenario(load_scenario(path), out, progress=False, executor="dask",
+                         scheduler=address)  # fmt: skip
+    finally:
+        signal.signal(signal.SIGINT, previous)
     saved = _mtimes(out)
     assert 0 < len(saved) < 12 and "runs/r0003/probe.json" not in saved
     assert not list(out.rglob("*.tmp"))
@@ -343,6 +349,34 @@ def test_dask_without_an_address_starts_and_closes_its_own_cluster(tmp_path, add
     run_scenario(load_scenario(path), tmp_path / "ref", progress=False, executor="dask",
                  scheduler=address)  # fmt: skip
     _assert_same(tmp_path / "ref", tmp_path / "own")
+
+
+def _listening(pids: set[int]) -> set[tuple[str, int]]:
+    """The (address, port) of every TCP socket the processes ``pids`` listen on."""
+    import psutil
+
+    return {(c.laddr.ip, c.laddr.port) for c in psutil.net_connections(kind="inet")
+            if c.pid in pids and c.status == psutil.CONN_LISTEN}  # fmt: skip
+
+
+def test_the_cluster_started_here_listens_on_the_loopback_interface_only():
+    import distributed
+    import psutil
+
+    from hqp_compare.runner.dask_executor import _connect
+
+    with _connect(distributed, None, 2) as client:
+        client.wait_for_workers(2, timeout=60)
+        info = client.scheduler_info()
+        ours = {p.pid for p in psutil.Process().children(recursive=True)} | {os.getpid()}
+        sockets = _listening(ours)
+        http = client.cluster.scheduler.http_server
+    ports = {port for _, port in sockets}
+    assert {int(w.rsplit(":", 1)[1]) for w in info["workers"]} <= ports  # workers ...
+    assert {int(v["nanny"].rsplit(":", 1)[1]) for v in info["workers"].values()} <= ports
+    assert int(info["address"].rsplit(":", 1)[1]) in ports  # ... scheduler ...
+    assert http.port in ports  # ... and its HTTP pages
+    assert len(sockets) >= 6 and {ip for ip, _ in sockets} == {"127.0.0.1"}, sockets
 
 
 def test_missing_dask_is_one_line_naming_the_fix(tmp_path, monkeypatch, capsys):

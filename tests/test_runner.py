@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import os
+import signal
 import time
 
 import pandas as pd
@@ -66,19 +68,29 @@ def test_an_exception_is_a_failed_run_and_the_suite_goes_on(tmp_path):
 
 
 def _probe_suite(tmp_path, mode: str, count: int = 6):
-    """The tiny suite with clip and a probe misbehaving on r0003 while ``trigger`` exists."""
+    """The tiny suite with clip and a probe misbehaving on r0003 while ``trigger`` exists (its
+    SIGINT goes to this process)."""
     scenario = load_scenario(write_suite(tmp_path / "tiny.toml", count=count))
     bad = fingerprint(scenario.cases[3].q0)
     log, trigger = tmp_path / "probe.log", tmp_path / "trigger"
-    params = {"log": str(log), "fail_q0_sum": bad, "mode": mode, "trigger": str(trigger)}
+    params = {"log": str(log), "fail_q0_sum": bad, "mode": mode, "trigger": str(trigger),
+              "pid": os.getpid()}  # fmt: skip
     path = write_suite(tmp_path / "tiny.toml", count=count, strategies=strategies_toml(
         ("clip", "clip", {}), (PROBE, "probe", params)))  # fmt: skip
     return path, log, trigger
 
 
+@pytest.fixture
+def ctrl_c():
+    """Ctrl-C live in this process (a background job starts it ignored), as in a terminal."""
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, previous)
+
+
 @pytest.mark.parametrize("jobs", [1, 2])
-def test_interrupted_suite_resumes_to_the_same_tables(tmp_path, jobs):
-    path, log, trigger = _probe_suite(tmp_path, "interrupt")
+def test_interrupted_suite_resumes_to_the_same_tables(tmp_path, jobs, ctrl_c):
+    path, log, trigger = _probe_suite(tmp_path, "sigint")
     reference = run_scenario(load_scenario(path), tmp_path / "ref", jobs=1, progress=False)
     assert reference.done == 12 and reference.failed == 0
     log.unlink()
@@ -102,6 +114,25 @@ def test_interrupted_suite_resumes_to_the_same_tables(tmp_path, jobs):
     probe_runs_now = len(log_lines(log)) - computed_before
     assert probe_runs_now == 6 - probes_saved_before  # and not recomputed
     _assert_same(tmp_path / "ref", out)
+
+
+@pytest.mark.parametrize(("mode", "error", "steps"), [
+    ("interrupt", "KeyboardInterrupt", 0),
+    ("sysexit", "SystemExit: 4", 3),
+    ("badresult", "TypeError: returned dict, not a StepResult", 3),
+])  # fmt: skip
+def test_a_plugins_own_interrupt_exit_or_bad_result_is_its_runs_failure(tmp_path, mode, error,
+                                                                       steps, ctrl_c):  # fmt: skip
+    path, log, trigger = _probe_suite(tmp_path, mode)
+    trigger.touch()
+    record = run_scenario(load_scenario(path), tmp_path / "out", jobs=1, progress=False)
+    assert record.done == 12 and record.failed == 1  # the suite went on
+    runs = _tables(tmp_path / "out")[1]
+    failed = runs[runs["status"] != "ok"]
+    assert failed[["case", "strategy"]].values.tolist() == [["r0003", "probe"]]
+    assert error in failed["error"].iloc[0] and failed["steps"].iloc[0] == steps
+    again = run_scenario(load_scenario(path), tmp_path / "out", jobs=1, progress=False)
+    assert (again.skipped, again.done, again.failed) == (11, 1, 1)  # a resume goes on too
 
 
 def test_a_dying_worker_is_a_failed_run(tmp_path):
@@ -130,8 +161,8 @@ def test_a_dying_worker_is_a_failed_run(tmp_path):
     )  # fmt: skip
 
 
-def test_cli_ctrl_c_exits_130_and_keeps_results(tmp_path, capsys):
-    path, log, trigger = _probe_suite(tmp_path, "interrupt")
+def test_cli_ctrl_c_exits_130_and_keeps_results(tmp_path, capsys, ctrl_c):
+    path, log, trigger = _probe_suite(tmp_path, "sigint")
     trigger.touch()
     out = tmp_path / "out"
     code = main(["run", str(path), "--out", str(out), "--jobs", "1", "--no-progress"])

@@ -1,7 +1,8 @@
 """Runs on a Dask cluster (``--executor dask``): whole runs as tasks, results written here.
 
 Without a scheduler address a :class:`distributed.LocalCluster` of ``jobs`` single-threaded
-worker processes is started (no dashboard) and closed at the end; with one (``tcp://HOST:PORT``)
+worker processes is started (no dashboard, every socket on 127.0.0.1: still open to every local
+user, see docs/reliability.md) and closed at the end; with one (``tcp://HOST:PORT``)
 the cluster's workers are used as they are. Each (case, strategy) run is one task calling
 :func:`.worker.run_one`; about :data:`PER_THREAD` runs per worker thread are in flight, and this
 process alone calls ``finish`` (which saves the run) as results arrive, so memory stays flat and
@@ -70,6 +71,9 @@ RESTART_TIMEOUT = 30.0
 #: cancels the runs and closes the cluster (Dask runs a preload given as code text).
 IGNORE_SIGINT = "import signal\nsignal.signal(signal.SIGINT, signal.SIG_IGN)\n"
 
+#: The only interface the sockets of the cluster started here listen on.
+LOOPBACK = "127.0.0.1"
+
 #: The install command named when Dask is missing.
 INSTALL = 'pip install "hqp_compare[dask]"'
 
@@ -82,13 +86,11 @@ class ExecutorError(HqpCompareError, RuntimeError):
 @dataclass(frozen=True)
 class _Outcome:
     """A task's answer: the run's record and trace; ``stalled``: the address of the worker
-    where the run, over its time limit, goes on; ``interrupted``: the run raised
-    KeyboardInterrupt (as Ctrl-C would)."""
+    where the run, over its time limit, goes on."""
 
-    record: dict | None
+    record: dict
     trace: Trace | None
     stalled: str | None = None
-    interrupted: bool = False
 
 
 def _task(job: Job, keep_trace: bool, limits: Limits) -> _Outcome:
@@ -102,12 +104,9 @@ def _task(job: Job, keep_trace: bool, limits: Limits) -> _Outcome:
                                    "the process that made this run (it joined after the "
                                    "check): install the same versions on every worker, then "
                                    "resume"), None)  # fmt: skip
-    try:
-        if not limits.any:
-            return _Outcome(*run_one(job, keep_trace))
-        return _watched(job, keep_trace, limits)
-    except KeyboardInterrupt:
-        return _Outcome(None, None, interrupted=True)
+    if not limits.any:
+        return _Outcome(*run_one(job, keep_trace))
+    return _watched(job, keep_trace, limits)
 
 
 def _address() -> str:
@@ -192,10 +191,13 @@ def _connect(distributed: Any, scheduler: str | None, jobs: int) -> Iterator[Any
     import dask
 
     with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
-        # no dashboard; the scheduler's small HTTP server on a free port, not 8787
+        # every socket on the loopback interface; no dashboard, the scheduler's small HTTP
+        # server on a free port, not 8787
         cluster = distributed.LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True,
-                                           dashboard_address=None,
-                                           scheduler_kwargs={"dashboard_address": ":0"},
+                                           host=LOOPBACK, dashboard_address=None,
+                                           worker_dashboard_address=None,
+                                           scheduler_kwargs={"dashboard_address":
+                                                             f"{LOOPBACK}:0"},
                                            preload=[IGNORE_SIGINT],
                                            silence_logs=logging.CRITICAL)  # fmt: skip
     with cluster, distributed.Client(cluster, set_as_default=False) as client:
@@ -292,8 +294,6 @@ class _Runner:
             return
         finally:
             fut.release()
-        if out.interrupted:
-            raise KeyboardInterrupt
         self.finish(out.record, out.trace)
         if out.stalled is not None:
             self._restart(out.stalled)

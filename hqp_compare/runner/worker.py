@@ -20,8 +20,10 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from ..errors import SimulationError
+from ..interrupts import contained, watch
 from ..kernels.backend import get_backend, use_backend
 from ..metrics import run_metrics, task_metrics
+from ..metrics.inequality_metrics import with_inequality_metrics
 from ..scenario.loader import StrategySpec
 from ..scenario.sweep import Point
 from ..schema import failed_run_row, failed_task_row
@@ -205,23 +207,26 @@ def run_one(
     """Simulate one run; never raises for a strategy's fault.
 
     Returns the record (``run`` row and ``tasks`` rows) and, if asked, the trace (the parent
-    makes it a table: a worker imports no pandas). An exception (or ``SystemExit``) from
-    building or running the strategy gives a failed record with the steps it ran. ``token``
-    identifies the run in the heartbeat: ``heartbeat`` (an array of :data:`SLOT` doubles of this
-    run's own) or else the pool worker's slot.
+    makes it a table: a worker imports no pandas). An exception, ``SystemExit`` or
+    ``KeyboardInterrupt`` from building or running the strategy gives a failed record with the
+    steps it ran; only a user's SIGINT or SIGTERM (:mod:`hqp_compare.interrupts`) propagates.
+    ``token`` identifies the run in the heartbeat: ``heartbeat`` (an array of :data:`SLOT`
+    doubles of this run's own) or else the pool worker's slot.
     """
     case, spec = job.case, job.spec
     where = _where(heartbeat)
     on_step = _beat(where, token, time.monotonic())
     try:
-        with use_backend(job.backend):
+        with watch(), use_backend(job.backend):
             strategy = spec.build()
             unfit = not_applicable(case, strategy)
             if unfit:
                 return job.not_applicable(unfit), None
             trace = simulate(case, strategy, spec.label, on_step=on_step, twin=spec.build,
                              check_priority=job.tags.get("priority_check") != "off")
-    except (Exception, SystemExit) as exc:
+    except BaseException as exc:
+        if not contained(exc):
+            raise
         detail = "".join(traceback.format_exception_only(type(exc), exc)).strip()
         steps = exc.step if isinstance(exc, SimulationError) and exc.step is not None else 0
         return job.failed(detail, steps), None
@@ -232,7 +237,7 @@ def run_one(
         "strategy": spec.label,
         "point": job.point,
         "run": run_metrics(trace, respects_bounds=strategy.respects_bounds),
-        "tasks": task_metrics(trace),
+        "tasks": with_inequality_metrics(task_metrics(trace), case, trace),
         **job.tags,
     }
     return record, trace if keep_trace else None

@@ -10,8 +10,9 @@ from collections.abc import Callable
 import numpy as np
 
 from ..errors import SimulationError
+from ..interrupts import contained
 from ..kernels import backend, planar_clik
-from ..problem import StepProblem
+from ..problem import StepProblem, StepResult
 from ..robots.limits import limit_margins
 from ..robots.planar_arm import PlanarArm
 from ..strategies.base import Strategy
@@ -268,7 +269,11 @@ def simulate(
             start = clock()
             try:
                 result = solve(problem)
-            except Exception as exc:
+                if not isinstance(result, StepResult):
+                    raise TypeError(f"returned {type(result).__name__}, not a StepResult")
+            except BaseException as exc:
+                if not contained(exc):
+                    raise
                 raise SimulationError(
                     f"strategy {label!r} raised at step {i} (t={i * dt:.4f} s) of case "
                     f"{case.id!r}: {type(exc).__name__}: {exc}",
