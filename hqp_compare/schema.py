@@ -54,6 +54,13 @@ TASK_SCHEMA: tuple[Column, ...] = (
            "steps where the levels below changed what this level and those above achieve"),
     Column("max_task_acceleration", "float64",
            "max change of J qdot between consecutive steps / T (task units/s^2)"),
+    Column("max_violation", "float64",
+           "an inequality task's largest violation ||clip(s, lo, hi) - s|| (task units)"),
+    Column("violation_bound", "float64",
+           "the largest violation an exact solver of the linearised steps allowed it (units)"),
+    Column("violation_time", "float64", "time [s] an inequality spent beyond that bound"),
+    Column("violation_disturbed_steps", "Int64",
+           "steps its level was disturbed by lower levels while it was beyond that bound"),
 )
 
 RUN_SCHEMA: tuple[Column, ...] = (

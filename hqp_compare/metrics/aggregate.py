@@ -44,6 +44,7 @@ import pandas as pd
 
 from ..errors import ResultsError
 from .applicability import without_not_applicable
+from .inequality_metrics import DISTURBED, VIOLATION, counted_violations
 
 #: Shift [s] of the shifted geometric mean and of the performance-profile ratios.
 SHIFT = 0.01
@@ -266,6 +267,8 @@ def aggregate(
     if not shift >= 0:
         raise ResultsError(f"shift must be >= 0, got {shift!r}")
     tasks, runs = without_not_applicable(tasks, runs)  # neither failed nor charged
+    if VIOLATION in tasks:  # a violated inequality above the lowest level: disturbed
+        tasks = tasks.assign(**{DISTURBED: counted_violations(tasks)})
     tasks = level_table(tasks)
     ratios = profile_ratios(tasks, shift)
     out = {

@@ -46,7 +46,8 @@ import pandas as pd
 from ..errors import ResultsError
 from .aggregate import charged_times, common_cases, level_table
 from .applicability import without_not_applicable, without_unranked
-from .verdict import BOUND, DISTURBED, FROZEN, LEVEL_KEYS, SMOOTHNESS, verdict
+from .inequality_metrics import VIOLATION, counted_violations
+from .verdict import BOUND, DISTURBED, FROZEN, LEVEL_KEYS, SMOOTHNESS, VIOLATED, verdict
 
 #: Two-sided 95 % normal quantile of the Wilson bands.
 Z95 = 1.959963984540054
@@ -162,27 +163,34 @@ def _order(frame: pd.DataFrame, by: Sequence[str], order: Mapping[str, int]) -> 
 def _levels_frame(tasks: pd.DataFrame, axes: Sequence[Axis], horizon: float) -> pd.DataFrame:
     """One row per (run, priority level), levels combined by :func:`level_table`, with
     ``variant``, the charged time ``t`` [s], ``rise`` (1.0 if ``rise_steps > 0``, else 0.0;
-    NaN when a task of the level has no rise count: a failed run) and ``disturbed_steps`` (the
-    level's, NA where not checked or the tables predate the check)."""
+    NaN when a task of the level has no rise count: a failed run), ``disturbed_steps`` (the
+    level's, NA where not checked or the tables predate the check; an inequality of the level
+    violated beyond its envelope counts as disturbed above the lowest level:
+    :func:`~.inequality_metrics.counted_violations`) and, with inequality columns,
+    ``inequality_violated`` (some inequality of the level was)."""
     points = scenario_keys(axes)
     frame = tasks.assign(variant=variant_names(tasks, axes), source=tasks["case"])
     if DISTURBED not in frame:
         frame[DISTURBED] = pd.NA
     run = frame.groupby([*points, "variant", "case"], dropna=False, sort=False).ngroup()
     frame = frame.assign(case=run.astype(str))  # one id per run, so a level stays in its run
+    violated = (frame[VIOLATION].astype(float) > 0) if VIOLATION in frame else None
+    frame[DISTURBED] = counted_violations(frame)  # a violated inequality above: disturbed
     keys = ["case", "strategy", "priority"]
     by = [frame[k] for k in keys]
+    violated = None if violated is None else violated.groupby(by).any()
     unknown = frame["rise_steps"].isna().groupby(by).any()
     disturbed = frame[DISTURBED].astype("Float64").groupby(by).max().where(
         ~frame[DISTURBED].isna().groupby(by).any())  # fmt: skip
     frame = level_table(frame)
     index = pd.MultiIndex.from_frame(frame[keys])
     unknown = unknown.reindex(index).to_numpy()
+    extra = {} if violated is None else {VIOLATED: violated.reindex(index).to_numpy()}
     rise = (frame["rise_steps"].astype(float) > 0).astype(float).where(~unknown)
     t = charged_times(frame, frame[HORIZON_KEY].astype(float) if HORIZON_KEY in points else horizon)
     return frame.assign(converged=frame["converged"].astype(bool), rise=rise, t=t,
-                        case=frame["source"], **{DISTURBED: disturbed.reindex(index).to_numpy()}
-                        ).drop(columns="source")  # fmt: skip
+                        case=frame["source"], **{DISTURBED: disturbed.reindex(index).to_numpy()},
+                        **extra).drop(columns="source")  # fmt: skip
 
 
 def _quartiles(groups: Any, column: str) -> pd.DataFrame:

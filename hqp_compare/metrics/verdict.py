@@ -5,7 +5,9 @@ and priority level ``k`` (levels of several tasks merged by :func:`~.aggregate.l
 with ``N_k`` the cases of level ``k``:
 
 - ``u_k(v)``: runs whose level ``k`` was never disturbed (``disturbed_steps = 0``); a failed run
-  (status not ``ok``) has no answer and counts as disturbed (conservative);
+  (status not ``ok``) has no answer and counts as disturbed (conservative); an inequality task of
+  level ``k`` above the lowest level violated beyond its envelope (``violation_time > 0``,
+  :mod:`~.inequality_metrics`) is a broken priority and counts as disturbed;
 - ``s_k(v)``: runs whose level ``k`` converged (a failed or frozen run's unmet level did not);
 - ``tbar_k(v, c)``: the convergence time of case ``c`` charged at the horizon
   (:func:`~.aggregate.charged_times`), its median ``m_k(v)``.
@@ -64,6 +66,9 @@ RULE = (
 #: The tasks column of the priority check (the steps at which the task's level was disturbed)
 #: and the runs column of a run that never moved.
 DISTURBED, FROZEN = "disturbed_steps", "frozen"
+#: The optional level column: an inequality of the level was violated beyond its envelope
+#: (:mod:`~.inequality_metrics`; counted disturbed already above the lowest level).
+VIOLATED = "inequality_violated"
 #: The runs column of how far a command left its step's box, and the tolerance [rad/s or
 #: m/s] within which a run kept the box (a solver's round-off, far below any real excursion).
 BOUND, BOX_TOL = "max_bound_violation", 1e-6
@@ -86,6 +91,7 @@ class _Level:
     successes: int
     times: pd.Series
     median: float
+    violated: int = 0
 
 
 def holm(p_values: Sequence[float]) -> np.ndarray:
@@ -150,9 +156,11 @@ def _levels(frame: pd.DataFrame, checked: bool) -> dict[int, dict[str, _Level]]:
         g = g.sort_values("case")
         kept = (g[DISTURBED] == 0) & ~g["failed"]
         t = pd.Series(g["t"].to_numpy(dtype=float), index=g["case"].to_numpy())
+        violated = int(g[VIOLATED].fillna(False).astype(bool).sum()) if VIOLATED in g else 0
         out.setdefault(int(priority), {})[str(variant)] = _Level(
             cases=len(g), undisturbed=int(kept.sum()) if checked else None,
             successes=int(g["converged"].sum()), times=t, median=float(np.median(t)),
+            violated=violated,
         )  # fmt: skip
     return out
 
@@ -206,8 +214,10 @@ def _summary(variant: str, levels: dict[int, dict[str, _Level]], runs: pd.DataFr
             continue
         n, u = level.cases, level.undisturbed
         kept = "" if u is None else f"undisturbed in {u}/{n}, "
+        violated = (f", an inequality violated beyond its envelope in {level.violated}/{n}"
+                    if level.violated else "")  # fmt: skip
         parts.append(f"priority {k}: {kept}converged {level.successes}/{n}, "
-                     f"median {level.median:.3g} s")  # fmt: skip
+                     f"median {level.median:.3g} s{violated}")  # fmt: skip
     mine = runs[runs["variant"] == variant]
     if BOUND in mine and (mine[BOUND].astype(float) > BOX_TOL).any():
         out = mine[BOUND].astype(float)
