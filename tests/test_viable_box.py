@@ -11,6 +11,7 @@ from conftest import ROOT
 
 from hqp_compare import get_strategy
 from hqp_compare.errors import RobotError
+from hqp_compare.kernels.viable import braking_reach
 from hqp_compare.metrics import run_metrics
 from hqp_compare.metrics.limit_metrics import joint_limit_rows, limit_columns
 from hqp_compare.robots import PlanarArm
@@ -105,30 +106,53 @@ def test_a_joint_at_full_speed_toward_its_limit_stops_inside_it(panda):
     assert abs(run["u"][-1, 3]) <= 1e-12  # and stopped
 
 
-@pytest.mark.parametrize("jerk", [False, True])
-def test_random_commands_in_the_box_never_empty_it(panda, rng, jerk):
-    """Any command in each step's box (corners included) keeps every limit; without position
-    limits the jerk set is never given up (the viability argument of docs/limits.md)."""
-    dt = 1e-3
-    A, J = rate_limits(panda, "acceleration").limit, rate_limits(panda, "jerk").limit
-    box = ViableBox(panda, A, J if jerk else None, position=not jerk)
-
-    sides = rng.random((3000 // 400 + 1, 7)) < 0.5  # push each joint one way for 400 steps
+@pytest.mark.parametrize("jerk_scale, position", [(None, True), (1.0, False), (1.0, True),
+                                                  (0.01, True)])  # fmt: skip
+def test_random_commands_in_the_box_never_empty_it(panda, rng, jerk_scale, position):
+    """Any command in each step's box (corners included, each joint pushed one way for 1.5 s, so
+    onto its velocity and position limits) keeps every limit and never makes a box give
+    anything up (the viability argument of docs/limits.md); jerk x0.01 makes the ramps long."""
+    dt, steps, block = 1e-3, 6000, 1500
+    A = rate_limits(panda, "acceleration").limit
+    J = None if jerk_scale is None else rate_limits(panda, "jerk", scale=jerk_scale).limit
+    box = ViableBox(panda, A, J, position=position)
+    sides = rng.random((steps // block + 1, 7)) < 0.5
 
     def pick(lo, hi, i):
-        corner = np.where(sides[i // 400], lo, hi)
+        corner = np.where(sides[i // block], lo, hi)
         return np.where(rng.random(7) < 0.8, corner, rng.uniform(lo, hi))
 
-    run = drive(box, panda, panda.reference(), 3000, dt, pick)
+    run = drive(box, panda, panda.reference(), steps, dt, pick)
     assert np.all(run["given"] == KEPT)
-    if jerk:
+    if position:
+        check_limits(panda, run, dt, A, J)
+        i = panda.limited_q_index
+        near = np.minimum(run["q"][:, i] - panda.position_lower[i],
+                          panda.position_upper[i] - run["q"][:, i]).min(axis=0)
+        assert np.sum(near < 1e-3) >= 3  # several joints went onto a position limit
+    else:
+        assert J is not None
         assert np.all(np.abs(run["u"]) <= panda.velocity_limit * (1 + 1e-8))
         a = np.diff(run["u"], axis=0, prepend=0 * run["u"][:1]) / dt
         j = np.diff(a, axis=0, prepend=0 * a[:1]) / dt
         assert np.all(np.abs(a) <= A * (1 + 1e-8)) and np.all(np.abs(j) <= J * (1 + 1e-8))
-        assert np.all(np.abs(run["u"]).max(axis=0) > 0.99 * panda.velocity_limit)  # at the limit
-    else:
-        check_limits(panda, run, dt, A)
+    assert np.all(np.abs(run["u"]).max(axis=0) > 0.99 * panda.velocity_limit)  # at the limit
+
+
+def test_braking_reach_is_the_simulated_jerk_limited_braking(rng):
+    """The closed form against stepping the braking: increments toward -c by s per step,
+    the largest partial sum of the commands (0 when none is positive)."""
+    for _ in range(2000):
+        dt = float(rng.choice([1e-3, 4e-3]))
+        c, s = rng.uniform(1e-3, 0.05), rng.uniform(1e-5, 0.02)
+        v, d = rng.uniform(-0.5, 2.5), rng.uniform(-c, c)
+        u, inc, total, best = v, d, 0.0, 0.0
+        while inc > 0 or u > 0:
+            inc = max(inc - s, -c)
+            u += inc
+            total += dt * u
+            best = max(best, total)
+        assert braking_reach(v, d, c, s, dt) == pytest.approx(best, rel=1e-9, abs=1e-14)
 
 
 def test_a_state_outside_the_viable_set_gives_up_jerk_then_acceleration(panda):
@@ -232,9 +256,9 @@ def short_case(name: str, tmp_path: Path, horizon: float):
 
 @pytest.mark.parametrize("name", BOUNDED)
 def test_every_limit_from_the_traces_of_every_bounded_strategy(tmp_path, name):
-    """The joint-limit case at 1 kHz: velocity, position and acceleration limits at every step
-    of the trace (checked from q and qdot alone), the box non-empty, the applied command inside
-    it; jerk within its limit wherever the box kept it; the metrics agree."""
+    """The joint-limit case at 1 kHz: velocity, position, acceleration and jerk limits at every
+    step of the trace (checked from q and qdot alone, from rest), the box non-empty and never
+    giving anything up, the applied command inside it; the metrics agree."""
     case = short_case("panda-1khz-joint-limit.toml", tmp_path, 0.8)
     box = case.step_box
     assert isinstance(box, ViableBox) and box.jerk is not None
@@ -249,14 +273,14 @@ def test_every_limit_from_the_traces_of_every_bounded_strategy(tmp_path, name):
     a = np.diff(u, axis=0, prepend=0 * u[:1]) / dt
     assert np.all(np.abs(a) <= box.acceleration * (1 + 1e-8))
     jerk = np.diff(a, axis=0, prepend=0 * a[:1]) / dt
-    assert trace.given_up is not None
-    kept = trace.given_up == KEPT
-    assert np.all(np.abs(jerk)[kept] <= np.broadcast_to(box.jerk, jerk.shape)[kept] * (1 + 1e-8))
+    assert np.all(np.abs(jerk) <= box.jerk * (1 + 1e-8))
+    assert trace.given_up is not None and np.all(trace.given_up == KEPT)
     assert trace.q[:, 3].max() > robot.position_upper[3] - 1e-3  # it did reach the limit
     run = run_metrics(trace, respects_bounds=True)
     assert run["max_acceleration_ratio"] == pytest.approx((np.abs(a) / box.acceleration).max())
-    assert run["jerk_given_up_steps"] == int((trace.given_up == JERK).any(axis=1).sum())
-    assert run["acceleration_given_up_steps"] == 0 and run["max_projection"] == pytest.approx(
+    assert run["jerk_given_up_steps"] == 0 and run["acceleration_given_up_steps"] == 0
+    assert run["max_jerk_ratio"] == pytest.approx((np.abs(jerk) / box.jerk).max())
+    assert run["max_projection"] == pytest.approx(
         trace.projection.max() if trace.projection is not None else np.nan)
 
 

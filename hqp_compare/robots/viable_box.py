@@ -1,23 +1,23 @@
 """The viable per-step box: velocity, position with braking, acceleration and jerk limits.
 
-The derivation is in ``docs/limits.md``. Per coordinate ``j`` (arrays over joints), with the
-previous command ``u`` (0 at the start: the robot is at rest), the previous acceleration
-``a = (u - u_prev) / T`` (0 at the start), the velocity box ``[lower, upper]``, acceleration
-limit ``A``, jerk limit ``J`` and the braking speed :func:`brake_speed`:
+The derivation is in ``docs/limits.md``; the arithmetic in :mod:`hqp_compare.kernels.viable`.
+Per coordinate, with the previous commands ``u_before``, ``u`` (0 at the start: the robot is at
+rest), the velocity box ``[lower, upper]``, the acceleration limit ``A`` (``c = T A``), the jerk
+limit ``J`` (``s = T^2 J``) and the braking speed :func:`brake_speed`:
 
 - hard (never given up): ``[lower, upper]`` and, on position-limited coordinates,
   ``-brake_speed(q - q_min, T, A) <= qdot <= brake_speed(q_max - q, T, A)``;
-- acceleration: ``u - T A <= qdot <= u + T A``;
-- jerk: ``qdot = u + T a'`` with ``a - T J <= a' <= a + T J`` and
-  ``-brake_speed(u - lower, T, J) <= a' <= brake_speed(upper - u, T, J)`` (the velocity
-  limit reached with a jerk-limited acceleration).
+- acceleration band: ``u - c <= qdot <= u + c``;
+- jerk set: ``qdot = u + d'`` with ``|d' - (u - u_before)| <= s``,
+  ``-T brake_speed(u - lower, T, J) <= d' <= T brake_speed(upper - u, T, J)`` (the velocity
+  limit reached with a jerk-limited acceleration) and, on position-limited coordinates,
+  ``T qdot + braking_reach(qdot, d') <= q_max - q`` (and its mirror at ``q_min``): the
+  jerk-limited braking from ``qdot`` stops inside the limit.
 
 The box is the intersection. Where it is empty on a joint, that joint gives up the jerk set,
-then the acceleration band (:attr:`ViableBox.given_up` says which, at the last step); the hard
-box always contains 0, so no strategy is handed an empty box. From rest inside the position
-limits, following the box never gives up the acceleration band, nor the jerk set without
-position limits (``docs/limits.md``); with position limits and jerk the braking bound is a moving
-velocity limit and the jerk set may be given up near a position limit.
+then the acceleration band (:attr:`ViableBox.given_up`); the hard box always contains 0, so no
+strategy is handed an empty box. From rest inside the position limits, a command anywhere in
+each step's box never makes a later box give anything up (``docs/limits.md``).
 """
 
 from __future__ import annotations
@@ -28,30 +28,19 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import RobotError
+from ..kernels import viable as kernel
+from ..kernels.viable import ACCELERATION, JERK, KEPT, SLACK
 from .base import Robot
 from .limits import _limited
 from .rate_limits import rate_limits
 
-#: Relative widening of the acceleration and jerk bands: a round-off guard so that a state that
-#: is viable in exact arithmetic is never judged in conflict (limits met to 1e-9 relative).
-SLACK = 1.0 + 1e-9
-#: :attr:`ViableBox.given_up` codes: nothing, the jerk set, the acceleration band (and jerk).
-KEPT, JERK, ACCELERATION = 0, 1, 2
+__all__ = ["ACCELERATION", "JERK", "KEPT", "SLACK", "ViableBox", "brake_speed", "rate_box"]
 
 
 def brake_speed(gap: np.ndarray, dt: float, limit: np.ndarray) -> np.ndarray:
-    """The largest ``v >= 0`` from which braking by ``c = T limit`` per step,
-    ``v, v - c, v - 2c, ...`` (stopping at the first value ``<= 0``), travels at most ``gap``:
-    ``T sum_m max(v - m c, 0) <= gap``. Exactly ``v = B / (K + 1) + c K / 2`` with
-    ``B = gap / T`` and ``K = floor((sqrt(1 + 8 B / c) - 1) / 2)``; 0 for ``gap <= 0``,
-    ``gap / T`` for an unlimited ``limit``, ``inf`` for an infinite ``gap``. Shapes broadcast."""
-    B = np.maximum(gap, 0.0) / dt
-    c = dt * np.asarray(limit, dtype=float)
-    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-        K = np.floor((np.sqrt(1.0 + 8.0 * B / c) - 1.0) / 2.0)
-        v = B / (K + 1.0) + c * K / 2.0
-    v = np.where(K == 0, B, v)  # also an unlimited ``limit`` (K = 0, c K = nan)
-    return np.where(np.isinf(B), np.inf, v)
+    """:func:`hqp_compare.kernels.viable.brake_speed` elementwise (shapes broadcast): the largest
+    ``v >= 0`` from which braking by ``T limit`` per step stops within ``gap``."""
+    return np.vectorize(kernel.brake_speed.compiled, otypes=[float])(gap, dt, limit)
 
 
 @dataclass
@@ -86,6 +75,14 @@ class ViableBox:
             if np.any(np.isfinite(self.jerk) & ~np.isfinite(self.acceleration)):
                 raise RobotError("a jerk limit needs an acceleration limit on the same joint: "
                                  "give acceleration = ... for it")  # fmt: skip
+        self._jerk = np.full(nv, np.inf) if self.jerk is None else self.jerk
+        # per coordinate: its configuration index (-1: no position limit) and limits
+        self._q_index = np.full(nv, -1, dtype=np.int64)
+        self._q_min, self._q_max = np.full(nv, -np.inf), np.full(nv, np.inf)
+        if self.position:
+            v, i, q_min, q_max = _limited(self.robot)
+            self._q_index[v] = np.arange(self.robot.nq)[i]
+            self._q_min[v], self._q_max[v] = q_min, q_max
         self.reset()
 
     def reset(self) -> None:
@@ -100,31 +97,14 @@ class ViableBox:
         """``(lo, hi)``, ``(nv,)``, ``lo <= hi``: the box of the step at ``q`` after the
         command ``previous_qdot`` (zeros at the first step); advances the state."""
         u = np.array(previous_qdot, dtype=float)
-        a = (u - self._u) / dt
-        self._u = u
-        lo, hi = np.array(lower, dtype=float), np.array(upper, dtype=float)
-        if self.position:
-            v, i, q_min, q_max = _limited(self.robot)
-            qi, A = q[i], self.acceleration[v]
-            lo[v] = np.maximum(lo[v], -brake_speed(qi - q_min, dt, A))
-            hi[v] = np.minimum(hi[v], brake_speed(q_max - qi, dt, A))
-        step = dt * self.acceleration * SLACK
-        lo_a, hi_a = np.maximum(lo, u - step), np.minimum(hi, u + step)
-        given = np.where(lo_a > hi_a, ACCELERATION, KEPT).astype(np.int8)
-        kept = given == KEPT
-        lo[kept], hi[kept] = lo_a[kept], hi_a[kept]
-        if self.jerk is not None:
-            J = self.jerk
-            jump = dt * J * SLACK
-            a_lo = np.maximum(a - jump, -brake_speed(u - lower, dt, J))
-            a_hi = np.minimum(a + jump, brake_speed(upper - u, dt, J))
-            with np.errstate(invalid="ignore"):  # inf * 0 where unlimited: no bound
-                lo_j = np.where(np.isfinite(J), np.maximum(lo, u + dt * a_lo), lo)
-                hi_j = np.where(np.isfinite(J), np.minimum(hi, u + dt * a_hi), hi)
-            jerk_ok = kept & (lo_j <= hi_j)
-            given[kept & ~jerk_ok] = JERK
-            lo[jerk_ok], hi[jerk_ok] = lo_j[jerk_ok], hi_j[jerk_ok]
-        self.given_up = given
+        lo, hi = np.empty_like(u), np.empty_like(u)
+        given = np.empty(u.shape, dtype=np.int8)
+        kernel.viable_box(np.ascontiguousarray(q, dtype=float), u, self._u,
+                          np.ascontiguousarray(lower, dtype=float),
+                          np.ascontiguousarray(upper, dtype=float), float(dt), self.acceleration,
+                          self._jerk, self._q_index, self._q_min, self._q_max, lo, hi,
+                          given)  # fmt: skip
+        self._u, self.given_up = u, given
         return lo, hi
 
 
