@@ -17,7 +17,14 @@ from hqp_compare.metrics.limit_metrics import joint_limit_rows, limit_columns
 from hqp_compare.robots import PlanarArm
 from hqp_compare.robots.limits import PositionLimitBox
 from hqp_compare.robots.rate_limits import rate_limits
-from hqp_compare.robots.viable_box import ACCELERATION, JERK, KEPT, ViableBox, brake_speed
+from hqp_compare.robots.viable_box import (
+    ACCELERATION,
+    JERK,
+    KEPT,
+    SLACK,
+    ViableBox,
+    brake_speed,
+)
 from hqp_compare.scenario import ScenarioError, load_scenario
 from hqp_compare.simulation import simulate
 
@@ -104,6 +111,21 @@ def test_a_joint_at_full_speed_toward_its_limit_stops_inside_it(panda):
     assert run["u"][:, 3].max() == pytest.approx(panda.velocity_limit[3])  # full speed
     assert run["q"][-1, 3] == pytest.approx(panda.position_upper[3], abs=1e-9)  # at the limit
     assert abs(run["u"][-1, 3]) <= 1e-12  # and stopped
+
+
+def test_the_continuous_braking_bound_overshoots_in_discrete_time():
+    """The reason for the discrete form: ``sqrt(2 A D)`` with the same band and driving empties
+    the box and crosses the limit (docs/limits.md)."""
+    dt, A, V = 1e-3, 12.5, 2.175
+    for bound, ok in ((lambda D: float(brake_speed(np.array(D), dt, np.array(A))), True),
+                      (lambda D: np.sqrt(2 * A * max(D, 0.0)), False)):  # fmt: skip
+        q, u, empty = -1.0, 0.0, 0
+        for _ in range(2000):
+            lo, hi = max(-V, u - dt * A * SLACK), min(V, bound(-q), u + dt * A * SLACK)
+            empty += int(lo > hi)
+            u = lo if lo > hi else hi
+            q += dt * u
+        assert bool(empty == 0 and q <= 1e-12) == ok
 
 
 @pytest.mark.parametrize("jerk_scale, position", [(None, True), (1.0, False), (1.0, True),
