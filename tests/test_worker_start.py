@@ -6,6 +6,7 @@ from __future__ import annotations
 import contextlib
 import multiprocessing
 import os
+import subprocess
 import sys
 import time
 from collections.abc import Iterable
@@ -210,3 +211,38 @@ def test_a_cli_run_that_cannot_start_starts_no_worker(tmp_path, monkeypatch, cap
     assert main(["run", str(PAPER), "--out", out, "--jobs", "-2"]) == 2
     assert made == []
     assert capsys.readouterr().err.count("\n") == 3
+
+
+def _script(tmp_path: Path, guarded: bool) -> str:
+    """A script running the short paper case with ``clip`` and a class of its own on two
+    workers, its ``hc.run`` under the ``__main__`` guard or not."""
+    from conftest import short_paper
+
+    call = (f"r = hc.run({str(short_paper(tmp_path))!r}, strategies=['clip', Mine], jobs=2, "
+            "progress=False); print('OK', sorted(r.runs['status']))")  # fmt: skip
+    head = ("import hqp_compare as hc\n\n"
+            "class Mine(type(hc.get_strategy('clip'))):\n    name = 'mine'\n")  # fmt: skip
+    return head + (f"if __name__ == '__main__':\n    {call}\n" if guarded else f"{call}\n")
+
+
+def test_a_script_read_from_stdin_runs_its_workers(tmp_path):
+    """``python - <<EOF``: the workers start without the parent's main module (it names no
+    file), its own class travelling by cloudpickle."""
+    proc = subprocess.run([sys.executable, "-"], input=_script(tmp_path, guarded=True),
+                          capture_output=True, text=True, timeout=300, cwd=tmp_path)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout == "OK ['ok', 'ok']\n"
+
+
+def test_a_script_without_the_guard_is_told_in_one_line(tmp_path):
+    """Each worker that imports the unguarded script ends silently: the parent's one error is
+    all there is (it was 170 lines of the workers' tracebacks before)."""
+    script = tmp_path / "unguarded.py"
+    script.write_text(_script(tmp_path, guarded=False))
+    proc = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                          timeout=300, cwd=tmp_path)  # fmt: skip
+    assert proc.returncode == 1 and proc.stdout == ""
+    assert proc.stderr.count("Traceback") == 1  # the script's own, in the parent
+    last = proc.stderr.strip().splitlines()[-1]
+    assert last.startswith("hqp_compare.errors.UsageError: the worker processes died while "
+                           "starting") and 'if __name__ == "__main__":' in last  # fmt: skip

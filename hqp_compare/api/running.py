@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import UsageError
+from ..runner.main_module import leave_if_importing_main
 from ..scenario.loader import Scenario, StrategySpec, scenario_summary
 from ..strategies.base import Strategy
 from .errors import public
@@ -280,6 +281,7 @@ def run(
         A :class:`~hqp_compare.errors.ScenarioError`, ``StrategyError``, ``ResultsError`` or
         ``UsageError`` with the one-line message the CLI prints.
     """
+    leave_if_importing_main()  # a worker importing an unguarded script: the parent says so
     _check_types(jobs=(jobs, int), cases=(cases, int), seed=(seed, int), rerun=(rerun, bool),
                  traces=(traces, bool), progress=(progress, bool), executor=(executor, str),
                  scheduler=(scheduler, str), run_timeout=(run_timeout, (int, float)),

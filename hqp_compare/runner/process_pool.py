@@ -31,6 +31,7 @@ from ..errors import UsageError
 from ..kernels.backend import COMPILE_NOTICE
 from .compile_ahead import STEPS, compile_run, families_ahead
 from .limits import NO_LIMITS, Limits
+from .main_module import spawnable_main
 from .worker import SLOT, Job, init_worker, ready, run_one
 
 if TYPE_CHECKING:
@@ -69,8 +70,9 @@ class _Pool:
         # the executor starts a worker per task waiting for a free one: all of them, now
         self._ready: list[Future] = []
         try:
-            for _ in range(jobs):
-                self._ready.append(self.executor.submit(ready, jobs))
+            with spawnable_main():  # each submit starts a worker
+                for _ in range(jobs):
+                    self._ready.append(self.executor.submit(ready, jobs))
         except BaseException:  # e.g. Ctrl-C: no worker left waiting for the others
             self.stop()
             raise
