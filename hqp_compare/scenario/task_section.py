@@ -119,7 +119,7 @@ def parse_tasks(
         except ScenarioError:  # a section's own check (e.g. gain > 0): one line already
             raise
         except RobotError as exc:
-            entry.fail(str(exc), _blamed_key(entry, str(exc)))
+            entry.fail(str(exc), _blamed_key(entry, str(exc), name))
         except (TypeError, ValueError) as exc:  # a value of the wrong type, met by the task
             entry.fail(f"a value of the wrong type ({exc}): give numbers where numbers go, "
                        "lists of numbers where vectors go")  # fmt: skip
@@ -131,13 +131,17 @@ def parse_tasks(
 
 #: The keys of a task entry an error may be about, in the order they are looked for in it.
 _BLAMABLE = ("axes_frame", "relative_to", "direction", "axis", "tolerance", "offset_frame",
-             "offset", "trajectory", "target", "joints", "frame_type", "frame", "axes")  # fmt: skip
+             "offset", "trajectory", "target", "lower", "upper", "joints", "frame_type",
+             "link_radius", "frames", "obstacle", "feet", "margin", "centre", "radius", "normal",
+             "point", "frame", "axes")  # fmt: skip
 
 
 
-def _blamed_key(entry: Section, message: str) -> str:
-    """The key of ``entry`` that ``message`` (a task's error) names, else ``kind``."""
-    return next((key for key in _BLAMABLE if entry.has(key) and key in message), "kind")
+def _blamed_key(entry: Section, message: str, name: str) -> str:
+    """The key of ``entry`` that ``message`` (an error of task ``name``) names, else ``kind``;
+    the task's own name (``task 'obstacle1': ...``) names none."""
+    text = message.removeprefix(f"task {name!r}: ")
+    return next((key for key in _BLAMABLE if entry.has(key) and key in text), "kind")
 
 
 def _params(entry: Section, kind: str, robot: Robot, q0: np.ndarray, tol: float) -> dict:

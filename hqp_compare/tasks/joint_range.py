@@ -54,8 +54,8 @@ class JointRange(InequalityTask):
                                                    strict=True)
                    if m and (a < la or b > lb)]  # fmt: skip
         if outside:
-            raise RobotError(f"task {name!r}: the range of joints {outside} leaves their "
-                             "position limits: give a range within them")  # fmt: skip
+            raise RobotError(f"task {name!r}: the range lower..upper of joints {outside} "
+                             "leaves their position limits: give a range within them")  # fmt: skip
         self._set_limits(lo, hi)
 
     @property

@@ -66,7 +66,7 @@ class _CapsuleDistance(InequalityTask):
                  obstacle_radius: float, link_radius: float, margin: float,
                  **kwargs) -> None:  # fmt: skip
         name = kwargs.get("name", self.kind)
-        for what, value in (("obstacle radius", obstacle_radius), ("link radius", link_radius)):
+        for what, value in (("obstacle radius", obstacle_radius), ("link_radius", link_radius)):
             if not (np.isfinite(value) and value >= 0):
                 raise RobotError(f"task {name!r}: the {what} must be a number >= 0 [m], got "
                                  f"{value!r}")  # fmt: skip

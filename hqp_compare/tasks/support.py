@@ -65,8 +65,8 @@ class SupportPolygon(InequalityTask):
             if not isinstance(foot, Mapping) or not isinstance(foot.get("frame"), str) or set(
                 foot
             ) - {"frame", "points"}:
-                raise RobotError(f"task {name!r}: each foot is {{ frame = name, points = [[x, y, "
-                                 f"z], ...] }}, got {foot!r}")  # fmt: skip
+                raise RobotError(f"task {name!r}: each entry of feet is {{ frame = name, points = "
+                                 f"[[x, y, z], ...] }}, got {foot!r}")  # fmt: skip
             points: Any = foot.get("points", [[0.0, 0.0, 0.0]])
             pts = np.array([_vec(p, 3, "a contact point", name) for p in points])
             self.feet.append((str(foot["frame"]), pts.reshape(-1, 3)))
@@ -94,8 +94,8 @@ class SupportPolygon(InequalityTask):
         area = 0.5 * sum(_cross(hull[0], hull[i], hull[i + 1]) for i in range(1, len(hull) - 1))
         if len(hull) < 3 or area < 1e-8:
             raise RobotError(f"task {self.name!r}: the contact points span no area (their hull "
-                             "is a point or a segment): give each foot's sole corners as "
-                             "`points`")  # fmt: skip
+                             "is a point or a segment): give the sole corners as `points` "
+                             "of each entry of feet")  # fmt: skip
         edges = np.roll(hull, -1, axis=0) - hull
         normals = np.column_stack((edges[:, 1], -edges[:, 0]))
         normals /= np.linalg.norm(normals, axis=1, keepdims=True)
