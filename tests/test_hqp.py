@@ -141,6 +141,26 @@ def test_a_tiny_regularization_still_meets_a_feasible_level_on_every_backend(sol
         assert np.all(abs(mine - exact) <= TOL * (1 + exact)), (seed, mine - exact)
 
 
+def test_the_regularization_bias_of_a_near_singular_level_is_at_most_eps_over_s_squared():
+    """README's bound: a level of smallest singular value ``s`` misses the oracle by up to
+    ``eps / s^2`` of its velocity (well above TOL at s = 0.0015), never more."""
+    rng = np.random.default_rng(0)
+    eps, s = 1e-9, 1.5e-3
+    strategy, oracle = get_strategy("hqp", regularization=eps), get_strategy("hqp-cvxpy")
+    gaps = []
+    for _ in range(10):
+        U = np.linalg.qr(rng.normal(size=(6, 6)))[0]
+        V = np.linalg.qr(rng.normal(size=(7, 7)))[0]
+        J1 = U @ np.diag([*rng.uniform(0.5, 2, 5), s]) @ V[:, :6].T
+        v1 = rng.normal(size=6) * 0.05
+        problem = StepProblem([J1, np.eye(7)], [v1, rng.normal(size=7)], np.full(7, -100.0),
+                              np.full(7, 100.0))  # fmt: skip
+        mine = task_residuals(problem, strategy.solve(problem).qdot)[0]
+        exact = task_residuals(problem, oracle.solve(problem).qdot)[0]
+        gaps.append((mine - exact) / np.linalg.norm(v1))
+    assert max(gaps) <= eps / s**2 and max(gaps) > 100 * TOL
+
+
 def test_a_certificate_needs_stationarity():
     """Feasible, on the right sides, with the right signs, but not a minimum: refused."""
     P, q = np.eye(2), np.array([-2.0, 0.5])  # the optimum in [-1, 1]^2: (1, -0.5)
