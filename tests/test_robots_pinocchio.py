@@ -238,3 +238,47 @@ def test_importing_the_package_does_not_import_pinocchio():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True)  # fmt: skip
     assert out.stdout.strip() == "False"
+
+
+def _chain_urdf(n: int, parent_of=lambda i: i - 1) -> str:
+    """A URDF of ``n`` revolute joints, joint ``i`` from link ``parent_of(i)`` to link ``i``."""
+    joints = "".join(
+        f'<link name="l{i}"/><joint name="j{i}" type="revolute"><parent link="l{parent_of(i)}"/>'
+        f'<child link="l{i}"/><origin xyz="0 0 0.01"/><axis xyz="0 0 1"/>'
+        '<limit lower="-1" upper="1" effort="1" velocity="1"/></joint>'
+        for i in range(1, n + 1)
+    )
+    return f'<robot name="chain"><link name="l0"/>{joints}</robot>'
+
+
+def test_the_depth_of_a_urdf_is_its_longest_chain():
+    from hqp_compare.robots.urdf_depth import chain_depth
+
+    assert chain_depth(_chain_urdf(700)) == 700
+    # a binary tree: link i is floor(log2(i + 1)) joints deep
+    assert chain_depth(_chain_urdf(1023, lambda i: (i - 1) // 2)) == 10
+    assert chain_depth('<robot name="r"><link name="a"/></robot>') == 0
+    assert chain_depth("not xml <") is None  # pinocchio names that problem
+
+
+def test_a_urdf_too_deep_for_pinocchio_is_one_line_not_a_segfault(tmp_path):
+    """A chain of 5,000 joints crashed pinocchio's parser (rc -11, in the CLI too); a tree of
+    more joints than the limit, but shallow, loads."""
+    from hqp_compare.robots.urdf_depth import MAX_DEPTH
+
+    deep = tmp_path / "deep.urdf"
+    deep.write_text(_chain_urdf(5000))
+    proc = subprocess.run([sys.executable, "-m", "hqp_compare", "robot", str(deep)],
+                          capture_output=True, text=True, timeout=120)  # fmt: skip
+    assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1, proc.stderr
+    assert f"a chain of 5000 joints, more than the {MAX_DEPTH}" in proc.stderr
+    with pytest.raises(RobotError, match=f"chain of {MAX_DEPTH + 1} joints"):
+        load_urdf(_write(tmp_path / "edge.urdf", _chain_urdf(MAX_DEPTH + 1)))
+    assert load_urdf(_write(tmp_path / "ok.urdf", _chain_urdf(MAX_DEPTH))).nv == MAX_DEPTH
+    tree = load_urdf(_write(tmp_path / "tree.urdf", _chain_urdf(600, lambda i: (i - 1) // 2)))
+    assert tree.nv == 600  # as many joints, in a shallow tree
+
+
+def _write(path: Path, text: str) -> Path:
+    path.write_text(text)
+    return path

@@ -38,6 +38,7 @@ import pinocchio as pin
 
 from ..errors import RobotError
 from .pinocchio_robot import PinocchioRobot
+from .urdf_depth import check_depth
 
 _MODEL_KEYS = {"model", "locked_joints", "free_flyer", "reference"}
 _URDF_KEYS = {"urdf", "sha256", "locked_joints", "free_flyer", "srdf", "reference", "name"}
@@ -138,6 +139,7 @@ def _quiet_stderr() -> Iterator[None]:
 
 
 def _parse(urdf_text: str, free_flyer: bool, label: str) -> pin.Model:
+    check_depth(urdf_text, label)  # before pinocchio's parser, which crashes on a deep chain
     try:
         with _quiet_stderr():
             if free_flyer:
