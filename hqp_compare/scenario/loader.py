@@ -31,6 +31,7 @@ from ..errors import ScenarioError, StrategyError
 from ..fingerprint import digest
 from ..simulation.case import Case, uneven_horizon
 from ..simulation.diagnostics import case_warnings
+from ..tasks.regions import regions
 from .case_set import CaseSet
 from .limits_section import parse_limits
 from .random_robots import build_robot_cases, is_robot_suite
@@ -86,10 +87,14 @@ def _code_digest(name: str) -> str | None:
     class of a ``module:Class`` spec, of an installed plugin or of a class registered by hand.
     None for a built-in (hqp_compare's version covers it), an unknown name or a file that
     cannot be read. Only that file: a plugin's other modules are not read."""
+    from ..strategies import contained
     from ..strategies.registry import spec_file, strategy_class
 
     path = spec_file(name)
-    if path is None:
+    if path is None and contained.was_loaded(name):  # found without importing it here
+        source = contained.source_of(name)
+        path = None if source is None else Path(source)
+    elif path is None:
         try:
             cls = strategy_class(name)
         except StrategyError:
@@ -212,9 +217,10 @@ def parse_strategies(root: Section, folder: Path) -> list[StrategySpec]:
     """The ``[[strategies]]`` entries, with unique labels and checked names and parameters; a
     plugin file's path is taken from ``folder`` (the scenario file's) when it is there, else
     from the working directory, and kept absolute (the label keeps it as written)."""
-    from ..strategies.registry import StrategyError, absolute_spec, get_strategy
+    from ..strategies.contained import check_strategies
+    from ..strategies.registry import StrategyError, absolute_spec
 
-    specs = []
+    entries = []
     for entry in root.tables("strategies"):
         entry.only("name", "label", "params")
         label = entry.string("label", default=entry.string("name"))
@@ -222,12 +228,16 @@ def parse_strategies(root: Section, folder: Path) -> list[StrategySpec]:
         params = entry.table.get("params", {})
         if not isinstance(params, Mapping):
             entry.fail(f"must be a table, got {params!r}", "params")
-        try:
-            get_strategy(name, **params)
-        except (StrategyError, ValueError, TypeError) as exc:
-            about_name = not params or str(exc).startswith("unknown strategy")
+        entries.append((entry, StrategySpec(label=label, name=name, params=dict(params))))
+    # built, plugins in a process of their own (a crash or a hang there is one line)
+    errors = check_strategies([(spec.name, spec.params) for _, spec in entries])
+    for (entry, spec), exc in zip(entries, errors, strict=True):
+        if isinstance(exc, (StrategyError, ValueError, TypeError)):
+            about_name = not spec.params or str(exc).startswith("unknown strategy")
             entry.fail(str(exc), "name" if about_name else "params")
-        specs.append(StrategySpec(label=label, name=name, params=dict(params)))
+        elif exc is not None:
+            raise exc
+    specs = [spec for _, spec in entries]
     labels = [s.label for s in specs]
     duplicated = sorted({x for x in labels if labels.count(x) > 1})
     if duplicated:
@@ -411,7 +421,8 @@ def parse_case(root: Section, name: str, dt: float, horizon: float, tol: float,
 def case_record(case: Case) -> dict[str, object]:
     """What a single-case report shows of its case: the robot (its spec, to rebuild it, and
     its description), the limits used per coordinate, the frame targets [m] at t = 0 and the
-    case's warnings (:func:`~hqp_compare.simulation.diagnostics.case_warnings`, when any)."""
+    case's warnings (:func:`~hqp_compare.simulation.diagnostics.case_warnings`, when any) and
+    the shapes of its inequality tasks (:func:`~hqp_compare.tasks.regions.regions`, when any)."""
     robot = case.robot
     describe = getattr(robot, "describe", None)
     targets = [
@@ -425,6 +436,7 @@ def case_record(case: Case) -> dict[str, object]:
         "targets": targets,
         "frames": [t.frame for t in case.tasks if hasattr(t, "frame")],
         **({"warnings": warnings} if warnings else {}),
+        **({"regions": shapes} if (shapes := regions(case.tasks)) else {}),
     }
 
 
