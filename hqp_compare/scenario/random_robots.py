@@ -34,6 +34,9 @@ section, with its defaults::
     jerk = true | j             # jerk limits likewise (with acceleration limits)
     jerk_scale = 1.0
 
+    [random.inequalities]       # optional: obstacles and support polygons
+                                # (.random_inequalities)
+
 A range may be written as one number. Unknown keys are errors naming the file and key.
 
 Stack (highest priority first, one level each unless said):
@@ -110,6 +113,12 @@ from .random_common import (
     subsection,
     value_range,
 )
+from .random_inequalities import (
+    InequalitySettings,
+    add_inequalities,
+    inequality_rng,
+    parse_inequalities,
+)
 from .section import Section
 from .suite_models import SuiteModel, parse_model, suite_robot
 
@@ -143,10 +152,14 @@ class RobotSuiteSettings:
     acceleration_scale: float = 1.0
     jerk: bool | float | None = None
     jerk_scale: float = 1.0
+    inequalities: InequalitySettings | None = None
 
     def summary(self) -> dict[str, object]:
-        """JSON-ready form (for manifests): ``models`` as written."""
+        """JSON-ready form (for manifests): ``models`` as written (``inequalities`` only when
+        given)."""
         out = {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
+        if self.inequalities is None:
+            del out["inequalities"]
         return {**out, "models": [m.summary() for m in self.models]}
 
 
@@ -174,7 +187,7 @@ def parse_robot_suite(section: Section, folder: Path = Path(".")
                       ) -> tuple[RobotSuiteSettings, int, int]:  # fmt: skip
     """Validate ``[random]`` (URDF paths relative to ``folder``); returns the settings, the
     file's ``count`` and ``seed``."""
-    section.only("count", "seed", "robot", "tasks", "targets", "limits")
+    section.only("count", "seed", "robot", "tasks", "targets", "limits", "inequalities")
     count, seed = count_and_seed(section)
     robot = subsection(section, "robot")
     robot.only("models", "q0", "margin", "singular_margin")
@@ -227,6 +240,7 @@ def parse_robot_suite(section: Section, folder: Path = Path(".")
         velocity_scale=scale, position=position, position_gain=gain_p,
         acceleration=rates["acceleration"][0], acceleration_scale=rates["acceleration"][1],
         jerk=rates["jerk"][0], jerk_scale=rates["jerk"][1],
+        inequalities=parse_inequalities(section),
     )  # fmt: skip
     return settings, count, seed
 
@@ -379,7 +393,8 @@ def generate_robot_case(s: RobotSuiteSettings, seed: int, index: int, dt: float,
 
     The draws, in this order from :func:`case_rng`: the model; the stack (hand side, levels,
     extras, pose or position); reachable or conflicting; the velocity scale; the gains (one per
-    level); ``q0``; the target configuration(s).
+    level); ``q0``; the target configuration(s). Inequality levels
+    (:mod:`.random_inequalities`) draw from a generator of their own, after these.
     """
     cid = case_id(index)
     rng = case_rng(seed, index)
@@ -425,6 +440,11 @@ def generate_robot_case(s: RobotSuiteSettings, seed: int, index: int, dt: float,
         task.gain = float(gains[priorities[k] - 1])
         q_star = configs[k if conflicting else 0]
         task.set_target(task.value(robot.configuration(q_star)), None)
+    added: dict[str, object] | None = None
+    if s.inequalities is not None:
+        tasks, priorities, added = add_inequalities(
+            robot, tasks, priorities, q0, hand, frames.feet, s.inequalities,
+            inequality_rng(seed, index), tolerance)  # fmt: skip
 
     limits = velocity_limits(robot, None, scale)
     record: dict[str, object] = {"velocity": limits.to_dict(), "velocity_scale": scale,
@@ -447,6 +467,7 @@ def generate_robot_case(s: RobotSuiteSettings, seed: int, index: int, dt: float,
         "velocity_scale": scale,
         "target_configurations": [q.tolist() for q in configs],
         "redraws": redraws,
+        **({} if added is None else {"inequalities": added}),
     }
     return Case(id=cid, robot=robot, q0=q0, tasks=tasks, lower=-limits.limit, upper=limits.limit,
                 dt=dt, horizon=horizon, params=params, priorities=priorities,
