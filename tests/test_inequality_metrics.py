@@ -101,3 +101,28 @@ def test_counted_violations_and_the_verdict():
             "violated beyond its envelope in 1/3") in why(rank, "sns")
     tasks["violation_time"] = np.where(tasks["strategy"] == "sns", 0.0, np.nan)
     assert ranks(ranking(tasks, runs, [], H, order=["hqp", "sns"])) == {"sns": 1, "hqp": 2}
+
+
+def test_the_suite_report_tabulates_the_inequalities_only_when_there_are_some(tmp_path):
+    from hqp_compare.reporting.suite_report import inequality_table, write_suite_report
+
+    spec = {"hqp": [level((0.3, 0), (0.5, 0))] * 3, "sns": [level((0.2, 0), (0.4, 0))] * 3}
+    tasks, runs = tables(spec)
+    manifest = {"scenario": {"name": "h", "cases": 3, "settings": {"horizon": H},
+                             "strategies": [{"label": "hqp"}, {"label": "sns"}]}}  # fmt: skip
+    write_suite_report(tmp_path, tasks, runs, manifest, H, figures=False)
+    assert "## Inequality tasks" not in (tmp_path / "report.md").read_text()
+    top = tasks["priority"] == 1  # t1 is an inequality: sns leaves its envelope in c01
+    tasks.loc[top, "max_violation"] = [0.0, 0.0, 0.0, 1e-3, 4e-3, 2e-3]
+    tasks.loc[top, "violation_bound"] = [0.0, 0.0, 0.0, 1e-3, 1e-3, 2e-3]
+    tasks.loc[top, "violation_time"] = [0.0, 0.0, 0.0, 0.0, 0.02, 0.0]
+    tasks.loc[top, "violation_disturbed_steps"] = [0, 0, 0, 0, 3, 0]
+    table = inequality_table(tasks, ["sns", "hqp"])
+    assert table.to_dict("records") == [
+        {"task": "t1", "strategy": "sns", "runs": 3, "beyond_runs": 1, "max_violation": 4e-3,
+         "violation_bound": 2e-3, "violation_time_max_s": 0.02, "violation_disturbed_steps": 3},
+        {"task": "t1", "strategy": "hqp", "runs": 3, "beyond_runs": 0, "max_violation": 0.0,
+         "violation_bound": 0.0, "violation_time_max_s": 0.0, "violation_disturbed_steps": 0},
+    ]  # fmt: skip
+    write_suite_report(tmp_path, tasks, runs, manifest, H, figures=False)
+    assert "## Inequality tasks: largest violation" in (tmp_path / "report.md").read_text()

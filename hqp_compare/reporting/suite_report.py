@@ -14,7 +14,8 @@ Files written into the results folder ``out``:
 - ``report.md``: header (scenario, seed, versions, machine), the ranking with each strategy's
   reason (and a note on the strategies left out as not applicable, which a section names with
   their cases and reason: :mod:`~hqp_compare.metrics.applicability`), then one table per
-  section, each under a one-line title, sorted by priority, then strategies in the scenario's
+  section, each under a one-line title (the inequality tasks' violations among them when the
+  suite has any: :func:`inequality_table`), sorted by priority, then strategies in the scenario's
   order (the CSVs by priority and strategy label, for stable diffs).
 """
 
@@ -34,6 +35,7 @@ from ..metrics.applicability import (
     is_not_applicable,
     not_applicable_lines,
     unranked_note,
+    without_not_applicable,
 )
 from ..metrics.sweep import ranking, reasons
 from ..metrics.verdict import RULE
@@ -62,6 +64,26 @@ def not_applicable_section(runs: pd.DataFrame, keys: Sequence[str] = ("strategy"
         return []
     return ["## Not applicable (left out of the ranking and the aggregates, not failed)", "",
             *(f"- {escape_cell(line)}" for line in lines), ""]  # fmt: skip
+
+
+def inequality_table(tasks: pd.DataFrame, labels: Sequence[str]) -> pd.DataFrame:
+    """Per inequality task (by name) and strategy, over the runs that finished it: ``runs``,
+    ``beyond_runs`` (``violation_time > 0``: left the envelope an exact solver is allowed),
+    ``max_violation``, the largest ``violation_bound``, ``violation_time_max_s`` and the summed
+    ``violation_disturbed_steps`` (:mod:`~hqp_compare.metrics.inequality_metrics`); empty when
+    the tables have none."""
+    columns = ["task", "strategy", "runs", "beyond_runs", "max_violation", "violation_bound",
+               "violation_time_max_s", "violation_disturbed_steps"]  # fmt: skip
+    if "max_violation" not in tasks:
+        return pd.DataFrame(columns=columns)
+    rows = tasks[tasks["max_violation"].notna()]
+    out = rows.groupby(["task", "strategy"], sort=True).agg(
+        runs=("case", "size"), beyond_runs=("violation_time", lambda t: int((t > 0).sum())),
+        max_violation=("max_violation", "max"), violation_bound=("violation_bound", "max"),
+        violation_time_max_s=("violation_time", "max"),
+        violation_disturbed_steps=("violation_disturbed_steps", "sum"),
+    ).reset_index()  # fmt: skip
+    return in_order(out, labels, ["task"])[columns]
 
 
 def profiles_figure(ratios: pd.DataFrame, strategies: list[str], levels: list[int]) -> Figure:
@@ -170,6 +192,7 @@ def write_suite_report(
         The aggregates (:func:`~hqp_compare.metrics.aggregate.aggregate`) and ``ranking``.
     """
     agg = aggregate(tasks, runs, horizon, shift=shift, groups=groups)  # n/a runs left out
+    agg_tasks = without_not_applicable(tasks, runs)[0]
     agg["ranking"] = ranking(tasks, runs, [], horizon, strategy_labels(manifest))
     for name, frame in agg.items():
         atomic_write(out / f"aggregate_{name}.csv", partial(frame.to_csv, index=False))
@@ -223,6 +246,11 @@ def write_suite_report(
         markdown_table(in_order(agg["profiles"], labels, ["priority"])),
         "",
     ]
+    bounds = inequality_table(agg_tasks, labels)
+    if len(bounds):
+        lines += ["## Inequality tasks: largest violation (task units), the envelope an exact "
+                  "solver is allowed, runs and time beyond it (docs/metrics.md)", "",
+                  markdown_table(bounds), ""]  # fmt: skip
     if "groups" in agg and not agg["groups"].empty:
         groups_table = in_order(agg["groups"], labels, ["group", "priority"])
         lines += ["## Success rate and convergence time per priority level and target kind",
