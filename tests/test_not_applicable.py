@@ -90,3 +90,18 @@ def test_the_suite_report_names_them_and_counts_no_failure(tmp_path):
     assert lines[i + 2].startswith("- not applicable: strategy plugin on 3 case(s) c00, c01, c02 ")
     j = lines.index("## Failed runs")
     assert lines[j + 2] == "none"
+
+
+def test_the_single_case_report_names_them(tmp_path):
+    from hqp_compare.reporting.markdown import write_run_report
+
+    tasks, runs = tables({k: v[:1] for k, v in _spec().items()})
+    runs = _mark(runs, "plugin", ["c00"])
+    manifest = {"scenario": {"name": "one", "cases": 1, "settings": {"horizon": H},
+                             "strategies": [{"label": s} for s in _spec()]}}  # fmt: skip
+    lines = write_run_report(tmp_path, tasks, runs, manifest, []).read_text().splitlines()
+    i = lines.index("## Not applicable (left out of the ranking and the aggregates, not failed)")
+    assert lines[i + 2].startswith("- not applicable: strategy plugin on 1 case(s) c00 (")
+    runs["status"] = "ok"
+    text = write_run_report(tmp_path, tasks, runs, manifest, []).read_text()
+    assert "Not applicable" not in text

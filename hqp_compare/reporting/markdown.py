@@ -7,6 +7,7 @@ from pathlib import Path
 
 import pandas as pd
 
+from ..metrics.applicability import not_applicable_lines
 from ..storage import atomic_write_text
 
 
@@ -101,10 +102,20 @@ def _case_lines(case: dict) -> list[str]:
     return lines
 
 
+def not_applicable_section(runs: pd.DataFrame, keys: Sequence[str] = ("strategy",)) -> list[str]:
+    """The report's section naming the runs recorded not applicable (none: no section)."""
+    lines = not_applicable_lines(runs, keys)
+    if not lines:
+        return []
+    return ["## Not applicable (left out of the ranking and the aggregates, not failed)", "",
+            *(f"- {escape_cell(line)}" for line in lines), ""]  # fmt: skip
+
+
 def write_run_report(
     out: Path, tasks: pd.DataFrame, runs: pd.DataFrame, manifest: dict, figures: list[str]
 ) -> Path:
-    """Write ``out/report.md``: header (what, versions, date), the two tables, the figures."""
+    """Write ``out/report.md``: header (what, versions, date), the two tables, the runs
+    recorded not applicable (:func:`not_applicable_section`), the figures."""
     scenario = manifest.get("scenario") or {}
     lines = [
         *header_lines(manifest, out, "report", [f"- settings: {scenario.get('settings')}"]),
@@ -117,6 +128,7 @@ def write_run_report(
         "",
         markdown_table(in_order(runs, strategy_labels(manifest))),
         "",
+        *not_applicable_section(runs),
     ]
     lines += _case_lines(scenario.get("case") or {})
     return write_report(out, lines, [out / f for f in figures])

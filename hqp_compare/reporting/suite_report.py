@@ -31,12 +31,7 @@ import pandas as pd
 from matplotlib.figure import Figure
 
 from ..metrics.aggregate import SHIFT, aggregate, performance_profile
-from ..metrics.applicability import (
-    is_not_applicable,
-    not_applicable_lines,
-    unranked_note,
-    without_not_applicable,
-)
+from ..metrics.applicability import is_not_applicable, unranked_note, without_not_applicable
 from ..metrics.sweep import ranking, reasons
 from ..metrics.verdict import RULE
 from ..storage import atomic_write
@@ -46,6 +41,7 @@ from .markdown import (
     header_lines,
     in_order,
     markdown_table,
+    not_applicable_section,
     strategy_labels,
     write_report,
 )
@@ -55,15 +51,6 @@ SUCCESS_COLUMNS = ["priority", "strategy", "runs", "success_rate", "t_median_s",
                    "sgm_s", "sgm_ratio"]  # fmt: skip
 BEHAVIOUR_COLUMNS = ["priority", "strategy", "rise_rate", "rise_steps_mean", "inversion_rate",
                      "inversion_steps_mean", "direction_error_mean"]  # fmt: skip
-
-
-def not_applicable_section(runs: pd.DataFrame, keys: Sequence[str] = ("strategy",)) -> list[str]:
-    """The report's section naming the runs recorded not applicable (none: no section)."""
-    lines = not_applicable_lines(runs, keys)
-    if not lines:
-        return []
-    return ["## Not applicable (left out of the ranking and the aggregates, not failed)", "",
-            *(f"- {escape_cell(line)}" for line in lines), ""]  # fmt: skip
 
 
 def inequality_table(tasks: pd.DataFrame, labels: Sequence[str]) -> pd.DataFrame:

@@ -53,8 +53,14 @@ from ..metrics.sweep import (
 from ..metrics.verdict import RULE
 from ..storage import atomic_write, safe_name
 from .figures import palette, save_figure
-from .markdown import escape_cell, header_lines, markdown_table, strategy_labels, write_report
-from .suite_report import not_applicable_section
+from .markdown import (
+    escape_cell,
+    header_lines,
+    markdown_table,
+    not_applicable_section,
+    strategy_labels,
+    write_report,
+)
 
 __all__ = ["Axis", "axes_from_manifest", "plot_sweep_figures", "write_sweep_report"]
 
