@@ -13,11 +13,11 @@ from pathlib import Path
 import pytest
 from suite_helpers import PROBE, fingerprint, log_lines, strategies_toml, write_suite
 
-from hqp_compare.kernels.backend import COMPILE_NOTICE
+from hqp_compare.kernels.backend import COMPILE_NOTICE, get_backend
 from hqp_compare.runner import compile_ahead, process_pool, run_scenario
 from hqp_compare.runner.compile_ahead import STEPS, families_ahead
 from hqp_compare.runner.limits import Limits
-from hqp_compare.runner.worker import Job
+from hqp_compare.runner.worker import Job, run_tags
 from hqp_compare.scenario import load_scenario
 from hqp_compare.scenario.loader import StrategySpec
 from hqp_compare.storage import ResultStore
@@ -67,7 +67,8 @@ def test_a_compile_stage_that_dies_or_stalls_leaves_the_runs_to_do(tmp_path, mon
     scenario = load_scenario(path)
     bad = fingerprint(scenario.cases[0].q0)
     params = {"log": str(log), "fail_q0_sum": bad, "mode": mode, "trigger": str(trigger)}
-    breaking = Job(scenario.cases[0], StrategySpec("probe", PROBE, params))
+    spec = StrategySpec("probe", PROBE, params)  # the suite's priority check is off: no twins
+    breaking = Job(scenario.cases[0], spec, tags=run_tags(spec, get_backend(), False))
     monkeypatch.setattr(process_pool, "families_ahead", lambda todo: [breaking])
     trigger.touch()
     record = run_scenario(scenario, tmp_path / "out", jobs=2, progress=False,

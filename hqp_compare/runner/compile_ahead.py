@@ -9,9 +9,10 @@ with the longest compile first: each family compiles once, the families in paral
 run after loads its kernels from the cache. With a warm cache this only loads them.
 
 The shortened runs are real runs (the case, the strategy and its parameters of the family's
-first job) cut to :data:`STEPS` steps, so they compile exactly the kernels and argument types
-of the runs, and the second step onward takes the strategies' warm-start paths. Their results
-are discarded; an error is left for the run itself to report.
+first job, its priority check on or off with the same twins) cut to :data:`STEPS` steps, so
+they compile exactly the kernels and argument types of the runs, and the second step onward
+takes the strategies' warm-start paths. Their results are discarded; an error is left for the
+run itself to report.
 """
 
 from __future__ import annotations
@@ -52,6 +53,7 @@ def compile_run(job: Job) -> None:
     cached. An exception is not this run's to report: the full run meets it again."""
     try:
         with use_backend(job.backend):
-            simulate(job.case, job.spec.build(), job.spec.label)
+            simulate(job.case, job.spec.build(), job.spec.label, twin=job.spec.build,
+                     check_priority=job.tags.get("priority_check") != "off")  # fmt: skip
     except (Exception, SystemExit):  # noqa: BLE001  (the run reports it)
         pass
