@@ -10,6 +10,7 @@ other tests; subprocess tests get the same folders through ``PYTHONPATH``.
 
 from __future__ import annotations
 
+import hashlib
 import importlib
 import json
 import os
@@ -17,6 +18,7 @@ import shutil
 import subprocess
 import sys
 import textwrap
+import time
 from pathlib import Path
 
 import pandas as pd
@@ -505,3 +507,60 @@ def test_a_fixed_file_is_reloaded_after_a_failed_attempt(site, tmp_path):
         get_strategy(f"{path}:Mine")
     path.write_text(MINE)
     assert get_strategy(f"{path}:Mine").name == "mine"
+
+
+CONSTRUCTORS = {
+    "sleeps": "time.sleep(60)",
+    "segfaults": "os.kill(os.getpid(), signal.SIGSEGV)",
+    "exits": "raise SystemExit(3)",
+}
+
+
+@pytest.mark.parametrize(("kind", "message"), [
+    ("sleeps", "loading its plugin code (import and constructor) took longer than "
+               "--run-timeout 3 s"),
+    ("segfaults", "its plugin code crashed the process loading it (killed by SIGSEGV)"),
+    ("exits", "loading it raised SystemExit: 3"),
+])  # fmt: skip
+def test_plugin_code_at_load_is_contained_in_a_process(tmp_path, capsys, kind, message):
+    """A constructor that hangs is bounded by --run-timeout, one that segfaults is one line
+    naming the plugin (it killed the CLI with rc 139 before)."""
+    plugin = tmp_path / "bad.py"
+    plugin.write_text(f"import os, signal, time\nfrom hqp_compare import get_strategy\n\n"
+                      f"class Bad(type(get_strategy('clip'))):\n    name = 'bad'\n\n"
+                      f"    def __init__(self):\n        {CONSTRUCTORS[kind]}\n")  # fmt: skip
+    scenario = short_paper(tmp_path)
+    scenario.write_text(scenario.read_text() + f'\n[[strategies]]\nname = "{plugin}:Bad"\n')
+    start = time.monotonic()
+    code = main(["run", str(scenario), "--out", str(tmp_path / "out"), "--run-timeout", "3",
+                 "--no-progress"])  # fmt: skip
+    err = capsys.readouterr().err
+    assert code == 2 and len(err.strip().splitlines()) == 1, err
+    assert f"strategy '{plugin}:Bad'" in err and message in err
+    assert time.monotonic() - start < 30
+
+
+def test_built_in_strategies_load_without_a_process(tmp_path, monkeypatch):
+    from hqp_compare.strategies import contained
+
+    def no_process(specs):
+        raise AssertionError(f"a process for {specs}")
+
+    monkeypatch.setattr(contained, "_in_process", no_process)
+    assert len(load_scenario(short_paper(tmp_path)).strategies) > 3
+
+
+def test_a_plugins_identity_needs_no_import_here(site, tmp_path, monkeypatch):
+    """The run's identity hashes the plugin's file as its contained load found it."""
+    from hqp_compare.scenario.loader import _code_digest
+
+    (tmp_path / "mod_here.py").write_text(MINE)
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    scenario = short_paper(tmp_path)
+    scenario.write_text(scenario.read_text() + '\n[[strategies]]\nname = "mod_here:Mine"\n')
+    load_scenario(scenario)
+    assert "mod_here" not in sys.modules  # loaded in a process of its own
+    expected = hashlib.sha256((tmp_path / "mod_here.py").read_bytes()).hexdigest()
+    assert _code_digest("mod_here:Mine") == expected
+    assert "mod_here" not in sys.modules

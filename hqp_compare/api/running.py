@@ -17,6 +17,7 @@ from ..errors import UsageError
 from ..runner.main_module import leave_if_importing_main
 from ..scenario.loader import Scenario, StrategySpec, scenario_summary
 from ..strategies.base import Strategy
+from ..strategies.contained import load_limit
 from .errors import public
 from .results import Results, TraceItem
 from .scenario_builder import ScenarioLike, as_scenario
@@ -289,7 +290,8 @@ def run(
                  out=(out, (str, os.PathLike)))  # fmt: skip
     check_options(jobs=jobs, run_timeout=run_timeout, step_timeout=step_timeout,
                   executor=executor, scheduler=scheduler)  # fmt: skip
-    loaded = as_scenario(scenario, cases=cases, seed=seed)
+    with load_limit(run_timeout):  # plugin code at load: bounded as a run is
+        loaded = as_scenario(scenario, cases=cases, seed=seed)
     loaded = replace(loaded, strategies=list(loaded.strategies))  # the caller's stays as it is
     if strategies is None:
         items: list[StrategyLike] = []
@@ -302,7 +304,8 @@ def run(
     if isinstance(case_ids, str):
         case_ids = [case_ids]  # one id, not its characters
     selected, specs = split_strategies(loaded, items)
-    added = add_strategies(loaded, specs, what="strategy")
+    with load_limit(run_timeout):
+        added = add_strategies(loaded, specs, what="strategy")
     return execute(loaded, out=out, selected=[*selected, *added] if selected else None,
                    case_ids=None if case_ids is None else list(case_ids), jobs=jobs,
                    rerun=rerun, traces=traces, progress=progress, executor=executor,

@@ -22,6 +22,7 @@ from ..fingerprint import digest
 from ..metrics.sweep import variant_name
 from ..scenario.loader import Scenario, StrategySpec
 from ..strategies.base import Strategy
+from ..strategies.contained import check_strategies
 from ..strategies.registry import absolute_spec
 
 
@@ -236,7 +237,8 @@ def _word(text: str, start: int, whole: str, what: str) -> tuple[str, int]:
 
 def add_strategies(scenario: Scenario, specs: Iterable[StrategySpec], what: str) -> list[str]:
     """Append ``specs`` to the scenario's strategies, each built once now (a bad one fails
-    here, with the registry's message, not in a worker); returns their labels."""
+    here, with the registry's message, not in a worker; a plugin in a process of its own,
+    :mod:`hqp_compare.strategies.contained`); returns their labels."""
     added = []
     variants = {variant_name(label, own) for point in scenario.points
                 for label, runs in point.specs.items() for own, _ in runs}  # fmt: skip
@@ -247,7 +249,12 @@ def add_strategies(scenario: Scenario, specs: Iterable[StrategySpec], what: str)
         if spec.label in variants:
             raise UsageError(f"{what} {spec.label!r} is a variant the sweep of "
                              f"{scenario.source} already runs: leave it out")  # fmt: skip
-        spec.build()
+        if isinstance(spec, InlineStrategySpec):
+            spec.build()  # the caller's own class or instance, in the caller's process
+        else:  # a plugin's import and constructor in a process of their own
+            (error,) = check_strategies([(spec.name, spec.params)])
+            if error is not None:
+                raise error
         scenario.strategies.append(spec)
         added.append(spec.label)
     return added

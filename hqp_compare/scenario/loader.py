@@ -87,10 +87,14 @@ def _code_digest(name: str) -> str | None:
     class of a ``module:Class`` spec, of an installed plugin or of a class registered by hand.
     None for a built-in (hqp_compare's version covers it), an unknown name or a file that
     cannot be read. Only that file: a plugin's other modules are not read."""
+    from ..strategies import contained
     from ..strategies.registry import spec_file, strategy_class
 
     path = spec_file(name)
-    if path is None:
+    if path is None and contained.was_loaded(name):  # found without importing it here
+        source = contained.source_of(name)
+        path = None if source is None else Path(source)
+    elif path is None:
         try:
             cls = strategy_class(name)
         except StrategyError:
@@ -213,9 +217,10 @@ def parse_strategies(root: Section, folder: Path) -> list[StrategySpec]:
     """The ``[[strategies]]`` entries, with unique labels and checked names and parameters; a
     plugin file's path is taken from ``folder`` (the scenario file's) when it is there, else
     from the working directory, and kept absolute (the label keeps it as written)."""
-    from ..strategies.registry import StrategyError, absolute_spec, get_strategy
+    from ..strategies.contained import check_strategies
+    from ..strategies.registry import StrategyError, absolute_spec
 
-    specs = []
+    entries = []
     for entry in root.tables("strategies"):
         entry.only("name", "label", "params")
         label = entry.string("label", default=entry.string("name"))
@@ -223,12 +228,16 @@ def parse_strategies(root: Section, folder: Path) -> list[StrategySpec]:
         params = entry.table.get("params", {})
         if not isinstance(params, Mapping):
             entry.fail(f"must be a table, got {params!r}", "params")
-        try:
-            get_strategy(name, **params)
-        except (StrategyError, ValueError, TypeError) as exc:
-            about_name = not params or str(exc).startswith("unknown strategy")
+        entries.append((entry, StrategySpec(label=label, name=name, params=dict(params))))
+    # built, plugins in a process of their own (a crash or a hang there is one line)
+    errors = check_strategies([(spec.name, spec.params) for _, spec in entries])
+    for (entry, spec), exc in zip(entries, errors, strict=True):
+        if isinstance(exc, (StrategyError, ValueError, TypeError)):
+            about_name = not spec.params or str(exc).startswith("unknown strategy")
             entry.fail(str(exc), "name" if about_name else "params")
-        specs.append(StrategySpec(label=label, name=name, params=dict(params)))
+        elif exc is not None:
+            raise exc
+    specs = [spec for _, spec in entries]
     labels = [s.label for s in specs]
     duplicated = sorted({x for x in labels if labels.count(x) > 1})
     if duplicated:
