@@ -85,16 +85,18 @@ def _run(args: argparse.Namespace) -> int:
     from ..scenario import load_scenario
     from ..simulation.diagnostics import folder_warnings
     from ..storage import ResultStore
+    from ..strategies.contained import load_limit
     from . import comma_list
 
     check_options(jobs=args.jobs, run_timeout=args.run_timeout, step_timeout=args.step_timeout,
                   executor=args.executor, scheduler=args.scheduler,
                   option=cli_option)  # fmt: skip
-    scenario = load_scenario(args.scenario, cases=args.cases, seed=args.seed)
     added = []
-    for text in args.strategy:
-        spec = parse_strategy_arg(text, taken=[s.label for s in scenario.strategies])
-        added += add_strategies(scenario, [spec], what="--strategy")
+    with load_limit(args.run_timeout):  # plugin code at load: bounded as a run is
+        scenario = load_scenario(args.scenario, cases=args.cases, seed=args.seed)
+        for text in args.strategy:
+            spec = parse_strategy_arg(text, taken=[s.label for s in scenario.strategies])
+            added += add_strategies(scenario, [spec], what="--strategy")
     selected = comma_list(args.strategies, "--strategies")
     if selected is not None:  # strategies added with --strategy always run
         selected += added
@@ -137,9 +139,12 @@ def _run(args: argparse.Namespace) -> int:
         with pd.option_context("display.width", 200):
             print(view.to_string(float_format=lambda x: f"{x:.4g}"))
     elif not results.axes:
-        view = results.by_priority().pivot(index="strategy", columns="priority",
-                                           values="success_rate")  # fmt: skip
+        levels = results.by_priority()
+        view = levels.pivot(index="strategy", columns="priority", values="success_rate")
         view.columns = [f"success priority {c}" for c in view.columns]
+        if "undisturbed_rate" in levels and levels["undisturbed_rate"].notna().any():
+            kept = levels[levels["priority"] == levels["priority"].min()]
+            view.insert(0, "undisturbed priority 1", kept.set_index("strategy")["undisturbed_rate"])
         view = view.join(results.by_strategy().set_index("strategy")[["step_time_median_us"]])
         view = view.reindex(_in_order(view.index, [s.label for s in scenario.strategies]))
         with pd.option_context("display.width", 200):

@@ -22,7 +22,8 @@ from collections.abc import Iterable
 
 from ..kernels.backend import use_backend
 from ..simulation import simulate
-from ..strategies.registry import available_strategies, strategy_class
+from ..strategies.contained import is_builtin
+from ..strategies.registry import strategy_class
 from .worker import Job
 
 #: Steps of a family's shortened run: the first step takes the cold paths, the next ones the
@@ -32,12 +33,11 @@ STEPS = 3
 
 def families_ahead(todo: Iterable[Job]) -> list[Job]:
     """The first job of each kernel family in ``todo``, cut to :data:`STEPS` steps, longest
-    compile first (then in order of appearance). Strategies of no family (pure Python, ad hoc
-    and inline ones) compile nothing ahead."""
-    registered = set(available_strategies())
+    compile first (then in order of appearance). Strategies of no family (pure Python) and
+    plugins (whose code never runs in this process) compile nothing ahead."""
     first: dict[str, tuple[float, int, Job]] = {}
     for job in todo:
-        if job.spec.name not in registered:
+        if not is_builtin(job.spec.name):  # a plugin's code runs in the workers only
             continue
         cls = strategy_class(job.spec.name)
         if cls.kernel_family and cls.kernel_family not in first:
