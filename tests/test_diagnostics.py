@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+import tomllib
 from conftest import PAPER, ROOT
 
 from hqp_compare.cli import main
@@ -258,7 +259,11 @@ def toml_blocks(path: Path) -> list[str]:
 
 @pytest.mark.parametrize("index", range(len(toml_blocks(ROOT / "docs" / "robots.md"))))
 def test_every_toml_example_of_robots_md_parses(tmp_path, index):
+    """Every block is valid TOML; a whole scenario (one with strategies) also loads."""
     block = toml_blocks(ROOT / "docs" / "robots.md")[index]
+    data = tomllib.loads(block)
+    if "strategies" not in data:  # a fragment of a section, shown on its own
+        return
     path = tmp_path / "example.toml"
     path.write_text(block)
     loaded = load_scenario(path)

@@ -248,7 +248,8 @@ def test_a_short_run_through_the_cli(tmp_path, capsys):
     assert [c["params"]["model"] for c in cases] == [
         c.params["model"] for c in load_scenario(path).cases
     ]
-    assert "success task 1" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "success priority 1" in out and "undisturbed priority 1" in out
 
 
 def test_committed_suite_draws_the_recorded_cases():

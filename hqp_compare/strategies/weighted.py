@@ -34,6 +34,7 @@ import numpy as np
 from ..problem import StepProblem, StepResult
 from ..qp.active_set import active_signs, warm_weighted
 from .fixed_joints import FIXED_JOINT_TOL, eliminate_fixed_joints
+from .level_weights import task_weights
 from .parameters import check_positive
 from .qp_strategy import QPStrategy
 from .registry import StrategyError, register_strategy
@@ -42,20 +43,6 @@ from .weighted_inequalities import weighted_mixed
 
 #: Default weights of the first three tasks; more tasks continue the geometric sequence.
 DEFAULT_WEIGHTS = (1e4, 1e2, 1.0)
-
-
-def task_weights(weights: Sequence[float], p: int) -> np.ndarray:
-    """The ``p`` weights used for ``p`` tasks, shape ``(p,)``.
-
-    The given weights are used in order; if there are fewer than ``p``, the sequence continues
-    geometrically with the ratio of the last two (``1e-2`` if only one is given): the defaults
-    ``(1e4, 1e2, 1)`` become ``1e-2, 1e-4, ...`` for a fourth, fifth task.
-    """
-    w = list(weights[:p])
-    ratio = weights[-1] / weights[-2] if len(weights) >= 2 else 1e-2
-    while len(w) < p:
-        w.append(w[-1] * ratio)
-    return np.asarray(w, dtype=float)
 
 
 @register_strategy

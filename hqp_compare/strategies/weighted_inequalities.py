@@ -1,7 +1,8 @@
 """``weighted`` on a step problem with inequality rows: hard at the top level, soft below.
 
-With level weights ``w_k`` (:func:`~.weighted.task_weights`, over the levels with rows of either
-kind) and a slack ``s_k`` per inequality row of level ``k >= 2``, one QP over the free joints:
+With level weights ``w_k`` (:func:`~.level_weights.task_weights`, over the levels with rows of
+either kind) and a slack ``s_k`` per inequality row of level ``k >= 2``, one QP over the free
+joints:
 
     minimize    sum_k w_k ||J_k x - v_k||^2 + sum_{k>=2} w_k ||s_k||^2 + eps ||x||^2
     subject to  lo_1 <= C_1 x <= hi_1                 (the top level's rows: hard)
@@ -19,24 +20,41 @@ answer; the result's ``message`` says so and the strategy counts it in ``softene
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
 from ..problem import StepProblem, StepResult
 from .fixed_joints import eliminate_fixed_joints
 from .hqp_inequalities import slack
+from .level_weights import task_weights
 
 if TYPE_CHECKING:
-    from .weighted import Weighted
+    from ..qp.backend import QPBackend
+
+
+class WeightedLike(Protocol):
+    """What this module reads of a :class:`~.weighted.Weighted` (typed here, not imported:
+    ``weighted`` imports this module)."""
+
+    softened_steps: int
+
+    @property
+    def weights(self) -> Sequence[float]: ...
+
+    @property
+    def regularization(self) -> float: ...
+
+    @property
+    def qp(self) -> QPBackend: ...
 
 #: Weight of the top level's softened rows in the fallback, relative to ``w_1``.
 SOFTENED_WEIGHT = 1e6
 
 
-def weighted_mixed(strategy: Weighted, problem: StepProblem) -> StepResult:
+def weighted_mixed(strategy: WeightedLike, problem: StepProblem) -> StepResult:
     """The weighted QP above for one step (the hard version, else the softened fallback)."""
-    from .weighted import task_weights
 
     free, x0, jacobians, velocities = eliminate_fixed_joints(problem)
     if not free.any():
