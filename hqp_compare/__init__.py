@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING, Any
 
 from .errors import HqpCompareError
 from .problem import ProblemError, StepProblem, StepResult
+from .provenance.version import __version__
 from .strategies import (
     Strategy,
     StrategyError,
@@ -18,7 +19,6 @@ from .strategies import (
     get_strategy,
     register_strategy,
 )
-from .version import __version__
 
 if TYPE_CHECKING:
     from .api import Results, load, run

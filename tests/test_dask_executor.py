@@ -303,7 +303,7 @@ def test_workers_with_another_version_are_refused(tmp_path, address, monkeypatch
 
     path = write_suite(tmp_path / "tiny.toml", count=2)
     installed = hqp_compare.__version__
-    monkeypatch.setattr(hqp_compare.version, "__version__", "0.0.0")
+    monkeypatch.setattr(hqp_compare.provenance.version, "__version__", "0.0.0")
     code = main(["run", str(path), "--out", str(tmp_path / "out"), "--executor", "dask",
                  "--scheduler", address, "--no-progress"])  # fmt: skip
     err = capsys.readouterr().err

@@ -21,10 +21,10 @@ from suite_helpers import PROBE, strategies_toml, write_suite
 import hqp_compare as hc
 from hqp_compare.cli import main
 from hqp_compare.kernels.backend import use_backend
+from hqp_compare.provenance.versions import core_digest
 from hqp_compare.runner import run_scenario
 from hqp_compare.scenario import load_scenario
 from hqp_compare.storage import ResultStore
-from hqp_compare.versions import core_digest
 
 
 def _cli(*args: object) -> int:

@@ -44,12 +44,12 @@ def run(args: argparse.Namespace) -> int:
     )
     from ..bench.robots import ROBOT_CASES, robot_case
     from ..kernels import backend as compiled
+    from ..provenance.versions import package_versions
     from ..reporting import build_manifest, markdown_table, write_manifest
     from ..reporting.manifest import machine
     from ..scenario import load_scenario
     from ..storage import atomic_write, atomic_write_text, check_output_kind, writable_folder
     from ..strategies import available_strategies, get_strategy
-    from ..versions import package_versions
     from . import comma_list
 
     if args.steps < 10 or args.warmup < 0:

@@ -10,8 +10,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from ..provenance.versions import package_versions
 from ..storage import FORMAT_VERSION, atomic_write_text
-from ..versions import package_versions
 
 
 def machine() -> dict[str, object]:

@@ -49,8 +49,8 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
-from .. import version
 from ..errors import HqpCompareError
+from ..provenance import version
 from .limits import NO_LIMITS, Limits
 from .process_pool import POLL, Finish
 from .worker import SLOT, Job, run_one
@@ -97,7 +97,7 @@ def _task(job: Job, keep_trace: bool, limits: Limits) -> _Outcome:
     """One run on a Dask worker (watched against ``limits`` if there are any); failed at
     once on a worker whose core package versions are not the job's (one that joined the
     cluster after :func:`_check_workers`)."""
-    from hqp_compare.versions import core_digest
+    from hqp_compare.provenance.versions import core_digest
 
     if job.tags.get("versions", core_digest()) != core_digest():
         return _Outcome(job.failed(f"Dask worker {_address()} has other package versions than "
@@ -146,9 +146,9 @@ def _watched(job: Job, keep_trace: bool, limits: Limits) -> _Outcome:
 
 def _worker_versions() -> dict[str, str | None]:
     """The hqp_compare version, then the core package versions
-    (:func:`~hqp_compare.versions.core_versions`), of the process it runs in (a worker's,
+    (:func:`~hqp_compare.provenance.versions.core_versions`), of the process it runs in (a worker's,
     or this one's to compare with)."""
-    from hqp_compare.versions import core_versions
+    from hqp_compare.provenance.versions import core_versions
 
     return {**core_versions(), "hqp_compare": version.__version__}
 

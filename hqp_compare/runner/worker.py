@@ -24,12 +24,12 @@ from ..interrupts import contained, watch
 from ..kernels.backend import get_backend, use_backend
 from ..metrics import run_metrics, task_metrics
 from ..metrics.inequality_metrics import with_inequality_metrics
+from ..provenance.versions import core_digest
 from ..scenario.loader import StrategySpec
 from ..scenario.sweep import Point
 from ..schema import failed_run_row, failed_task_row
 from ..simulation import Case, Trace, simulate
 from ..strategies.base import Strategy
-from ..versions import core_digest
 
 #: Doubles per heartbeat slot: run token, run start, step start, step index.
 SLOT = 4
@@ -182,7 +182,7 @@ def not_applicable(case: Case, strategy: Strategy) -> str:
 def run_tags(spec: StrategySpec, backend: str, priority_check: bool = True) -> dict[str, str]:
     """What the record of a run of ``spec`` on ``backend`` carries, so that only a job of the
     same spec and backend, with the same versions of the core packages
-    (:func:`~hqp_compare.versions.core_digest`) and the priority check on or off alike
+    (:func:`~hqp_compare.provenance.versions.core_digest`) and the priority check on or off alike
     (``simulation.priority_check``), resumes it
     (:func:`~hqp_compare.storage.results_folder.reusable`)."""
     return {"spec": spec.identity(), "backend": backend, "versions": core_digest(),

@@ -8,7 +8,7 @@ import functools
 import platform
 from importlib.metadata import PackageNotFoundError, version
 
-from .fingerprint import digest
+from ..fingerprint import digest
 
 #: Distributions whose versions shape the numbers of every run (with Python's): a saved run
 #: computed with other versions of these is run again on a resume.
