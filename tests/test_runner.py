@@ -135,6 +135,27 @@ def test_a_plugins_own_interrupt_exit_or_bad_result_is_its_runs_failure(tmp_path
     assert (again.skipped, again.done, again.failed) == (11, 1, 1)  # a resume goes on too
 
 
+def test_in_this_process_only_a_signal_is_the_users_interrupt(tmp_path, ctrl_c):
+    """``run_one`` called here: the plugin's own KeyboardInterrupt is its run's failure, a
+    SIGINT that reaches the handler (sent by the plugin, as a user's Ctrl-C) propagates."""
+    from hqp_compare.runner.worker import Job, run_one
+
+    for mode in ("interrupt", "sigint"):
+        path, _, trigger = _probe_suite(tmp_path, mode)
+        trigger.touch()
+        scenario = load_scenario(path)
+        spec = next(s for s in scenario.strategies if s.label == "probe")
+        job = Job(scenario.cases[3], spec)
+        if mode == "interrupt":
+            record, _ = run_one(job)
+            assert record["run"]["status"] == "error"
+            assert "KeyboardInterrupt" in record["run"]["error"]
+        else:
+            with pytest.raises(KeyboardInterrupt):
+                run_one(job)
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # restored
+
+
 def test_a_dying_worker_is_a_failed_run(tmp_path):
     path, log, trigger = _probe_suite(tmp_path, "exit", count=5)
     trigger.touch()
