@@ -41,6 +41,12 @@ def cluster():
 @pytest.fixture
 def address(cluster) -> str:
     """The scheduler's address, with both workers up (a test may have restarted one)."""
+    return _two_workers(cluster)
+
+
+def _two_workers(cluster) -> str:
+    """Wait for both workers of ``cluster`` (replacing one its nanny could not bring back);
+    its scheduler's address."""
     with Client(cluster.scheduler_address, set_as_default=False) as client:
         try:
             client.wait_for_workers(2, timeout=30)
@@ -178,7 +184,7 @@ def test_a_worker_killed_mid_sweep_loses_nothing(tmp_path, address):
     _assert_same(tmp_path / "ref", out)
 
 
-def test_a_run_killing_its_workers_is_retried_then_failed(tmp_path, address):
+def test_a_run_killing_its_workers_is_retried_then_failed(tmp_path, cluster, address):
     path, log, trigger, bad = _probe_suite(tmp_path, "exit", count=5)
     trigger.touch()
     record = run_scenario(load_scenario(path), tmp_path / "out", progress=False,
@@ -192,11 +198,13 @@ def test_a_run_killing_its_workers_is_retried_then_failed(tmp_path, address):
         f"worker process died (crash), {2 * tries} times: {tries} in the pool and {tries} alone "
         f"(Dask allowed-failures {ALLOWED_FAILURES})"
     )
-    assert log_lines(log).count(repr(bad)) == 2 * tries  # Dask's tries, then as many alone
+    # Dask blames a run for the death of every worker it was assigned to, queued there or
+    # running: on a loaded machine a worker that its nanny fails to restart in time counts too,
+    # so the run itself ran at least once in the pool and once alone, at most 2 * tries times
+    assert 2 <= log_lines(log).count(repr(bad)) <= 2 * tries
     # the other runs equal an undisturbed run
     trigger.unlink()
-    with Client(address, set_as_default=False) as client:  # the killed workers are back
-        client.wait_for_workers(2, timeout=60)
+    _two_workers(cluster)  # the killed workers are back (a nanny may fail under load)
     run_scenario(load_scenario(path), tmp_path / "ref", progress=False, executor="dask",
                  scheduler=address)  # fmt: skip
     ref_tasks, ref_runs = _tables(tmp_path / "ref")

@@ -15,7 +15,10 @@ tried once more alone (nothing else of this suite in flight), so that a run that
 a worker with a crashing one completes; if it kills that worker too it is recorded as failed
 naming the crash, and the suite goes on. The cluster started here sets ``allowed-failures`` to
 0, so a crashing run is tried exactly twice, as with the local executor; an external scheduler
-keeps its own setting (Dask's default 3: up to 4 tries, then 4 alone).
+keeps its own setting (Dask's default 3: up to 4 tries, then 4 alone). Dask counts the death of
+every worker a task was assigned to, running it or queued there, so a run may be blamed for a
+worker that died of something else (a nanny that fails to restart its worker on a loaded
+machine) and be run fewer times than that.
 
 Time limits are enforced on the workers: with ``--run-timeout``/``--step-timeout`` a task runs
 its run in a thread and watches the run's heartbeat; a run over a limit is returned as failed
