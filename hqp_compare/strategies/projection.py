@@ -44,7 +44,13 @@ from ..kernels.status import BOX_FAILED, NO_CONVERGENCE
 from ..kernels.tolerances import BOX_ROUNDOFF
 from ..linalg import DEFAULT_DAMPING, DEFAULT_THRESHOLD, damped_pinv, null_projector
 from ..problem import StepProblem, StepResult, bound_scale
-from .activation import ACTIVATION_BUFFER, check_buffer, solve_activated
+from .activation import (
+    ACTIVATION_BUFFER,
+    activation_params,
+    check_activation,
+    check_buffer,
+    solve_inequalities,
+)
 from .base import Strategy
 from .task_scaling import balanced
 
@@ -186,6 +192,9 @@ class ProjectionStrategy(Strategy):
         Inequality rows within this many task units/s of their velocity-damper side are
         activated as equalities when the command breaks them
         (:mod:`~hqp_compare.strategies.activation`; default ``inf``: every row).
+    activation
+        ``"switch"`` (default: the trial above) or ``"continuous"`` (Mansard et al.'s continuous
+        inverse over a ramp of width ``activation_buffer``, which must then be finite and > 0).
     """
 
     #: Code of :meth:`combine` in :func:`~hqp_compare.kernels.projection.projection_solve`;
@@ -203,8 +212,10 @@ class ProjectionStrategy(Strategy):
         backend: str | None = None,
         inverse: str = "pseudoinverse",
         activation_buffer: float = ACTIVATION_BUFFER,
+        activation: str = "switch",
     ) -> None:
         self.activation_buffer = check_buffer(activation_buffer)
+        self.activation = check_activation(activation, self.activation_buffer)
         if projection not in PROJECTIONS:
             raise StrategyError(f"projection must be one of {PROJECTIONS}, got {projection!r}")
         if inverse not in INVERSES:
@@ -230,8 +241,7 @@ class ProjectionStrategy(Strategy):
             params["backend"] = self.backend
         if self.inverse != "pseudoinverse":  # the default's records stay as they were
             params["inverse"] = self.inverse
-        if self.activation_buffer != ACTIVATION_BUFFER:
-            params["activation_buffer"] = self.activation_buffer
+        params.update(activation_params(self.activation, self.activation_buffer))
         return params
 
     def reset(self) -> None:
@@ -241,9 +251,10 @@ class ProjectionStrategy(Strategy):
 
     def solve(self, problem: StepProblem) -> StepResult:
         """The command; inequality rows activated as equalities
-        (:func:`~hqp_compare.strategies.activation.solve_activated`)."""
+        (:func:`~hqp_compare.strategies.activation.solve_inequalities`)."""
         if problem.has_inequalities:
-            return solve_activated(self._solve_equalities, problem, self.activation_buffer)
+            return solve_inequalities(self._solve_equalities, problem, self.activation_buffer,
+                                      self.activation)  # fmt: skip
         return self._solve_equalities(problem)
 
     def _solve_equalities(self, problem: StepProblem) -> StepResult:

@@ -55,7 +55,13 @@ from ..kernels.status import NO_CONVERGENCE, OK, RESCALE
 from ..kernels.tolerances import COND_TOL, MULTIPLIER_TOL, RANK_TOL, SATURABLE_TOL, STEP_TOL
 from ..linalg import DEFAULT_DAMPING, DEFAULT_THRESHOLD, damped_pinv, max_feasible_scale, svd
 from ..problem import StepProblem, StepResult, bound_scale
-from .activation import ACTIVATION_BUFFER, check_buffer, solve_activated
+from .activation import (
+    ACTIVATION_BUFFER,
+    activation_params,
+    check_activation,
+    check_buffer,
+    solve_inequalities,
+)
 from .base import Strategy
 from .registry import register_strategy
 from .task_scaling import HUGE_TASK, TINY_TASK, balanced
@@ -304,6 +310,9 @@ class SNSBase(Strategy):
         Inequality rows within this many task units/s of their velocity-damper side are
         activated as equalities when the command breaks them
         (:mod:`~hqp_compare.strategies.activation`; default ``inf``: every row).
+    activation
+        ``"switch"`` (default: the trial above) or ``"continuous"`` (Mansard et al.'s continuous
+        inverse over a ramp of width ``activation_buffer``, which must then be finite and > 0).
     """
 
     strict_priority = True
@@ -320,8 +329,10 @@ class SNSBase(Strategy):
         tolerance: float = 1e-12,
         backend: str | None = None,
         activation_buffer: float = ACTIVATION_BUFFER,
+        activation: str = "switch",
     ) -> None:
         self.activation_buffer = check_buffer(activation_buffer)
+        self.activation = check_activation(activation, self.activation_buffer)
         if not (damping >= 0 and np.isfinite(damping)):
             raise StrategyError(f"damping must be a finite number >= 0, got {damping!r}")
         if not (threshold > 0 and np.isfinite(threshold)):
@@ -343,15 +354,15 @@ class SNSBase(Strategy):
         }  # fmt: skip
         if self.backend is not None:
             params["backend"] = self.backend
-        if self.activation_buffer != ACTIVATION_BUFFER:  # the default's records stay as they were
-            params["activation_buffer"] = self.activation_buffer
+        params.update(activation_params(self.activation, self.activation_buffer))
         return params
 
     def solve(self, problem: StepProblem) -> StepResult:
         """The command; inequality rows activated as equalities
-        (:func:`~hqp_compare.strategies.activation.solve_activated`)."""
+        (:func:`~hqp_compare.strategies.activation.solve_inequalities`)."""
         if problem.has_inequalities:
-            return solve_activated(self._solve_equalities, problem, self.activation_buffer)
+            return solve_inequalities(self._solve_equalities, problem, self.activation_buffer,
+                                      self.activation)  # fmt: skip
         return self._solve_equalities(problem)
 
     def _solve_equalities(self, problem: StepProblem) -> StepResult:
