@@ -518,7 +518,8 @@ class StepResult:
     failed
         True when the strategy could not solve the step and used its documented fallback.
     message
-        Why it failed (empty when it did not).
+        Why it failed; on a step not failed, the documented answer it gave instead of its usual
+        one (the run's ``noted_steps`` and ``notes``); empty otherwise.
     """
 
     qdot: np.ndarray

@@ -23,11 +23,13 @@ if TYPE_CHECKING:  # pandas is imported on first use: a worker process needs non
 
 @dataclass(frozen=True)
 class Column:
-    """One column of a result table: ``name``, pandas ``dtype`` and what it means."""
+    """One column of a result table: ``name``, pandas ``dtype`` and what it means; a
+    ``nullable`` column may be missing from a record (one written before it existed)."""
 
     name: str
     dtype: str
     meaning: str
+    nullable: bool = False
 
 
 #: Identity of a run: which case, which strategy (its label in the scenario).
@@ -79,6 +81,10 @@ RUN_SCHEMA: tuple[Column, ...] = (
     Column("step_time_max_us", "float64", "longest strategy step [us] (a stall shows here)"),
     Column("failed_steps", "int64", "steps solved by the strategy's documented fallback"),
     Column("error", "string", "failure messages, '; '-separated (empty when none)"),
+    Column("noted_steps", "Int64",
+           "steps not failed whose result carried a message (a documented fallback taken)"),
+    Column("notes", "string", "the distinct messages of those steps, '; '-separated",
+           nullable=True),
     Column("priority_checked_steps", "Int64", "steps of the counterfactual priority check"),
     Column("frozen", "boolean", "the command was 0 at every step while a task was unmet"),
     Column("max_joint_acceleration", "float64",
@@ -134,7 +140,7 @@ def row_problem(row: object, schema: Sequence[Column]) -> str | None:
         return f"a row is {reprlib.repr(row)}, not an object"
     for c in schema:
         value = row.get(c.name)
-        types = JSON_TYPES[c.dtype]
+        types = JSON_TYPES[c.dtype] | ({type(None)} if c.nullable else set())
         if type(value) not in types and not (value != value and type(None) in types):
             if c.name not in row:
                 return f"no {c.name!r}"
@@ -153,7 +159,7 @@ def failed_run_row(case: str, strategy: str, message: str, steps: int = 0) -> di
     """The ``runs`` row of a run that could not finish, with its error ``message``."""
     row: dict[str, object] = {c.name: np.nan for c in RUN_SCHEMA}
     row.update(case=case, strategy=strategy, status="error", steps=steps, failed_steps=0,
-               error=message)  # fmt: skip
+               error=message, notes="")  # fmt: skip
     return row
 
 

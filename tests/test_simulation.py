@@ -8,6 +8,7 @@ import pytest
 from hqp_compare import StepResult, get_strategy
 from hqp_compare.metrics import convergence_index, run_metrics, task_metrics
 from hqp_compare.robots import PlanarArm
+from hqp_compare.schema import RUN_SCHEMA, RUN_SORT, row_problem, table
 from hqp_compare.simulation import Case, SimulationError, simulate
 from hqp_compare.strategies.base import Strategy
 from hqp_compare.tasks import make_task
@@ -186,3 +187,39 @@ def test_scales_outside_the_unit_interval_or_of_another_size_are_refused(scales,
     with pytest.raises(SimulationError, match=re.escape(message)) as info:
         simulate(case, Scaled([0.0, 0.0, 0.0]), "scaled")
     assert info.value.step == 0
+
+
+def test_a_softened_step_is_noted_in_the_run_not_failed():
+    """``weighted`` from a state already in violation: link 1 starts 0.15 m inside a disc with
+    gain 20, so ``C qdot >= 20 * 0.15`` while the box gives at most ``sum_j |C_j|``: each such
+    step is solved with the row softened, not failed, and the run notes it."""
+    arm = PlanarArm([1.0, 1.0, 1.0])
+    disc = make_task(arm, "keep_out", name="disc", link=1, centre=[0.5, 0.05], radius=0.2,
+                     gain=20.0)  # fmt: skip
+    hand = make_task(arm, "position", name="hand", target=[1.0, 2.0], gain=2.0)
+    case = Case("violated", arm, np.zeros(3), [disc, hand], -np.ones(3), np.ones(3), 0.01, 1.0)
+    trace = simulate(case, get_strategy("weighted"))
+    # the damper side beyond the box's reach, from the task alone (the box is +-1)
+    beyond = np.array([disc.bounds(arm.configuration(q), 0.0)[0][0]
+                       > np.abs(disc.jacobian(arm.configuration(q))).sum() * (1 + 1e-6)
+                       for q in trace.q[:-1]])  # fmt: skip
+    assert 10 <= beyond.sum() < beyond.size - 10  # the violated stretch, then the feasible one
+    np.testing.assert_array_equal(trace.noted, beyond)
+    assert not trace.failed.any()
+    row = run_metrics(trace)
+    assert row["failed_steps"] == 0 and row["error"] == ""
+    assert row["noted_steps"] == beyond.sum()
+    assert len(trace.notes) == 1 and row["notes"] == trace.notes[0]  # one distinct message
+    assert "infeasible together" in row["notes"] and "soft" in row["notes"]
+    quiet = run_metrics(simulate(posture_case(steps=20), get_strategy("weighted")))
+    assert quiet["noted_steps"] == 0 and quiet["notes"] == ""
+
+
+def test_a_run_row_written_before_the_notes_is_still_a_row():
+    row = run_metrics(simulate(posture_case(steps=5), get_strategy("alpha")))
+    old = {k: v for k, v in row.items() if k not in ("noted_steps", "notes")}
+    assert row_problem(row, RUN_SCHEMA) is None and row_problem(old, RUN_SCHEMA) is None
+    runs = table([row, {**old, "case": "old"}], RUN_SCHEMA, RUN_SORT)
+    assert runs["noted_steps"].isna().tolist() == [True, False]
+    assert runs["notes"].isna().tolist() == [True, False]
+    assert row_problem({**row, "error": None}, RUN_SCHEMA) is not None  # others stay strict

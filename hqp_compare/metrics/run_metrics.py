@@ -162,6 +162,8 @@ def run_metrics(trace: Trace, respects_bounds: bool = True) -> dict[str, object]
         "step_time_max_us": float(us.max()) if us.size else np.nan,
         "failed_steps": int(trace.failed.sum()),
         "error": "; ".join(trace.messages),
+        "noted_steps": 0 if trace.noted is None else int(trace.noted.sum()),
+        "notes": "; ".join(trace.notes),
         "priority_checked_steps": checked,
         "frozen": still and not bool(met_matrix(trace)[0].all()),
         "max_joint_acceleration": float(change.max()) if change.size else np.nan,

@@ -202,6 +202,8 @@ def simulate(
     total_time = np.empty(N)
     failed = np.zeros(N, dtype=bool)
     messages: list[str] = []
+    noted = np.zeros(N, dtype=bool)  # not failed, with a message
+    notes: list[str] = []
     names = tuple("+".join(tasks[k].name for k in ks) for ks in levels)
     level_gains = [{tasks[k].gain for k in ks} for ks in levels]
     gains = tuple(g.pop() for g in level_gains) if all(len(g) == 1 for g in level_gains) else None
@@ -306,6 +308,10 @@ def simulate(
                 failed[i] = True
                 if result.message and result.message not in messages:
                     messages.append(result.message)
+            elif result.message:
+                noted[i] = True
+                if result.message not in notes:
+                    notes.append(result.message)
             Jprev = Jnew
             now = clock()
             total_time[i] = now - step_start
@@ -318,6 +324,7 @@ def simulate(
     trace = _trace(case, label, lay, H, scales[:, level_of_task], box, step_time, total_time,
                    failed, messages, disturbed, checked)  # fmt: skip
     trace.projection, trace.given_up = projection, given_up
+    trace.noted, trace.notes = noted, notes
     trace.acceleration_limit = getattr(step_box, "acceleration", None)
     trace.jerk_limit = getattr(step_box, "jerk", None)
     return trace

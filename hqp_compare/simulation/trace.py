@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import re
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -98,6 +98,10 @@ class Trace:
         Steps where the strategy used its fallback, shape ``(N,)``.
     messages
         Distinct failure messages.
+    noted, notes
+        Steps not failed whose result carried a ``message`` (a documented fallback such as
+        ``weighted``'s softened rows), shape ``(N,)`` (None: not recorded), and their distinct
+        messages.
     task_acceleration
         ``||(J_k qdot)_i - (J_k qdot)_{i-1}|| / T``, the change of each task's achieved velocity
         between consecutive commands, shape ``(N, p)`` (NaN at ``i = 0``).
@@ -150,6 +154,8 @@ class Trace:
     given_up: np.ndarray | None = None
     acceleration_limit: np.ndarray | None = None
     jerk_limit: np.ndarray | None = None
+    noted: np.ndarray | None = None
+    notes: list[str] = field(default_factory=list)
 
     def to_frame(self) -> pd.DataFrame:
         """The trace as a table: one row per sample ``t_0..t_N`` (``qdot``, its box and the
