@@ -7,6 +7,7 @@ from conftest import PAPER, ROOT
 
 from hqp_compare.metrics import task_metrics
 from hqp_compare.scenario import load_scenario
+from hqp_compare.schema import TASK_SCHEMA, TASK_SORT, read_table, table
 from hqp_compare.simulation import simulate
 
 
@@ -60,9 +61,9 @@ def test_limited_strategies_keep_the_bounds(runs):
 
 def test_committed_paper_results_are_reproduced(runs):
     """results/paper/tasks.csv (committed) equals a fresh run, timing columns aside."""
-    committed = pd.read_csv(ROOT / "results" / "paper" / "tasks.csv")
-    fresh = pd.DataFrame([row for trace in runs.values() for row in task_metrics(trace)])
-    fresh = fresh.sort_values(["case", "strategy", "priority"], ignore_index=True)
+    committed = read_table(ROOT / "results" / "paper" / "tasks.csv", TASK_SCHEMA)
+    rows = [row for trace in runs.values() for row in task_metrics(trace)]
+    fresh = table(rows, TASK_SCHEMA, TASK_SORT)  # as tasks.csv is written: every schema column
     committed = committed[committed["strategy"].isin(fresh["strategy"])].reset_index(drop=True)
     pd.testing.assert_frame_equal(fresh[committed.columns], committed, check_dtype=False,
                                   rtol=1e-6, atol=1e-9)  # fmt: skip
