@@ -61,3 +61,12 @@ def test_equal_content_gives_one_digest_in_every_process():
 def VALUES() -> list[object]:  # noqa: N802  (read by the subprocess above)
     return [Holder(k=2, a=np.arange(4.0), s={"b", "a", "c"}, f=np.minimum), Slotted(0.5),
             get_strategy("clip"), {"solver": "osqp", "options": {"eps_abs": 1e-9}}]  # fmt: skip
+
+
+def test_manifests_record_the_packages_own_version():
+    """An editable install's metadata keeps the version it was installed at: the manifest
+    takes hqp_compare's version from the package itself, as the run tags do."""
+    from hqp_compare.provenance.version import __version__
+    from hqp_compare.provenance.versions import core_versions, package_versions
+
+    assert package_versions()["hqp_compare"] == __version__ == core_versions()["hqp_compare"]

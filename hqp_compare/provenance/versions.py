@@ -34,8 +34,11 @@ def _versions(names: tuple[str, ...]) -> dict[str, str | None]:
 
 def package_versions() -> dict[str, str | None]:
     """Python's version and the installed version of each of :data:`PACKAGES` (None where
-    absent)."""
-    return _versions(PACKAGES)
+    absent); hqp_compare's as the package says (an editable install's metadata keeps the
+    version it was installed at)."""
+    from .version import __version__
+
+    return {**_versions(PACKAGES), "hqp_compare": __version__}
 
 
 @functools.cache
