@@ -185,7 +185,7 @@ def _strategy_rows(tasks: pd.DataFrame, runs: pd.DataFrame) -> pd.DataFrame:
                 "all_converged": float(all_converged.mean().get(strategy, np.nan)),
                 "max_bound_violation": float(g["max_bound_violation"].max()),
                 "saturated_fraction_mean": _mean(g["saturated_fraction"]),
-                "frozen_runs": int(_column(g, "frozen").fillna(False).astype(bool).sum()),
+                "frozen_runs": int(_column(g, "frozen").astype("boolean").fillna(False).sum()),
                 "max_joint_acceleration": float(_column(g, "max_joint_acceleration").max()),
                 "max_joint_jerk": float(_column(g, "max_joint_jerk").max()),
                 "saturation_switches_mean": _mean(_column(g, "saturation_switches")),

@@ -19,6 +19,7 @@ from collections.abc import Iterator, Mapping, Sequence
 from typing import Any
 
 from ..errors import StrategyError
+from ..kernels.backend import get_backend, use_backend
 from . import registry
 
 _limit: float | None = None  # seconds the plugin code of one load may take (None: no limit)
@@ -82,7 +83,7 @@ def _in_process(specs: list[tuple[str, Mapping[str, object]]]) -> list[Exception
     ctx = multiprocessing.get_context("spawn")
     receive, send = ctx.Pipe(duplex=False)
     with spawnable_main():
-        process = ctx.Process(target=_load, args=(specs, send), daemon=True,
+        process = ctx.Process(target=_load, args=(specs, send, get_backend()), daemon=True,
                               name="hqp_compare plugin load")  # fmt: skip
         process.start()
     send.close()
@@ -115,8 +116,9 @@ def _death(exitcode: int | None) -> str:
     return f"exit code {exitcode}"
 
 
-def _load(specs: list[tuple[str, Mapping[str, object]]], send: Any) -> None:
-    """In the spawned process: build each spec, send (error or None, its class's file)."""
+def _load(specs: list[tuple[str, Mapping[str, object]]], send: Any, backend: str) -> None:
+    """In the spawned process: build each spec under the caller's kernel ``backend`` (as the
+    runs are), send (error or None, its class's file)."""
     import warnings
 
     from ..errors import format_warning
@@ -129,7 +131,8 @@ def _load(specs: list[tuple[str, Mapping[str, object]]], send: Any) -> None:
             cls = registry.strategy_class(name)
             with contextlib.suppress(TypeError):
                 source = inspect.getsourcefile(cls)
-            error = _build(name, params)
+            with use_backend(backend):
+                error = _build(name, params)
         except BaseException as exc:  # noqa: BLE001  (SystemExit, KeyboardInterrupt too)
             error = exc if isinstance(exc, Exception) else StrategyError(
                 f"strategy {name!r}: loading it raised {type(exc).__name__}: {exc}")
