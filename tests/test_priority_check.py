@@ -112,19 +112,24 @@ def test_disturbed_steps_per_level_in_tables():
     assert run["priority_checked_steps"] == 0
 
 
+def recording(name: str) -> tuple[Strategy, list[StepProblem]]:
+    """A built-in strategy whose solve also keeps every problem it is given (in order)."""
+    strategy, seen = get_strategy(name), []
+    solve = strategy.solve
+
+    def keep(problem: StepProblem) -> StepResult:
+        seen.append(problem)
+        return solve(problem)
+
+    strategy.solve = keep  # type: ignore[method-assign]
+    return strategy, seen
+
+
 def test_clip_level_one_disturbance_matches_a_hand_replay():
     """Replay the run's own problems: at each step the level-1 velocity of the clipped sum
     against the clipped level-1 command (what clip answers with level 1 alone)."""
     case = three_task_case()
-    seen: list[StepProblem] = []
-    clip = get_strategy("clip")
-    solve = clip.solve
-
-    def recording(problem: StepProblem) -> StepResult:
-        seen.append(problem)
-        return solve(problem)
-
-    clip.solve = recording  # type: ignore[method-assign]
+    clip, seen = recording("clip")
     trace = simulate(case, clip, twin=lambda: get_strategy("clip"))
     expected = []
     for problem, qdot in zip(seen, trace.qdot, strict=True):
@@ -157,15 +162,7 @@ def test_smoothness_metrics_by_hand():
 
 def test_task_acceleration_by_hand():
     case = three_task_case(steps=20)
-    seen: list[StepProblem] = []
-    strategy = get_strategy("alpha")
-    solve = strategy.solve
-
-    def recording(problem: StepProblem) -> StepResult:
-        seen.append(problem)
-        return solve(problem)
-
-    strategy.solve = recording  # type: ignore[method-assign]
+    strategy, seen = recording("alpha")
     trace = simulate(case, strategy, check_priority=False)
     ju = np.array([p.jacobians[0] @ u for p, u in zip(seen, trace.qdot, strict=True)])
     expected = max(np.linalg.norm(ju[i] - ju[i - 1]) / case.dt for i in range(1, len(ju)))
