@@ -394,3 +394,18 @@ def test_hidden_files_and_a_run_scenario_folder_are_no_obstacle_to_run(tmp_path,
                  keep_traces=True)  # as the CLI keeps them for a single case
     assert main([*args, "--out", str(bare)]) == 0, capsys.readouterr().err
     assert "0 run(s) done, 1 already saved" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["run", str(PAPER), "--out", "o", "--strategy", "hqp solver=osqp solver=daqp"],
+     "parameter 'solver' is given twice: give it once"),
+    (["report", "nowhere", "--shift-ms", "1e400"], "--shift-ms must be a finite number >= 0"),
+    (["verify", "--tolerance", "inf"], "--tolerance must be a finite number > 0"),
+])  # fmt: skip
+def test_values_accepted_silently_before_are_one_line_errors(argv, message, tmp_path, capsys,
+                                                           monkeypatch):  # fmt: skip
+    monkeypatch.chdir(tmp_path)
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0], err
+    assert not (tmp_path / "o").exists()  # refused before anything ran

@@ -102,7 +102,7 @@ def test_cli_prints_the_table(capsys, tmp_path):
         (["--problems", "0"], "--problems must be between 1 and"),
         (["--strategies", "nope", "--problems", "2"], "unknown strategy 'nope'"),
         (["--kinds", "bogus"], "--kinds: unknown kinds"),
-        (["--tolerance", "-1"], "--tolerance must be > 0"),
+        (["--tolerance", "-1"], "--tolerance must be a finite number > 0"),
     ],
 )
 def test_cli_errors_are_one_line(capsys, argv, message):

@@ -208,6 +208,8 @@ def parse_strategy_arg(text: str, taken: Iterable[str] = (), what: str = "--stra
             word = rest[i:].split(None, 1)[0]
             raise UsageError(f"{what} {text!r}: parameter {word!r} must look like key=value")
         key, i = match.group(1), i + match.end()
+        if key in params:
+            raise UsageError(f"{what} {text!r}: parameter {key!r} is given twice: give it once")
         try:
             value, end = decoder.raw_decode(rest, i)
             if end < len(rest) and not rest[end].isspace():

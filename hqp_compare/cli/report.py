@@ -8,6 +8,7 @@ reproduces its output; on a folder whose run was interrupted it reports what is 
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 
@@ -39,14 +40,14 @@ def run(args: argparse.Namespace) -> int:
     from ..storage import FolderLock, writable_folder
 
     out: Path = args.results
+    if not 0 <= args.shift_ms < math.inf:
+        raise UsageError(f"--shift-ms must be a finite number >= 0, got {args.shift_ms}")
     if out.exists() and not out.is_dir():
         raise UsageError(
             f"{out} is not a folder: give a results folder written by 'hqp-compare run'"
         )
     if not out.is_dir():
         raise UsageError(f"{out}: no such results folder")
-    if not args.shift_ms >= 0:
-        raise UsageError(f"--shift-ms must be >= 0, got {args.shift_ms}")
     manifest = read_manifest(out)
     writable_folder(out, what="results folder")
     traces = (out / "traces").is_dir()

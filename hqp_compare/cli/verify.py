@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from functools import partial
 from pathlib import Path
@@ -52,8 +53,8 @@ def run(args: argparse.Namespace) -> int:
 
     if not 1 <= args.problems <= MAX_PROBLEMS:
         raise UsageError(f"--problems must be between 1 and {MAX_PROBLEMS}, got {args.problems}")
-    if not args.tolerance > 0:
-        raise UsageError(f"--tolerance must be > 0, got {args.tolerance}")
+    if not 0 < args.tolerance < math.inf:
+        raise UsageError(f"--tolerance must be a finite number > 0, got {args.tolerance}")
     if args.seed < 0:
         raise UsageError(f"--seed must be an integer >= 0, got {args.seed}")
     if args.csv:
