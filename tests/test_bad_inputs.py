@@ -409,3 +409,17 @@ def test_values_accepted_silently_before_are_one_line_errors(argv, message, tmp_
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and message in err[0], err
     assert not (tmp_path / "o").exists()  # refused before anything ran
+
+
+def test_an_out_file_inside_a_results_folder_is_refused(tmp_path, capsys):
+    """diff A A --out A/manifest.json overwrote the manifest with Markdown (issue 26, item 4)."""
+    folder = tmp_path / "res"
+    shutil.copytree(ROOT / "tests" / "data" / "format2-paper", folder)
+    before = (folder / "manifest.json").read_bytes()
+    for target in (folder / "manifest.json", folder / "runs" / "paper" / "x.md"):
+        assert main(["diff", str(folder), str(folder), "--out", str(target)]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "inside the results folder" in err[0], err
+    assert (folder / "manifest.json").read_bytes() == before
+    assert main(["diff", str(folder), str(folder), "--out", str(tmp_path / "d.md")]) == 0
+    assert (tmp_path / "d.md").read_text().startswith("#")

@@ -36,10 +36,15 @@ def writable_folder(path: Path, what: str = "--out") -> Path:
 
 def writable_file(path: Path, what: str) -> Path:
     """Check that the file ``path`` can be written (its folder exists or is made, and is
-    writable; ``path`` is not a folder)."""
+    writable; ``path`` is not a folder, nor inside a results folder, whose files only a run or
+    a report writes: any folder above it holding a ``manifest.json``)."""
     path = Path(path)
     if path.is_dir():
         raise ResultsError(f"{what} {path} is a folder: give a file path")
+    for folder in path.absolute().parents:
+        if (folder / "manifest.json").is_file():
+            raise ResultsError(f"{what} {path} is inside the results folder {folder}: write it "
+                               "somewhere else")
     writable_folder(path.parent, what=f"{what} {path}: folder")
     return path
 
