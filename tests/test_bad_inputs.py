@@ -423,3 +423,20 @@ def test_an_out_file_inside_a_results_folder_is_refused(tmp_path, capsys):
     assert (folder / "manifest.json").read_bytes() == before
     assert main(["diff", str(folder), str(folder), "--out", str(tmp_path / "d.md")]) == 0
     assert (tmp_path / "d.md").read_text().startswith("#")
+
+
+@pytest.mark.parametrize("args, file_edit, message", [
+    (["--cases", "100000000"], None, "--cases must be an integer from 1 to 10,000"),
+    ([], ("count = 200 ", "count = 1000000000 "), "[random].count: must be 1 to 10,000"),
+    ([], ("count = 200 ", "count = 123456789012345678901234567890 "), "must be 1 to 10,000"),
+])  # fmt: skip
+def test_a_suite_too_large_is_refused_before_any_case(args, file_edit, message, tmp_path, capsys):
+    """A suite of 10^8 cases grew to 8 GB before its first run (issue 26, item 12)."""
+    text = RANDOM.read_text()
+    if file_edit is not None:
+        assert file_edit[0] in text
+        text = text.replace(*file_edit)
+    (tmp_path / "big.toml").write_text(text)
+    assert main(["check", str(tmp_path / "big.toml"), *args]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0], err
