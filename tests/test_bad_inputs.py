@@ -426,9 +426,9 @@ def test_an_out_file_inside_a_results_folder_is_refused(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("args, file_edit, message", [
-    (["--cases", "100000000"], None, "--cases must be an integer from 1 to 10,000"),
-    ([], ("count = 200 ", "count = 1000000000 "), "[random].count: must be 1 to 10,000"),
-    ([], ("count = 200 ", "count = 123456789012345678901234567890 "), "must be 1 to 10,000"),
+    (["--cases", "100000000"], None, "--cases must be at most 10,000"),
+    ([], ("count = 200 ", "count = 1000000000 "), "[random].count: must be at most 10,000"),
+    ([], ("count = 200 ", "count = 123456789012345678901234567890 "), "must be at most 10,000"),
 ])  # fmt: skip
 def test_a_suite_too_large_is_refused_before_any_case(args, file_edit, message, tmp_path, capsys):
     """A suite of 10^8 cases grew to 8 GB before its first run (issue 26, item 12)."""

@@ -68,8 +68,10 @@ def count_and_seed(section: Section) -> tuple[int, int]:
     """The ``count`` (1 to :data:`MAX_CASES`, default 100) and ``seed`` (>= 0, default 0) of
     ``[random]``."""
     count = section.number("count", default=100, integer=True)
-    if not 1 <= count <= MAX_CASES:
-        section.fail(f"must be 1 to {MAX_CASES:,}, got {count:,}: split a larger suite "
+    if count < 1:
+        section.fail(f"must be >= 1, got {count}", "count")
+    if count > MAX_CASES:
+        section.fail(f"must be at most {MAX_CASES:,}, got {count:,}: split a larger suite "
                      "into seeds", "count")  # fmt: skip
     return count, section.number("seed", default=0, integer=True, nonneg=True)
 
@@ -79,10 +81,11 @@ def overrides(
 ) -> tuple[int, int]:
     """``(count, seed)`` with ``--cases`` / ``--seed`` applied (None: the file's value)."""
     if cases is not None:
-        if isinstance(cases, bool) or not isinstance(cases, int) or not 1 <= cases <= MAX_CASES:
-            raise ScenarioError(f"{section.file}: --cases must be an integer from 1 to "
-                                f"{MAX_CASES:,}, got {cases!r}: split a larger suite into "
-                                "seeds")  # fmt: skip
+        if isinstance(cases, bool) or not isinstance(cases, int) or cases < 1:
+            raise ScenarioError(f"{section.file}: --cases must be an integer >= 1, got {cases!r}")
+        if cases > MAX_CASES:
+            raise ScenarioError(f"{section.file}: --cases must be at most {MAX_CASES:,}, got "
+                                f"{cases:,}: split a larger suite into seeds")  # fmt: skip
         count = cases
     if new_seed is not None:
         if isinstance(new_seed, bool) or not isinstance(new_seed, int) or new_seed < 0:
