@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import json
 import shutil
 import sys
 from collections.abc import Callable
@@ -440,3 +441,22 @@ def test_a_suite_too_large_is_refused_before_any_case(args, file_edit, message, 
     assert main(["check", str(tmp_path / "big.toml"), *args]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and message in err[0], err
+
+
+def test_a_case_named_dot_dot_stays_inside_its_folder(tmp_path, capsys):
+    """A case id of ".." wrote its records beside the manifest and a label "manifest" could
+    overwrite it (issue 26, item 2): names are escaped, the folder keeps its own files."""
+    text = PAPER.read_text().replace('name = "paper"', 'name = ".."', 1)
+    text = text.replace("horizon = 1.5", "horizon = 0.01")
+    text += '\n[[strategies]]\nname = "clip"\nlabel = "manifest"\n'
+    (tmp_path / "dots.toml").write_text(text)
+    out = tmp_path / "out"
+    args = ["run", str(tmp_path / "dots.toml"), "--out", str(out), "--strategies",
+            "alpha,manifest", "--jobs", "1", "--no-progress"]  # fmt: skip
+    assert main(args) == 0
+    records = sorted(p.relative_to(out).as_posix() for p in (out / "runs").rglob("*.json"))
+    assert records == ["runs/%2e./alpha.json", "runs/%2e./manifest.json"]
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert "format_version" in manifest and not (tmp_path / "alpha.json").exists()
+    capsys.readouterr()
+    assert main(args) == 0 and "0 run(s) done, 2 already saved" in capsys.readouterr().out

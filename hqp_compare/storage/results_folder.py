@@ -47,8 +47,12 @@ from .atomic import atomic_write, atomic_write_text
 
 
 def safe_name(label: str) -> str:
-    """A file-name-safe form of a case id or strategy label (injective for safe inputs)."""
-    return re.sub(r"[^A-Za-z0-9_.-]", lambda m: f"%{ord(m.group()):02x}", label)
+    """A file-name-safe form of a case id or strategy label (injective for safe inputs). A
+    leading ``.`` is escaped too: ``..`` or ``.`` would name the folder above or the folder
+    itself (``name = ".."`` wrote run records beside the manifest), and a hidden name would
+    be skipped as a temporary."""
+    name = re.sub(r"[^A-Za-z0-9_.-]", lambda m: f"%{ord(m.group()):02x}", label)
+    return f"%2e{name[1:]}" if name.startswith(".") else name
 
 
 #: Longest readable point name; longer ones are hashed (file systems allow 255 bytes).
