@@ -426,21 +426,24 @@ def test_an_out_file_inside_a_results_folder_is_refused(tmp_path, capsys):
     assert (tmp_path / "d.md").read_text().startswith("#")
 
 
-@pytest.mark.parametrize("args, file_edit, message", [
-    (["--cases", "100000000"], None, "--cases must be at most 10,000"),
-    ([], ("count = 200 ", "count = 1000000000 "), "[random].count: must be at most 10,000"),
-    ([], ("count = 200 ", "count = 123456789012345678901234567890 "), "must be at most 10,000"),
+@pytest.mark.parametrize("args, file_edit", [
+    (["--cases", "100000000"], None),
+    ([], ("count = 200 ", "count = 1000000000 ")),
 ])  # fmt: skip
-def test_a_suite_too_large_is_refused_before_any_case(args, file_edit, message, tmp_path, capsys):
-    """A suite of 10^8 cases grew to 8 GB before its first run (issue 26, item 12)."""
+def test_a_suite_too_large_to_run_whole_is_refused_before_any_case(args, file_edit, tmp_path,
+                                                                  capsys):  # fmt: skip
+    """A suite of 10^8 cases grew to 8 GB before its first run (issue 26, item 12); one case
+    of it, picked with --case, still runs alone."""
     text = RANDOM.read_text()
     if file_edit is not None:
         assert file_edit[0] in text
         text = text.replace(*file_edit)
     (tmp_path / "big.toml").write_text(text)
-    assert main(["check", str(tmp_path / "big.toml"), *args]) == 2
+    argv = ["run", str(tmp_path / "big.toml"), "--out", str(tmp_path / "o"), "--no-progress", *args]
+    assert main(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and message in err[0], err
+    assert len(err) == 1 and "more than the 10,000 one run takes at once" in err[0], err
+    assert not (tmp_path / "o" / "runs").exists()
 
 
 def test_a_case_named_dot_dot_stays_inside_its_folder(tmp_path, capsys):

@@ -42,6 +42,11 @@ class RunRecord:
     wall_time: float
 
 
+#: The most cases one run takes when it runs them all (a huge suite's cases are built only
+#: when picked with ``--case``): its list of runs is made before the first one starts.
+MAX_CASES = 10_000
+
+
 def select_runs(
     scenario: Scenario, strategies: Iterable[str] | None, case_ids: Iterable[str] | None
 ) -> tuple[list[int], list[StrategySpec]]:
@@ -59,6 +64,12 @@ def select_runs(
         specs = [s for s in specs if s.label in wanted]
     cases = scenario.cases
     if case_ids is None:
+        if len(cases) > MAX_CASES:
+            raise ScenarioError(
+                f"{scenario.source}: {len(cases):,} cases are more than the {MAX_CASES:,} one "
+                "run takes at once (as a sweep's grid points are capped): split the suite "
+                "into seeds, or pick cases with --case"
+            )
         return list(range(len(cases))), specs
     wanted = list(dict.fromkeys(case_ids))
     found = {w: cases.index_of(w) for w in wanted}

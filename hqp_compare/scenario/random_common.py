@@ -59,20 +59,11 @@ def subsection(section: Section, key: str) -> Section:
     return Section(section.file, f"[random.{key}]", section.table.get(key, {}))
 
 
-#: The most cases a random suite may have, as a sweep's grid points are capped: each case is
-#: a record per strategy, and the list of cases is built before the first run.
-MAX_CASES = 10_000
-
-
 def count_and_seed(section: Section) -> tuple[int, int]:
-    """The ``count`` (1 to :data:`MAX_CASES`, default 100) and ``seed`` (>= 0, default 0) of
-    ``[random]``."""
+    """The ``count`` (>= 1, default 100) and ``seed`` (>= 0, default 0) of ``[random]``."""
     count = section.number("count", default=100, integer=True)
     if count < 1:
         section.fail(f"must be >= 1, got {count}", "count")
-    if count > MAX_CASES:
-        section.fail(f"must be at most {MAX_CASES:,}, got {count:,}: split a larger suite "
-                     "into seeds", "count")  # fmt: skip
     return count, section.number("seed", default=0, integer=True, nonneg=True)
 
 
@@ -83,9 +74,6 @@ def overrides(
     if cases is not None:
         if isinstance(cases, bool) or not isinstance(cases, int) or cases < 1:
             raise ScenarioError(f"{section.file}: --cases must be an integer >= 1, got {cases!r}")
-        if cases > MAX_CASES:
-            raise ScenarioError(f"{section.file}: --cases must be at most {MAX_CASES:,}, got "
-                                f"{cases:,}: split a larger suite into seeds")  # fmt: skip
         count = cases
     if new_seed is not None:
         if isinstance(new_seed, bool) or not isinstance(new_seed, int) or new_seed < 0:
