@@ -13,7 +13,7 @@ import os
 import reprlib
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import IO, TYPE_CHECKING
 
 import numpy as np
 
@@ -183,7 +183,8 @@ def table(
     return frame.astype({c.name: c.dtype for c in schema})
 
 
-def read_table(path: str | os.PathLike[str], schema: Sequence[Column]) -> pd.DataFrame:
+def read_table(path: str | os.PathLike[str] | IO[bytes], schema: Sequence[Column]
+               ) -> pd.DataFrame:  # fmt: skip
     """Read a CSV written from a :func:`table`, with the schema's dtypes on its core columns
     (a missing string, such as an empty ``error``, reads back as the empty string)."""
     import pandas as pd

@@ -118,6 +118,47 @@ def a_file(tmp: Path) -> Path:
     return tmp / "file"
 
 
+def non_utf8_urdf(tmp: Path) -> list[str]:
+    (tmp / "bad.urdf").write_bytes(b'<robot name="x">\xff\xfe<link name="a"/></robot>')
+    return edited(PANDA, 'model = "panda"', 'urdf = "bad.urdf"')(tmp)
+
+
+def results_folder(tmp: Path) -> Path:
+    """A results folder (its manifest is what makes it one)."""
+    (tmp / "A" / "runs").mkdir(parents=True, exist_ok=True)
+    (tmp / "A" / "manifest.json").write_text('{"scenario": {"sha256": "x", "cases": 1}}')
+    return tmp / "A"
+
+
+def into_results(*argv: str) -> Callable[[Path], list[str]]:
+    """``argv`` with ``{A}`` replaced by a results folder."""
+    return lambda tmp: [a.replace("{A}", str(results_folder(tmp))) for a in argv]
+
+
+def with_lock(kind: str) -> Callable[[Path], list[str]]:
+    def make(tmp: Path) -> list[str]:
+        out = tmp / "out"
+        out.mkdir()
+        outside = tmp / "outside.txt"
+        outside.write_text("precious")
+        (out / ".lock").mkdir() if kind == "folder" else (out / ".lock").symlink_to(outside)
+        return ["run", str(PAPER), "--out", str(out), "--no-progress"]
+
+    return make
+
+
+def with_manifest(text: str) -> Callable[[Path], list[str]]:
+    def make(tmp: Path) -> list[str]:
+        (tmp / "out").mkdir()
+        (tmp / "out" / "manifest.json").write_text(text)
+        return ["report", str(tmp / "out")]
+
+    return make
+
+
+BIG = "1" + "0" * 400  # a 401-digit integer
+
+
 CATALOGUE = {
     # scenario files
     "missing file": (run_args(scenario=Path("no/such.toml")), "no such scenario file"),
@@ -251,6 +292,79 @@ CATALOGUE = {
     "bench sizes not numbers": (lambda tmp: ["bench", "--sizes", "six"], "comma-separated"),
     "bench unknown strategy": (lambda tmp: ["bench", "--strategies", "nosuch", "--sizes", "6"],
                                "nosuch"),
+    # issue 26: values no float holds, sizes no machine holds, names no file system holds
+    "deeply nested TOML": (written(b"x = " + b"[" * 5000 + b"]" * 5000), "nested too deeply"),
+    "a 400-digit dt": (edited(PAPER, "dt = 0.001", f"dt = {BIG}"),
+                       "[simulation].dt: must be finite (below 1.8e308 in magnitude), got an "
+                       "integer of 401 digits"),
+    "a 400-digit gain": (edited(PAPER, "gain = 50.0", f"gain = {BIG}"),
+                         "[[tasks]][1].gain: must be finite"),
+    "a 400-digit link length": (edited(PAPER, "link_lengths = [1.0,", f"link_lengths = [{BIG},"),
+                                "[robot].link_lengths: must be finite"),
+    "an integer of 5000 digits": (edited(PAPER, "dt = 0.001", "dt = 1" + "0" * 5000),
+                                  "not valid TOML: Exceeds the limit"),
+    "a 30-digit count": (edited(RANDOM, "count = 200", "count = " + "9" * 30),
+                         "[random].count: must be at most 10^12 cases, got an integer of 30 "
+                         "digits"),
+    "a billion cases": (edited(RANDOM, "count = 200", "count = 1000000000"),
+                        "1,000,000,000 cases are more than the 10,000 one run takes at once"),
+    "a count of 1e23": (edited(RANDOM, "count = 200", "count = 1e23"),
+                        "[random].count: must be at most 10^12 cases"),
+    "--cases above the cap": (run_args("--cases", "100000000", scenario=RANDOM),
+                              "100,000,000 cases are more than the 10,000 one run takes"),
+    "--cases of 30 digits": (run_args("--cases", "9" * 30, scenario=RANDOM),
+                             "--cases must be at most 10^12"),
+    "arms of 100000 links": (edited(RANDOM, "links = [5, 12]", "links = [100000, 100000]"),
+                             "[random.robot].links: max 100,000 exceeds the cap of 1,000"),
+    "--jobs above what memory holds": (run_args("--jobs", "100000"),
+                                       "--jobs 100,000 is more worker processes than this "
+                                       "machine can hold"),
+    "a URDF that is not UTF-8": (non_utf8_urdf, "bad.urdf' is not UTF-8 text (byte 16)"),
+    "bench arms of 100000 joints": (lambda tmp: ["bench", "--sizes", "100000", "--strategies",
+                                                 "alpha", "--robots", ""],
+                                    "--sizes: at most 1,000 joints"),
+    "bench 10**20 steps": (lambda tmp: ["bench", "--steps", "1" + "0" * 20, "--robots", ""],
+                           "--steps and --warmup must be at most 1,000,000"),
+    "a label longer than a table shows": (edited(PAPER, 'name = "clip"',
+                                                 'name = "clip"\nlabel = "' + "x" * 1001 + '"'),
+                                          "label: a label of 1,001 characters"),
+    "a case id longer than a table shows": (edited(PAPER, 'name = "paper"', 'name = "paper"\n'
+                                                   'case = "' + "x" * 1001 + '"'),
+                                            "[scenario].case: a case id of 1,001 characters"),
+    "a repeated strategy parameter": (run_args("--strategy", "hqp solver=osqp solver=daqp"),
+                                      "parameter 'solver' is given twice: give it once"),
+    "a strategy parameter nested too deeply": (
+        run_args("--strategy", "hqp solver_options=" + "[" * 100_000 + "]" * 100_000),
+        "the value of 'solver_options' is nested too deeply"),
+    "--shift-ms 1e400": (with_folder(empty_folder, "report", "--shift-ms", "1e400"),
+                         "--shift-ms must be a finite number >= 0, got inf"),
+    "verify --tolerance inf": (lambda tmp: ["verify", "--tolerance", "inf"],
+                               "--tolerance must be a finite number > 0, got inf"),
+    "verify --tolerance nan": (lambda tmp: ["verify", "--tolerance", "nan"],
+                               "--tolerance must be a finite number > 0, got nan"),
+    "diff --out onto a folder's manifest": (into_results("diff", "{A}", "{A}", "--out",
+                                                         "{A}/manifest.json"),
+                                            "is inside the results folder"),
+    "diff --out into a folder's runs": (into_results("diff", "{A}", "{A}", "--out",
+                                                     "{A}/runs/paper/x.md"),
+                                        "(its runs/)"),
+    "verify --csv onto a folder's table": (into_results("verify", "--csv", "{A}/tasks.csv"),
+                                           "(its tasks.csv)"),
+    "bench --out into a folder's figures": (into_results("bench", "--strategies", "alpha",
+                                                         "--sizes", "6", "--robots", "",
+                                                         "--scenario", str(PAPER), "--out",
+                                                         "{A}/figures"),
+                                            "(its figures)"),
+    "run --out into a folder's runs": (into_results("run", str(PAPER), "--out", "{A}/runs/x"),
+                                       "(its runs/)"),
+    "a lock that is a link": (with_lock("link"), ".lock is a symbolic link"),
+    "a lock that is a folder": (with_lock("folder"), ".lock is a folder"),
+    "a manifest's format_version as text": (with_manifest('{"format_version": "2"}'),
+                                            "'format_version' is '2', not an integer"),
+    "a manifest's scenario as text": (with_manifest('{"scenario": "oops"}'),
+                                      "'scenario' is 'oops', not a dict"),
+    "a manifest nested too deeply": (with_manifest("[" * 100_000 + "]" * 100_000),
+                                     "manifest.json is broken (nested deeper than"),
 }  # fmt: skip
 
 
@@ -283,7 +397,9 @@ def test_an_unexpected_error_is_one_line_with_the_way_to_the_traceback(monkeypat
 
 
 @pytest.mark.parametrize("argv", [["run", str(PAPER), "--out", "o", "--jobs", "abc"], ["rn"],
-                                  ["run"], ["report", "x", "--shift-ms", "ten"]])  # fmt: skip
+                                  ["run"], ["report", "x", "--shift-ms", "ten"],
+                                  ["run", str(PAPER), "--out", "o", "--cases", "1e23"],
+                                  ["bench", "--steps", "1e20"]])  # fmt: skip
 def test_a_mistyped_command_line_is_one_line(argv, capsys):
     with pytest.raises(SystemExit) as exit_info:
         main(argv)
@@ -458,7 +574,7 @@ def test_a_case_named_dot_dot_stays_inside_its_folder(tmp_path, capsys):
             "alpha,manifest", "--jobs", "1", "--no-progress"]  # fmt: skip
     assert main(args) == 0
     records = sorted(p.relative_to(out).as_posix() for p in (out / "runs").rglob("*.json"))
-    assert records == ["runs/%2e./alpha.json", "runs/%2e./manifest.json"]
+    assert records == ["runs/%2e%2e/alpha.json", "runs/%2e%2e/manifest.json"]
     manifest = json.loads((out / "manifest.json").read_text())
     assert "format_version" in manifest and not (tmp_path / "alpha.json").exists()
     capsys.readouterr()

@@ -217,3 +217,360 @@ def test_read_only_outputs_are_refused_before_any_work(tmp_path, finished, read_
         assert main(argv) == 2, argv
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and "Read-only file system" in err[0], (argv, err)
+
+
+# -- issue 26: a folder that cannot write outside itself, lose runs or stay stuck -------------
+
+
+def alpha_record(out):
+    return out / "runs" / "paper" / "alpha.json"
+
+
+def one_line(capsys, *needles):
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and all(n in err[0] for n in needles), err
+    return err[0]
+
+
+@pytest.mark.parametrize("verb", ["report", "run"])
+def test_a_lock_linked_to_a_file_outside_is_refused_and_the_file_kept(tmp_path, finished,
+                                                                       capsys, verb):  # fmt: skip
+    outside = tmp_path / "outside.txt"
+    outside.write_text("precious")
+    (finished / ".lock").unlink()
+    (finished / ".lock").symlink_to(outside)
+    capsys.readouterr()
+    code = (main(["report", str(finished), "--no-figures"]) if verb == "report"
+            else run(tmp_path, finished))  # fmt: skip
+    assert code == 2
+    one_line(capsys, ".lock is a symbolic link", "remove it")
+    assert outside.read_text() == "precious"
+
+
+@pytest.mark.parametrize("kind", ["folder", "fifo", "device"])
+def test_a_lock_that_is_no_file_is_one_line(tmp_path, finished, capsys, kind):
+    lock = finished / ".lock"
+    lock.unlink()
+    if kind == "folder":
+        lock.mkdir()
+    elif kind == "fifo":
+        os.mkfifo(lock)
+    else:
+        os.symlink("/dev/zero", lock)  # a link: refused as one
+    capsys.readouterr()
+    assert run(tmp_path, finished) == 2
+    one_line(capsys, str(lock), "remove it and run again")
+
+
+@pytest.mark.parametrize("folder", ["figures", "runs", "runs/paper", "traces"])
+def test_a_linked_folder_inside_is_never_written_through(tmp_path, finished, capsys, folder):
+    elsewhere = tmp_path / "elsewhere"
+    inside = finished / folder
+    os.rename(inside, elsewhere)
+    inside.symlink_to(elsewhere)
+    before = sorted(p.name for p in elsewhere.rglob("*"))
+    capsys.readouterr()
+    assert main(["report", str(finished)]) == 2
+    one_line(capsys, f"{folder} is a symbolic link inside the results folder")
+    assert run(tmp_path, finished, "--rerun") == 2
+    one_line(capsys, f"{folder} is a symbolic link inside the results folder")
+    assert sorted(p.name for p in elsewhere.rglob("*")) == before
+
+
+def test_a_write_through_a_link_made_during_the_run_is_refused(tmp_path):
+    from hqp_compare.storage import atomic_write_text
+
+    out = tmp_path / "out"
+    (out / "figures").mkdir(parents=True)
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    with FolderLock(out):
+        atomic_write_text(out / "figures" / "a.txt", "fine")
+        os.rename(out / "figures", tmp_path / "moved")
+        (out / "figures").symlink_to(elsewhere)
+        with pytest.raises(ResultsError, match="figures is a symbolic link"):
+            atomic_write_text(out / "figures" / "b.txt", "refused")
+        (out / "link.txt").symlink_to(elsewhere / "target.txt")
+        atomic_write_text(out / "link.txt", "replaces the link")  # the link, not its target
+    assert not (elsewhere / "target.txt").exists() and not (out / "link.txt").is_symlink()
+    assert list(elsewhere.iterdir()) == []
+    atomic_write_text(out / "figures" / "c.txt", "no lock held: not a results folder write")
+
+
+@pytest.mark.parametrize("case, labels", [("..", ("manifest", "tasks")), ("paper", (".", ".."))])
+def test_ids_and_labels_naming_the_folders_own_files_stay_in_runs(tmp_path, capsys, case,
+                                                                  labels):  # fmt: skip
+    text = short_paper(tmp_path).read_text().replace('name = "paper"',
+                                                     f'name = "paper"\ncase = "{case}"', 1)
+    text = text.replace('name = "alpha"', f'name = "alpha"\nlabel = "{labels[0]}"', 1)
+    text = text.replace('name = "clip"', f'name = "clip"\nlabel = "{labels[1]}"', 1)
+    scenario = tmp_path / "odd.toml"
+    scenario.write_text(text)
+    out = tmp_path / "out"
+    args = ["run", str(scenario), "--out", str(out), "--jobs", "1", "--no-progress",
+            "--strategies", ",".join(labels)]  # fmt: skip
+    assert main(args) == 0, capsys.readouterr().err
+    assert "2 run(s) done" in capsys.readouterr().out
+    assert json.loads((out / "manifest.json").read_text())["format_version"] >= 4
+    records = sorted(p.relative_to(out).parts for p in out.rglob("*.json") if "runs" in p.parts)
+    assert len(records) == 2 and all(parts[0] == "runs" and len(parts) == 3 for parts in records)
+    assert set(pd.read_csv(out / "runs.csv")["strategy"]) == set(labels)
+    assert main(args) == 0
+    assert "0 run(s) done, 2 already saved" in capsys.readouterr().out
+
+
+def test_labels_that_collided_under_the_old_escapes_are_two_runs(tmp_path, capsys):
+    from hqp_compare.storage.results_folder import legacy_safe_name, safe_name
+
+    pairs = [("€", " ac"), ("Ā", "\x100"), ("A", "a"), ("é", "e\u0301")]
+    for a, b in pairs[:2]:
+        assert legacy_safe_name(a) == legacy_safe_name(b)  # the collisions of format 3
+    for a, b in pairs:
+        assert safe_name(a) != safe_name(b)
+        assert safe_name(a).casefold() != safe_name(b).casefold()
+    text = short_paper(tmp_path).read_text()
+    text = text.replace('name = "alpha"', 'name = "alpha"\nlabel = "€"', 1)
+    text = text.replace('name = "clip"', 'name = "clip"\nlabel = "Ā"', 1)
+    text = text.replace('name = "uniform"', 'name = "uniform"\nlabel = "\\u00100"', 1)
+    scenario = tmp_path / "euro.toml"
+    scenario.write_text(text)
+    out = tmp_path / "out"
+    args = ["run", str(scenario), "--out", str(out), "--jobs", "1", "--no-progress",
+            "--strategies", "€,Ā,\x100"]  # fmt: skip
+    assert main(args) == 0, capsys.readouterr().err
+    assert "3 run(s) done" in capsys.readouterr().out
+    assert len(list((out / "runs").rglob("*.json"))) == 3
+    assert main(args) == 0
+    assert "0 run(s) done, 3 already saved" in capsys.readouterr().out
+
+
+def test_a_label_too_long_for_a_file_name_is_hashed(tmp_path, capsys):
+    long = "x" * 300
+    text = short_paper(tmp_path).read_text().replace('name = "alpha"',
+                                                     f'name = "alpha"\nlabel = "{long}"', 1)
+    scenario = tmp_path / "long.toml"
+    scenario.write_text(text)
+    out = tmp_path / "out"
+    args = ["run", str(scenario), "--out", str(out), "--jobs", "1", "--no-progress",
+            "--strategies", long]  # fmt: skip
+    assert main(args) == 0, capsys.readouterr().err
+    (record,) = (out / "runs").rglob("*.json")
+    assert len(record.name) < 140 and "~" in record.name
+    assert main(args) == 0 and "1 already saved" in capsys.readouterr().out
+
+
+def as_format_3(out):
+    """The folder ``out`` as format 3 wrote it: legacy names, format_version 3."""
+    manifest = json.loads((out / "manifest.json").read_text())
+    manifest["format_version"] = 3
+    (out / "manifest.json").write_text(json.dumps(manifest))
+
+
+def test_a_format_3_folder_is_read_and_extended_when_its_names_agree(tmp_path, finished,
+                                                                      capsys):  # fmt: skip
+    as_format_3(finished)
+    assert set(load(finished).runs["strategy"]) == {"alpha", "clip"}
+    assert run(tmp_path, finished, "--strategies", "alpha,clip,uniform") == 0
+    assert "1 run(s) done, 2 already saved" in capsys.readouterr().out
+    assert json.loads((finished / "manifest.json").read_text())["format_version"] >= 4
+
+
+def test_a_format_3_folder_whose_names_differ_is_read_but_not_extended(tmp_path, capsys):
+    text = short_paper(tmp_path).read_text().replace('name = "alpha"',
+                                                     'name = "alpha"\nlabel = "Alpha.2"', 1)
+    scenario = tmp_path / "upper.toml"
+    scenario.write_text(text)
+    out = tmp_path / "out"
+    args = ["run", str(scenario), "--out", str(out), "--jobs", "1", "--no-progress",
+            "--strategies", "Alpha.2"]  # fmt: skip
+    assert main(args) == 0
+    record = next((out / "runs").rglob("*.json"))
+    os.rename(record, record.with_name("Alpha.2.json"))  # as format 3 named it
+    as_format_3(out)
+    assert list(load(out).runs["strategy"]) == ["Alpha.2"] and not load(out).broken
+    capsys.readouterr()
+    assert main(["report", str(out), "--no-figures"]) == 0
+    assert main(args) == 2
+    one_line(capsys, "results format 3", "use another --out")
+
+
+def put_nested(path):
+    path.write_text("[" * 200_000 + "]" * 200_000)
+
+
+def put_fifo(path):
+    path.unlink()
+    os.mkfifo(path)
+
+
+def put_dev_zero(path):
+    path.unlink()
+    path.symlink_to("/dev/zero")
+
+
+def put_huge(path):
+    from hqp_compare.storage.results_folder import MAX_RECORD_BYTES
+
+    path.write_bytes(b" " * (MAX_RECORD_BYTES + 1) + b"{}")
+
+
+@pytest.mark.parametrize("put", [put_nested, put_fifo, put_dev_zero, put_huge],
+                         ids=["nested", "fifo", "dev-zero", "huge"])  # fmt: skip
+def test_a_record_that_would_hang_or_exhaust_is_named_and_recomputed(tmp_path, finished,
+                                                                     capsys, put):  # fmt: skip
+    path = alpha_record(finished)
+    good = json.loads(path.read_text())
+    put(path)
+    named_left_out_and_recomputed(tmp_path, finished, capsys, path, good)
+
+
+def test_a_folder_where_a_record_goes_is_named_then_one_line(tmp_path, finished, capsys):
+    path = alpha_record(finished)
+    path.unlink()
+    path.mkdir()
+    capsys.readouterr()
+    assert main(["report", str(finished), "--no-figures"]) == 0
+    assert "alpha.json: broken run record (a folder, not a file)" in capsys.readouterr().err
+    assert run(tmp_path, finished) == 2
+    one_line(capsys, str(path), "is a folder where a file is to be written", "remove it")
+    path.rmdir()
+    assert run(tmp_path, finished) == 0
+
+
+def test_a_folder_named_as_a_temporary_is_no_obstacle(tmp_path, finished, capsys):
+    odd = finished / "runs" / "paper" / ".alpha.json.x.tmp"
+    odd.mkdir()
+    assert run(tmp_path, finished) == 0, capsys.readouterr().err
+    assert odd.is_dir()  # not ours to remove
+
+
+def edit_manifest(**fields):
+    def edit(out):
+        manifest = json.loads((out / "manifest.json").read_text())
+        manifest.update(fields)
+        (out / "manifest.json").write_text(json.dumps(manifest))
+
+    return edit
+
+
+def nested_manifest(out):
+    put_nested(out / "manifest.json")
+
+
+@pytest.mark.parametrize("edit, message", [
+    (edit_manifest(scenario="oops"), "'scenario' is 'oops', not a dict"),
+    (edit_manifest(settings=[1]), "'settings' is [1], not a dict"),
+    (edit_manifest(pending={"strategies": 5}, complete=False), "'pending'.'strategies' is 5"),
+    (edit_manifest(format_version="2"), "'format_version' is '2', not an integer"),
+    (edit_manifest(format_version=True), "'format_version' is True, not an integer"),
+    (edit_manifest(complete="yes"), "'complete' is 'yes', not a bool"),
+    (edit_manifest(scenario={"cases": "1"}), "'scenario'.'cases' is '1'"),
+    (edit_manifest(scenario={"strategies": [1]}), "'scenario'.'strategies' is not a list"),
+    (edit_manifest(scenario={"sweep": {"axes": "x"}}), "'sweep'.'axes' is not a list"),
+    (nested_manifest, "nested deeper than"),
+], ids=["scenario", "settings", "pending", "format-string", "format-bool", "complete",
+        "cases", "strategies", "axes", "nested"])  # fmt: skip
+def test_a_manifest_of_the_wrong_shape_is_one_line_everywhere(tmp_path, finished, capsys, edit,
+                                                              message):  # fmt: skip
+    edit(finished)
+    capsys.readouterr()
+    for argv in (["report", str(finished), "--no-figures"], ["diff", str(finished), str(finished)]):
+        assert main(argv) == 2, argv
+        one_line(capsys, "manifest.json is broken", message)
+    assert run(tmp_path, finished) == 2
+    one_line(capsys, "manifest.json is broken", message)
+    with pytest.raises(ResultsError, match="manifest.json is broken"):
+        load(finished)
+
+
+@pytest.mark.parametrize("lines", ['[1, 2]\n', '"x"\n', '{"params": {}}\n', '{"id": 5}\n',
+                                   '{"id": "r", "point": 3}\n'])  # fmt: skip
+def test_case_lines_that_are_json_but_no_cases_are_one_line(tmp_path, finished, capsys, lines):
+    (finished / "cases.jsonl").write_text(lines)
+    capsys.readouterr()
+    assert main(["report", str(finished), "--no-figures"]) == 2
+    one_line(capsys, "cases.jsonl is broken (line 1", "delete it")
+    with pytest.raises(ResultsError, match="cases.jsonl is broken"):
+        load(finished)
+
+
+def test_a_garbage_trace_is_named_and_recomputed(tmp_path, finished, capsys):
+    trace = finished / "traces" / "paper" / "alpha.parquet"
+    trace.write_bytes(b"PAR1 not parquet PAR1")
+    assert not ResultStore(finished).is_done("paper", "alpha", trace=True)
+    capsys.readouterr()
+    assert main(["report", str(finished), "--no-figures"]) == 0
+    assert "alpha.parquet: broken trace (not a Parquet table" in capsys.readouterr().err
+    with pytest.raises(ResultsError, match="alpha.parquet: broken trace"):
+        load(finished).traces(strategy="alpha")
+    assert run(tmp_path, finished) == 0
+    assert "1 run(s) done, 1 already saved" in capsys.readouterr().out
+    assert len(pd.read_parquet(trace)) > 0
+
+
+def swap_tables(out):
+    os.rename(out / "tasks.parquet", out / "x")
+    os.rename(out / "runs.parquet", out / "tasks.parquet")
+    os.rename(out / "x", out / "runs.parquet")
+
+
+def foreign_table(out):
+    pd.DataFrame({"a": [1]}).to_parquet(out / "tasks.parquet")
+
+
+def garbage_table(out):
+    (out / "runs.parquet").write_bytes(b"garbage")
+
+
+def retyped_table(out):
+    frame = pd.read_parquet(out / "runs.parquet")
+    frame["steps"] = frame["steps"].astype(str)
+    frame.to_parquet(out / "runs.parquet")
+
+
+@pytest.mark.parametrize("edit, message", [
+    (swap_tables, "is not a table of this kind"), (foreign_table, "is not a table of this kind"),
+    (garbage_table, "cannot be read as a result table"), (retyped_table, "of the wrong type"),
+], ids=["swapped", "foreign", "garbage", "retyped"])  # fmt: skip
+def test_tables_without_runs_are_checked_against_the_schema(tmp_path, finished, capsys, edit,
+                                                            message):  # fmt: skip
+    import shutil
+
+    shutil.rmtree(finished / "runs")
+    edit(finished)
+    with pytest.raises(ResultsError, match=message):
+        load(finished)
+    capsys.readouterr()
+    assert main(["report", str(finished), "--no-figures"]) == 2
+    one_line(capsys, ".parquet", message)
+
+
+@pytest.mark.parametrize("verb", ["run", "report"])
+def test_a_full_disk_is_one_line_naming_the_file_and_the_remedy(tmp_path, finished, capsys,
+                                                                monkeypatch, verb):  # fmt: skip
+    def full(fd):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    monkeypatch.setattr(os, "fsync", full)
+    capsys.readouterr()
+    code = (run(tmp_path, finished, "--rerun") if verb == "run"
+            else main(["report", str(finished), "--no-figures"]))  # fmt: skip
+    assert code == 2
+    line = one_line(capsys, str(finished), "No space left on device", "free space")
+    assert "internal error" not in line
+    monkeypatch.undo()
+    assert not list(finished.rglob(".*.tmp"))  # no temporary left behind
+    assert set(load(finished).runs["strategy"]) == {"alpha", "clip"}  # the data is safe
+
+
+def test_a_record_deleted_after_the_run_makes_the_folder_incomplete(tmp_path, finished, capsys):
+    assert load(finished).complete
+    alpha_record(finished).unlink()
+    results = load(finished)
+    assert not results.complete and set(results.runs["strategy"]) == {"clip"}
+    capsys.readouterr()
+    assert main(["report", str(finished), "--no-figures"]) == 0
+    assert "1 run record(s) saved by the last run are gone" in capsys.readouterr().err
+    assert "1 run record(s) saved by the last run are gone" in (finished / "report.md").read_text()
+    assert run(tmp_path, finished) == 0
+    assert load(finished).complete

@@ -210,7 +210,7 @@ def test_case_and_strategy_selection_span_every_point_and_resume(tmp_path, capsy
     assert main([*args, "--rerun", "--case", "r0000"]) == 0
     assert "6 run(s) done, 0 already saved" in capsys.readouterr().out  # r0000's 6, again
     manifest = json.loads((out / "manifest.json").read_text())
-    assert manifest["format_version"] == FORMAT_VERSION == 3
+    assert manifest["format_version"] == FORMAT_VERSION == 4
     assert manifest["scenario"]["sweep"]["points"] == 4
     assert manifest["settings"]["executor"] == "local"
     # the written tables carry the swept columns, also as Parquet
@@ -230,7 +230,7 @@ def test_a_folder_of_a_newer_format_is_refused(tmp_path, capsys):
     capsys.readouterr()
     assert main(["run", str(path), "--out", str(out), "--no-progress"]) == 2
     err = capsys.readouterr().err
-    assert "results format 99, newer than this hqp_compare's 3: upgrade" in err
+    assert "results format 99, newer than this hqp_compare's 4: upgrade" in err
     store = ResultStore(out)
     with pytest.raises(ResultsError, match="newer"):
         store.check_resume(manifest["scenario"])

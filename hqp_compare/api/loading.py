@@ -7,12 +7,11 @@ from functools import partial
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-import pandas as pd
-
 from ..errors import ResultsError, UsageError
 from ..metrics.sweep import axes_from_manifest
 from ..reporting.folder_report import read_manifest, read_tables
 from ..storage import ResultStore
+from ..storage.results_folder import missing_records, read_trace
 from .errors import public
 from .results import Results, TraceItem
 
@@ -49,13 +48,16 @@ def folder_results(folder: Path, manifest: dict, tables: tuple | None = None,
     if tables is None:
         tables = read_tables(store, [a.key for a in axes_from_manifest(manifest)])
     tasks, runs, broken = tables
+    missing = missing_records(manifest, len(runs))
+    if missing:  # records deleted since the run ended: not complete
+        manifest = {**manifest, "complete": False, "missing": missing}
     records = store.records()[0] if (folder / "runs").is_dir() else None
     if records is not None:
         paths = ((r, store.trace_path(r["case"], r["strategy"], r["point"])) for r in records)
-        traces = [TraceItem(r["case"], r["strategy"], r["point"], partial(pd.read_parquet, p))
+        traces = [TraceItem(r["case"], r["strategy"], r["point"], partial(read_trace, p))
                   for r, p in paths if p.is_file()]  # fmt: skip
     elif (folder / "traces.parquet").is_file():
-        frame = pd.read_parquet(folder / "traces.parquet")
+        frame = read_trace(folder / "traces.parquet")
         traces = [TraceItem(str(c), str(s), {}, partial(group.reset_index, drop=True))
                   for (c, s), group in frame.groupby(["case", "strategy"], sort=False)]
     else:

@@ -69,10 +69,18 @@ def check_options(*, jobs: int | None, run_timeout: float | None, step_timeout: 
                   option: Option = python_option) -> None:  # fmt: skip
     """UsageError (naming the option as ``option`` writes it) for a bad setting; a missing
     Dask a one-line error naming the fix, before anything is loaded or written."""
+    from ..runner.process_pool import WORKER_MEMORY, max_jobs, physical_memory
     from ..runner.suite import EXECUTORS
 
     if jobs is not None and jobs < 1:
         raise UsageError(f"{option('jobs')} must be >= 1, got {jobs}")
+    if jobs is not None and scheduler is None and jobs > max_jobs():
+        memory = physical_memory()
+        held = "" if memory is None else f" and this machine has {memory / 2**30:.3g} GiB"
+        raise UsageError(f"{option('jobs')} {jobs:,} is more worker processes than this "
+                         f"machine can hold: each is a Python process of about "
+                         f"{WORKER_MEMORY // 2**20} MiB{held}; give at most "
+                         f"{max_jobs():,}")  # fmt: skip
     for name, value in (("run_timeout", run_timeout), ("step_timeout", step_timeout)):
         if value is not None and not value > 0:
             raise UsageError(f"{option(name)} must be a positive number of seconds, got {value}")
@@ -124,6 +132,7 @@ def execute(
     from ..runner import run_scenario
     from ..runner.suite import select_runs
     from ..storage import FolderLock, ResultStore, check_output_kind, writable_folder
+    from ..storage.guard import check_no_links
 
     keep_traces = len(scenario.cases) == 1 if traces is None else traces
     summary = scenario_summary(scenario)
@@ -151,6 +160,7 @@ def execute(
         store = ResultStore(folder, scenario=scenario.sha256)
         made = manifest()
         store.check_resume(summary)
+        check_no_links(folder)
         store.remove_temporaries()
         _, specs = select_runs(scenario, selected, case_ids)  # a wrong label marks nothing
         left = _pending(store.manifest())  # what a call that did not finish left
@@ -162,6 +172,8 @@ def execute(
         _mark(made, None if left is None or _covers(this, left) else left)
         write_manifest(folder, made)
         report = write_results(folder, made, traces=keep_traces)
+        made["records"] = len(report.runs)  # a record deleted later makes it incomplete
+        write_manifest(folder, made)
     from .loading import folder_results
 
     return folder_results(folder, made, (report.tasks, report.runs, report.broken),

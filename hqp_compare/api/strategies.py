@@ -214,6 +214,8 @@ def parse_strategy_arg(text: str, taken: Iterable[str] = (), what: str = "--stra
             value, end = decoder.raw_decode(rest, i)
             if end < len(rest) and not rest[end].isspace():
                 raise json.JSONDecodeError("not a whole value", rest, end)
+        except RecursionError:
+            raise UsageError(f"{what}: the value of {key!r} is nested too deeply") from None
         except json.JSONDecodeError:
             value, end = _word(rest, i, text, what)
         params[key] = value

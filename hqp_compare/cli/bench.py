@@ -9,6 +9,10 @@ from pathlib import Path
 
 from ..errors import RobotError, UsageError
 
+#: The most timed (and warm-up) steps of one measurement: a million steps of the slowest
+#: strategy already take hours.
+MAX_STEPS = 1_000_000
+
 
 def add_parser(sub) -> None:
     p = sub.add_parser(
@@ -48,18 +52,26 @@ def run(args: argparse.Namespace) -> int:
     from ..reporting import build_manifest, markdown_table, write_manifest
     from ..reporting.manifest import machine
     from ..scenario import load_scenario
+    from ..scenario.random_suite import MAX_LINKS
     from ..storage import atomic_write, atomic_write_text, check_output_kind, writable_folder
     from ..strategies import available_strategies, get_strategy
     from . import comma_list
 
     if args.steps < 10 or args.warmup < 0:
         raise UsageError("--steps must be >= 10 and --warmup >= 0")
+    if args.steps > MAX_STEPS or args.warmup > MAX_STEPS:
+        raise UsageError(f"--steps and --warmup must be at most {MAX_STEPS:,} (a million steps "
+                         "of the slowest strategy take hours)")  # fmt: skip
     try:
         sizes = tuple(int(s) for s in args.sizes.split(",") if s)
     except ValueError:
-        raise UsageError(f"--sizes must be comma-separated integers, got {args.sizes!r}") from None
+        text = args.sizes if len(args.sizes) <= 40 else args.sizes[:40] + "..."
+        raise UsageError(f"--sizes must be comma-separated integers, got {text!r}") from None
     if any(n < 3 for n in sizes):
         raise UsageError("--sizes: every arm needs at least 3 joints (4 tasks)")
+    if any(n > MAX_LINKS for n in sizes):
+        raise UsageError(f"--sizes: at most {MAX_LINKS:,} joints per arm (its matrices grow as "
+                         "the square of its joints: 100,000 joints take 74 GiB each)")  # fmt: skip
     robots = []
     for name in (r for r in args.robots.split(",") if r):  # before the timings, not after
         try:

@@ -36,7 +36,7 @@ def add_parser(sub) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from ..reporting.folder_report import read_manifest, write_results
-    from ..reporting.markdown import INCOMPLETE
+    from ..reporting.markdown import INCOMPLETE, missing_text
     from ..storage import FolderLock, writable_folder
 
     out: Path = args.results
@@ -57,7 +57,9 @@ def run(args: argparse.Namespace) -> int:
         )
     for message in report.broken:
         print(f"hqp-compare report: warning: {message} (left out)", file=sys.stderr)
-    if manifest.get("complete") is False:
+    if report.missing:
+        print(f"hqp-compare report: warning: {missing_text(report.missing)}", file=sys.stderr)
+    elif manifest.get("complete") is False:
         print(f"hqp-compare report: warning: {INCOMPLETE}", file=sys.stderr)
     print(f"{len(report.runs)} run(s), {report.tasks['case'].nunique()} case(s) -> "
           f"{out / 'report.md'}")  # fmt: skip

@@ -64,12 +64,12 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..runner.process_pool import workers_ahead
+    from ..runner.process_pool import max_jobs, workers_ahead
 
     # the local pool's workers start while this process imports and loads the scenario (not
     # for a run that fails at once: no such file, no workers)
     start = (args.executor == "local" and args.scenario.is_file()
-             and (args.jobs is None or args.jobs >= 1))  # fmt: skip
+             and (args.jobs is None or 1 <= args.jobs <= max_jobs()))  # fmt: skip
     with workers_ahead(args.jobs) if start else contextlib.nullcontext():
         return _run(args)
 

@@ -17,6 +17,7 @@ import pandas as pd
 from ..errors import ResultsError
 from ..schema import RUN_SCHEMA, TASK_SCHEMA, Column, read_table
 from ..storage import ResultStore
+from ..storage.guard import open_regular
 
 #: The columns a comparison reads from each table.
 TASK_NEEDS = ("case", "strategy", "task", "priority", "converged", "convergence_time",
@@ -66,7 +67,9 @@ def _read(path: Path, schema: Sequence[Column], needs: Sequence[str]) -> pd.Data
         raise ResultsError(f"{path.parent} has no {path.name}: rebuild the tables with "
                            f"'hqp-compare report {path.parent}'")  # fmt: skip
     try:
-        frame = read_table(path, schema)
+        fd = open_regular(path, follow=True)
+        with os.fdopen(fd, "rb") as fh:
+            frame = read_table(fh, schema)
     except (OSError, ValueError, TypeError) as exc:
         reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise ResultsError(f"{path} cannot be read as a result table ({reason})") from None

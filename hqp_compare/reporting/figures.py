@@ -11,7 +11,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
 from ..simulation.trace import level_name, named_columns
-from ..storage import atomic_write
+from ..storage import atomic_write, ensure_folder
 
 #: Largest number of panels in a row of the trace figures.
 ROW = 3
@@ -205,7 +205,7 @@ def plot_paper_figures(traces: pd.DataFrame, task_names: Sequence[str],
                        ) -> list[Path]:  # fmt: skip
     """Write the figures of :func:`paper_figures` into ``out`` as ``<name>.png``; returns the
     files written."""
-    out.mkdir(parents=True, exist_ok=True)
+    ensure_folder(out)
     figures = paper_figures(traces, task_names, priorities, zoom)
     return [save_figure(fig, out / f"{name}.png") for name, fig in figures.items()]
 

@@ -12,10 +12,12 @@ import pandas as pd
 
 from ..errors import ResultsError
 from ..metrics.aggregate import SHIFT
-from ..schema import RUN_SCHEMA, TASK_SCHEMA, read_table
+from ..schema import RUN_SCHEMA, TASK_SCHEMA
 from ..simulation.diagnostics import folder_warnings
 from ..simulation.trace import joint_names_of, named_trace
 from ..storage import ResultStore, atomic_write
+from ..storage.guard import check_no_links
+from ..storage.results_folder import missing_records, read_csv_table, read_parquet_table
 from .figures import plot_paper_figures
 from .markdown import in_order, strategy_labels, write_run_report
 from .robot_figures import plot_robot_runs
@@ -34,6 +36,7 @@ class FolderReport:
     aggregates: dict[str, pd.DataFrame] | None
     broken: list[str] = field(default_factory=list)
     axes: list[Axis] = field(default_factory=list)
+    missing: int = 0
 
 
 def read_manifest(out: Path) -> dict:
@@ -54,13 +57,11 @@ def read_tables(store: ResultStore, axes: list[str]
         records, broken = store.records()
         return *ResultStore.tables_of(records, axes), broken
     if (out / "tasks.parquet").is_file() and (out / "runs.parquet").is_file():
-        return pd.read_parquet(out / "tasks.parquet"), pd.read_parquet(out / "runs.parquet"), []
+        return (read_parquet_table(out / "tasks.parquet", TASK_SCHEMA),
+                read_parquet_table(out / "runs.parquet", RUN_SCHEMA), [])  # fmt: skip
     if (out / "tasks.csv").is_file() and (out / "runs.csv").is_file():
-        return (
-            read_table(out / "tasks.csv", TASK_SCHEMA),
-            read_table(out / "runs.csv", RUN_SCHEMA),
-            [],
-        )
+        return read_csv_table(out / "tasks.csv", TASK_SCHEMA), read_csv_table(
+            out / "runs.csv", RUN_SCHEMA), []  # fmt: skip
     raise ResultsError(f"{out} holds no results (no runs/ folder nor tasks.csv and runs.csv)")
 
 
@@ -80,10 +81,14 @@ def write_results(
     """
     scenario = manifest.get("scenario") or {}
     store = ResultStore(out, scenario=scenario.get("sha256"))
+    check_no_links(out)
     axes = axes_from_manifest(manifest)
     tasks, runs, broken = read_tables(store, [a.key for a in axes])
     if broken:  # said in the report's header (header_lines), as the folder's state is
         manifest = {**manifest, "left_out": len(broken)}
+    missing = missing_records(manifest, len(runs))
+    if missing:  # records deleted since the run ended: the folder is not complete
+        manifest = {**manifest, "complete": False, "missing": missing}
     warnings = folder_warnings(manifest, store.case_specs(), tasks, runs)
     if warnings:  # recomputed from the folder: its cases' warnings and the tables
         manifest = {**manifest, "warnings": warnings}
@@ -92,14 +97,14 @@ def write_results(
         atomic_write(out / f"{name}.parquet", partial(table.to_parquet, index=False))
     # a sweep's traces stay one file per run (traces/<point>/<case>/<strategy>.parquet): they
     # are never all held in memory
-    frame = store.traces() if traces and not axes else pd.DataFrame()
+    frame = store.traces(broken) if traces and not axes else pd.DataFrame()
     if not frame.empty:
         atomic_write(out / "traces.parquet", lambda tmp: frame.to_parquet(tmp, index=False))
     horizon = (scenario.get("settings") or {}).get("horizon")
     if axes:
         tables = write_sweep_report(out, tasks, runs, manifest, axes, _horizon(out, horizon),
                                     figures=figures)  # fmt: skip
-        return FolderReport(tasks, runs, tables, broken, axes)
+        return FolderReport(tasks, runs, tables, broken, axes, missing)
     if scenario.get("cases") == 1:
         written: list[str] = []
         if figures and not frame.empty:
@@ -114,12 +119,12 @@ def write_results(
             paths = ([stick] if stick is not None else []) + paths
             written = [str(p.relative_to(out)) for p in paths]
         write_run_report(out, tasks, runs, manifest, written)
-        return FolderReport(tasks, runs, None, broken)
+        return FolderReport(tasks, runs, None, broken, missing=missing)
     shift = SHIFT if shift is None else shift
     groups = {cid: p["targets"] for cid, p in store.case_params().items() if "targets" in p}
     agg = write_suite_report(out, tasks, runs, manifest, _horizon(out, horizon), shift=shift,
                              groups=groups or None, figures=figures)  # fmt: skip
-    return FolderReport(tasks, runs, agg, broken)
+    return FolderReport(tasks, runs, agg, broken, missing=missing)
 
 
 def _horizon(out: Path, horizon: object) -> float:

@@ -27,6 +27,12 @@ INCOMPLETE = ("the last run into this folder stopped before its end: these table
               "it saved; rerun its command to finish it")  # fmt: skip
 
 
+def missing_text(count: int) -> str:
+    """What a report says of a folder whose finished run's records are partly gone."""
+    return (f"{count} run record(s) saved by the last run are gone (deleted or moved): these "
+            "tables lack them; rerun its command to recompute them")
+
+
 def header_lines(
     manifest: dict, out: Path, kind: str, settings_lines: list[str], with_seed: bool = False
 ) -> list[str]:
@@ -43,7 +49,10 @@ def header_lines(
         f"{seed}{scenario.get('cases')} case(s), strategies: "
         + ", ".join(s["label"] for s in scenario.get("strategies", [])),
         *settings_lines,
-        *([f"- **incomplete**: {INCOMPLETE}"] if manifest.get("complete") is False else []),
+        *([f"- **incomplete**: {INCOMPLETE}"] if manifest.get("complete") is False
+          and not manifest.get("missing") else []),
+        *([f"- **incomplete**: {missing_text(manifest['missing'])}"]
+          if manifest.get("missing") else []),
         *([f"- **left out**: {manifest['left_out']} run record(s) that do not parse or are "
            "another run's (named by `hqp-compare report`; `run` recomputes them)"]
           if manifest.get("left_out") else []),

@@ -34,7 +34,7 @@ from ..metrics.aggregate import SHIFT, aggregate, performance_profile
 from ..metrics.applicability import is_not_applicable, unranked_note, without_not_applicable
 from ..metrics.sweep import ranking, reasons
 from ..metrics.verdict import RULE
-from ..storage import atomic_write
+from ..storage import atomic_write, ensure_folder
 from .figures import panel_grid, place_panels, save_figure
 from .markdown import (
     escape_cell,
@@ -104,7 +104,7 @@ def plot_suite_figures(
 ) -> list[Path]:
     """Write the suite figures into ``out``, the strategies in ``order`` (the scenario's;
     alphabetical without it); returns the files written."""
-    out.mkdir(parents=True, exist_ok=True)
+    ensure_folder(out)
     present = set(runs["strategy"])
     strategies = [s for s in order if s in present] or sorted(present)
     levels = sorted(int(p) for p in tasks["priority"].unique())

@@ -51,7 +51,8 @@ from ..metrics.sweep import (
     variant_names,
 )
 from ..metrics.verdict import RULE
-from ..storage import atomic_write, safe_name
+from ..storage import atomic_write
+from ..storage.results_folder import legacy_safe_name
 from .figures import palette, save_figure
 from .markdown import (
     escape_cell,
@@ -112,7 +113,8 @@ def plot_sweep_figures(
             whose = f" ({axis.strategy} only)" if axis.strategy else ""
             fig = sweep_figure(table, axis, levels, (mid, lo, hi), metric,
                                f"{ylabel} vs {axis.key}{whose}")  # fmt: skip
-            written.append(save_figure(fig, out / f"sweep_{metric}_{safe_name(axis.key)}.png"))
+            name = f"sweep_{metric}_{legacy_safe_name(axis.key)}.png"  # (format 3's names)
+            written.append(save_figure(fig, out / name))
     return written
 
 

@@ -253,7 +253,7 @@ def load_robot(
     """
     urdf, srdf, table_ff, ref_posture = _model_files(name)
     ff = table_ff if free_flyer is None else bool(free_flyer)
-    urdf_text = urdf.read_text()
+    urdf_text = read_model_file(urdf, "URDF")
     spec = {"model": name, "locked_joints": list(locked_joints), "free_flyer": ff}
     manifest = _manifest(
         urdf_text,
@@ -261,7 +261,7 @@ def load_robot(
         {"urdf_path": str(urdf), "srdf_path": str(srdf) if srdf else None},
     )
     return _build(urdf_text, free_flyer=ff, locked_joints=locked_joints,
-                  srdf_text=srdf.read_text() if srdf else None, reference=reference,
+                  srdf_text=read_model_file(srdf, "SRDF") if srdf else None, reference=reference,
                   preferred=ref_posture, name=name, spec=spec, manifest=manifest)  # fmt: skip
 
 
@@ -297,7 +297,28 @@ def _text(source: str | os.PathLike, what: str) -> tuple[str, str | None]:
     path = Path(source)
     if not path.is_file():
         raise RobotError(f"{what} file {str(path)!r} does not exist: give a path or the XML text")
-    return path.read_text(), str(path)
+    return read_model_file(path, what), str(path)
+
+
+#: The largest URDF or SRDF file read (the XML of a robot; meshes are separate files): a
+#: humanoid's URDF is a few hundred kilobytes.
+MAX_MODEL_BYTES = 64 * 2**20
+
+
+def read_model_file(path: Path, what: str) -> str:
+    """The text of the URDF or SRDF file ``path``; RobotError for a file that is not a regular
+    file, is larger than :data:`MAX_MODEL_BYTES` or is not UTF-8."""
+    from ..storage.guard import Unreadable, read_bounded
+
+    try:
+        data = read_bounded(path, MAX_MODEL_BYTES, follow=True)
+    except Unreadable as exc:
+        raise RobotError(f"{what} file {str(path)!r} cannot be read ({exc})") from None
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise RobotError(f"{what} file {str(path)!r} is not UTF-8 text (byte {exc.start}): "
+                         "save it as UTF-8") from None  # fmt: skip
 
 
 def robot_from_spec(spec: Mapping[str, object]) -> PinocchioRobot:

@@ -48,6 +48,28 @@ POLL = 0.05
 NOTICE_AFTER = 3.0
 
 
+#: The memory one worker process takes, as counted by :func:`max_jobs`: a Python process with
+#: numpy, scipy, the QP solvers and the compiled kernels holds about 220 MB resident.
+WORKER_MEMORY = 256 * 2**20
+
+
+def physical_memory() -> int | None:
+    """This machine's memory in bytes (None where the system does not tell)."""
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (AttributeError, OSError, ValueError):
+        return None
+
+
+def max_jobs() -> int:
+    """The most local worker processes a run may ask for: as many as this machine's memory
+    holds at :data:`WORKER_MEMORY` each (at least one per CPU; 1024 where the memory is not
+    known). More would swap or be killed by the system before any run finishes."""
+    memory = physical_memory()
+    by_memory = 1024 if memory is None else memory // WORKER_MEMORY
+    return max(1, os.cpu_count() or 1, by_memory)
+
+
 def worker_count(jobs: int | None) -> int:
     """The workers of a pool asked for ``jobs`` (None: one per CPU)."""
     return max(1, jobs or os.cpu_count() or 1)

@@ -10,7 +10,9 @@ import bisect
 from collections.abc import Callable, Sequence
 from typing import TypeVar, overload
 
-from ..errors import ScenarioError
+import numpy as np
+
+from ..errors import HqpCompareError, ScenarioError
 from ..simulation.case import Case
 
 T = TypeVar("T")
@@ -49,7 +51,13 @@ class CaseSet(Lazy[Case]):
         self.ids, self.size, self._build = ids, len(ids), build
 
     def item(self, i: int) -> Case:
-        return self._build(i)
+        try:
+            return self._build(i)
+        except HqpCompareError:
+            raise
+        except (ArithmeticError, np.linalg.LinAlgError) as exc:  # values no arm can take
+            raise ScenarioError(f"case {self.ids[i]}: cannot be generated from these values "
+                                f"({type(exc).__name__}: {exc})") from None  # fmt: skip
 
     @staticmethod
     def joined(parts: Sequence[CaseSet], where: str) -> CaseSet:

@@ -224,6 +224,9 @@ def parse_strategies(root: Section, folder: Path) -> list[StrategySpec]:
     for entry in root.tables("strategies"):
         entry.only("name", "label", "params")
         label = entry.string("label", default=entry.string("name"))
+        if len(label) > MAX_LABEL:
+            entry.fail(f"a label of {len(label):,} characters is longer than the {MAX_LABEL:,} "
+                       "a table shows: give a shorter `label`", "label")  # fmt: skip
         name = absolute_spec(entry.string("name"), folder)
         params = entry.table.get("params", {})
         if not isinstance(params, Mapping):
@@ -244,6 +247,29 @@ def parse_strategies(root: Section, folder: Path) -> list[StrategySpec]:
         root.fail(f"duplicate strategy labels {duplicated}: give each entry a distinct `label`",
                   "strategies")  # fmt: skip
     return specs
+
+
+#: The longest strategy label or case id (the file names of runs are hashed past 120
+#: characters, so any length would do; this many already make an unreadable table).
+MAX_LABEL = 1000
+
+#: The deepest nesting of tables and arrays in a scenario (a file nests a few levels).
+MAX_DEPTH = 32
+
+
+def nesting(data: object) -> int:
+    """The nesting depth of tables and arrays in ``data`` (iterative: no recursion)."""
+    deepest, stack = 0, [(data, 1)]
+    while stack:
+        item, depth = stack.pop()
+        if isinstance(item, Mapping):
+            item = list(item.values())
+        if isinstance(item, (list, tuple)):
+            deepest = max(deepest, depth)
+            if depth > MAX_DEPTH:
+                break
+            stack.extend((x, depth + 1) for x in item if isinstance(x, (Mapping, list, tuple)))
+    return deepest
 
 
 #: The most control steps (``horizon / dt``) a run may have: a trace of 10^6 steps of a humanoid
@@ -292,6 +318,11 @@ def load_scenario(path: str | Path, cases: int | None = None, seed: int | None =
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{path}: not valid TOML: {exc}") from None
+    except RecursionError:
+        raise ScenarioError(f"{path}: not valid TOML: arrays or tables nested too deeply (a "
+                            f"scenario nests at most {MAX_DEPTH} levels)") from None
+    except ValueError as exc:  # e.g. an integer of more than 4300 digits
+        raise ScenarioError(f"{path}: not valid TOML: {exc}") from None
     scenario = scenario_from_data(data, source=path.name, folder=path.parent, cases=cases,
                                   seed=seed, default_name=path.stem)  # fmt: skip
     scenario.path = path
@@ -310,6 +341,9 @@ def scenario_from_data(
     """Validate and expand scenario ``data`` (the TOML grammar as plain Python values: tables
     as dicts, arrays as lists); relative paths (URDF files) are taken from ``folder``."""
     root = Section(source, "", data)
+    if nesting(data) > MAX_DEPTH:
+        raise ScenarioError(f"{source}: arrays or tables nested more than {MAX_DEPTH} levels "
+                            "deep")  # fmt: skip
     has_random, has_case = root.has("random"), root.has("robot") or root.has("tasks")
     root.only("scenario", "simulation", "strategies", "sweep",
               *(("random",) if has_random or not has_case else ()),
@@ -321,6 +355,9 @@ def scenario_from_data(
     if not isinstance(description, str):
         meta.fail(f"must be a string, got {description!r}", "description")
     case_id = meta.string("case", default=name)
+    if len(case_id) > MAX_LABEL:
+        meta.fail(f"a case id of {len(case_id):,} characters is longer than the {MAX_LABEL:,} a "
+                  "table shows: give a shorter `case` (or `name`)", "case")  # fmt: skip
     if not has_random and (cases is not None or seed is not None):
         raise ScenarioError(f"{source}: a number of cases and a seed (--cases, --seed) "
                             "apply to random suites only (this scenario has no [random] "
@@ -379,12 +416,12 @@ def _parse_cases(root: Section, folder: Path, case_id: str, cases: int | None,
     horizon = sim.number("horizon", positive=True)
     if horizon < dt:
         sim.fail(f"must be at least one step (dt={dt}), got {horizon}", "horizon")
+    if horizon / dt > MAX_STEPS:  # (first: an infinite ratio has no whole number of steps)
+        sim.fail(f"horizon / dt = {horizon / dt:.3g} steps is above the cap of {MAX_STEPS:,}: "
+                 "shorten the horizon or lengthen dt", "horizon")  # fmt: skip
     uneven = uneven_horizon(horizon, dt)
     if uneven:
         sim.fail(uneven, "horizon")
-    if horizon / dt > MAX_STEPS:
-        sim.fail(f"horizon / dt = {horizon / dt:.3g} steps is above the cap of {MAX_STEPS:,}: "
-                 "shorten the horizon or lengthen dt", "horizon")  # fmt: skip
     tol = sim.number("tolerance", default=1e-3, positive=True)
     check = sim.table.get("priority_check", True)
     if not isinstance(check, bool):

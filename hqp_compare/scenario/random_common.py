@@ -9,10 +9,12 @@ number of worker processes.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from ..errors import ScenarioError
-from .section import Section
+from .section import Section, shown
 
 
 def case_id(index: int) -> str:
@@ -35,6 +37,8 @@ def value_range(
         section.fail(f"must be integers, got {arr.tolist()}", key)
     if arr[0] > arr[1]:
         section.fail(f"needs min <= max, got [{arr[0]:g}, {arr[1]:g}]", key)
+    if not math.isfinite(float(arr[1]) - float(arr[0])):
+        section.fail(f"is too wide a range to draw from, got [{arr[0]:g}, {arr[1]:g}]", key)
     return (int(arr[0]), int(arr[1])) if integer else (float(arr[0]), float(arr[1]))
 
 
@@ -59,11 +63,20 @@ def subsection(section: Section, key: str) -> Section:
     return Section(section.file, f"[random.{key}]", section.table.get(key, {}))
 
 
+#: The largest suite a file or ``--cases`` may name (its cases are built only when picked, and
+#: one run takes at most :data:`~hqp_compare.runner.suite.MAX_CASES` at once): past it a count
+#: is no index of a sequence (a 30-digit ``count`` overflowed).
+MAX_COUNT = 10**12
+
+
 def count_and_seed(section: Section) -> tuple[int, int]:
-    """The ``count`` (>= 1, default 100) and ``seed`` (>= 0, default 0) of ``[random]``."""
+    """The ``count`` (1 to :data:`MAX_COUNT`, default 100) and ``seed`` (>= 0, default 0) of
+    ``[random]``."""
     count = section.number("count", default=100, integer=True)
     if count < 1:
         section.fail(f"must be >= 1, got {count}", "count")
+    if count > MAX_COUNT:
+        section.fail(f"must be at most 10^12 cases, got {shown(count)}", "count")
     return count, section.number("seed", default=0, integer=True, nonneg=True)
 
 
@@ -74,9 +87,13 @@ def overrides(
     if cases is not None:
         if isinstance(cases, bool) or not isinstance(cases, int) or cases < 1:
             raise ScenarioError(f"{section.file}: --cases must be an integer >= 1, got {cases!r}")
+        if cases > MAX_COUNT:
+            raise ScenarioError(f"{section.file}: --cases must be at most 10^12, got "
+                                f"{shown(cases)}")  # fmt: skip
         count = cases
     if new_seed is not None:
         if isinstance(new_seed, bool) or not isinstance(new_seed, int) or new_seed < 0:
-            raise ScenarioError(f"{section.file}: --seed must be an integer >= 0, got {new_seed!r}")
+            raise ScenarioError(f"{section.file}: --seed must be an integer >= 0, got "
+                                f"{shown(new_seed)}")  # fmt: skip
         seed = new_seed
     return count, seed

@@ -87,6 +87,9 @@ LINK_CHOICES = ("end", "inner")
 DEFAULT_POOL = ("position:end", "orientation:end", "position:inner")
 #: Attempts at a non-singular configuration before giving up on a case.
 MAX_DRAWS = 1000
+#: The most links of a random planar arm (and of ``hqp-compare bench --sizes``): a step's
+#: matrices take ``8 n^2`` bytes each (100,000 links: 74 GiB).
+MAX_LINKS = 1000
 
 
 @dataclass(frozen=True)
@@ -154,6 +157,9 @@ def parse_random_section(section: Section) -> tuple[RandomSettings, int, int]:
     robot = subsection(section, "robot")
     robot.only("links", "link_length", "q0", "singular_margin")
     links = value_range(robot, "links", d.links, positive=True, integer=True)
+    if links[1] > MAX_LINKS:
+        robot.fail(f"max {links[1]:,} exceeds the cap of {MAX_LINKS:,} links (an arm's "
+                   f"matrices grow as the square of its links)", "links")  # fmt: skip
     link_length = value_range(robot, "link_length", d.link_length, positive=True)
     q0 = value_range(robot, "q0", d.q0)
     margin = robot.number("singular_margin", default=d.singular_margin, positive=True)

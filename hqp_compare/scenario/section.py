@@ -3,12 +3,30 @@
 from __future__ import annotations
 
 import math
+import reprlib
 from collections.abc import Mapping
 from typing import Literal, NoReturn, overload
 
 import numpy as np
 
 from ..errors import ScenarioError
+
+#: The largest magnitude of an integer read as a number (larger ones do not fit a float).
+MAX_INTEGER = 2**1023
+
+
+def shown(value: object) -> str:
+    """``value`` as an error shows it: an integer past 20 digits by its size, a long list cut
+    (``reprlib``), so that a message stays one readable line."""
+    if isinstance(value, int) and not isinstance(value, bool) and value.bit_length() > 64:
+        try:
+            return f"an integer of {len(str(abs(value)))} digits"
+        except ValueError:  # past Python's 4300 digits of conversion
+            return f"an integer of about {int(value.bit_length() * math.log10(2)) + 1} digits"
+    if isinstance(value, list) and any(isinstance(x, int) and not isinstance(x, bool)
+                                       and x.bit_length() > 64 for x in value):  # fmt: skip
+        return "[" + ", ".join(shown(x) for x in value[:6]) + (", ...]" if len(value) > 6 else "]")
+    return reprlib.repr(value)
 
 
 class Section:
@@ -52,15 +70,17 @@ class Section:
         if value is None:
             self.fail("is required", key)
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            self.fail(f"must be a number, got {value!r}", key)
-        if integer and not float(value).is_integer():
-            self.fail(f"must be an integer, got {value!r}", key)
+            self.fail(f"must be a number, got {shown(value)}", key)
+        if isinstance(value, int) and abs(value) >= MAX_INTEGER:
+            self.fail(f"must be finite (below 1.8e308 in magnitude), got {shown(value)}", key)
         if not math.isfinite(value):
             self.fail(f"must be finite, got {value!r}", key)
+        if integer and not float(value).is_integer():
+            self.fail(f"must be an integer, got {value!r}", key)
         if positive and value <= 0:
-            self.fail(f"must be > 0, got {value!r}", key)
+            self.fail(f"must be > 0, got {shown(value)}", key)
         if nonneg and value < 0:
-            self.fail(f"must be >= 0, got {value!r}", key)
+            self.fail(f"must be >= 0, got {shown(value)}", key)
         return int(value) if integer else float(value)
 
     def string(self, key, default=None, choices=None) -> str:
@@ -80,7 +100,9 @@ class Section:
         if not isinstance(value, list) or not all(
             isinstance(x, (int, float)) and not isinstance(x, bool) for x in value
         ):
-            self.fail(f"must be a list of numbers, got {value!r}", key)
+            self.fail(f"must be a list of numbers, got {shown(value)}", key)
+        if any(isinstance(x, int) and abs(x) >= MAX_INTEGER for x in value):
+            self.fail(f"must be finite (below 1.8e308 in magnitude), got {shown(value)}", key)
         arr = np.array(value, dtype=float)
         if size is not None and arr.size != size:
             self.fail(f"must have {size} values (one per joint or task dimension), "
@@ -88,9 +110,9 @@ class Section:
         if arr.size == 0:
             self.fail("must not be empty", key)
         if not np.all(np.isfinite(arr)):
-            self.fail(f"must be finite, got {value!r}", key)
+            self.fail(f"must be finite, got {shown(value)}", key)
         if positive and np.any(arr <= 0):
-            self.fail(f"must be > 0, got {value!r}", key)
+            self.fail(f"must be > 0, got {shown(value)}", key)
         return arr
 
     def tables(self, key, required=True) -> list[Section]:

@@ -44,6 +44,8 @@ STEP_SLACK = 1e-6
 def uneven_horizon(horizon: float, dt: float) -> str:
     """Why ``horizon`` [s] is not a whole number of steps of ``dt`` [s] ("" when it is)."""
     steps = horizon / dt
+    if not np.isfinite(steps):
+        return f"horizon {horizon:.12g} s / dt {dt:.12g} s = {steps} is not a number of steps"
     if abs(steps - round(steps)) <= STEP_SLACK:
         return ""
     below = int(steps) * dt

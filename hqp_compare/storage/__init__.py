@@ -3,6 +3,7 @@ the checks that an output can be written."""
 
 from .atomic import atomic_write, atomic_write_text
 from .folder_lock import FolderLock
+from .guard import ensure_folder
 from .results_folder import FORMAT_VERSION, ResultStore, point_name, safe_name
 from .writable import check_output_kind, writable_file, writable_folder
 
@@ -13,6 +14,7 @@ __all__ = [
     "atomic_write",
     "atomic_write_text",
     "check_output_kind",
+    "ensure_folder",
     "point_name",
     "safe_name",
     "writable_file",

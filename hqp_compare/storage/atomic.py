@@ -1,13 +1,25 @@
 """Atomic file writes: a file is written under a temporary name in its own folder, flushed to
 disk and renamed over the target, so a reader never sees a half-written file and an interrupted
-write leaves the old file (or none) in place."""
+write leaves the old file (or none) in place.
+
+The rename replaces a link at the target's name, never the file it points to; below a results
+folder whose lock is held, a folder on the way that is a link is refused
+(:func:`~hqp_compare.storage.guard.check_contained`). A write that fails (a full disk, a quota,
+a read-only file system) is one :class:`~hqp_compare.errors.ResultsError` line naming the file
+and the remedy, the old file left in place.
+"""
 
 from __future__ import annotations
 
+import errno
 import os
+import stat
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
+
+from ..errors import ResultsError
+from .guard import check_contained
 
 
 def _file_mode() -> int:
@@ -23,19 +35,61 @@ FILE_MODE = _file_mode()
 
 def atomic_write(path: Path, write: Callable[[Path], object]) -> None:
     """Call ``write(tmp)`` then rename ``tmp`` over ``path`` (same folder, so atomic); the
-    file gets the usual mode of a new file (:data:`FILE_MODE`)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    os.chmod(tmp, FILE_MODE)
+    file gets the usual mode of a new file (:data:`FILE_MODE`). ResultsError when a folder on
+    the way is a link inside a held results folder, when ``path`` is a folder, or when the
+    file system refuses the write (:func:`write_failed`)."""
+    path = Path(path)
+    check_contained(path)
     try:
+        if stat.S_ISDIR(os.lstat(path).st_mode):
+            raise ResultsError(f"{path} is a folder where a file is to be written: remove it "
+                               "(or give another path) and run again")  # fmt: skip
+    except FileNotFoundError:
+        pass
+    except NotADirectoryError:
+        raise ResultsError(f"{path}: a file is in the way of its folder: remove it and run "
+                           "again") from None  # fmt: skip
+    tmp = None
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+        os.close(fd)
+        os.chmod(tmp, FILE_MODE)
         write(Path(tmp))
         with open(tmp, "rb") as fh:
             os.fsync(fh.fileno())
         os.replace(tmp, path)
+    except OSError as exc:
+        if tmp is not None:
+            Path(tmp).unlink(missing_ok=True)
+        raise write_failed(path, exc) from None
     except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+        if tmp is not None:
+            Path(tmp).unlink(missing_ok=True)
         raise
+
+
+#: The remedy of each failure of a write, by errno.
+_REMEDIES = {
+    errno.ENOSPC: "the disk is full: free space on it (or give another folder), then run the "
+                  "same command again (what was saved is kept)",
+    errno.EDQUOT: "the disk quota is used up: free space (or give another folder), then run the "
+                  "same command again (what was saved is kept)",
+    errno.EROFS: "a read-only file system: give a writable folder",
+    errno.EACCES: "no permission: give a folder you can write",
+    errno.EPERM: "no permission: give a folder you can write",
+    errno.ENAMETOOLONG: "a file name too long for the file system: use shorter names",
+    errno.EEXIST: "a file is in the way of a folder: remove it and run again",
+    errno.ENOTDIR: "a file is in the way of a folder: remove it and run again",
+    errno.EISDIR: "a folder is in the way: remove it and run again",
+}  # fmt: skip
+
+
+def write_failed(path: Path, exc: OSError) -> ResultsError:
+    """The one-line error of a failed write of ``path``: the file, the cause, the remedy."""
+    cause = exc.strerror or str(exc) or type(exc).__name__
+    remedy = _REMEDIES.get(exc.errno or 0, "check the folder, then run the same command again")
+    return ResultsError(f"{path} cannot be written ({cause}): {remedy}")
 
 
 def atomic_write_text(path: Path, text: str) -> None:

@@ -27,6 +27,7 @@ import hashlib
 import json
 import os
 import re
+import reprlib
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 
@@ -38,21 +39,79 @@ from ..schema import (
     RUN_SORT,
     TASK_SCHEMA,
     TASK_SORT,
+    Column,
+    read_table,
     row_problem,
     sweep_dtypes,
     swept_text,
     table,
 )
 from .atomic import atomic_write, atomic_write_text
+from .guard import Unreadable, open_regular, parse_json, read_bounded
+
+#: The characters a file name keeps as they are: lower-case ASCII letters, digits, ``_`` and
+#: ``-``; every other character is written as the ``%xx`` escapes of its UTF-8 bytes.
+SAFE_CHARACTERS = frozenset("abcdefghijklmnopqrstuvwxyz0123456789_-")
+#: Longest file name :func:`safe_name` gives (in ASCII characters, so bytes too); a longer one
+#: is cut and its label's SHA-256 appended (file systems allow 255 bytes, a temporary file's
+#: name adds 15 and the extension 8).
+MAX_NAME = 120
 
 
 def safe_name(label: str) -> str:
-    """A file-name-safe form of a case id or strategy label (injective for safe inputs). A
-    leading ``.`` is escaped too: ``..`` or ``.`` would name the folder above or the folder
-    itself (``name = ".."`` wrote run records beside the manifest), and a hidden name would
-    be skipped as a temporary."""
+    """The file name of a case id or strategy label: injective, also on case-insensitive and
+    Unicode-normalising file systems, and never a name of the folder's own (``..``,
+    ``manifest``, a hidden file).
+
+    Characters of :data:`SAFE_CHARACTERS` stay; every other one (upper case, ``.``, ``%``,
+    ``/``, non-ASCII) becomes the ``%xx`` escapes of its UTF-8 bytes in lower-case hex, so the
+    name is lower-case ASCII (case folding and normalisation leave it as it is) and decodes to
+    the label. Past :data:`MAX_NAME` characters the name is its first characters, ``~`` and
+    32 hex digits of the label's SHA-256 (``~`` is in no unhashed name)."""
+    name = "".join(c if c in SAFE_CHARACTERS else _escape(c) for c in label)
+    if name and len(name) <= MAX_NAME:
+        return name
+    digest = hashlib.sha256(label.encode("utf-8", "surrogatepass")).hexdigest()[:32]
+    head = name[: MAX_NAME - len(digest) - 1]
+    head = head[: head.rfind("%")] if "%" in head[-2:] else head  # no escape cut in two
+    return f"{head}~{digest}"
+
+
+def _escape(char: str) -> str:
+    return "".join(f"%{b:02x}" for b in char.encode("utf-8", "surrogatepass"))
+
+
+def legacy_safe_name(label: str) -> str:
+    """The file name of a label in results formats 1 to 3 (``%{ord:02x}`` escapes, which
+    collide above U+00FF, upper case and ``.`` kept, a leading ``.`` escaped by the last of
+    them): how folders of those formats are read."""
     name = re.sub(r"[^A-Za-z0-9_.-]", lambda m: f"%{ord(m.group()):02x}", label)
     return f"%2e{name[1:]}" if name.startswith(".") else name
+
+
+def legacy_names_agree(root: Path) -> bool:
+    """Whether every run record and trace of the folder ``root`` has the same name in this
+    format as in formats 1 to 3: each case folder and file name is made of
+    :data:`SAFE_CHARACTERS` only (a name such a label gives alike in both)."""
+    for kind in ("runs", "traces"):
+        for path in walk_files(root / kind):
+            names = [path.name.rpartition(".")[0], path.parent.name]
+            if not all(name and set(name) <= SAFE_CHARACTERS for name in names):
+                return False
+    return True
+
+
+def walk_files(folder: Path, pattern: str = "*", folders: bool = False) -> list[Path]:
+    """The entries below ``folder`` (files, links, FIFOs, ...; with ``folders`` also the
+    folders) whose names match ``pattern``, sorted. Links are not followed: a linked folder in
+    a results folder is foreign, its files are not the folder's."""
+    import fnmatch
+
+    found = []
+    for here, dirs, files in os.walk(folder, followlinks=False):
+        names = [*files, *(dirs if folders else ())]
+        found += [Path(here, name) for name in names if fnmatch.fnmatch(name, pattern)]
+    return sorted(found)
 
 
 #: Longest readable point name; longer ones are hashed (file systems allow 255 bytes).
@@ -81,8 +140,18 @@ def point_name(point: Mapping[str, object]) -> str:
 RECORD_KEYS = ("case", "strategy", "run", "tasks")
 #: Version of the folder layout and record format (absent in a manifest means 1: the layout
 #: before sweeps, which is the layout of a scenario without a sweep; 3: trace columns named by
-#: joint, task and level, :mod:`hqp_compare.simulation.trace`, where 2 numbered them).
-FORMAT_VERSION = 3
+#: joint, task and level, :mod:`hqp_compare.simulation.trace`, where 2 numbered them; 4: file
+#: names of :func:`safe_name`, injective, where 1 to 3 had :func:`legacy_safe_name`'s).
+FORMAT_VERSION = 4
+#: The first format whose file names are :func:`safe_name`'s.
+SAFE_NAMES_FORMAT = 4
+
+#: The largest run record read (a record holds a run's row and its task rows: kilobytes).
+MAX_RECORD_BYTES = 16 * 2**20
+#: The largest ``manifest.json`` read (the scenario's summary and settings: kilobytes).
+MAX_MANIFEST_BYTES = 16 * 2**20
+#: The largest ``cases.jsonl`` read (a few kilobytes per case and sweep point).
+MAX_CASES_BYTES = 1024 * 2**20
 
 
 def record_problem(record: Mapping) -> str | None:
@@ -105,6 +174,157 @@ def record_problem(record: Mapping) -> str | None:
         if problem is not None:
             return f"'tasks'[{i}]: {problem}"
     return None
+
+
+#: The type of each manifest field that is read back (a field may be absent, or None but for
+#: :data:`MANIFEST_NOT_NULL`).
+MANIFEST_TYPES: dict[str, type | tuple[type, ...]] = {
+    "format_version": int, "complete": bool, "scenario": dict, "settings": dict,
+    "pending": dict, "versions": dict, "machine": dict, "created": str, "command": str,
+    "git_commit": str, "warnings": list, "left_out": int, "records": int,
+}  # fmt: skip
+#: The manifest fields that are never None when present (``scenario`` is None in a benchmark's
+#: manifest, ``pending`` in a finished run's).
+MANIFEST_NOT_NULL = ("format_version", "complete", "settings", "versions", "machine")
+#: ... and of the fields of its ``scenario`` summary.
+SCENARIO_TYPES: dict[str, type | tuple[type, ...]] = {
+    "name": str, "file": str, "sha256": str, "seed": int, "settings": dict, "strategies": list,
+    "cases": int, "sweep": dict, "case": dict,
+}  # fmt: skip
+
+
+def _type_problem(table: Mapping, types: Mapping[str, type | tuple[type, ...]], where: str,
+                  required: Sequence[str] = ()) -> str | None:  # fmt: skip
+    for key, kind in types.items():
+        value = table.get(key)
+        if key not in table or value is None and key not in required:
+            continue
+        kinds = kind if isinstance(kind, tuple) else (kind,)
+        if isinstance(value, bool) and bool not in kinds or not isinstance(value, kinds):
+            names = " or ".join("an integer" if k is int else f"a {k.__name__}" for k in kinds)
+            return f"{where}{key!r} is {reprlib.repr(value)}, not {names}"
+    return None
+
+
+def manifest_problem(manifest: object) -> str | None:
+    """What is wrong with a parsed ``manifest.json`` (not an object, a field of the wrong type,
+    a ``format_version`` below 1, a ``pending`` selection that is not lists of names), or
+    None."""
+    if not isinstance(manifest, dict):
+        return "not a JSON object"
+    problem = _type_problem(manifest, MANIFEST_TYPES, "", required=MANIFEST_NOT_NULL)
+    if problem is not None:
+        return problem
+    if manifest.get("format_version", 1) < 1:
+        return f"'format_version' is {manifest['format_version']!r}, not a version >= 1"
+    scenario = manifest.get("scenario")
+    if scenario is not None:
+        problem = _type_problem(scenario, SCENARIO_TYPES, "'scenario'.")
+        if problem is not None:
+            return problem
+        strategies = scenario.get("strategies") or []
+        if not all(isinstance(s, dict) and isinstance(s.get("label"), str) for s in strategies):
+            return "'scenario'.'strategies' is not a list of strategies with labels"
+        axes = (scenario.get("sweep") or {}).get("axes") or []
+        if not isinstance(axes, list) or not all(isinstance(a, dict) for a in axes):
+            return "'scenario'.'sweep'.'axes' is not a list of axes"
+    pending = manifest.get("pending") or {}
+    for key in ("strategies", "cases"):
+        names = pending.get(key)
+        if names is not None and not (isinstance(names, list)
+                                      and all(isinstance(n, str) for n in names)):  # fmt: skip
+            return f"'pending'.{key!r} is {reprlib.repr(names)}, not a list of names"
+    return None
+
+
+def missing_records(manifest: Mapping[str, object], found: int) -> int:
+    """How many of the run records a finished run left (the manifest's ``records``, counted at
+    its end) are no longer there, ``found`` being those read now; 0 for a folder whose manifest
+    does not count them, or whose run did not finish."""
+    expected = manifest.get("records")
+    if manifest.get("complete") is False or not isinstance(expected, int):
+        return 0
+    return max(0, expected - found)
+
+
+def case_spec_problem(spec: object) -> str | None:
+    """What keeps a line of ``cases.jsonl`` from being a case spec (an object with a string
+    ``id``, and a ``point``, ``params`` and ``warnings`` of their types), or None."""
+    if not isinstance(spec, dict):
+        return f"{reprlib.repr(spec)} is not a case (a JSON object)"
+    if not isinstance(spec.get("id"), str):
+        return f"'id' is {reprlib.repr(spec.get('id'))}, not a case id"
+    return _type_problem(spec, {"point": dict, "params": dict, "warnings": list,
+                                "error": str}, "")  # fmt: skip
+
+
+def read_trace(path: Path) -> pd.DataFrame:
+    """The trace (a Parquet file) at ``path``; a ResultsError naming it when it is not a regular
+    file or not a Parquet table."""
+    try:
+        fd = open_regular(path)
+    except Unreadable as exc:
+        raise ResultsError(f"{path}: broken trace ({exc})") from None
+    try:
+        with os.fdopen(fd, "rb") as fh:
+            return pd.read_parquet(fh)
+    except Exception as exc:  # pyarrow's errors are of its own classes
+        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise ResultsError(f"{path}: broken trace (not a Parquet table: {reason})") from None
+
+
+def trace_readable(path: Path) -> bool:
+    """Whether ``path`` is a regular file with a Parquet footer that parses (the data is not
+    read: the check of a resume costs a few hundred bytes per run)."""
+    import pyarrow.parquet as pq
+
+    try:
+        fd = open_regular(path)
+    except Unreadable:
+        return False
+    try:
+        with os.fdopen(fd, "rb") as fh:
+            pq.read_metadata(fh)
+        return True
+    except Exception:  # noqa: BLE001 (pyarrow's errors are of its own classes)
+        return False
+
+
+def read_parquet_table(path: Path, schema: Sequence[Column]) -> pd.DataFrame:
+    """The Parquet table ``path`` (``tasks.parquet``, ``runs.parquet``), checked to hold the
+    columns of ``schema`` with their dtypes; ResultsError naming it otherwise (garbage, the
+    other table, a foreign file)."""
+    return _checked_table(path, schema, lambda fh: pd.read_parquet(fh))
+
+
+def read_csv_table(path: Path, schema: Sequence[Column]) -> pd.DataFrame:
+    """The CSV table ``path`` (``tasks.csv``, ``runs.csv``) typed by ``schema``
+    (:func:`~hqp_compare.schema.read_table`), checked as :func:`read_parquet_table` does."""
+    return _checked_table(path, schema, lambda fh: read_table(fh, schema))
+
+
+def _checked_table(path: Path, schema: Sequence[Column], read) -> pd.DataFrame:
+    try:
+        fd = open_regular(path, follow=True)
+    except Unreadable as exc:
+        raise ResultsError(f"{path} cannot be read as a result table ({exc})") from None
+    try:
+        with os.fdopen(fd, "rb") as fh:
+            frame = read(fh)
+    except Exception as exc:  # pyarrow's and pandas' errors are of their own classes
+        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise ResultsError(f"{path} cannot be read as a result table ({reason})") from None
+    missing = [c.name for c in schema if c.name not in frame]
+    if missing:
+        raise ResultsError(f"{path} is not a table of this kind (no column(s) "
+                           f"{', '.join(missing[:3])}{', ...' if len(missing) > 3 else ''}): "
+                           "put the folder's own table back, or rebuild the tables from its "
+                           "runs/ with 'hqp-compare report'")  # fmt: skip
+    wrong = [f"{c.name} ({frame[c.name].dtype}, not {c.dtype})" for c in schema
+             if str(frame[c.name].dtype) != c.dtype]  # fmt: skip
+    if wrong:
+        raise ResultsError(f"{path} has column(s) of the wrong type: {', '.join(wrong[:3])}")
+    return frame
 
 
 def reusable(record: Mapping, tags: Mapping[str, str] | None) -> bool:
@@ -134,29 +354,47 @@ class ResultStore:
     def __init__(self, root: str | os.PathLike[str], scenario: str | None = None) -> None:
         self.root = Path(root)
         self.scenario = scenario
+        self._format: int | None = None  # of the file names: read from the manifest
+
+    @property
+    def format(self) -> int:
+        """The results format of the folder's file names: its manifest's ``format_version``
+        (1 when absent), this one's for a new folder or an unreadable manifest."""
+        if self._format is None:
+            try:
+                manifest = self.manifest()
+            except ResultsError:
+                manifest = None
+            version = FORMAT_VERSION if manifest is None else manifest.get("format_version", 1)
+            self._format = version if isinstance(version, int) else FORMAT_VERSION
+        return self._format
+
+    def name(self, label: str) -> str:
+        """The file name of a case id or strategy label in this folder's format."""
+        return safe_name(label) if self.format >= SAFE_NAMES_FORMAT else legacy_safe_name(label)
 
     def _run_dir(self, kind: str, case_id: str, point: Mapping[str, object] | None) -> Path:
         base = self.root / kind
         if point:
             base = base / point_name(point)
-        return base / safe_name(case_id)
+        return base / self.name(case_id)
 
     def run_path(self, case_id: str, label: str, point: Mapping | None = None) -> Path:
-        return self._run_dir("runs", case_id, point) / f"{safe_name(label)}.json"
+        return self._run_dir("runs", case_id, point) / f"{self.name(label)}.json"
 
     def trace_path(self, case_id: str, label: str, point: Mapping | None = None) -> Path:
-        return self._run_dir("traces", case_id, point) / f"{safe_name(label)}.parquet"
+        return self._run_dir("traces", case_id, point) / f"{self.name(label)}.parquet"
 
     def read_record(self, path: Path) -> dict:
         """The record at ``path`` (``runs/<case>/<strategy>.json``);
         :class:`~hqp_compare.errors.ResultsError` naming the file and what is wrong with it
-        (unreadable, not UTF-8, not JSON, keys missing, not fitting the schema
+        (unreadable, not a regular file, larger than :data:`MAX_RECORD_BYTES`, not UTF-8, not
+        JSON or nested too deeply, keys missing, not fitting the schema
         (:func:`record_problem`), another run's or another scenario's)."""
         try:
-            record = json.loads(path.read_bytes().decode("utf-8"))
-        except (OSError, UnicodeDecodeError, ValueError) as exc:
-            reason = type(exc).__name__ if not str(exc) else str(exc).splitlines()[0]
-            raise ResultsError(f"{path}: broken run record ({reason})") from None
+            record = parse_json(read_bounded(path, MAX_RECORD_BYTES))
+        except Unreadable as exc:
+            raise ResultsError(f"{path}: broken run record ({exc})") from None
         if not isinstance(record, dict) or any(k not in record for k in RECORD_KEYS):
             raise ResultsError(f"{path}: broken run record (not an object with keys "
                                f"{list(RECORD_KEYS)})")  # fmt: skip
@@ -179,13 +417,11 @@ class ResultStore:
         """True when the run's record exists, parses, belongs to this scenario and is
         :func:`reusable` for ``tags``, and (with ``trace``) its trace is saved."""
         path = self.run_path(case_id, label, point)
-        if not path.is_file():
-            return False
         try:
             record = self.read_record(path)
         except ResultsError:
             return False
-        if trace and not self.trace_path(case_id, label, point).is_file():
+        if trace and not trace_readable(self.trace_path(case_id, label, point)):
             return False
         return reusable(record, tags)
 
@@ -203,16 +439,18 @@ class ResultStore:
         """The folder's ``manifest.json`` (None when there is none); a broken one is a
         :class:`~hqp_compare.errors.ResultsError` naming it."""
         path = self.root / "manifest.json"
-        if not path.is_file():
+        if not os.path.lexists(path):
             return None
         try:
-            manifest = json.loads(path.read_bytes().decode("utf-8"))
-        except (OSError, UnicodeDecodeError, ValueError) as exc:
-            raise ResultsError(f"{path} is broken ({type(exc).__name__}): delete the folder or "
-                               "use another --out") from None  # fmt: skip
-        if not isinstance(manifest, dict):
-            raise ResultsError(f"{path} is broken (not a JSON object): delete the folder or "
-                               "use another --out")  # fmt: skip
+            manifest = parse_json(read_bounded(path, MAX_MANIFEST_BYTES))
+        except Unreadable as exc:
+            raise ResultsError(f"{path} is broken ({exc}): delete the folder or use another "
+                               "--out") from None  # fmt: skip
+        problem = manifest_problem(manifest)
+        if problem is not None:
+            raise ResultsError(f"{path} is broken ({problem}): delete the folder or use "
+                               "another --out")  # fmt: skip
+        assert isinstance(manifest, dict)
         return manifest
 
     def check_resume(self, summary: Mapping[str, object]) -> None:
@@ -222,10 +460,18 @@ class ResultStore:
         if manifest is None:
             return
         version = manifest.get("format_version", 1)
-        if not isinstance(version, int) or version > FORMAT_VERSION:
+        if version > FORMAT_VERSION:
             raise ResultsError(f"{self.root} was written in results format {version!r}, newer "
                                f"than this hqp_compare's {FORMAT_VERSION}: upgrade hqp_compare "
                                "or use another --out")  # fmt: skip
+        if version < SAFE_NAMES_FORMAT:
+            if not legacy_names_agree(self.root):
+                raise ResultsError(
+                    f"{self.root} was written in results format {version}, whose file names "
+                    f"differ from format {FORMAT_VERSION}'s for some of its runs: report, load "
+                    "and diff still read it; to run more, use another --out"
+                )
+            self._format = FORMAT_VERSION  # its names are this format's: it is extended so
         old = manifest.get("scenario") or {}
         for key in ("sha256", "seed", "cases"):
             if old.get(key) != summary.get(key):
@@ -239,9 +485,10 @@ class ResultStore:
         """Delete the temporary files an interrupted write left (``.NAME.*.tmp``); only safe
         while holding the folder's lock. Returns how many were removed."""
         count = 0
-        for path in self.root.rglob(".*.tmp"):
-            path.unlink(missing_ok=True)
-            count += 1
+        for path in walk_files(self.root, ".*.tmp"):
+            if path.is_symlink() or path.is_file():  # a folder of that name is not one
+                path.unlink(missing_ok=True)
+                count += 1
         return count
 
     def save_trace(self, case_id: str, label: str, frame: pd.DataFrame,
@@ -269,13 +516,23 @@ class ResultStore:
     def case_specs(self) -> list[dict]:
         """The case specs of ``cases.jsonl`` (none without it)."""
         path = self.root / "cases.jsonl"
-        if not path.is_file():
+        if not os.path.lexists(path):
             return []
+        specs: list[dict] = []
         try:
-            return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
-        except (OSError, UnicodeDecodeError, ValueError) as exc:
-            raise ResultsError(f"{path} is broken ({type(exc).__name__}): delete it to rebuild "
-                               "it from the cases run") from None  # fmt: skip
+            lines = read_bounded(path, MAX_CASES_BYTES).splitlines()
+            for number, line in enumerate(lines, 1):
+                if not line.strip():
+                    continue
+                spec = parse_json(line)
+                problem = case_spec_problem(spec)
+                if problem is not None or not isinstance(spec, dict):
+                    raise Unreadable(f"line {number}: {problem}")
+                specs.append(spec)
+        except Unreadable as exc:
+            raise ResultsError(f"{path} is broken ({exc}): delete it to rebuild it from the "
+                               "cases run") from None  # fmt: skip
+        return specs
 
     def case_params(self) -> dict[str, dict]:
         """Case id -> the ``params`` it was generated with (empty without ``cases.jsonl``)."""
@@ -285,7 +542,13 @@ class ResultStore:
         """The finished run records, sorted by (case, strategy), and one message per broken
         record (which :meth:`is_done` does not count, so a resume recomputes it)."""
         good, broken = [], []
-        for path in sorted((self.root / "runs").rglob("*.json")):
+        runs = self.root / "runs"
+        for path in walk_files(runs, folders=True):
+            if not path.name.endswith(".json"):  # (a folder named so is where a record goes)
+                if path.is_symlink() and path.is_dir():
+                    broken.append(f"{path}: a symbolic link to a folder, not read (the results "
+                                  "folder never makes links): replace it by a folder")  # fmt: skip
+                continue
             try:
                 record = self.read_record(path)
                 good.append(record)
@@ -319,9 +582,16 @@ class ResultStore:
                      [*RUN_SORT, *axes], extra=axes)  # fmt: skip
         return sweep_dtypes(tasks, axes), sweep_dtypes(runs, axes)
 
-    def traces(self) -> pd.DataFrame:
-        """All saved traces, concatenated (long over steps, wide over joints and tasks)."""
-        files = sorted((self.root / "traces").rglob("*.parquet"))
-        if not files:
-            return pd.DataFrame()
-        return pd.concat([pd.read_parquet(f) for f in files], ignore_index=True)
+    def traces(self, broken: list[str] | None = None) -> pd.DataFrame:
+        """All saved traces, concatenated (long over steps, wide over joints and tasks); a
+        trace that cannot be read is a ResultsError naming it, or, with a list ``broken``, is
+        left out and named there."""
+        frames = []
+        for path in walk_files(self.root / "traces", "*.parquet"):
+            try:
+                frames.append(read_trace(path))
+            except ResultsError as exc:
+                if broken is None:
+                    raise
+                broken.append(str(exc))
+        return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
