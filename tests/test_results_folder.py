@@ -524,13 +524,13 @@ def garbage_table(out):
 
 def retyped_table(out):
     frame = pd.read_parquet(out / "runs.parquet")
-    frame["steps"] = frame["steps"].astype(str)
+    frame["steps"] = "many"
     frame.to_parquet(out / "runs.parquet")
 
 
 @pytest.mark.parametrize("edit, message", [
     (swap_tables, "is not a table of this kind"), (foreign_table, "is not a table of this kind"),
-    (garbage_table, "cannot be read as a result table"), (retyped_table, "of the wrong type"),
+    (garbage_table, "cannot be read as a result table"), (retyped_table, "steps is not int64"),
 ], ids=["swapped", "foreign", "garbage", "retyped"])  # fmt: skip
 def test_tables_without_runs_are_checked_against_the_schema(tmp_path, finished, capsys, edit,
                                                             message):  # fmt: skip

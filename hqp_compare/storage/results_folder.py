@@ -297,6 +297,11 @@ def read_parquet_table(path: Path, schema: Sequence[Column]) -> pd.DataFrame:
     return _checked_table(path, schema, lambda fh: pd.read_parquet(fh))
 
 
+#: How many of a schema's first columns make a table the per-task or the per-run one (case,
+#: strategy, task, priority; case, strategy, status, steps): a table lacking one is another.
+IDENTITY_COLUMNS = 4
+
+
 def read_csv_table(path: Path, schema: Sequence[Column]) -> pd.DataFrame:
     """The CSV table ``path`` (``tasks.csv``, ``runs.csv``) typed by ``schema``
     (:func:`~hqp_compare.schema.read_table`), checked as :func:`read_parquet_table` does."""
@@ -314,16 +319,19 @@ def _checked_table(path: Path, schema: Sequence[Column], read) -> pd.DataFrame:
     except Exception as exc:  # pyarrow's and pandas' errors are of their own classes
         reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise ResultsError(f"{path} cannot be read as a result table ({reason})") from None
-    missing = [c.name for c in schema if c.name not in frame]
+    missing = [c.name for c in schema[:IDENTITY_COLUMNS] if c.name not in frame]
     if missing:
         raise ResultsError(f"{path} is not a table of this kind (no column(s) "
-                           f"{', '.join(missing[:3])}{', ...' if len(missing) > 3 else ''}): "
-                           "put the folder's own table back, or rebuild the tables from its "
-                           "runs/ with 'hqp-compare report'")  # fmt: skip
-    wrong = [f"{c.name} ({frame[c.name].dtype}, not {c.dtype})" for c in schema
-             if str(frame[c.name].dtype) != c.dtype]  # fmt: skip
-    if wrong:
-        raise ResultsError(f"{path} has column(s) of the wrong type: {', '.join(wrong[:3])}")
+                           f"{', '.join(missing)}): put the folder's own table back, or rebuild "
+                           "the tables from its runs/ with 'hqp-compare report'")  # fmt: skip
+    for c in schema:  # a column a later version added is missing, as in a record without it
+        if c.name not in frame:
+            frame[c.name] = pd.Series(pd.NA, index=frame.index, dtype=object)
+        try:
+            frame[c.name] = frame[c.name].astype(c.dtype)
+        except (TypeError, ValueError) as exc:
+            raise ResultsError(f"{path} has a column of the wrong type: {c.name} is not "
+                               f"{c.dtype} ({str(exc).splitlines()[0][:80]})") from None
     return frame
 
 
