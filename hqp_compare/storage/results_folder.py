@@ -95,6 +95,8 @@ def legacy_names_agree(root: Path) -> bool:
     :data:`SAFE_CHARACTERS` only (a name such a label gives alike in both)."""
     for kind in ("runs", "traces"):
         for path in walk_files(root / kind):
+            if path.name.startswith("."):  # a temporary (removed before the run writes)
+                continue
             names = [path.name.rpartition(".")[0], path.parent.name]
             if not all(name and set(name) <= SAFE_CHARACTERS for name in names):
                 return False
