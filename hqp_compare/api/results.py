@@ -111,7 +111,8 @@ class Results:
     @property
     def complete(self) -> bool:
         """False when the last run into the folder stopped before its end (interrupted or
-        killed): the tables hold what it saved; rerunning its command finishes it."""
+        killed), or when records it saved are gone since (deleted: its manifest counts them):
+        the tables hold what is there; rerunning its command finishes it."""
         return self.manifest.get("complete") is not False
 
     @property
