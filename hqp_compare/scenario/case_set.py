@@ -1,8 +1,7 @@
 """The cases of a scenario as a lazy sequence: each case is built when it is read.
 
-A random suite of the most cases (10,000) costs nothing until a case is asked for, so
-``--case r0000`` builds one case whatever ``--cases`` says. Ids are known without building
-anything.
+A random suite of a billion cases costs nothing until a case is asked for, so ``--case r0000``
+builds one case whatever ``--cases`` says. Ids are known without building anything.
 """
 
 from __future__ import annotations
