@@ -121,6 +121,28 @@ def _coordinates(robot: Robot) -> dict[str, list[int]]:
     return keys
 
 
+def overridden(robot: Robot, model: np.ndarray, source: list[str], given: object,
+               what: str) -> tuple[np.ndarray, list[str]]:  # fmt: skip
+    """``model`` (one limit per velocity coordinate, ``source`` naming each) with the user's
+    ``given`` limit applied: ``{joint: value}`` to those joints, a number to every joint but a
+    floating base, None to none; overridden entries' source is ``"override"``. Returns copies."""
+    value, source = model.copy(), list(source)
+    if isinstance(given, Mapping):
+        keys = _coordinates(robot)
+        for key, v in given.items():
+            if key not in keys:
+                close = difflib.get_close_matches(str(key), list(keys), n=5, cutoff=0.5)
+                raise RobotError(f"{what} limit for unknown joint {key!r}; close matches: "
+                                 f"{close or 'none'}")  # fmt: skip
+            for j in keys[key]:
+                value[j], source[j] = _positive(v, f"{what} limit of {key!r}"), "override"
+    elif given is not None:
+        base = int(getattr(robot, "base_nv", 0))
+        value[base:] = _positive(given, f"{what} limit")
+        source[base:] = ["override"] * (robot.nv - base)
+    return value, source
+
+
 def _positive(value: object, where: str) -> float:
     try:
         v = float(value)  # type: ignore[arg-type]
@@ -147,23 +169,7 @@ def velocity_limits(
         limit of 0 on a coordinate left without an override.
     """
     model = np.asarray(robot.velocity_limit, dtype=float)
-    value = model.copy()
-    source = ["model"] * robot.nv
-    if velocity is not None:
-        if isinstance(velocity, Mapping):
-            keys = _coordinates(robot)
-            for key, v in velocity.items():
-                if key not in keys:
-                    close = difflib.get_close_matches(str(key), list(keys), n=5, cutoff=0.5)
-                    raise RobotError(f"velocity limit for unknown joint {key!r}; close matches: "
-                                     f"{close or 'none'}")  # fmt: skip
-                for j in keys[key]:
-                    value[j] = _positive(v, f"velocity limit of {key!r}")
-                    source[j] = "override"
-        else:
-            base = int(getattr(robot, "base_nv", 0))
-            value[base:] = _positive(velocity, "velocity limit")
-            source[base:] = ["override"] * (robot.nv - base)
+    value, source = overridden(robot, model, ["model"] * robot.nv, velocity, "velocity")
     scale = _positive(velocity_scale, "velocity_scale")
     rows = []
     for j, name in enumerate(robot.joint_names):

@@ -14,14 +14,13 @@ Sources of :data:`PUBLISHED` are given in ``docs/robots.md``.
 
 from __future__ import annotations
 
-import difflib
 from collections.abc import Mapping
 
 import numpy as np
 
 from ..errors import RobotError
 from .base import Robot
-from .limits import LimitRow, VelocityLimits, _coordinates, _positive
+from .limits import LimitRow, VelocityLimits, _positive, overridden
 
 #: The kinds of rate limit and their unit (revolute joints).
 KINDS = {"acceleration": "rad/s^2", "jerk": "rad/s^3"}
@@ -63,21 +62,8 @@ def rate_limits(
     if kind not in KINDS:
         raise RobotError(f"unknown rate limit {kind!r}: use one of {sorted(KINDS)}")
     model = published(robot, kind)
-    limit = model.copy()
-    source = ["published" if np.isfinite(m) else "unlimited" for m in model]
-    if isinstance(value, Mapping):
-        keys = _coordinates(robot)
-        for key, v in value.items():
-            if key not in keys:
-                close = difflib.get_close_matches(str(key), list(keys), n=5, cutoff=0.5)
-                raise RobotError(f"{kind} limit for unknown joint {key!r}; close matches: "
-                                 f"{close or 'none'}")  # fmt: skip
-            for j in keys[key]:
-                limit[j], source[j] = _positive(v, f"{kind} limit of {key!r}"), "override"
-    elif value is not None:
-        base = int(getattr(robot, "base_nv", 0))
-        limit[base:] = _positive(value, f"{kind} limit")
-        source[base:] = ["override"] * (robot.nv - base)
+    published_source = ["published" if np.isfinite(m) else "unlimited" for m in model]
+    limit, source = overridden(robot, model, published_source, value, kind)
     s = _positive(scale, f"{kind}_scale")
     rows = []
     for j, name in enumerate(robot.joint_names):
