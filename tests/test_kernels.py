@@ -31,7 +31,7 @@ from hqp_compare.kernels.backend import (
     use_backend,
 )
 from hqp_compare.kernels.box import max_scale
-from hqp_compare.kernels.linalg import LAPACK_MIN_ROWS, null_basis_update, svd_rows
+from hqp_compare.kernels.linalg import LAPACK_MIN_ROWS, extend_basis, svd_rows
 from hqp_compare.kernels.planar_clik import clik_step
 from hqp_compare.kernels.status import NO_CONVERGENCE, OK
 from hqp_compare.robots import PlanarArm
@@ -148,7 +148,8 @@ def _sign_free_distance(x: np.ndarray, y: np.ndarray) -> float:
 def test_jacobi_svd_subspaces_match_the_library_svd():
     """Singular values, singular vectors (each to round-off over its gap to the others) and the
     row and column spaces of the Jacobi SVD equal LAPACK's, on random and rank-deficient
-    matrices of the shapes the strategies use; so does the basis of ``null_basis_update``."""
+    matrices of the shapes the strategies use; so does the basis of ``extend_basis``, built at
+    once or in two stacked blocks."""
     rng = np.random.default_rng(5)
     shapes = [(1, 6), (2, 6), (3, 6), (6, 6), (2, 48), (5, 48), (6, 48), (12, 12), (48, 48),
               (48, 43), (9, 4)]  # fmt: skip
@@ -181,9 +182,14 @@ def test_jacobi_svd_subspaces_match_the_library_svd():
                 np.testing.assert_allclose(V.T @ V, row_space, rtol=0, atol=1e-13)
                 np.testing.assert_allclose(Ul.T @ Ul, U[:, :rank] @ U[:, :rank].T, rtol=0,
                                            atol=1e-13)  # fmt: skip
-                S, B = A.copy(), np.empty_like(A)
-                work, work_order = np.empty(shape[0]), np.empty(shape[0], dtype=np.int64)
-                assert null_basis_update(S, shape[0], B, work, work_order) == rank, label
+                B, P, work = np.empty_like(A), np.empty_like(A), np.empty(shape[0])
+                assert extend_basis(A, shape[0], B, 0, 0.0, P, work) == rank, label
+                np.testing.assert_allclose(B[:rank].T @ B[:rank], row_space, rtol=0, atol=1e-13)
+                top = shape[0] // 2
+                rb = extend_basis(A[:top], top, B, 0, 0.0, P, work)
+                scale = float(work[:top].max(initial=0.0))  # the first block's largest s
+                rb = extend_basis(A[top:], shape[0] - top, B, rb, scale, P, work)
+                assert rb == rank, label
                 np.testing.assert_allclose(B[:rank].T @ B[:rank], row_space, rtol=0, atol=1e-13)
 
 

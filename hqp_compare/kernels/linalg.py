@@ -219,41 +219,42 @@ def damped_inverse(s: float, lam2: float) -> float:
 
 
 @jit(internal=True)
-def pinv_factors(
-    A: np.ndarray,
-    m: int,
-    damping: float,
-    threshold: float,
-    F: np.ndarray,
-    G: np.ndarray,
-    s: np.ndarray,
-    order: np.ndarray,
+def decompose_rows(
+    A: np.ndarray, m: int, W: np.ndarray, G: np.ndarray, s: np.ndarray, order: np.ndarray
 ) -> int:
-    """Damped pseudo-inverse of ``A[:m]`` (shape ``(m, n)``) as factors.
-
-    On exit ``A^# x = F[:m].T @ (G[:m, :m] @ x)``: ``G = U^T`` and ``F_i = v_i inv_i`` with
-    ``inv_i = s_i / (s_i^2 + lambda^2)`` and the variable damping ``lambda`` of
-    :func:`hqp_compare.linalg.damped_pinv` (decided on the ``min(m, n)``-th singular value);
-    with ``lambda = 0``, singular values under ``RANK_TOL * max(1, s_max)`` are dropped.
-    Returns the status (``OK`` or ``NO_CONVERGENCE``).
-    """
+    """SVD of ``A[:m]`` (shape ``(m, n)``) as :func:`jacobi_rows` leaves it: ``A = G[:m, :m].T
+    @ W[:m]`` with the rows of ``W`` mutually orthogonal, ``s_i = |W_i|``, ``order`` the rows
+    by decreasing ``s``; by LAPACK from :data:`LAPACK_MIN_ROWS` rows. Returns the status."""
     n = A.shape[1]
     if m >= LAPACK_MIN_ROWS:
-        if not lapack_rows(A, m, F, G, s, order):
-            return NO_CONVERGENCE
-    else:
-        for i in range(m):
-            for t in range(n):
-                F[i, t] = A[i, t]
-            for t in range(m):
-                G[i, t] = 0.0
-            G[i, i] = 1.0
-        if m == 0:
-            return OK
-        if jacobi_rows(F, m, G, m) < 0:
-            return NO_CONVERGENCE
-        row_norms(F, m, s)
-        order_desc(s, m, order)
+        return OK if lapack_rows(A, m, W, G, s, order) else NO_CONVERGENCE
+    for i in range(m):
+        for t in range(n):
+            W[i, t] = A[i, t]
+        for t in range(m):
+            G[i, t] = 0.0
+        G[i, i] = 1.0
+    if m == 0:
+        return OK
+    if jacobi_rows(W, m, G, m) < 0:
+        return NO_CONVERGENCE
+    row_norms(W, m, s)
+    order_desc(s, m, order)
+    return OK
+
+
+@jit(internal=True)
+def invert_rows(
+    W: np.ndarray, m: int, damping: float, threshold: float, s: np.ndarray, order: np.ndarray
+) -> None:
+    """Turn the SVD ``A = G.T @ W`` of :func:`decompose_rows` into factors of the damped
+    pseudo-inverse in place: ``W_i <- v_i inv_i`` with ``inv_i = s_i / (s_i^2 + lambda^2)`` and
+    the variable damping ``lambda`` of :func:`hqp_compare.linalg.damped_pinv` (decided on the
+    ``min(m, n)``-th singular value); with ``lambda = 0``, singular values under ``RANK_TOL *
+    max(1, s_max)`` are dropped. Then ``A^# x = W[:m].T @ (G[:m, :m] @ x)``."""
+    n = W.shape[1]
+    if m == 0:
+        return
     k = min(m, n)
     s_max = s[order[0]]
     s_min = s[order[k - 1]]
@@ -269,8 +270,7 @@ def pinv_factors(
                 inv = 0.0
         coef = inv / si if inv != 0.0 else 0.0
         for t in range(n):
-            F[i, t] *= coef
-    return OK
+            W[i, t] *= coef
 
 
 @jit(internal=True)
@@ -332,35 +332,48 @@ def apply_factors(
                 out[t] += F[i, t] * c
 
 
-@jit
-def null_basis_update(
-    S: np.ndarray, rs: int, B: np.ndarray, s: np.ndarray, order: np.ndarray
+@jit(internal=True)
+def append_basis(
+    W: np.ndarray, m: int, s: np.ndarray, cut: float, B: np.ndarray, rb: int
 ) -> int:
-    """Re-orthogonalise the stack ``S[:rs]`` and write its row-space basis into ``B``.
-
-    Returns the rank (rows of ``B`` used: ``v_i`` with ``s_i > RANK_TOL * max(1, s_max)``), or
-    -1 without convergence.
-    """
-    n = S.shape[1]
-    if rs == 0:
-        return 0
-    if jacobi_rows(S, rs, S, np.int64(0)) < 0:  # g = 0 (not a literal: one specialisation)
-        return -1
-    row_norms(S, rs, s)
-    s_max = 0.0
-    for i in range(rs):
-        s_max = max(s_max, s[i])
-    cut = RANK_TOL * max(1.0, s_max)
-    order_desc(s, rs, order)
-    rank = np.int64(0)
-    for p in range(rs):
-        i = order[p]
+    """Append ``W_i / s_i`` for the rows ``i < m`` with ``s_i > cut`` to the basis ``B[:rb]``
+    (the rows of ``W`` mutually orthogonal, and orthogonal to ``B[:rb]``, ``s_i = |W_i|``);
+    returns the new number of rows."""
+    n = W.shape[1]
+    for i in range(m):
         if s[i] > cut:
             inv = 1.0 / s[i]
             for t in range(n):
-                B[rank, t] = S[i, t] * inv
-            rank += 1
-    return rank
+                B[rb, t] = W[i, t] * inv
+            rb += 1
+    return rb
+
+
+@jit
+def extend_basis(
+    J: np.ndarray, m: int, B: np.ndarray, rb: int, scale: float, P: np.ndarray, s: np.ndarray
+) -> int:
+    """Extend the orthonormal basis ``B[:rb]`` of the row space of a stack of rows to that of
+    the stack and ``J[:m]``: the rows of ``J`` are projected on the complement of ``B`` twice
+    (one projection leaves round-off along ``B`` that a nearly dependent row magnifies; two are
+    enough), orthogonalised by Jacobi rotations (in ``P``, ``>= m`` rows) and appended where
+    their singular value exceeds ``RANK_TOL * max(1, scale, s_max)`` (``scale``: the largest
+    singular value of the stack met so far; ``s``: work vector, ``>= m``).
+
+    Returns the new number of rows, or -1 without convergence."""
+    n = J.shape[1]
+    for i in range(m):
+        for t in range(n):
+            P[i, t] = J[i, t]
+        for _ in range(2):
+            project_out(B, rb, P[i])
+    if jacobi_rows_into(P, m, P, np.int64(0), s) < 0:  # g = 0 (not a literal: one typing)
+        return -1
+    s_max = scale
+    for i in range(m):
+        s[i] = math.sqrt(s[i])
+        s_max = max(s_max, s[i])
+    return append_basis(P, m, s, RANK_TOL * max(1.0, s_max), B, rb)
 
 
 @jit(internal=True)

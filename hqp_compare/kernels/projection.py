@@ -4,18 +4,23 @@ strategy's combination in one call."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .backend import jit
 from .box import clip_into, max_scale, roundoff_slack
 from .linalg import (
+    append_basis,
     apply_factors,
+    decompose_rows,
+    extend_basis,
+    invert_rows,
     largest_singular_square,
-    null_basis_update,
-    pinv_factors,
     project_out,
 )
 from .status import NO_CONVERGENCE, OK
+from .tolerances import RANK_TOL
 
 #: Projection codes (``ipar[0]``): ``N_{1..k-1} J_k^# v_k`` or ``(J_k N_{1..k-1})^# (...)``.
 AUGMENTED, SUCCESSIVE = 0, 1
@@ -67,8 +72,8 @@ def projection_solve(
     per_task = fpar.shape[0] >= 2 + p
     cJ = cache[0:M]
     cF = cache[M : 2 * M]
-    S = np.empty((M, n))  # the stacked Jacobians above, rows orthogonalised
-    B = np.empty((M, n))  # orthonormal basis of their row space
+    B = np.empty((M, n))  # orthonormal basis of the row space of the Jacobians above
+    P = np.empty((M, n))  # work space of extend_basis
     A = np.empty((M, n))  # the matrix pseudo-inverted
     rhs = np.empty(M)
     sv = np.empty(M)
@@ -86,15 +91,17 @@ def projection_solve(
     total = qdot
     for t in range(n):
         total[t] = 0.0
-    rs = np.int64(0)  # not literals (see sns_solve)
-    rb = np.int64(0)
+    rb = np.int64(0)  # not a literal (see sns_solve)
+    scale = 0.0  # the largest singular value of the stack met so far
     for k in range(p):
         a = starts[k]
         m = starts[k + 1] - a
         x = C[k]
-        if m == 0:
+        if m == 0 or rb == n:  # no row, or no null space left: nothing to add
             for t in range(n):
                 x[t] = 0.0
+            if transpose:
+                sig2[k] = 0.0
             continue
         Ak = A[0:m]
         for i in range(m):
@@ -118,10 +125,18 @@ def projection_solve(
                     if c != 0.0:
                         for t in range(n):
                             Ak[i, t] -= c * B[r, t]
+        basis = k + 1 < p  # the levels below need the null space of J_1..J_k
+        above = rb  # rows of B spanning J_1..J_{k-1}
         if transpose:
             s2 = largest_singular_square(Ak, m, W, tmp)
             if s2 < 0.0:
                 return NO_CONVERGENCE
+            if basis and rb == 0:  # W: J_1's rows orthogonalised, tmp their squared norms
+                for i in range(m):
+                    tmp[i] = math.sqrt(tmp[i])
+                    scale = max(scale, tmp[i])
+                rb = append_basis(W, m, tmp, RANK_TOL * max(1.0, scale), B, rb)
+                basis = False
             for t in range(n):  # x = (J_k N)^T rhs
                 x[t] = 0.0
             for i in range(m):
@@ -150,25 +165,29 @@ def projection_solve(
             if not same:
                 ipar[2 + k] = 0
                 fk = fpar[2 + k] if per_task else 1.0
-                if pinv_factors(Ak, m, fk * damping, fk * threshold, Fk, Gk, sv, order) != OK:
+                if decompose_rows(Ak, m, Fk, Gk, sv, order) != OK:
                     return NO_CONVERGENCE
+                if basis and rb == 0:  # Ak = J_1: its SVD gives the first basis
+                    scale = max(scale, sv[order[0]])
+                    rb = append_basis(Fk, m, sv, RANK_TOL * max(1.0, scale), B, rb)
+                    basis = False
+                invert_rows(Fk, m, fk * damping, fk * threshold, sv, order)
                 for i in range(m):
                     for t in range(n):
                         cJ[a + i, t] = Ak[i, t]
                 ipar[2 + k] = 1
             apply_factors(Fk, Gk, m, rhs, x, tmp)
-            if projection == AUGMENTED and rb > 0:
-                project_out(B, rb, x)
+            if projection == AUGMENTED and above > 0:
+                project_out(B, above, x)
         for t in range(n):
             total[t] += x[t]
-        if k + 1 < p:
-            for i in range(m):
-                for t in range(n):
-                    S[rs + i, t] = J[a + i, t]
-            rs += m
-            rb = null_basis_update(S, rs, B, sv, order)
-            if rb < 0:
+        if basis:
+            rb2 = extend_basis(J[a : a + m], m, B, rb, scale, P, sv)
+            if rb2 < 0:
                 return NO_CONVERGENCE
+            for i in range(m):
+                scale = max(scale, sv[i])
+            rb = rb2
     # qdot (== total) now holds sum_k qdot_k, summed in priority order
     if combine == UNCONSTRAINED:
         return OK

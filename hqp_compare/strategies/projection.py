@@ -42,7 +42,7 @@ from ..kernels.projection import (
 )
 from ..kernels.status import BOX_FAILED, NO_CONVERGENCE
 from ..kernels.tolerances import BOX_ROUNDOFF
-from ..linalg import DEFAULT_DAMPING, DEFAULT_THRESHOLD, damped_pinv, null_projector
+from ..linalg import DEFAULT_DAMPING, DEFAULT_THRESHOLD, damped_pinv, row_space_basis
 from ..problem import StepProblem, StepResult, bound_scale
 from .activation import (
     ACTIVATION_BUFFER,
@@ -166,7 +166,10 @@ def _contributions(
         contributions.append(qk)
         total = total + qk
         if k + 1 < p:
-            N = null_projector(np.vstack(jacobians[: k + 1]))
+            R = row_space_basis(np.vstack(jacobians[: k + 1]))
+            # no null space left: exactly zero (I - R^T R would leave round-off for the levels
+            # below, which a damped inverse magnifies)
+            N = np.zeros((n, n)) if R.shape[0] == n else np.eye(n) - R.T @ R
     return contributions, sig2
 
 
