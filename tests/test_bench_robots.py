@@ -34,7 +34,8 @@ def section(text: str, title: str) -> list[str]:
 def test_bench_prints_the_robot_side_table(tmp_path, capsys):
     out = tmp_path / "bench"
     argv = ["bench", "--steps", "20", "--strategies", "alpha", "--robots", "panda",
-            "--scenario", str(PAPER), "--sizes", "6", "--out", str(out)]  # fmt: skip
+            "--scenario", str(PAPER), "--sizes", "6", "--out", str(out),
+            "--peers", ""]  # fmt: skip
     assert main(argv) == 0
     text = capsys.readouterr().out
     header, _, *rows = section(text, "Robot side")
@@ -77,7 +78,7 @@ def test_any_model_or_urdf_is_a_case_moving_its_tip(name, frame):
 
 def test_bench_times_a_user_urdf(capsys):
     argv = ["bench", "--steps", "20", "--warmup", "0", "--strategies", "clip", "--robots",
-            str(URDF), "--scenario", str(PAPER), "--sizes", ""]  # fmt: skip
+            str(URDF), "--scenario", str(PAPER), "--sizes", "", "--peers", ""]  # fmt: skip
     assert main(argv) == 0
     rows = section(capsys.readouterr().out, "Robot side")[2:]
     assert len(rows) == 1 and "three_link" in rows[0]

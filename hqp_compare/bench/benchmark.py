@@ -13,7 +13,10 @@ For each (case, strategy) it simulates ``steps`` closed-loop steps, discards the
   on the run's configurations by :func:`~.robots.robot_side_times`; the planar arms'
   robot side is part of one compiled call and is not timed apart (NaN),
 
-all in microseconds, so the cost of a strategy is seen as a 1 kHz loop would see it.
+all in microseconds, so the cost of a strategy is seen as a 1 kHz loop would see it. On the
+robot cases, the installed *peers* (other libraries, :mod:`.peers`) are timed beside them on
+the configurations of a run of the strategy they are aligned with (:func:`bench_peer`), in rows
+marked ``peer``. The columns of the table are :data:`BENCH_COLUMNS`.
 """
 
 from __future__ import annotations
@@ -27,18 +30,50 @@ import pandas as pd
 
 from ..problem import StepProblem, StepResult
 from ..robots import PlanarArm
+from ..schema import Column
 from ..simulation import Case, simulate
+from ..simulation.clik import _blas_limits
 from ..strategies.base import Strategy
 from ..strategies.hqp_daqp import HQPDaqp
 from ..strategies.qp_strategy import QPStrategy
 from ..strategies.registry import get_strategy
+from ..strategies.weighted import Weighted
 from ..tasks import make_task
+from .peers import PEERS, peer_module, step_problem
 from .robots import ROBOT_CASES, ROBOT_SIDE_TARGETS, robot_case, robot_side_times
 
 #: Arm sizes of the scaling study.
 SIZES = (6, 12, 24, 48)
 #: Strategies left out by default: slow oracles that no robot would run.
 ORACLES = ("hqp-cvxpy",)
+
+
+def _times(label: str, what: str) -> tuple[Column, ...]:
+    return tuple(Column(f"{label}_{tag}_us", "float64", f"{name} of {what} [us]")
+                 for tag, name in (("median", "median"), ("p95", "95th percentile"),
+                                   ("p99", "99th percentile")))  # fmt: skip
+
+
+#: The columns of the benchmark table (``bench.csv``), in order. A peer's row
+#: (:func:`bench_peer`): ``strategy`` its name, ``strategy_*`` its solve (its task errors and
+#: Jacobians, its QP, its solver), ``robot_*`` its kinematics update, ``step_*`` both.
+BENCH_COLUMNS: tuple[Column, ...] = (
+    Column("case", "string", "case id: paper, n<joints> (random arm), a robot case"),
+    Column("robot", "string", "the robot's name, planar for a planar arm"),
+    Column("n", "int64", "velocity coordinates"),
+    Column("tasks", "int64", "tasks of the case"),
+    Column("strategy", "string", "strategy name, or a peer's name"),
+    Column("peer", "bool", "the row times a peer (another library), not one of ours"),
+    *_times("strategy", "the strategy's own step (a peer's solve)"),
+    *_times("step", "the whole simulated step (a peer's kinematics and solve)"),
+    *_times("robot", "the robot side of the step (a peer's kinematics; NaN on planar arms)"),
+    Column("failed_steps", "int64", "timed steps whose solve failed"),
+    Column("floor_median_us", "float64", "median of the bare daqp calls of a step [us]"),
+    Column("vs_floor", "float64", "median strategy step over floor_median_us"),
+    Column("peer_max_diff", "float64",
+           "a peer: max |qdot_peer - qdot_twin| [rad/s] over the timed steps, twin the strategy "
+           "it is aligned with (NaN for ours)"),
+)  # fmt: skip
 
 
 def scaling_case(n: int, seed: int = 0) -> Case:
@@ -146,20 +181,8 @@ def bench_strategy(case: Case, name: str, steps: int, warmup: int) -> dict[str, 
     planar = isinstance(case.robot, PlanarArm)
     times = {"strategy": trace.step_time, "step": trace.total_time,
              "robot": None if planar else robot_side_times(horizon_case, trace)}  # fmt: skip
-    row: dict[str, object] = {
-        "case": case.id,
-        "robot": "planar" if planar else getattr(case.robot, "name", type(case.robot).__name__),
-        "n": case.robot.nv,
-        "tasks": len(case.tasks),
-        "strategy": name,
-    }
-    for label, values in times.items():
-        for q, tag in ((50, "median"), (95, "p95"), (99, "p99")):
-            row[f"{label}_{tag}_us"] = (
-                np.nan if values is None else float(np.percentile(values[warmup:] * 1e6, q))
-            )
+    row = _row(case, name, False, times, warmup)
     row["failed_steps"] = int(trace.failed[warmup:].sum())
-    row["floor_median_us"] = row["vs_floor"] = np.nan
     median_step = float(np.percentile(trace.step_time[warmup:] * 1e6, 50))
     timer = floor_timer(name)
     if timer is not None:
@@ -179,6 +202,86 @@ def bench_strategy(case: Case, name: str, steps: int, warmup: int) -> dict[str, 
     return row
 
 
+def _row(case: Case, name: str, peer: bool, times: dict[str, np.ndarray | None],
+         warmup: int) -> dict[str, object]:  # fmt: skip
+    """A table row of ``name`` on ``case``: its identity and the percentiles of ``times``
+    (label -> seconds per step, None: NaN), the other columns NaN."""
+    planar = isinstance(case.robot, PlanarArm)
+    row: dict[str, object] = {c.name: np.nan for c in BENCH_COLUMNS}
+    row.update({
+        "case": case.id,
+        "robot": "planar" if planar else getattr(case.robot, "name", type(case.robot).__name__),
+        "n": case.robot.nv,
+        "tasks": len(case.tasks),
+        "strategy": name,
+        "peer": peer,
+    })  # fmt: skip
+    for label, values in times.items():
+        for q, tag in ((50, "median"), (95, "p95"), (99, "p99")):
+            row[f"{label}_{tag}_us"] = (
+                np.nan if values is None else float(np.percentile(values[warmup:] * 1e6, q))
+            )
+    return row
+
+
+def peer_skip(name: str, case: Case) -> str | None:
+    """Why peer ``name`` is not timed on ``case`` (one line), or None when it is: the peer is
+    not installed, or the case is a planar arm or has no aligned formulation in it."""
+    if name not in PEERS:
+        return f"unknown peer (known: {', '.join(PEERS)})"
+    module = peer_module(name)
+    reason: str | None = module.unavailable()
+    if reason is None:
+        reason = module.unsupported(case)
+    return reason
+
+
+def bench_peer(case: Case, name: str, steps: int, warmup: int) -> dict[str, object]:
+    """Time peer ``name`` (:data:`~.peers.PEERS`) on ``case``: one row of the table.
+
+    The peer's twin (the strategy of ours whose formulation it is aligned with, ``weighted``
+    for pink) is run on ``case``; at each configuration ``q_i`` of that run, the twin's step
+    problem is rebuilt untimed (for the damping the peer is given, ``Weighted.damping``), then
+    the peer's kinematics update at ``q_i`` and its solve are timed (``time.perf_counter``,
+    the simulator's BLAS threads). ``peer_max_diff``: the largest ``|qdot_peer - qdot_i|``
+    [rad/s] over the timed steps (the same problems: solver tolerance); a step the peer
+    raises on is failed (NaN command, not in ``peer_max_diff``). The peer must be available
+    and the case supported (:func:`peer_skip` is None).
+    """
+    spec, module = PEERS[name], peer_module(name)
+    twin = get_strategy(spec.twin)
+    if not isinstance(twin, Weighted):  # the one formulation a peer is aligned with yet
+        raise TypeError(f"peer {name!r}: twin {spec.twin!r} is no weighted QP")
+    horizon_case = Case(**{**vars(case), "horizon": (steps + warmup) * case.dt})
+    trace = simulate(horizon_case, twin, spec.twin, check_priority=False)
+    step = module.prepare(case, twin.weights)
+    N = trace.qdot.shape[0]
+    kinematics, solve = np.empty(N), np.empty(N)
+    qdot = np.full((N, case.robot.nv), np.nan)
+    clock = time.perf_counter
+    with _blas_limits():
+        for i in range(N):
+            q = trace.q[i]
+            problem = step_problem(case, q, i * case.dt, trace.qdot[i - 1] if i else None)
+            damping = twin.damping(problem)
+            start = clock()
+            step.kinematics(q)
+            middle = clock()
+            try:
+                qdot[i] = step.solve(damping)
+            except Exception:  # the peer's solver failed (pink: NoSolutionFound): failed step
+                pass
+            end = clock()
+            kinematics[i], solve[i] = middle - start, end - middle
+    row = _row(case, name, True, {"strategy": solve, "step": kinematics + solve,
+                                  "robot": kinematics}, warmup)  # fmt: skip
+    failed = ~np.isfinite(qdot[warmup:]).all(axis=1)
+    row["failed_steps"] = int(failed.sum())
+    diff = np.abs(qdot[warmup:] - trace.qdot[warmup:N])[~failed]
+    row["peer_max_diff"] = float(diff.max()) if diff.size else np.nan
+    return row
+
+
 def run_benchmark(
     strategies: list[str],
     paper: Case | None,
@@ -187,8 +290,11 @@ def run_benchmark(
     warmup: int = 50,
     progress=None,
     robots: Sequence[str | Case] = tuple(ROBOT_CASES),
+    peers: Sequence[str] = (),
+    skipped=None,
 ) -> pd.DataFrame:
-    """The benchmark table, in case order (paper, arms by size, robots), then strategy.
+    """The benchmark table (:data:`BENCH_COLUMNS`), in case order (paper, arms by size,
+    robots), then strategy, then peer.
 
     Parameters
     ----------
@@ -203,6 +309,11 @@ def run_benchmark(
         case, an example-robot-data robot or a URDF path).
     progress
         Optional callable ``progress(case_id, strategy)`` called before each measurement.
+    peers
+        Peers (:data:`~.peers.PEERS`) to time on the robot cases (:func:`bench_peer`).
+    skipped
+        Optional callable ``skipped(peer, case_id, reason)`` called for each robot case a
+        peer is not timed on (:func:`peer_skip`).
     """
     cases = ([paper] if paper is not None else []) + [scaling_case(n) for n in sizes]
     cases += [r if isinstance(r, Case) else robot_case(r) for r in robots]
@@ -212,7 +323,19 @@ def run_benchmark(
             if progress is not None:
                 progress(case.id, name)
             rows.append(bench_strategy(case, name, steps, warmup))
-    return pd.DataFrame(rows)
+        if isinstance(case.robot, PlanarArm):
+            continue  # the peers are pinocchio libraries: the robot cases only
+        for name in peers:
+            reason = peer_skip(name, case)
+            if reason is not None:
+                if skipped is not None:
+                    skipped(name, case.id, reason)
+                continue
+            if progress is not None:
+                progress(case.id, f"peer {name}")
+            rows.append(bench_peer(case, name, steps, warmup))
+    columns = [c.name for c in BENCH_COLUMNS]
+    return pd.DataFrame(rows, columns=columns).astype({c.name: c.dtype for c in BENCH_COLUMNS})
 
 
 def robot_side_table(table: pd.DataFrame) -> pd.DataFrame:
@@ -277,8 +400,9 @@ def targets_table(table: pd.DataFrame) -> pd.DataFrame:
         ratio = row["step_median_us"] / row["strategy_median_us"]
         rows.append({"target": f"{row['strategy']} whole step / strategy step, paper",
                      "limit": "<= 2", "measured": f"{ratio:.2f}", "met": ratio <= 2.0})  # fmt: skip
+    ours = table[~table["peer"].astype(bool)] if "peer" in table else table  # not the peers'
     for robot, target in ROBOT_SIDE_TARGETS.items():
-        medians = table.loc[table["robot"] == robot, "robot_median_us"]
+        medians = ours.loc[ours["robot"] == robot, "robot_median_us"]
         if medians.empty:
             continue
         value = float(medians.median())

@@ -21,8 +21,9 @@ def add_parser(sub) -> None:
         description="Median, p95 and p99 step time of each strategy on the paper case, on "
         "random arms of n joints (4 tasks) and on URDF robots (--robots), warm-up "
         "discarded; on the robots also the robot side of the step (kinematics, every task's "
-        "error and Jacobian, position box). Prints the tables; with --out also writes "
-        "bench.csv, growth.csv, bench.md and manifest.json.",
+        "error and Jacobian, position box), and the installed peers (pink) on the same "
+        "problems. Prints the tables; with --out also writes bench.csv, growth.csv, bench.md "
+        "and manifest.json.",
     )
     p.add_argument("--strategies", help="comma-separated names (default: all registered "
                    "but the slow cvxpy oracle)")  # fmt: skip
@@ -30,6 +31,10 @@ def add_parser(sub) -> None:
     p.add_argument("--robots", default="panda,talos",
                    help="URDF robot cases: panda, talos (the default), any example-robot-data "
                    "robot (tip pose > posture) or a path to a .urdf file; '' for none")  # fmt: skip
+    p.add_argument("--peers", default=None,
+                   help="other libraries timed on the robot cases beside ours, on the same "
+                   "problems (default: every known peer, skipped with one line when not "
+                   "installed: pink); '' for none")  # fmt: skip
     p.add_argument("--scenario", type=Path, default=Path("scenarios/paper.toml"),
                    help="the paper scenario file (default scenarios/paper.toml)")  # fmt: skip
     p.add_argument("--steps", type=int, default=500, help="timed steps per measurement")
@@ -46,6 +51,7 @@ def run(args: argparse.Namespace) -> int:
         run_benchmark,
         targets_table,
     )
+    from ..bench.peers import PEERS, peer_module
     from ..bench.robots import ROBOT_CASES, robot_case
     from ..kernels import backend as compiled
     from ..provenance.versions import package_versions
@@ -83,6 +89,10 @@ def run(args: argparse.Namespace) -> int:
              or [s for s in available_strategies() if s not in ORACLES])  # fmt: skip
     for name in names:  # unknown names fail now, not after the other timings
         get_strategy(name)
+    peers = list(PEERS) if args.peers is None else [p for p in args.peers.split(",") if p]
+    unknown = [p for p in peers if p not in PEERS]
+    if unknown:
+        raise UsageError(f"--peers {','.join(unknown)!r}: not a known peer ({', '.join(PEERS)})")
     paper = load_scenario(args.scenario).cases[0]
     if args.out:
         writable_folder(args.out)  # before the timings, not after
@@ -93,7 +103,19 @@ def run(args: argparse.Namespace) -> int:
 
     # the machine's load when the timing starts (shared machines: read the numbers with it)
     load = "/".join(f"{x:.2f}" for x in os.getloadavg()) if hasattr(os, "getloadavg") else "?"
-    table = run_benchmark(names, paper, sizes, args.steps, args.warmup, progress, robots)
+    skips: dict[tuple[str, str], list[str]] = {}
+
+    def skipped(peer: str, case: str, reason: str) -> None:
+        skips.setdefault((peer, reason), []).append(case)
+
+    table = run_benchmark(names, paper, sizes, args.steps, args.warmup, progress, robots,
+                          peers, skipped)  # fmt: skip
+    timed = sorted(set(table.loc[table["peer"], "strategy"]))
+    peer_lines = [f"peer {p} {peer_module(p).version()}: timed on "
+                  f"{', '.join(table.loc[table['strategy'] == p, 'case'])}"
+                  for p in timed]  # fmt: skip
+    peer_lines += [f"peer {p} skipped on {', '.join(cases)}: {reason}"
+                   for (p, reason), cases in skips.items()]  # fmt: skip
     growth = growth_table(table)
     robot_side = robot_side_table(table)
     targets = targets_table(table)
@@ -104,7 +126,11 @@ def run(args: argparse.Namespace) -> int:
               f"the start; python {v['python']}, numpy {v['numpy']}, numba {numba_version}, "
               f"qpsolvers {v['qpsolvers']}, daqp {v['daqp']}; backend {backend}; "
               f"{args.steps} timed steps after {args.warmup} warm-up")  # fmt: skip
+    if peer_lines:
+        header += "\n\n" + "\n".join(f"- {line}" for line in peer_lines)
     step_times = table.drop(columns=[c for c in table if c.startswith("robot_")])
+    if not timed:
+        step_times = step_times.drop(columns=["peer", "peer_max_diff"])
     sections = [
         ("Step times [us] (strategy alone, and whole simulated step)", step_times),
         ("Growth of the median strategy step from the smallest to the largest arm", growth),
@@ -113,7 +139,12 @@ def run(args: argparse.Namespace) -> int:
         ("Targets", targets),
     ]  # fmt: skip
     sections = [(title, frame) for title, frame in sections if not frame.empty]
-    text = "\n\n".join(f"## {title}\n\n{markdown_table(frame, '.1f')}" for title, frame in sections)
+    # times [us] to 0.1; a peer's agreement with its twin [rad/s] in scientific notation
+    text = "\n\n".join(
+        f"## {title}\n\n"
+        + markdown_table(frame, [".1e" if c == "peer_max_diff" else ".1f" for c in frame])
+        for title, frame in sections
+    )
     print(header + "\n\n" + text)
     if args.out:
         atomic_write(args.out / "bench.csv", lambda tmp: table.to_csv(tmp, index=False))
@@ -121,6 +152,7 @@ def run(args: argparse.Namespace) -> int:
         atomic_write_text(args.out / "bench.md", f"# hqp_compare benchmark\n\n{header}\n\n{text}\n")
         write_manifest(args.out, build_manifest(None, strategies=names, sizes=sizes,
                                                 robots=[r.id for r in robots],
+                                                peers=timed,
                                                 steps=args.steps,
                                                 warmup=args.warmup,
                                                 backend=backend, load_average=load))  # fmt: skip

@@ -11,8 +11,9 @@ from ..metrics.applicability import not_applicable_lines
 from ..storage import atomic_write_text
 
 
-def markdown_table(frame: pd.DataFrame, floatfmt: str = ".4g") -> str:
-    """A DataFrame as a GitHub Markdown table (no index)."""
+def markdown_table(frame: pd.DataFrame, floatfmt: str | Sequence[str] = ".4g") -> str:
+    """A DataFrame as a GitHub Markdown table (no index); ``floatfmt`` one format for every
+    column, or one per column."""
     return frame.to_markdown(index=False, floatfmt=floatfmt)
 
 
