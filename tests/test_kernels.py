@@ -267,8 +267,9 @@ def test_task_contributions_follow_the_backend(projection_kind):
 
 def test_cached_pseudo_inverses_are_transparent():
     """Reusing a strategy (constant posture/orientation Jacobians cached between steps) gives
-    bit for bit the result of a fresh instance, also when the arrays change in place or the
-    task layout changes with the same total size."""
+    the result of a fresh instance, also when the arrays change in place or the task layout
+    changes with the same total size: bit for bit on the numpy path; to round-off on the
+    compiled one, whose SVD of a changed Jacobian starts from the previous step's rotation."""
     rng = np.random.default_rng(8)
     n = 7
     for name in PROJECTION:
@@ -282,7 +283,11 @@ def test_cached_pseudo_inverses_are_transparent():
                 p = StepProblem._from_stacked(J, v, starts, lo, hi)
                 a = reused.solve(p)
                 b = get_strategy(name, backend=backend).solve(p)
-                np.testing.assert_array_equal(a.qdot, b.qdot)
+                if backend == "numpy":
+                    np.testing.assert_array_equal(a.qdot, b.qdot)
+                else:
+                    scale = max(1.0, float(np.abs(b.qdot).max()))
+                    np.testing.assert_allclose(a.qdot, b.qdot, rtol=0, atol=1e-12 * scale)
                 J[:2] += 0.01 * rng.normal(size=(2, n))  # in place: the cache must notice
                 if step == 2:
                     J[3:] = 2.0 * np.eye(n)

@@ -244,6 +244,29 @@ def decompose_rows(
 
 
 @jit(internal=True)
+def redecompose_rows(
+    A: np.ndarray, m: int, W: np.ndarray, G: np.ndarray, s: np.ndarray, order: np.ndarray
+) -> int:
+    """:func:`decompose_rows` of ``A[:m]`` (``m <= n``) started from the orthogonal ``G[:m, :m]``
+    of a nearby matrix's decomposition (the previous step's): the rows of ``W = G A`` are then
+    almost orthogonal, and the Jacobi rotations that finish them (accumulated into ``G``, so
+    that ``A = G.T @ W`` still) take 2-4 sweeps instead of 6-8 from ``G = I``. Any orthogonal
+    ``G`` gives an SVD of ``A``; a nearby one only makes it cheaper. Returns the status."""
+    n = A.shape[1]
+    for i in range(m):
+        for t in range(n):
+            acc = 0.0
+            for r in range(m):
+                acc += G[i, r] * A[r, t]
+            W[i, t] = acc
+    if jacobi_rows(W, m, G, m) < 0:
+        return NO_CONVERGENCE
+    row_norms(W, m, s)
+    order_desc(s, m, order)
+    return OK
+
+
+@jit(internal=True)
 def invert_rows(
     W: np.ndarray, m: int, damping: float, threshold: float, s: np.ndarray, order: np.ndarray
 ) -> None:

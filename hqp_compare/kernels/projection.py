@@ -18,6 +18,7 @@ from .linalg import (
     invert_rows,
     largest_singular_square,
     project_out,
+    redecompose_rows,
 )
 from .status import NO_CONVERGENCE, OK
 from .tolerances import RANK_TOL
@@ -55,7 +56,8 @@ def projection_solve(
     Per task, ``cache[:M]`` keeps the matrix last pseudo-inverted (``J_k``, or ``J_k N`` for the
     successive projection), ``cache[M:]`` and ``cG`` its factors, and ``valid[k] = 1`` marks them
     usable: they are reused while that matrix does not change (the constant Jacobians of orientation
-    and posture tasks), with the same result as recomputing. Writes ``qdot``, the contributions
+    and posture tasks), with the same result as recomputing; when it changed, its SVD starts from
+    the cached rotation (:func:`~.linalg.redecompose_rows`). Writes ``qdot``, the contributions
     ``C`` (``p x n``) and (uniform, alpha) ``scales``; returns the status.
 
     With ``TRANSPOSE`` added to the projection code, ``qdot_k = (J_k N)^T r_k`` with ``r_k = v_k``
@@ -163,9 +165,16 @@ def projection_solve(
                     if not same:
                         break
             if not same:
+                # Gk of the previous step's matrix (valid factors of this layout) is a warm
+                # start: the Jacobian moved little since
+                warm = ipar[2 + k] == 1 and m <= n
                 ipar[2 + k] = 0
                 fk = fpar[2 + k] if per_task else 1.0
-                if decompose_rows(Ak, m, Fk, Gk, sv, order) != OK:
+                if warm:
+                    status = redecompose_rows(Ak, m, Fk, Gk, sv, order)
+                else:
+                    status = decompose_rows(Ak, m, Fk, Gk, sv, order)
+                if status != OK:
                     return NO_CONVERGENCE
                 if basis and rb == 0:  # Ak = J_1: its SVD gives the first basis
                     scale = max(scale, sv[order[0]])

@@ -91,6 +91,20 @@ def gradient(A: np.ndarray, z: np.ndarray, c: np.ndarray, eps: float) -> np.ndar
 
 
 @jit(internal=True)
+def svd_step(W: np.ndarray, G: np.ndarray, s: np.ndarray, r: np.ndarray, eps: float) -> np.ndarray:
+    """The minimiser ``w = -sum_i v_i s_i (u_i' r) / (s_i^2 + eps)`` of ``|B w + r|^2 + eps
+    |w|^2`` from the SVD ``B = G.T @ W`` of :func:`~hqp_compare.kernels.linalg.svd_rows`
+    (``W_i = s_i v_i``, ``G_i = u_i``)."""
+    w = np.zeros(W.shape[1])
+    for i in range(s.shape[0]):
+        if s[i] > 0.0:
+            coef = dot(G[i], r) / (s[i] * s[i] + eps)
+            for t in range(W.shape[1]):
+                w[t] -= coef * W[i, t]
+    return w
+
+
+@jit(internal=True)
 def face_step(B: np.ndarray, r: np.ndarray, eps: float) -> tuple[bool, np.ndarray]:
     """``(ok, w)``: the minimiser of ``|B w + r|^2 + eps |w|^2`` (``B``: ``(m, f)``).
 
@@ -102,17 +116,12 @@ def face_step(B: np.ndarray, r: np.ndarray, eps: float) -> tuple[bool, np.ndarra
     or a Cholesky pivot is not positive.
     """
     m, f = B.shape
-    w = np.zeros(f)
     if m <= f:
         status, W, G, s, _ = svd_rows(B)
         if status != OK:
-            return False, w
-        for i in range(s.shape[0]):
-            if s[i] > 0.0:
-                coef = dot(G[i], r) / (s[i] * s[i] + eps)
-                for t in range(f):
-                    w[t] -= coef * W[i, t]
-        return True, w
+            return False, np.zeros(f)
+        return True, svd_step(W, G, s, r, eps)
+    w = np.zeros(f)
     H = gram(B)
     y = tmatvec(B, r)
     for j in range(f):
@@ -204,6 +213,23 @@ def box_certificate(
             return False, z
         for t in range(f):
             z[cols[t]] = w[t]
+    return box_certified(A, c, eps, signs, lb, ub, z), z
+
+
+@jit(internal=True)
+def box_certified(
+    A: np.ndarray,
+    c: np.ndarray,
+    eps: float,
+    signs: np.ndarray,
+    lb: np.ndarray,
+    ub: np.ndarray,
+    z: np.ndarray,
+) -> bool:
+    """Whether ``z`` is the optimum of the box QP of :func:`box_certificate` with the working
+    set ``signs``: multipliers ``lam = g_W`` (0 elsewhere), ``g = -(A'(A z + c) + eps z)``,
+    then :func:`~hqp_compare.qp.certify.certify_loop` and :func:`stationary`."""
+    d = A.shape[1]
     g = gradient(A, z, c, eps)
     lam = np.zeros(d)
     for i in range(d):
@@ -212,8 +238,8 @@ def box_certificate(
     # C unused (has_C False); a writable array and a run-time flag, as on the solver path's
     # check: one specialisation of certify_loop
     if not certify_loop(z, lam, np.zeros((0, 0)), np.bool_(False), lb, ub):
-        return False, z
-    return stationary(A, c, g, lam, lam), z
+        return False
+    return stationary(A, c, g, lam, lam)
 
 
 @jit(internal=True)

@@ -20,7 +20,7 @@ from ..kernels.backend import jit
 from ..kernels.box import free_mask
 from ..kernels.linalg import matmul, matvec, reflect_complement, svd_rows
 from ..kernels.status import OK
-from .active_set import ZERO_ROW_TOL, box_certificate, face_certificate
+from .active_set import ZERO_ROW_TOL, box_certificate, box_certified, face_certificate, svd_step
 from .one_variable import interval_minimiser
 
 
@@ -83,6 +83,15 @@ def level_update(
         return x_new, Z
     W = np.ascontiguousarray(V[:, r:])
     return x_new, (W if identity else Z @ W)
+
+
+@jit(internal=True)
+def _any_active(signs: np.ndarray) -> bool:
+    """Whether a working set holds a row."""
+    for i in range(signs.shape[0]):
+        if signs[i] != 0:
+            return True
+    return False
 
 
 @jit
@@ -148,7 +157,7 @@ def warm_cascade(
         # V (rows), from the Jacobi SVD (one sweep for a posture task in a null space, where
         # LAPACK's full Vt costs O(d^3))
         A = matmul(Jk, Z)
-        status, W, _, s, order = svd_rows(A)
+        status, W, G, s, order = svd_rows(A)
         if status != OK:
             return False
         r = np.int64(0)
@@ -199,7 +208,12 @@ def warm_cascade(
             for i in range(n):
                 x[i] = min(max(x[i] + Z[i, 0] * z1, lo[i]), hi[i])
             break
-        if box and nfree == n:
+        if box and nfree == n and A.shape[0] <= d and not _any_active(signs[k]):
+            # no joint at a bound: the face is the whole space, whose minimiser the level's SVD
+            # gives (what box_certificate would compute with a second SVD of the same A)
+            z = svd_step(W, G, s, c_k, eps)
+            ok = box_certified(A, c_k, eps, signs[k], lb, ub, z)
+        elif box and nfree == n:
             ok, z = box_certificate(A, c_k, eps, signs[k], lb, ub)
         else:
             ok, z = face_certificate(A, c_k, eps, Z, lb, ub, signs[k])
