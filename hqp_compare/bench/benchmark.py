@@ -32,14 +32,13 @@ from ..problem import StepProblem, StepResult
 from ..robots import PlanarArm
 from ..schema import Column
 from ..simulation import Case, simulate
-from ..simulation.clik import _blas_limits
 from ..strategies.base import Strategy
 from ..strategies.hqp_daqp import HQPDaqp
 from ..strategies.qp_strategy import QPStrategy
 from ..strategies.registry import get_strategy
 from ..strategies.weighted import Weighted
 from ..tasks import make_task
-from .peers import PEERS, peer_module, step_problem
+from .peers import PEERS, PeerError, peer_module, step_problem
 from .robots import ROBOT_CASES, ROBOT_SIDE_TARGETS, robot_case, robot_side_times
 
 #: Arm sizes of the scaling study.
@@ -55,8 +54,9 @@ def _times(label: str, what: str) -> tuple[Column, ...]:
 
 
 #: The columns of the benchmark table (``bench.csv``), in order. A peer's row
-#: (:func:`bench_peer`): ``strategy`` its name, ``strategy_*`` its solve (its task errors and
-#: Jacobians, its QP, its solver), ``robot_*`` its kinematics update, ``step_*`` both.
+#: (:func:`bench_peer`): ``strategy`` its name, ``strategy_*`` its solve (pink: its task
+#: errors and Jacobians, its QP, its solver; placo: ``KinematicsSolver.solve``), ``robot_*``
+#: its kinematics update, ``step_*`` its whole step (placo: with the targets moved in Python).
 BENCH_COLUMNS: tuple[Column, ...] = (
     Column("case", "string", "case id: paper, n<joints> (random arm), a robot case"),
     Column("robot", "string", "the robot's name, planar for a planar arm"),
@@ -65,7 +65,7 @@ BENCH_COLUMNS: tuple[Column, ...] = (
     Column("strategy", "string", "strategy name, or a peer's name"),
     Column("peer", "bool", "the row times a peer (another library), not one of ours"),
     *_times("strategy", "the strategy's own step (a peer's solve)"),
-    *_times("step", "the whole simulated step (a peer's kinematics and solve)"),
+    *_times("step", "the whole simulated step (a peer's whole step)"),
     *_times("robot", "the robot side of the step (a peer's kinematics; NaN on planar arms)"),
     Column("failed_steps", "int64", "timed steps whose solve failed"),
     Column("floor_median_us", "float64", "median of the bare daqp calls of a step [us]"),
@@ -242,11 +242,12 @@ def bench_peer(case: Case, name: str, steps: int, warmup: int) -> dict[str, obje
     The peer's twin (the strategy of ours whose formulation it is aligned with, ``weighted``
     for pink) is run on ``case``; at each configuration ``q_i`` of that run, the twin's step
     problem is rebuilt untimed (for the damping the peer is given, ``Weighted.damping``), then
-    the peer's kinematics update at ``q_i`` and its solve are timed (``time.perf_counter``,
-    the simulator's BLAS threads). ``peer_max_diff``: the largest ``|qdot_peer - qdot_i|``
-    [rad/s] over the timed steps (the same problems: solver tolerance); a step the peer
-    raises on is failed (NaN command, not in ``peer_max_diff``). The peer must be available
-    and the case supported (:func:`peer_skip` is None).
+    the peer times its kinematics update at each ``q_i`` and its solve (its ``time_steps``,
+    ``time.perf_counter``; in its own process for a peer in an environment of its own).
+    ``peer_max_diff``: the largest ``|qdot_peer - qdot_i|`` [rad/s] over the timed steps (the
+    same problems: solver tolerance); a step the peer raises on is failed (NaN command, not in
+    ``peer_max_diff``). The peer must be available and the case supported (:func:`peer_skip`
+    is None); a PeerError when the peer's process fails.
     """
     spec, module = PEERS[name], peer_module(name)
     twin = get_strategy(spec.twin)
@@ -254,27 +255,14 @@ def bench_peer(case: Case, name: str, steps: int, warmup: int) -> dict[str, obje
         raise TypeError(f"peer {name!r}: twin {spec.twin!r} is no weighted QP")
     horizon_case = Case(**{**vars(case), "horizon": (steps + warmup) * case.dt})
     trace = simulate(horizon_case, twin, spec.twin, check_priority=False)
-    step = module.prepare(case, twin.weights)
     N = trace.qdot.shape[0]
-    kinematics, solve = np.empty(N), np.empty(N)
-    qdot = np.full((N, case.robot.nv), np.nan)
-    clock = time.perf_counter
-    with _blas_limits():
-        for i in range(N):
-            q = trace.q[i]
-            problem = step_problem(case, q, i * case.dt, trace.qdot[i - 1] if i else None)
-            damping = twin.damping(problem)
-            start = clock()
-            step.kinematics(q)
-            middle = clock()
-            try:
-                qdot[i] = step.solve(damping)
-            except Exception:  # the peer's solver failed (pink: NoSolutionFound): failed step
-                pass
-            end = clock()
-            kinematics[i], solve[i] = middle - start, end - middle
-    row = _row(case, name, True, {"strategy": solve, "step": kinematics + solve,
-                                  "robot": kinematics}, warmup)  # fmt: skip
+    Q = trace.q[:N]
+    dampings = np.array([twin.damping(step_problem(case, Q[i], i * case.dt,
+                                                   trace.qdot[i - 1] if i else None))
+                         for i in range(N)])  # fmt: skip
+    qdot, kinematics, solve, whole = module.time_steps(case, Q, dampings, twin.weights)
+    row = _row(case, name, True, {"strategy": solve, "step": whole, "robot": kinematics},
+               warmup)  # fmt: skip
     failed = ~np.isfinite(qdot[warmup:]).all(axis=1)
     row["failed_steps"] = int(failed.sum())
     diff = np.abs(qdot[warmup:] - trace.qdot[warmup:N])[~failed]
@@ -333,7 +321,11 @@ def run_benchmark(
                 continue
             if progress is not None:
                 progress(case.id, f"peer {name}")
-            rows.append(bench_peer(case, name, steps, warmup))
+            try:
+                rows.append(bench_peer(case, name, steps, warmup))
+            except PeerError as exc:  # its process failed: said, not fatal to the others
+                if skipped is not None:
+                    skipped(name, case.id, str(exc))
     columns = [c.name for c in BENCH_COLUMNS]
     return pd.DataFrame(rows, columns=columns).astype({c.name: c.dtype for c in BENCH_COLUMNS})
 

@@ -21,9 +21,9 @@ def add_parser(sub) -> None:
         description="Median, p95 and p99 step time of each strategy on the paper case, on "
         "random arms of n joints (4 tasks) and on URDF robots (--robots), warm-up "
         "discarded; on the robots also the robot side of the step (kinematics, every task's "
-        "error and Jacobian, position box), and the installed peers (pink) on the same "
-        "problems. Prints the tables; with --out also writes bench.csv, growth.csv, bench.md "
-        "and manifest.json.",
+        "error and Jacobian, position box), and the installed peers (pink; placo with "
+        "--peer-python) on the same problems. Prints the tables; with --out also writes "
+        "bench.csv, growth.csv, bench.md and manifest.json.",
     )
     p.add_argument("--strategies", help="comma-separated names (default: all registered "
                    "but the slow cvxpy oracle)")  # fmt: skip
@@ -34,7 +34,10 @@ def add_parser(sub) -> None:
     p.add_argument("--peers", default=None,
                    help="other libraries timed on the robot cases beside ours, on the same "
                    "problems (default: every known peer, skipped with one line when not "
-                   "installed: pink); '' for none")  # fmt: skip
+                   "installed: pink, placo); '' for none")  # fmt: skip
+    p.add_argument("--peer-python", type=Path, metavar="PATH",
+                   help="the Python of an environment holding the peers that pin another "
+                   "pinocchio than ours (placo), e.g. /tmp/placo-venv/bin/python")  # fmt: skip
     p.add_argument("--scenario", type=Path, default=Path("scenarios/paper.toml"),
                    help="the paper scenario file (default scenarios/paper.toml)")  # fmt: skip
     p.add_argument("--steps", type=int, default=500, help="timed steps per measurement")
@@ -89,6 +92,10 @@ def run(args: argparse.Namespace) -> int:
              or [s for s in available_strategies() if s not in ORACLES])  # fmt: skip
     for name in names:  # unknown names fail now, not after the other timings
         get_strategy(name)
+    if args.peer_python is not None:  # read by the peers in environments of their own
+        from ..bench.peers.placo import PYTHON_VARIABLE
+
+        os.environ[PYTHON_VARIABLE] = str(args.peer_python)
     peers = list(PEERS) if args.peers is None else [p for p in args.peers.split(",") if p]
     unknown = [p for p in peers if p not in PEERS]
     if unknown:

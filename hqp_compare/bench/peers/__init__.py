@@ -14,8 +14,13 @@ package exposing
 - ``version() -> str``: the installed version;
 - ``unsupported(case) -> str | None``: why a bench case has no aligned formulation in the peer
   (a task kind it lacks, a moving target, a limit it cannot express), None when it has one;
-- ``prepare(case, weights) -> PeerStep``: the peer's problem for the case, built once;
-- ``solve_step(case, q, damping, weights) -> qdot``: one step from scratch, for tests.
+- ``time_steps(case, Q, dampings, weights) -> (qdot, kinematics, solve, step)``: the peer's
+  commands at the configurations ``Q`` and the wall times [s] of each step's kinematics
+  update, its solve and its whole step, timed by the peer (in its own process for a peer in
+  an environment of its own: placo, :mod:`.placo`).
+
+pink (:mod:`.pink`) runs in this process; placo pins another pinocchio than ours and runs in
+an environment of its own, through :mod:`.placo_worker` (``--peer-python``).
 
 The helpers here build what the alignment needs on our side: the weight of each task
 (:func:`task_weights_of`: a level's weight, as ``weighted`` gives it) and the problem
@@ -57,7 +62,14 @@ PEERS: dict[str, PeerSpec] = {
     "pink": PeerSpec("pink", "pink", "pin-pink", "weighted",
                      "pink (pinocchio + qpsolvers): one weighted QP in the configuration "
                      "displacement, the tasks' costs the square roots of our weights"),
+    "placo": PeerSpec("placo", "placo", "placo", "weighted",
+                      "placo (pinocchio + eiquadprog, C++): soft tasks weighted as ours, in the "
+                      "configuration displacement, in an environment of its own"),
 }  # fmt: skip
+
+
+class PeerError(Exception):
+    """A peer's run failed (its process, its output): the bench says so in one line."""
 
 
 class PeerStep(Protocol):

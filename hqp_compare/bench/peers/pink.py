@@ -41,6 +41,7 @@ its own data: its kinematics (``Configuration.update``: ``computeJointJacobians`
 from __future__ import annotations
 
 import importlib.metadata
+import time
 from collections.abc import Sequence
 from typing import Any
 
@@ -141,6 +142,34 @@ def prepare(case: Case, weights: Sequence[float] = DEFAULT_WEIGHTS) -> _PinkStep
     """pink's problem for ``case`` aligned with ``weighted(weights)`` (see the module doc);
     ValueError when the case is :func:`unsupported`."""
     return _PinkStep(case, weights)
+
+
+def time_steps(case: Case, Q: np.ndarray, dampings: np.ndarray,
+               weights: Sequence[float] = DEFAULT_WEIGHTS,
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+    """pink's commands at the configurations ``Q`` (N x nq) with the dampings ``dampings``
+    (N), and the wall times [s] of each step's kinematics update, solve and both
+    (``time.perf_counter``, the simulator's BLAS threads): ``(qdot (N x nv), kinematics (N),
+    solve (N), step (N))``; a step pink raises on (``NoSolutionFound``) has a NaN command."""
+    from ...simulation.clik import _blas_limits
+
+    step = prepare(case, weights)
+    N = Q.shape[0]
+    kinematics, solve = np.empty(N), np.empty(N)
+    qdot = np.full((N, case.robot.nv), np.nan)
+    clock = time.perf_counter
+    with _blas_limits():
+        for i in range(N):
+            start = clock()
+            step.kinematics(Q[i])
+            middle = clock()
+            try:
+                qdot[i] = step.solve(float(dampings[i]))
+            except Exception:  # pink's solver failed (NoSolutionFound): a failed step
+                pass
+            end = clock()
+            kinematics[i], solve[i] = middle - start, end - middle
+    return qdot, kinematics, solve, kinematics + solve
 
 
 def solve_step(case: Case, q: np.ndarray, damping: float,
