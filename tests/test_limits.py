@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pickle
 from pathlib import Path
 
 import numpy as np
@@ -11,6 +12,7 @@ from hqp_compare.errors import RobotError
 from hqp_compare.robots import PlanarArm
 from hqp_compare.robots.limits import (
     POSITION_GAIN,
+    PositionLimitBox,
     min_limit_margin,
     position_box,
     position_limit_violation,
@@ -165,3 +167,33 @@ def test_margin_and_violation_inside():
 def test_position_box_parameters(robots, gain, dt):
     with pytest.raises(RobotError):
         position_box(robots["panda"], robots["panda"].reference(), dt, gain)
+
+
+@pytest.mark.parametrize("name", ["panda", "talos", "three_link"])
+def test_the_step_box_is_position_box_and_the_intersection_to_the_bit(robots, rng, name):
+    """Every coordinate limited (panda), a range of them (talos: not the base), a scattered
+    set (three_link: a continuous elbow between): the same bits as position_box then
+    ``maximum(lower, .)`` and ``minimum(upper, .)``, in and out of the limits, for any dt."""
+    robot = load_urdf(URDF) if name == "three_link" else robots[name]
+    i = robot.limited_q_index
+    span = robot.position_upper[i] - robot.position_lower[i]
+    for gain in (POSITION_GAIN, 1.0):
+        box = PositionLimitBox(robot, gain)
+        for k in range(60):
+            dt = (1e-3, 1e-2)[k % 2]
+            q = robot.reference()
+            q[i] = robot.position_lower[i] + span * rng.uniform(-0.2, 1.2, i.size)
+            if k % 3 == 0:
+                q[i] = np.where(rng.random(i.size) < 0.5, robot.position_lower[i], q[i])
+            limit = rng.uniform(0.1, 3.0, robot.nv)
+            lower, upper = -limit, (limit if k % 4 else limit * rng.uniform(-1, 1, robot.nv))
+            lo, hi = position_box(robot, q, dt, gain)
+            expected = np.maximum(lower, lo), np.minimum(upper, hi)
+            for got in (box.box(q, None, lower, upper, dt), box(q, lower, upper, dt)):
+                assert got[0].tobytes() == expected[0].tobytes()
+                assert got[1].tobytes() == expected[1].tobytes()
+                assert got[0] is not lower and got[1] is not upper
+        again = pickle.loads(pickle.dumps(box))  # its cached plan is not pickled
+        assert "_plan" not in again.__dict__ and again.gain == box.gain
+        got, want = again.box(q, None, lower, upper, dt), box.box(q, None, lower, upper, dt)
+        assert got[0].tobytes() == want[0].tobytes() and got[1].tobytes() == want[1].tobytes()

@@ -95,6 +95,24 @@ def test_a_stale_configuration_recomputes(robots, rng):
     np.testing.assert_allclose(a.frame_jacobian(fid), robot.configuration(qa).frame_jacobian(fid))
 
 
+@pytest.mark.parametrize("name", ["panda", "talos", "three_link"])
+def test_frame_arrays_are_read_only_views_of_the_placement(robots, rng, name):
+    robot = robots[name]
+    fid = robot.frame_id(FRAMES[name][0])
+    a = robot.configuration(random_q(robot, rng))
+    R, Rt, p = a.frame_arrays(fid)
+    M = a.placement(fid)
+    assert np.array_equal(R, M.rotation) and np.array_equal(p, M.translation)
+    assert np.array_equal(Rt, M.rotation.T)
+    assert not (R.flags.writeable or Rt.flags.writeable or p.flags.writeable)
+    kept = p.copy()
+    b = robot.configuration(random_q(robot, rng))
+    assert np.array_equal(b.frame_arrays(fid)[2], b.placement(fid).translation)
+    assert not np.array_equal(b.frame_arrays(fid)[2], kept)
+    # a stale configuration recomputes its kinematics, as placement() does
+    assert np.array_equal(a.frame_arrays(fid)[2], kept)
+
+
 def test_joint_names_and_limit_flags(robots):
     talos, kinova, panda = robots["talos"], robots["kinova"], robots["panda"]
     assert talos.joint_names[:6] == tuple(f"root_joint:{s}" for s in

@@ -218,6 +218,31 @@ def test_posture_leaves_the_base_out_unless_asked(robots):
     assert np.linalg.norm(full.error(robot.configuration(q), 0.0)) > 1
 
 
+@pytest.mark.parametrize("name", ["panda", "talos"])
+def test_a_static_posture_error_is_that_of_its_desired_configuration(robots, rng, name):
+    """The error's shortcut for a target that does not move gives what ``difference(q,
+    desired(t))`` gives, to the bit (a target with -0.0 entries too), and a moving target
+    still moves."""
+    robot = robots[name]
+    target = robot.reference()
+    target[-2:] = -0.0
+    tasks = [
+        make_task(robot, "posture", name="post", target=target),
+        make_task(robot, "posture", name="full", target=target, include_base=True),
+    ]
+    if robot.nq == robot.nv:
+        rate = rng.uniform(-1, 1, robot.nv)
+        tasks.append(make_task(robot, "posture", name="go", target=target, target_velocity=rate))
+    config = robot.configuration(
+        robot.integrate(robot.reference(), rng.uniform(-0.3, 0.3, robot.nv), 1.0)
+    )
+    for task in tasks:
+        for t in (0.0, -0.0, 1e-3, 0.5, -0.25, np.inf):
+            with np.errstate(invalid="ignore"):  # a rate of 0 times inf
+                e = robot.difference(config.q, task.desired(t))[robot.nv - task.dim :]
+                assert task.error(config, t).tobytes() == e.tobytes()
+
+
 def test_joints_on_a_continuous_joint(robots):
     robot = robots["kinova"]
     task = make_task(robot, "joints", name="j", joints=["j2s6s200_joint_1"], offset=[0.5])

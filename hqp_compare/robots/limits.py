@@ -296,22 +296,71 @@ class PositionLimitBox:
     def __call__(
         self, q: np.ndarray, lower: np.ndarray, upper: np.ndarray, dt: float
     ) -> tuple[np.ndarray, np.ndarray]:
-        # position_box, then the intersection, in a few numpy calls (the simulator's hot loop)
+        return self.box(q, None, lower, upper, dt)
+
+    def box(
+        self,
+        q: np.ndarray,
+        previous_qdot: np.ndarray | None,
+        lower: np.ndarray,
+        upper: np.ndarray,
+        dt: float,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The :class:`~hqp_compare.simulation.case.StepBox` form of ``self(q, lower, upper,
+        dt)``: ``(lo, hi)``, new arrays (the previous command does not matter)."""
+        # position_box, then the intersection, in a few numpy calls (the simulator's hot loop):
+        # the same operations on the same operands whichever path, so the same bits; the
+        # scalars gain / dt and 0 as arrays of them (a Python scalar costs numpy more per call)
         if not dt > 0:
             raise RobotError(f"position box: dt must be > 0 s, got {dt!r}")
-        v, i, q_min, q_max = _limited(self.robot)
-        k = self.gain / dt
+        plan = self.__dict__.get("_plan")
+        if plan is None or plan[0] != dt:
+            plan = self._planned(dt)
+        _, v, i, q_min, q_max, k, zero, whole = plan
         qi = q[i]
+        if whole:  # every coordinate limited, in order (a fixed-base arm): no copies
+            lo = np.subtract(q_min, qi)
+            np.multiply(lo, k, out=lo)
+            np.minimum(lo, zero, out=lo)
+            np.maximum(lower, lo, out=lo)
+            hi = np.subtract(q_max, qi)
+            np.multiply(hi, k, out=hi)
+            np.maximum(hi, zero, out=hi)
+            np.minimum(upper, hi, out=hi)
+            return lo, hi
         lo, hi = lower.copy(), upper.copy()
         gap = np.subtract(q_min, qi)
-        gap *= k
-        np.minimum(gap, 0.0, out=gap)
-        lo[v] = np.maximum(lo[v], gap)
-        gap = np.subtract(q_max, qi, out=gap)
-        gap *= k
-        np.maximum(gap, 0.0, out=gap)
-        hi[v] = np.minimum(hi[v], gap)
+        np.multiply(gap, k, out=gap)
+        np.minimum(gap, zero, out=gap)
+        if type(v) is slice:  # in place on views of the copies
+            part = lo[v]
+            np.maximum(part, gap, out=part)
+        else:
+            lo[v] = np.maximum(lo[v], gap)
+        np.subtract(q_max, qi, out=gap)
+        np.multiply(gap, k, out=gap)
+        np.maximum(gap, zero, out=gap)
+        if type(v) is slice:
+            part = hi[v]
+            np.minimum(part, gap, out=part)
+        else:
+            hi[v] = np.minimum(hi[v], gap)
         return lo, hi
+
+    def _planned(self, dt: float) -> tuple:
+        """``(dt, v_index, q_index, q_min, q_max, k, zero, whole)``: :func:`_limited`, the
+        gain over ``dt`` and 0 repeated once per limited coordinate, and ``whole`` when the
+        limited coordinates are all of them in order; kept on this box (not pickled)."""
+        v, i, q_min, q_max = _limited(self.robot)
+        nv = self.robot.nv
+        whole = type(v) is slice and v == slice(0, nv) and q_min.shape == (nv,)
+        k = np.full(q_min.shape, self.gain / dt)
+        plan = (dt, v, i, q_min, q_max, k, np.zeros(q_min.shape), whole)
+        object.__setattr__(self, "_plan", plan)
+        return plan
+
+    def __getstate__(self) -> dict:
+        return {key: value for key, value in self.__dict__.items() if key != "_plan"}
 
     #: Stateless: the simulator applies a strategy's command as it is (no projection), and
     #: nothing is ever given up.
@@ -320,14 +369,6 @@ class PositionLimitBox:
 
     def reset(self) -> None:
         """Stateless: nothing to reset."""
-
-    def box(
-        self, q: np.ndarray, previous_qdot: np.ndarray, lower: np.ndarray, upper: np.ndarray,
-        dt: float,
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """The :class:`~hqp_compare.simulation.case.StepBox` form: ``self(q, lower, upper, dt)``
-        (the previous command does not matter)."""
-        return self(q, lower, upper, dt)
 
 
 def limit_margins(robot: Robot, Q: np.ndarray) -> np.ndarray:

@@ -224,6 +224,11 @@ class PinocchioRobot(Robot):
         for i, frame in enumerate(self.frames):
             self._frame_ids.setdefault(frame.name, []).append(i)
         self._current: PinocchioConfiguration | None = None
+        self._q_shape = (self.nq,)
+        #: Per frame id, read-only views ``(R, R^T, p)`` of ``data.oMf[id]``'s rotation, its
+        #: transpose and translation (:meth:`PinocchioConfiguration.frame_arrays`).
+        self._frame_views: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._com_views: tuple[np.ndarray, np.ndarray] | None = None
         self.total_mass = float(pin.computeTotalMass(model))
 
     # -- configuration space -------------------------------------------------------------
@@ -232,7 +237,7 @@ class PinocchioRobot(Robot):
         return pin.neutral(self.model)
 
     def integrate(self, q: np.ndarray, v: np.ndarray, dt: float) -> np.ndarray:
-        return pin.integrate(self.model, q, v * dt)
+        return _integrate(self.model, q, _multiply(v, dt))  # v * dt, with less overhead
 
     def difference(self, q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
         return pin.difference(self.model, q0, q1)
@@ -414,20 +419,25 @@ class PinocchioConfiguration(Configuration):
     robot: PinocchioRobot
 
     def __init__(self, robot: PinocchioRobot, q: np.ndarray) -> None:
-        q = np.asarray(q, dtype=float)
-        if q.shape != (robot.nq,):
+        if type(q) is not np.ndarray or q.dtype is not _F64:
+            q = np.asarray(q, dtype=float)
+        if q.shape != robot._q_shape:
             raise RobotError(f"robot {robot.name!r}: q must have nq={robot.nq} values, got "
                              f"shape {q.shape}")  # fmt: skip
-        super().__init__(robot, q)
-        self._model, self._data = robot.model, robot.data
+        # Configuration.__init__, inlined (built once per simulated step)
+        self.robot, self.q = robot, q
+        self._model = model = robot.model
+        self._data = data = robot.data
         self._jac: dict[int, np.ndarray] = {}
         self._com: np.ndarray | None = None
         self._com_jac: np.ndarray | None = None
-        self._compute()
+        _joint_jacobians(model, data, q)
+        _frame_placements(model, data)
+        robot._current = self
 
     def _compute(self) -> None:
-        pin.computeJointJacobians(self._model, self._data, self.q)
-        pin.updateFramePlacements(self._model, self._data)
+        _joint_jacobians(self._model, self._data, self.q)
+        _frame_placements(self._model, self._data)
         self.robot._current = self
 
     def _fresh(self) -> pin.Data:
@@ -441,6 +451,18 @@ class PinocchioConfiguration(Configuration):
         what you keep (the tasks' fast path)."""
         return self._fresh().oMf[frame_id]
 
+    def frame_arrays(self, frame_id: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(R, R^T, p)`` of the frame's world placement ``oMf``: its rotation (3, 3), the
+        transpose and its origin [m] (3,), as :meth:`placement` gives them but as read-only
+        views into the robot's shared data made once per robot (no object built per call):
+        valid until the robot's next configuration is built; copy what you keep."""
+        if self.robot._current is not self:
+            self._compute()
+        views = self.robot._frame_views.get(frame_id)
+        if views is None:
+            views = self.robot._frame_views[frame_id] = _views(self._data.oMf[frame_id])
+        return views
+
     def frame_placement(self, frame_id: int) -> tuple[np.ndarray, np.ndarray]:
         """``(R, p)``: rotation (3, 3) from frame to world axes and origin position [m] (3,)
         in the world frame (copies)."""
@@ -452,18 +474,25 @@ class PinocchioConfiguration(Configuration):
         (read-only, cached in this configuration)."""
         J = self._jac.get(frame_id)
         if J is None:
-            J = pin.getFrameJacobian(self._model, self._fresh(), frame_id,
-                                     pin.LOCAL_WORLD_ALIGNED)  # fmt: skip
-            J.flags.writeable = False
+            if self.robot._current is not self:
+                self._compute()
+            J = _frame_jacobian(self._model, self._data, frame_id, _WORLD_ALIGNED)
+            J.setflags(write=False)
             self._jac[frame_id] = J
         return J
 
     def _centre_of_mass(self) -> None:
-        pin.jacobianCenterOfMass(self._model, self._fresh(), False)  # reuses the joint Jacobians
-        self._com = self._data.com[0].copy()
-        self._com_jac = self._data.Jcom.copy()
-        self._com.flags.writeable = False
-        self._com_jac.flags.writeable = False
+        data = self._fresh()
+        _com_jacobian(self._model, data, False)  # reuses the joint Jacobians
+        views = self.robot._com_views
+        if views is None:  # views of data.com[0] and data.Jcom, made once per robot
+            com, Jcom = data.com[0], data.Jcom
+            com.flags.writeable = Jcom.flags.writeable = False
+            views = self.robot._com_views = (com, Jcom)
+        self._com = views[0].copy()
+        self._com_jac = views[1].copy()
+        self._com.setflags(write=False)
+        self._com_jac.setflags(write=False)
 
     def com(self) -> np.ndarray:
         """Centre of mass [m] in the world frame, ``(3,)`` (read-only, cached)."""
@@ -478,3 +507,22 @@ class PinocchioConfiguration(Configuration):
             self._centre_of_mass()
         assert self._com_jac is not None
         return self._com_jac
+
+
+# pinocchio's functions of a step, bound once
+_joint_jacobians = pin.computeJointJacobians
+_frame_placements = pin.updateFramePlacements
+_frame_jacobian = pin.getFrameJacobian
+_com_jacobian = pin.jacobianCenterOfMass
+_WORLD_ALIGNED = pin.LOCAL_WORLD_ALIGNED
+_F64 = np.dtype(np.float64)
+_integrate = pin.integrate
+_multiply = np.multiply
+
+
+def _views(M: pin.SE3) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Read-only ``(R, R^T, p)`` views of the placement ``M`` held in a ``Data`` (they follow
+    its later values)."""
+    R, p = M.rotation, M.translation
+    R.flags.writeable = p.flags.writeable = False
+    return R, R.T, p

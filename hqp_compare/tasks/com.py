@@ -61,7 +61,7 @@ class CenterOfMass(Task):
 
     def error(self, config, t: float) -> np.ndarray:
         c_des = self.target if self.static else self.desired(t)
-        return c_des - config.com()[self._rows]
+        return np.subtract(c_des, config.com()[self._rows])
 
     def jacobian(self, config) -> np.ndarray:
         return config.com_jacobian()[self._rows]

@@ -42,6 +42,8 @@ _Vector = Sequence[float] | np.ndarray | None
 
 
 _pin: Any = None
+#: numpy's subtraction called as a function: the ``-`` operator's result, with less overhead.
+_subtract = np.subtract
 
 
 def _pinocchio():
@@ -130,6 +132,7 @@ class _FrameTask(Task):
             self.offset_rotation = pin.rpy.rpyToMatrix(_vec(offset_rpy, 3, "offset_rpy", name))
         self.offset_frame = offset_frame
         self._R_des = np.eye(3)
+        self._p_des = np.zeros(0)  # a pose task's target position (a view of its target)
         super().__init__(self.robot, **kwargs)
 
     def __setstate__(self, state: dict) -> None:
@@ -182,7 +185,7 @@ class FramePosition(_FrameTask):
 
     def error(self, config, t: float) -> np.ndarray:
         p_des = self.target if self.static else self.desired(t)
-        return p_des - config.placement(self.frame_id).translation
+        return _subtract(p_des, config.frame_arrays(self.frame_id)[2])
 
     def jacobian(self, config) -> np.ndarray:
         return config.frame_jacobian(self.frame_id)[:3]
@@ -227,7 +230,8 @@ class FrameOrientation(_FrameTask):
         return self._quat(config.placement(self.frame_id).rotation)
 
     def error(self, config, t: float) -> np.ndarray:
-        return _pin.log3(self._R_des @ config.placement(self.frame_id).rotation.T)
+        # np.dot: the same BLAS product as ``@``, with less overhead per call
+        return _pin.log3(self._R_des.dot(config.frame_arrays(self.frame_id)[1]))
 
     def jacobian(self, config) -> np.ndarray:
         return config.frame_jacobian(self.frame_id)[3:]
@@ -294,6 +298,7 @@ class FramePose(_FrameTask):
         value[3:] = _normalised(value[3:], self.name)
         super().set_target(value, target_velocity)
         self._R_des = _pin.Quaternion(value[3:]).matrix()
+        self._p_des = self.target[:3]
 
     def set_target_from(self, config) -> None:
         if self.target.size == 0:
@@ -305,11 +310,12 @@ class FramePose(_FrameTask):
         return np.concatenate((M.translation, self._quat(M.rotation)))
 
     def error(self, config, t: float) -> np.ndarray:
-        M = config.placement(self.frame_id)
+        _, Rt, p = config.frame_arrays(self.frame_id)
         e = np.empty(6)
-        p_des = self.target[:3] if self.trajectory is None else self.trajectory.position(t)
-        np.subtract(p_des, M.translation, out=e[:3])
-        e[3:] = _pin.log3(self._R_des @ M.rotation.T)
+        p_des = self._p_des if self.trajectory is None else self.trajectory.position(t)
+        _subtract(p_des, p, out=e[:3])
+        # np.dot: the same BLAS product as ``@``, with less overhead per call
+        e[3:] = _pin.log3(self._R_des.dot(Rt))
         return e
 
     def jacobian(self, config) -> np.ndarray:

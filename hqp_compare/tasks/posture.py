@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from ..errors import RobotError
@@ -30,6 +32,8 @@ class Posture(Task):
         self._skip = 0 if include_base else int(getattr(robot, "base_nv", 0))
         self._J = np.eye(robot.nv)[self._skip :]
         self._J.flags.writeable = False  # constant: returned as is, strategies may cache it
+        #: ``desired(t)`` of a static target at any time ``t >= 0`` (None: none yet).
+        self._still: np.ndarray | None = None
         #: Whether the rows include a curved joint: ``J`` then depends on ``q``.
         self._curved = any(j.curved and j.idx_v >= self._skip for j in getattr(robot, "joints", ()))
         if reference is not None:
@@ -49,6 +53,15 @@ class Posture(Task):
     def target_size(self) -> int:
         return self.robot.nq
 
+    def set_target(self, target, target_velocity) -> None:
+        super().set_target(target, target_velocity)
+        # what desired(t) gives for t >= 0 when the target is static, computed once: its rate
+        # is +-0, so rate * t is rate * 1.0 to the bit
+        same = self._rate.shape == self.target.shape
+        still = self.target + self._rate * 1.0 if same else self.target.view()
+        still.flags.writeable = False
+        self._still = still
+
     def value(self, config: Configuration) -> np.ndarray:
         return config.q.copy()
 
@@ -61,7 +74,11 @@ class Posture(Task):
         return -self.robot.difference_jacobian(config.q, self.target)[self._skip :]
 
     def error(self, config: Configuration, t: float) -> np.ndarray:
-        e = self.robot.difference(config.q, self.desired(t))
+        q_des = self._still  # desired(t), for t >= 0 (not -0.0) and finite
+        later = 0.0 < t < math.inf or (t == 0.0 and math.copysign(1.0, t) > 0.0)
+        if q_des is None or not self.static or not later:
+            q_des = self.desired(t)
+        e = self.robot.difference(config.q, q_des)
         return e[self._skip :] if self._skip else e
 
     def spec(self) -> dict[str, object]:
