@@ -216,7 +216,7 @@ def test_unbounded_variables_never_reach_the_qp_solver(monkeypatch):
     problem = free_flyer(0)
     for name in ("hqp", "weighted"):
         seen.clear()
-        get_strategy(name).solve(problem)
+        get_strategy(name, warm_start=False).solve(problem)  # the solver path (no kernel)
         assert seen, name
         for box, lb, ub in seen:
             finite = np.concatenate((lb[np.isfinite(lb)], ub[np.isfinite(ub)]))

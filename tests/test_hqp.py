@@ -316,7 +316,7 @@ def test_warm_started_and_cold_simulations_agree(solver):
 
 
 def test_reset_forgets_the_solver_objects():
-    strategy = get_strategy("hqp")
+    strategy = get_strategy("hqp", backend="numpy")  # the solver path, whose models persist
     problem = random_problems(1, seed=4, kinds=["paper"])[0][1]
     first = strategy.solve(problem).qdot
     assert strategy.qp._slots  # persistent daqp models, one per level
@@ -349,7 +349,7 @@ def test_rejected_warm_answer_is_solved_cold(monkeypatch):
 
 def test_solver_failure_falls_back_to_the_levels_above(monkeypatch):
     problem = random_problems(1, seed=9, kinds=["paper"])[0][1]
-    strategy = get_strategy("hqp")
+    strategy = get_strategy("hqp", warm_start=False)  # the solver path, whose level 2 fails
     run = type(strategy.qp)._run
 
     def fail_level_2(self, slot, P, q, C, lb, ub, warm):

@@ -69,6 +69,25 @@ def test_a_wrong_active_set_is_never_accepted():
     assert accepted > 0
 
 
+def test_independent_problems_are_solved_in_the_kernel():
+    """Without a previous step (a fresh instance per problem), the kernel's primal active-set
+    iterations find the optimum of nearly every level: the solver is called for few problems,
+    and every answer equals the solver path's."""
+    reference = get_strategy("hqp", backend="numba", warm_start=False)
+    solved_alone = tried = 0
+    for _, problem in random_problems(20 * len(KINDS), seed=31):
+        expected = reference.solve(problem)
+        if expected.failed:
+            continue
+        strategy = get_strategy("hqp", backend="numba")
+        result = strategy.solve(problem)
+        tried += 1
+        solved_alone += strategy.qp.solver_calls == 0
+        scale = 1.0 + np.abs(expected.qdot).max()
+        assert np.max(np.abs(result.qdot - expected.qdot)) <= 1e-7 * scale
+    assert solved_alone >= 0.9 * tried, (solved_alone, tried)
+
+
 def test_bench_floor_columns():
     """QP strategies on daqp get the bare solver time of their steps; the others NaN."""
     case = load_scenario(PAPER).cases[0]

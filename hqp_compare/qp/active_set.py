@@ -19,7 +19,7 @@ from ..kernels.box import free_mask
 from ..kernels.linalg import dot, gram, matmul, matvec, reflect_complement, svd_rows, tmatvec
 from ..kernels.status import OK
 from .certify import certify_loop
-from .tolerances import ACTIVE_GUESS_TOL, KKT_TOL
+from .tolerances import ACTIVE_GUESS_TOL, CERTIFICATE_SLACK, KKT_TOL, STEP_TOL
 
 #: Rows of ``Z`` with a norm below this are dropped from a level's constraints (solvers other
 #: than daqp) and never enter an active set.
@@ -178,12 +178,23 @@ def box_certificate(
     ``P = A'A + eps I``, ``q = A'c`` on the working set ``W`` of ``signs`` (``+1``/``-1``:
     coordinate at its upper/lower bound), and whether it is certified.
 
-    ``z_W`` at its bounds, ``z_F`` (the other coordinates) from :func:`face_step` on ``A[:, F]``,
-    the multipliers ``lam = g_W`` (0 on ``F``), ``g = -(A'(A z + c) + eps z)``; certified as
-    :func:`~hqp_compare.qp.certify.certify` does with ``P`` and ``q`` given: feasibility and
-    complementarity to ``CERTIFICATE_SLACK`` (:func:`~hqp_compare.qp.certify.certify_loop`) and
-    :func:`stationary`. False too if a bound of ``W`` is infinite.
+    ``z`` from :func:`box_face`; the multipliers ``lam = g_W`` (0 on ``F``), ``g = -(A'(A z +
+    c) + eps z)``; certified as :func:`~hqp_compare.qp.certify.certify` does with ``P`` and
+    ``q`` given: feasibility and complementarity to ``CERTIFICATE_SLACK``
+    (:func:`~hqp_compare.qp.certify.certify_loop`) and :func:`stationary`. False too if
+    :func:`box_face` cannot solve the face.
     """
+    solved, z = box_face(A, c, eps, signs, lb, ub)
+    return solved and box_certified(A, c, eps, signs, lb, ub, z), z
+
+
+@jit(internal=True)
+def box_face(
+    A: np.ndarray, c: np.ndarray, eps: float, signs: np.ndarray, lb: np.ndarray, ub: np.ndarray
+) -> tuple[bool, np.ndarray]:
+    """The minimiser ``z`` of the box QP of :func:`box_certificate` on the face of ``signs``:
+    ``z_W`` at its bounds, ``z_F`` (the other coordinates) from :func:`face_step` on
+    ``A[:, F]``; False if a bound of ``W`` is infinite or :func:`face_step` fails."""
     d = A.shape[1]
     z = np.zeros(d)
     f = np.int64(0)  # (not a literal, as in working_rows)
@@ -213,7 +224,111 @@ def box_certificate(
             return False, z
         for t in range(f):
             z[cols[t]] = w[t]
-    return box_certified(A, c, eps, signs, lb, ub, z), z
+    return True, z
+
+
+@jit(internal=True)
+def box_multipliers(
+    A: np.ndarray, c: np.ndarray, eps: float, signs: np.ndarray, z: np.ndarray
+) -> np.ndarray:
+    """The multipliers of the box rows at a face point ``z``: ``g_i`` on the working set of
+    ``signs``, 0 elsewhere, ``g = -(A'(A z + c) + eps z)``."""
+    g = gradient(A, z, c, eps)
+    for i in range(g.shape[0]):
+        if signs[i] == 0:
+            g[i] = 0.0
+    return g
+
+
+@jit(internal=True)
+def primal_active_set(
+    A: np.ndarray,
+    c: np.ndarray,
+    eps: float,
+    C: np.ndarray,
+    general: bool,
+    lb: np.ndarray,
+    ub: np.ndarray,
+    signs: np.ndarray,
+    max_iterations: int,
+) -> tuple[bool, np.ndarray]:
+    """The optimum of ``min 1/2 |A z + c|^2 + eps/2 |z|^2  s.t.  lb <= C z <= ub`` by a primal
+    active-set method from ``z = 0`` (feasible: ``lb <= 0 <= ub`` on every row), and whether it
+    was certified within ``max_iterations`` face solves. ``general = False``: box rows
+    (``C = I``, :func:`box_face`), else general rows (:func:`face_certificate`).
+
+    The working set starts as the rows of ``signs`` already at that bound at ``z = 0``. Each
+    iteration minimises on the face of the working set and moves towards that minimiser until
+    a row outside the set blocks (it enters the set); at the minimiser, the row with the most
+    wrong-signed multiplier leaves the set, until the point is certified as in
+    :func:`box_certificate`. ``signs`` ends as the final working set. False if a face cannot
+    be solved, if a point is not certified with every multiplier of the right sign (its
+    failure is not the working set's), or after ``max_iterations``: the caller's solver
+    decides then.
+    """
+    d = A.shape[1]
+    m = lb.shape[0]
+    z = np.zeros(d)
+    Cz = np.zeros(m)
+    for i in range(m):
+        at_hi = ub[i] < np.inf and abs(ub[i]) <= CERTIFICATE_SLACK
+        at_lo = lb[i] > -np.inf and abs(lb[i]) <= CERTIFICATE_SLACK
+        if signs[i] > 0 and not at_hi or signs[i] < 0 and not at_lo:
+            signs[i] = 0
+    for _ in range(max_iterations):
+        if general:
+            certified, solved, z_eq, lam = face_certificate(A, c, eps, C, lb, ub, signs)
+        else:
+            solved, z_eq = box_face(A, c, eps, signs, lb, ub)
+            certified = solved and box_certified(A, c, eps, signs, lb, ub, z_eq)
+            lam = box_multipliers(A, c, eps, signs, z_eq) if solved else z_eq
+        if not solved:
+            return False, z
+        step = np.empty(d)
+        for t in range(d):
+            step[t] = z_eq[t] - z[t]
+        Cs = matvec(C, step) if general else step
+        big = 0.0
+        for i in range(m):
+            big = max(big, abs(Cs[i]))
+        tiny = STEP_TOL * (1.0 + big)
+        length = 1.0
+        block = -1
+        for i in range(m):
+            if signs[i] != 0:
+                continue
+            ti = np.inf
+            if Cs[i] > tiny and ub[i] < np.inf:
+                ti = max(0.0, (ub[i] - Cz[i]) / Cs[i])
+            elif Cs[i] < -tiny and lb[i] > -np.inf:
+                ti = max(0.0, (lb[i] - Cz[i]) / Cs[i])
+            if ti < length:
+                length = ti
+                block = i
+        if block >= 0:  # a row outside the set blocks the way: it enters
+            for t in range(d):
+                z[t] += length * step[t]
+            for i in range(m):
+                Cz[i] += length * Cs[i]
+            signs[block] = 1 if Cs[block] > 0 else -1
+            continue
+        if certified:
+            return True, z_eq
+        for t in range(d):
+            z[t] = z_eq[t]
+        for i in range(m):
+            Cz[i] += Cs[i]
+        worst = -1
+        wrong = 0.0
+        for i in range(m):
+            w = -lam[i] if signs[i] > 0 else (lam[i] if signs[i] < 0 else 0.0)
+            if w > wrong:
+                wrong = w
+                worst = i
+        if worst < 0:
+            return False, z
+        signs[worst] = 0
+    return False, z
 
 
 @jit(internal=True)
@@ -251,72 +366,82 @@ def face_certificate(
     lb: np.ndarray,
     ub: np.ndarray,
     signs: np.ndarray,
-) -> tuple[bool, np.ndarray]:
+) -> tuple[bool, bool, np.ndarray, np.ndarray]:
     """:func:`box_certificate` for general rows ``lb <= C z <= ub`` (``C``: ``(m, d)``), on the
     working set ``W`` of ``signs`` (one per row).
 
-    The face ``C_W z = b_W`` (:func:`working_rows`; more than ``d`` rows fail): with
-    ``C_W' = Q' R`` (Gram-Schmidt, twice; ``Q``: orthonormal rows), ``N`` an orthonormal basis
-    of the face's directions (:func:`~hqp_compare.kernels.linalg.reflect_complement`) and
-    ``z_p = Q' R'^{-1} b_W`` (the face's point orthogonal to them), ``z = z_p + N w`` with ``w``
-    the solution of ``min |A N w + r|^2 + eps |w|^2``, ``r = A z_p + c`` (:func:`face_step`);
-    ``lam_W = R^{-1} Q g``. Certified as in :func:`box_certificate`. False if the rows of
-    ``C_W`` are dependent (a pivot of ``R`` under ``1e-12`` of its row's norm) or
-    :func:`face_step` fails.
+    The face ``C_W z = b_W`` (:func:`working_rows`): its rows ``K`` independent of the rows
+    before them (a Gram-Schmidt pivot over ``1e-12`` of the row's norm) give ``C_K' = Q' R``
+    (Gram-Schmidt, twice; ``Q``: orthonormal rows); with ``N`` an orthonormal basis of the
+    face's directions (:func:`~hqp_compare.kernels.linalg.reflect_complement`) and ``z_p = Q'
+    R'^{-1} b_K`` (the face's point orthogonal to them), ``z = z_p + N w`` with ``w`` the
+    solution of ``min |A N w + r|^2 + eps |w|^2``, ``r = A z_p + c`` (:func:`face_step`);
+    ``lam_K = R^{-1} Q g`` and 0 on the dependent rows (a degenerate vertex: more rows at their
+    bounds than directions; the point is certified only if it meets them too). Certified as in
+    :func:`box_certificate`.
+
+    Returns ``(certified, solved, z, lam)``; ``solved`` is False (and ``z``, ``lam``
+    meaningless) if :func:`face_step` fails.
     """
     d = A.shape[1]
-    rows, CW, b = working_rows(C, lb, ub, signs)
-    a = b.shape[0]
-    if a > d:
-        return False, np.zeros(d)
-    Q = np.empty((a, d))
-    R = np.zeros((a, a))  # C_W = R' Q (R upper triangular)
-    for j in range(a):
+    lam = np.zeros(lb.shape[0])
+    rows, CW, bW = working_rows(C, lb, ub, signs)
+    Q = np.empty((min(bW.shape[0], d), d))
+    a = np.int64(0)  # the rows kept (independent of those before them)
+    kept = np.empty(Q.shape[0], dtype=np.int64)
+    R = np.zeros((Q.shape[0], Q.shape[0]))  # C_K = R' Q (R upper triangular)
+    for j in range(bW.shape[0]):
         w = np.empty(d)
         for t in range(d):
             w[t] = CW[j, t]
         norm0 = np.sqrt(dot(w, w))
+        h2 = np.zeros(a)
         for _ in range(2):
-            for i in range(j):
+            for i in range(a):
                 h = dot(Q[i], w)
-                R[i, j] += h
+                h2[i] += h
                 for t in range(d):
                     w[t] -= h * Q[i, t]
         nrm = np.sqrt(dot(w, w))
         if not (nrm > 1e-12 * norm0):
-            return False, np.zeros(d)
-        R[j, j] = nrm
+            continue  # dependent on the rows kept: its multiplier is 0 (if consistent)
+        if a == Q.shape[0]:
+            return False, False, np.zeros(d), lam  # (unreachable: d independent rows fill d)
+        for i in range(a):
+            R[i, a] = h2[i]
+        R[a, a] = nrm
         for t in range(d):
-            Q[j, t] = w[t] / nrm
-    u = np.empty(a)  # R' u = b (forward substitution)
+            Q[a, t] = w[t] / nrm
+        kept[a] = j
+        a += 1
+    u = np.empty(a)  # R' u = b_K (forward substitution)
     for j in range(a):
-        acc = b[j]
+        acc = bW[kept[j]]
         for i in range(j):
             acc -= R[i, j] * u[i]
         u[j] = acc / R[j, j]
-    z = tmatvec(Q, u)  # z_p
+    z = tmatvec(Q[:a], u)  # z_p
     if a < d:
         N = reflect_complement(np.eye(d), Q, a)
         ok, w = face_step(matmul(A, N), residual(A, z, c), eps)
         if not ok:
-            return False, z
+            return False, False, z, lam
         Nw = matvec(N, w)
         for t in range(d):
             z[t] += Nw[t]
     g = gradient(A, z, c, eps)
-    h = matvec(Q, g)  # R lam_W = Q g (back substitution)
+    h = matvec(Q[:a], g)  # R lam_K = Q g (back substitution)
     lam_w = np.zeros(a)
     for j in range(a - 1, -1, -1):
         acc = h[j]
         for i in range(j + 1, a):
             acc -= R[j, i] * lam_w[i]
         lam_w[j] = acc / R[j, j]
-    lam = np.zeros(lb.shape[0])
     for t in range(a):
-        lam[rows[t]] = lam_w[t]
+        lam[rows[kept[t]]] = lam_w[t]
     if not certify_loop(z, lam, C, np.bool_(True), lb, ub):  # (a run-time flag, as above)
-        return False, z
-    return stationary(A, c, g, tmatvec(C, lam), lam), z
+        return False, True, z, lam
+    return stationary(A, c, g, tmatvec(C, lam), lam), True, z, lam
 
 
 @jit
@@ -334,9 +459,10 @@ def warm_weighted(
     """The QP of ``weighted`` on the working set ``signs`` (int8, one per joint): with
     ``Jw = diag(sw) J``, ``vw = sw * v`` and ``c = 1 / max(max_i (Jw'Jw)_ii, 1e-300)``,
     ``min 1/2 z'(c Jw'Jw + rho I) z - c vw'Jw z  s.t.  lo <= z <= hi``, i.e. ``A = sqrt(c) Jw``,
-    ``c_vec = -sqrt(c) vw``, ``eps = rho`` in :func:`box_certificate`. True with
-    ``clip(z, lo, hi)`` in ``x_out`` if certified; False at once if a joint is fixed
-    (:func:`free_mask`)."""
+    ``c_vec = -sqrt(c) vw``, ``eps = rho`` in :func:`box_certificate`, then, if that working
+    set is not certified, :func:`primal_active_set` from ``z = 0``. True with ``clip(z, lo,
+    hi)`` in ``x_out`` if certified (``signs`` then holds its working set); False at once if a
+    joint is fixed (:func:`free_mask`)."""
     M, n = J.shape
     free = free_mask(lo, hi, fixed_tol)
     for i in range(n):
@@ -360,6 +486,8 @@ def warm_weighted(
         for j in range(n):
             A[i, j] *= root
     ok, z = box_certificate(A, cv, rho, signs, lo, hi)
+    if not ok:  # another active set than the previous step's: iterate from z = 0
+        ok, z = primal_active_set(A, cv, rho, np.zeros((0, 0)), False, lo, hi, signs, 4 * n)
     if ok:
         for i in range(n):
             x_out[i] = min(max(z[i], lo[i]), hi[i])

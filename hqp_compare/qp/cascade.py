@@ -6,10 +6,11 @@ joint (row ``i`` of ``Z``; on the first level ``Z`` selects the free joints), so
 of a level is a sign per joint: ``+1`` at the upper bound, ``-1`` at the lower one, 0 free.
 :func:`warm_cascade` guesses each level's active set from the same level's previous step, solves
 its KKT system and accepts the answer only with a certificate of optimality
-(:func:`~.active_set.box_certificate`, :func:`~.active_set.face_certificate`); the first level
-without one sends the whole step back to the solver path. A certified point is *the* optimum
-of a level (its Hessian is positive definite), so the warm path changes nothing but the
-round-off.
+(:func:`~.active_set.box_certificate`, :func:`~.active_set.face_certificate`); a level without
+one is solved by primal active-set iterations from ``z = 0``
+(:func:`~.active_set.primal_active_set`), and only a level where those fail sends the whole
+step back to the solver path. A certified point is *the* optimum of a level (its Hessian is
+positive definite), so the kernel path changes nothing but the round-off.
 """
 
 from __future__ import annotations
@@ -20,7 +21,14 @@ from ..kernels.backend import jit
 from ..kernels.box import free_mask
 from ..kernels.linalg import matmul, matvec, reflect_complement, svd_rows
 from ..kernels.status import OK
-from .active_set import ZERO_ROW_TOL, box_certificate, box_certified, face_certificate, svd_step
+from .active_set import (
+    ZERO_ROW_TOL,
+    box_certificate,
+    box_certified,
+    face_certificate,
+    primal_active_set,
+    svd_step,
+)
 from .one_variable import interval_minimiser
 
 
@@ -83,6 +91,11 @@ def level_update(
         return x_new, Z
     W = np.ascontiguousarray(V[:, r:])
     return x_new, (W if identity else Z @ W)
+
+
+#: Face solves per joint that :func:`~.active_set.primal_active_set` may take on a level of
+#: :func:`warm_cascade` before the step goes to the solver path.
+MAX_ITERATIONS_PER_ROW = 4
 
 
 @jit(internal=True)
@@ -208,17 +221,21 @@ def warm_cascade(
             for i in range(n):
                 x[i] = min(max(x[i] + Z[i, 0] * z1, lo[i]), hi[i])
             break
-        if box and nfree == n and A.shape[0] <= d and not _any_active(signs[k]):
+        boxed = box and nfree == n
+        if boxed and A.shape[0] <= d and not _any_active(signs[k]):
             # no joint at a bound: the face is the whole space, whose minimiser the level's SVD
-            # gives (what box_certificate would compute with a second SVD of the same A)
+            # gives (box_certificate would take a second SVD of the same A)
             z = svd_step(W, G, s, c_k, eps)
             ok = box_certified(A, c_k, eps, signs[k], lb, ub, z)
-        elif box and nfree == n:
+        elif boxed:
             ok, z = box_certificate(A, c_k, eps, signs[k], lb, ub)
         else:
-            ok, z = face_certificate(A, c_k, eps, Z, lb, ub, signs[k])
-        if not ok:
-            return False
+            ok, _, z, _ = face_certificate(A, c_k, eps, Z, lb, ub, signs[k])
+        if not ok:  # the previous step's active set is not this one's: iterate from z = 0
+            ok, z = primal_active_set(A, c_k, eps, Z, not boxed, lb, ub, signs[k],
+                                      MAX_ITERATIONS_PER_ROW * n)  # fmt: skip
+            if not ok:
+                return False
         step = matvec(Z, z)
         for i in range(n):
             x[i] = min(max(x[i] + step[i], lo[i]), hi[i])

@@ -17,3 +17,6 @@ CERTIFICATE_SLACK = 1e-12
 #: Distance to a bound (relative to ``1 + |b|``) at which a row of an accepted answer is guessed
 #: active for the next step's warm start (only a guess: the next answer is certified).
 ACTIVE_GUESS_TOL = 1e-9
+#: Components of a step ``C s`` under ``STEP_TOL (1 + |C s|_inf)`` block nothing in the primal
+#: active-set iterations of :func:`~.active_set.primal_active_set`.
+STEP_TOL = 1e-14
