@@ -183,13 +183,19 @@ def test_jacobi_svd_subspaces_match_the_library_svd():
                 np.testing.assert_allclose(Ul.T @ Ul, U[:, :rank] @ U[:, :rank].T, rtol=0,
                                            atol=1e-13)  # fmt: skip
                 B, P, work = np.empty_like(A), np.empty_like(A), np.empty(shape[0])
-                assert extend_basis(A, shape[0], B, 0, 0.0, P, work) == rank, label
+                G = np.empty((shape[0], shape[0]))
+                assert extend_basis(A, shape[0], B, 0, 0.0, P, work, G, False) == rank, label
                 np.testing.assert_allclose(B[:rank].T @ B[:rank], row_space, rtol=0, atol=1e-13)
                 top = shape[0] // 2
-                rb = extend_basis(A[:top], top, B, 0, 0.0, P, work)
+                rb = extend_basis(A[:top], top, B, 0, 0.0, P, work, G, False)
                 scale = float(work[:top].max(initial=0.0))  # the first block's largest s
-                rb = extend_basis(A[top:], shape[0] - top, B, rb, scale, P, work)
+                rb = extend_basis(A[top:], shape[0] - top, B, rb, scale, P, work, G, False)
                 assert rb == rank, label
+                np.testing.assert_allclose(B[:rank].T @ B[:rank], row_space, rtol=0, atol=1e-13)
+                # from a random orthogonal start (a nearby matrix's rotation)
+                start = np.linalg.qr(np.random.default_rng(0).normal(size=G.shape))[0]
+                G = np.ascontiguousarray(start)
+                assert extend_basis(A, shape[0], B, 0, 0.0, P, work, G, True) == rank, label
                 np.testing.assert_allclose(B[:rank].T @ B[:rank], row_space, rtol=0, atol=1e-13)
 
 

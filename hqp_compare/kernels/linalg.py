@@ -374,7 +374,15 @@ def append_basis(
 
 @jit
 def extend_basis(
-    J: np.ndarray, m: int, B: np.ndarray, rb: int, scale: float, P: np.ndarray, s: np.ndarray
+    J: np.ndarray,
+    m: int,
+    B: np.ndarray,
+    rb: int,
+    scale: float,
+    P: np.ndarray,
+    s: np.ndarray,
+    G: np.ndarray,
+    warm: bool,
 ) -> int:
     """Extend the orthonormal basis ``B[:rb]`` of the row space of a stack of rows to that of
     the stack and ``J[:m]``: the rows of ``J`` are projected on the complement of ``B`` twice
@@ -383,6 +391,10 @@ def extend_basis(
     their singular value exceeds ``RANK_TOL * max(1, scale, s_max)`` (``scale``: the largest
     singular value of the stack met so far; ``s``: work vector, ``>= m``).
 
+    The rotations are accumulated in ``G[:m, :m]``: from ``G = I``, or (``warm``) from the
+    orthogonal ``G`` a nearby matrix left (the previous step's), which the rows are multiplied
+    by first (fewer sweeps; any orthogonal start gives the same row space).
+
     Returns the new number of rows, or -1 without convergence."""
     n = J.shape[1]
     for i in range(m):
@@ -390,7 +402,23 @@ def extend_basis(
             P[i, t] = J[i, t]
         for _ in range(2):
             project_out(B, rb, P[i])
-    if jacobi_rows_into(P, m, P, np.int64(0), s) < 0:  # g = 0 (not a literal: one typing)
+    if warm:
+        X = np.empty((m, n))
+        for i in range(m):
+            for t in range(n):
+                acc = 0.0
+                for r in range(m):
+                    acc += G[i, r] * P[r, t]
+                X[i, t] = acc
+        for i in range(m):
+            for t in range(n):
+                P[i, t] = X[i, t]
+    else:
+        for i in range(m):
+            for t in range(m):
+                G[i, t] = 0.0
+            G[i, i] = 1.0
+    if jacobi_rows_into(P, m, G, m, s) < 0:
         return -1
     s_max = scale
     for i in range(m):

@@ -27,6 +27,8 @@ from .tolerances import RANK_TOL
 AUGMENTED, SUCCESSIVE = 0, 1
 #: Added to a projection code: the transpose ``(J_k N_{1..k-1})^T`` replaces the inverse ``^#``.
 TRANSPOSE = 2
+#: Bits of a task's flag ``ipar[2 + k]``: its cached factors are valid; its basis rotation is.
+FACTORS, ROTATION = 1, 2
 #: Combination codes (``ipar[1]``), one per strategy.
 UNCONSTRAINED, CLIP, UNIFORM, ALPHA = 0, 1, 2, 3
 
@@ -42,6 +44,7 @@ def projection_solve(
     fpar: np.ndarray,
     cache: np.ndarray,
     cG: np.ndarray,
+    cR: np.ndarray,
     qdot: np.ndarray,
     scales: np.ndarray,
     C: np.ndarray,
@@ -54,11 +57,14 @@ def projection_solve(
     ``fpar = (damping, threshold)`` or ``(damping, threshold, f[p])``: task ``k`` was rescaled by
     ``f_k`` and uses ``f_k damping``, ``f_k threshold`` (the same inverse as the original task's).
     Per task, ``cache[:M]`` keeps the matrix last pseudo-inverted (``J_k``, or ``J_k N`` for the
-    successive projection), ``cache[M:]`` and ``cG`` its factors, and ``valid[k] = 1`` marks them
-    usable: they are reused while that matrix does not change (the constant Jacobians of orientation
-    and posture tasks), with the same result as recomputing; when it changed, its SVD starts from
-    the cached rotation (:func:`~.linalg.redecompose_rows`). Writes ``qdot``, the contributions
-    ``C`` (``p x n``) and (uniform, alpha) ``scales``; returns the status.
+    successive projection), ``cache[M:]`` and ``cG`` its factors, and the bit :data:`FACTORS` of
+    ``valid[k]`` marks them usable: they are reused while that matrix does not change (the
+    constant Jacobians of orientation and posture tasks), with the same result as recomputing;
+    when it changed, its SVD starts from the cached rotation (:func:`~.linalg.redecompose_rows`).
+    ``cR`` (like ``cG``) keeps the rotation that orthogonalised the task's rows in the null space
+    of those above (:func:`~.linalg.extend_basis`; bit :data:`ROTATION`), the next step's start.
+    Writes ``qdot``, the contributions ``C`` (``p x n``) and (uniform, alpha) ``scales``;
+    returns the status.
 
     With ``TRANSPOSE`` added to the projection code, ``qdot_k = (J_k N)^T r_k`` with ``r_k = v_k``
     (augmented: ``N J_k^T v_k``) or ``v_k - J_k sum_{j<k} qdot_j`` (successive), divided by
@@ -155,7 +161,7 @@ def projection_solve(
         else:
             Fk = cF[a : a + m]
             Gk = cG[a : a + m]
-            same = ipar[2 + k] == 1
+            same = ipar[2 + k] & FACTORS != 0
             if same:
                 for i in range(m):
                     for t in range(n):
@@ -167,8 +173,8 @@ def projection_solve(
             if not same:
                 # Gk of the previous step's matrix (valid factors of this layout) is a warm
                 # start: the Jacobian moved little since
-                warm = ipar[2 + k] == 1 and m <= n
-                ipar[2 + k] = 0
+                warm = ipar[2 + k] & FACTORS != 0 and m <= n
+                ipar[2 + k] &= ~FACTORS
                 fk = fpar[2 + k] if per_task else 1.0
                 if warm:
                     status = redecompose_rows(Ak, m, Fk, Gk, sv, order)
@@ -184,14 +190,16 @@ def projection_solve(
                 for i in range(m):
                     for t in range(n):
                         cJ[a + i, t] = Ak[i, t]
-                ipar[2 + k] = 1
+                ipar[2 + k] |= FACTORS
             apply_factors(Fk, Gk, m, rhs, x, tmp)
             if projection == AUGMENTED and above > 0:
                 project_out(B, above, x)
         for t in range(n):
             total[t] += x[t]
         if basis:
-            rb2 = extend_basis(J[a : a + m], m, B, rb, scale, P, sv)
+            warm = ipar[2 + k] & ROTATION != 0 and m <= n
+            rb2 = extend_basis(J[a : a + m], m, B, rb, scale, P, sv, cR[a : a + m], warm)
+            ipar[2 + k] |= ROTATION
             if rb2 < 0:
                 return NO_CONVERGENCE
             for i in range(m):

@@ -33,7 +33,8 @@ def warm_up() -> dict[str, float]:
     ipar = np.zeros(2 + 2 * p + 1, dtype=np.int64)
     ipar[:2] = AUGMENTED, ALPHA
     projection_solve(J, v, starts, lower, upper, ipar, np.array([1e-2, 1e-2]),
-                     np.zeros((2 * M, n)), np.zeros((M, M)), np.empty(n), np.empty(p),
+                     np.zeros((2 * M, n)), np.zeros((M, M)), np.zeros((M, M)), np.empty(n),
+                     np.empty(p),
                      np.zeros((p, n)), np.zeros(p))  # fmt: skip
     times["projection"] = time.perf_counter() - start
     start = time.perf_counter()

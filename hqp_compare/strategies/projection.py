@@ -323,7 +323,7 @@ class _KernelState:
     """Parameters, cached factors and scratch of :func:`~.kernels.projection.projection_solve`
     for one strategy instance and one problem shape."""
 
-    __slots__ = ("shape", "p", "ipar", "fpar", "cache", "cG", "C", "sig2")
+    __slots__ = ("shape", "p", "ipar", "fpar", "cache", "cG", "cR", "C", "sig2")
 
     def __init__(
         self,
@@ -348,6 +348,7 @@ class _KernelState:
         self.fpar = np.array([damping, threshold], dtype=float)
         self.cache = np.zeros((2 * M, n))
         self.cG = np.zeros((M, max(M, 1)))
+        self.cR = np.zeros((M, max(M, 1)))
         self.C = np.zeros((p, n))
         self.sig2 = np.zeros(p)  # sigma_max(J_k N)^2 of the transpose, per task
 
@@ -361,7 +362,7 @@ class _KernelState:
         fpar = self.fpar if factors is None else np.concatenate((self.fpar, factors))
         status = projection_solve.compiled(
             problem.stacked_jacobian, problem.stacked_velocity, problem.row_starts,
-            problem.lower, problem.upper, self.ipar, fpar, self.cache, self.cG, qdot,
+            problem.lower, problem.upper, self.ipar, fpar, self.cache, self.cG, self.cR, qdot,
             scales, self.C, self.sig2,
         )  # fmt: skip
         if status == NO_CONVERGENCE:  # unreachable for a valid StepProblem (finite entries)
