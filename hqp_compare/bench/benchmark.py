@@ -4,7 +4,9 @@ For each (case, strategy) it simulates ``steps`` closed-loop steps, discards the
 ``warmup`` (imports, caches, solver set-up), and reports the median, p95 and p99 of
 
 - the strategy's own step (``strategy.solve`` alone),
-- the whole simulated step (task evaluation, problem, strategy, bookkeeping, integration), and
+- the whole simulated step (task evaluation, problem, strategy, bookkeeping, integration),
+- the strategy's step *cold*: the same problems solved one by one from a fresh state
+  (:func:`cold_times`; no previous step to warm-start from, as on independent problems),
 - for the QP strategies on daqp, the *floor*: the bare ``daqp.solve`` calls on the QPs of the
   step, summed over its levels (:func:`floor_timer`), and ``vs_floor``, the median strategy
   step over the median floor (the cost of everything around the solver),
@@ -67,6 +69,8 @@ BENCH_COLUMNS: tuple[Column, ...] = (
     *_times("strategy", "the strategy's own step (a peer's solve)"),
     *_times("step", "the whole simulated step (a peer's whole step)"),
     *_times("robot", "the robot side of the step (a peer's kinematics; NaN on planar arms)"),
+    *_times("cold", "the strategy's step on the same problems, each solved from a fresh state "
+            "(no previous step to warm-start from; NaN for a peer)"),
     Column("failed_steps", "int64", "timed steps whose solve failed"),
     Column("floor_median_us", "float64", "median of the bare daqp calls of a step [us]"),
     Column("vs_floor", "float64", "median strategy step over floor_median_us"),
@@ -181,6 +185,7 @@ def bench_strategy(case: Case, name: str, steps: int, warmup: int) -> dict[str, 
     planar = isinstance(case.robot, PlanarArm)
     times = {"strategy": trace.step_time, "step": trace.total_time,
              "robot": None if planar else robot_side_times(horizon_case, trace)}  # fmt: skip
+    times["cold"] = cold_times(horizon_case, name)
     row = _row(case, name, False, times, warmup)
     row["failed_steps"] = int(trace.failed[warmup:].sum())
     median_step = float(np.percentile(trace.step_time[warmup:] * 1e6, 50))
@@ -200,6 +205,31 @@ def bench_strategy(case: Case, name: str, steps: int, warmup: int) -> dict[str, 
         row["floor_median_us"] = floor
         row["vs_floor"] = median_step / floor if floor > 0 else np.nan
     return row
+
+
+def cold_times(case: Case, name: str) -> np.ndarray:
+    """Wall time [s] of ``strategy.solve`` on each step problem of a run of ``name`` on
+    ``case``, each solved after ``strategy.reset()``: what a step costs with no previous step
+    (no warm start, no cached factor), as on independent problems. Shape ``(N,)``."""
+    problems: list[StepProblem] = []
+    recorder = get_strategy(name)
+    solve = recorder.solve
+
+    def recorded(problem: StepProblem) -> StepResult:
+        problems.append(problem)
+        return solve(problem)
+
+    recorder.solve = recorded  # type: ignore[method-assign]
+    simulate(case, recorder, name, check_priority=False)
+    strategy = get_strategy(name)
+    clock = time.perf_counter
+    times = np.empty(len(problems))
+    for i, problem in enumerate(problems):
+        strategy.reset()
+        start = clock()
+        strategy.solve(problem)
+        times[i] = clock() - start
+    return times
 
 
 def _row(case: Case, name: str, peer: bool, times: dict[str, np.ndarray | None],
@@ -367,13 +397,33 @@ TARGETS: dict[str, dict[int, float]] = {
 }
 
 
+#: Targets on the paper case: (what, strategy, column, limit [us]).
+PAPER_TARGETS: tuple[tuple[str, str, str, float], ...] = (
+    ("cold median step (independent problems)", "hqp", "cold_median_us", 30.0),
+    ("p99 step", "hqp", "strategy_p99_us", 50.0),
+)
+#: Median whole simulated step [us] per robot case, for every bounded strategy.
+WHOLE_STEP_TARGETS: dict[str, float] = {"panda": 20.0, "talos": 80.0}
+#: Median strategy step [us] per robot case for a group of strategies.
+ROBOT_STRATEGY_TARGETS: dict[str, tuple[tuple[str, ...], float]] = {
+    "talos": (("unconstrained", "clip", "uniform", "alpha"), 30.0),
+}
+#: Our whole step over a peer's, on the problems the peer solves too.
+PEER_RATIO_TARGETS: dict[str, tuple[tuple[str, ...], float]] = {
+    "placo": (("weighted", "hqp"), 0.5),
+}
+
+
 def targets_table(table: pd.DataFrame) -> pd.DataFrame:
     """Each target that the table can check, with the measured value and whether it is met.
 
     Checked: median strategy step per :data:`TARGETS` (``n = 6``: the paper case and the
-    random 6-joint arm); the whole
-    simulated step of the paper case at most twice the strategy's own step; and, per robot case,
-    the median robot side per :data:`~.robots.ROBOT_SIDE_TARGETS`: the median over the
+    random 6-joint arm); the whole simulated step of the paper case at most twice the
+    strategy's own step; :data:`PAPER_TARGETS`; per robot case, the whole step of every bounded
+    strategy (:data:`WHOLE_STEP_TARGETS`), the strategy step of
+    :data:`ROBOT_STRATEGY_TARGETS`, our whole step against a peer's
+    (:data:`PEER_RATIO_TARGETS`, when the peer was timed), and the median robot side per
+    :data:`~.robots.ROBOT_SIDE_TARGETS`: the median over the
     strategies of each run's median (the same calls on each run's own configurations, so the
     spread between strategies, given in brackets, is the machine's noise).
     """
@@ -393,6 +443,42 @@ def targets_table(table: pd.DataFrame) -> pd.DataFrame:
         rows.append({"target": f"{row['strategy']} whole step / strategy step, paper",
                      "limit": "<= 2", "measured": f"{ratio:.2f}", "met": ratio <= 2.0})  # fmt: skip
     ours = table[~table["peer"].astype(bool)] if "peer" in table else table  # not the peers'
+    for label, name, column, limit in PAPER_TARGETS:
+        hit = ours[(ours["strategy"] == name) & (ours["case"] == "paper")]
+        if not hit.empty:
+            value = float(hit[column].iloc[0])
+            rows.append({"target": f"{name} {label}, paper", "limit": f"<= {limit:g} us",
+                         "measured": f"{value:.1f} us", "met": value <= limit})  # fmt: skip
+    for robot, limit in WHOLE_STEP_TARGETS.items():
+        hit = ours[(ours["robot"] == robot) & ~ours["strategy"].isin(("unconstrained",
+                                                                      *ORACLES))]  # fmt: skip
+        if hit.empty:
+            continue
+        worst = hit.loc[hit["step_median_us"].idxmax()]
+        rows.append({"target": f"whole step median, {robot}, every bounded strategy",
+                     "limit": f"<= {limit:g} us",
+                     "measured": f"{worst['step_median_us']:.1f} us ({worst['strategy']}; "
+                                 f"{int((hit['step_median_us'] <= limit).sum())} of "
+                                 f"{len(hit)} met)",
+                     "met": bool((hit["step_median_us"] <= limit).all())})  # fmt: skip
+    for robot, (names, limit) in ROBOT_STRATEGY_TARGETS.items():
+        hit = ours[(ours["robot"] == robot) & ours["strategy"].isin(names)]
+        if hit.empty:
+            continue
+        worst = float(hit["strategy_median_us"].max())
+        rows.append({"target": f"strategy median step, {robot}: {', '.join(names)}",
+                     "limit": f"<= {limit:g} us", "measured": f"{worst:.1f} us (slowest)",
+                     "met": worst <= limit})  # fmt: skip
+    peers = table[table["peer"].astype(bool)] if "peer" in table else table.iloc[:0]
+    for peer, (names, ratio) in PEER_RATIO_TARGETS.items():
+        for _, theirs in peers[peers["strategy"] == peer].iterrows():
+            mine = ours[(ours["case"] == theirs["case"]) & ours["strategy"].isin(names)]
+            for _, row in mine.iterrows():
+                value = row["step_median_us"] / theirs["step_median_us"]
+                rows.append({"target": f"{row['strategy']} whole step / {peer}'s, "
+                                       f"{theirs['case']}",
+                             "limit": f"<= {ratio:g}", "measured": f"{value:.2f}",
+                             "met": value <= ratio})  # fmt: skip
     for robot, target in ROBOT_SIDE_TARGETS.items():
         medians = ours.loc[ours["robot"] == robot, "robot_median_us"]
         if medians.empty:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import functools
+import math
 import time
 from collections.abc import Callable
 
@@ -93,6 +94,12 @@ def _fused_parameters(case: Case, layout: _Layout, N: int) -> tuple[np.ndarray, 
     return fpar, ipar
 
 
+def all_finite(u: np.ndarray) -> bool:
+    """Whether every entry of ``u`` is finite: a finite sum says so at once (an inf or a NaN
+    would make it inf or NaN), and only a sum that overflowed is looked at entry by entry."""
+    return math.isfinite(np.add.reduce(u)) or bool(np.isfinite(u).all())
+
+
 def _python_step(case: Case, layout: _Layout, N: int,
                  rows: InequalityRows | None = None) -> Callable[..., bool]:  # fmt: skip
     """The task evaluation of :func:`~hqp_compare.kernels.planar_clik.clik_step` through the
@@ -110,10 +117,10 @@ def _python_step(case: Case, layout: _Layout, N: int,
     def step(i: int, H: np.ndarray, Jprev: np.ndarray, Jnew: np.ndarray, u: np.ndarray,
              fpar: None = None, ipar: None = None) -> bool:  # fmt: skip
         if i > 0:
-            if not np.all(np.isfinite(u)):
+            if not all_finite(u):
                 return False
             H[i - 1, cu] = u
-            H[i - 1, cj] = Jprev @ u
+            H[i - 1, cj] = Jprev.dot(u)  # (the BLAS call of @, with less dispatch)
             H[i, cq] = robot.integrate(H[i - 1, cq], u, dt)
         config = robot.configuration(H[i, cq])
         t = i * dt
@@ -316,7 +323,7 @@ def simulate(
             now = clock()
             total_time[i] = now - step_start
             step_start = now
-            if check is not None and np.all(np.isfinite(u)):  # untimed
+            if check is not None and all_finite(u):  # untimed
                 checked[i] = check.disturbed(problem, u, disturbed[i])
                 step_start = clock()
     _check_scales(scales, label, case.id)
