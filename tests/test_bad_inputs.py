@@ -93,10 +93,10 @@ def run_into_bench(tmp: Path) -> list[str]:
 
 
 def broken_srdf(tmp: Path) -> list[str]:
-    from hqp_compare.robots.catalog import _model_files
+    from hqp_compare.robots.catalog import model_files
 
     (tmp / "broken.srdf").write_text('<robot name="panda"><broken')
-    urdf = _model_files("panda")[0]
+    urdf = model_files("panda")[0]
     return edited(PANDA, 'model = "panda"', f'urdf = "{urdf}"\nsrdf = "broken.srdf"')(tmp)
 
 

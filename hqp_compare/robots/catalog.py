@@ -67,7 +67,7 @@ def sha256(text: str) -> str:
     return hashlib.sha256(text.encode()).hexdigest()
 
 
-def _model_files(name: str) -> tuple[Path, Path | None, bool, str | None]:
+def model_files(name: str) -> tuple[Path, Path | None, bool, str | None]:
     """``(urdf, srdf or None, free_flyer, reference posture name)`` of a table entry."""
     from example_robot_data import robots_loader
 
@@ -251,7 +251,7 @@ def load_robot(
         The SRDF reference configuration returned by ``reference()``; ``None``: the table's
         ``ref_posture`` when the SRDF defines it, else the neutral configuration.
     """
-    urdf, srdf, table_ff, ref_posture = _model_files(name)
+    urdf, srdf, table_ff, ref_posture = model_files(name)
     ff = table_ff if free_flyer is None else bool(free_flyer)
     urdf_text = read_model_file(urdf, "URDF")
     spec = {"model": name, "locked_joints": list(locked_joints), "free_flyer": ff}

@@ -146,7 +146,9 @@ def _threadpools() -> ThreadpoolController:
     return ThreadpoolController()
 
 
-def _blas_limits() -> contextlib.AbstractContextManager:
+def blas_limits() -> contextlib.AbstractContextManager:
+    """A context in which BLAS runs on :data:`BLAS_THREADS` threads (the simulator's loop; a
+    no-op without threadpoolctl or a limit)."""
     if BLAS_THREADS is None or ThreadpoolController is None:
         return contextlib.nullcontext()
     return _threadpools().limit(limits=BLAS_THREADS, user_api="blas")
@@ -247,7 +249,7 @@ def simulate(
                                   starts if rows is None else rows.task_starts, levels)  # fmt: skip
         except Exception:  # no twin can be made (a plugin that cannot be copied): unchecked
             check = None
-    with _blas_limits():
+    with blas_limits():
         Jprev = np.zeros((M, n))
         u = np.zeros(n)
         step_start = clock()

@@ -151,14 +151,14 @@ def time_steps(case: Case, Q: np.ndarray, dampings: np.ndarray,
     (N), and the wall times [s] of each step's kinematics update, solve and both
     (``time.perf_counter``, the simulator's BLAS threads): ``(qdot (N x nv), kinematics (N),
     solve (N), step (N))``; a step pink raises on (``NoSolutionFound``) has a NaN command."""
-    from ...simulation.clik import _blas_limits
+    from ...simulation.clik import blas_limits
 
     step = prepare(case, weights)
     N = Q.shape[0]
     kinematics, solve = np.empty(N), np.empty(N)
     qdot = np.full((N, case.robot.nv), np.nan)
     clock = time.perf_counter
-    with _blas_limits():
+    with blas_limits():
         for i in range(N):
             start = clock()
             step.kinematics(Q[i])

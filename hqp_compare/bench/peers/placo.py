@@ -109,9 +109,9 @@ def _urdf(robot) -> Path | None:
     """The robot's URDF file: example-robot-data's for a named model, else None."""
     spec = robot.spec()
     if "model" in spec:
-        from ...robots.catalog import _model_files
+        from ...robots.catalog import model_files
 
-        return _model_files(str(spec["model"]))[0]
+        return model_files(str(spec["model"]))[0]
     return None
 
 
