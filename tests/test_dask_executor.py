@@ -2,7 +2,9 @@
 handled, Ctrl-C keeps what is saved; the CLI's --executor/--scheduler; one line without Dask.
 
 One local cluster serves the module; the tests reach it by its address (``--scheduler``). It
-sets ``allowed-failures`` to 1, so a run that kills its worker is tried 2 + 2 times.
+sets ``allowed-failures`` to 1, so a run that kills its worker is tried 2 + 2 times, and keeps
+its nannies as the executor's own cluster does (:data:`KEEP_NANNIES`): with Dask's default a
+nanny was closed now and then, 15 s after a crash of an earlier test, and its worker with it.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from suite_helpers import PROBE, fingerprint, log_lines, strategies_toml, write_
 from hqp_compare.cli import main
 from hqp_compare.kernels.warm_up import warm_up
 from hqp_compare.runner import run_scenario
+from hqp_compare.runner.dask_executor import KEEP_NANNIES
 from hqp_compare.scenario import load_scenario
 from hqp_compare.schema import TIMING_COLUMNS
 from hqp_compare.storage import ResultStore
@@ -31,11 +34,12 @@ ALLOWED_FAILURES = 1
 
 @pytest.fixture(scope="module")
 def cluster():
-    with dask.config.set({"distributed.scheduler.allowed-failures": ALLOWED_FAILURES}):
-        cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                               dashboard_address=None)  # fmt: skip
-    with cluster:
-        yield cluster
+    with dask.config.set(KEEP_NANNIES):
+        with dask.config.set({"distributed.scheduler.allowed-failures": ALLOWED_FAILURES}):
+            cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                   dashboard_address=None)  # fmt: skip
+        with cluster:
+            yield cluster
 
 
 @pytest.fixture
@@ -45,18 +49,10 @@ def address(cluster) -> str:
 
 
 def _two_workers(cluster) -> str:
-    """Wait for both workers of ``cluster`` (replacing one its nanny could not bring back);
-    its scheduler's address."""
+    """Wait for both workers of ``cluster`` (their nannies bring killed ones back); its
+    scheduler's address."""
     with Client(cluster.scheduler_address, set_as_default=False) as client:
-        try:
-            client.wait_for_workers(2, timeout=30)
-        except TimeoutError:  # on a loaded machine a nanny may fail to bring its worker back
-            cluster.scale(1)  # drops the worker that did not come back
-            deadline = time.monotonic() + 30
-            while len(cluster.workers) > 1 and time.monotonic() < deadline:
-                time.sleep(0.1)
-            cluster.scale(2)
-            client.wait_for_workers(2, timeout=60)
+        client.wait_for_workers(2, timeout=60)
     return cluster.scheduler_address
 
 
@@ -198,13 +194,14 @@ def test_a_run_killing_its_workers_is_retried_then_failed(tmp_path, cluster, add
         f"worker process died (crash), {2 * tries} times: {tries} in the pool and {tries} alone "
         f"(Dask allowed-failures {ALLOWED_FAILURES})"
     )
-    # Dask blames a run for the death of every worker it was assigned to, queued there or
-    # running: on a loaded machine a worker that its nanny fails to restart in time counts too,
-    # so the run itself ran at least once in the pool and once alone, at most 2 * tries times
-    assert 2 <= log_lines(log).count(repr(bad)) <= 2 * tries
+    # Dask blames a run for the death of every worker it was assigned to (running it or queued
+    # there); here every worker that dies is killed by this run as it starts, and the nannies
+    # are kept (KEEP_NANNIES), so each blame is one execution: exactly `tries` in the pool and
+    # `tries` alone, whatever the machine's load
+    assert log_lines(log).count(repr(bad)) == 2 * tries
     # the other runs equal an undisturbed run
     trigger.unlink()
-    _two_workers(cluster)  # the killed workers are back (a nanny may fail under load)
+    _two_workers(cluster)  # the killed workers are back
     run_scenario(load_scenario(path), tmp_path / "ref", progress=False, executor="dask",
                  scheduler=address)  # fmt: skip
     ref_tasks, ref_runs = _tables(tmp_path / "ref")
@@ -215,6 +212,24 @@ def test_a_run_killing_its_workers_is_retried_then_failed(tmp_path, cluster, add
     pd.testing.assert_frame_equal(tasks[keep].reset_index(drop=True),
                                   ref_tasks[keep].reset_index(drop=True),
                                   check_dtype=False)  # fmt: skip
+
+
+def test_the_cluster_started_here_keeps_its_nannies_through_crashes(tmp_path):
+    """A run that kills its worker is tried exactly twice on the cluster started here and the
+    suite ends, even where Dask would close a lost worker's nanny at once (lost-worker-timeout
+    0 s: before KEEP_NANNIES both nannies were closed and the suite waited for workers forever;
+    Dask's default 15 s did the same now and then)."""
+    path, log, trigger, bad = _probe_suite(tmp_path, "exit", count=6)
+    trigger.touch()
+    cmd = [sys.executable, "-m", "hqp_compare", "run", str(path), "--out", str(tmp_path / "out"),
+           "--executor", "dask", "--jobs", "2", "--no-progress"]  # fmt: skip
+    env = {**os.environ, "DASK_DISTRIBUTED__DEPLOY__LOST_WORKER_TIMEOUT": "0s"}
+    done = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=60)
+    assert "12 run(s) done, 0 already saved, 1 failed" in done.stdout, done.stderr
+    assert log_lines(log).count(repr(bad)) == 2  # once in the pool, once alone
+    runs = ResultStore(tmp_path / "out").tables()[1]
+    assert runs[runs["status"] != "ok"]["error"].tolist() == [
+        "worker process died (crash), twice: once in the pool and once alone"]  # fmt: skip
 
 
 @pytest.mark.parametrize(

@@ -16,9 +16,13 @@ a worker with a crashing one completes; if it kills that worker too it is record
 naming the crash, and the suite goes on. The cluster started here sets ``allowed-failures`` to
 0, so a crashing run is tried exactly twice, as with the local executor; an external scheduler
 keeps its own setting (Dask's default 3: up to 4 tries, then 4 alone). Dask counts the death of
-every worker a task was assigned to, running it or queued there, so a run may be blamed for a
-worker that died of something else (a nanny that fails to restart its worker on a loaded
-machine) and be run fewer times than that.
+every worker a task was assigned to, running it or queued there, so on a cluster whose workers
+also die of something else a run may be blamed for such a death and be run fewer times than
+that. The cluster started here keeps its nannies (:data:`KEEP_NANNIES`): by default a
+``LocalCluster`` closes a worker's nanny for good when, 15 s after one of that worker's deaths,
+the worker happens to be down again (restarting after the next crash); the nanny then stops the
+worker it was starting, whose runs are blamed for a death they did not cause, and once every
+nanny is closed the suite waits for workers forever.
 
 Time limits are enforced on the workers: with ``--run-timeout``/``--step-timeout`` a task runs
 its run in a thread and watches the run's heartbeat; a run over a limit is returned as failed
@@ -79,6 +83,11 @@ LOOPBACK = "127.0.0.1"
 
 #: The install command named when Dask is missing.
 INSTALL = 'pip install "hqp_compare[dask]"'
+
+#: Dask settings for the life of the cluster started here: its nannies are never closed for a
+#: worker that is not back yet (``distributed.deploy.lost-worker-timeout``, 15 s by default, is
+#: read at each worker death; 10 years is never), since a nanny brings its worker back itself.
+KEEP_NANNIES = {"distributed.deploy.lost-worker-timeout": "3650d"}
 
 
 class ExecutorError(HqpCompareError, RuntimeError):
@@ -193,25 +202,28 @@ def _connect(distributed: Any, scheduler: str | None, jobs: int) -> Iterator[Any
         return
     import dask
 
-    with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
-        # every socket on the loopback interface; no dashboard, the scheduler's small HTTP
-        # server on a free port, not 8787
-        cluster = distributed.LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True,
-                                           host=LOOPBACK, dashboard_address=None,
-                                           worker_dashboard_address=None,
-                                           scheduler_kwargs={"dashboard_address":
-                                                             f"{LOOPBACK}:0"},
-                                           preload=[IGNORE_SIGINT],
-                                           silence_logs=logging.CRITICAL)  # fmt: skip
-    with cluster, distributed.Client(cluster, set_as_default=False) as client:
-        try:
-            yield client
-        except KeyboardInterrupt:
-            # a worker whose thread is inside a run cannot stop it: end the workers now, so
-            # that closing the cluster never waits for a run (its result would be discarded)
-            for process in multiprocessing.active_children():
-                process.kill()
-            raise
+    with dask.config.set(KEEP_NANNIES):
+        with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
+            # every socket on the loopback interface; no dashboard, the scheduler's small
+            # HTTP server on a free port, not 8787
+            cluster = distributed.LocalCluster(n_workers=jobs, threads_per_worker=1,
+                                               processes=True, host=LOOPBACK,
+                                               dashboard_address=None,
+                                               worker_dashboard_address=None,
+                                               scheduler_kwargs={"dashboard_address":
+                                                                 f"{LOOPBACK}:0"},
+                                               preload=[IGNORE_SIGINT],
+                                               silence_logs=logging.CRITICAL)  # fmt: skip
+        with cluster, distributed.Client(cluster, set_as_default=False) as client:
+            try:
+                yield client
+            except KeyboardInterrupt:
+                # a worker whose thread is inside a run cannot stop it: end the workers now,
+                # so that closing the cluster never waits for a run (its result would be
+                # discarded)
+                for process in multiprocessing.active_children():
+                    process.kill()
+                raise
 
 
 def _check_workers(client: Any) -> None:
