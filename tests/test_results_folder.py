@@ -7,6 +7,7 @@ import errno
 import json
 import multiprocessing
 import os
+import shutil
 import tempfile
 
 import pandas as pd
@@ -27,10 +28,20 @@ def run(tmp_path, out, *extra):
                  "--no-progress", "--strategies", "alpha,clip", *extra])  # fmt: skip
 
 
+@pytest.fixture(scope="module")
+def finished_once(tmp_path_factory):
+    """One finished folder for the module (a run takes seconds): tests get copies of it."""
+    tmp = tmp_path_factory.mktemp("finished")
+    out = tmp / "out"
+    assert run(tmp, out) == 0
+    return out
+
+
 @pytest.fixture
-def finished(tmp_path):
+def finished(tmp_path, finished_once):
+    """A finished folder of this test's own: a copy of the module's, files and times alike."""
     out = tmp_path / "out"
-    assert run(tmp_path, out) == 0
+    shutil.copytree(finished_once, out, symlinks=True)
     return out
 
 

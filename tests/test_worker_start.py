@@ -62,12 +62,13 @@ def _slow_first_initializer(slots, counter, initialized) -> None:
         if worker._slot == 0:
             time.sleep(1.0)
         start()
+        if worker._slot == 0:  # done, and not yet counted as initialized: tell the test (once
+            # counted, the pool may start before a later touch on a loaded machine)
+            Path(os.environ["SLOW_WORKER_DONE"]).touch()
 
     monkey = pytest.MonkeyPatch()
     monkey.setattr(backend, "start_compiler", slow_for_the_first)
     init_worker(slots, counter, initialized)
-    if worker._slot == 0:  # done: tell the test
-        Path(os.environ["SLOW_WORKER_DONE"]).touch()
 
 
 def test_the_pool_waits_for_every_initializer(monkeypatch, tmp_path):
