@@ -199,6 +199,25 @@ def test_jacobi_svd_subspaces_match_the_library_svd():
                 np.testing.assert_allclose(B[:rank].T @ B[:rank], row_space, rtol=0, atol=1e-13)
 
 
+def test_a_nearly_dependent_block_extends_the_basis_orthonormally():
+    """A block whose rows lie within 1e-6 of the row space above: its new basis row is still
+    orthogonal to the rows above to round-off (the rows above then leave no trace in
+    ``N``), as the library's SVD of the whole stack gives it."""
+    rng = np.random.default_rng(12)
+    n = 6
+    for i in range(50):
+        top = rng.normal(size=(3, n))
+        near = rng.normal(size=(2, 3)) @ top + 1e-6 * rng.normal(size=(2, n))
+        B, P, work, G = np.empty((5, n)), np.empty((5, n)), np.empty(5), np.empty((5, 5))
+        rb = extend_basis(top, 3, B, 0, 0.0, P, work, G, False)
+        scale = float(work[:3].max())
+        rb = extend_basis(near, 2, B, rb, scale, P, work, G, False)
+        assert rb == 5, i
+        np.testing.assert_allclose(B @ B.T, np.eye(5), rtol=0, atol=1e-14, err_msg=str(i))
+        N = np.eye(n) - B.T @ B
+        assert np.abs(top @ N).max() <= 1e-14 * np.abs(top).max(), i
+
+
 def test_max_scale_equals_the_reference():
     rng = np.random.default_rng(9)
     for _ in range(500):

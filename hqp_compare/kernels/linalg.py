@@ -391,6 +391,11 @@ def extend_basis(
     their singular value exceeds ``RANK_TOL * max(1, scale, s_max)`` (``scale``: the largest
     singular value of the stack met so far; ``s``: work vector, ``>= m``).
 
+    Each row appended is projected on the complement of the rows before it once more and
+    normalised: a row of small singular value ``s`` is a difference of rows ``1/s`` times
+    larger, and keeps their projection's round-off along ``B`` magnified by ``1/s`` (1e-11
+    for ``s = 2e-6``, enough for the priority check to see the levels below move the first).
+
     The rotations are accumulated in ``G[:m, :m]``: from ``G = I``, or (``warm``) from the
     orthogonal ``G`` a nearby matrix left (the previous step's), which the rows are multiplied
     by first (fewer sweeps; any orthogonal start gives the same row space).
@@ -424,7 +429,13 @@ def extend_basis(
     for i in range(m):
         s[i] = math.sqrt(s[i])
         s_max = max(s_max, s[i])
-    return append_basis(P, m, s, RANK_TOL * max(1.0, s_max), B, rb)
+    top = append_basis(P, m, s, RANK_TOL * max(1.0, s_max), B, rb)
+    for r in range(rb, top):  # a row of small s carries the round-off of the projection
+        project_out(B, r, B[r])  # along B over s: it is taken out once more, now relative
+        norm = math.sqrt(row_dot(B, r, r))  # to the unit row (``B[:r]`` orthonormal)
+        for t in range(n):
+            B[r, t] /= norm
+    return top
 
 
 @jit(internal=True)
