@@ -281,10 +281,10 @@ FORMER_TABLE = {
 
 @pytest.mark.parametrize("name", MODELS)
 def test_derived_frames_are_the_former_table_but_talos_hands(name):
-    from hqp_compare.robots.catalog import _model_files
+    from hqp_compare.robots.catalog import model_files
     from hqp_compare.robots.suite_frames import srdf_end_effectors
 
-    srdf = _model_files(name)[1]
+    srdf = model_files(name)[1]
     frames, locked = derive_frames(load_robot(name),
                                    srdf_end_effectors(srdf.read_text() if srdf else None))
     hands, second, feet, former_locked = FORMER_TABLE[name]
