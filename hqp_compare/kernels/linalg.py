@@ -236,11 +236,30 @@ def decompose_rows(
         G[i, i] = 1.0
     if m == 0:
         return OK
+    return finish_rows(W, m, G, s, order)
+
+
+@jit(internal=True)
+def finish_rows(W: np.ndarray, m: int, G: np.ndarray, s: np.ndarray, order: np.ndarray) -> int:
+    """Orthogonalise the rows ``W[:m]`` by Jacobi rotations accumulated into ``G[:m, :m]``, then
+    ``s`` (their norms) and ``order`` (by decreasing ``s``). Returns the status."""
     if jacobi_rows(W, m, G, m) < 0:
         return NO_CONVERGENCE
     row_norms(W, m, s)
     order_desc(s, m, order)
     return OK
+
+
+@jit(internal=True)
+def rotate_rows(G: np.ndarray, m: int, A: np.ndarray, W: np.ndarray) -> None:
+    """``W[:m] = G[:m, :m] @ A[:m]`` (``W`` and ``A`` distinct arrays)."""
+    n = A.shape[1]
+    for i in range(m):
+        for t in range(n):
+            acc = 0.0
+            for r in range(m):
+                acc += G[i, r] * A[r, t]
+            W[i, t] = acc
 
 
 @jit(internal=True)
@@ -252,18 +271,8 @@ def redecompose_rows(
     almost orthogonal, and the Jacobi rotations that finish them (accumulated into ``G``, so
     that ``A = G.T @ W`` still) take 2-4 sweeps instead of 6-8 from ``G = I``. Any orthogonal
     ``G`` gives an SVD of ``A``; a nearby one only makes it cheaper. Returns the status."""
-    n = A.shape[1]
-    for i in range(m):
-        for t in range(n):
-            acc = 0.0
-            for r in range(m):
-                acc += G[i, r] * A[r, t]
-            W[i, t] = acc
-    if jacobi_rows(W, m, G, m) < 0:
-        return NO_CONVERGENCE
-    row_norms(W, m, s)
-    order_desc(s, m, order)
-    return OK
+    rotate_rows(G, m, A, W)
+    return finish_rows(W, m, G, s, order)
 
 
 @jit(internal=True)
@@ -409,12 +418,7 @@ def extend_basis(
             project_out(B, rb, P[i])
     if warm:
         X = np.empty((m, n))
-        for i in range(m):
-            for t in range(n):
-                acc = 0.0
-                for r in range(m):
-                    acc += G[i, r] * P[r, t]
-                X[i, t] = acc
+        rotate_rows(G, m, P, X)
         for i in range(m):
             for t in range(n):
                 P[i, t] = X[i, t]
