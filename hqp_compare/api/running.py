@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import UsageError
-from ..runner.main_module import leave_if_importing_main
+from ..main_module import leave_if_importing_main
 from ..scenario.loader import Scenario, StrategySpec, scenario_summary
 from ..strategies.base import Strategy
 from ..strategies.contained import load_limit

@@ -29,9 +29,9 @@ from tqdm import tqdm
 
 from ..errors import UsageError
 from ..kernels.backend import COMPILE_NOTICE
+from ..main_module import spawnable_main
 from .compile_ahead import STEPS, compile_run, families_ahead
 from .limits import NO_LIMITS, Limits
-from .main_module import spawnable_main
 from .worker import SLOT, Job, init_worker, ready, run_one
 
 if TYPE_CHECKING:

@@ -78,7 +78,7 @@ def _build(name: str, params: Mapping[str, object]) -> Exception | None:
 
 
 def _in_process(specs: list[tuple[str, Mapping[str, object]]]) -> list[Exception | None]:
-    from ..runner.main_module import spawnable_main
+    from ..main_module import spawnable_main
 
     ctx = multiprocessing.get_context("spawn")
     receive, send = ctx.Pipe(duplex=False)

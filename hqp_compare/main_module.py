@@ -6,7 +6,7 @@ classes defined there unpickle. A script read from stdin (``python - <<EOF``) ha
 they start without it. A script that calls :func:`hqp_compare.run` outside
 ``if __name__ == "__main__":`` would start a pool in every worker that imports it:
 :func:`leave_if_importing_main` ends such a worker at once, silently, and the parent's one line
-(:class:`~.process_pool._Pool`) names the missing guard.
+(:class:`~hqp_compare.runner.process_pool._Pool`) names the missing guard.
 """
 
 from __future__ import annotations
