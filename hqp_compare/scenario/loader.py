@@ -29,6 +29,7 @@ from pathlib import Path
 
 from ..errors import ScenarioError, StrategyError
 from ..fingerprint import digest
+from ..nesting import nesting_depth
 from ..simulation.case import Case, uneven_horizon
 from ..simulation.diagnostics import case_warnings
 from ..tasks.regions import regions
@@ -257,21 +258,6 @@ MAX_LABEL = 1000
 MAX_DEPTH = 32
 
 
-def nesting(data: object) -> int:
-    """The nesting depth of tables and arrays in ``data`` (iterative: no recursion)."""
-    deepest, stack = 0, [(data, 1)]
-    while stack:
-        item, depth = stack.pop()
-        if isinstance(item, Mapping):
-            item = list(item.values())
-        if isinstance(item, (list, tuple)):
-            deepest = max(deepest, depth)
-            if depth > MAX_DEPTH:
-                break
-            stack.extend((x, depth + 1) for x in item if isinstance(x, (Mapping, list, tuple)))
-    return deepest
-
-
 #: The most control steps (``horizon / dt``) a run may have: a trace of 10^6 steps of a humanoid
 #: already takes about 1 GB of memory.
 MAX_STEPS = 1_000_000
@@ -341,7 +327,7 @@ def scenario_from_data(
     """Validate and expand scenario ``data`` (the TOML grammar as plain Python values: tables
     as dicts, arrays as lists); relative paths (URDF files) are taken from ``folder``."""
     root = Section(source, "", data)
-    if nesting(data) > MAX_DEPTH:
+    if nesting_depth(data, MAX_DEPTH) > MAX_DEPTH:
         raise ScenarioError(f"{source}: arrays or tables nested more than {MAX_DEPTH} levels "
                             "deep")  # fmt: skip
     has_random, has_case = root.has("random"), root.has("robot") or root.has("tasks")

@@ -30,6 +30,7 @@ from collections import Counter
 from pathlib import Path
 
 from ..errors import ResultsError
+from ..nesting import nesting_depth
 
 #: The folders whose lock this process holds (absolute paths as given, not resolved), counted.
 _held: Counter[str] = Counter()
@@ -207,19 +208,7 @@ def parse_json(data: bytes) -> object:
         raise Unreadable(f"nested deeper than {MAX_JSON_DEPTH} levels") from None
     except ValueError as exc:
         raise Unreadable(str(exc).splitlines()[0] if str(exc) else "not JSON") from None
-    if _depth(value) > MAX_JSON_DEPTH:
+    if nesting_depth(value, MAX_JSON_DEPTH) > MAX_JSON_DEPTH:
         raise Unreadable(f"nested deeper than {MAX_JSON_DEPTH} levels")
     return value
 
-
-def _depth(value: object) -> int:
-    """The nesting depth of arrays and objects in ``value`` (iterative: no recursion)."""
-    deepest, stack = 0, [(value, 1)]
-    while stack:
-        item, depth = stack.pop()
-        if isinstance(item, dict):
-            item = list(item.values())
-        if isinstance(item, list):
-            deepest = max(deepest, depth)
-            stack.extend((x, depth + 1) for x in item if isinstance(x, (dict, list)))
-    return deepest
