@@ -281,7 +281,6 @@ def primal_active_set(
         else:
             solved, z_eq = box_face(A, c, eps, signs, lb, ub)
             certified = solved and box_certified(A, c, eps, signs, lb, ub, z_eq)
-            lam = box_multipliers(A, c, eps, signs, z_eq) if solved else z_eq
         if not solved:
             return False, z
         step = np.empty(d)
@@ -318,6 +317,8 @@ def primal_active_set(
             z[t] = z_eq[t]
         for i in range(m):
             Cz[i] += Cs[i]
+        if not general:  # (face_certificate gave them; a box face's, needed only now)
+            lam = box_multipliers(A, c, eps, signs, z_eq)
         worst = -1
         wrong = 0.0
         for i in range(m):
