@@ -318,33 +318,8 @@ class PositionLimitBox:
             plan = self._planned(dt)
         _, v, i, q_min, q_max, k, zero, whole = plan
         qi = q[i]
-        if whole:  # every coordinate limited, in order (a fixed-base arm): no copies
-            lo = np.subtract(q_min, qi)
-            np.multiply(lo, k, out=lo)
-            np.minimum(lo, zero, out=lo)
-            np.maximum(lower, lo, out=lo)
-            hi = np.subtract(q_max, qi)
-            np.multiply(hi, k, out=hi)
-            np.maximum(hi, zero, out=hi)
-            np.minimum(upper, hi, out=hi)
-            return lo, hi
-        lo, hi = lower.copy(), upper.copy()
-        gap = np.subtract(q_min, qi)
-        np.multiply(gap, k, out=gap)
-        np.minimum(gap, zero, out=gap)
-        if type(v) is slice:  # in place on views of the copies
-            part = lo[v]
-            np.maximum(part, gap, out=part)
-        else:
-            lo[v] = np.maximum(lo[v], gap)
-        np.subtract(q_max, qi, out=gap)
-        np.multiply(gap, k, out=gap)
-        np.maximum(gap, zero, out=gap)
-        if type(v) is slice:
-            part = hi[v]
-            np.minimum(part, gap, out=part)
-        else:
-            hi[v] = np.minimum(hi[v], gap)
+        lo = _side(q_min, qi, k, zero, np.minimum, np.maximum, lower, v, whole)
+        hi = _side(q_max, qi, k, zero, np.maximum, np.minimum, upper, v, whole)
         return lo, hi
 
     def _planned(self, dt: float) -> tuple:
@@ -369,6 +344,36 @@ class PositionLimitBox:
 
     def reset(self) -> None:
         """Stateless: nothing to reset."""
+
+
+def _side(
+    q_limit: np.ndarray,
+    qi: np.ndarray,
+    k: np.ndarray,
+    zero: np.ndarray,
+    toward: np.ufunc,
+    meet: np.ufunc,
+    bound: np.ndarray,
+    v: slice | np.ndarray,
+    whole: bool,
+) -> np.ndarray:
+    """One side of :meth:`PositionLimitBox.box`: ``meet(bound, toward((q_limit - q) k, 0))`` on
+    the limited coordinates ``v`` (``toward``/``meet``: ``np.minimum``/``np.maximum`` for the
+    lower side, the other way round for the upper), ``bound`` elsewhere; a new array. With
+    ``whole`` (every coordinate limited, in order) no copy of ``bound`` is made."""
+    gap = np.subtract(q_limit, qi)
+    np.multiply(gap, k, out=gap)
+    toward(gap, zero, out=gap)
+    if whole:
+        meet(bound, gap, out=gap)
+        return gap
+    out = bound.copy()
+    if type(v) is slice:  # in place on a view of the copy
+        part = out[v]
+        meet(part, gap, out=part)
+    else:
+        out[v] = meet(out[v], gap)
+    return out
 
 
 def limit_margins(robot: Robot, Q: np.ndarray) -> np.ndarray:
