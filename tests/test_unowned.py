@@ -66,8 +66,9 @@ def test_sns_refuses_a_work_space_too_small():
     args = (problem.stacked_jacobian, problem.stacked_velocity, problem.row_starts,
             problem.lower, problem.upper, get_strategy("sns")._fpar, False, np.empty(4),
             np.empty(2))  # fmt: skip
-    assert sns_solve(*args, sns_work(4)[:-1]) == SMALL_WORK
-    assert sns_solve(*args, sns_work(4)) == OK
+    cold = (np.empty((2, 4, 4)), np.full((2, 3), -1))
+    assert sns_solve(*args, sns_work(4)[:-1], *cold) == SMALL_WORK
+    assert sns_solve(*args, sns_work(4), *cold) == OK
 
 
 @needs_numba
@@ -87,7 +88,8 @@ def test_sns_answers_do_not_depend_on_what_the_work_space_held():
                 qdot, scales = np.empty(n), np.empty(3)
                 status = sns_solve(p.stacked_jacobian, p.stacked_velocity, p.row_starts,
                                    p.lower, p.upper, get_strategy("sns")._fpar, optimal, qdot,
-                                   scales, work)  # fmt: skip
+                                   scales, work, np.empty((3, n, n)),
+                                   np.full((3, 3), -1))  # fmt: skip
                 assert status == OK
                 answers.append(np.concatenate((qdot, scales)))
             for other in answers[1:]:

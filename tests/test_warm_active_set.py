@@ -61,7 +61,8 @@ def test_a_wrong_active_set_is_never_accepted():
                 continue  # huge tasks: the strategy rescales them before the kernel
             ok = warm_cascade(problem.stacked_jacobian, problem.stacked_velocity,
                               problem.row_starts, lo, hi, FIXED_JOINT_TOL, 1e-9, 1e-10, True,
-                              True, guess, x)  # fmt: skip
+                              True, guess, np.empty((*guess.shape, n)),
+                              np.full((guess.shape[0], 3), -1), x)  # fmt: skip
             if ok:
                 accepted += 1
                 scale = 1.0 + np.abs(expected.qdot).max()

@@ -26,6 +26,10 @@ from .tolerances import EPS, RANK_TOL
 MAX_SWEEPS = 60
 #: Rows from which :func:`pinv_factors` decomposes with LAPACK instead of Jacobi rotations.
 LAPACK_MIN_ROWS = 10
+#: Decompositions in a row that :func:`warm_start` lets start from the previous one's rotation
+#: before a cold one: the rotation loses orthogonality by round-off, about ``5e-16`` a step
+#: (``1e-11`` after 20,000 TALOS steps), which this bounds to ``~5e-13``.
+MAX_WARM_CHAIN = 1000
 
 
 @jit(internal=True)
@@ -148,21 +152,70 @@ def svd_rows(A: np.ndarray) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, np
     ``v_i = W_i / s_i``. A tall ``A`` is orthogonalised by columns (rows of ``A.T``), so that
     an ``A`` with orthonormal columns (a posture task in a null space) needs a single sweep.
     """
+    k = min(A.shape[0], A.shape[1])
+    return svd_rows_from(A, np.empty((k, k)), False)
+
+
+@jit(internal=True)
+def warm_start(shape: np.ndarray, m: int, f: int) -> bool:
+    """Whether an SVD of an ``m x f`` matrix starts from the rotation a previous one left,
+    whose record ``shape = (rows, columns, chain)`` (int64) says what it decomposed (``rows <
+    0``: nothing) and after how many warm starts in a row; updates the record for this one."""
+    warm = shape[0] == m and shape[1] == f and shape[2] < MAX_WARM_CHAIN
+    shape[0], shape[1] = m, f
+    shape[2] = shape[2] + 1 if warm else 0
+    return warm
+
+
+@jit
+def svd_rows_from(
+    A: np.ndarray, R: np.ndarray, warm: bool
+) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`svd_rows` of ``A``, its Jacobi rotations started, if ``warm``, from the
+    orthogonal ``R[:k, :k]`` (``k = min(m, f)``) that this function left for a nearby matrix
+    (the same level's previous step), else from the identity; ``R[:k, :k]`` is overwritten
+    with this decomposition's rotation, the next start.
+
+    The rotation acts on the rows of ``A`` (``m <= f``: ``W = R A``, ``A = G.T @ W`` with
+    ``G = R`` after the sweeps) or on its columns (``m > f``: the rows of ``A.T``). Any
+    orthogonal start gives an SVD of ``A``; a nearby one leaves the rows almost orthogonal, so
+    that the sweeps that finish them are 1-3 instead of 5-8.
+    """
     m, f = A.shape
     if m <= f:
-        W = A.copy()
-        G = np.eye(m)
+        if warm:
+            W = np.empty((m, f))
+            rotate_rows(R, m, A, W)
+            G = np.empty((m, m))
+            for i in range(m):
+                for t in range(m):
+                    G[i, t] = R[i, t]
+        else:
+            W = A.copy()
+            G = np.eye(m)
         s = np.empty(m)
         order = np.empty(m, dtype=np.int64)
         status = OK if jacobi_rows(W, m, G, m) >= 0 else NO_CONVERGENCE
         row_norms(W, m, s)
         order_desc(s, m, order)
+        for i in range(m):
+            for t in range(m):
+                R[i, t] = G[i, t]
         return status, W, G, s, order
     T = np.empty((f, m))  # A.T = H.T @ T, T's rows orthogonal: A = T.T @ H = sum_i t_i h_i^T
     for i in range(m):
         for t in range(f):
             T[t, i] = A[i, t]
-    H = np.eye(f)
+    if warm:
+        H = np.empty((f, f))
+        for i in range(f):
+            for t in range(f):
+                H[i, t] = R[i, t]
+        T0 = T
+        T = np.empty((f, m))
+        rotate_rows(H, f, T0, T)
+    else:
+        H = np.eye(f)
     s = np.empty(f)
     order = np.empty(f, dtype=np.int64)
     status = OK if jacobi_rows(T, f, H, f) >= 0 else NO_CONVERGENCE
@@ -173,6 +226,7 @@ def svd_rows(A: np.ndarray) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, np
     for i in range(f):
         for t in range(f):
             W[i, t] = s[i] * H[i, t]
+            R[i, t] = H[i, t]
         if s[i] > 0.0:
             for t in range(m):
                 G[i, t] = T[i, t] / s[i]
@@ -365,9 +419,7 @@ def apply_factors(
 
 
 @jit(internal=True)
-def append_basis(
-    W: np.ndarray, m: int, s: np.ndarray, cut: float, B: np.ndarray, rb: int
-) -> int:
+def append_basis(W: np.ndarray, m: int, s: np.ndarray, cut: float, B: np.ndarray, rb: int) -> int:
     """Append ``W_i / s_i`` for the rows ``i < m`` with ``s_i > cut`` to the basis ``B[:rb]``
     (the rows of ``W`` mutually orthogonal, and orthogonal to ``B[:rb]``, ``s_i = |W_i|``);
     returns the new number of rows."""
@@ -504,14 +556,20 @@ def reflect_into(X: np.ndarray, V: np.ndarray, r: int, A: np.ndarray, beta: np.n
             dot *= beta[j]
             for t in range(j, d):
                 A[t, c] -= dot * A[t, j]
+    w = np.empty(n)
     for j in range(r):  # X <- X H_j = X - beta_j (X v_j) v_j^T
         if beta[j] == 0.0:
             continue
+        # w = X v_j, every row's sum in the order t = j..d-1, with the rows innermost: the n
+        # sums are independent (no chain of dependent additions), the same values to the bit
         for i in range(n):
-            dot = 0.0
-            for t in range(j, d):
-                dot += X[i, t] * A[t, j]
-            dot *= beta[j]
+            w[i] = 0.0
+        for t in range(j, d):
+            a = A[t, j]
+            for i in range(n):
+                w[i] += X[i, t] * a
+        for i in range(n):
+            dot = w[i] * beta[j]
             if dot != 0.0:
                 for t in range(j, d):
                     X[i, t] -= dot * A[t, j]
@@ -532,6 +590,64 @@ def reflect_complement(Z: np.ndarray, V: np.ndarray, r: int) -> np.ndarray:
         for c in range(d - r):
             C[i, c] = X[i, r + c]
     return C
+
+
+@jit
+def certainly_full_column_rank(A: np.ndarray, floor: float, rank_tol: float) -> bool:
+    """Whether every singular value of ``A`` (``m x f``, ``m >= f``) is certainly above both
+    ``floor`` and ``rank_tol max(1, s_1)`` (the rank test of the cascade's SVD), without an SVD:
+    True when the Cholesky factorisation of ``A'A - mu I`` succeeds for ``mu = tau^2 + delta``,
+    ``tau = max(floor, rank_tol max(1, |A|_F))`` (``|A|_F >= s_1``) and ``delta = 2 (m + f (f +
+    1)) eps |A|_F^2``, the round-off of forming ``A'A`` and of factoring it: then ``s_f^2 =
+    lambda_min(A'A) > tau^2``. False says nothing (the SVD decides then): a matrix near rank
+    deficiency, or with ``s_f`` under ``~2e-7 |A|_F``, is left to it."""
+    m, f = A.shape
+    H = gram(A)
+    fro2 = 0.0
+    for i in range(f):
+        fro2 += H[i, i]
+    if not fro2 < math.inf:
+        return False
+    tau = max(floor, rank_tol * max(1.0, math.sqrt(fro2)))
+    return cholesky_in_place(H, -(tau * tau + 2.0 * (m + f * (f + 1)) * EPS * fro2))
+
+
+@jit(internal=True)
+def cholesky_in_place(H: np.ndarray, shift: float) -> bool:
+    """``H + shift I = L L'`` (``H`` symmetric, ``f x f``): ``L`` left in the lower triangle of
+    ``H``; False if a pivot is not positive and finite (``H + shift I`` not numerically positive
+    definite)."""
+    f = H.shape[0]
+    for j in range(f):
+        acc = H[j, j] + shift
+        for t in range(j):
+            acc -= H[j, t] * H[j, t]
+        if not (acc > 0.0) or not math.isfinite(acc):
+            return False
+        H[j, j] = math.sqrt(acc)
+        for i in range(j + 1, f):
+            acc = H[i, j]
+            for t in range(j):
+                acc -= H[i, t] * H[j, t]
+            H[i, j] = acc / H[j, j]
+    return True
+
+
+@jit(internal=True)
+def cholesky_solve(L: np.ndarray, y: np.ndarray, w: np.ndarray) -> None:
+    """``w = (L L')^{-1} y`` for the factor ``L`` of :func:`cholesky_in_place` (``w`` and ``y``
+    may be one array)."""
+    f = L.shape[0]
+    for i in range(f):
+        acc = y[i]
+        for t in range(i):
+            acc -= L[i, t] * w[t]
+        w[i] = acc / L[i, i]
+    for i in range(f - 1, -1, -1):
+        acc = w[i]
+        for t in range(i + 1, f):
+            acc -= L[t, i] * w[t]
+        w[i] = acc / L[i, i]
 
 
 @jit(internal=True)

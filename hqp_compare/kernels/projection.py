@@ -11,6 +11,7 @@ import numpy as np
 from .backend import jit
 from .box import clip_into, max_scale, roundoff_slack
 from .linalg import (
+    MAX_WARM_CHAIN,
     append_basis,
     apply_factors,
     decompose_rows,
@@ -29,6 +30,9 @@ AUGMENTED, SUCCESSIVE = 0, 1
 TRANSPOSE = 2
 #: Bits of a task's flag ``ipar[2 + k]``: its cached factors are valid; its basis rotation is.
 FACTORS, ROTATION = 1, 2
+#: The bits of the flag above these count the task's steps since its rotations last started
+#: cold: at most :data:`~.linalg.MAX_WARM_CHAIN` warm starts in a row (their round-off drift).
+CHAIN_SHIFT = 2
 #: Combination codes (``ipar[1]``), one per strategy.
 UNCONSTRAINED, CLIP, UNIFORM, ALPHA = 0, 1, 2, 3
 
@@ -63,6 +67,8 @@ def projection_solve(
     when it changed, its SVD starts from the cached rotation (:func:`~.linalg.redecompose_rows`).
     ``cR`` (like ``cG``) keeps the rotation that orthogonalised the task's rows in the null space
     of those above (:func:`~.linalg.extend_basis`; bit :data:`ROTATION`), the next step's start.
+    Every :data:`~.linalg.MAX_WARM_CHAIN` steps of a task both start cold (bits from
+    :data:`CHAIN_SHIFT` count them).
     Writes ``qdot``, the contributions ``C`` (``p x n``) and (uniform, alpha) ``scales``;
     returns the status.
 
@@ -111,6 +117,11 @@ def projection_solve(
             if transpose:
                 sig2[k] = 0.0
             continue
+        flags = ipar[2 + k] & (FACTORS | ROTATION)
+        chain = ipar[2 + k] >> CHAIN_SHIFT  # warm starts in a row before this step
+        restart = chain >= MAX_WARM_CHAIN  # this step's SVDs start cold
+        chain = 0 if restart or flags == 0 else chain + 1
+        ipar[2 + k] = flags | (chain << CHAIN_SHIFT)
         Ak = A[0:m]
         for i in range(m):
             for t in range(n):
@@ -173,7 +184,7 @@ def projection_solve(
             if not same:
                 # Gk of the previous step's matrix (valid factors of this layout) is a warm
                 # start: the Jacobian moved little since
-                warm = ipar[2 + k] & FACTORS != 0 and m <= n
+                warm = ipar[2 + k] & FACTORS != 0 and m <= n and not restart
                 ipar[2 + k] &= ~FACTORS
                 fk = fpar[2 + k] if per_task else 1.0
                 if warm:
@@ -197,7 +208,7 @@ def projection_solve(
         for t in range(n):
             total[t] += x[t]
         if basis:
-            warm = ipar[2 + k] & ROTATION != 0 and m <= n
+            warm = ipar[2 + k] & ROTATION != 0 and m <= n and not restart
             rb2 = extend_basis(J[a : a + m], m, B, rb, scale, P, sv, cR[a : a + m], warm)
             ipar[2 + k] |= ROTATION
             if rb2 < 0:

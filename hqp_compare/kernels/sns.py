@@ -19,13 +19,18 @@ import numpy as np
 from .backend import jit
 from .box import max_scale, task_maxima
 from .linalg import (
+    certainly_full_column_rank,
+    cholesky_in_place,
+    cholesky_solve,
     damped_inverse,
     damping_square,
     factors_into,
+    gram,
     matmul_into,
     matvec_into,
     reflect_into,
-    svd_rows,
+    svd_rows_from,
+    warm_start,
 )
 from .sns_states import (
     BASE,
@@ -48,6 +53,7 @@ from .sns_states import (
     sns_solve_state,
     sns_trim,
     svd_wide,
+    svd_wide_from,
 )
 from .status import NO_CONVERGENCE, OK, RESCALE, SMALL_WORK
 from .tolerances import EPS, MULTIPLIER_TOL, RANK_TOL, STEP_TOL
@@ -199,6 +205,8 @@ def sns_whole(
     q: np.ndarray,
     hasZ: bool,
     Z: np.ndarray,
+    JZ: np.ndarray,
+    L: np.ndarray,
     W0: np.ndarray,
     G0: np.ndarray,
     s0: np.ndarray,
@@ -213,35 +221,46 @@ def sns_whole(
 ) -> float:
     """``SNSBase._whole``: the least-squares correction ``u`` of a rank-deficient task (``J Z``
     compressed to its ``rank``, SVD ``W0, G0, s0, order0``), scaled as a whole into the box:
-    ``q <- clip(q + s_k u)``; returns ``s_k`` (0: skipped, ``q`` unchanged). Work space:
-    ``vec[SCRATCH]`` of the store."""
+    ``q <- clip(q + s_k u)``; returns ``s_k`` (0: skipped, ``q`` unchanged). A tall ``J Z`` of
+    certainly full column rank and undamped comes with the Cholesky factor ``L`` of ``(J Z)'
+    (J Z)`` instead (``L``'s size > 0; the SVD's arrays are then not read): ``y = ((J Z)'(J
+    Z))^{-1} (J Z)' r``, the same least-squares solution. Work space: ``vec[SCRATCH]`` of the
+    store."""
     m, n = J.shape
-    f = W0.shape[1]
+    f = JZ.shape[1]
     r0 = np.empty(m)  # (m may exceed n here: not in the store)
     for i in range(m):
         acc = 0.0
         for t in range(n):
             acc += J[i, t] * q[t]
         r0[i] = v[i] - acc
-    lam2 = 0.0
-    if damped:
-        s_min = s0[order0[rank - 1]]
-        lam2 = damping_square(s_min, damping, threshold)
     y = vec[SCRATCH, 0]
     for t in range(f):
         y[t] = 0.0
-    for p in range(rank):
-        i = order0[p]
-        si = s0[i]
-        c = 0.0
-        for t in range(m):
-            c += G0[i, t] * r0[t]
+    if L.shape[0] > 0:
+        for i in range(m):  # y = (J Z)' r0, then the normal equations
+            c = r0[i]
+            if c != 0.0:
+                for t in range(f):
+                    y[t] += JZ[i, t] * c
+        cholesky_solve(L, y, y)
+    else:
+        lam2 = 0.0
         if damped:
-            coef = damped_inverse(si, lam2) * c / si
-        else:
-            coef = (c / si) / si
-        for t in range(f):
-            y[t] += W0[i, t] * coef
+            s_min = s0[order0[rank - 1]]
+            lam2 = damping_square(s_min, damping, threshold)
+        for p in range(rank):
+            i = order0[p]
+            si = s0[i]
+            c = 0.0
+            for t in range(m):
+                c += G0[i, t] * r0[t]
+            if damped:
+                coef = damped_inverse(si, lam2) * c / si
+            else:
+                coef = (c / si) / si
+            for t in range(f):
+                y[t] += W0[i, t] * coef
     u = vec[SCRATCH, 1]
     if hasZ:
         matvec_into(Z, y, u)
@@ -273,12 +292,21 @@ def sns_solve(
     qdot: np.ndarray,
     scales: np.ndarray,
     work: np.ndarray,
+    rotations: np.ndarray,
+    shapes: np.ndarray,
 ) -> int:
     """One step of ``sns`` (``optimal = False``) or ``sns-optimal``: writes ``qdot`` (``n``,
     rad/s) and ``scales`` (``p``); returns the status. ``J`` (``M x n``) and ``v`` (``M``) stack
     the tasks, rows ``starts[k]:starts[k + 1]`` for task ``k``; ``work`` is the work space of
     :func:`sns_work` (``SMALL_WORK`` if smaller). The arrays handed to helpers
     or cut into views are used :func:`~.unowned.unowned`, without reference counts.
+
+    ``rotations`` (``(p, n, n)``) and ``shapes`` (int64, ``(p, 3)``) carry the rotation of each
+    task's SVD of ``J_k Z`` from step to step: task ``k``'s SVD starts from ``rotations[k]``
+    when ``J_k Z`` has the shape in ``shapes[k]`` of the last one (``-1``: none, a cold start)
+    and the chain of warm starts is not too long (:func:`~.linalg.warm_start`,
+    :func:`~.linalg.svd_rows_from`); both are updated. Any orthogonal start gives the same SVD
+    to round-off.
 
     ``fpar = (damping, threshold, tolerance, huge, flush)``, optionally followed by ``f[p]``: task
     ``k`` was rescaled by ``f_k`` and uses ``f_k damping``, ``f_k threshold`` (the same inverses
@@ -354,31 +382,46 @@ def sns_solve(
             for i in range(m):
                 for t in range(n):
                     JZ[i, t] = Jk[i, t]
-        if m <= d:  # in the store: G0 is the first state's G
-            W0 = mat[LEVEL, BASIS, : m * d].reshape((m, d))
-            G0 = mat[first, LEFT, : m * m].reshape((m, m))
-            s0 = vec[LEVEL, 0]
-            order0 = sat[LEVEL]
-            for i in range(m):
-                for t in range(d):
-                    W0[i, t] = JZ[i, t]
-            status = svd_wide(W0, G0, s0, order0)
+        # a tall task (a posture task in a null space) whose singular values are certainly
+        # all above the rank cut and the damping threshold: its least-squares correction from
+        # the normal equations, with no SVD (full column rank: nothing is left below)
+        L = np.empty((0, 0))
+        if m > d and certainly_full_column_rank(JZ, threshold if damping > 0.0 else 0.0,
+                                                RANK_TOL):  # fmt: skip
+            L = gram(JZ)
+            if not cholesky_in_place(L, 0.0):
+                L = np.empty((0, 0))
+        if L.shape[0] > 0:  # rank d < m: the least-squares correction of sns_whole
+            rank = np.int64(d)
+            damped = False
+            W0 = G0 = np.empty((0, 0))
+            s0 = np.empty(0)
+            order0 = np.empty(0, dtype=np.int64)
         else:
-            status, W0, G0, s0, order0 = svd_rows(JZ)
-        if status != OK:
-            return status
-        kk = min(m, d)
-        cut = RANK_TOL * max(1.0, s0[order0[0]])
-        rank = np.int64(0)
-        for i in range(kk):
-            if s0[order0[i]] > cut:
-                rank += 1
-        if rank == 0:
-            continue
-        damped = damping > 0.0 and s0[order0[rank - 1]] < threshold
+            warm = warm_start(shapes[k], m, d)  # the same shape at the previous step
+            if m <= d:  # in the store: G0 is the first state's G
+                W0 = mat[LEVEL, BASIS, : m * d].reshape((m, d))
+                G0 = mat[first, LEFT, : m * m].reshape((m, m))
+                s0 = vec[LEVEL, 0]
+                order0 = sat[LEVEL]
+                status = svd_wide_from(JZ, W0, G0, s0, order0, rotations[k], warm)
+            else:
+                status, W0, G0, s0, order0 = svd_rows_from(JZ, rotations[k], warm)
+            if status != OK:
+                shapes[k, 0] = -1  # no rotation left there: the next step starts cold
+                return status
+            kk = min(m, d)
+            cut = RANK_TOL * max(1.0, s0[order0[0]])
+            rank = np.int64(0)
+            for i in range(kk):
+                if s0[order0[i]] > cut:
+                    rank += 1
+            if rank == 0:
+                continue
+            damped = damping > 0.0 and s0[order0[rank - 1]] < threshold
         if rank < m:
-            scale = sns_whole(Jk, vk, q, hasZ, Z, W0, G0, s0, order0, rank, lo, hi, damped,
-                              damping, threshold, vec)  # fmt: skip
+            scale = sns_whole(Jk, vk, q, hasZ, Z, JZ, L, W0, G0, s0, order0, rank, lo, hi,
+                              damped, damping, threshold, vec)  # fmt: skip
         else:
             # the first state, from the SVD of J Z: B = Z, M = J Z, no saturation
             # (M = J Z, G0 and B = Z are there already: m <= d)
@@ -497,7 +540,9 @@ def sns_solve(
         if scale <= 0.0:
             continue  # skipped: qdot_k = qdot_{k-1}, P_k = P_{k-1}
         scales[k] = scale
-        if k + 1 < p:
+        if k + 1 < p and rank == d:
+            d = 0  # no freedom left: the tasks below are skipped
+        elif k + 1 < p:
             V = mat[SCRATCH, BASIS, : rank * d].reshape((rank, d))
             for i in range(rank):
                 for t in range(d):

@@ -47,6 +47,7 @@ from .linalg import (
     matvec_into,
     order_desc,
     reflect_into,
+    rotate_rows,
     row_norms,
 )
 from .status import NO_CONVERGENCE, OK, REJECTED
@@ -79,9 +80,48 @@ def svd_wide(W: np.ndarray, G: np.ndarray, s: np.ndarray, order: np.ndarray) -> 
         for t in range(r):
             G[i, t] = 0.0
         G[i, i] = 1.0
+    return finish_wide(W, G, s, order)
+
+
+@jit(internal=True)
+def finish_wide(W: np.ndarray, G: np.ndarray, s: np.ndarray, order: np.ndarray) -> int:
+    """The Jacobi rotations of :func:`svd_wide` from the rotation ``G`` already applied to
+    ``W`` (``W = G A``), accumulated into ``G``; then ``s`` and ``order``. The status."""
+    r = W.shape[0]
     status = OK if jacobi_rows_into(W, r, G, r, s) >= 0 else NO_CONVERGENCE  # s: work space
     row_norms(W, r, s)
     order_desc(s, r, order)
+    return status
+
+
+@jit(internal=True)
+def svd_wide_from(
+    A: np.ndarray,
+    W: np.ndarray,
+    G: np.ndarray,
+    s: np.ndarray,
+    order: np.ndarray,
+    R: np.ndarray,
+    warm: bool,
+) -> int:
+    """:func:`svd_wide` of ``A`` (``r x L``, ``r <= L``) into ``W``, its rotations started, if
+    ``warm``, from the orthogonal ``R[:r, :r]`` a nearby matrix left (the same task's previous
+    step; :func:`~.linalg.svd_rows_from`), and ``R[:r, :r]`` set to this one's ``G``."""
+    r, L = A.shape
+    if warm:
+        for i in range(r):
+            for t in range(r):
+                G[i, t] = R[i, t]
+        rotate_rows(G, r, A, W)
+        status = finish_wide(W, G, s, order)
+    else:
+        for i in range(r):
+            for t in range(L):
+                W[i, t] = A[i, t]
+        status = svd_wide(W, G, s, order)
+    for i in range(r):
+        for t in range(r):
+            R[i, t] = G[i, t]
     return status
 
 

@@ -40,7 +40,8 @@ def warm_up() -> dict[str, float]:
     start = time.perf_counter()
     for optimal in (False, True):
         sns_solve(J, v, starts, lower, upper, np.array([1e-2, 1e-2, 1e-12, np.inf, 0.0]),
-                  optimal, np.empty(n), np.empty(p), sns_work(n))  # fmt: skip
+                  optimal, np.empty(n), np.empty(p), sns_work(n), np.empty((p, n, n)),
+                  np.full((p, 3), -1))  # fmt: skip
     times["sns"] = time.perf_counter() - start
     start = time.perf_counter()
     steps, dt = 2, 1e-3  # one position task of a 2-link arm, two steps

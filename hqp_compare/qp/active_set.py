@@ -16,7 +16,17 @@ import numpy as np
 
 from ..kernels.backend import jit
 from ..kernels.box import free_mask
-from ..kernels.linalg import dot, gram, matmul, matvec, reflect_complement, svd_rows, tmatvec
+from ..kernels.linalg import (
+    cholesky_in_place,
+    cholesky_solve,
+    dot,
+    gram,
+    matmul,
+    matvec,
+    reflect_complement,
+    svd_rows,
+    tmatvec,
+)
 from ..kernels.status import OK
 from .certify import certify_loop
 from .tolerances import ACTIVE_GUESS_TOL, CERTIFICATE_SLACK, KKT_TOL, STEP_TOL
@@ -126,28 +136,9 @@ def face_step(B: np.ndarray, r: np.ndarray, eps: float) -> tuple[bool, np.ndarra
     y = tmatvec(B, r)
     for j in range(f):
         y[j] = -y[j]
-    for j in range(f):  # H = L L' in place (lower triangle), then L L' w = y
-        acc = H[j, j] + eps
-        for t in range(j):
-            acc -= H[j, t] * H[j, t]
-        if not (acc > 0.0) or not np.isfinite(acc):
-            return False, w
-        H[j, j] = np.sqrt(acc)
-        for i in range(j + 1, f):
-            acc = H[i, j]
-            for t in range(j):
-                acc -= H[i, t] * H[j, t]
-            H[i, j] = acc / H[j, j]
-    for i in range(f):
-        acc = y[i]
-        for t in range(i):
-            acc -= H[i, t] * w[t]
-        w[i] = acc / H[i, i]
-    for i in range(f - 1, -1, -1):
-        acc = w[i]
-        for t in range(i + 1, f):
-            acc -= H[t, i] * w[t]
-        w[i] = acc / H[i, i]
+    if not cholesky_in_place(H, eps):  # H + eps I = L L', then L L' w = y
+        return False, w
+    cholesky_solve(H, y, w)
     return True, w
 
 

@@ -19,7 +19,14 @@ import numpy as np
 
 from ..kernels.backend import jit
 from ..kernels.box import free_mask
-from ..kernels.linalg import matmul, matvec, reflect_complement, svd_rows
+from ..kernels.linalg import (
+    certainly_full_column_rank,
+    matmul,
+    matvec,
+    reflect_complement,
+    svd_rows_from,
+    warm_start,
+)
 from ..kernels.status import OK
 from .active_set import (
     ZERO_ROW_TOL,
@@ -120,6 +127,8 @@ def warm_cascade(
     min_norm: bool,
     keep_zero_rows: bool,
     signs: np.ndarray,
+    rotations: np.ndarray,
+    shapes: np.ndarray,
     x_out: np.ndarray,
 ) -> bool:
     """The whole null-space cascade of ``hqp`` for one step, every QP level solved on the
@@ -133,6 +142,14 @@ def warm_cascade(
     ``J``, ``v``, ``starts`` are the stacked task rows, ``fixed_tol`` the tolerance of fixed
     joints (:func:`~hqp_compare.kernels.box.free_mask`), ``keep_zero_rows`` the backend's choice
     for numerically zero rows of ``Z`` on a one-variable level.
+
+    ``rotations`` (``(levels, n, n)``) and ``shapes`` (int64, ``(levels, 3)``) carry each
+    level's SVD rotation from step to step (:func:`~hqp_compare.kernels.linalg.svd_rows_from`):
+    level ``k`` starts from ``rotations[k]`` when its ``A = J_k Z`` has the shape in
+    ``shapes[k]`` of the last decomposition there (``-1``: none yet, a cold start), and not
+    after :data:`~hqp_compare.kernels.linalg.MAX_WARM_CHAIN` warm starts in a row
+    (:func:`~hqp_compare.kernels.linalg.warm_start`); both are updated. Any orthogonal start
+    gives the same SVD to round-off, so a stale rotation only costs sweeps.
     """
     n = lo.shape[0]
     p = starts.shape[0] - 1
@@ -168,23 +185,40 @@ def warm_cascade(
         # the level factored: A = J_k Z, c = J_k x - v_k (the QP is min 1/2 |A z + c|^2 +
         # eps/2 |z|^2), its rank r as in level_setup and its r leading right singular vectors
         # V (rows), from the Jacobi SVD (one sweep for a posture task in a null space, where
-        # LAPACK's full Vt costs O(d^3))
-        A = matmul(Jk, Z)
-        status, W, G, s, order = svd_rows(A)
-        if status != OK:
-            return False
-        r = np.int64(0)
-        if s.shape[0] > 0:
-            threshold = rank_tol * max(1.0, s[order[0]])
-            for t in range(s.shape[0]):
-                if s[order[t]] > threshold:
-                    r += 1
-        if r == 0:
-            continue
-        V = np.empty((r, d))
-        for t in range(r):
-            for i in range(d):
-                V[t, i] = W[order[t], i] / s[order[t]]
+        # LAPACK's full Vt costs O(d^3)) started from the rotation of the level's previous
+        # step when the level has the same shape
+        if box and nfree == n:  # Z = I: A = J_k, as matmul leaves it (-0.0 -> 0.0)
+            A = np.empty((Jk.shape[0], n))
+            for i in range(Jk.shape[0]):
+                for t in range(n):
+                    A[i, t] = Jk[i, t] + 0.0
+        else:
+            A = matmul(Jk, Z)
+        if A.shape[0] > d and certainly_full_column_rank(A, 0.0, rank_tol):
+            # a tall level of full column rank (a posture task): the rank the SVD would find,
+            # and nothing below needs its factors (no freedom is left; the solve of a tall level
+            # does not use them)
+            r = np.int64(d)
+            W = G = V = np.empty((0, d))
+            s = np.empty(0)
+        else:
+            warm = warm_start(shapes[k], A.shape[0], d)
+            status, W, G, s, order = svd_rows_from(A, rotations[k], warm)
+            if status != OK:
+                shapes[k, 0] = -1  # the rotation left is not one: the next step starts cold
+                return False
+            r = np.int64(0)
+            if s.shape[0] > 0:
+                threshold = rank_tol * max(1.0, s[order[0]])
+                for t in range(s.shape[0]):
+                    if s[order[t]] > threshold:
+                        r += 1
+            if r == 0:
+                continue
+            V = np.empty((r, d))
+            for t in range(r):
+                for i in range(d):
+                    V[t, i] = W[order[t], i] / s[order[t]]
         c_k = matvec(Jk, x)
         for i in range(c_k.shape[0]):
             c_k[i] -= vk[i]

@@ -148,9 +148,14 @@ class HQP(QPStrategy):
     #: Active set of each level at the previous step, a sign per joint (see
     #: :mod:`hqp_compare.qp.cascade`), shape ``(levels, n)``; None before the first step.
     _signs: np.ndarray | None = None
+    #: Each level's SVD rotation at the previous step, ``(levels, n, n)``, and the record of
+    #: the matrix it decomposed, ``(levels, 3)`` (:func:`~hqp_compare.kernels.linalg.warm_start`):
+    #: the warm starts of :func:`~hqp_compare.qp.cascade.warm_cascade`'s SVDs.
+    _rotations: np.ndarray
+    _shapes: np.ndarray
 
     def reset(self) -> None:
-        """Drop the solver objects and the active sets of the previous step."""
+        """Drop the solver objects, the active sets and SVD rotations of the previous step."""
         super().reset()
         self._signs = None
 
@@ -171,13 +176,16 @@ class HQP(QPStrategy):
         signs = self._signs
         if signs is None or signs.shape != shape:
             signs = self._signs = np.zeros(shape, dtype=np.int8)
+            self._rotations = np.empty((*shape, n))
+            self._shapes = np.full((shape[0], 3), -1, dtype=np.int64)
         if self.use_kernels():
             if self.warm_start:
                 x = np.empty(n)
                 if warm_cascade.compiled(problem.stacked_jacobian, problem.stacked_velocity,
                                          problem.row_starts, lo, hi, FIXED_JOINT_TOL, eps,
                                          rank_tol,
-                                         self.min_norm, keep_zero_rows, signs, x):  # fmt: skip
+                                         self.min_norm, keep_zero_rows, signs,
+                                         self._rotations, self._shapes, x):  # fmt: skip
                     return StepResult(qdot=x)
             setup, update = level_setup.compiled, level_update.compiled
             one_variable = interval_minimiser.compiled

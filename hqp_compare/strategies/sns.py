@@ -348,6 +348,17 @@ class SNSBase(Strategy):
         #: The kernel's parameters (:func:`~hqp_compare.kernels.sns.sns_solve`).
         self._fpar = np.array([self.damping, self.threshold, self.tolerance, HUGE_TASK, TINY_TASK])
 
+    #: Each task's SVD rotation at the previous step, ``(p, n, n)``, and the record of the
+    #: matrix it decomposed, ``(p, 3)`` (:func:`~hqp_compare.kernels.linalg.warm_start`): the
+    #: warm starts of the kernel's SVDs (:func:`~hqp_compare.kernels.sns.sns_solve`); None
+    #: before the first step.
+    _rotations: np.ndarray | None = None
+    _shapes: np.ndarray
+
+    def reset(self) -> None:
+        """Drop the SVD rotations of the previous step."""
+        self._rotations = None
+
     def params(self) -> dict[str, object]:
         params: dict[str, object] = {
             "damping": self.damping, "threshold": self.threshold, "tolerance": self.tolerance,
@@ -417,16 +428,22 @@ class SNSBase(Strategy):
         J, starts = problem.stacked_jacobian, problem.row_starts
         qdot = np.empty(J.shape[1])
         scales = np.empty(starts.shape[0] - 1)
-        work = sns_work(J.shape[1])
+        n, p = J.shape[1], starts.shape[0] - 1
+        work = sns_work(n)
+        rotations = self._rotations
+        if rotations is None or rotations.shape != (p, n, n):
+            rotations = self._rotations = np.empty((p, n, n))
+            self._shapes = np.full((p, 3), -1, dtype=np.int64)
         kernel = sns_solve.compiled
         status = kernel(J, problem.stacked_velocity, starts, problem.lower, problem.upper,
-                        self._fpar, self.optimal, qdot, scales, work)  # fmt: skip
+                        self._fpar, self.optimal, qdot, scales, work, rotations,
+                        self._shapes)  # fmt: skip
         if status == RESCALE:
             problem, factors = balanced(problem)
             fpar = self._fpar if factors is None else np.concatenate((self._fpar, factors))
             J, v = problem.stacked_jacobian, problem.stacked_velocity
             status = kernel(J, v, starts, problem.lower, problem.upper, fpar, self.optimal, qdot,
-                            scales, work)  # fmt: skip
+                            scales, work, rotations, self._shapes)  # fmt: skip
         if status != OK:  # unreachable for a valid StepProblem (finite entries)
             raise np.linalg.LinAlgError("SVD did not converge (non-finite Jacobian?)"
                                         if status == NO_CONVERGENCE else
