@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from hqp_compare.errors import RobotError
+from hqp_compare.kernels.backend import BACKENDS, NUMBA_AVAILABLE, use_backend
 from hqp_compare.robots import PlanarArm
 from hqp_compare.robots.limits import (
     POSITION_GAIN,
@@ -169,11 +170,15 @@ def test_position_box_parameters(robots, gain, dt):
         position_box(robots["panda"], robots["panda"].reference(), dt, gain)
 
 
+@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("name", ["panda", "talos", "three_link"])
-def test_the_step_box_is_position_box_and_the_intersection_to_the_bit(robots, rng, name):
+def test_the_step_box_is_position_box_and_the_intersection_to_the_bit(robots, rng, name, backend):
     """Every coordinate limited (panda), a range of them (talos: not the base), a scattered
     set (three_link: a continuous elbow between): the same bits as position_box then
-    ``maximum(lower, .)`` and ``minimum(upper, .)``, in and out of the limits, for any dt."""
+    ``maximum(lower, .)`` and ``minimum(upper, .)``, in and out of the limits, at them, with
+    signed zeros in the velocity box, for any dt, on either backend (numba: one compiled call)."""
+    if backend == "numba" and not NUMBA_AVAILABLE:
+        pytest.skip("numba is not installed")
     robot = load_urdf(URDF) if name == "three_link" else robots[name]
     i = robot.limited_q_index
     span = robot.position_upper[i] - robot.position_lower[i]
@@ -187,9 +192,13 @@ def test_the_step_box_is_position_box_and_the_intersection_to_the_bit(robots, rn
                 q[i] = np.where(rng.random(i.size) < 0.5, robot.position_lower[i], q[i])
             limit = rng.uniform(0.1, 3.0, robot.nv)
             lower, upper = -limit, (limit if k % 4 else limit * rng.uniform(-1, 1, robot.nv))
+            if k % 5 == 0:  # signed zeros: ties of maximum/minimum keep the second operand
+                lower[::2], upper[1::3] = -0.0, 0.0
             lo, hi = position_box(robot, q, dt, gain)
             expected = np.maximum(lower, lo), np.minimum(upper, hi)
-            for got in (box.box(q, None, lower, upper, dt), box(q, lower, upper, dt)):
+            with use_backend(backend):
+                got_both = (box.box(q, None, lower, upper, dt), box(q, lower, upper, dt))
+            for got in got_both:
                 assert got[0].tobytes() == expected[0].tobytes()
                 assert got[1].tobytes() == expected[1].tobytes()
                 assert got[0] is not lower and got[1] is not upper

@@ -164,3 +164,35 @@ def clip_checked(
             ok = False
         out[j] = min(max(xj, lo[j]), hi[j])
     return ok
+
+
+@jit
+def position_box(
+    q: np.ndarray,
+    q_index: np.ndarray,
+    v_index: np.ndarray,
+    q_min: np.ndarray,
+    q_max: np.ndarray,
+    k: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(lo, hi)``, new arrays: ``[lower, upper]`` with, on each limited coordinate ``v_index[j]``
+    (configuration coordinate ``q_index[j]``), ``lo = max(lower, min((q_min - q) k, 0))`` and
+    ``hi = min(upper, max((q_max - q) k, 0))`` (:class:`~hqp_compare.robots.limits.
+    PositionLimitBox`). ``min`` and ``max`` are numpy's ``minimum`` and ``maximum`` (the second
+    operand on a tie, so signed zeros too; NaN propagated): the numpy path's bits."""
+    lo = lower.copy()
+    hi = upper.copy()
+    for j in range(q_index.shape[0]):
+        qj = q[q_index[j]]
+        v = v_index[j]
+        gap = (q_min[j] - qj) * k[j]
+        gap = gap if (gap < 0.0 or gap != gap) else 0.0
+        b = lo[v]
+        lo[v] = b if (b > gap or b != b) else gap
+        gap = (q_max[j] - qj) * k[j]
+        gap = gap if (gap > 0.0 or gap != gap) else 0.0
+        b = hi[v]
+        hi[v] = b if (b < gap or b != b) else gap
+    return lo, hi

@@ -42,6 +42,8 @@ from typing import ClassVar
 import numpy as np
 
 from ..errors import RobotError
+from ..kernels import backend
+from ..kernels import box as box_kernels
 from .base import Robot
 
 #: Default position-limit gain (see the module doc).
@@ -316,21 +318,29 @@ class PositionLimitBox:
         plan = self.__dict__.get("_plan")
         if plan is None or plan[0] != dt:
             plan = self._planned(dt)
-        _, v, i, q_min, q_max, k, zero, whole = plan
+        _, v, i, q_min, q_max, k, zero, whole, indices = plan
+        if (backend.get_backend() == "numba" and type(q) is np.ndarray and q.dtype is _F64
+                and lower.dtype is _F64 and upper.dtype is _F64):  # fmt: skip
+            # the same operations in one compiled call (the numpy calls below cost ~3 us)
+            return box_kernels.position_box.compiled(q, indices[0], indices[1], q_min, q_max, k,
+                                                     lower, upper)  # fmt: skip
         qi = q[i]
         lo = _side(q_min, qi, k, zero, np.minimum, np.maximum, lower, v, whole)
         hi = _side(q_max, qi, k, zero, np.maximum, np.minimum, upper, v, whole)
         return lo, hi
 
     def _planned(self, dt: float) -> tuple:
-        """``(dt, v_index, q_index, q_min, q_max, k, zero, whole)``: :func:`_limited`, the
-        gain over ``dt`` and 0 repeated once per limited coordinate, and ``whole`` when the
-        limited coordinates are all of them in order; kept on this box (not pickled)."""
+        """``(dt, v_index, q_index, q_min, q_max, k, zero, whole, indices)``: :func:`_limited`,
+        the gain over ``dt`` and 0 repeated once per limited coordinate, ``whole`` when the
+        limited coordinates are all of them in order, and ``indices`` the ``(q, v)`` indices
+        as int64 arrays (the compiled path); kept on this box (not pickled)."""
         v, i, q_min, q_max = _limited(self.robot)
         nv = self.robot.nv
         whole = type(v) is slice and v == slice(0, nv) and q_min.shape == (nv,)
         k = np.full(q_min.shape, self.gain / dt)
-        plan = (dt, v, i, q_min, q_max, k, np.zeros(q_min.shape), whole)
+        indices = tuple(np.ascontiguousarray(np.arange(self.robot.nq if a is i else nv)[a],
+                                             dtype=np.int64) for a in (i, v))  # fmt: skip
+        plan = (dt, v, i, q_min, q_max, k, np.zeros(q_min.shape), whole, indices)
         object.__setattr__(self, "_plan", plan)
         return plan
 
@@ -344,6 +354,9 @@ class PositionLimitBox:
 
     def reset(self) -> None:
         """Stateless: nothing to reset."""
+
+
+_F64 = np.dtype(np.float64)
 
 
 def _side(
