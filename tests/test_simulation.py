@@ -6,10 +6,12 @@ import numpy as np
 import pytest
 
 from hqp_compare import StepResult, get_strategy
+from hqp_compare.kernels.backend import use_backend
 from hqp_compare.metrics import convergence_index, run_metrics, task_metrics
 from hqp_compare.robots import PlanarArm
 from hqp_compare.schema import RUN_SCHEMA, RUN_SORT, row_problem, table
-from hqp_compare.simulation import Case, SimulationError, simulate
+from hqp_compare.simulation import Case, SimulationError, clik, simulate
+from hqp_compare.simulation.clik import all_finite
 from hqp_compare.strategies.base import Strategy
 from hqp_compare.tasks import make_task
 
@@ -223,3 +225,33 @@ def test_a_run_row_written_before_the_notes_is_still_a_row():
     assert runs["noted_steps"].isna().tolist() == [True, False]
     assert runs["notes"].isna().tolist() == [True, False]
     assert row_problem({**row, "error": None}, RUN_SCHEMA) is not None  # others stay strict
+
+
+def test_all_finite_sees_nan_and_inf_and_not_overflow():
+    """The simulator's finiteness check of a command: ``u . u`` first, entry by entry only
+    when it overflowed (finite entries whose squares overflow are still finite)."""
+    assert all_finite(np.array([0.0, -1.0, 3.0]))
+    assert all_finite(np.array([1e200, -1e300]))
+    for bad in (np.nan, np.inf, -np.inf):
+        u = np.array([1.0, 2.0, 3.0])
+        u[1] = bad
+        assert not all_finite(u)
+    assert not all_finite(np.array([1e200, np.nan]))
+
+
+def test_the_velocities_of_constant_feeds_are_the_per_task_ones_to_the_bit(monkeypatch):
+    """With no trajectory, every row's ``sigma_dot_des + lambda e`` comes from two calls on the
+    stacked errors; the same run with the per-task expression gives the same bits."""
+    arm = PlanarArm([1.0, 0.8, 0.6, 0.4])
+    tasks = [make_task(arm, "position", name="tip", target=[1.2, 1.1], gain=7.0),
+             make_task(arm, "orientation", name="angle", target=[0.4], gain=3.0),
+             make_task(arm, "posture", name="posture", target=[0.1, 0.2, -0.3, 0.4])]  # fmt: skip
+    case = Case("feeds", arm, np.array([0.3, 0.4, 0.5, 0.6]), tasks, np.full(4, -2.0),
+                np.full(4, 2.0), dt=0.01, horizon=0.5)  # fmt: skip
+    with use_backend("numpy"):  # the tasks' own methods (no fused planar kernel)
+        stacked = simulate(case, get_strategy("weighted"), check_priority=False)
+        monkeypatch.setattr(clik, "_constant_feed", lambda task: False)
+        per_task = simulate(case, get_strategy("weighted"), check_priority=False)
+    assert stacked.q.tobytes() == per_task.q.tobytes()
+    assert stacked.qdot.tobytes() == per_task.qdot.tobytes()
+    assert stacked.task_velocity_norm.tobytes() == per_task.task_velocity_norm.tobytes()

@@ -17,6 +17,7 @@ from ..problem import StepProblem, StepResult
 from ..robots.limits import limit_margins
 from ..robots.planar_arm import PlanarArm
 from ..strategies.base import Strategy
+from ..tasks.base import Task
 from ..tasks.inequality import InequalityTask
 from ..tasks.planar import Orientation, PointPosition
 from ..tasks.posture import Posture
@@ -95,9 +96,10 @@ def _fused_parameters(case: Case, layout: _Layout, N: int) -> tuple[np.ndarray, 
 
 
 def all_finite(u: np.ndarray) -> bool:
-    """Whether every entry of ``u`` is finite: a finite sum says so at once (an inf or a NaN
-    would make it inf or NaN), and only a sum that overflowed is looked at entry by entry."""
-    return math.isfinite(np.add.reduce(u)) or bool(np.isfinite(u).all())
+    """Whether every entry of ``u`` (float64, 1-D) is finite: a finite ``u . u`` says so at once
+    (an inf or a NaN would make it inf or NaN; the dot product is the cheapest reduction numpy
+    has), and only one that overflowed is looked at entry by entry."""
+    return math.isfinite(u.dot(u)) or bool(np.isfinite(u).all())
 
 
 def _python_step(case: Case, layout: _Layout, N: int,
@@ -113,6 +115,15 @@ def _python_step(case: Case, layout: _Layout, N: int,
     blocks = [(task, int(a), int(b)) for task, a, b in
               zip(case.tasks, layout.starts[:-1], layout.starts[1:], strict=True)]  # fmt: skip
     bounds = None if rows is None else rows.bounds
+    # with a constant feed-forward everywhere (no trajectory, no inequality task), every row's
+    # velocity sigma_dot_des + lambda e in two calls: lambda e, then + sigma_dot_des (the same
+    # products and sums, in the order of the per-task expression, so the same bits)
+    constant = rows is None and all(_constant_feed(task) for task in case.tasks)
+    if constant:
+        rates = [task.desired_velocity(0.0) for task in case.tasks]
+        feed = np.concatenate(rates) if rates else np.zeros(0)
+        row_gains = np.repeat([task.gain for task in case.tasks], [task.dim for task in case.tasks])
+        errors, velocities, tasks = layout.e, layout.v, list(case.tasks)
 
     def step(i: int, H: np.ndarray, Jprev: np.ndarray, Jnew: np.ndarray, u: np.ndarray,
              fpar: None = None, ipar: None = None) -> bool:  # fmt: skip
@@ -124,6 +135,15 @@ def _python_step(case: Case, layout: _Layout, N: int,
             H[i, cq] = robot.integrate(H[i - 1, cq], u, dt)
         config = robot.configuration(H[i, cq])
         t = i * dt
+        if constant:  # every error, then every Jacobian, in one copy each
+            e = H[i, errors]
+            _concatenate([task.error(config, t) for task in tasks], out=e)
+            if i < N:
+                _concatenate([task.jacobian(config) for task in tasks], out=Jnew)
+                v = H[i, velocities]
+                _multiply(row_gains, e, out=v)
+                v += feed
+            return True
         for task, a, b in blocks:
             e = task.error(config, t)
             H[i, ce + a : ce + b] = e
@@ -138,6 +158,16 @@ def _python_step(case: Case, layout: _Layout, N: int,
         return True
 
     return step
+
+
+_concatenate, _multiply = np.concatenate, np.multiply  # bound once (the hot loop)
+
+
+def _constant_feed(task: Task) -> bool:
+    """Whether ``task``'s feed-forward ``sigma_dot_des(t)`` is one constant vector: no
+    trajectory, an equality task, :meth:`Task.desired_velocity` not overridden."""
+    return (task.trajectory is None and not isinstance(task, InequalityTask)
+            and type(task).desired_velocity is Task.desired_velocity)  # fmt: skip
 
 
 @functools.cache
