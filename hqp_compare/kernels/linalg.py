@@ -466,8 +466,9 @@ def extend_basis(
     for i in range(m):
         for t in range(n):
             P[i, t] = J[i, t]
+    for i in range(0, m, 4):
         for _ in range(2):
-            project_out(B, rb, P[i])
+            project_out_four(B, rb, P, i, min(i + 4, m))
     if warm:
         X = np.empty((m, n))
         rotate_rows(G, m, P, X)
@@ -522,6 +523,36 @@ def project_out(B: np.ndarray, rb: int, x: np.ndarray) -> None:
         if c != 0.0:
             for t in range(n):
                 x[t] -= B[i, t] * c
+
+
+@jit(internal=True)
+def project_out_four(B: np.ndarray, rb: int, X: np.ndarray, first: int, end: int) -> None:
+    """:func:`project_out` of the rows ``X[first:end]`` (at most four) in place, side by side:
+    each row meets the operations it meets alone, in the same order (the same bits), and the
+    four sums of a basis row overlap instead of each waiting on its own last addition."""
+    n = B.shape[1]
+    rows = end - first
+    i0 = first
+    i1 = first + 1 if rows > 1 else first
+    i2 = first + 2 if rows > 2 else first
+    i3 = first + 3 if rows > 3 else first
+    for r in range(rb):
+        c0 = 0.0
+        c1 = 0.0
+        c2 = 0.0
+        c3 = 0.0
+        for t in range(n):
+            b = B[r, t]
+            c0 += b * X[i0, t]
+            c1 += b * X[i1, t]
+            c2 += b * X[i2, t]
+            c3 += b * X[i3, t]
+        for j in range(rows):
+            c = c0 if j == 0 else (c1 if j == 1 else (c2 if j == 2 else c3))
+            if c != 0.0:
+                i = first + j
+                for t in range(n):
+                    X[i, t] -= B[r, t] * c
 
 
 @jit(internal=True)
