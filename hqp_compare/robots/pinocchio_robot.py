@@ -173,6 +173,8 @@ class PinocchioRobot(Robot):
         self.joint_names = tuple(names)
         first = self.joints[0] if self.joints else None
         self.free_flyer = first is not None and first.kind == "JointModelFreeFlyer"
+        #: Every joint one whose integration is ``q + v`` (revolute, prismatic, translation).
+        self._additive = all(j.kind in _ADDITIVE for j in self.joints)
         self.base_nv = 6 if self.free_flyer else 0
 
         vel = np.array(model.velocityLimit, dtype=float)
@@ -237,6 +239,8 @@ class PinocchioRobot(Robot):
         return pin.neutral(self.model)
 
     def integrate(self, q: np.ndarray, v: np.ndarray, dt: float) -> np.ndarray:
+        if self._additive:  # q + v dt, as pinocchio's revolute and prismatic joints compute it
+            return _add(q, _multiply(v, dt))
         return _integrate(self.model, q, _multiply(v, dt))  # v * dt, with less overhead
 
     def difference(self, q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
@@ -518,6 +522,13 @@ _WORLD_ALIGNED = pin.LOCAL_WORLD_ALIGNED
 _F64 = np.dtype(np.float64)
 _integrate = pin.integrate
 _multiply = np.multiply
+_add = np.add
+#: Joint kinds whose configuration is integrated by a sum, ``q (+) v = q + v``.
+_ADDITIVE = frozenset(
+    ("JointModelRX", "JointModelRY", "JointModelRZ", "JointModelPX", "JointModelPY",
+     "JointModelPZ", "JointModelRevoluteUnaligned", "JointModelPrismaticUnaligned",
+     "JointModelTranslation")
+)  # fmt: skip
 
 
 def _views(M: pin.SE3) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
