@@ -13,6 +13,7 @@ from hqp_compare.kernels.backend import NUMBA_AVAILABLE
 from hqp_compare.kernels.linalg import (
     MAX_WARM_CHAIN,
     certainly_full_column_rank,
+    complement_basis,
     svd_rows,
     svd_rows_from,
 )
@@ -191,3 +192,18 @@ def test_full_column_rank_is_certified_only_where_the_svd_finds_it():
     assert not certainly_full_column_rank(np.ones((5, 3)), 0.0, rank_tol)  # rank 1
     assert not certainly_full_column_rank(np.full((4, 2), np.inf), 0.0, rank_tol)
     assert not certainly_full_column_rank(np.zeros((3, 2)), 0.0, rank_tol)
+
+
+@pytest.mark.parametrize("d", [1, 2, 6, 24, 38])
+def test_the_complement_basis_is_orthonormal_and_orthogonal_to_the_rows(d):
+    """``complement_basis`` (the first level's null-space basis of ``hqp`` and SNS, and the
+    face directions of the certificate), for every number of rows: ``d - r`` orthonormal columns
+    orthogonal to the rows, whose projector is ``I - V'V``."""
+    rng = np.random.default_rng(d)
+    for r in range(d + 1):
+        V = np.linalg.qr(rng.normal(size=(d, d)))[0][:, :r].T.copy()
+        C = complement_basis(V, r)
+        assert C.shape == (d, d - r)
+        np.testing.assert_allclose(C.T @ C, np.eye(d - r), atol=1e-14)
+        np.testing.assert_allclose(V @ C, 0.0, atol=1e-14)
+        np.testing.assert_allclose(C @ C.T, np.eye(d) - V.T @ V, atol=1e-14)

@@ -563,6 +563,33 @@ def reflect_into(X: np.ndarray, V: np.ndarray, r: int, A: np.ndarray, beta: np.n
     complement of ``V[:r]``. Work space: ``A`` (``d x r``, the reflections' vectors) and ``beta``
     (``r``)."""
     n, d = X.shape
+    householder_vectors(V, r, A, beta)
+    w = np.empty(n)
+    for j in range(r):  # X <- X H_j = X - beta_j (X v_j) v_j^T
+        if beta[j] == 0.0:
+            continue
+        # w = X v_j, every row's sum in the order t = j..d-1, with the rows innermost: the n
+        # sums are independent (no chain of dependent additions), the same values to the bit
+        for i in range(n):
+            w[i] = 0.0
+        for t in range(j, d):
+            a = A[t, j]
+            for i in range(n):
+                w[i] += X[i, t] * a
+        for i in range(n):
+            dot = w[i] * beta[j]
+            if dot != 0.0:
+                for t in range(j, d):
+                    X[i, t] -= dot * A[t, j]
+
+
+@jit(internal=True)
+def householder_vectors(V: np.ndarray, r: int, A: np.ndarray, beta: np.ndarray) -> None:
+    """The Householder reflections ``H_j = I - beta_j a_j a_j'`` of the QR factorisation of
+    ``V[:r].T`` (``r`` orthonormal rows of ``d`` columns): ``a_j`` in ``A[j:, j]`` (``A``:
+    ``d x r``, its entries above the diagonal left as work), ``beta_j`` in ``beta`` (0: no
+    reflection)."""
+    d = V.shape[1]
     for i in range(r):
         for t in range(d):
             A[t, i] = V[i, t]
@@ -587,23 +614,42 @@ def reflect_into(X: np.ndarray, V: np.ndarray, r: int, A: np.ndarray, beta: np.n
             dot *= beta[j]
             for t in range(j, d):
                 A[t, c] -= dot * A[t, j]
-    w = np.empty(n)
-    for j in range(r):  # X <- X H_j = X - beta_j (X v_j) v_j^T
+
+
+@jit
+def complement_basis(V: np.ndarray, r: int) -> np.ndarray:
+    """An orthonormal basis of the orthogonal complement of the ``r`` orthonormal rows ``V[:r]``
+    (``d`` columns), as columns: ``(H_1 .. H_r)[:, r:]`` for the reflections of
+    :func:`householder_vectors`, accumulated backwards on those ``d - r`` columns only (``H_j``
+    touches rows ``j:``), in ``4 (d - r) sum_j (d - j)`` flops instead of the ``4 d sum_j (d -
+    j)`` of :func:`reflect_complement` of the identity; the same subspace (round-off apart)."""
+    d = V.shape[1]
+    A = np.empty((d, r))
+    beta = np.empty(r)
+    householder_vectors(V, r, A, beta)
+    e = d - r
+    Y = np.zeros((d, e))
+    for c in range(e):
+        Y[r + c, c] = 1.0
+    w = np.empty(e)
+    for j in range(r - 1, -1, -1):  # Y <- H_j Y = Y - beta_j a_j (a_j' Y)
         if beta[j] == 0.0:
             continue
-        # w = X v_j, every row's sum in the order t = j..d-1, with the rows innermost: the n
-        # sums are independent (no chain of dependent additions), the same values to the bit
-        for i in range(n):
-            w[i] = 0.0
+        for c in range(e):
+            w[c] = 0.0
         for t in range(j, d):
             a = A[t, j]
-            for i in range(n):
-                w[i] += X[i, t] * a
-        for i in range(n):
-            dot = w[i] * beta[j]
-            if dot != 0.0:
-                for t in range(j, d):
-                    X[i, t] -= dot * A[t, j]
+            if a != 0.0:
+                for c in range(e):
+                    w[c] += a * Y[t, c]
+        for c in range(e):
+            w[c] *= beta[j]
+        for t in range(j, d):
+            a = A[t, j]
+            if a != 0.0:
+                for c in range(e):
+                    Y[t, c] -= a * w[c]
+    return Y
 
 
 @jit(internal=True)

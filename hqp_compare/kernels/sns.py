@@ -22,6 +22,7 @@ from .linalg import (
     certainly_full_column_rank,
     cholesky_in_place,
     cholesky_solve,
+    complement_basis,
     damped_inverse,
     damping_square,
     factors_into,
@@ -547,16 +548,22 @@ def sns_solve(
             for i in range(rank):
                 for t in range(d):
                     V[i, t] = W0[order0[i], t] / s0[order0[i]]
-            X = mat[SCRATCH, INVERSE, : n * d].reshape((n, d))  # Z H_1 .. H_rank
-            for i in range(n):
-                for t in range(d):
-                    X[i, t] = Z[i, t] if hasZ else (1.0 if i == t else 0.0)
-            reflect_into(X, V, rank, mat[SCRATCH, LEFT, : d * rank].reshape((d, rank)),
-                         vec[SCRATCH, 5])  # fmt: skip
             e = d - rank
-            for i in range(n):
-                for t in range(e):
-                    mat[first, BASIS, i * e + t] = X[i, rank + t]
+            if hasZ:
+                X = mat[SCRATCH, INVERSE, : n * d].reshape((n, d))  # Z H_1 .. H_rank
+                for i in range(n):
+                    for t in range(d):
+                        X[i, t] = Z[i, t]
+                reflect_into(X, V, rank, mat[SCRATCH, LEFT, : d * rank].reshape((d, rank)),
+                             vec[SCRATCH, 5])  # fmt: skip
+                for i in range(n):
+                    for t in range(e):
+                        mat[first, BASIS, i * e + t] = X[i, rank + t]
+            else:  # Z = I: the complement of V's rows itself
+                C = complement_basis(V, rank)
+                for i in range(n):
+                    for t in range(e):
+                        mat[first, BASIS, i * e + t] = C[i, t]
             Z = mat[first, BASIS, : n * e].reshape((n, e))
             hasZ = True
             d = e

@@ -19,11 +19,11 @@ from ..kernels.box import free_mask
 from ..kernels.linalg import (
     cholesky_in_place,
     cholesky_solve,
+    complement_basis,
     dot,
     gram,
     matmul,
     matvec,
-    reflect_complement,
     svd_rows,
     tmatvec,
 )
@@ -365,7 +365,7 @@ def face_certificate(
     The face ``C_W z = b_W`` (:func:`working_rows`): its rows ``K`` independent of the rows
     before them (a Gram-Schmidt pivot over ``1e-12`` of the row's norm) give ``C_K' = Q' R``
     (Gram-Schmidt, twice; ``Q``: orthonormal rows); with ``N`` an orthonormal basis of the
-    face's directions (:func:`~hqp_compare.kernels.linalg.reflect_complement`) and ``z_p = Q'
+    face's directions (:func:`~hqp_compare.kernels.linalg.complement_basis`) and ``z_p = Q'
     R'^{-1} b_K`` (the face's point orthogonal to them), ``z = z_p + N w`` with ``w`` the
     solution of ``min |A N w + r|^2 + eps |w|^2``, ``r = A z_p + c`` (:func:`face_step`);
     ``lam_K = R^{-1} Q g`` and 0 on the dependent rows (a degenerate vertex: more rows at their
@@ -414,7 +414,7 @@ def face_certificate(
         u[j] = acc / R[j, j]
     z = tmatvec(Q[:a], u)  # z_p
     if a < d:
-        N = reflect_complement(np.eye(d), Q, a)
+        N = complement_basis(Q, a)
         ok, w = face_step(matmul(A, N), residual(A, z, c), eps)
         if not ok:
             return False, False, z, lam

@@ -21,6 +21,7 @@ from ..kernels.backend import jit
 from ..kernels.box import free_mask
 from ..kernels.linalg import (
     certainly_full_column_rank,
+    complement_basis,
     matmul,
     matvec,
     reflect_complement,
@@ -275,8 +276,8 @@ def warm_cascade(
             x[i] = min(max(x[i] + step[i], lo[i]), hi[i])
         if r == d:
             break  # no freedom left: the remaining levels are determined
-        if k < levels - 1:
-            Z = reflect_complement(Z, V, r)
+        if k < levels - 1:  # (Z = I on the first level when every joint is free)
+            Z = complement_basis(V, r) if box and nfree == n else reflect_complement(Z, V, r)
         box = False
     for i in range(n):
         x_out[i] = x[i]
