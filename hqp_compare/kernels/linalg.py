@@ -152,8 +152,10 @@ def svd_rows(A: np.ndarray) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, np
     ``v_i = W_i / s_i``. A tall ``A`` is orthogonalised by columns (rows of ``A.T``), so that
     an ``A`` with orthonormal columns (a posture task in a null space) needs a single sweep.
     """
-    k = min(A.shape[0], A.shape[1])
-    return svd_rows_from(A, np.empty((k, k)), False)
+    m, f = A.shape
+    if m <= f:
+        return _finish_wide(A.copy(), np.eye(m))
+    return _finish_tall(_transposed(A), np.eye(f))
 
 
 @jit(internal=True)
@@ -182,40 +184,61 @@ def svd_rows_from(
     that the sweeps that finish them are 1-3 instead of 5-8.
     """
     m, f = A.shape
-    if m <= f:
-        if warm:
-            W = np.empty((m, f))
-            rotate_rows(R, m, A, W)
-            G = np.empty((m, m))
-            for i in range(m):
-                for t in range(m):
-                    G[i, t] = R[i, t]
-        else:
-            W = A.copy()
-            G = np.eye(m)
-        s = np.empty(m)
-        order = np.empty(m, dtype=np.int64)
-        status = OK if jacobi_rows(W, m, G, m) >= 0 else NO_CONVERGENCE
-        row_norms(W, m, s)
-        order_desc(s, m, order)
-        for i in range(m):
-            for t in range(m):
-                R[i, t] = G[i, t]
-        return status, W, G, s, order
-    T = np.empty((f, m))  # A.T = H.T @ T, T's rows orthogonal: A = T.T @ H = sum_i t_i h_i^T
+    k = min(m, f)
+    X = A if m <= f else _transposed(A)
+    start = np.eye(k)
+    if warm:
+        for i in range(k):
+            for t in range(k):
+                start[i, t] = R[i, t]
+        rotated = np.empty(X.shape)
+        rotate_rows(start, k, X, rotated)
+        X = rotated
+    elif m <= f:
+        X = A.copy()
+    out = _finish_wide(X, start) if m <= f else _finish_tall(X, start)
+    for i in range(k):  # the rotation the sweeps accumulated (G, or the columns' H = W / s)
+        for t in range(k):
+            R[i, t] = start[i, t]
+    return out
+
+
+@jit(internal=True)
+def _transposed(A: np.ndarray) -> np.ndarray:
+    """``A.T`` as a new C-ordered array."""
+    m, f = A.shape
+    T = np.empty((f, m))
     for i in range(m):
         for t in range(f):
             T[t, i] = A[i, t]
-    if warm:
-        H = np.empty((f, f))
-        for i in range(f):
-            for t in range(f):
-                H[i, t] = R[i, t]
-        T0 = T
-        T = np.empty((f, m))
-        rotate_rows(H, f, T0, T)
-    else:
-        H = np.eye(f)
+    return T
+
+
+@jit(internal=True)
+def _finish_wide(
+    W: np.ndarray, G: np.ndarray
+) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`svd_rows` of a wide ``A`` from ``W = G A`` (``G`` orthogonal, ``m x m``): the
+    Jacobi rotations of ``W``'s rows, accumulated into ``G`` (both in place), then ``s`` and
+    ``order``."""
+    m = W.shape[0]
+    s = np.empty(m)
+    order = np.empty(m, dtype=np.int64)
+    status = OK if jacobi_rows(W, m, G, m) >= 0 else NO_CONVERGENCE
+    row_norms(W, m, s)
+    order_desc(s, m, order)
+    return status, W, G, s, order
+
+
+@jit(internal=True)
+def _finish_tall(
+    T: np.ndarray, H: np.ndarray
+) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`svd_rows` of a tall ``A`` (``m x f``) from ``T = H A.T`` (``H`` orthogonal, ``f x
+    f``): ``A.T = H.T @ T``, ``T``'s rows orthogonalised in place, the rotations accumulated
+    into ``H``; then ``A = T.T @ H = sum_i t_i h_i^T``, i.e. ``W_i = s_i H_i``, ``G_i = T_i /
+    s_i``."""
+    f, m = T.shape
     s = np.empty(f)
     order = np.empty(f, dtype=np.int64)
     status = OK if jacobi_rows(T, f, H, f) >= 0 else NO_CONVERGENCE
@@ -226,7 +249,6 @@ def svd_rows_from(
     for i in range(f):
         for t in range(f):
             W[i, t] = s[i] * H[i, t]
-            R[i, t] = H[i, t]
         if s[i] > 0.0:
             for t in range(m):
                 G[i, t] = T[i, t] / s[i]

@@ -101,6 +101,57 @@ def level_update(
     return x_new, (W if identity else Z @ W)
 
 
+@jit(internal=True)
+def level_factors(
+    Jk: np.ndarray,
+    Z: np.ndarray,
+    identity: bool,
+    rank_tol: float,
+    rotation: np.ndarray,
+    shape: np.ndarray,
+) -> tuple[int, int, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """A level of :func:`warm_cascade` factored: ``(status, r, A, W, G, s, V)`` with ``A = J_k Z``
+    (``identity``: ``Z = I``, ``A`` is ``J_k`` as :func:`~hqp_compare.kernels.linalg.matmul`
+    leaves it, ``-0.0 -> 0.0``), its rank ``r`` as in :func:`level_setup` and its ``r`` leading
+    right singular vectors ``V`` (rows), from the Jacobi SVD ``A = G' W`` (``s``: the row norms
+    of ``W``; one sweep for a posture task in a null space, where LAPACK's full ``Vt`` costs
+    ``O(d^3)``) started from ``rotation``, the level's previous step's, when ``shape`` (its
+    record, :func:`~hqp_compare.kernels.linalg.warm_start`) says it fits; both are updated.
+
+    A tall ``A`` certainly of full column rank (a posture task) needs no SVD: ``r = d`` and
+    nothing below reads the factors (no freedom is left; a tall level's solve does not use
+    them), which are then empty. ``status`` is not ``OK`` if the SVD did not converge (the
+    record is then reset: the next step starts cold).
+    """
+    m = Jk.shape[0]
+    d = Z.shape[1]
+    if identity:
+        A = np.empty((m, d))
+        for i in range(m):
+            for t in range(d):
+                A[i, t] = Jk[i, t] + 0.0
+    else:
+        A = matmul(Jk, Z)
+    empty = np.empty((0, d))
+    if m > d and certainly_full_column_rank(A, 0.0, rank_tol):
+        return OK, d, A, empty, empty, np.empty(0), empty
+    status, W, G, s, order = svd_rows_from(A, rotation, warm_start(shape, m, d))
+    if status != OK:
+        shape[0] = -1
+        return status, 0, A, W, G, s, empty
+    r = 0
+    if s.shape[0] > 0:
+        threshold = rank_tol * max(1.0, s[order[0]])
+        for t in range(s.shape[0]):
+            if s[order[t]] > threshold:
+                r += 1
+    V = np.empty((r, d))
+    for t in range(r):
+        for i in range(d):
+            V[t, i] = W[order[t], i] / s[order[t]]
+    return OK, r, A, W, G, s, V
+
+
 #: Face solves per joint that :func:`~.active_set.primal_active_set` may take on a level of
 #: :func:`warm_cascade` before the step goes to the solver path.
 MAX_ITERATIONS_PER_ROW = 4
@@ -183,43 +234,12 @@ def warm_cascade(
             vk = v[starts[k] : starts[k + 1]]
         else:
             Jk, vk = eye, zero
-        # the level factored: A = J_k Z, c = J_k x - v_k (the QP is min 1/2 |A z + c|^2 +
-        # eps/2 |z|^2), its rank r as in level_setup and its r leading right singular vectors
-        # V (rows), from the Jacobi SVD (one sweep for a posture task in a null space, where
-        # LAPACK's full Vt costs O(d^3)) started from the rotation of the level's previous
-        # step when the level has the same shape
-        if box and nfree == n:  # Z = I: A = J_k, as matmul leaves it (-0.0 -> 0.0)
-            A = np.empty((Jk.shape[0], n))
-            for i in range(Jk.shape[0]):
-                for t in range(n):
-                    A[i, t] = Jk[i, t] + 0.0
-        else:
-            A = matmul(Jk, Z)
-        if A.shape[0] > d and certainly_full_column_rank(A, 0.0, rank_tol):
-            # a tall level of full column rank (a posture task): the rank the SVD would find,
-            # and nothing below needs its factors (no freedom is left; the solve of a tall level
-            # does not use them)
-            r = np.int64(d)
-            W = G = V = np.empty((0, d))
-            s = np.empty(0)
-        else:
-            warm = warm_start(shapes[k], A.shape[0], d)
-            status, W, G, s, order = svd_rows_from(A, rotations[k], warm)
-            if status != OK:
-                shapes[k, 0] = -1  # the rotation left is not one: the next step starts cold
-                return False
-            r = np.int64(0)
-            if s.shape[0] > 0:
-                threshold = rank_tol * max(1.0, s[order[0]])
-                for t in range(s.shape[0]):
-                    if s[order[t]] > threshold:
-                        r += 1
-            if r == 0:
-                continue
-            V = np.empty((r, d))
-            for t in range(r):
-                for i in range(d):
-                    V[t, i] = W[order[t], i] / s[order[t]]
+        status, r, A, W, G, s, V = level_factors(Jk, Z, box and nfree == n, rank_tol,
+                                                 rotations[k], shapes[k])  # fmt: skip
+        if status != OK:
+            return False
+        if r == 0:
+            continue
         c_k = matvec(Jk, x)
         for i in range(c_k.shape[0]):
             c_k[i] -= vk[i]
