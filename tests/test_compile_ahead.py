@@ -194,3 +194,28 @@ def test_pool_workers_leave_the_notice_to_their_parent():
         assert not backend._notice_here
     """)
     subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT, timeout=120)
+
+
+def test_a_run_waits_for_its_own_family_only(tmp_path, monkeypatch):
+    """The stage holds a run while its kernel family compiles, not while another does; a
+    strategy of no family (a plugin) waits for none. It breaks when a compile run raised (its
+    worker died) or outlasts the budget, and prints the notice once while it compiles."""
+    from concurrent.futures import Future
+
+    clip, sns, probe = _jobs(tmp_path, "clip", "sns", PROBE)[:3]
+    stage = object.__new__(process_pool._CompileStage)
+    compiling, compiled = Future(), Future()
+    compiled.set_result(None)
+    stage.futures = {"sns": compiling, "projection": compiled}
+    stage.start, stage.budget, stage.notice = 0.0, None, True
+    calls = []
+    monkeypatch.setattr(process_pool, "_announce_compilation", lambda: calls.append(1))
+    assert stage.waits(sns) and not stage.waits(clip) and not stage.waits(probe)
+    assert stage.pending() == [compiling]
+    assert not stage.broken() and not stage.broken()
+    assert calls == [1]  # once, the stage being past NOTICE_AFTER
+    stage.budget = 1.0  # started at monotonic 0: long over
+    assert stage.broken()
+    stage.budget = None
+    compiling.set_exception(RuntimeError("worker died"))
+    assert stage.broken() and not stage.waits(sns)

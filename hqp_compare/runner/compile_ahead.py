@@ -6,7 +6,8 @@ both compile it; a worker that starts with a family compiled by nobody yet waits
 but its own compiler. So before the runs the pool does a few steps of one run of each family
 of its strategies (:attr:`~hqp_compare.strategies.base.Strategy.kernel_family`), the families
 with the longest compile first: each family compiles once, the families in parallel, and every
-run after loads its kernels from the cache. With a warm cache this only loads them.
+run of a family starts once it is compiled and loads its kernels from the cache (while the
+other workers may still compile theirs). With a warm cache this only loads them.
 
 The shortened runs are real runs (the case, the strategy and its parameters of the family's
 first job, its priority check on or off with the same twins) cut to :data:`STEPS` steps, so
@@ -31,19 +32,25 @@ from .worker import Job
 STEPS = 3
 
 
+def kernel_family(job: Job) -> str:
+    """The kernel family of ``job``'s strategy; ``""`` for none: a strategy in pure Python, or
+    a plugin (whose code never runs in this process)."""
+    if not is_builtin(job.spec.name):
+        return ""
+    return strategy_class(job.spec.name).kernel_family or ""
+
+
 def families_ahead(todo: Iterable[Job]) -> list[Job]:
     """The first job of each kernel family in ``todo``, cut to :data:`STEPS` steps, longest
     compile first (then in order of appearance). Strategies of no family (pure Python) and
     plugins (whose code never runs in this process) compile nothing ahead."""
     first: dict[str, tuple[float, int, Job]] = {}
     for job in todo:
-        if not is_builtin(job.spec.name):  # a plugin's code runs in the workers only
-            continue
-        cls = strategy_class(job.spec.name)
-        if cls.kernel_family and cls.kernel_family not in first:
+        family = kernel_family(job)
+        if family and family not in first:
             short = dataclasses.replace(job, case=dataclasses.replace(
                 job.case, horizon=STEPS * job.case.dt))  # fmt: skip
-            first[cls.kernel_family] = (cls.compile_seconds, len(first), short)
+            first[family] = (strategy_class(job.spec.name).compile_seconds, len(first), short)
     ranked = sorted(first.values(), key=lambda entry: (-entry[0], entry[1]))
     return [job for _, _, job in ranked]
 

@@ -1,15 +1,16 @@
 """Runs in a pool of spawned worker processes, watched for crashes and time limits.
 
-Before the runs, the pool compiles the kernels of their strategies, one kernel family per
-worker at a time (:mod:`.compile_ahead`). At most :data:`IN_FLIGHT` runs per worker are in
-flight. The parent watches each worker's heartbeat (:mod:`.worker`): a run over its
-``run_timeout``, or whose current step is over ``step_timeout``, is recorded as failed with the
-step it reached, the pool is stopped (a stuck worker may be inside compiled code and never
-answer) and the other runs in flight go back to the queue. If a worker dies (segfault,
-``os._exit``, out of memory) the pool breaks: the runs it held are retried once, each alone in
-a fresh worker, and recorded as failed naming the crash if that worker dies too. Workers ignore
-SIGINT: on Ctrl-C the parent stops the workers and re-raises ``KeyboardInterrupt``; every run
-saved before stays saved.
+First the pool compiles the kernels of the runs' strategies, one kernel family per worker at
+a time (:mod:`.compile_ahead`); the runs start in order, each once its own family is
+compiled, so a worker done compiling goes on with them while another still compiles. At most
+:data:`IN_FLIGHT` runs per worker are in flight. The parent watches each worker's heartbeat
+(:mod:`.worker`): a run over its ``run_timeout``, or whose current step is over
+``step_timeout``, is recorded as failed with the step it reached, the pool is stopped (a stuck
+worker may be inside compiled code and never answer) and the other runs in flight go back to
+the queue. If a worker dies (segfault, ``os._exit``, out of memory) the pool breaks: the runs
+it held are retried once, each alone in a fresh worker, and recorded as failed naming the
+crash if that worker dies too. Workers ignore SIGINT: on Ctrl-C the parent stops the workers
+and re-raises ``KeyboardInterrupt``; every run saved before stays saved.
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ from tqdm import tqdm
 from ..errors import UsageError
 from ..kernels.backend import COMPILE_NOTICE
 from ..main_module import spawnable_main
-from .compile_ahead import STEPS, compile_run, families_ahead
+from .compile_ahead import STEPS, compile_run, families_ahead, kernel_family
 from .limits import NO_LIMITS, Limits
 from .worker import SLOT, Job, init_worker, ready, run_one
 
@@ -209,23 +210,40 @@ def run_in_workers(
         ahead = []  # once: after a pool that broke or stopped, the runs compile what they use
 
 
-def _compile_ahead(pool: _Pool, ahead: Sequence[Job], limits: Limits, notice: bool) -> bool:
-    """Compile the kernel families of ``ahead`` in ``pool`` before any run (each family in one
-    worker, longest first), with the notice if ``notice`` and it takes longer than loading
-    cached kernels; False, with the pool stopped, if a worker died or this took longer than
-    one run may (:func:`_stage_budget`)."""
-    futures = [pool.executor.submit(compile_run, job) for job in ahead]
-    budget = _stage_budget(limits)
-    first = NOTICE_AFTER if budget is None else min(budget, NOTICE_AFTER)
-    _, pending = wait(futures, timeout=first)
-    if pending:  # loading cached kernels takes about 1 s: these compile
-        if notice:
+class _CompileStage:
+    """The compile stage of a pool: one shortened run per kernel family of ``ahead``, longest
+    first (:mod:`.compile_ahead`). The runs start in their order, each once its own family is
+    compiled: a worker done compiling goes on with them while another still compiles (no core
+    idles through the end of the stage); strategies of no family wait for no family. The notice
+    is printed once if the stage outlasts loading cached kernels (:data:`NOTICE_AFTER`)."""
+
+    def __init__(self, pool: _Pool, ahead: Sequence[Job], limits: Limits, notice: bool) -> None:
+        self.futures = {kernel_family(job): pool.executor.submit(compile_run, job)
+                        for job in ahead}  # fmt: skip
+        self.start = time.monotonic()
+        self.budget = _stage_budget(limits)
+        self.notice = notice
+
+    def pending(self) -> list[Future]:
+        """The families' runs not finished yet."""
+        return [fut for fut in self.futures.values() if not fut.done()]
+
+    def waits(self, job: Job) -> bool:
+        """Whether ``job``'s kernel family is still compiling."""
+        fut = self.futures.get(kernel_family(job))
+        return fut is not None and not fut.done()
+
+    def broken(self) -> bool:
+        """Whether the stage failed: a worker died, or it took longer than one run may
+        (:func:`_stage_budget`); prints the notice when it is due."""
+        pending = self.pending()
+        elapsed = time.monotonic() - self.start
+        if pending and self.notice and elapsed >= NOTICE_AFTER:  # loading takes about 1 s
             _announce_compilation()
-        _, pending = wait(pending, timeout=None if budget is None else budget - first)
-    if pending or any(f.exception() is not None for f in futures):
-        pool.stop()
-        return False
-    return True
+            self.notice = False
+        if any(fut.done() and fut.exception() is not None for fut in self.futures.values()):
+            return True
+        return bool(pending) and self.budget is not None and elapsed > self.budget
 
 
 def _announce_compilation() -> None:
@@ -254,11 +272,19 @@ def _run_pool(queue: deque[Job], jobs: int, keep_traces: bool, finish: Finish,
     token = 0
     try:
         pool.started()
-        if ahead and not _compile_ahead(pool, ahead, limits, notice):
-            return lost  # the pool is stopped: the caller starts another without compiling
+        stage = _CompileStage(pool, ahead, limits, notice) if ahead else None
         running: dict[Future, tuple[int, Job]] = {}
-        while running or (queue and not lost):
+        while running or (queue and not lost) or stage is not None:
+            if stage is not None and stage.broken():
+                # the pool is stopped: the caller starts another without compiling
+                pool.stop()
+                queue.extendleft(job for _, job in reversed(running.values()))
+                return lost
+            if stage is not None and not stage.pending():
+                stage = None
             while queue and not lost and len(running) < IN_FLIGHT * jobs:
+                if stage is not None and stage.waits(queue[0]):
+                    break  # the runs start in order: the next one's family is compiling
                 job = queue.popleft()
                 token += 1
                 try:
@@ -267,11 +293,15 @@ def _run_pool(queue: deque[Job], jobs: int, keep_traces: bool, finish: Finish,
                     lost.append(job)
                     continue
                 running[fut] = (token, job)
-            if not running:
+            if not running and stage is None:
                 break
-            finished, _ = wait(running, timeout=POLL if limits.any else None,
+            watched = [*running, *(stage.pending() if stage is not None else ())]
+            polling = limits.any or stage is not None
+            finished, _ = wait(watched, timeout=POLL if polling else None,
                                return_when=FIRST_COMPLETED)  # fmt: skip
             for fut in finished:
+                if fut not in running:
+                    continue  # a family compiled: its runs go in at the next turn
                 _, job = running.pop(fut)
                 outcome = _outcome(fut, job)
                 if outcome is None:
