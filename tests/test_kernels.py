@@ -490,3 +490,40 @@ def test_cold_process_without_cache_location_works():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True, cwd=ROOT, timeout=600)  # fmt: skip
     assert "alpha" in out.stdout and "sns" in out.stdout
+
+
+def test_a_kernels_opt_level_holds_for_its_compilation_only():
+    """``jit(opt=1)`` compiles its kernel (and what compiles inside it) at LLVM level 1 and puts
+    numba's level back afterwards; a kernel without ``opt`` compiles at numba's."""
+    import numba.core.config as config
+    from numba.core import event
+
+    seen: list[tuple[str, int]] = []
+
+    class Listener(event.Listener):
+        def on_start(self, ev):
+            seen.append((ev.data["dispatcher"].py_func.__name__, int(config.OPT)))
+
+        def on_end(self, ev):
+            pass
+
+    # functions without a source file: numba cannot cache them, so they compile in this test
+    namespace: dict = {}
+    exec("def inner_add(x):\n    return x + 1.0\n", namespace)
+    inner = jit(namespace["inner_add"], internal=True)
+    namespace["inner"] = inner
+    exec("def outer_twice(x):\n    return inner(x) * 2.0\n", namespace)
+    exec("def plain_less(x):\n    return x - 1.0\n", namespace)
+    outer = jit(namespace["outer_twice"], opt=1)
+    plain = jit(namespace["plain_less"])
+    before = int(config.OPT)
+    listener = Listener()
+    event.register("numba:compile", listener)
+    try:
+        assert outer(1.5) == 5.0 and plain(1.5) == 0.5
+    finally:
+        event.unregister("numba:compile", listener)
+    assert int(config.OPT) == before
+    levels = dict(seen)
+    assert levels["outer_twice"] == 1 and levels["inner_add"] == 1
+    assert levels["plain_less"] == before

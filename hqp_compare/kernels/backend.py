@@ -118,6 +118,12 @@ def _stamp_with_package_sources(dispatcher: Any) -> None:
         cache_file._source_stamp = (cache_file._source_stamp, _package_fingerprint())
 
 
+#: LLVM optimisation level of the warm starts of ``hqp`` and ``weighted`` (and of the kernels
+#: they compile): at numba's default 3 the ``hqp`` family takes 13-14 s of CPU to compile, at 1
+#: about 11.5 s, and its steps are as fast (paper -2 % to n = 48 +2 %, TALOS +0.6 %). SNS and
+#: the projection kernels lose 2-9 % at level 1 and keep numba's.
+QUICK_OPT = 1
+
 #: The one-line notice printed on stderr (a terminal) when a process first compiles a kernel.
 COMPILE_NOTICE = "hqp-compare: compiling kernels (first run only) ..."
 
@@ -183,12 +189,16 @@ class Kernel:
     :data:`QP_KERNEL_SOURCES`: a kernel reads constants and calls kernels from these files only.
     """
 
-    def __init__(self, fn: Callable[..., Any], internal: bool = False) -> None:
+    def __init__(self, fn: Callable[..., Any], internal: bool = False,
+                 opt: int | None = None) -> None:  # fmt: skip
         functools.update_wrapper(self, fn)
         #: The undecorated function.
         self.py_func = fn
         #: Called from other kernels only: compiled without a Python wrapper (faster).
         self.internal = internal
+        #: LLVM optimisation level of this kernel's compilations, the kernels it calls compiled
+        #: with it included (None: numba's, ``NUMBA_OPT``, 3 by default).
+        self.opt = opt
 
     @functools.cached_property
     def compiled(self) -> Any:
@@ -205,9 +215,9 @@ class Kernel:
         try:
             dispatcher = numba.njit(cache=True, **options)(self.py_func)
         except RuntimeError:  # no writable cache location: compile in every process instead
-            return numba.njit(cache=False, **options)(self.py_func)
+            return _at_opt_level(numba.njit(cache=False, **options)(self.py_func), self.opt)
         _stamp_with_package_sources(dispatcher)
-        return dispatcher
+        return _at_opt_level(dispatcher, self.opt)
 
     @property
     def _numba_type_(self) -> Any:
@@ -220,8 +230,34 @@ class Kernel:
         return f"<kernel {self.py_func.__module__}.{self.py_func.__qualname__}>"
 
 
-def jit(fn: Callable[..., Any] | None = None, *, internal: bool = False) -> Any:
-    """Decorator making ``fn`` a :class:`Kernel`: ``@jit`` or ``@jit(internal=True)``."""
+def _at_opt_level(dispatcher: Any, level: int | None) -> Any:
+    """``dispatcher``, its compilations run at LLVM optimisation level ``level`` (numba's
+    ``config.OPT``, read each time a module is optimised, set for the compilation and restored,
+    under numba's compiler lock): the kernels it calls that compile with it take that level too.
+    ``level`` None: unchanged. A kernel loaded from the cache is what its compilation made."""
+    if level is None:
+        return dispatcher
+    config: Any = importlib.import_module("numba.core.config")
+    lock = importlib.import_module("numba.core.compiler_lock").global_compiler_lock
+    compile_ = dispatcher.compile
+
+    def compile(sig: Any) -> Any:
+        with lock:
+            previous = config.OPT
+            config.OPT = type(previous)(level)
+            try:
+                return compile_(sig)
+            finally:
+                config.OPT = previous
+
+    dispatcher.compile = compile
+    return dispatcher
+
+
+def jit(fn: Callable[..., Any] | None = None, *, internal: bool = False,
+        opt: int | None = None) -> Any:  # fmt: skip
+    """Decorator making ``fn`` a :class:`Kernel`: ``@jit``, ``@jit(internal=True)``, and
+    ``opt`` the LLVM optimisation level of its compilations (default numba's)."""
     if fn is None:
-        return functools.partial(Kernel, internal=internal)
-    return Kernel(fn, internal)
+        return functools.partial(Kernel, internal=internal, opt=opt)
+    return Kernel(fn, internal, opt)

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..kernels.backend import jit
+from ..kernels.backend import QUICK_OPT, jit
 from ..kernels.box import free_mask
 from ..kernels.linalg import (
     cholesky_in_place,
@@ -436,7 +436,7 @@ def face_certificate(
     return stationary(A, c, g, tmatvec(C, lam), lam), True, z, lam
 
 
-@jit
+@jit(opt=QUICK_OPT)
 def warm_weighted(
     J: np.ndarray,
     v: np.ndarray,

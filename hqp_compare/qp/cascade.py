@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..kernels.backend import jit
+from ..kernels.backend import QUICK_OPT, jit
 from ..kernels.box import free_mask
 from ..kernels.linalg import (
     certainly_full_column_rank,
@@ -166,7 +166,7 @@ def _any_active(signs: np.ndarray) -> bool:
     return False
 
 
-@jit
+@jit(opt=QUICK_OPT)
 def warm_cascade(
     J: np.ndarray,
     v: np.ndarray,
