@@ -118,11 +118,14 @@ def _stamp_with_package_sources(dispatcher: Any) -> None:
         cache_file._source_stamp = (cache_file._source_stamp, _package_fingerprint())
 
 
-#: LLVM optimisation level of the warm starts of ``hqp`` and ``weighted`` (and of the kernels
-#: they compile): at numba's default 3 the ``hqp`` family takes 13-14 s of CPU to compile, at 1
-#: about 11.5 s, and its steps are as fast (paper -2 % to n = 48 +2 %, TALOS +0.6 %). SNS and
-#: the projection kernels lose 2-9 % at level 1 and keep numba's.
+#: LLVM optimisation levels below numba's default (3) for the kernels whose compilation costs
+#: most, where the steps lose nothing measurable (bench medians on the 2-core machine; CPU of
+#: compiling a family in a 3-step run): ``QUICK_OPT`` for the warm starts of ``hqp`` and
+#: ``weighted`` (``hqp`` 13.5-14 -> 12 s; its steps -2 % on the paper case to +2 % at n = 48,
+#: TALOS +0.6 %), ``LEAN_OPT`` for SNS (9 -> 8.3 s; steps within 2 %; at level 1 they lose 2-9 %).
+#: The projection kernels keep numba's (1-2 % slower on TALOS at level 2).
 QUICK_OPT = 1
+LEAN_OPT = 2
 
 #: The one-line notice printed on stderr (a terminal) when a process first compiles a kernel.
 COMPILE_NOTICE = "hqp-compare: compiling kernels (first run only) ..."

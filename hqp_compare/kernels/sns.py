@@ -16,7 +16,7 @@ import math
 
 import numpy as np
 
-from .backend import jit
+from .backend import LEAN_OPT, jit
 from .box import max_scale, task_maxima
 from .linalg import (
     certainly_full_column_rank,
@@ -281,7 +281,7 @@ def sns_whole(
     return scale
 
 
-@jit
+@jit(opt=LEAN_OPT)
 def sns_solve(
     J: np.ndarray,
     v: np.ndarray,
