@@ -122,8 +122,8 @@ def _stamp_with_package_sources(dispatcher: Any) -> None:
 #: most, where the steps lose nothing measurable (bench medians on the 2-core machine; CPU of
 #: compiling a family in a 3-step run): ``QUICK_OPT`` for the warm starts of ``hqp`` and
 #: ``weighted`` (``hqp`` 13.5-14 -> 12 s; its steps -2 % on the paper case to +2 % at n = 48,
-#: TALOS +0.6 %), ``LEAN_OPT`` for SNS (9 -> 8.3 s; steps within 2 %; at level 1 they lose 2-9 %).
-#: The projection kernels keep numba's (1-2 % slower on TALOS at level 2).
+#: TALOS +0.6 %), ``LEAN_OPT`` for SNS (9 -> 8.3 s) and the projection kernel (4.5 -> 3.8 s with
+#: the CLIK step), whose steps stay within 2 % (at level 1 they lose 2-9 %).
 QUICK_OPT = 1
 LEAN_OPT = 2
 

@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 
-from .backend import jit
+from .backend import LEAN_OPT, jit
 from .box import clip_into, max_scale, roundoff_slack
 from .linalg import (
     MAX_WARM_CHAIN,
@@ -37,7 +37,7 @@ CHAIN_SHIFT = 2
 UNCONSTRAINED, CLIP, UNIFORM, ALPHA = 0, 1, 2, 3
 
 
-@jit
+@jit(opt=LEAN_OPT)
 def projection_solve(
     J: np.ndarray,
     v: np.ndarray,
