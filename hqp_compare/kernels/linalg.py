@@ -224,9 +224,7 @@ def _finish_wide(
     m = W.shape[0]
     s = np.empty(m)
     order = np.empty(m, dtype=np.int64)
-    status = OK if jacobi_rows(W, m, G, m) >= 0 else NO_CONVERGENCE
-    row_norms(W, m, s)
-    order_desc(s, m, order)
+    status = finish_rows(W, m, G, s, order)
     return status, W, G, s, order
 
 
@@ -241,9 +239,7 @@ def _finish_tall(
     f, m = T.shape
     s = np.empty(f)
     order = np.empty(f, dtype=np.int64)
-    status = OK if jacobi_rows(T, f, H, f) >= 0 else NO_CONVERGENCE
-    row_norms(T, f, s)
-    order_desc(s, f, order)
+    status = finish_rows(T, f, H, s, order)
     W = np.empty((f, f))
     G = np.zeros((f, m))
     for i in range(f):
@@ -317,13 +313,13 @@ def decompose_rows(
 
 @jit(internal=True)
 def finish_rows(W: np.ndarray, m: int, G: np.ndarray, s: np.ndarray, order: np.ndarray) -> int:
-    """Orthogonalise the rows ``W[:m]`` by Jacobi rotations accumulated into ``G[:m, :m]``, then
-    ``s`` (their norms) and ``order`` (by decreasing ``s``). Returns the status."""
-    if jacobi_rows(W, m, G, m) < 0:
-        return NO_CONVERGENCE
+    """Orthogonalise the rows ``W[:m]`` by Jacobi rotations accumulated into ``G[:m, :m]``
+    (``s``, length ``>= m``, their work space), then ``s`` (the rows' norms) and ``order`` (by
+    decreasing ``s``). Returns the status; the Jacobi drivers of every SVD of the kernels."""
+    status = OK if jacobi_rows_into(W, m, G, m, s) >= 0 else NO_CONVERGENCE
     row_norms(W, m, s)
     order_desc(s, m, order)
-    return OK
+    return status
 
 
 @jit(internal=True)

@@ -41,14 +41,12 @@ from .backend import jit
 from .linalg import (
     apply_factors,
     factors_into,
-    jacobi_rows_into,
+    finish_rows,
     matmul_into,
     matvec2_into,
     matvec_into,
-    order_desc,
     reflect_into,
     rotate_rows,
-    row_norms,
 )
 from .status import NO_CONVERGENCE, OK, REJECTED
 from .tolerances import COND_TOL, SATURABLE_TOL
@@ -80,18 +78,7 @@ def svd_wide(W: np.ndarray, G: np.ndarray, s: np.ndarray, order: np.ndarray) -> 
         for t in range(r):
             G[i, t] = 0.0
         G[i, i] = 1.0
-    return finish_wide(W, G, s, order)
-
-
-@jit(internal=True)
-def finish_wide(W: np.ndarray, G: np.ndarray, s: np.ndarray, order: np.ndarray) -> int:
-    """The Jacobi rotations of :func:`svd_wide` from the rotation ``G`` already applied to
-    ``W`` (``W = G A``), accumulated into ``G``; then ``s`` and ``order``. The status."""
-    r = W.shape[0]
-    status = OK if jacobi_rows_into(W, r, G, r, s) >= 0 else NO_CONVERGENCE  # s: work space
-    row_norms(W, r, s)
-    order_desc(s, r, order)
-    return status
+    return finish_rows(W, r, G, s, order)
 
 
 @jit(internal=True)
@@ -113,7 +100,7 @@ def svd_wide_from(
             for t in range(r):
                 G[i, t] = R[i, t]
         rotate_rows(G, r, A, W)
-        status = finish_wide(W, G, s, order)
+        status = finish_rows(W, r, G, s, order)
     else:
         for i in range(r):
             for t in range(L):

@@ -234,8 +234,9 @@ def warm_cascade(
             vk = v[starts[k] : starts[k + 1]]
         else:
             Jk, vk = eye, zero
-        status, r, A, W, G, s, V = level_factors(Jk, Z, box and nfree == n, rank_tol,
-                                                 rotations[k], shapes[k])  # fmt: skip
+        boxed = box and nfree == n  # Z selects every joint: Z = I
+        status, r, A, W, G, s, V = level_factors(Jk, Z, boxed, rank_tol, rotations[k],
+                                                 shapes[k])  # fmt: skip
         if status != OK:
             return False
         if r == 0:
@@ -276,7 +277,6 @@ def warm_cascade(
             for i in range(n):
                 x[i] = min(max(x[i] + Z[i, 0] * z1, lo[i]), hi[i])
             break
-        boxed = box and nfree == n
         if boxed and A.shape[0] <= d and not _any_active(signs[k]):
             # no joint at a bound: the face is the whole space, whose minimiser the level's SVD
             # gives (box_certificate would take a second SVD of the same A)
@@ -296,8 +296,8 @@ def warm_cascade(
             x[i] = min(max(x[i] + step[i], lo[i]), hi[i])
         if r == d:
             break  # no freedom left: the remaining levels are determined
-        if k < levels - 1:  # (Z = I on the first level when every joint is free)
-            Z = complement_basis(V, r) if box and nfree == n else reflect_complement(Z, V, r)
+        if k < levels - 1:
+            Z = complement_basis(V, r) if boxed else reflect_complement(Z, V, r)
         box = False
     for i in range(n):
         x_out[i] = x[i]
