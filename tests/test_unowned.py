@@ -8,6 +8,7 @@ import pytest
 
 from hqp_compare import StepProblem, get_strategy
 from hqp_compare.kernels.backend import NUMBA_AVAILABLE, jit
+from hqp_compare.kernels.linalg import rotation_store
 from hqp_compare.kernels.sns import sns_solve, sns_work
 from hqp_compare.kernels.status import OK, SMALL_WORK
 from hqp_compare.kernels.unowned import unowned
@@ -66,7 +67,7 @@ def test_sns_refuses_a_work_space_too_small():
     args = (problem.stacked_jacobian, problem.stacked_velocity, problem.row_starts,
             problem.lower, problem.upper, get_strategy("sns")._fpar, False, np.empty(4),
             np.empty(2))  # fmt: skip
-    cold = (np.empty((2, 4, 4)), np.full((2, 3), -1))
+    cold = rotation_store(2, 4)
     assert sns_solve(*args, sns_work(4)[:-1], *cold) == SMALL_WORK
     assert sns_solve(*args, sns_work(4), *cold) == OK
 
@@ -88,8 +89,7 @@ def test_sns_answers_do_not_depend_on_what_the_work_space_held():
                 qdot, scales = np.empty(n), np.empty(3)
                 status = sns_solve(p.stacked_jacobian, p.stacked_velocity, p.row_starts,
                                    p.lower, p.upper, get_strategy("sns")._fpar, optimal, qdot,
-                                   scales, work, np.empty((3, n, n)),
-                                   np.full((3, 3), -1))  # fmt: skip
+                                   scales, work, *rotation_store(3, n))  # fmt: skip
                 assert status == OK
                 answers.append(np.concatenate((qdot, scales)))
             for other in answers[1:]:

@@ -11,6 +11,7 @@ from conftest import PAPER
 from hqp_compare import get_strategy
 from hqp_compare.bench.benchmark import bench_strategy, floor_timer
 from hqp_compare.kernels.backend import NUMBA_AVAILABLE
+from hqp_compare.kernels.linalg import rotation_store
 from hqp_compare.qp.cascade import warm_cascade
 from hqp_compare.scenario import load_scenario
 from hqp_compare.simulation import Case, simulate
@@ -61,8 +62,7 @@ def test_a_wrong_active_set_is_never_accepted():
                 continue  # huge tasks: the strategy rescales them before the kernel
             ok = warm_cascade(problem.stacked_jacobian, problem.stacked_velocity,
                               problem.row_starts, lo, hi, FIXED_JOINT_TOL, 1e-9, 1e-10, True,
-                              True, guess, np.empty((*guess.shape, n)),
-                              np.full((guess.shape[0], 3), -1), x)  # fmt: skip
+                              True, guess, *rotation_store(guess.shape[0], n), x)  # fmt: skip
             if ok:
                 accepted += 1
                 scale = 1.0 + np.abs(expected.qdot).max()

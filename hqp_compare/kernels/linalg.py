@@ -158,6 +158,13 @@ def svd_rows(A: np.ndarray) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, np
     return _finish_tall(_transposed(A), np.eye(f))
 
 
+def rotation_store(levels: int, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(rotations, records)`` for ``levels`` SVDs of at most ``n`` rows or columns carried
+    from step to step (:func:`svd_rows_from`, :func:`warm_start`): ``(levels, n, n)`` rotations
+    and ``(levels, 3)`` int64 records of nothing decomposed yet (every start cold)."""
+    return np.empty((levels, n, n)), np.full((levels, 3), -1, dtype=np.int64)
+
+
 @jit(internal=True)
 def warm_start(shape: np.ndarray, m: int, f: int) -> bool:
     """Whether an SVD of an ``m x f`` matrix starts from the rotation a previous one left,

@@ -7,6 +7,7 @@ import time
 import numpy as np
 
 from .backend import NUMBA_AVAILABLE
+from .linalg import rotation_store
 from .planar_clik import POSITION, clik_step
 from .projection import ALPHA, AUGMENTED, projection_solve
 from .sns import sns_solve, sns_work
@@ -40,8 +41,8 @@ def warm_up() -> dict[str, float]:
     start = time.perf_counter()
     for optimal in (False, True):
         sns_solve(J, v, starts, lower, upper, np.array([1e-2, 1e-2, 1e-12, np.inf, 0.0]),
-                  optimal, np.empty(n), np.empty(p), sns_work(n), np.empty((p, n, n)),
-                  np.full((p, 3), -1))  # fmt: skip
+                  optimal, np.empty(n), np.empty(p), sns_work(n),
+                  *rotation_store(p, n))  # fmt: skip
     times["sns"] = time.perf_counter() - start
     start = time.perf_counter()
     steps, dt = 2, 1e-3  # one position task of a 2-link arm, two steps

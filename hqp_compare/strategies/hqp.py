@@ -65,6 +65,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from ..kernels.linalg import rotation_store
 from ..kernels.tolerances import RANK_TOL
 from ..problem import StepProblem, StepResult
 from ..qp.active_set import ZERO_ROW_TOL, active_signs
@@ -176,8 +177,7 @@ class HQP(QPStrategy):
         signs = self._signs
         if signs is None or signs.shape != shape:
             signs = self._signs = np.zeros(shape, dtype=np.int8)
-            self._rotations = np.empty((*shape, n))
-            self._shapes = np.full((shape[0], 3), -1, dtype=np.int64)
+            self._rotations, self._shapes = rotation_store(shape[0], n)
         if self.use_kernels():
             if self.warm_start:
                 x = np.empty(n)

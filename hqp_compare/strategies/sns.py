@@ -50,6 +50,7 @@ import numpy as np
 
 from ..errors import StrategyError
 from ..kernels.backend import resolve_backend
+from ..kernels.linalg import rotation_store
 from ..kernels.sns import sns_solve, sns_work
 from ..kernels.status import NO_CONVERGENCE, OK, RESCALE
 from ..kernels.tolerances import COND_TOL, MULTIPLIER_TOL, RANK_TOL, SATURABLE_TOL, STEP_TOL
@@ -432,8 +433,8 @@ class SNSBase(Strategy):
         work = sns_work(n)
         rotations = self._rotations
         if rotations is None or rotations.shape != (p, n, n):
-            rotations = self._rotations = np.empty((p, n, n))
-            self._shapes = np.full((p, 3), -1, dtype=np.int64)
+            rotations, self._shapes = rotation_store(p, n)
+            self._rotations = rotations
         kernel = sns_solve.compiled
         status = kernel(J, problem.stacked_velocity, starts, problem.lower, problem.upper,
                         self._fpar, self.optimal, qdot, scales, work, rotations,
