@@ -8,6 +8,7 @@ from __future__ import annotations
 import json
 import os
 import signal
+import struct
 import subprocess
 import sys
 import time
@@ -255,6 +256,48 @@ def test_workers_exit_when_their_parent_is_killed(tmp_path, started):
         _wait_for(lambda: not _alive(workers), timeout=10.0)
     finally:
         parent.kill()
+
+
+def _send_part_of_a_result(marker: str) -> None:
+    """In a worker: write the first bytes of a 1 MB result into the pool's result pipe, as a
+    worker stopped while it sends a trace leaves them, touch ``marker``, then wait."""
+    frame = sys._getframe()
+    while frame is not None and "result_queue" not in frame.f_locals:
+        frame = frame.f_back  # the executor's worker loop, which holds the result queue
+    if frame is not None:
+        frame.f_locals["result_queue"]._writer._send(struct.pack("!i", 2**20) + bytes(1000))
+        Path(marker).write_text("sent")
+    time.sleep(600)
+
+
+def test_a_pool_stopped_while_a_worker_sends_a_result_lets_its_process_exit(tmp_path):
+    """The executor's thread reading the cut message must end, or the interpreter's exit waits
+    for it forever (a SIGTERM'd run printed its last line and hung)."""
+    marker = tmp_path / "sent"
+    script = ("import sys, time\n"
+              "from pathlib import Path\n"
+              "from hqp_compare.runner import process_pool\n"
+              "from test_resume_tags import _send_part_of_a_result\n"
+              "pool = process_pool._Pool(1)\n"
+              "pool.started()\n"
+              f"pool.executor.submit(_send_part_of_a_result, {str(marker)!r})\n"
+              "deadline = time.monotonic() + 60\n"
+              f"while not Path({str(marker)!r}).exists() and time.monotonic() < deadline:\n"
+              "    time.sleep(0.02)\n"
+              "pool.stop()\n"
+              "print('stopped', flush=True)\n")  # fmt: skip
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), str(ROOT / "tests")])}
+    child = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE,
+                             stderr=subprocess.PIPE, text=True, cwd=ROOT, env=env)  # fmt: skip
+    try:
+        out, err = child.communicate(timeout=120)
+    except subprocess.TimeoutExpired:
+        child.kill()
+        out, err = child.communicate()
+        pytest.fail(f"the process did not exit after stopping its pool: {out!r} {err[-500:]!r}")
+    if not marker.exists():
+        pytest.skip("this Python's executor keeps its result queue elsewhere")
+    assert child.returncode == 0 and out == "stopped\n", err
 
 
 @needs_proc

@@ -134,6 +134,7 @@ class _Pool:
         pool = self.executor
         # taken before shutdown forgets them
         processes = list((getattr(pool, "_processes", None) or {}).values())
+        results = getattr(pool, "_result_queue", None)
         terminate = getattr(pool, "terminate_workers", None)  # Python >= 3.14
         if terminate is not None:
             terminate()
@@ -143,6 +144,19 @@ class _Pool:
                 process.terminate()
         for process in processes:
             process.join(timeout=5)
+        _end_partial_result(results)
+
+
+def _end_partial_result(results: Any) -> None:
+    """Close this process's write end of the executor's result pipe, once its workers are
+    gone. A worker stopped while it sent a result (a trace of megabytes) leaves part of a
+    message in the pipe: the executor's thread then waits in ``recv`` for the rest, and since
+    this process holds a write end too, no end of file ever comes; the interpreter's exit joins
+    that thread and hangs. With the write end closed the read sees the end of file and the
+    thread ends, the pool broken."""
+    writer = getattr(results, "_writer", None)
+    if writer is not None:
+        writer.close()
 
 
 def _outcome(fut: Future, job: Job):
