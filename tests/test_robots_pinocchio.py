@@ -297,22 +297,28 @@ def test_the_depth_of_a_urdf_is_its_longest_chain():
     assert chain_depth("not xml <") is None  # pinocchio names that problem
 
 
-def test_a_urdf_too_deep_for_pinocchio_is_one_line_not_a_segfault(tmp_path):
-    """A chain of 5,000 joints crashed pinocchio's parser (rc -11, in the CLI too); a tree of
-    more joints than the limit, but shallow, loads."""
-    from hqp_compare.robots.urdf_depth import MAX_DEPTH
+def test_a_urdf_too_deep_for_pinocchio_is_one_line_not_a_segfault(tmp_path, monkeypatch):
+    """A chain of 5,000 joints crashed pinocchio's parser (rc -11, in the CLI too); pinocchio
+    parses a chain of the limit; and (with the limit lowered, since pinocchio's ``createData``
+    takes seconds on hundreds of joints) a tree of more joints than the limit, but shallow,
+    loads."""
+    import pinocchio as pin
+
+    from hqp_compare.robots import urdf_depth
 
     deep = tmp_path / "deep.urdf"
     deep.write_text(_chain_urdf(5000))
     proc = subprocess.run([sys.executable, "-m", "hqp_compare", "robot", str(deep)],
                           capture_output=True, text=True, timeout=120)  # fmt: skip
     assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1, proc.stderr
-    assert f"a chain of 5000 joints, more than the {MAX_DEPTH}" in proc.stderr
-    with pytest.raises(RobotError, match=f"chain of {MAX_DEPTH + 1} joints"):
-        load_urdf(_write(tmp_path / "edge.urdf", _chain_urdf(MAX_DEPTH + 1)))
-    assert load_urdf(_write(tmp_path / "ok.urdf", _chain_urdf(MAX_DEPTH))).nv == MAX_DEPTH
-    tree = load_urdf(_write(tmp_path / "tree.urdf", _chain_urdf(600, lambda i: (i - 1) // 2)))
-    assert tree.nv == 600  # as many joints, in a shallow tree
+    assert f"a chain of 5000 joints, more than the {urdf_depth.MAX_DEPTH}" in proc.stderr
+    assert pin.buildModelFromXML(_chain_urdf(urdf_depth.MAX_DEPTH)).nv == urdf_depth.MAX_DEPTH
+    monkeypatch.setattr(urdf_depth, "MAX_DEPTH", 40)
+    with pytest.raises(RobotError, match="chain of 41 joints, more than the 40"):
+        load_urdf(_write(tmp_path / "edge.urdf", _chain_urdf(41)))
+    assert load_urdf(_write(tmp_path / "ok.urdf", _chain_urdf(40))).nv == 40
+    tree = load_urdf(_write(tmp_path / "tree.urdf", _chain_urdf(120, lambda i: (i - 1) // 2)))
+    assert tree.nv == 120  # three times as many joints, in a tree 6 deep
 
 
 def _write(path: Path, text: str) -> Path:
