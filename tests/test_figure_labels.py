@@ -55,6 +55,19 @@ def inside(fig: Figure) -> bool:
             and drawn.y1 <= box.y1 + tol)  # fmt: skip
 
 
+def apart(fig: Figure) -> bool:
+    """Whether the drawn boxes of ``fig``'s visible panels (with their tick labels, axis labels
+    and titles), its legends and its title overlap none of one another."""
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    renderer = canvas.get_renderer()
+    boxes = [ax.get_tightbbox(renderer) for ax in fig.axes if ax.get_visible()]
+    boxes += [legend.get_window_extent(renderer) for legend in fig.legends]
+    if fig._suptitle is not None:
+        boxes.append(fig._suptitle.get_window_extent(renderer))
+    return not any(a.overlaps(b) for i, a in enumerate(boxes) for b in boxes[i + 1 :])
+
+
 @pytest.fixture(scope="module")
 def paper(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("paper")
@@ -139,6 +152,20 @@ def test_robot_joint_velocities_are_named_with_their_bounds(talos):
     colours = [line.get_color() for line in fig.axes[0].get_lines() if line.get_linestyle() == "-"]
     assert len({tuple(np.round(c, 3)) for c in colours}) == case.robot.nv  # one each
     assert frame.filter(like="q[root_joint:q").shape[1] == 4  # the base quaternion
+
+
+def test_trace_figures_keep_panels_legend_and_title_apart_and_inside(paper, talos):
+    """Laid out with fixed margins and the legend's measured width: a 38-joint legend of two
+    columns, a grid whose last row is short, one panel alone."""
+    case, frame = talos
+    names = [t.name for t in case.tasks]
+    figures = [paper.plot_errors(), paper.plot_errors(by_task=True), paper.plot_scales(),
+               joint_velocities_figure(frame, zoom=0.05),
+               errors_by_task_figure(frame, names, case.priorities)]  # fmt: skip
+    assert [len([ax for ax in f.axes if ax.get_visible()]) for f in figures] == [3, 3, 1, 2, 5]
+    assert [len(legend_texts(f)) for f in figures[3:]] == [case.robot.nv + 1, 3]
+    for fig in figures:
+        assert apart(fig) and inside(fig), fig._suptitle.get_text()
 
 
 def test_sweep_figure_keeps_the_whole_title_and_its_labels_inside():

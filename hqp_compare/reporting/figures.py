@@ -28,12 +28,12 @@ def palette(count: int) -> list:
 
 
 def _grid(count: int, title: str, ylabel: str, width: float = 4.2, height: float = 3.0):
-    """A constrained-layout figure titled ``title`` with ``count`` panels sharing the time
-    axis, ``ROW`` per row (x labels on the last row, y labels on the first column); returns
-    it and its panels."""
+    """A figure titled ``title`` with ``count`` panels sharing the time axis, ``ROW`` per row
+    (x labels on the last row, y labels on the first column), placed when its legend is
+    (:func:`_legend`); returns it and its panels."""
     cols = min(count, ROW)
     rows = -(-count // cols)
-    fig = Figure(figsize=(width * cols + 2.2, height * rows + 0.6), layout="constrained")
+    fig = Figure(figsize=(width * cols + 2.2, height * rows + 0.6))
     axes = fig.subplots(rows, cols, squeeze=False, sharex=True)
     fig.suptitle(title)
     for ax in axes.flat[count:]:
@@ -49,9 +49,24 @@ def _grid(count: int, title: str, ylabel: str, width: float = 4.2, height: float
 
 
 def _legend(fig: Figure, handles: list, labels: list[str], title: str | None = None) -> None:
-    """A figure legend right of the panels, one column per 20 entries."""
-    fig.legend(handles, labels, loc="outside right upper", fontsize=8, title=title,
-               title_fontsize=8, ncols=-(-len(labels) // 20), frameon=False)  # fmt: skip
+    """A figure legend in the top right corner, in columns of at most 20 entries (more columns
+    where the figure is too short for them), and the panels of :func:`_grid` placed left of it
+    (:func:`place_panels`, with the legend's measured width: a constrained layout measures
+    every text of the figure, twice)."""
+    width, height = fig.get_size_inches()
+    top = 0.6  # [in] from the top: the title's height
+    cols = -(-len(labels) // 20)
+    while True:
+        legend = fig.legend(handles, labels, loc="upper right", fontsize=8, title=title,
+                            title_fontsize=8, ncols=cols, frameon=False,
+                            bbox_to_anchor=(1 - 0.05 / width, 1 - top / height))  # fmt: skip
+        extent = legend.get_window_extent()
+        if extent.height / fig.dpi <= height - top - 0.1 or cols >= len(labels):
+            break
+        legend.remove()
+        cols += 1
+    rows, panel_cols = fig.axes[0].get_subplotspec().get_gridspec().get_geometry()
+    place_panels(fig, rows, panel_cols, gaps=(0.95, 0.75), right=extent.width / fig.dpi + 0.3)
 
 
 def _task_label(name: str, priority: int) -> str:
