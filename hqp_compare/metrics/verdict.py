@@ -44,7 +44,6 @@ from itertools import combinations
 
 import numpy as np
 import pandas as pd
-from scipy.stats import binomtest, wilcoxon
 
 from ..errors import ResultsError
 
@@ -108,6 +107,8 @@ def holm(p_values: Sequence[float]) -> np.ndarray:
 def paired_test(differences: np.ndarray, dt: float) -> tuple[float, str, float]:
     """The two-sided p-value of paired differences, the test's name and the median of the
     differences it counts (``|d| > dt / 2``; NaN when none)."""
+    from scipy.stats import binomtest, wilcoxon  # 0.4 s to import: only where cases differ
+
     counted = differences[np.abs(differences) > dt / 2]
     if counted.size == 0:
         return 1.0, "no differing case", np.nan

@@ -48,6 +48,12 @@ def _grid(count: int, title: str, ylabel: str, width: float = 4.2, height: float
     return fig, list(axes.flat[:count])
 
 
+def panel_title(ax, title: str) -> None:
+    """``title`` above the panel at its top edge: placed, not found (matplotlib would measure
+    the tick labels of every panel at each draw to clear labels on top, which none has)."""
+    ax.set_title(title, y=1.0)
+
+
 def _legend(fig: Figure, handles: list, labels: list[str], title: str | None = None) -> None:
     """A figure legend in the top right corner, in columns of at most 20 entries (more columns
     where the figure is too short for them), and the panels of :func:`_grid` placed left of it
@@ -101,7 +107,7 @@ def errors_figure(traces: pd.DataFrame, task_names: Sequence[str],
         if shared:
             _tolerance(ax, next(iter(tols.values())))
         _log_errors(ax, list(tols.values()))
-        ax.set_title(s)
+        panel_title(ax, s)
     handles = [Line2D([], [], color=c) for c in colours]
     labels = [_task_label(n, p) for n, p in zip(task_names, priorities, strict=True)]
     if tols:
@@ -125,7 +131,7 @@ def errors_by_task_figure(traces: pd.DataFrame, task_names: Sequence[str],
         if name in tols:
             _tolerance(ax, tols[name])
         _log_errors(ax, list(tols.values()))
-        ax.set_title(f"priority {priority}: {name}")
+        panel_title(ax, f"priority {priority}: {name}")
     handles = [Line2D([], [], color=c) for c in colours.values()]
     labels = list(strategies)
     if tols:
@@ -160,7 +166,7 @@ def joint_velocities_figure(traces: pd.DataFrame, zoom: float = 0.5) -> Figure:
             finite = v[np.isfinite(v)]
             if finite.size:
                 _tolerance(ax, float(finite[0]))
-        ax.set_title(s)
+        panel_title(ax, s)
     handles = [Line2D([], [], color=c) for c in colours]
     handles.append(Line2D([], [], color="0.5", linestyle=(0, (4, 3))))
     _legend(fig, handles, [*joints, "bounds"], "joint")
@@ -183,7 +189,7 @@ def scales_figure(traces: pd.DataFrame, task_names: Sequence[str],
         scales = named_columns(by[s], "scale")
         for level, colour in zip(levels, colours, strict=True):
             ax.plot(by[s]["t"], by[s][scales[level_name(level)]], color=colour)
-        ax.set_title(s)
+        panel_title(ax, s)
         ax.set_ylim(-0.05, 1.05)
     names = {level: ", ".join(n for n, p in zip(task_names, priorities, strict=True)
                               if p == level) for level in levels}  # fmt: skip

@@ -35,7 +35,7 @@ from ..metrics.applicability import is_not_applicable, unranked_note, without_no
 from ..metrics.sweep import ranking, reasons
 from ..metrics.verdict import RULE
 from ..storage import atomic_write, ensure_folder
-from .figures import panel_grid, place_panels, save_figure
+from .figures import panel_grid, panel_title, place_panels, save_figure
 from .markdown import (
     escape_cell,
     header_lines,
@@ -88,7 +88,7 @@ def profiles_figure(ratios: pd.DataFrame, strategies: list[str], levels: list[in
                 ax.step(grid, performance_profile(r, grid), where="post", label=s)
         ax.set_xscale("log")
         ax.set_ylim(-0.02, 1.02)
-        ax.set_title(f"priority {level} ({here['case'].nunique()} cases)")
+        panel_title(ax, f"priority {level} ({here['case'].nunique()} cases)")
         ax.set_xlabel("tau (time / best time)")
         ax.set_ylabel("rho_s(tau)")
         ax.grid(alpha=0.3, which="both")
@@ -124,7 +124,7 @@ def plot_suite_figures(
         ax.set_xticks(range(1, len(strategies) + 1))
         ax.set_xticklabels([f"{s}\n{success.get((level, s), np.nan):.0%}" for s in strategies],
                            fontsize=7, rotation=30, ha="right")  # fmt: skip
-        ax.set_title(f"priority {level} (success rate under the labels)")
+        panel_title(ax, f"priority {level} (success rate under the labels)")
         ax.set_ylabel("convergence time [s]")
         ax.grid(alpha=0.3, axis="y")
     written.append(save_figure(fig, out / "convergence_time_box.png"))
@@ -139,7 +139,7 @@ def plot_suite_figures(
     ax.set_xticklabels(strategies, fontsize=8)
     ax.set_yscale("log")
     ax.set_ylabel("median step time of a run [us]")
-    ax.set_title("Strategy step time (the strategy alone)")
+    panel_title(ax, "Strategy step time (the strategy alone)")
     ax.grid(alpha=0.3, axis="y", which="both")
     written.append(save_figure(fig, out / "step_time_box.png"))
     return written
