@@ -156,14 +156,18 @@ def test_robot_joint_velocities_are_named_with_their_bounds(talos):
 
 def test_trace_figures_keep_panels_legend_and_title_apart_and_inside(paper, talos):
     """Laid out with fixed margins and the legend's measured width: a 38-joint legend of two
-    columns, a grid whose last row is short, one panel alone."""
+    columns, a grid whose last row is short, one panel alone, a legend wider than the figure
+    (a 300-character label)."""
     case, frame = talos
     names = [t.name for t in case.tasks]
+    long = paper.traces().replace({"strategy": {"clip": "x" * 300}})
     figures = [paper.plot_errors(), paper.plot_errors(by_task=True), paper.plot_scales(),
                joint_velocities_figure(frame, zoom=0.05),
-               errors_by_task_figure(frame, names, case.priorities)]  # fmt: skip
-    assert [len([ax for ax in f.axes if ax.get_visible()]) for f in figures] == [3, 3, 1, 2, 5]
-    assert [len(legend_texts(f)) for f in figures[3:]] == [case.robot.nv + 1, 3]
+               errors_by_task_figure(frame, names, case.priorities),
+               errors_by_task_figure(long, PAPER_TASKS, [1, 2, 3])]  # fmt: skip
+    assert [len([ax for ax in f.axes if ax.get_visible()]) for f in figures] == [3, 3, 1, 2, 5, 3]
+    assert [len(legend_texts(f)) for f in figures[3:]] == [case.robot.nv + 1, 3, 4]
+    assert figures[-1].get_size_inches()[0] > figures[1].get_size_inches()[0] + 10
     for fig in figures:
         assert apart(fig) and inside(fig), fig._suptitle.get_text()
 

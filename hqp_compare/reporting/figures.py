@@ -54,11 +54,16 @@ def panel_title(ax, title: str) -> None:
     ax.set_title(title, y=1.0)
 
 
+#: Narrowest panel [in] of the trace figures: a wider legend widens the figure instead.
+MIN_PANEL = 2.0
+
+
 def _legend(fig: Figure, handles: list, labels: list[str], title: str | None = None) -> None:
     """A figure legend in the top right corner, in columns of at most 20 entries (more columns
     where the figure is too short for them), and the panels of :func:`_grid` placed left of it
     (:func:`place_panels`, with the legend's measured width: a constrained layout measures
-    every text of the figure, twice)."""
+    every text of the figure, twice); a legend that would leave a panel narrower than
+    :data:`MIN_PANEL` widens the figure."""
     width, height = fig.get_size_inches()
     top = 0.6  # [in] from the top: the title's height
     cols = -(-len(labels) // 20)
@@ -72,7 +77,13 @@ def _legend(fig: Figure, handles: list, labels: list[str], title: str | None = N
         legend.remove()
         cols += 1
     rows, panel_cols = fig.axes[0].get_subplotspec().get_gridspec().get_geometry()
-    place_panels(fig, rows, panel_cols, gaps=(0.95, 0.75), right=extent.width / fig.dpi + 0.3)
+    room = extent.width / fig.dpi + 0.3
+    gap = 0.95
+    need = 0.85 + room + (panel_cols - 1) * gap + panel_cols * MIN_PANEL
+    if width < need:
+        fig.set_size_inches(need, height)
+        legend.set_bbox_to_anchor((1 - 0.05 / need, 1 - top / height), fig.transFigure)
+    place_panels(fig, rows, panel_cols, gaps=(gap, 0.75), right=room)
 
 
 def _task_label(name: str, priority: int) -> str:
