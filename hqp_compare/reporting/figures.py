@@ -76,7 +76,9 @@ def _legend(fig: Figure, handles: list, labels: list[str], title: str | None = N
             break
         legend.remove()
         cols += 1
-    rows, panel_cols = fig.axes[0].get_subplotspec().get_gridspec().get_geometry()
+    spec = fig.axes[0].get_subplotspec()
+    assert spec is not None  # a panel of _grid's
+    rows, panel_cols = spec.get_gridspec().get_geometry()
     room = extent.width / fig.dpi + 0.3
     gap = 0.95
     need = 0.85 + room + (panel_cols - 1) * gap + panel_cols * MIN_PANEL
