@@ -18,6 +18,7 @@ import time
 import dask
 import pandas as pd
 import pytest
+from conftest import ROOT
 from distributed import Client, LocalCluster
 from suite_helpers import PROBE, fingerprint, log_lines, strategies_toml, write_suite, write_sweep
 
@@ -321,7 +322,46 @@ def test_ctrl_c_in_a_terminal_stops_the_cluster_started_here(tmp_path):
         raise AssertionError("processes of the run are left")
 
 
-def test_workers_with_another_version_are_refused(tmp_path, address, monkeypatch, capsys):
+def test_the_cluster_started_here_prints_no_log_of_its_own():
+    """What its scheduler and nannies log until it is gone stays off stderr: a worker killed on
+    Ctrl-C left a comm that its loop closed while the cluster closed, after the cluster's own
+    silencing had ended (an INFO line and a traceback). distributed logs again after it."""
+    script = ("import logging, distributed\n"
+              "from hqp_compare.runner.dask_executor import _connect\n"
+              "close = distributed.LocalCluster.close\n"
+              "def late(self, *args, **kwargs):\n"
+              "    close(self, *args, **kwargs)\n"
+              "    logging.getLogger('distributed.batched').info('Batched Comm Closed')\n"
+              "distributed.LocalCluster.close = late\n"
+              "if __name__ == '__main__':\n"
+              "    with _connect(distributed, None, 1):\n"
+              "        logging.getLogger('distributed.nanny').warning('Restarting worker')\n"
+              "    logging.getLogger('distributed.nanny').warning('after the cluster')\n"
+              )  # fmt: skip
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                          timeout=120, env={**os.environ, "PYTHONPATH": str(ROOT)})  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert "Batched Comm Closed" not in done.stderr and "Restarting worker" not in done.stderr
+    assert "after the cluster" in done.stderr
+
+
+@pytest.fixture
+def uncached_versions():
+    """This process's versions computed afresh in the test and after it (one computed under
+    a patched version would stay cached: every later run of this process would carry it, and
+    the workers would refuse them)."""
+    from hqp_compare.provenance.versions import core_digest, core_versions
+
+    caches = (core_versions, core_digest)
+    for cached in caches:
+        cached.cache_clear()
+    yield
+    for cached in caches:
+        cached.cache_clear()
+
+
+def test_workers_with_another_version_are_refused(tmp_path, address, monkeypatch, capsys,
+                                                  uncached_versions):  # fmt: skip
     import hqp_compare
 
     path = write_suite(tmp_path / "tiny.toml", count=2)
