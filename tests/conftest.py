@@ -19,6 +19,24 @@ def rng() -> np.random.Generator:
     return np.random.default_rng(20090512)
 
 
+def pytest_sessionstart(session: pytest.Session) -> None:
+    """Compile the kernels once before the tests, as a first run does (its compile stage: each
+    kernel family in one of two processes), into the cache every test process reads: in a
+    fresh checkout the test processes, their pools and the CLI's subprocesses would otherwise
+    compile the same kernels side by side. With ``-n`` this runs in the controller, before
+    its workers start; with a warm cache it only loads them (about 3 s)."""
+    if hasattr(session.config, "workerinput"):  # an xdist worker: the controller did it
+        return
+    import tempfile
+
+    from hqp_compare.runner import run_scenario
+    from hqp_compare.scenario import load_scenario
+
+    with tempfile.TemporaryDirectory() as tmp:
+        run_scenario(load_scenario(short_paper(Path(tmp))), Path(tmp) / "out", jobs=2,
+                     progress=False)  # fmt: skip
+
+
 def short_paper(tmp_path: Path, horizon: float = 0.05) -> Path:
     """A copy of the paper scenario with a shorter horizon, for fast CLI tests."""
     text = PAPER.read_text().replace("horizon = 1.5", f"horizon = {horizon}")
