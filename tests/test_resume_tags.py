@@ -300,6 +300,30 @@ def test_a_pool_stopped_while_a_worker_sends_a_result_lets_its_process_exit(tmp_
     assert child.returncode == 0 and out == "stopped\n", err
 
 
+def test_a_stopped_pool_has_closed_its_executor_before_stop_returns(monkeypatch):
+    """The executor's thread has ended, its wake-up pipe closed, when ``stop`` returns, also
+    when it is slow to wind up (1 s here, as on a loaded machine): were it still closing that
+    pipe as the interpreter exits, whose exit writes to it, Python 3.11 printed ``OSError:
+    [Errno 9] Bad file descriptor`` after a command's one-line error."""
+    from concurrent.futures import process as executor_module
+
+    from hqp_compare.runner import process_pool
+
+    wind_up = executor_module._ExecutorManagerThread.join_executor_internals
+
+    def slow(self):
+        time.sleep(1.0)
+        wind_up(self)
+
+    monkeypatch.setattr(executor_module._ExecutorManagerThread, "join_executor_internals", slow)
+    pool = process_pool._Pool(2)
+    pool.started()
+    thread = pool.executor._executor_manager_thread
+    assert thread is not None and thread.is_alive()
+    pool.stop()
+    assert not thread.is_alive()
+
+
 @needs_proc
 def test_sigterm_stops_a_run_like_ctrl_c_and_it_resumes(tmp_path):
     scenario, out = short_paper(tmp_path, horizon=20.0), tmp_path / "out"  # runs of seconds

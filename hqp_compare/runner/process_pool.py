@@ -135,6 +135,7 @@ class _Pool:
         # taken before shutdown forgets them
         processes = list((getattr(pool, "_processes", None) or {}).values())
         results = getattr(pool, "_result_queue", None)
+        thread = getattr(pool, "_executor_manager_thread", None)
         terminate = getattr(pool, "terminate_workers", None)  # Python >= 3.14
         if terminate is not None:
             terminate()
@@ -145,6 +146,10 @@ class _Pool:
         for process in processes:
             process.join(timeout=5)
         _end_partial_result(results)
+        if thread is not None:
+            # it closes its pipes as it ends: ended here, not while the interpreter's exit
+            # wakes it through one of them (before Python 3.12 the two race: EBADF at exit)
+            thread.join(timeout=5)
 
 
 def _end_partial_result(results: Any) -> None:
