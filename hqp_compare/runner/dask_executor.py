@@ -204,20 +204,20 @@ def _connect(distributed: Any, scheduler: str | None, jobs: int) -> Iterator[Any
 
     # the scheduler and the nannies run in this process: their logs stay quiet until the
     # cluster is gone (its own silencing ends within its close, before its loop has closed
-    # the comms of workers killed on Ctrl-C: an INFO line and a traceback)
-    with distributed.utils.silence_logging_cmgr(logging.CRITICAL):
-        with dask.config.set(KEEP_NANNIES):
-            with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
-                # every socket on the loopback interface; no dashboard, the scheduler's small
-                # HTTP server on a free port, not 8787
-                cluster = distributed.LocalCluster(n_workers=jobs, threads_per_worker=1,
-                                                   processes=True, host=LOOPBACK,
-                                                   dashboard_address=None,
-                                                   worker_dashboard_address=None,
-                                                   scheduler_kwargs={"dashboard_address":
-                                                                     f"{LOOPBACK}:0"},
-                                                   preload=[IGNORE_SIGINT],
-                                                   silence_logs=logging.CRITICAL)  # fmt: skip
+    # the comms of workers killed on Ctrl-C: an INFO line and a traceback); the cluster reads
+    # lost-worker-timeout whenever a worker dies, so KEEP_NANNIES holds for its whole life
+    with distributed.utils.silence_logging_cmgr(logging.CRITICAL), dask.config.set(KEEP_NANNIES):
+        with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
+            # every socket on the loopback interface; no dashboard, the scheduler's small
+            # HTTP server on a free port, not 8787
+            cluster = distributed.LocalCluster(n_workers=jobs, threads_per_worker=1,
+                                               processes=True, host=LOOPBACK,
+                                               dashboard_address=None,
+                                               worker_dashboard_address=None,
+                                               scheduler_kwargs={"dashboard_address":
+                                                                 f"{LOOPBACK}:0"},
+                                               preload=[IGNORE_SIGINT],
+                                               silence_logs=logging.CRITICAL)  # fmt: skip
         with cluster, distributed.Client(cluster, set_as_default=False) as client:
             try:
                 yield client
