@@ -31,6 +31,10 @@ def _jobs(tmp_path, *names: str) -> list[Job]:
     return [Job(case, StrategySpec(name, name)) for case in scenario.cases for name in names]
 
 
+def kernel_family_of(job: Job) -> str:
+    return strategy_class(job.spec.name).kernel_family
+
+
 def test_one_shortened_run_per_family_longest_compile_first(tmp_path):
     todo = _jobs(tmp_path, "clip", "alpha", "hqp-cvxpy", PROBE, "weighted", "sns-optimal",
                  "hqp", "sns", "unconstrained")  # fmt: skip
@@ -44,9 +48,14 @@ def test_one_shortened_run_per_family_longest_compile_first(tmp_path):
     for job in todo:
         firsts.setdefault(family.get(job.spec.name), job.spec.name)
     assert {job.spec.name for job in ahead} == {firsts[f] for f in set(family.values())}
-    # ... the longest compile first
+    # ... the longest compile first, the second longest third (not at once with the first)
     seconds = [strategy_class(job.spec.name).compile_seconds for job in ahead]
-    assert seconds == sorted(seconds, reverse=True) and len(set(seconds)) == len(seconds)
+    assert len(set(seconds)) == len(seconds) == 4
+    longest = sorted(seconds, reverse=True)
+    assert seconds == [longest[0], longest[2], longest[1], *longest[3:]]
+    assert [kernel_family_of(job) for job in ahead[:3]] == ["hqp", "projection", "sns"]
+    two = families_ahead(_jobs(tmp_path, "sns", "hqp"))  # two families: longest first
+    assert [kernel_family_of(job) for job in two] == ["hqp", "sns"]
     first = todo[0].case
     for job in ahead:
         assert job.case.id == first.id and job.case.steps == STEPS

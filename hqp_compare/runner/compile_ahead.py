@@ -5,9 +5,10 @@ other processes find it. Two workers that start runs of the same kernel family a
 both compile it; a worker that starts with a family compiled by nobody yet waits for nothing
 but its own compiler. So before the runs the pool does a few steps of one run of each family
 of its strategies (:attr:`~hqp_compare.strategies.base.Strategy.kernel_family`), the families
-with the longest compile first: each family compiles once, the families in parallel, and every
-run of a family starts once it is compiled and loads its kernels from the cache (while the
-other workers may still compile theirs). With a warm cache this only loads them.
+with the longest compile first (but not the two longest at once: :func:`families_ahead`): each
+family compiles once, the families in parallel, and every run of a family starts once it is
+compiled and loads its kernels from the cache (while the other workers may still compile
+theirs). With a warm cache this only loads them.
 
 The shortened runs are real runs (the case, the strategy and its parameters of the family's
 first job, its priority check on or off with the same twins) cut to :data:`STEPS` steps, so
@@ -42,8 +43,13 @@ def kernel_family(job: Job) -> str:
 
 def families_ahead(todo: Iterable[Job]) -> list[Job]:
     """The first job of each kernel family in ``todo``, cut to :data:`STEPS` steps, longest
-    compile first (then in order of appearance). Strategies of no family (pure Python) and
-    plugins (whose code never runs in this process) compile nothing ahead."""
+    compile first (then in order of appearance), except that with three families or more the
+    second longest goes third: the two longest built-ins (``hqp`` and SNS) compile the same
+    linear-algebra helpers (Jacobi SVDs, Householder bases), which two workers starting them
+    at once would both compile; started later, the second loads most of them from the cache
+    (measured on 2 cores: the first paper run 0.5-2.5 s faster in 8 of 8 alternating pairs).
+    Strategies of no family (pure Python) and plugins (whose code never runs in this process)
+    compile nothing ahead."""
     first: dict[str, tuple[float, int, Job]] = {}
     for job in todo:
         family = kernel_family(job)
@@ -51,8 +57,10 @@ def families_ahead(todo: Iterable[Job]) -> list[Job]:
             short = dataclasses.replace(job, case=dataclasses.replace(
                 job.case, horizon=STEPS * job.case.dt))  # fmt: skip
             first[family] = (strategy_class(job.spec.name).compile_seconds, len(first), short)
-    ranked = sorted(first.values(), key=lambda entry: (-entry[0], entry[1]))
-    return [job for _, _, job in ranked]
+    ranked = [job for _, _, job in sorted(first.values(), key=lambda e: (-e[0], e[1]))]
+    if len(ranked) >= 3:
+        ranked[1], ranked[2] = ranked[2], ranked[1]
+    return ranked
 
 
 def compile_run(job: Job) -> None:
