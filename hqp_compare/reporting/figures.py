@@ -56,6 +56,9 @@ def panel_title(ax, title: str) -> None:
 
 #: Narrowest panel [in] of the trace figures: a wider legend widens the figure instead.
 MIN_PANEL = 2.0
+#: Fixed margin [in] left of the panels (tick and axis labels) and gap [in] between two panels
+#: of :func:`place_panels`.
+LEFT, GAP = 0.85, 0.95
 
 
 def _legend(fig: Figure, handles: list, labels: list[str], title: str | None = None) -> None:
@@ -80,12 +83,11 @@ def _legend(fig: Figure, handles: list, labels: list[str], title: str | None = N
     assert spec is not None  # a panel of _grid's
     rows, panel_cols = spec.get_gridspec().get_geometry()
     room = extent.width / fig.dpi + 0.3
-    gap = 0.95
-    need = 0.85 + room + (panel_cols - 1) * gap + panel_cols * MIN_PANEL
+    need = LEFT + room + (panel_cols - 1) * GAP + panel_cols * MIN_PANEL
     if width < need:
         fig.set_size_inches(need, height)
         legend.set_bbox_to_anchor((1 - 0.05 / need, 1 - top / height), fig.transFigure)
-    place_panels(fig, rows, panel_cols, gaps=(gap, 0.75), right=room)
+    place_panels(fig, rows, panel_cols, gaps=(GAP, 0.75), right=room)
 
 
 def _task_label(name: str, priority: int) -> str:
@@ -251,7 +253,7 @@ def _by_strategy(traces: pd.DataFrame) -> tuple[list[str], dict[str, pd.DataFram
 
 
 def panel_grid(count: int, title: str, width: float = 4.8, height: float = 3.4,
-               bottom: float = 0.6, row_gap: float = 0.95,
+               bottom: float = 0.6, row_gap: float = GAP,
                legend: float = 0.0) -> tuple[Figure, list]:  # fmt: skip
     """A figure titled ``title`` with ``count`` panels in cells of ``width`` x ``height``
     inches, two per row (the unused ones hidden), ``bottom`` inches below the last row,
@@ -261,7 +263,7 @@ def panel_grid(count: int, title: str, width: float = 4.8, height: float = 3.4,
     rows = -(-count // cols)
     fig = Figure(figsize=(width * cols + legend, height * rows))
     axes = fig.subplots(rows, cols, squeeze=False)
-    place_panels(fig, rows, cols, bottom=bottom, gaps=(0.95, row_gap), right=0.2 + legend)
+    place_panels(fig, rows, cols, bottom=bottom, gaps=(GAP, row_gap), right=0.2 + legend)
     fig.suptitle(title)
     for ax in axes.flat[count:]:
         ax.set_visible(False)
@@ -269,8 +271,8 @@ def panel_grid(count: int, title: str, width: float = 4.8, height: float = 3.4,
 
 
 def place_panels(fig: Figure, rows: int, cols: int, *, bottom: float = 0.6,
-                 gaps: tuple[float, float] = (0.95, 0.95), right: float = 0.2) -> None:  # fmt: skip
-    """Place the ``rows x cols`` panels of ``fig`` with fixed margins [in]: 0.85 left (tick
+                 gaps: tuple[float, float] = (GAP, GAP), right: float = 0.2) -> None:  # fmt: skip
+    """Place the ``rows x cols`` panels of ``fig`` with fixed margins [in]: :data:`LEFT` (tick
     and axis labels), ``right``, 0.75 top (the title and a panel title), ``bottom``, and
     ``gaps`` (width, height) between panels, room for a panel's labels and the title below.
 
@@ -278,9 +280,9 @@ def place_panels(fig: Figure, rows: int, cols: int, *, bottom: float = 0.6,
     as long as drawing it once).
     """
     width, height = fig.get_size_inches()
-    panel_w = (width - 0.85 - right - (cols - 1) * gaps[0]) / cols
+    panel_w = (width - LEFT - right - (cols - 1) * gaps[0]) / cols
     panel_h = (height - 0.75 - bottom - (rows - 1) * gaps[1]) / rows
-    fig.subplots_adjust(left=0.85 / width, right=1 - right / width, bottom=bottom / height,
+    fig.subplots_adjust(left=LEFT / width, right=1 - right / width, bottom=bottom / height,
                         top=1 - 0.75 / height, wspace=gaps[0] / panel_w,
                         hspace=gaps[1] / panel_h)  # fmt: skip
 
