@@ -65,13 +65,13 @@ def test_integrate_difference_round_trip(robots, rng, name):
 @pytest.mark.parametrize("name", [*NAMES, "three_link"])
 def test_integrate_is_pinocchios_to_the_bit(robots, rng, name):
     """A robot of revolute and prismatic joints only is integrated by ``q + v dt`` without
-    pinocchio's call (``_additive``), the others by pinocchio: pinocchio's bits either way, over
+    pinocchio's call (``additive``), the others by pinocchio: pinocchio's bits either way, over
     speeds and steps of many magnitudes."""
     robot = robots[name]
     kinds = {j.kind for j in robot.joints}
     additive = {"JointModelRX", "JointModelRY", "JointModelRZ", "JointModelPX", "JointModelPY",
                 "JointModelPZ", "JointModelPrismaticUnaligned"}  # fmt: skip
-    assert robot._additive == (kinds <= additive)
+    assert robot.additive == (kinds <= additive)
     for _ in range(200):
         q = random_q(robot, rng)
         v = rng.normal(size=robot.nv) * 10.0 ** rng.uniform(-6, 3)

@@ -8,9 +8,10 @@ its history), and the step's velocity box with the position limits folded in
 (``case.step_box``). The simulator does not time these calls apart, so
 :func:`robot_side_times` replays them, step by step, on the configurations a run visited
 (``trace.q``), timing each step with ``time.perf_counter``: the same calls on the same values,
-without the strategy in between (so with warmer caches). Not included, a further 1-2 us: the
-integration ``q_{i+1} = q_i (+) T qdot_i`` and the desired velocities
-``sigma_dot_des,k + lambda_k e_k``.
+without the strategy in between (so with warmer caches). Where the simulator's compiled robot
+step takes the case (:mod:`~hqp_compare.simulation.robot_step`) that step is replayed, with
+the bookkeeping and integration of the previous step and the desired velocities it also does;
+otherwise those (a further 1-2 us) are left out.
 """
 
 from __future__ import annotations
@@ -22,8 +23,10 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ..kernels import backend
 from ..robots.limits import PositionLimitBox, velocity_limits
 from ..simulation import Case, Trace
+from ..simulation.robot_step import robot_step
 from ..tasks import make_task
 
 if TYPE_CHECKING:
@@ -157,15 +160,22 @@ def robot_case(name: str) -> Case:
 
 def robot_side_times(case: Case, trace: Trace) -> np.ndarray:
     """Wall time [s] of the robot side of each of the ``N`` steps of ``trace`` (a run of
-    ``case``), shape ``(N,)``, replayed as the module doc says."""
+    ``case``), shape ``(N,)``, replayed as the module doc says: through the simulator's
+    compiled step when it takes the case (:mod:`~hqp_compare.simulation.robot_step`, the
+    bookkeeping and integration of the previous step included), else through the tasks'
+    methods."""
+    N = trace.qdot.shape[0]
+    starts = np.cumsum([0] + [task.dim for task in case.tasks]).astype(np.int64)
+    boxes = np.empty((2, N, case.robot.nv)) if case.step_box is not None else None
+    compiled = robot_step(case, starts, N, boxes) if backend.get_backend() == "numba" else None
+    if compiled is not None:
+        return _compiled_times(case, trace, compiled, starts)
     robot, tasks, dt = case.robot, case.tasks, case.dt
     lower, upper = np.asarray(case.lower, float), np.asarray(case.upper, float)
     box = case.step_box
-    starts = np.cumsum([0] + [task.dim for task in tasks])
     blocks = list(zip(tasks, starts[:-1], starts[1:], strict=True))
     errors, jacobian = np.empty(starts[-1]), np.empty((starts[-1], robot.nv))
     clock = time.perf_counter
-    N = trace.qdot.shape[0]
     times = np.empty(N)
     zero = np.zeros(robot.nv)
     if box is not None:
@@ -180,4 +190,31 @@ def robot_side_times(case: Case, trace: Trace) -> np.ndarray:
         if box is not None:
             box.box(q, trace.qdot[i - 1] if i else zero, lower, upper, dt)
         times[i] = clock() - start
+    return times
+
+
+def _compiled_times(case: Case, trace: Trace, compiled: tuple[Callable[..., bool], bool],
+                    starts: np.ndarray) -> np.ndarray:  # fmt: skip
+    """:func:`robot_side_times` through the simulator's compiled step ``compiled``: step ``i``
+    from the recorded ``q_{i-1}`` and ``qdot_{i-1}`` (a box the step does not write itself
+    is computed as the simulator does)."""
+    step, boxed = compiled
+    robot, N, M = case.robot, trace.qdot.shape[0], int(starts[-1])
+    H = np.zeros((N + 1, robot.nq + robot.nv + 3 * M))
+    H[:, : robot.nq] = trace.q
+    lower, upper = np.asarray(case.lower, float), np.asarray(case.upper, float)
+    box = None if boxed else case.step_box
+    if box is not None:
+        box.reset()
+    Jprev, u = np.zeros((M, robot.nv)), np.zeros(robot.nv)
+    clock = time.perf_counter
+    times = np.empty(N)
+    for i in range(N):
+        Jnew = np.empty((M, robot.nv))
+        start = clock()
+        step(i, H, Jprev, Jnew, u)
+        if box is not None:
+            box.box(H[i, : robot.nq], u, lower, upper, case.dt)
+        times[i] = clock() - start
+        Jprev, u = Jnew, trace.qdot[i]
     return times

@@ -9,6 +9,8 @@ of :mod:`hqp_compare.robots`) and a kernel here, equal to it up to floating-poin
   the combination of ``unconstrained``, ``clip``, ``uniform`` or ``alpha``, in one call;
 - :mod:`.sns` (on the saturation states of :mod:`.sns_states`): ``sns`` and ``sns-optimal``;
 - :mod:`.planar_clik`: the simulator's task evaluation on a planar arm and its bookkeeping;
+- :mod:`.robot_clik`: the same on a pinocchio robot, around pinocchio's kinematics (its
+  reference: the tasks' own methods, to the bit);
 - :mod:`.linalg` and :mod:`.box`: the Jacobi SVD, pseudo-inverse factors and box helpers they
   share; :mod:`.status` their status codes, :mod:`.tolerances` the tolerances both paths use;
 - :mod:`.unowned`: views of a kernel's arguments without numba's reference counts (SNS's store).

@@ -167,23 +167,22 @@ def clip_checked(
 
 
 @jit
-def position_box(
+def fold_position_limits(
     q: np.ndarray,
     q_index: np.ndarray,
     v_index: np.ndarray,
     q_min: np.ndarray,
     q_max: np.ndarray,
     k: np.ndarray,
-    lower: np.ndarray,
-    upper: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray]:
-    """``(lo, hi)``, new arrays: ``[lower, upper]`` with, on each limited coordinate ``v_index[j]``
-    (configuration coordinate ``q_index[j]``), ``lo = max(lower, min((q_min - q) k, 0))`` and
-    ``hi = min(upper, max((q_max - q) k, 0))`` (:class:`~hqp_compare.robots.limits.
-    PositionLimitBox`). ``min`` and ``max`` are numpy's ``minimum`` and ``maximum`` (the second
-    operand on a tie, so signed zeros too; NaN propagated): the numpy path's bits."""
-    lo = lower.copy()
-    hi = upper.copy()
+    lo: np.ndarray,
+    hi: np.ndarray,
+) -> None:
+    """The position limits folded into the box ``[lo, hi]`` in place (``lo`` and ``hi`` hold
+    the velocity bounds on entry): on each limited coordinate ``v_index[j]`` (configuration
+    coordinate ``q_index[j]``), ``lo = max(lo, min((q_min - q) k, 0))`` and ``hi = min(hi,
+    max((q_max - q) k, 0))`` (:class:`~hqp_compare.robots.limits.PositionLimitBox`). ``min``
+    and ``max`` are numpy's ``minimum`` and ``maximum`` (the second operand on a tie, so signed
+    zeros too; NaN propagated): the numpy path's bits."""
     for j in range(q_index.shape[0]):
         qj = q[q_index[j]]
         v = v_index[j]
@@ -195,4 +194,3 @@ def position_box(
         gap = gap if (gap > 0.0 or gap != gap) else 0.0
         b = hi[v]
         hi[v] = b if (b < gap or b != b) else gap
-    return lo, hi

@@ -322,8 +322,10 @@ class PositionLimitBox:
         if (backend.get_backend() == "numba" and type(q) is np.ndarray and q.dtype is _F64
                 and lower.dtype is _F64 and upper.dtype is _F64):  # fmt: skip
             # the same operations in one compiled call (the numpy calls below cost ~3 us)
-            return box_kernels.position_box.compiled(q, indices[0], indices[1], q_min, q_max, k,
-                                                     lower, upper)  # fmt: skip
+            lo, hi = lower.copy(), upper.copy()
+            box_kernels.fold_position_limits.compiled(q, indices[0], indices[1], q_min, q_max, k,
+                                                      lo, hi)  # fmt: skip
+            return lo, hi
         qi = q[i]
         lo = _side(q_min, qi, k, zero, np.minimum, np.maximum, lower, v, whole)
         hi = _side(q_max, qi, k, zero, np.maximum, np.minimum, upper, v, whole)
@@ -343,6 +345,16 @@ class PositionLimitBox:
         plan = (dt, v, i, q_min, q_max, k, np.zeros(q_min.shape), whole, indices)
         object.__setattr__(self, "_plan", plan)
         return plan
+
+    def limit_arrays(self, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                                               np.ndarray]:  # fmt: skip
+        """``(q_index, v_index, q_min, q_max, k)`` of the limited coordinates (int64, int64,
+        and floats, aligned), ``k = gain / dt`` repeated: what the compiled box reads."""
+        plan = self.__dict__.get("_plan")
+        if plan is None or plan[0] != dt:
+            plan = self._planned(dt)
+        _, _, _, q_min, q_max, k, _, _, (q_index, v_index) = plan
+        return q_index, v_index, q_min, q_max, k
 
     def __getstate__(self) -> dict:
         return {key: value for key, value in self.__dict__.items() if key != "_plan"}

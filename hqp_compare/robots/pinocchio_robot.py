@@ -70,6 +70,12 @@ class Joint:
         its derivative is then not ``-I``. A continuous joint's is exactly ``-1``."""
         return self.nq != self.nv and self.nv > 1
 
+    @property
+    def additive(self) -> bool:
+        """Whether the joint integrates by a sum, ``q (+) v = q + v`` (revolute, prismatic,
+        translation; not a continuous joint's ``(cos, sin)``)."""
+        return self.kind in _ADDITIVE
+
 
 #: Frame types by the name a task's ``frame_type`` gives (pinocchio's ``FrameType``, lower case).
 FRAME_TYPES = {"body": pin.FrameType.BODY, "joint": pin.FrameType.JOINT,
@@ -174,7 +180,7 @@ class PinocchioRobot(Robot):
         first = self.joints[0] if self.joints else None
         self.free_flyer = first is not None and first.kind == "JointModelFreeFlyer"
         #: Every joint one whose integration is ``q + v`` (revolute, prismatic, translation).
-        self._additive = all(j.kind in _ADDITIVE for j in self.joints)
+        self.additive = all(j.additive for j in self.joints)
         self.base_nv = 6 if self.free_flyer else 0
 
         vel = np.array(model.velocityLimit, dtype=float)
@@ -231,6 +237,7 @@ class PinocchioRobot(Robot):
         #: transpose and translation (:meth:`PinocchioConfiguration.frame_arrays`).
         self._frame_views: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self._com_views: tuple[np.ndarray, np.ndarray] | None = None
+        self._placements: np.ndarray | None | bool = False  # not looked for yet
         self.total_mass = float(pin.computeTotalMass(model))
 
     # -- configuration space -------------------------------------------------------------
@@ -239,7 +246,7 @@ class PinocchioRobot(Robot):
         return pin.neutral(self.model)
 
     def integrate(self, q: np.ndarray, v: np.ndarray, dt: float) -> np.ndarray:
-        if self._additive:  # q + v dt, as pinocchio's revolute and prismatic joints compute it
+        if self.additive:  # q + v dt, as pinocchio's revolute and prismatic joints compute it
             return _add(q, _multiply(v, dt))
         return _integrate(self.model, q, _multiply(v, dt))  # v * dt, with less overhead
 
@@ -408,6 +415,43 @@ class PinocchioRobot(Robot):
     def __repr__(self) -> str:
         return f"PinocchioRobot({self.name!r}, nq={self.nq}, nv={self.nv})"
 
+    # -- the shared data, as arrays (the simulator's compiled step) ------------------------
+
+    def placement_table(self) -> np.ndarray | None:
+        """Every frame's world placement ``data.oMf[f]`` as one read-only view, shape
+        ``(nframes, 12)``: row ``f`` holds ``R`` column by column (9) then ``p`` (3), and
+        follows the values the kinematics write. None when the placements do not sit at one
+        stride in memory with that layout (checked on every frame's address), or the model
+        has mimic joints (whose Jacobian columns add up).
+
+        ``data.oMf`` is a vector of placements allocated once with ``data``; the view spans it
+        from its first element, so it is valid as long as this robot's ``data`` (which it
+        keeps alive)."""
+        if self._placements is False:
+            self._placements = _placement_table(self.model, self.data)
+        return self._placements  # type: ignore[return-value]
+
+    def joint_jacobians(self) -> np.ndarray:
+        """``data.J``, ``(6, nv)``: the joints' Jacobian columns in the world frame that
+        ``computeJointJacobians`` writes (a read-only view into the shared data)."""
+        J = self.data.J
+        J.flags.writeable = False
+        return J
+
+    def com_arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(data.com[0], data.Jcom)``, ``(3,)`` and ``(3, nv)``: the centre of mass [m] and its
+        Jacobian that ``jacobianCenterOfMass`` writes (read-only views into the shared data)."""
+        if self._com_views is None:
+            com, Jcom = self.data.com[0], self.data.Jcom
+            com.flags.writeable = Jcom.flags.writeable = False
+            self._com_views = (com, Jcom)
+        return self._com_views
+
+    def invalidate(self) -> None:
+        """Mark the shared data as overwritten by a caller: the configuration built last
+        recomputes its kinematics when it is read again."""
+        self._current = None
+
 
 class PinocchioConfiguration(Configuration):
     """The kinematics of one ``q``: joint Jacobians and frame placements, computed once
@@ -488,11 +532,7 @@ class PinocchioConfiguration(Configuration):
     def _centre_of_mass(self) -> None:
         data = self._fresh()
         _com_jacobian(self._model, data, False)  # reuses the joint Jacobians
-        views = self.robot._com_views
-        if views is None:  # views of data.com[0] and data.Jcom, made once per robot
-            com, Jcom = data.com[0], data.Jcom
-            com.flags.writeable = Jcom.flags.writeable = False
-            views = self.robot._com_views = (com, Jcom)
+        views = self.robot.com_arrays()
         self._com = views[0].copy()
         self._com_jac = views[1].copy()
         self._com.setflags(write=False)
@@ -529,6 +569,36 @@ _ADDITIVE = frozenset(
      "JointModelPZ", "JointModelRevoluteUnaligned", "JointModelPrismaticUnaligned",
      "JointModelTranslation")
 )  # fmt: skip
+
+
+#: Bytes of a double, and doubles per placement in ``data.oMf`` (``R`` then ``p``).
+_DOUBLE, _ROW = 8, 12
+
+
+def _placement_table(model: pin.Model, data: pin.Data) -> np.ndarray | None:
+    """:meth:`PinocchioRobot.placement_table` of ``data`` (None when it cannot be made)."""
+    mimic = getattr(model, "mimic_joint_supports", None)
+    if mimic is not None and any(mimic[j][-1] == j for j in range(1, model.njoints)):
+        return None
+    first = data.oMf[0].rotation
+    start = first.__array_interface__["data"][0]
+    stride = _ROW * _DOUBLE
+    for f in range(len(data.oMf)):
+        M = data.oMf[f]
+        if (M.rotation.strides != (_DOUBLE, 3 * _DOUBLE)  # column-major 3 x 3
+                or M.rotation.__array_interface__["data"][0] != start + f * stride
+                or M.translation.__array_interface__["data"][0] != start + f * stride
+                + 9 * _DOUBLE):  # fmt: skip
+            return None
+    table = np.lib.stride_tricks.as_strided(first, shape=(len(data.oMf), _ROW),
+                                            strides=(stride, _DOUBLE))  # fmt: skip
+    table.flags.writeable = False
+    for f in range(len(data.oMf)):  # the layout read back against the placements themselves
+        M = data.oMf[f]
+        if not (np.array_equal(table[f, :9], M.rotation.ravel(order="F"))
+                and np.array_equal(table[f, 9:], M.translation)):  # fmt: skip
+            return None
+    return table
 
 
 def _views(M: pin.SE3) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -24,6 +24,7 @@ from ..tasks.posture import Posture
 from .case import Case
 from .inequality_rows import InequalityRows
 from .priority import PriorityCheck, twin_of
+from .robot_step import robot_step
 from .trace import Trace
 
 try:
@@ -247,15 +248,20 @@ def simulate(
     level_gains = [{tasks[k].gain for k in ks} for ks in levels]
     gains = tuple(g.pop() for g in level_gains) if all(len(g) == 1 for g in level_gains) else None
     rows = InequalityRows.of(tasks, starts, levels)  # None without inequality tasks
-    fused = _fused_parameters(case, lay, N) if backend.get_backend() == "numba" else None
-    if fused is not None:
-        advance, (fpar, ipar) = planar_clik.clik_step.compiled, fused  # no wrapper per step
-    else:
-        advance, fpar, ipar = _python_step(case, lay, N, rows), None, None
     lower = np.ascontiguousarray(case.lower, dtype=float)
     upper = np.ascontiguousarray(case.upper, dtype=float)
     step_box = case.step_box
     boxes = np.empty((2, N, n)) if step_box is not None else None
+    compiled = backend.get_backend() == "numba"
+    fused = _fused_parameters(case, lay, N) if compiled else None
+    on_robot = robot_step(case, starts, N, boxes) if compiled and rows is None else None
+    boxed = False  # the step writes the box into boxes itself
+    if fused is not None:
+        advance, (fpar, ipar) = planar_clik.clik_step.compiled, fused  # no wrapper per step
+    elif on_robot is not None:
+        (advance, boxed), fpar, ipar = on_robot, None, None
+    else:
+        advance, fpar, ipar = _python_step(case, lay, N, rows), None, None
     # a stateful box: reset, bounded commands clipped into it (their distance recorded)
     project = step_box is not None and step_box.project and strategy.respects_bounds
     projection = np.full(N, np.nan) if project else None
@@ -295,7 +301,9 @@ def simulate(
                 break
             row = H[i]
             lo, hi = lower, upper
-            if step_box is not None and boxes is not None:
+            if boxed and boxes is not None:
+                lo, hi = boxes[0, i], boxes[1, i]
+            elif step_box is not None and boxes is not None:
                 lo, hi = step_box.box(row[cq], u, lower, upper, dt)
                 boxes[0, i], boxes[1, i] = lo, hi
                 if step_box.given_up is not None and given_up is not None:

@@ -135,6 +135,12 @@ class _FrameTask(Task):
         self._p_des = np.zeros(0)  # a pose task's target position (a view of its target)
         super().__init__(self.robot, **kwargs)
 
+    @property
+    def target_rotation(self) -> np.ndarray:
+        """``R_des`` (3, 3), frame to world axes, of a task with an orientation part (the
+        identity until its target is set)."""
+        return self._R_des
+
     def __setstate__(self, state: dict) -> None:
         _pinocchio()  # unpickled in a fresh process: no task was built there yet
         self.__dict__.update(state)

@@ -1,0 +1,190 @@
+"""The simulator's compiled step on a pinocchio robot: pinocchio's kinematics, then one
+compiled call for every task's error, Jacobian and desired velocity and the step's box
+(:mod:`hqp_compare.kernels.robot_clik`), instead of a configuration object and a method call
+per task and per step.
+
+It takes the runs whose every task is a frame position, orientation or pose, a posture or a
+centre of mass, with a constant target, on a :class:`~hqp_compare.robots.PinocchioRobot`
+whose frame placements pinocchio keeps as one array (:meth:`~hqp_compare.robots.
+PinocchioRobot.placement_table`); other runs take the tasks' methods. Both give the same bits
+(``tests/test_robot_step.py``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from ..kernels import robot_clik
+from ..robots.limits import PositionLimitBox
+from ..tasks.base import Task
+from ..tasks.com import CenterOfMass
+from ..tasks.frame import FrameOrientation, FramePose, FramePosition
+from ..tasks.posture import Posture
+from .case import Case
+
+if TYPE_CHECKING:
+    from ..robots.pinocchio_robot import PinocchioRobot
+
+_KINDS = {FramePosition: robot_clik.FRAME_POSITION, FrameOrientation: robot_clik.FRAME_ORIENTATION,
+          FramePose: robot_clik.FRAME_POSE, Posture: robot_clik.POSTURE,
+          CenterOfMass: robot_clik.COM}  # fmt: skip
+
+
+def _pinocchio_robot(case: Case) -> PinocchioRobot | None:
+    """The case's robot if it is a :class:`PinocchioRobot` (without importing pinocchio for
+    the others)."""
+    import sys
+
+    module = sys.modules.get("hqp_compare.robots.pinocchio_robot")
+    if module is None or not isinstance(case.robot, module.PinocchioRobot):
+        return None
+    return case.robot
+
+
+def _posture_rows(task: Posture, robot: PinocchioRobot) -> list[int] | None:
+    """The configuration coordinate of each row of a posture task, or None when a row is
+    not a sum-integrated joint at ``nq - nv`` past its velocity coordinate (a curved or
+    continuous joint, or a base kept in the rows)."""
+    skip, offset = robot.nv - task.dim, robot.nq - robot.nv
+    rows: list[int] = []
+    for joint in robot.joints:
+        if joint.idx_v + joint.nv <= skip:
+            continue
+        if joint.idx_v < skip or not joint.additive or joint.idx_q != joint.idx_v + offset:
+            return None
+        rows.extend(range(joint.idx_q, joint.idx_q + joint.nq))
+    return rows if len(rows) == task.dim else None
+
+
+def robot_step(case: Case, starts: np.ndarray, N: int,
+               boxes: np.ndarray | None) -> tuple[Callable[..., bool], bool] | None:  # fmt: skip
+    """``(step, boxed)``: the step of :func:`~hqp_compare.simulation.clik.simulate`'s loop
+    (``step(i, H, Jprev, Jnew, u, fpar, ipar)``, the signature of its other steps; ``fpar``
+    and ``ipar`` unused) for ``case`` with the task rows ``starts`` and ``N`` steps, and
+    whether it writes the step's box into ``boxes`` itself (a :class:`PositionLimitBox`); None
+    when the case is not one it takes (see the module)."""
+    robot = _pinocchio_robot(case)
+    if robot is None:
+        return None
+    table = robot.placement_table()
+    if table is None:
+        return None
+    kinds, frames, index, targets, feeds = [], [], [], [], []
+    rotations: list[tuple[np.ndarray, np.ndarray]] = []
+    support = np.zeros((len(case.tasks), robot.nv), dtype=np.int64)
+    with_com = False
+    model = robot.model
+    for t, task in enumerate(case.tasks):
+        kind = _KINDS.get(type(task))
+        if kind is None or task.robot is not robot or not task.static or not task.target.size:
+            return None
+        if type(task).desired_velocity is not Task.desired_velocity:
+            return None
+        kinds.append(kind)
+        frame_id = getattr(task, "frame_id", -1)
+        frames.append(frame_id)
+        if isinstance(task, Posture):
+            rows = _posture_rows(task, robot)
+            if rows is None:
+                return None
+            index.extend(rows)
+            targets.append(task.desired(1.0)[rows])  # the target its error reads for t >= 0
+        elif isinstance(task, CenterOfMass):
+            with_com = True
+            index.extend("xyz".index(axis) for axis in task.axes)
+            targets.append(task.target)
+        else:
+            parent = model.frames[frame_id].parentJoint
+            for joint in model.supports[parent][1:]:
+                j = model.joints[joint]
+                support[t, j.idx_v : j.idx_v + j.nv] = 1
+            index.extend([0] * task.dim)
+            position = kind != robot_clik.FRAME_ORIENTATION
+            rotational = kind != robot_clik.FRAME_POSITION
+            targets.append(np.concatenate((task.target[:3] if position else [],
+                                           np.zeros(3) if rotational else [])))  # fmt: skip
+            if isinstance(task, FrameOrientation | FramePose):
+                _, Rt, _ = robot.configuration(case.q0).frame_arrays(frame_id)
+                rotations.append((task.target_rotation, Rt))
+        feeds.append(task.desired_velocity(0.0))
+    M, n, nq = int(starts[-1]), robot.nv, robot.nq
+    box = case.step_box if boxes is not None and type(case.step_box) is PositionLimitBox else None
+    lower = np.broadcast_to(np.asarray(case.lower, dtype=float), (n,))
+    upper = np.broadcast_to(np.asarray(case.upper, dtype=float), (n,))
+    if isinstance(box, PositionLimitBox) and boxes is not None:
+        q_index, v_index, q_min, q_max, k = box.limit_arrays(case.dt)
+    else:
+        q_min = q_max = k = np.zeros(0)
+        q_index = v_index = np.zeros(0, dtype=np.int64)
+        boxes = np.zeros((2, 0, n))
+    head = [n, nq, int(robot.additive), len(kinds), M, N, q_index.size]
+    ipar = np.concatenate((head, kinds, frames, starts, support.ravel(), index, q_index,
+                           v_index)).astype(np.int64)  # fmt: skip
+    fpar = np.concatenate(([case.dt], *targets, *feeds, [task.gain for task in case.tasks],
+                           lower, upper, q_min, q_max, k)).astype(float)  # fmt: skip
+    used = sorted({f for f in frames if f >= 0})
+    step = _stepper(robot, table, used, rotations, with_com, fpar, ipar, boxes, case.dt)
+    return step, box is not None
+
+
+def _stepper(robot: PinocchioRobot, table: np.ndarray, frame_ids: list[int],
+             rotations: list[tuple[np.ndarray, np.ndarray]], with_com: bool, fpar: np.ndarray,
+             ipar: np.ndarray, boxes: np.ndarray, dt: float) -> Callable[..., bool]:  # fmt: skip
+    """The step itself (see :func:`robot_step`): pinocchio's joint Jacobians and the
+    placements of the frames in ``frame_ids`` (one call per frame when they are few, one for
+    all otherwise: the same products), the centre of mass with ``with_com``, the orientation
+    errors of ``rotations`` (``(R_des, R^T)`` pairs), then the compiled calls."""
+    import pinocchio as pin
+
+    model, data = robot.model, robot.data
+    nq, n, M = robot.nq, robot.nv, int(ipar[4])
+    record, evaluate = robot_clik.record_step.compiled, robot_clik.evaluate_tasks.compiled
+    log3, integrate, com_jacobian = pin.log3, pin.integrate, pin.jacobianCenterOfMass
+    joint_jacobians = pin.computeJointJacobians
+    frame_placements, frame_placement = pin.updateFramePlacements, pin.updateFramePlacement
+    one_by_one = len(frame_ids) * FEW_FRAMES <= len(robot.frames)
+    errors = np.zeros((max(len(rotations), 1), 3))
+    com, Jcom = robot.com_arrays() if with_com else (np.zeros(3), np.zeros((3, n)))
+    Jo = robot.joint_jacobians()
+    additive = robot.additive
+    q = np.empty(nq)  # q_i, contiguous and owned: what pinocchio reads fastest
+    cq = slice(0, nq)
+    JU = np.zeros((0, M))  # the rows J_{i-1} u of the run's history (its columns ``J qdot``)
+    dot = np.dot
+
+    def step(i: int, H: np.ndarray, Jprev: np.ndarray, Jnew: np.ndarray, u: np.ndarray,
+             _fpar: None = None, _ipar: None = None) -> bool:  # fmt: skip
+        nonlocal JU, q
+        if i > 0:
+            if not record(i, H, u, q, fpar, ipar):
+                return False
+            dot(Jprev, u, out=JU[i - 1])  # the BLAS product of the tasks' path: the same bits
+            if not additive:
+                q = integrate(model, H[i - 1, cq], u * dt)
+                H[i, cq] = q
+        else:
+            JU = H[:, nq + n + 2 * M : nq + n + 3 * M]
+            q[:] = H[0, cq]
+        joint_jacobians(model, data, q)
+        if one_by_one:
+            for f in frame_ids:
+                frame_placement(model, data, f)
+        else:
+            frame_placements(model, data)
+        robot.invalidate()
+        if with_com:
+            com_jacobian(model, data, False)
+        for s, (R_des, Rt) in enumerate(rotations):
+            errors[s] = log3(R_des.dot(Rt))
+        evaluate(i, H, Jnew, fpar, ipar, Jo, table, errors, com, Jcom, boxes)
+        return True
+
+    return step
+
+
+#: Placements are updated one frame at a time when the tasks use at most one frame in this
+#: many (pinocchio's call for every frame costs about as much as eight calls for one).
+FEW_FRAMES = 8
