@@ -30,7 +30,7 @@ from hqp_compare.kernels.backend import (
     set_backend,
     use_backend,
 )
-from hqp_compare.kernels.box import max_scale
+from hqp_compare.kernels.box import max_scale, roundoff_slack
 from hqp_compare.kernels.linalg import LAPACK_MIN_ROWS, extend_basis, svd_rows
 from hqp_compare.kernels.planar_clik import clik_step
 from hqp_compare.kernels.status import NO_CONVERGENCE, OK
@@ -351,6 +351,14 @@ def test_non_finite_jacobian_raises_like_numpy(name):
     for backend in BACKENDS:
         with pytest.raises(np.linalg.LinAlgError):
             get_strategy(name, backend=backend).solve(p)
+
+
+def test_an_internal_kernel_called_from_python_runs_its_source():
+    """A kernel compiled without a Python wrapper (``internal``) would crash the interpreter
+    if called from Python: there its source runs instead (the numpy path of its callers)."""
+    lower, upper = np.array([-2.0, -np.inf]), np.array([3.0, 1.0])
+    assert roundoff_slack.internal
+    assert roundoff_slack(lower, upper) == roundoff_slack.py_func(lower, upper) > 0
 
 
 def test_fused_task_evaluation_equals_task_methods():

@@ -185,8 +185,9 @@ def start_compiler() -> None:
 class Kernel:
     """A function in the numba-compatible subset of numpy, compiled by numba on first use.
 
-    ``kernel(*args)`` runs :attr:`compiled`; :attr:`py_func` is the function itself, i.e. the
-    numpy path of the same source. Kernels call each other by name: numba types a
+    ``kernel(*args)`` runs :attr:`compiled` (an ``internal`` kernel, which has no Python
+    wrapper, its :attr:`py_func`); :attr:`py_func` is the function itself, i.e. the numpy path
+    of the same source. Kernels call each other by name: numba types a
     :class:`Kernel` as its compiled dispatcher (``_numba_type_``). The on-disk cache of a kernel
     is keyed on its own file and on the sources of :mod:`hqp_compare.kernels` and
     :data:`QP_KERNEL_SOURCES`: a kernel reads constants and calls kernels from these files only.
@@ -227,6 +228,8 @@ class Kernel:
         return self.compiled._numba_type_
 
     def __call__(self, *args: Any) -> Any:
+        if self.internal:  # compiled without a Python wrapper: from Python, its source runs
+            return self.py_func(*args)
         return self.compiled(*args)
 
     def __repr__(self) -> str:
