@@ -186,7 +186,51 @@ def test_sweep_figure_keeps_the_whole_title_and_its_labels_inside():
     assert not any(ax.get_legend() for ax in fig.axes)  # outside the data
     assert all(not ax.collections or all(c.get_alpha() in (None, 1) for c in ax.collections)
                for ax in fig.axes)  # bars, no shaded bands  # fmt: skip
-    assert inside(fig)
+    assert inside(fig) and apart(fig)
+
+
+def test_sweep_figures_keep_panels_legend_and_title_apart_and_inside():
+    """Fixed margins around a sweep's panels: a title of two lines, a categorical axis (its
+    tick labels turned), one panel alone, a full grid, a legend of 30 variants."""
+    levels = Axis("strategies.alpha.inverse", ("pseudoinverse", "transpose"))
+    scale = Axis("random.limits.velocity_scale", (0.25, 0.5, 1.0, 2.0))
+    figures = []
+    shapes = ((levels, [0], 3), (scale, [1, 2], 30), (levels, [1, 2, 3, 4], 2))
+    for axis, priorities, count in shapes:
+        rows = [{"axis": axis.key, "value": v, "variant": f"variant-{i}", "priority": p,
+                 "mid": 2.0 + i, "lo": 1.0, "hi": 40.0}
+                for v in axis.values for i in range(count) for p in priorities]  # fmt: skip
+        title = f"median step time of a run [us] (median, 25-75 %) vs {axis.key} (alpha only)"
+        figures.append(sweep_figure(pd.DataFrame(rows), axis, priorities, ("mid", "lo", "hi"),
+                                    "step_time", title))  # fmt: skip
+    assert "\n" in figures[0].get_suptitle()  # wrapped: one panel is narrow
+    assert [len(legend_texts(f)) for f in figures] == [3, 30, 2]
+    for fig in figures:
+        assert apart(fig) and inside(fig), fig.get_suptitle()
+
+
+def test_numbers_of_very_uneven_gaps_are_placed_evenly_in_order():
+    """``0, 1, 5, 20, 1e6`` (an activation buffer's values): a linear axis would stack four of
+    them at one point and a zero allows no log axis, so they go at even steps, in increasing
+    order, each tick labelled and no two labels overlapping; even gaps stay a linear axis."""
+    axis = Axis("strategies.sns.activation_buffer", (0.0, 1.0, 5.0, 20.0, 1e6))
+    rows = [{"axis": axis.key, "value": v, "variant": "sns", "priority": 1, "mid": 0.5,
+             "lo": 0.2, "hi": 0.9} for v in (1e6, 0.0, 20.0, 5.0, 1.0)]  # fmt: skip
+    fig = sweep_figure(pd.DataFrame(rows), axis, [1], ("mid", "lo", "hi"), "success_rate",
+                       f"success rate vs {axis.key}")  # fmt: skip
+    ax = fig.axes[0]
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    assert list(ax.get_xticks()) == [0, 1, 2, 3, 4]
+    labels = [t for t in ax.get_xticklabels() if t.get_text()]
+    assert [t.get_text() for t in labels] == ["0", "1", "5", "20", "1e+06"]
+    boxes = [t.get_window_extent(canvas.get_renderer()) for t in labels]
+    assert not any(a.overlaps(b) for i, a in enumerate(boxes) for b in boxes[i + 1 :])
+    even = Axis("random.limits.velocity_scale", (0.5, 1.0, 1.5))
+    rows = [{**row, "axis": even.key, "value": v}
+            for row, v in zip(rows[:3], even.values, strict=True)]
+    fig = sweep_figure(pd.DataFrame(rows), even, [1], ("mid", "lo", "hi"), "success_rate", "s")
+    assert list(fig.axes[0].get_xticks()) == [0.5, 1.0, 1.5]
 
 
 def test_robot_figure_merges_equal_ends_on_equal_axes(tmp_path):

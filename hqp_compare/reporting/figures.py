@@ -30,7 +30,7 @@ def palette(count: int) -> list:
 def _grid(count: int, title: str, ylabel: str, width: float = 4.2, height: float = 3.0):
     """A figure titled ``title`` with ``count`` panels sharing the time axis, ``ROW`` per row
     (x labels on the last row, y labels on the first column), placed when its legend is
-    (:func:`_legend`); returns it and its panels."""
+    (:func:`legend_right`); returns it and its panels."""
     cols = min(count, ROW)
     rows = -(-count // cols)
     fig = Figure(figsize=(width * cols + 2.2, height * rows + 0.6))
@@ -61,33 +61,35 @@ MIN_PANEL = 2.0
 LEFT, GAP = 0.85, 0.95
 
 
-def _legend(fig: Figure, handles: list, labels: list[str], title: str | None = None) -> None:
+def legend_right(fig: Figure, handles: list, labels: list[str], title: str | None = None, *,
+                 top: float = 0.75, bottom: float = 0.6,
+                 gaps: tuple[float, float] = (GAP, 0.75)) -> None:  # fmt: skip
     """A figure legend in the top right corner, in columns of at most 20 entries (more columns
-    where the figure is too short for them), and the panels of :func:`_grid` placed left of it
-    (:func:`place_panels`, with the legend's measured width: a constrained layout measures
-    every text of the figure, twice); a legend that would leave a panel narrower than
-    :data:`MIN_PANEL` widens the figure."""
+    where the figure is too short for them), and the figure's grid of panels placed left of it
+    (:func:`place_panels`, with ``top``, ``bottom`` and ``gaps`` [in] and the legend's
+    measured width: a constrained layout measures every text of the figure, twice); a legend
+    that would leave a panel narrower than :data:`MIN_PANEL` widens the figure."""
     width, height = fig.get_size_inches()
-    top = 0.6  # [in] from the top: the title's height
+    title_h = top - 0.15  # [in] from the top: the title's height
     cols = -(-len(labels) // 20)
     while True:
         legend = fig.legend(handles, labels, loc="upper right", fontsize=8, title=title,
                             title_fontsize=8, ncols=cols, frameon=False,
-                            bbox_to_anchor=(1 - 0.05 / width, 1 - top / height))  # fmt: skip
+                            bbox_to_anchor=(1 - 0.05 / width, 1 - title_h / height))  # fmt: skip
         extent = legend.get_window_extent()
-        if extent.height / fig.dpi <= height - top - 0.1 or cols >= len(labels):
+        if extent.height / fig.dpi <= height - title_h - 0.1 or cols >= len(labels):
             break
         legend.remove()
         cols += 1
     spec = fig.axes[0].get_subplotspec()
-    assert spec is not None  # a panel of _grid's
+    assert spec is not None  # a panel of a grid
     rows, panel_cols = spec.get_gridspec().get_geometry()
     room = extent.width / fig.dpi + 0.3
-    need = LEFT + room + (panel_cols - 1) * GAP + panel_cols * MIN_PANEL
+    need = LEFT + room + (panel_cols - 1) * gaps[0] + panel_cols * MIN_PANEL
     if width < need:
         fig.set_size_inches(need, height)
-        legend.set_bbox_to_anchor((1 - 0.05 / need, 1 - top / height), fig.transFigure)
-    place_panels(fig, rows, panel_cols, gaps=(GAP, 0.75), right=room)
+        legend.set_bbox_to_anchor((1 - 0.05 / need, 1 - title_h / height), fig.transFigure)
+    place_panels(fig, rows, panel_cols, gaps=gaps, right=room, top=top, bottom=bottom)
 
 
 def _task_label(name: str, priority: int) -> str:
@@ -128,7 +130,7 @@ def errors_figure(traces: pd.DataFrame, task_names: Sequence[str],
     if tols:
         handles.append(Line2D([], [], color="0.3" if shared else "0.5", linestyle=(0, (4, 3))))
         labels.append("tolerance" if shared else "tolerance (task's colour)")
-    _legend(fig, handles, labels, "task")
+    legend_right(fig, handles, labels, "task")
     return fig
 
 
@@ -152,7 +154,7 @@ def errors_by_task_figure(traces: pd.DataFrame, task_names: Sequence[str],
     if tols:
         handles.append(Line2D([], [], color="0.3", linestyle=(0, (4, 3))))
         labels.append("tolerance")
-    _legend(fig, handles, labels, "strategy")
+    legend_right(fig, handles, labels, "strategy")
     return fig
 
 
@@ -184,7 +186,7 @@ def joint_velocities_figure(traces: pd.DataFrame, zoom: float = 0.5) -> Figure:
         panel_title(ax, s)
     handles = [Line2D([], [], color=c) for c in colours]
     handles.append(Line2D([], [], color="0.5", linestyle=(0, (4, 3))))
-    _legend(fig, handles, [*joints, "bounds"], "joint")
+    legend_right(fig, handles, [*joints, "bounds"], "joint")
     return fig
 
 
@@ -208,7 +210,7 @@ def scales_figure(traces: pd.DataFrame, task_names: Sequence[str],
         ax.set_ylim(-0.05, 1.05)
     names = {level: ", ".join(n for n, p in zip(task_names, priorities, strict=True)
                               if p == level) for level in levels}  # fmt: skip
-    _legend(fig, [Line2D([], [], color=c) for c in colours],
+    legend_right(fig, [Line2D([], [], color=c) for c in colours],
             [f"{level}: {names[level]}" for level in levels], "priority level")
     return fig
 
@@ -271,9 +273,10 @@ def panel_grid(count: int, title: str, width: float = 4.8, height: float = 3.4,
 
 
 def place_panels(fig: Figure, rows: int, cols: int, *, bottom: float = 0.6,
-                 gaps: tuple[float, float] = (GAP, GAP), right: float = 0.2) -> None:  # fmt: skip
+                 gaps: tuple[float, float] = (GAP, GAP), right: float = 0.2,
+                 top: float = 0.75) -> None:  # fmt: skip
     """Place the ``rows x cols`` panels of ``fig`` with fixed margins [in]: :data:`LEFT` (tick
-    and axis labels), ``right``, 0.75 top (the title and a panel title), ``bottom``, and
+    and axis labels), ``right``, ``top`` (the title and a panel title), ``bottom``, and
     ``gaps`` (width, height) between panels, room for a panel's labels and the title below.
 
     Fixed margins instead of ``tight_layout``, which measures every text of the figure (about
@@ -281,9 +284,9 @@ def place_panels(fig: Figure, rows: int, cols: int, *, bottom: float = 0.6,
     """
     width, height = fig.get_size_inches()
     panel_w = (width - LEFT - right - (cols - 1) * gaps[0]) / cols
-    panel_h = (height - 0.75 - bottom - (rows - 1) * gaps[1]) / rows
+    panel_h = (height - top - bottom - (rows - 1) * gaps[1]) / rows
     fig.subplots_adjust(left=LEFT / width, right=1 - right / width, bottom=bottom / height,
-                        top=1 - 0.75 / height, wspace=gaps[0] / panel_w,
+                        top=1 - top / height, wspace=gaps[0] / panel_w,
                         hspace=gaps[1] / panel_h)  # fmt: skip
 
 

@@ -53,7 +53,7 @@ from ..metrics.sweep import (
 from ..metrics.verdict import RULE
 from ..storage import atomic_write
 from ..storage.results_folder import legacy_safe_name
-from .figures import palette, save_figure
+from .figures import legend_right, palette, panel_title, save_figure
 from .markdown import (
     escape_cell,
     header_lines,
@@ -84,14 +84,25 @@ def _is_number(value: object) -> bool:
     )
 
 
+#: Numbers whose gaps differ by more than this factor (e.g. ``0, 1, 5, 20, 1e6``: a linear
+#: axis would stack all but the last at one point, and a zero allows no log axis) are placed
+#: at even steps in their order, as categories.
+UNEVEN = 100.0
+
+
 def _positions(axis: Axis, values: pd.Series) -> tuple[dict[object, float], bool, bool]:
     """Where each value of ``axis`` goes on the x axis, whether it is categorical, whether the
-    x axis is logarithmic (positive numbers spanning more than a factor 10)."""
+    x axis is logarithmic (positive numbers spanning more than a factor 10). Numbers that fit
+    neither a linear nor a log axis (gaps more than :data:`UNEVEN` apart) are categories in
+    increasing order."""
     present = list(dict.fromkeys(values))
     if all(_is_number(v) for v in present):
         x = np.asarray(present, dtype=float)
         log = bool(np.all(x > 0) and x.max() > 10 * x.min())
-        return {v: float(v) for v in present}, False, log
+        gaps = np.diff(np.unique(np.log10(x) if log else x))
+        if gaps.size < 2 or gaps.max() <= UNEVEN * gaps.min():
+            return {v: float(v) for v in present}, False, log
+        return {v: float(i) for i, v in enumerate(sorted(present))}, True, False
     known = [v for v in axis.values if v in present]
     ordered = known + [v for v in present if v not in known]
     return {v: float(i) for i, v in enumerate(ordered)}, True, False
@@ -123,15 +134,18 @@ def sweep_figure(table: pd.DataFrame, axis: Axis, levels: list[int],
     """One panel per priority level (``[0]``: one for the whole run) of ``metric`` against the
     values of ``axis``: per variant, markers at ``columns[0]`` with bars from ``columns[1]``
     to ``columns[2]``, side by side around each value (joined by a thin line on a numeric
-    axis); the legend right of the panels; ``title`` wrapped to the figure's width."""
+    axis); the legend right of the panels; ``title`` wrapped to the figure's width. Fixed
+    margins (the title's lines, the tick labels of a categorical axis) around the panels, as
+    the trace figures' (:func:`~.figures.legend_right`)."""
     where, categorical, log = _positions(axis, table["value"])
     variants = list(dict.fromkeys(table["variant"]))
     colours = dict(zip(variants, palette(len(variants)), strict=True))
     cols = min(len(levels), 2)
     rows = -(-len(levels) // cols)
-    fig = Figure(figsize=(4.6 * cols + 2.0, 3.2 * rows + 0.8), layout="constrained")
+    fig = Figure(figsize=(4.6 * cols + 2.0, 3.2 * rows + 0.8))
     panels = list(fig.subplots(rows, cols, squeeze=False, sharex=True, sharey=True).flat)
-    fig.suptitle(textwrap.fill(title, int(8 * (4.6 * cols + 2.0))))
+    wrapped = textwrap.fill(title, int(8 * (4.6 * cols + 2.0)))
+    fig.suptitle(wrapped)
     x_all = np.unique(np.asarray(list(where.values()), dtype=float))
     x_all = np.log10(x_all) if log else x_all
     cell = float(np.diff(x_all).min()) if x_all.size > 1 else 1.0  # between two values
@@ -160,7 +174,7 @@ def sweep_figure(table: pd.DataFrame, axis: Axis, levels: list[int],
             ax.yaxis.set_minor_formatter(ScalarFormatter())
         if metric.endswith("_rate"):
             ax.set_ylim(-0.04, 1.04)
-        ax.set_title(f"priority {level}" if level else "strategy step time")
+        panel_title(ax, f"priority {level}" if level else "strategy step time")
         if i + cols >= len(levels):  # no panel below
             ax.xaxis.set_tick_params(labelbottom=True)
             ax.set_xlabel(axis.key)
@@ -169,10 +183,17 @@ def sweep_figure(table: pd.DataFrame, axis: Axis, levels: list[int],
         ax.grid(alpha=0.3, which="both")
     for ax in panels[len(levels) :]:
         ax.set_visible(False)
-    fig.legend([Line2D([], [], color=c, marker="o", ms=4) for c in colours.values()],
-               variants, loc="outside right upper", fontsize=8, title="variant",
-               title_fontsize=8, frameon=False)  # fmt: skip
+    # the panels share their y axis (no tick labels between columns) and their x axis (tick
+    # labels between rows only above a missing panel)
+    row_gap = 0.75 if len(levels) % cols else 0.45
+    legend_right(fig, [Line2D([], [], color=c, marker="o", ms=4) for c in colours.values()],
+                 variants, "variant", top=0.55 + TITLE_LINE * (wrapped.count("\n") + 1),
+                 bottom=0.9 if categorical else 0.6, gaps=(0.3, row_gap))  # fmt: skip
     return fig
+
+
+#: Height [in] of a line of a figure's title.
+TITLE_LINE = 0.2
 
 
 def _missing_as_blank(frame: pd.DataFrame) -> pd.DataFrame:
