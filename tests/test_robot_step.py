@@ -51,7 +51,9 @@ def starts_of(case: Case) -> np.ndarray:
 def mixed_case() -> Case:
     """A fixed-base arm with every kind the compiled step takes: a frame's position, its
     orientation, another frame's pose, the centre of mass on two axes that are not
-    contiguous, a posture; limits tight enough for the box to bind."""
+    contiguous, a posture; limits tight enough for the box to bind. Three frames of the
+    UR5's 22: pinocchio updates all placements at once (on the Panda and TALOS, frame by
+    frame)."""
     robot = load_robot("ur5")
     q0 = robot.reference() + 0.3
     tasks = [make_task(robot, "frame_position", name="tool", frame="tool0", gain=5.0,
@@ -60,12 +62,14 @@ def mixed_case() -> Case:
                        rpy=[0.1, 0.2, 0.3]),
              make_task(robot, "frame_pose", name="wrist", frame="wrist_2_link", gain=2.0,
                        position=[0.2, 0.1, 0.5], rpy=[0.0, 0.4, 0.0]),
+             make_task(robot, "frame_position", name="elbow", frame="forearm_link", gain=1.0,
+                       target=[0.1, 0.1, 0.3]),
              make_task(robot, "com", name="com xz", axes="xz", gain=1.5, target=[0.05, 0.2]),
              make_task(robot, "posture", name="posture", gain=1.0,
                        target=robot.reference())]  # fmt: skip
     model = model_case(robot)
     return Case(id="mixed", robot=robot, q0=q0, tasks=tasks, lower=0.2 * model.lower,
-                upper=0.2 * model.upper, dt=1e-3, horizon=0.08, priorities=[1, 1, 2, 3, 4],
+                upper=0.2 * model.upper, dt=1e-3, horizon=0.08, priorities=[1, 1, 2, 3, 3, 4],
                 step_box=model.step_box)  # fmt: skip
 
 

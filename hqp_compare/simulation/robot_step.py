@@ -12,6 +12,7 @@ PinocchioRobot.placement_table`); other runs take the tasks' methods. Both give 
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
@@ -36,8 +37,6 @@ _KINDS = {FramePosition: robot_clik.FRAME_POSITION, FrameOrientation: robot_clik
 def _pinocchio_robot(case: Case) -> PinocchioRobot | None:
     """The case's robot if it is a :class:`PinocchioRobot` (without importing pinocchio for
     the others)."""
-    import sys
-
     module = sys.modules.get("hqp_compare.robots.pinocchio_robot")
     if module is None or not isinstance(case.robot, module.PinocchioRobot):
         return None
@@ -59,6 +58,34 @@ def _posture_rows(task: Posture, robot: PinocchioRobot) -> list[int] | None:
     return rows if len(rows) == task.dim else None
 
 
+def _task_rows(task: Task, robot: PinocchioRobot,
+               support: np.ndarray) -> tuple[int, int, list[int], np.ndarray] | None:  # fmt: skip
+    """``(kind, frame, index, target)`` of one task for :func:`~hqp_compare.kernels.
+    robot_clik.evaluate_tasks` (its frame id or -1, the ``index`` of its rows, the target of
+    its rows), marking in ``support`` (``(nv,)``) the columns of the joints that move its
+    frame; None for a task the compiled step does not take."""
+    kind = _KINDS.get(type(task))
+    if kind is None or task.robot is not robot or not task.static or not task.target.size:
+        return None
+    if type(task).desired_velocity is not Task.desired_velocity:
+        return None
+    if isinstance(task, Posture):
+        rows = _posture_rows(task, robot)
+        if rows is None:
+            return None
+        return kind, -1, rows, task.desired(1.0)[rows]  # the target its error reads, t >= 0
+    if isinstance(task, CenterOfMass):
+        return kind, -1, ["xyz".index(axis) for axis in task.axes], task.target
+    frame = task.frame_id  # type: ignore[attr-defined]
+    model = robot.model
+    for joint in model.supports[model.frames[frame].parentJoint][1:]:
+        j = model.joints[joint]
+        support[j.idx_v : j.idx_v + j.nv] = 1
+    position = task.target[:3] if kind != robot_clik.FRAME_ORIENTATION else np.zeros(0)
+    rotation = np.zeros(3 if kind != robot_clik.FRAME_POSITION else 0)
+    return kind, frame, [0] * task.dim, np.concatenate((position, rotation))
+
+
 def robot_step(case: Case, starts: np.ndarray, N: int,
                boxes: np.ndarray | None) -> tuple[Callable[..., bool], bool] | None:  # fmt: skip
     """``(step, boxed)``: the step of :func:`~hqp_compare.simulation.clik.simulate`'s loop
@@ -67,49 +94,17 @@ def robot_step(case: Case, starts: np.ndarray, N: int,
     whether it writes the step's box into ``boxes`` itself (a :class:`PositionLimitBox`); None
     when the case is not one it takes (see the module)."""
     robot = _pinocchio_robot(case)
-    if robot is None:
+    table = None if robot is None or not case.tasks else robot.placement_table()
+    if robot is None or table is None:
         return None
-    table = robot.placement_table()
-    if table is None:
-        return None
-    kinds, frames, index, targets, feeds = [], [], [], [], []
-    rotations: list[tuple[np.ndarray, np.ndarray]] = []
     support = np.zeros((len(case.tasks), robot.nv), dtype=np.int64)
-    with_com = False
-    model = robot.model
-    for t, task in enumerate(case.tasks):
-        kind = _KINDS.get(type(task))
-        if kind is None or task.robot is not robot or not task.static or not task.target.size:
-            return None
-        if type(task).desired_velocity is not Task.desired_velocity:
-            return None
-        kinds.append(kind)
-        frame_id = getattr(task, "frame_id", -1)
-        frames.append(frame_id)
-        if isinstance(task, Posture):
-            rows = _posture_rows(task, robot)
-            if rows is None:
-                return None
-            index.extend(rows)
-            targets.append(task.desired(1.0)[rows])  # the target its error reads for t >= 0
-        elif isinstance(task, CenterOfMass):
-            with_com = True
-            index.extend("xyz".index(axis) for axis in task.axes)
-            targets.append(task.target)
-        else:
-            parent = model.frames[frame_id].parentJoint
-            for joint in model.supports[parent][1:]:
-                j = model.joints[joint]
-                support[t, j.idx_v : j.idx_v + j.nv] = 1
-            index.extend([0] * task.dim)
-            position = kind != robot_clik.FRAME_ORIENTATION
-            rotational = kind != robot_clik.FRAME_POSITION
-            targets.append(np.concatenate((task.target[:3] if position else [],
-                                           np.zeros(3) if rotational else [])))  # fmt: skip
-            if isinstance(task, FrameOrientation | FramePose):
-                _, Rt, _ = robot.configuration(case.q0).frame_arrays(frame_id)
-                rotations.append((task.target_rotation, Rt))
-        feeds.append(task.desired_velocity(0.0))
+    rows = [_task_rows(task, robot, support[t]) for t, task in enumerate(case.tasks)]
+    if any(row is None for row in rows):
+        return None
+    kinds, frames, index, targets = zip(*rows, strict=True)
+    rotations = [(task.target_rotation, robot.configuration(case.q0).frame_arrays(frame)[1])
+                 for task, frame in zip(case.tasks, frames, strict=True)
+                 if isinstance(task, FrameOrientation | FramePose)]  # fmt: skip
     M, n, nq = int(starts[-1]), robot.nv, robot.nq
     box = case.step_box if boxes is not None and type(case.step_box) is PositionLimitBox else None
     lower = np.broadcast_to(np.asarray(case.lower, dtype=float), (n,))
@@ -121,11 +116,13 @@ def robot_step(case: Case, starts: np.ndarray, N: int,
         q_index = v_index = np.zeros(0, dtype=np.int64)
         boxes = np.zeros((2, 0, n))
     head = [n, nq, int(robot.additive), len(kinds), M, N, q_index.size]
-    ipar = np.concatenate((head, kinds, frames, starts, support.ravel(), index, q_index,
+    ipar = np.concatenate((head, kinds, frames, starts, support.ravel(), *index, q_index,
                            v_index)).astype(np.int64)  # fmt: skip
+    feeds = [task.desired_velocity(0.0) for task in case.tasks]
     fpar = np.concatenate(([case.dt], *targets, *feeds, [task.gain for task in case.tasks],
                            lower, upper, q_min, q_max, k)).astype(float)  # fmt: skip
     used = sorted({f for f in frames if f >= 0})
+    with_com = any(isinstance(task, CenterOfMass) for task in case.tasks)
     step = _stepper(robot, table, used, rotations, with_com, fpar, ipar, boxes, case.dt)
     return step, box is not None
 
