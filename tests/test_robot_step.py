@@ -13,7 +13,8 @@ from hqp_compare.bench.robots import model_case, panda_case, talos_case  # noqa:
 from hqp_compare.errors import SimulationError  # noqa: E402
 from hqp_compare.kernels.backend import use_backend  # noqa: E402
 from hqp_compare.problem import StepResult  # noqa: E402
-from hqp_compare.robots import load_robot  # noqa: E402
+from hqp_compare.robots import PinocchioRobot, load_robot, load_urdf  # noqa: E402
+from hqp_compare.robots.limits import PositionLimitBox  # noqa: E402
 from hqp_compare.simulation import Case, clik, simulate  # noqa: E402
 from hqp_compare.simulation.clik import _Layout  # noqa: E402
 from hqp_compare.simulation.robot_step import robot_step  # noqa: E402
@@ -187,3 +188,44 @@ def test_cases_it_does_not_take_go_through_the_tasks(panda, talos):
     with use_backend("numpy"):  # the numpy backend runs the tasks' methods
         trace = simulate(short(panda, 5), get_strategy("weighted"), "weighted")
     assert np.isfinite(trace.q).all()
+
+
+def test_a_box_without_position_limits_is_the_velocity_box(tmp_path):
+    """A position-limit box on a robot whose joints have no position limits (continuous): the
+    compiled step still writes the step's box, the velocity bounds themselves."""
+    links = "".join(f'<link name="l{i}"><inertial><mass value="1"/><inertia ixx="0.01" '
+                    'iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial></link>'
+                    for i in range(4))  # fmt: skip
+    joints = "".join(f'<joint name="j{i}" type="continuous"><parent link="l{i}"/><child '
+                     f'link="l{i + 1}"/><origin xyz="{min(i, 1)} 0 0"/><axis xyz="0 0 1"/>'
+                     '</joint>' for i in range(3))  # fmt: skip
+    path = tmp_path / "wheels.urdf"
+    path.write_text(f'<robot name="wheels">{links}{joints}</robot>')
+    robot = load_urdf(path)
+    assert not robot.position_limited.any() and not robot.additive
+    task = make_task(robot, "frame_position", name="tip", frame="l3", target=[1.0, 1.0, 0.0],
+                     gain=5.0)  # fmt: skip
+    case = Case(id="wheels", robot=robot, q0=robot.neutral(), tasks=[task], lower=-np.ones(3),
+                upper=np.ones(3), dt=1e-3, horizon=0.02, priorities=[1],
+                step_box=PositionLimitBox(robot))  # fmt: skip
+    assert robot_step(case, starts_of(case), 20, np.empty((2, 20, 3)))[1]
+    compiled = simulate(case, get_strategy("weighted"), "weighted")
+    assert np.array_equal(compiled.lower, np.full((20, 3), -1.0))
+    assert np.array_equal(compiled.upper, np.full((20, 3), 1.0))
+
+
+def test_a_subclass_of_the_robot_goes_through_its_own_methods(panda):
+    """A subclass may integrate or compute kinematics its own way: the tasks' path, which calls
+    its methods, runs it."""
+
+    class Clamped(PinocchioRobot):
+        def integrate(self, q, v, dt):
+            return np.clip(super().integrate(q, v, dt), -0.4, 0.4)
+
+    robot = Clamped(panda.robot.model, "clamped")
+    tasks = [make_task(robot, "posture", name="posture", target=np.ones(robot.nq), gain=50.0)]
+    case = Case(**{**vars(short(panda, 30)), "robot": robot, "tasks": tasks, "priorities": [1],
+                   "q0": np.zeros(robot.nq), "step_box": None})  # fmt: skip
+    assert robot_step(case, starts_of(case), 30, None) is None
+    trace = simulate(case, get_strategy("unconstrained"), "unconstrained")
+    assert trace.q.max() <= 0.4

@@ -76,8 +76,9 @@ def evaluate_tasks(
     ``p``, ``(nframes, 12)``), ``com`` and ``Jcom`` (``data.com[0]``, ``data.Jcom``) and
     ``rotation_errors`` (``(slots, 3)``, the orientation errors in task order). Writes ``J``
     (``(M, n)``), the errors ``e`` and, for ``i < N``, the desired velocities ``v`` into
-    ``H[i]``; with ``limited`` position-limited coordinates and ``i < N``, also the step's box
-    ``boxes[:, i]`` (``(2, N, n)``): ``[lower, upper]`` with the position limits folded in.
+    ``H[i]``; unless ``boxes`` is empty (``(2, 0, n)``), for ``i < N`` also the step's box
+    ``boxes[:, i]`` (``(2, N, n)``): ``[lower, upper]`` with the position limits of the
+    ``limited`` coordinates folded in.
 
     ``ipar = (n, nq, additive, p, M, N, limited, kinds[p], frame[p], starts[p + 1],
     support[p, n], index[M], q_index[limited], v_index[limited])``: ``frame`` a frame task's
@@ -149,7 +150,7 @@ def evaluate_tasks(
             g = gains[t]
             for r in range(a, b):
                 H[i, cv + r] = g * H[i, ce + r] + feed[r]
-    if limited and i < N:
+    if i < boxes.shape[1]:  # the step's box asked for (i < N)
         lo, hi = boxes[0, i], boxes[1, i]
         for j in range(n):
             lo[j] = lower[j]

@@ -7,7 +7,8 @@ It takes the runs whose every task is a frame position, orientation or pose, a p
 centre of mass, with a constant target, on a :class:`~hqp_compare.robots.PinocchioRobot`
 whose frame placements pinocchio keeps as one array (:meth:`~hqp_compare.robots.
 PinocchioRobot.placement_table`); other runs take the tasks' methods. Both give the same bits
-(``tests/test_robot_step.py``).
+(``tests/test_robot_step.py``). The targets are read when the run starts: a target set again
+during the run (from ``simulate``'s ``on_step``) is not seen by this step.
 """
 
 from __future__ import annotations
@@ -35,12 +36,13 @@ _KINDS = {FramePosition: robot_clik.FRAME_POSITION, FrameOrientation: robot_clik
 
 
 def _pinocchio_robot(case: Case) -> PinocchioRobot | None:
-    """The case's robot if it is a :class:`PinocchioRobot` (without importing pinocchio for
-    the others)."""
+    """The case's robot if it is a :class:`PinocchioRobot` itself (not a subclass, whose
+    kinematics or integration may be its own; without importing pinocchio for the others)."""
     module = sys.modules.get("hqp_compare.robots.pinocchio_robot")
-    if module is None or not isinstance(case.robot, module.PinocchioRobot):
+    robot = case.robot
+    if module is None or not isinstance(robot, module.PinocchioRobot):
         return None
-    return case.robot
+    return robot if type(robot) is module.PinocchioRobot else None
 
 
 def _posture_rows(task: Posture, robot: PinocchioRobot) -> list[int] | None:
