@@ -118,3 +118,35 @@ def test_talos_case_holds_the_feet_and_the_com_and_moves_the_hand():
     hand = case.tasks[3]
     assert np.linalg.norm(hand.error(robot.configuration(goal), 0.0)) < 1e-9
     assert np.isinf(case.upper[:6]).all() and case.step_box is not None
+
+
+def test_each_cell_is_the_median_of_its_rounds(monkeypatch, tmp_path, capsys):
+    """``--rounds 3``: every strategy measured three times in turn, one row each with every
+    time column the median of its rounds, the worst failed-step count, the rounds named."""
+    from hqp_compare.bench import benchmark
+
+    calls: list[str] = []
+    real = benchmark.bench_strategy
+
+    def measured(case, name, steps, warmup):
+        calls.append(name)
+        row = real(case, name, steps, warmup)
+        k = calls.count(name)  # 1, 2, 3: the rounds of this strategy, in turn
+        row.update(strategy_median_us=10.0 * k, step_median_us=[5.0, 100.0, 7.0][k - 1],
+                   failed_steps=k - 1)  # fmt: skip
+        return row
+
+    monkeypatch.setattr(benchmark, "bench_strategy", measured)
+    out = tmp_path / "bench"
+    argv = ["bench", "--steps", "10", "--warmup", "0", "--strategies", "alpha,clip",
+            "--robots", "", "--sizes", "", "--scenario", str(PAPER), "--peers", "",
+            "--rounds", "3", "--out", str(out)]  # fmt: skip
+    assert main(argv) == 0
+    assert calls == ["alpha", "clip"] * 3  # in turn, not one strategy's rounds in a row
+    table = pd.read_csv(out / "bench.csv")
+    assert list(table["strategy"]) == ["alpha", "clip"]
+    assert (table["strategy_median_us"] == 20.0).all() and (table["step_median_us"] == 7.0).all()
+    assert (table["failed_steps"] == 2).all()
+    assert "each cell the median of 3 rounds" in capsys.readouterr().out
+    assert main([*argv[:-4], "--rounds", "0"]) == 2
+    assert "--rounds must be between 1 and 100, got 0" in capsys.readouterr().err

@@ -300,6 +300,22 @@ def bench_peer(case: Case, name: str, steps: int, warmup: int) -> dict[str, obje
     return row
 
 
+def median_of_rounds(rows: Sequence[dict[str, object]]) -> dict[str, object]:
+    """One row from the rows of the same measurement in several rounds: each time column's
+    (``*_us``) and ``vs_floor``'s median over the rounds, the most failed steps and the largest
+    ``peer_max_diff`` of any round, the identity columns of the first."""
+    out = dict(rows[0])
+    for name in out:
+        values = [row[name] for row in rows]
+        if name.endswith("_us") or name == "vs_floor":
+            out[name] = float(np.median(np.asarray(values, dtype=float)))
+        elif name == "failed_steps":
+            out[name] = max(int(v) for v in values)  # type: ignore[call-overload]
+        elif name == "peer_max_diff":
+            out[name] = float(np.max(np.asarray(values, dtype=float)))
+    return out
+
+
 def run_benchmark(
     strategies: list[str],
     paper: Case | None,
@@ -310,9 +326,13 @@ def run_benchmark(
     robots: Sequence[str | Case] = tuple(ROBOT_CASES),
     peers: Sequence[str] = (),
     skipped=None,
+    rounds: int = 1,
 ) -> pd.DataFrame:
     """The benchmark table (:data:`BENCH_COLUMNS`), in case order (paper, arms by size,
-    robots), then strategy, then peer.
+    robots), then strategy, then peer. With ``rounds`` > 1 every measurement of a case is
+    made that many times, the strategies and peers taken in turn in each round (a burst of
+    load on the machine then moves one round of a measurement, not all of it), and each cell
+    is the median over the rounds (:func:`median_of_rounds`).
 
     Parameters
     ----------
@@ -337,25 +357,32 @@ def run_benchmark(
     cases += [r if isinstance(r, Case) else robot_case(r) for r in robots]
     rows = []
     for case in cases:
-        for name in strategies:
-            if progress is not None:
-                progress(case.id, name)
-            rows.append(bench_strategy(case, name, steps, warmup))
-        if isinstance(case.robot, PlanarArm):
-            continue  # the peers are pinocchio libraries: the robot cases only
-        for name in peers:
+        timed: list[str] = []  # the peers timed on this case
+        for name in peers if not isinstance(case.robot, PlanarArm) else ():  # pinocchio's
             reason = peer_skip(name, case)
-            if reason is not None:
-                if skipped is not None:
-                    skipped(name, case.id, reason)
-                continue
-            if progress is not None:
-                progress(case.id, f"peer {name}")
-            try:
-                rows.append(bench_peer(case, name, steps, warmup))
-            except PeerError as exc:  # its process failed: said, not fatal to the others
-                if skipped is not None:
-                    skipped(name, case.id, str(exc))
+            if reason is None:
+                timed.append(name)
+            elif skipped is not None:
+                skipped(name, case.id, reason)
+        measured: dict[tuple[str, bool], list[dict[str, object]]] = {}
+        for _ in range(rounds):
+            for name in strategies:
+                if progress is not None:
+                    progress(case.id, name)
+                measured.setdefault((name, False), []).append(
+                    bench_strategy(case, name, steps, warmup))  # fmt: skip
+            for name in list(timed):
+                if progress is not None:
+                    progress(case.id, f"peer {name}")
+                try:
+                    measured.setdefault((name, True), []).append(
+                        bench_peer(case, name, steps, warmup))  # fmt: skip
+                except PeerError as exc:  # its process failed: said, not fatal to the others
+                    timed.remove(name)
+                    measured.pop((name, True), None)
+                    if skipped is not None:
+                        skipped(name, case.id, str(exc))
+        rows += [median_of_rounds(found) for found in measured.values()]
     columns = [c.name for c in BENCH_COLUMNS]
     return pd.DataFrame(rows, columns=columns).astype({c.name: c.dtype for c in BENCH_COLUMNS})
 

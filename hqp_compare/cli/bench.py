@@ -12,6 +12,8 @@ from ..errors import RobotError, UsageError
 #: The most timed (and warm-up) steps of one measurement: a million steps of the slowest
 #: strategy already take hours.
 MAX_STEPS = 1_000_000
+#: The most rounds of a bench (each a whole measurement of every strategy).
+MAX_ROUNDS = 100
 
 
 def add_parser(sub) -> None:
@@ -42,6 +44,10 @@ def add_parser(sub) -> None:
                    help="the paper scenario file (default scenarios/paper.toml)")  # fmt: skip
     p.add_argument("--steps", type=int, default=500, help="timed steps per measurement")
     p.add_argument("--warmup", type=int, default=50, help="discarded first steps")
+    p.add_argument("--rounds", type=int, default=1,
+                   help="measure everything this many times, the strategies in turn in each "
+                   "round, and report each cell's median over the rounds (a burst of load "
+                   "on the machine then moves one round, not the cell)")  # fmt: skip
     p.add_argument("--out", type=Path, help="folder for the CSV, Markdown and manifest")
     p.set_defaults(func=run)
 
@@ -68,6 +74,8 @@ def run(args: argparse.Namespace) -> int:
 
     if args.steps < 10 or args.warmup < 0:
         raise UsageError("--steps must be >= 10 and --warmup >= 0")
+    if not 1 <= args.rounds <= MAX_ROUNDS:
+        raise UsageError(f"--rounds must be between 1 and {MAX_ROUNDS}, got {args.rounds}")
     if args.steps > MAX_STEPS or args.warmup > MAX_STEPS:
         raise UsageError(f"--steps and --warmup must be at most {MAX_STEPS:,} (a million steps "
                          "of the slowest strategy take hours)")  # fmt: skip
@@ -116,7 +124,7 @@ def run(args: argparse.Namespace) -> int:
         skips.setdefault((peer, reason), []).append(case)
 
     table = run_benchmark(names, paper, sizes, args.steps, args.warmup, progress, robots,
-                          peers, skipped)  # fmt: skip
+                          peers, skipped, rounds=args.rounds)  # fmt: skip
     timed = sorted(set(table.loc[table["peer"], "strategy"]))
     peer_lines = [f"peer {p} {peer_module(p).version()}: timed on "
                   f"{', '.join(table.loc[table['strategy'] == p, 'case'])}"
@@ -132,7 +140,8 @@ def run(args: argparse.Namespace) -> int:
     header = (f"machine: {m['cpu']}, {m['cores']} cores, load average {load} (1/5/15 min) at "
               f"the start; python {v['python']}, numpy {v['numpy']}, numba {numba_version}, "
               f"qpsolvers {v['qpsolvers']}, daqp {v['daqp']}; backend {backend}; "
-              f"{args.steps} timed steps after {args.warmup} warm-up")  # fmt: skip
+              f"{args.steps} timed steps after {args.warmup} warm-up"
+              + (f"; each cell the median of {args.rounds} rounds" if args.rounds > 1 else ""))
     if peer_lines:
         header += "\n\n" + "\n".join(f"- {line}" for line in peer_lines)
     step_times = table.drop(columns=[c for c in table if c.startswith("robot_")])
@@ -162,5 +171,6 @@ def run(args: argparse.Namespace) -> int:
                                                 peers=timed,
                                                 steps=args.steps,
                                                 warmup=args.warmup,
+                                                rounds=args.rounds,
                                                 backend=backend, load_average=load))  # fmt: skip
     return 0
