@@ -358,7 +358,8 @@ def run_benchmark(
     rows = []
     for case in cases:
         timed: list[str] = []  # the peers timed on this case
-        for name in peers if not isinstance(case.robot, PlanarArm) else ():  # pinocchio's
+        candidates = () if isinstance(case.robot, PlanarArm) else peers  # pinocchio libraries
+        for name in candidates:
             reason = peer_skip(name, case)
             if reason is None:
                 timed.append(name)

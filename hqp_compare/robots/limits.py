@@ -315,10 +315,7 @@ class PositionLimitBox:
         # scalars gain / dt and 0 as arrays of them (a Python scalar costs numpy more per call)
         if not dt > 0:
             raise RobotError(f"position box: dt must be > 0 s, got {dt!r}")
-        plan = self.__dict__.get("_plan")
-        if plan is None or plan[0] != dt:
-            plan = self._planned(dt)
-        _, v, i, q_min, q_max, k, zero, whole, indices = plan
+        _, v, i, q_min, q_max, k, zero, whole, indices = self._planned(dt)
         if (backend.get_backend() == "numba" and type(q) is np.ndarray and q.dtype is _F64
                 and lower.dtype is _F64 and upper.dtype is _F64):  # fmt: skip
             # the same operations in one compiled call (the numpy calls below cost ~3 us)
@@ -335,7 +332,11 @@ class PositionLimitBox:
         """``(dt, v_index, q_index, q_min, q_max, k, zero, whole, indices)``: :func:`_limited`,
         the gain over ``dt`` and 0 repeated once per limited coordinate, ``whole`` when the
         limited coordinates are all of them in order, and ``indices`` the ``(q, v)`` indices
-        as int64 arrays (the compiled path); kept on this box (not pickled)."""
+        as int64 arrays (the compiled path); kept on this box (not pickled), made again for
+        another ``dt``."""
+        plan = self.__dict__.get("_plan")
+        if plan is not None and plan[0] == dt:
+            return plan
         v, i, q_min, q_max = _limited(self.robot)
         nv = self.robot.nv
         whole = type(v) is slice and v == slice(0, nv) and q_min.shape == (nv,)
@@ -350,10 +351,7 @@ class PositionLimitBox:
                                                np.ndarray]:  # fmt: skip
         """``(q_index, v_index, q_min, q_max, k)`` of the limited coordinates (int64, int64,
         and floats, aligned), ``k = gain / dt`` repeated: what the compiled box reads."""
-        plan = self.__dict__.get("_plan")
-        if plan is None or plan[0] != dt:
-            plan = self._planned(dt)
-        _, _, _, q_min, q_max, k, _, _, (q_index, v_index) = plan
+        _, _, _, q_min, q_max, k, _, _, (q_index, v_index) = self._planned(dt)
         return q_index, v_index, q_min, q_max, k
 
     def __getstate__(self) -> dict:

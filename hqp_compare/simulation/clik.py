@@ -254,7 +254,9 @@ def simulate(
     boxes = np.empty((2, N, n)) if step_box is not None else None
     compiled = backend.get_backend() == "numba"
     fused = _fused_parameters(case, lay, N) if compiled else None
-    on_robot = robot_step(case, starts, N, boxes) if compiled and rows is None else None
+    on_robot = None
+    if compiled and fused is None and rows is None:
+        on_robot = robot_step(case, starts, N, boxes)
     boxed = False  # the step writes the box into boxes itself
     if fused is not None:
         advance, (fpar, ipar) = planar_clik.clik_step.compiled, fused  # no wrapper per step

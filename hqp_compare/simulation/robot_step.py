@@ -104,7 +104,9 @@ def robot_step(case: Case, starts: np.ndarray, N: int,
     if any(row is None for row in rows):
         return None
     kinds, frames, index, targets = zip(*rows, strict=True)
-    rotations = [(task.target_rotation, robot.configuration(case.q0).frame_arrays(frame)[1])
+    # (R_des, R^T) per orientation: R is stored by columns, so its 9 values row by row are R^T
+    # (a C-contiguous view, as the tasks' frame_arrays give it: the same BLAS product)
+    rotations = [(task.target_rotation, table[frame, :9].reshape(3, 3))
                  for task, frame in zip(case.tasks, frames, strict=True)
                  if isinstance(task, FrameOrientation | FramePose)]  # fmt: skip
     M, n, nq = int(starts[-1]), robot.nv, robot.nq
