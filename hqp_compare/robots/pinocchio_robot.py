@@ -26,6 +26,7 @@ import pinocchio as pin
 from ..errors import RobotError
 from .base import Configuration, Robot
 from .limits import UNLIMITED
+from .placement_table import placement_table
 
 #: Names of the velocity coordinates of multi-DoF joints (``joint:suffix``).
 _SUFFIXES = {
@@ -428,7 +429,7 @@ class PinocchioRobot(Robot):
         from its first element, so it is valid as long as this robot's ``data`` (which it
         keeps alive)."""
         if self._placements is False:
-            self._placements = _placement_table(self.model, self.data)
+            self._placements = placement_table(self.model, self.data)
         return self._placements  # type: ignore[return-value]
 
     def joint_jacobians(self) -> np.ndarray:
@@ -569,36 +570,6 @@ _ADDITIVE = frozenset(
      "JointModelPZ", "JointModelRevoluteUnaligned", "JointModelPrismaticUnaligned",
      "JointModelTranslation")
 )  # fmt: skip
-
-
-#: Bytes of a double, and doubles per placement in ``data.oMf`` (``R`` then ``p``).
-_DOUBLE, _ROW = 8, 12
-
-
-def _placement_table(model: pin.Model, data: pin.Data) -> np.ndarray | None:
-    """:meth:`PinocchioRobot.placement_table` of ``data`` (None when it cannot be made)."""
-    mimic = getattr(model, "mimic_joint_supports", None)
-    if mimic is not None and any(mimic[j][-1] == j for j in range(1, model.njoints)):
-        return None
-    first = data.oMf[0].rotation
-    start = first.__array_interface__["data"][0]
-    stride = _ROW * _DOUBLE
-    for f in range(len(data.oMf)):
-        M = data.oMf[f]
-        if (M.rotation.strides != (_DOUBLE, 3 * _DOUBLE)  # column-major 3 x 3
-                or M.rotation.__array_interface__["data"][0] != start + f * stride
-                or M.translation.__array_interface__["data"][0] != start + f * stride
-                + 9 * _DOUBLE):  # fmt: skip
-            return None
-    table = np.lib.stride_tricks.as_strided(first, shape=(len(data.oMf), _ROW),
-                                            strides=(stride, _DOUBLE))  # fmt: skip
-    table.flags.writeable = False
-    for f in range(len(data.oMf)):  # the layout read back against the placements themselves
-        M = data.oMf[f]
-        if not (np.array_equal(table[f, :9], M.rotation.ravel(order="F"))
-                and np.array_equal(table[f, 9:], M.translation)):  # fmt: skip
-            return None
-    return table
 
 
 def _views(M: pin.SE3) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
