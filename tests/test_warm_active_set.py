@@ -12,10 +12,12 @@ from hqp_compare import get_strategy
 from hqp_compare.bench.benchmark import bench_strategy, floor_timer
 from hqp_compare.kernels.backend import NUMBA_AVAILABLE
 from hqp_compare.kernels.linalg import rotation_store
+from hqp_compare.problem import StepProblem
 from hqp_compare.qp.cascade import warm_cascade
 from hqp_compare.scenario import load_scenario
 from hqp_compare.simulation import Case, simulate
 from hqp_compare.strategies.fixed_joints import FIXED_JOINT_TOL
+from hqp_compare.strategies.task_scaling import HUGE_TASK, TINY_TASK, balanced
 from hqp_compare.testing.problem_generators import KINDS, random_problems
 
 pytestmark = pytest.mark.skipif(not NUMBA_AVAILABLE, reason="numba is not installed")
@@ -58,16 +60,50 @@ def test_a_wrong_active_set_is_never_accepted():
         for guess in (signs, np.zeros_like(signs)):
             x = np.empty(n)
             lo, hi = problem.lower, problem.upper
-            if problem.stacked_jacobian.max(initial=0.0) > 1e6:
-                continue  # huge tasks: the strategy rescales them before the kernel
+            store = rotation_store(guess.shape[0], n)
             ok = warm_cascade(problem.stacked_jacobian, problem.stacked_velocity,
                               problem.row_starts, lo, hi, FIXED_JOINT_TOL, 1e-9, 1e-10, True,
-                              True, guess, *rotation_store(guess.shape[0], n), x)  # fmt: skip
+                              True, HUGE_TASK, TINY_TASK, guess, *store, x)  # fmt: skip
             if ok:
                 accepted += 1
                 scale = 1.0 + np.abs(expected.qdot).max()
                 assert np.max(np.abs(x - expected.qdot)) <= 1e-7 * scale
     assert accepted > 0
+
+
+@pytest.mark.parametrize("factor", [2.0**40, 2.0**-300])
+def test_a_task_to_rescale_is_declined_untouched_then_solved_rescaled(factor):
+    """A huge (or a numerically zero) task: the warm cascade returns False without writing its
+    state, and ``hqp`` then solves the rescaled problem (``balanced``), with the same command as
+    its solver path and as the problem scaled back by hand."""
+    for _, problem in random_problems(3 * len(KINDS), seed=12):
+        J = problem.stacked_jacobian.copy()
+        v = problem.stacked_velocity.copy()
+        a, b = problem.row_starts[:2]
+        J[a:b] *= factor
+        v[a:b] *= factor
+        scaled = StepProblem._from_stacked(J, v, problem.row_starts, problem.lower,
+                                           problem.upper)  # fmt: skip
+        assert balanced(scaled)[0] is not scaled
+        n = problem.n
+        signs = np.zeros((problem.num_tasks + 1, n), dtype=np.int8)
+        rotations, shapes = rotation_store(signs.shape[0], n)
+        before = shapes.copy()
+        assert not warm_cascade(J, v, problem.row_starts, problem.lower, problem.upper,
+                                FIXED_JOINT_TOL, 1e-9, 1e-10, True, True, HUGE_TASK, TINY_TASK,
+                                signs, rotations, shapes, np.empty(n))  # fmt: skip
+        assert not signs.any() and np.array_equal(shapes, before)
+        got = get_strategy("hqp", backend="numba").solve(scaled)
+        expected = get_strategy("hqp", backend="numba", warm_start=False).solve(scaled)
+        assert got.failed == expected.failed
+        close(got.qdot, expected.qdot)
+        if factor > 1.0 and not expected.failed:  # the same minimisers as the unscaled problem
+            close(got.qdot, get_strategy("hqp", backend="numba", warm_start=False)
+                  .solve(problem).qdot)  # fmt: skip
+
+
+def close(x: np.ndarray, y: np.ndarray) -> None:
+    assert np.max(np.abs(x - y)) <= 1e-7 * (1.0 + np.abs(y).max())
 
 
 def test_independent_problems_are_solved_in_the_kernel():

@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..kernels.backend import QUICK_OPT, jit
-from ..kernels.box import free_mask
+from ..kernels.box import free_mask, task_maxima
 from ..kernels.linalg import (
     certainly_full_column_rank,
     complement_basis,
@@ -132,13 +132,13 @@ def level_factors(
                 A[i, t] = Jk[i, t] + 0.0
     else:
         A = matmul(Jk, Z)
-    empty = np.empty((0, d))
     if m > d and certainly_full_column_rank(A, 0.0, rank_tol):
+        empty = np.empty((0, d))
         return OK, d, A, empty, empty, np.empty(0), empty
     status, W, G, s, order = svd_rows_from(A, rotation, warm_start(shape, m, d))
     if status != OK:
         shape[0] = -1
-        return status, 0, A, W, G, s, empty
+        return status, 0, A, W, G, s, np.empty((0, d))
     r = 0
     if s.shape[0] > 0:
         threshold = rank_tol * max(1.0, s[order[0]])
@@ -178,6 +178,8 @@ def warm_cascade(
     rank_tol: float,
     min_norm: bool,
     keep_zero_rows: bool,
+    huge: float,
+    flush: float,
     signs: np.ndarray,
     rotations: np.ndarray,
     shapes: np.ndarray,
@@ -186,6 +188,12 @@ def warm_cascade(
     """The whole null-space cascade of ``hqp`` for one step, every QP level solved on the
     active set ``signs[k]`` (int8, shape ``(levels, n)``) of its previous step; True with the
     command in ``x_out`` if every such level is certified, else False (``x_out`` undefined).
+
+    False at once, with nothing read or written, if a task's largest entry is above ``huge``
+    or non-zero and below ``flush`` (:func:`~hqp_compare.kernels.box.task_maxima`): such a
+    task is rescaled first (:func:`~hqp_compare.strategies.task_scaling.balanced`, whose
+    thresholds these are), which is then solved here as any other (one compiled pass decides
+    it, instead of a call of its own every step).
 
     Mirrors :meth:`hqp_compare.strategies.hqp.HQP.solve` level by level (the same rank
     decisions, skipped levels, closed-form one-variable level and updates; the SVD from
@@ -205,9 +213,11 @@ def warm_cascade(
     """
     n = lo.shape[0]
     p = starts.shape[0] - 1
+    if task_maxima(J, starts, huge, 0.0, flush, np.empty(p)):
+        return False
     levels = p + 1 if min_norm else p
     free = free_mask(lo, hi, fixed_tol)
-    x = np.empty(n)
+    x = x_out  # the command, level by level
     for i in range(n):
         x[i] = min(max(0.0, lo[i]), hi[i])
     nfree = np.int64(0)  # counters passed on are not literals: one specialisation each
@@ -221,8 +231,8 @@ def warm_cascade(
             Z[i, col] = 1.0
             col += 1
     box = True
-    eye = np.eye(n)
-    zero = np.zeros(n)
+    lb = np.empty(n)  # each level's lo - x and hi - x
+    ub = np.empty(n)
     for k in range(levels):
         d = Z.shape[1]
         if d == 0:
@@ -233,7 +243,7 @@ def warm_cascade(
             Jk = J[starts[k] : starts[k + 1]]
             vk = v[starts[k] : starts[k + 1]]
         else:
-            Jk, vk = eye, zero
+            Jk, vk = np.eye(n), np.zeros(n)
         boxed = box and nfree == n  # Z selects every joint: Z = I
         status, r, A, W, G, s, V = level_factors(Jk, Z, boxed, rank_tol, rotations[k],
                                                  shapes[k])  # fmt: skip
@@ -244,8 +254,6 @@ def warm_cascade(
         c_k = matvec(Jk, x)
         for i in range(c_k.shape[0]):
             c_k[i] -= vk[i]
-        lb = np.empty(n)
-        ub = np.empty(n)
         for i in range(n):
             lb[i] = lo[i] - x[i]
             ub[i] = hi[i] - x[i]
@@ -299,6 +307,4 @@ def warm_cascade(
         if k < levels - 1:
             Z = complement_basis(V, r) if boxed else reflect_complement(Z, V, r)
         box = False
-    for i in range(n):
-        x_out[i] = x[i]
     return True

@@ -272,7 +272,10 @@ def simulate(
     given_up = (np.zeros((N, n), dtype=np.int8)
                 if step_box is not None and step_box.given_up is not None else None)  # fmt: skip
     new_problem = StepProblem._from_stacked
-    cq, cv, ce = lay.q, lay.v, lay.e
+    # each step's q, v and e as views of H's rows (one index a step instead of a row and three
+    # slices); the box's rows likewise
+    Hq, Hv, He = H[:, lay.q], H[:, lay.v], H[:, lay.e]
+    box_lo, box_hi = (boxes[0], boxes[1]) if boxes is not None else (None, None)
     shape, scale_shape = (n,), (len(levels),)
     f64 = np.dtype(np.float64)
     solve = strategy.solve
@@ -301,20 +304,19 @@ def simulate(
                 )
             if i == N:
                 break
-            row = H[i]
             lo, hi = lower, upper
-            if boxed and boxes is not None:
-                lo, hi = boxes[0, i], boxes[1, i]
-            elif step_box is not None and boxes is not None:
-                lo, hi = step_box.box(row[cq], u, lower, upper, dt)
-                boxes[0, i], boxes[1, i] = lo, hi
+            if boxed and box_lo is not None and box_hi is not None:
+                lo, hi = box_lo[i], box_hi[i]
+            elif step_box is not None and box_lo is not None and box_hi is not None:
+                lo, hi = step_box.box(Hq[i], u, lower, upper, dt)
+                box_lo[i], box_hi[i] = lo, hi
                 if step_box.given_up is not None and given_up is not None:
                     given_up[i] = step_box.given_up
             if rows is None:
-                problem = new_problem(Jnew, row[cv], level_starts, lo, hi, row[cq], dt, row[ce],
-                                      gains, names)  # fmt: skip
+                problem = new_problem(Jnew, Hv[i], level_starts, lo, hi, Hq[i], dt, He[i], gains,
+                                      names)  # fmt: skip
             else:
-                problem = rows.problem(Jnew, row[cv], row[ce], lo, hi, row[cq], dt, gains, names)
+                problem = rows.problem(Jnew, Hv[i], He[i], lo, hi, Hq[i], dt, gains, names)
             if on_step is not None:
                 on_step(i)
             start = clock()

@@ -148,13 +148,13 @@ def _stepper(robot: PinocchioRobot, table: np.ndarray, frame_ids: list[int],
     frame_placements, frame_placement = pin.updateFramePlacements, pin.updateFramePlacement
     one_by_one = len(frame_ids) * FEW_FRAMES <= len(robot.frames)
     errors = np.zeros((max(len(rotations), 1), 3))
+    product = np.empty((3, 3))
     com, Jcom = robot.com_arrays() if with_com else (np.zeros(3), np.zeros((3, n)))
     Jo = robot.joint_jacobians()
     additive = robot.additive
     q = np.empty(nq)  # q_i, contiguous and owned: what pinocchio reads fastest
     cq = slice(0, nq)
     JU = np.zeros((0, M))  # the rows J_{i-1} u of the run's history (its columns ``J qdot``)
-    dot = np.dot
 
     def step(i: int, H: np.ndarray, Jprev: np.ndarray, Jnew: np.ndarray, u: np.ndarray,
              _fpar: None = None, _ipar: None = None) -> bool:  # fmt: skip
@@ -162,7 +162,7 @@ def _stepper(robot: PinocchioRobot, table: np.ndarray, frame_ids: list[int],
         if i > 0:
             if not record(i, H, u, q, fpar, ipar):
                 return False
-            dot(Jprev, u, out=JU[i - 1])  # the BLAS product of the tasks' path: the same bits
+            Jprev.dot(u, JU[i - 1])  # the BLAS product of the tasks' path: the same bits
             if not additive:
                 q = integrate(model, H[i - 1, cq], u * dt)
                 H[i, cq] = q
@@ -179,7 +179,8 @@ def _stepper(robot: PinocchioRobot, table: np.ndarray, frame_ids: list[int],
         if with_com:
             com_jacobian(model, data, False)
         for s, (R_des, Rt) in enumerate(rotations):
-            errors[s] = log3(R_des.dot(Rt))
+            R_des.dot(Rt, product)  # R_des R^T, the tasks' BLAS product, into one buffer
+            errors[s] = log3(product)
         evaluate(i, H, Jnew, fpar, ipar, Jo, table, errors, com, Jcom, boxes)
         return True
 

@@ -76,7 +76,7 @@ from .hqp_inequalities import mixed_cascade
 from .parameters import check_flag, check_positive
 from .qp_strategy import QPStrategy
 from .registry import register_strategy
-from .task_scaling import balanced
+from .task_scaling import HUGE_TASK, TINY_TASK, balanced
 
 
 def level_label(problem: StepProblem, k: int) -> str:
@@ -166,9 +166,6 @@ class HQP(QPStrategy):
             return mixed_cascade(problem, self.qp, self.regularization, self.rank_tol,
                                  self.min_norm,
                                  lambda k, x, why: self._failed(problem, k, x, why))  # fmt: skip
-        # huge tasks rescaled as a whole (the same minimisers; ``eps`` is then relative to the
-        # rescaled task, ``max |J_k| in [1, 2)``): ``J'J`` would overflow
-        problem, _ = balanced(problem)
         lo, hi = problem.lower, problem.upper
         n = problem.n
         eps, rank_tol = self.regularization, self.rank_tol
@@ -178,15 +175,25 @@ class HQP(QPStrategy):
         if signs is None or signs.shape != shape:
             signs = self._signs = np.zeros(shape, dtype=np.int8)
             self._rotations, self._shapes = rotation_store(shape[0], n)
-        if self.use_kernels():
-            if self.warm_start:
+        kernels = self.use_kernels()
+        # huge tasks rescaled as a whole (the same minimisers; ``eps`` is then relative to the
+        # rescaled task, ``max |J_k| in [1, 2)``): ``J'J`` would overflow. The warm cascade
+        # declines such a problem untouched, so it is tried first and again once rescaled.
+        for attempt in range(2):
+            if kernels and self.warm_start:
                 x = np.empty(n)
                 if warm_cascade.compiled(problem.stacked_jacobian, problem.stacked_velocity,
                                          problem.row_starts, lo, hi, FIXED_JOINT_TOL, eps,
-                                         rank_tol,
-                                         self.min_norm, keep_zero_rows, signs,
-                                         self._rotations, self._shapes, x):  # fmt: skip
+                                         rank_tol, self.min_norm, keep_zero_rows, HUGE_TASK,
+                                         TINY_TASK, signs, self._rotations, self._shapes,
+                                         x):  # fmt: skip
                     return StepResult(qdot=x)
+            if attempt == 0:
+                scaled, _ = balanced(problem)
+                if scaled is problem:
+                    break  # nothing to rescale: the warm cascade's answer was not certified
+                problem = scaled
+        if kernels:
             setup, update = level_setup.compiled, level_update.compiled
             one_variable = interval_minimiser.compiled
             record = active_signs.compiled
