@@ -14,6 +14,8 @@ import pytest
 
 from hqp_compare import ProblemError, StepProblem
 from hqp_compare.errors import HqpCompareError
+from hqp_compare.kernels.backend import NUMBA_AVAILABLE
+from hqp_compare.kernels.status import RESCALE
 from hqp_compare.qp import backend as qp_backend
 from hqp_compare.qp.solvers import installed_solvers
 from hqp_compare.strategies import get_strategy, strategy_class
@@ -287,6 +289,25 @@ def test_huge_jacobians_are_rescaled_not_refused(name, factor):
     reference = solve(name, plain).qdot
     tol = 1e-6 if name in ("hqp", "hqp-cvxpy", "hqp-daqp") else 1e-9
     np.testing.assert_allclose(result.qdot, reference, rtol=0, atol=tol, err_msg=name)
+
+
+@pytest.mark.skipif(not NUMBA_AVAILABLE, reason="numba is not installed")
+@pytest.mark.parametrize("name", ["unconstrained", "clip", "uniform", "alpha"])
+def test_the_projection_kernel_declines_a_task_to_rescale_untouched(name):
+    """After a step that cached its factors, a huge task: the kernel returns ``RESCALE`` with
+    nothing written (factors, flags, contributions), and the strategy, which then solves the
+    rescaled problem, gives the plain problem's command."""
+    Js, vs, huge = huge_primary(1e200, scale_velocity=True)
+    plain = StepProblem(Js, vs, -1.0, 1.0)
+    strategy = get_strategy(name, backend="numba")
+    strategy.solve(plain)
+    state = strategy._kernel_state
+    before = [a.copy() for a in (state.ipar, state.cache, state.cG, state.cR, state.C)]
+    assert state.run(huge)[0] == RESCALE
+    for a, b in zip(before, (state.ipar, state.cache, state.cG, state.cR, state.C), strict=True):
+        np.testing.assert_array_equal(a, b)
+    np.testing.assert_allclose(strategy.solve(huge).qdot, solve(name, plain).qdot, rtol=0,
+                               atol=1e-9)  # fmt: skip
 
 
 @pytest.mark.parametrize("name", ALL)

@@ -30,7 +30,7 @@ from hqp_compare.kernels.backend import (
     set_backend,
     use_backend,
 )
-from hqp_compare.kernels.box import max_scale, roundoff_slack
+from hqp_compare.kernels.box import max_scale, roundoff_slack, task_maxima
 from hqp_compare.kernels.linalg import LAPACK_MIN_ROWS, extend_basis, svd_rows
 from hqp_compare.kernels.planar_clik import clik_step
 from hqp_compare.kernels.status import NO_CONVERGENCE, OK
@@ -39,6 +39,7 @@ from hqp_compare.scenario import load_scenario
 from hqp_compare.simulation import Case, simulate
 from hqp_compare.simulation.clik import _fused_parameters, _Layout
 from hqp_compare.strategies.projection import task_contributions
+from hqp_compare.strategies.task_scaling import HUGE_TASK, TINY_TASK
 from hqp_compare.tasks import PointPosition, make_task
 from hqp_compare.testing.problem_generators import random_stack as random_problem
 
@@ -226,6 +227,24 @@ def test_max_scale_equals_the_reference():
         lo = -rng.uniform(0, 2, n) + rng.choice([0.0, 0.5], n)  # some boxes exclude zero
         hi = lo + rng.uniform(0, 3, n)
         assert max_scale(u, lo, hi) == linalg.max_feasible_scale(u, lo, hi), (u, lo, hi)
+
+
+def test_task_maxima_equal_the_reference():
+    """``max |J_k|`` per task, exactly (a maximum has no round-off whatever its order), NaN
+    entries skipped, 0 for a task without rows; and the rescaling decision."""
+    rng = np.random.default_rng(10)
+    for _ in range(300):
+        n = int(rng.integers(1, 12))
+        rows = rng.integers(0, 5, size=int(rng.integers(1, 5)))
+        starts = np.concatenate(([0], np.cumsum(rows))).astype(np.int64)
+        J = rng.normal(size=(int(starts[-1]), n)) * 10.0 ** rng.integers(-300, 300)
+        J[rng.random(J.shape) < 0.1] = np.nan
+        out = np.empty(rows.shape[0])
+        act = task_maxima.compiled(J, starts, HUGE_TASK, 0.0, TINY_TASK, out)
+        expected = [np.nanmax(np.abs(J[a:b]), initial=0.0)
+                    for a, b in zip(starts[:-1], starts[1:], strict=True)]  # fmt: skip
+        np.testing.assert_array_equal(out, expected)
+        assert act == any(m > HUGE_TASK or 0.0 < m < TINY_TASK for m in expected)
 
 
 def _posture_problems() -> list[tuple[str, StepProblem]]:

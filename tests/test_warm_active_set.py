@@ -13,6 +13,7 @@ from hqp_compare.bench.benchmark import bench_strategy, floor_timer
 from hqp_compare.kernels.backend import NUMBA_AVAILABLE
 from hqp_compare.kernels.linalg import rotation_store
 from hqp_compare.problem import StepProblem
+from hqp_compare.qp.active_set import warm_weighted
 from hqp_compare.qp.cascade import warm_cascade
 from hqp_compare.scenario import load_scenario
 from hqp_compare.simulation import Case, simulate
@@ -102,8 +103,33 @@ def test_a_task_to_rescale_is_declined_untouched_then_solved_rescaled(factor):
                   .solve(problem).qdot)  # fmt: skip
 
 
-def close(x: np.ndarray, y: np.ndarray) -> None:
-    assert np.max(np.abs(x - y)) <= 1e-7 * (1.0 + np.abs(y).max())
+@pytest.mark.parametrize("factor", [2.0**40, 2.0**-40])
+def test_weighted_declines_a_task_to_rescale_untouched(factor):
+    """A task above ``HUGE_TASK`` or below its inverse: ``warm_weighted`` returns False with
+    nothing written, and ``weighted`` gives its solver path's command (the rescaled QP)."""
+    for _, problem in random_problems(3 * len(KINDS), seed=13):
+        J = problem.stacked_jacobian.copy()
+        a, b = problem.row_starts[:2]
+        J[a:b] *= factor * 2.0**32 / max(np.abs(J[a:b]).max(), 1e-300) if factor > 1 else factor
+        scaled = StepProblem._from_stacked(J, problem.stacked_velocity, problem.row_starts,
+                                           problem.lower, problem.upper)  # fmt: skip
+        n = problem.n
+        signs = np.ones(n, dtype=np.int8)
+        x = np.full(n, 7.0)
+        sw = np.ones(J.shape[0])
+        assert not warm_weighted(J, scaled.stacked_velocity, scaled.row_starts, sw, scaled.lower,
+                                 scaled.upper, -1.0, 1e-9, HUGE_TASK, 1.0 / HUGE_TASK, signs,
+                                 x)  # fmt: skip
+        assert (signs == 1).all() and (x == 7.0).all()
+        got = get_strategy("weighted", backend="numba").solve(scaled)
+        expected = get_strategy("weighted", backend="numba", warm_start=False).solve(scaled)
+        assert got.failed == expected.failed
+        # the rescaled weights put 2^80 between the tasks: the solver's tolerance (test_edges)
+        close(got.qdot, expected.qdot, 1e-6)
+
+
+def close(x: np.ndarray, y: np.ndarray, tol: float = 1e-7) -> None:
+    assert np.max(np.abs(x - y)) <= tol * (1.0 + np.abs(y).max())
 
 
 def test_independent_problems_are_solved_in_the_kernel():

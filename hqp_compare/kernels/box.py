@@ -87,12 +87,31 @@ def task_maxima(
     n = J.shape[1]
     act = False
     for k in range(starts.shape[0] - 1):
-        big = 0.0
+        # four running maxima (one chain of dependent comparisons is latency-bound): a maximum
+        # is exact whatever the order, so the same value; NaN entries are skipped by each
+        b0 = b1 = b2 = b3 = 0.0
         for r in range(starts[k], starts[k + 1]):
-            for j in range(n):
-                a = abs(J[r, j])
-                if a > big:
-                    big = a
+            j = 0
+            while j + 4 <= n:
+                a0, a1, a2, a3 = abs(J[r, j]), abs(J[r, j + 1]), abs(J[r, j + 2]), abs(J[r, j + 3])
+                if a0 > b0:
+                    b0 = a0
+                if a1 > b1:
+                    b1 = a1
+                if a2 > b2:
+                    b2 = a2
+                if a3 > b3:
+                    b3 = a3
+                j += 4
+            while j < n:
+                a0 = abs(J[r, j])
+                if a0 > b0:
+                    b0 = a0
+                j += 1
+        big = b0
+        for b in (b1, b2, b3):
+            if b > big:
+                big = b
         out[k] = big
         if big > huge or (big > 0.0 and (big < tiny or big < flush)):
             act = True

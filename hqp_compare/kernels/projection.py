@@ -9,7 +9,7 @@ import math
 import numpy as np
 
 from .backend import LEAN_OPT, jit
-from .box import clip_into, max_scale, roundoff_slack
+from .box import clip_into, max_scale, roundoff_slack, task_maxima
 from .linalg import (
     MAX_WARM_CHAIN,
     append_basis,
@@ -21,7 +21,7 @@ from .linalg import (
     project_out,
     redecompose_rows,
 )
-from .status import NO_CONVERGENCE, OK
+from .status import NO_CONVERGENCE, OK, RESCALE
 from .tolerances import RANK_TOL
 
 #: Projection codes (``ipar[0]``): ``N_{1..k-1} J_k^# v_k`` or ``(J_k N_{1..k-1})^# (...)``.
@@ -58,8 +58,11 @@ def projection_solve(
 
     ``J`` (``M x n``) and ``v`` (``M``) stack the tasks, task ``k`` on rows
     ``starts[k]:starts[k+1]``. ``ipar = (projection, combine, valid[p], cached_starts[p+1])``,
-    ``fpar = (damping, threshold)`` or ``(damping, threshold, f[p])``: task ``k`` was rescaled by
-    ``f_k`` and uses ``f_k damping``, ``f_k threshold`` (the same inverse as the original task's).
+    ``fpar = (damping, threshold, huge, flush)``, optionally followed by ``f[p]``: task ``k`` was
+    rescaled by ``f_k`` and uses ``f_k damping``, ``f_k threshold`` (the same inverse as the
+    original task's). A task whose largest ``|J|`` entry is above ``huge`` or non-zero and below
+    ``flush`` is to be rescaled first (:func:`hqp_compare.strategies.task_scaling.balanced`): the
+    step is then ``RESCALE``, nothing else written (``scales`` undefined).
     Per task, ``cache[:M]`` keeps the matrix last pseudo-inverted (``J_k``, or ``J_k N`` for the
     successive projection), ``cache[M:]`` and ``cG`` its factors, and the bit :data:`FACTORS` of
     ``valid[k]`` marks them usable: they are reused while that matrix does not change (the
@@ -83,7 +86,9 @@ def projection_solve(
     projection = ipar[0] - TRANSPOSE if transpose else ipar[0]
     combine = ipar[1]
     damping, threshold = fpar[0], fpar[1]
-    per_task = fpar.shape[0] >= 2 + p
+    per_task = fpar.shape[0] >= 4 + p
+    if task_maxima(J, starts, fpar[2], 0.0, fpar[3], scales):
+        return RESCALE  # a huge or tiny task, to rescale as a whole first
     cJ = cache[0:M]
     cF = cache[M : 2 * M]
     B = np.empty((M, n))  # orthonormal basis of the row space of the Jacobians above
@@ -164,7 +169,7 @@ def projection_solve(
                     for t in range(n):
                         x[t] += Ak[i, t] * c
             if per_task:  # (f J)^T (f r) = f^2 J^T r: undone by two exact divisions
-                inv = 1.0 / fpar[2 + k]
+                inv = 1.0 / fpar[4 + k]
                 for t in range(n):
                     x[t] = x[t] * inv * inv
                 s2 = s2 * inv * inv
@@ -186,7 +191,7 @@ def projection_solve(
                 # start: the Jacobian moved little since
                 warm = ipar[2 + k] & FACTORS != 0 and m <= n and not restart
                 ipar[2 + k] &= ~FACTORS
-                fk = fpar[2 + k] if per_task else 1.0
+                fk = fpar[4 + k] if per_task else 1.0
                 if warm:
                     status = redecompose_rows(Ak, m, Fk, Gk, sv, order)
                 else:

@@ -33,7 +33,7 @@ def warm_up() -> dict[str, float]:
     start = time.perf_counter()
     ipar = np.zeros(2 + 2 * p + 1, dtype=np.int64)
     ipar[:2] = AUGMENTED, ALPHA
-    projection_solve(J, v, starts, lower, upper, ipar, np.array([1e-2, 1e-2]),
+    projection_solve(J, v, starts, lower, upper, ipar, np.array([1e-2, 1e-2, np.inf, 0.0]),
                      np.zeros((2 * M, n)), np.zeros((M, M)), np.zeros((M, M)), np.empty(n),
                      np.empty(p),
                      np.zeros((p, n)), np.zeros(p))  # fmt: skip

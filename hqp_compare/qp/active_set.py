@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..kernels.backend import QUICK_OPT, jit
-from ..kernels.box import free_mask
+from ..kernels.box import free_mask, task_maxima
 from ..kernels.linalg import (
     cholesky_in_place,
     cholesky_solve,
@@ -440,11 +440,14 @@ def face_certificate(
 def warm_weighted(
     J: np.ndarray,
     v: np.ndarray,
+    starts: np.ndarray,
     sw: np.ndarray,
     lo: np.ndarray,
     hi: np.ndarray,
     fixed_tol: float,
     rho: float,
+    huge: float,
+    tiny: float,
     signs: np.ndarray,
     x_out: np.ndarray,
 ) -> bool:
@@ -453,13 +456,18 @@ def warm_weighted(
     ``min 1/2 z'(c Jw'Jw + rho I) z - c vw'Jw z  s.t.  lo <= z <= hi``, i.e. ``A = sqrt(c) Jw``,
     ``c_vec = -sqrt(c) vw``, ``eps = rho`` in :func:`box_certificate`, then, if that working
     set is not certified, :func:`primal_active_set` from ``z = 0``. True with ``clip(z, lo,
-    hi)`` in ``x_out`` if certified (``signs`` then holds its working set); False at once if a
-    joint is fixed (:func:`free_mask`)."""
+    hi)`` in ``x_out`` if certified (``signs`` then holds its working set); False at once,
+    nothing written, if a joint is fixed (:func:`free_mask`) or a task of the rows ``starts``
+    is to be rescaled first, its largest entry above ``huge`` or non-zero and below ``tiny``
+    (:func:`~hqp_compare.kernels.box.task_maxima`; ``weighted`` rescales it, then solves the
+    QP on the solver path)."""
     M, n = J.shape
     free = free_mask(lo, hi, fixed_tol)
     for i in range(n):
         if not free[i]:
             return False
+    if task_maxima(J, starts, huge, tiny, 0.0, np.empty(starts.shape[0] - 1)):
+        return False
     A = np.empty((M, n))
     cv = np.empty(M)
     for i in range(M):

@@ -40,7 +40,7 @@ from ..kernels.projection import (
     UNIFORM,
     projection_solve,
 )
-from ..kernels.status import BOX_FAILED, NO_CONVERGENCE
+from ..kernels.status import BOX_FAILED, NO_CONVERGENCE, RESCALE
 from ..kernels.tolerances import BOX_ROUNDOFF
 from ..linalg import DEFAULT_DAMPING, DEFAULT_THRESHOLD, damped_pinv, row_space_basis
 from ..problem import StepProblem, StepResult, bound_scale
@@ -52,7 +52,7 @@ from .activation import (
     solve_inequalities,
 )
 from .base import Strategy
-from .task_scaling import balanced
+from .task_scaling import HUGE_TASK, TINY_TASK, balanced
 
 PROJECTIONS = ("augmented", "successive")
 #: The task mappings: the damped pseudo-inverse (default) or the transpose.
@@ -300,8 +300,7 @@ class ProjectionStrategy(Strategy):
 
     def _solve_compiled(self, problem: StepProblem) -> tuple[StepResult, np.ndarray]:
         """The command and the kernel's ``sigma_max(J_k N)^2`` (transpose only)."""
-        scaled, factors = balanced(problem)  # huge tasks rescaled (see task_contributions)
-        J = scaled.stacked_jacobian
+        J = problem.stacked_jacobian
         starts = problem.row_starts
         state = self._kernel_state
         if state is None or state.shape != J.shape or state.p != starts.shape[0] - 1:
@@ -309,7 +308,9 @@ class ProjectionStrategy(Strategy):
                 self.projection, self.inverse, self.damping, self.threshold, self.combine_code,
                 J.shape, starts.shape[0] - 1,
             )  # fmt: skip
-        status, qdot, scales = state.run(scaled, factors)
+        status, qdot, scales = state.run(problem)
+        if status == RESCALE:  # huge tasks rescaled (see task_contributions), then solved
+            status, qdot, scales = state.run(*balanced(problem))
         code = self.combine_code
         if code is None:
             return self.combine(list(state.C.copy()), problem), state.sig2
@@ -345,7 +346,7 @@ class _KernelState:
         # (projection, combine, valid[p], starts[p + 1] of the cached factors)
         self.ipar = np.zeros(2 + 2 * p + 1, dtype=np.int64)
         self.ipar[:2] = proj, combine
-        self.fpar = np.array([damping, threshold], dtype=float)
+        self.fpar = np.array([damping, threshold, HUGE_TASK, TINY_TASK], dtype=float)
         self.cache = np.zeros((2 * M, n))
         self.cG = np.zeros((M, max(M, 1)))
         self.cR = np.zeros((M, max(M, 1)))

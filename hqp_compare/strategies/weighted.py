@@ -169,15 +169,14 @@ class Weighted(QPStrategy):
         warm = self.use_kernels() and self.warm_start
         if warm:
             # warm start on the previous active set, certified (every joint free, no task
-            # rescaled: the same QP as below)
-            scaled, factors = balanced(problem, tiny=1.0 / HUGE_TASK, flush=0.0)
-            if factors is None and scaled is problem:
-                x = np.empty(n)
-                sw = self._row_weights(problem.row_starts)
-                if warm_weighted.compiled(problem.stacked_jacobian, problem.stacked_velocity, sw,
-                                          lo, hi, FIXED_JOINT_TOL, self.regularization, signs,
-                                          x):  # fmt: skip
-                    return StepResult(qdot=x)
+            # rescaled, which the kernel checks as _weighted_rows would: the same QP as below)
+            x = np.empty(n)
+            starts = problem.row_starts
+            if warm_weighted.compiled(problem.stacked_jacobian, problem.stacked_velocity, starts,
+                                      self._row_weights(starts), lo, hi, FIXED_JOINT_TOL,
+                                      self.regularization, HUGE_TASK, 1.0 / HUGE_TASK, signs,
+                                      x):  # fmt: skip
+                return StepResult(qdot=x)
         free, x0, Jw, vw, _ = self._weighted_rows(problem)
         if not free.any():
             return StepResult(qdot=x0)
