@@ -30,16 +30,18 @@ from hqp_compare.kernels.backend import (
     set_backend,
     use_backend,
 )
-from hqp_compare.kernels.box import max_scale, roundoff_slack, task_maxima
+from hqp_compare.kernels.box import max_scale, roundoff_slack, stack_bounds, task_maxima
 from hqp_compare.kernels.linalg import LAPACK_MIN_ROWS, extend_basis, svd_rows
 from hqp_compare.kernels.planar_clik import clik_step
-from hqp_compare.kernels.status import NO_CONVERGENCE, OK
+from hqp_compare.kernels.status import GENERAL, NO_CONVERGENCE, OK, RESCALE
 from hqp_compare.robots import PlanarArm
 from hqp_compare.scenario import load_scenario
 from hqp_compare.simulation import Case, simulate
 from hqp_compare.simulation.clik import _fused_parameters, _Layout
+from hqp_compare.strategies.fixed_joints import FIXED_JOINT_TOL
+from hqp_compare.strategies.hqp_daqp import ZERO_ROW_TOL
 from hqp_compare.strategies.projection import task_contributions
-from hqp_compare.strategies.task_scaling import HUGE_TASK, TINY_TASK
+from hqp_compare.strategies.task_scaling import HUGE_TASK, TINY_TASK, balanced
 from hqp_compare.tasks import PointPosition, make_task
 from hqp_compare.testing.problem_generators import random_stack as random_problem
 
@@ -245,6 +247,36 @@ def test_task_maxima_equal_the_reference():
                     for a, b in zip(starts[:-1], starts[1:], strict=True)]  # fmt: skip
         np.testing.assert_array_equal(out, expected)
         assert act == any(m > HUGE_TASK or 0.0 < m < TINY_TASK for m in expected)
+
+
+def test_stack_bounds_sends_tasks_to_rescale_back_first():
+    """``hqp-daqp``'s stack: ``RESCALE`` for a task above ``HUGE_TASK`` or below ``TINY_TASK``
+    (as ``balanced`` decides), ``GENERAL`` for a fixed joint or a zero row, else ``OK`` with
+    the bounds ``[hi; v]`` and ``[lo; v]``."""
+    rng = np.random.default_rng(3)
+    J, v = rng.normal(size=(5, 4)), rng.normal(size=5)
+    starts = np.array([0, 2, 5], dtype=np.int64)
+    lo, hi = -np.ones(4), np.ones(4)
+
+    def status(J, lo=lo, hi=hi):
+        up, down = np.empty(9), np.empty(9)
+        code = stack_bounds.compiled(J, v, starts, lo, hi, FIXED_JOINT_TOL, ZERO_ROW_TOL,
+                                     HUGE_TASK, TINY_TASK, up, down)  # fmt: skip
+        if code == OK:
+            np.testing.assert_array_equal(up, np.concatenate((hi, v)))
+            np.testing.assert_array_equal(down, np.concatenate((lo, v)))
+        return code
+
+    assert status(J) == OK
+    for factor in (2.0**40, 2.0**-300):
+        scaled = J.copy()
+        scaled[:2] *= factor
+        problem = StepProblem._from_stacked(scaled, v, starts, lo, hi)
+        assert balanced(problem)[0] is not problem and status(scaled) == RESCALE
+    zero_row = J.copy()
+    zero_row[3] = 0.0
+    assert status(zero_row) == GENERAL
+    assert status(J, lo=np.array([-1.0, 0.5, -1, -1]), hi=np.array([1.0, 0.5, 1, 1])) == GENERAL
 
 
 def _posture_problems() -> list[tuple[str, StepProblem]]:

@@ -8,7 +8,7 @@ import math
 import numpy as np
 
 from .backend import jit
-from .status import BOX_FAILED, OK
+from .status import BOX_FAILED, GENERAL, OK, RESCALE
 from .tolerances import BOX_ROUNDOFF
 
 
@@ -140,17 +140,23 @@ def stack_bounds(
     hi: np.ndarray,
     fixed_tol: float,
     zero_row_tol: float,
+    huge: float,
+    flush: float,
     bupper: np.ndarray,
     blower: np.ndarray,
-) -> bool:
-    """``bupper = [hi; v]``, ``blower = [lo; v]`` (shapes ``(n + M,)``); True if no joint is
-    fixed (:func:`free_mask`), every task has rows and every row of ``J`` (``M x n``) has a norm
-    above ``zero_row_tol``."""
+) -> int:
+    """``bupper = [hi; v]``, ``blower = [lo; v]`` (shapes ``(n + M,)``) and ``OK`` if no joint
+    is fixed (:func:`free_mask`), every task has rows and every row of ``J`` (``M x n``) has a
+    norm above ``zero_row_tol``; else ``GENERAL`` (the bounds then undefined), or at once
+    ``RESCALE`` if a task is to be rescaled first, its largest entry above ``huge`` or non-zero
+    and below ``flush`` (:func:`task_maxima`); codes of :mod:`.status`."""
     n = lo.shape[0]
+    if task_maxima(J, starts, huge, 0.0, flush, np.empty(starts.shape[0] - 1)):
+        return RESCALE
     free = free_mask(lo, hi, fixed_tol)
     for j in range(n):
         if not free[j]:
-            return False
+            return GENERAL
     for j in range(n):
         bupper[j] = hi[j]
         blower[j] = lo[j]
@@ -159,14 +165,14 @@ def stack_bounds(
         blower[n + i] = v[i]
     for k in range(starts.shape[0] - 1):
         if starts[k + 1] <= starts[k]:
-            return False
+            return GENERAL
     for i in range(J.shape[0]):
         norm2 = 0.0
         for j in range(J.shape[1]):
             norm2 += J[i, j] * J[i, j]
         if not norm2 > zero_row_tol * zero_row_tol:
-            return False
-    return True
+            return GENERAL
+    return OK
 
 
 @jit

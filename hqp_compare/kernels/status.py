@@ -12,3 +12,5 @@ REJECTED = 3
 RESCALE = 4
 #: A kernel's work space is smaller than it needs (a caller's mistake).
 SMALL_WORK = 5
+#: The rows of a stack need the general path (a fixed joint, a zero row, a task without rows).
+GENERAL = 6

@@ -43,6 +43,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..kernels.box import clip_checked, stack_bounds
+from ..kernels.status import OK, RESCALE
 from ..problem import StepProblem, StepResult
 from ..qp.daqp_backend import check_daqp_settings
 from .base import Strategy
@@ -50,7 +51,7 @@ from .fixed_joints import FIXED_JOINT_TOL, eliminate_fixed_joints
 from .hqp import HQP
 from .parameters import as_strategy_error, check_flag, check_positive, check_settings
 from .registry import register_strategy
-from .task_scaling import balanced
+from .task_scaling import HUGE_TASK, TINY_TASK, balanced
 
 if TYPE_CHECKING:
     import daqp
@@ -121,10 +122,11 @@ class HQPDaqp(Strategy):
     def _stack(
         problem: StepProblem,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
-               tuple[int, ...]]:  # fmt: skip
+               tuple[int, ...]] | None:  # fmt: skip
         """``(free, A, bupper, blower, lo_f, hi_f, breaks)``: the rows passed to daqp (fixed
         joints removed, zero rows dropped, tasks without rows skipped), their bounds after the
-        box's, the box of the free joints and the break points."""
+        box's, the box of the free joints and the break points; None if a task is to be
+        rescaled first (:func:`balanced`)."""
         lo, hi = problem.lower, problem.upper
         n = problem.n
         J = problem.stacked_jacobian
@@ -132,8 +134,11 @@ class HQPDaqp(Strategy):
         # the common case: every joint free, the stacked rows as they are if none is zero
         v = problem.stacked_velocity
         bupper, blower = np.empty(n + v.shape[0]), np.empty(n + v.shape[0])
-        if stack_bounds.compiled(J, v, starts, lo, hi, FIXED_JOINT_TOL, ZERO_ROW_TOL, bupper,
-                                 blower):  # fmt: skip
+        status = stack_bounds.compiled(J, v, starts, lo, hi, FIXED_JOINT_TOL, ZERO_ROW_TOL,
+                                       HUGE_TASK, TINY_TASK, bupper, blower)  # fmt: skip
+        if status == RESCALE:
+            return None
+        if status == OK:
             free = np.ones(n, dtype=bool)
             return free, J, bupper, blower, lo, hi, tuple((starts + n).tolist())
         free, x0, jacobians, velocities = eliminate_fixed_joints(problem)
@@ -187,8 +192,12 @@ class HQPDaqp(Strategy):
         if problem.has_inequalities:  # not rescaled: a level's rows would share one factor
             free, A, bupper, blower, lo_f, hi_f, breaks = self._stack_mixed(problem)
         else:
-            problem, _ = balanced(problem)  # huge tasks rescaled as a whole: daqp normalises rows
-            free, A, bupper, blower, lo_f, hi_f, breaks = self._stack(problem)
+            stacked = self._stack(problem)
+            if stacked is None:  # huge tasks rescaled as a whole: daqp normalises rows
+                problem, _ = balanced(problem)
+                stacked = self._stack(problem)
+            assert stacked is not None  # a rescaled problem has no task to rescale
+            free, A, bupper, blower, lo_f, hi_f, breaks = stacked
         d = lo_f.shape[0]
         if d == 0 or A.shape[0] == 0:
             return StepResult(qdot=np.minimum(np.maximum(0.0, problem.lower), problem.upper))
