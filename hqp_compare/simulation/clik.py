@@ -235,7 +235,7 @@ def simulate(
     level_of_task = np.repeat(np.arange(len(levels)), [len(ks) for ks in levels])
     level_starts = starts[[ks[0] for ks in levels] + [p]]
     M = lay.M
-    H = np.zeros((N + 1, lay.width))
+    H = np.full((N + 1, lay.width), 0.0)  # written here: its pages fault in before the steps
     H[0, lay.q] = case.q0
     scales = np.full((N, len(levels)), np.nan)
     step_time = np.empty(N)

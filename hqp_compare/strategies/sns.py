@@ -355,6 +355,9 @@ class SNSBase(Strategy):
     #: before the first step.
     _rotations: np.ndarray | None = None
     _shapes: np.ndarray
+    #: The kernel's work space for ``n`` joints (:func:`~hqp_compare.kernels.sns.sns_work`),
+    #: made with the rotations.
+    _work: np.ndarray
 
     def reset(self) -> None:
         """Drop the SVD rotations of the previous step."""
@@ -430,11 +433,12 @@ class SNSBase(Strategy):
         qdot = np.empty(J.shape[1])
         scales = np.empty(starts.shape[0] - 1)
         n, p = J.shape[1], starts.shape[0] - 1
-        work = sns_work(n)
         rotations = self._rotations
         if rotations is None or rotations.shape != (p, n, n):
             rotations, self._shapes = rotation_store(p, n)
             self._rotations = rotations
+            self._work = sns_work(n)  # scratch, kept: 292 kB a step on TALOS otherwise
+        work = self._work
         kernel = sns_solve.compiled
         status = kernel(J, problem.stacked_velocity, starts, problem.lower, problem.upper,
                         self._fpar, self.optimal, qdot, scales, work, rotations,
