@@ -160,39 +160,52 @@ class HQP(QPStrategy):
         super().reset()
         self._signs = None
 
+    def _state(self, problem: StepProblem) -> np.ndarray:
+        """``_signs`` (made, with the SVD rotations, for a new shape of ``problem``)."""
+        signs = self._signs
+        n = problem.lower.shape[0]
+        levels = problem.row_starts.shape[0] - 1 + self.min_norm
+        if signs is None or signs.shape[0] != levels or signs.shape[1] != n:
+            signs = self._signs = np.zeros((levels, n), dtype=np.int8)
+            self._rotations, self._shapes = rotation_store(levels, n)
+        return signs
+
+    def _warm(self, problem: StepProblem) -> np.ndarray | None:
+        """The command of the warm cascade (:func:`~hqp_compare.qp.cascade.warm_cascade`), or
+        None if a level is not certified or a task is to be rescaled first."""
+        signs = self._state(problem)
+        x = np.empty(signs.shape[1])
+        if warm_cascade.compiled(problem.stacked_jacobian, problem.stacked_velocity,
+                                 problem.row_starts, problem.lower, problem.upper,
+                                 FIXED_JOINT_TOL, self.regularization, self.rank_tol,
+                                 self.min_norm, self.qp.tolerates_zero_rows, HUGE_TASK, TINY_TASK,
+                                 signs, self._rotations, self._shapes, x):  # fmt: skip
+            return x
+        return None
+
     def solve(self, problem: StepProblem) -> StepResult:
         if problem.has_inequalities:  # the cascade with slacks (:mod:`.hqp_inequalities`)
             self.use_kernels()
             return mixed_cascade(problem, self.qp, self.regularization, self.rank_tol,
                                  self.min_norm,
                                  lambda k, x, why: self._failed(problem, k, x, why))  # fmt: skip
+        kernels = self.use_kernels()
+        warm = kernels and self.warm_start
+        if warm and (x := self._warm(problem)) is not None:
+            return StepResult(x)
+        # huge tasks rescaled as a whole (the same minimisers; ``eps`` is then relative to the
+        # rescaled task, ``max |J_k| in [1, 2)``): ``J'J`` would overflow. The warm cascade
+        # declined such a problem untouched: it is tried again once rescaled.
+        scaled, _ = balanced(problem)
+        if scaled is not problem:
+            problem = scaled
+            if warm and (x := self._warm(problem)) is not None:
+                return StepResult(x)
         lo, hi = problem.lower, problem.upper
         n = problem.n
         eps, rank_tol = self.regularization, self.rank_tol
         keep_zero_rows = self.qp.tolerates_zero_rows
-        shape = (problem.num_tasks + int(self.min_norm), n)
-        signs = self._signs
-        if signs is None or signs.shape != shape:
-            signs = self._signs = np.zeros(shape, dtype=np.int8)
-            self._rotations, self._shapes = rotation_store(shape[0], n)
-        kernels = self.use_kernels()
-        # huge tasks rescaled as a whole (the same minimisers; ``eps`` is then relative to the
-        # rescaled task, ``max |J_k| in [1, 2)``): ``J'J`` would overflow. The warm cascade
-        # declines such a problem untouched, so it is tried first and again once rescaled.
-        for attempt in range(2):
-            if kernels and self.warm_start:
-                x = np.empty(n)
-                if warm_cascade.compiled(problem.stacked_jacobian, problem.stacked_velocity,
-                                         problem.row_starts, lo, hi, FIXED_JOINT_TOL, eps,
-                                         rank_tol, self.min_norm, keep_zero_rows, HUGE_TASK,
-                                         TINY_TASK, signs, self._rotations, self._shapes,
-                                         x):  # fmt: skip
-                    return StepResult(qdot=x)
-            if attempt == 0:
-                scaled, _ = balanced(problem)
-                if scaled is problem:
-                    break  # nothing to rescale: the warm cascade's answer was not certified
-                problem = scaled
+        signs = self._state(problem)
         if kernels:
             setup, update = level_setup.compiled, level_update.compiled
             one_variable = interval_minimiser.compiled
