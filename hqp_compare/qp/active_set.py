@@ -487,7 +487,8 @@ def warm_weighted(
             A[i, j] *= root
     ok, z = box_certificate(A, cv, rho, signs, lo, hi)
     if not ok:  # another active set than the previous step's: iterate from z = 0
-        ok, z = primal_active_set(A, cv, rho, np.zeros((0, 0)), False, lo, hi, signs, 4 * n)
+        box = np.bool_(False)  # not a literal: hqp's specialisation of the iterations
+        ok, z = primal_active_set(A, cv, rho, np.zeros((0, 0)), box, lo, hi, signs, 4 * n)
     if ok:
         for i in range(n):
             x_out[i] = min(max(z[i], lo[i]), hi[i])
