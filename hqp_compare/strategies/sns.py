@@ -355,8 +355,7 @@ class SNSBase(Strategy):
     #: before the first step.
     _rotations: np.ndarray | None = None
     _shapes: np.ndarray
-    #: The kernel's work space for ``n`` joints (:func:`~hqp_compare.kernels.sns.sns_work`),
-    #: made with the rotations.
+    #: The kernel's work space (:func:`~hqp_compare.kernels.sns.sns_work`), made with them.
     _work: np.ndarray
 
     def reset(self) -> None:
