@@ -276,6 +276,12 @@ def test_stack_bounds_sends_tasks_to_rescale_back_first():
     zero_row = J.copy()
     zero_row[3] = 0.0
     assert status(zero_row) == GENERAL
+    empty_task = np.array([0, 0, 5], dtype=np.int64)
+    assert stack_bounds.compiled(J, v, empty_task, lo, hi, FIXED_JOINT_TOL, ZERO_ROW_TOL,
+                                 HUGE_TASK, TINY_TASK, np.empty(9), np.empty(9)) == GENERAL
+    huge = J * 2.0**40  # the scan off (a problem already rescaled): stacked as it is
+    assert stack_bounds.compiled(huge, v, starts, lo, hi, FIXED_JOINT_TOL, ZERO_ROW_TOL, np.inf,
+                                 0.0, np.empty(9), np.empty(9)) == OK
     assert status(J, lo=np.array([-1.0, 0.5, -1, -1]), hi=np.array([1.0, 0.5, 1, 1])) == GENERAL
 
 
@@ -402,6 +408,17 @@ def test_non_finite_jacobian_raises_like_numpy(name):
     for backend in BACKENDS:
         with pytest.raises(np.linalg.LinAlgError):
             get_strategy(name, backend=backend).solve(p)
+
+
+@pytest.mark.parametrize("name", PROJECTION)
+def test_an_infinite_entry_still_fails_the_svd_once_rescaled(name):
+    """Through the unchecked fast path, an infinite entry asks for rescaling and is still
+    infinite once rescaled: the rescaled run skips the scan, so its SVD fails (LinAlgError),
+    as before the scan moved into the kernel, instead of returning an unwritten command."""
+    J = np.array([[1.0, np.inf, 0.0]])
+    p = StepProblem._from_stacked(J, np.ones(1), np.array([0, 1]), -np.ones(3), np.ones(3))
+    with pytest.raises(np.linalg.LinAlgError, match="non-finite"):
+        get_strategy(name, backend="numba").solve(p)
 
 
 def test_an_internal_kernel_called_from_python_runs_its_source():

@@ -77,6 +77,7 @@ def test_a_task_to_rescale_is_declined_untouched_then_solved_rescaled(factor):
     """A huge (or a numerically zero) task: the warm cascade returns False without writing its
     state, and ``hqp`` then solves the rescaled problem (``balanced``), with the same command as
     its solver path and as the problem scaled back by hand."""
+    warm_solved = 0
     for _, problem in random_problems(3 * len(KINDS), seed=12):
         J = problem.stacked_jacobian.copy()
         v = problem.stacked_velocity.copy()
@@ -87,20 +88,25 @@ def test_a_task_to_rescale_is_declined_untouched_then_solved_rescaled(factor):
                                            problem.upper)  # fmt: skip
         assert balanced(scaled)[0] is not scaled
         n = problem.n
-        signs = np.zeros((problem.num_tasks + 1, n), dtype=np.int8)
+        signs = np.ones((problem.num_tasks + 1, n), dtype=np.int8)
         rotations, shapes = rotation_store(signs.shape[0], n)
-        before = shapes.copy()
+        rotations[:] = 0.5
+        before = (rotations.copy(), shapes.copy())
         assert not warm_cascade(J, v, problem.row_starts, problem.lower, problem.upper,
                                 FIXED_JOINT_TOL, 1e-9, 1e-10, True, True, HUGE_TASK, TINY_TASK,
                                 signs, rotations, shapes, np.empty(n))  # fmt: skip
-        assert not signs.any() and np.array_equal(shapes, before)
-        got = get_strategy("hqp", backend="numba").solve(scaled)
+        assert (signs == 1).all()
+        assert np.array_equal(rotations, before[0]) and np.array_equal(shapes, before[1])
+        strategy = get_strategy("hqp", backend="numba")
+        got = strategy.solve(scaled)
+        warm_solved += strategy.qp.solver_calls == 0  # the warm cascade on the rescaled problem
         expected = get_strategy("hqp", backend="numba", warm_start=False).solve(scaled)
         assert got.failed == expected.failed
         close(got.qdot, expected.qdot)
         if factor > 1.0 and not expected.failed:  # the same minimisers as the unscaled problem
             close(got.qdot, get_strategy("hqp", backend="numba", warm_start=False)
                   .solve(problem).qdot)  # fmt: skip
+    assert warm_solved > 0
 
 
 @pytest.mark.parametrize("factor", [2.0**40, 2.0**-40])

@@ -72,8 +72,8 @@ def projection_solve(
     of those above (:func:`~.linalg.extend_basis`; bit :data:`ROTATION`), the next step's start.
     Every :data:`~.linalg.MAX_WARM_CHAIN` steps of a task both start cold (bits from
     :data:`CHAIN_SHIFT` count them).
-    Writes ``qdot``, the contributions ``C`` (``p x n``) and (uniform, alpha) ``scales``;
-    returns the status.
+    Writes ``qdot``, the contributions ``C`` (``p x n``) and (uniform, alpha) ``scales``
+    (the other combinations leave the task maxima there); returns the status.
 
     With ``TRANSPOSE`` added to the projection code, ``qdot_k = (J_k N)^T r_k`` with ``r_k = v_k``
     (augmented: ``N J_k^T v_k``) or ``v_k - J_k sum_{j<k} qdot_j`` (successive), divided by

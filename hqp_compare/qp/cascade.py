@@ -189,11 +189,11 @@ def warm_cascade(
     active set ``signs[k]`` (int8, shape ``(levels, n)``) of its previous step; True with the
     command in ``x_out`` if every such level is certified, else False (``x_out`` undefined).
 
-    False at once, with nothing read or written, if a task's largest entry is above ``huge``
-    or non-zero and below ``flush`` (:func:`~hqp_compare.kernels.box.task_maxima`): such a
-    task is rescaled first (:func:`~hqp_compare.strategies.task_scaling.balanced`, whose
-    thresholds these are), which is then solved here as any other (one compiled pass decides
-    it, instead of a call of its own every step).
+    False at once, with nothing written, if a task's largest entry is above ``huge`` or
+    non-zero and below ``flush`` (:func:`~hqp_compare.kernels.box.task_maxima`): such a task
+    is rescaled first (:func:`~hqp_compare.strategies.task_scaling.balanced`, whose thresholds
+    these are) and the rescaled problem solved here with the scan off (``huge = inf``,
+    ``flush = 0``).
 
     Mirrors :meth:`hqp_compare.strategies.hqp.HQP.solve` level by level (the same rank
     decisions, skipped levels, closed-form one-variable level and updates; the SVD from

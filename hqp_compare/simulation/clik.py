@@ -275,7 +275,7 @@ def simulate(
     # each step's q, v and e as views of H's rows (one index a step instead of a row and three
     # slices); the box's rows likewise
     Hq, Hv, He = H[:, lay.q], H[:, lay.v], H[:, lay.e]
-    box_lo, box_hi = (boxes[0], boxes[1]) if boxes is not None else (None, None)
+    box_lo, box_hi = (boxes[0], boxes[1]) if boxes is not None else (lower[:0], upper[:0])  # unused
     shape, scale_shape = (n,), (len(levels),)
     f64 = np.dtype(np.float64)
     solve = strategy.solve
@@ -305,9 +305,9 @@ def simulate(
             if i == N:
                 break
             lo, hi = lower, upper
-            if boxed and box_lo is not None and box_hi is not None:
+            if boxed and boxes is not None:
                 lo, hi = box_lo[i], box_hi[i]
-            elif step_box is not None and box_lo is not None and box_hi is not None:
+            elif step_box is not None and boxes is not None:
                 lo, hi = step_box.box(Hq[i], u, lower, upper, dt)
                 box_lo[i], box_hi[i] = lo, hi
                 if step_box.given_up is not None and given_up is not None:

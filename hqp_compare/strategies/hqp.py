@@ -170,16 +170,17 @@ class HQP(QPStrategy):
             self._rotations, self._shapes = rotation_store(levels, n)
         return signs
 
-    def _warm(self, problem: StepProblem) -> np.ndarray | None:
+    def _warm(self, problem: StepProblem, scan: bool = True) -> np.ndarray | None:
         """The command of the warm cascade (:func:`~hqp_compare.qp.cascade.warm_cascade`), or
-        None if a level is not certified or a task is to be rescaled first."""
+        None if a level is not certified or (``scan``) a task is to be rescaled first."""
         signs = self._state(problem)
         x = np.empty(signs.shape[1])
+        huge, flush = (HUGE_TASK, TINY_TASK) if scan else (np.inf, 0.0)
         if warm_cascade.compiled(problem.stacked_jacobian, problem.stacked_velocity,
                                  problem.row_starts, problem.lower, problem.upper,
                                  FIXED_JOINT_TOL, self.regularization, self.rank_tol,
-                                 self.min_norm, self.qp.tolerates_zero_rows, HUGE_TASK, TINY_TASK,
-                                 signs, self._rotations, self._shapes, x):  # fmt: skip
+                                 self.min_norm, self.qp.tolerates_zero_rows, huge, flush, signs,
+                                 self._rotations, self._shapes, x):  # fmt: skip
             return x
         return None
 
@@ -195,11 +196,12 @@ class HQP(QPStrategy):
             return StepResult(x)
         # huge tasks rescaled as a whole (the same minimisers; ``eps`` is then relative to the
         # rescaled task, ``max |J_k| in [1, 2)``): ``J'J`` would overflow. The warm cascade
-        # declined such a problem untouched: it is tried again once rescaled.
+        # declined such a problem untouched: it is tried again once rescaled (without the scan,
+        # which an entry still infinite would fail again).
         scaled, _ = balanced(problem)
         if scaled is not problem:
             problem = scaled
-            if warm and (x := self._warm(problem)) is not None:
+            if warm and (x := self._warm(problem, scan=False)) is not None:
                 return StepResult(x)
         lo, hi = problem.lower, problem.upper
         n = problem.n

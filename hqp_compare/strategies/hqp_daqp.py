@@ -120,13 +120,13 @@ class HQPDaqp(Strategy):
 
     @staticmethod
     def _stack(
-        problem: StepProblem,
+        problem: StepProblem, scan: bool = True
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
                tuple[int, ...]] | None:  # fmt: skip
         """``(free, A, bupper, blower, lo_f, hi_f, breaks)``: the rows passed to daqp (fixed
         joints removed, zero rows dropped, tasks without rows skipped), their bounds after the
-        box's, the box of the free joints and the break points; None if a task is to be
-        rescaled first (:func:`balanced`)."""
+        box's, the box of the free joints and the break points; None if (``scan``) a task is
+        to be rescaled first (:func:`balanced`)."""
         lo, hi = problem.lower, problem.upper
         n = problem.n
         J = problem.stacked_jacobian
@@ -134,8 +134,9 @@ class HQPDaqp(Strategy):
         # the common case: every joint free, the stacked rows as they are if none is zero
         v = problem.stacked_velocity
         bupper, blower = np.empty(n + v.shape[0]), np.empty(n + v.shape[0])
+        huge, flush = (HUGE_TASK, TINY_TASK) if scan else (np.inf, 0.0)
         status = stack_bounds.compiled(J, v, starts, lo, hi, FIXED_JOINT_TOL, ZERO_ROW_TOL,
-                                       HUGE_TASK, TINY_TASK, bupper, blower)  # fmt: skip
+                                       huge, flush, bupper, blower)  # fmt: skip
         if status == RESCALE:
             return None
         if status == OK:
@@ -195,9 +196,8 @@ class HQPDaqp(Strategy):
             stacked = self._stack(problem)
             if stacked is None:  # huge tasks rescaled as a whole: daqp normalises rows
                 problem, _ = balanced(problem)
-                stacked = self._stack(problem)
-            assert stacked is not None  # a rescaled problem has no task to rescale
-            free, A, bupper, blower, lo_f, hi_f, breaks = stacked
+                stacked = self._stack(problem, scan=False)  # not None without the scan
+            free, A, bupper, blower, lo_f, hi_f, breaks = stacked  # type: ignore[misc]
         d = lo_f.shape[0]
         if d == 0 or A.shape[0] == 0:
             return StepResult(qdot=np.minimum(np.maximum(0.0, problem.lower), problem.upper))

@@ -132,7 +132,7 @@ def _contributions(
         J = problem.stacked_jacobian
         state = _KernelState(projection, inverse, damping, threshold, None, J.shape,
                              problem.num_tasks)  # fmt: skip
-        state.run(problem, factors)
+        state.run(problem, factors, scan=False)
         return list(state.C), state.sig2
     n = problem.n
     jacobians, velocities = problem.jacobians, problem.velocities
@@ -310,7 +310,7 @@ class ProjectionStrategy(Strategy):
             )  # fmt: skip
         status, qdot, scales = state.run(problem)
         if status == RESCALE:  # huge tasks rescaled (see task_contributions), then solved
-            status, qdot, scales = state.run(*balanced(problem))
+            status, qdot, scales = state.run(*balanced(problem), scan=False)
         code = self.combine_code
         if code is None:
             return self.combine(list(state.C.copy()), problem), state.sig2
@@ -324,7 +324,7 @@ class _KernelState:
     """Parameters, cached factors and scratch of :func:`~.kernels.projection.projection_solve`
     for one strategy instance and one problem shape."""
 
-    __slots__ = ("shape", "p", "ipar", "fpar", "cache", "cG", "cR", "C", "sig2")
+    __slots__ = ("shape", "p", "ipar", "fpar", "unscanned", "cache", "cG", "cR", "C", "sig2")
 
     def __init__(
         self,
@@ -347,6 +347,7 @@ class _KernelState:
         self.ipar = np.zeros(2 + 2 * p + 1, dtype=np.int64)
         self.ipar[:2] = proj, combine
         self.fpar = np.array([damping, threshold, HUGE_TASK, TINY_TASK], dtype=float)
+        self.unscanned = np.array([damping, threshold, np.inf, 0.0])  # no task to rescale
         self.cache = np.zeros((2 * M, n))
         self.cG = np.zeros((M, max(M, 1)))
         self.cR = np.zeros((M, max(M, 1)))
@@ -354,13 +355,16 @@ class _KernelState:
         self.sig2 = np.zeros(p)  # sigma_max(J_k N)^2 of the transpose, per task
 
     def run(
-        self, problem: StepProblem, factors: np.ndarray | None = None
+        self, problem: StepProblem, factors: np.ndarray | None = None, scan: bool = True
     ) -> tuple[int, np.ndarray, np.ndarray]:
         """Call the kernel on ``problem`` (whose task ``k`` was rescaled by ``factors[k]``, if
-        given: its damping and threshold follow): its status, the command and the scales (the
-        contributions are left in ``self.C``)."""
+        given: its damping and threshold follow): its status (``RESCALE`` if ``scan`` finds a
+        task to rescale first), the command and the scales (the contributions are left in
+        ``self.C``). A problem already rescaled is run with ``scan`` off."""
         qdot, scales = np.empty(self.shape[1]), np.empty(self.p)
-        fpar = self.fpar if factors is None else np.concatenate((self.fpar, factors))
+        fpar = self.fpar if scan else self.unscanned
+        if factors is not None:
+            fpar = np.concatenate((fpar, factors))
         status = projection_solve.compiled(
             problem.stacked_jacobian, problem.stacked_velocity, problem.row_starts,
             problem.lower, problem.upper, self.ipar, fpar, self.cache, self.cG, self.cR, qdot,
