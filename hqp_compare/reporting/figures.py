@@ -211,7 +211,7 @@ def scales_figure(traces: pd.DataFrame, task_names: Sequence[str],
     names = {level: ", ".join(n for n, p in zip(task_names, priorities, strict=True)
                               if p == level) for level in levels}  # fmt: skip
     legend_right(fig, [Line2D([], [], color=c) for c in colours],
-            [f"{level}: {names[level]}" for level in levels], "priority level")
+                 [f"{level}: {names[level]}" for level in levels], "priority level")
     return fig
 
 

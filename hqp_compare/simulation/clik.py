@@ -273,9 +273,8 @@ def simulate(
                 if step_box is not None and step_box.given_up is not None else None)  # fmt: skip
     new_problem = StepProblem._from_stacked
     # each step's q, v and e as views of H's rows (one index a step instead of a row and three
-    # slices); the box's rows likewise
+    # slices)
     Hq, Hv, He = H[:, lay.q], H[:, lay.v], H[:, lay.e]
-    box_lo, box_hi = (boxes[0], boxes[1]) if boxes is not None else (lower[:0], upper[:0])  # unused
     shape, scale_shape = (n,), (len(levels),)
     f64 = np.dtype(np.float64)
     solve = strategy.solve
@@ -306,10 +305,10 @@ def simulate(
                 break
             lo, hi = lower, upper
             if boxed and boxes is not None:
-                lo, hi = box_lo[i], box_hi[i]
+                lo, hi = boxes[0, i], boxes[1, i]
             elif step_box is not None and boxes is not None:
                 lo, hi = step_box.box(Hq[i], u, lower, upper, dt)
-                box_lo[i], box_hi[i] = lo, hi
+                boxes[0, i], boxes[1, i] = lo, hi
                 if step_box.given_up is not None and given_up is not None:
                     given_up[i] = step_box.given_up
             if rows is None:

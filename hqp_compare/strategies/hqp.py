@@ -76,7 +76,7 @@ from .hqp_inequalities import mixed_cascade
 from .parameters import check_flag, check_positive
 from .qp_strategy import QPStrategy
 from .registry import register_strategy
-from .task_scaling import HUGE_TASK, TINY_TASK, balanced
+from .task_scaling import balanced, scan_thresholds
 
 
 def level_label(problem: StepProblem, k: int) -> str:
@@ -175,7 +175,7 @@ class HQP(QPStrategy):
         None if a level is not certified or (``scan``) a task is to be rescaled first."""
         signs = self._state(problem)
         x = np.empty(signs.shape[1])
-        huge, flush = (HUGE_TASK, TINY_TASK) if scan else (np.inf, 0.0)
+        huge, flush = scan_thresholds(scan)
         if warm_cascade.compiled(problem.stacked_jacobian, problem.stacked_velocity,
                                  problem.row_starts, problem.lower, problem.upper,
                                  FIXED_JOINT_TOL, self.regularization, self.rank_tol,

@@ -51,7 +51,7 @@ from .fixed_joints import FIXED_JOINT_TOL, eliminate_fixed_joints
 from .hqp import HQP
 from .parameters import as_strategy_error, check_flag, check_positive, check_settings
 from .registry import register_strategy
-from .task_scaling import HUGE_TASK, TINY_TASK, balanced
+from .task_scaling import balanced, scan_thresholds
 
 if TYPE_CHECKING:
     import daqp
@@ -134,7 +134,7 @@ class HQPDaqp(Strategy):
         # the common case: every joint free, the stacked rows as they are if none is zero
         v = problem.stacked_velocity
         bupper, blower = np.empty(n + v.shape[0]), np.empty(n + v.shape[0])
-        huge, flush = (HUGE_TASK, TINY_TASK) if scan else (np.inf, 0.0)
+        huge, flush = scan_thresholds(scan)
         status = stack_bounds.compiled(J, v, starts, lo, hi, FIXED_JOINT_TOL, ZERO_ROW_TOL,
                                        huge, flush, bupper, blower)  # fmt: skip
         if status == RESCALE:

@@ -52,7 +52,7 @@ from .activation import (
     solve_inequalities,
 )
 from .base import Strategy
-from .task_scaling import HUGE_TASK, TINY_TASK, balanced
+from .task_scaling import balanced, scan_thresholds
 
 PROJECTIONS = ("augmented", "successive")
 #: The task mappings: the damped pseudo-inverse (default) or the transpose.
@@ -346,8 +346,8 @@ class _KernelState:
         # (projection, combine, valid[p], starts[p + 1] of the cached factors)
         self.ipar = np.zeros(2 + 2 * p + 1, dtype=np.int64)
         self.ipar[:2] = proj, combine
-        self.fpar = np.array([damping, threshold, HUGE_TASK, TINY_TASK], dtype=float)
-        self.unscanned = np.array([damping, threshold, np.inf, 0.0])  # no task to rescale
+        self.fpar = np.array([damping, threshold, *scan_thresholds()])
+        self.unscanned = np.array([damping, threshold, *scan_thresholds(False)])
         self.cache = np.zeros((2 * M, n))
         self.cG = np.zeros((M, max(M, 1)))
         self.cR = np.zeros((M, max(M, 1)))

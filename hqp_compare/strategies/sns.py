@@ -65,7 +65,7 @@ from .activation import (
 )
 from .base import Strategy
 from .registry import register_strategy
-from .task_scaling import HUGE_TASK, TINY_TASK, balanced
+from .task_scaling import balanced, scan_thresholds
 
 
 class _State:
@@ -347,7 +347,7 @@ class SNSBase(Strategy):
         self.tolerance = float(tolerance)
         self.backend = backend
         #: The kernel's parameters (:func:`~hqp_compare.kernels.sns.sns_solve`).
-        self._fpar = np.array([self.damping, self.threshold, self.tolerance, HUGE_TASK, TINY_TASK])
+        self._fpar = np.array([self.damping, self.threshold, self.tolerance, *scan_thresholds()])
 
     #: Each task's SVD rotation at the previous step, ``(p, n, n)``, and the record of the
     #: matrix it decomposed, ``(p, 3)`` (:func:`~hqp_compare.kernels.linalg.warm_start`): the

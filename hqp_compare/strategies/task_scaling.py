@@ -34,6 +34,14 @@ HUGE_TASK = 2.0**32
 TINY_TASK = 2.0**-256
 
 
+def scan_thresholds(scan: bool = True) -> tuple[float, float]:
+    """``(huge, flush)`` of the compiled steps' own check for a task to rescale
+    (:func:`~hqp_compare.kernels.box.task_maxima`), the decision :func:`balanced` makes;
+    ``scan`` off, ``(inf, 0)``, which a problem passes as it is (one already rescaled: an
+    entry still infinite then fails the step's SVD, as it did before the check)."""
+    return (HUGE_TASK, TINY_TASK) if scan else (np.inf, 0.0)
+
+
 def task_maxima(problem: StepProblem) -> np.ndarray:
     """``max |J_k|`` per task, shape ``(p,)`` (0 for a task without rows)."""
     starts = problem.row_starts
