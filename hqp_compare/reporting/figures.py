@@ -12,9 +12,12 @@ from matplotlib.lines import Line2D
 
 from ..simulation.trace import level_name, named_columns
 from ..storage import atomic_write, ensure_folder
+from .log_grid import fast_minor_log_grid
 
 #: Largest number of panels in a row of the trace figures.
 ROW = 3
+#: Opacity of the panels' grid lines.
+GRID_ALPHA = 0.3
 
 
 def palette(count: int) -> list:
@@ -39,7 +42,7 @@ def _grid(count: int, title: str, ylabel: str, width: float = 4.2, height: float
     for ax in axes.flat[count:]:
         ax.set_visible(False)
     for ax in axes.flat[:count]:
-        ax.grid(alpha=0.3, which="both")
+        ax.grid(alpha=GRID_ALPHA, which="both")
     for ax in axes.flat[max(count - cols, 0) : count]:
         ax.xaxis.set_tick_params(labelbottom=True)
         ax.set_xlabel("t [s]")
@@ -101,9 +104,12 @@ def _tolerance(ax, tol: float, **style) -> None:
 
 
 def _log_errors(ax, tolerances: list[float]) -> None:
-    """Log scale from a hundredth of the smallest tolerance (or 1e-6 without one)."""
+    """Log scale from a hundredth of the smallest tolerance (or 1e-6 without one), the top
+    autoscaled to what is drawn so far; its minor grid as :func:`.log_grid.fast_minor_log_grid`
+    draws it."""
     ax.set_yscale("log")
     ax.set_ylim(min(tolerances) / 100 if tolerances else 1e-6, None)
+    fast_minor_log_grid(ax, GRID_ALPHA)
 
 
 def errors_figure(traces: pd.DataFrame, task_names: Sequence[str],
