@@ -5,6 +5,8 @@ forward kinematics), and their way into ``report.md`` and the CLI's output."""
 from __future__ import annotations
 
 import re
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -14,6 +16,8 @@ import tomllib
 from conftest import PAPER, ROOT
 
 from hqp_compare.cli import main
+from hqp_compare.kernels.backend import use_backend
+from hqp_compare.robots import PlanarArm
 from hqp_compare.scenario import load_scenario
 from hqp_compare.simulation.diagnostics import case_warnings, direction_warnings, folder_warnings
 
@@ -199,6 +203,26 @@ def test_urdf_targets_farther_than_the_chain_is_long_are_out_of_reach(tmp_path, 
 
 def test_the_paper_case_gives_no_warning():
     assert case_warnings(load_scenario(PAPER).cases[0]) == []
+
+
+def test_the_checks_import_no_numba_and_see_the_compiled_kinematics_bits():
+    """The main process checks the cases with the kernels' Python source: it never imports
+    numba (a subprocess), and the planar kinematics it uses are the compiled ones to the bit."""
+    code = ("import sys; from hqp_compare.scenario import load_scenario; "
+            "from hqp_compare.scenario.loader import scenario_summary; "
+            f"scenario_summary(load_scenario({str(PAPER)!r})); "
+            "print('numba' in sys.modules)")  # fmt: skip
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          check=True)  # fmt: skip
+    assert done.stdout.strip() == "False"
+    arm = PlanarArm(np.array([1.0, 0.7, 0.5, 0.9, 0.3, 0.4]))
+    for q in np.random.default_rng(3).uniform(-10.0, 10.0, (200, 6)):
+        compiled = arm.configuration(q)
+        with use_backend("numpy"):
+            source = arm.configuration(q)
+        for link in range(1, 7):
+            assert np.array_equal(compiled.point(link), source.point(link))
+            assert np.array_equal(compiled.point_jacobian(link), source.point_jacobian(link))
 
 
 def test_an_undefined_direction_error_of_an_active_task_warns():

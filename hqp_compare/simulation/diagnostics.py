@@ -26,6 +26,7 @@ from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
+from ..kernels.backend import use_backend
 from ..robots.planar_arm import PlanarArm
 from ..tasks import FramePose, FramePosition, PointPosition, Task
 from .case import Case
@@ -45,8 +46,13 @@ MAX_WARNINGS = 10
 
 def case_warnings(case: Case) -> list[str]:
     """The warnings of ``case`` at ``q0``: no null space left, ``q0`` on a position limit, a
-    target out of reach (see the module's docstring)."""
-    return [*_null_space(case), *_on_limits(case), *_out_of_reach(case)]
+    target out of reach (see the module's docstring).
+
+    Computed with the kernels' Python source (the numpy backend): the process that checks the
+    cases before handing the runs to its workers then never imports numba (0.4-0.6 s, before
+    the first run's compile stage can start), for a few Jacobians at ``q0``."""
+    with use_backend("numpy"):
+        return [*_null_space(case), *_on_limits(case), *_out_of_reach(case)]
 
 
 def _null_space(case: Case) -> Iterator[str]:
