@@ -6,7 +6,8 @@ made the first time the figure is drawn: about 0.5 ms a tick. A log axis over si
 paper report's nine error panels: 0.7 of its figures' 1.8 s). :func:`fast_minor_log_grid`
 draws the same marks and lines, at the positions matplotlib's own minor locator gives at draw
 time (they depend on the panel's size in the final layout), as two artists: the lines one
-collection, the marks one line of tick markers (as matplotlib draws each tick's mark).
+collection, the marks one line of tick markers (as matplotlib draws each tick's mark);
+``docs/pitfalls.md#log-axis-minor-ticks``.
 """
 
 from __future__ import annotations
