@@ -31,7 +31,8 @@ from hqp_compare.kernels.backend import (
     use_backend,
 )
 from hqp_compare.kernels.box import max_scale, roundoff_slack, stack_bounds, task_maxima
-from hqp_compare.kernels.linalg import LAPACK_MIN_ROWS, extend_basis, svd_rows
+from hqp_compare.kernels.jacobi_svd import LAPACK_MIN_ROWS, svd_rows
+from hqp_compare.kernels.null_space_bases import extend_basis
 from hqp_compare.kernels.planar_clik import clik_step
 from hqp_compare.kernels.status import GENERAL, NO_CONVERGENCE, OK, RESCALE
 from hqp_compare.robots import PlanarArm

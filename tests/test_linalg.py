@@ -69,7 +69,9 @@ def _in_place_pairs():
     """A compiled function returning, per helper, the allocating kernel's result and the in-place
     one's (written into the first entries of flat buffers, as the SNS store does)."""
     numba = pytest.importorskip("numba")
+    from hqp_compare.kernels import jacobi_svd as ks
     from hqp_compare.kernels import linalg as kl
+    from hqp_compare.kernels import null_space_bases as kb
 
     @numba.njit
     def pairs(A, x, y, B, V, r):
@@ -87,14 +89,14 @@ def _in_place_pairs():
             for t in range(k):
                 X[i, t] = 1.0 if i == t else 0.0
         H = buf[k * k : k * k + k * r].reshape((k, r))
-        kl.reflect_into(X, V, r, H, buf[2 * k * k : 2 * k * k + r])
-        bases = (kl.reflect_complement(np.eye(k), V, r), X[:, r:].copy())
+        kb.reflect_into(X, V, r, H, buf[2 * k * k : 2 * k * k + r])
+        bases = (kb.reflect_complement(np.eye(k), V, r), X[:, r:].copy())
         W1 = A.copy()
         W2 = A.copy()
         G1 = np.eye(m)
         G2 = np.eye(m)
-        sweeps = kl.jacobi_rows(W1, m, G1, m)
-        sweeps2 = kl.jacobi_rows_into(W2, m, G2, m, buf[: max(m, 1)])
+        sweeps = ks.jacobi_rows(W1, m, G1, m)
+        sweeps2 = ks.jacobi_rows_into(W2, m, G2, m, buf[: max(m, 1)])
         sweeps = (np.array([float(sweeps)]), np.array([float(sweeps2)]))
         return vectors + products + bases + (W1, W2, G1, G2) + sweeps
 
@@ -121,6 +123,7 @@ def _into_buffers():
     first entries of a flat buffer as the SNS store does."""
     numba = pytest.importorskip("numba")
     from hqp_compare.kernels import linalg as kl
+    from hqp_compare.kernels import pseudo_inverse as kp
 
     @numba.njit
     def products(A, x, y):
@@ -134,7 +137,7 @@ def _into_buffers():
     def inverse(W, s, order, damped, damping, threshold):
         m, f = W.shape
         F = np.full(m * f + 3, np.nan)[: m * f].reshape((m, f))
-        kl.factors_into(W, s, order, min(m, f), damped, damping, threshold, F)
+        kp.factors_into(W, s, order, min(m, f), damped, damping, threshold, F)
         return F.copy()
 
     return products, inverse

@@ -8,7 +8,7 @@ import pytest
 
 from hqp_compare import StepProblem, get_strategy
 from hqp_compare.kernels.backend import NUMBA_AVAILABLE, jit
-from hqp_compare.kernels.linalg import rotation_store
+from hqp_compare.kernels.jacobi_svd import rotation_store
 from hqp_compare.kernels.sns import sns_solve, sns_work
 from hqp_compare.kernels.status import OK, SMALL_WORK
 from hqp_compare.kernels.unowned import unowned

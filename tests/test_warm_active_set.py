@@ -11,7 +11,7 @@ from conftest import PAPER
 from hqp_compare import get_strategy
 from hqp_compare.bench.benchmark import bench_strategy, floor_timer
 from hqp_compare.kernels.backend import NUMBA_AVAILABLE
-from hqp_compare.kernels.linalg import rotation_store
+from hqp_compare.kernels.jacobi_svd import rotation_store
 from hqp_compare.problem import StepProblem
 from hqp_compare.qp.active_set import warm_weighted
 from hqp_compare.qp.cascade import warm_cascade

@@ -1,5 +1,5 @@
 """The SVDs of ``hqp`` and SNS start from the rotation of the same level's previous step
-(:func:`~hqp_compare.kernels.linalg.svd_rows_from`): any orthogonal start gives an SVD of the
+(:func:`~hqp_compare.kernels.jacobi_svd.svd_rows_from`): any orthogonal start gives an SVD of the
 matrix, so the commands do not depend on where the rotations came from, only the sweeps do."""
 
 from __future__ import annotations
@@ -10,13 +10,9 @@ import pytest
 from hqp_compare import StepProblem, get_strategy
 from hqp_compare.bench.benchmark import scaling_case
 from hqp_compare.kernels.backend import NUMBA_AVAILABLE
-from hqp_compare.kernels.linalg import (
-    MAX_WARM_CHAIN,
-    certainly_full_column_rank,
-    complement_basis,
-    svd_rows,
-    svd_rows_from,
-)
+from hqp_compare.kernels.jacobi_svd import MAX_WARM_CHAIN, svd_rows, svd_rows_from
+from hqp_compare.kernels.linalg import certainly_full_column_rank
+from hqp_compare.kernels.null_space_bases import complement_basis
 from hqp_compare.kernels.projection import CHAIN_SHIFT
 from hqp_compare.kernels.status import OK
 from hqp_compare.simulation import Case, simulate

@@ -11,8 +11,9 @@ of :mod:`hqp_compare.robots`) and a kernel here, equal to it up to floating-poin
 - :mod:`.planar_clik`: the simulator's task evaluation on a planar arm and its bookkeeping;
 - :mod:`.robot_clik`: the same on a pinocchio robot, around pinocchio's kinematics (its
   reference: the tasks' own methods, to the bit);
-- :mod:`.linalg` and :mod:`.box`: the Jacobi SVD, pseudo-inverse factors and box helpers they
-  share; :mod:`.status` their status codes, :mod:`.tolerances` the tolerances both paths use;
+- :mod:`.jacobi_svd`, :mod:`.pseudo_inverse`, :mod:`.null_space_bases`, :mod:`.linalg` and
+  :mod:`.box`: the Jacobi SVDs, pseudo-inverse factors, bases, small products and box helpers
+  they share; :mod:`.status` their status codes, :mod:`.tolerances` the tolerances both paths use;
 - :mod:`.unowned`: views of a kernel's arguments without numba's reference counts (SNS's store).
 
 :mod:`.backend` holds the numba/numpy switch and :func:`~.backend.jit`, the decorator of every

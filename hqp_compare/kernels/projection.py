@@ -10,17 +10,9 @@ import numpy as np
 
 from .backend import LEAN_OPT, jit
 from .box import clip_into, max_scale, roundoff_slack, task_maxima
-from .linalg import (
-    MAX_WARM_CHAIN,
-    append_basis,
-    apply_factors,
-    decompose_rows,
-    extend_basis,
-    invert_rows,
-    largest_singular_square,
-    project_out,
-    redecompose_rows,
-)
+from .jacobi_svd import MAX_WARM_CHAIN, decompose_rows, largest_singular_square, redecompose_rows
+from .null_space_bases import append_basis, extend_basis, project_out
+from .pseudo_inverse import apply_factors, invert_rows
 from .status import NO_CONVERGENCE, OK, RESCALE
 from .tolerances import RANK_TOL
 
@@ -31,7 +23,7 @@ TRANSPOSE = 2
 #: Bits of a task's flag ``ipar[2 + k]``: its cached factors are valid; its basis rotation is.
 FACTORS, ROTATION = 1, 2
 #: The bits of the flag above these count the task's steps since its rotations last started
-#: cold: at most :data:`~.linalg.MAX_WARM_CHAIN` warm starts in a row (their round-off drift).
+#: cold: at most :data:`~.jacobi_svd.MAX_WARM_CHAIN` warm starts in a row (their round-off drift).
 CHAIN_SHIFT = 2
 #: Combination codes (``ipar[1]``), one per strategy.
 UNCONSTRAINED, CLIP, UNIFORM, ALPHA = 0, 1, 2, 3
@@ -67,10 +59,11 @@ def projection_solve(
     successive projection), ``cache[M:]`` and ``cG`` its factors, and the bit :data:`FACTORS` of
     ``valid[k]`` marks them usable: they are reused while that matrix does not change (the
     constant Jacobians of orientation and posture tasks), with the same result as recomputing;
-    when it changed, its SVD starts from the cached rotation (:func:`~.linalg.redecompose_rows`).
-    ``cR`` (like ``cG``) keeps the rotation that orthogonalised the task's rows in the null space
-    of those above (:func:`~.linalg.extend_basis`; bit :data:`ROTATION`), the next step's start.
-    Every :data:`~.linalg.MAX_WARM_CHAIN` steps of a task both start cold (bits from
+    when it changed, its SVD starts from the cached rotation
+    (:func:`~.jacobi_svd.redecompose_rows`). ``cR`` (like ``cG``) keeps the rotation that
+    orthogonalised the task's rows in the null space of those above
+    (:func:`~.null_space_bases.extend_basis`; bit :data:`ROTATION`), the next step's start.
+    Every :data:`~.jacobi_svd.MAX_WARM_CHAIN` steps of a task both start cold (bits from
     :data:`CHAIN_SHIFT` count them).
     Writes ``qdot``, the contributions ``C`` (``p x n``) and (uniform, alpha) ``scales``
     (the other combinations leave the task maxima there); returns the status.

@@ -1,6 +1,7 @@
 """The compiled step of ``sns`` and ``sns-optimal``: a port of
 :mod:`hqp_compare.strategies.sns` (same states, tolerances and decisions, the arithmetic of
-:mod:`.linalg` in the same order), with the saturation states in the slots of the store of
+:mod:`.jacobi_svd`, :mod:`.pseudo_inverse`, :mod:`.null_space_bases` and :mod:`.linalg` in the
+same order), with the saturation states in the slots of the store of
 :mod:`.sns_states`.
 
 Call graph: :func:`sns_solve` runs the tasks, the saturation loop and the Opt-SNS refinement
@@ -18,21 +19,17 @@ import numpy as np
 
 from .backend import LEAN_OPT, jit
 from .box import max_scale, task_maxima
+from .jacobi_svd import svd_rows_from, warm_start
 from .linalg import (
     certainly_full_column_rank,
     cholesky_in_place,
     cholesky_solve,
-    complement_basis,
-    damped_inverse,
-    damping_square,
-    factors_into,
     gram,
     matmul_into,
     matvec_into,
-    reflect_into,
-    svd_rows_from,
-    warm_start,
 )
+from .null_space_bases import complement_basis, reflect_into
+from .pseudo_inverse import damped_inverse, damping_square, factors_into
 from .sns_states import (
     BASE,
     BASIS,
@@ -305,8 +302,8 @@ def sns_solve(
     ``rotations`` (``(p, n, n)``) and ``shapes`` (int64, ``(p, 3)``) carry the rotation of each
     task's SVD of ``J_k Z`` from step to step: task ``k``'s SVD starts from ``rotations[k]``
     when ``J_k Z`` has the shape in ``shapes[k]`` of the last one (``-1``: none, a cold start)
-    and the chain of warm starts is not too long (:func:`~.linalg.warm_start`,
-    :func:`~.linalg.svd_rows_from`); both are updated. Any orthogonal start gives the same SVD
+    and the chain of warm starts is not too long (:func:`~.jacobi_svd.warm_start`,
+    :func:`~.jacobi_svd.svd_rows_from`); both are updated. Any orthogonal start gives the same SVD
     to round-off.
 
     ``fpar = (damping, threshold, tolerance, huge, flush)``, optionally followed by ``f[p]``: task

@@ -25,7 +25,7 @@ the next. The work space of the Householder reflections is ``mat[SCRATCH, INVERS
 H_r``) and ``mat[SCRATCH, LEFT]`` (their vectors).
 
 The helpers index the store directly and make views (``mat[slot, BASIS, : n * f].reshape((n,
-f))``, C-contiguous) only for the arguments of :mod:`.linalg`. The store is
+f))``, C-contiguous) only for the arguments of the linear-algebra kernels. The store is
 :func:`~.unowned.unowned`: its views and the arrays handed to the helpers carry no reference
 counts (an atomic increment and decrement each otherwise). Slot indices are passed as int64 values,
 never as literals: a literal argument would compile a second specialisation of the callee.
@@ -38,16 +38,10 @@ import math
 import numpy as np
 
 from .backend import jit
-from .linalg import (
-    apply_factors,
-    factors_into,
-    finish_rows,
-    matmul_into,
-    matvec2_into,
-    matvec_into,
-    reflect_into,
-    rotate_rows,
-)
+from .jacobi_svd import finish_rows, rotate_rows
+from .linalg import matmul_into, matvec2_into, matvec_into
+from .null_space_bases import reflect_into
+from .pseudo_inverse import apply_factors, factors_into
 from .status import NO_CONVERGENCE, OK, REJECTED
 from .tolerances import COND_TOL, SATURABLE_TOL
 
@@ -70,7 +64,7 @@ MATRICES = 4
 
 @jit(internal=True)
 def svd_wide(W: np.ndarray, G: np.ndarray, s: np.ndarray, order: np.ndarray) -> int:
-    """:func:`~.linalg.svd_rows` of a wide ``A`` (``r x L``, ``r <= L``) in caller-owned arrays:
+    """:func:`~.jacobi_svd.svd_rows` of a wide ``A`` (``r x L``, ``r <= L``) in caller-owned arrays:
     ``W`` holds ``A`` on entry and its orthogonal rows on exit, ``A = G.T @ W`` (``G``, ``r x r``,
     set here), ``s[:r]`` the row norms and ``order[:r]`` their decreasing order; the status."""
     r = W.shape[0]
@@ -93,7 +87,7 @@ def svd_wide_from(
 ) -> int:
     """:func:`svd_wide` of ``A`` (``r x L``, ``r <= L``) into ``W``, its rotations started, if
     ``warm``, from the orthogonal ``R[:r, :r]`` a nearby matrix left (the same task's previous
-    step; :func:`~.linalg.svd_rows_from`), and ``R[:r, :r]`` set to this one's ``G``."""
+    step; :func:`~.jacobi_svd.svd_rows_from`), and ``R[:r, :r]`` set to this one's ``G``."""
     r, L = A.shape
     if warm:
         for i in range(r):
@@ -129,7 +123,7 @@ def sns_solve_state(
     """``_Level._solve``: the state of ``slot`` from its ``qt``, ``B``, ``M`` and saturations.
 
     ``F`` and ``G`` of ``M^#`` from the Jacobi SVD of ``M`` (``m x f``, ``m <= f``:
-    :func:`~.linalg.svd_rows` in the store; already there for slot ``FIRST``), then
+    :func:`~.jacobi_svd.svd_rows` in the store; already there for slot ``FIRST``), then
     ``r1 = v - J qt``, ``a = B M^# v``, ``qc = qt + B M^# r1`` and ``b = qc - a``, the saturated
     joints at their values. Returns ``REJECTED`` when ``M`` is rank-deficient (condition number
     above ``1 / COND_TOL``), ``NO_CONVERGENCE`` or ``OK``.

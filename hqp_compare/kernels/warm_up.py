@@ -7,7 +7,7 @@ import time
 import numpy as np
 
 from .backend import NUMBA_AVAILABLE
-from .linalg import rotation_store
+from .jacobi_svd import rotation_store
 from .planar_clik import POSITION, clik_step
 from .projection import ALPHA, AUGMENTED, projection_solve
 from .sns import sns_solve, sns_work

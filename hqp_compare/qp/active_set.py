@@ -16,17 +16,9 @@ import numpy as np
 
 from ..kernels.backend import QUICK_OPT, jit
 from ..kernels.box import free_mask, task_maxima
-from ..kernels.linalg import (
-    cholesky_in_place,
-    cholesky_solve,
-    complement_basis,
-    dot,
-    gram,
-    matmul,
-    matvec,
-    svd_rows,
-    tmatvec,
-)
+from ..kernels.jacobi_svd import svd_rows
+from ..kernels.linalg import cholesky_in_place, cholesky_solve, dot, gram, matmul, matvec, tmatvec
+from ..kernels.null_space_bases import complement_basis
 from ..kernels.status import OK
 from .certify import certify_loop
 from .tolerances import ACTIVE_GUESS_TOL, CERTIFICATE_SLACK, KKT_TOL, STEP_TOL
@@ -103,7 +95,7 @@ def gradient(A: np.ndarray, z: np.ndarray, c: np.ndarray, eps: float) -> np.ndar
 @jit(internal=True)
 def svd_step(W: np.ndarray, G: np.ndarray, s: np.ndarray, r: np.ndarray, eps: float) -> np.ndarray:
     """The minimiser ``w = -sum_i v_i s_i (u_i' r) / (s_i^2 + eps)`` of ``|B w + r|^2 + eps
-    |w|^2`` from the SVD ``B = G.T @ W`` of :func:`~hqp_compare.kernels.linalg.svd_rows`
+    |w|^2`` from the SVD ``B = G.T @ W`` of :func:`~hqp_compare.kernels.jacobi_svd.svd_rows`
     (``W_i = s_i v_i``, ``G_i = u_i``)."""
     w = np.zeros(W.shape[1])
     for i in range(s.shape[0]):
@@ -365,8 +357,8 @@ def face_certificate(
     The face ``C_W z = b_W`` (:func:`working_rows`): its rows ``K`` independent of the rows
     before them (a Gram-Schmidt pivot over ``1e-12`` of the row's norm) give ``C_K' = Q' R``
     (Gram-Schmidt, twice; ``Q``: orthonormal rows); with ``N`` an orthonormal basis of the
-    face's directions (:func:`~hqp_compare.kernels.linalg.complement_basis`) and ``z_p = Q'
-    R'^{-1} b_K`` (the face's point orthogonal to them), ``z = z_p + N w`` with ``w`` the
+    face's directions (:func:`~hqp_compare.kernels.null_space_bases.complement_basis`) and
+    ``z_p = Q' R'^{-1} b_K`` (the face's point orthogonal to them), ``z = z_p + N w`` with ``w`` the
     solution of ``min |A N w + r|^2 + eps |w|^2``, ``r = A z_p + c`` (:func:`face_step`);
     ``lam_K = R^{-1} Q g`` and 0 on the dependent rows (a degenerate vertex: more rows at their
     bounds than directions; the point is certified only if it meets them too). Certified as in

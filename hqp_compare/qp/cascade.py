@@ -19,15 +19,9 @@ import numpy as np
 
 from ..kernels.backend import QUICK_OPT, jit
 from ..kernels.box import free_mask, task_maxima
-from ..kernels.linalg import (
-    certainly_full_column_rank,
-    complement_basis,
-    matmul,
-    matvec,
-    reflect_complement,
-    svd_rows_from,
-    warm_start,
-)
+from ..kernels.jacobi_svd import svd_rows_from, warm_start
+from ..kernels.linalg import certainly_full_column_rank, matmul, matvec
+from ..kernels.null_space_bases import complement_basis, reflect_complement
 from ..kernels.status import OK
 from .active_set import (
     ZERO_ROW_TOL,
@@ -116,7 +110,7 @@ def level_factors(
     right singular vectors ``V`` (rows), from the Jacobi SVD ``A = G' W`` (``s``: the row norms
     of ``W``; one sweep for a posture task in a null space, where LAPACK's full ``Vt`` costs
     ``O(d^3)``) started from ``rotation``, the level's previous step's, when ``shape`` (its
-    record, :func:`~hqp_compare.kernels.linalg.warm_start`) says it fits; both are updated.
+    record, :func:`~hqp_compare.kernels.jacobi_svd.warm_start`) says it fits; both are updated.
 
     A tall ``A`` certainly of full column rank (a posture task) needs no SVD: ``r = d`` and
     nothing below reads the factors (no freedom is left; a tall level's solve does not use
@@ -197,18 +191,19 @@ def warm_cascade(
 
     Mirrors :meth:`hqp_compare.strategies.hqp.HQP.solve` level by level (the same rank
     decisions, skipped levels, closed-form one-variable level and updates; the SVD from
-    :func:`~hqp_compare.kernels.linalg.svd_rows` and the next basis from
-    :func:`~hqp_compare.kernels.linalg.reflect_complement`, the same subspaces to round-off);
+    :func:`~hqp_compare.kernels.jacobi_svd.svd_rows` and the next basis from
+    :func:`~hqp_compare.kernels.null_space_bases.reflect_complement`, the same subspaces to
+    round-off);
     ``J``, ``v``, ``starts`` are the stacked task rows, ``fixed_tol`` the tolerance of fixed
     joints (:func:`~hqp_compare.kernels.box.free_mask`), ``keep_zero_rows`` the backend's choice
     for numerically zero rows of ``Z`` on a one-variable level.
 
     ``rotations`` (``(levels, n, n)``) and ``shapes`` (int64, ``(levels, 3)``) carry each
-    level's SVD rotation from step to step (:func:`~hqp_compare.kernels.linalg.svd_rows_from`):
+    level's SVD rotation from step to step (:func:`~hqp_compare.kernels.jacobi_svd.svd_rows_from`):
     level ``k`` starts from ``rotations[k]`` when its ``A = J_k Z`` has the shape in
     ``shapes[k]`` of the last decomposition there (``-1``: none yet, a cold start), and not
-    after :data:`~hqp_compare.kernels.linalg.MAX_WARM_CHAIN` warm starts in a row
-    (:func:`~hqp_compare.kernels.linalg.warm_start`); both are updated. Any orthogonal start
+    after :data:`~hqp_compare.kernels.jacobi_svd.MAX_WARM_CHAIN` warm starts in a row
+    (:func:`~hqp_compare.kernels.jacobi_svd.warm_start`); both are updated. Any orthogonal start
     gives the same SVD to round-off, so a stale rotation only costs sweeps.
     """
     n = lo.shape[0]

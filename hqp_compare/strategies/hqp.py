@@ -65,7 +65,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from ..kernels.linalg import rotation_store
+from ..kernels.jacobi_svd import rotation_store
 from ..kernels.tolerances import RANK_TOL
 from ..problem import StepProblem, StepResult
 from ..qp.active_set import ZERO_ROW_TOL, active_signs
@@ -150,8 +150,9 @@ class HQP(QPStrategy):
     #: :mod:`hqp_compare.qp.cascade`), shape ``(levels, n)``; None before the first step.
     _signs: np.ndarray | None = None
     #: Each level's SVD rotation at the previous step, ``(levels, n, n)``, and the record of
-    #: the matrix it decomposed, ``(levels, 3)`` (:func:`~hqp_compare.kernels.linalg.warm_start`):
-    #: the warm starts of :func:`~hqp_compare.qp.cascade.warm_cascade`'s SVDs.
+    #: the matrix it decomposed, ``(levels, 3)``
+    #: (:func:`~hqp_compare.kernels.jacobi_svd.warm_start`): the warm starts of
+    #: :func:`~hqp_compare.qp.cascade.warm_cascade`'s SVDs.
     _rotations: np.ndarray
     _shapes: np.ndarray
 

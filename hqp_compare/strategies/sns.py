@@ -50,7 +50,7 @@ import numpy as np
 
 from ..errors import StrategyError
 from ..kernels.backend import resolve_backend
-from ..kernels.linalg import rotation_store
+from ..kernels.jacobi_svd import rotation_store
 from ..kernels.sns import sns_solve, sns_work
 from ..kernels.status import NO_CONVERGENCE, OK, RESCALE
 from ..kernels.tolerances import COND_TOL, MULTIPLIER_TOL, RANK_TOL, SATURABLE_TOL, STEP_TOL
@@ -350,7 +350,7 @@ class SNSBase(Strategy):
         self._fpar = np.array([self.damping, self.threshold, self.tolerance, *scan_thresholds()])
 
     #: Each task's SVD rotation at the previous step, ``(p, n, n)``, and the record of the
-    #: matrix it decomposed, ``(p, 3)`` (:func:`~hqp_compare.kernels.linalg.warm_start`): the
+    #: matrix it decomposed, ``(p, 3)`` (:func:`~hqp_compare.kernels.jacobi_svd.warm_start`): the
     #: warm starts of the kernel's SVDs (:func:`~hqp_compare.kernels.sns.sns_solve`); None
     #: before the first step.
     _rotations: np.ndarray | None = None
