@@ -4,6 +4,7 @@ forward kinematics), and their way into ``report.md`` and the CLI's output."""
 
 from __future__ import annotations
 
+import os
 import re
 import subprocess
 import sys
@@ -212,12 +213,15 @@ def test_the_checks_import_no_numba_and_see_the_compiled_kinematics_bits():
             "from hqp_compare.scenario.loader import scenario_summary; "
             f"scenario_summary(load_scenario({str(PAPER)!r})); "
             "print('numba' in sys.modules)")  # fmt: skip
+    pytest.importorskip("numba")
+    env = {**os.environ, "HQP_COMPARE_BACKEND": "numba"}  # the default a user has
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                          check=True)  # fmt: skip
+                          check=True, env=env)  # fmt: skip
     assert done.stdout.strip() == "False"
     arm = PlanarArm(np.array([1.0, 0.7, 0.5, 0.9, 0.3, 0.4]))
     for q in np.random.default_rng(3).uniform(-10.0, 10.0, (200, 6)):
-        compiled = arm.configuration(q)
+        with use_backend("numba"):
+            compiled = arm.configuration(q)
         with use_backend("numpy"):
             source = arm.configuration(q)
         for link in range(1, 7):

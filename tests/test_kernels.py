@@ -12,6 +12,7 @@ import os
 import subprocess
 import sys
 import textwrap
+import threading
 
 import numpy as np
 import pytest
@@ -112,6 +113,44 @@ def test_backend_switch_and_parameter():
         assert type(s)(**s.params()).params() == s.params()
         with pytest.raises(Exception, match="backend must be one of"):
             get_strategy(name, backend="cuda")
+
+
+def test_backend_blocks_belong_to_their_thread():
+    """Two threads' ``use_backend`` blocks, the first to enter ending first: each sees its own,
+    the main thread neither, and the default is back afterwards (with one global swapped in
+    and out, the first block saw the second's backend, and the second's end restored the
+    first's for good)."""
+    default = get_backend()
+    other = "numpy" if default == "numba" else "numba"
+    if other == "numba" and not NUMBA_AVAILABLE:
+        pytest.skip("numba is not installed")
+    entered_1, entered_2, checked, left_1 = (threading.Event() for _ in range(4))
+    seen: dict[str, str] = {}
+
+    def first() -> None:
+        with use_backend(other):
+            entered_1.set()
+            checked.wait(10)
+            seen["first"] = get_backend()
+        left_1.set()
+
+    def second() -> None:
+        entered_1.wait(10)
+        with use_backend(default):
+            entered_2.set()
+            left_1.wait(10)
+            seen["second"] = resolve_backend(None)
+
+    threads = [threading.Thread(target=first), threading.Thread(target=second)]
+    for thread in threads:
+        thread.start()
+    entered_2.wait(10)
+    seen["main"] = get_backend()  # both blocks open
+    checked.set()
+    for thread in threads:
+        thread.join(10)
+    assert seen == {"main": default, "first": other, "second": default}
+    assert get_backend() == default
 
 
 def test_backend_environment_variable():

@@ -12,6 +12,7 @@ Importing this module does not import numba: availability is looked up with
 from __future__ import annotations
 
 import contextlib
+import contextvars
 import functools
 import hashlib
 import importlib
@@ -50,11 +51,17 @@ def _env_backend() -> str:
 
 
 _default_backend = _env_backend()
+#: The backend of the innermost :func:`use_backend` block running in this thread (or task),
+#: None outside one: a context variable, so that blocks in other threads neither see it nor,
+#: ending in another order, restore the wrong one.
+_block_backend: contextvars.ContextVar[str | None] = contextvars.ContextVar(
+    "hqp_compare_backend", default=None)  # fmt: skip
 
 
 def get_backend() -> str:
-    """The module-default backend, ``"numba"`` or ``"numpy"``."""
-    return _default_backend
+    """The backend in effect here, ``"numba"`` or ``"numpy"``: the innermost
+    :func:`use_backend` block's in this thread, else the module default."""
+    return _block_backend.get() or _default_backend
 
 
 def set_backend(name: str) -> None:
@@ -65,19 +72,19 @@ def set_backend(name: str) -> None:
 
 @contextlib.contextmanager
 def use_backend(name: str) -> Iterator[None]:
-    """Run a block with another module-default backend, e.g. ``with use_backend("numpy"):``."""
-    global _default_backend
-    previous = _default_backend
-    _default_backend = _check_backend(name)
+    """Run a block with another backend, e.g. ``with use_backend("numpy"):``; only this thread
+    (or task) sees it, and the backend in effect before comes back at the block's end."""
+    token = _block_backend.set(_check_backend(name))
     try:
         yield
     finally:
-        _default_backend = previous
+        _block_backend.reset(token)
 
 
 def resolve_backend(name: str | None) -> str:
-    """A strategy's ``backend`` parameter, validated; ``None`` means the module default."""
-    return _default_backend if name is None else _check_backend(name)
+    """A strategy's ``backend`` parameter, validated; ``None`` means the one in effect
+    (:func:`get_backend`)."""
+    return get_backend() if name is None else _check_backend(name)
 
 
 def __getattr__(name: str) -> Any:
@@ -177,7 +184,7 @@ def start_compiler() -> None:
     compiles itself; nothing without numba or when this process's default is numpy. Only a
     head start: an error (a numba that does not import) is left for the first kernel to
     meet, and to report."""
-    if NUMBA_AVAILABLE and _default_backend == "numba":
+    if NUMBA_AVAILABLE and get_backend() == "numba":
         with contextlib.suppress(Exception):
             importlib.import_module("numba").njit(cache=False)(_one)(1)
 

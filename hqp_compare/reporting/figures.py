@@ -109,7 +109,7 @@ def _log_errors(ax, tolerances: list[float]) -> None:
     draws it."""
     ax.set_yscale("log")
     ax.set_ylim(min(tolerances) / 100 if tolerances else 1e-6, None)
-    fast_minor_log_grid(ax, GRID_ALPHA)
+    fast_minor_log_grid(ax)
 
 
 def errors_figure(traces: pd.DataFrame, task_names: Sequence[str],
