@@ -292,7 +292,7 @@ def test_fuzz_step_problem_long(args):
 
 from pathlib import Path  # noqa: E402
 
-from hqp_compare.storage.results_folder import MAX_NAME, safe_name  # noqa: E402
+from hqp_compare.storage.file_names import MAX_NAME, safe_name  # noqa: E402
 
 LABELS = st.text(st.characters(codec="utf-8"), max_size=160)
 

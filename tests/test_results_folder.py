@@ -331,7 +331,7 @@ def test_ids_and_labels_naming_the_folders_own_files_stay_in_runs(tmp_path, caps
 
 
 def test_labels_that_collided_under_the_old_escapes_are_two_runs(tmp_path, capsys):
-    from hqp_compare.storage.results_folder import legacy_safe_name, safe_name
+    from hqp_compare.storage.file_names import legacy_safe_name, safe_name
 
     pairs = [("€", " ac"), ("Ā", "\x100"), ("A", "a"), ("é", "e\u0301")]
     for a, b in pairs[:2]:

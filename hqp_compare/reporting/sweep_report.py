@@ -52,7 +52,7 @@ from ..metrics.sweep import (
 )
 from ..metrics.verdict import RULE
 from ..storage import atomic_write
-from ..storage.results_folder import legacy_safe_name
+from ..storage.file_names import legacy_safe_name
 from .figures import legend_right, palette, panel_title, save_figure
 from .markdown import (
     escape_cell,

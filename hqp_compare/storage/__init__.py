@@ -2,9 +2,10 @@
 the checks that an output can be written."""
 
 from .atomic import atomic_write, atomic_write_text
+from .file_names import point_name, safe_name
 from .folder_lock import FolderLock
 from .guard import ensure_folder
-from .results_folder import FORMAT_VERSION, ResultStore, point_name, safe_name
+from .results_folder import FORMAT_VERSION, ResultStore
 from .writable import check_output_kind, writable_file, writable_folder
 
 __all__ = [

@@ -13,7 +13,8 @@ from typing import Protocol
 
 import pandas as pd
 
-from .results_folder import point_name, reusable
+from .file_names import point_name
+from .results_folder import reusable
 
 #: The key of a run: (case id, strategy label, point name).
 RunKey = tuple[str, str, str]
