@@ -227,18 +227,20 @@ def test_jacobi_svd_subspaces_match_the_library_svd():
                                            atol=1e-13)  # fmt: skip
                 B, P, work = np.empty_like(A), np.empty_like(A), np.empty(shape[0])
                 G = np.empty((shape[0], shape[0]))
-                assert extend_basis(A, shape[0], B, 0, 0.0, P, work, G, False) == rank, label
+                spans = np.empty((shape[0], 2), dtype=np.int64)
+                assert extend_basis(A, shape[0], B, 0, 0.0, P, work, G, False, spans) == rank, \
+                    label
                 np.testing.assert_allclose(B[:rank].T @ B[:rank], row_space, rtol=0, atol=1e-13)
                 top = shape[0] // 2
-                rb = extend_basis(A[:top], top, B, 0, 0.0, P, work, G, False)
+                rb = extend_basis(A[:top], top, B, 0, 0.0, P, work, G, False, spans)
                 scale = float(work[:top].max(initial=0.0))  # the first block's largest s
-                rb = extend_basis(A[top:], shape[0] - top, B, rb, scale, P, work, G, False)
+                rb = extend_basis(A[top:], shape[0] - top, B, rb, scale, P, work, G, False, spans)
                 assert rb == rank, label
                 np.testing.assert_allclose(B[:rank].T @ B[:rank], row_space, rtol=0, atol=1e-13)
                 # from a random orthogonal start (a nearby matrix's rotation)
                 start = np.linalg.qr(np.random.default_rng(0).normal(size=G.shape))[0]
                 G = np.ascontiguousarray(start)
-                assert extend_basis(A, shape[0], B, 0, 0.0, P, work, G, True) == rank, label
+                assert extend_basis(A, shape[0], B, 0, 0.0, P, work, G, True, spans) == rank, label
                 np.testing.assert_allclose(B[:rank].T @ B[:rank], row_space, rtol=0, atol=1e-13)
 
 
@@ -252,13 +254,67 @@ def test_a_nearly_dependent_block_extends_the_basis_orthonormally():
         top = rng.normal(size=(3, n))
         near = rng.normal(size=(2, 3)) @ top + 1e-6 * rng.normal(size=(2, n))
         B, P, work, G = np.empty((5, n)), np.empty((5, n)), np.empty(5), np.empty((5, 5))
-        rb = extend_basis(top, 3, B, 0, 0.0, P, work, G, False)
+        spans = np.empty((5, 2), dtype=np.int64)
+        rb = extend_basis(top, 3, B, 0, 0.0, P, work, G, False, spans)
         scale = float(work[:3].max())
-        rb = extend_basis(near, 2, B, rb, scale, P, work, G, False)
+        rb = extend_basis(near, 2, B, rb, scale, P, work, G, False, spans)
         assert rb == 5, i
         np.testing.assert_allclose(B @ B.T, np.eye(5), rtol=0, atol=1e-14, err_msg=str(i))
         N = np.eye(n) - B.T @ B
         assert np.abs(top @ N).max() <= 1e-14 * np.abs(top).max(), i
+
+
+def _chain_rows(rng: np.random.Generator, m: int, n: int) -> np.ndarray:
+    """``m x n`` rows that are zero outside a few column blocks (the joints of some chains of
+    a humanoid), with the blocks' edges at every offset from a multiple of four."""
+    A = np.zeros((m, n))
+    for _ in range(int(rng.integers(1, 4))):
+        a = int(rng.integers(0, n))
+        b = int(rng.integers(a + 1, n + 1))
+        A[:, a:b] = rng.normal(size=(m, b - a))
+    return A
+
+
+def test_sums_over_the_non_zero_columns_only_give_the_bits_of_the_dense_sums(monkeypatch):
+    """The kernels skip the columns where every row is zero (``column_span``,
+    ``basis_spans``): the Jacobi SVD, the row dots and the projections out of a basis give
+    the same bits as the loops over every column, on rows zero outside blocks at every
+    alignment."""
+    import hqp_compare.kernels.jacobi_svd as jacobi
+    from hqp_compare.kernels.null_space_bases import basis_spans, project_out, project_out_each
+
+    rng = np.random.default_rng(8)
+    dense_span = jacobi.column_span.py_func
+    for trial in range(150):
+        m, n = int(rng.integers(1, 7)), int(rng.integers(1, 40))
+        A = _chain_rows(rng, m, n)
+        start, stop = jacobi.column_span(A, m)
+        assert start % 4 == 0 and (stop % 4 == 0 or stop == n), (trial, start, stop)
+        assert not A[:, :start].any() and not A[:, stop:].any(), trial
+        for i in range(m):
+            for j in range(m):
+                assert jacobi.row_dot_span(A, i, j, start, stop) == jacobi.row_dot(A, i, j)
+        runs = []
+        for span in (dense_span, lambda W, r: (0, W.shape[1])):
+            monkeypatch.setattr(jacobi, "column_span", span)
+            W, G, norms = A.copy(), np.eye(m), np.empty(m)
+            sweeps = jacobi.jacobi_rows_into(W, m, G, m, norms)
+            runs.append((sweeps, W, G))
+        assert runs[0][0] == runs[1][0] >= 1, trial
+        for skipped, dense in zip(runs[0][1:], runs[1][1:], strict=True):
+            assert skipped.tobytes() == dense.tobytes(), trial
+        # a basis of such rows, and up to four rows projected out of its first rows
+        B = _chain_rows(rng, 6, n)
+        spans = np.empty((6, 2), dtype=np.int64)
+        basis_spans(B, 0, 6, spans)
+        X = rng.normal(size=(4, n))
+        limits = rng.integers(-1, 7, size=4)
+        rows = int(rng.integers(1, 5))
+        alone = X.copy()
+        for r in range(rows):
+            project_out(B, 0, max(int(limits[r]), 0), alone[r])
+        project_out_each(B, X, 0, rows, limits, spans)
+        assert X.tobytes() == alone.tobytes(), trial
 
 
 def test_max_scale_equals_the_reference():

@@ -38,22 +38,64 @@ MAX_WARM_CHAIN = 1000
 @jit(internal=True)
 def row_dot(W: np.ndarray, i: int, j: int) -> float:
     """``W_i . W_j`` with four partial sums (the loop is latency-bound otherwise)."""
-    L = W.shape[1]
+    return row_dot_span(W, i, j, 0, W.shape[1])
+
+
+@jit(internal=True)
+def row_dot_span(W: np.ndarray, i: int, j: int, start: int, stop: int) -> float:
+    """:func:`row_dot` where the rows are zero outside columns ``start:stop`` (``start`` a
+    multiple of four, ``stop`` one too or the row's length): column ``t`` goes into the
+    partial sum ``t % 4``, the columns past the last multiple of four into the first, so the
+    sum is :func:`row_dot`'s to the bit (the zeros it adds change nothing)."""
     c0 = 0.0
     c1 = 0.0
     c2 = 0.0
     c3 = 0.0
-    t = 0
-    while t + 4 <= L:
+    t = start
+    while t + 4 <= stop:
         c0 += W[i, t] * W[j, t]
         c1 += W[i, t + 1] * W[j, t + 1]
         c2 += W[i, t + 2] * W[j, t + 2]
         c3 += W[i, t + 3] * W[j, t + 3]
         t += 4
-    while t < L:
+    while t < stop:
         c0 += W[i, t] * W[j, t]
         t += 1
     return (c0 + c1) + (c2 + c3)
+
+
+@jit(internal=True)
+def column_span(W: np.ndarray, r: int) -> tuple[int, int]:
+    """``(start, stop)`` for :func:`row_dot_span`: the rows ``W[:r]`` are zero outside columns
+    ``start:stop``, ``start`` rounded down to a multiple of four and ``stop`` up (or the rows'
+    length, when a column past its last multiple of four is not zero)."""
+    L = W.shape[1]
+    first = L
+    last = -1
+    for i in range(r):
+        for t in range(L):
+            if W[i, t] != 0.0:
+                first = min(first, t)
+                break
+        for t in range(L - 1, last, -1):
+            if W[i, t] != 0.0:
+                last = t
+                break
+    if last < 0:
+        return 0, 0
+    stop = (last // 4 + 1) * 4
+    return (first // 4) * 4, (stop if stop <= L - L % 4 else L)
+
+
+@jit(internal=True)
+def rotate_column(W: np.ndarray, i: int, j: int, t: int, cs: float,
+                  sn: float) -> tuple[float, float]:  # fmt: skip
+    """Column ``t`` of rows ``i, j`` of ``W`` rotated in place: ``(W_it, W_jt) <- (cs W_it -
+    sn W_jt, sn W_it + cs W_jt)``; returns the new pair."""
+    wi, wj = W[i, t], W[j, t]
+    x, y = cs * wi - sn * wj, sn * wi + cs * wj
+    W[i, t], W[j, t] = x, y
+    return x, y
 
 
 @jit(internal=True)
@@ -79,9 +121,12 @@ def jacobi_rows_into(W: np.ndarray, r: int, G: np.ndarray, g: int, norm2: np.nda
     """
     L = W.shape[1]
     tol = EPS * max(1.0, math.sqrt(L))
+    # the columns zero in every row stay zero: the sums and rotations skip them (a humanoid
+    # task's Jacobian is zero on the joints outside its chains)
+    start, stop = column_span(W, r)
     fro2 = 0.0
     for i in range(r):
-        norm2[i] = row_dot(W, i, i)
+        norm2[i] = row_dot_span(W, i, i, start, stop)
         fro2 += norm2[i]
     if not fro2 < math.inf:
         return -1
@@ -94,7 +139,7 @@ def jacobi_rows_into(W: np.ndarray, r: int, G: np.ndarray, g: int, norm2: np.nda
                 b = norm2[j]
                 if a <= tiny or b <= tiny:
                     continue
-                c = row_dot(W, i, j)
+                c = row_dot_span(W, i, j, start, stop)
                 if c == 0.0 or abs(c) <= tol * math.sqrt(a) * math.sqrt(b):
                     continue
                 rotated = True
@@ -105,18 +150,45 @@ def jacobi_rows_into(W: np.ndarray, r: int, G: np.ndarray, g: int, norm2: np.nda
                     tn = math.copysign(1.0, zeta) / (abs(zeta) + math.sqrt(1.0 + zeta * zeta))
                 cs = 1.0 / math.sqrt(1.0 + tn * tn)
                 sn = cs * tn
-                for t in range(L):
-                    wi = W[i, t]
-                    wj = W[j, t]
-                    W[i, t] = cs * wi - sn * wj
-                    W[j, t] = sn * wi + cs * wj
+                # the rotated rows' squared norms summed as they are written, each sum as
+                # row_dot adds it (column t into the partial sum t % 4, the columns past the
+                # last multiple of four into the first): the same bits, without reading the
+                # rows again
+                a0 = 0.0
+                a1 = 0.0
+                a2 = 0.0
+                a3 = 0.0
+                b0 = 0.0
+                b1 = 0.0
+                b2 = 0.0
+                b3 = 0.0
+                t = start
+                while t + 4 <= stop:
+                    x, y = rotate_column(W, i, j, t, cs, sn)
+                    a0 += x * x
+                    b0 += y * y
+                    x, y = rotate_column(W, i, j, t + 1, cs, sn)
+                    a1 += x * x
+                    b1 += y * y
+                    x, y = rotate_column(W, i, j, t + 2, cs, sn)
+                    a2 += x * x
+                    b2 += y * y
+                    x, y = rotate_column(W, i, j, t + 3, cs, sn)
+                    a3 += x * x
+                    b3 += y * y
+                    t += 4
+                while t < stop:
+                    x, y = rotate_column(W, i, j, t, cs, sn)
+                    a0 += x * x
+                    b0 += y * y
+                    t += 1
                 for t in range(g):
                     gi = G[i, t]
                     gj = G[j, t]
                     G[i, t] = cs * gi - sn * gj
                     G[j, t] = sn * gi + cs * gj
-                norm2[i] = row_dot(W, i, i)
-                norm2[j] = row_dot(W, j, j)
+                norm2[i] = (a0 + a1) + (a2 + a3)
+                norm2[j] = (b0 + b1) + (b2 + b3)
         if not rotated:
             return sweep + 1
     return -1

@@ -40,6 +40,7 @@ def extend_basis(
     s: np.ndarray,
     G: np.ndarray,
     warm: bool,
+    spans: np.ndarray,
 ) -> int:
     """Extend the orthonormal basis ``B[:rb]`` of the row space of a stack of rows to that of
     the stack and ``J[:m]``: the rows of ``J`` are projected on the complement of ``B`` twice
@@ -57,14 +58,18 @@ def extend_basis(
     orthogonal ``G`` a nearby matrix left (the previous step's), which the rows are multiplied
     by first (fewer sweeps; any orthogonal start gives the same row space).
 
+    ``spans`` (int64, ``(>= top, 2)``) holds each basis row's :func:`basis_spans`: read for
+    ``B[:rb]``, written for the rows appended.
+
     Returns the new number of rows, or -1 without convergence."""
     n = J.shape[1]
     for i in range(m):
         for t in range(n):
             P[i, t] = J[i, t]
+    limits = np.full(4, rb)
     for i in range(0, m, 4):
         for _ in range(2):
-            project_out_four(B, rb, P, i, min(i + 4, m))
+            project_out_each(B, P, i, min(i + 4, m), limits, spans)
     if warm:
         X = np.empty((m, n))
         rotate_rows(G, m, P, X)
@@ -83,19 +88,47 @@ def extend_basis(
         s[i] = math.sqrt(s[i])
         s_max = max(s_max, s[i])
     top = append_basis(P, m, s, RANK_TOL * max(1.0, s_max), B, rb)
-    for r in range(rb, top):  # a row of small s carries the round-off of the projection
-        project_out(B, r, B[r])  # along B over s: it is taken out once more, now relative
-        norm = math.sqrt(row_dot(B, r, r))  # to the unit row (``B[:r]`` orthonormal)
+    # a row of small s carries the round-off of the projection along B over s: it is taken
+    # out once more, now relative to the unit row (``B[:r]`` orthonormal): out of the rows
+    # above first, four new rows side by side, then out of the new rows before it
+    for i in range(rb, top, 4):
+        project_out_each(B, B, i, min(i + 4, top), limits, spans)
+    for r in range(rb, top):
+        project_out(B, rb, r, B[r])
+        norm = math.sqrt(row_dot(B, r, r))
         for t in range(n):
             B[r, t] /= norm
+    basis_spans(B, rb, top, spans)
     return top
 
 
 @jit(internal=True)
-def project_out(B: np.ndarray, rb: int, x: np.ndarray) -> None:
-    """``x <- (I - B[:rb].T B[:rb]) x`` in place (orthonormal rows ``B``)."""
+def basis_spans(B: np.ndarray, first: int, end: int, spans: np.ndarray) -> None:
+    """``spans[r] = (start, stop)`` for the rows ``first <= r < end`` of ``B``: the row is
+    zero outside columns ``start:stop`` (``(0, 0)`` for a zero row). A basis row of tasks that
+    move a few chains of a humanoid is zero on the other joints."""
     n = B.shape[1]
-    for i in range(rb):
+    for r in range(first, end):
+        start = 0
+        stop = 0
+        for t in range(n):
+            if B[r, t] != 0.0:
+                start = t
+                break
+        for t in range(n - 1, start - 1, -1):
+            if B[r, t] != 0.0:
+                stop = t + 1
+                break
+        spans[r, 0] = start
+        spans[r, 1] = stop
+
+
+@jit(internal=True)
+def project_out(B: np.ndarray, start: int, stop: int, x: np.ndarray) -> None:
+    """``x <- (I - B[start:stop].T B[start:stop]) x`` in place (orthonormal rows ``B``), one
+    basis row after the other."""
+    n = B.shape[1]
+    for i in range(start, stop):
         c = 0.0
         for t in range(n):
             c += B[i, t] * x[t]
@@ -105,22 +138,29 @@ def project_out(B: np.ndarray, rb: int, x: np.ndarray) -> None:
 
 
 @jit(internal=True)
-def project_out_four(B: np.ndarray, rb: int, X: np.ndarray, first: int, end: int) -> None:
-    """:func:`project_out` of the rows ``X[first:end]`` (at most four) in place, side by side:
-    each row meets the operations it meets alone, in the same order (the same bits), and the
-    four sums of a basis row overlap instead of each waiting on its own last addition."""
-    n = B.shape[1]
+def project_out_each(B: np.ndarray, X: np.ndarray, first: int, end: int, limits: np.ndarray,
+                     spans: np.ndarray) -> None:  # fmt: skip
+    """:func:`project_out` of each row ``X[first + j]`` (``j < end - first <= 4``) out of
+    ``B[:limits[j]]``, in place, the rows side by side: each row meets the operations it meets
+    alone, in the same order (the same bits), and the four sums of a basis row overlap
+    instead of each waiting on its own last addition. Basis row ``r`` is read on its columns
+    ``spans[r, 0]:spans[r, 1]`` only (:func:`basis_spans`; its zeros add nothing to a sum and
+    take nothing from a row)."""
     rows = end - first
     i0 = first
     i1 = first + 1 if rows > 1 else first
     i2 = first + 2 if rows > 2 else first
     i3 = first + 3 if rows > 3 else first
-    for r in range(rb):
+    top = 0
+    for j in range(rows):
+        top = max(top, limits[j])
+    for r in range(top):
         c0 = 0.0
         c1 = 0.0
         c2 = 0.0
         c3 = 0.0
-        for t in range(n):
+        start, stop = spans[r, 0], spans[r, 1]
+        for t in range(start, stop):
             b = B[r, t]
             c0 += b * X[i0, t]
             c1 += b * X[i1, t]
@@ -128,9 +168,9 @@ def project_out_four(B: np.ndarray, rb: int, X: np.ndarray, first: int, end: int
             c3 += b * X[i3, t]
         for j in range(rows):
             c = c0 if j == 0 else (c1 if j == 1 else (c2 if j == 2 else c3))
-            if c != 0.0:
+            if r < limits[j] and c != 0.0:
                 i = first + j
-                for t in range(n):
+                for t in range(start, stop):
                     X[i, t] -= B[r, t] * c
 
 

@@ -11,7 +11,7 @@ import numpy as np
 from .backend import LEAN_OPT, jit
 from .box import clip_into, max_scale, roundoff_slack, task_maxima
 from .jacobi_svd import MAX_WARM_CHAIN, decompose_rows, largest_singular_square, redecompose_rows
-from .null_space_bases import append_basis, extend_basis, project_out
+from .null_space_bases import append_basis, basis_spans, extend_basis, project_out_each
 from .pseudo_inverse import apply_factors, invert_rows
 from .status import NO_CONVERGENCE, OK, RESCALE
 from .tolerances import RANK_TOL
@@ -85,6 +85,7 @@ def projection_solve(
     cJ = cache[0:M]
     cF = cache[M : 2 * M]
     B = np.empty((M, n))  # orthonormal basis of the row space of the Jacobians above
+    spans = np.empty((M, 2), dtype=np.int64)  # the columns where each row of B is not zero
     P = np.empty((M, n))  # work space of extend_basis
     A = np.empty((M, n))  # the matrix pseudo-inverted
     rhs = np.empty(M)
@@ -103,6 +104,11 @@ def projection_solve(
     total = qdot
     for t in range(n):
         total[t] = 0.0
+    # augmented: x_k is projected on N_{1..k-1}, the complement of B[:above[k]], once every
+    # level is done (the levels' projections side by side), then summed in priority order;
+    # above[k] < 0: the level adds nothing
+    deferred = projection == AUGMENTED and not transpose
+    above_of = np.full(p, -1, dtype=np.int64)
     rb = np.int64(0)  # not a literal (see sns_solve)
     scale = 0.0  # the largest singular value of the stack met so far
     for k in range(p):
@@ -153,6 +159,7 @@ def projection_solve(
                     tmp[i] = math.sqrt(tmp[i])
                     scale = max(scale, tmp[i])
                 rb = append_basis(W, m, tmp, RANK_TOL * max(1.0, scale), B, rb)
+                basis_spans(B, 0, rb, spans)
                 basis = False
             for t in range(n):  # x = (J_k N)^T rhs
                 x[t] = 0.0
@@ -194,6 +201,7 @@ def projection_solve(
                 if basis and rb == 0:  # Ak = J_1: its SVD gives the first basis
                     scale = max(scale, sv[order[0]])
                     rb = append_basis(Fk, m, sv, RANK_TOL * max(1.0, scale), B, rb)
+                    basis_spans(B, 0, rb, spans)
                     basis = False
                 invert_rows(Fk, m, fk * damping, fk * threshold, sv, order)
                 for i in range(m):
@@ -201,19 +209,29 @@ def projection_solve(
                         cJ[a + i, t] = Ak[i, t]
                 ipar[2 + k] |= FACTORS
             apply_factors(Fk, Gk, m, rhs, x, tmp)
-            if projection == AUGMENTED and above > 0:
-                project_out(B, above, x)
-        for t in range(n):
-            total[t] += x[t]
+        if deferred:
+            above_of[k] = above
+        else:
+            for t in range(n):
+                total[t] += x[t]
         if basis:
             warm = ipar[2 + k] & ROTATION != 0 and m <= n and not restart
-            rb2 = extend_basis(J[a : a + m], m, B, rb, scale, P, sv, cR[a : a + m], warm)
+            rb2 = extend_basis(J[a : a + m], m, B, rb, scale, P, sv, cR[a : a + m], warm,
+                               spans)  # fmt: skip
             ipar[2 + k] |= ROTATION
             if rb2 < 0:
                 return NO_CONVERGENCE
             for i in range(m):
                 scale = max(scale, sv[i])
             rb = rb2
+    if deferred:
+        for k in range(0, p, 4):
+            project_out_each(B, C, k, min(k + 4, p), above_of[k : k + 4], spans)
+        for k in range(p):
+            if above_of[k] >= 0:
+                x = C[k]
+                for t in range(n):
+                    total[t] += x[t]
     # qdot (== total) now holds sum_k qdot_k, summed in priority order
     if combine == UNCONSTRAINED:
         return OK
