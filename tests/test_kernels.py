@@ -264,10 +264,13 @@ def test_a_nearly_dependent_block_extends_the_basis_orthonormally():
         assert np.abs(top @ N).max() <= 1e-14 * np.abs(top).max(), i
 
 
-def _chain_rows(rng: np.random.Generator, m: int, n: int) -> np.ndarray:
+def _chain_rows(rng: np.random.Generator, m: int, n: int, signed_zeros: bool = False) -> np.ndarray:
     """``m x n`` rows that are zero outside a few column blocks (the joints of some chains of
-    a humanoid), with the blocks' edges at every offset from a multiple of four."""
+    a humanoid), with the blocks' edges at every offset from a multiple of four; with
+    ``signed_zeros`` some of the zeros are ``-0.0``."""
     A = np.zeros((m, n))
+    if signed_zeros:
+        A[rng.random((m, n)) < 0.3] = -0.0
     for _ in range(int(rng.integers(1, 4))):
         a = int(rng.integers(0, n))
         b = int(rng.integers(a + 1, n + 1))
@@ -276,37 +279,50 @@ def _chain_rows(rng: np.random.Generator, m: int, n: int) -> np.ndarray:
 
 
 def test_sums_over_the_non_zero_columns_only_give_the_bits_of_the_dense_sums(monkeypatch):
-    """The kernels skip the columns where every row is zero (``column_span``,
-    ``basis_spans``): the Jacobi SVD, the row dots and the projections out of a basis give
-    the same bits as the loops over every column, on rows zero outside blocks at every
-    alignment."""
+    """The kernels skip the columns where every row is ``+0.0`` (``column_span``,
+    ``basis_spans``): the Jacobi SVD (``-0.0`` zeros included), the row dots and the
+    projections out of a basis give the same bits as the loops over every column, on rows zero
+    outside blocks at every alignment, with per-row spans in the basis."""
     import hqp_compare.kernels.jacobi_svd as jacobi
     from hqp_compare.kernels.null_space_bases import basis_spans, project_out, project_out_each
 
     rng = np.random.default_rng(8)
-    dense_span = jacobi.column_span.py_func
+    column_span = jacobi.column_span
+    spans_taken = []
+
+    def skipping(W, r):
+        spans_taken.append(True)
+        return column_span.py_func(W, r)
+
     for trial in range(150):
         m, n = int(rng.integers(1, 7)), int(rng.integers(1, 40))
-        A = _chain_rows(rng, m, n)
-        start, stop = jacobi.column_span(A, m)
+        A = _chain_rows(rng, m, n, signed_zeros=trial % 2 == 1)
+        start, stop = column_span(A, m)
         assert start % 4 == 0 and (stop % 4 == 0 or stop == n), (trial, start, stop)
-        assert not A[:, :start].any() and not A[:, stop:].any(), trial
+        outside = np.concatenate((A[:, :start], A[:, stop:]), axis=1)
+        assert not outside.any() and not np.signbit(outside).any(), trial
         for i in range(m):
             for j in range(m):
                 assert jacobi.row_dot_span(A, i, j, start, stop) == jacobi.row_dot(A, i, j)
         runs = []
-        for span in (dense_span, lambda W, r: (0, W.shape[1])):
+        for span in (skipping, lambda W, r: (0, W.shape[1])):
             monkeypatch.setattr(jacobi, "column_span", span)
             W, G, norms = A.copy(), np.eye(m), np.empty(m)
-            sweeps = jacobi.jacobi_rows_into(W, m, G, m, norms)
-            runs.append((sweeps, W, G))
+            sweeps = jacobi.jacobi_rows_into(W, m, G, m, norms)  # its source: an internal kernel
+            runs.append((sweeps, W, G, norms))
+        assert spans_taken, "the kernel ran compiled: the spans were not the test's"
         assert runs[0][0] == runs[1][0] >= 1, trial
         for skipped, dense in zip(runs[0][1:], runs[1][1:], strict=True):
             assert skipped.tobytes() == dense.tobytes(), trial
-        # a basis of such rows, and up to four rows projected out of its first rows
-        B = _chain_rows(rng, 6, n)
+        # a basis of rows on spans of their own, and up to four rows projected out of its
+        # first rows (without -0.0: a -0.0 of X outside a row's span keeps its sign)
+        B = np.vstack([_chain_rows(rng, 1, n, signed_zeros=True) for _ in range(6)])
         spans = np.empty((6, 2), dtype=np.int64)
         basis_spans(B, 0, 6, spans)
+        for r in range(6):
+            row = B[r]
+            assert not row[: spans[r, 0]].any() and not np.signbit(row[: spans[r, 0]]).any()
+            assert not row[spans[r, 1] :].any() and not np.signbit(row[spans[r, 1] :]).any()
         X = rng.normal(size=(4, n))
         limits = rng.integers(-1, 7, size=4)
         rows = int(rng.integers(1, 5))
@@ -315,6 +331,68 @@ def test_sums_over_the_non_zero_columns_only_give_the_bits_of_the_dense_sums(mon
             project_out(B, 0, max(int(limits[r]), 0), alone[r])
         project_out_each(B, X, 0, rows, limits, spans)
         assert X.tobytes() == alone.tobytes(), trial
+
+
+def _project_dense(B: np.ndarray, rb: int, x: np.ndarray) -> None:
+    """``x <- (I - B[:rb].T B[:rb]) x`` over every column, one basis row after the other."""
+    for i in range(rb):
+        c = 0.0
+        for t in range(B.shape[1]):
+            c += B[i, t] * x[t]
+        if c != 0.0:
+            for t in range(B.shape[1]):
+                x[t] -= B[i, t] * c
+
+
+def _extend_basis_dense(J, m, B, rb, scale, P, s, G) -> int:
+    """``extend_basis`` (cold start) as it was before the spans, every projection over every
+    column and one row after the other: the reference of the kernel's bits."""
+    import math
+
+    from hqp_compare.kernels.jacobi_svd import jacobi_rows_into, row_dot
+    from hqp_compare.kernels.null_space_bases import append_basis
+    from hqp_compare.kernels.tolerances import RANK_TOL
+
+    P[:m] = J[:m]
+    for i in range(m):
+        for _ in range(2):
+            _project_dense(B, rb, P[i])
+    G[:m, :m] = np.eye(m)
+    if jacobi_rows_into(P, m, G, m, s) < 0:
+        return -1
+    s_max = scale
+    for i in range(m):
+        s[i] = math.sqrt(s[i])
+        s_max = max(s_max, s[i])
+    top = append_basis(P, m, s, RANK_TOL * max(1.0, s_max), B, rb)
+    for r in range(rb, top):
+        _project_dense(B, r, B[r])
+        norm = math.sqrt(row_dot(B, r, r))
+        for t in range(B.shape[1]):
+            B[r, t] /= norm
+    return top
+
+
+def test_a_basis_extended_on_spans_is_the_one_of_the_dense_loops():
+    """``extend_basis`` (compiled) projects the new rows out of the basis four at a time on
+    each basis row's span, then out of the new rows before each: the same bits as the loops
+    over every column, every row projected alone, as before the spans."""
+    rng = np.random.default_rng(9)
+    for trial in range(60):
+        n = int(rng.integers(6, 40))
+        top_rows, rows = int(rng.integers(1, 7)), int(rng.integers(1, 9))
+        J1, J2 = _chain_rows(rng, top_rows, n), _chain_rows(rng, rows, n)
+        M = top_rows + rows
+        results = []
+        for extend in (extend_basis, _extend_basis_dense):
+            B, P, work = np.zeros((M, n)), np.empty((M, n)), np.empty(M)
+            G, spans = np.empty((M, M)), np.empty((M, 2), dtype=np.int64)
+            args = (P, work, G, False, spans) if extend is extend_basis else (P, work, G)
+            rb = extend(J1, top_rows, B, 0, 0.0, *args)
+            rb = extend(J2, rows, B, rb, float(work[:top_rows].max()), *args)
+            results.append((rb, B[:rb].copy()))
+        assert results[0][0] == results[1][0], trial
+        assert results[0][1].tobytes() == results[1][1].tobytes(), trial
 
 
 def test_max_scale_equals_the_reference():

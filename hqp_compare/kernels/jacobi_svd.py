@@ -66,19 +66,22 @@ def row_dot_span(W: np.ndarray, i: int, j: int, start: int, stop: int) -> float:
 
 @jit(internal=True)
 def column_span(W: np.ndarray, r: int) -> tuple[int, int]:
-    """``(start, stop)`` for :func:`row_dot_span`: the rows ``W[:r]`` are zero outside columns
-    ``start:stop``, ``start`` rounded down to a multiple of four and ``stop`` up (or the rows'
-    length, when a column past its last multiple of four is not zero)."""
+    """``(start, stop)`` for :func:`row_dot_span`: the rows ``W[:r]`` are ``+0.0`` outside
+    columns ``start:stop``, ``start`` rounded down to a multiple of four and ``stop`` up (or the
+    rows' length, when a column past its last multiple of four is not ``+0.0``). A ``-0.0``
+    counts as non-zero: a rotation of two zeros can flip its sign (``-0 - (-0) = +0``), which a
+    Householder reflection downstream sees (its ``copysign``); a rotation of two ``+0.0`` gives
+    ``+0.0``."""
     L = W.shape[1]
     first = L
     last = -1
     for i in range(r):
         for t in range(L):
-            if W[i, t] != 0.0:
+            if W[i, t] != 0.0 or math.copysign(1.0, W[i, t]) < 0.0:
                 first = min(first, t)
                 break
         for t in range(L - 1, last, -1):
-            if W[i, t] != 0.0:
+            if W[i, t] != 0.0 or math.copysign(1.0, W[i, t]) < 0.0:
                 last = t
                 break
     if last < 0:

@@ -105,18 +105,19 @@ def extend_basis(
 @jit(internal=True)
 def basis_spans(B: np.ndarray, first: int, end: int, spans: np.ndarray) -> None:
     """``spans[r] = (start, stop)`` for the rows ``first <= r < end`` of ``B``: the row is
-    zero outside columns ``start:stop`` (``(0, 0)`` for a zero row). A basis row of tasks that
-    move a few chains of a humanoid is zero on the other joints."""
+    ``+0.0`` outside columns ``start:stop`` (``(0, 0)`` for a zero row; a ``-0.0`` counts as
+    non-zero, as in :func:`~.jacobi_svd.column_span`). A basis row of tasks that move a few
+    chains of a humanoid is zero on the other joints."""
     n = B.shape[1]
     for r in range(first, end):
         start = 0
         stop = 0
         for t in range(n):
-            if B[r, t] != 0.0:
+            if B[r, t] != 0.0 or math.copysign(1.0, B[r, t]) < 0.0:
                 start = t
                 break
         for t in range(n - 1, start - 1, -1):
-            if B[r, t] != 0.0:
+            if B[r, t] != 0.0 or math.copysign(1.0, B[r, t]) < 0.0:
                 stop = t + 1
                 break
         spans[r, 0] = start
@@ -145,7 +146,9 @@ def project_out_each(B: np.ndarray, X: np.ndarray, first: int, end: int, limits:
     alone, in the same order (the same bits), and the four sums of a basis row overlap
     instead of each waiting on its own last addition. Basis row ``r`` is read on its columns
     ``spans[r, 0]:spans[r, 1]`` only (:func:`basis_spans`; its zeros add nothing to a sum and
-    take nothing from a row)."""
+    take nothing from a finite entry of a row; a ``-0.0`` of ``X`` there stays ``-0.0``, which
+    the loop over every column could have made ``+0.0``: no sum downstream sees the
+    difference)."""
     rows = end - first
     i0 = first
     i1 = first + 1 if rows > 1 else first
