@@ -65,28 +65,38 @@ def row_dot_span(W: np.ndarray, i: int, j: int, start: int, stop: int) -> float:
 
 
 @jit(internal=True)
+def nonzero_span(W: np.ndarray, i: int) -> tuple[int, int]:
+    """``(first, stop)``: row ``W[i]`` is ``+0.0`` outside columns ``first:stop`` (``(0, 0)``
+    when it is ``+0.0`` throughout). A ``-0.0`` counts as non-zero: a rotation of two zeros can
+    flip its sign (``-0 - (-0) = +0``), which a Householder reflection downstream sees (its
+    ``copysign``); a rotation or a projection of ``+0.0`` entries leaves ``+0.0``."""
+    L = W.shape[1]
+    for t in range(L):
+        if W[i, t] != 0.0 or math.copysign(1.0, W[i, t]) < 0.0:
+            for u in range(L - 1, t, -1):
+                if W[i, u] != 0.0 or math.copysign(1.0, W[i, u]) < 0.0:
+                    return t, u + 1
+            return t, t + 1
+    return 0, 0
+
+
+@jit(internal=True)
 def column_span(W: np.ndarray, r: int) -> tuple[int, int]:
     """``(start, stop)`` for :func:`row_dot_span`: the rows ``W[:r]`` are ``+0.0`` outside
-    columns ``start:stop``, ``start`` rounded down to a multiple of four and ``stop`` up (or the
-    rows' length, when a column past its last multiple of four is not ``+0.0``). A ``-0.0``
-    counts as non-zero: a rotation of two zeros can flip its sign (``-0 - (-0) = +0``), which a
-    Householder reflection downstream sees (its ``copysign``); a rotation of two ``+0.0`` gives
-    ``+0.0``."""
+    columns ``start:stop`` (:func:`nonzero_span`), ``start`` rounded down to a multiple of four
+    and ``stop`` up (or the rows' length, when a column past its last multiple of four is not
+    ``+0.0``)."""
     L = W.shape[1]
     first = L
-    last = -1
+    last = 0
     for i in range(r):
-        for t in range(L):
-            if W[i, t] != 0.0 or math.copysign(1.0, W[i, t]) < 0.0:
-                first = min(first, t)
-                break
-        for t in range(L - 1, last, -1):
-            if W[i, t] != 0.0 or math.copysign(1.0, W[i, t]) < 0.0:
-                last = t
-                break
-    if last < 0:
+        a, b = nonzero_span(W, i)
+        if b > 0:
+            first = min(first, a)
+            last = max(last, b)
+    if last == 0:
         return 0, 0
-    stop = (last // 4 + 1) * 4
+    stop = (last + 3) // 4 * 4
     return (first // 4) * 4, (stop if stop <= L - L % 4 else L)
 
 

@@ -10,7 +10,7 @@ import math
 import numpy as np
 
 from .backend import jit
-from .jacobi_svd import jacobi_rows_into, rotate_rows, row_dot
+from .jacobi_svd import jacobi_rows_into, nonzero_span, rotate_rows, row_dot
 from .tolerances import RANK_TOL
 
 
@@ -105,23 +105,10 @@ def extend_basis(
 @jit(internal=True)
 def basis_spans(B: np.ndarray, first: int, end: int, spans: np.ndarray) -> None:
     """``spans[r] = (start, stop)`` for the rows ``first <= r < end`` of ``B``: the row is
-    ``+0.0`` outside columns ``start:stop`` (``(0, 0)`` for a zero row; a ``-0.0`` counts as
-    non-zero, as in :func:`~.jacobi_svd.column_span`). A basis row of tasks that move a few
-    chains of a humanoid is zero on the other joints."""
-    n = B.shape[1]
+    ``+0.0`` outside columns ``start:stop`` (:func:`~.jacobi_svd.nonzero_span`). A basis row of
+    tasks that move a few chains of a humanoid is zero on the other joints."""
     for r in range(first, end):
-        start = 0
-        stop = 0
-        for t in range(n):
-            if B[r, t] != 0.0 or math.copysign(1.0, B[r, t]) < 0.0:
-                start = t
-                break
-        for t in range(n - 1, start - 1, -1):
-            if B[r, t] != 0.0 or math.copysign(1.0, B[r, t]) < 0.0:
-                stop = t + 1
-                break
-        spans[r, 0] = start
-        spans[r, 1] = stop
+        spans[r, 0], spans[r, 1] = nonzero_span(B, r)
 
 
 @jit(internal=True)
