@@ -13,6 +13,7 @@ import subprocess
 import sys
 import textwrap
 import threading
+from unittest import mock
 
 import numpy as np
 import pytest
@@ -777,3 +778,20 @@ def test_a_kernels_opt_level_holds_for_its_compilation_only():
     levels = dict(seen)
     assert levels["outer_twice"] == 1 and levels["inner_add"] == 1
     assert levels["plain_less"] == before
+
+
+def test_a_kernel_typed_for_its_arguments_is_its_compilation_for_their_types():
+    """``typed_for(*args)`` hands back the compilation the dispatcher itself picks for such
+    arguments (the same entry point, so the same answer), compiling none of its own; and the
+    source without numba."""
+    namespace: dict = {}
+    exec("def scaled_sum(x, y, k):\n    return (x * k).sum() + y[0]\n", namespace)
+    kernel = jit(namespace["scaled_sum"])
+    x, y = np.arange(4.0), np.array([0.5, 9.0])
+    typed = kernel.typed_for(x, y, 3)
+    assert typed(x, y, 2) == kernel(x, y, 2) == 12.5
+    assert len(kernel.compiled.overloads) == 1
+    assert typed is next(iter(kernel.compiled.overloads.values())).entry_point
+    with mock.patch("hqp_compare.kernels.backend.NUMBA_AVAILABLE", False):
+        plain = jit(namespace["scaled_sum"])
+        assert plain.typed_for(x, y, 3) is plain.py_func

@@ -230,6 +230,19 @@ class Kernel:
         _stamp_with_package_sources(dispatcher)
         return _at_opt_level(dispatcher, self.opt)
 
+    def typed_for(self, *args: Any) -> Callable[..., Any]:
+        """The compilation for the numba types of ``args`` (compiled, or loaded from the cache,
+        now), called without the dispatcher, which types every argument of every call (about
+        0.03 us an array): for a hot loop whose calls always pass arguments of these types
+        (the same dtypes, dimensions and layouts). Nothing checks that: a call with other
+        types reads its arrays wrongly. :attr:`py_func` without numba; not for an
+        ``internal`` kernel."""
+        compiled = self.compiled
+        if compiled is self.py_func:
+            return compiled
+        typeof = importlib.import_module("numba").typeof
+        return compiled.compile(tuple(typeof(a) for a in args))
+
     @property
     def _numba_type_(self) -> Any:
         return self.compiled._numba_type_

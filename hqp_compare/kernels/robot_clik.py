@@ -12,8 +12,9 @@ same floating-point expression as the task's own method, so the same bits:
   with ``J_o = data.J`` (the joints' columns in the world frame) and ``p`` the frame's origin
   (zero on the other columns);
 - ``e = target - p`` (position), ``target - q`` on the posture's rows, ``target - c`` (centre
-  of mass); an orientation error ``log3(R_des R^T)`` comes computed (pinocchio's ``log3`` of
-  the BLAS product, as the tasks compute it);
+  of mass); an orientation error ``log3(R_des R^T)`` from the BLAS product ``R_des R^T``,
+  which comes computed as the tasks compute it, by the tasks' :func:`~hqp_compare.kernels.
+  rotations.log3`;
 - ``v = gain e + sigma_dot_des``.
 """
 
@@ -25,6 +26,7 @@ import numpy as np
 
 from .backend import jit
 from .box import fold_position_limits
+from .rotations import log3
 
 #: Task kinds of :func:`evaluate_tasks` (``ipar`` at :data:`HEAD`).
 FRAME_POSITION, FRAME_ORIENTATION, FRAME_POSE, POSTURE, COM = 0, 1, 2, 3, 4
@@ -66,7 +68,7 @@ def evaluate_tasks(
     ipar: np.ndarray,
     Jo: np.ndarray,
     frames: np.ndarray,
-    rotation_errors: np.ndarray,
+    rotation_products: np.ndarray,
     com: np.ndarray,
     Jcom: np.ndarray,
     boxes: np.ndarray,
@@ -74,8 +76,9 @@ def evaluate_tasks(
     """Task evaluation of step ``i`` at ``q_i = H[i, :nq]`` from the kinematics pinocchio wrote:
     ``Jo`` (``data.J``, ``(6, n)``), ``frames`` (every frame's ``R`` column by column then
     ``p``, ``(nframes, 12)``), ``com`` and ``Jcom`` (``data.com[0]``, ``data.Jcom``) and
-    ``rotation_errors`` (``(slots, 3)``, the orientation errors in task order). Writes ``J``
-    (``(M, n)``), the errors ``e`` and, for ``i < N``, the desired velocities ``v`` into
+    ``rotation_products`` (``(slots, 3, 3)``, ``R_des R^T`` of the orientation tasks in task
+    order, whose ``log3`` is their error). Writes ``J`` (``(M, n)``), the errors ``e`` and, for
+    ``i < N``, the desired velocities ``v`` into
     ``H[i]``; unless ``boxes`` is empty (``(2, 0, n)``), for ``i < N`` also the step's box
     ``boxes[:, i]`` (``(2, N, n)``): ``[lower, upper]`` with the position limits of the
     ``limited`` coordinates folded in.
@@ -132,8 +135,7 @@ def evaluate_tasks(
                 H[i, ce + lin + 1] = target[lin + 1] - p1
                 H[i, ce + lin + 2] = target[lin + 2] - p2
             if ang >= 0:
-                for r in range(3):
-                    H[i, ce + ang + r] = rotation_errors[slot, r]
+                log3(rotation_products[slot], H[i, ce + ang : ce + ang + 3])
                 slot += 1
         elif kind == POSTURE:
             for r in range(a, b):

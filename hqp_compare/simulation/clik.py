@@ -258,8 +258,10 @@ def simulate(
     if compiled and fused is None and rows is None:
         on_robot = robot_step(case, starts, N, boxes)
     boxed = False  # the step writes the box into boxes itself
-    if fused is not None:
-        advance, (fpar, ipar) = planar_clik.clik_step.compiled, fused  # no wrapper per step
+    if fused is not None:  # typed once: every step passes arrays like these
+        fpar, ipar = fused
+        advance = planar_clik.clik_step.typed_for(0, H, np.zeros((M, n)), np.zeros((M, n)),
+                                                  np.zeros(n), fpar, ipar)  # fmt: skip
     elif on_robot is not None:
         (advance, boxed), fpar, ipar = on_robot, None, None
     else:
@@ -272,9 +274,10 @@ def simulate(
     given_up = (np.zeros((N, n), dtype=np.int8)
                 if step_box is not None and step_box.given_up is not None else None)  # fmt: skip
     new_problem = StepProblem._from_stacked
-    # each step's q, v and e as views of H's rows (one index a step instead of a row and three
-    # slices)
-    Hq, Hv, He = H[:, lay.q], H[:, lay.v], H[:, lay.e]
+    # each step's q, v and e, and the box the step writes, as views of the rows of H and of
+    # ``boxes`` made once (a list item a step instead of a view made per step and array)
+    Hq, Hv, He = list(H[:, lay.q]), list(H[:, lay.v]), list(H[:, lay.e])
+    box_rows = list(zip(boxes[0], boxes[1], strict=True)) if boxed and boxes is not None else []
     shape, scale_shape = (n,), (len(levels),)
     f64 = np.dtype(np.float64)
     solve = strategy.solve
@@ -304,8 +307,8 @@ def simulate(
             if i == N:
                 break
             lo, hi = lower, upper
-            if boxed and boxes is not None:
-                lo, hi = boxes[0, i], boxes[1, i]
+            if boxed:
+                lo, hi = box_rows[i]
             elif step_box is not None and boxes is not None:
                 lo, hi = step_box.box(Hq[i], u, lower, upper, dt)
                 boxes[0, i], boxes[1, i] = lo, hi

@@ -137,18 +137,21 @@ def _stepper(robot: PinocchioRobot, table: np.ndarray, frame_ids: list[int],
     """The step itself (see :func:`robot_step`): pinocchio's joint Jacobians and the
     placements of the frames in ``frame_ids`` (one call per frame when they are few, one for
     all otherwise: the same products), the centre of mass with ``with_com``, the orientation
-    errors of ``rotations`` (``(R_des, R^T)`` pairs), then the compiled calls."""
+    errors' products ``R_des R^T`` of ``rotations`` (``(R_des, R^T)`` pairs; numpy's BLAS
+    product, as the tasks'), then the compiled calls."""
     import pinocchio as pin
 
     model, data = robot.model, robot.data
     nq, n, M = robot.nq, robot.nv, int(ipar[4])
-    record, evaluate = robot_clik.record_step.compiled, robot_clik.evaluate_tasks.compiled
-    log3, integrate, com_jacobian = pin.log3, pin.integrate, pin.jacobianCenterOfMass
+    # the compiled calls, typed at step 0 for the run's arrays (every later call passes them
+    # or their like: a new ``Jnew``, the command ``u``, float64 and C-ordered)
+    record: Callable[..., int] = robot_clik.record_step.compiled
+    evaluate: Callable[..., None] = robot_clik.evaluate_tasks.compiled
+    integrate, com_jacobian = pin.integrate, pin.jacobianCenterOfMass
     joint_jacobians = pin.computeJointJacobians
     frame_placements, frame_placement = pin.updateFramePlacements, pin.updateFramePlacement
     one_by_one = len(frame_ids) * FEW_FRAMES <= len(robot.frames)
-    errors = np.zeros((max(len(rotations), 1), 3))
-    product = np.empty((3, 3))
+    products = np.zeros((max(len(rotations), 1), 3, 3))
     com, Jcom = robot.com_arrays() if with_com else (np.zeros(3), np.zeros((3, n)))
     Jo = robot.joint_jacobians()
     additive = robot.additive
@@ -158,7 +161,7 @@ def _stepper(robot: PinocchioRobot, table: np.ndarray, frame_ids: list[int],
 
     def step(i: int, H: np.ndarray, Jprev: np.ndarray, Jnew: np.ndarray, u: np.ndarray,
              _fpar: None = None, _ipar: None = None) -> bool:  # fmt: skip
-        nonlocal JU, q
+        nonlocal JU, q, record, evaluate
         if i > 0:
             if not record(i, H, u, q, fpar, ipar):
                 return False
@@ -169,6 +172,9 @@ def _stepper(robot: PinocchioRobot, table: np.ndarray, frame_ids: list[int],
         else:
             JU = H[:, nq + n + 2 * M : nq + n + 3 * M]
             q[:] = H[0, cq]
+            record = robot_clik.record_step.typed_for(1, H, u, q, fpar, ipar)
+            evaluate = robot_clik.evaluate_tasks.typed_for(i, H, Jnew, fpar, ipar, Jo, table,
+                                                           products, com, Jcom, boxes)
         joint_jacobians(model, data, q)
         if one_by_one:
             for f in frame_ids:
@@ -179,9 +185,8 @@ def _stepper(robot: PinocchioRobot, table: np.ndarray, frame_ids: list[int],
         if with_com:
             com_jacobian(model, data, False)
         for s, (R_des, Rt) in enumerate(rotations):
-            R_des.dot(Rt, product)  # R_des R^T, the tasks' BLAS product, into one buffer
-            errors[s] = log3(product)
-        evaluate(i, H, Jnew, fpar, ipar, Jo, table, errors, com, Jcom, boxes)
+            R_des.dot(Rt, products[s])  # R_des R^T, the tasks' BLAS product
+        evaluate(i, H, Jnew, fpar, ipar, Jo, table, products, com, Jcom, boxes)
         return True
 
     return step

@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import RobotError
+from ..kernels import backend, rotations
 from .base import Task
 
 _Vector = Sequence[float] | np.ndarray | None
@@ -54,6 +55,15 @@ def _pinocchio():
 
         _pin = pinocchio
     return _pin
+
+
+def log3_into(P: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """``out = log3(P)`` [rad] (``(3,)``) of the rotation ``P`` (``(3, 3)``) by
+    :func:`hqp_compare.kernels.rotations.log3` (pinocchio's algorithm and bits) on the current
+    backend; returns ``out``."""
+    kernel = rotations.log3
+    (kernel.compiled if backend.get_backend() == "numba" else kernel.py_func)(P, out)
+    return out
 
 
 def _robot(robot, kind: str):
@@ -237,7 +247,7 @@ class FrameOrientation(_FrameTask):
 
     def error(self, config, t: float) -> np.ndarray:
         # np.dot: the same BLAS product as ``@``, with less overhead per call
-        return _pin.log3(self._R_des.dot(config.frame_arrays(self.frame_id)[1]))
+        return log3_into(self._R_des.dot(config.frame_arrays(self.frame_id)[1]), np.empty(3))
 
     def jacobian(self, config) -> np.ndarray:
         return config.frame_jacobian(self.frame_id)[3:]
@@ -321,7 +331,7 @@ class FramePose(_FrameTask):
         p_des = self._p_des if self.trajectory is None else self.trajectory.position(t)
         _subtract(p_des, p, out=e[:3])
         # np.dot: the same BLAS product as ``@``, with less overhead per call
-        e[3:] = _pin.log3(self._R_des.dot(Rt))
+        log3_into(self._R_des.dot(Rt), e[3:])
         return e
 
     def jacobian(self, config) -> np.ndarray:

@@ -23,7 +23,7 @@ from typing import ClassVar
 import numpy as np
 
 from ..errors import RobotError
-from .frame import FramePose, FramePosition, _pinocchio, _robot
+from .frame import FramePose, FramePosition, _robot, log3_into
 from .frame_axes import _skew
 
 
@@ -97,7 +97,10 @@ class RelativePose(_Relative, FramePose):
 
     def error(self, config, t: float) -> np.ndarray:
         R, p = self._relative(config)
-        return np.concatenate((self.target[:3] - p, _pinocchio().log3(self._R_des @ R.T)))
+        e = np.empty(6)
+        np.subtract(self.target[:3], p, out=e[:3])
+        log3_into(self._R_des @ R.T, e[3:])
+        return e
 
     def jacobian(self, config) -> np.ndarray:
         return self._relative_jacobian(config)
