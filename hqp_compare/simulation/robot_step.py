@@ -157,7 +157,7 @@ def _stepper(robot: PinocchioRobot, table: np.ndarray, frame_ids: list[int],
     additive = robot.additive
     q = np.empty(nq)  # q_i, contiguous and owned: what pinocchio reads fastest
     cq = slice(0, nq)
-    JU = np.zeros((0, M))  # the rows J_{i-1} u of the run's history (its columns ``J qdot``)
+    JU: list[np.ndarray] = []  # views of the rows J_{i-1} u of the run's history (``J qdot``)
 
     def step(i: int, H: np.ndarray, Jprev: np.ndarray, Jnew: np.ndarray, u: np.ndarray,
              _fpar: None = None, _ipar: None = None) -> bool:  # fmt: skip
@@ -170,7 +170,7 @@ def _stepper(robot: PinocchioRobot, table: np.ndarray, frame_ids: list[int],
                 q = integrate(model, H[i - 1, cq], u * dt)
                 H[i, cq] = q
         else:
-            JU = H[:, nq + n + 2 * M : nq + n + 3 * M]
+            JU = list(H[:, nq + n + 2 * M : nq + n + 3 * M])
             q[:] = H[0, cq]
             record = robot_clik.record_step.typed_for(1, H, u, q, fpar, ipar)
             evaluate = robot_clik.evaluate_tasks.typed_for(i, H, Jnew, fpar, ipar, Jo, table,
