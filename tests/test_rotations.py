@@ -4,6 +4,9 @@ bits, and the orientation tasks' errors taking it."""
 
 from __future__ import annotations
 
+import itertools
+import warnings
+
 import numpy as np
 import pytest
 
@@ -35,6 +38,69 @@ def _rotations(seed: int, count: int) -> list[np.ndarray]:
     return out
 
 
+def _ties() -> list[np.ndarray]:
+    """Half-turns about axes of components in ``{0, +-1, +-2}`` (ties between the diagonal
+    entries that pick the axis), exact (``2 u u^T - I``), by ``exp3`` and a few ulps to 1e-4
+    short of ``pi``."""
+    out = []
+    for u in itertools.product([0.0, 1.0, -1.0, 2.0, -2.0], repeat=3):
+        if not any(u):
+            continue
+        u = np.array(u) / np.linalg.norm(u)
+        out += [2.0 * np.outer(u, u) - np.eye(3), np.ascontiguousarray(pin.exp3(u * np.pi))]
+        out += [np.ascontiguousarray(pin.exp3(u * (np.pi - e))) for e in (1e-15, 1e-8, 1e-4)]
+    return out
+
+
+def _threshold_scans(seed: int) -> list[np.ndarray]:
+    """Rotations whose trace steps by about one ulp across each of the algorithm's two
+    thresholds, ``tr = 3 - eps^(1/3)`` (``acos`` or its expansion) and ``(tr - 1) / 2 = -1 +
+    eps^(1/3)`` (the antisymmetric or the symmetric part): about ``z`` and a random axis."""
+    rng = np.random.default_rng(seed)
+    axis = rng.normal(size=3)
+    out = []
+    for a in (np.array([0.0, 0.0, 1.0]), axis / np.linalg.norm(axis)):
+        for cos in (1.0 - PRECISION / 2.0, -1.0 + PRECISION):
+            theta = np.arccos(cos)
+            step = np.spacing(3.0) / (2.0 * np.sin(theta))  # d tr = -2 sin(theta) d theta
+            out += [np.ascontiguousarray(pin.exp3(a * (theta + k * step)))
+                    for k in range(-60, 61)]  # fmt: skip
+    return out
+
+
+def _odd_matrices(seed: int, count: int) -> list[np.ndarray]:
+    """Matrices that are no rotations: entries from a few values (ties, signed zeros, 1e-300),
+    Gaussian ones over 16 decades of scale, rotations scaled so far that their squares
+    underflow or overflow (their normalised columns then far from orthonormal: the series
+    branch with a large antisymmetric part), a zero column, a NaN or an infinity in one
+    entry."""
+    rng = np.random.default_rng(seed)
+    values = [0.0, -0.0, 1.0, -1.0, 0.5, -0.5, 2**-0.5, -(2**-0.5), 1e-300, -1e-300]
+    out = [rng.choice(values, size=(3, 3)) for _ in range(count)]
+    out += [rng.normal(size=(3, 3)) * 10 ** rng.uniform(-8, 8) for _ in range(count)]
+    for scale in (1e-170, 1e-162, 1e-160, 1e-155, 1e155, 1e160, 1e200, 1e300):
+        for _ in range(count // 10):
+            w = rng.normal(size=3)
+            w *= 10 ** rng.uniform(-4, 0.4) / np.linalg.norm(w)
+            out.append(np.ascontiguousarray(pin.exp3(w)) * scale)
+    R = np.ascontiguousarray(pin.exp3(np.array([0.4, -1.1, 0.7])))
+    out += [R * 1e300, R * 1e-300, np.zeros((3, 3))]
+    for bad in (np.nan, np.inf, -np.inf, 0.0):
+        for r, c in ((0, 0), (1, 2), (2, 1)):
+            P = R.copy()
+            P[r, c] = bad
+            out.append(P)
+    Z = R.copy()
+    Z[:, 1] = 0.0
+    return out + [Z]
+
+
+def _same(a: np.ndarray, b: np.ndarray) -> bool:
+    """The same bits, a NaN of either sign counting as any NaN."""
+    nan = np.isnan(a)
+    return bool((nan == np.isnan(b)).all()) and a[~nan].tobytes() == b[~nan].tobytes()
+
+
 def _branch(P: np.ndarray) -> str:
     """The branch of pinocchio's algorithm that ``P`` takes (from its trace, near enough for
     counting)."""
@@ -48,20 +114,25 @@ def _branch(P: np.ndarray) -> str:
 
 def test_log3_gives_pinocchios_bits_on_every_branch():
     """The same operations in the order pinocchio's compiled build does them (its wheels of
-    the pinned ``pin`` 4: no fused multiply-adds) and the same ``libm``: the same bits, on
-    every branch; NaN where pinocchio gives NaN (of either sign)."""
+    the pinned ``pin`` 4: no fused multiply-adds) and the same ``libm``: the same bits on every
+    branch, across its thresholds ulp by ulp, at ties of the half-turn's axis and on matrices
+    that are no rotations; NaN where pinocchio gives NaN (of either sign)."""
     out = np.empty(3)
     branches: dict[str, int] = {}
-    for P in _rotations(0, 1200):
-        expected = pin.log3(P)
+    rotations = _rotations(0, 1200) + _ties() + _threshold_scans(1)
+    for P in rotations + _odd_matrices(2, 3000):
+        with np.errstate(all="ignore"):
+            expected = pin.log3(P)
         log3.compiled(P, out)
-        assert out.tobytes() == expected.tobytes(), (P.tolist(), out - expected)
+        assert _same(out, expected), (P.tolist(), out - expected)
+    for P in rotations:
         branches[_branch(P)] = branches.get(_branch(P), 0) + 1
     assert set(branches) == {"acos", "near identity", "series", "half-turn axis x",
                              "half-turn axis y", "half-turn axis z"}, branches  # fmt: skip
-    for P in (np.zeros((3, 3)), np.full((3, 3), np.nan), np.diag([np.inf, 1.0, 1.0])):
-        log3.compiled(P, out)
-        assert np.isnan(out).all() and np.isnan(pin.log3(P)).all()
+    scans = _threshold_scans(1)
+    traces = np.array([np.trace(P) for P in scans])
+    assert ((traces > 3.0 - PRECISION).any() and (traces <= 3.0 - PRECISION).any()
+            and ((traces - 1.0) / 2.0 < -1.0 + PRECISION).any())  # fmt: skip
 
 
 def test_log3_inverts_exp3():
@@ -79,21 +150,30 @@ def test_log3_inverts_exp3():
 
 def test_compiled_and_python_sources_give_the_same_bits():
     """The kernel's Python source (the numpy backend's) calls the same ``libm`` functions and
-    does the same IEEE operations as its compilation."""
+    does the same IEEE operations as its compilation, and raises nowhere: where C gives NaN or
+    an infinity (a zero column, a NaN entry, the root of a negative), so does it."""
     compiled, python = np.empty(3), np.empty(3)
-    for P in _rotations(2, 300):
+    inputs = _rotations(3, 300) + _ties() + _threshold_scans(4) + _odd_matrices(5, 300)
+    for P in inputs:
         log3.compiled(P, compiled)
-        log3.py_func(P, python)
-        assert compiled.tobytes() == python.tobytes()
+        with np.errstate(all="ignore"):
+            log3.py_func(P, python)
+        assert _same(compiled, python), P.tolist()
 
 
 @pytest.mark.parametrize("backend", ["numba", "numpy"])
 def test_the_tasks_take_it_on_either_backend(backend):
     """:func:`~hqp_compare.tasks.frame.log3_into` (the orientation tasks' error) writes the
-    kernel's answer into the array it is given, on either backend."""
+    kernel's answer into the array it is given, on either backend, silently for a degenerate
+    matrix (NaN, as pinocchio's, with numpy set to raise and warnings made errors)."""
     R = pin.exp3(np.array([0.3, -1.2, 2.0]))
     target = np.full(5, 7.0)
     with use_backend(backend):
-        assert log3_into(R, target[1:4]) is not None
+        view = target[1:4]
+        assert log3_into(R, view) is view
+        with np.errstate(all="raise"), warnings.catch_warnings():
+            warnings.simplefilter("error")
+            degenerate = log3_into(np.zeros((3, 3)), np.empty(3))
     assert target[0] == target[4] == 7.0
     assert target[1:4].tobytes() == pin.log3(R).tobytes()
+    assert np.isnan(degenerate).all()

@@ -274,10 +274,9 @@ def simulate(
     given_up = (np.zeros((N, n), dtype=np.int8)
                 if step_box is not None and step_box.given_up is not None else None)  # fmt: skip
     new_problem = StepProblem._from_stacked
-    # each step's q, v and e, and the box the step writes, as views of the rows of H and of
-    # ``boxes`` made once (a list item a step instead of a view made per step and array)
-    Hq, Hv, He = list(H[:, lay.q]), list(H[:, lay.v]), list(H[:, lay.e])
-    box_rows = list(zip(boxes[0], boxes[1], strict=True)) if boxed and boxes is not None else []
+    # each step's q, v and e as views of H's rows (one index a step instead of a row and three
+    # slices)
+    Hq, Hv, He = H[:, lay.q], H[:, lay.v], H[:, lay.e]
     shape, scale_shape = (n,), (len(levels),)
     f64 = np.dtype(np.float64)
     solve = strategy.solve
@@ -307,8 +306,8 @@ def simulate(
             if i == N:
                 break
             lo, hi = lower, upper
-            if boxed:
-                lo, hi = box_rows[i]
+            if boxed and boxes is not None:
+                lo, hi = boxes[0, i], boxes[1, i]
             elif step_box is not None and boxes is not None:
                 lo, hi = step_box.box(Hq[i], u, lower, upper, dt)
                 boxes[0, i], boxes[1, i] = lo, hi

@@ -94,7 +94,12 @@ def robot_step(case: Case, starts: np.ndarray, N: int,
     (``step(i, H, Jprev, Jnew, u, fpar, ipar)``, the signature of its other steps; ``fpar``
     and ``ipar`` unused) for ``case`` with the task rows ``starts`` and ``N`` steps, and
     whether it writes the step's box into ``boxes`` itself (a :class:`PositionLimitBox`); None
-    when the case is not one it takes (see the module)."""
+    when the case is not one it takes (see the module).
+
+    Its compiled calls are typed at step 0 (:meth:`~hqp_compare.kernels.backend.Kernel.
+    typed_for`), so every call of a run must pass arrays of the types of the first: ``H`` the
+    same, ``Jnew`` float64 ``(M, n)`` and ``u`` float64 ``(n,)``, both C-ordered (as
+    ``simulate`` makes the strategy's command); another ``u`` would be misread."""
     robot = _pinocchio_robot(case)
     table = None if robot is None or not case.tasks else robot.placement_table()
     if robot is None or table is None:
@@ -157,7 +162,7 @@ def _stepper(robot: PinocchioRobot, table: np.ndarray, frame_ids: list[int],
     additive = robot.additive
     q = np.empty(nq)  # q_i, contiguous and owned: what pinocchio reads fastest
     cq = slice(0, nq)
-    JU: list[np.ndarray] = []  # views of the rows J_{i-1} u of the run's history (``J qdot``)
+    JU = np.zeros((0, M))  # the rows J_{i-1} u of the run's history (its columns ``J qdot``)
 
     def step(i: int, H: np.ndarray, Jprev: np.ndarray, Jnew: np.ndarray, u: np.ndarray,
              _fpar: None = None, _ipar: None = None) -> bool:  # fmt: skip
@@ -170,7 +175,7 @@ def _stepper(robot: PinocchioRobot, table: np.ndarray, frame_ids: list[int],
                 q = integrate(model, H[i - 1, cq], u * dt)
                 H[i, cq] = q
         else:
-            JU = list(H[:, nq + n + 2 * M : nq + n + 3 * M])
+            JU = H[:, nq + n + 2 * M : nq + n + 3 * M]
             q[:] = H[0, cq]
             record = robot_clik.record_step.typed_for(1, H, u, q, fpar, ipar)
             evaluate = robot_clik.evaluate_tasks.typed_for(i, H, Jnew, fpar, ipar, Jo, table,

@@ -60,9 +60,13 @@ def _pinocchio():
 def log3_into(P: np.ndarray, out: np.ndarray) -> np.ndarray:
     """``out = log3(P)`` [rad] (``(3,)``) of the rotation ``P`` (``(3, 3)``) by
     :func:`hqp_compare.kernels.rotations.log3` (pinocchio's algorithm and bits) on the current
-    backend; returns ``out``."""
-    kernel = rotations.log3
-    (kernel.compiled if backend.get_backend() == "numba" else kernel.py_func)(P, out)
+    backend (its Python source silent, as the compiled code, where a degenerate ``P`` makes a
+    NaN); returns ``out``."""
+    if backend.get_backend() == "numba":
+        rotations.log3.compiled(P, out)
+    else:
+        with np.errstate(all="ignore"):
+            rotations.log3.py_func(P, out)
     return out
 
 
