@@ -157,6 +157,8 @@ def _stepper(robot: PinocchioRobot, table: np.ndarray, frame_ids: list[int],
     frame_placements, frame_placement = pin.updateFramePlacements, pin.updateFramePlacement
     one_by_one = len(frame_ids) * FEW_FRAMES <= len(robot.frames)
     products = np.zeros((max(len(rotations), 1), 3, 3))
+    # (R_des, R^T, the product's slot) per orientation task
+    factors = [(R_des, Rt, products[s]) for s, (R_des, Rt) in enumerate(rotations)]
     com, Jcom = robot.com_arrays() if with_com else (np.zeros(3), np.zeros((3, n)))
     Jo = robot.joint_jacobians()
     additive = robot.additive
@@ -189,8 +191,8 @@ def _stepper(robot: PinocchioRobot, table: np.ndarray, frame_ids: list[int],
         robot.invalidate()
         if with_com:
             com_jacobian(model, data, False)
-        for s, (R_des, Rt) in enumerate(rotations):
-            R_des.dot(Rt, products[s])  # R_des R^T, the tasks' BLAS product
+        for R_des, Rt, product in factors:
+            R_des.dot(Rt, product)  # R_des R^T, the tasks' BLAS product
         evaluate(i, H, Jnew, fpar, ipar, Jo, table, products, com, Jcom, boxes)
         return True
 

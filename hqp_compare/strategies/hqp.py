@@ -164,11 +164,10 @@ class HQP(QPStrategy):
     def _state(self, problem: StepProblem) -> np.ndarray:
         """``_signs`` (made, with the SVD rotations, for a new shape of ``problem``)."""
         signs = self._signs
-        n = problem.lower.shape[0]
-        levels = problem.row_starts.shape[0] - 1 + self.min_norm
-        if signs is None or signs.shape[0] != levels or signs.shape[1] != n:
-            signs = self._signs = np.zeros((levels, n), dtype=np.int8)
-            self._rotations, self._shapes = rotation_store(levels, n)
+        shape = (problem.row_starts.shape[0] - 1 + self.min_norm, problem.lower.shape[0])
+        if signs is None or signs.shape != shape:
+            signs = self._signs = np.zeros(shape, dtype=np.int8)
+            self._rotations, self._shapes = rotation_store(*shape)
         return signs
 
     def _warm(self, problem: StepProblem, scan: bool = True) -> np.ndarray | None:
