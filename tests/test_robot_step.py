@@ -229,3 +229,14 @@ def test_a_subclass_of_the_robot_goes_through_its_own_methods(panda):
     assert robot_step(case, starts_of(case), 30, None) is None
     trace = simulate(case, get_strategy("unconstrained"), "unconstrained")
     assert trace.q.max() <= 0.4
+
+
+@pytest.mark.parametrize("backend", ["numba", "numpy"])
+def test_a_robot_case_without_tasks_stands_still(panda, backend):
+    """With no task (nothing asked, the box holding 0) the tasks' path runs the steps, as on the
+    planar arm, instead of failing to stack no errors: a zero command, the robot at ``q0``."""
+    case = Case(**{**vars(short(panda, 5)), "tasks": [], "priorities": []})
+    with use_backend(backend):
+        trace = simulate(case, get_strategy("hqp"), "hqp")
+    assert trace.qdot.shape == (5, panda.robot.nv) and not trace.qdot.any()
+    np.testing.assert_array_equal(trace.q, np.tile(panda.q0, (6, 1)))

@@ -119,7 +119,7 @@ def _python_step(case: Case, layout: _Layout, N: int,
     # with a constant feed-forward everywhere (no trajectory, no inequality task), every row's
     # velocity sigma_dot_des + lambda e in two calls: lambda e, then + sigma_dot_des (the same
     # products and sums, in the order of the per-task expression, so the same bits)
-    constant = rows is None and all(_constant_feed(task) for task in case.tasks)
+    constant = rows is None and bool(case.tasks) and all(map(_constant_feed, case.tasks))
     if constant:
         rates = [task.desired_velocity(0.0) for task in case.tasks]
         feed = np.concatenate(rates) if rates else np.zeros(0)
