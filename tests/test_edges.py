@@ -14,7 +14,7 @@ import pytest
 
 from hqp_compare import ProblemError, StepProblem
 from hqp_compare.errors import HqpCompareError
-from hqp_compare.kernels.backend import NUMBA_AVAILABLE
+from hqp_compare.kernels.backend import NUMBA_AVAILABLE, use_backend
 from hqp_compare.kernels.status import RESCALE
 from hqp_compare.qp import backend as qp_backend
 from hqp_compare.qp.solvers import installed_solvers
@@ -481,3 +481,26 @@ def test_step_problem_accepts_infinite_bounds_zero_rows_and_long_configurations(
                           [np.inf, 1, np.inf], q=np.zeros(4), dt=np.float32(0.01))  # fmt: skip
     assert problem.n == 3 and problem.num_tasks == 2 and problem.dt == pytest.approx(0.01)
     assert problem.jacobians[0].shape == (0, 3)
+
+
+@pytest.mark.parametrize("name", ALL)
+def test_a_problem_without_tasks_gets_the_same_command_on_both_backends(name):
+    """No task asks anything: zero when the box holds it; where the box excludes zero, the
+    strategy's own answer for the box alone, the same on the numpy reference path as compiled
+    (the numpy path of the projection strategies and of ``weighted`` summed or stacked no
+    contributions, and failed)."""
+    n = 5
+    for lower in (-np.ones(n), np.array([0.1, -1.0, -1.0, -1.0, -1.0])):
+        starts = np.array([0], dtype=np.int64)
+        problem = StepProblem._from_stacked(np.zeros((0, n)), np.zeros(0), starts, lower,
+                                            np.ones(n))  # fmt: skip
+        answers = []
+        for backend in ("numba", "numpy"):
+            with use_backend(backend):
+                answers.append(get_strategy(name).solve(problem))
+        for result in answers:
+            assert result.qdot.shape == (n,)
+        np.testing.assert_allclose(answers[0].qdot, answers[1].qdot, rtol=0, atol=1e-9)
+        assert answers[0].failed == answers[1].failed
+        if lower[0] < 0:
+            np.testing.assert_allclose(answers[1].qdot, 0.0, rtol=0, atol=1e-9)

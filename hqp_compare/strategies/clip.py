@@ -6,7 +6,7 @@ import numpy as np
 
 from ..kernels.projection import CLIP
 from ..problem import StepProblem, StepResult
-from .projection import ProjectionStrategy
+from .projection import ProjectionStrategy, summed
 from .registry import register_strategy
 
 
@@ -19,4 +19,5 @@ class Clip(ProjectionStrategy):
     combine_code = CLIP
 
     def combine(self, contributions: list[np.ndarray], problem: StepProblem) -> StepResult:
-        return StepResult(qdot=np.clip(np.sum(contributions, axis=0), problem.lower, problem.upper))
+        u = summed(contributions, problem.n)
+        return StepResult(qdot=np.clip(u, problem.lower, problem.upper))

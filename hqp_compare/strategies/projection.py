@@ -381,6 +381,11 @@ def roundoff_slack(problem: StepProblem) -> float:
     return BOX_ROUNDOFF * (1.0 + bound_scale(problem.lower, problem.upper))
 
 
+def summed(contributions: list[np.ndarray], n: int) -> np.ndarray:
+    """``u = sum_k qdot_k`` of the contributions (each ``(n,)``), zeros ``(n,)`` without tasks."""
+    return np.sum(contributions, axis=0) if contributions else np.zeros(n)
+
+
 def clip_fallback(
     qdot: np.ndarray, problem: StepProblem, scales: np.ndarray | None = None
 ) -> StepResult:

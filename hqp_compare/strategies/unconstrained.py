@@ -6,7 +6,7 @@ import numpy as np
 
 from ..kernels.projection import UNCONSTRAINED
 from ..problem import StepProblem, StepResult
-from .projection import ProjectionStrategy
+from .projection import ProjectionStrategy, summed
 from .registry import register_strategy
 
 
@@ -21,4 +21,4 @@ class Unconstrained(ProjectionStrategy):
     combine_code = UNCONSTRAINED
 
     def combine(self, contributions: list[np.ndarray], problem: StepProblem) -> StepResult:
-        return StepResult(qdot=np.sum(contributions, axis=0))
+        return StepResult(qdot=summed(contributions, problem.n))

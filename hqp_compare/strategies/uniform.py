@@ -7,7 +7,7 @@ import numpy as np
 from ..kernels.projection import UNIFORM
 from ..linalg import max_feasible_scale
 from ..problem import StepProblem, StepResult
-from .projection import ProjectionStrategy, clip_fallback
+from .projection import ProjectionStrategy, clip_fallback, summed
 from .registry import register_strategy
 
 
@@ -24,6 +24,6 @@ class Uniform(ProjectionStrategy):
     combine_code = UNIFORM
 
     def combine(self, contributions: list[np.ndarray], problem: StepProblem) -> StepResult:
-        u = np.sum(contributions, axis=0)
+        u = summed(contributions, problem.n)
         c = max_feasible_scale(u, problem.lower, problem.upper)
         return clip_fallback(c * u, problem, np.full(problem.num_tasks, c))
