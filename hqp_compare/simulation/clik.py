@@ -122,7 +122,7 @@ def _python_step(case: Case, layout: _Layout, N: int,
     constant = rows is None and bool(case.tasks) and all(map(_constant_feed, case.tasks))
     if constant:
         rates = [task.desired_velocity(0.0) for task in case.tasks]
-        feed = np.concatenate(rates) if rates else np.zeros(0)
+        feed = np.concatenate(rates)
         row_gains = np.repeat([task.gain for task in case.tasks], [task.dim for task in case.tasks])
         errors, velocities, tasks = layout.e, layout.v, list(case.tasks)
 

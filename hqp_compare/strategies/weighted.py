@@ -124,9 +124,9 @@ class Weighted(QPStrategy):
             w = np.exp2(log_w - top)
             with np.errstate(over="ignore"):
                 unit = float(np.exp2(top))  # inf when the objective's size exceeds float64
-        sw = np.repeat(np.sqrt(w), [J.shape[0] for J in jacobians])
         if not jacobians:  # no task: nothing asked (the minimum-norm point of the box)
             return free, x0, np.zeros((0, int(free.sum()))), np.zeros(0), unit
+        sw = np.repeat(np.sqrt(w), [J.shape[0] for J in jacobians])
         Jw = np.vstack(jacobians) * sw[:, None]
         return free, x0, Jw, np.concatenate(velocities) * sw, unit
 
