@@ -33,10 +33,13 @@ from hqp_compare.kernels.backend import (
     use_backend,
 )
 from hqp_compare.kernels.box import max_scale, roundoff_slack, stack_bounds, task_maxima
-from hqp_compare.kernels.jacobi_svd import LAPACK_MIN_ROWS, svd_rows
+from hqp_compare.kernels.jacobi_svd import LAPACK_MIN_ROWS, rotation_store, svd_rows
+from hqp_compare.kernels.linalg import rows_least_squares
 from hqp_compare.kernels.null_space_bases import extend_basis
 from hqp_compare.kernels.planar_clik import clik_step
+from hqp_compare.kernels.sns import sns_work
 from hqp_compare.kernels.status import GENERAL, NO_CONVERGENCE, OK, RESCALE
+from hqp_compare.kernels.tolerances import MULTIPLIER_RANK_TOL
 from hqp_compare.robots import PlanarArm
 from hqp_compare.scenario import load_scenario
 from hqp_compare.simulation import Case, simulate
@@ -574,6 +577,87 @@ def test_sns_equals_the_numpy_reference(name):
         assert np.all(a.qdot >= p.lower) and np.all(a.qdot <= p.upper), label
         worst = max(worst, d if not nearly_singular(label) else 0.0)
     print(f"\n{name}: largest relative difference {worst:.1e} on {len(problems)} problems")
+
+
+def test_rows_least_squares_is_the_least_squares_solution_of_full_rank_rows():
+    """The LQ solve of Opt-SNS's multipliers equals ``lstsq`` on wide and square rows of full rank
+    (to round-off times the condition number), and refuses (``w`` unwritten) rows that are
+    dependent, nearly so, zero or not finite."""
+    rng = np.random.default_rng(7)
+    for _ in range(400):
+        r = int(rng.integers(1, 9))
+        L = int(rng.integers(r, 13))
+        A = rng.standard_normal((r, L)) * 10.0 ** rng.uniform(-3, 3)
+        A[0] *= 10.0 ** rng.uniform(-4, 4)  # rows of unequal size: conditions up to ~1e5
+        y = rng.standard_normal(L) * 10.0 ** rng.uniform(-3, 3)
+        ref = np.linalg.lstsq(A.T, y, rcond=None)[0]
+        cond = np.linalg.cond(A)
+        w = np.full(r, np.nan)
+        assert rows_least_squares(A.copy(), y.copy(), w, MULTIPLIER_RANK_TOL)
+        assert close(w, ref, 0.0) <= 1e-14 * cond * max(1.0, float(np.abs(ref).max())), (r, L)
+    A = rng.standard_normal((4, 6))
+    dependent = A.copy()
+    dependent[3] = dependent[0] - 2.0 * dependent[1]
+    nearly = dependent.copy()
+    nearly[3] += 1e-10 * rng.standard_normal(6)
+    zero = A.copy()
+    zero[2] = 0.0
+    nan, inf = A.copy(), A.copy()
+    nan[1, 2], inf[0, 0] = np.nan, np.inf
+    for label, B in [("dependent", dependent), ("nearly", nearly), ("zero row", zero),
+                     ("nan", nan), ("inf", inf)]:  # fmt: skip
+        w = np.full(4, 7.0)
+        assert not rows_least_squares(B, np.ones(6), w, MULTIPLIER_RANK_TOL), label
+        assert np.all(w == 7.0), label
+    nearly[3] = dependent[3] + 1e-6 * rng.standard_normal(6)  # conditioned ~1e6: solved
+    w = np.empty(4)
+    assert rows_least_squares(nearly.copy(), np.ones(6), w, MULTIPLIER_RANK_TOL)
+    assert close(w, np.linalg.lstsq(nearly.T, np.ones(6), rcond=None)[0], 0.0) < 1e-8
+
+
+def test_opt_sns_multipliers_by_lq_take_the_decisions_of_the_svd(monkeypatch):
+    """Opt-SNS's kernel takes the multipliers of a full-rank working set from the LQ solve, not
+    the SVD: its Python source run both ways (the LQ solve refused: the SVD always) releases
+    the same saturations in the same order and gives the same commands to the bit, on problems
+    whose refinement releases some."""
+    from hqp_compare.kernels import sns as sns_kernel
+
+    rng = np.random.default_rng(2015)
+    problems = [planted_problem(rng)[0] for _ in range(150)] + [lp_problem(rng) for _ in range(150)]
+    fpar = get_strategy("sns-optimal", backend="numba")._fpar
+    real_worst, real_lq = sns_kernel.sns_worst_multiplier.py_func, sns_kernel.rows_least_squares
+    releases: list[int] = []
+    solved = []
+
+    def worst(*args):
+        releases.append(real_worst(*args))
+        return releases[-1]
+
+    def lq(*args):
+        solved.append(real_lq(*args))
+        return solved[-1]
+
+    monkeypatch.setattr(sns_kernel, "sns_worst_multiplier", worst)
+    runs = []
+    for refuse in (False, True):
+        monkeypatch.setattr(sns_kernel, "rows_least_squares",
+                            (lambda *args: False) if refuse else lq)  # fmt: skip
+        releases.clear()
+        commands = []
+        for p in problems:
+            n, k = p.n, len(p.jacobians)
+            qdot, scales = np.empty(n), np.empty(k)
+            status = sns_kernel.sns_solve.py_func(
+                p.stacked_jacobian, p.stacked_velocity, p.row_starts, p.lower, p.upper, fpar,
+                True, qdot, scales, sns_work(n), *rotation_store(k, n))  # fmt: skip
+            assert status == OK
+            commands.append(np.concatenate((qdot, scales)))
+        runs.append((list(releases), np.concatenate(commands)))
+    (lq_releases, lq_commands), (svd_releases, svd_commands) = runs
+    assert lq_releases == svd_releases
+    assert sum(i >= 0 for i in lq_releases) >= 5  # saturations were released
+    assert sum(solved) >= 0.9 * len(solved) > 0  # the LQ solve took most working sets
+    assert lq_commands.tobytes() == svd_commands.tobytes()
 
 
 @pytest.mark.parametrize("name", [*PROJECTION, "sns", "sns-optimal"])

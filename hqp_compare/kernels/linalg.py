@@ -1,7 +1,7 @@
-"""Small dense products, Cholesky factorisations and a full-column-rank certificate without an
-SVD, as plain loops (the numpy path runs the same source). The SVDs of the kernels are in
-:mod:`.jacobi_svd`, their pseudo-inverse factors in :mod:`.pseudo_inverse`, their bases in
-:mod:`.null_space_bases`.
+"""Small dense products, Cholesky factorisations, a least-squares solve by an LQ factorisation
+and a full-column-rank certificate without an SVD, as plain loops (the numpy path runs the same
+source). The SVDs of the kernels are in :mod:`.jacobi_svd`, their pseudo-inverse factors in
+:mod:`.pseudo_inverse`, their bases in :mod:`.null_space_bases`.
 """
 
 from __future__ import annotations
@@ -70,6 +70,54 @@ def cholesky_solve(L: np.ndarray, y: np.ndarray, w: np.ndarray) -> None:
         for t in range(i + 1, f):
             acc -= L[t, i] * w[t]
         w[i] = acc / L[i, i]
+
+
+@jit(internal=True)
+def rows_least_squares(A: np.ndarray, y: np.ndarray, w: np.ndarray, tol: float) -> bool:
+    """``w = argmin |A' w - y|`` for a wide ``A`` (``r x L``, ``r <= L``) of full row rank, by the
+    Householder LQ factorisation ``A = [Lo 0] U`` (``U = H_r .. H_1`` orthogonal, ``Lo``
+    lower-triangular ``r x r``): ``Lo' w = (U y)[:r]``. ``A`` and ``y`` are overwritten (``Lo`` in
+    ``A``'s lower triangle, ``U y`` in ``y``). False, ``w`` unwritten, if some ``|Lo_ii|`` is not
+    above ``tol max_i |Lo_ii|`` (``s_min(A) <= min |Lo_ii|``: nearly rank-deficient, or not
+    finite): the minimum-norm solution is then the SVD's to give."""
+    r, L = A.shape
+    big = 0.0
+    for k in range(r):
+        norm2 = 0.0
+        for t in range(k, L):
+            norm2 += A[k, t] * A[k, t]
+        norm = math.sqrt(norm2)
+        x0 = A[k, k]
+        alpha = -math.copysign(norm, x0)
+        if not (norm > 0.0) or not math.isfinite(norm):
+            return False
+        beta = 1.0 / (norm * (norm + abs(x0)))  # 2 / (v'v), v = A[k, k:] - alpha e_1
+        A[k, k] = x0 - alpha  # v, in row k until the reflection is applied
+        for i in range(k + 1, r):
+            acc = 0.0
+            for t in range(k, L):
+                acc += A[i, t] * A[k, t]
+            c = beta * acc
+            if c != 0.0:
+                for t in range(k, L):
+                    A[i, t] -= c * A[k, t]
+        acc = 0.0
+        for t in range(k, L):
+            acc += y[t] * A[k, t]
+        c = beta * acc
+        for t in range(k, L):
+            y[t] -= c * A[k, t]
+        A[k, k] = alpha
+        big = max(big, norm)
+    for k in range(r):
+        if not abs(A[k, k]) > tol * big:
+            return False
+    for i in range(r - 1, -1, -1):  # Lo' w = (U y)[:r], Lo'[i, j] = A[j, i]
+        acc = y[i]
+        for j in range(i + 1, r):
+            acc -= A[j, i] * w[j]
+        w[i] = acc / A[i, i]
+    return True
 
 
 @jit(internal=True)

@@ -27,6 +27,7 @@ from .linalg import (
     gram,
     matmul_into,
     matvec_into,
+    rows_least_squares,
 )
 from .null_space_bases import complement_basis, reflect_into
 from .pseudo_inverse import damped_inverse, damping_square, factors_into
@@ -54,7 +55,7 @@ from .sns_states import (
     svd_wide_from,
 )
 from .status import NO_CONVERGENCE, OK, RESCALE, SMALL_WORK
-from .tolerances import EPS, MULTIPLIER_TOL, RANK_TOL, STEP_TOL
+from .tolerances import EPS, MULTIPLIER_RANK_TOL, MULTIPLIER_TOL, RANK_TOL, STEP_TOL
 from .unowned import unowned
 
 #: Vectors of ``n`` of :func:`sns_solve`'s own in its float work space, before the store of
@@ -128,7 +129,10 @@ def sns_worst_multiplier(
     The multipliers ``w = (lambda, mu)`` solve ``A^T w = y`` in the least-squares sense
     (minimum norm, as ``np.linalg.lstsq`` with its default ``rcond``) for ``A = [J Z; Z_S]``
     (``r = m + ns`` rows, ``L`` columns, ``r <= L``: the working set leaves ``J Z`` its rank)
-    and ``y = Z^T (x - q0)``; ``Z = I`` on the first level.
+    and ``y = Z^T (x - q0)``; ``Z = I`` on the first level. Of full row rank (the LQ factor's
+    diagonal above :data:`~.tolerances.MULTIPLIER_RANK_TOL` times its largest entry), ``w`` is
+    the unique solution, from :func:`~.linalg.rows_least_squares` (``~r^2 L`` flops); otherwise
+    from the Jacobi SVD of ``A`` (``~10 r^2 L``), as the cutoff of ``lstsq`` asks.
     """
     if ns == 0:
         return -1
@@ -163,22 +167,31 @@ def sns_worst_multiplier(
             for i in range(n):
                 acc += Z[i, c] * delta[i]
             y[c] = acc
-    G = mat[SCRATCH, TASK, : r * r].reshape((r, r))
-    order = sat[SCRATCH]
-    svd_wide(A, G, s, order)
-    cutoff = EPS * max(r, L) * s[order[0]]
-    for t in range(r):
-        w[t] = 0.0
-    for p in range(r):
-        i = order[p]
-        if not (s[i] > cutoff):
-            break
-        coef = 0.0
+    # full row rank (the usual case): w from the LQ factorisation of a copy of A, else the SVD
+    lq = mat[SCRATCH, INVERSE, : r * L].reshape((r, L))
+    u = vec[SCRATCH, 4]
+    for i in range(r):
         for t in range(L):
-            coef += A[i, t] * y[t]
-        coef /= s[i] * s[i]
+            lq[i, t] = A[i, t]
+    for t in range(L):
+        u[t] = y[t]
+    if not rows_least_squares(lq, u[:L], w, MULTIPLIER_RANK_TOL):
+        G = mat[SCRATCH, TASK, : r * r].reshape((r, r))
+        order = sat[SCRATCH]
+        svd_wide(A, G, s, order)
+        cutoff = EPS * max(r, L) * s[order[0]]
         for t in range(r):
-            w[t] += G[i, t] * coef
+            w[t] = 0.0
+        for p in range(r):
+            i = order[p]
+            if not (s[i] > cutoff):
+                break
+            coef = 0.0
+            for t in range(L):
+                coef += A[i, t] * y[t]
+            coef /= s[i] * s[i]
+            for t in range(r):
+                w[t] += G[i, t] * coef
     big = 0.0
     for t in range(L):
         big = max(big, abs(y[t]))

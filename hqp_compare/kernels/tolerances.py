@@ -19,5 +19,9 @@ COND_TOL = 1e-8
 #: Opt-SNS: a multiplier wrong-signed by more than this (relative to ``max(1, |y|_inf)``, ``y``
 #: the move in the free space) releases its saturated joint.
 MULTIPLIER_TOL = 1e-10
+#: Opt-SNS: the multipliers come from an LQ factorisation of the working set's rows unless a
+#: diagonal entry of its triangle is not above this times the largest (nearly rank-deficient
+#: rows), when the SVD gives their minimum-norm least-squares value.
+MULTIPLIER_RANK_TOL = 1e-8
 #: Opt-SNS: components of a step direction ``d`` under ``STEP_TOL (1 + |d|_inf)`` block nothing.
 STEP_TOL = 1e-14
