@@ -286,8 +286,7 @@ def test_sums_over_the_non_zero_columns_only_give_the_bits_of_the_dense_sums(mon
     """The kernels skip the columns where every row is ``+0.0`` (``column_span``,
     ``basis_spans``): the Jacobi SVD (``-0.0`` zeros included), the row dots and the
     projections out of a basis give the same bits as the loops over every column, on rows zero
-    outside blocks at every alignment, with per-row spans in the basis; so does the rotation of
-    the rows of a warm start (``rotate_rows``), ``+0.0`` outside the span."""
+    outside blocks at every alignment, with per-row spans in the basis."""
     import hqp_compare.kernels.jacobi_svd as jacobi
     from hqp_compare.kernels.null_space_bases import basis_spans, project_out, project_out_each
 
@@ -310,14 +309,11 @@ def test_sums_over_the_non_zero_columns_only_give_the_bits_of_the_dense_sums(mon
             for j in range(m):
                 assert jacobi.row_dot_span(A, i, j, start, stop) == jacobi.row_dot(A, i, j)
         runs = []
-        Q = np.linalg.qr(rng.normal(size=(m, m)))[0]  # a warm start's rotation
         for span in (skipping, lambda W, r: (0, W.shape[1])):
             monkeypatch.setattr(jacobi, "column_span", span)
             W, G, norms = A.copy(), np.eye(m), np.empty(m)
             sweeps = jacobi.jacobi_rows_into(W, m, G, m, norms)  # its source: an internal kernel
-            rotated = np.full((m, n), np.nan)
-            jacobi.rotate_rows(Q, m, A, rotated)
-            runs.append((sweeps, W, G, norms, rotated))
+            runs.append((sweeps, W, G, norms))
         assert spans_taken, "the kernel ran compiled: the spans were not the test's"
         assert runs[0][0] == runs[1][0] >= 1, trial
         for skipped, dense in zip(runs[0][1:], runs[1][1:], strict=True):

@@ -405,22 +405,14 @@ def finish_rows(W: np.ndarray, m: int, G: np.ndarray, s: np.ndarray, order: np.n
 
 @jit(internal=True)
 def rotate_rows(G: np.ndarray, m: int, A: np.ndarray, W: np.ndarray) -> None:
-    """``W[:m] = G[:m, :m] @ A[:m]`` (``W`` and ``A`` distinct arrays). The columns where every
-    row of ``A`` is ``+0.0`` (outside :func:`column_span`: a humanoid task's joints outside its
-    chains) are ``+0.0`` in ``W`` without their sums, which give ``+0.0`` (``0.0 + (-0.0) =
-    +0.0`` for a finite ``G``, a rotation): the same bits."""
+    """``W[:m] = G[:m, :m] @ A[:m]`` (``W`` and ``A`` distinct arrays)."""
     n = A.shape[1]
-    start, stop = column_span(A, m)
     for i in range(m):
-        for t in range(start):
-            W[i, t] = 0.0
-        for t in range(start, stop):
+        for t in range(n):
             acc = 0.0
             for r in range(m):
                 acc += G[i, r] * A[r, t]
             W[i, t] = acc
-        for t in range(stop, n):
-            W[i, t] = 0.0
 
 
 @jit(internal=True)
