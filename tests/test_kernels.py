@@ -34,12 +34,12 @@ from hqp_compare.kernels.backend import (
 )
 from hqp_compare.kernels.box import max_scale, roundoff_slack, stack_bounds, task_maxima
 from hqp_compare.kernels.jacobi_svd import LAPACK_MIN_ROWS, rotation_store, svd_rows
-from hqp_compare.kernels.linalg import rows_least_squares
+from hqp_compare.kernels.linalg import rows_least_squares, rows_least_squares_error
 from hqp_compare.kernels.null_space_bases import extend_basis
 from hqp_compare.kernels.planar_clik import clik_step
 from hqp_compare.kernels.sns import sns_work
 from hqp_compare.kernels.status import GENERAL, NO_CONVERGENCE, OK, RESCALE
-from hqp_compare.kernels.tolerances import MULTIPLIER_RANK_TOL
+from hqp_compare.kernels.tolerances import MULTIPLIER_RANK_TOL, MULTIPLIER_TOL
 from hqp_compare.robots import PlanarArm
 from hqp_compare.scenario import load_scenario
 from hqp_compare.simulation import Case, simulate
@@ -581,8 +581,9 @@ def test_sns_equals_the_numpy_reference(name):
 
 def test_rows_least_squares_is_the_least_squares_solution_of_full_rank_rows():
     """The LQ solve of Opt-SNS's multipliers equals ``lstsq`` on wide and square rows of full rank
-    (to round-off times the condition number), and refuses (``w`` unwritten) rows that are
-    dependent, nearly so, zero or not finite."""
+    (to round-off times the condition number), within its error bound, and refuses (``w``
+    unwritten) rows that are dependent, nearly so relative to the largest, zero or not
+    finite."""
     rng = np.random.default_rng(7)
     for _ in range(400):
         r = int(rng.integers(1, 9))
@@ -593,8 +594,13 @@ def test_rows_least_squares_is_the_least_squares_solution_of_full_rank_rows():
         ref = np.linalg.lstsq(A.T, y, rcond=None)[0]
         cond = np.linalg.cond(A)
         w = np.full(r, np.nan)
-        assert rows_least_squares(A.copy(), y.copy(), w, MULTIPLIER_RANK_TOL)
-        assert close(w, ref, 0.0) <= 1e-14 * cond * max(1.0, float(np.abs(ref).max())), (r, L)
+        T = A.copy()
+        assert rows_least_squares(T, y.copy(), w, MULTIPLIER_RANK_TOL)
+        error = float(np.abs(w - ref).max())
+        assert error <= 1e-14 * cond * float(np.abs(ref).max()), (r, L)
+        bound = rows_least_squares_error(A, T, y, w, np.empty(r))
+        assert error <= bound <= 1e3 * (r + L) * 2.3e-16 * cond * (  # within its weights
+            np.linalg.norm(w) + cond * np.linalg.norm(A.T @ w - y) / np.linalg.norm(A))
     A = rng.standard_normal((4, 6))
     dependent = A.copy()
     dependent[3] = dependent[0] - 2.0 * dependent[1]
@@ -609,6 +615,16 @@ def test_rows_least_squares_is_the_least_squares_solution_of_full_rank_rows():
         w = np.full(4, 7.0)
         assert not rows_least_squares(B, np.ones(6), w, MULTIPLIER_RANK_TOL), label
         assert np.all(w == 7.0), label
+    # a small first row: the test is relative to the largest diagonal entry, the first's too
+    small = A.copy()
+    small[0] *= 1e-3
+    small[3] = small[1] + 3e-9 * rng.standard_normal(6)  # 3e-9 of the largest: refused
+    tiny = A.copy()
+    tiny[0] *= 1e-9  # the first diagonal entry under 1e-8 of the largest: refused
+    for label, B in [("small first row", small), ("tiny first row", tiny)]:
+        assert not rows_least_squares(B.copy(), np.ones(6), np.empty(4), MULTIPLIER_RANK_TOL), label
+    small[3] = small[1] + 3e-7 * rng.standard_normal(6)
+    assert rows_least_squares(small.copy(), np.ones(6), np.empty(4), MULTIPLIER_RANK_TOL)
     nearly[3] = dependent[3] + 1e-6 * rng.standard_normal(6)  # conditioned ~1e6: solved
     w = np.empty(4)
     assert rows_least_squares(nearly.copy(), np.ones(6), w, MULTIPLIER_RANK_TOL)
@@ -617,32 +633,44 @@ def test_rows_least_squares_is_the_least_squares_solution_of_full_rank_rows():
 
 def test_opt_sns_multipliers_by_lq_take_the_decisions_of_the_svd(monkeypatch):
     """Opt-SNS's kernel takes the multipliers of a full-rank working set from the LQ solve, not
-    the SVD: its Python source run both ways (the LQ solve refused: the SVD always) releases
-    the same saturations in the same order and gives the same commands to the bit, on problems
-    whose refinement releases some."""
+    the SVD, when its decision's margin exceeds the solve's error bound: its Python source run
+    four ways (as it is; the LQ solve refused; the LQ solve run, then refused; its bound made
+    infinite) releases the same saturations in the same order and gives the same commands to
+    the bit, on problems whose refinement releases some."""
     from hqp_compare.kernels import sns as sns_kernel
 
     rng = np.random.default_rng(2015)
     problems = [planted_problem(rng)[0] for _ in range(150)] + [lp_problem(rng) for _ in range(150)]
     fpar = get_strategy("sns-optimal", backend="numba")._fpar
-    real_worst, real_lq = sns_kernel.sns_worst_multiplier.py_func, sns_kernel.rows_least_squares
+    real_worst = sns_kernel.sns_worst_multiplier.py_func
+    real_lq, real_bound = sns_kernel.rows_least_squares, sns_kernel.rows_least_squares_error
+    real_svd = sns_kernel.svd_wide
     releases: list[int] = []
-    solved = []
+    svds: list[bool] = []
 
     def worst(*args):
         releases.append(real_worst(*args))
         return releases[-1]
 
-    def lq(*args):
-        solved.append(real_lq(*args))
-        return solved[-1]
+    def svd(*args):
+        svds.append(True)
+        return real_svd(*args)
+
+    def refused_after(*args):
+        real_lq(*args)
+        return False
 
     monkeypatch.setattr(sns_kernel, "sns_worst_multiplier", worst)
-    runs = []
-    for refuse in (False, True):
-        monkeypatch.setattr(sns_kernel, "rows_least_squares",
-                            (lambda *args: False) if refuse else lq)  # fmt: skip
+    monkeypatch.setattr(sns_kernel, "svd_wide", svd)
+    modes = {"lq": (real_lq, real_bound), "svd": (lambda *args: False, real_bound),
+             "lq refused": (refused_after, real_bound),
+             "no margin": (real_lq, lambda *args: np.inf)}  # fmt: skip
+    runs = {}
+    for mode, (lq, bound) in modes.items():
+        monkeypatch.setattr(sns_kernel, "rows_least_squares", lq)
+        monkeypatch.setattr(sns_kernel, "rows_least_squares_error", bound)
         releases.clear()
+        svds.clear()
         commands = []
         for p in problems:
             n, k = p.n, len(p.jacobians)
@@ -652,12 +680,53 @@ def test_opt_sns_multipliers_by_lq_take_the_decisions_of_the_svd(monkeypatch):
                 True, qdot, scales, sns_work(n), *rotation_store(k, n))  # fmt: skip
             assert status == OK
             commands.append(np.concatenate((qdot, scales)))
-        runs.append((list(releases), np.concatenate(commands)))
-    (lq_releases, lq_commands), (svd_releases, svd_commands) = runs
-    assert lq_releases == svd_releases
-    assert sum(i >= 0 for i in lq_releases) >= 5  # saturations were released
-    assert sum(solved) >= 0.9 * len(solved) > 0  # the LQ solve took most working sets
-    assert lq_commands.tobytes() == svd_commands.tobytes()
+        runs[mode] = (list(releases), np.concatenate(commands).tobytes(), len(svds))
+    for mode in ("svd", "lq refused", "no margin"):
+        assert runs[mode][:2] == runs["lq"][:2], mode
+    assert sum(i >= 0 for i in runs["lq"][0]) >= 5  # saturations were released
+    assert runs["lq"][2] == 0 < runs["svd"][2]  # the LQ solve decided every one
+
+
+@pytest.mark.parametrize("margin", ["tie", "at the tolerance", "clear"])
+def test_a_release_within_round_off_of_a_tie_or_the_tolerance_is_the_svds(monkeypatch, margin):
+    """Two saturated joints acting alike (equal multipliers, a tie) or a multiplier exactly at
+    the release tolerance: the LQ solve does not decide, the SVD does, as before the LQ solve
+    (``sns_worst_multiplier``'s source, the SVD counted); a clear release is the LQ solve's."""
+    from hqp_compare.kernels import sns as sns_kernel
+    from hqp_compare.kernels.sns_states import MATRICES, ROWS, VALUES, VECTORS
+
+    rng = np.random.default_rng(3)
+    m, n = 3, 7
+    J = rng.normal(size=(m, n))
+    J[:, 1] = J[:, 0]  # joints 0 and 1 alike
+    lo, hi = -np.ones(n), np.ones(n)
+    q0 = np.zeros(n)
+    tol = MULTIPLIER_TOL * 1.0  # |y| below 1 here
+    mu = {"tie": (0.3, 0.3), "at the tolerance": (0.3, tol), "clear": (0.3, -0.2)}[margin]
+    y = 0.1 * J.T @ rng.normal(size=m)
+    y[0] += mu[0]
+    y[1] += mu[1]  # A' w = y for w = (lambda, mu): both joints at their upper bounds
+    slot = 1
+    vec = np.zeros((ROWS, VECTORS, n))
+    mat = np.zeros((ROWS, MATRICES, n * n))
+    sat = np.zeros((ROWS, n), dtype=np.int64)
+    sat[slot, :2] = 0, 1
+    vec[slot, VALUES, :2] = hi[0], hi[1]
+    svds = []
+    real_svd = sns_kernel.svd_wide
+
+    def svd(*args):
+        svds.append(True)
+        return real_svd(*args)
+
+    monkeypatch.setattr(sns_kernel, "svd_wide", svd)
+    args = (J, q0, False, np.zeros((n, 0)), J, q0 + y, lo, hi, vec, mat, sat, slot, 2)
+    where = sns_kernel.sns_worst_multiplier.py_func(*args)
+    assert len(svds) == (margin != "clear"), margin
+    monkeypatch.setattr(sns_kernel, "rows_least_squares", lambda *a: False)
+    assert sns_kernel.sns_worst_multiplier.py_func(*args) == where
+    if margin == "clear":
+        assert where == 0  # mu_0 > 0 at the upper bound: wrong-signed; mu_1 < 0 is right
 
 
 @pytest.mark.parametrize("name", [*PROJECTION, "sns", "sns-optimal"])

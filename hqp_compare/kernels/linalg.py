@@ -121,6 +121,41 @@ def rows_least_squares(A: np.ndarray, y: np.ndarray, w: np.ndarray, tol: float) 
 
 
 @jit(internal=True)
+def rows_least_squares_error(A: np.ndarray, T: np.ndarray, y: np.ndarray, w: np.ndarray,
+                             col: np.ndarray) -> float:  # fmt: skip
+    """A bound on the error of ``w`` from :func:`rows_least_squares` (``A``, ``r x L``, and ``y``
+    as they were; ``T``: the ``A`` it left, ``Lo`` in its lower triangle), the perturbation
+    bound of least squares with a backward-stable solve, generously weighted:
+    ``|dw| <= 100 (r + L) eps kappa (|w| + kappa |A' w - y| / |A|_F)``, ``kappa =
+    |Lo|_F |Lo^-1|_F >= cond(A)`` (``|A|_F = |Lo|_F``: ``U`` is orthogonal). ``col`` (``>= r``):
+    work space, the columns of ``Lo^-1`` in turn."""
+    r, L = A.shape
+    lo2 = 0.0
+    for i in range(r):
+        for j in range(i + 1):
+            lo2 += T[i, j] * T[i, j]
+    inv2 = 0.0
+    for j in range(r):  # column j of Lo^-1: forward substitution on e_j
+        for i in range(j, r):
+            acc = 1.0 if i == j else 0.0
+            for k in range(j, i):
+                acc -= T[i, k] * col[k]
+            col[i] = acc / T[i, i]
+            inv2 += col[i] * col[i]
+    res2 = 0.0
+    for t in range(L):
+        acc = -y[t]
+        for i in range(r):
+            acc += A[i, t] * w[i]
+        res2 += acc * acc
+    w2 = 0.0
+    for i in range(r):
+        w2 += w[i] * w[i]
+    kappa = math.sqrt(lo2 * inv2)
+    return 100.0 * (r + L) * EPS * kappa * (math.sqrt(w2) + kappa * math.sqrt(res2 / lo2))
+
+
+@jit(internal=True)
 def matmul_into(A: np.ndarray, B: np.ndarray, C: np.ndarray) -> None:
     """``C = A @ B`` (``m x f``; plain loops: the matrices are small)."""
     m, k = A.shape

@@ -28,6 +28,7 @@ from .linalg import (
     matmul_into,
     matvec_into,
     rows_least_squares,
+    rows_least_squares_error,
 )
 from .null_space_bases import complement_basis, reflect_into
 from .pseudo_inverse import damped_inverse, damping_square, factors_into
@@ -131,8 +132,11 @@ def sns_worst_multiplier(
     (``r = m + ns`` rows, ``L`` columns, ``r <= L``: the working set leaves ``J Z`` its rank)
     and ``y = Z^T (x - q0)``; ``Z = I`` on the first level. Of full row rank (the LQ factor's
     diagonal above :data:`~.tolerances.MULTIPLIER_RANK_TOL` times its largest entry), ``w`` is
-    the unique solution, from :func:`~.linalg.rows_least_squares` (``~r^2 L`` flops); otherwise
-    from the Jacobi SVD of ``A`` (``~10 r^2 L``), as the cutoff of ``lstsq`` asks.
+    the unique solution, from :func:`~.linalg.rows_least_squares` (``~2 r^2 L`` flops), whose
+    release is taken when its margin (:func:`sns_release`) exceeds the solve's error bound
+    (:func:`~.linalg.rows_least_squares_error`): the SVD's ``w`` releases the same joint then.
+    Otherwise (nearly dependent rows, a multiplier within round-off of the tolerance or a tie)
+    ``w`` comes from the Jacobi SVD of ``A`` (``~10 r^2 L`` flops), as it always did.
     """
     if ns == 0:
         return -1
@@ -167,7 +171,12 @@ def sns_worst_multiplier(
             for i in range(n):
                 acc += Z[i, c] * delta[i]
             y[c] = acc
-    # full row rank (the usual case): w from the LQ factorisation of a copy of A, else the SVD
+    big = 0.0
+    for t in range(L):
+        big = max(big, abs(y[t]))
+    tol = MULTIPLIER_TOL * max(1.0, big)
+    # full row rank (the usual case): w from the LQ factorisation of a copy of A, kept when no
+    # decision is within the solve's error bound of the tolerance or of a tie; else the SVD
     lq = mat[SCRATCH, INVERSE, : r * L].reshape((r, L))
     u = vec[SCRATCH, 4]
     for i in range(r):
@@ -175,38 +184,66 @@ def sns_worst_multiplier(
             lq[i, t] = A[i, t]
     for t in range(L):
         u[t] = y[t]
-    if not rows_least_squares(lq, u[:L], w, MULTIPLIER_RANK_TOL):
-        G = mat[SCRATCH, TASK, : r * r].reshape((r, r))
-        order = sat[SCRATCH]
-        svd_wide(A, G, s, order)
-        cutoff = EPS * max(r, L) * s[order[0]]
+    if rows_least_squares(lq, u[:L], w, MULTIPLIER_RANK_TOL):
+        bound = rows_least_squares_error(A, lq, y[:L], w, vec[SCRATCH, 5])
+        where, margin = sns_release(w, m, ns, sat[slot], vec[slot, VALUES], lo, hi, tol)
+        if margin > bound:
+            return where
+    G = mat[SCRATCH, TASK, : r * r].reshape((r, r))
+    order = sat[SCRATCH]
+    svd_wide(A, G, s, order)
+    cutoff = EPS * max(r, L) * s[order[0]]
+    for t in range(r):
+        w[t] = 0.0
+    for p in range(r):
+        i = order[p]
+        if not (s[i] > cutoff):
+            break
+        coef = 0.0
+        for t in range(L):
+            coef += A[i, t] * y[t]
+        coef /= s[i] * s[i]
         for t in range(r):
-            w[t] = 0.0
-        for p in range(r):
-            i = order[p]
-            if not (s[i] > cutoff):
-                break
-            coef = 0.0
-            for t in range(L):
-                coef += A[i, t] * y[t]
-            coef /= s[i] * s[i]
-            for t in range(r):
-                w[t] += G[i, t] * coef
-    big = 0.0
-    for t in range(L):
-        big = max(big, abs(y[t]))
-    worst = MULTIPLIER_TOL * max(1.0, big)
+            w[t] += G[i, t] * coef
+    return sns_release(w, m, ns, sat[slot], vec[slot, VALUES], lo, hi, tol)[0]
+
+
+@jit(internal=True)
+def sns_release(
+    w: np.ndarray,
+    m: int,
+    ns: int,
+    sat: np.ndarray,
+    values: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    tol: float,
+) -> tuple[int, float]:
+    """The release of :func:`sns_worst_multiplier` from the multipliers ``w`` (``mu = w[m:m +
+    ns]`` of the saturations ``sat[:ns]`` at ``values[:ns]``): the position of the most
+    wrong-signed one beyond ``tol`` (-1: none), and the decision's margin, the smallest change
+    of a multiplier that could change it (its distance to ``tol``, or half the gap between the
+    two most wrong-signed beyond it)."""
     where = -1
+    worst = tol
+    second = -math.inf
+    margin = math.inf
     for idx in range(ns):
-        j = sat[slot, idx]
+        j = sat[idx]
         if lo[j] == hi[j]:
             continue  # a fixed joint is never released
         mu = w[m + idx]
-        wrong = mu if vec[slot, VALUES, idx] == hi[j] else -mu
+        wrong = mu if values[idx] == hi[j] else -mu
+        margin = min(margin, abs(wrong - tol))
         if wrong > worst:
+            second = worst
             worst = wrong
             where = idx
-    return where
+        elif wrong > second:
+            second = wrong
+    if where >= 0 and second > tol:
+        margin = min(margin, 0.5 * (worst - second))
+    return where, margin
 
 
 @jit(internal=True)
