@@ -637,14 +637,15 @@ def test_opt_sns_multipliers_by_lq_take_the_decisions_of_the_svd(monkeypatch):
     four ways (as it is; the LQ solve refused; the LQ solve run, then refused; its bound made
     infinite) releases the same saturations in the same order and gives the same commands to
     the bit, on problems whose refinement releases some."""
+    from hqp_compare.kernels import opt_sns
     from hqp_compare.kernels import sns as sns_kernel
 
     rng = np.random.default_rng(2015)
     problems = [planted_problem(rng)[0] for _ in range(150)] + [lp_problem(rng) for _ in range(150)]
     fpar = get_strategy("sns-optimal", backend="numba")._fpar
-    real_worst = sns_kernel.sns_worst_multiplier.py_func
-    real_lq, real_bound = sns_kernel.rows_least_squares, sns_kernel.rows_least_squares_error
-    real_svd = sns_kernel.svd_wide
+    real_worst = opt_sns.sns_worst_multiplier.py_func
+    real_lq, real_bound = opt_sns.rows_least_squares, opt_sns.rows_least_squares_error
+    real_svd = opt_sns.svd_wide
     releases: list[int] = []
     svds: list[bool] = []
 
@@ -661,14 +662,14 @@ def test_opt_sns_multipliers_by_lq_take_the_decisions_of_the_svd(monkeypatch):
         return False
 
     monkeypatch.setattr(sns_kernel, "sns_worst_multiplier", worst)
-    monkeypatch.setattr(sns_kernel, "svd_wide", svd)
+    monkeypatch.setattr(opt_sns, "svd_wide", svd)
     modes = {"lq": (real_lq, real_bound), "svd": (lambda *args: False, real_bound),
              "lq refused": (refused_after, real_bound),
              "no margin": (real_lq, lambda *args: np.inf)}  # fmt: skip
     runs = {}
     for mode, (lq, bound) in modes.items():
-        monkeypatch.setattr(sns_kernel, "rows_least_squares", lq)
-        monkeypatch.setattr(sns_kernel, "rows_least_squares_error", bound)
+        monkeypatch.setattr(opt_sns, "rows_least_squares", lq)
+        monkeypatch.setattr(opt_sns, "rows_least_squares_error", bound)
         releases.clear()
         svds.clear()
         commands = []
@@ -692,7 +693,7 @@ def test_a_release_within_round_off_of_a_tie_or_the_tolerance_is_the_svds(monkey
     """Two saturated joints acting alike (equal multipliers, a tie) or a multiplier exactly at
     the release tolerance: the LQ solve does not decide, the SVD does, as before the LQ solve
     (``sns_worst_multiplier``'s source, the SVD counted); a clear release is the LQ solve's."""
-    from hqp_compare.kernels import sns as sns_kernel
+    from hqp_compare.kernels import opt_sns
     from hqp_compare.kernels.sns_states import MATRICES, ROWS, VALUES, VECTORS
 
     rng = np.random.default_rng(3)
@@ -713,18 +714,18 @@ def test_a_release_within_round_off_of_a_tie_or_the_tolerance_is_the_svds(monkey
     sat[slot, :2] = 0, 1
     vec[slot, VALUES, :2] = hi[0], hi[1]
     svds = []
-    real_svd = sns_kernel.svd_wide
+    real_svd = opt_sns.svd_wide
 
     def svd(*args):
         svds.append(True)
         return real_svd(*args)
 
-    monkeypatch.setattr(sns_kernel, "svd_wide", svd)
+    monkeypatch.setattr(opt_sns, "svd_wide", svd)
     args = (J, q0, False, np.zeros((n, 0)), J, q0 + y, lo, hi, vec, mat, sat, slot, 2)
-    where = sns_kernel.sns_worst_multiplier.py_func(*args)
+    where = opt_sns.sns_worst_multiplier.py_func(*args)
     assert len(svds) == (margin != "clear"), margin
-    monkeypatch.setattr(sns_kernel, "rows_least_squares", lambda *a: False)
-    assert sns_kernel.sns_worst_multiplier.py_func(*args) == where
+    monkeypatch.setattr(opt_sns, "rows_least_squares", lambda *a: False)
+    assert opt_sns.sns_worst_multiplier.py_func(*args) == where
     if margin == "clear":
         assert where == 0  # mu_0 > 0 at the upper bound: wrong-signed; mu_1 < 0 is right
 
