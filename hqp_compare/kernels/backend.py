@@ -220,6 +220,7 @@ class Kernel:
         numba = importlib.import_module("numba")
         _announce_compilation()
         importlib.import_module(f"{__package__}.unowned").register()
+        importlib.import_module(f"{__package__}.deferred_codegen").install()
         options: dict[str, bool | str] = {"nogil": True, "error_model": "numpy"}
         if self.internal:
             options.update(no_cpython_wrapper=True, no_cfunc_wrapper=True)

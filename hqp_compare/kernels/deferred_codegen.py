@@ -1,0 +1,110 @@
+"""Machine code only for the kernels that are called: numba's helpers keep their LLVM IR only.
+
+numba compiles every function a kernel calls as a library of its own and links that library's
+LLVM IR into each caller, where it is optimized and inlined again; the caller's machine code
+holds the callee's. Yet numba also turns each callee's library into machine code when it is
+finalized, and writes that code to the on-disk cache, though no caller runs it: a kernel called
+only from other kernels (``jit(internal=True)``) has no Python entry point. That machine code was
+about a fifth of a first run's compile CPU (``docs/pitfalls.md#numba-compile-cache``).
+
+:func:`install` makes numba's JIT libraries emit machine code only when a pointer into them is
+asked for: a kernel with a Python wrapper when it is compiled or loaded, never an internal
+helper. A helper's library is cached as LLVM bitcode (numba's own ``bitcode`` kind, which any
+numba loads), the rest as before. The IR a caller links is the helper's optimized module as it
+was before its code generation, so the callers' machine code differs from numba's own (which
+links the module after code generation has rewritten it), while the floating-point operations
+are the same: no fast-math flag is set, so LLVM may not reorder or fuse them
+(the run arrays of the committed cases are the same to the bit; ``tests/test_deferred_codegen.py``
+compares a small call tree's).
+
+This patches private parts of numba's ``numba.core.codegen`` (``JITCodeLibrary`` and
+``JITCPUCodegen``), whose shape was checked for the versions in :data:`VERIFIED`; under another
+numba nothing is patched and numba compiles as it always does.
+"""
+
+from __future__ import annotations
+
+import functools
+import importlib
+import weakref
+from typing import Any
+
+#: The numba versions (major, minor) whose ``numba.core.codegen`` this module was checked on.
+VERIFIED = ((0, 68),)
+
+
+def numba_version() -> tuple[int, int]:
+    """The installed numba's (major, minor)."""
+    major, minor = importlib.import_module("numba").__version__.split(".")[:2]
+    return int(major), int(minor)
+
+
+@functools.cache
+def install() -> bool:
+    """Defer machine code for numba's JIT libraries until a pointer into one is asked for (once
+    per process); whether it did (False under a numba not in :data:`VERIFIED`)."""
+    if numba_version() not in VERIFIED:
+        return False
+    codegen: Any = importlib.import_module("numba.core.codegen")
+    library: Any = codegen.JITCodeLibrary
+    if getattr(library, "_hqp_deferred", False):  # patched already (the cache was cleared)
+        return True
+    finalize_final_module = library._finalize_final_module
+    serialize_object = library.serialize_using_object_code
+    set_env = codegen.JITCPUCodegen.set_env
+    #: Environments of functions whose library has no machine code yet, by global's name.
+    waiting_envs: dict[str, Any] = {}
+
+    def deferred_finalize(self: Any) -> None:
+        if getattr(self, "_compiled_object", None) is not None:  # loaded from the cache
+            finalize_final_module(self)
+            return
+        self._finalize_dynamic_globals()
+        self._verify_declare_only_symbols()
+        # numba's object-cache hook finds the library by this (name-mangled) attribute
+        self._final_module._CPUCodeLibrary__library = weakref.proxy(self)
+        self._finalized = True
+        self._hqp_emit_pending = True
+
+    def emit(self: Any) -> None:
+        """The machine code of ``self``'s module, as numba's own finalization makes it."""
+        if not self.__dict__.pop("_hqp_emit_pending", False):
+            return
+        cleanup = self._codegen._add_module(self._final_module)
+        if cleanup:
+            weakref.finalize(self, cleanup)
+        self._finalize_specific()
+        engine = self._codegen._engine
+        for name in [name for name in waiting_envs if engine.is_symbol_defined(name)]:
+            set_env(self._codegen, name, waiting_envs.pop(name))
+
+    def get_pointer_to_function(self: Any, name: str) -> int:
+        self._ensure_finalized()
+        if self.__dict__.get("_hqp_emit_pending"):
+            try:
+                defined = not self._final_module.get_function(name).is_declaration
+            except NameError:
+                defined = False
+            if defined:
+                emit(self)
+        engine = self._codegen._engine
+        return engine.get_function_address(name) if engine.is_symbol_defined(name) else 0
+
+    def serialize_using_object_code(self: Any) -> tuple:
+        self._ensure_finalized()
+        if self.__dict__.get("_hqp_emit_pending"):
+            return self.serialize_using_bitcode()
+        return serialize_object(self)
+
+    def deferred_set_env(self: Any, env_name: str, env: Any) -> None:
+        if self._engine.is_symbol_defined(env_name):
+            set_env(self, env_name, env)
+        else:  # set once a module holding the global has machine code
+            waiting_envs[env_name] = env
+
+    library._finalize_final_module = deferred_finalize
+    library.get_pointer_to_function = get_pointer_to_function
+    library.serialize_using_object_code = serialize_using_object_code
+    codegen.JITCPUCodegen.set_env = deferred_set_env
+    library._hqp_deferred = True
+    return True
