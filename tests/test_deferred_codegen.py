@@ -13,6 +13,7 @@ import sys
 import textwrap
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from hqp_compare.kernels.deferred_codegen import VERIFIED, numba_version
@@ -60,6 +61,29 @@ def jacobi_sweeps(A, sweeps):
     return A
 
 
+@jit(internal=True)
+def is_even(n):
+    if n == 0:
+        return True
+    return is_odd(n - 1)
+
+
+@jit(internal=True)
+def is_odd(n):
+    if n == 0:
+        return False
+    return is_even(n - 1)
+
+
+@jit
+def parities(A):
+    """A mutual recursion: numba's unresolved symbols, resolved on machine code only."""
+    out = np.empty(A.shape[0])
+    for i in range(A.shape[0]):
+        out[i] = 1.0 if is_even(i + 3) else 0.0
+    return out
+
+
 @jit
 def gram_diagonal(A):
     out = np.empty(A.shape[0])
@@ -96,7 +120,7 @@ for name in sys.argv[2].split(","):
 report["pending"] = {
     name: [bool(cres.library.__dict__.get("_hqp_emit_pending"))
            for cres in getattr(tree, name).compiled.overloads.values()]
-    for name in ("rotate", "row_dot", "jacobi_sweeps", "gram_diagonal")}
+    for name in ("rotate", "row_dot", "jacobi_sweeps", "gram_diagonal", "parities")}
 print(json.dumps(report))
 '''
 
@@ -104,8 +128,8 @@ print(json.dumps(report))
 def _drive(tmp_path: Path, cache: str, mode: str, kernels: str) -> dict:
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / cache),
            "PYTHONPATH": os.pathsep.join([str(tmp_path), os.environ.get("PYTHONPATH", "")])}
-    out = subprocess.run([sys.executable, str(tmp_path / "drive.py"), mode, kernels], env=env,
-                         capture_output=True, text=True, timeout=300, check=False)  # fmt: skip
+    argv = [sys.executable, "-X", "faulthandler", str(tmp_path / "drive.py"), mode, kernels]
+    out = subprocess.run(argv, env=env, capture_output=True, text=True, timeout=300, check=False)
     assert out.returncode == 0, out.stderr[-2000:]
     return json.loads(out.stdout.splitlines()[-1])
 
@@ -113,18 +137,22 @@ def _drive(tmp_path: Path, cache: str, mode: str, kernels: str) -> dict:
 def test_helpers_get_no_machine_code_and_callers_numbas_results(tmp_path):
     (tmp_path / "tree.py").write_text(textwrap.dedent(TREE))
     (tmp_path / "drive.py").write_text(DRIVE)
-    reference = _drive(tmp_path, "numba-cache", "numba", "jacobi_sweeps,gram_diagonal")
-    first = _drive(tmp_path, "cache", "deferred", "jacobi_sweeps")
-    assert first["results"]["jacobi_sweeps"] == reference["results"]["jacobi_sweeps"]
-    assert set(first["compiled"]) == {"jacobi_sweeps", "rotate", "row_dot"}
+    reference = _drive(tmp_path, "numba-cache", "numba", "jacobi_sweeps,gram_diagonal,parities")
+    parities = np.array([0.0, 1.0, 0.0, 1.0, 0.0, 1.0])  # is_even(i + 3), i = 0..5
+    assert reference["results"]["parities"] == parities.tobytes().hex()
+    first = _drive(tmp_path, "cache", "deferred", "jacobi_sweeps,parities")
+    assert first["results"] == {k: reference["results"][k] for k in ("jacobi_sweeps", "parities")}
+    assert set(first["compiled"]) == {"jacobi_sweeps", "rotate", "row_dot", "parities", "is_even",
+                                      "is_odd"}  # fmt: skip
     # the helpers' libraries never got machine code; the kernel called from Python did
     assert first["pending"] == {"rotate": [True], "row_dot": [True], "jacobi_sweeps": [False],
-                                "gram_diagonal": []}  # fmt: skip
+                                "gram_diagonal": [], "parities": [False]}  # fmt: skip
     assert reference["pending"]["rotate"] == [False]  # numba's own: every library has code
 
+    # (not parities: numba 0.68 itself crashes loading a cached mutual recursion)
     warm = _drive(tmp_path, "cache", "deferred", "jacobi_sweeps")
     assert warm["compiled"] == []  # loaded from the cache
-    assert warm["results"] == first["results"]
+    assert warm["results"]["jacobi_sweeps"] == first["results"]["jacobi_sweeps"]
 
     # a new caller of a cached helper: the helper's IR comes from the cache (not recompiled)
     later = _drive(tmp_path, "cache", "deferred", "gram_diagonal")

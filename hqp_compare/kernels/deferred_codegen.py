@@ -7,19 +7,26 @@ finalized, and writes that code to the on-disk cache, though no caller runs it: 
 only from other kernels (``jit(internal=True)``) has no Python entry point. That machine code was
 about a fifth of a first run's compile CPU (``docs/pitfalls.md#numba-compile-cache``).
 
-:func:`install` makes numba's JIT libraries emit machine code only when a pointer into them is
-asked for: a kernel with a Python wrapper when it is compiled or loaded, never an internal
-helper. A helper's library is cached as LLVM bitcode (numba's own ``bitcode`` kind, which any
-numba loads), the rest as before. The IR a caller links is the helper's optimized module as it
-was before its code generation, so the callers' machine code differs from numba's own (which
-links the module after code generation has rewritten it), while the floating-point operations
-are the same: no fast-math flag is set, so LLVM may not reorder or fuse them
-(the run arrays of the committed cases are the same to the bit; ``tests/test_deferred_codegen.py``
-compares a small call tree's).
+:func:`install` makes numba's JIT libraries emit machine code only when a pointer to a function
+they define is asked for: a kernel with a Python wrapper when it is compiled or loaded, never an
+internal helper. A library that got none is cached as LLVM bitcode (numba's own ``bitcode``
+kind, which its loader takes), one with machine code as before. Two kinds of library get
+machine code at once, as numba gives it: one loaded from the cache as object code, and one
+taking part in a recursion (it refers to a function not compiled yet, or defines one another
+module refers to so), which numba resolves only on modules with machine code. numba's runtime
+library is built before the patch. The IR a caller links is the helper's optimized module as it
+was before code generation, so the callers' machine code differs from numba's own (which links
+the module after code generation has rewritten it); the floating-point operations do not, as
+long as no function sets ``fastmath`` (none of this package does): LLVM may then not reorder
+or fuse them. The run arrays of the committed cases are the same to the bit, and
+``tests/test_deferred_codegen.py`` compares a small call tree's, a mutual recursion included.
+numba's ``NUMBA_DUMP_OPTIMIZED`` and ``NUMBA_DUMP_ASSEMBLY`` print nothing for a library
+without machine code.
 
 This patches private parts of numba's ``numba.core.codegen`` (``JITCodeLibrary`` and
 ``JITCPUCodegen``), whose shape was checked for the versions in :data:`VERIFIED`; under another
-numba nothing is patched and numba compiles as it always does.
+numba nothing is patched and numba compiles as it always does. It applies to every function
+numba compiles in the process once the first kernel compiles, a plugin's own included.
 """
 
 from __future__ import annotations
@@ -46,17 +53,44 @@ def install() -> bool:
     if numba_version() not in VERIFIED:
         return False
     codegen: Any = importlib.import_module("numba.core.codegen")
+    lock = importlib.import_module("numba.core.compiler_lock").global_compiler_lock
+    with lock:
+        if getattr(codegen.JITCodeLibrary, "_hqp_deferred", False):  # (the cache was cleared)
+            return True
+        # numba's runtime library first, with numba's own machine code: the resolution of
+        # unresolved symbols asks it for a pointer in the middle of another module's emission
+        registry = importlib.import_module("numba.core.registry")
+        runtime = importlib.import_module("numba.core.runtime")
+        runtime.rtsys.initialize(registry.cpu_target.target_context)
+        _patch(codegen, lock)
+    return True
+
+
+def _patch(codegen: Any, lock: Any) -> None:
+    """Replace four methods of ``numba.core.codegen``'s JIT library and code generator."""
     library: Any = codegen.JITCodeLibrary
-    if getattr(library, "_hqp_deferred", False):  # patched already (the cache was cleared)
-        return True
     finalize_final_module = library._finalize_final_module
     serialize_object = library.serialize_using_object_code
     set_env = codegen.JITCPUCodegen.set_env
-    #: Environments of functions whose library has no machine code yet, by global's name.
-    waiting_envs: dict[str, Any] = {}
+    unresolved_prefix = codegen.RuntimeLinker.PREFIX
+    #: Environments of functions whose library has no machine code yet, by global's name (weak:
+    #: an environment nothing else holds any more needs no pointer).
+    waiting_envs: dict[str, weakref.ref] = {}
+
+    def takes_part_in_recursion(self: Any) -> bool:
+        """Whether ``self``'s module refers to a function not compiled yet (numba's unresolved
+        symbols of a recursion), or defines one that another module refers to so: numba
+        resolves both only on modules with machine code."""
+        module = self._final_module
+        if any(gv.name.startswith(unresolved_prefix) for gv in module.global_variables):
+            return True
+        waiting = self._codegen._rtlinker._unresolved
+        return bool(waiting) and any(fn.name in waiting for fn in module.functions
+                                     if not fn.is_declaration)  # fmt: skip
 
     def deferred_finalize(self: Any) -> None:
-        if getattr(self, "_compiled_object", None) is not None:  # loaded from the cache
+        loaded = getattr(self, "_compiled_object", None) is not None  # object code from the cache
+        if loaded or takes_part_in_recursion(self):
             finalize_final_module(self)
             return
         self._finalize_dynamic_globals()
@@ -68,15 +102,18 @@ def install() -> bool:
 
     def emit(self: Any) -> None:
         """The machine code of ``self``'s module, as numba's own finalization makes it."""
-        if not self.__dict__.pop("_hqp_emit_pending", False):
-            return
-        cleanup = self._codegen._add_module(self._final_module)
-        if cleanup:
-            weakref.finalize(self, cleanup)
-        self._finalize_specific()
-        engine = self._codegen._engine
-        for name in [name for name in waiting_envs if engine.is_symbol_defined(name)]:
-            set_env(self._codegen, name, waiting_envs.pop(name))
+        with lock:
+            if not self.__dict__.pop("_hqp_emit_pending", False):
+                return
+            cleanup = self._codegen._add_module(self._final_module)
+            if cleanup:
+                weakref.finalize(self, cleanup)
+            self._finalize_specific()
+            engine = self._codegen._engine
+            for name in [name for name in waiting_envs if engine.is_symbol_defined(name)]:
+                env = waiting_envs.pop(name)()
+                if env is not None:
+                    set_env(self._codegen, name, env)
 
     def get_pointer_to_function(self: Any, name: str) -> int:
         self._ensure_finalized()
@@ -100,11 +137,10 @@ def install() -> bool:
         if self._engine.is_symbol_defined(env_name):
             set_env(self, env_name, env)
         else:  # set once a module holding the global has machine code
-            waiting_envs[env_name] = env
+            waiting_envs[env_name] = weakref.ref(env)
 
     library._finalize_final_module = deferred_finalize
     library.get_pointer_to_function = get_pointer_to_function
     library.serialize_using_object_code = serialize_using_object_code
     codegen.JITCPUCodegen.set_env = deferred_set_env
     library._hqp_deferred = True
-    return True
