@@ -16,7 +16,7 @@ of :mod:`hqp_compare.robots`) and a kernel here, equal to it up to floating-poin
   they share; :mod:`.status` their status codes, :mod:`.tolerances` the tolerances both paths use;
 - :mod:`.unowned`: views of a kernel's arguments without numba's reference counts (SNS's store);
 - :mod:`.deferred_codegen`: machine code only for the kernels called from Python (the helpers
-  they call keep their LLVM IR only), a fifth less compile CPU.
+  they call keep their LLVM IR only).
 
 :mod:`.backend` holds the numba/numpy switch and :func:`~.backend.jit`, the decorator of every
 compiled function of the package. Per-step results that are pure round-off in both backends

@@ -4,8 +4,9 @@ numba compiles every function a kernel calls as a library of its own and links t
 LLVM IR into each caller, where it is optimized and inlined again; the caller's machine code
 holds the callee's. Yet numba also turns each callee's library into machine code when it is
 finalized, and writes that code to the on-disk cache, though no caller runs it: a kernel called
-only from other kernels (``jit(internal=True)``) has no Python entry point. That machine code was
-about a fifth of a first run's compile CPU (``docs/pitfalls.md#numba-compile-cache``).
+only from other kernels (``jit(internal=True)``) has no Python entry point. Without it, compiling
+the largest kernel families takes 10-24 % less CPU, a first paper run 5-17 % less
+(``docs/pitfalls.md#numba-compile-cache``).
 
 :func:`install` makes numba's JIT libraries emit machine code only when a pointer to a function
 they define is asked for: a kernel with a Python wrapper when it is compiled or loaded, never an
