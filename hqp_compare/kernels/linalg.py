@@ -65,8 +65,15 @@ def cholesky_solve(L: np.ndarray, y: np.ndarray, w: np.ndarray) -> None:
         for t in range(i):
             acc -= L[i, t] * w[t]
         w[i] = acc / L[i, i]
+    solve_transposed_lower(L, f, w, w)
+
+
+@jit(internal=True)
+def solve_transposed_lower(L: np.ndarray, f: int, b: np.ndarray, w: np.ndarray) -> None:
+    """``w = L'^{-1} b`` by back substitution, ``L`` the lower triangle of ``L[:f, :f]`` (``w``
+    and ``b`` may be one array)."""
     for i in range(f - 1, -1, -1):
-        acc = w[i]
+        acc = b[i]
         for t in range(i + 1, f):
             acc -= L[t, i] * w[t]
         w[i] = acc / L[i, i]
@@ -112,11 +119,7 @@ def rows_least_squares(A: np.ndarray, y: np.ndarray, w: np.ndarray, tol: float) 
     for k in range(r):
         if not abs(A[k, k]) > tol * big:
             return False
-    for i in range(r - 1, -1, -1):  # Lo' w = (U y)[:r], Lo'[i, j] = A[j, i]
-        acc = y[i]
-        for j in range(i + 1, r):
-            acc -= A[j, i] * w[j]
-        w[i] = acc / A[i, i]
+    solve_transposed_lower(A, r, y, w)  # Lo' w = (U y)[:r]
     return True
 
 
