@@ -1,10 +1,12 @@
-"""The user's main module and the spawned worker processes.
+"""The user's main module and the worker processes.
 
-A spawned worker first runs the parent's ``__main__`` file (as ``__mp_main__``), so that the
-classes defined there unpickle. A script read from stdin (``python - <<EOF``) has no file
-(``__file__ == "<stdin>"``): :func:`spawnable_main` hides that name while workers start, and
-they start without it. A script that calls :func:`hqp_compare.run` outside
-``if __name__ == "__main__":`` would start a pool in every worker that imports it:
+A spawned worker (or one forked from the runner's fork server, prepared alike) first runs the
+parent's ``__main__`` file (as ``__mp_main__``), so that the classes defined there unpickle. A
+script read from stdin (``python - <<EOF``) has no file (``__file__ == "<stdin>"``):
+:func:`spawnable_main` hides that name while workers start, and they start without it;
+:func:`without_main` hides the main module altogether (a process that needs none). A script
+that calls :func:`hqp_compare.run` outside ``if __name__ == "__main__":`` would start a pool in
+every worker that imports it:
 :func:`leave_if_importing_main` ends such a worker at once, silently, and the parent's one line
 (:class:`~hqp_compare.runner.process_pool._Pool`) names the missing guard.
 """
@@ -15,6 +17,7 @@ import contextlib
 import multiprocessing
 import os
 import sys
+import types
 from collections.abc import Iterator
 
 
@@ -32,6 +35,20 @@ def spawnable_main() -> Iterator[None]:
         yield
     finally:
         main.__file__ = path
+
+
+@contextlib.contextmanager
+def without_main() -> Iterator[None]:
+    """In this block, processes spawned or forked here run no ``__main__`` at all."""
+    main = sys.modules.get("__main__")
+    sys.modules["__main__"] = types.ModuleType("__main__")
+    try:
+        yield
+    finally:
+        if main is None:
+            del sys.modules["__main__"]
+        else:
+            sys.modules["__main__"] = main
 
 
 def importing_main() -> bool:

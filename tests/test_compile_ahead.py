@@ -195,11 +195,13 @@ def test_the_notice_goes_to_stderr_terminal_or_not(monkeypatch):
 def test_pool_workers_leave_the_notice_to_their_parent():
     code = textwrap.dedent("""
         import multiprocessing
+        import os
         from hqp_compare.kernels import backend
         from hqp_compare.runner.worker import init_worker
 
         assert backend._notice_here
-        init_worker(None, multiprocessing.Value("i", 0), multiprocessing.Value("i", 0))
+        init_worker(None, multiprocessing.Value("i", 0), multiprocessing.Value("i", 0),
+                    dict(os.environ))
         assert not backend._notice_here
     """)
     subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT, timeout=120)

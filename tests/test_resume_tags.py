@@ -5,6 +5,7 @@ run into the folder finished."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -237,25 +238,43 @@ needs_proc = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="ne
 
 
 @needs_proc
-@pytest.mark.parametrize("started", [True, False])
-def test_workers_exit_when_their_parent_is_killed(tmp_path, started):
-    """Killed after its workers started, or at once, while they still start."""
-    script = ("from hqp_compare.runner import process_pool\n"
+@pytest.mark.parametrize(("started", "pools", "forked_child"), [
+    (True, 1, False), (False, 1, False),  # spawned workers (a process's first pool)
+    (True, 2, False), (False, 2, False),  # workers forked from the fork server
+    (True, 1, True), (True, 2, True),  # a fork()ed child of the parent holds its pipes' ends
+])  # fmt: skip
+def test_workers_exit_when_their_parent_is_killed(tmp_path, started, pools, forked_child):
+    """Killed after its workers started, or at once, while they still start; also while a
+    ``fork()``ed child of the parent lives on, holding the ends of the pipes the workers'
+    sentinels wait on (only the parent's pid tells them)."""
+    script = ("import os, time\n"
+              "from hqp_compare.runner import process_pool\n"
+              f"for _ in range({pools - 1}):\n"
+              "    process_pool._Pool(1).stop()\n"
               "pool = process_pool._Pool(2)\n"
               f"{'pool.started()' if started else 'pass'}\n"
-              "print(*(p.pid for p in pool.executor._processes.values()), flush=True)\n"
-              "import time\ntime.sleep(600)\n")  # fmt: skip
+              "workers = [p.pid for p in pool.executor._processes.values()]\n"
+              f"child = os.fork() if {forked_child} else -1\n"
+              "if child == 0:\n"
+              "    time.sleep(600)\n"
+              "    os._exit(0)\n"
+              "print(child, *workers, flush=True)\n"
+              "time.sleep(600)\n")  # fmt: skip
     parent = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True,
                               cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)})  # fmt: skip
+    child = -1
     try:
         assert parent.stdout is not None
-        workers = [int(pid) for pid in parent.stdout.readline().split()]
-        assert len(workers) == 2
+        child, *workers = (int(pid) for pid in parent.stdout.readline().split())
+        assert len(workers) == 2 and (child > 0) == forked_child
         parent.kill()
         parent.wait()
         _wait_for(lambda: not _alive(workers), timeout=10.0)
     finally:
         parent.kill()
+        if child > 0:
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(child, signal.SIGKILL)
 
 
 def _send_part_of_a_result(marker: str) -> None:

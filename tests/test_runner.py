@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import multiprocessing
 import os
 import signal
 import time
@@ -13,7 +14,7 @@ import tomllib
 from suite_helpers import PROBE, fingerprint, log_lines, strategies_toml, write_suite
 
 from hqp_compare.cli import main
-from hqp_compare.runner import run_scenario
+from hqp_compare.runner import fork_server, process_pool, run_scenario
 from hqp_compare.scenario import ScenarioError, load_scenario, scenario_summary
 from hqp_compare.scenario.loader import canonical_text
 from hqp_compare.schema import TIMING_COLUMNS
@@ -49,6 +50,31 @@ def test_jobs_do_not_change_results_and_reruns_are_identical(tmp_path):
     tasks, runs = _tables(tmp_path / "j1")
     assert len(runs) == 12 and set(runs["status"]) == {"ok"}
     assert len(tasks) == 3 * sum(len(c.tasks) for c in scenario.cases)
+
+
+def test_forked_and_spawned_workers_give_the_same_tables(tmp_path, monkeypatch):
+    """Workers forked from the fork server (a process's later pools) and spawned ones (its
+    first) compute the same runs."""
+    path = write_suite(tmp_path / "tiny.toml", count=3, strategies=strategies_toml(
+        ("alpha", "alpha", {}), ("sns", "sns", {}), ("hqp", "hqp", {}),
+        ("weighted", "weighted", {})))  # fmt: skip
+    methods = []
+    choose = process_pool.worker_context
+
+    def recorded(spawn: bool):
+        def context():
+            ctx = multiprocessing.get_context("spawn") if spawn else choose()
+            methods.append(ctx.get_start_method())
+            return ctx
+        return context
+
+    monkeypatch.setattr(fork_server, "_pools", max(fork_server._pools, 1))  # not the first
+    for name, spawn in [("spawned", True), ("forked", False)]:
+        monkeypatch.setattr(process_pool, "worker_context", recorded(spawn))
+        record = run_scenario(load_scenario(path), tmp_path / name, jobs=2, progress=False)
+        assert record.done == 12 and record.failed == 0
+    assert methods == ["spawn", "forkserver"]
+    _assert_same(tmp_path / "spawned", tmp_path / "forked")
 
 
 def test_an_exception_is_a_failed_run_and_the_suite_goes_on(tmp_path):

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import contextlib
 import multiprocessing
+import multiprocessing.forkserver
 import os
 import subprocess
 import sys
@@ -13,7 +14,7 @@ from collections.abc import Iterable
 from pathlib import Path
 
 import pytest
-from conftest import PAPER
+from conftest import PAPER, ROOT
 from suite_helpers import write_suite
 
 from hqp_compare.cli import main
@@ -51,7 +52,7 @@ def _running(processes: Iterable[multiprocessing.Process]) -> list[int]:
     return pids
 
 
-def _slow_first_initializer(slots, counter, initialized) -> None:
+def _slow_first_initializer(slots, counter, initialized, environ) -> None:
     """In a worker: :func:`init_worker`, whose compiler start takes one second more in the
     worker of the first slot (after it claimed its slot, before it counts as initialized)."""
     from hqp_compare.runner import worker
@@ -68,7 +69,7 @@ def _slow_first_initializer(slots, counter, initialized) -> None:
 
     monkey = pytest.MonkeyPatch()
     monkey.setattr(backend, "start_compiler", slow_for_the_first)
-    init_worker(slots, counter, initialized)
+    init_worker(slots, counter, initialized, environ)
 
 
 def test_the_pool_waits_for_every_initializer(monkeypatch, tmp_path):
@@ -125,7 +126,9 @@ def test_a_numba_that_does_not_import_does_not_stop_a_worker(monkeypatch):
     monkeypatch.setattr(backend, "NUMBA_AVAILABLE", True)
     monkeypatch.setattr(backend, "_default_backend", "numba")
     monkeypatch.setattr(backend.importlib, "import_module", broken)
+    monkeypatch.setattr(backend, "_compiler_started", False)
     backend.start_compiler()  # the first kernel meets the error and reports it
+    assert not backend._compiler_started  # a later call tries again
 
 
 def test_every_worker_is_started_and_compiler_ready_before_the_first_task():
@@ -139,6 +142,74 @@ def test_every_worker_is_started_and_compiler_ready_before_the_first_task():
     finally:
         pool.stop()
     assert _running(workers) == []
+
+
+def _parent_and_variable(name: str) -> tuple[int, str | None]:
+    """In a worker: its parent process's pid, and the environment variable ``name``."""
+    return os.getppid(), os.environ.get(name)
+
+
+def _first_worker(pool: process_pool._Pool, name: str) -> tuple[int, str | None]:
+    try:
+        pool.started()
+        return pool.executor.submit(_parent_and_variable, name).result()
+    finally:
+        pool.stop()
+
+
+def test_later_pools_fork_their_workers_with_the_parents_environment_of_now(monkeypatch):
+    """From a process's second pool on the workers are forked from the fork server, and take
+    this process's environment as it is when their pool starts, not as the server has it."""
+    name = "WORKER_START_TEST_VARIABLE"
+    monkeypatch.delenv(name, raising=False)
+    process_pool._Pool(1).stop()  # a process's first pool spawns: it may be this one
+    monkeypatch.setenv(name, "set")
+    forked = _first_worker(process_pool._Pool(1), name)
+    server = multiprocessing.forkserver._forkserver._forkserver_pid
+    assert forked == (server, "set") and server != os.getpid()
+    monkeypatch.delenv(name)  # the server may have started with it: gone in the next workers
+    assert _first_worker(process_pool._Pool(1), name) == (server, None)
+
+
+def test_a_pool_spawns_once_a_variable_read_at_import_changed(monkeypatch):
+    """The modules the server imported read ``HQP_COMPARE_*``, ``NUMBA_*`` and the BLAS
+    threads' variables as they were when it started: with one of them changed since, the
+    pool's workers are spawned afresh."""
+    name = "HQP_COMPARE_WORKER_START_TEST"
+    monkeypatch.delenv(name, raising=False)
+    for _ in range(2):  # the server is running after a process's second pool
+        process_pool._Pool(1).stop()
+    monkeypatch.setenv(name, "changed")
+    assert _first_worker(process_pool._Pool(1), name) == (os.getpid(), "changed")
+    monkeypatch.delenv(name)
+    server = multiprocessing.forkserver._forkserver._forkserver_pid
+    assert _first_worker(process_pool._Pool(1), name) == (server, None)
+
+
+def test_a_server_holding_another_copy_of_the_package_is_not_forked_from(tmp_path):
+    """The server imports ``hqp_compare`` from its own ``sys.path`` (the working folder's):
+    run from a folder holding another copy, with this checkout put first on ``sys.path`` by
+    the script, the pools spawn, and their workers run the script's copy; no error shown."""
+    (tmp_path / "hqp_compare").mkdir()
+    (tmp_path / "hqp_compare" / "__init__.py").write_text("")  # another copy, in the folder
+    script = tmp_path / "script.py"
+    script.write_text(
+        "import sys\n"
+        f"sys.path.insert(0, {str(ROOT)!r})\n"
+        "from hqp_compare.runner import fork_server, process_pool\n"
+        "if __name__ == '__main__':\n"
+        "    for _ in range(3):\n"
+        "        pool = process_pool._Pool(1)\n"
+        "        pool.started()\n"
+        "        print(pool.executor.submit(fork_server.package_file).result())\n"
+        "        pool.stop()\n"
+        "    print(fork_server._started[2])\n")  # fmt: skip
+    proc = subprocess.run([sys.executable, str(script)], cwd=tmp_path, capture_output=True,
+                          text=True, timeout=300)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    files = proc.stdout.split()
+    assert files == [str((ROOT / "hqp_compare" / "__init__.py").resolve())] * 3 + ["False"]
+    assert proc.stderr == ""
 
 
 def test_a_pool_started_ahead_is_taken_by_the_run_of_its_size(tmp_path, monkeypatch):

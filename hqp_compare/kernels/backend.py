@@ -178,15 +178,22 @@ def _one(x: int) -> int:
     return x + 1
 
 
+#: Whether :func:`start_compiler` initialised numba's compiler in this process (or in the
+#: fork server it was forked from).
+_compiler_started = False
+
+
 def start_compiler() -> None:
     """Import numba and initialise its compiler (about 0.4 s: its typing and lowering
-    registries) by compiling a trivial function, so that the first kernel only loads or
-    compiles itself; nothing without numba or when this process's default is numpy. Only a
-    head start: an error (a numba that does not import) is left for the first kernel to
-    meet, and to report."""
-    if NUMBA_AVAILABLE and get_backend() == "numba":
+    registries) by compiling a trivial function, once per process, so that the first kernel
+    only loads or compiles itself; nothing without numba or when this process's default is
+    numpy. Only a head start: an error (a numba that does not import) is left for the first
+    kernel to meet, and to report."""
+    global _compiler_started
+    if NUMBA_AVAILABLE and get_backend() == "numba" and not _compiler_started:
         with contextlib.suppress(Exception):
             importlib.import_module("numba").njit(cache=False)(_one)(1)
+            _compiler_started = True
 
 
 class Kernel:

@@ -1,4 +1,5 @@
-"""Runs in a pool of spawned worker processes, watched for crashes and time limits.
+"""Runs in a pool of worker processes (spawned, or forked from the fork server of
+:mod:`.fork_server`), watched for crashes and time limits.
 
 First the pool compiles the kernels of the runs' strategies, one kernel family per worker at
 a time (:mod:`.compile_ahead`); the runs start in order, each once its own family is
@@ -16,7 +17,6 @@ and re-raises ``KeyboardInterrupt``; every run saved before stays saved.
 from __future__ import annotations
 
 import contextlib
-import multiprocessing
 import os
 import sys
 import time
@@ -32,6 +32,7 @@ from ..errors import UsageError
 from ..kernels.backend import COMPILE_NOTICE
 from ..main_module import spawnable_main
 from .compile_ahead import STEPS, compile_run, families_ahead, kernel_family
+from .fork_server import environment, worker_context
 from .limits import NO_LIMITS, Limits
 from .worker import SLOT, Job, init_worker, ready, run_one
 
@@ -82,14 +83,14 @@ class _Pool:
 
     def __init__(self, jobs: int) -> None:
         self.jobs = jobs
-        ctx = multiprocessing.get_context("spawn")
+        ctx = worker_context()
         self.slots: Any = ctx.Array("d", SLOT * jobs, lock=False)
         #: Workers done with their initializer.
         self.initialized: Any = ctx.Value("i", 0)
         self.executor = ProcessPoolExecutor(max_workers=jobs, mp_context=ctx,
                                             initializer=init_worker,
                                             initargs=(self.slots, ctx.Value("i", 0),
-                                                      self.initialized))  # fmt: skip
+                                                      self.initialized, environment()))  # fmt: skip
         # the executor starts a worker per task waiting for a free one: all of them, now
         self._ready: list[Future] = []
         try:

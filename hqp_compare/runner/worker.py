@@ -45,10 +45,12 @@ PARENT_POLL = 1.0
 READY_WAIT = 30.0
 
 
-def init_worker(slots: Any, counter: Any, initialized: Any) -> None:
-    """Pool initializer: claim a heartbeat slot (Ctrl-C and the compile notice are left to the
-    parent), start numba's compiler (while the parent still prepares the runs), then count
-    this worker in ``initialized``."""
+def init_worker(slots: Any, counter: Any, initialized: Any, environ: dict[str, str]) -> None:
+    """Pool initializer: take the parent's environment ``environ`` (a worker forked from the
+    fork server has the server's, :mod:`.fork_server`), claim a heartbeat slot (Ctrl-C and the
+    compile notice are left to the parent), start numba's compiler (while the parent still
+    prepares the runs; done already in a forked worker), then count this worker in
+    ``initialized``."""
     import signal
     import warnings
 
@@ -56,6 +58,9 @@ def init_worker(slots: Any, counter: Any, initialized: Any) -> None:
     from ..kernels.backend import silence_compile_notice, start_compiler
 
     global _slots, _slot, _ready
+    if environ != os.environ:
+        os.environ.clear()
+        os.environ.update(environ)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     warnings.formatwarning = format_warning
     threading.Thread(target=_exit_with_parent, daemon=True).start()
@@ -72,16 +77,37 @@ def init_worker(slots: Any, counter: Any, initialized: Any) -> None:
 def _exit_with_parent() -> None:
     """Exit this worker once its parent process is gone (killed: nothing else would stop the
     worker, which would idle on; the pool of a living parent stops its workers itself). Waits
-    on the parent's sentinel, which is ready at once if the parent died before this started."""
+    on the parent's sentinel, which is ready at once if the parent died before this started,
+    and on the parent's pid (a ``fork()``ed child of the parent may hold the sentinel's end):
+    its pid file descriptor where the system has them (ready once the parent has exited),
+    else a look every :data:`PARENT_POLL` seconds whether that pid still runs."""
     parent = multiprocessing.parent_process()
-    if parent is None:
+    if parent is None or parent.pid is None:
         return
-    # the sentinel alone misses a parent whose fork()ed child holds its end: the parent's
-    # pid is looked at too
-    while os.getppid() == parent.pid:
-        if multiprocessing.connection.wait([parent.sentinel], timeout=PARENT_POLL):
-            break
+    pid = parent.pid
+    watched: list[Any] = [parent.sentinel]
+    try:
+        watched.append(os.pidfd_open(pid))
+    except ProcessLookupError:  # gone already
+        os._exit(1)
+    except (AttributeError, OSError):  # no pid file descriptors: poll the pid
+        while _running(pid):
+            if multiprocessing.connection.wait(watched, timeout=PARENT_POLL):
+                break
+        os._exit(1)
+    multiprocessing.connection.wait(watched)
     os._exit(1)
+
+
+def _running(pid: int) -> bool:
+    """Whether process ``pid`` exists (a zombie counts: the sentinel covers it)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # it exists, as another user's
+        pass
+    return True
 
 
 def ready(workers: int) -> bool:
