@@ -2,9 +2,10 @@
 instances given inline (defined in a notebook, a script or a test).
 
 Runs execute in worker processes (:mod:`hqp_compare.runner.fork_server`), which receive each
-run's :class:`StrategySpec` by pickle. A name or a ``file.py:Class`` spec is a string the worker resolves again; an inline
-strategy travels as its cloudpickled bytes (:class:`InlineStrategySpec`), so a class defined in
-``__main__`` or inside a function works as well as an importable one.
+run's :class:`StrategySpec` by pickle. A name or a ``file.py:Class`` spec is a string the
+worker resolves again; an inline strategy travels as its cloudpickled bytes
+(:class:`InlineStrategySpec`), so a class defined in ``__main__`` or inside a function works as
+well as an importable one.
 """
 
 from __future__ import annotations
