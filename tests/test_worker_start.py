@@ -19,7 +19,7 @@ from suite_helpers import write_suite
 
 from hqp_compare.cli import main
 from hqp_compare.kernels import backend
-from hqp_compare.runner import process_pool, run_scenario
+from hqp_compare.runner import fork_server, process_pool, run_scenario
 from hqp_compare.runner.worker import init_worker
 from hqp_compare.scenario import load_scenario
 
@@ -149,47 +149,87 @@ def _parent_and_variable(name: str) -> tuple[int, str | None]:
     return os.getppid(), os.environ.get(name)
 
 
-def _first_worker(pool: process_pool._Pool, name: str) -> tuple[int, str | None]:
+def _write_to_stderr(text: str) -> int:
+    """In a worker: write ``text`` to file descriptor 2; returns its parent's pid."""
+    os.write(2, text.encode())
+    return os.getppid()
+
+
+def _in_first_worker(fn, *args):
+    """``fn(*args)`` in the worker of a new one-worker pool, which is stopped after."""
+    pool = process_pool._Pool(1)
     try:
         pool.started()
-        return pool.executor.submit(_parent_and_variable, name).result()
+        return pool.executor.submit(fn, *args).result()
     finally:
         pool.stop()
 
 
-def test_later_pools_fork_their_workers_with_the_parents_environment_of_now(monkeypatch):
+@pytest.fixture
+def fresh_fork_server(monkeypatch):
+    """No fork server running, and this process past its first pool: the next pool starts
+    the server, as from this process's state now; the server's pid, as a function. The
+    server is stopped again after the test, whose state of this module is undone."""
+    server = multiprocessing.forkserver._forkserver
+    server._stop()  # Python's own hook for its tests
+    monkeypatch.setattr(fork_server, "_pools", 1)
+    monkeypatch.setattr(fork_server, "_configured", False)
+    monkeypatch.setattr(fork_server, "_server", None)
+    yield lambda: server._forkserver_pid
+    server._stop()
+
+
+def test_later_pools_fork_their_workers_with_the_parents_environment_of_now(
+        monkeypatch, fresh_fork_server):  # fmt: skip
     """From a process's second pool on the workers are forked from the fork server, and take
     this process's environment as it is when their pool starts, not as the server has it."""
     name = "WORKER_START_TEST_VARIABLE"
-    monkeypatch.delenv(name, raising=False)
-    process_pool._Pool(1).stop()  # a process's first pool spawns: it may be this one
-    monkeypatch.setenv(name, "set")
-    forked = _first_worker(process_pool._Pool(1), name)
-    server = multiprocessing.forkserver._forkserver._forkserver_pid
-    assert forked == (server, "set") and server != os.getpid()
-    monkeypatch.delenv(name)  # the server may have started with it: gone in the next workers
-    assert _first_worker(process_pool._Pool(1), name) == (server, None)
+    monkeypatch.setenv(name, "at the server's start")
+    server = None
+    for value in ["set later", None]:  # set, then unset, after the server started
+        if value is None:
+            monkeypatch.delenv(name)
+        else:
+            monkeypatch.setenv(name, value)
+        forked = _in_first_worker(_parent_and_variable, name)
+        server = server or fresh_fork_server()
+        assert forked == (server, value) and server != os.getpid()
 
 
-def test_a_pool_spawns_once_a_variable_read_at_import_changed(monkeypatch):
-    """The modules the server imported read ``HQP_COMPARE_*``, ``NUMBA_*`` and the BLAS
-    threads' variables as they were when it started: with one of them changed since, the
-    pool's workers are spawned afresh."""
-    name = "HQP_COMPARE_WORKER_START_TEST"
+def test_a_pool_spawns_once_a_variable_read_at_import_changed(monkeypatch, fresh_fork_server):
+    """The modules the server imported read ``NUMBA_*``, ``HQP_COMPARE_BACKEND``, the BLAS
+    threads' variables and the like as they were when it started: with one of them changed
+    since, the pool's workers are spawned afresh; changed back, they fork again."""
+    name = "NUMBA_WORKER_START_TEST"  # numba reads its own names only: nothing else changes
     monkeypatch.delenv(name, raising=False)
-    for _ in range(2):  # the server is running after a process's second pool
-        process_pool._Pool(1).stop()
+    assert _in_first_worker(_parent_and_variable, name) == (fresh_fork_server(), None)
     monkeypatch.setenv(name, "changed")
-    assert _first_worker(process_pool._Pool(1), name) == (os.getpid(), "changed")
+    assert _in_first_worker(_parent_and_variable, name) == (os.getpid(), "changed")
     monkeypatch.delenv(name)
-    server = multiprocessing.forkserver._forkserver._forkserver_pid
-    assert _first_worker(process_pool._Pool(1), name) == (server, None)
+    assert _in_first_worker(_parent_and_variable, name) == (fresh_fork_server(), None)
+
+
+def test_a_pool_spawns_once_the_standard_error_is_another_file(tmp_path, fresh_fork_server):
+    """A worker forked from the server writes to the server's standard error: once this
+    process's is redirected to another file, the pool spawns, and its worker writes there."""
+    assert _in_first_worker(_write_to_stderr, "") == fresh_fork_server()
+    saved = os.dup(2)
+    try:
+        with open(tmp_path / "stderr", "wb") as file:
+            os.dup2(file.fileno(), 2)
+        parent = _in_first_worker(_write_to_stderr, "the worker's line\n")
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+    assert parent == os.getpid()
+    assert (tmp_path / "stderr").read_text() == "the worker's line\n"
 
 
 def test_a_server_holding_another_copy_of_the_package_is_not_forked_from(tmp_path):
-    """The server imports ``hqp_compare`` from its own ``sys.path`` (the working folder's):
-    run from a folder holding another copy, with this checkout put first on ``sys.path`` by
-    the script, the pools spawn, and their workers run the script's copy; no error shown."""
+    """A script run from a folder holding another copy of the package, with this checkout put
+    first on ``sys.path``: its workers run the checkout's copy, forked or spawned, with no
+    error shown. Before Python 3.12.8 and 3.13.1 the server imports the folder's copy (it
+    ignores the parent's ``sys.path``): the pools then spawn."""
     (tmp_path / "hqp_compare").mkdir()
     (tmp_path / "hqp_compare" / "__init__.py").write_text("")  # another copy, in the folder
     script = tmp_path / "script.py"
@@ -203,12 +243,15 @@ def test_a_server_holding_another_copy_of_the_package_is_not_forked_from(tmp_pat
         "        pool.started()\n"
         "        print(pool.executor.submit(fork_server.package_file).result())\n"
         "        pool.stop()\n"
-        "    print(fork_server._started[2])\n")  # fmt: skip
+        "    print(fork_server._server[2])\n")  # fmt: skip
     proc = subprocess.run([sys.executable, str(script)], cwd=tmp_path, capture_output=True,
                           text=True, timeout=300)  # fmt: skip
     assert proc.returncode == 0, proc.stderr
-    files = proc.stdout.split()
-    assert files == [str((ROOT / "hqp_compare" / "__init__.py").resolve())] * 3 + ["False"]
+    *files, same = proc.stdout.split()
+    assert files == [str((ROOT / "hqp_compare" / "__init__.py").resolve())] * 3
+    version = sys.version_info[:3]
+    if version < (3, 12, 8) or (3, 13) <= version < (3, 13, 1):
+        assert same == "False"
     assert proc.stderr == ""
 
 

@@ -23,7 +23,7 @@ compiled function of the package. Per-step results that are pure round-off in bo
 (e.g. the ``alpha`` scale of a contribution with no freedom left) may differ.
 
 Compilation. Kernels compile lazily on their first call and are cached on disk (``cache=True``),
-so that later processes (the runner's spawned workers included) load them instead of compiling:
+so that later processes (the runner's workers included) load them instead of compiling:
 see :func:`.warm_up.warm_up` for the costs. numba looks for a writable cache directory
 (``NUMBA_CACHE_DIR``, ``__pycache__`` next to the source, its user-wide cache directory); where
 there is none the kernels are compiled in every process instead. Editing a kernel's file or any

@@ -3,33 +3,38 @@ from its second pool on they are forked from a fork server that has already impo
 worker needs.
 
 A spawned worker imports numpy, numba (and scipy, numba's BLAS check) and this package, and
-initialises numba's compiler before its first run: about 1-1.5 s of CPU, at every pool start.
+initialises numba's compiler before its first run: about 1.3-1.5 s of CPU, at every pool start.
 With Python's ``forkserver`` start method that is done once per process: the server imports
 :mod:`.fork_preload`, and each worker is a fork of it (milliseconds), then prepared as a
 spawned one is (the parent's ``sys.path``, working folder and main module, imported as
 ``__mp_main__``). The first pool spawns all the same: its workers import side by side, while
-a server would import alone before the first fork (0.5-1 s more for a single run, such as the
-CLI's); the server starts with the second pool, which waits for its imports about as long as
-for spawned workers, and every later pool starts in milliseconds (a notebook's or a test
-suite's many runs).
+a server would import alone before the first fork (about 0.5-1 s more for a single run, such
+as the CLI's); the server starts with the second pool, which waits for its imports about as
+long as for spawned workers, and every later pool starts in milliseconds (a notebook's or a
+test suite's many runs; a pool of another size or a crash's retry within one run).
 
-A fork inherits what the server read when it started, where a spawned worker reads the
-parent's current state:
+A fork inherits what the server took when it started, where a spawned worker takes the
+parent's present state:
 
 - the environment: each worker takes the parent's current one (:func:`environment`, applied
   by :func:`~.worker.init_worker`), but the modules the server imported have already read
-  theirs. A pool therefore forks only while the variables read at import
-  (:data:`IMPORT_TIME_PREFIXES`: numba's configuration, this package's backend, the BLAS
-  threads) are those the server started with; otherwise it spawns.
-- the standard streams: those of the parent when the server started.
-- the package itself: the server imports ``hqp_compare`` from its own ``sys.path`` (the
-  working folder's, not a script's folder, nor a path the parent added at run time), which may
-  find another copy than the parent's. A fork of a new server therefore first reports the
-  file of its ``hqp_compare`` (:func:`_same_package`); if it is not the parent's, every pool
-  spawns.
+  theirs, and the dynamic loader its ``LD_*``. A pool forks only while the variables of
+  :data:`IMPORT_TIME_VARIABLES` are those the server started with; otherwise it spawns.
+- the standard output and error: a pool forks only while they are the files the server
+  started with (:func:`inherited_state`); a redirection since (``capfd``, a notebook's
+  capture of the file descriptors) makes it spawn.
+- the package itself: before Python 3.12.8 and 3.13.1 the server imports ``hqp_compare`` from
+  its own ``sys.path`` (the working folder, not a script's folder, nor a path the parent
+  added), which may find another copy than the parent's; later Pythons use the parent's
+  ``sys.path`` of the server's start. A fork of each new server therefore first reports the
+  file of its ``hqp_compare`` (:func:`_same_package`); if it is not the parent's, the pools
+  spawn. Edits to the package's own source after the server started reach spawned workers
+  only (a plugin's module is imported by each worker, forked or not).
+- CPU affinity and resource limits: the server's.
 
 Where the ``forkserver`` method does not exist (Windows) or the server was started by
-someone else (its imports and environment unknown), every pool spawns.
+someone else (its imports and environment unknown), every pool spawns; so does a process
+``fork()``ed from one that started the server (:func:`_forget`).
 """
 
 from __future__ import annotations
@@ -38,32 +43,37 @@ import multiprocessing
 import multiprocessing.forkserver
 import os
 import sys
+import threading
 from typing import Any
 
+from ..kernels.backend import BACKEND_ENV_VAR
 from ..main_module import without_main
 
-#: Environment variables read when the server's modules are imported (numba's ``NUMBA_*``
-#: configuration, :data:`~hqp_compare.kernels.backend.BACKEND_ENV_VAR`, the BLAS libraries'
-#: threads): a change of any of them after the server started makes the pools spawn.
-IMPORT_TIME_PREFIXES = ("NUMBA_", "HQP_COMPARE_", "OMP_", "OPENBLAS_", "MKL_", "PYTHON")
+#: Environment variables (the names that start so) read when the server's modules are
+#: imported or its libraries loaded: numba's configuration, numpy's, the BLAS and OpenMP
+#: libraries' threads, the dynamic loader's, Python's own, this package's backend.
+IMPORT_TIME_VARIABLES = ("NUMBA_", "NPY_", "OMP_", "OPENBLAS_", "MKL_", "KMP_", "GOMP_",
+                         "BLIS_", "LD_", "PYTHON", BACKEND_ENV_VAR)  # fmt: skip
 
 #: The module the server imports before it forks.
 PRELOAD = "hqp_compare.runner.fork_preload"
 
-#: How long [s] the first fork of a new server may take to report its package (the server
-#: imports first: about 1-2 s).
+#: How long [s] the probe forked from a new server may take to report its package, once the
+#: server (which imports first, about 1-2 s) has forked it.
 PROBE_WAIT = 60.0
 
-#: ``(pid, import-time variables, same package)`` of the server as this module last saw it
-#: start.
-_started: tuple[int, dict[str, str], bool] | None = None
+_lock = threading.Lock()
+#: Whether this process set the server's preload (before anyone started it).
+_configured = False
+#: ``(pid, inherited state, same package)`` of the server as this process last saw it start.
+_server: tuple[int, tuple, bool] | None = None
 #: Pools whose workers this process started.
 _pools = 0
 
 
 def import_time_variables() -> dict[str, str]:
-    """This process's environment variables that modules read when imported."""
-    return {k: v for k, v in os.environ.items() if k.startswith(IMPORT_TIME_PREFIXES)}
+    """This process's environment variables of :data:`IMPORT_TIME_VARIABLES`."""
+    return {k: v for k, v in os.environ.items() if k.startswith(IMPORT_TIME_VARIABLES)}
 
 
 def environment() -> dict[str, str]:
@@ -71,30 +81,54 @@ def environment() -> dict[str, str]:
     return dict(os.environ)
 
 
+def _stream_files() -> tuple[tuple[int, int] | None, ...]:
+    """``(device, inode)`` of this process's standard output and error (None: closed)."""
+    files: list[tuple[int, int] | None] = []
+    for fd in (1, 2):
+        try:
+            st = os.fstat(fd)
+        except OSError:
+            files.append(None)
+        else:
+            files.append((st.st_dev, st.st_ino))
+    return tuple(files)
+
+
+def inherited_state() -> tuple:
+    """What a worker forked from the server takes from it rather than from this process:
+    :func:`import_time_variables` and the files of the standard output and error."""
+    return import_time_variables(), _stream_files()
+
+
 def worker_context() -> Any:
     """The multiprocessing context of the next pool's workers: ``spawn`` for this process's
-    first pool; then the fork server's where it holds this process's import-time variables
-    (started now, or again if it died, with this process's environment), else ``spawn``."""
-    global _started, _pools
-    _pools += 1
+    first pool; then the fork server's where it holds this process's :func:`inherited_state`
+    and package (started now, or again if it died, from this process), else ``spawn``."""
+    global _pools, _configured, _server
     spawn = multiprocessing.get_context("spawn")
-    if _pools == 1 or "forkserver" not in multiprocessing.get_all_start_methods():
-        return spawn
-    server = multiprocessing.forkserver._forkserver
-    if _started is None:
-        if getattr(server, "_forkserver_pid", None) is not None:
-            return spawn  # someone else's server: its imports and environment are unknown
-        server.set_forkserver_preload([PRELOAD])
-    server.ensure_running()  # returns at once: the server imports while the pool prepares
-    pid = getattr(server, "_forkserver_pid", None)
-    if pid is None:
-        return spawn
-    forkserver = multiprocessing.get_context("forkserver")
-    if _started is None or _started[0] != pid:
-        _started = (pid, import_time_variables(), _same_package(forkserver))
-    if not _started[2] or _started[1] != import_time_variables():
-        return spawn
-    return forkserver
+    with _lock:
+        _pools += 1
+        if _pools == 1 or "forkserver" not in multiprocessing.get_all_start_methods():
+            return spawn
+        server = multiprocessing.forkserver._forkserver
+        if not _configured:
+            if getattr(server, "_forkserver_pid", None) is not None:
+                return spawn  # someone else's server: its imports and environment are unknown
+            server.set_forkserver_preload([PRELOAD])
+            _configured = True
+        forkserver = multiprocessing.get_context("forkserver")
+        try:
+            server.ensure_running()  # starts it if need be; it imports in the background
+            pid = getattr(server, "_forkserver_pid", None)
+            if pid is None:
+                return spawn
+            if _server is None or _server[0] != pid:
+                _server = (pid, inherited_state(), _same_package(forkserver))
+        except (OSError, EOFError):  # it could not start, or died while it imported
+            return spawn
+        if not _server[2] or _server[1] != inherited_state():
+            return spawn
+        return forkserver
 
 
 def package_file() -> str:
@@ -111,23 +145,36 @@ _REPORT_PACKAGE = ("import sys\n"
 
 def _same_package(forkserver: Any) -> bool:
     """Whether a process forked from the server runs this process's ``hqp_compare``. The
-    probe is started without the main module (it needs none: an unguarded script would stop
-    it, and a script importing from another copy would fail in it)."""
+    probe starts without the main module (it needs none: an unguarded script would stop it,
+    and a script importing from another copy would fail in it); its start waits for the
+    server's imports, and other threads see an empty ``__main__`` meanwhile."""
     receive, send = forkserver.Pipe(duplex=False)
-    with without_main():
-        probe = forkserver.Process(target=exec, args=(_REPORT_PACKAGE, {"send": send}),
-                                   daemon=True, name="hqp_compare fork server probe")  # fmt: skip
-        probe.start()
-    send.close()
+    probe = forkserver.Process(target=exec, args=(_REPORT_PACKAGE, {"send": send}), daemon=True,
+                               name="hqp_compare fork server probe")  # fmt: skip
     try:
+        with without_main():
+            probe.start()
+        send.close()
         if not receive.poll(PROBE_WAIT):
             return False
         file = receive.recv()
-    except (EOFError, OSError):  # it died
+    except (EOFError, OSError):  # the server or the probe died
         return False
     finally:
+        send.close()
         receive.close()
         if probe.is_alive():
             probe.kill()
-        probe.join()
+        if probe.pid is not None:
+            probe.join()
     return isinstance(file, str) and os.path.realpath(file) == package_file()
+
+
+def _forget() -> None:
+    """In a ``fork()``ed child: the server is its parent's (its pid is not the child's to
+    wait for), so the child's pools spawn; a lock held at the fork is not the child's."""
+    global _configured, _server, _lock
+    _configured, _server, _lock = False, None, threading.Lock()
+
+
+os.register_at_fork(after_in_child=_forget)

@@ -80,7 +80,9 @@ def _exit_with_parent() -> None:
     on the parent's sentinel, which is ready at once if the parent died before this started,
     and on the parent's pid (a ``fork()``ed child of the parent may hold the sentinel's end):
     its pid file descriptor where the system has them (ready once the parent has exited),
-    else a look every :data:`PARENT_POLL` seconds whether that pid still runs."""
+    else a look every :data:`PARENT_POLL` seconds at this process's parent (a spawned worker's
+    is the pool's process until it dies) or, forked from the fork server, whether the pool's
+    process still exists."""
     parent = multiprocessing.parent_process()
     if parent is None or parent.pid is None:
         return
@@ -90,8 +92,9 @@ def _exit_with_parent() -> None:
         watched.append(os.pidfd_open(pid))
     except ProcessLookupError:  # gone already
         os._exit(1)
-    except (AttributeError, OSError):  # no pid file descriptors: poll the pid
-        while _running(pid):
+    except (AttributeError, OSError):  # no pid file descriptors: poll
+        spawned = os.getppid() == pid
+        while os.getppid() == pid if spawned else _exists(pid):
             if multiprocessing.connection.wait(watched, timeout=PARENT_POLL):
                 break
         os._exit(1)
@@ -99,8 +102,8 @@ def _exit_with_parent() -> None:
     os._exit(1)
 
 
-def _running(pid: int) -> bool:
-    """Whether process ``pid`` exists (a zombie counts: the sentinel covers it)."""
+def _exists(pid: int) -> bool:
+    """Whether process ``pid`` exists (a zombie, exited but not yet waited for, counts)."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:

@@ -17,7 +17,7 @@ A strategy can also be named ad hoc, without packaging, as ``path/to/file.py:Cla
 relative path is relative to the working directory; :func:`absolute_spec` makes it absolute,
 from a scenario file's folder first) or ``package.module:ClassName`` (found on ``sys.path``,
 then in the working directory). Such specs are plain strings, so they resolve the same way in
-the spawned worker processes of :mod:`hqp_compare.runner`.
+the worker processes of :mod:`hqp_compare.runner`.
 
 Tests that change the registry do so inside :func:`isolated_registry`, which restores it.
 """
