@@ -13,8 +13,9 @@ import pytest
 import tomllib
 from suite_helpers import PROBE, fingerprint, log_lines, strategies_toml, write_suite
 
+from hqp_compare import fork_server
 from hqp_compare.cli import main
-from hqp_compare.runner import fork_server, process_pool, run_scenario
+from hqp_compare.runner import process_pool, run_scenario
 from hqp_compare.scenario import ScenarioError, load_scenario, scenario_summary
 from hqp_compare.scenario.loader import canonical_text
 from hqp_compare.schema import TIMING_COLUMNS
@@ -62,8 +63,8 @@ def test_forked_and_spawned_workers_give_the_same_tables(tmp_path, monkeypatch):
     choose = process_pool.worker_context
 
     def recorded(spawn: bool):
-        def context():
-            ctx = multiprocessing.get_context("spawn") if spawn else choose()
+        def context(preload: str):
+            ctx = multiprocessing.get_context("spawn") if spawn else choose(preload)
             methods.append(ctx.get_start_method())
             return ctx
         return context

@@ -17,11 +17,13 @@ import pytest
 from conftest import PAPER, ROOT
 from suite_helpers import write_suite
 
+from hqp_compare import fork_server
 from hqp_compare.cli import main
 from hqp_compare.kernels import backend
-from hqp_compare.runner import fork_server, process_pool, run_scenario
+from hqp_compare.runner import process_pool, run_scenario
 from hqp_compare.runner.worker import init_worker
 from hqp_compare.scenario import load_scenario
+from hqp_compare.strategies import contained
 
 #: These tests read the processes' states in /proc.
 pytestmark = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc")
@@ -225,6 +227,27 @@ def test_a_pool_spawns_once_the_standard_error_is_another_file(tmp_path, fresh_f
     assert (tmp_path / "stderr").read_text() == "the worker's line\n"
 
 
+def test_the_plugin_check_forks_from_a_running_server_only(tmp_path, monkeypatch,
+                                                          fresh_fork_server):  # fmt: skip
+    """The plugin check's process is spawned while no server runs (it starts none), forked
+    from the server once it runs, and takes this process's environment of the moment."""
+    (tmp_path / "where.py").write_text(
+        "import os\nfrom pathlib import Path\n\nfrom hqp_compare import Strategy, get_strategy\n"
+        "\n\nclass Where(Strategy):\n    name = 'where'\n\n    def __init__(self):\n"
+        "        Path(os.environ['WHERE_FILE']).write_text(str(os.getppid()))\n"
+        "        self.inner = get_strategy('clip')\n\n    def solve(self, problem):\n"
+        "        return self.inner.solve(problem)\n")  # fmt: skip
+    spec = [(f"{tmp_path / 'where.py'}:Where", {})]
+    parents = []
+    for name in ["before", "after"]:  # the server started between the two checks
+        monkeypatch.setenv("WHERE_FILE", str(tmp_path / name))
+        assert contained.check_strategies(spec) == [None]
+        parents.append(int((tmp_path / name).read_text()))
+        if name == "before":
+            _in_first_worker(os.getpid)
+    assert parents == [os.getpid(), fresh_fork_server()]
+
+
 def test_a_server_holding_another_copy_of_the_package_is_not_forked_from(tmp_path):
     """A script run from a folder holding another copy of the package, with this checkout put
     first on ``sys.path``: its workers run the checkout's copy, forked or spawned, with no
@@ -236,7 +259,8 @@ def test_a_server_holding_another_copy_of_the_package_is_not_forked_from(tmp_pat
     script.write_text(
         "import sys\n"
         f"sys.path.insert(0, {str(ROOT)!r})\n"
-        "from hqp_compare.runner import fork_server, process_pool\n"
+        "from hqp_compare import fork_server\n"
+        "from hqp_compare.runner import process_pool\n"
         "if __name__ == '__main__':\n"
         "    for _ in range(3):\n"
         "        pool = process_pool._Pool(1)\n"

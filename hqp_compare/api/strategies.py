@@ -1,7 +1,7 @@
 """The strategies of a run beyond its scenario's: spec strings, and Strategy classes or
 instances given inline (defined in a notebook, a script or a test).
 
-Runs execute in worker processes (:mod:`hqp_compare.runner.fork_server`), which receive each
+Runs execute in worker processes (:mod:`hqp_compare.fork_server`), which receive each
 run's :class:`StrategySpec` by pickle. A name or a ``file.py:Class`` spec is a string the
 worker resolves again; an inline strategy travels as its cloudpickled bytes
 (:class:`InlineStrategySpec`), so a class defined in ``__main__`` or inside a function works as

@@ -1,8 +1,9 @@
-"""What the fork server of :mod:`.fork_server` imports before it forks a worker: the worker's
-modules, and numba's compiler initialised (:func:`~hqp_compare.kernels.backend.start_compiler`),
-so that a forked worker only loads or compiles its kernels. Imported by that server only, which
-ignores Ctrl-C from here on (the parent stops it and its workers; Python's server ignores it only
-once its imports are done, and a Ctrl-C meanwhile printed a traceback)."""
+"""What the fork server of :mod:`hqp_compare.fork_server` imports before it forks a worker: the
+worker's modules, and numba's compiler initialised
+(:func:`~hqp_compare.kernels.backend.start_compiler`), so that a forked worker only loads or
+compiles its kernels. Imported by that server only, which ignores Ctrl-C from here on (the
+parent stops it and its workers; Python's server ignores it only once its imports are done, and
+a Ctrl-C meanwhile printed a traceback)."""
 
 import signal
 

@@ -1,5 +1,5 @@
 """Runs in a pool of worker processes (spawned, or forked from the fork server of
-:mod:`.fork_server`), watched for crashes and time limits.
+:mod:`hqp_compare.fork_server`), watched for crashes and time limits.
 
 First the pool compiles the kernels of the runs' strategies, one kernel family per worker at
 a time (:mod:`.compile_ahead`); the runs start in order, each once its own family is
@@ -29,10 +29,10 @@ from typing import TYPE_CHECKING, Any
 from tqdm import tqdm
 
 from ..errors import UsageError
+from ..fork_server import environment, worker_context
 from ..kernels.backend import COMPILE_NOTICE
 from ..main_module import spawnable_main
 from .compile_ahead import STEPS, compile_run, families_ahead, kernel_family
-from .fork_server import environment, worker_context
 from .limits import NO_LIMITS, Limits
 from .worker import SLOT, Job, init_worker, ready, run_one
 
@@ -46,6 +46,8 @@ Finish = Callable[[dict, "Trace | None"], None]
 IN_FLIGHT = 2
 #: How often [s] the parent looks at the heartbeats when a time limit is set.
 POLL = 0.05
+#: The module the fork server imports before it forks a worker (:mod:`.fork_preload`).
+FORK_PRELOAD = "hqp_compare.runner.fork_preload"
 #: After how long [s] a compile stage still running means compiling, not loading, kernels.
 NOTICE_AFTER = 3.0
 
@@ -83,7 +85,7 @@ class _Pool:
 
     def __init__(self, jobs: int) -> None:
         self.jobs = jobs
-        ctx = worker_context()
+        ctx = worker_context(FORK_PRELOAD)
         self.slots: Any = ctx.Array("d", SLOT * jobs, lock=False)
         #: Workers done with their initializer.
         self.initialized: Any = ctx.Value("i", 0)

@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from ..errors import SimulationError
+from ..fork_server import take_environment
 from ..interrupts import contained, watch
 from ..kernels.backend import get_backend, use_backend
 from ..metrics import run_metrics, task_metrics
@@ -47,10 +48,10 @@ READY_WAIT = 30.0
 
 def init_worker(slots: Any, counter: Any, initialized: Any, environ: dict[str, str]) -> None:
     """Pool initializer: take the parent's environment ``environ`` (a worker forked from the
-    fork server has the server's, :mod:`.fork_server`), claim a heartbeat slot (Ctrl-C and the
-    compile notice are left to the parent), start numba's compiler (while the parent still
-    prepares the runs; done already in a forked worker), then count this worker in
-    ``initialized``."""
+    fork server has the server's, :mod:`hqp_compare.fork_server`), claim a heartbeat slot
+    (Ctrl-C and the compile notice are left to the parent), start numba's compiler (while the
+    parent still prepares the runs; done already in a forked worker), then count this worker
+    in ``initialized``."""
     import signal
     import warnings
 
@@ -58,9 +59,7 @@ def init_worker(slots: Any, counter: Any, initialized: Any, environ: dict[str, s
     from ..kernels.backend import silence_compile_notice, start_compiler
 
     global _slots, _slot, _ready
-    if environ != os.environ:
-        os.environ.clear()
-        os.environ.update(environ)
+    take_environment(environ)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     warnings.formatwarning = format_warning
     threading.Thread(target=_exit_with_parent, daemon=True).start()

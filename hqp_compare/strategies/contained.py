@@ -2,7 +2,8 @@
 
 A scenario's strategies are built once when it loads, to name a bad name or parameter before
 any run. A built-in is built here; a plugin (entry point, ``file.py:Class``, ``module:Class``)
-is imported and built in one spawned process for all of them, so that its import or
+is imported and built in one process for all of them (spawned, or forked from the runner's
+fork server while it runs: :func:`~hqp_compare.fork_server.running_context`), so that its import or
 constructor can neither hang this process past the run time limit (:func:`load_limit`, set
 from ``--run-timeout``) nor kill it (a segfault is one line naming the plugin). The file
 each plugin class was found in is kept (:func:`source_of`), so that a run's identity
@@ -13,7 +14,6 @@ from __future__ import annotations
 
 import contextlib
 import inspect
-import multiprocessing
 import signal
 from collections.abc import Iterator, Mapping, Sequence
 from typing import Any
@@ -78,13 +78,14 @@ def _build(name: str, params: Mapping[str, object]) -> Exception | None:
 
 
 def _in_process(specs: list[tuple[str, Mapping[str, object]]]) -> list[Exception | None]:
+    from ..fork_server import environment, running_context
     from ..main_module import spawnable_main
 
-    ctx = multiprocessing.get_context("spawn")
+    ctx = running_context()  # forked from the runner's fork server where it runs
     receive, send = ctx.Pipe(duplex=False)
     with spawnable_main():
-        process = ctx.Process(target=_load, args=(specs, send, get_backend()), daemon=True,
-                              name="hqp_compare plugin load")  # fmt: skip
+        process = ctx.Process(target=_load, args=(specs, send, get_backend(), environment()),
+                              daemon=True, name="hqp_compare plugin load")  # fmt: skip
         process.start()
     send.close()
     errors: list[Exception | None] = []
@@ -116,12 +117,17 @@ def _death(exitcode: int | None) -> str:
     return f"exit code {exitcode}"
 
 
-def _load(specs: list[tuple[str, Mapping[str, object]]], send: Any, backend: str) -> None:
-    """In the spawned process: build each spec under the caller's kernel ``backend`` (as the
-    runs are), send (error or None, its class's file)."""
+def _load(specs: list[tuple[str, Mapping[str, object]]], send: Any, backend: str,
+          environ: dict[str, str]) -> None:  # fmt: skip
+    """In the plugin check's process (spawned, or forked from the fork server): take the
+    caller's environment ``environ``, build each spec under the caller's kernel ``backend``
+    (as the runs are), send (error or None, its class's file)."""
     import warnings
 
     from ..errors import format_warning
+    from ..fork_server import take_environment
+
+    take_environment(environ)
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's
     warnings.formatwarning = format_warning  # one line each, as the CLI's and the workers'

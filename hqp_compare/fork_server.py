@@ -1,12 +1,13 @@
 """Where the runner's worker processes come from: a process's first pool spawns its workers;
 from its second pool on they are forked from a fork server that has already imported what a
-worker needs.
+worker needs (:func:`worker_context`); the plugin check's process is forked from that server
+when it runs, else spawned (:func:`running_context`).
 
 A spawned worker imports numpy, numba (and scipy, numba's BLAS check) and this package, and
 initialises numba's compiler before its first run: about 1.3-1.5 s of CPU, at every pool start.
 With Python's ``forkserver`` start method that is done once per process: the server imports
-:mod:`.fork_preload`, and each worker is a fork of it (milliseconds), then prepared as a
-spawned one is (the parent's ``sys.path``, working folder and main module, imported as
+:mod:`hqp_compare.runner.fork_preload`, and each worker is a fork of it (milliseconds), then
+prepared as a spawned one is (the parent's ``sys.path``, working folder and main module, imported as
 ``__mp_main__``). The first pool spawns all the same: its workers import side by side, while
 a server would import alone before the first fork (about 0.5-1 s more for a single run, such
 as the CLI's); the server starts with the second pool, which waits for its imports about as
@@ -46,17 +47,14 @@ import sys
 import threading
 from typing import Any
 
-from ..kernels.backend import BACKEND_ENV_VAR
-from ..main_module import without_main
+from .kernels.backend import BACKEND_ENV_VAR
+from .main_module import without_main
 
 #: Environment variables (the names that start so) read when the server's modules are
 #: imported or its libraries loaded: numba's configuration, numpy's, the BLAS and OpenMP
 #: libraries' threads, the dynamic loader's, Python's own, this package's backend.
 IMPORT_TIME_VARIABLES = ("NUMBA_", "NPY_", "OMP_", "OPENBLAS_", "MKL_", "KMP_", "GOMP_",
                          "BLIS_", "LD_", "PYTHON", BACKEND_ENV_VAR)  # fmt: skip
-
-#: The module the server imports before it forks.
-PRELOAD = "hqp_compare.runner.fork_preload"
 
 #: How long [s] the probe forked from a new server may take to report its package, once the
 #: server (which imports first, about 1-2 s) has forked it.
@@ -81,6 +79,13 @@ def environment() -> dict[str, str]:
     return dict(os.environ)
 
 
+def take_environment(environ: dict[str, str]) -> None:
+    """In a worker: make ``environ`` (its parent's :func:`environment`) this process's own."""
+    if environ != os.environ:
+        os.environ.clear()
+        os.environ.update(environ)
+
+
 def _stream_files() -> tuple[tuple[int, int] | None, ...]:
     """``(device, inode)`` of this process's standard output and error (None: closed)."""
     files: list[tuple[int, int] | None] = []
@@ -100,35 +105,56 @@ def inherited_state() -> tuple:
     return import_time_variables(), _stream_files()
 
 
-def worker_context() -> Any:
+def worker_context(preload: str) -> Any:
     """The multiprocessing context of the next pool's workers: ``spawn`` for this process's
-    first pool; then the fork server's where it holds this process's :func:`inherited_state`
-    and package (started now, or again if it died, from this process), else ``spawn``."""
-    global _pools, _configured, _server
-    spawn = multiprocessing.get_context("spawn")
+    first pool; then the fork server's (importing the module ``preload`` before it forks)
+    where it holds this process's :func:`inherited_state` and package (started now, or again
+    if it died, from this process), else ``spawn``."""
+    global _pools, _configured
     with _lock:
         _pools += 1
         if _pools == 1 or "forkserver" not in multiprocessing.get_all_start_methods():
-            return spawn
+            return multiprocessing.get_context("spawn")
         server = multiprocessing.forkserver._forkserver
         if not _configured:
             if getattr(server, "_forkserver_pid", None) is not None:
-                return spawn  # someone else's server: its imports and environment are unknown
-            server.set_forkserver_preload([PRELOAD])
+                # someone else's server: its imports and environment are unknown
+                return multiprocessing.get_context("spawn")
+            server.set_forkserver_preload([preload])
             _configured = True
-        forkserver = multiprocessing.get_context("forkserver")
-        try:
+        return _checked(server, start=True)
+
+
+def running_context() -> Any:
+    """The fork server's context where this process started it, it runs and holds this
+    process's :func:`inherited_state` and package, else ``spawn``; never starts a server (a
+    single process to start, such as the plugin check's, is no quicker waiting for one)."""
+    with _lock:
+        server = multiprocessing.forkserver._forkserver
+        if not _configured or getattr(server, "_forkserver_pid", None) is None:
+            return multiprocessing.get_context("spawn")
+        return _checked(server, start=False)
+
+
+def _checked(server: Any, start: bool) -> Any:
+    """The fork server's context if it holds this process's :func:`inherited_state` and
+    package (``start``: started first if it is not running, or died), else ``spawn``."""
+    global _server
+    spawn = multiprocessing.get_context("spawn")
+    forkserver = multiprocessing.get_context("forkserver")
+    try:
+        if start:
             server.ensure_running()  # starts it if need be; it imports in the background
-            pid = getattr(server, "_forkserver_pid", None)
-            if pid is None:
-                return spawn
-            if _server is None or _server[0] != pid:
-                _server = (pid, inherited_state(), _same_package(forkserver))
-        except (OSError, EOFError):  # it could not start, or died while it imported
+        pid = getattr(server, "_forkserver_pid", None)
+        if pid is None:
             return spawn
-        if not _server[2] or _server[1] != inherited_state():
-            return spawn
-        return forkserver
+        if _server is None or _server[0] != pid:
+            _server = (pid, inherited_state(), _same_package(forkserver))
+    except (OSError, EOFError):  # it could not start, or died while it imported
+        return spawn
+    if not _server[2] or _server[1] != inherited_state():
+        return spawn
+    return forkserver
 
 
 def package_file() -> str:
