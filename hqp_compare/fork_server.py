@@ -18,9 +18,10 @@ A fork inherits what the server took when it started, where a spawned worker tak
 parent's present state:
 
 - the environment: each worker takes the parent's current one (:func:`environment`, applied
-  by :func:`~.worker.init_worker`), but the modules the server imported have already read
-  theirs, and the dynamic loader its ``LD_*``. A pool forks only while the variables of
-  :data:`IMPORT_TIME_VARIABLES` are those the server started with; otherwise it spawns.
+  by :func:`take_environment` in :func:`~hqp_compare.runner.worker.init_worker`), but the
+  modules the server imported have already read theirs, and the dynamic loader its ``LD_*``.
+  A pool forks only while the variables of :data:`IMPORT_TIME_VARIABLES` are those the server
+  started with; otherwise it spawns.
 - the standard output and error: a pool forks only while they are the files the server
   started with (:func:`inherited_state`); a redirection since (``capfd``, a notebook's
   capture of the file descriptors) makes it spawn.

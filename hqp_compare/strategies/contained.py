@@ -19,6 +19,7 @@ from collections.abc import Iterator, Mapping, Sequence
 from typing import Any
 
 from ..errors import StrategyError
+from ..fork_server import environment, running_context, take_environment
 from ..kernels.backend import get_backend, use_backend
 from . import registry
 
@@ -78,7 +79,6 @@ def _build(name: str, params: Mapping[str, object]) -> Exception | None:
 
 
 def _in_process(specs: list[tuple[str, Mapping[str, object]]]) -> list[Exception | None]:
-    from ..fork_server import environment, running_context
     from ..main_module import spawnable_main
 
     ctx = running_context()  # forked from the runner's fork server where it runs
@@ -125,8 +125,6 @@ def _load(specs: list[tuple[str, Mapping[str, object]]], send: Any, backend: str
     import warnings
 
     from ..errors import format_warning
-    from ..fork_server import take_environment
-
     take_environment(environ)
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's
