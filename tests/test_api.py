@@ -46,9 +46,9 @@ def paper_data(path) -> dict:
 def test_api_and_cli_give_the_same_tables_and_load_round_trips(tmp_path):
     scenario = short_paper(tmp_path)
     assert main(["run", str(scenario), "--out", str(tmp_path / "cli"), "--strategies",
-                 "alpha,clip", "--jobs", "2", "--no-progress"]) == 0  # fmt: skip
+                 "alpha,clip", "--jobs", "2", "--no-progress", "--no-figures"]) == 0  # fmt: skip
     folder = run(scenario, strategies=["alpha", "clip"], out=tmp_path / "api", jobs=2,
-                 progress=False)  # fmt: skip
+                 progress=False, figures=False)  # fmt: skip
     memory = run(paper_data(scenario), strategies=["clip", "alpha"], jobs=2, progress=False)
     cli = load(tmp_path / "cli")
     assert_same_tables(cli, folder)
@@ -246,6 +246,7 @@ def test_a_strategy_that_cannot_be_pickled_is_a_clear_error(tmp_path):
         (lambda tmp: run(PAPER, jobs=True), UsageError, "jobs must be int, got True"),
         (lambda tmp: run(PAPER, rerun="yes"), UsageError, "rerun must be bool, got 'yes'"),
         (lambda tmp: run(PAPER, traces="no"), UsageError, "traces must be bool, got 'no'"),
+        (lambda tmp: run(PAPER, figures=0), UsageError, "figures must be bool, got 0"),
         (lambda tmp: run(PAPER, run_timeout="5"), UsageError,
          "run_timeout must be int or float, got '5'"),
         (lambda tmp: run(PAPER, case_ids="nope"), ScenarioError, "cases ['nope'] are not in"),

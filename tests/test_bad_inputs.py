@@ -438,7 +438,7 @@ def test_warnings_are_one_line_in_the_cli_and_its_workers(tmp_path, capfd):
         "        self.inner = get_strategy('clip')\n\n    def solve(self, problem):\n"
         "        return self.inner.solve(problem)\n")  # fmt: skip
     short = run_args("--strategies", "alpha", "--strategy", f"{tmp_path / 'loud.py'}:Loud",
-                     "--jobs", "1")(tmp_path)  # fmt: skip
+                     "--jobs", "1", "--no-figures")(tmp_path)  # fmt: skip
     assert main(short) == 0
     err = capfd.readouterr().err.splitlines()
     # the worker's (this process's own is recorded by pytest), its source line left out
@@ -504,7 +504,8 @@ def test_hidden_files_and_a_run_scenario_folder_are_no_obstacle_to_run(tmp_path,
     hidden = tmp_path / "hidden"
     (hidden / ".ipynb_checkpoints").mkdir(parents=True)
     (hidden / ".DS_Store").write_text("x")
-    args = ["run", str(scenario), "--strategies", "alpha", "--jobs", "1", "--no-progress"]
+    args = ["run", str(scenario), "--strategies", "alpha", "--jobs", "1", "--no-progress",
+            "--no-figures"]  # fmt: skip
     assert main([*args, "--out", str(hidden)]) == 0, capsys.readouterr().err
     bare = tmp_path / "bare"
     run_scenario(load_scenario(scenario), bare, jobs=1, progress=False, strategies=["alpha"],
@@ -571,7 +572,7 @@ def test_a_case_named_dot_dot_stays_inside_its_folder(tmp_path, capsys):
     (tmp_path / "dots.toml").write_text(text)
     out = tmp_path / "out"
     args = ["run", str(tmp_path / "dots.toml"), "--out", str(out), "--strategies",
-            "alpha,manifest", "--jobs", "1", "--no-progress"]  # fmt: skip
+            "alpha,manifest", "--jobs", "1", "--no-progress", "--no-figures"]  # fmt: skip
     assert main(args) == 0
     records = sorted(p.relative_to(out).as_posix() for p in (out / "runs").rglob("*.json"))
     assert records == ["runs/%2e%2e/alpha.json", "runs/%2e%2e/manifest.json"]

@@ -44,15 +44,39 @@ def test_run_writes_every_output(tmp_path, capsys):
     assert [w for w in first_words if w in labels] == labels  # in the scenario's order
 
 
+@pytest.mark.parametrize("suite", [False, True], ids=["single-case", "suite"])
+def test_no_figures_writes_tables_and_report_and_report_draws_them_later(tmp_path, suite):
+    """``run --no-figures`` (the API's ``figures=False``) writes the tables and report.md but
+    no figure; ``report`` on the folder then draws them, as a run with figures would."""
+    from hqp_compare import run
+
+    out = tmp_path / "out"
+    if suite:  # the suite report, through the API
+        run(ROOT / "scenarios" / "random.toml", strategies=["clip", "alpha"], cases=2,
+            out=out, jobs=1, progress=False, figures=False)  # fmt: skip
+    else:  # the single-case report, through the CLI
+        assert main(["run", str(short_paper(tmp_path)), "--out", str(out), "--jobs", "1",
+                     "--no-progress", "--strategies", "alpha,clip", "--no-figures"]) == 0
+    assert (out / "tasks.csv").is_file() and (out / "runs.csv").is_file()
+    report = (out / "report.md").read_text()
+    assert "figures/" not in report and not list(out.rglob("*.png"))
+    assert main(["report", str(out)]) == 0
+    drawn = sorted(p.name for p in (out / "figures").glob("*.png"))
+    expected = (["convergence_time_box.png", "profiles.png"] if suite
+                else ["errors.png", "errors_by_task.png", "joint_velocities.png", "scales.png"])
+    assert set(expected) <= set(drawn)
+    assert all(f"figures/{name}" in (out / "report.md").read_text() for name in drawn)
+
+
 def test_rerun_resumes_and_select(tmp_path):
     out = tmp_path / "out"
     scenario = str(short_paper(tmp_path))
     main(["run", scenario, "--out", str(out), "--strategies", "alpha", "--jobs", "1",
-          "--no-progress"])  # fmt: skip
+          "--no-progress", "--no-figures"])  # fmt: skip
     first = (out / "runs" / "paper" / "alpha.json").stat().st_mtime_ns
     assert not (out / "runs" / "paper" / "clip.json").exists()
     main(["run", scenario, "--out", str(out), "--strategies", "alpha,clip", "--jobs", "1",
-          "--no-progress"])  # fmt: skip
+          "--no-progress", "--no-figures"])  # fmt: skip
     assert (out / "runs" / "paper" / "alpha.json").stat().st_mtime_ns == first  # not recomputed
     assert set(pd.read_csv(out / "runs.csv")["strategy"]) == {"alpha", "clip"}
 

@@ -23,9 +23,12 @@ from hqp_compare.storage import FolderLock, ResultStore, writable_folder
 from hqp_compare.storage.results_folder import record_problem
 
 
-def run(tmp_path, out, *extra):
+def run(tmp_path, out, *extra, figures=False):
+    """``hqp-compare run`` of the short paper case (alpha and clip) into ``out``; without the
+    figures unless ``figures`` (the records and tables are what this module checks)."""
     return main(["run", str(short_paper(tmp_path)), "--out", str(out), "--jobs", "1",
-                 "--no-progress", "--strategies", "alpha,clip", *extra])  # fmt: skip
+                 "--no-progress", "--strategies", "alpha,clip",
+                 *([] if figures else ["--no-figures"]), *extra])  # fmt: skip
 
 
 @pytest.fixture(scope="module")
@@ -33,7 +36,7 @@ def finished_once(tmp_path_factory):
     """One finished folder for the module (a run takes seconds): tests get copies of it."""
     tmp = tmp_path_factory.mktemp("finished")
     out = tmp / "out"
-    assert run(tmp, out) == 0
+    assert run(tmp, out, figures=True) == 0
     return out
 
 
@@ -319,7 +322,7 @@ def test_ids_and_labels_naming_the_folders_own_files_stay_in_runs(tmp_path, caps
     scenario.write_text(text)
     out = tmp_path / "out"
     args = ["run", str(scenario), "--out", str(out), "--jobs", "1", "--no-progress",
-            "--strategies", ",".join(labels)]  # fmt: skip
+            "--no-figures", "--strategies", ",".join(labels)]  # fmt: skip
     assert main(args) == 0, capsys.readouterr().err
     assert "2 run(s) done" in capsys.readouterr().out
     assert json.loads((out / "manifest.json").read_text())["format_version"] >= 4
@@ -347,7 +350,7 @@ def test_labels_that_collided_under_the_old_escapes_are_two_runs(tmp_path, capsy
     scenario.write_text(text)
     out = tmp_path / "out"
     args = ["run", str(scenario), "--out", str(out), "--jobs", "1", "--no-progress",
-            "--strategies", "€,Ā,\x100"]  # fmt: skip
+            "--no-figures", "--strategies", "€,Ā,\x100"]  # fmt: skip
     assert main(args) == 0, capsys.readouterr().err
     assert "3 run(s) done" in capsys.readouterr().out
     assert len(list((out / "runs").rglob("*.json"))) == 3
@@ -363,7 +366,7 @@ def test_a_label_too_long_for_a_file_name_is_hashed(tmp_path, capsys):
     scenario.write_text(text)
     out = tmp_path / "out"
     args = ["run", str(scenario), "--out", str(out), "--jobs", "1", "--no-progress",
-            "--strategies", long]  # fmt: skip
+            "--no-figures", "--strategies", long]  # fmt: skip
     assert main(args) == 0, capsys.readouterr().err
     (record,) = (out / "runs").rglob("*.json")
     assert len(record.name) < 140 and "~" in record.name
@@ -393,7 +396,7 @@ def test_a_format_3_folder_whose_names_differ_is_read_but_not_extended(tmp_path,
     scenario.write_text(text)
     out = tmp_path / "out"
     args = ["run", str(scenario), "--out", str(out), "--jobs", "1", "--no-progress",
-            "--strategies", "Alpha.2"]  # fmt: skip
+            "--no-figures", "--strategies", "Alpha.2"]  # fmt: skip
     assert main(args) == 0
     record = next((out / "runs").rglob("*.json"))
     os.rename(record, record.with_name("Alpha.2.json"))  # as format 3 named it

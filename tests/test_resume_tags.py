@@ -30,7 +30,9 @@ from hqp_compare.storage import ResultStore
 
 
 def _cli(*args: object) -> int:
-    return main([str(a) for a in args])
+    """``hqp-compare ARGS``; ``run`` without the figures (this module checks records)."""
+    extra = ["--no-figures"] if args[:1] == ("run",) else []
+    return main([str(a) for a in args] + extra)
 
 
 def _records(out: Path) -> list[dict]:
@@ -347,7 +349,8 @@ def test_a_stopped_pool_has_closed_its_executor_before_stop_returns(monkeypatch)
 def test_sigterm_stops_a_run_like_ctrl_c_and_it_resumes(tmp_path):
     scenario, out = short_paper(tmp_path, horizon=20.0), tmp_path / "out"  # runs of seconds
     command = [sys.executable, "-m", "hqp_compare", "run", str(scenario), "--out", str(out),
-               "--jobs", "2", "--no-progress", "--strategies", "alpha,clip,uniform,sns"]
+               "--jobs", "2", "--no-progress", "--no-figures", "--strategies",
+               "alpha,clip,uniform,sns"]  # fmt: skip
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     cli = subprocess.Popen(command, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL,
                            text=True, cwd=ROOT, env=env)  # fmt: skip

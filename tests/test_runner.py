@@ -222,9 +222,9 @@ def test_cli_ctrl_c_exits_130_and_keeps_results(tmp_path, capsys, ctrl_c):
 def test_rerun_one_case_alone_gives_the_same_rows(tmp_path):
     path = write_suite(tmp_path / "tiny.toml", count=6)
     assert main(["run", str(path), "--out", str(tmp_path / "all"), "--jobs", "1",
-                 "--no-progress"]) == 0  # fmt: skip
+                 "--no-progress", "--no-figures"]) == 0  # fmt: skip
     assert main(["run", str(path), "--out", str(tmp_path / "one"), "--case", "r0003",
-                 "--jobs", "1", "--no-progress"]) == 0  # fmt: skip
+                 "--jobs", "1", "--no-progress", "--no-figures"]) == 0  # fmt: skip
     all_tasks, all_runs = _tables(tmp_path / "all")
     one_tasks, one_runs = _tables(tmp_path / "one")
     assert set(one_runs["case"]) == {"r0003"}
@@ -278,7 +278,7 @@ def test_manifest_records_seed_hash_versions_machine(tmp_path):
     path = write_suite(tmp_path / "tiny.toml", count=2)
     out = tmp_path / "out"
     assert main(["run", str(path), "--out", str(out), "--seed", "11", "--jobs", "1",
-                 "--no-progress"]) == 0  # fmt: skip
+                 "--no-progress", "--no-figures"]) == 0  # fmt: skip
     manifest = json.loads((out / "manifest.json").read_text())
     scenario = manifest["scenario"]
     assert scenario["seed"] == 11 and scenario["cases"] == 2
@@ -328,17 +328,16 @@ def test_jobs_1_dying_worker_names_the_run(tmp_path, capsys):
     path, log, trigger = _probe_suite(tmp_path, "exit", count=4)
     trigger.touch()
     code = main(["run", str(path), "--out", str(tmp_path / "out"), "--jobs", "1",
-                 "--no-progress"])  # fmt: skip
+                 "--no-progress", "--no-figures"])  # fmt: skip
     assert code == 1
     err = capsys.readouterr().err
     assert "r0003/probe: worker process died" in err
 
 
 def test_killed_at_random_points_then_resumed_gives_the_same_tables(tmp_path):
-    """SIGKILL of the whole run (parent and workers) at seeded random moments, then the same
-    command to the end: the tables equal an undisturbed run's."""
-    import os
-    import signal
+    """SIGKILL of the whole run (parent and workers) at seeded random points of it (once a
+    random number of its runs are saved, up to 50 ms later: mid-run, mid-write or in the
+    report), then the same command to the end: the tables equal an undisturbed run's."""
     import subprocess
     import sys
 
@@ -351,14 +350,25 @@ def test_killed_at_random_points_then_resumed_gives_the_same_tables(tmp_path):
     argv = [sys.executable, "-m", "hqp_compare", "run", str(path), "--out", str(out),
             "--jobs", "2", "--no-progress"]  # fmt: skip
     rng = np.random.default_rng(12)
-    for delay in rng.uniform(2.0, 6.0, size=2):
+    total = 4 * 3
+    # the runs saved before each kill (in the first half, then the second), and a pause after
+    # [s], far shorter than the report with its figures takes: each kill lands before the end
+    for kill_at, later in zip((rng.integers(1, total // 2), rng.integers(total // 2, total)),
+                              rng.uniform(0.0, 0.05, size=2), strict=True):  # fmt: skip
         proc = subprocess.Popen(argv, start_new_session=True, stdout=subprocess.DEVNULL,
                                 stderr=subprocess.DEVNULL)  # fmt: skip
         try:
-            proc.wait(timeout=delay)
-        except subprocess.TimeoutExpired:
+            deadline = time.monotonic() + 120
+            while len(_mtimes(out)) < kill_at and proc.poll() is None:
+                assert time.monotonic() < deadline, "the run saved too few runs"
+                time.sleep(0.01)
+            time.sleep(later)
+            assert proc.poll() is None, "the run ended before its kill"
             os.killpg(proc.pid, signal.SIGKILL)  # the parent and its workers, mid-write
+        finally:
+            proc.kill()
             proc.wait()
+        assert len(_mtimes(out)) >= kill_at
     assert subprocess.run(argv, capture_output=True, timeout=300).returncode == 0
     _assert_same(tmp_path / "ref", out)
     assert not list(out.rglob("*.tmp"))

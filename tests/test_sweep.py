@@ -191,7 +191,7 @@ def test_case_and_strategy_selection_span_every_point_and_resume(tmp_path, capsy
                        strategies=strategies_toml(("clip", "clip", {}),
                                                   ("alpha", "alpha", {})))  # fmt: skip
     out = tmp_path / "out"
-    args = ["run", str(path), "--out", str(out), "--jobs", "2", "--no-progress"]
+    args = ["run", str(path), "--out", str(out), "--jobs", "2", "--no-progress", "--no-figures"]
     assert main([*args, "--case", "r0001", "--strategies", "alpha"]) == 0
     assert "4 run(s) done" in capsys.readouterr().out  # 2 scales x 2 dampings, one case
     tasks, runs = ResultStore(out).tables()
@@ -203,7 +203,8 @@ def test_case_and_strategy_selection_span_every_point_and_resume(tmp_path, capsy
     full_tasks, full_runs = _tables(out)
     assert len(full_runs) == 18
     ref = tmp_path / "ref"  # the same sweep in one go, one worker: the same tables
-    assert main(["run", str(path), "--out", str(ref), "--jobs", "1", "--no-progress"]) == 0
+    assert main(["run", str(path), "--out", str(ref), "--jobs", "1", "--no-progress",
+                 "--no-figures"]) == 0
     capsys.readouterr()
     for a, b in zip(_tables(out), _tables(ref), strict=True):
         pd.testing.assert_frame_equal(a, b)
@@ -266,7 +267,7 @@ def test_report_rebuilds_a_sweep_from_records_or_from_parquet(tmp_path, capsys):
     path = _case_file(tmp_path, '[sweep.grid]\nlimits.velocity_scale = [0.1, 1.0]\n'
                       'strategies.hqp.solver = ["daqp", "proxqp"]\n')  # fmt: skip
     out = tmp_path / "out"
-    assert main(["run", str(path), "--out", str(out), "--no-progress"]) == 0
+    assert main(["run", str(path), "--out", str(out), "--no-progress", "--no-figures"]) == 0
     capsys.readouterr()
     ranking = pd.read_csv(out / "sweep_ranking.csv")
     assert len(ranking) == 2 * 3  # per scale: alpha, hqp[solver=daqp], hqp[solver=proxqp]
@@ -290,7 +291,8 @@ def test_a_partial_sweep_is_ranked_on_the_cases_all_variants_ran(tmp_path, capsy
     path = write_sweep(tmp_path / "tiny.toml", f"[sweep.grid]\n{key} = [0.5, 1.0]\n", count=3,
                        horizon=0.6)  # fmt: skip
     out = tmp_path / "out"
-    assert main(["run", str(path), "--out", str(out), "--jobs", "2", "--no-progress"]) == 0
+    assert main(["run", str(path), "--out", str(out), "--jobs", "2", "--no-progress",
+                 "--no-figures"]) == 0
     ResultStore(out).run_path("r0001", "alpha", {key: 1.0}).unlink()  # as if never saved
     assert main(["report", str(out)]) == 0
     capsys.readouterr()

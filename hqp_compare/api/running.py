@@ -111,6 +111,7 @@ def execute(
     scheduler: str | None = None,
     run_timeout: float | None = None,
     step_timeout: float | None = None,
+    figures: bool = True,
     option: Option = python_option,
     command: str | None = None,
     bar: Callable[..., Any] | None = None,
@@ -120,9 +121,9 @@ def execute(
 
     A folder is written as by ``hqp-compare run``: its lock held throughout, its manifest
     checked against the scenario (a resume of the same scenario skips the saved runs), then
-    the tables and the report. Traces are kept by default for a single case. ``command``
-    replaces the manifest's command line; ``bar`` is the progress bar's class (default:
-    tqdm's text bar).
+    the tables and the report (its figures unless ``figures`` is False). Traces are kept by
+    default for a single case. ``command`` replaces the manifest's command line; ``bar`` is
+    the progress bar's class (default: tqdm's text bar).
     """
     from tqdm import tqdm
 
@@ -171,7 +172,7 @@ def execute(
         record = run_scenario(scenario, folder, **options)  # type: ignore[arg-type]
         _mark(made, None if left is None or _covers(this, left) else left)
         write_manifest(folder, made)
-        report = write_results(folder, made, traces=keep_traces)
+        report = write_results(folder, made, traces=keep_traces, figures=figures)
         made["records"] = len(report.runs)  # a record deleted later makes it incomplete
         write_manifest(folder, made)
     from .loading import folder_results
@@ -251,6 +252,7 @@ def run(
     scheduler: str | None = None,
     run_timeout: float | None = None,
     step_timeout: float | None = None,
+    figures: bool = True,
 ) -> Results:
     """Run every selected strategy on every case of ``scenario``; returns the :class:`Results`.
 
@@ -287,6 +289,9 @@ def run(
     run_timeout, step_timeout
         Time limits [s] of a run and of one of its steps; a run over them is recorded as
         failed.
+    figures
+        Draw the report's figures into ``out`` (False: tables and ``report.md`` only, like
+        ``--no-figures``; ``Results.report()`` or ``hqp-compare report`` draw them later).
 
     Raises
     ------
@@ -298,7 +303,7 @@ def run(
     _check_types(jobs=(jobs, int), cases=(cases, int), seed=(seed, int), rerun=(rerun, bool),
                  traces=(traces, bool), progress=(progress, bool), executor=(executor, str),
                  scheduler=(scheduler, str), run_timeout=(run_timeout, (int, float)),
-                 step_timeout=(step_timeout, (int, float)),
+                 step_timeout=(step_timeout, (int, float)), figures=(figures, bool),
                  out=(out, (str, os.PathLike)))  # fmt: skip
     check_options(jobs=jobs, run_timeout=run_timeout, step_timeout=step_timeout,
                   executor=executor, scheduler=scheduler)  # fmt: skip
@@ -322,5 +327,5 @@ def run(
                    case_ids=None if case_ids is None else list(case_ids), jobs=jobs,
                    rerun=rerun, traces=traces, progress=progress, executor=executor,
                    scheduler=scheduler, run_timeout=run_timeout, step_timeout=step_timeout,
-                   command=f"hqp_compare.run({loaded.source!r})",
+                   figures=figures, command=f"hqp_compare.run({loaded.source!r})",
                    bar=progress_bar())  # fmt: skip

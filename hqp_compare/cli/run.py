@@ -60,6 +60,8 @@ def add_parser(sub) -> None:
         help="stop a run whose step takes more than S seconds (default: no limit)",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--no-figures", action="store_true",
+                   help="tables and report.md only (hqp-compare report draws the figures later)")
     p.set_defaults(func=run)
 
 
@@ -104,7 +106,8 @@ def _run(args: argparse.Namespace) -> int:
                       jobs=args.jobs, rerun=args.rerun, traces=args.traces,
                       progress=not args.no_progress, executor=args.executor,
                       scheduler=args.scheduler, run_timeout=args.run_timeout,
-                      step_timeout=args.step_timeout, option=cli_option)  # fmt: skip
+                      step_timeout=args.step_timeout, figures=not args.no_figures,
+                      option=cli_option)  # fmt: skip
     tasks, runs, record, out = results.tasks, results.runs, results.run_record, results.folder
     assert record is not None and out is not None
     for message in results.broken:
