@@ -44,26 +44,33 @@ def test_run_writes_every_output(tmp_path, capsys):
     assert [w for w in first_words if w in labels] == labels  # in the scenario's order
 
 
-@pytest.mark.parametrize("suite", [False, True], ids=["single-case", "suite"])
-def test_no_figures_writes_tables_and_report_and_report_draws_them_later(tmp_path, suite):
+@pytest.mark.parametrize("kind", ["single-case", "suite", "sweep"])
+def test_no_figures_writes_tables_and_report_and_report_draws_them_later(tmp_path, kind):
     """``run --no-figures`` (the API's ``figures=False``) writes the tables and report.md but
-    no figure; ``report`` on the folder then draws them, as a run with figures would."""
+    no figure; ``report`` on the folder then draws them and links them in report.md."""
+    from suite_helpers import write_sweep
+
     from hqp_compare import run
 
     out = tmp_path / "out"
-    if suite:  # the suite report, through the API
+    if kind == "suite":  # the suite report, through the API
         run(ROOT / "scenarios" / "random.toml", strategies=["clip", "alpha"], cases=2,
             out=out, jobs=1, progress=False, figures=False)  # fmt: skip
-    else:  # the single-case report, through the CLI
-        assert main(["run", str(short_paper(tmp_path)), "--out", str(out), "--jobs", "1",
-                     "--no-progress", "--strategies", "alpha,clip", "--no-figures"]) == 0
+    else:  # the single-case and the sweep reports, through the CLI
+        path = (short_paper(tmp_path) if kind == "single-case" else write_sweep(
+            tmp_path / "tiny.toml", "[sweep.grid]\nrandom.limits.velocity_scale = [0.5, 1.0]\n",
+            count=2))  # fmt: skip
+        assert main(["run", str(path), "--out", str(out), "--jobs", "1", "--no-progress",
+                     "--strategies", "alpha,clip", "--no-figures"]) == 0  # fmt: skip
     assert (out / "tasks.csv").is_file() and (out / "runs.csv").is_file()
     report = (out / "report.md").read_text()
     assert "figures/" not in report and not list(out.rglob("*.png"))
     assert main(["report", str(out)]) == 0
     drawn = sorted(p.name for p in (out / "figures").glob("*.png"))
-    expected = (["convergence_time_box.png", "profiles.png"] if suite
-                else ["errors.png", "errors_by_task.png", "joint_velocities.png", "scales.png"])
+    expected = {"suite": ["convergence_time_box.png", "profiles.png"],
+                "single-case": ["errors.png", "errors_by_task.png", "joint_velocities.png",
+                                "scales.png"],
+                "sweep": ["sweep_success_rate_random.limits.velocity_scale.png"]}[kind]
     assert set(expected) <= set(drawn)
     assert all(f"figures/{name}" in (out / "report.md").read_text() for name in drawn)
 

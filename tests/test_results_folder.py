@@ -349,8 +349,9 @@ def test_labels_that_collided_under_the_old_escapes_are_two_runs(tmp_path, capsy
     scenario = tmp_path / "euro.toml"
     scenario.write_text(text)
     out = tmp_path / "out"
+    # with the figures: these labels are drawn as legend text too
     args = ["run", str(scenario), "--out", str(out), "--jobs", "1", "--no-progress",
-            "--no-figures", "--strategies", "€,Ā,\x100"]  # fmt: skip
+            "--strategies", "€,Ā,\x100"]  # fmt: skip
     assert main(args) == 0, capsys.readouterr().err
     assert "3 run(s) done" in capsys.readouterr().out
     assert len(list((out / "runs").rglob("*.json"))) == 3

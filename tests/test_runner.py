@@ -223,8 +223,9 @@ def test_rerun_one_case_alone_gives_the_same_rows(tmp_path):
     path = write_suite(tmp_path / "tiny.toml", count=6)
     assert main(["run", str(path), "--out", str(tmp_path / "all"), "--jobs", "1",
                  "--no-progress", "--no-figures"]) == 0  # fmt: skip
+    # with the figures: the report of a one-case selection of a suite is drawn
     assert main(["run", str(path), "--out", str(tmp_path / "one"), "--case", "r0003",
-                 "--jobs", "1", "--no-progress", "--no-figures"]) == 0  # fmt: skip
+                 "--jobs", "1", "--no-progress"]) == 0  # fmt: skip
     all_tasks, all_runs = _tables(tmp_path / "all")
     one_tasks, one_runs = _tables(tmp_path / "one")
     assert set(one_runs["case"]) == {"r0003"}
@@ -335,40 +336,47 @@ def test_jobs_1_dying_worker_names_the_run(tmp_path, capsys):
 
 
 def test_killed_at_random_points_then_resumed_gives_the_same_tables(tmp_path):
-    """SIGKILL of the whole run (parent and workers) at seeded random points of it (once a
-    random number of its runs are saved, up to 50 ms later: mid-run, mid-write or in the
-    report), then the same command to the end: the tables equal an undisturbed run's."""
+    """SIGKILL of the whole run (parent and workers), twice, while a run is in progress (a
+    probe stalled on a seeded case) and a seeded pause later (wherever the other worker then
+    is: in a run, writing one, or done); then the same command to the end: the tables equal an
+    undisturbed run's."""
+    import contextlib
     import subprocess
     import sys
 
     import numpy as np
 
+    rng = np.random.default_rng(12)
+    scenario = load_scenario(write_suite(tmp_path / "tiny.toml", count=4))
+    stalled = fingerprint(scenario.cases[int(rng.integers(4))].q0)
+    log, trigger = tmp_path / "probe.log", tmp_path / "trigger"
+    params = {"log": str(log), "fail_q0_sum": stalled, "mode": "hang", "trigger": str(trigger)}
     path = write_suite(tmp_path / "tiny.toml", count=4, strategies=strategies_toml(
-        ("clip", "clip", {}), ("alpha", "alpha", {}), ("sns", "sns", {})))  # fmt: skip
-    run_scenario(load_scenario(path), tmp_path / "ref", jobs=1, progress=False)
+        ("clip", "clip", {}), ("alpha", "alpha", {}), ("sns", "sns", {}),
+        (PROBE, "probe", params)))  # fmt: skip
+    run_scenario(load_scenario(path), tmp_path / "ref", jobs=1, progress=False)  # no trigger
+    log.unlink()
+    trigger.touch()  # the probe now stalls in its run of that case
     out = tmp_path / "out"
     argv = [sys.executable, "-m", "hqp_compare", "run", str(path), "--out", str(out),
             "--jobs", "2", "--no-progress"]  # fmt: skip
-    rng = np.random.default_rng(12)
-    total = 4 * 3
-    # the runs saved before each kill (in the first half, then the second), and a pause after
-    # [s], far shorter than the report with its figures takes: each kill lands before the end
-    for kill_at, later in zip((rng.integers(1, total // 2), rng.integers(total // 2, total)),
-                              rng.uniform(0.0, 0.05, size=2), strict=True):  # fmt: skip
+    for kill, pause in enumerate(rng.uniform(0.0, 0.05, size=2), start=1):  # pause [s]
         proc = subprocess.Popen(argv, start_new_session=True, stdout=subprocess.DEVNULL,
                                 stderr=subprocess.DEVNULL)  # fmt: skip
         try:
             deadline = time.monotonic() + 120
-            while len(_mtimes(out)) < kill_at and proc.poll() is None:
-                assert time.monotonic() < deadline, "the run saved too few runs"
+            while log_lines(log).count(repr(stalled)) < kill:  # the kill-th stalled run began
+                assert proc.poll() is None, "the run ended before its kill"
+                assert time.monotonic() < deadline, "the probe's run never began"
                 time.sleep(0.01)
-            time.sleep(later)
+            time.sleep(pause)
             assert proc.poll() is None, "the run ended before its kill"
-            os.killpg(proc.pid, signal.SIGKILL)  # the parent and its workers, mid-write
-        finally:
-            proc.kill()
+        finally:  # the parent and its workers, mid-run or mid-write
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
-        assert len(_mtimes(out)) >= kill_at
+    assert 0 < len(_mtimes(out)) < 16  # the stalled run is never saved
+    trigger.unlink()
     assert subprocess.run(argv, capture_output=True, timeout=300).returncode == 0
     _assert_same(tmp_path / "ref", out)
     assert not list(out.rglob("*.tmp"))

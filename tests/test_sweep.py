@@ -191,8 +191,9 @@ def test_case_and_strategy_selection_span_every_point_and_resume(tmp_path, capsy
                        strategies=strategies_toml(("clip", "clip", {}),
                                                   ("alpha", "alpha", {})))  # fmt: skip
     out = tmp_path / "out"
-    args = ["run", str(path), "--out", str(out), "--jobs", "2", "--no-progress", "--no-figures"]
-    assert main([*args, "--case", "r0001", "--strategies", "alpha"]) == 0
+    drawn = ["run", str(path), "--out", str(out), "--jobs", "2", "--no-progress"]
+    args = [*drawn, "--no-figures"]  # the figures of a one-case, one-strategy sweep are drawn
+    assert main([*drawn, "--case", "r0001", "--strategies", "alpha"]) == 0
     assert "4 run(s) done" in capsys.readouterr().out  # 2 scales x 2 dampings, one case
     tasks, runs = ResultStore(out).tables()
     assert set(runs["case"]) == {"r0001"} and set(runs["strategy"]) == {"alpha"}

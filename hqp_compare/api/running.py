@@ -305,6 +305,8 @@ def run(
                  scheduler=(scheduler, str), run_timeout=(run_timeout, (int, float)),
                  step_timeout=(step_timeout, (int, float)), figures=(figures, bool),
                  out=(out, (str, os.PathLike)))  # fmt: skip
+    if figures is None:  # not a default here: None would quietly mean no figures
+        raise UsageError("figures must be bool, got None")
     check_options(jobs=jobs, run_timeout=run_timeout, step_timeout=step_timeout,
                   executor=executor, scheduler=scheduler)  # fmt: skip
     with load_limit(run_timeout):  # plugin code at load: bounded as a run is

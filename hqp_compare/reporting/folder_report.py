@@ -74,9 +74,10 @@ def write_results(
     traces are saved); a multi-case folder gets the suite report
     (:func:`~hqp_compare.reporting.suite_report.write_suite_report`), a sweep the sweep
     report. With ``traces`` the saved time histories of a scenario without a sweep are also
-    gathered into ``traces.parquet``. Records that do not parse or
-    belong to another scenario are left out and named in :attr:`FolderReport.broken`. The
-    report's header lists the folder's warnings
+    gathered into ``traces.parquet``. ``figures`` False writes no figure (the tables and
+    ``report.md`` only; figures already in ``out`` are left as they are). Records that do not
+    parse or belong to another scenario are left out and named in
+    :attr:`FolderReport.broken`. The report's header lists the folder's warnings
     (:func:`~hqp_compare.simulation.diagnostics.folder_warnings`).
     """
     scenario = manifest.get("scenario") or {}
