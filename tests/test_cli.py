@@ -51,6 +51,7 @@ def test_no_figures_writes_tables_and_report_and_report_draws_them_later(tmp_pat
     from suite_helpers import write_sweep
 
     from hqp_compare import run
+    from hqp_compare.reporting.markdown import FIGURES_NOT_DRAWN
 
     out = tmp_path / "out"
     if kind == "suite":  # the suite report, through the API
@@ -64,8 +65,10 @@ def test_no_figures_writes_tables_and_report_and_report_draws_them_later(tmp_pat
                      "--strategies", "alpha,clip", "--no-figures"]) == 0  # fmt: skip
     assert (out / "tasks.csv").is_file() and (out / "runs.csv").is_file()
     report = (out / "report.md").read_text()
-    assert "figures/" not in report and not list(out.rglob("*.png"))
+    assert "](figures/" not in report and not list(out.rglob("*.png"))
+    assert f"\n- figures: {FIGURES_NOT_DRAWN}\n" in report  # said in its header
     assert main(["report", str(out)]) == 0
+    assert FIGURES_NOT_DRAWN not in (out / "report.md").read_text()
     drawn = sorted(p.name for p in (out / "figures").glob("*.png"))
     expected = {"suite": ["convergence_time_box.png", "profiles.png"],
                 "single-case": ["errors.png", "errors_by_task.png", "joint_velocities.png",

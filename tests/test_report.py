@@ -11,6 +11,7 @@ from suite_helpers import write_suite
 
 from hqp_compare.cli import main
 from hqp_compare.metrics.aggregate import aggregate, performance_profile, shifted_geometric_mean
+from hqp_compare.reporting.markdown import FIGURES_NOT_DRAWN
 from hqp_compare.schema import RUN_COLUMNS, TASK_COLUMNS
 
 NAN = np.nan
@@ -214,7 +215,10 @@ def test_report_verb_on_a_handmade_folder(tmp_path, handmade, capsys):
         assert (out / "figures" / f"{name}.png").read_bytes()[:4] == b"\x89PNG"
     # a second report is identical: stable for diffs
     assert main(["report", str(out), "--no-figures", "--shift-ms", "10"]) == 0
-    assert (out / "report.md").read_text() == first.replace(
+    without = (out / "report.md").read_text()
+    said = f"\n- figures: {FIGURES_NOT_DRAWN}\n"  # the header says they were not drawn
+    assert said in without and said not in first
+    assert without.replace(said, "\n") == first.replace(
         "\n## Figures\n\n![profiles](figures/profiles.png)\n![convergence_time_box]"
         "(figures/convergence_time_box.png)\n![step_time_box](figures/step_time_box.png)\n",
         "",

@@ -75,8 +75,8 @@ def write_results(
     (:func:`~hqp_compare.reporting.suite_report.write_suite_report`), a sweep the sweep
     report. With ``traces`` the saved time histories of a scenario without a sweep are also
     gathered into ``traces.parquet``. ``figures`` False writes no figure (the tables and
-    ``report.md`` only; figures already in ``out`` are left as they are). Records that do not
-    parse or belong to another scenario are left out and named in
+    ``report.md`` only, its header saying so; figures already in ``out`` are left as they
+    are). Records that do not parse or belong to another scenario are left out and named in
     :attr:`FolderReport.broken`. The report's header lists the folder's warnings
     (:func:`~hqp_compare.simulation.diagnostics.folder_warnings`).
     """
@@ -93,6 +93,8 @@ def write_results(
     warnings = folder_warnings(manifest, store.case_specs(), tasks, runs)
     if warnings:  # recomputed from the folder: its cases' warnings and the tables
         manifest = {**manifest, "warnings": warnings}
+    if not figures:  # said in the report's header: figures in the folder are not this report's
+        manifest = {**manifest, "figures_not_drawn": True}
     for name, table in (("tasks", tasks), ("runs", runs)):
         atomic_write(out / f"{name}.csv", partial(table.to_csv, index=False))
         atomic_write(out / f"{name}.parquet", partial(table.to_parquet, index=False))

@@ -34,12 +34,17 @@ def missing_text(count: int) -> str:
             "tables lack them; rerun its command to recompute them")
 
 
+#: The report's header line when its figures were not drawn (``--no-figures``).
+FIGURES_NOT_DRAWN = ("not drawn (`--no-figures`): `hqp-compare report` draws them; any in "
+                     "`figures/` may be older than these tables")
+
+
 def header_lines(
     manifest: dict, out: Path, kind: str, settings_lines: list[str], with_seed: bool = False
 ) -> list[str]:
-    """The opening lines of a report: title, scenario, ``settings_lines``, the folder's state
-    and ``warnings`` (set by :func:`~hqp_compare.reporting.folder_report.write_results`), date,
-    versions."""
+    """The opening lines of a report: title, scenario, ``settings_lines``, the folder's state,
+    ``warnings`` and ``figures_not_drawn`` (set by
+    :func:`~hqp_compare.reporting.folder_report.write_results`), date, versions."""
     scenario = manifest.get("scenario") or {}
     machine = manifest.get("machine", {})
     seed = f"seed {scenario.get('seed')}, " if with_seed else ""
@@ -57,6 +62,7 @@ def header_lines(
         *([f"- **left out**: {manifest['left_out']} run record(s) that do not parse or are "
            "another run's (named by `hqp-compare report`; `run` recomputes them)"]
           if manifest.get("left_out") else []),
+        *([f"- figures: {FIGURES_NOT_DRAWN}"] if manifest.get("figures_not_drawn") else []),
         *(f"- **warning**: {escape_cell(w)}" for w in manifest.get("warnings") or []),
         f"- date: {manifest.get('created')}; machine: {machine.get('cpu')}, "
         f"{machine.get('cores')} cores",
