@@ -94,16 +94,17 @@ def test_an_exception_is_a_failed_run_and_the_suite_goes_on(tmp_path):
     assert len(rows) == len(scenario.cases[3].tasks) and not rows["converged"].any()
 
 
-def _probe_suite(tmp_path, mode: str, count: int = 6):
-    """The tiny suite with clip and a probe misbehaving on r0003 while ``trigger`` exists (its
-    SIGINT goes to this process)."""
+def _probe_suite(tmp_path, mode: str, count: int = 6, case: int = 3,
+                 others: tuple = (("clip", "clip", {}),)):  # fmt: skip
+    """The tiny suite with ``others`` (default clip) and a probe misbehaving on case ``case``
+    (r0003) while ``trigger`` exists (its SIGINT goes to this process)."""
     scenario = load_scenario(write_suite(tmp_path / "tiny.toml", count=count))
-    bad = fingerprint(scenario.cases[3].q0)
+    bad = fingerprint(scenario.cases[case].q0)
     log, trigger = tmp_path / "probe.log", tmp_path / "trigger"
     params = {"log": str(log), "fail_q0_sum": bad, "mode": mode, "trigger": str(trigger),
               "pid": os.getpid()}  # fmt: skip
     path = write_suite(tmp_path / "tiny.toml", count=count, strategies=strategies_toml(
-        ("clip", "clip", {}), (PROBE, "probe", params)))  # fmt: skip
+        *others, (PROBE, "probe", params)))  # fmt: skip
     return path, log, trigger
 
 
@@ -347,13 +348,10 @@ def test_killed_at_random_points_then_resumed_gives_the_same_tables(tmp_path):
     import numpy as np
 
     rng = np.random.default_rng(12)
-    scenario = load_scenario(write_suite(tmp_path / "tiny.toml", count=4))
-    stalled = fingerprint(scenario.cases[int(rng.integers(4))].q0)
-    log, trigger = tmp_path / "probe.log", tmp_path / "trigger"
-    params = {"log": str(log), "fail_q0_sum": stalled, "mode": "hang", "trigger": str(trigger)}
-    path = write_suite(tmp_path / "tiny.toml", count=4, strategies=strategies_toml(
-        ("clip", "clip", {}), ("alpha", "alpha", {}), ("sns", "sns", {}),
-        (PROBE, "probe", params)))  # fmt: skip
+    case = int(rng.integers(4))
+    path, log, trigger = _probe_suite(tmp_path, "hang", count=4, case=case, others=(
+        ("clip", "clip", {}), ("alpha", "alpha", {}), ("sns", "sns", {})))  # fmt: skip
+    stalled = fingerprint(load_scenario(path).cases[case].q0)
     run_scenario(load_scenario(path), tmp_path / "ref", jobs=1, progress=False)  # no trigger
     log.unlink()
     trigger.touch()  # the probe now stalls in its run of that case

@@ -125,6 +125,7 @@ def _load(specs: list[tuple[str, Mapping[str, object]]], send: Any, backend: str
     import warnings
 
     from ..errors import format_warning
+
     take_environment(environ)
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's
