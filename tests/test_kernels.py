@@ -348,12 +348,14 @@ def _project_dense(B: np.ndarray, rb: int, x: np.ndarray) -> None:
                 x[t] -= B[i, t] * c
 
 
-def _extend_basis_dense(J, m, B, rb, scale, P, s, G) -> int:
+def _extend_basis_dense(J, m, B, rb, scale, P, s, G, paths=None) -> int:
     """``extend_basis`` (cold start) as it was before the spans, every projection over every
-    column and one row after the other: the reference of the kernel's bits."""
+    column and one row after the other: the reference of the kernel's bits (``paths`` gets
+    ``"lq"`` or ``"jacobi"``, the factorisation that decided the rows appended)."""
     import math
 
     from hqp_compare.kernels.jacobi_svd import jacobi_rows_into, row_dot
+    from hqp_compare.kernels.lq import LQ_MIN_ROWS, clears, lq_rows
     from hqp_compare.kernels.null_space_bases import append_basis
     from hqp_compare.kernels.tolerances import RANK_TOL
 
@@ -361,14 +363,25 @@ def _extend_basis_dense(J, m, B, rb, scale, P, s, G) -> int:
     for i in range(m):
         for _ in range(2):
             _project_dense(B, rb, P[i])
-    G[:m, :m] = np.eye(m)
-    if jacobi_rows_into(P, m, G, m, s) < 0:
-        return -1
-    s_max = scale
-    for i in range(m):
-        s[i] = math.sqrt(s[i])
-        s_max = max(s_max, s[i])
-    top = append_basis(P, m, s, RANK_TOL * max(1.0, s_max), B, rb)
+    n = J.shape[1]
+    lower, upper = 0.0, 0.0
+    if m >= LQ_MIN_ROWS:
+        lower, upper = lq_rows.py_func(P, m, B[rb:], np.empty((m, m)), np.empty((m, n)),
+                                       np.empty(n, dtype=np.int64))  # fmt: skip
+    if clears.py_func(lower, upper, RANK_TOL * max(1.0, scale, upper)):
+        s[:m] = upper
+        top = rb + m
+        paths is None or paths.append("lq")
+    else:
+        paths is None or paths.append("jacobi")
+        G[:m, :m] = np.eye(m)
+        if jacobi_rows_into(P, m, G, m, s) < 0:
+            return -1
+        s_max = scale
+        for i in range(m):
+            s[i] = math.sqrt(s[i])
+            s_max = max(s_max, s[i])
+        top = append_basis(P, m, s, RANK_TOL * max(1.0, s_max), B, rb)
     for r in range(rb, top):
         _project_dense(B, r, B[r])
         norm = math.sqrt(row_dot(B, r, r))
@@ -380,23 +393,27 @@ def _extend_basis_dense(J, m, B, rb, scale, P, s, G) -> int:
 def test_a_basis_extended_on_spans_is_the_one_of_the_dense_loops():
     """``extend_basis`` (compiled) projects the new rows out of the basis four at a time on
     each basis row's span, then out of the new rows before each: the same bits as the loops
-    over every column, every row projected alone, as before the spans."""
+    over every column, every row projected alone, as before the spans; the new rows' LQ
+    factors (``LQ_MIN_ROWS`` rows or more, certified) or Jacobi SVD decide alike in both."""
     rng = np.random.default_rng(9)
+    paths: list[str] = []
     for trial in range(60):
         n = int(rng.integers(6, 40))
-        top_rows, rows = int(rng.integers(1, 7)), int(rng.integers(1, 9))
+        top_rows, rows = int(rng.integers(1, 13)), int(rng.integers(1, 13))
         J1, J2 = _chain_rows(rng, top_rows, n), _chain_rows(rng, rows, n)
         M = top_rows + rows
         results = []
         for extend in (extend_basis, _extend_basis_dense):
             B, P, work = np.zeros((M, n)), np.empty((M, n)), np.empty(M)
             G, spans = np.empty((M, M)), np.empty((M, 2), dtype=np.int64)
-            args = (P, work, G, False, spans) if extend is extend_basis else (P, work, G)
+            dense = (P, work, G, paths)
+            args = (P, work, G, False, spans) if extend is extend_basis else dense
             rb = extend(J1, top_rows, B, 0, 0.0, *args)
             rb = extend(J2, rows, B, rb, float(work[:top_rows].max()), *args)
             results.append((rb, B[:rb].copy()))
         assert results[0][0] == results[1][0], trial
         assert results[0][1].tobytes() == results[1][1].tobytes(), trial
+    assert paths.count("lq") >= 20 and paths.count("jacobi") >= 20, paths  # 30 and 90
 
 
 def test_max_scale_equals_the_reference():

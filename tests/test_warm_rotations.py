@@ -13,7 +13,7 @@ from hqp_compare.kernels.backend import NUMBA_AVAILABLE
 from hqp_compare.kernels.jacobi_svd import MAX_WARM_CHAIN, svd_rows, svd_rows_from
 from hqp_compare.kernels.linalg import certainly_full_column_rank
 from hqp_compare.kernels.null_space_bases import complement_basis
-from hqp_compare.kernels.projection import CHAIN_SHIFT
+from hqp_compare.kernels.projection import CHAIN_SHIFT, LQ
 from hqp_compare.kernels.status import OK
 from hqp_compare.simulation import Case, simulate
 
@@ -145,16 +145,18 @@ def test_the_projection_kernels_rotations_start_cold_every_chain():
     """The projection kernel's cached rotations (``redecompose_rows``, ``extend_basis``) start
     cold every ``MAX_WARM_CHAIN`` steps of a task: with two problems in turn (each step's
     Jacobians differ from the last), the step after a chain is a fresh strategy's to the bit,
-    and the one before it is not (it started warm)."""
+    and the one before it is not (it started warm). The damping threshold is above every
+    singular value, so that no level's LQ factors stand in for its SVD."""
     problems = _run_problems("clip", steps=40)
     pair = (problems[10], problems[30])
-    strategy = get_strategy("clip", backend="numba")
+    strategy = get_strategy("clip", backend="numba", threshold=1e3)
     answers = [strategy.solve(pair[i % 2]).qdot for i in range(MAX_WARM_CHAIN + 2)]
     chain = strategy._kernel_state.ipar[2] >> CHAIN_SHIFT
     assert chain == 0  # the last step restarted the chain
+    assert strategy._kernel_state.ipar[2] & LQ == 0
 
     def fresh(i: int) -> np.ndarray:
-        return get_strategy("clip", backend="numba").solve(pair[i % 2]).qdot
+        return get_strategy("clip", backend="numba", threshold=1e3).solve(pair[i % 2]).qdot
 
     np.testing.assert_array_equal(answers[MAX_WARM_CHAIN + 1], fresh(MAX_WARM_CHAIN + 1))
     assert not np.array_equal(answers[MAX_WARM_CHAIN], fresh(MAX_WARM_CHAIN))

@@ -80,6 +80,34 @@ def solve_transposed_lower(L: np.ndarray, f: int, b: np.ndarray, w: np.ndarray) 
 
 
 @jit(internal=True)
+def reflect_row(X: np.ndarray, k: int, rows: int, cols: int) -> tuple[float, float]:
+    """The Householder reflection ``H = I - beta v v'`` of row ``k`` of ``X[:rows, :cols]``
+    onto its diagonal entry (``v = X[k, k:cols] - alpha e_1``, ``alpha = -sign(X[k, k])
+    |X[k, k:cols]|``), applied to the rows ``k+1..rows-1`` on columns ``k..cols-1``; ``v`` is
+    left in ``X[k, k:cols]``. Returns ``(alpha, beta)``; ``beta = 0`` and nothing applied when
+    that part of the row is zero or not finite."""
+    norm2 = 0.0
+    for t in range(k, cols):
+        norm2 += X[k, t] * X[k, t]
+    norm = math.sqrt(norm2)
+    if not (norm > 0.0) or not math.isfinite(norm):
+        return 0.0, 0.0
+    x0 = X[k, k]
+    alpha = -math.copysign(norm, x0)
+    beta = 1.0 / (norm * (norm + abs(x0)))  # 2 / (v'v)
+    X[k, k] = x0 - alpha
+    for i in range(k + 1, rows):
+        acc = 0.0
+        for t in range(k, cols):
+            acc += X[i, t] * X[k, t]
+        c = beta * acc
+        if c != 0.0:
+            for t in range(k, cols):
+                X[i, t] -= c * X[k, t]
+    return alpha, beta
+
+
+@jit(internal=True)
 def rows_least_squares(A: np.ndarray, y: np.ndarray, w: np.ndarray, tol: float) -> bool:
     """``w = argmin |A' w - y|`` for a wide ``A`` (``r x L``, ``r <= L``) of full row rank, by the
     Householder LQ factorisation ``A = [Lo 0] U`` (``U = H_r .. H_1`` orthogonal, ``Lo``
@@ -90,24 +118,9 @@ def rows_least_squares(A: np.ndarray, y: np.ndarray, w: np.ndarray, tol: float) 
     r, L = A.shape
     big = 0.0
     for k in range(r):
-        norm2 = 0.0
-        for t in range(k, L):
-            norm2 += A[k, t] * A[k, t]
-        norm = math.sqrt(norm2)
-        x0 = A[k, k]
-        alpha = -math.copysign(norm, x0)
-        if not (norm > 0.0) or not math.isfinite(norm):
+        alpha, beta = reflect_row(A, k, r, L)
+        if beta == 0.0:
             return False
-        beta = 1.0 / (norm * (norm + abs(x0)))  # 2 / (v'v), v = A[k, k:] - alpha e_1
-        A[k, k] = x0 - alpha  # v, in row k until the reflection is applied
-        for i in range(k + 1, r):
-            acc = 0.0
-            for t in range(k, L):
-                acc += A[i, t] * A[k, t]
-            c = beta * acc
-            if c != 0.0:
-                for t in range(k, L):
-                    A[i, t] -= c * A[k, t]
         acc = 0.0
         for t in range(k, L):
             acc += y[t] * A[k, t]
@@ -115,7 +128,7 @@ def rows_least_squares(A: np.ndarray, y: np.ndarray, w: np.ndarray, tol: float) 
         for t in range(k, L):
             y[t] -= c * A[k, t]
         A[k, k] = alpha
-        big = max(big, norm)
+        big = max(big, abs(alpha))
     for k in range(r):
         if not abs(A[k, k]) > tol * big:
             return False

@@ -11,6 +11,7 @@ import numpy as np
 
 from .backend import jit
 from .jacobi_svd import jacobi_rows_into, nonzero_span, rotate_rows, row_dot
+from .lq import LQ_MIN_ROWS, clears, lq_rows
 from .tolerances import RANK_TOL
 
 
@@ -56,7 +57,11 @@ def extend_basis(
 
     The rotations are accumulated in ``G[:m, :m]``: from ``G = I``, or (``warm``) from the
     orthogonal ``G`` a nearby matrix left (the previous step's), which the rows are multiplied
-    by first (fewer sweeps; any orthogonal start gives the same row space).
+    by first (fewer sweeps; any orthogonal start gives the same row space). From
+    :data:`~.lq.LQ_MIN_ROWS` rows, projected rows whose LQ bounds put every singular value
+    above the cut (:func:`~.lq.clears`, ``|P|_F`` standing in for ``s_max``) are appended as
+    the rows of ``Q`` instead, ``s[:m] = |P|_F`` and ``G = I``
+    (``docs/pitfalls.md#lq-factors``).
 
     ``spans`` (int64, ``(>= top, 2)``) holds each basis row's :func:`basis_spans`: read for
     ``B[:rb]``, written for the rows appended.
@@ -70,24 +75,36 @@ def extend_basis(
     for i in range(0, m, 4):
         for _ in range(2):
             project_out_each(B, P, i, min(i + 4, m), limits, spans)
-    if warm:
-        X = np.empty((m, n))
-        rotate_rows(G, m, P, X)
+    X = np.empty((m, n))
+    lower, upper = 0.0, 0.0
+    if m >= LQ_MIN_ROWS:
+        lower, upper = lq_rows(P, m, B[rb:], np.empty((m, m)), X, np.empty(n, dtype=np.int64))
+    if clears(lower, upper, RANK_TOL * max(1.0, scale, upper)):
+        # of full row rank beyond doubt: every row is appended, Q's rows the new basis rows
         for i in range(m):
-            for t in range(n):
-                P[i, t] = X[i, t]
-    else:
-        for i in range(m):
+            s[i] = upper
             for t in range(m):
                 G[i, t] = 0.0
-            G[i, i] = 1.0
-    if jacobi_rows_into(P, m, G, m, s) < 0:
-        return -1
-    s_max = scale
-    for i in range(m):
-        s[i] = math.sqrt(s[i])
-        s_max = max(s_max, s[i])
-    top = append_basis(P, m, s, RANK_TOL * max(1.0, s_max), B, rb)
+            G[i, i] = 1.0  # (no rotation: a warm start from it is a cold one)
+        top = rb + m
+    else:
+        if warm:
+            rotate_rows(G, m, P, X)
+            for i in range(m):
+                for t in range(n):
+                    P[i, t] = X[i, t]
+        else:
+            for i in range(m):
+                for t in range(m):
+                    G[i, t] = 0.0
+                G[i, i] = 1.0
+        if jacobi_rows_into(P, m, G, m, s) < 0:
+            return -1
+        s_max = scale
+        for i in range(m):
+            s[i] = math.sqrt(s[i])
+            s_max = max(s_max, s[i])
+        top = append_basis(P, m, s, RANK_TOL * max(1.0, s_max), B, rb)
     # a row of small s carries the round-off of the projection along B over s: it is taken
     # out once more, now relative to the unit row (``B[:r]`` orthonormal): out of the rows
     # above first, four new rows side by side, then out of the new rows before it

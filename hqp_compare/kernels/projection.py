@@ -11,8 +11,9 @@ import numpy as np
 from .backend import LEAN_OPT, jit
 from .box import clip_into, max_scale, roundoff_slack, task_maxima
 from .jacobi_svd import MAX_WARM_CHAIN, decompose_rows, largest_singular_square, redecompose_rows
+from .lq import LQ_MIN_ROWS
 from .null_space_bases import append_basis, basis_spans, extend_basis, project_out_each
-from .pseudo_inverse import apply_factors, invert_rows
+from .pseudo_inverse import apply_factors, invert_rows, lq_inverse_factors
 from .status import NO_CONVERGENCE, OK, RESCALE
 from .tolerances import RANK_TOL
 
@@ -20,11 +21,12 @@ from .tolerances import RANK_TOL
 AUGMENTED, SUCCESSIVE = 0, 1
 #: Added to a projection code: the transpose ``(J_k N_{1..k-1})^T`` replaces the inverse ``^#``.
 TRANSPOSE = 2
-#: Bits of a task's flag ``ipar[2 + k]``: its cached factors are valid; its basis rotation is.
-FACTORS, ROTATION = 1, 2
+#: Bits of a task's flag ``ipar[2 + k]``: its cached factors are valid; its basis rotation is;
+#: its factors are an LQ factorisation's (``Q``, ``L^{-1}``: no rotation to start an SVD from).
+FACTORS, ROTATION, LQ = 1, 2, 4
 #: The bits of the flag above these count the task's steps since its rotations last started
 #: cold: at most :data:`~.jacobi_svd.MAX_WARM_CHAIN` warm starts in a row (their round-off drift).
-CHAIN_SHIFT = 2
+CHAIN_SHIFT = 3
 #: Combination codes (``ipar[1]``), one per strategy.
 UNCONSTRAINED, CLIP, UNIFORM, ALPHA = 0, 1, 2, 3
 
@@ -58,11 +60,14 @@ def projection_solve(
     Per task, ``cache[:M]`` keeps the matrix last pseudo-inverted (``J_k``, or ``J_k N`` for the
     successive projection), ``cache[M:]`` and ``cG`` its factors, and the bit :data:`FACTORS` of
     ``valid[k]`` marks them usable: they are reused while that matrix does not change (the
-    constant Jacobians of orientation and posture tasks), with the same result as recomputing;
-    when it changed, its SVD starts from the cached rotation
-    (:func:`~.jacobi_svd.redecompose_rows`). ``cR`` (like ``cG``) keeps the rotation that
-    orthogonalised the task's rows in the null space of those above
-    (:func:`~.null_space_bases.extend_basis`; bit :data:`ROTATION`), the next step's start.
+    constant Jacobians of orientation and posture tasks), with the same result as recomputing.
+    A changed matrix of at least :data:`~.lq.LQ_MIN_ROWS` rows whose LQ bounds certify the
+    SVD's decisions (:func:`~.pseudo_inverse.lq_inverse_factors`) is factored ``Q``,
+    ``L^{-1}`` (bit :data:`LQ`); any other starts its SVD from the cached rotation
+    (:func:`~.jacobi_svd.redecompose_rows`), cold after LQ factors. ``cR`` (like ``cG``)
+    keeps the rotation that orthogonalised the task's rows in the null space of those above
+    (:func:`~.null_space_bases.extend_basis`, the identity when LQ factors did; bit
+    :data:`ROTATION`), the next step's start.
     Every :data:`~.jacobi_svd.MAX_WARM_CHAIN` steps of a task both start cold (bits from
     :data:`CHAIN_SHIFT` count them).
     Writes ``qdot``, the contributions ``C`` (``p x n``) and (uniform, alpha) ``scales``
@@ -86,7 +91,9 @@ def projection_solve(
     cF = cache[M : 2 * M]
     B = np.empty((M, n))  # orthonormal basis of the row space of the Jacobians above
     spans = np.empty((M, 2), dtype=np.int64)  # the columns where each row of B is not zero
-    P = np.empty((M, n))  # work space of extend_basis
+    P = np.empty((M, n))  # work space of extend_basis and of the LQ factors
+    cols = np.empty(n, dtype=np.int64)
+    Linv = np.empty((M, M))  # the inverse of a task's LQ triangle, until it is certified
     A = np.empty((M, n))  # the matrix pseudo-inverted
     rhs = np.empty(M)
     sv = np.empty(M)
@@ -121,7 +128,7 @@ def projection_solve(
             if transpose:
                 sig2[k] = 0.0
             continue
-        flags = ipar[2 + k] & (FACTORS | ROTATION)
+        flags = ipar[2 + k] & (FACTORS | ROTATION | LQ)
         chain = ipar[2 + k] >> CHAIN_SHIFT  # warm starts in a row before this step
         restart = chain >= MAX_WARM_CHAIN  # this step's SVDs start cold
         chain = 0 if restart or flags == 0 else chain + 1
@@ -187,23 +194,41 @@ def projection_solve(
                     if not same:
                         break
             if not same:
-                # Gk of the previous step's matrix (valid factors of this layout) is a warm
+                # Gk of the previous step's SVD (valid factors of this layout) is a warm
                 # start: the Jacobian moved little since
-                warm = ipar[2 + k] & FACTORS != 0 and m <= n and not restart
-                ipar[2 + k] &= ~FACTORS
+                warm = ipar[2 + k] & (FACTORS | LQ) == FACTORS and m <= n and not restart
+                ipar[2 + k] &= ~(FACTORS | LQ)
                 fk = fpar[4 + k] if per_task else 1.0
-                if warm:
-                    status = redecompose_rows(Ak, m, Fk, Gk, sv, order)
+                top = -1.0
+                if m >= LQ_MIN_ROWS:
+                    top = lq_inverse_factors(Ak, m, fk * damping, fk * threshold, Fk, Linv, P,
+                                             cols)  # fmt: skip
+                if top >= 0.0:  # certified: Fk = Q (orthonormal rows), Gk = L^{-1}
+                    for i in range(m):  # (Gk, a warm start of the SVD, is kept until now)
+                        for t in range(m):
+                            Gk[i, t] = Linv[i, t]
+                    ipar[2 + k] |= LQ
+                    if basis and rb == 0:  # Ak = J_1 of full row rank: Q is the first basis
+                        scale = max(scale, top)
+                        for i in range(m):
+                            for t in range(n):
+                                B[i, t] = Fk[i, t]
+                        rb = m
+                        basis_spans(B, 0, rb, spans)
+                        basis = False
                 else:
-                    status = decompose_rows(Ak, m, Fk, Gk, sv, order)
-                if status != OK:
-                    return NO_CONVERGENCE
-                if basis and rb == 0:  # Ak = J_1: its SVD gives the first basis
-                    scale = max(scale, sv[order[0]])
-                    rb = append_basis(Fk, m, sv, RANK_TOL * max(1.0, scale), B, rb)
-                    basis_spans(B, 0, rb, spans)
-                    basis = False
-                invert_rows(Fk, m, fk * damping, fk * threshold, sv, order)
+                    if warm:
+                        status = redecompose_rows(Ak, m, Fk, Gk, sv, order)
+                    else:
+                        status = decompose_rows(Ak, m, Fk, Gk, sv, order)
+                    if status != OK:
+                        return NO_CONVERGENCE
+                    if basis and rb == 0:  # Ak = J_1: its SVD gives the first basis
+                        scale = max(scale, sv[order[0]])
+                        rb = append_basis(Fk, m, sv, RANK_TOL * max(1.0, scale), B, rb)
+                        basis_spans(B, 0, rb, spans)
+                        basis = False
+                    invert_rows(Fk, m, fk * damping, fk * threshold, sv, order)
                 for i in range(m):
                     for t in range(n):
                         cJ[a + i, t] = Ak[i, t]

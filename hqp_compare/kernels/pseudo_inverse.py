@@ -1,7 +1,8 @@
 """Damped pseudo-inverse factors of the kernels, from a Jacobi SVD ``A = G.T @ W`` of
 :mod:`.jacobi_svd`: factors ``F`` with ``A^# x = F.T @ (G @ x)`` (the singular values inverted
 exactly, or with the variable damping of :func:`hqp_compare.linalg.damped_pinv`, the numpy
-reference), and their application to a vector.
+reference), or from an LQ factorisation where its bounds certify the SVD's decisions
+(:func:`lq_inverse_factors`), and their application to a vector.
 """
 
 from __future__ import annotations
@@ -9,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from .backend import jit
+from .lq import clears, lq_rows
 from .tolerances import RANK_TOL
 
 
@@ -54,6 +56,23 @@ def invert_rows(
         coef = inv / si if inv != 0.0 else 0.0
         for t in range(n):
             W[i, t] *= coef
+
+
+@jit(internal=True)
+def lq_inverse_factors(A: np.ndarray, m: int, damping: float, threshold: float, F: np.ndarray,
+                       G: np.ndarray, X: np.ndarray, cols: np.ndarray) -> float:  # fmt: skip
+    """Factors ``F = Q``, ``G = L^{-1}`` of ``A[:m]^# = Q' L^{-1}`` (``A = L Q``,
+    :func:`~.lq.lq_rows`; work space ``X``, ``cols``) where the bounds on ``A``'s singular values
+    certify what :func:`invert_rows` would decide from its SVD: ``s_min`` above the damping
+    threshold (no damping: ``lambda = 0``) and above the rank cut ``RANK_TOL max(1, s_max)``
+    (no singular value dropped), so that the SVD's factors would give the exact pseudo-inverse
+    ``A' (A A')^{-1}``, the same up to round-off. Returns the bound ``|A|_F >= s_max``, or -1
+    when not certified (``F`` and ``G`` then hold nothing of use: the SVD decides)."""
+    lower, upper = lq_rows(A, m, F, G, X, cols)
+    need = RANK_TOL * max(1.0, upper)
+    if damping != 0.0 and threshold > need:  # damping_square is 0 from s_min >= threshold on
+        need = threshold
+    return upper if clears(lower, upper, need) else -1.0
 
 
 @jit(internal=True)

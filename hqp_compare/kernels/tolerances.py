@@ -9,6 +9,12 @@ saturation decisions.
 EPS = 2.220446049250313e-16
 #: Relative tolerance (to ``max(1, s_max)``) under which a singular value counts as zero.
 RANK_TOL = 1e-10
+#: A block's LQ factors stand in for its SVD when the bound on its smallest singular value
+#: clears the SVD's rank cut and damping threshold by this relative margin ...
+LQ_MARGIN = 1e-6
+#: ... and the bounds' condition number (``s_max`` bound over ``s_min`` bound) is under this:
+#: the bounds' own round-off, about ``n eps cond``, then stays far inside the margin.
+LQ_MAX_COND = 1e6
 #: Relative excess over the box (to ``1 + max|bound|``) that counts as round-off of a scaling.
 BOX_ROUNDOFF = 1e-12
 #: SNS: smallest singular value of the saturated rows ``Z_S`` of the null-space basis (norm ~1)
