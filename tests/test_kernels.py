@@ -351,7 +351,8 @@ def _project_dense(B: np.ndarray, rb: int, x: np.ndarray) -> None:
 def _extend_basis_dense(J, m, B, rb, scale, P, s, G, paths=None) -> int:
     """``extend_basis`` (cold start) as it was before the spans, every projection over every
     column and one row after the other: the reference of the kernel's bits (``paths`` gets
-    ``"lq"`` or ``"jacobi"``, the factorisation that decided the rows appended)."""
+    ``"lq"`` or ``"jacobi"``, the factorisation that decided the rows appended; the LQ
+    factorisation and its certificate are checked on their own in tests/test_lq_factors.py)."""
     import math
 
     from hqp_compare.kernels.jacobi_svd import jacobi_rows_into, row_dot

@@ -92,7 +92,8 @@ def test_the_certificate_takes_the_decisions_of_the_svd():
     above the damping threshold (with damping) and the rank cut, so that the SVD's factors
     would be the undamped, untruncated pseudo-inverse, and the LQ factors give
     ``np.linalg.pinv`` to round-off; well-conditioned blocks away from the threshold are
-    certified. Smallest singular values from 1e-14 to 10, some within 1e-9 of the threshold."""
+    certified. Smallest singular values from 1e-14 to 10, some within a relative 1e-12 to 1e-6 of
+    the threshold."""
     rng = np.random.default_rng(42)
     certified = clear = 0
     for trial in range(600):
@@ -125,6 +126,50 @@ def test_the_certificate_takes_the_decisions_of_the_svd():
             clear += 1
             assert top >= 0.0, (trial, ref[-1], need)
     assert certified >= 150 and clear >= 100, (certified, clear)
+
+
+@pytest.mark.parametrize(
+    "label, s, damping, certified",
+    [
+        ("undamped, above the rank cut", [1e-5, 1e-9], 0.0, True),
+        ("undamped, under the rank cut (a tiny block)", [1e-5, 5e-11], 0.0, False),
+        ("damped, clear of the threshold", [1.0, THRESHOLD * 1.01], DAMPING, True),
+        ("damped, within the margin above the threshold", [THRESHOLD * (1 + 1e-8)], DAMPING,
+         False),
+        ("undamped, well clear but too ill-conditioned", [1e3, 1e-4], 0.0, False),
+        ("undamped, conditioned under the cap", [1e3, 1e-2], 0.0, True),
+    ],
+)  # fmt: skip
+def test_each_clause_of_the_certificate(label, s, damping, certified):
+    """The rank cut (binding only for a block of tiny norm, the condition cap aside), the
+    relative margin above the damping threshold, and the cap on the bounds' condition number
+    each refuse a block on their own."""
+    rng = np.random.default_rng(44)
+    m, n = len(s), 9
+    A = _planted(rng, m, n, np.array(s))
+    F, G = np.empty((m, n)), np.empty((m, m))
+    top = lq_inverse_factors.py_func(A, m, damping, THRESHOLD, F, G, np.empty((m, n)),
+                                     np.empty(n, np.int64))  # fmt: skip
+    assert (top >= 0.0) == certified, (label, top)
+
+
+@pytest.mark.skipif(not NUMBA_AVAILABLE, reason="numba is not installed")
+@pytest.mark.parametrize("size", [1e10, 1e-12])
+def test_a_rescaled_task_is_certified_on_its_rescaled_threshold(size):
+    """A huge or tiny first task is rescaled by a power of two ``f`` before the kernel runs
+    (its damping and threshold times ``f``): it takes the LQ factors where the original would
+    (the huge one; the tiny one is under the damping threshold and keeps its SVD), and its
+    contributions are the numpy reference's to round-off."""
+    rng = np.random.default_rng(45)
+    p = _problem(rng, 0.3)
+    Js = [p.jacobians[0] * size, *p.jacobians[1:]]
+    problem = StepProblem(Js, list(p.velocities), p.lower, p.upper)
+    strategy = get_strategy("clip", backend="numba")
+    strategy.solve(problem)
+    assert bool(strategy._kernel_state.ipar[2] & LQ) == (size > 1.0)
+    want = np.array(task_contributions(problem, backend="numpy"))
+    got = strategy._kernel_state.C
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-11 * np.abs(want).max())
 
 
 def _problem(rng: np.random.Generator, weak: float) -> StepProblem:

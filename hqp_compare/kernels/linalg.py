@@ -84,8 +84,8 @@ def reflect_row(X: np.ndarray, k: int, rows: int, cols: int) -> tuple[float, flo
     """The Householder reflection ``H = I - beta v v'`` of row ``k`` of ``X[:rows, :cols]``
     onto its diagonal entry (``v = X[k, k:cols] - alpha e_1``, ``alpha = -sign(X[k, k])
     |X[k, k:cols]|``), applied to the rows ``k+1..rows-1`` on columns ``k..cols-1``; ``v`` is
-    left in ``X[k, k:cols]``. Returns ``(alpha, beta)``; ``beta = 0`` and nothing applied when
-    that part of the row is zero or not finite."""
+    left in ``X[k, k:cols]``. Returns ``(alpha, beta)``; ``beta = 0`` and nothing applied or
+    written when that part of the row is zero, not finite or too large for ``v'v``."""
     norm2 = 0.0
     for t in range(k, cols):
         norm2 += X[k, t] * X[k, t]
@@ -95,6 +95,8 @@ def reflect_row(X: np.ndarray, k: int, rows: int, cols: int) -> tuple[float, flo
     x0 = X[k, k]
     alpha = -math.copysign(norm, x0)
     beta = 1.0 / (norm * (norm + abs(x0)))  # 2 / (v'v)
+    if not beta > 0.0:  # v'v overflows (a row norm near 1e154)
+        return 0.0, 0.0
     X[k, k] = x0 - alpha
     for i in range(k + 1, rows):
         acc = 0.0

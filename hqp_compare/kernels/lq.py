@@ -32,8 +32,8 @@ def lq_rows(A: np.ndarray, m: int, Q: np.ndarray, Linv: np.ndarray, X: np.ndarra
     |A|_F >= s_max(A)`` (round-off apart), or ``(0, upper)`` when the rows are not of full rank
     (fewer non-zero columns than rows, a zero pivot) or not finite. Work space: ``X`` (``>= m x
     n``, the reflections' vectors above the diagonal, ``L`` on and below it) and ``cols``
-    (int64, ``>= n``). About ``4 m^2 c - 2 m^3`` flops against the ``5-8 m^2 c`` per sweep of a
-    Jacobi SVD."""
+    (int64, ``>= n``). About ``4 m^2 c - 4 m^3 / 3`` flops against the ``5-8 m^2 c`` per sweep
+    of a Jacobi SVD."""
     n = A.shape[1]
     c = 0
     for t in range(n):

@@ -85,7 +85,8 @@ def extend_basis(
             s[i] = upper
             for t in range(m):
                 G[i, t] = 0.0
-            G[i, i] = 1.0  # (no rotation: a warm start from it is a cold one)
+            G[i, i] = 1.0  # (no rotation: a warm start from it is a cold one but for the
+            # signs of zeros, which the product with I turns to +0.0)
         top = rb + m
     else:
         if warm:
