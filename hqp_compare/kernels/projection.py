@@ -199,17 +199,17 @@ def projection_solve(
                 warm = ipar[2 + k] & (FACTORS | LQ) == FACTORS and m <= n and not restart
                 ipar[2 + k] &= ~(FACTORS | LQ)
                 fk = fpar[4 + k] if per_task else 1.0
-                top = -1.0
+                s_bound = -1.0  # |Ak|_F >= s_max once LQ factors are certified
                 if m >= LQ_MIN_ROWS:
-                    top = lq_inverse_factors(Ak, m, fk * damping, fk * threshold, Fk, Linv, P,
-                                             cols)  # fmt: skip
-                if top >= 0.0:  # certified: Fk = Q (orthonormal rows), Gk = L^{-1}
+                    s_bound = lq_inverse_factors(Ak, m, fk * damping, fk * threshold, Fk, Linv,
+                                                 P, cols)  # fmt: skip
+                if s_bound >= 0.0:  # certified: Fk = Q (orthonormal rows), Gk = L^{-1}
                     for i in range(m):  # (Gk, a warm start of the SVD, is kept until now)
                         for t in range(m):
                             Gk[i, t] = Linv[i, t]
                     ipar[2 + k] |= LQ
                     if basis and rb == 0:  # Ak = J_1 of full row rank: Q is the first basis
-                        scale = max(scale, top)
+                        scale = max(scale, s_bound)
                         for i in range(m):
                             for t in range(n):
                                 B[i, t] = Fk[i, t]
