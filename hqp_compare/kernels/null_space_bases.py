@@ -79,14 +79,16 @@ def extend_basis(
     lower, upper = 0.0, 0.0
     if m >= LQ_MIN_ROWS:
         lower, upper = lq_rows(P, m, B[rb:], np.empty((m, m)), X, np.empty(n, dtype=np.int64))
-    if clears(lower, upper, RANK_TOL * max(1.0, scale, upper)):
-        # of full row rank beyond doubt: every row is appended, Q's rows the new basis rows
+    certified = clears(lower, upper, RANK_TOL * max(1.0, scale, upper))
+    if certified or not warm:  # the Jacobi rotations start from I; LQ leaves I (no rotation:
+        # a warm start from it is a cold one but for the signs of zeros, made +0.0 by I)
         for i in range(m):
-            s[i] = upper
             for t in range(m):
                 G[i, t] = 0.0
-            G[i, i] = 1.0  # (no rotation: a warm start from it is a cold one but for the
-            # signs of zeros, which the product with I turns to +0.0)
+            G[i, i] = 1.0
+    if certified:  # of full row rank beyond doubt: every row is appended, Q's rows the new ones
+        for i in range(m):
+            s[i] = upper
         top = rb + m
     else:
         if warm:
@@ -94,11 +96,6 @@ def extend_basis(
             for i in range(m):
                 for t in range(n):
                     P[i, t] = X[i, t]
-        else:
-            for i in range(m):
-                for t in range(m):
-                    G[i, t] = 0.0
-                G[i, i] = 1.0
         if jacobi_rows_into(P, m, G, m, s) < 0:
             return -1
         s_max = scale
