@@ -248,6 +248,8 @@ def test_a_strategy_that_cannot_be_pickled_is_a_clear_error(tmp_path):
         (lambda tmp: run(PAPER, traces="no"), UsageError, "traces must be bool, got 'no'"),
         (lambda tmp: run(PAPER, figures=0), UsageError, "figures must be bool, got 0"),
         (lambda tmp: run(PAPER, figures=None), UsageError, "figures must be bool, got None"),
+        (lambda tmp: run(PAPER, progress=None), UsageError, "progress must be bool, got None"),
+        (lambda tmp: run(PAPER, executor=None), UsageError, "executor must be str, got None"),
         (lambda tmp: run(PAPER, run_timeout="5"), UsageError,
          "run_timeout must be int or float, got '5'"),
         (lambda tmp: run(PAPER, case_ids="nope"), ScenarioError, "cases ['nope'] are not in"),

@@ -7,6 +7,7 @@ call, taking a scenario as a file, as Python data or loaded, and strategies of a
 
 from __future__ import annotations
 
+import inspect
 import os
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import replace
@@ -53,13 +54,17 @@ def progress_bar() -> Callable[..., Any]:
     return tqdm
 
 
-def _check_types(**options: tuple[object, type | tuple[type, ...]]) -> None:
-    """UsageError naming the first option ``name=(value, types)`` whose value is neither None
-    nor of ``types`` (a bool is not an int here)."""
+def _check_types(fn: Callable[..., Any], **options: tuple[object, type | tuple[type, ...]]) -> None:
+    """UsageError naming the first option ``name=(value, types)`` of ``fn`` whose value is not
+    of ``types`` (a bool is not an int here); None passes where it is the parameter's default
+    only (elsewhere it would quietly mean False)."""
+    parameters = inspect.signature(fn).parameters
     for name, (value, types) in options.items():
         wanted = types if isinstance(types, tuple) else (types,)
         wrong_bool = isinstance(value, bool) and bool not in wanted
-        if value is not None and (wrong_bool or not isinstance(value, wanted)):
+        if value is None and parameters[name].default is None:
+            continue
+        if value is None or wrong_bool or not isinstance(value, wanted):
             kinds = " or ".join(t.__name__ for t in wanted)
             raise UsageError(f"{name} must be {kinds}, got {value!r}")
 
@@ -300,13 +305,12 @@ def run(
         ``UsageError`` with the one-line message the CLI prints.
     """
     leave_if_importing_main()  # a worker importing an unguarded script: the parent says so
-    _check_types(jobs=(jobs, int), cases=(cases, int), seed=(seed, int), rerun=(rerun, bool),
-                 traces=(traces, bool), progress=(progress, bool), executor=(executor, str),
+    _check_types(run, jobs=(jobs, int), cases=(cases, int), seed=(seed, int),
+                 rerun=(rerun, bool), traces=(traces, bool), progress=(progress, bool),
+                 executor=(executor, str),
                  scheduler=(scheduler, str), run_timeout=(run_timeout, (int, float)),
                  step_timeout=(step_timeout, (int, float)), figures=(figures, bool),
                  out=(out, (str, os.PathLike)))  # fmt: skip
-    if figures is None:  # not a default here: None would quietly mean no figures
-        raise UsageError("figures must be bool, got None")
     check_options(jobs=jobs, run_timeout=run_timeout, step_timeout=step_timeout,
                   executor=executor, scheduler=scheduler)  # fmt: skip
     with load_limit(run_timeout):  # plugin code at load: bounded as a run is
