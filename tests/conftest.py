@@ -46,6 +46,26 @@ def short_paper(tmp_path: Path, horizon: float = 0.05) -> Path:
     return path
 
 
+#: Python source for a test's subprocess: from where it stands, the qualified name of every
+#: function numba compiles is appended to ``compiled`` (numba's compile event fires on a cache
+#: miss only: a kernel loaded from the cache adds nothing).
+COUNT_COMPILES = """
+from numba.core import event as _event
+compiled = []
+
+
+class _Count(_event.Listener):
+    def on_start(self, ev):
+        compiled.append(ev.data["dispatcher"].py_func.__qualname__)
+
+    def on_end(self, ev):
+        pass
+
+
+_event.register("numba:compile", _Count())
+"""
+
+
 # -- hypothesis profiles (tests/test_fuzz.py) -------------------------------------------------
 # "ci" (the default): a fast slice, derandomized so that every run draws the same examples;
 # "long": many more examples, for the tests marked slow (deselected by default; run them with

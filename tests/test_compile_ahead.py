@@ -11,6 +11,7 @@ import textwrap
 from pathlib import Path
 
 import pytest
+from conftest import COUNT_COMPILES
 from suite_helpers import PROBE, fingerprint, log_lines, strategies_toml, write_suite
 
 from hqp_compare.kernels.backend import COMPILE_NOTICE, get_backend
@@ -105,9 +106,8 @@ def test_a_failing_shortened_run_is_left_to_the_run(tmp_path):
 def test_after_the_stage_the_runs_compile_nothing(tmp_path):
     """With an empty kernel cache, the compile stage of the paper's strategies leaves nothing
     for a full run to compile (checked in a fresh process by numba's compile events)."""
-    code = textwrap.dedent(f"""
+    stage = textwrap.dedent(f"""
         import dataclasses
-        from numba.core import event
         from hqp_compare.runner.compile_ahead import compile_run, families_ahead
         from hqp_compare.runner.worker import Job
         from hqp_compare.scenario import load_scenario
@@ -118,21 +118,14 @@ def test_after_the_stage_the_runs_compile_nothing(tmp_path):
         todo = [Job(case, spec) for spec in paper.strategies]
         for job in families_ahead(todo):
             compile_run(job)
-        compiled = []
-
-        class Listener(event.Listener):
-            def on_start(self, ev):
-                compiled.append(ev.data["dispatcher"].py_func.__qualname__)
-
-            def on_end(self, ev):
-                pass
-
-        event.register("numba:compile", Listener())
+    """)
+    runs = textwrap.dedent("""
         short = dataclasses.replace(case, horizon=0.2)
         for spec in paper.strategies:
             simulate(short, spec.build(), spec.label)
         assert compiled == [], compiled
     """)
+    code = stage + COUNT_COMPILES + runs
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "kernels")}
     subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT, env=env, timeout=900)
 

@@ -103,8 +103,11 @@ QP_KERNEL_SOURCES = (
 
 @functools.cache
 def _package_fingerprint() -> str:
-    """SHA-256 of the sources of :mod:`hqp_compare.kernels` and :data:`QP_KERNEL_SOURCES`."""
-    digest = hashlib.sha256()
+    """SHA-256 of the sources of :mod:`hqp_compare.kernels` and :data:`QP_KERNEL_SOURCES`, and of
+    numpy's version: numba keys its cache on its own version, the Python version and the CPU,
+    not numpy's, whose version its typing of numpy calls may depend on (a package built with
+    its kernels compiled, :mod:`hqp_compare.install`, may meet another numpy at run time)."""
+    digest = hashlib.sha256(importlib.import_module("numpy").__version__.encode())
     here = Path(__file__).parent
     for path in [*sorted(here.glob("*.py")), *(here.parent / "qp" / f for f in QP_KERNEL_SOURCES)]:
         digest.update(path.read_bytes())
