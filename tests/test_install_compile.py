@@ -6,6 +6,7 @@ built by pip, installed elsewhere, whose first run compiles nothing) is marked s
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import shutil
@@ -112,6 +113,24 @@ def test_precompile_reports_each_family_and_fails_in_one_line(tmp_path, capsys):
     err = capsys.readouterr().err.splitlines()
     assert len(err) == 1 and "kernels not compiled ahead" in err[0] and "missing.toml" in err[0]
     assert main([]) == 2 and "usage" in capsys.readouterr().err
+
+
+def test_a_family_that_fails_is_named_with_its_reason(monkeypatch, capsys):
+    from hqp_compare.install import precompile
+    from hqp_compare.scenario.loader import StrategySpec
+
+    job = kernel_jobs(load_scenario(PAPER))[0]
+    broken = dataclasses.replace(job, spec=StrategySpec("clip", "clip", {"projection": "no"}))
+    reason = precompile._timed_compile(broken)
+    assert isinstance(reason, str) and "projection" in reason and "\n" not in reason
+    assert isinstance(precompile._timed_compile(job), float)
+
+    monkeypatch.setattr(precompile, "precompile", lambda scenario: {"hqp": 2.0, "sns": reason})
+    assert main([str(PAPER)]) == 1
+    captured = capsys.readouterr()
+    assert captured.out.split() == ["hqp:", "2.0", "s"]
+    assert captured.err.splitlines() == [
+        f"hqp-compare: kernels of sns not compiled ahead: {reason}"]  # fmt: skip
 
 
 class _Recorder:

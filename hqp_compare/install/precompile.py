@@ -20,7 +20,7 @@ import sys
 import time
 from pathlib import Path
 
-from ..runner.compile_ahead import compile_run, families_ahead, kernel_family
+from ..runner.compile_ahead import families_ahead, kernel_family, shortened_run
 from ..runner.worker import Job, run_tags
 from ..scenario.loader import Scenario, load_scenario
 
@@ -36,29 +36,35 @@ def kernel_jobs(scenario: Scenario) -> list[Job]:
             for s in scenario.strategies for part, spec in at.variants(s)]  # fmt: skip
 
 
-def _timed_compile(job: Job) -> float:
+def _timed_compile(job: Job) -> float | str:
+    """The wall time [s] of ``job``'s shortened run, or why it failed."""
     start = time.perf_counter()
-    compile_run(job)
+    try:
+        shortened_run(job)
+    except (Exception, SystemExit) as exc:  # noqa: BLE001  (reported by the caller)
+        return f"{type(exc).__name__}: {exc}".splitlines()[0]
     return time.perf_counter() - start
 
 
-def precompile(scenario: Scenario, workers: int | None = None) -> dict[str, float]:
+def precompile(scenario: Scenario, workers: int | None = None) -> dict[str, float | str]:
     """Compile (or load) the kernels of ``scenario``'s strategies in ``workers`` processes (default
-    the CPUs, at most the families), longest compile first; the wall time [s] of each family's
-    shortened run. Spawned workers, so that nothing of this process is inherited."""
+    the CPUs, at most the families), longest compile first; for each family the wall time [s]
+    of its shortened run, or the reason (str) it failed, whose kernels are then not all
+    compiled. Spawned workers, so that nothing of this process is inherited."""
     ahead = families_ahead(kernel_jobs(scenario))
     if not ahead:
         return {}
     count = max(1, min(workers or os.cpu_count() or 1, len(ahead)))
     context = multiprocessing.get_context("spawn")
     with concurrent.futures.ProcessPoolExecutor(count, mp_context=context) as pool:
-        seconds = list(pool.map(_timed_compile, ahead))
-    return {kernel_family(job): s for job, s in zip(ahead, seconds, strict=True)}
+        outcomes = list(pool.map(_timed_compile, ahead))
+    return {kernel_family(job): o for job, o in zip(ahead, outcomes, strict=True)}
 
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m hqp_compare.install.precompile SCENARIO``: compile its kernels, print the time
-    of each family on stdout; exit status 1 (with the reason on stderr) when it cannot."""
+    of each family on stdout; exit status 1, with one line on stderr for each reason, when a
+    family or the whole compile failed."""
     args = sys.argv[1:] if argv is None else argv
     if len(args) != 1:
         print("usage: python -m hqp_compare.install.precompile SCENARIO.toml", file=sys.stderr)
@@ -66,12 +72,18 @@ def main(argv: list[str] | None = None) -> int:
     try:
         scenario = load_scenario(Path(args[0]))
         start = time.perf_counter()
-        seconds = precompile(scenario)
+        outcomes = precompile(scenario)
     except Exception as exc:  # noqa: BLE001  (the build goes on without the cache)
         print(f"hqp-compare: kernels not compiled ahead: {exc}", file=sys.stderr)
         return 1
-    for family, s in seconds.items():
-        print(f"  {family}: {s:.1f} s")
+    failed = {family: o for family, o in outcomes.items() if isinstance(o, str)}
+    for family, o in outcomes.items():
+        if family not in failed:
+            print(f"  {family}: {o:.1f} s")
+    for family, reason in failed.items():
+        print(f"hqp-compare: kernels of {family} not compiled ahead: {reason}", file=sys.stderr)
+    if failed:
+        return 1
     print(f"hqp-compare: kernels compiled in {time.perf_counter() - start:.1f} s")
     return 0
 

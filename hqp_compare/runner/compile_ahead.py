@@ -63,12 +63,18 @@ def families_ahead(todo: Iterable[Job]) -> list[Job]:
     return ranked
 
 
+def shortened_run(job: Job) -> None:
+    """Simulate ``job`` in this process and discard it: its kernels are compiled (or loaded)
+    and cached; an exception propagates."""
+    with use_backend(job.backend):
+        simulate(job.case, job.spec.build(), job.spec.label, twin=job.spec.build,
+                 check_priority=job.tags.get("priority_check") != "off")  # fmt: skip
+
+
 def compile_run(job: Job) -> None:
-    """Simulate ``job`` in this worker and discard it: its kernels are compiled (or loaded) and
-    cached. An exception is not this run's to report: the full run meets it again."""
+    """:func:`shortened_run` in a worker of the stage. An exception is not this run's to
+    report: the full run meets it again."""
     try:
-        with use_backend(job.backend):
-            simulate(job.case, job.spec.build(), job.spec.label, twin=job.spec.build,
-                     check_priority=job.tags.get("priority_check") != "off")  # fmt: skip
+        shortened_run(job)
     except (Exception, SystemExit):  # noqa: BLE001  (the run reports it)
         pass
