@@ -7,12 +7,14 @@ built by pip, installed elsewhere, whose first run compiles nothing) is marked s
 from __future__ import annotations
 
 import dataclasses
+import importlib
 import json
 import os
 import shutil
 import subprocess
 import sys
 import textwrap
+import time
 from pathlib import Path
 
 import pytest
@@ -75,13 +77,13 @@ def test_a_kernel_cache_serves_its_package_copied_elsewhere(tmp_path):
     assert edited["compiled"] == ["double"] and edited["value"] == 4.5
 
 
-def test_the_cache_key_holds_numpys_version(monkeypatch):
-    """A package compiled against one numpy and run with another compiles again."""
-    import numpy as np
-
+@pytest.mark.parametrize("module", ["numpy", "llvmlite"])
+def test_the_cache_key_holds_the_versions_numba_leaves_out(monkeypatch, module):
+    """A package compiled against one numpy (or llvmlite) and run with another compiles again."""
+    library = importlib.import_module(module)
     backend._package_fingerprint.cache_clear()
     before = backend._package_fingerprint()
-    monkeypatch.setattr(np, "__version__", np.__version__ + ".other")
+    monkeypatch.setattr(library, "__version__", library.__version__ + ".other")
     backend._package_fingerprint.cache_clear()
     try:
         assert backend._package_fingerprint() != before
@@ -133,88 +135,141 @@ def test_a_family_that_fails_is_named_with_its_reason(monkeypatch, capsys):
         f"hqp-compare: kernels of sns not compiled ahead: {reason}"]  # fmt: skip
 
 
-class _Recorder:
-    """Stands for ``subprocess.run``: records the call, answers with ``returncode``."""
-
-    def __init__(self, returncode: int = 0) -> None:
-        self.calls: list[dict] = []
-        self.returncode = returncode
-
-    def __call__(self, argv, env, cwd, check):
-        self.calls.append({"argv": argv, "env": env, "cwd": Path(cwd)})
-        return subprocess.CompletedProcess(argv, self.returncode)
-
-
-def _step(monkeypatch, tmp_path: Path, editable: bool = False, returncode: int = 0):
-    """The build step on a project at ``tmp_path`` with the paper scenario, setuptools' own
-    ``build_py`` and the compile's subprocess replaced."""
+def _step(monkeypatch, tmp_path: Path, editable: bool = False, status: int = 0):
+    """The build step on a project at ``tmp_path`` with the paper scenario, its ``build_lib``
+    relative (as setuptools gives it), setuptools' own ``build_py`` and the compile replaced
+    by stubs that record what ran, in order, in the returned list."""
     from setuptools.command.build_py import build_py
     from setuptools.dist import Distribution
 
     (tmp_path / "scenarios").mkdir(exist_ok=True)
     shutil.copy(PAPER, tmp_path / "scenarios" / "paper.toml")
     monkeypatch.chdir(tmp_path)
-    monkeypatch.setattr(build_py, "run", lambda self: None)
-    recorder = _Recorder(returncode)
-    monkeypatch.setattr(build_step.subprocess, "run", recorder)
+    ran: list = []
+    monkeypatch.setattr(build_py, "run", lambda self: ran.append("build_py"))
+
+    def compile_stub(scenario: Path, package: Path) -> int:
+        ran.append(("compile", scenario, package))
+        return status
+
+    monkeypatch.setattr(build_step, "run_compile", compile_stub)
     step = build_step.BuildPyWithKernels(Distribution())
     step.initialize_options()
-    step.build_lib = str(tmp_path / "build" / "lib")
+    step.build_lib = str(Path("build") / "lib")
     step.editable_mode = editable
-    return step, recorder
+    return step, ran
 
 
 def test_the_build_step_compiles_the_built_package(monkeypatch, tmp_path, capsys):
-    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "elsewhere"))
-    monkeypatch.setenv("HQP_COMPARE_BACKEND", "numpy")
-    monkeypatch.setenv("PYTHONPATH", "/build/env/site")
-    step, recorder = _step(monkeypatch, tmp_path)
+    step, ran = _step(monkeypatch, tmp_path)
+    stale = tmp_path / "build" / "lib" / "hqp_compare" / "kernels" / "__pycache__"
+    stale.mkdir(parents=True)
+    for name in ("gone-12.py311.nbi", "gone-12.py311.1.nbc", "backend.cpython-311.pyc"):
+        (stale / name).write_text("")
     step.run()
-    (call,) = recorder.calls
-    assert call["argv"] == [sys.executable, "-m", "hqp_compare.install.precompile",
-                            str(tmp_path / "scenarios" / "paper.toml")]  # fmt: skip
-    assert call["cwd"] == tmp_path / "build" / "lib"
-    # the in-tree cache (not the installer's own folder) of the numba kernels of the built copy
-    assert "NUMBA_CACHE_DIR" not in call["env"] and "HQP_COMPARE_BACKEND" not in call["env"]
-    assert call["env"]["PYTHONPATH"].split(os.pathsep) == [str(tmp_path / "build" / "lib"),
-                                                           "/build/env/site"]  # fmt: skip
+    assert ran == ["build_py", ("compile", tmp_path / "scenarios" / "paper.toml",
+                                tmp_path / "build" / "lib")]  # fmt: skip
+    assert sorted(p.name for p in stale.iterdir()) == ["backend.cpython-311.pyc"]
     assert "compiling kernels into the package" in capsys.readouterr().out
 
 
 def test_the_build_step_of_an_editable_install_compiles_the_sources(monkeypatch, tmp_path):
-    step, recorder = _step(monkeypatch, tmp_path, editable=True)
+    step, ran = _step(monkeypatch, tmp_path, editable=True)
     step.run()
-    assert recorder.calls[0]["cwd"] == tmp_path
-    assert recorder.calls[0]["env"]["PYTHONPATH"].split(os.pathsep)[0] == str(tmp_path)
+    assert ran[1][2] == tmp_path
+
+
+def test_the_compile_sees_no_numba_setting_of_the_installer(monkeypatch, tmp_path):
+    for name in ("NUMBA_CACHE_DIR", "NUMBA_OPT", "NUMBA_DISABLE_JIT", "NUMBA_CPU_NAME",
+                 "HQP_COMPARE_BACKEND"):  # fmt: skip
+        monkeypatch.setenv(name, "set by the installer")
+    monkeypatch.setenv("PYTHONPATH", "/build/env/site")
+    env = build_step.compile_environment(tmp_path)
+    assert not [k for k in env if k.startswith("NUMBA_") or k == "HQP_COMPARE_BACKEND"]
+    assert env["PYTHONPATH"].split(os.pathsep) == [str(tmp_path), "/build/env/site"]
+    assert env["PYTHONDONTWRITEBYTECODE"] == "1" and env["PATH"] == os.environ["PATH"]
 
 
 def test_the_build_step_never_fails_the_build(monkeypatch, tmp_path, capsys):
-    step, recorder = _step(monkeypatch, tmp_path, returncode=1)
+    step, ran = _step(monkeypatch, tmp_path, status=1)
     step.run()  # no exception: the package installs without the cache
-    assert len(recorder.calls) == 1
+    assert len(ran) == 2
     assert "the first run will compile the kernels instead" in capsys.readouterr().out
 
     (tmp_path / "scenarios" / "paper.toml").unlink()  # an archive without the scenarios
     step.run()
-    assert len(recorder.calls) == 1
+    assert ran[2:] == ["build_py"]
+    assert "kernels not compiled ahead" in capsys.readouterr().out
 
 
 def test_the_build_step_is_skipped_on_request(monkeypatch, tmp_path):
     monkeypatch.setenv(build_step.SWITCH, "0")
-    step, recorder = _step(monkeypatch, tmp_path)
+    step, ran = _step(monkeypatch, tmp_path)
     step.run()
-    assert recorder.calls == []
+    assert ran == ["build_py"]
+
+
+#: A stand-in for the compile: it starts a worker that writes its pid, and both sleep.
+HANGING = """
+import subprocess, sys, time
+worker = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(120)"])
+open(sys.argv[1] + ".pid", "w").write(str(worker.pid))
+time.sleep(120)
+"""
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").is_file(), reason="reads /proc (Linux)")
+def test_a_compile_over_its_time_is_stopped_with_its_workers(monkeypatch, tmp_path, capsys):
+    install = tmp_path / "hqp_compare" / "install"
+    install.mkdir(parents=True)
+    (tmp_path / "hqp_compare" / "__init__.py").write_text("")
+    (install / "__init__.py").write_text("")
+    (install / "precompile.py").write_text(HANGING)
+    monkeypatch.setattr(build_step, "TIMEOUT", 3.0)
+    scenario = tmp_path / "paper.toml"
+    assert build_step.run_compile(scenario, tmp_path) == -1
+    assert "was stopped" in capsys.readouterr().out
+    worker = int((tmp_path / "paper.toml.pid").read_text())
+    for _ in range(100):  # its parent, killed, no longer reaps it: gone or a zombie
+        try:
+            state = Path(f"/proc/{worker}/stat").read_text().split(")")[-1].split()[0]
+        except FileNotFoundError:
+            break
+        if state == "Z":
+            break
+        time.sleep(0.05)
+    else:
+        raise AssertionError(f"the compile's worker {worker} still runs")
+
+
+def test_setuptools_loads_the_build_step_without_the_package():
+    """setuptools loads the cmdclass by its file: it must import nothing of the package."""
+    code = textwrap.dedent(f"""
+        import sys
+        from setuptools.config.expand import cmdclass
+        found = cmdclass({{"build_py": "hqp_compare.install.build_step.BuildPyWithKernels"}},
+                         root_dir={str(ROOT)!r})
+        assert found["build_py"].__name__ == "BuildPyWithKernels"
+        loaded = [m for m in sys.modules if m.split(".")[0] == "hqp_compare"]
+        assert loaded == ["hqp_compare.install.build_step"], loaded
+    """)
+    subprocess.run([sys.executable, "-I", "-c", code], check=True, cwd=ROOT, timeout=120)
 
 
 @pytest.mark.slow
 def test_a_built_wheel_runs_the_paper_without_compiling(tmp_path):
-    """pip builds the wheel (compiling the kernels), installs it into another folder, and the
-    paper case's strategies run there in a fresh process without compiling anything."""
-    wheels, site = tmp_path / "wheels", tmp_path / "site"
-    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+    """pip builds a wheel of a clean copy of the project (compiling the kernels), installs it
+    into another folder, and the paper case's strategies run there in a fresh process without
+    compiling anything."""
+    project, wheels, site = tmp_path / "project", tmp_path / "wheels", tmp_path / "site"
+    shutil.copytree(ROOT, project, ignore=shutil.ignore_patterns(
+        ".git", ".venv", "build", "*.egg-info", "__pycache__", "out", "results"))  # fmt: skip
+    env = {k: v for k, v in os.environ.items() if not k.startswith("NUMBA_")}
     pip = [sys.executable, "-m", "pip", "--disable-pip-version-check"]
-    subprocess.run([*pip, "wheel", "--no-deps", "-w", str(wheels), str(ROOT)], env=env,
-                   check=True, timeout=1200, capture_output=True)  # fmt: skip
+    argv = [*pip, "wheel", "-v", "--no-deps", "-w", str(wheels), str(project)]
+    built = subprocess.run(argv, env=env, timeout=1200, capture_output=True, text=True,
+                           check=True)  # fmt: skip
+    assert "hqp-compare: kernels compiled in" in built.stdout + built.stderr
     (wheel,) = wheels.glob("hqp_compare-*.whl")
     subprocess.run([*pip, "install", "--no-deps", "--target", str(site), str(wheel)], env=env,
                    check=True, timeout=600, capture_output=True)  # fmt: skip
@@ -235,3 +290,42 @@ def test_a_built_wheel_runs_the_paper_without_compiling(tmp_path):
     """)
     subprocess.run([sys.executable, "-c", code], check=True, cwd=tmp_path, timeout=600,
                    env={**env, "PYTHONPATH": str(site)})  # fmt: skip
+
+
+#: One process: save signature ``argv[1]`` of one function into the cache folder ``argv[2]``
+#: through numba's index, its read of the index slowed by 0.5 s (so that two processes started
+#: together both read it before either writes, unless the save is locked); ``argv[3]`` ``lock``:
+#: with :mod:`hqp_compare.kernels.cache_lock`.
+SAVE = """
+import sys, time
+from numba.core import caching
+from hqp_compare.kernels import cache_lock
+
+if sys.argv[3] == "lock":
+    assert cache_lock.install()
+load_index = caching.IndexDataCacheFile._load_index
+
+def slow_load_index(self):
+    overloads = load_index(self)
+    time.sleep(0.5)
+    return overloads
+
+caching.IndexDataCacheFile._load_index = slow_load_index
+cache_file = caching.IndexDataCacheFile(sys.argv[2], "toy.double-1.py311", "stamp")
+cache_file.save(("signature", sys.argv[1]), ("machine code of", sys.argv[1]))
+"""
+
+
+def test_two_processes_saving_one_function_keep_both_signatures(tmp_path):
+    """Each signature's index entry names a data file that holds its own code."""
+    from numba.core import caching
+
+    folder = tmp_path / "__pycache__"
+    folder.mkdir()
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    saves = [subprocess.Popen([sys.executable, "-c", SAVE, name, str(folder), "lock"], env=env)
+             for name in ("A", "B")]  # fmt: skip
+    assert [p.wait(timeout=120) for p in saves] == [0, 0]
+    cache_file = caching.IndexDataCacheFile(str(folder), "toy.double-1.py311", "stamp")
+    for name in ("A", "B"):
+        assert cache_file.load(("signature", name)) == ("machine code of", name)

@@ -14,8 +14,10 @@ of the package's dependencies (pandas, pinocchio, the report's tools).
 from __future__ import annotations
 
 import concurrent.futures
+import importlib
 import multiprocessing
 import os
+import platform
 import sys
 import time
 from pathlib import Path
@@ -84,8 +86,15 @@ def main(argv: list[str] | None = None) -> int:
         print(f"hqp-compare: kernels of {family} not compiled ahead: {reason}", file=sys.stderr)
     if failed:
         return 1
-    print(f"hqp-compare: kernels compiled in {time.perf_counter() - start:.1f} s")
+    print(f"hqp-compare: kernels compiled in {time.perf_counter() - start:.1f} s ({_versions()})")
     return 0
+
+
+def _versions() -> str:
+    """The versions the cache is keyed on, beside the sources: Python, numba, numpy, llvmlite."""
+    names = ("numba", "numpy", "llvmlite")
+    found = [f"{m} {importlib.import_module(m).__version__}" for m in names]
+    return ", ".join([f"Python {platform.python_version()}", *found])
 
 
 if __name__ == "__main__":

@@ -104,10 +104,12 @@ QP_KERNEL_SOURCES = (
 @functools.cache
 def _package_fingerprint() -> str:
     """SHA-256 of the sources of :mod:`hqp_compare.kernels` and :data:`QP_KERNEL_SOURCES`, and of
-    numpy's version: numba keys its cache on its own version, the Python version and the CPU,
-    not numpy's, whose version its typing of numpy calls may depend on (a package built with
-    its kernels compiled, :mod:`hqp_compare.install`, may meet another numpy at run time)."""
-    digest = hashlib.sha256(importlib.import_module("numpy").__version__.encode())
+    the versions of numpy and llvmlite: numba keys its cache on its own version, the Python
+    version and the CPU, not on numpy's, whose version its typing of numpy calls may depend on,
+    nor on llvmlite's, whose bitcode the helpers' libraries are cached as (a package built with
+    its kernels compiled, :mod:`hqp_compare.install`, may meet others at run time)."""
+    versions = [importlib.import_module(m).__version__ for m in ("numpy", "llvmlite")]
+    digest = hashlib.sha256(" ".join(versions).encode())
     here = Path(__file__).parent
     for path in [*sorted(here.glob("*.py")), *(here.parent / "qp" / f for f in QP_KERNEL_SOURCES)]:
         digest.update(path.read_bytes())
@@ -231,6 +233,7 @@ class Kernel:
         _announce_compilation()
         importlib.import_module(f"{__package__}.unowned").register()
         importlib.import_module(f"{__package__}.deferred_codegen").install()
+        importlib.import_module(f"{__package__}.cache_lock").install()
         options: dict[str, bool | str] = {"nogil": True, "error_model": "numpy"}
         if self.internal:
             options.update(no_cpython_wrapper=True, no_cfunc_wrapper=True)
