@@ -3,12 +3,12 @@
 ``python -m hqp_compare.install.precompile scenarios/paper.toml`` runs one shortened run of each
 kernel family of the scenario's strategies
 (:func:`~hqp_compare.runner.compile_ahead.families_ahead`, the runs the runner's compile stage
-would do first), in a pool of worker processes, so that
-numba writes every kernel and argument type of the scenario's runs to its on-disk cache. The
-build step of ``pip install`` (:mod:`.build_step`) runs it on the package it is about to
-install: the cache then ships inside the package, and a first run loads the kernels instead of
-compiling them. It needs numba, numpy and the QP backend of ``hqp`` (daqp) only, not the rest
-of the package's dependencies (pandas, pinocchio, the report's tools).
+would do first), in a pool of worker processes, so that numba writes every kernel and argument
+type of the scenario's runs to its on-disk cache. The build step of ``pip install``
+(:mod:`.build_step`) runs it on the package it is about to install: the cache then ships inside
+the package, and a first run loads the kernels instead of compiling them. It needs numba, numpy,
+scipy (numba's LAPACK calls) and the QP backend of ``hqp``'s cold steps (daqp) only, not the
+rest of the package's dependencies (pandas, pinocchio, the report's tools).
 """
 
 from __future__ import annotations
