@@ -329,3 +329,16 @@ def test_two_processes_saving_one_function_keep_both_signatures(tmp_path):
     cache_file = caching.IndexDataCacheFile(str(folder), "toy.double-1.py311", "stamp")
     for name in ("A", "B"):
         assert cache_file.load(("signature", name)) == ("machine code of", name)
+
+
+def test_a_lock_file_it_may_not_open_leaves_the_save_unlocked(monkeypatch, tmp_path):
+    from hqp_compare.kernels import cache_lock
+
+    def refused(*args, **kwargs):
+        raise PermissionError("another user's lock file")
+
+    ran = []
+    monkeypatch.setattr(cache_lock, "open", refused, raising=False)
+    with cache_lock.folder_lock(str(tmp_path)):
+        ran.append("saved")
+    assert ran == ["saved"]

@@ -27,14 +27,18 @@ LOCK_NAME = "hqp_compare-numba-cache.lock"
 
 @contextlib.contextmanager
 def folder_lock(folder: str) -> Iterator[None]:
-    """Hold an exclusive ``flock`` on :data:`LOCK_NAME` in ``folder`` (created if missing)."""
+    """Hold an exclusive ``flock`` on :data:`LOCK_NAME` in ``folder`` (created if missing;
+    closing it releases the lock). A lock file this process may not open (another user's, in
+    a shared cache folder) leaves the save unlocked, as numba's own is."""
     fcntl = importlib.import_module("fcntl")
-    with open(os.path.join(folder, LOCK_NAME), "a") as handle:
+    try:
+        handle = open(os.path.join(folder, LOCK_NAME), "a")  # closed by the with below
+    except OSError:
+        yield
+        return
+    with handle:
         fcntl.flock(handle, fcntl.LOCK_EX)
-        try:
-            yield
-        finally:
-            fcntl.flock(handle, fcntl.LOCK_UN)
+        yield
 
 
 @functools.cache
