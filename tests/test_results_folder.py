@@ -192,6 +192,36 @@ def test_temporaries_of_an_interrupted_write_are_removed(tmp_path, finished):
     assert not any(p.exists() for p in litter)
 
 
+@pytest.mark.parametrize("after", ["open", "chmod", "write", "fsync"])
+def test_an_interrupt_at_any_step_of_a_write_leaves_no_temporary(tmp_path, monkeypatch, after):
+    """A Ctrl-C right after any step of a write, the first being the temporary file's creation
+    (``tempfile.mkstemp`` named the file only after creating it, so an interrupt between the
+    two left it behind): the old file stays, and no temporary."""
+    from hqp_compare.storage import atomic
+
+    target = tmp_path / "record.json"
+    target.write_text("old")
+
+    def write(tmp):
+        tmp.write_text("new")
+        if after == "write":
+            raise KeyboardInterrupt
+
+    if after != "write":
+        step = getattr(os, after)
+
+        def interrupted(*args, **kwargs):
+            step(*args, **kwargs)
+            raise KeyboardInterrupt
+
+        monkeypatch.setattr(atomic.os, after, interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        atomic.atomic_write(target, write)
+    monkeypatch.undo()
+    assert target.read_text() == "old"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["record.json"]
+
+
 def test_output_that_is_a_file_or_under_one_is_refused(tmp_path, capsys):
     blocker = tmp_path / "file"
     blocker.write_text("x")

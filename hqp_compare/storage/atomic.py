@@ -13,8 +13,8 @@ from __future__ import annotations
 
 import errno
 import os
+import secrets
 import stat
-import tempfile
 from collections.abc import Callable
 from pathlib import Path
 
@@ -49,23 +49,29 @@ def atomic_write(path: Path, write: Callable[[Path], object]) -> None:
     except NotADirectoryError:
         raise ResultsError(f"{path}: a file is in the way of its folder: remove it and run "
                            "again") from None  # fmt: skip
-    tmp = None
+    # named before it is created (tempfile.mkstemp names it after): an interrupt that lands
+    # between any two steps once the file exists finds it here, to remove
+    tmp = path.parent / f".{path.name}.{secrets.token_hex(8)}.tmp"
+    ours = True  # False: a file of that name was there (a 64-bit draw), not to be removed
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-        os.close(fd)
+        try:
+            os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600))
+        except FileExistsError:
+            ours = False
+            raise
         os.chmod(tmp, FILE_MODE)
-        write(Path(tmp))
+        write(tmp)
         with open(tmp, "rb") as fh:
             os.fsync(fh.fileno())
         os.replace(tmp, path)
     except OSError as exc:
-        if tmp is not None:
-            Path(tmp).unlink(missing_ok=True)
+        if ours:
+            tmp.unlink(missing_ok=True)
         raise write_failed(path, exc) from None
     except BaseException:
-        if tmp is not None:
-            Path(tmp).unlink(missing_ok=True)
+        if ours:
+            tmp.unlink(missing_ok=True)
         raise
 
 
