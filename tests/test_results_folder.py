@@ -8,7 +8,6 @@ import json
 import multiprocessing
 import os
 import shutil
-import tempfile
 
 import pandas as pd
 import pytest
@@ -222,6 +221,27 @@ def test_an_interrupt_at_any_step_of_a_write_leaves_no_temporary(tmp_path, monke
     assert sorted(p.name for p in tmp_path.iterdir()) == ["record.json"]
 
 
+def test_an_interrupt_after_the_write_probe_is_created_leaves_no_probe(tmp_path, monkeypatch):
+    """The check that a folder is writable creates a probe file and removes it, also after a
+    Ctrl-C right after its creation (``tempfile.mkstemp`` named it only after creating it)."""
+    from hqp_compare.storage import atomic
+    from hqp_compare.storage.writable import writable_folder
+
+    create = os.open
+
+    def interrupted(*args, **kwargs):
+        create(*args, **kwargs)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(atomic.os, "open", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        writable_folder(tmp_path / "out")
+    monkeypatch.undo()
+    assert list((tmp_path / "out").iterdir()) == []
+    assert writable_folder(tmp_path / "out") == tmp_path / "out"
+    assert list((tmp_path / "out").iterdir()) == []
+
+
 def test_output_that_is_a_file_or_under_one_is_refused(tmp_path, capsys):
     blocker = tmp_path / "file"
     blocker.write_text("x")
@@ -245,7 +265,10 @@ def read_only(monkeypatch):
     def refuse(*args, **kwargs):
         raise OSError(errno.EROFS, os.strerror(errno.EROFS))
 
-    monkeypatch.setattr(tempfile, "mkstemp", refuse)
+    from hqp_compare.storage import atomic, writable
+
+    for module in (atomic, writable):  # where every file or probe of an output is created
+        monkeypatch.setattr(module, "create_private", refuse)
 
 
 def test_read_only_outputs_are_refused_before_any_work(tmp_path, finished, read_only, capsys):

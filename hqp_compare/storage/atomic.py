@@ -33,6 +33,20 @@ def _file_mode() -> int:
 FILE_MODE = _file_mode()
 
 
+def temporary_name(path: Path) -> Path:
+    """A name ``.NAME.<16 random hex digits>.tmp`` beside ``path`` for a temporary file, drawn
+    before the file is created (:func:`create_private`), so that an interrupt landing right
+    after the creation finds it in the caller's hands, to remove (``tempfile.mkstemp`` returns
+    the name only after creating the file: an interrupt between the two left it behind)."""
+    return path.parent / f".{path.name}.{secrets.token_hex(8)}.tmp"
+
+
+def create_private(tmp: Path) -> None:
+    """Create the empty file ``tmp``, readable by its owner only (``0o600``); FileExistsError
+    when a file of that name is there already."""
+    os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600))
+
+
 def atomic_write(path: Path, write: Callable[[Path], object]) -> None:
     """Call ``write(tmp)`` then rename ``tmp`` over ``path`` (same folder, so atomic); the
     file gets the usual mode of a new file (:data:`FILE_MODE`). ResultsError when a folder on
@@ -49,14 +63,12 @@ def atomic_write(path: Path, write: Callable[[Path], object]) -> None:
     except NotADirectoryError:
         raise ResultsError(f"{path}: a file is in the way of its folder: remove it and run "
                            "again") from None  # fmt: skip
-    # named before it is created (tempfile.mkstemp names it after): an interrupt that lands
-    # between any two steps once the file exists finds it here, to remove
-    tmp = path.parent / f".{path.name}.{secrets.token_hex(8)}.tmp"
+    tmp = temporary_name(path)
     ours = True  # False: a file of that name was there (a 64-bit draw), not to be removed
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         try:
-            os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600))
+            create_private(tmp)
         except FileExistsError:
             ours = False
             raise

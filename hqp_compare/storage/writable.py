@@ -7,10 +7,10 @@ Each failure is one :class:`~hqp_compare.errors.ResultsError` line naming the pa
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 
 from ..errors import ResultsError
+from .atomic import create_private, temporary_name
 from .guard import Unreadable, parse_json, read_bounded
 from .results_folder import MAX_MANIFEST_BYTES
 
@@ -60,9 +60,11 @@ def writable_folder(path: Path, what: str = "--out") -> Path:
                                "folder path")  # fmt: skip
     try:
         path.mkdir(parents=True, exist_ok=True)
-        fd, probe = tempfile.mkstemp(dir=path, prefix=".write-probe.", suffix=".tmp")
-        os.close(fd)
-        os.unlink(probe)
+        probe = temporary_name(path / "write-probe")
+        try:
+            create_private(probe)
+        finally:  # also after an interrupt right after the creation
+            probe.unlink(missing_ok=True)
     except OSError as exc:
         raise ResultsError(f"{what} {path} cannot be written ({exc.strerror or exc}): choose a "
                            "writable folder") from None  # fmt: skip
