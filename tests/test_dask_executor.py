@@ -1,10 +1,11 @@
 """The Dask executor: the local executor's tables, resumable, lost workers and stalled runs
 handled, Ctrl-C keeps what is saved; the CLI's --executor/--scheduler; one line without Dask.
 
-One local cluster serves the module; the tests reach it by its address (``--scheduler``). It
-sets ``allowed-failures`` to 1, so a run that kills its worker is tried 2 + 2 times, and keeps
-its nannies as the executor's own cluster does (:data:`KEEP_NANNIES`): with Dask's default a
-nanny was closed now and then, 15 s after a crash of an earlier test, and its worker with it.
+One local cluster serves the module, run by a process of its own (:data:`CLUSTER`); the tests
+reach it by its address (``--scheduler``). It sets ``allowed-failures`` to 1, so a run that
+kills its worker is tried 2 + 2 times, and keeps its nannies as the executor's own cluster does
+(:data:`~hqp_compare.runner.dask_executor.KEEP_NANNIES`): with Dask's default a nanny was closed
+now and then, 15 s after a crash of an earlier test, and its worker with it.
 """
 
 from __future__ import annotations
@@ -14,18 +15,18 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
 
 import dask
 import pandas as pd
 import pytest
 from conftest import ROOT
-from distributed import Client, LocalCluster
+from distributed import Client
 from suite_helpers import PROBE, fingerprint, log_lines, strategies_toml, write_suite, write_sweep
 
 from hqp_compare.cli import main
 from hqp_compare.kernels.warm_up import warm_up
 from hqp_compare.runner import run_scenario
-from hqp_compare.runner.dask_executor import KEEP_NANNIES
 from hqp_compare.scenario import load_scenario
 from hqp_compare.schema import TIMING_COLUMNS
 from hqp_compare.storage import ResultStore
@@ -33,14 +34,42 @@ from hqp_compare.storage import ResultStore
 ALLOWED_FAILURES = 1
 
 
+#: The module's cluster, run by a process of its own: its nannies write their workers'
+#: pre-spawn variables (``OMP_NUM_THREADS=1``, ``PYTHONHASHSEED``, ...) into the environment of
+#: the process that runs them, which in this one would make every later local pool spawn
+#: instead of forking from the fork server. It prints its address and runs until its standard
+#: input closes.
+CLUSTER = f"""
+import sys
+import dask
+import distributed
+from hqp_compare.runner.dask_executor import KEEP_NANNIES
+dask.config.set(KEEP_NANNIES)
+dask.config.set({{"distributed.scheduler.allowed-failures": {ALLOWED_FAILURES}}})
+cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                   dashboard_address=None)
+print(cluster.scheduler_address, flush=True)
+sys.stdin.read()
+cluster.close()
+"""
+
+
 @pytest.fixture(scope="module")
-def cluster():
-    with dask.config.set(KEEP_NANNIES):
-        with dask.config.set({"distributed.scheduler.allowed-failures": ALLOWED_FAILURES}):
-            cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                   dashboard_address=None)  # fmt: skip
-        with cluster:
-            yield cluster
+def cluster() -> Iterator[str]:
+    """The scheduler's address of the module's cluster (see :data:`CLUSTER`)."""
+    process = subprocess.Popen([sys.executable, "-c", CLUSTER], stdin=subprocess.PIPE,
+                               stdout=subprocess.PIPE, text=True, cwd=ROOT)  # fmt: skip
+    try:
+        address = process.stdout.readline().strip()
+        assert address.startswith("tcp://"), "the module's cluster did not start"
+        yield address
+    finally:
+        process.stdin.close()
+        try:
+            process.wait(60)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.wait()
 
 
 @pytest.fixture
@@ -49,12 +78,12 @@ def address(cluster) -> str:
     return _two_workers(cluster)
 
 
-def _two_workers(cluster) -> str:
-    """Wait for both workers of ``cluster`` (their nannies bring killed ones back); its
-    scheduler's address."""
-    with Client(cluster.scheduler_address, set_as_default=False) as client:
+def _two_workers(address: str) -> str:
+    """Wait for both workers of the cluster at ``address`` (their nannies bring killed ones
+    back); ``address``."""
+    with Client(address, set_as_default=False) as client:
         client.wait_for_workers(2, timeout=60)
-    return cluster.scheduler_address
+    return address
 
 
 def _tables(out) -> tuple[pd.DataFrame, pd.DataFrame]:
@@ -404,11 +433,22 @@ def test_cli_runs_on_a_cluster_by_its_address(tmp_path, address, capsys):
     assert (out / "runs.csv").exists() and (out / "report.md").exists()
 
 
-def test_dask_without_an_address_starts_and_closes_its_own_cluster(tmp_path, address):
+#: What a nanny writes into the environment of the process that runs it (Dask 2026.11).
+NANNY_VARIABLES = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS",
+                   "MALLOC_TRIM_THRESHOLD_", "PYTHONHASHSEED", "__DASK_PARENT_PID")  # fmt: skip
+
+
+def test_dask_without_an_address_starts_and_closes_its_own_cluster(tmp_path, address,
+                                                                   monkeypatch):  # fmt: skip
+    """... and gives this process's environment back as it found it (its nannies ran here)."""
+    for name in NANNY_VARIABLES:
+        monkeypatch.delenv(name, raising=False)
+    before = dict(os.environ)
     path = write_suite(tmp_path / "tiny.toml", count=2)
     own = run_scenario(load_scenario(path), tmp_path / "own", jobs=1, progress=False,
                        executor="dask")  # fmt: skip
     assert own.done == 4 and own.failed == 0
+    assert dict(os.environ) == before
     run_scenario(load_scenario(path), tmp_path / "ref", progress=False, executor="dask",
                  scheduler=address)  # fmt: skip
     _assert_same(tmp_path / "ref", tmp_path / "own")

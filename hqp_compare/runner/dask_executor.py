@@ -2,12 +2,13 @@
 
 Without a scheduler address a :class:`distributed.LocalCluster` of ``jobs`` single-threaded
 worker processes is started (no dashboard, every socket on 127.0.0.1: still open to every local
-user, see docs/reliability.md) and closed at the end; with one (``tcp://HOST:PORT``)
-the cluster's workers are used as they are. Each (case, strategy) run is one task calling
-:func:`.worker.run_one`; about :data:`PER_THREAD` runs per worker thread are in flight, and this
-process alone calls ``finish`` (which saves the run) as results arrive, so memory stays flat and
-a rerun resumes as with the local executor. Results do not depend on the executor or the number
-of workers (timing columns aside).
+user, see docs/reliability.md) and closed at the end, and the variables its nannies wrote into
+this process's environment are undone (:func:`nanny_environment_undone`); with one
+(``tcp://HOST:PORT``) the cluster's workers are used as they are. Each (case, strategy) run is
+one task calling :func:`.worker.run_one`; about :data:`PER_THREAD` runs per worker thread are in
+flight, and this process alone calls ``finish`` (which saves the run) as results arrive, so
+memory stays flat and a rerun resumes as with the local executor. Results do not depend on the
+executor or the number of workers (timing columns aside).
 
 Lost workers: Dask itself retries a task whose worker died, until that has happened more than
 the scheduler's ``allowed-failures`` times (``distributed.KilledWorker``). Such a run is then
@@ -45,6 +46,7 @@ from __future__ import annotations
 
 import logging
 import multiprocessing
+import os
 import threading
 import time
 import uuid
@@ -206,7 +208,8 @@ def _connect(distributed: Any, scheduler: str | None, jobs: int) -> Iterator[Any
     # cluster is gone (its own silencing ends within its close, before its loop has closed
     # the comms of workers killed on Ctrl-C: an INFO line and a traceback); the cluster reads
     # lost-worker-timeout whenever a worker dies, so KEEP_NANNIES holds for its whole life
-    with distributed.utils.silence_logging_cmgr(logging.CRITICAL), dask.config.set(KEEP_NANNIES):
+    with (distributed.utils.silence_logging_cmgr(logging.CRITICAL), dask.config.set(KEEP_NANNIES),
+          nanny_environment_undone()):  # fmt: skip
         with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
             # every socket on the loopback interface; no dashboard, the scheduler's small
             # HTTP server on a free port, not 8787
@@ -228,6 +231,27 @@ def _connect(distributed: Any, scheduler: str | None, jobs: int) -> Iterator[Any
                 for process in multiprocessing.active_children():
                     process.kill()
                 raise
+
+
+@contextmanager
+def nanny_environment_undone() -> Iterator[None]:
+    """Give this process's environment back, on exit, as it was on entry. The nannies of a
+    cluster started in this block run in this process and, before each spawn of a worker,
+    write into its ``os.environ``, for good, their workers' pre-spawn variables (Dask's
+    ``distributed.nanny.pre-spawn-environ``: ``OMP_NUM_THREADS=1`` and its like),
+    ``PYTHONHASHSEED`` and ``__DASK_PARENT_PID``. Left there, they would reach every later
+    child of the caller (one BLAS thread in a local run's workers) and make its later local
+    pools spawn instead of forking (:mod:`hqp_compare.fork_server`: import-time variables
+    changed). Every variable set, changed or removed in the block is restored."""
+    before = dict(os.environ)
+    try:
+        yield
+    finally:
+        for name in [name for name in os.environ if name not in before]:
+            del os.environ[name]
+        for name, value in before.items():
+            if os.environ.get(name) != value:
+                os.environ[name] = value
 
 
 def _check_workers(client: Any) -> None:
