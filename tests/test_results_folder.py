@@ -265,10 +265,10 @@ def read_only(monkeypatch):
     def refuse(*args, **kwargs):
         raise OSError(errno.EROFS, os.strerror(errno.EROFS))
 
-    from hqp_compare.storage import atomic, writable
+    from hqp_compare.storage import atomic
 
-    for module in (atomic, writable):  # where every file or probe of an output is created
-        monkeypatch.setattr(module, "create_private", refuse)
+    # where every file or probe of an output is created
+    monkeypatch.setattr(atomic, "create_private", refuse)
 
 
 def test_read_only_outputs_are_refused_before_any_work(tmp_path, finished, read_only, capsys):

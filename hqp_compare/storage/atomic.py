@@ -11,11 +11,12 @@ and the remedy, the old file left in place.
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import os
 import secrets
 import stat
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 from ..errors import ResultsError
@@ -34,10 +35,7 @@ FILE_MODE = _file_mode()
 
 
 def temporary_name(path: Path) -> Path:
-    """A name ``.NAME.<16 random hex digits>.tmp`` beside ``path`` for a temporary file, drawn
-    before the file is created (:func:`create_private`), so that an interrupt landing right
-    after the creation finds it in the caller's hands, to remove (``tempfile.mkstemp`` returns
-    the name only after creating the file: an interrupt between the two left it behind)."""
+    """A name ``.NAME.<16 random hex digits>.tmp`` beside ``path`` for a temporary file."""
     return path.parent / f".{path.name}.{secrets.token_hex(8)}.tmp"
 
 
@@ -45,6 +43,29 @@ def create_private(tmp: Path) -> None:
     """Create the empty file ``tmp``, readable by its owner only (``0o600``); FileExistsError
     when a file of that name is there already."""
     os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600))
+
+
+@contextlib.contextmanager
+def private_temporary(path: Path) -> Iterator[Path]:
+    """Create a private temporary file beside ``path`` (:func:`temporary_name`,
+    :func:`create_private`), yield its path and remove it on leaving, whatever ends the block
+    (a rename away leaves nothing to remove). The name is drawn before the file is created, so
+    that an interrupt landing right after the creation still finds it to remove
+    (``tempfile.mkstemp`` returns the name only after creating the file: an interrupt between
+    the two left it behind); a file of that name already there (a 64-bit draw) is not ours and
+    is left."""
+    tmp = temporary_name(path)
+    ours = True
+    try:
+        try:
+            create_private(tmp)
+        except FileExistsError:
+            ours = False
+            raise
+        yield tmp
+    finally:
+        if ours:
+            tmp.unlink(missing_ok=True)
 
 
 def atomic_write(path: Path, write: Callable[[Path], object]) -> None:
@@ -63,28 +84,16 @@ def atomic_write(path: Path, write: Callable[[Path], object]) -> None:
     except NotADirectoryError:
         raise ResultsError(f"{path}: a file is in the way of its folder: remove it and run "
                            "again") from None  # fmt: skip
-    tmp = temporary_name(path)
-    ours = True  # False: a file of that name was there (a 64-bit draw), not to be removed
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        try:
-            create_private(tmp)
-        except FileExistsError:
-            ours = False
-            raise
-        os.chmod(tmp, FILE_MODE)
-        write(tmp)
-        with open(tmp, "rb") as fh:
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
+        with private_temporary(path) as tmp:
+            os.chmod(tmp, FILE_MODE)
+            write(tmp)
+            with open(tmp, "rb") as fh:
+                os.fsync(fh.fileno())
+            os.replace(tmp, path)
     except OSError as exc:
-        if ours:
-            tmp.unlink(missing_ok=True)
         raise write_failed(path, exc) from None
-    except BaseException:
-        if ours:
-            tmp.unlink(missing_ok=True)
-        raise
 
 
 #: The remedy of each failure of a write, by errno.

@@ -10,7 +10,7 @@ import os
 from pathlib import Path
 
 from ..errors import ResultsError
-from .atomic import create_private, temporary_name
+from .atomic import private_temporary
 from .guard import Unreadable, parse_json, read_bounded
 from .results_folder import MAX_MANIFEST_BYTES
 
@@ -60,11 +60,8 @@ def writable_folder(path: Path, what: str = "--out") -> Path:
                                "folder path")  # fmt: skip
     try:
         path.mkdir(parents=True, exist_ok=True)
-        probe = temporary_name(path / "write-probe")
-        try:
-            create_private(probe)
-        finally:  # also after an interrupt right after the creation
-            probe.unlink(missing_ok=True)
+        with private_temporary(path / "write-probe"):  # created, then removed
+            pass
     except OSError as exc:
         raise ResultsError(f"{what} {path} cannot be written ({exc.strerror or exc}): choose a "
                            "writable folder") from None  # fmt: skip
